@@ -1,0 +1,3 @@
+from quadfmi.cli import main
+
+raise SystemExit(main())

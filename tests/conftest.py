@@ -1,0 +1,20 @@
+"""Shared fixtures: the FMUs and SSP archives are built once per test session by `quadfmi build`."""
+
+from pathlib import Path
+
+import pytest
+
+from quadfmi.build import PROJECT_DIR, build
+
+BUILD_DIR = PROJECT_DIR / "build"
+
+
+@pytest.fixture(scope="session")
+def artefacts() -> dict[str, Path]:
+    """Built FMUs and SSP archives, by file name (``QuadPlant.fmu``, ``arrowhead.ssp``, ...)."""
+    return build(BUILD_DIR)
+
+
+@pytest.fixture(scope="session")
+def plant_fmu(artefacts) -> Path:
+    return artefacts["QuadPlant.fmu"]
