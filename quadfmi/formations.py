@@ -1,0 +1,157 @@
+"""Formations as data: quads, their slots, the leader path and the parameter sets.
+
+A :class:`Formation` is everything needed to write an SSP system
+(:func:`quadfmi.ssp.write_formation_sources`): per quad one reference, one
+tracking controller, one collision supervisor and one plant component, wired as
+in ``design.md``. Quads are listed in index order; the paper's rule (section IV)
+that the higher index manoeuvres is kept by letting each supervisor watch only
+quads listed before its own.
+
+Run ``python -m quadfmi.formations`` to rewrite the committed sources in
+``ssp/`` from the formations defined here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+#: Neighbour slots of the collision supervisor FMU (``n1_*``, ``n2_*``).
+SUPERVISOR_NEIGHBOUR_SLOTS = 2
+
+#: The paper's model parameters, section V (MKS units).
+PAPER_MODEL = {"m": 1.0, "Jxx": 0.125 / 4, "Jyy": 0.125 / 4, "Jzz": 0.250 / 4, "g": 9.81}
+
+
+def _diagonal(name: str, value: float) -> dict[str, float]:
+    return {f"{name}_{i}{j}": (value if i == j else 0.0) for i in (1, 2, 3) for j in (1, 2, 3)}
+
+
+#: The paper's tracking gains, section V: eq. (8) and D1 = D2 = 5 I of eq. (11).
+PAPER_TRACKING_GAINS = {
+    "a1": 1.0, "a2": 1.0, "b1": 1.0, "b2": 1.0, "c1": 1.0, "c2": 1.0,
+    "alpha": 1.0, "beta": 1.0, "gamma": 1.0, "delta": 1.0, "rho": 2.0, "eta": 1.0,
+    **_diagonal("D1", 5.0), **_diagonal("D2", 5.0),
+}
+
+#: The paper's leader path, section V: x = 10 cos 0.2t, y = 10 sin 0.2t, z = -5.
+PAPER_CIRCLE = {
+    "path": 0, "center_x": 0.0, "center_y": 0.0, "radius": 10.0, "omega": 0.2, "phase": 0.0,
+    "altitude": -5.0,
+}
+
+#: The paper's collision avoidance parameters, eq. (23) and section V.
+PAPER_SUPERVISOR = {"d_star": 1.5, "k1": 2.5, "k2": 0.8}
+
+
+@dataclass(frozen=True)
+class Quad:
+    """One quad of a formation.
+
+    Parameters
+    ----------
+    name : str
+        Quad name; its components are ``<name>_reference``, ``<name>_controller``,
+        ``<name>_supervisor`` and ``<name>_plant``.
+    offset : (float, float)
+        Slot ``o_i* = (xi_i, gamma_i)`` in the path-tangent frame, eq. (15).
+    initial_position : (float, float, float)
+        Initial ``(x, y, z)`` in NED; all other initial states are zero.
+    watches : tuple of str
+        Names of earlier quads that this quad's supervisor evades, at most
+        :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
+    """
+
+    name: str
+    offset: tuple[float, float]
+    initial_position: tuple[float, float, float]
+    watches: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """A named parameter set: whether the supervisors act, and their constants."""
+
+    name: str
+    supervisor_enabled: bool
+    supervisor: dict[str, float] = field(default_factory=lambda: dict(PAPER_SUPERVISOR))
+
+
+@dataclass(frozen=True)
+class Formation:
+    """A formation of quads following one leader path (eqs. 14-15)."""
+
+    name: str
+    description: str
+    quads: tuple[Quad, ...]
+    parameter_sets: tuple[ParameterSet, ...]
+    path: dict[str, float] = field(default_factory=lambda: dict(PAPER_CIRCLE))
+    model: dict[str, float] = field(default_factory=lambda: dict(PAPER_MODEL))
+    tracking_gains: dict[str, float] = field(default_factory=lambda: dict(PAPER_TRACKING_GAINS))
+    stop_time: float = 20.0
+    step: float = 1e-3
+
+    def __post_init__(self):
+        seen: list[str] = []
+        for quad in self.quads:
+            if quad.name in seen:
+                raise ValueError(f"formation {self.name}: quad name {quad.name!r} used twice")
+            if len(quad.watches) > SUPERVISOR_NEIGHBOUR_SLOTS:
+                raise ValueError(
+                    f"formation {self.name}: quad {quad.name} watches {len(quad.watches)} neighbours, "
+                    f"the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} slots")
+            for other in quad.watches:
+                if other not in seen:
+                    raise ValueError(
+                        f"formation {self.name}: quad {quad.name} watches {other!r}, "
+                        "which is not an earlier quad of the formation")
+            seen.append(quad.name)
+
+
+PAPER_EXAMPLES = (
+    ParameterSet("example1", supervisor_enabled=False),
+    ParameterSet("example2", supervisor_enabled=True),
+)
+
+#: The paper's three-quad arrowhead, Fig. 1 and section V (Examples 1 and 2).
+ARROWHEAD = Formation(
+    name="arrowhead",
+    description="Arogeti & Ailon, section V: three quads in an arrowhead on a 10 m circle",
+    quads=(
+        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
+        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0), watches=("leader",)),
+        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1", "leader")),
+    ),
+    parameter_sets=PAPER_EXAMPLES,
+)
+
+#: Six quads in a horizontal plane as in the paper's Fig. 3 (the paper gives no numbers for it:
+#: slots 1 m apart in three ranks, initial positions scattered around the circle's start).
+SIX_QUAD = Formation(
+    name="sixquad",
+    description="Arogeti & Ailon, Fig. 3: six quads in three ranks on a 10 m circle",
+    quads=(
+        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
+        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0), watches=("leader",)),
+        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1", "leader")),
+        Quad("follower3", (-2.0, 2.0), (6.0, 3.0, -5.0), watches=("follower1",)),
+        Quad("follower4", (-2.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2")),
+        Quad("follower5", (-2.0, -2.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4")),
+    ),
+    parameter_sets=PAPER_EXAMPLES,
+)
+
+FORMATIONS = (ARROWHEAD, SIX_QUAD)
+
+
+def main() -> None:
+    from quadfmi.build import PROJECT_DIR
+    from quadfmi.ssp import write_formation_sources
+
+    for formation in FORMATIONS:
+        folder = write_formation_sources(formation, Path(PROJECT_DIR, "ssp", formation.name))
+        print(f"{formation.name}: {folder}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,220 @@
+"""SSP 1.0 systems: write a formation's sources, pack ``.ssp`` archives.
+
+Sources (committed, readable) live in ``ssp/<formation>/``::
+
+    SystemStructure.ssd                    flat SSP 1.0 system, one component per FMU instance
+    resources/<set>/<component>.ssv        one parameter set per component and set
+
+Each component carries one ``ParameterBinding`` per set, pointing to an ``.ssv``
+whose ``ParameterSet`` is named after the set and uses the component's local
+variable names: the one layout that fmpy, libcosim and ecos all apply (see
+``design.md``, "Interoperability facts"). The model parameters of a quad come
+from one entry of the formation (:class:`quadfmi.formations.Formation`), so its
+plant, controller and supervisor are written with the same values.
+
+:func:`build_ssp_archives` packs every source folder of ``ssp/`` with the built
+FMUs under ``resources/`` into ``build/ssp/<formation>.ssp``.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from quadfmi.build import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.formations import SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+SOURCE_DIR = PROJECT_DIR / "ssp"
+SSD_NAME = "SystemStructure.ssd"
+
+#: The FMU of each component role.
+ROLE_FMU = {
+    "reference": "FormationReference.fmu",
+    "controller": "TrackingController.fmu",
+    "supervisor": "CollisionSupervisor.fmu",
+    "plant": "QuadPlant.fmu",
+}
+
+STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
+REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in "xyz")
+COMMAND = ("Ub", "Mx", "My", "Mz")
+DESIRED_ACCELERATION = tuple(f"ad{order}_{axis}" for order in ("", "_dot", "_ddot") for axis in "xyz")
+NEIGHBOUR = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
+
+#: Outputs that no other component reads but that are declared as connectors so that every tool
+#: shows them: the plant's acceleration, the desired attitude, the path heading and the
+#: supervisor's state.
+MONITORED = {
+    "reference": ("eta",),
+    "controller": ("phi_d", "theta_d", "psi_d"),
+    "supervisor": ("active", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z"),
+    "plant": ("ax", "ay", "az"),
+}
+BOOLEAN_CONNECTORS = {"active"}
+
+
+def component_name(quad: str, role: str) -> str:
+    return f"{quad}_{role}"
+
+
+def formation_connections(formation: Formation) -> list[tuple[str, str, str, str]]:
+    """Connections ``(start component, start connector, end component, end connector)``."""
+    connections = []
+    for quad in formation.quads:
+        ref, ctrl, sup, plant = (component_name(quad.name, role) for role in ROLE_FMU)
+        connections += [(ref, v, ctrl, v) for v in REFERENCE]
+        connections += [(plant, v, ctrl, v) for v in STATE]
+        connections += [(plant, v, sup, v) for v in STATE]
+        connections += [(ctrl, v, sup, f"{v}_cmd") for v in COMMAND]
+        connections += [(ctrl, v, sup, v) for v in DESIRED_ACCELERATION]
+        connections += [(sup, v, plant, v) for v in COMMAND]
+        for slot, other in enumerate(quad.watches, start=1):
+            connections += [(component_name(other, "plant"), v, sup, f"n{slot}_{v}") for v in NEIGHBOUR]
+    return connections
+
+
+def component_parameters(formation: Formation, quad: Quad, role: str, parameter_set: ParameterSet) -> dict:
+    """Start values of one component in one parameter set (local variable names)."""
+    if role == "reference":
+        return {**formation.path, "offset_x": quad.offset[0], "offset_y": quad.offset[1]}
+    if role == "controller":
+        return {**formation.tracking_gains, **formation.model}
+    if role == "supervisor":
+        gains = {k: v for k, v in formation.tracking_gains.items() if k.startswith(("D1_", "D2_"))}
+        slots = {f"n{slot}_enabled": slot <= len(quad.watches)
+                 for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
+        return {"enabled": parameter_set.supervisor_enabled, **slots, **parameter_set.supervisor,
+                **gains, **formation.model}
+    if role == "plant":
+        initial = dict.fromkeys((f"{v}0" for v in STATE), 0.0)
+        initial.update(zip(("x0", "y0", "z0"), quad.initial_position))
+        return {**formation.model, **initial}
+    raise ValueError(f"unknown component role {role!r}")
+
+
+def _typed_value(parent: ET.Element, prefix: str, value) -> None:
+    if isinstance(value, bool):
+        ET.SubElement(parent, f"{{{NS[prefix]}}}Boolean", value="true" if value else "false")
+    elif isinstance(value, int):
+        ET.SubElement(parent, f"{{{NS[prefix]}}}Integer", value=str(value))
+    else:
+        ET.SubElement(parent, f"{{{NS[prefix]}}}Real", value=repr(float(value)))
+
+
+def _write_xml(root: ET.Element, path: Path) -> None:
+    ET.indent(root)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
+
+
+def write_parameter_set(values: dict, name: str, path: Path) -> None:
+    """Write one SSP 1.0 ``.ssv`` file."""
+    root = ET.Element(f"{{{NS['ssv']}}}ParameterSet", version="1.0", name=name)
+    parameters = ET.SubElement(root, f"{{{NS['ssv']}}}Parameters")
+    for variable, value in values.items():
+        parameter = ET.SubElement(parameters, f"{{{NS['ssv']}}}Parameter", name=variable)
+        _typed_value(parameter, "ssv", value)
+    _write_xml(root, path)
+
+
+def write_formation_sources(formation: Formation, folder: Path) -> Path:
+    """Write ``SystemStructure.ssd`` and the ``.ssv`` parameter sets of a formation into ``folder``."""
+    folder = Path(folder)
+    connections = formation_connections(formation)
+    connectors: dict[str, dict[str, str]] = {}
+    for start, start_connector, end, end_connector in connections:
+        connectors.setdefault(start, {})[start_connector] = "output"
+        connectors.setdefault(end, {})[end_connector] = "input"
+
+    ssd, ssc = NS["ssd"], NS["ssc"]
+    root = ET.Element(f"{{{ssd}}}SystemStructureDescription", version="1.0", name=formation.name)
+    system = ET.SubElement(root, f"{{{ssd}}}System", name=formation.name, description=formation.description)
+    elements = ET.SubElement(system, f"{{{ssd}}}Elements")
+    for quad in formation.quads:
+        for role, fmu in ROLE_FMU.items():
+            name = component_name(quad.name, role)
+            component = ET.SubElement(elements, f"{{{ssd}}}Component", name=name,
+                                      type="application/x-fmu-sharedlibrary", source=f"resources/{fmu}")
+            own = connectors.get(name, {})
+            own.update({v: "output" for v in MONITORED[role]})
+            xml_connectors = ET.SubElement(component, f"{{{ssd}}}Connectors")
+            for kind in ("input", "output"):
+                for connector in (c for c, k in own.items() if k == kind):
+                    element = ET.SubElement(xml_connectors, f"{{{ssd}}}Connector", name=connector, kind=kind)
+                    ET.SubElement(element, f"{{{ssc}}}{'Boolean' if connector in BOOLEAN_CONNECTORS else 'Real'}")
+            bindings = ET.SubElement(component, f"{{{ssd}}}ParameterBindings")
+            for parameter_set in formation.parameter_sets:
+                source = f"resources/{parameter_set.name}/{name}.ssv"
+                ET.SubElement(bindings, f"{{{ssd}}}ParameterBinding", source=source)
+                write_parameter_set(component_parameters(formation, quad, role, parameter_set),
+                                    parameter_set.name, folder / source)
+    xml_connections = ET.SubElement(system, f"{{{ssd}}}Connections")
+    for start, start_connector, end, end_connector in connections:
+        ET.SubElement(xml_connections, f"{{{ssd}}}Connection", startElement=start,
+                      startConnector=start_connector, endElement=end, endConnector=end_connector)
+
+    experiment = ET.SubElement(root, f"{{{ssd}}}DefaultExperiment", startTime="0.0",
+                               stopTime=repr(formation.stop_time))
+    annotation = ET.SubElement(ET.SubElement(experiment, f"{{{ssd}}}Annotations"),
+                               f"{{{ssc}}}Annotation", type="com.opensimulationplatform")
+    ET.SubElement(ET.SubElement(annotation, f"{{{NS['osp']}}}Algorithm"),
+                  f"{{{NS['osp']}}}FixedStepAlgorithm", baseStepSize=repr(formation.step))
+    _write_xml(root, folder / SSD_NAME)
+    return folder
+
+
+def source_folders(source_dir: Path = SOURCE_DIR) -> list[Path]:
+    """The SSP source folders (each holding a ``SystemStructure.ssd``) under ``source_dir``."""
+    return sorted(p.parent for p in Path(source_dir).glob(f"*/{SSD_NAME}"))
+
+
+def referenced_fmus(ssd_path: Path) -> list[str]:
+    """The ``source`` attribute of every component of an SSD, without duplicates."""
+    root = ET.parse(ssd_path).getroot()
+    sources = [c.get("source") for c in root.iter(f"{{{NS['ssd']}}}Component")]
+    return sorted(set(sources))
+
+
+def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
+    """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``)."""
+    source, fmu_dir, archive = Path(source), Path(fmu_dir), Path(archive)
+    archive.parent.mkdir(parents=True, exist_ok=True)
+    partial = archive.with_name(archive.name + ".partial")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(p for p in source.rglob("*") if p.is_file()):
+            zf.write(path, path.relative_to(source).as_posix())
+        for fmu_source in referenced_fmus(source / SSD_NAME):
+            fmu = fmu_dir / Path(fmu_source).name
+            if not fmu.exists():
+                raise FileNotFoundError(f"{source / SSD_NAME}: component FMU {fmu_source} not built ({fmu} missing)")
+            zf.write(fmu, fmu_source)
+    partial.replace(archive)
+    return archive
+
+
+def build_ssp_archives(ssp_dir: Path, fmu_dir: Path, force: bool = False, verbose: bool = False,
+                       source_dir: Path = SOURCE_DIR) -> list[Path]:
+    """Pack every SSP source folder under ``source_dir`` into ``ssp_dir/<name>.ssp``."""
+    archives = []
+    for source in source_folders(source_dir):
+        archive = Path(ssp_dir) / f"{source.name}.ssp"
+        fmus = [Path(fmu_dir) / Path(s).name for s in referenced_fmus(source / SSD_NAME)]
+        inputs = [p for p in source.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()]
+        digest = inputs_digest(inputs)
+        if force or not is_up_to_date(archive, digest):
+            if verbose:
+                print(f"packing {archive}")
+            pack_ssp(source, fmu_dir, archive)
+            record_build(archive, digest)
+        archives.append(archive)
+    return archives
