@@ -1,0 +1,536 @@
+"""A fixed-step Gauss-Seidel co-simulation master for flat SSP systems, on fmpy.
+
+:func:`simulate` runs an ``.ssp`` archive and returns the outputs of every
+component as a structured NumPy array (a ``time`` column, then one
+``component.variable`` column per output), as fmpy's ``simulate_fmu`` does.
+
+Semantics (``design.md``, "Co-simulation semantics")
+------------------------------------------------------
+* Time is counted in integer steps: ``t_k = start + k h``.
+* Components are ordered from the connection graph. A connection orders its
+  two components only when the source output has *direct feedthrough*, i.e. its
+  model description declares (or, missing ``dependencies``, implies) that it
+  depends on an input. Outputs that depend on no input (the plant's states) are
+  read as they were at ``t_k``, before anyone stepped. So the controllers run
+  first, sampled at ``t_k``, and the plant integrates ``[t_k, t_k + h)`` with the
+  commands computed from its own state at ``t_k``: no extra step of delay.
+  An algebraic loop, if any, is cut at the earliest component of the SSD order
+  in it, whose inputs in the loop are then read as of ``t_k`` (with a warning).
+* Value references are batched: one ``fmi2SetReal`` and one ``fmi2GetReal`` (plus
+  one ``fmi2GetBoolean`` where a component has Boolean outputs) per FMU per step,
+  straight into preallocated buffers through fmpy's ctypes function handles.
+* An FMU that returns ``fmi2Discard`` or worse, or an output that becomes
+  non-finite, stops the run with :class:`SimulationError` naming the component,
+  the variable or FMI function, the time and the FMU's last log messages.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import tempfile
+import time as _time
+import warnings
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from lxml import etree
+
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2True
+from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi1 import calloc, free
+from fmpy.ssp.ssd import Component, read_ssd
+
+STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_SSD_NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+
+
+class SSPError(ValueError):
+    """The SSP, its parameter sets or the run settings are unusable (raised before the run starts)."""
+
+
+class SimulationError(RuntimeError):
+    """An FMU failed or produced a non-finite output during the run."""
+
+
+@dataclass
+class DefaultExperiment:
+    """The SSD's ``DefaultExperiment`` (fmpy's reader ignores it)."""
+
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step: float | None = None
+
+
+def read_default_experiment(ssp: Path) -> DefaultExperiment:
+    """Read start/stop time and the OSP ``FixedStepAlgorithm`` base step of an ``.ssp`` archive."""
+    with zipfile.ZipFile(ssp) as zf, zf.open("SystemStructure.ssd") as f:
+        root = etree.parse(f).getroot()
+    experiment = DefaultExperiment()
+    element = root.find("ssd:DefaultExperiment", _SSD_NS)
+    if element is not None:
+        experiment.start_time = float(element.get("startTime", 0.0))
+        if element.get("stopTime") is not None:
+            experiment.stop_time = float(element.get("stopTime"))
+        algorithm = element.find(".//osp:FixedStepAlgorithm", _SSD_NS)
+        if algorithm is not None:
+            experiment.step = float(algorithm.get("baseStepSize"))
+    return experiment
+
+
+def _parse_value(kind: str, text):
+    if kind == "Real":
+        return float(text)
+    if kind in ("Integer", "Enumeration"):
+        return int(text)
+    if kind == "Boolean":
+        if isinstance(text, bool):
+            return text
+        if str(text).lower() in ("true", "1"):
+            return True
+        if str(text).lower() in ("false", "0"):
+            return False
+        raise ValueError(f"not a Boolean: {text!r}")
+    raise ValueError(f"unsupported parameter type {kind}")
+
+
+def parameter_sets(ssd) -> dict[str, dict[str, tuple[str, object, str]]]:
+    """Parameter sets bound to the SSD's components.
+
+    Returns
+    -------
+    dict
+        set name -> {``component.variable``: (type, value, ssv file)}, sets in SSD order.
+    """
+    sets: dict[str, dict] = {}
+    for component in ssd.system.elements:
+        for binding in component.parameterBindings:
+            for parameter_set in binding.parameterValues:
+                values = sets.setdefault(parameter_set.name, {})
+                for p in parameter_set.parameters:
+                    values[f"{component.name}.{p.name}"] = (p.type, p.value, binding.source or "inline")
+    return sets
+
+
+def read_parameter_set(ssp: Path | str, name: str | None = None) -> dict[str, object]:
+    """The values of one parameter set of an ``.ssp`` (default: the first), as ``{"comp.var": value}``."""
+    ssd = read_system(Path(ssp))
+    sets = parameter_sets(ssd)
+    name = _choose_set(Path(ssp), sets, name)
+    return {key: _parse_value(kind, value) for key, (kind, value, _) in sets.get(name, {}).items()}
+
+
+def _choose_set(ssp: Path, sets: dict, name: str | None) -> str | None:
+    if name is None:
+        return next(iter(sets), None)
+    if name not in sets:
+        available = ", ".join(sets) or "none"
+        raise SSPError(f"{ssp}: unknown parameter set {name!r} (available: {available})")
+    return name
+
+
+def read_system(ssp: Path):
+    if not ssp.exists():
+        raise SSPError(f"{ssp}: no such file")
+    if not zipfile.is_zipfile(ssp):
+        raise SSPError(f"{ssp}: not an SSP archive (not a zip file)")
+    with zipfile.ZipFile(ssp) as zf:
+        if "SystemStructure.ssd" not in zf.namelist():
+            raise SSPError(f"{ssp}: not an SSP archive (no SystemStructure.ssd)")
+    try:
+        ssd = read_ssd(str(ssp))
+    except Exception as exc:  # fmpy raises bare Exceptions for schema and parse errors
+        raise SSPError(f"{ssp}: {exc}") from exc
+    for element in ssd.system.elements:
+        if not isinstance(element, Component):
+            raise SSPError(f"{ssp}: element {element.name!r} is not an FMU component "
+                           "(only flat systems of FMU components are supported)")
+    return ssd
+
+
+class _Log:
+    """FMU log messages, kept per instance name, for error reports."""
+
+    def __init__(self):
+        self.messages: dict[str, list[str]] = {}
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy  # formats the printf-style arguments natively
+
+            addLoggerProxy(ctypes.byref(self.callbacks))
+        except Exception:  # pragma: no cover - the proxy ships with fmpy on every supported platform
+            pass
+
+    def _log(self, _env, instance_name, status, category, message):
+        name = instance_name.decode(errors="replace") if instance_name else "?"
+        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        text = message.decode(errors="replace") if message else ""
+        self.messages.setdefault(name, []).append(f"[{label}] {text}")
+
+    def tail(self, name: str, n: int = 3) -> str:
+        lines = self.messages.get(name, [])[-n:]
+        return ("; FMU log: " + " | ".join(lines)) if lines else ""
+
+
+@dataclass
+class _Instance:
+    name: str
+    fmu: FMU2Slave
+    variables: dict
+    real_outputs: list = field(default_factory=list)
+    bool_outputs: list = field(default_factory=list)
+    real_inputs: list = field(default_factory=list)
+    feedthrough: set = field(default_factory=set)
+    slot: int = 0  # index of its first output in the signal table
+    sources: np.ndarray | None = None
+
+
+def _vr_array(variables):
+    return (ctypes.c_uint * len(variables))(*(v.valueReference for v in variables))
+
+
+def _feedthrough_outputs(md) -> set[str]:
+    """Names of outputs that depend on an input (missing ``dependencies`` counts as depending on all)."""
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    result = set()
+    for unknown in md.outputs:
+        deps = unknown.dependencies
+        if deps is None or any(d.name in inputs for d in deps):
+            result.add(unknown.variable.name)
+    return result
+
+
+def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tuple[list[_Instance], set]:
+    """Topological order over feedthrough edges; returns the order and the edges cut as delayed."""
+    by_name = {inst.name: inst for inst in instances}
+    pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
+    remaining = [inst.name for inst in instances]
+    order, cut = [], set()
+    while remaining:
+        ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
+        if not ready:
+            victim = remaining[0]
+            loop = sorted(a for a, b in pending if b == victim and a in remaining)
+            warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(loop)}): "
+                          f"those inputs are read as of the start of each step")
+            cut |= {(a, victim) for a in loop}
+            pending -= cut
+            ready = [victim]
+        order.append(ready[0])
+        remaining.remove(ready[0])
+    return [by_name[n] for n in order], cut
+
+
+def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = None,
+             step: float | None = None, start_values: dict | None = None,
+             output_interval: float | None = None,
+             progress: Callable[[float], None] | None = None,
+             stats: dict | None = None) -> np.ndarray:
+    """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
+
+    Parameters
+    ----------
+    ssp : path
+        ``.ssp`` archive (FMUs under ``resources/``).
+    parameter_set : str, optional
+        Name of the parameter set to apply (default: the first bound in the SSD).
+    stop_time, step : float, optional
+        Stop time and communication step in s (default: the SSD's ``DefaultExperiment``
+        and its OSP ``FixedStepAlgorithm`` annotation). ``stop_time - start`` must be a
+        whole number of steps.
+    start_values : dict, optional
+        Extra start values ``{"component.variable": value}`` applied after the parameter set.
+    output_interval : float, optional
+        Recording interval, a whole multiple of ``step`` (default: every step).
+    progress : callable, optional
+        Called with the completed fraction (0..1) about a hundred times per run.
+    stats : dict, optional
+        Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps`` and ``order``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array: ``time`` then ``component.variable`` for every output.
+
+    Raises
+    ------
+    SSPError
+        Bad archive, missing FMU, bad connection, unknown parameter set or variable,
+        bad step or stop time.
+    SimulationError
+        An FMU call failed or an output became non-finite during the run.
+    """
+    ssp = Path(ssp)
+    ssd = read_system(ssp)
+    experiment = read_default_experiment(ssp)
+    start = experiment.start_time
+    stop_time = experiment.stop_time if stop_time is None else float(stop_time)
+    step = experiment.step if step is None else float(step)
+    if step is None or not math.isfinite(step) or step <= 0:
+        raise SSPError(f"{ssp}: the communication step must be positive, got {step}")
+    if stop_time is None or not math.isfinite(stop_time) or stop_time < start:
+        raise SSPError(f"{ssp}: stop time {stop_time} is before the start time {start}")
+    n_steps = round((stop_time - start) / step)
+    if abs(n_steps * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
+        raise SSPError(f"{ssp}: stop time {stop_time} is not a whole number of steps of {step}")
+    every = 1 if output_interval is None else round(output_interval / step)
+    if every < 1 or abs(every * step - output_interval) > 1e-9 * max(1.0, output_interval):
+        raise SSPError(f"{ssp}: output interval {output_interval} is not a whole multiple of the step {step}")
+
+    sets = parameter_sets(ssd)
+    chosen = _choose_set(ssp, sets, parameter_set)
+    values = {k: (kind, v, src) for k, (kind, v, src) in sets.get(chosen, {}).items()}
+    for key, value in (start_values or {}).items():
+        values[key] = (None, value, "start_values")
+
+    log = _Log()
+    workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
+    instances: list[_Instance] = []
+    try:
+        instances = _instantiate(ssp, ssd, workdir, log)
+        for inst in instances:
+            inst.fmu.setupExperiment(startTime=start, stopTime=stop_time)
+        by_name = {inst.name: inst for inst in instances}
+        edges = _connections(ssp, ssd, by_name)
+        _apply_start_values(ssp, values, by_name)
+        order, cut = _order(instances, [(a, av, b) for a, av, b, _ in edges])
+        table, columns = _signal_table(instances, order, edges, cut)
+        return _run(instances, order, table, columns, start, step, n_steps, every, log,
+                    progress, stats)
+    finally:
+        for inst in instances:
+            try:
+                inst.fmu.terminate()
+            except Exception:
+                pass
+            try:
+                inst.fmu.freeInstance()
+            except Exception:
+                pass
+        shutil.rmtree(workdir, ignore_errors=True)
+
+
+def _instantiate(ssp: Path, ssd, workdir: Path, log: _Log) -> list[_Instance]:
+    instances = []
+    extracted: dict[str, tuple] = {}
+    with zipfile.ZipFile(ssp) as zf:
+        names = set(zf.namelist())
+        for component in ssd.system.elements:
+            source = component.source
+            if source not in extracted:
+                if source not in names:
+                    raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
+                fmu_file = Path(zf.extract(source, workdir / "fmus"))
+                try:
+                    md = read_model_description(str(fmu_file), validate=False)
+                except Exception as exc:
+                    raise SSPError(f"{ssp}: component {component.name}: {source} is not a valid FMU: {exc}") from exc
+                if md.coSimulation is None:
+                    raise SSPError(f"{ssp}: component {component.name}: {source} has no Co-Simulation interface")
+                unzipdir = workdir / "unzipped" / str(len(extracted))
+                with zipfile.ZipFile(fmu_file) as fz:
+                    fz.extractall(unzipdir)
+                extracted[source] = (md, unzipdir)
+            md, unzipdir = extracted[source]
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+            try:
+                fmu.instantiate(callbacks=log.callbacks)
+            except Exception as exc:
+                raise SimulationError(f"component {component.name}: fmi2Instantiate failed: {exc}"
+                                      f"{log.tail(component.name)}") from exc
+            variables = {v.name: v for v in md.modelVariables}
+            inst = _Instance(component.name, fmu, variables, feedthrough=_feedthrough_outputs(md))
+            inst.real_outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+            inst.bool_outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Boolean"]
+            instances.append(inst)
+    return instances
+
+
+def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
+    edges = []
+    for c in ssd.system.connections:
+        ends = ((c.startElement, c.startConnector, "output"), (c.endElement, c.endConnector, "input"))
+        for element, connector, causality in ends:
+            if element is None:
+                raise SSPError(f"{ssp}: connection {c.startElement}.{c.startConnector} -> "
+                               f"{c.endElement}.{c.endConnector}: connections to the system's own "
+                               "connectors are not supported (flat systems only)")
+            if element not in by_name:
+                raise SSPError(f"{ssp}: connection names unknown component {element!r}")
+            variable = by_name[element].variables.get(connector)
+            if variable is None:
+                raise SSPError(f"{ssp}: connection to {element}.{connector}: "
+                               f"the FMU of {element} has no variable {connector!r}")
+            if variable.causality != causality:
+                raise SSPError(f"{ssp}: connection to {element}.{connector}: the variable is "
+                               f"{variable.causality}, expected {causality}")
+            if variable.type != "Real":
+                raise SSPError(f"{ssp}: connection to {element}.{connector}: only Real connections "
+                               f"are supported, the variable is {variable.type}")
+        edges.append((c.startElement, c.startConnector, c.endElement, c.endConnector))
+    return edges
+
+
+def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
+    setters = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger", "Boolean": "setBoolean"}
+    for key, (_, value, source) in values.items():
+        component, _, variable_name = key.partition(".")
+        inst = by_name.get(component)
+        if inst is None:
+            raise SSPError(f"{ssp}: {source}: parameter {key!r} names unknown component {component!r}")
+        variable = inst.variables.get(variable_name)
+        if variable is None:
+            raise SSPError(f"{ssp}: {source}: component {component} has no variable {variable_name!r}")
+        if variable.causality not in ("parameter", "input") and variable.initial not in ("exact", "approx"):
+            raise SSPError(f"{ssp}: {source}: {key} ({variable.causality}) cannot be given a start value")
+        try:
+            typed = _parse_value(variable.type, value)
+        except ValueError as exc:
+            raise SSPError(f"{ssp}: {source}: {key}: {exc}") from exc
+        try:
+            getattr(inst.fmu, setters[variable.type])([variable.valueReference], [typed])
+        except Exception as exc:
+            raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
+
+
+def _signal_table(instances, order, edges, cut):
+    """Lay out every output in one float table; return it (two halves) and the column names.
+
+    ``table[:n]`` holds the values at the start of the step, ``table[n:]`` the current ones.
+    """
+    columns, slot_of = [], {}
+    for inst in instances:
+        inst.slot = len(columns)
+        for v in inst.real_outputs + inst.bool_outputs:
+            slot_of[(inst.name, v.name)] = len(columns)
+            columns.append(f"{inst.name}.{v.name}")
+    n = len(columns)
+    position = {inst.name: i for i, inst in enumerate(order)}
+    inputs: dict[str, list] = {}
+    for a, av, b, bv in edges:
+        inst_a = next(i for i in instances if i.name == a)
+        fresh = av in inst_a.feedthrough and (a, b) not in cut and position[a] < position[b]
+        inputs.setdefault(b, []).append((bv, slot_of[(a, av)] + (n if fresh else 0)))
+    for inst in instances:
+        own = inputs.get(inst.name, [])
+        inst.real_inputs = [inst.variables[name] for name, _ in own]
+        inst.sources = np.array([src for _, src in own], dtype=np.intp)
+    return np.zeros(2 * n), columns
+
+
+def _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats):
+    n = len(columns)
+    current = table[n:]
+    double_p = ctypes.POINTER(ctypes.c_double)
+    base = table.ctypes.data
+    plans = []
+    for inst in order:
+        f = inst.fmu._functions
+        n_in, n_real, n_bool = len(inst.real_inputs), len(inst.real_outputs), len(inst.bool_outputs)
+        in_buffer = np.zeros(n_in)
+        bool_buffer = np.zeros(n_bool, dtype=np.int32)
+        plans.append((
+            inst, inst.fmu.component, f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"], f["fmi2GetBoolean"],
+            _vr_array(inst.real_inputs), n_in, in_buffer, in_buffer.ctypes.data_as(double_p), inst.sources,
+            _vr_array(inst.real_outputs), n_real, ctypes.cast(base + 8 * (n + inst.slot), double_p),
+            _vr_array(inst.bool_outputs), n_bool, bool_buffer,
+            bool_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), n + inst.slot + n_real,
+        ))
+
+    def check(status, inst, function, t):
+        if status > 1:
+            label = STATUS_LABELS[status] if status < len(STATUS_LABELS) else str(status)
+            raise SimulationError(f"component {inst.name}: {function} returned {label} at t = {t:.6g} s"
+                                  f"{log.tail(inst.name)}")
+
+    fmu_time = 0.0
+    clock = _time.perf_counter
+
+    def exchange(plan, t, do_step):
+        nonlocal fmu_time
+        (inst, c, set_real, do_step_f, get_real, get_bool, in_vrs, n_in, in_buffer, in_p, sources,
+         out_vrs, n_real, out_p, bool_vrs, n_bool, bool_buffer, bool_p, bool_slot) = plan
+        if n_in:
+            np.take(table, sources, out=in_buffer)
+        t0 = clock()
+        if n_in:
+            check(set_real(c, in_vrs, n_in, in_p), inst, "fmi2SetReal", t)
+        if do_step:
+            check(do_step_f(c, t, step, fmi2True), inst, "fmi2DoStep", t)
+        else:
+            check(inst.fmu._functions["fmi2ExitInitializationMode"](c), inst, "fmi2ExitInitializationMode", t)
+        if n_real:
+            check(get_real(c, out_vrs, n_real, out_p), inst, "fmi2GetReal", t)
+        if n_bool:
+            check(get_bool(c, bool_vrs, n_bool, bool_p), inst, "fmi2GetBoolean", t)
+        fmu_time += clock() - t0
+        if n_bool:
+            current[bool_slot - n:bool_slot - n + n_bool] = bool_buffer
+
+    def check_finite(t):
+        if not np.isfinite(current).all():
+            bad = columns[int(np.flatnonzero(~np.isfinite(current))[0])]
+            component = bad.partition(".")[0]
+            raise SimulationError(f"component {component}: output {bad} is not finite at t = {t:.6g} s"
+                                  f"{log.tail(component)}")
+
+    # Initialization: every FMU enters initialization mode, outputs that depend on no input are
+    # read, then in step order each FMU gets its inputs, leaves initialization mode and reports.
+    for inst in instances:
+        try:
+            inst.fmu.enterInitializationMode()
+        except Exception as exc:
+            raise SimulationError(f"component {inst.name}: fmi2EnterInitializationMode failed{log.tail(inst.name)}") from exc
+    for plan in plans:
+        inst = plan[0]
+        if plan[12]:
+            check(plan[4](plan[1], plan[11], plan[12], plan[13]), inst, "fmi2GetReal", start)
+    table[:n] = current
+    for plan in plans:
+        exchange(plan, start, do_step=False)
+    check_finite(start)
+
+    n_rows = n_steps // every + 1
+    records = np.empty((n_rows, n))
+    records[0] = current
+    row = 1
+    report_every = max(1, n_steps // 100)
+    fmu_time = 0.0
+    wall0 = clock()
+    for k in range(n_steps):
+        t = start + k * step
+        table[:n] = current
+        for plan in plans:
+            exchange(plan, t, do_step=True)
+        check_finite(t + step)
+        if (k + 1) % every == 0:
+            records[row] = current
+            row += 1
+        if progress is not None and (k + 1) % report_every == 0:
+            progress((k + 1) / n_steps)
+    wall = clock() - wall0
+    if stats is not None:
+        stats.update(wall_time=wall, fmu_time=fmu_time, steps=n_steps, order=[inst.name for inst in order])
+
+    dtype = [("time", np.float64)] + [(name, np.float64) for name in columns]
+    result = np.empty(n_rows, dtype=dtype)
+    result["time"] = start + np.arange(n_rows) * every * step
+    for i, name in enumerate(columns):
+        result[name] = records[:, i]
+    bool_columns = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
+    if bool_columns:
+        result = result.astype([(name, np.bool_ if name in bool_columns else t) for name, t in dtype])
+    return result
