@@ -1,0 +1,288 @@
+"""The co-simulation master on the paper's arrowhead (section V), through the real FMUs.
+
+Horizons are short (the followers meet within 5 s); the 20 s runs belong to ``bench/``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadfmi import plots
+from quadfmi.cli import main as cli_main
+from quadfmi.formations import FORMATIONS
+from quadfmi.master import SimulationError, SSPError, read_parameter_set, simulate
+from quadfmi.run import active_intervals, positions, run_formation, summarize
+from quadfmi.ssp import SOURCE_DIR, write_formation_sources
+
+EXAMPLE1_HORIZON = 6.0   # s: past the paper's collision at 4.7 s
+EXAMPLE2_HORIZON = 12.0  # s: the followers have passed each other and re-formed by then
+
+
+@pytest.fixture(scope="session")
+def arrowhead(artefacts) -> Path:
+    return artefacts["arrowhead.ssp"]
+
+
+@pytest.fixture(scope="session")
+def example1(arrowhead):
+    stats = {}
+    result = simulate(arrowhead, parameter_set="example1", stop_time=EXAMPLE1_HORIZON, stats=stats)
+    return result, stats
+
+
+@pytest.fixture(scope="session")
+def example2(arrowhead):
+    return simulate(arrowhead, parameter_set="example2", stop_time=EXAMPLE2_HORIZON)
+
+
+def follower_distance(result):
+    return np.linalg.norm(positions(result, "follower1") - positions(result, "follower2"), axis=1)
+
+
+def test_committed_ssp_sources_match_the_formations(tmp_path):
+    for formation in FORMATIONS:
+        fresh = write_formation_sources(formation, tmp_path / formation.name)
+        committed = SOURCE_DIR / formation.name
+        fresh_files = sorted(p.relative_to(fresh) for p in fresh.rglob("*") if p.is_file())
+        committed_files = sorted(p.relative_to(committed) for p in committed.rglob("*") if p.is_file())
+        assert fresh_files == committed_files, f"ssp/{formation.name} is stale: run python -m quadfmi.formations"
+        for rel in fresh_files:
+            assert (fresh / rel).read_bytes() == (committed / rel).read_bytes(), f"ssp/{formation.name}/{rel} is stale"
+
+
+def test_master_orders_each_quad_reference_controller_supervisor_plant(example1):
+    order = example1[1]["order"]
+    for quad in ("leader", "follower1", "follower2"):
+        positions_in_order = [order.index(f"{quad}_{role}") for role in ("reference", "controller", "supervisor", "plant")]
+        assert positions_in_order == sorted(positions_in_order)
+
+
+def test_plant_integrates_each_step_with_the_command_from_its_state_at_that_step(arrowhead):
+    """No extra delay: over [t, t + h) the plant holds the command computed from its state at t.
+
+    The supervisor's output recorded at t + h is the command it computed at t. The thrust the
+    plant actually held over [t, t + h) is recovered from its own outputs at t + h, since
+    az = g - Ub cos(phi) cos(theta) / m there. Gauss-Seidel makes the two equal at every step;
+    a Jacobi master would show the command of t - h instead (and those differ at every step).
+    """
+    m, g = 1.0, 9.81
+    result = simulate(arrowhead, parameter_set="example1", stop_time=0.01)
+    for quad in ("leader", "follower1", "follower2"):
+        command = result[f"{quad}_supervisor.Ub"]
+        held = m * (g - result[f"{quad}_plant.az"]) / (
+            np.cos(result[f"{quad}_plant.phi"]) * np.cos(result[f"{quad}_plant.theta"]))
+        assert np.all(np.abs(np.diff(command[1:])) > 1e-9), "commands must differ step to step"
+        np.testing.assert_allclose(held[1:], command[1:], rtol=1e-12, atol=1e-12)
+
+
+def test_example1_followers_collide_as_in_fig5(example1):
+    result, _ = example1
+    d = follower_distance(result)
+    i = int(np.argmin(d))
+    assert d[i] < 0.1, f"closest approach {d[i]:.3f} m"
+    assert abs(result["time"][i] - 4.7) <= 0.15, f"closest approach at t = {result['time'][i]:.3f} s"
+
+
+def test_example2_supervisor_engages_and_followers_do_not_collide(example2):
+    summary = summarize(example2)
+    d = follower_distance(example2)
+    follower2 = next(s for s in summary["supervisors"] if s["quad"] == "follower2")
+    assert follower2["activations"], "follower 2's supervisor never engaged"
+    # Engaged only while the pair is inside d* (plus the step it takes to notice).
+    d_star = 1.5
+    for t_on, _ in follower2["activations"]:
+        i = int(np.searchsorted(example2["time"], t_on))
+        assert d[i - 1] < d_star + 1e-2
+    assert d.min() > 0.1, f"followers collide: {d.min():.3f} m"
+
+
+def test_halving_the_step_converges_at_first_order(arrowhead):
+    """The sampled-data loop (ZOH of the commands) is first order in h: differences halve with h."""
+    horizon = 3.0
+    runs = {h: simulate(arrowhead, parameter_set="example1", stop_time=horizon, step=h,
+                        output_interval=0.004) for h in (0.004, 0.002, 0.001)}
+    def gap(a, b):
+        return max(np.abs(positions(runs[a], q) - positions(runs[b], q)).max()
+                   for q in ("leader", "follower1", "follower2"))
+    coarse, fine = gap(0.004, 0.002), gap(0.002, 0.001)
+    assert fine < coarse
+    assert 1.5 < coarse / fine < 2.7, f"ratio {coarse / fine:.2f} (first order gives 2)"
+
+
+def test_fmpy_simulate_ssp_agrees_to_within_its_jacobi_delay(arrowhead):
+    """fmpy's simulate_ssp is Jacobi: every connection adds one step of delay (three along
+    reference -> controller -> supervisor -> plant), so it differs from this master by O(h):
+    the difference must shrink about linearly as the step is halved."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    values = read_parameter_set(arrowhead, "example1")
+    parameter_set = ParameterSet(name="example1", parameters=[
+        Parameter(name=k, type=type(v).__name__, value=v) for k, v in values.items()])
+    horizon = 1.0
+    gaps = []
+    for h in (0.004, 0.002):
+        ours = simulate(arrowhead, parameter_set="example1", stop_time=horizon, step=h)
+        theirs = simulate_ssp(str(arrowhead), stop_time=horizon, step_size=h, parameter_set=parameter_set)
+        # fmpy labels the row after the step from t with t; ours labels it t + h
+        n = min(len(ours) - 1, len(theirs))
+        gap = max(np.abs(ours[f"{q}_plant.{a}"][1:n + 1] - theirs[f"{q}_plant.{a}"][:n]).max()
+                  for q in ("leader", "follower1", "follower2") for a in "xyz")
+        gaps.append(gap)
+    assert gaps[0] < 0.05, f"Jacobi and Gauss-Seidel differ by {gaps[0]:.3g} m at h = 4 ms"
+    assert 1.5 < gaps[0] / gaps[1] < 2.7, f"gaps {gaps}"
+
+
+def test_active_intervals():
+    t = np.arange(8.0)
+    assert active_intervals(t, [0, 1, 1, 0, 0, 1, 0, 0]) == [[1.0, 3.0], [5.0, 6.0]]
+    assert active_intervals(t, [1, 1, 0, 0, 0, 0, 1, 1]) == [[0.0, 2.0], [6.0, 7.0]]
+    assert active_intervals(t, [0] * 8) == []
+
+
+def test_run_writes_results_summary_and_figures(arrowhead, tmp_path):
+    summary = run_formation(arrowhead, parameter_set="example2", stop_time=6.0, out_dir=tmp_path)
+    written = json.loads((tmp_path / "summary.json").read_text())
+    assert {p["a"] + "-" + p["b"] for p in written["pairs"]} == {
+        "leader-follower1", "leader-follower2", "follower1-follower2"}
+    assert [s["quad"] for s in written["supervisors"]] == ["leader", "follower1", "follower2"]
+    header = (tmp_path / "results.csv").read_text().splitlines()[0]
+    assert header.startswith('"time","leader_reference.')
+    assert '"follower2_plant.x"' in header
+    for name in ("top_view.png", "distances.png", "controls_follower2.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert summary["out_dir"] == str(tmp_path)
+
+
+def test_figures_have_the_papers_axes_and_shaded_intervals(example2, arrowhead):
+    summary = summarize(example2)
+    summary["watched_pairs"] = [["follower1", "leader"], ["follower2", "follower1"], ["follower2", "leader"]]
+    parameters = read_parameter_set(arrowhead, "example2")
+    figures = plots.formation_figures(example2, summary, parameters)
+    activations = next(s for s in summary["supervisors"] if s["quad"] == "follower2")["activations"]
+
+    ax = figures["top_view.png"].axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [m]", "y [m]")
+    thick = [line for line in ax.get_lines() if line.get_linewidth() == plots.ACTIVE_LINEWIDTH]
+    assert [line.get_label() for line in thick] == ["follower2 evading"]
+
+    ax = figures["distances.png"].axes[0]
+    assert ax.get_xlabel() == "t [s]"
+    assert "d* = 1.5 m" in [line.get_label() for line in ax.get_lines()]
+
+    axes = figures["controls_follower2.png"].axes
+    assert [a.get_ylabel() for a in axes] == ["Ub [N]", "Mx [N m]", "My [N m]", "Mz [N m]"]
+    for a in axes:
+        spans = [p for p in a.patches if p.get_facecolor()[:3] == pytest.approx((0.8, 0.8, 0.8))]
+        assert len(spans) == len(activations)
+        for span, (t_on, t_off) in zip(spans, activations):
+            xs = span.get_xy()[:, 0]
+            assert (xs.min(), xs.max()) == pytest.approx((t_on, t_off))
+    for figure in figures.values():
+        plots.close(figure)
+
+
+# --- bad input: a clear message naming the problem, a non-zero exit, no result file ---------------
+
+def _rewrite(archive: Path, target: Path, edit) -> Path:
+    """Copy an .ssp, passing every member through ``edit(name, data) -> data | None`` (None drops it)."""
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(target, "w") as dst:
+        for item in src.infolist():
+            data = edit(item.filename, src.read(item.filename))
+            if data is not None:
+                dst.writestr(item.filename, data)
+    return target
+
+
+def _run_cli(capsys, *args):
+    code = cli_main(["run", *map(str, args), "--no-figures"])
+    return code, capsys.readouterr().err
+
+
+def _assert_clean_failure(code, err, out_dir: Path, *expected):
+    assert code != 0
+    for text in expected:
+        assert text in err, err
+    assert not out_dir.exists() or not any(out_dir.iterdir())
+
+
+def _broken(arrowhead, tmp_path, member, old, new):
+    def edit(name, data):
+        return data.replace(old.encode(), new.encode(), 1) if name == member else data
+    return _rewrite(arrowhead, tmp_path / "broken.ssp", edit)
+
+
+def test_missing_file(capsys, tmp_path):
+    code, err = _run_cli(capsys, tmp_path / "nowhere.ssp", "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "nowhere.ssp", "no such file")
+
+
+def test_not_an_ssp(capsys, tmp_path):
+    bogus = tmp_path / "bogus.ssp"
+    bogus.write_text("not a zip")
+    code, err = _run_cli(capsys, bogus, "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "bogus.ssp", "not an SSP archive")
+
+
+def test_ssd_naming_a_missing_fmu(capsys, arrowhead, tmp_path):
+    broken = _rewrite(arrowhead, tmp_path / "broken.ssp",
+                      lambda name, data: None if name == "resources/QuadPlant.fmu" else data)
+    code, err = _run_cli(capsys, broken, "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "leader_plant", "resources/QuadPlant.fmu")
+
+
+def test_connection_to_a_missing_connector(capsys, arrowhead, tmp_path):
+    broken = _broken(arrowhead, tmp_path, "SystemStructure.ssd", 'endConnector="Ub_cmd"', 'endConnector="Ub_nope"')
+    code, err = _run_cli(capsys, broken, "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "leader_supervisor.Ub_nope")
+
+
+def test_unknown_parameter_set(capsys, arrowhead, tmp_path):
+    code, err = _run_cli(capsys, arrowhead, "--parameter-set", "example9", "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "example9", "example1, example2")
+
+
+def test_parameter_set_naming_an_unknown_variable(capsys, arrowhead, tmp_path):
+    broken = _broken(arrowhead, tmp_path, "resources/example1/follower1_plant.ssv", 'name="Jxx"', 'name="Jqq"')
+    code, err = _run_cli(capsys, broken, "--parameter-set", "example1", "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "follower1_plant", "Jqq", "follower1_plant.ssv")
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--step", "0"), "step must be positive"),
+    (("--step", "-0.001"), "step must be positive"),
+    (("--stop-time", "-1"), "before the start time"),
+])
+def test_bad_run_settings(capsys, arrowhead, tmp_path, args, message):
+    code, err = _run_cli(capsys, arrowhead, *args, "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", message)
+
+
+def test_fmu_failing_during_the_run(capsys, arrowhead, tmp_path):
+    """A pitch rate of 30 rad/s drives follower 1 through the theta = pi/2 singularity of L(xi)."""
+    broken = _broken(arrowhead, tmp_path, "resources/example1/follower1_plant.ssv",
+                     '<ssv:Parameter name="q0">\n      <ssv:Real value="0.0" />',
+                     '<ssv:Parameter name="q0">\n      <ssv:Real value="30.0" />')
+    with pytest.raises(SimulationError, match="follower1"):
+        simulate(broken, parameter_set="example1", stop_time=1.0)
+    code, err = _run_cli(capsys, broken, "--parameter-set", "example1", "--stop-time", "1", "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "follower1", "simulation failed")
+
+
+def test_cli_end_to_end_in_a_subprocess(arrowhead, tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "cli"
+    proc = subprocess.run([sys.executable, "-m", "quadfmi", "run", str(arrowhead), "--parameter-set", "example1",
+                           "--stop-time", "1", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "d(follower1, follower2)" in proc.stdout
+    assert "100.0%" in proc.stderr  # the progress bar
+    assert (out / "summary.json").exists() and (out / "results.csv").exists()
