@@ -179,13 +179,17 @@ def law_controller_map(gains: Mapping[str, Any], reference=None) -> Callable[[np
     return lawbridge.controller_map(gains, reference)
 
 
-def closed_loop_matrices(gains: Mapping[str, Any] | None = None, use_laws: bool = True) -> dict[str, Any]:
+def closed_loop_matrices(gains: Mapping[str, Any] | None = None, plant: Mapping[str, Any] | None = None,
+                         use_laws: bool = True) -> dict[str, Any]:
     """Plant and controller Jacobians at hover and the continuous closed loop ``A + B K``.
 
     Parameters
     ----------
     gains : mapping, optional
-        Gain set (paper's by default).
+        Gain set (paper's by default); its ``m, g, J`` are the controller's model.
+    plant : mapping, optional
+        The plant's own ``m, g, Jxx, Jyy, Jzz`` (default: the controller's model). The plant is
+        linearised at its hover input ``m g``; the controller at the plant's hover state.
     use_laws : bool
         Differentiate the project's law functions when available (else the closed form).
 
@@ -196,10 +200,12 @@ def closed_loop_matrices(gains: Mapping[str, Any] | None = None, use_laws: bool 
         ``K_source`` (``"laws"`` or ``"closed form"``).
     """
     k = make_gains(**dict(gains or {}))
-    u0 = hover_input(k)
+    pk = dict(k)
+    pk.update({n: float(v) for n, v in (plant or {}).items() if n in ("m", "g", "Jxx", "Jyy", "Jzz")})
+    u0 = hover_input(pk)
     x0 = np.zeros(12)
-    A = central_jacobian(lambda x: plant_rhs(x, u0, k), x0)
-    B = central_jacobian(lambda u: plant_rhs(x0, u, k), u0)
+    A = central_jacobian(lambda x: plant_rhs(x, u0, pk), x0)
+    B = central_jacobian(lambda u: plant_rhs(x0, u, pk), u0)
     fun = law_controller_map(k) if use_laws else None
     if fun is not None:
         K, source = central_jacobian(fun, x0, step=1e-6), "laws"

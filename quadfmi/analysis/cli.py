@@ -1,0 +1,140 @@
+"""``quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]``.
+
+Without ``SSP`` the paper's gains (section V) are analysed. With ``SSP`` (a source folder such as
+``ssp/arrowhead`` or an ``.ssp`` archive) the gains of every ``*_controller`` component and the
+constants of its ``*_plant`` in the chosen parameter set (default: the first) are analysed;
+quads with identical parameters are analysed once. Prints poles, damping, the verdict and the
+largest stable communication step; writes the figures into ``DIR`` (default
+``results/stability-<ssp>-<set>`` or ``results/stability-paper``) and the whole analysis as JSON
+when ``--json`` is given. Exit status 0 when every analysed loop is stable and meets the paper's
+conditions, 1 otherwise, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from quadfmi.analysis.gains import PAPER_GAINS, PLANT_CONSTANTS, SCALAR_GAINS
+from quadfmi.analysis.report import analyse, format_report, write_figures
+
+_KNOWN = set(SCALAR_GAINS) | set(PLANT_CONSTANTS) | {f"D{i}_{r}{c}" for i in (1, 2) for r in "123" for c in "123"}
+
+
+def analysis_cases(ssp: str | None, parameter_set: str | None) -> list[dict[str, Any]]:
+    """The gain sets to analyse: one per group of quads with identical parameters.
+
+    Parameters
+    ----------
+    ssp : str or None
+        SSP folder or archive; ``None`` for the paper's gains.
+    parameter_set : str or None
+        Parameter set name (default the first).
+
+    Returns
+    -------
+    list of dict
+        ``{"label", "quads", "parameter_set", "gains", "plant", "ignored"}`` per group.
+
+    Raises
+    ------
+    quadfmi.cli.UserError
+        Missing SSP, unknown parameter set, unusable values.
+    """
+    from quadfmi.cli import UserError
+    from quadfmi.analysis.params import SspError, read_quad_parameters
+
+    if ssp is None:
+        if parameter_set is not None:
+            raise UserError("--parameter-set needs an SSP to read it from")
+        return [{"label": "paper's gains (section V)", "quads": [], "parameter_set": None,
+                 "gains": dict(PAPER_GAINS), "plant": None, "ignored": []}]
+    path = Path(ssp)
+    if not path.exists():
+        raise UserError(f"{ssp}: no such SSP folder or archive")
+    try:
+        quads = read_quad_parameters(path, parameter_set)
+    except SspError as exc:
+        raise UserError(str(exc)) from None
+    cases: list[dict[str, Any]] = []
+    for q in quads:
+        gains = {n: v for n, v in q.controller.items() if n in _KNOWN}
+        plant = {n: v for n, v in q.plant.items() if n in PLANT_CONSTANTS}
+        for case in cases:
+            if case["gains"] == gains and case["plant"] == plant:
+                case["quads"].append(q.quad)
+                break
+        else:
+            cases.append({"quads": [q.quad], "parameter_set": q.parameter_set, "gains": gains, "plant": plant,
+                          "ignored": sorted(set(q.controller) - _KNOWN)})
+    for case in cases:
+        case["label"] = f"{path.name} [{case['parameter_set']}]: {', '.join(case['quads'])}"
+    return cases
+
+
+def stability_cli(args) -> int:
+    """Entry point of ``quadfmi stability`` (see the module docstring).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``ssp``, ``parameter_set``, ``json``, ``out``.
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
+    from quadfmi.cli import UserError
+
+    ssp = getattr(args, "ssp", None)
+    cases = analysis_cases(ssp, getattr(args, "parameter_set", None))
+    if args.out:
+        out_dir = Path(args.out)
+    elif ssp is None:
+        out_dir = Path("results", "stability-paper")
+    else:
+        out_dir = Path("results", f"stability-{Path(ssp).stem}-{cases[0]['parameter_set']}")
+    report = []
+    all_stable = True
+    for i, case in enumerate(cases):
+        try:
+            result = analyse(case["gains"], case["plant"])
+        except ValueError as exc:
+            raise UserError(f"{case['label']}: {exc}") from None
+        print(format_report(result, case["label"]))
+        if case["ignored"]:
+            print(f"(parameters not used by the analysis: {', '.join(case['ignored'])})")
+        prefix = f"{case['quads'][0]}_" if len(cases) > 1 else ""
+        responses = None
+        if result["stable"]:
+            responses, why = _cosim_responses(case)
+            if responses is None:
+                print(f"linear-vs-co-simulation figure skipped: {why}", file=sys.stderr)
+            else:
+                result["cosimulation"] = {k: responses[k] for k in ("step", "relative_deviation", "peak", "initial_state")}
+                print(f"linear (13) vs co-simulated FMUs (h = {responses['step']:g} s): max deviation "
+                      f"{100 * responses['relative_deviation']:.3f}% of the peak")
+        files = write_figures(result, out_dir, case["gains"], case["plant"], responses, prefix)
+        print("figures: " + ", ".join(str(f) for f in files))
+        print()
+        all_stable &= result["stable"]
+        report.append({"label": case["label"], "quads": case["quads"], "parameter_set": case["parameter_set"],
+                       "analysis": result})
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"source": ssp, "cases": report}, indent=1))
+        print(f"wrote {args.json}")
+    return 0 if all_stable else 1
+
+
+def _cosim_responses(case):
+    """Linear-vs-co-simulation comparison with the built FMUs, or ``(None, reason)``."""
+    try:
+        from quadfmi.analysis.cosim import compare_linear_and_cosimulation, fmu_paths
+        fmus = fmu_paths()
+        return compare_linear_and_cosimulation(fmus, case["gains"], case["plant"]), ""
+    except Exception as exc:  # FMUs not buildable here: the rest of the analysis stands
+        return None, f"{type(exc).__name__}: {exc}"

@@ -1,0 +1,205 @@
+"""The stability analysis of one gain set, as a JSON-able dictionary, its text form and figures."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from quadfmi.analysis import error_dynamics as ed
+from quadfmi.analysis import sampled as sd
+from quadfmi.analysis.gains import condition_violations, make_gains
+
+
+def _c(z: complex) -> list[float]:
+    return [float(np.real(z)), float(np.imag(z))]
+
+
+def analyse(gains: Mapping[str, Any] | None = None, plant: Mapping[str, Any] | None = None,
+            roa_directions: int = 4000, steps=(1e-3, 1e-2, 0.05, 0.1, 0.2)) -> dict[str, Any]:
+    """Stability analysis of eq. (13) and of the sampled-data closed loop for one gain set.
+
+    Parameters
+    ----------
+    gains : mapping, optional
+        Controller gain set (see :func:`quadfmi.analysis.gains.make_gains`); paper's by default.
+    plant : mapping, optional
+        Plant constants ``m, g, Jxx, Jyy, Jzz`` when they differ from the controller's model
+        (used for the sampled-data loop only; eq. 13 assumes the model is exact).
+    roa_directions : int
+        Directions sampled by the region-of-attraction estimate.
+    steps : sequence of float
+        Communication steps at which the spectral radius is tabulated.
+
+    Returns
+    -------
+    dict
+        ``gains``, ``violations``, ``eq13`` (poles of ``control.linearize``, analytic poles,
+        ``jacobian_error`` between linearize and the closed form, damping table, verdict),
+        ``lyapunov`` (``P`` eigenvalue range, residual), ``region_of_attraction``, ``sampled``
+        (continuous closed-loop poles, ``largest_stable_step``, spectral radius at ``steps``),
+        ``verdict`` and ``stable`` (verdict is stable and no condition is violated).
+    """
+    k = make_gains(**dict(gains or {}))
+    violations = condition_violations(k)
+    lin = ed.linearized_error_dynamics(**k)
+    A = ed.error_dynamics_jacobian(**k)
+    poles = np.sort_complex(np.linalg.eigvals(lin.A))
+    verdict13 = ed.stability_verdict(np.linalg.eigvals(A))
+    out: dict[str, Any] = {
+        "gains": {n: (np.asarray(v).tolist() if n in ("D1", "D2") else v) for n, v in k.items()},
+        "violations": violations,
+        "operating_point": "trivial solution of (13), hover / constant-velocity reference (x''* = 0)",
+        "eq13": {
+            "poles": [_c(p) for p in poles],
+            "analytic_poles": [_c(p) for p in ed.analytic_poles(**k)],
+            "jacobian_error": float(np.abs(lin.A - A).max()),
+            "damping": [{"pole": _c(d["pole"]), "wn": d["wn"], "zeta": d["zeta"]} for d in ed.damping_table(lin)],
+            "verdict": verdict13,
+        },
+    }
+    if verdict13 == "asymptotically stable":
+        P = ed.lyapunov_matrix(A)
+        ev = np.linalg.eigvalsh(P)
+        roa = ed.region_of_attraction_estimate(P, k, n_directions=roa_directions)
+        roa["ball_radius"] = math.sqrt(roa["c"] / ev.max())  # largest ball inside {V <= c}
+        out["lyapunov"] = {"Q": "identity", "P_eigenvalues": [float(ev.min()), float(ev.max())],
+                           "residual": float(np.abs(A.T @ P + P @ A + np.eye(12)).max()), "P": P.tolist()}
+        out["region_of_attraction"] = roa
+    pk = dict(k)
+    if plant:
+        pk.update({n: float(plant[n]) for n in ("m", "g", "Jxx", "Jyy", "Jzz") if n in plant})
+    cl = sd.closed_loop_matrices(k, plant=pk)
+    cl_poles = np.sort_complex(np.linalg.eigvals(cl["Acl"]))
+    h_max = sd.largest_stable_step(cl["A"], cl["B"], cl["K"]) if cl_poles.real.max() < 0 else 0.0
+    out["sampled"] = {
+        "K_source": cl["K_source"],
+        "continuous_poles": [_c(p) for p in cl_poles],
+        "largest_stable_step": h_max,
+        "spectral_radius": [[h, sd.spectral_radius(cl["A"], cl["B"], cl["K"], h)] for h in steps],
+    }
+    stable = verdict13 == "asymptotically stable" and not violations and h_max > 0
+    out["verdict"] = verdict13 if not violations else f"{verdict13} (linearisation), paper's conditions violated"
+    out["stable"] = bool(stable)
+    return out
+
+
+def format_report(result: Mapping[str, Any], label: str = "") -> str:
+    """Human-readable text of :func:`analyse`'s result (poles, damping, verdict, largest step)."""
+    lines = [f"== {label}" if label else "== stability of the error dynamics (13)"]
+    if result["violations"]:
+        lines.append("paper's conditions violated:")
+        lines += [f"  - {v}" for v in result["violations"]]
+    lines.append(f"operating point: {result['operating_point']}")
+    lines.append("poles of the linearised (13) (control.linearize) and damping (control.damp):")
+    lines.append(f"  {'pole':>24}  {'wn':>8}  {'zeta':>8}")
+    for d in result["eq13"]["damping"]:
+        re, im = d["pole"]
+        lines.append(f"  {re:12.6f} {im:+11.6f}j  {d['wn']:8.4f}  {d['zeta']:8.4f}")
+    lines.append(f"  |linearize - closed-form Jacobian| = {result['eq13']['jacobian_error']:.2e}")
+    lines.append(f"verdict: {result['verdict']}")
+    if "lyapunov" in result:
+        ly = result["lyapunov"]
+        lines.append(f"Lyapunov A'P + PA = -I: eig(P) in [{ly['P_eigenvalues'][0]:.4g}, {ly['P_eigenvalues'][1]:.4g}],"
+                     f" residual {ly['residual']:.1e}")
+        roa = result["region_of_attraction"]
+        lines.append(f"region of attraction estimate: V = e'Pe <= {roa['c']:.4g} (contains the ball |e| <= "
+                     f"{roa['ball_radius']:.4g}); {roa['n_directions']} directions x {roa['n_radii']} levels, seed {roa['seed']}")
+    s = result["sampled"]
+    lines.append(f"sampled-data loop (plant (3) + tracking law, K from {s['K_source']}, zero-order hold):")
+    lines.append("  " + ", ".join(f"rho(h={h:g}) = {r:.4f}" for h, r in s["spectral_radius"]))
+    lines.append(f"largest stable communication step h = {s['largest_stable_step']:.6g} s")
+    return "\n".join(lines)
+
+
+def write_figures(result: Mapping[str, Any], out_dir: Path | str, gains: Mapping[str, Any] | None = None,
+                  plant: Mapping[str, Any] | None = None, responses: Mapping[str, Any] | None = None,
+                  prefix: str = "") -> list[Path]:
+    """Pole map, spectral radius against ``h`` and (given ``responses``) linear vs co-simulation.
+
+    Parameters
+    ----------
+    result : mapping
+        :func:`analyse`'s result.
+    out_dir : path
+        Folder for the PNG files (created).
+    gains, plant : mapping, optional
+        As :func:`analyse` (needed to recompute the spectral-radius curve).
+    responses : mapping, optional
+        From :func:`quadfmi.analysis.cosim.compare_linear_and_cosimulation`.
+    prefix : str
+        File-name prefix (e.g. the quad's name).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    # pole map
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    p = np.array(result["eq13"]["poles"])
+    q = np.array(result["sampled"]["continuous_poles"])
+    ax.plot(q[:, 0], q[:, 1], "o", mfc="none", ms=11, label="plant (3) + law, A + BK")
+    ax.plot(p[:, 0], p[:, 1], "x", ms=8, label="eq. (13), control.linearize")
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("Re s [1/s]")
+    ax.set_ylabel("Im s [1/s]")
+    ax.set_title(f"Poles: {result['verdict']}")
+    ax.grid(True, alpha=0.4)
+    ax.legend()
+    files.append(out / f"{prefix}poles.png")
+    fig.tight_layout()
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    # spectral radius vs h
+    k = make_gains(**dict(gains or {}))
+    pk = dict(k)
+    if plant:
+        pk.update({n: float(plant[n]) for n in ("m", "g", "Jxx", "Jyy", "Jzz") if n in plant})
+    cl = sd.closed_loop_matrices(k, plant=pk)
+    h_max = result["sampled"]["largest_stable_step"]
+    hs = np.geomspace(1e-3, max(2.0 * h_max, 1.0) if math.isfinite(h_max) else 5.0, 300)
+    rho = [sd.spectral_radius(cl["A"], cl["B"], cl["K"], h) for h in hs]
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.semilogx(hs, rho)
+    ax.axhline(1.0, color="k", lw=0.8)
+    if math.isfinite(h_max) and h_max > 0:
+        ax.axvline(h_max, color="r", ls="--", label=f"largest stable h = {h_max:.4g} s")
+        ax.legend()
+    ax.set_xlabel("communication step h [s]")
+    ax.set_ylabel("spectral radius of Ad + Bd K")
+    ax.set_ylim(0, min(3.0, max(rho) * 1.05))
+    ax.grid(True, which="both", alpha=0.4)
+    ax.set_title("Sampled-data closed loop (zero-order hold)")
+    files.append(out / f"{prefix}spectral_radius.png")
+    fig.tight_layout()
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    if responses is not None:
+        fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+        t_lin, t_co = np.asarray(responses["t_linear"]), np.asarray(responses["t_cosim"])
+        for ax, rows, unit in zip(axes, [(0, 1, 2), (3, 4, 5), (6, 7)], ["m", "m/s", "rad"]):
+            for i in rows:
+                name = ed.STATE_NAMES[i]
+                line, = ax.plot(t_co, responses["cosim"][i], lw=2.5, alpha=0.5, label=f"{name} co-sim")
+                ax.plot(t_lin, responses["linear"][i], "--", color=line.get_color(), label=f"{name} linear")
+            ax.set_ylabel(unit)
+            ax.grid(True, alpha=0.4)
+            ax.legend(ncol=2, fontsize=7)
+        axes[-1].set_xlabel("t [s]")
+        axes[0].set_title(f"Linear (13) vs co-simulated FMUs, h = {responses['step']:g} s, "
+                          f"max deviation {100 * responses['relative_deviation']:.2f}% of peak")
+        files.append(out / f"{prefix}linear_vs_cosim.png")
+        fig.tight_layout()
+        fig.savefig(files[-1], dpi=120)
+        plt.close(fig)
+    return files
