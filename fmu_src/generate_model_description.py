@@ -1,0 +1,248 @@
+#!/usr/bin/env python3
+"""Generate ``modelDescription.xml`` and ``quad_variables.hpp`` of QuadPlant from one table.
+
+Both outputs are committed beside this script; a test checks that running it again changes
+nothing.  Run ``python fmu_src/generate_model_description.py`` after editing the table.
+
+Dependencies are derived from the equations (3)-(5): each unknown lists the symbols it may
+depend on; for ``Outputs`` and ``Derivatives`` only inputs and states are kept, for
+``InitialUnknowns`` states are replaced by their initial-value parameters (``x`` -> ``x0``).
+The derivative and acceleration entries list the union over both input modes (``Ub, M``
+mode and rotor mode) and over a full inertia matrix.
+"""
+
+from __future__ import annotations
+
+import uuid
+from xml.sax.saxutils import escape
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+STATES = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
+STATE_UNITS = ["m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s"]
+DER_UNITS = ["m/s", "m/s", "m/s", "m/s2", "m/s2", "m/s2", "rad/s", "rad/s", "rad/s",
+             "rad/s2", "rad/s2", "rad/s2"]
+STATE_DESCR = [
+    "north position", "east position", "down position (NED: z < 0 is above ground)",
+    "north velocity", "east velocity", "down velocity",
+    "roll angle", "pitch angle (must stay in (-pi/2, pi/2))", "yaw angle",
+    "body roll rate", "body pitch rate", "body yaw rate",
+]
+
+WRENCH = ["Ub", "Mx", "My", "Mz"]
+ROTORS = ["Omega1_sq", "Omega2_sq", "Omega3_sq", "Omega4_sq"]
+INPUT_SYMBOLS = set(WRENCH + ROTORS)
+
+# (name, vr, unit, start, description)
+PARAMETERS = [
+    ("m", 30, "kg", 1.0, "mass (> 0)"),
+    ("Jxx", 31, "kg.m2", 0.125 / 4, "inertia J(1,1)"),
+    ("Jyy", 32, "kg.m2", 0.125 / 4, "inertia J(2,2)"),
+    ("Jzz", 33, "kg.m2", 0.250 / 4, "inertia J(3,3)"),
+    ("Jxy", 34, "kg.m2", 0.0, "inertia J(1,2) = J(2,1) (the matrix entry; J must be positive definite)"),
+    ("Jxz", 35, "kg.m2", 0.0, "inertia J(1,3) = J(3,1)"),
+    ("Jyz", 36, "kg.m2", 0.0, "inertia J(2,3) = J(3,2)"),
+    ("g", 37, "m/s2", 9.81, "gravitational acceleration (along +z, NED)"),
+] + [
+    (s + "0", 40 + i, STATE_UNITS[i], 0.0, "initial value of " + s) for i, s in enumerate(STATES)
+] + [
+    ("max_substep", 52, "s", 1e-3, "largest RK4 substep inside fmi2DoStep (> 0)"),
+    ("l", 53, "m", 0.2, "rotor arm length (rotor mode)"),
+    ("b", 54, "N.s2", 3.13e-5, "rotor thrust factor, f_i = b Omega_i^2 (rotor mode)"),
+    ("d", 55, "N.m.s2", 7.5e-7, "rotor drag factor (rotor mode)"),
+]
+ROTOR_MODE_VR = 80
+
+UNITS = {  # name -> SI base-unit exponents
+    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
+    "rad2/s2": {"rad": 2, "s": -2}, "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2},
+    "s": {"s": 1}, "N.s2": {"kg": 1, "m": 1}, "N.m.s2": {"kg": 1, "m": 2},
+}
+
+J_PARAMS = {"Jxx", "Jyy", "Jzz", "Jxy", "Jxz", "Jyz"}
+THRUST = {"Ub", "m", "b", "rotor_mode"} | set(ROTORS)
+TORQUE = {"Mx", "My", "Mz", "l", "b", "d", "rotor_mode"} | set(ROTORS) | J_PARAMS
+# what each derivative may depend on (eq. 3 with F from eq. 4/5)
+DER_DEPS = {
+    "x": {"vx"}, "y": {"vy"}, "z": {"vz"},
+    "vx": {"phi", "theta", "psi"} | THRUST,
+    "vy": {"phi", "theta", "psi"} | THRUST,
+    "vz": {"phi", "theta", "g"} | THRUST,
+    "phi": {"phi", "theta", "p", "q", "r"},
+    "theta": {"phi", "q", "r"},
+    "psi": {"phi", "theta", "q", "r"},
+    "p": {"p", "q", "r"} | TORQUE,
+    "q": {"p", "q", "r"} | TORQUE,
+    "r": {"p", "q", "r"} | TORQUE,
+}
+
+
+def _variables():
+    """List of dicts in ModelVariables order (index = position + 1)."""
+    out = []
+    for i, s in enumerate(STATES):
+        out.append(dict(name=s, vr=i, type="Real", causality="output", variability="continuous",
+                        initial="calculated", unit=STATE_UNITS[i], descr=STATE_DESCR[i], kind="state"))
+    for j, (a, axis) in enumerate(zip(["ax", "ay", "az"], ["north", "east", "down"])):
+        out.append(dict(name=a, vr=12 + j, type="Real", causality="output", variability="continuous",
+                        initial="calculated", unit="m/s2", descr=f"{axis} acceleration (inertial)",
+                        kind="accel", deps=DER_DEPS[STATES[3 + j]]))
+    for j, (u, unit, descr) in enumerate(zip(
+            WRENCH, ["N", "N.m", "N.m", "N.m"],
+            ["total thrust, along -z_b", "body torque about x_b", "body torque about y_b",
+             "body torque about z_b"])):
+        out.append(dict(name=u, vr=20 + j, type="Real", causality="input", variability="continuous",
+                        start=0.0, unit=unit, descr=descr + " (used when rotor_mode = false)", kind="input"))
+    for j, u in enumerate(ROTORS):
+        out.append(dict(name=u, vr=24 + j, type="Real", causality="input", variability="continuous",
+                        start=0.0, unit="rad2/s2", descr=f"squared speed of rotor {j + 1} (used when rotor_mode = true)",
+                        kind="input"))
+    for i, s in enumerate(STATES):
+        out.append(dict(name=f"der({s})", vr=60 + i, type="Real", causality="local", variability="continuous",
+                        initial="calculated", unit=DER_UNITS[i], descr=f"time derivative of {s}",
+                        kind="derivative", state=s, deps=DER_DEPS[s]))
+    for name, vr, unit, start, descr in PARAMETERS:
+        out.append(dict(name=name, vr=vr, type="Real", causality="parameter", variability="fixed",
+                        initial="exact", start=start, unit=unit, descr=descr, kind="parameter"))
+    out.append(dict(name="rotor_mode", vr=ROTOR_MODE_VR, type="Boolean", causality="parameter",
+                    variability="fixed", initial="exact", start=False,
+                    descr="true: inputs Omega1_sq..Omega4_sq through H of eq. (5); false: inputs Ub, Mx, My, Mz",
+                    kind="parameter"))
+    return out
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(float(value))
+
+
+def _deps_str(symbols, index, initial: bool) -> str:
+    idx = set()
+    for s in symbols:
+        if s in STATES:
+            idx.add(index[s + "0"] if initial else index[s])
+        elif s in INPUT_SYMBOLS:
+            idx.add(index[s])
+        elif initial:
+            idx.add(index[s])
+    return " ".join(str(i) for i in sorted(idx))
+
+
+def model_description() -> tuple[str, str]:
+    """Return (modelDescription.xml text, GUID)."""
+    vars_ = _variables()
+    index = {v["name"]: k + 1 for k, v in enumerate(vars_)}
+    table = repr([(v["name"], v["vr"], v["type"], v["causality"], v.get("start"), v.get("unit")) for v in vars_])
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "quadfmi/QuadPlant/" + table)) + "}"
+
+    L = []
+    w = L.append
+    w('<?xml version="1.0" encoding="UTF-8"?>')
+    w('<!-- generated by fmu_src/generate_model_description.py: edit the table there, not this file -->')
+    w('<fmiModelDescription fmiVersion="2.0" modelName="QuadPlant" guid="%s"' % guid)
+    w('  description="Rigid-body quadrotor of Arogeti and Ailon, eq. (3)-(5); NED frame, z down; Ub > 0 pushes along -z_b"')
+    w('  generationTool="quadfmi" variableNamingConvention="structured" numberOfEventIndicators="0">')
+    common = ('canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
+              'canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"')
+    w(f'  <ModelExchange modelIdentifier="QuadPlant" completedIntegratorStepNotNeeded="true" {common}/>')
+    w(f'  <CoSimulation modelIdentifier="QuadPlant" canHandleVariableCommunicationStepSize="true" '
+      f'canInterpolateInputs="false" maxOutputDerivativeOrder="0" {common}/>')
+    w('  <UnitDefinitions>')
+    for name, exps in UNITS.items():
+        attrs = " ".join(f'{k}="{v}"' for k, v in exps.items())
+        w(f'    <Unit name="{name}"><BaseUnit {attrs}/></Unit>')
+    w('  </UnitDefinitions>')
+    w('  <LogCategories>')
+    w('    <Category name="logStatusError" description="errors: bad input, bad parameters, calls out of order"/>')
+    w('    <Category name="logStatusDiscard" description="discarded steps (pitch singularity)"/>')
+    w('    <Category name="logStatusWarning" description="warnings"/>')
+    w('  </LogCategories>')
+    w('  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="0.001"/>')
+    w('  <ModelVariables>')
+    for k, v in enumerate(vars_):
+        attrs = [f'name="{v["name"]}"', f'valueReference="{v["vr"]}"', f'causality="{v["causality"]}"',
+                 f'variability="{v["variability"]}"']
+        if v["causality"] != "input":
+            attrs.append(f'initial="{v["initial"]}"')
+        attrs.append(f'description="{escape(v["descr"], {chr(34): "&quot;"})}"')
+        inner = []
+        if "unit" in v:
+            inner.append(f'unit="{v["unit"]}"')
+        if "start" in v:
+            inner.append(f'start="{_fmt(v["start"])}"')
+        if v["kind"] == "derivative":
+            inner.append(f'derivative="{index[v["state"]]}"')
+        w(f'    <!-- index {k + 1} -->')
+        w(f'    <ScalarVariable {" ".join(attrs)}>')
+        w(f'      <{v["type"]} {" ".join(inner)}/>'.replace(" />", "/>"))
+        w('    </ScalarVariable>')
+    w('  </ModelVariables>')
+    w('  <ModelStructure>')
+    w('    <Outputs>')
+    for v in vars_:
+        if v["causality"] == "output":
+            deps = {v["name"]} if v["kind"] == "state" else v["deps"]
+            w(f'      <Unknown index="{index[v["name"]]}" dependencies="{_deps_str(deps, index, False)}"/>')
+    w('    </Outputs>')
+    w('    <Derivatives>')
+    for v in vars_:
+        if v["kind"] == "derivative":
+            w(f'      <Unknown index="{index[v["name"]]}" dependencies="{_deps_str(v["deps"], index, False)}"/>')
+    w('    </Derivatives>')
+    w('    <InitialUnknowns>')
+    for v in vars_:
+        if v["kind"] in ("state", "accel", "derivative"):
+            deps = {v["name"]} if v["kind"] == "state" else v["deps"]
+            w(f'      <Unknown index="{index[v["name"]]}" dependencies="{_deps_str(deps, index, True)}"/>')
+    w('    </InitialUnknowns>')
+    w('  </ModelStructure>')
+    w('</fmiModelDescription>')
+    return "\n".join(L) + "\n", guid
+
+
+def header(guid: str) -> str:
+    vars_ = _variables()
+    L = ["// generated by fmu_src/generate_model_description.py from the same table as",
+         "// modelDescription.xml: edit the table there, not this file.",
+         "#pragma once", "", "namespace quadplant {", "",
+         f'constexpr const char* kGuid = "{guid}";', ""]
+    L.append("// value references of the Real variables")
+    for v in vars_:
+        if v["type"] == "Real":
+            cname = v["name"].replace("der(", "der_").replace(")", "")
+            L.append(f"constexpr unsigned kVr_{cname} = {v['vr']};")
+    L.append("// value reference of the Boolean parameter")
+    L.append(f"constexpr unsigned kVr_rotor_mode = {ROTOR_MODE_VR};")
+    L += ["", "// first value references of the contiguous blocks",
+          "constexpr unsigned kVrStates = 0;       // x .. r (12)",
+          "constexpr unsigned kVrAccel = 12;       // ax, ay, az",
+          "constexpr unsigned kVrWrench = 20;      // Ub, Mx, My, Mz",
+          "constexpr unsigned kVrRotors = 24;      // Omega1_sq .. Omega4_sq",
+          "constexpr unsigned kVrInitial = 40;     // x0 .. r0 (12)",
+          "constexpr unsigned kVrDerivatives = 60; // der(x) .. der(r) (12)",
+          "", "struct RealParameterInfo { unsigned vr; const char* name; double start; };",
+          "constexpr RealParameterInfo kRealParameters[] = {"]
+    for name, vr, unit, start, descr in PARAMETERS:
+        L.append(f'    {{{vr}, "{name}", {start!r}}},')
+    L += ["};", "constexpr bool kRotorModeStart = false;", "",
+          "// name of a Real variable by value reference, nullptr when unknown",
+          "inline const char* real_name(unsigned vr) {", "    switch (vr) {"]
+    for v in vars_:
+        if v["type"] == "Real":
+            L.append(f'    case {v["vr"]}: return "{v["name"]}";')
+    L += ["    default: return nullptr;", "    }", "}", "", "}  // namespace quadplant", ""]
+    return "\n".join(L)
+
+
+def main() -> None:
+    xml, guid = model_description()
+    (HERE / "modelDescription.xml").write_text(xml)
+    (HERE / "quad_variables.hpp").write_text(header(guid))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,149 @@
+// Rigid-body quadrotor of Arogeti & Ailon, eq. (1)-(5). See quad_model.hpp.
+#include "quad_model.hpp"
+
+#include <cmath>
+
+namespace quad {
+
+namespace {
+constexpr double kHalfPi = 1.57079632679489661923;
+
+bool finite(double v) { return std::isfinite(v); }
+}  // namespace
+
+const char* make_params(double m, double Jxx, double Jyy, double Jzz, double Jxy, double Jxz,
+                        double Jyz, double g, Params* out) {
+    if (!finite(m) || !(m > 0.0)) return "mass m must be positive and finite";
+    if (!finite(g)) return "gravity g must be finite";
+    const double entries[6] = {Jxx, Jyy, Jzz, Jxy, Jxz, Jyz};
+    for (double e : entries)
+        if (!finite(e)) return "inertia entries Jxx..Jyz must be finite";
+    if (!(Jxx > 0.0) || !(Jyy > 0.0) || !(Jzz > 0.0))
+        return "inertia J is not positive definite: a diagonal entry Jxx, Jyy or Jzz is <= 0";
+    Mat3 J;
+    J << Jxx, Jxy, Jxz,
+         Jxy, Jyy, Jyz,
+         Jxz, Jyz, Jzz;
+    Eigen::LLT<Mat3> llt(J);
+    if (llt.info() != Eigen::Success)
+        return "inertia J is not positive definite (Cholesky factorisation fails)";
+    // Reject a J so badly conditioned that J^-1 is meaningless.
+    const double dmin = llt.matrixL().toDenseMatrix().diagonal().minCoeff();
+    const double dmax = llt.matrixL().toDenseMatrix().diagonal().maxCoeff();
+    if (!(dmin > 1e-8 * dmax))
+        return "inertia J is not positive definite (numerically singular)";
+    out->m = m;
+    out->g = g;
+    out->J = J;
+    out->Jinv = llt.solve(Mat3::Identity());
+    return nullptr;
+}
+
+Mat3 rotation(double phi, double theta, double psi) {
+    const double cf = std::cos(phi), sf = std::sin(phi);
+    const double ct = std::cos(theta), st = std::sin(theta);
+    const double cp = std::cos(psi), sp = std::sin(psi);
+    Mat3 R;
+    R << ct * cp, cp * st * sf - cf * sp, cp * st * cf + sf * sp,
+         ct * sp, cf * cp + st * sf * sp, -sf * cp + st * cf * sp,
+         -st,     ct * sf,                ct * cf;
+    return R;
+}
+
+Mat3 euler_to_body(double phi, double theta) {
+    const double cf = std::cos(phi), sf = std::sin(phi);
+    const double ct = std::cos(theta), st = std::sin(theta);
+    Mat3 M;
+    M << 1.0, 0.0, -st,
+         0.0, cf,  ct * sf,
+         0.0, -sf, ct * cf;
+    return M;
+}
+
+Mat3 body_to_euler(double phi, double theta) {
+    const double cf = std::cos(phi), sf = std::sin(phi);
+    const double ct = std::cos(theta), tt = std::tan(theta);
+    Mat3 L;
+    L << 1.0, sf * tt,  cf * tt,
+         0.0, cf,       -sf,
+         0.0, sf / ct,  cf / ct;
+    return L;
+}
+
+Mat4 rotor_map(double l, double b, double d) {
+    Mat4 H;
+    H << b,      b,      b,     b,
+         l * b,  0.0,    -l * b, 0.0,
+         0.0,    -l * b, 0.0,    l * b,
+         d,      -d,     d,      -d;
+    return H;
+}
+
+Wrench rotor_wrench(const Mat4& H, const Vec4& omega_sq) {
+    const Vec4 u = H * omega_sq;
+    Wrench w;
+    w.Ub = u(0);
+    w.M = u.tail<3>();
+    return w;
+}
+
+bool pitch_regular(double theta) { return std::fabs(theta) < kHalfPi - kPitchMargin; }
+
+State derivatives(const Params& p, const State& s, const Wrench& w) {
+    const double phi = s(PHI), theta = s(THETA), psi = s(PSI);
+    const Vec3 v = s.segment<3>(VX);
+    const Vec3 omega = s.segment<3>(P);
+    const Vec3 F(0.0, 0.0, -w.Ub);
+
+    State ds;
+    ds.segment<3>(X) = v;
+    ds.segment<3>(VX) = rotation(phi, theta, psi) * F / p.m + Vec3(0.0, 0.0, p.g);
+    ds.segment<3>(PHI) = body_to_euler(phi, theta) * omega;
+    // J^-1 S(J w) w + J^-1 M, S(a) b = a x b
+    ds.segment<3>(P) = p.Jinv * ((p.J * omega).cross(omega) + w.M);
+    return ds;
+}
+
+long substeps(double h, double max_substep) {
+    // the 1e-12 slack keeps h = k * max_substep (up to rounding) at k substeps
+    const double n = std::ceil(h / max_substep * (1.0 - 1e-12));
+    if (!(n >= 1.0)) return 1;
+    if (n > 1e9) return 1000000000L;
+    return static_cast<long>(n);
+}
+
+StepStatus rk4_step(const Params& p, State& s, const Wrench& w, double dt) {
+    if (!pitch_regular(s(THETA))) return StepStatus::Singular;
+    const State k1 = derivatives(p, s, w);
+    const State s2 = s + (0.5 * dt) * k1;
+    if (!pitch_regular(s2(THETA))) return StepStatus::Singular;
+    const State k2 = derivatives(p, s2, w);
+    const State s3 = s + (0.5 * dt) * k2;
+    if (!pitch_regular(s3(THETA))) return StepStatus::Singular;
+    const State k3 = derivatives(p, s3, w);
+    const State s4 = s + dt * k3;
+    if (!pitch_regular(s4(THETA))) return StepStatus::Singular;
+    const State k4 = derivatives(p, s4, w);
+    const State next = s + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    if (!next.allFinite()) return StepStatus::NonFinite;
+    if (!pitch_regular(next(THETA))) return StepStatus::Singular;
+    s = next;
+    return StepStatus::Ok;
+}
+
+StepStatus integrate(const Params& p, State& s, const Wrench& w, double h, double max_substep,
+                     long* done) {
+    const long n = substeps(h, max_substep);
+    const double dt = h / static_cast<double>(n);
+    for (long i = 0; i < n; ++i) {
+        const StepStatus st = rk4_step(p, s, w, dt);
+        if (st != StepStatus::Ok) {
+            if (done) *done = i;
+            return st;
+        }
+    }
+    if (done) *done = n;
+    return StepStatus::Ok;
+}
+
+}  // namespace quad

@@ -1,0 +1,81 @@
+// Rigid-body quadrotor of Arogeti & Ailon, eq. (1)-(5): the model, knowing nothing of FMI.
+//
+// State (12): [x y z vx vy vz phi theta psi p q r], NED earth frame (z down), Euler angles
+// xi = [phi theta psi] (roll, pitch, yaw; ZYX sequence, R of eq. 1), body rates w_b = [p q r].
+//
+//   d/dt [x y z]       = [vx vy vz]
+//   d/dt [vx vy vz]    = R(xi) F / m + e3 g,      F = [0 0 -Ub]          (eq. 3, 4)
+//   d/dt xi            = L(xi) w_b,               L = M^-1 (eq. 2)
+//   d/dt w_b           = J^-1 S(J w_b) w_b + J^-1 M   with S(a) b = a x b
+//
+// Rotor mode: [Ub, M] = H [Omega1^2 .. Omega4^2] (eq. 5) with H from eq. (4).
+#pragma once
+
+#include <Eigen/Dense>
+
+namespace quad {
+
+using Vec3 = Eigen::Vector3d;
+using Vec4 = Eigen::Vector4d;
+using Mat3 = Eigen::Matrix3d;
+using Mat4 = Eigen::Matrix4d;
+constexpr int kStates = 12;
+// DontAlign: the state may live in memory allocated by an FMI host (no alignment promise).
+using State = Eigen::Matrix<double, kStates, 1, Eigen::DontAlign>;
+
+// Indices into State.
+enum StateIndex { X = 0, Y, Z, VX, VY, VZ, PHI, THETA, PSI, P, Q, R };
+
+// How close (rad) the pitch may come to +-pi/2 before L(xi) counts as singular.
+constexpr double kPitchMargin = 1e-6;
+
+struct Params {
+    double m = 1.0;
+    double g = 9.81;
+    Mat3 J = Mat3::Identity();
+    Mat3 Jinv = Mat3::Identity();
+};
+
+struct Wrench {
+    double Ub = 0.0;        // total thrust [N], along -z_b
+    Vec3 M = Vec3::Zero();  // body torques [N m]
+};
+
+// What is wrong with a parameter set, as a static message; nullptr when it is fine.
+// On success *out holds m, g, J and J^-1 (J symmetric: Jxx, Jyy, Jzz on the diagonal and
+// Jxy, Jxz, Jyz off it, as matrix entries).
+const char* make_params(double m, double Jxx, double Jyy, double Jzz, double Jxy, double Jxz,
+                        double Jyz, double g, Params* out);
+
+// The rotation matrix R(xi) of eq. (1): v_inertial = R v_body.
+Mat3 rotation(double phi, double theta, double psi);
+// M(xi) of eq. (2): w_b = M(xi) dxi/dt.
+Mat3 euler_to_body(double phi, double theta);
+// L(xi) = M(xi)^-1 (valid for |theta| < pi/2).
+Mat3 body_to_euler(double phi, double theta);
+// H of eq. (5) from eq. (4): [Ub, Mx, My, Mz] = H [Omega1^2 .. Omega4^2].
+Mat4 rotor_map(double l, double b, double d);
+Wrench rotor_wrench(const Mat4& H, const Vec4& omega_sq);
+
+// True when the pitch is strictly inside (-pi/2 + margin, pi/2 - margin).
+bool pitch_regular(double theta);
+
+// Right-hand side of eq. (3).
+State derivatives(const Params& p, const State& s, const Wrench& w);
+
+enum class StepStatus { Ok = 0, Singular, NonFinite };
+
+// Number of equal substeps no longer than max_substep that divide h (h, max_substep > 0).
+long substeps(double h, double max_substep);
+
+// One classic RK4 step of length dt. On failure (a stage reaches the pitch singularity, or the
+// result is not finite) s is left unchanged.
+StepStatus rk4_step(const Params& p, State& s, const Wrench& w, double dt);
+
+// Integrate over h with substeps(h, max_substep) equal RK4 steps, the wrench held constant.
+// On failure s holds the state after the last successful substep and *done (if given) the
+// number of substeps completed.
+StepStatus integrate(const Params& p, State& s, const Wrench& w, double h, double max_substep,
+                     long* done = nullptr);
+
+}  // namespace quad
