@@ -1,0 +1,190 @@
+"""Shared adapter layer of the controller FMUs (pythonfmu ``Fmi2Slave`` subclass).
+
+* Variables live in one flat list indexed by value reference (``self._v``): ``setReal`` and
+  ``getReal`` are list operations instead of pythonfmu's per-variable getter/setter lambdas.
+* The model description gets SI units (``UnitDefinitions`` + ``unit`` attributes) and
+  ``InitialUnknowns`` for the outputs (``initial="calculated"``: they are computed in
+  ``exit_initialization_mode``), which pythonfmu does not write on its own.
+* Parameter errors at initialization are logged (category ``logStatusError``, message naming
+  the parameter) and raised: pythonfmu's wrapper then returns ``fmi2Error``.
+
+Bundled into each FMU's resources as ``quadfmi_fmubase.py``.
+"""
+
+from __future__ import annotations
+
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+# unit name -> SI base-unit exponents
+UNITS = {
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "m/s3": {"m": 1, "s": -3},
+    "m/s4": {"m": 1, "s": -4},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "1/m": {"m": -1},
+    "s/m": {"m": -1, "s": 1},
+    "1/s2": {"s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+}
+
+
+class ParameterError(ValueError):
+    """Raised at initialization when parameters are invalid (-> fmi2Error)."""
+
+
+class FastSlave(Fmi2Slave):
+    """Base of the controller FMUs: flat variable storage, units, InitialUnknowns."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._v = []          # values by value reference
+        self._kind = []       # "r", "i", "b" by value reference
+        self._units = {}
+        self._outputs = []
+
+    # -- declaration -------------------------------------------------------------------------
+    def _add(self, cls, kind, name, start, causality, variability, initial=None, unit=None,
+             description=None):
+        vr = len(self._v)
+        self._v.append(start)
+        self._kind.append(kind)
+        values = self._v
+        var = cls(name, causality=causality, variability=variability, initial=initial,
+                  description=description,
+                  getter=lambda: values[vr], setter=lambda x: values.__setitem__(vr, x))
+        self.register_variable(var, nested=False)
+        assert var.value_reference == vr
+        if unit:
+            self._units[name] = unit
+        if causality == Fmi2Causality.output:
+            self._outputs.append(vr)
+        return vr
+
+    def real_parameter(self, name, start, unit=None, description=None):
+        return self._add(Real, "r", name, float(start), Fmi2Causality.parameter,
+                         Fmi2Variability.fixed, Fmi2Initial.exact, unit, description)
+
+    def integer_parameter(self, name, start, description=None):
+        return self._add(Integer, "i", name, int(start), Fmi2Causality.parameter,
+                         Fmi2Variability.fixed, Fmi2Initial.exact, None, description)
+
+    def boolean_parameter(self, name, start, description=None):
+        return self._add(Boolean, "b", name, bool(start), Fmi2Causality.parameter,
+                         Fmi2Variability.fixed, Fmi2Initial.exact, None, description)
+
+    def real_input(self, name, start=0.0, unit=None, description=None):
+        return self._add(Real, "r", name, float(start), Fmi2Causality.input,
+                         Fmi2Variability.continuous, None, unit, description)
+
+    def real_output(self, name, unit=None, description=None):
+        return self._add(Real, "r", name, 0.0, Fmi2Causality.output,
+                         Fmi2Variability.continuous, None, unit, description)
+
+    def boolean_output(self, name, description=None):
+        return self._add(Boolean, "b", name, False, Fmi2Causality.output,
+                         Fmi2Variability.discrete, None, None, description)
+
+    # -- fast access (value references are list indices) -------------------------------------
+    def get_real(self, vrs):
+        v, kind = self._v, self._kind
+        out = [v[i] for i in vrs]
+        for i in vrs:
+            if kind[i] != "r":
+                raise TypeError(f"Variable with valueReference={i} is not of type Real!")
+        return out
+
+    def set_real(self, vrs, values):
+        v, kind = self._v, self._kind
+        for i, x in zip(vrs, values):
+            if kind[i] != "r":
+                raise TypeError(f"Variable with valueReference={i} is not of type Real!")
+            v[i] = x
+
+    def get_integer(self, vrs):
+        if any(self._kind[i] != "i" for i in vrs):
+            raise TypeError("not an Integer variable")
+        return [int(self._v[i]) for i in vrs]
+
+    def set_integer(self, vrs, values):
+        if any(self._kind[i] != "i" for i in vrs):
+            raise TypeError("not an Integer variable")
+        for i, x in zip(vrs, values):
+            self._v[i] = int(x)
+
+    def get_boolean(self, vrs):
+        if any(self._kind[i] != "b" for i in vrs):
+            raise TypeError("not a Boolean variable")
+        return [bool(self._v[i]) for i in vrs]
+
+    def set_boolean(self, vrs, values):
+        if any(self._kind[i] != "b" for i in vrs):
+            raise TypeError("not a Boolean variable")
+        for i, x in zip(vrs, values):
+            self._v[i] = bool(x)
+
+    # -- initialization -----------------------------------------------------------------------
+    def fail(self, errors):
+        """Log every message as an error and raise (pythonfmu returns fmi2Error)."""
+        for msg in errors:
+            self.log(f"{self.instance_name}: invalid parameter: {msg}", Fmi2Status.error)
+        raise ParameterError("; ".join(errors))
+
+    # -- model description ---------------------------------------------------------------------
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        used = sorted(set(self._units.values()))
+        if used:
+            ud = Element("UnitDefinitions")
+            for name in used:
+                unit = SubElement(ud, "Unit", name=name)
+                SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+            children = list(root)
+            pos = [i for i, c in enumerate(children) if c.tag == "CoSimulation"][0] + 1
+            root.insert(pos, ud)
+        for sv in root.find("ModelVariables"):
+            unit = self._units.get(sv.get("name"))
+            if unit:
+                sv.find("Real").set("unit", unit)
+        structure = root.find("ModelStructure")
+        if self._outputs:
+            init = SubElement(structure, "InitialUnknowns")
+            for vr in self._outputs:
+                SubElement(init, "Unknown", index=str(vr + 1))
+        return root
+
+
+# -- declarations shared by the tracking controller and the supervisor -------------------------
+STATE = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
+         ("phi", "rad"), ("theta", "rad"), ("psi", "rad"),
+         ("p", "rad/s"), ("q", "rad/s"), ("r", "rad/s"))
+MODEL = (("m", 1.0, "kg"), ("Jxx", 0.125 / 4, "kg.m2"), ("Jyy", 0.125 / 4, "kg.m2"),
+         ("Jzz", 0.25 / 4, "kg.m2"), ("g", 9.81, "m/s2"))
+
+def declare_attitude_gains(slave):
+    """``D1_11 ... D1_33``, ``D2_11 ... D2_33`` (paper: 5 I); returns the first value reference."""
+    first = len(slave._v)
+    for D in ("D1", "D2"):
+        for i in range(3):
+            for j in range(3):
+                slave.real_parameter(f"{D}_{i + 1}{j + 1}", 5.0 if i == j else 0.0,
+                                     "1/s2" if D == "D1" else "1/s",
+                                     f"attitude gain {D} (eq. 11), row {i + 1}, column {j + 1}")
+    return first
+
+
+def declare_model(slave):
+    first = len(slave._v)
+    for name, start, unit in MODEL:
+        slave.real_parameter(name, start, unit)
+    return first

@@ -1,0 +1,35 @@
+"""The control laws of the paper as plain functions on Python floats (``math`` only, no FMI).
+
+Used by the controller FMUs (bundled into their resources as the package ``quadfmi_laws``, so
+an FMU needs nothing beyond the Python standard library), by the tests and by the analysis.
+Modules use relative imports only, so the package works under either name.
+
+* :mod:`.reference`  — leader paths and the slot offset (eqs. 14-15): :func:`slot_reference`;
+* :mod:`.flatness`   — flatness inverse (26) with two derivatives: :func:`flatness_inverse_jet`;
+* :mod:`.attitude`   — kinematics (2) and the computed-torque attitude loop (11)-(12);
+* :mod:`.tracking`   — the tracking law (8)-(12): :func:`tracking_law`;
+* :mod:`.supervisor` — the collision-avoidance law (21)-(25): :func:`supervisor_law`;
+* :mod:`.params`     — the initialization checks.
+"""
+
+from .attitude import attitude_torque, body_rates, euler_rates
+from .flatness import (atan2_jet, flatness_inverse, flatness_inverse_jet, forward_acceleration,
+                       norm_jet, thrust_direction)
+from .params import (GAIN_NAMES, check_model, check_spd, check_supervisor_parameters,
+                     check_tracking_parameters)
+from .reference import (CIRCLE, FIGURE_EIGHT, LINE, PathParameters, check_path_parameters,
+                        heading_jet, path_jet, slot_reference, tangent_jet, unit_tangent_jet)
+from .supervisor import SupervisorOutput, avoidance_acceleration, nearest_distance, supervisor_law
+from .tracking import PAPER_D, Model, TrackingGains, TrackingOutput, tracking_law
+
+__all__ = [
+    "attitude_torque", "body_rates", "euler_rates",
+    "atan2_jet", "flatness_inverse", "flatness_inverse_jet", "forward_acceleration", "norm_jet",
+    "thrust_direction",
+    "GAIN_NAMES", "check_model", "check_spd", "check_supervisor_parameters",
+    "check_tracking_parameters",
+    "CIRCLE", "FIGURE_EIGHT", "LINE", "PathParameters", "check_path_parameters", "heading_jet",
+    "path_jet", "slot_reference", "tangent_jet", "unit_tangent_jet",
+    "SupervisorOutput", "avoidance_acceleration", "nearest_distance", "supervisor_law",
+    "PAPER_D", "Model", "TrackingGains", "TrackingOutput", "tracking_law",
+]

@@ -1,0 +1,179 @@
+"""The virtual formation (eqs. 14-15): leader paths and one slot's reference trajectory.
+
+A leader path gives ``x(t), y(t)`` analytically with derivatives to the fifth order (the fifth
+is needed for the fourth derivative of an offset slot, which rotates with the path tangent) and
+a constant altitude ``z = h`` (NED: ``h = -5`` is 5 m up).  Paths (``path`` code):
+
+* ``0`` circle (the paper's): ``x = cx + R cos θ``, ``y = cy + R sin θ``, ``θ = ω t + phase``;
+* ``1`` straight line at constant velocity: ``x = x0 + vx t``, ``y = y0 + vy t``;
+* ``2`` figure-eight (lemniscate of Gerono): ``x = cx + R sin θ``, ``y = cy + (R/2) sin 2θ``;
+  its speed ``|ω| R sqrt(cos²θ + cos²2θ)`` never vanishes, so the tangent is smooth.
+
+The slot with offset ``(ξ_i, γ_i)`` in the moving frame whose ``x_m`` axis is the path tangent
+(eqs. 14-15) is ``r = p + R_η (ξ_i, γ_i)``; with the unit tangent ``u = (cos η, sin η) = ṗ/|ṗ|``
+this is ``r = p + ξ_i u + γ_i (-u_y, u_x)``, linear in ``u``, so ``r^(k) = p^(k) + ξ_i u^(k) +
+γ_i (-u_y^(k), u_x^(k))``.  The derivatives of ``u`` come from those of ``ṗ`` by jet arithmetic
+(closed form on the circle).
+"""
+
+from __future__ import annotations
+
+from math import atan2, cos, isfinite, pi, sin, sqrt
+
+CIRCLE, LINE, FIGURE_EIGHT = 0, 1, 2
+PATH_NAMES = {CIRCLE: "circle", LINE: "straight line", FIGURE_EIGHT: "figure-eight"}
+_HALF_PI = 0.5 * pi
+_BINOM = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1), (1, 5, 10, 10, 5, 1))
+
+
+class PathParameters:
+    """Parameters of a leader path (the FMU's parameter names); defaults: the paper's circle."""
+
+    __slots__ = ("path", "center_x", "center_y", "radius", "omega", "phase", "altitude",
+                 "start_x", "start_y", "speed_x", "speed_y")
+
+    def __init__(self, path=CIRCLE, center_x=0.0, center_y=0.0, radius=10.0, omega=0.2, phase=0.0,
+                 altitude=-5.0, start_x=0.0, start_y=0.0, speed_x=1.0, speed_y=0.0):
+        self.path = int(path)
+        self.center_x = float(center_x)
+        self.center_y = float(center_y)
+        self.radius = float(radius)
+        self.omega = float(omega)
+        self.phase = float(phase)
+        self.altitude = float(altitude)
+        self.start_x = float(start_x)
+        self.start_y = float(start_y)
+        self.speed_x = float(speed_x)
+        self.speed_y = float(speed_y)
+
+
+def path_jet(pp: PathParameters, t: float, order: int = 5):
+    """Leader position and derivatives: lists ``X, Y`` of ``order + 1`` values and the altitude."""
+    if pp.path == CIRCLE:
+        th = pp.omega * t + pp.phase
+        R, w = pp.radius, pp.omega
+        X = [pp.center_x + R * cos(th)]
+        Y = [pp.center_y + R * sin(th)]
+        c, s = cos(th), sin(th)
+        f = R
+        for k in range(1, order + 1):
+            f *= w
+            # d^k/dt^k (cos th, sin th) = w^k (cos(th + k π/2), sin(th + k π/2))
+            c, s = -s, c
+            X.append(f * c)
+            Y.append(f * s)
+    elif pp.path == LINE:
+        X = [pp.start_x + pp.speed_x * t, pp.speed_x] + [0.0] * (order - 1)
+        Y = [pp.start_y + pp.speed_y * t, pp.speed_y] + [0.0] * (order - 1)
+    elif pp.path == FIGURE_EIGHT:
+        th = pp.omega * t + pp.phase
+        R, w = pp.radius, pp.omega
+        c, s = cos(th), sin(th)
+        c2, s2 = cos(2.0 * th), sin(2.0 * th)
+        X = [pp.center_x + R * s]
+        Y = [pp.center_y + 0.5 * R * s2]
+        f = R
+        f2 = 0.5 * R
+        for k in range(1, order + 1):
+            f *= w
+            f2 *= 2.0 * w
+            s, c = c, -s            # sin(th + k π/2)
+            s2, c2 = c2, -s2
+            X.append(f * s)
+            Y.append(f2 * s2)
+    else:
+        raise ValueError(f"path: unknown path code {pp.path} (0 circle, 1 straight line, 2 figure-eight)")
+    return X, Y, pp.altitude
+
+
+def _jmul(a, b, n):
+    return [sum(_BINOM[k][j] * a[j] * b[k - j] for j in range(k + 1)) for k in range(n + 1)]
+
+
+def unit_tangent_jet(vx, vy, n: int = 4):
+    """``u = v/|v|`` and its derivatives to order ``n`` from those of ``v`` (lists of length n+1)."""
+    s2 = _jmul(vx, vx, n)
+    t = _jmul(vy, vy, n)
+    s2 = [s2[k] + t[k] for k in range(n + 1)]
+    # speed = sqrt(s2):  s2^(k) = sum C(k,j) sp^(j) sp^(k-j)
+    sp = [sqrt(s2[0])]
+    for k in range(1, n + 1):
+        acc = s2[k] - sum(_BINOM[k][j] * sp[j] * sp[k - j] for j in range(1, k))
+        sp.append(acc / (2.0 * sp[0]))
+    ux, uy = [], []
+    for k in range(n + 1):
+        # v = sp u  ->  u^(k) = (v^(k) - sum_{j>=1} C(k,j) sp^(j) u^(k-j)) / sp
+        ux.append((vx[k] - sum(_BINOM[k][j] * sp[j] * ux[k - j] for j in range(1, k + 1))) / sp[0])
+        uy.append((vy[k] - sum(_BINOM[k][j] * sp[j] * uy[k - j] for j in range(1, k + 1))) / sp[0])
+    return ux, uy
+
+
+def tangent_jet(pp: PathParameters, t: float, X=None, Y=None):
+    """Unit tangent ``(cos η, sin η)`` of the path and its derivatives to order 4."""
+    if pp.path == CIRCLE:
+        w = pp.omega
+        eta = pp.omega * t + pp.phase + (_HALF_PI if w > 0.0 else -_HALF_PI)
+        c, s = cos(eta), sin(eta)
+        ux, uy = [c], [s]
+        f = 1.0
+        for _ in range(4):
+            f *= w
+            c, s = -s, c
+            ux.append(f * c)
+            uy.append(f * s)
+        return ux, uy
+    if X is None:
+        X, Y, _ = path_jet(pp, t)
+    return unit_tangent_jet(X[1:], Y[1:], 4)
+
+
+def heading_jet(ux, uy):
+    """``η = atan2(u_y, u_x)`` (in (-π, π]) and ``η̇, η̈, η⃛`` from the tangent jet (orders 0-4)."""
+    out = [atan2(uy[0], ux[0])]
+    # η̇ = ux uy' - uy ux'; differentiate with Leibniz
+    for k in range(0, 3):
+        out.append(sum(_BINOM[k][j] * (ux[j] * uy[k - j + 1] - uy[j] * ux[k - j + 1]) for j in range(k + 1)))
+    return out
+
+
+def slot_reference(pp: PathParameters, t: float, offset_x: float = 0.0, offset_y: float = 0.0):
+    """Eq. (15): the slot's reference and derivatives to the fourth order, and the heading η.
+
+    Returns
+    -------
+    tuple
+        16 floats: ``x, y, z, vx, vy, vz, ax, ay, az, jx, jy, jz, sx, sy, sz, eta`` (the
+        formation reference FMU's outputs, in that order).
+    """
+    X, Y, h = path_jet(pp, t)
+    ux, uy = tangent_jet(pp, t, X, Y)
+    xi, ga = offset_x, offset_y
+    out = []
+    for k in range(5):
+        out.append(X[k] + xi * ux[k] - ga * uy[k])
+        out.append(Y[k] + xi * uy[k] + ga * ux[k])
+        out.append(h if k == 0 else 0.0)
+    out.append(atan2(uy[0], ux[0]))
+    return tuple(out)
+
+
+def check_path_parameters(pp: PathParameters, offset_x: float = 0.0, offset_y: float = 0.0) -> list[str]:
+    """Messages naming each bad parameter (empty when all are valid)."""
+    errors = []
+    for name in PathParameters.__slots__[1:]:
+        if not isfinite(getattr(pp, name)):
+            errors.append(f"{name} = {getattr(pp, name)} must be finite")
+    for name, v in (("offset_x", offset_x), ("offset_y", offset_y)):
+        if not isfinite(v):
+            errors.append(f"{name} = {v} must be finite")
+    if pp.path not in PATH_NAMES:
+        errors.append(f"path = {pp.path} must be 0 (circle), 1 (straight line) or 2 (figure-eight)")
+    elif pp.path in (CIRCLE, FIGURE_EIGHT):
+        if not pp.radius > 0.0:
+            errors.append(f"radius = {pp.radius} must be > 0")
+        if not pp.omega != 0.0:
+            errors.append(f"omega = {pp.omega} must be nonzero (the path tangent is undefined at rest)")
+    elif not (pp.speed_x * pp.speed_x + pp.speed_y * pp.speed_y) > 0.0:
+        errors.append(f"speed_x, speed_y = ({pp.speed_x}, {pp.speed_y}) must not both be zero "
+                      "(the path tangent is undefined at rest)")
+    return errors

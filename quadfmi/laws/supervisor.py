@@ -1,0 +1,235 @@
+"""The collision-avoidance law, eqs. (21)-(25), realised through the flatness inverse (26).
+
+For a neighbour at ``r_n`` (own position ``r``): ``d = r_n - r``, ``s = ‖d‖``, ``d̂ = d/s``,
+``e_d = d* - s``. Eqs. (23)-(25) replace the line-of-sight component of the desired acceleration
+``a_d`` (from the tracking law) and keep the orthogonal one::
+
+    a_cmd = (I - d̂ d̂ᵀ) a_d + (-k1 e_d - k2 ė_d) d̂
+
+The paper writes (25) in the horizontal plane (``z̈* = 0``); here it is the same formula in 3-D,
+which is the paper's when the quads fly at one altitude (``d_z = 0``, ``a_d,z = -ρ2``).
+
+Realisation: like the tracking law, ``Ub = m Ū(a_cmd)/cos φ`` (eq. 9 with the measured roll),
+``ξ* = (φ*, θ*, 0)`` by the flatness inverse (26) of ``a_cmd``, and ``M`` by the attitude loop
+(11)-(12) with ``ξ*, ξ̇*, ξ̈*`` fed forward (the paper's "nominal torque" of (26) plus the same
+attitude feedback the tracking controller uses, so the attitude error still obeys eq. 13).
+
+Several neighbours closer than ``d*`` at once: the single-neighbour law is applied in turn,
+farthest first, each to the output of the previous one; so the nearest neighbour's
+line-of-sight law (23) holds exactly, the others' hold up to the coupling of the lines of sight
+(exactly when they are orthogonal), and the component orthogonal to all of them is ``a_d``'s.
+Between two neighbours on opposite sides this pushes the quad towards the middle, away from the
+nearer.  A neighbour at ``s = 0`` (no direction) is skipped.
+
+Derivatives of ``a_cmd`` (hence ``ξ̇*``, ``ξ̈*``) are propagated exactly from what the inputs
+carry, in order: ``a_cmd`` -> ``Ub`` -> own acceleration (eq. 3 under this ``Ub``) -> ``d̈`` ->
+``ȧ_cmd`` -> ``U̇b`` -> own jerk -> ``d⃛`` -> ``ä_cmd``.  What is approximated, and why:
+
+* the neighbours' jerk: the inputs carry each neighbour's position, velocity and acceleration,
+  not its jerk, so ``d⃛ = j_n - j`` uses ``j_n = 0`` unless the caller passes an estimate
+  (``neighbour_jerks``).  It enters only ``ä_cmd`` (hence ``ξ̈*``), through the line-of-sight
+  terms ``-k2 d̂·d⃛`` and the rotation of ``d̂``;
+* ``ȧ_d``, ``ä_d`` are the tracking controller's: it computes them with the plant following the
+  *tracking* thrust, while under evasion the plant follows ``Ub*``; the difference is
+  ``∂a_d/∂v (a* - a_track)`` (and its rate), which the supervisor cannot form without the
+  reference and the position-loop gains, which it does not receive.
+"""
+
+from __future__ import annotations
+
+from math import cos, sin, sqrt
+from typing import NamedTuple, Sequence
+
+from .attitude import attitude_torque
+from .flatness import flatness_inverse_jet
+from .tracking import PAPER_D, Model
+
+
+class SupervisorOutput(NamedTuple):
+    """Result of :func:`supervisor_law` (with ``active`` False the command is the input one)."""
+    active: bool
+    distance: float
+    Ub: float
+    Mx: float
+    My: float
+    Mz: float
+    a_cmd_x: float
+    a_cmd_y: float
+    a_cmd_z: float
+    phi_c: float
+    theta_c: float
+    psi_c: float
+    dphi_c: float
+    dtheta_c: float
+    dpsi_c: float
+    ddphi_c: float
+    ddtheta_c: float
+    ddpsi_c: float
+    a_cmd_dot_x: float
+    a_cmd_dot_y: float
+    a_cmd_dot_z: float
+    a_cmd_ddot_x: float
+    a_cmd_ddot_y: float
+    a_cmd_ddot_z: float
+
+
+INF = float("inf")
+NAN = float("nan")
+
+
+def nearest_distance(x: float, y: float, z: float, neighbours: Sequence) -> float:
+    """Distance from ``(x, y, z)`` to the nearest of ``neighbours`` (each ``(x, y, z, ...)``); inf if none."""
+    best = INF
+    for nb in neighbours:
+        dx = nb[0] - x
+        dy = nb[1] - y
+        dz = nb[2] - z
+        s = sqrt(dx * dx + dy * dy + dz * dz)
+        if s < best:
+            best = s
+    return best
+
+
+def avoidance_acceleration(pos, vel, ad, neighbour, d_star: float, k1: float, k2: float):
+    """Eqs. (23)-(25) for one neighbour at value level: ``a_cmd`` from ``a_d`` (3-tuples)."""
+    dx = neighbour[0] - pos[0]
+    dy = neighbour[1] - pos[1]
+    dz = neighbour[2] - pos[2]
+    s = sqrt(dx * dx + dy * dy + dz * dz)
+    ux, uy, uz = dx / s, dy / s, dz / s
+    s1 = ux * (neighbour[3] - vel[0]) + uy * (neighbour[4] - vel[1]) + uz * (neighbour[5] - vel[2])
+    lam = -k1 * (d_star - s) + k2 * s1           # -k1 e_d - k2 ė_d
+    kap = lam - (ux * ad[0] + uy * ad[1] + uz * ad[2])
+    return ad[0] + kap * ux, ad[1] + kap * uy, ad[2] + kap * uz
+
+
+def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
+                   d_star: float = 1.5, k1: float = 2.5, k2: float = 0.8,
+                   D1=PAPER_D, D2=PAPER_D, model=Model(), enabled: bool = True,
+                   neighbour_jerks: Sequence | None = None) -> SupervisorOutput:
+    """The collision supervisor (eqs. 21-26).
+
+    Parameters
+    ----------
+    state : 12-sequence
+        Own state ``x, y, z, vx, vy, vz, phi, theta, psi, p, q, r``.
+    command : 4-sequence
+        Tracking command ``Ub, Mx, My, Mz``; returned unchanged (the same objects) when inactive.
+    ad, ad_dot, ad_ddot : 3-sequences
+        Desired acceleration of the tracking law ``a_d = (-ρ1, σ1, -ρ2)`` and its two derivatives.
+    neighbours : sequence of 9-sequences
+        The *enabled* neighbours, each ``(x, y, z, vx, vy, vz, ax, ay, az)``.
+    d_star, k1, k2 : float
+        Eq. (23).
+    enabled : bool
+        False: never active (the distance is still reported).
+    neighbour_jerks : optional sequence of 3-sequences
+        Estimates of the neighbours' jerks (default zero; see the module docstring).
+
+    Returns
+    -------
+    SupervisorOutput
+        ``active``, ``distance`` to the nearest neighbour (inf if none), the command for the plant,
+        the commanded acceleration (``a_d`` when inactive) and, when active, the evasive attitude
+        ``ξ*`` with its derivatives and the derivatives of ``a_cmd`` (NaN when inactive).
+    """
+    x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = state
+    # geometry of every enabled neighbour; the active ones sorted farthest first
+    dist = INF
+    close = []
+    for i, nb in enumerate(neighbours):
+        dx = nb[0] - x
+        dy = nb[1] - y
+        dz = nb[2] - z
+        s = sqrt(dx * dx + dy * dy + dz * dz)
+        if s < dist:
+            dist = s
+        if s < d_star and s > 0.0:
+            close.append((s, i, dx, dy, dz))
+    if not enabled or not close:
+        return SupervisorOutput(False, dist, command[0], command[1], command[2], command[3],
+                                ad[0], ad[1], ad[2], NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN,
+                                NAN, NAN, NAN, NAN, NAN, NAN)
+    close.sort(reverse=True)
+    m, Jxx, Jyy, Jzz, g = model
+    cf, sf = cos(phi), sin(phi)
+    ct, st = cos(theta), sin(theta)
+    cp, sp = cos(psi), sin(psi)
+    r1x, r1y, r1z = ct * cp, ct * sp, -st
+    r2x, r2y, r2z = cp * st * sf - cf * sp, cf * cp + st * sf * sp, ct * sf
+    nx, ny, nz = -(cp * st * cf + sf * sp), -(-sf * cp + st * cf * sp), -ct * cf
+
+    # value level and first-order geometry (needs only positions and velocities)
+    geo = []
+    a0x, a0y, a0z = ad[0], ad[1], ad[2]
+    for s, i, dx, dy, dz in close:
+        nb = neighbours[i]
+        ddx, ddy, ddz = nb[3] - vx, nb[4] - vy, nb[5] - vz
+        ux, uy, uz = dx / s, dy / s, dz / s
+        s1 = ux * ddx + uy * ddy + uz * ddz
+        u1x, u1y, u1z = (ddx - ux * s1) / s, (ddy - uy * s1) / s, (ddz - uz * s1) / s
+        lam = -k1 * (d_star - s) + k2 * s1
+        c = ux * a0x + uy * a0y + uz * a0z
+        kap = lam - c
+        geo.append([i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, a0x, a0y, a0z, kap])
+        a0x += kap * ux
+        a0y += kap * uy
+        a0z += kap * uz
+    # Ub (9) for a_cmd, and the own acceleration under it
+    G = g - a0z
+    Nb = sqrt(a0x * a0x + G * G)
+    Ub = m * Nb / cf
+    kk = Ub / m
+    axo, ayo, azo = nx * kk, ny * kk, nz * kk + g
+    # first order
+    a1x, a1y, a1z = ad_dot[0], ad_dot[1], ad_dot[2]
+    for gg in geo:
+        i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap = gg
+        nb = neighbours[i]
+        d2x, d2y, d2z = nb[6] - axo, nb[7] - ayo, nb[8] - azo
+        s2 = (ddx * ddx + ddy * ddy + ddz * ddz + s * (ux * d2x + uy * d2y + uz * d2z) - s1 * s1) / s
+        lam1 = k1 * s1 + k2 * s2
+        c1 = u1x * apx + u1y * apy + u1z * apz + ux * a1x + uy * a1y + uz * a1z
+        kap1 = lam1 - c1
+        gg.extend((d2x, d2y, d2z, s2, a1x, a1y, a1z, kap1))
+        a1x += kap1 * ux + kap * u1x
+        a1y += kap1 * uy + kap * u1y
+        a1z += kap1 * uz + kap * u1z
+    # U̇b and the own jerk
+    Nb1 = (a0x * a1x - G * a1z) / Nb
+    dphi = p + (q * sf + r * cf) * st / ct
+    Ub1 = m * (Nb1 + Nb * sf / cf * dphi) / cf
+    kk1 = Ub1 / m
+    jxo = (-q * r1x + p * r2x) * kk + nx * kk1
+    jyo = (-q * r1y + p * r2y) * kk + ny * kk1
+    jzo = (-q * r1z + p * r2z) * kk + nz * kk1
+    # second order
+    a2x, a2y, a2z = ad_ddot[0], ad_ddot[1], ad_ddot[2]
+    for gg in geo:
+        (i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap,
+         d2x, d2y, d2z, s2, ap1x, ap1y, ap1z, kap1) = gg
+        if neighbour_jerks is None:
+            jn = (0.0, 0.0, 0.0)                 # neighbour jerk not among the inputs
+        else:
+            jn = neighbour_jerks[i]
+        d3x, d3y, d3z = jn[0] - jxo, jn[1] - jyo, jn[2] - jzo
+        s3 = (3.0 * (ddx * d2x + ddy * d2y + ddz * d2z) + s * (ux * d3x + uy * d3y + uz * d3z)
+              - 3.0 * s1 * s2) / s
+        u2x = (d2x - 2.0 * u1x * s1 - ux * s2) / s
+        u2y = (d2y - 2.0 * u1y * s1 - uy * s2) / s
+        u2z = (d2z - 2.0 * u1z * s1 - uz * s2) / s
+        lam2 = k1 * s2 + k2 * s3
+        c2 = (u2x * apx + u2y * apy + u2z * apz + 2.0 * (u1x * ap1x + u1y * ap1y + u1z * ap1z)
+              + ux * a2x + uy * a2y + uz * a2z)
+        kap2 = lam2 - c2
+        a2x += kap2 * ux + 2.0 * kap1 * u1x + kap * u2x
+        a2y += kap2 * uy + 2.0 * kap1 * u1y + kap * u2y
+        a2z += kap2 * uz + 2.0 * kap1 * u1z + kap * u2z
+    (_, _, _, _, _, _, phc, phc1, phc2, thc, thc1, thc2) = flatness_inverse_jet(
+        (a0x, a0y, a0z), (a1x, a1y, a1z), (a2x, a2y, a2z), g)
+    Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
+                                 phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
+                                 D1, D2, Jxx, Jyy, Jzz)
+    return SupervisorOutput(True, dist, Ub, Mx, My, Mz, a0x, a0y, a0z,
+                            phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
+                            a1x, a1y, a1z, a2x, a2y, a2z)

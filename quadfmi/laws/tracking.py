@@ -1,0 +1,197 @@
+"""The tracking controller: eqs. (8)-(12), i.e. (16)-(20) with the full altitude loop ``ρ2``.
+
+Position loop (8) with ``ψ_d = 0``::
+
+    ρ1 = -ẍ* + a1 tanh(α ex + β ėx) + a2 tanh(β ėx)
+    σ1 =  ÿ* - b1 tanh(γ ey + δ ėy) - b2 tanh(δ ėy)
+    ρ2 = -z̈* + c1 tanh(ρ ez + η ėz) + c2 tanh(η ėz)
+
+(``e = position - reference``).  The paper divides ``ẍ*`` and ``ÿ*`` by ``cos ψ`` of the
+measured yaw; here by ``cos ψ_d = 1``.  The two agree in the paper's runs (the yaw loop keeps
+``ψ ≡ 0`` from ``ψ(0) = ψ̇(0) = 0``), and with the measured ``ψ`` the second derivative ``ρ̈``
+would depend on ``ψ̈``, i.e. on the torque being computed (an algebraic loop).
+
+Thrust (9) ``Ub = m Ū / cos φ`` with the measured roll ``φ``; desired attitude (10).  These
+equal the flatness inverse (26) of the desired acceleration ``a_d = (-ρ1, σ1, -ρ2)`` except for
+the measured ``cos φ`` in (9), so (10) is computed by :func:`flatness_inverse_jet`.
+
+Exact feedforward ``ξ̇_d``, ``ξ̈_d`` for (11), computed in order, without algebraic loop:
+
+1. ``ρ`` from position, velocity and the reference; ``Ū``; ``Ub`` (9);
+2. the plant's acceleration from the measured attitude and this ``Ub`` (eq. 3; no measured
+   acceleration is used);
+3. ``ρ̇`` (needs that acceleration and the reference jerk); ``Ū̇``; ``U̇b`` (needs ``φ̇`` from the
+   body rates);
+4. the plant's jerk ``d/dt[R(-e3)] Ub/m + R(-e3) U̇b/m = R(ω × (-e3)) Ub/m + R(-e3) U̇b/m``;
+5. ``ρ̈`` (needs the jerk and the reference snap);
+6. ``ξ_d, ξ̇_d, ξ̈_d`` by the flatness inverse of ``(a_d, ȧ_d, ä_d)``; ``T`` (11) and ``M`` (12).
+
+The only approximation is the one of the model itself: the plant's acceleration and jerk are
+those of eq. (3) under the commanded ``Ub`` — exact for the project's plant.
+"""
+
+from __future__ import annotations
+
+from math import cos, sin, tanh
+from typing import NamedTuple
+
+from .attitude import attitude_torque
+from .flatness import flatness_inverse_jet
+
+
+class TrackingGains(NamedTuple):
+    """Position-loop gains of eq. (8) (paper: all 1 except ``rho = 2``)."""
+    a1: float = 1.0
+    a2: float = 1.0
+    b1: float = 1.0
+    b2: float = 1.0
+    c1: float = 1.0
+    c2: float = 1.0
+    alpha: float = 1.0
+    beta: float = 1.0
+    gamma: float = 1.0
+    delta: float = 1.0
+    rho: float = 2.0
+    eta: float = 1.0
+
+
+class Model(NamedTuple):
+    """Quadrotor model (paper: ``m = 1``, ``J = diag(0.125, 0.125, 0.25)/4``, ``g = 9.81``)."""
+    m: float = 1.0
+    Jxx: float = 0.125 / 4
+    Jyy: float = 0.125 / 4
+    Jzz: float = 0.25 / 4
+    g: float = 9.81
+
+
+#: The paper's ``D1 = D2 = 5 I`` as row-major 9-tuples.
+PAPER_D = (5.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 5.0)
+
+
+class TrackingOutput(NamedTuple):
+    """Result of :func:`tracking_law`."""
+    Ub: float
+    Mx: float
+    My: float
+    Mz: float
+    phi_d: float
+    theta_d: float
+    psi_d: float
+    dphi_d: float
+    dtheta_d: float
+    dpsi_d: float
+    ddphi_d: float
+    ddtheta_d: float
+    ddpsi_d: float
+    ad_x: float
+    ad_y: float
+    ad_z: float
+    ad_dot_x: float
+    ad_dot_y: float
+    ad_dot_z: float
+    ad_ddot_x: float
+    ad_ddot_y: float
+    ad_ddot_z: float
+
+
+def _tanh_terms(k1: float, k2: float, ga: float, gb: float, e: float, e1: float, e2: float, e3: float):
+    """``k1 tanh(ga e + gb ė) + k2 tanh(gb ė)`` and two time derivatives (``e1 = ė`` ...)."""
+    u = ga * e + gb * e1
+    u1 = ga * e1 + gb * e2
+    u2 = ga * e2 + gb * e3
+    w = gb * e1
+    w1 = gb * e2
+    w2 = gb * e3
+    tu = tanh(u)
+    tw = tanh(w)
+    su = 1.0 - tu * tu
+    sw = 1.0 - tw * tw
+    return (k1 * tu + k2 * tw,
+            k1 * su * u1 + k2 * sw * w1,
+            k1 * su * (u2 - 2.0 * tu * u1 * u1) + k2 * sw * (w2 - 2.0 * tw * w1 * w1))
+
+
+def position_loop(e, ed, k1, k2, ga, gb):
+    """One axis of eq. (8) at value level: ``k1 tanh(ga e + gb ė) + k2 tanh(gb ė)``."""
+    return k1 * tanh(ga * e + gb * ed) + k2 * tanh(gb * ed)
+
+
+def tracking_law(state, ref, gains=TrackingGains(), D1=PAPER_D, D2=PAPER_D, model=Model()) -> TrackingOutput:
+    """Thrust, torques and desired attitude of the tracking controller (eqs. 8-12).
+
+    Parameters
+    ----------
+    state : 12-sequence
+        Own plant state ``x, y, z, vx, vy, vz, phi, theta, psi, p, q, r`` (NED; ``p, q, r`` body rates).
+    ref : 15-sequence
+        Reference position, velocity, acceleration, jerk, snap:
+        ``x_ref, y_ref, z_ref, vx_ref, ..., sz_ref`` (the outputs of the formation reference).
+    gains : TrackingGains or 12-sequence
+        ``a1 a2 b1 b2 c1 c2 alpha beta gamma delta rho eta``.
+    D1, D2 : 9-sequences
+        Attitude-loop gains, row-major.
+    model : Model or 5-sequence
+        ``m, Jxx, Jyy, Jzz, g``.
+    """
+    x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = state
+    (xr, yr, zr, vxr, vyr, vzr, axr, ayr, azr, jxr, jyr, jzr, sxr, syr, szr) = ref
+    a1, a2, b1, b2, c1, c2, alpha, beta, gamma, delta, rho, eta = gains
+    m, Jxx, Jyy, Jzz, g = model
+
+    cf, sf = cos(phi), sin(phi)
+    ct, st = cos(theta), sin(theta)
+    cp, sp = cos(psi), sin(psi)
+    # R(ξ) columns 1, 2 and the thrust direction n = R (0, 0, -1)
+    r1x, r1y, r1z = ct * cp, ct * sp, -st
+    r2x, r2y, r2z = cp * st * sf - cf * sp, cf * cp + st * sf * sp, ct * sf
+    nx, ny, nz = -(cp * st * cf + sf * sp), -(-sf * cp + st * cf * sp), -ct * cf
+
+    ex, ey, ez = x - xr, y - yr, z - zr
+    ex1, ey1, ez1 = vx - vxr, vy - vyr, vz - vzr
+
+    # 1. value level: ρ, Ū, Ub (9)
+    ux = a1 * tanh(alpha * ex + beta * ex1) + a2 * tanh(beta * ex1)
+    uy = b1 * tanh(gamma * ey + delta * ey1) + b2 * tanh(delta * ey1)
+    uz = c1 * tanh(rho * ez + eta * ez1) + c2 * tanh(eta * ez1)
+    rho1 = -axr + ux
+    sig1 = ayr - uy
+    rho2 = -azr + uz
+    G = rho2 + g
+    Nb = (rho1 * rho1 + G * G) ** 0.5          # Ū
+    Ub = m * Nb / cf
+    # 2. the plant's acceleration under this Ub
+    k = Ub / m
+    ax, ay, az = nx * k, ny * k, nz * k + g
+    ex2, ey2, ez2 = ax - axr, ay - ayr, az - azr
+    # 3. first derivatives: ρ̇, Ū̇, U̇b
+    _, ux1, _ = _tanh_terms(a1, a2, alpha, beta, ex, ex1, ex2, 0.0)
+    _, uy1, _ = _tanh_terms(b1, b2, gamma, delta, ey, ey1, ey2, 0.0)
+    _, uz1, _ = _tanh_terms(c1, c2, rho, eta, ez, ez1, ez2, 0.0)
+    rho1_1 = -jxr + ux1
+    sig1_1 = jyr - uy1
+    rho2_1 = -jzr + uz1
+    Nb1 = (rho1 * rho1_1 + G * rho2_1) / Nb
+    dphi = p + (q * sf + r * cf) * st / ct
+    Ub1 = m * (Nb1 + Nb * sf / cf * dphi) / cf
+    # 4. the plant's jerk: R (-q, p, 0) Ub/m + n U̇b/m
+    k1 = Ub1 / m
+    jx = (-q * r1x + p * r2x) * k + nx * k1
+    jy = (-q * r1y + p * r2y) * k + ny * k1
+    jz = (-q * r1z + p * r2z) * k + nz * k1
+    # 5. second derivatives ρ̈
+    _, _, ux2 = _tanh_terms(a1, a2, alpha, beta, ex, ex1, ex2, jx - jxr)
+    _, _, uy2 = _tanh_terms(b1, b2, gamma, delta, ey, ey1, ey2, jy - jyr)
+    _, _, uz2 = _tanh_terms(c1, c2, rho, eta, ez, ez1, ez2, jz - jzr)
+    rho1_2 = -sxr + ux2
+    sig1_2 = syr - uy2
+    rho2_2 = -szr + uz2
+    # 6. ξ_d and derivatives: flatness inverse of a_d = (-ρ1, σ1, -ρ2), ψ_d = 0
+    ad = (-rho1, sig1, -rho2)
+    ad1 = (-rho1_1, sig1_1, -rho2_1)
+    ad2 = (-rho1_2, sig1_2, -rho2_2)
+    (_, _, _, _, _, _, phd, phd1, phd2, thd, thd1, thd2) = flatness_inverse_jet(ad, ad1, ad2, g)
+    Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
+                                 phd, thd, 0.0, phd1, thd1, 0.0, phd2, thd2, 0.0,
+                                 D1, D2, Jxx, Jyy, Jzz)
+    return TrackingOutput(Ub, Mx, My, Mz, phd, thd, 0.0, phd1, thd1, 0.0, phd2, thd2, 0.0,
+                          ad[0], ad[1], ad[2], ad1[0], ad1[1], ad1[2], ad2[0], ad2[1], ad2[2])
