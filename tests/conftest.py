@@ -18,3 +18,11 @@ def artefacts() -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def plant_fmu(artefacts) -> Path:
     return artefacts["QuadPlant.fmu"]
+
+
+@pytest.fixture(scope="session")
+def plant_fmu_only() -> Path:
+    """``QuadPlant.fmu`` built by its own builder alone (does not need the other FMUs)."""
+    from quadfmi.plant_fmu import build_plant_fmu
+
+    return build_plant_fmu(BUILD_DIR / "fmus")
