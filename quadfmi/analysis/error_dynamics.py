@@ -246,19 +246,31 @@ def lyapunov_matrix(A, Q=None) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def region_of_attraction_estimate(P, gains: Mapping[str, Any] | None = None, n_directions: int = 4000,
-                                  n_radii: int = 400, v_max: float = 1.0e3, seed: int = 0,
+def _lyapunov_derivative(X, P, k, ref_acc):
+    """``V' = 2 e' P f(e)`` for columns ``X``, and a mask of the states outside the domain of (13)."""
+    with np.errstate(all="ignore"):
+        _, _, _, _, theta_d, phi_d, *_ = desired_thrust_and_attitude(X[0:3], X[3:6], X[8], k, ref_acc)
+        outside = (np.abs(phi_d + X[6]) >= np.pi / 2) | (np.abs(theta_d + X[7]) >= np.pi / 2)
+        vdot = 2.0 * np.einsum("in,ij,jn->n", X, P, error_dynamics_rhs(X, k, ref_acc))
+    return vdot, outside
+
+
+def region_of_attraction_estimate(P, gains: Mapping[str, Any] | None = None, n_directions: int = 20000,
+                                  n_levels: int = 120, v_max: float = 1.0e3, n_refine: int = 20, seed: int = 0,
                                   ref_acc=(0.0, 0.0, 0.0)) -> dict[str, Any]:
-    """Largest sublevel set ``{e' P e <= c}`` of (13) on which sampled ``V' < 0``.
+    """Largest sublevel set ``{e' P e < c}`` of (13) on which ``V' < 0`` was found everywhere sampled.
 
     Sampling: ``n_directions`` directions ``d`` drawn uniformly on the 12-sphere (normalised
     Gaussian vectors, generator seeded with ``seed``) plus the 24 signed coordinate axes, each
-    scaled so that ``d' P d = 1``; along each, the points ``sqrt(v) d`` for ``n_radii`` values of
-    ``v`` spaced geometrically in ``[v_max * 1e-8, v_max]``. Along a direction the first ``v``
-    where ``V' = 2 e' P f(e) >= 0``, or where the state leaves the domain of (13)
-    (``|phi|, |theta| >= pi/2``: ``T_phi`` and ``L(xi)`` are singular there), bounds ``c``; the
-    estimate is the smallest bound, reduced to the last grid value before it. It is an estimate,
-    not a proof: a sampled level set may still contain points with ``V' >= 0`` between samples.
+    scaled so that ``d' P d = 1``. Along each, ``V`` is scanned on ``n_levels`` values spaced
+    geometrically in ``[v_max * 1e-8, v_max]`` for the first point ``sqrt(v) d`` where
+    ``V' = 2 e' P f(e) >= 0`` or where the state leaves the domain of (13) (``|phi|, |theta| >=
+    pi/2``: ``T_phi`` and ``L(xi)`` are singular there); that crossing is then bisected (40
+    halvings of ``log v``). Refinement: from the ``n_refine`` crossings of lowest ``V``, SLSQP
+    minimises ``V`` subject to ``V' / |e|^2 >= 0`` (normalised so that the origin, where ``V' = 0``,
+    is excluded). ``c`` is the lowest ``V`` found on ``{V' >= 0}``
+    (or outside the domain). It is an estimate, not a proof: a point with ``V' >= 0`` and
+    ``V < c`` may exist between the samples.
 
     Parameters
     ----------
@@ -266,51 +278,68 @@ def region_of_attraction_estimate(P, gains: Mapping[str, Any] | None = None, n_d
         Lyapunov matrix of the linearisation (:func:`lyapunov_matrix`).
     gains : mapping, optional
         Gain set (paper's by default).
-    n_directions, n_radii, v_max, seed :
-        Sampling, as above.
+    n_directions, n_levels, v_max, n_refine, seed :
+        Sampling and refinement, as above.
     ref_acc : sequence of 3
         Constant reference acceleration (hover by default).
 
     Returns
     -------
     dict
-        ``c`` (level), ``limiting_state`` (the sampled state that bounds it, or ``None`` when no
-        sample failed up to ``v_max``), ``n_samples``, and the sampling settings.
+        ``c`` (level), ``limiting_state`` (the state found with ``V = c``, ``V' >= 0``; ``None``
+        when nothing failed up to ``v_max``), ``limiting_reason`` and the sampling settings.
     """
+    from scipy.optimize import minimize
+
     k = make_gains(**(gains or {}))
     P = np.asarray(P, float)
     rng = np.random.default_rng(seed)
-    dirs = rng.standard_normal((12, n_directions))
-    dirs = np.concatenate([dirs, np.eye(12), -np.eye(12)], axis=1)
+    dirs = np.concatenate([rng.standard_normal((12, n_directions)), np.eye(12), -np.eye(12)], axis=1)
     dirs /= np.sqrt(np.einsum("in,ij,jn->n", dirs, P, dirs))  # d' P d = 1
-    levels = np.geomspace(v_max * 1e-8, v_max, n_radii)
-    first_bad = np.full(dirs.shape[1], np.inf)
-    first_state = [None] * dirs.shape[1]
-    for v in levels:  # ascending, so the first failure per direction is kept
-        alive = np.isinf(first_bad)
+    levels = np.geomspace(v_max * 1e-8, v_max, n_levels)
+    n = dirs.shape[1]
+    hi = np.full(n, np.inf)
+    lo = np.zeros(n)
+    prev = 0.0
+    for v in levels:  # ascending: the first failing level per direction is kept
+        alive = np.isinf(hi)
         if not alive.any():
             break
-        X = np.sqrt(v) * dirs[:, alive]
-        with np.errstate(all="ignore"):
-            _, _, _, _, theta_d, phi_d, *_ = desired_thrust_and_attitude(X[0:3], X[3:6], X[8], k, ref_acc)
-            phi, theta = phi_d + X[6], theta_d + X[7]
-            f = error_dynamics_rhs(X, k, ref_acc)
-            vdot = 2.0 * np.einsum("in,ij,jn->n", X, P, f)
-        bad = ~(vdot < 0) | (np.abs(phi) >= np.pi / 2) | (np.abs(theta) >= np.pi / 2)
-        idx = np.flatnonzero(alive)[bad]
-        first_bad[idx] = v
-        for j, col in zip(idx, np.flatnonzero(bad)):
-            first_state[j] = X[:, col]
-    worst = int(np.argmin(first_bad))
-    if np.isinf(first_bad[worst]):
-        c, state = float(v_max), None
-    else:
-        below = levels[levels < first_bad[worst]]
-        c = float(below[-1]) if below.size else 0.0
-        state = first_state[worst]
-    return {"c": c, "limiting_state": None if state is None else [float(s) for s in state],
-            "n_directions": n_directions + 24, "n_radii": n_radii, "v_range": [v_max * 1e-8, v_max],
-            "seed": seed, "n_samples": int((n_directions + 24) * n_radii)}
+        vdot, outside = _lyapunov_derivative(np.sqrt(v) * dirs[:, alive], P, k, ref_acc)
+        idx = np.flatnonzero(alive)[~(vdot < 0) | outside]
+        hi[idx], lo[idx] = v, prev
+        prev = v
+    failed = np.flatnonzero(np.isfinite(hi))
+    result = {"n_directions": n, "n_levels": n_levels, "v_range": [v_max * 1e-8, v_max], "seed": seed,
+              "n_refine": n_refine, "method": "ray sampling + bisection + SLSQP refinement"}
+    if failed.size == 0:
+        return {**result, "c": float(v_max), "limiting_state": None, "limiting_reason": "none up to v_max"}
+    lo_f, hi_f, d_f = np.maximum(lo[failed], levels[0] * 1e-3), hi[failed], dirs[:, failed]
+    for _ in range(40):  # bisection on log v
+        mid = np.sqrt(lo_f * hi_f)
+        vdot, outside = _lyapunov_derivative(np.sqrt(mid) * d_f, P, k, ref_acc)
+        bad = ~(vdot < 0) | outside
+        hi_f = np.where(bad, mid, hi_f)
+        lo_f = np.where(bad, lo_f, mid)
+    best = int(np.argmin(hi_f))
+    c, state = float(hi_f[best]), np.sqrt(hi_f[best]) * d_f[:, best]
+    _, out_best = _lyapunov_derivative(state[:, None], P, k, ref_acc)
+    reason = "leaves the domain (|phi| or |theta| >= pi/2)" if out_best[0] else "V' >= 0"
+
+    def vdot_scalar(e):
+        # V' / |e|^2: the plain V' would admit the origin (V' = 0 there) as a minimiser
+        e = np.asarray(e, float)
+        vd, outside = _lyapunov_derivative(e[:, None], P, k, ref_acc)
+        return float(vd[0]) / max(float(e @ e), 1e-300) if not outside[0] else 1.0
+
+    for j in np.argsort(hi_f)[:n_refine]:
+        x0 = np.sqrt(hi_f[j]) * d_f[:, j]
+        sol = minimize(lambda e: float(e @ P @ e), x0, jac=lambda e: 2.0 * P @ e, method="SLSQP",
+                       constraints=[{"type": "ineq", "fun": vdot_scalar}], options={"maxiter": 200, "ftol": 1e-12})
+        v = float(sol.x @ P @ sol.x)
+        if v < c and vdot_scalar(sol.x) >= 0:
+            c, state, reason = v, sol.x, "V' >= 0 (SLSQP refinement)"
+    return {**result, "c": c, "limiting_state": [float(s) for s in state], "limiting_reason": reason}
 
 
 def damping_table(sys_or_A) -> list[dict[str, float]]:

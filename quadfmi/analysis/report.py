@@ -18,7 +18,7 @@ def _c(z: complex) -> list[float]:
 
 
 def analyse(gains: Mapping[str, Any] | None = None, plant: Mapping[str, Any] | None = None,
-            roa_directions: int = 4000, steps=(1e-3, 1e-2, 0.05, 0.1, 0.2)) -> dict[str, Any]:
+            roa_directions: int = 20000, steps=(1e-3, 1e-2, 0.05, 0.1, 0.2)) -> dict[str, Any]:
     """Stability analysis of eq. (13) and of the sampled-data closed loop for one gain set.
 
     Parameters
@@ -106,7 +106,8 @@ def format_report(result: Mapping[str, Any], label: str = "") -> str:
                      f" residual {ly['residual']:.1e}")
         roa = result["region_of_attraction"]
         lines.append(f"region of attraction estimate: V = e'Pe <= {roa['c']:.4g} (contains the ball |e| <= "
-                     f"{roa['ball_radius']:.4g}); {roa['n_directions']} directions x {roa['n_radii']} levels, seed {roa['seed']}")
+                     f"{roa['ball_radius']:.4g}); {roa['n_directions']} sampled directions x {roa['n_levels']} levels + bisection,"
+                     f" SLSQP refinement from {roa['n_refine']}, seed {roa['seed']}")
     s = result["sampled"]
     lines.append(f"sampled-data loop (plant (3) + tracking law, K from {s['K_source']}, zero-order hold):")
     lines.append("  " + ", ".join(f"rho(h={h:g}) = {r:.4f}" for h, r in s["spectral_radius"]))
