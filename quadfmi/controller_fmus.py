@@ -11,8 +11,11 @@ or the pythonfmu version changed (:func:`quadfmi.build.inputs_digest`).
 from __future__ import annotations
 
 import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import zipfile
 from pathlib import Path
 
 from quadfmi.build import PACKAGE_DIR, inputs_digest, is_up_to_date, record_build
@@ -32,13 +35,62 @@ _OPTIONS = dict(canHandleVariableCommunicationStepSize=True)
 
 _BUNDLE_MODULES = ("quadfmi_laws", "quadfmi_fmubase")
 
+SHIM_SOURCE = FMUS_DIR / "fmi2_status_shim.c"
+#: name of pythonfmu's own library inside a shimmed FMU's binaries/linux64
+INNER_LIBRARY = "pythonfmu-export.so"
+
+
+def _fmi_headers() -> Path:
+    import fmpy
+    return Path(fmpy.__file__).resolve().parent / "c-code"
+
+
+def compile_status_shim(out_dir: Path) -> Path | None:
+    """Compile ``fmi2_status_shim.c`` (linux64); None when no C compiler is available.
+
+    The shim turns pythonfmu's fmi2Fatal for rejected parameters into fmi2Error (see the C file).
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    cc = shutil.which(sysconfig.get_config_var("CC").split()[0] if sysconfig.get_config_var("CC") else "cc") \
+        or shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return None
+    out = Path(out_dir) / "shim.so"
+    cmd = [cc, "-shared", "-fPIC", "-O2", "-Wall", f"-I{_fmi_headers()}",
+           f'-DPYTHONFMU_LIBRARY="{INNER_LIBRARY}"', "-o", str(out), str(SHIM_SOURCE), "-ldl"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    return out
+
+
+def _install_shim(fmu: Path, shim: Path) -> None:
+    """Put the shim in front of pythonfmu's linux64 library inside ``fmu`` (rewrites the zip)."""
+    with zipfile.ZipFile(fmu) as z:
+        items = [(info, z.read(info.filename)) for info in z.infolist()]
+        model_id = None
+        for info, _ in items:
+            parts = info.filename.split("/")
+            if parts[:2] == ["binaries", "linux64"] and parts[-1].endswith(".so"):
+                model_id = parts[-1][:-3]
+    if model_id is None:
+        return
+    tmp = fmu.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for info, data in items:
+            if info.filename == f"binaries/linux64/{model_id}.so":
+                z.writestr(f"binaries/linux64/{INNER_LIBRARY}", data)
+                z.write(shim, f"binaries/linux64/{model_id}.so")
+            else:
+                z.writestr(info, data)
+    tmp.replace(fmu)
+
 
 def _law_files() -> list[Path]:
     return sorted(LAWS_DIR.glob("*.py"))
 
 
 def _inputs(script: Path) -> list[Path]:
-    return [script, FMUS_DIR / "_base.py", Path(__file__).resolve()] + _law_files()
+    return [script, FMUS_DIR / "_base.py", SHIM_SOURCE, Path(__file__).resolve()] + _law_files()
 
 
 def _settings() -> str:
@@ -53,8 +105,12 @@ def _forget_modules(names) -> None:
             del sys.modules[mod]
 
 
-def build_pythonfmu(script: Path, target: Path, extra_files=(), options=None) -> Path:
-    """Build one pythonfmu FMU from ``script`` into ``target``, bundling the laws package."""
+def build_pythonfmu(script: Path, target: Path, extra_files=(), options=None, shim: Path | None = None) -> Path:
+    """Build one pythonfmu FMU from ``script`` into ``target``, bundling the laws package.
+
+    With ``shim`` (from :func:`compile_status_shim`) the linux64 binary is the status shim in front
+    of pythonfmu's library.
+    """
     from pythonfmu import FmuBuilder
 
     script = Path(script)
@@ -78,6 +134,8 @@ def build_pythonfmu(script: Path, target: Path, extra_files=(), options=None) ->
             while str(stage) in sys.path:
                 sys.path.remove(str(stage))
             _forget_modules(_BUNDLE_MODULES + (script.stem,))
+    if shim is not None:
+        _install_shim(Path(built), shim)
     return Path(built)
 
 
@@ -89,15 +147,24 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     out = []
-    for name, script in CONTROLLER_FMUS.items():
-        target = fmu_dir / name
-        digest = inputs_digest(_inputs(script), _settings())
-        if force or not is_up_to_date(target, digest):
-            if verbose:
-                print(f"building {target}")
-            build_pythonfmu(script, target)
-            record_build(target, digest)
-        elif verbose:
-            print(f"{target} is up to date")
-        out.append(target)
+    with tempfile.TemporaryDirectory(prefix="quadfmi_shim_") as tmp:
+        shim = None
+        shim_done = False
+        for name, script in CONTROLLER_FMUS.items():
+            target = fmu_dir / name
+            digest = inputs_digest(_inputs(script), _settings())
+            if force or not is_up_to_date(target, digest):
+                if not shim_done:
+                    shim = compile_status_shim(Path(tmp))
+                    shim_done = True
+                    if shim is None:
+                        print("warning: no C compiler: controller FMUs report bad parameters "
+                              "as fmi2Fatal (pythonfmu's status) instead of fmi2Error", file=sys.stderr)
+                if verbose:
+                    print(f"building {target}")
+                build_pythonfmu(script, target, shim=shim)
+                record_build(target, digest)
+            elif verbose:
+                print(f"{target} is up to date")
+            out.append(target)
     return out

@@ -1,0 +1,282 @@
+/*
+ * fmi2_status_shim.c -- a thin FMI 2.0 Co-Simulation layer in front of pythonfmu's binary.
+ *
+ * pythonfmu 0.7.0 turns every Python exception into fmi2Fatal (and drops the Python instance).
+ * The controller FMUs reject bad parameters in exit_initialization_mode, which FMI 2.0 calls an
+ * fmi2Error (the instance may be reset or freed; other instances are unaffected).  This shim
+ * forwards every FMI call to the pythonfmu library shipped next to it (PYTHONFMU_LIBRARY in the
+ * same binaries/<platform> folder) and changes one thing: when fmi2ExitInitializationMode
+ * returns fmi2Fatal after the Python side logged an "invalid parameter:" error, it returns
+ * fmi2Error, and the instance answers fmi2Error to everything but fmi2Reset/fmi2FreeInstance
+ * until it is reset.  It also makes sure error messages reach the importer's logger even with
+ * loggingOn = fmi2False (pythonfmu drops all messages then): the inner instance always logs, and
+ * the shim forwards below-error messages only when the importer asked for logging.
+ *
+ * No global mutable state except the lazily opened library handle (guarded by dlopen's own
+ * reference counting; opening twice returns the same handle).
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#ifndef PYTHONFMU_LIBRARY
+#define PYTHONFMU_LIBRARY "pythonfmu-export.so"
+#endif
+
+#define PARAM_MARKER "invalid parameter:"
+
+typedef struct {
+    fmi2GetTypesPlatformTYPE *GetTypesPlatform;
+    fmi2GetVersionTYPE *GetVersion;
+    fmi2SetDebugLoggingTYPE *SetDebugLogging;
+    fmi2InstantiateTYPE *Instantiate;
+    fmi2FreeInstanceTYPE *FreeInstance;
+    fmi2SetupExperimentTYPE *SetupExperiment;
+    fmi2EnterInitializationModeTYPE *EnterInitializationMode;
+    fmi2ExitInitializationModeTYPE *ExitInitializationMode;
+    fmi2TerminateTYPE *Terminate;
+    fmi2ResetTYPE *Reset;
+    fmi2GetRealTYPE *GetReal;
+    fmi2GetIntegerTYPE *GetInteger;
+    fmi2GetBooleanTYPE *GetBoolean;
+    fmi2GetStringTYPE *GetString;
+    fmi2SetRealTYPE *SetReal;
+    fmi2SetIntegerTYPE *SetInteger;
+    fmi2SetBooleanTYPE *SetBoolean;
+    fmi2SetStringTYPE *SetString;
+    fmi2GetFMUstateTYPE *GetFMUstate;
+    fmi2SetFMUstateTYPE *SetFMUstate;
+    fmi2FreeFMUstateTYPE *FreeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *SerializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *SerializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *DeSerializeFMUstate;
+    fmi2GetDirectionalDerivativeTYPE *GetDirectionalDerivative;
+    fmi2SetRealInputDerivativesTYPE *SetRealInputDerivatives;
+    fmi2GetRealOutputDerivativesTYPE *GetRealOutputDerivatives;
+    fmi2DoStepTYPE *DoStep;
+    fmi2CancelStepTYPE *CancelStep;
+    fmi2GetStatusTYPE *GetStatus;
+    fmi2GetRealStatusTYPE *GetRealStatus;
+    fmi2GetIntegerStatusTYPE *GetIntegerStatus;
+    fmi2GetBooleanStatusTYPE *GetBooleanStatus;
+    fmi2GetStringStatusTYPE *GetStringStatus;
+} Api;
+
+typedef struct {
+    fmi2Component inner;
+    const Api *api;
+    fmi2CallbackFunctions callbacks;      /* handed to the inner instance */
+    fmi2CallbackLogger userLogger;
+    fmi2ComponentEnvironment userEnv;
+    char *name;
+    int loggingOn;                        /* the importer's wish */
+    int paramError;                       /* an "invalid parameter" error was logged */
+    int failed;                           /* in error state until fmi2Reset */
+} Shim;
+
+static Api api;
+static int apiLoaded = 0;
+
+static int loadApi(void)
+{
+    Dl_info info;
+    char path[4096];
+    char *slash;
+    void *h;
+    if (apiLoaded) return 1;
+    if (!dladdr((void *)&loadApi, &info) || !info.dli_fname) return 0;
+    if (strlen(info.dli_fname) + strlen(PYTHONFMU_LIBRARY) + 2 > sizeof path) return 0;
+    strcpy(path, info.dli_fname);
+    slash = strrchr(path, '/');
+    if (slash) slash[1] = '\0'; else path[0] = '\0';
+    strcat(path, PYTHONFMU_LIBRARY);
+    h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h) return 0;
+#define LOAD(f) if (!(api.f = (fmi2##f##TYPE *)dlsym(h, "fmi2" #f))) return 0;
+    LOAD(GetTypesPlatform) LOAD(GetVersion) LOAD(SetDebugLogging) LOAD(Instantiate)
+    LOAD(FreeInstance) LOAD(SetupExperiment) LOAD(EnterInitializationMode)
+    LOAD(ExitInitializationMode) LOAD(Terminate) LOAD(Reset) LOAD(GetReal) LOAD(GetInteger)
+    LOAD(GetBoolean) LOAD(GetString) LOAD(SetReal) LOAD(SetInteger) LOAD(SetBoolean)
+    LOAD(SetString) LOAD(GetFMUstate) LOAD(SetFMUstate) LOAD(FreeFMUstate)
+    LOAD(SerializedFMUstateSize) LOAD(SerializeFMUstate) LOAD(DeSerializeFMUstate)
+    LOAD(GetDirectionalDerivative) LOAD(SetRealInputDerivatives) LOAD(GetRealOutputDerivatives)
+    LOAD(DoStep) LOAD(CancelStep) LOAD(GetStatus) LOAD(GetRealStatus) LOAD(GetIntegerStatus)
+    LOAD(GetBooleanStatus) LOAD(GetStringStatus)
+#undef LOAD
+    apiLoaded = 1;
+    return 1;
+}
+
+static void shimLogger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
+                       fmi2String category, fmi2String message, ...)
+{
+    Shim *s = (Shim *)env;
+    char buf[4096];
+    va_list ap;
+    va_start(ap, message);
+    vsnprintf(buf, sizeof buf, message ? message : "", ap);
+    va_end(ap);
+    if (status == fmi2Error && strstr(buf, PARAM_MARKER)) s->paramError = 1;
+    /* pythonfmu's own report of the exception that carried the parameter errors */
+    if (status == fmi2Fatal && s->paramError && strstr(buf, "Fatal py exception")) return;
+    if (s->userLogger && (s->loggingOn || status >= fmi2Error))
+        s->userLogger(s->userEnv, instanceName, status, category, "%s", buf);
+}
+
+static fmi2Status refuse(Shim *s, const char *what)
+{
+    if (s->userLogger)
+        s->userLogger(s->userEnv, s->name, fmi2Error, "logStatusError",
+                      "%s: the instance is in the error state (invalid parameters); "
+                      "call fmi2Reset or fmi2FreeInstance", what);
+    return fmi2Error;
+}
+
+#define S ((Shim *)c)
+#define GUARD(what) if (S->failed) return refuse(S, what);
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    Shim *s;
+    if (!loadApi()) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
+                              "logStatusFatal", "cannot load " PYTHONFMU_LIBRARY);
+        return NULL;
+    }
+    s = (Shim *)calloc(1, sizeof(Shim));
+    if (!s) return NULL;
+    s->api = &api;
+    s->name = strdup(instanceName ? instanceName : "");
+    s->loggingOn = loggingOn;
+    if (functions) {
+        s->callbacks = *functions;
+        s->userLogger = functions->logger;
+        s->userEnv = functions->componentEnvironment;
+    }
+    s->callbacks.logger = shimLogger;
+    s->callbacks.componentEnvironment = s;
+    s->inner = api.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->callbacks,
+                               visible, fmi2True);
+    if (!s->inner) {
+        free(s->name);
+        free(s);
+        return NULL;
+    }
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (!c) return;
+    S->api->FreeInstance(S->inner);
+    free(S->name);
+    free(S);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[])
+{
+    S->loggingOn = loggingOn;
+    if (loggingOn) return S->api->SetDebugLogging(S->inner, fmi2True, n, categories);
+    return S->api->SetDebugLogging(S->inner, fmi2True, 0, NULL);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    GUARD("fmi2SetupExperiment")
+    return S->api->SetupExperiment(S->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime);
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    GUARD("fmi2EnterInitializationMode")
+    return S->api->EnterInitializationMode(S->inner);
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    fmi2Status st;
+    GUARD("fmi2ExitInitializationMode")
+    S->paramError = 0;
+    st = S->api->ExitInitializationMode(S->inner);
+    if (st == fmi2Fatal && S->paramError) {
+        S->failed = 1;
+        return fmi2Error;
+    }
+    return st;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) { GUARD("fmi2Terminate") return S->api->Terminate(S->inner); }
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    fmi2Status st = S->api->Reset(S->inner);
+    if (st <= fmi2Warning) {
+        S->failed = 0;
+        S->paramError = 0;
+    }
+    return st;
+}
+
+#define GETSET(Name, T) \
+fmi2Status fmi2##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) \
+{ GUARD("fmi2" #Name) return S->api->Name(S->inner, vr, nvr, value); }
+GETSET(GetReal, fmi2Real)
+GETSET(GetInteger, fmi2Integer)
+GETSET(GetBoolean, fmi2Boolean)
+GETSET(GetString, fmi2String)
+GETSET(SetReal, const fmi2Real)
+GETSET(SetInteger, const fmi2Integer)
+GETSET(SetBoolean, const fmi2Boolean)
+GETSET(SetString, const fmi2String)
+#undef GETSET
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+{ GUARD("fmi2GetFMUstate") return S->api->GetFMUstate(S->inner, state); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+{ GUARD("fmi2SetFMUstate") return S->api->SetFMUstate(S->inner, state); }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+{ return S->api->FreeFMUstate(S->inner, state); }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+{ GUARD("fmi2SerializedFMUstateSize") return S->api->SerializedFMUstateSize(S->inner, state, size); }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
+{ GUARD("fmi2SerializeFMUstate") return S->api->SerializeFMUstate(S->inner, state, bytes, size); }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
+{ GUARD("fmi2DeSerializeFMUstate") return S->api->DeSerializeFMUstate(S->inner, bytes, size, state); }
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vu[], size_t nu,
+                                        const fmi2ValueReference vk[], size_t nk,
+                                        const fmi2Real dvk[], fmi2Real dvu[])
+{ GUARD("fmi2GetDirectionalDerivative") return S->api->GetDirectionalDerivative(S->inner, vu, nu, vk, nk, dvk, dvu); }
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{ GUARD("fmi2SetRealInputDerivatives") return S->api->SetRealInputDerivatives(S->inner, vr, nvr, order, value); }
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{ GUARD("fmi2GetRealOutputDerivatives") return S->api->GetRealOutputDerivatives(S->inner, vr, nvr, order, value); }
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{ GUARD("fmi2DoStep") return S->api->DoStep(S->inner, t, h, noSetPrior); }
+fmi2Status fmi2CancelStep(fmi2Component c) { GUARD("fmi2CancelStep") return S->api->CancelStep(S->inner); }
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{ GUARD("fmi2GetStatus") return S->api->GetStatus(S->inner, s, value); }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{ GUARD("fmi2GetRealStatus") return S->api->GetRealStatus(S->inner, s, value); }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{ GUARD("fmi2GetIntegerStatus") return S->api->GetIntegerStatus(S->inner, s, value); }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{ GUARD("fmi2GetBooleanStatus") return S->api->GetBooleanStatus(S->inner, s, value); }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{ GUARD("fmi2GetStringStatus") return S->api->GetStringStatus(S->inner, s, value); }
