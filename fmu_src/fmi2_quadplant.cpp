@@ -154,8 +154,10 @@ bool check_type(Instance* c, const char* fn, fmi2Type type) {
     if (!check_mode(c, fn, allowed)) return fmi2Error
 
 #define ENTER_TYPED(fn, allowed, type)                            \
-    ENTER(fn, allowed);                                           \
-    if (!check_type(c, fn, type)) return fmi2Error
+    Instance* c = static_cast<Instance*>(component);              \
+    if (!c) return fmi2Error;                                     \
+    if (!check_type(c, fn, type)) return fmi2Error;               \
+    if (!check_mode(c, fn, allowed)) return fmi2Error
 
 bool check_array(Instance* c, const char* fn, const void* vr, std::size_t nvr, const void* value) {
     if (nvr > 0 && (vr == nullptr || value == nullptr)) {
