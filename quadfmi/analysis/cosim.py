@@ -111,7 +111,8 @@ def cosimulate_hover(archive: Path | str, initial_offset, step: float, stop_time
         if name in ("m", "g", "Jxx", "Jyy", "Jzz"):
             start[f"{QUAD}_plant.{name}"] = float(v)
     n = round(stop_time / step)
-    result = simulate(Path(archive), parameter_set="hover", stop_time=n * step, step=step, start_values=start)
+    result = simulate(Path(archive), parameter_set="hover", stop_time=n * step, step=step, start_values=start,
+                      output_interval=step)
     state = np.stack([result[f"{QUAD}_plant.{v}"] for v in _STATE])
     reference = np.stack([result[f"{QUAD}_reference.{v}"] for v in _REFERENCE])
     return {"time": result["time"], "state": state, "reference": reference, "result": result}
