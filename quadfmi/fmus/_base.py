@@ -52,6 +52,9 @@ class FastSlave(Fmi2Slave):
         self._kind = []       # "r", "i", "b" by value reference
         self._units = {}
         self._outputs = []
+        self._inputs = set()
+        self._in_vrs = self._out_vrs = None
+        self._in_rng = self._out_rng = None
 
     # -- declaration -------------------------------------------------------------------------
     def _add(self, cls, kind, name, start, causality, variability, initial=None, unit=None,
@@ -69,6 +72,9 @@ class FastSlave(Fmi2Slave):
             self._units[name] = unit
         if causality == Fmi2Causality.output:
             self._outputs.append(vr)
+        elif causality == Fmi2Causality.input:
+            self._inputs.add(vr)
+        self._batches()
         return vr
 
     def real_parameter(self, name, start, unit=None, description=None):
@@ -96,7 +102,21 @@ class FastSlave(Fmi2Slave):
                          Fmi2Variability.discrete, None, None, description)
 
     # -- fast access (value references are list indices) -------------------------------------
+    def _batches(self):
+        """Value references of all Real inputs / Real outputs, and their ranges when contiguous."""
+        kind = self._kind
+        ins = [i for i, k in enumerate(kind) if k == "r" and i in self._inputs]
+        outs = [i for i in self._outputs if kind[i] == "r"]
+        def rng(vrs):
+            return (vrs[0], vrs[-1] + 1) if vrs and vrs == list(range(vrs[0], vrs[-1] + 1)) else None
+        self._in_vrs, self._in_rng = ins, rng(ins)
+        self._out_vrs, self._out_rng = outs, rng(outs)
+
     def get_real(self, vrs):
+        # fast path: the master's one batched call for all Real outputs
+        if vrs == self._out_vrs and self._out_rng is not None:
+            a, b = self._out_rng
+            return self._v[a:b]
         v, kind = self._v, self._kind
         out = [v[i] for i in vrs]
         for i in vrs:
@@ -105,6 +125,11 @@ class FastSlave(Fmi2Slave):
         return out
 
     def set_real(self, vrs, values):
+        # fast path: the master's one batched call for all Real inputs
+        if vrs == self._in_vrs and self._in_rng is not None:
+            a, b = self._in_rng
+            self._v[a:b] = values
+            return
         v, kind = self._v, self._kind
         for i, x in zip(vrs, values):
             if kind[i] != "r":

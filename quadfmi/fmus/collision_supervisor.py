@@ -63,10 +63,11 @@ class CollisionSupervisor(FastSlave):
         self._out0 = len(self._v)
         for name, unit in (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m")):
             self.real_output(name, unit)
-        self.boolean_output("active", "evasion law in force")
         self.real_output("distance", "m", "distance to the nearest enabled neighbour (inf if none)")
         for name in ("a_cmd_x", "a_cmd_y", "a_cmd_z"):
             self.real_output(name, "m/s2", "commanded acceleration (a_d when inactive)")
+        # last, so that the Real outputs are one contiguous batch
+        self.boolean_output("active", "evasion law in force")
         self._par = None
 
     def exit_initialization_mode(self):
@@ -88,8 +89,8 @@ class CollisionSupervisor(FastSlave):
         res = supervisor_law(v[0:12], v[12:16], v[16:19], v[19:22], v[22:25],
                              [v[s:s + 9] for s in slots], d_star, k1, k2, D1, D2, model, enabled)
         o = self._out0
-        # Ub, Mx, My, Mz, active, distance, a_cmd_x, a_cmd_y, a_cmd_z
-        v[o:o + 9] = (res[2], res[3], res[4], res[5], res[0], res[1], res[6], res[7], res[8])
+        # Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active
+        v[o:o + 9] = (res[2], res[3], res[4], res[5], res[1], res[6], res[7], res[8], res[0])
 
     def do_step(self, current_time, step_size):
         self._update()

@@ -14,12 +14,14 @@ except ModuleNotFoundError as exc:  # running from the source tree
     BUNDLED = False
 if BUNDLED:
     from quadfmi_laws.params import GAIN_NAMES, check_tracking_parameters
-    from quadfmi_laws.tracking import tracking_law
+    from quadfmi_laws.tracking import tracking_values
     from quadfmi_fmubase import STATE, FastSlave, declare_attitude_gains, declare_model
 else:
     from quadfmi.laws.params import GAIN_NAMES, check_tracking_parameters
-    from quadfmi.laws.tracking import tracking_law
+    from quadfmi.laws.tracking import tracking_values
     from quadfmi.fmus._base import STATE, FastSlave, declare_attitude_gains, declare_model
+
+from operator import itemgetter
 
 REFERENCE = (("x_ref", "m"), ("y_ref", "m"), ("z_ref", "m"),
              ("vx_ref", "m/s"), ("vy_ref", "m/s"), ("vz_ref", "m/s"),
@@ -36,7 +38,7 @@ OUTPUTS = (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m"),
            ("ad_dot_x", "m/s3"), ("ad_dot_y", "m/s3"), ("ad_dot_z", "m/s3"),
            ("ad_ddot_x", "m/s4"), ("ad_ddot_y", "m/s4"), ("ad_ddot_z", "m/s4"))
 # TrackingOutput fields copied to the outputs, in the order of OUTPUTS
-_PICK = (0, 1, 2, 3, 4, 5, 6, 13, 14, 15, 16, 17, 18, 19, 20, 21)
+_PICK = itemgetter(0, 1, 2, 3, 4, 5, 6, 13, 14, 15, 16, 17, 18, 19, 20, 21)
 
 
 class TrackingController(FastSlave):
@@ -78,9 +80,8 @@ class TrackingController(FastSlave):
     def _update(self):
         v = self._v
         gains, D1, D2, model = self._par
-        res = tracking_law(v[0:12], v[12:27], gains, D1, D2, model)
         o = self._out0
-        v[o:o + 16] = [res[i] for i in _PICK]
+        v[o:o + 16] = _PICK(tracking_values(v[0:12], v[12:27], gains, D1, D2, model))
 
     def do_step(self, current_time, step_size):
         self._update()

@@ -20,7 +20,7 @@ from .params import (GAIN_NAMES, check_model, check_spd, check_supervisor_parame
 from .reference import (CIRCLE, FIGURE_EIGHT, LINE, PathParameters, check_path_parameters,
                         heading_jet, path_jet, slot_reference, tangent_jet, unit_tangent_jet)
 from .supervisor import SupervisorOutput, avoidance_acceleration, nearest_distance, supervisor_law
-from .tracking import PAPER_D, Model, TrackingGains, TrackingOutput, tracking_law
+from .tracking import PAPER_D, Model, TrackingGains, TrackingOutput, tracking_law, tracking_values
 
 __all__ = [
     "attitude_torque", "body_rates", "euler_rates",
@@ -31,5 +31,5 @@ __all__ = [
     "CIRCLE", "FIGURE_EIGHT", "LINE", "PathParameters", "check_path_parameters", "heading_jet",
     "path_jet", "slot_reference", "tangent_jet", "unit_tangent_jet",
     "SupervisorOutput", "avoidance_acceleration", "nearest_distance", "supervisor_law",
-    "PAPER_D", "Model", "TrackingGains", "TrackingOutput", "tracking_law",
+    "PAPER_D", "Model", "TrackingGains", "TrackingOutput", "tracking_law", "tracking_values",
 ]

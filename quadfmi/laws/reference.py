@@ -108,6 +108,32 @@ def unit_tangent_jet(vx, vy, n: int = 4):
     return ux, uy
 
 
+def unit_tangent_jet4(vx, vy):
+    """:func:`unit_tangent_jet` for ``n = 4``, unrolled (``u = v w`` with ``w = |v|^-1``)."""
+    x0, x1, x2, x3, x4 = vx[0], vx[1], vx[2], vx[3], vx[4]
+    y0, y1, y2, y3, y4 = vy[0], vy[1], vy[2], vy[3], vy[4]
+    g0 = x0 * x0 + y0 * y0
+    g1 = 2.0 * (x0 * x1 + y0 * y1)
+    g2 = 2.0 * (x0 * x2 + x1 * x1 + y0 * y2 + y1 * y1)
+    g3 = 2.0 * (x0 * x3 + 3.0 * x1 * x2 + y0 * y3 + 3.0 * y1 * y2)
+    g4 = 2.0 * (x0 * x4 + 4.0 * x1 * x3 + 3.0 * x2 * x2 + y0 * y4 + 4.0 * y1 * y3 + 3.0 * y2 * y2)
+    # w = g^a, a = -1/2:  g w' = a g' w, differentiated k times
+    a = -0.5
+    f0 = 1.0 / sqrt(g0)
+    f1 = a * g1 * f0 / g0
+    f2 = (a * (g1 * f1 + g2 * f0) - g1 * f1) / g0
+    f3 = (a * (g1 * f2 + 2.0 * g2 * f1 + g3 * f0) - (2.0 * g1 * f2 + g2 * f1)) / g0
+    f4 = (a * (g1 * f3 + 3.0 * g2 * f2 + 3.0 * g3 * f1 + g4 * f0)
+          - (3.0 * g1 * f3 + 3.0 * g2 * f2 + g3 * f1)) / g0
+    ux = [x0 * f0, x1 * f0 + x0 * f1, x2 * f0 + 2.0 * x1 * f1 + x0 * f2,
+          x3 * f0 + 3.0 * (x2 * f1 + x1 * f2) + x0 * f3,
+          x4 * f0 + 4.0 * (x3 * f1 + x1 * f3) + 6.0 * x2 * f2 + x0 * f4]
+    uy = [y0 * f0, y1 * f0 + y0 * f1, y2 * f0 + 2.0 * y1 * f1 + y0 * f2,
+          y3 * f0 + 3.0 * (y2 * f1 + y1 * f2) + y0 * f3,
+          y4 * f0 + 4.0 * (y3 * f1 + y1 * f3) + 6.0 * y2 * f2 + y0 * f4]
+    return ux, uy
+
+
 def tangent_jet(pp: PathParameters, t: float, X=None, Y=None):
     """Unit tangent ``(cos η, sin η)`` of the path and its derivatives to order 4."""
     if pp.path == CIRCLE:
@@ -124,7 +150,7 @@ def tangent_jet(pp: PathParameters, t: float, X=None, Y=None):
         return ux, uy
     if X is None:
         X, Y, _ = path_jet(pp, t)
-    return unit_tangent_jet(X[1:], Y[1:], 4)
+    return unit_tangent_jet4(X[1:], Y[1:])
 
 
 def heading_jet(ux, uy):

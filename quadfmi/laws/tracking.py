@@ -133,6 +133,11 @@ def tracking_law(state, ref, gains=TrackingGains(), D1=PAPER_D, D2=PAPER_D, mode
     model : Model or 5-sequence
         ``m, Jxx, Jyy, Jzz, g``.
     """
+    return TrackingOutput._make(tracking_values(state, ref, gains, D1, D2, model))
+
+
+def tracking_values(state, ref, gains=TrackingGains(), D1=PAPER_D, D2=PAPER_D, model=Model()) -> tuple:
+    """:func:`tracking_law` as a plain tuple in the field order of :class:`TrackingOutput` (faster)."""
     x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = state
     (xr, yr, zr, vxr, vyr, vzr, axr, ayr, azr, jxr, jyr, jzr, sxr, syr, szr) = ref
     a1, a2, b1, b2, c1, c2, alpha, beta, gamma, delta, rho, eta = gains
@@ -144,47 +149,57 @@ def tracking_law(state, ref, gains=TrackingGains(), D1=PAPER_D, D2=PAPER_D, mode
     # R(ξ) columns 1, 2 and the thrust direction n = R (0, 0, -1)
     r1x, r1y, r1z = ct * cp, ct * sp, -st
     r2x, r2y, r2z = cp * st * sf - cf * sp, cf * cp + st * sf * sp, ct * sf
-    nx, ny, nz = -(cp * st * cf + sf * sp), -(-sf * cp + st * cf * sp), -ct * cf
+    nx, ny, nz = -(cp * st * cf + sf * sp), sf * cp - st * cf * sp, -ct * cf
 
     ex, ey, ez = x - xr, y - yr, z - zr
     ex1, ey1, ez1 = vx - vxr, vy - vyr, vz - vzr
 
-    # 1. value level: ρ, Ū, Ub (9)
-    ux = a1 * tanh(alpha * ex + beta * ex1) + a2 * tanh(beta * ex1)
-    uy = b1 * tanh(gamma * ey + delta * ey1) + b2 * tanh(delta * ey1)
-    uz = c1 * tanh(rho * ez + eta * ez1) + c2 * tanh(eta * ez1)
-    rho1 = -axr + ux
-    sig1 = ayr - uy
-    rho2 = -azr + uz
+    # 1. value level: ρ, Ū, Ub (9).  Per axis k1 tanh(u) + k2 tanh(w), u = ga e + gb ė, w = gb ė
+    Tux = tanh(alpha * ex + beta * ex1)
+    Twx = tanh(beta * ex1)
+    Tuy = tanh(gamma * ey + delta * ey1)
+    Twy = tanh(delta * ey1)
+    Tuz = tanh(rho * ez + eta * ez1)
+    Twz = tanh(eta * ez1)
+    rho1 = -axr + a1 * Tux + a2 * Twx
+    sig1 = ayr - b1 * Tuy - b2 * Twy
+    rho2 = -azr + c1 * Tuz + c2 * Twz
     G = rho2 + g
     Nb = (rho1 * rho1 + G * G) ** 0.5          # Ū
     Ub = m * Nb / cf
     # 2. the plant's acceleration under this Ub
     k = Ub / m
-    ax, ay, az = nx * k, ny * k, nz * k + g
-    ex2, ey2, ez2 = ax - axr, ay - ayr, az - azr
-    # 3. first derivatives: ρ̇, Ū̇, U̇b
-    _, ux1, _ = _tanh_terms(a1, a2, alpha, beta, ex, ex1, ex2, 0.0)
-    _, uy1, _ = _tanh_terms(b1, b2, gamma, delta, ey, ey1, ey2, 0.0)
-    _, uz1, _ = _tanh_terms(c1, c2, rho, eta, ez, ez1, ez2, 0.0)
-    rho1_1 = -jxr + ux1
-    sig1_1 = jyr - uy1
-    rho2_1 = -jzr + uz1
+    ex2 = nx * k - axr
+    ey2 = ny * k - ayr
+    ez2 = nz * k + g - azr
+    # 3. first derivatives: ρ̇, Ū̇, U̇b  (d/dt tanh u = (1 - tanh² u) u̇)
+    Sux, Swx = 1.0 - Tux * Tux, 1.0 - Twx * Twx
+    Suy, Swy = 1.0 - Tuy * Tuy, 1.0 - Twy * Twy
+    Suz, Swz = 1.0 - Tuz * Tuz, 1.0 - Twz * Twz
+    ux1, wx1 = alpha * ex1 + beta * ex2, beta * ex2
+    uy1, wy1 = gamma * ey1 + delta * ey2, delta * ey2
+    uz1, wz1 = rho * ez1 + eta * ez2, eta * ez2
+    rho1_1 = -jxr + a1 * Sux * ux1 + a2 * Swx * wx1
+    sig1_1 = jyr - b1 * Suy * uy1 - b2 * Swy * wy1
+    rho2_1 = -jzr + c1 * Suz * uz1 + c2 * Swz * wz1
     Nb1 = (rho1 * rho1_1 + G * rho2_1) / Nb
     dphi = p + (q * sf + r * cf) * st / ct
     Ub1 = m * (Nb1 + Nb * sf / cf * dphi) / cf
     # 4. the plant's jerk: R (-q, p, 0) Ub/m + n U̇b/m
     k1 = Ub1 / m
-    jx = (-q * r1x + p * r2x) * k + nx * k1
-    jy = (-q * r1y + p * r2y) * k + ny * k1
-    jz = (-q * r1z + p * r2z) * k + nz * k1
-    # 5. second derivatives ρ̈
-    _, _, ux2 = _tanh_terms(a1, a2, alpha, beta, ex, ex1, ex2, jx - jxr)
-    _, _, uy2 = _tanh_terms(b1, b2, gamma, delta, ey, ey1, ey2, jy - jyr)
-    _, _, uz2 = _tanh_terms(c1, c2, rho, eta, ez, ez1, ez2, jz - jzr)
-    rho1_2 = -sxr + ux2
-    sig1_2 = syr - uy2
-    rho2_2 = -szr + uz2
+    ex3 = (-q * r1x + p * r2x) * k + nx * k1 - jxr
+    ey3 = (-q * r1y + p * r2y) * k + ny * k1 - jyr
+    ez3 = (-q * r1z + p * r2z) * k + nz * k1 - jzr
+    # 5. second derivatives ρ̈  (d²/dt² tanh u = (1 - tanh² u)(ü - 2 tanh u u̇²))
+    ux2, wx2 = alpha * ex2 + beta * ex3, beta * ex3
+    uy2, wy2 = gamma * ey2 + delta * ey3, delta * ey3
+    uz2, wz2 = rho * ez2 + eta * ez3, eta * ez3
+    rho1_2 = (-sxr + a1 * Sux * (ux2 - 2.0 * Tux * ux1 * ux1)
+              + a2 * Swx * (wx2 - 2.0 * Twx * wx1 * wx1))
+    sig1_2 = (syr - b1 * Suy * (uy2 - 2.0 * Tuy * uy1 * uy1)
+              - b2 * Swy * (wy2 - 2.0 * Twy * wy1 * wy1))
+    rho2_2 = (-szr + c1 * Suz * (uz2 - 2.0 * Tuz * uz1 * uz1)
+              + c2 * Swz * (wz2 - 2.0 * Twz * wz1 * wz1))
     # 6. ξ_d and derivatives: flatness inverse of a_d = (-ρ1, σ1, -ρ2), ψ_d = 0
     ad = (-rho1, sig1, -rho2)
     ad1 = (-rho1_1, sig1_1, -rho2_1)
@@ -193,5 +208,5 @@ def tracking_law(state, ref, gains=TrackingGains(), D1=PAPER_D, D2=PAPER_D, mode
     Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
                                  phd, thd, 0.0, phd1, thd1, 0.0, phd2, thd2, 0.0,
                                  D1, D2, Jxx, Jyy, Jzz)
-    return TrackingOutput(Ub, Mx, My, Mz, phd, thd, 0.0, phd1, thd1, 0.0, phd2, thd2, 0.0,
-                          ad[0], ad[1], ad[2], ad1[0], ad1[1], ad1[2], ad2[0], ad2[1], ad2[2])
+    return (Ub, Mx, My, Mz, phd, thd, 0.0, phd1, thd1, 0.0, phd2, thd2, 0.0,
+            ad[0], ad[1], ad[2], ad1[0], ad1[1], ad1[2], ad2[0], ad2[1], ad2[2])

@@ -1,0 +1,188 @@
+"""Benchmark: the per-step cost of each controller FMU through fmpy, against a trivial pythonfmu FMU.
+
+The trivial FMU (one Real input copied to one Real output, a plain pythonfmu ``Fmi2Slave``) is
+built in this run into a temporary folder and timed in the same process, interleaved with the
+controller FMUs, so the ratios hold on a shared, noisy machine even when absolute times drift.
+
+    python bench/bench_controllers.py [--steps 20000] [--repeat 5] [--out build]
+
+For each FMU it reports the median over ``--repeat`` runs of
+
+* ``doStep``: one ``fmi2DoStep`` call (h = 1 ms);
+* ``step``: what a master pays per communication step: one batched ``fmi2SetReal`` of all
+  inputs, ``fmi2DoStep``, one batched ``fmi2GetReal`` of all outputs;
+
+in microseconds and as ratios to the trivial FMU's.  The inputs are those of a quad converging
+to the paper's follower-1 slot (the supervisor is timed once inactive and once active, with a
+neighbour inside ``d*``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without install
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from quadfmi.build import PROJECT_DIR
+from quadfmi.controller_fmus import build_controller_fmus, build_pythonfmu
+from quadfmi.laws import PathParameters, slot_reference, tracking_law
+
+TRIVIAL_SOURCE = '''
+from pythonfmu import Fmi2Slave, Fmi2Causality, Real
+
+
+class Trivial(Fmi2Slave):
+    """One input copied to one output."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u = 0.0
+        self.y = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        self.y = self.u
+        return True
+'''
+
+STATE = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
+REF = ["x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "ax_ref", "ay_ref", "az_ref",
+       "jx_ref", "jy_ref", "jz_ref", "sx_ref", "sy_ref", "sz_ref"]
+
+
+def build_trivial(out_dir: Path) -> Path:
+    from pythonfmu import FmuBuilder
+    script = out_dir / "trivial_src" / "trivial.py"
+    script.parent.mkdir(parents=True, exist_ok=True)
+    script.write_text(TRIVIAL_SOURCE)
+    return Path(FmuBuilder.build_FMU(script, dest=out_dir / "Trivial.fmu"))
+
+
+class Instance:
+    def __init__(self, path: Path, name: str, params=None, bools=None, inputs=None):
+        md = read_model_description(path)
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        if params:
+            self.fmu.setReal([self.vr[k] for k in params], list(params.values()))
+        if bools:
+            self.fmu.setBoolean([self.vr[k] for k in bools], list(bools.values()))
+        self.inputs = [v.valueReference for v in md.modelVariables
+                       if v.causality == "input" and v.type == "Real"]
+        self.outputs = [v.valueReference for v in md.modelVariables
+                        if v.causality == "output" and v.type == "Real"]
+        names = {v.valueReference: v.name for v in md.modelVariables if v.type == "Real"}
+        self.values = [float((inputs or {}).get(names[vr], 0.0)) for vr in self.inputs]
+        self.fmu.setReal(self.inputs, self.values)
+        self.fmu.exitInitializationMode()
+
+    def time(self, steps: int, h: float = 1e-3):
+        fmu, ins, outs, vals = self.fmu, self.inputs, self.outputs, self.values
+        t0 = time.perf_counter()
+        for k in range(steps):
+            fmu.doStep(k * h, h)
+        t_do = (time.perf_counter() - t0) / steps
+        t0 = time.perf_counter()
+        for k in range(steps):
+            fmu.setReal(ins, vals)
+            fmu.doStep(k * h, h)
+            fmu.getReal(outs)
+        t_step = (time.perf_counter() - t0) / steps
+        return t_do, t_step
+
+    def free(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--out", default=str(PROJECT_DIR / "build"))
+    args = ap.parse_args(argv)
+
+    fmus = {p.name: p for p in build_controller_fmus(Path(args.out) / "fmus")}
+    ref = slot_reference(PathParameters(), 0.0, -1.0, 1.0)
+    state = dict(zip(STATE, (12.0, 2.0, -5.0, 0.1, -0.2, 0.0, 0.02, -0.03, 0.0, 0.1, 0.05, 0.0)))
+    refs = dict(zip(REF, ref[:15]))
+    track = tracking_law(list(state.values()), ref[:15])
+    cmd = dict(Ub_cmd=track.Ub, Mx_cmd=track.Mx, My_cmd=track.My, Mz_cmd=track.Mz,
+               ad_x=track.ad_x, ad_y=track.ad_y, ad_z=track.ad_z,
+               ad_dot_x=track.ad_dot_x, ad_dot_y=track.ad_dot_y, ad_dot_z=track.ad_dot_z,
+               ad_ddot_x=track.ad_ddot_x, ad_ddot_y=track.ad_ddot_y, ad_ddot_z=track.ad_ddot_z)
+    far = dict(n1_x=30.0, n1_y=2.0, n1_z=-5.0, n2_x=-30.0, n2_y=2.0, n2_z=-5.0)
+    near = dict(n1_x=12.8, n1_y=2.5, n1_z=-5.0, n1_vx=-0.5, n2_x=-30.0, n2_y=2.0, n2_z=-5.0)
+    with tempfile.TemporaryDirectory(prefix="quadfmi_bench_") as tmp:
+        trivial = build_trivial(Path(tmp))
+        cases = {
+            "Trivial (1 in -> 1 out)": lambda: Instance(trivial, "trivial"),
+            "FormationReference": lambda: Instance(fmus["FormationReference.fmu"], "ref",
+                                                   params=dict(offset_x=-1.0, offset_y=1.0)),
+            "FormationReference, figure-eight": lambda: Instance(
+                fmus["FormationReference.fmu"], "ref8", params=dict(offset_x=-1.0, offset_y=1.0)),
+            "TrackingController": lambda: Instance(fmus["TrackingController.fmu"], "ctl",
+                                                   inputs={**state, **refs}),
+            "CollisionSupervisor, inactive": lambda: Instance(
+                fmus["CollisionSupervisor.fmu"], "sup", inputs={**state, **cmd, **far}),
+            "CollisionSupervisor, active": lambda: Instance(
+                fmus["CollisionSupervisor.fmu"], "sup2", inputs={**state, **cmd, **near}),
+        }
+        instances = {name: make() for name, make in cases.items()}
+        # the figure-eight path is an Integer parameter: set it through a fresh instance
+        fig = instances["FormationReference, figure-eight"]
+        fig.free()
+        md = read_model_description(fmus["FormationReference.fmu"])
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        fig.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmus["FormationReference.fmu"]),
+                            modelIdentifier="FormationReference", instanceName="ref8b")
+        fig.fmu.instantiate()
+        fig.fmu.setupExperiment(startTime=0.0)
+        fig.fmu.enterInitializationMode()
+        fig.fmu.setInteger([vr["path"]], [2])
+        fig.fmu.setReal([vr["offset_x"], vr["offset_y"]], [-1.0, 1.0])
+        fig.fmu.exitInitializationMode()
+
+        sup = instances["CollisionSupervisor, active"]
+        active_vr = read_model_description(fmus["CollisionSupervisor.fmu"])
+        active_vr = {v.name: v.valueReference for v in active_vr.modelVariables}["active"]
+        sup.fmu.doStep(0.0, 1e-3)
+        if not sup.fmu.getBoolean([active_vr])[0]:
+            print("warning: the 'active' supervisor case is not active", file=sys.stderr)
+
+        samples = {name: ([], []) for name in cases}
+        for _ in range(args.repeat):
+            for name, inst in instances.items():     # interleaved: drift hits all alike
+                t_do, t_step = inst.time(args.steps)
+                samples[name][0].append(t_do)
+                samples[name][1].append(t_step)
+        for inst in instances.values():
+            inst.free()
+
+    med = {name: (statistics.median(a), statistics.median(b)) for name, (a, b) in samples.items()}
+    base_do, base_step = med["Trivial (1 in -> 1 out)"]
+    print(f"python {sys.version.split()[0]}, {args.steps} steps x {args.repeat} repeats, h = 1 ms, medians")
+    print(f"{'FMU':36s} {'in/out':>7s} {'doStep us':>10s} {'ratio':>6s} {'step us':>9s} {'ratio':>6s}")
+    for name, (t_do, t_step) in med.items():
+        inst = instances[name]
+        io = f"{len(inst.inputs)}/{len(inst.outputs)}"
+        print(f"{name:36s} {io:>7s} {t_do * 1e6:10.2f} {t_do / base_do:6.2f} "
+              f"{t_step * 1e6:9.2f} {t_step / base_step:6.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
