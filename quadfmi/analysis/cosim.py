@@ -1,10 +1,12 @@
-"""One quad's FMUs co-simulated about hover, to compare with the linear analysis.
+"""One quad's FMUs co-simulated about a constant-velocity reference, to compare with the analysis.
 
 The system is a one-quad formation (reference, tracking controller, supervisor, plant: the same
-FMUs and wiring as ``ssp/arrowhead``, written with :mod:`quadfmi.ssp`) whose leader path is a
-circle of radius 0 and angular rate 0: the reference is the constant point
-``(center_x, center_y, altitude)`` with zero velocity, acceleration, jerk and snap (hover). It
-is run by the project's master, :func:`quadfmi.master.simulate`.
+FMUs and wiring as ``ssp/arrowhead``, written with :mod:`quadfmi.ssp`) whose leader path is the
+reference FMU's straight line (``path = 1``) at constant velocity :data:`REFERENCE_VELOCITY`:
+zero reference acceleration, jerk and snap. That is the analysis' operating point: eq. (3) has no
+velocity-dependent term, so the linearisation about constant velocity is the one about hover
+(the reference FMU rejects a circle of radius 0, a path at rest has no tangent). It is run by
+the project's master, :func:`quadfmi.master.simulate`.
 """
 
 from __future__ import annotations
@@ -20,8 +22,9 @@ import numpy as np
 from quadfmi.analysis import error_dynamics as ed
 from quadfmi.analysis.gains import make_gains
 
-#: Hover point of the one-quad system (NED; 5 m above ground as in the paper).
-HOVER_POSITION = (0.0, 0.0, -5.0)
+#: Reference position at t = 0 (NED; 5 m above ground as in the paper) and its constant velocity.
+REFERENCE_START = (0.0, 0.0, -5.0)
+REFERENCE_VELOCITY = (1.0, 0.5, 0.0)
 _STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 _REFERENCE = ("x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "ax_ref", "ay_ref", "az_ref",
               "jx_ref", "jy_ref", "jz_ref", "sx_ref", "sy_ref", "sz_ref")
@@ -44,7 +47,7 @@ def _flat_gains(k: Mapping[str, Any]) -> dict[str, float]:
 
 
 def hover_ssp(fmu_dir: Path | str, folder: Path | str, gains: Mapping[str, Any] | None = None) -> Path:
-    """Write and pack the one-quad hover system; return the ``.ssp`` archive.
+    """Write and pack the one-quad constant-velocity system; return the ``.ssp`` archive.
 
     Parameters
     ----------
@@ -65,10 +68,10 @@ def hover_ssp(fmu_dir: Path | str, folder: Path | str, gains: Mapping[str, Any] 
     k = make_gains(**dict(gains or {}))
     formation = Formation(
         name="hover", description="one quad about a hover reference (stability analysis)",
-        quads=(Quad(QUAD, (0.0, 0.0), HOVER_POSITION),),
+        quads=(Quad(QUAD, (0.0, 0.0), REFERENCE_START),),
         parameter_sets=(ParameterSet("hover", supervisor_enabled=False),),
-        path={"path": 0, "center_x": HOVER_POSITION[0], "center_y": HOVER_POSITION[1], "radius": 0.0,
-              "omega": 0.0, "phase": 0.0, "altitude": HOVER_POSITION[2]},
+        path={"path": 1, "start_x": REFERENCE_START[0], "start_y": REFERENCE_START[1],
+              "speed_x": REFERENCE_VELOCITY[0], "speed_y": REFERENCE_VELOCITY[1], "altitude": REFERENCE_START[2]},
         model={n: float(k[n]) for n in ("m", "Jxx", "Jyy", "Jzz", "g")},
         tracking_gains=_flat_gains(k),
     )
@@ -77,16 +80,16 @@ def hover_ssp(fmu_dir: Path | str, folder: Path | str, gains: Mapping[str, Any] 
     return pack_ssp(source, Path(fmu_dir), folder / "hover.ssp")
 
 
-def cosimulate_hover(archive: Path | str, initial_offset, step: float, stop_time: float,
+def cosimulate_with_master(archive: Path | str, initial_offset, step: float, stop_time: float,
                      plant: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
-    """Co-simulate the hover system from an initial deviation of the plant state.
+    """Co-simulate the one-quad system from an initial deviation of the plant state.
 
     Parameters
     ----------
     archive : path
         From :func:`hover_ssp`.
     initial_offset : sequence of 12
-        Plant state minus hover (``x - x*, ..., r``) at ``t = 0``.
+        Plant state minus the reference (``x - x*, ..., vx - vx*, ..., r``) at ``t = 0``.
     step, stop_time : float
         Communication step and stop time (a whole number of steps).
     plant : mapping, optional
@@ -105,8 +108,8 @@ def cosimulate_hover(archive: Path | str, initial_offset, step: float, stop_time
     """
     from quadfmi.master import simulate
 
-    start = {f"{QUAD}_plant.{name}0": float(v) + (HOVER_POSITION[i] if i < 3 else 0.0)
-             for i, (name, v) in enumerate(zip(_STATE, initial_offset))}
+    nominal = list(REFERENCE_START) + list(REFERENCE_VELOCITY) + [0.0] * 6
+    start = {f"{QUAD}_plant.{name}0": float(v) + nominal[i] for i, (name, v) in enumerate(zip(_STATE, initial_offset))}
     for name, v in (plant or {}).items():
         if name in ("m", "g", "Jxx", "Jyy", "Jzz"):
             start[f"{QUAD}_plant.{name}"] = float(v)
@@ -116,6 +119,135 @@ def cosimulate_hover(archive: Path | str, initial_offset, step: float, stop_time
     state = np.stack([result[f"{QUAD}_plant.{v}"] for v in _STATE])
     reference = np.stack([result[f"{QUAD}_reference.{v}"] for v in _REFERENCE])
     return {"time": result["time"], "state": state, "reference": reference, "result": result}
+
+
+class CosimulationError(RuntimeError):
+    """An FMU call failed or an output became non-finite in :func:`cosimulate_with_fmpy`."""
+
+
+class _Slave:
+    """One FMU instance with its value references by name."""
+
+    def __init__(self, path: Path, workdir: Path, name: str):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        self.name = name
+        md = read_model_description(str(path))
+        unzip = extract(str(path), unzipdir=str(workdir / name))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+
+    def call(self, what: str, t: float, fun, *args):
+        try:
+            return fun(*args)
+        except Exception as exc:
+            raise CosimulationError(f"component {self.name}: {what} failed at t = {t:.6g} s: {exc}") from None
+
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        for name, value in values.items():
+            if self.types[name] == "Integer":
+                self.fmu.setInteger([self.vr[name]], [int(value)])
+            elif self.types[name] == "Boolean":
+                self.fmu.setBoolean([self.vr[name]], [bool(value)])
+            else:
+                self.fmu.setReal([self.vr[name]], [float(value)])
+
+
+def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | None, initial_offset,
+                         step: float, stop_time: float, plant: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
+    """Co-simulate one quad's reference, controller and plant FMUs directly with fmpy's ``FMU2Slave``.
+
+    The same semantics as the project's master (``design.md``): per step ``t_k = k h`` the
+    reference steps, then the controller with the reference and the plant state at ``t_k``,
+    then the plant integrates ``[t_k, t_k + h)`` with the controller's outputs (the supervisor,
+    a pass-through while inactive, is left out).
+
+    Parameters
+    ----------
+    fmus : mapping
+        Built artefacts by file name (``QuadPlant.fmu``, ``FormationReference.fmu``,
+        ``TrackingController.fmu``).
+    gains : mapping or None
+        Controller gains and model (paper's by default).
+    initial_offset : sequence of 12
+        Plant state minus the reference at ``t = 0``.
+    step, stop_time : float
+        Communication step and duration (``round(stop_time / step)`` steps).
+    plant : mapping, optional
+        Plant constants differing from the controller's model.
+
+    Returns
+    -------
+    dict
+        As :func:`cosimulate_with_master` (without ``result``).
+
+    Raises
+    ------
+    CosimulationError
+        An FMU call failed or an output became non-finite; the message names the component.
+    """
+    k = make_gains(**dict(gains or {}))
+    model = {n: float(k[n]) for n in ("m", "Jxx", "Jyy", "Jzz", "g")}
+    plant_model = {**model, **{n: float(v) for n, v in (plant or {}).items() if n in model}}
+    nominal = list(REFERENCE_START) + list(REFERENCE_VELOCITY) + [0.0] * 6
+    n_steps = round(stop_time / step)
+    with tempfile.TemporaryDirectory(prefix="quadfmi-stability-") as tmp:
+        ref = _Slave(Path(fmus["FormationReference.fmu"]), Path(tmp), f"{QUAD}_reference")
+        ctrl = _Slave(Path(fmus["TrackingController.fmu"]), Path(tmp), f"{QUAD}_controller")
+        plt_ = _Slave(Path(fmus["QuadPlant.fmu"]), Path(tmp), f"{QUAD}_plant")
+        slaves = (ref, ctrl, plt_)
+        try:
+            for s in slaves:
+                s.call("instantiate", 0.0, s.fmu.instantiate)
+                s.call("setupExperiment", 0.0, lambda: s.fmu.setupExperiment(startTime=0.0))
+            ref.call("setting parameters", 0.0, ref.set_parameters, {
+                "path": 1, "start_x": REFERENCE_START[0], "start_y": REFERENCE_START[1],
+                "speed_x": REFERENCE_VELOCITY[0], "speed_y": REFERENCE_VELOCITY[1], "altitude": REFERENCE_START[2],
+                "offset_x": 0.0, "offset_y": 0.0})
+            ctrl.call("setting parameters", 0.0, ctrl.set_parameters, {**_flat_gains(k), **model})
+            plt_.call("setting parameters", 0.0, plt_.set_parameters, {
+                **plant_model, **{f"{v}0": float(d) + nominal[i] for i, (v, d) in enumerate(zip(_STATE, initial_offset))}})
+            for s in slaves:
+                s.call("fmi2EnterInitializationMode", 0.0, s.fmu.enterInitializationMode)
+                s.call("fmi2ExitInitializationMode", 0.0, s.fmu.exitInitializationMode)
+            ref_out = [ref.vr[v] for v in _REFERENCE]
+            ctrl_in = [ctrl.vr[v] for v in _REFERENCE + _STATE]
+            ctrl_out = [ctrl.vr[v] for v in ("Ub", "Mx", "My", "Mz")]
+            plant_in = [plt_.vr[v] for v in ("Ub", "Mx", "My", "Mz")]
+            plant_out = [plt_.vr[v] for v in _STATE]
+            time = np.arange(n_steps + 1) * step
+            state = np.empty((12, n_steps + 1))
+            reference = np.empty((15, n_steps + 1))
+            x = plt_.call("fmi2GetReal", 0.0, plt_.fmu.getReal, plant_out)
+            for j in range(n_steps + 1):
+                t = j * step  # integer step count, no accumulated float time
+                ref.call("fmi2DoStep", t, ref.fmu.doStep, t, step)
+                r = ref.call("fmi2GetReal", t, ref.fmu.getReal, ref_out)
+                state[:, j], reference[:, j] = x, r
+                if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r))):
+                    bad = f"{QUAD}_plant" if not np.all(np.isfinite(x)) else f"{QUAD}_reference"
+                    raise CosimulationError(f"component {bad}: non-finite output at t = {t:.6g} s")
+                if j == n_steps:
+                    break
+                ctrl.call("fmi2SetReal", t, ctrl.fmu.setReal, ctrl_in, list(r) + list(x))
+                ctrl.call("fmi2DoStep", t, ctrl.fmu.doStep, t, step)
+                u = ctrl.call("fmi2GetReal", t, ctrl.fmu.getReal, ctrl_out)
+                if not np.all(np.isfinite(u)):
+                    raise CosimulationError(f"component {QUAD}_controller: non-finite output at t = {t:.6g} s")
+                plt_.call("fmi2SetReal", t, plt_.fmu.setReal, plant_in, u)
+                plt_.call("fmi2DoStep", t, plt_.fmu.doStep, t, step)
+                x = plt_.call("fmi2GetReal", t + step, plt_.fmu.getReal, plant_out)
+        finally:
+            for s in slaves:
+                for fun in (s.fmu.terminate, s.fmu.freeInstance):
+                    try:
+                        fun()
+                    except Exception:
+                        pass
+    return {"time": time, "state": state, "reference": reference}
 
 
 def error_states(state, reference, gains: Mapping[str, Any] | None = None) -> np.ndarray:
@@ -168,7 +300,7 @@ def compare_linear_and_cosimulation(fmus: Mapping[str, Path], gains: Mapping[str
                                     plant: Mapping[str, Any] | None = None,
                                     initial_offset=(0.02, -0.02, 0.02, 0, 0, 0, 0, 0, 0, 0, 0, 0),
                                     step: float = 1e-3, stop_time: float = 8.0,
-                                    workdir: Path | str | None = None) -> dict[str, Any]:
+                                    workdir: Path | str | None = None, driver: str = "fmpy") -> dict[str, Any]:
     """Linear (13) response vs the co-simulated FMUs' error trajectory, from a small initial error.
 
     Parameters
@@ -178,11 +310,13 @@ def compare_linear_and_cosimulation(fmus: Mapping[str, Path], gains: Mapping[str
     gains, plant : mapping, optional
         Controller gains / plant constants (paper's by default).
     initial_offset : sequence of 12
-        Plant state minus hover at ``t = 0``.
+        Plant state minus the reference at ``t = 0``.
     step, stop_time : float
         Communication step and duration.
     workdir : path, optional
-        Where to write the one-quad SSP (a temporary folder by default).
+        Where to write the one-quad SSP for the master (a temporary folder by default).
+    driver : {"fmpy", "master"}
+        :func:`cosimulate_with_fmpy` (default) or the project's master on a one-quad SSP.
 
     Returns
     -------
@@ -192,10 +326,12 @@ def compare_linear_and_cosimulation(fmus: Mapping[str, Path], gains: Mapping[str
         co-simulated error), ``relative_deviation`` (max |linear - cosim| / peak over all 12
         states), ``initial_state``, ``step``.
     """
-    fmu_dir = Path(fmus["QuadPlant.fmu"]).parent
-    with tempfile.TemporaryDirectory(prefix="quadfmi-stability-") as tmp:
-        archive = hover_ssp(fmu_dir, Path(workdir) if workdir else Path(tmp), gains)
-        run = cosimulate_hover(archive, initial_offset, step, stop_time, plant)
+    if driver == "master":
+        with tempfile.TemporaryDirectory(prefix="quadfmi-stability-") as tmp:
+            archive = hover_ssp(Path(fmus["QuadPlant.fmu"]).parent, Path(workdir) if workdir else Path(tmp), gains)
+            run = cosimulate_with_master(archive, initial_offset, step, stop_time, plant)
+    else:
+        run = cosimulate_with_fmpy(fmus, gains, initial_offset, step, stop_time, plant)
     e = error_states(run["state"], run["reference"], gains)
     lin = linear_response(e[:, 0], run["time"], gains)
     peak = float(np.abs(e).max())

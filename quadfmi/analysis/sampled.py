@@ -283,3 +283,29 @@ def largest_stable_step(A, B, K, h_max: float = 5.0, n_grid: int = 400, rtol: fl
         else:
             lo = mid
     return 0.5 * (lo + hi)
+
+
+def sampled_linear_response(A, B, K, h: float, x0, n_steps: int) -> np.ndarray:
+    """``x_k = (Ad + Bd K)^k x0`` for ``k = 0 .. n_steps``: the linear sampled-data prediction.
+
+    Parameters
+    ----------
+    A, B, K : array_like
+        As :func:`sampled_closed_loop`.
+    h : float
+        Communication step.
+    x0 : array_like, shape (12,)
+        Initial deviation of the plant state from the reference.
+    n_steps : int
+        Number of steps.
+
+    Returns
+    -------
+    numpy.ndarray, shape (12, n_steps + 1)
+    """
+    Phi = sampled_closed_loop(A, B, K, h)
+    out = np.empty((len(x0), n_steps + 1))
+    out[:, 0] = x0
+    for k in range(n_steps):
+        out[:, k + 1] = Phi @ out[:, k]
+    return out
