@@ -168,3 +168,64 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
                 print(f"{target} is up to date")
             out.append(target)
     return out
+
+
+class FMUInstance:
+    """A small convenience wrapper over fmpy's ``FMU2Slave`` (used by the tests and the benchmark).
+
+    ``FMUInstance(path, name, real=..., integer=..., boolean=...)`` instantiates, sets up the
+    experiment at ``start_time``, applies the parameters in initialization mode and, unless
+    ``initialize=False``, leaves initialization mode.  ``messages`` collects the FMU's log
+    messages as ``(status, category, text)``.
+    """
+
+    def __init__(self, path, name="instance", real=None, integer=None, boolean=None,
+                 start_time=0.0, initialize=True, logging_on=False, unzip_dir=None):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
+            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, calloc, free
+
+        self.path = Path(path)
+        self.md = read_model_description(self.path)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.messages = []
+
+        def logger(env, instance, status, category, message):
+            self.messages.append((status, category.decode() if category else "",
+                                  message.decode(errors="replace") if message else ""))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks = cb
+        self.unzip_dir = unzip_dir or extract(self.path)
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        self.fmu.setupExperiment(startTime=start_time)
+        self.fmu.enterInitializationMode()
+        self.set(real=real, integer=integer, boolean=boolean)
+        if initialize:
+            self.fmu.exitInitializationMode()
+
+    def set(self, real=None, integer=None, boolean=None):
+        if real:
+            self.fmu.setReal([self.vr[k] for k in real], [float(v) for v in real.values()])
+        if integer:
+            self.fmu.setInteger([self.vr[k] for k in integer], [int(v) for v in integer.values()])
+        if boolean:
+            self.fmu.setBoolean([self.vr[k] for k in boolean], [bool(v) for v in boolean.values()])
+
+    def get(self, names):
+        return self.fmu.getReal([self.vr[k] for k in names])
+
+    def names(self, causality, type_="Real"):
+        return [v.name for v in self.md.modelVariables if v.causality == causality and v.type == type_]
+
+    def free(self):
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()

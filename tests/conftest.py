@@ -26,3 +26,11 @@ def plant_fmu_only() -> Path:
     from quadfmi.plant_fmu import build_plant_fmu
 
     return build_plant_fmu(BUILD_DIR / "fmus")
+
+
+@pytest.fixture(scope="session")
+def controller_fmus() -> dict[str, Path]:
+    """The three controller FMUs built by their own builder alone, by file name."""
+    from quadfmi.controller_fmus import build_controller_fmus
+
+    return {p.name: p for p in build_controller_fmus(BUILD_DIR / "fmus")}
