@@ -59,6 +59,7 @@ struct Data {
     std::uint32_t magic;
     std::uint32_t version;
     std::uint32_t mode;
+    std::uint32_t fmu_type;  // fmi2ModelExchange or fmi2CoSimulation: states do not cross types
     std::uint32_t rotor_mode;
     double time;
     double last_successful_time;
@@ -96,6 +97,7 @@ void set_defaults(Instance* c) {
     d.magic = kMagic;
     d.version = kStateVersion;
     d.mode = kInstantiated;
+    d.fmu_type = static_cast<std::uint32_t>(c->type);
     d.rotor_mode = kRotorModeStart ? 1u : 0u;
     for (int i = 0; i < kNumParams; ++i) d.par[i] = kRealParameters[i].start;
     for (int i = 0; i < quad::kStates; ++i) d.s[i] = d.par[param_index(kVrInitial + i)];
@@ -572,6 +574,12 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate) {
         logmsg(c, fmi2Error, "fmi2SetFMUstate: null or foreign FMU state");
         return fmi2Error;
     }
+    if (saved->fmu_type != static_cast<std::uint32_t>(c->type)) {
+        logmsg(c, fmi2Error, "fmi2SetFMUstate: the FMU state belongs to a %s instance, this one is %s",
+               saved->fmu_type == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange",
+               c->type == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
+        return fmi2Error;
+    }
     std::memcpy(&c->d, saved, sizeof(Data));
     return fmi2OK;
 }
@@ -630,6 +638,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte seria
     }
     std::memcpy(&tmp, serializedState, sizeof(Data));
     if (tmp.magic != kMagic || tmp.version != kStateVersion || (tmp.mode & kAnyMode) == 0 ||
+        (tmp.fmu_type != fmi2ModelExchange && tmp.fmu_type != fmi2CoSimulation) ||
         (tmp.mode & (tmp.mode - 1)) != 0) {
         logmsg(c, fmi2Error, "fmi2DeSerializeFMUstate: the bytes are not a QuadPlant FMU state of this version");
         return fmi2Error;
@@ -648,7 +657,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte seria
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component component, const fmi2ValueReference[],
                                         size_t, const fmi2ValueReference[], size_t,
                                         const fmi2Real[], fmi2Real[]) {
-    ENTER("fmi2GetDirectionalDerivative", kAnyMode);
+    ENTER("fmi2GetDirectionalDerivative", kGetMode);
     logmsg(c, fmi2Error, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative=false)");
     return fmi2Error;
 }
@@ -730,7 +739,8 @@ fmi2Status fmi2SetContinuousStates(fmi2Component component, const fmi2Real x[], 
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component component, fmi2Real derivatives[], size_t nx) {
-    ENTER_TYPED("fmi2GetDerivatives", kEventMode | kContinuousTimeMode | kTerminated | kError,
+    ENTER_TYPED("fmi2GetDerivatives",
+                kInitializationMode | kEventMode | kContinuousTimeMode | kTerminated | kError,
                 fmi2ModelExchange);
     if (!derivatives || nx != static_cast<size_t>(quad::kStates)) {
         logmsg(c, fmi2Error, "fmi2GetDerivatives: expected an array of %d derivatives, got %zu%s",
@@ -771,7 +781,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component component, fmi2Real x[], size_t
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component component, fmi2Real x_nominal[], size_t nx) {
     ENTER_TYPED("fmi2GetNominalsOfContinuousStates",
-                kInstantiated | kInitializationMode | kEventMode | kContinuousTimeMode | kTerminated | kError,
+                kInstantiated | kEventMode | kContinuousTimeMode | kTerminated | kError,
                 fmi2ModelExchange);
     if (!x_nominal || nx != static_cast<size_t>(quad::kStates)) {
         logmsg(c, fmi2Error, "fmi2GetNominalsOfContinuousStates: expected an array of %d, got %zu%s",
@@ -846,7 +856,7 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h,
 }
 
 fmi2Status fmi2CancelStep(fmi2Component component) {
-    ENTER_TYPED("fmi2CancelStep", kAnyMode, fmi2CoSimulation);
+    ENTER_TYPED("fmi2CancelStep", 0u, fmi2CoSimulation);  // only in StepInProgress: never here
     logmsg(c, fmi2Error, "fmi2CancelStep: fmi2DoStep is synchronous, there is nothing to cancel");
     return fmi2Error;
 }

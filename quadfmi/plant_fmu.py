@@ -109,17 +109,22 @@ def _locked(lock_file: Path):
 
 
 def build_plant_library(build_dir: Path | str, sanitize: bool = False,
-                        driver_source: Path | str | None = None, verbose: bool = False) -> Path:
+                        driver_source: Path | str | None = None, state_machine_test: bool = False,
+                        verbose: bool = False) -> Path:
     """Configure and compile the plant with CMake in ``build_dir``; return the ``.so`` path.
 
-    ``sanitize`` builds with AddressSanitizer + UndefinedBehaviorSanitizer (dynamic runtime);
-    ``driver_source`` also builds that C++ file as the executable ``build_dir/quadplant_driver``.
+    ``sanitize`` builds with AddressSanitizer + UndefinedBehaviorSanitizer (dynamic runtime,
+    RelWithDebInfo); ``driver_source`` also builds that C++ file as the executable
+    ``build_dir/quadplant_driver``; ``state_machine_test`` also builds
+    ``build_dir/fmi2_state_machine_test`` from ``fmu_src/test/``.
     """
     build_dir = Path(build_dir).resolve()
     build_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [_cmake(), "-S", str(SOURCE_DIR), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release",
+    build_type = "RelWithDebInfo" if sanitize else "Release"
+    cmd = [_cmake(), "-S", str(SOURCE_DIR), "-B", str(build_dir), f"-DCMAKE_BUILD_TYPE={build_type}",
            f"-DFMI2_INCLUDE_DIR={fmi_headers_dir()}",
-           f"-DQUADPLANT_SANITIZE={'ON' if sanitize else 'OFF'}"]
+           f"-DQUADPLANT_SANITIZE={'ON' if sanitize else 'OFF'}",
+           f"-DQUADPLANT_STATE_MACHINE_TEST={'ON' if state_machine_test else 'OFF'}"]
     if shutil.which("ninja") and not (build_dir / "CMakeCache.txt").exists():
         cmd += ["-G", "Ninja"]
     prefix = eigen_prefix()

@@ -1,0 +1,426 @@
+// FMI 2.0 state-machine test of QuadPlant, meant to run under AddressSanitizer (with
+// LeakSanitizer) and UndefinedBehaviorSanitizer: every FMI 2.0 function is called in every
+// reachable state of both interface types (and with a null instance); the returned status must
+// be the standard one. The table of allowed states below is written from the FMI 2.0 standard
+// (sections 3.2.3 and 4.2.4), independently of the FMU's own masks. Then null / too-short
+// arrays, unknown value references, foreign FMU states and bad instantiation arguments.
+//
+// Prints "N passed, M failed" and exits non-zero on any failure.
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "fmi2Functions.h"
+#include "quad_variables.hpp"
+
+namespace {
+
+int g_pass = 0, g_fail = 0;
+int g_logged = 0;
+
+void logger(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String message, ...) {
+    ++g_logged;
+    if (std::getenv("QUADPLANT_TEST_VERBOSE")) std::fprintf(stderr, "  log: %s\n", message);
+}
+fmi2CallbackFunctions g_cb = {logger, std::calloc, std::free, nullptr, nullptr};
+
+void check(bool ok, const std::string& what) {
+    if (ok) {
+        ++g_pass;
+    } else {
+        ++g_fail;
+        std::fprintf(stderr, "FAIL: %s\n", what.c_str());
+    }
+}
+
+const char* status_name(fmi2Status s) {
+    static const char* names[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
+    return (s >= 0 && s <= 5) ? names[s] : "?";
+}
+
+// states: I instantiated, N initialization mode, C step complete, F step failed,
+// T terminated, E event mode, K continuous-time mode; X = null instance ("before instantiate")
+enum State { X, I, N, C, F, T, E, K };
+const char* state_name(State s) { return "XINCFTEK" + s; }
+
+fmi2Component make(fmi2Type type, State target) {
+    fmi2Component c = fmi2Instantiate("sm", type, quadplant::kGuid, "", &g_cb, fmi2False, fmi2False);
+    if (!c || target == I) return c;
+    fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    if (target == F) {  // a step that reaches the pitch singularity is discarded
+        const fmi2ValueReference vr[2] = {quadplant::kVr_theta0, quadplant::kVr_q0};
+        const fmi2Real v[2] = {1.5, 2.0};
+        fmi2SetReal(c, vr, 2, v);
+    }
+    fmi2EnterInitializationMode(c);
+    if (target == N) return c;
+    fmi2ExitInitializationMode(c);
+    if (target == C || target == E) return c;
+    if (target == F) {
+        const fmi2Status s = fmi2DoStep(c, 0.0, 0.1, fmi2True);
+        check(s == fmi2Discard, "reaching StepFailed: doStep returns Discard");
+        return c;
+    }
+    if (target == K) {
+        fmi2EventInfo info;
+        fmi2NewDiscreteStates(c, &info);
+        fmi2EnterContinuousTimeMode(c);
+        return c;
+    }
+    if (target == T) {
+        fmi2Terminate(c);
+        return c;
+    }
+    return c;
+}
+
+// an FMU state of the given type, taken in Instantiated from a helper instance
+struct Helper {
+    fmi2Component c = nullptr;
+    fmi2FMUstate s = nullptr;
+    explicit Helper(fmi2Type type) {
+        c = fmi2Instantiate("helper", type, quadplant::kGuid, "", &g_cb, fmi2False, fmi2False);
+        fmi2GetFMUstate(c, &s);
+    }
+    ~Helper() {
+        if (s) fmi2FreeFMUstate(c, &s);
+        fmi2FreeInstance(c);
+    }
+};
+
+struct Fn {
+    const char* name;
+    int only;            // 0 both, 1 ME only, 2 CS only
+    const char* me_ok;   // allowed ME states (letters)
+    const char* cs_ok;   // allowed CS states
+    fmi2Status ok_status;  // status when allowed
+    std::function<fmi2Status(fmi2Component, fmi2Type)> call;
+};
+
+std::vector<Fn> functions() {
+    using namespace quadplant;
+    static fmi2ValueReference real_vr[] = {kVr_x, kVr_theta, kVr_ax, kVr_az, kVr_Ub, kVr_Omega1_sq,
+                                           kVr_m, kVr_max_substep, kVr_der_phi, kVr_der_r};
+    static fmi2ValueReference bool_vr[] = {kVr_rotor_mode};
+    static fmi2ValueReference input_vr[] = {kVr_Ub, kVr_Mz};
+    const int nreal = sizeof real_vr / sizeof real_vr[0];
+    return {
+        {"fmi2SetDebugLogging", 0, "INEKT", "INCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             const fmi2String cats[] = {"logStatusError"};
+             return fmi2SetDebugLogging(c, fmi2True, 1, cats);
+         }},
+        {"fmi2SetupExperiment", 0, "I", "I", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2SetupExperiment(c, fmi2True, 1e-6, 0.0, fmi2True, 10.0); }},
+        {"fmi2EnterInitializationMode", 0, "I", "I", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2EnterInitializationMode(c); }},
+        {"fmi2ExitInitializationMode", 0, "N", "N", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2ExitInitializationMode(c); }},
+        {"fmi2Terminate", 0, "EK", "CF", fmi2OK, [](fmi2Component c, fmi2Type) { return fmi2Terminate(c); }},
+        {"fmi2Reset", 0, "INEKT", "INCFT", fmi2OK, [](fmi2Component c, fmi2Type) { return fmi2Reset(c); }},
+        {"fmi2GetReal", 0, "NEKT", "NCFT", fmi2OK,
+         [nreal](fmi2Component c, fmi2Type) {
+             fmi2Real v[16];
+             const fmi2Status s = fmi2GetReal(c, real_vr, nreal, v);
+             for (int i = 0; s == fmi2OK && i < nreal; ++i)
+                 if (!std::isfinite(v[i])) return fmi2Fatal;  // never NaN
+             return s;
+         }},
+        {"fmi2GetInteger", 0, "NEKT", "NCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2GetInteger(c, nullptr, 0, nullptr); }},
+        {"fmi2GetBoolean", 0, "NEKT", "NCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Boolean v;
+             return fmi2GetBoolean(c, bool_vr, 1, &v);
+         }},
+        {"fmi2GetString", 0, "NEKT", "NCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2GetString(c, nullptr, 0, nullptr); }},
+        {"fmi2SetReal", 0, "INEK", "INC", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             const fmi2Real v[2] = {9.81, 0.0};
+             return fmi2SetReal(c, input_vr, 2, v);
+         }},
+        {"fmi2SetInteger", 0, "INE", "INC", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2SetInteger(c, nullptr, 0, nullptr); }},
+        {"fmi2SetBoolean", 0, "INE", "INC", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2SetBoolean(c, nullptr, 0, nullptr); }},
+        {"fmi2SetString", 0, "INE", "INC", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2SetString(c, nullptr, 0, nullptr); }},
+        {"fmi2GetFMUstate", 0, "INEKT", "INCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2FMUstate s = nullptr;
+             const fmi2Status st = fmi2GetFMUstate(c, &s);
+             if (s) fmi2FreeFMUstate(c, &s);
+             return st;
+         }},
+        {"fmi2SetFMUstate", 0, "INEKT", "INCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type type) {
+             Helper h(type);
+             return fmi2SetFMUstate(c, h.s);
+         }},
+        {"fmi2FreeFMUstate", 0, "INEKT", "INCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type type) {
+             Helper h(type);
+             const fmi2Status st = fmi2FreeFMUstate(c, &h.s);
+             return st;  // on success h.s is null and the helper frees nothing more
+         }},
+        {"fmi2SerializedFMUstateSize", 0, "INEKT", "INCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type type) {
+             Helper h(type);
+             size_t n = 0;
+             return fmi2SerializedFMUstateSize(c, h.s, &n);
+         }},
+        {"fmi2SerializeFMUstate", 0, "INEKT", "INCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type type) {
+             Helper h(type);
+             size_t n = 0;
+             fmi2SerializedFMUstateSize(h.c, h.s, &n);
+             std::vector<fmi2Byte> buf(n);
+             return fmi2SerializeFMUstate(c, h.s, buf.data(), n);
+         }},
+        {"fmi2DeSerializeFMUstate", 0, "INEKT", "INCFT", fmi2OK,
+         [](fmi2Component c, fmi2Type type) {
+             Helper h(type);
+             size_t n = 0;
+             fmi2SerializedFMUstateSize(h.c, h.s, &n);
+             std::vector<fmi2Byte> buf(n);
+             fmi2SerializeFMUstate(h.c, h.s, buf.data(), n);
+             fmi2FMUstate s = nullptr;
+             const fmi2Status st = fmi2DeSerializeFMUstate(c, buf.data(), n, &s);
+             if (s) fmi2FreeFMUstate(h.c, &s);
+             return st;
+         }},
+        // not provided (providesDirectionalDerivative=false): fmi2Error wherever it is called
+        {"fmi2GetDirectionalDerivative", 0, "NEKT", "NCFT", fmi2Error,
+         [](fmi2Component c, fmi2Type) {
+             const fmi2ValueReference u[1] = {kVr_der_vx}, k[1] = {kVr_vx};
+             const fmi2Real dv[1] = {1.0};
+             fmi2Real out[1];
+             return fmi2GetDirectionalDerivative(c, u, 1, k, 1, dv, out);
+         }},
+        // Model Exchange
+        {"fmi2EnterEventMode", 1, "EK", "", fmi2OK, [](fmi2Component c, fmi2Type) { return fmi2EnterEventMode(c); }},
+        {"fmi2NewDiscreteStates", 1, "E", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2EventInfo info;
+             return fmi2NewDiscreteStates(c, &info);
+         }},
+        {"fmi2EnterContinuousTimeMode", 1, "E", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2EnterContinuousTimeMode(c); }},
+        {"fmi2CompletedIntegratorStep", 1, "K", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Boolean a, b;
+             return fmi2CompletedIntegratorStep(c, fmi2True, &a, &b);
+         }},
+        {"fmi2SetTime", 1, "EK", "", fmi2OK, [](fmi2Component c, fmi2Type) { return fmi2SetTime(c, 0.5); }},
+        {"fmi2SetContinuousStates", 1, "K", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Real x[12] = {0, 0, -5, 0, 0, 0, 0.1, 0.1, 0.1, 0, 0, 0};
+             return fmi2SetContinuousStates(c, x, 12);
+         }},
+        {"fmi2GetEventIndicators", 1, "NEKT", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2GetEventIndicators(c, nullptr, 0); }},
+        {"fmi2GetContinuousStates", 1, "NEKT", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Real x[12];
+             return fmi2GetContinuousStates(c, x, 12);
+         }},
+        {"fmi2GetDerivatives", 1, "NEKT", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Real x[12];
+             return fmi2GetDerivatives(c, x, 12);
+         }},
+        {"fmi2GetNominalsOfContinuousStates", 1, "IEKT", "", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Real x[12];
+             return fmi2GetNominalsOfContinuousStates(c, x, 12);
+         }},
+        // Co-Simulation (input interpolation and output derivatives are not offered)
+        {"fmi2SetRealInputDerivatives", 2, "", "INC", fmi2Error,
+         [](fmi2Component c, fmi2Type) {
+             const fmi2Integer order[1] = {1};
+             const fmi2Real v[1] = {0.0};
+             return fmi2SetRealInputDerivatives(c, input_vr, 1, order, v);
+         }},
+        {"fmi2GetRealOutputDerivatives", 2, "", "CFT", fmi2Error,
+         [](fmi2Component c, fmi2Type) {
+             const fmi2Integer order[1] = {1};
+             fmi2Real v[1];
+             return fmi2GetRealOutputDerivatives(c, real_vr, 1, order, v);
+         }},
+        {"fmi2DoStep", 2, "", "C", fmi2OK,
+         [](fmi2Component c, fmi2Type) { return fmi2DoStep(c, 0.0, 1e-3, fmi2True); }},
+        {"fmi2CancelStep", 2, "", "", fmi2Error, [](fmi2Component c, fmi2Type) { return fmi2CancelStep(c); }},
+        {"fmi2GetStatus", 2, "", "CFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Status v;
+             return fmi2GetStatus(c, fmi2DoStepStatus, &v);
+         }},
+        {"fmi2GetRealStatus", 2, "", "CFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Real v;
+             return fmi2GetRealStatus(c, fmi2LastSuccessfulTime, &v);
+         }},
+        {"fmi2GetIntegerStatus", 2, "", "CFT", fmi2Discard,  // no Integer status kind exists
+         [](fmi2Component c, fmi2Type) {
+             fmi2Integer v;
+             return fmi2GetIntegerStatus(c, fmi2LastSuccessfulTime, &v);
+         }},
+        {"fmi2GetBooleanStatus", 2, "", "CFT", fmi2OK,
+         [](fmi2Component c, fmi2Type) {
+             fmi2Boolean v;
+             return fmi2GetBooleanStatus(c, fmi2Terminated, &v);
+         }},
+        {"fmi2GetStringStatus", 2, "", "CFT", fmi2Discard,  // no asynchronous step: nothing pending
+         [](fmi2Component c, fmi2Type) {
+             fmi2String v;
+             return fmi2GetStringStatus(c, fmi2PendingStatus, &v);
+         }},
+    };
+}
+
+void state_matrix() {
+    const std::vector<Fn> fns = functions();
+    const State me_states[] = {X, I, N, E, K, T};
+    const State cs_states[] = {X, I, N, C, F, T};
+    for (fmi2Type type : {fmi2ModelExchange, fmi2CoSimulation}) {
+        const bool me = type == fmi2ModelExchange;
+        for (const Fn& f : fns) {
+            for (State st : me ? std::vector<State>(me_states, me_states + 6)
+                               : std::vector<State>(cs_states, cs_states + 6)) {
+                fmi2Component c = st == X ? nullptr : make(type, st);
+                if (st != X && !c) {
+                    check(false, "instantiate");
+                    continue;
+                }
+                const bool type_ok = f.only == 0 || (f.only == 1) == me;
+                const char* allowed = me ? f.me_ok : f.cs_ok;
+                const bool state_ok = st != X && std::strchr(allowed, *state_name(st)) != nullptr;
+                const fmi2Status expected = (type_ok && state_ok) ? f.ok_status : fmi2Error;
+                const int logged_before = g_logged;
+                const fmi2Status got = f.call(c, type);
+                char what[256];
+                std::snprintf(what, sizeof what, "%s %s in state %s: expected %s, got %s", me ? "ME" : "CS",
+                              f.name, state_name(st), status_name(expected), status_name(got));
+                check(got == expected, what);
+                if (got >= fmi2Discard && st != X) {
+                    std::snprintf(what, sizeof what, "%s %s in state %s: a message is logged", me ? "ME" : "CS",
+                                  f.name, state_name(st));
+                    check(g_logged > logged_before, what);
+                }
+                fmi2FreeInstance(c);  // also in every state, and with nullptr
+            }
+        }
+    }
+}
+
+void argument_checks() {
+    using namespace quadplant;
+    fmi2Component cs = make(fmi2CoSimulation, C);
+    fmi2Component me = make(fmi2ModelExchange, K);
+    fmi2ValueReference vr[2] = {kVr_x, kVr_y};
+    fmi2Real v[2];
+    fmi2Boolean b[2];
+    check(fmi2GetReal(cs, nullptr, 2, v) == fmi2Error, "GetReal null vr");
+    check(fmi2GetReal(cs, vr, 2, nullptr) == fmi2Error, "GetReal null value");
+    check(fmi2SetReal(cs, nullptr, 1, v) == fmi2Error, "SetReal null vr");
+    check(fmi2GetBoolean(cs, vr, 1, nullptr) == fmi2Error, "GetBoolean null value");
+    check(fmi2GetReal(cs, vr, 0, nullptr) == fmi2OK, "GetReal of nothing");
+    const fmi2ValueReference bad[1] = {12345};
+    check(fmi2GetReal(cs, bad, 1, v) == fmi2Error, "GetReal unknown vr");
+    check(fmi2SetReal(cs, bad, 1, v) == fmi2Error, "SetReal unknown vr");
+    check(fmi2GetBoolean(cs, bad, 1, b) == fmi2Error, "GetBoolean unknown vr");
+    check(fmi2SetBoolean(cs, bad, 1, b) == fmi2Error, "SetBoolean unknown vr");
+    fmi2Integer iv[1];
+    check(fmi2GetInteger(cs, bad, 1, iv) == fmi2Error, "GetInteger unknown vr");
+    check(fmi2SetInteger(cs, bad, 1, iv) == fmi2Error, "SetInteger unknown vr");
+    fmi2String sv[1] = {"x"};
+    check(fmi2GetString(cs, bad, 1, sv) == fmi2Error, "GetString unknown vr");
+    check(fmi2SetString(cs, bad, 1, sv) == fmi2Error, "SetString unknown vr");
+    const fmi2Real nan2[2] = {NAN, INFINITY};
+    const fmi2ValueReference in_vr[2] = {kVr_Ub, kVr_Mx};
+    check(fmi2SetReal(cs, in_vr, 2, nan2) == fmi2Error, "SetReal NaN input");
+    check(fmi2GetStatus(cs, fmi2DoStepStatus, nullptr) == fmi2Error, "GetStatus null");
+    check(fmi2GetRealStatus(cs, fmi2LastSuccessfulTime, nullptr) == fmi2Error, "GetRealStatus null");
+    check(fmi2GetFMUstate(cs, nullptr) == fmi2Error, "GetFMUstate null");
+    check(fmi2SetFMUstate(cs, nullptr) == fmi2Error, "SetFMUstate null");
+    check(fmi2FreeFMUstate(cs, nullptr) == fmi2Error, "FreeFMUstate null");
+    fmi2FMUstate none = nullptr;
+    check(fmi2FreeFMUstate(cs, &none) == fmi2OK, "FreeFMUstate of a null state is a no-op");
+    size_t n = 0;
+    check(fmi2SerializedFMUstateSize(cs, nullptr, &n) == fmi2Error, "SerializedFMUstateSize null state");
+    // FMU states: too-short buffers, garbage bytes, the other interface type
+    fmi2FMUstate s = nullptr;
+    check(fmi2GetFMUstate(cs, &s) == fmi2OK, "GetFMUstate");
+    check(fmi2GetFMUstate(cs, &s) == fmi2OK, "GetFMUstate into an existing state (re-use)");
+    check(fmi2SerializedFMUstateSize(cs, s, &n) == fmi2OK && n > 0, "SerializedFMUstateSize");
+    std::vector<fmi2Byte> buf(n);
+    check(fmi2SerializeFMUstate(cs, s, buf.data(), n - 1) == fmi2Error, "Serialize into a too-short buffer");
+    check(fmi2SerializeFMUstate(cs, s, buf.data(), n) == fmi2OK, "Serialize");
+    fmi2FMUstate t = nullptr;
+    check(fmi2DeSerializeFMUstate(cs, buf.data(), n - 1, &t) == fmi2Error && t == nullptr,
+          "DeSerialize too-short bytes");
+    std::vector<fmi2Byte> junk(n, 0x5a);
+    check(fmi2DeSerializeFMUstate(cs, junk.data(), n, &t) == fmi2Error && t == nullptr, "DeSerialize garbage");
+    check(fmi2DeSerializeFMUstate(cs, buf.data(), n, &t) == fmi2OK && t != nullptr, "DeSerialize");
+    check(fmi2SetFMUstate(me, t) == fmi2Error, "a CS state set into an ME instance");
+    check(fmi2SetFMUstate(cs, t) == fmi2OK, "SetFMUstate");
+    fmi2FreeFMUstate(cs, &t);
+    fmi2FreeFMUstate(cs, &s);
+    check(s == nullptr, "FreeFMUstate nulls the pointer");
+    // Model Exchange arrays
+    fmi2Real x[13] = {0};
+    check(fmi2SetContinuousStates(me, x, 3) == fmi2Error, "SetContinuousStates too short");
+    check(fmi2SetContinuousStates(me, nullptr, 12) == fmi2Error, "SetContinuousStates null");
+    check(fmi2GetDerivatives(me, x, 11) == fmi2Error, "GetDerivatives too short");
+    check(fmi2GetDerivatives(me, x, 13) == fmi2Error, "GetDerivatives wrong length");
+    check(fmi2GetDerivatives(me, nullptr, 12) == fmi2Error, "GetDerivatives null");
+    check(fmi2GetContinuousStates(me, x, 2) == fmi2Error, "GetContinuousStates too short");
+    check(fmi2GetNominalsOfContinuousStates(me, x, 1) == fmi2Error, "GetNominals too short");
+    check(fmi2GetEventIndicators(me, x, 1) == fmi2Error, "GetEventIndicators: there are none");
+    fmi2Component ev = make(fmi2ModelExchange, E);
+    check(fmi2NewDiscreteStates(ev, nullptr) == fmi2Error, "NewDiscreteStates null event info");
+    fmi2FreeInstance(ev);
+    fmi2Boolean a, bb;
+    check(fmi2CompletedIntegratorStep(me, fmi2True, nullptr, &bb) == fmi2Error, "CompletedIntegratorStep null");
+    check(fmi2CompletedIntegratorStep(me, fmi2True, &a, &bb) == fmi2OK, "CompletedIntegratorStep");
+    const fmi2String unknown_cat[1] = {"noSuchCategory"};
+    check(fmi2SetDebugLogging(me, fmi2True, 1, unknown_cat) == fmi2Error, "SetDebugLogging unknown category");
+    check(fmi2SetDebugLogging(me, fmi2True, 1, nullptr) == fmi2Error, "SetDebugLogging null categories");
+    check(fmi2SetTime(me, NAN) == fmi2Error, "SetTime NaN");
+    fmi2FreeInstance(cs);
+    fmi2FreeInstance(me);
+}
+
+void instantiate_checks() {
+    check(fmi2Instantiate("x", fmi2CoSimulation, "{wrong}", "", &g_cb, 0, 0) == nullptr, "wrong GUID");
+    check(fmi2Instantiate("x", fmi2CoSimulation, nullptr, "", &g_cb, 0, 0) == nullptr, "null GUID");
+    check(fmi2Instantiate("x", fmi2CoSimulation, quadplant::kGuid, "", nullptr, 0, 0) == nullptr, "null callbacks");
+    fmi2CallbackFunctions no_logger = {nullptr, std::calloc, std::free, nullptr, nullptr};
+    check(fmi2Instantiate("x", fmi2CoSimulation, quadplant::kGuid, "", &no_logger, 0, 0) == nullptr, "null logger");
+    check(fmi2Instantiate(nullptr, fmi2CoSimulation, quadplant::kGuid, "", &g_cb, 0, 0) == nullptr, "null name");
+    check(fmi2Instantiate("x", static_cast<fmi2Type>(7), quadplant::kGuid, "", &g_cb, 0, 0) == nullptr, "bad type");
+    check(std::strcmp(fmi2GetVersion(), "2.0") == 0, "fmi2GetVersion");
+    check(std::strcmp(fmi2GetTypesPlatform(), "default") == 0, "fmi2GetTypesPlatform");
+    // many instances, created and freed in any order
+    std::vector<fmi2Component> many;
+    for (int i = 0; i < 50; ++i)
+        many.push_back(fmi2Instantiate("m", i % 2 ? fmi2CoSimulation : fmi2ModelExchange, quadplant::kGuid, "", &g_cb, 0, 0));
+    for (int i = 0; i < 50; i += 2) fmi2FreeInstance(many[i]);
+    for (int i = 1; i < 50; i += 2) fmi2FreeInstance(many[i]);
+}
+
+}  // namespace
+
+int main() {
+    state_matrix();
+    argument_checks();
+    instantiate_checks();
+    std::printf("%d passed, %d failed\n", g_pass, g_fail);
+    return g_fail == 0 ? 0 : 1;
+}
