@@ -1,0 +1,156 @@
+"""The collision-avoidance law (eqs. 21-25) and its realisation through the flatness inverse (26)."""
+
+import math
+import random
+import struct
+import sys
+
+import pytest
+
+from quadfmi.laws import (Model, PathParameters, avoidance_acceleration, flatness_inverse_jet,
+                          slot_reference, supervisor_law, tracking_law)
+from test_tracking import plant_rhs, rk4
+
+EPS = sys.float_info.epsilon
+MODEL = Model()
+D_STAR, K1, K2 = 1.5, 2.5, 0.8
+
+
+def bits(x):
+    return struct.pack("<d", x)
+
+
+def random_case(rnd, dist):
+    state = [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-1, 1) for _ in range(3)] + \
+        [rnd.uniform(-0.3, 0.3), rnd.uniform(-0.3, 0.3), 0.0] + [rnd.uniform(-0.5, 0.5) for _ in range(3)]
+    u = [rnd.gauss(0, 1) for _ in range(3)]
+    n = math.sqrt(sum(c * c for c in u))
+    nb = [state[i] + dist * u[i] / n for i in range(3)] + [rnd.uniform(-1, 1) for _ in range(6)]
+    ad = [rnd.uniform(-2, 2) for _ in range(9)]
+    command = [rnd.uniform(5, 15), rnd.uniform(-0.1, 0.1), rnd.uniform(-0.1, 0.1), rnd.uniform(-0.1, 0.1)]
+    return state, command, ad, nb
+
+
+def test_inactive_passes_the_command_through_bitwise():
+    rnd = random.Random(1)
+    for dist, enabled in ((2.0, True), (1.0, False), (D_STAR, True)):
+        state, command, ad, nb = random_case(rnd, dist)
+        command[1] = -0.0                                   # the sign of zero survives too
+        out = supervisor_law(state, command, ad[:3], ad[3:6], ad[6:], [nb], D_STAR, K1, K2,
+                             enabled=enabled)
+        assert not out.active
+        assert [bits(v) for v in out[2:6]] == [bits(v) for v in command]
+        assert out.distance == pytest.approx(dist, rel=1e-14)
+        assert (out.a_cmd_x, out.a_cmd_y, out.a_cmd_z) == tuple(ad[:3])
+
+
+def test_no_neighbour_reports_infinite_distance():
+    out = supervisor_law([0.0] * 12, [9.81, 0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [])
+    assert not out.active and out.distance == math.inf
+
+
+def test_line_of_sight_and_orthogonal_components():
+    """Eqs. (23)-(25): d̂·a_cmd = -k1 e_d - k2 ė_d and (I - d̂d̂ᵀ) a_cmd = (I - d̂d̂ᵀ) a_d."""
+    rnd = random.Random(2)
+    for _ in range(30):
+        dist = rnd.uniform(0.2, 1.45)
+        state, command, ad, nb = random_case(rnd, dist)
+        out = supervisor_law(state, command, ad[:3], ad[3:6], ad[6:], [nb], D_STAR, K1, K2)
+        assert out.active
+        d = [nb[i] - state[i] for i in range(3)]
+        s = math.sqrt(sum(c * c for c in d))
+        u = [c / s for c in d]
+        e = D_STAR - s
+        de = -sum(u[i] * (nb[3 + i] - state[3 + i]) for i in range(3))
+        a = (out.a_cmd_x, out.a_cmd_y, out.a_cmd_z)
+        los = sum(u[i] * a[i] for i in range(3))
+        assert los == pytest.approx(-K1 * e - K2 * de, abs=64 * EPS * (1 + max(map(abs, ad[:3]))))
+        a_perp = [a[i] - los * u[i] for i in range(3)]
+        ad_los = sum(u[i] * ad[i] for i in range(3))
+        assert a_perp == pytest.approx([ad[i] - ad_los * u[i] for i in range(3)], abs=64 * EPS * 10)
+        assert a == pytest.approx(avoidance_acceleration(state[:3], state[3:6], ad[:3], nb, D_STAR, K1, K2),
+                                  abs=1e-14)
+        # the plant command realises a_cmd: (9) with the measured roll, ξ* by eq. (26)
+        jet = flatness_inverse_jet(a, (0, 0, 0), (0, 0, 0), MODEL.g)
+        assert out.Ub == pytest.approx(MODEL.m * jet[0] / math.cos(state[6]), rel=1e-14)
+        assert (out.phi_c, out.theta_c) == pytest.approx((jet[6], jet[9]), abs=1e-15)
+
+
+def test_two_neighbours_inside_d_star():
+    """Applied farthest first: the nearest's law holds exactly; both when lines of sight are orthogonal."""
+    state = [0.0] * 12
+    ad = [0.3, -0.2, 0.1]
+    near = [1.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    far_orth = [0.0, 1.2, 0.0, 0.0, -0.3, 0.0, 0.0, 0.0, 0.0]
+    far_skew = [0.9, 0.9, 0.0, 0.0, -0.3, 0.0, 0.0, 0.0, 0.0]
+    def los(nb, out):
+        d = nb[:3]
+        s = math.sqrt(sum(c * c for c in d))
+        u = [c / s for c in d]
+        e, de = D_STAR - s, -sum(u[i] * nb[3 + i] for i in range(3))
+        return sum(u[i] * a for i, a in enumerate(out[6:9])), -K1 * e - K2 * de
+    out = supervisor_law(state, [9.81, 0, 0, 0], ad, [0] * 3, [0] * 3, [near, far_orth], D_STAR, K1, K2)
+    for nb in (near, far_orth):
+        got, want = los(nb, out)
+        assert got == pytest.approx(want, abs=1e-14)
+    assert out.a_cmd_z == pytest.approx(ad[2], abs=1e-15)     # orthogonal to both lines of sight
+    out = supervisor_law(state, [9.81, 0, 0, 0], ad, [0] * 3, [0] * 3, [far_skew, near], D_STAR, K1, K2)
+    got, want = los(near, out)
+    assert got == pytest.approx(want, abs=1e-14)
+    assert out.distance == pytest.approx(1.0)
+    # order of the slots does not matter
+    out2 = supervisor_law(state, [9.81, 0, 0, 0], ad, [0] * 3, [0] * 3, [near, far_skew], D_STAR, K1, K2)
+    assert out2[2:9] == out[2:9]
+
+
+def test_evasive_feedforward_matches_finite_differences():
+    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* vs central differences along a closed loop under the supervisor.
+
+    The neighbour moves with constant acceleration (zero jerk, so the law's one approximation
+    is exact here) and a_d(t) is a given smooth signal with its exact derivatives.
+    """
+    w = 0.9
+    def ad_of(t):
+        return ([0.4 * math.sin(w * t), -0.3 * math.cos(w * t), 0.2 * math.sin(2 * w * t)],
+                [0.4 * w * math.cos(w * t), 0.3 * w * math.sin(w * t), 0.4 * w * math.cos(2 * w * t)],
+                [-0.4 * w * w * math.sin(w * t), 0.3 * w * w * math.cos(w * t), -0.8 * w * w * math.sin(2 * w * t)])
+    an = (0.1, -0.2, 0.05)
+    def nb_of(t):
+        p0, v0 = (1.1, 0.3, -5.1), (-0.4, 0.1, 0.0)
+        return [p0[i] + v0[i] * t + 0.5 * an[i] * t * t for i in range(3)] + \
+            [v0[i] + an[i] * t for i in range(3)] + list(an)
+    def law(t, s):
+        a0, a1, a2 = ad_of(t)
+        return supervisor_law(s, [9.81, 0, 0, 0], a0, a1, a2, [nb_of(t)], 3.0, K1, K2)
+    def f(t, s):
+        out = law(t, s)
+        assert out.active
+        return plant_rhs(s, out.Ub, out[3:6])
+    h, n = 1e-3, 800
+    s = [0.0, 0.0, -5.0, 0.2, 0.0, 0.0, 0.02, -0.01, 0.0, 0.0, 0.0, 0.0]
+    traj = []
+    for k in range(n + 1):
+        traj.append(law(k * h, s))
+        s = rk4(f, s, k * h, h)
+    pairs = [("a_cmd_x", "a_cmd_dot_x"), ("a_cmd_dot_x", "a_cmd_ddot_x"),
+             ("a_cmd_y", "a_cmd_dot_y"), ("a_cmd_dot_y", "a_cmd_ddot_y"),
+             ("a_cmd_z", "a_cmd_dot_z"), ("a_cmd_dot_z", "a_cmd_ddot_z"),
+             ("phi_c", "dphi_c"), ("dphi_c", "ddphi_c"), ("theta_c", "dtheta_c"), ("dtheta_c", "ddtheta_c")]
+    for k in (50, 400, 750):
+        for lo, hi in pairs:
+            val = lambda i: getattr(traj[i], lo)
+            d1 = (val(k + 2) - val(k - 2)) / (4 * h)
+            d2 = (val(k + 1) - val(k - 1)) / (2 * h)
+            tol = 2 * (abs(d1 - d2) / 3 + 4 * EPS * (1 + abs(val(k))) / h) + 1e-9
+            assert getattr(traj[k], hi) == pytest.approx(d2, abs=tol), (lo, k)
+
+
+def test_neighbour_jerk_estimate_enters_only_the_second_derivative():
+    rnd = random.Random(4)
+    state, command, ad, nb = random_case(rnd, 1.0)
+    a = supervisor_law(state, command, ad[:3], ad[3:6], ad[6:], [nb])
+    b = supervisor_law(state, command, ad[:3], ad[3:6], ad[6:], [nb], neighbour_jerks=[(1.0, -2.0, 0.5)])
+    same = [0, 1, 2] + list(range(6, 15)) + [18, 19, 20]      # values, ξ*, ξ̇*, ȧ_cmd
+    assert [a[i] for i in same] == [b[i] for i in same]
+    # ä_cmd, hence ξ̈* and the torques (through T of eq. 11) change
+    assert a[21:24] != b[21:24] and a.ddphi_c != b.ddphi_c and a[3:6] != b[3:6]
