@@ -110,13 +110,17 @@ def stability_cli(args) -> int:
         prefix = f"{case['quads'][0]}_" if len(cases) > 1 else ""
         responses = None
         if result["stable"]:
-            responses, why = _cosim_responses(case)
+            responses, why = _cosim_responses(case, result["sampled"]["largest_stable_step"])
             if responses is None:
                 print(f"linear-vs-co-simulation figure skipped: {why}", file=sys.stderr)
             else:
                 result["cosimulation"] = {k: responses[k] for k in ("step", "relative_deviation", "peak", "initial_state")}
                 print(f"linear (13) vs co-simulated FMUs (h = {responses['step']:g} s): max deviation "
                       f"{100 * responses['relative_deviation']:.3f}% of the peak")
+                for run in responses.get("step_runs", []):
+                    print(f"co-simulation at h = {run['step']:.4g} s (spectral radius {run['rho']:.3f}): {run['outcome']}")
+                result["cosimulation"]["step_runs"] = [
+                    {k: run[k] for k in ("step", "rho", "outcome")} for run in responses.get("step_runs", [])]
         files = write_figures(result, out_dir, case["gains"], case["plant"], responses, prefix)
         print("figures: " + ", ".join(str(f) for f in files))
         print()
@@ -130,11 +134,17 @@ def stability_cli(args) -> int:
     return 0 if all_stable else 1
 
 
-def _cosim_responses(case):
-    """Linear-vs-co-simulation comparison with the built FMUs, or ``(None, reason)``."""
+def _cosim_responses(case, h_star=None):
+    """Linear-vs-co-simulation comparison with the built FMUs, or ``(None, reason)``.
+
+    With ``h_star`` also two runs at ``0.97 h*`` and ``1.3 h*`` against the ZOH prediction.
+    """
     try:
-        from quadfmi.analysis.cosim import compare_linear_and_cosimulation, fmu_paths
+        from quadfmi.analysis.cosim import compare_linear_and_cosimulation, fmu_paths, step_runs
         fmus = fmu_paths()
-        return compare_linear_and_cosimulation(fmus, case["gains"], case["plant"]), ""
+        out = compare_linear_and_cosimulation(fmus, case["gains"], case["plant"])
+        if h_star is not None and 0 < h_star < float("inf"):
+            out["step_runs"] = step_runs(fmus, case["gains"], case["plant"], h_star)
+        return out, ""
     except Exception as exc:  # FMUs not buildable here: the rest of the analysis stands
         return None, f"{type(exc).__name__}: {exc}"

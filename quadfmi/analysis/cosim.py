@@ -187,7 +187,8 @@ def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | No
     Raises
     ------
     CosimulationError
-        An FMU call failed or an output became non-finite; the message names the component.
+        An FMU call failed or an output became non-finite; the message names the component. Its
+        ``partial`` attribute holds the trajectory up to the failure (same keys as the result).
     """
     k = make_gains(**dict(gains or {}))
     model = {n: float(k[n]) for n in ("m", "Jxx", "Jyy", "Jzz", "g")}
@@ -222,11 +223,13 @@ def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | No
             state = np.empty((12, n_steps + 1))
             reference = np.empty((15, n_steps + 1))
             x = plt_.call("fmi2GetReal", 0.0, plt_.fmu.getReal, plant_out)
+            filled = 0
             for j in range(n_steps + 1):
                 t = j * step  # integer step count, no accumulated float time
                 ref.call("fmi2DoStep", t, ref.fmu.doStep, t, step)
                 r = ref.call("fmi2GetReal", t, ref.fmu.getReal, ref_out)
                 state[:, j], reference[:, j] = x, r
+                filled = j + 1
                 if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r))):
                     bad = f"{QUAD}_plant" if not np.all(np.isfinite(x)) else f"{QUAD}_reference"
                     raise CosimulationError(f"component {bad}: non-finite output at t = {t:.6g} s")
@@ -240,6 +243,10 @@ def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | No
                 plt_.call("fmi2SetReal", t, plt_.fmu.setReal, plant_in, u)
                 plt_.call("fmi2DoStep", t, plt_.fmu.doStep, t, step)
                 x = plt_.call("fmi2GetReal", t + step, plt_.fmu.getReal, plant_out)
+        except CosimulationError as exc:
+            if "filled" in locals():  # the trajectory up to the failure, for plots
+                exc.partial = {"time": time[:filled], "state": state[:, :filled], "reference": reference[:, :filled]}
+            raise
         finally:
             for s in slaves:
                 for fun in (s.fmu.terminate, s.fmu.freeInstance):
@@ -338,3 +345,52 @@ def compare_linear_and_cosimulation(fmus: Mapping[str, Path], gains: Mapping[str
     return {"t_cosim": run["time"], "cosim": e, "t_linear": run["time"], "linear": lin, "peak": peak,
             "relative_deviation": float(np.abs(lin - e).max() / peak), "initial_state": e[:, 0].tolist(),
             "step": step}
+
+
+def step_runs(fmus: Mapping[str, Path], gains: Mapping[str, Any] | None, plant: Mapping[str, Any] | None,
+              h_star: float, fractions=(0.97, 1.3), n_steps: int = 60,
+              initial_offset=(0.02, -0.02, 0.02, 0, 0, 0, 0, 0, 0, 0, 0, 0)) -> list[dict[str, Any]]:
+    """Co-simulations just below and above the largest stable step, with their ZOH predictions.
+
+    Parameters
+    ----------
+    fmus : mapping
+        Built artefacts.
+    gains, plant : mapping or None
+        Controller gains / plant constants.
+    h_star : float
+        Largest stable step (:func:`quadfmi.analysis.sampled.largest_stable_step`).
+    fractions : sequence of float
+        Steps as fractions of ``h_star``.
+    n_steps : int
+        Steps per run (a diverging run stops where an FMU refuses a step).
+    initial_offset : sequence of 12
+        Plant state minus the reference at ``t = 0``.
+
+    Returns
+    -------
+    list of dict
+        ``step, rho, time, cosim`` (max absolute deviation per step), ``linear`` (same, predicted),
+        ``outcome`` (``"bounded"``, ``"growing"`` or the failure message).
+    """
+    from quadfmi.analysis import sampled as sd
+
+    cl = sd.closed_loop_matrices(gains, plant=plant)
+    x0 = np.asarray(initial_offset, float)
+    out = []
+    for f in fractions:
+        h = f * h_star
+        rho = sd.spectral_radius(cl["A"], cl["B"], cl["K"], h)
+        lin = np.abs(sd.sampled_linear_response(cl["A"], cl["B"], cl["K"], h, x0, n_steps)).max(axis=0)
+        try:
+            run = cosimulate_with_fmpy(fmus, gains, x0, h, n_steps * h, plant)
+            outcome = None
+        except CosimulationError as exc:
+            run, outcome = exc.partial, f"diverged: {exc}"
+        dev = run["state"].copy()
+        dev[0:6] -= run["reference"][0:6]
+        dev = np.abs(dev).max(axis=0)
+        if outcome is None:
+            outcome = "bounded" if dev[-1] <= dev[0] else "growing"
+        out.append({"step": h, "rho": rho, "time": run["time"], "cosim": dev, "linear": lin, "outcome": outcome})
+    return out

@@ -198,8 +198,26 @@ def write_figures(result: Mapping[str, Any], out_dir: Path | str, gains: Mapping
             ax.legend(ncol=2, fontsize=7)
         axes[-1].set_xlabel("t [s]")
         axes[0].set_title(f"Linear (13) vs co-simulated FMUs, h = {responses['step']:g} s, "
-                          f"max deviation {100 * responses['relative_deviation']:.2f}% of peak")
+                          f"max deviation {100 * responses['relative_deviation']:.2f}% of peak", fontsize=10)
         files.append(out / f"{prefix}linear_vs_cosim.png")
+        fig.tight_layout()
+        fig.savefig(files[-1], dpi=120)
+        plt.close(fig)
+    if responses is not None and responses.get("step_runs"):
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        for run in responses["step_runs"]:
+            line, = ax.semilogy(run["time"], run["cosim"], lw=2.5, alpha=0.5,
+                                label=f"co-sim h = {run['step']:.4g} s ({run['outcome'].split(':')[0]})")
+            ax.semilogy(np.arange(len(run["linear"])) * run["step"], run["linear"], "--", color=line.get_color(),
+                        label=f"ZOH prediction, rho = {run['rho']:.3f}")
+        top = max(float(np.max(run["cosim"])) for run in responses["step_runs"])
+        ax.set_ylim(top=10 * top)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("max |plant state - reference|")
+        ax.grid(True, which="both", alpha=0.4)
+        ax.legend(fontsize=8)
+        ax.set_title(f"Around the largest stable step h* = {h_max:.4g} s", fontsize=10)
+        files.append(out / f"{prefix}step_runs.png")
         fig.tight_layout()
         fig.savefig(files[-1], dpi=120)
         plt.close(fig)
