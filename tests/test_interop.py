@@ -1,0 +1,294 @@
+"""The FMUs and the arrowhead ``.ssp`` in other FMI tools (issue 6, items 1 and 2).
+
+Tools: libcosim through ``libcosimpy`` (``CosimExecution.from_ssp_file``), the ``ecos`` engine of
+the ``ecospy`` wheel (its Python API and its native ``ecos simulate`` command line), fmpy's
+``simulate_ssp`` and ``simulate_fmu``. See the README's interoperability section.
+
+What to expect of each master, against the project's Gauss-Seidel master
+-----------------------------------------------------------------------
+libcosim, ecos and fmpy's ``simulate_ssp`` are fixed-step **Jacobi** masters: every FMU steps from
+``t_k`` with the inputs its sources held at ``t_k``. The project's master is Gauss-Seidel
+(reference -> controller -> supervisor -> plant), so the controller and supervisor outputs, which
+have direct feedthrough, reach the plant in the same step. Under Jacobi each of the two
+feedthrough hops controller -> supervisor -> plant costs one step: the plant's commands come
+``2h`` late. (The reference and the plant states have no feedthrough; both masters read them as of
+``t_k``.) fmpy's ``simulate_ssp`` also starts every connected input at 0.0 instead of reading the
+outputs after initialization, a disturbance lasting two steps. All of these differences are
+O(h): the gap ``e(h)`` between a tool and the project's master is ``C h + D h^2 + ...``, so
+
+* halving the step halves the gap: ``r = e(h) / e(h/2) = 2 (1 + D h / 2C + ...)``, and
+* the Richardson extrapolation ``2 e(h/2) - e(h)`` (the gap left as h -> 0) is ``-D h^2/2``:
+  the tool converges to the project's result, not to something else.
+
+``|D / C|`` is a rate of the closed loop; it is bounded by the fastest pole ``lambda_max`` of the
+linearised error dynamics (13), which for the paper's gains is the attitude loop's
+``s^2 + 5 s + 5`` root at 3.62 1/s. Hence the tolerances below: ``|r - 2| <= lambda_max h`` and
+``|2 e(h/2) - e(h)| <= lambda_max h e(h/2)``, plus what a tool's output rounding adds (ecos's
+CSV has six decimals: +-5e-7 m per value). libcosim and ecos implement the same Jacobi step
+with the same initialization, so they must agree with each other to floating-point rounding.
+
+Example 2's supervisor switches on when the distance crosses ``d*``, a non-smooth event the step
+grid quantises; the smooth O(h) argument holds up to the switch, and the switch time may differ
+by the distance gap divided by the closing speed plus one step.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import numpy as np
+import pytest
+
+pytest.importorskip("libcosimpy")
+pytest.importorskip("ecospy")
+
+from fmpy import simulate_fmu  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from quadfmi import interop  # noqa: E402
+from quadfmi.master import read_parameter_set  # noqa: E402
+
+HORIZON = 1.0                      # s, Example 1 convergence runs
+STEPS = (0.004, 0.002, 0.001)      # s, halved twice
+EX2_HORIZON = 5.0                  # s, past the supervisor's switch-on (about 3.7 s)
+EX2_STEPS = (0.004, 0.002)
+ECOS_ROUNDING = 0.5e-6             # m, half a unit of ecos's sixth decimal
+FLOAT_NOISE = 1e-9                 # m, rounding of two implementations of the same arithmetic
+
+TOOLS = {
+    "libcosim": interop.run_libcosim,
+    "ecos": interop.run_ecos,
+    "ecos_cli": interop.run_ecos_cli,
+    "fmpy_simulate_ssp": interop.run_fmpy_ssp,
+}
+
+
+@pytest.fixture(scope="module")
+def arrowhead(artefacts):
+    return artefacts["arrowhead.ssp"]
+
+
+@pytest.fixture(scope="module")
+def lambda_max(arrowhead) -> float:
+    """Fastest pole of the linearised error dynamics (13) for the arrowhead's gains (1/s).
+
+    Per axis ``s^2 + (a1+a2) beta s + a1 alpha`` (x; likewise y, z with b, delta, gamma and c,
+    eta, rho) and, for the attitude loop, ``s^2 + D2 s + D1`` with diagonal D1, D2."""
+    values = read_parameter_set(arrowhead, "example1")
+    rates = []
+    for quad in interop.QUADS:
+        k = {name.partition(".")[2]: v for name, v in values.items()
+             if name.startswith(f"{quad}_controller.")}
+        polys = [(1.0, (k["a1"] + k["a2"]) * k["beta"], k["a1"] * k["alpha"]),
+                 (1.0, (k["b1"] + k["b2"]) * k["delta"], k["b1"] * k["gamma"]),
+                 (1.0, (k["c1"] + k["c2"]) * k["eta"], k["c1"] * k["rho"])]
+        polys += [(1.0, k[f"D2_{i}{i}"], k[f"D1_{i}{i}"]) for i in (1, 2, 3)]
+        rates += [abs(r) for p in polys for r in np.roots(p)]
+    return max(rates)
+
+
+@pytest.fixture(scope="module")
+def example1(arrowhead):
+    """Example 1 over HORIZON at every step of STEPS: the project's master and every tool."""
+    runs = {"master": {h: interop.run_master(arrowhead, "example1", HORIZON, h) for h in STEPS}}
+    for name, run in TOOLS.items():
+        runs[name] = {h: run(arrowhead, "example1", HORIZON, h) for h in STEPS}
+    return runs
+
+
+def test_libcosim_applies_the_ssd_parameter_bindings(example1):
+    """libcosim reads the SSD's per-component ``.ssv`` bindings itself (the first set bound,
+    ``example1``): the initial positions are the paper's, not the FMU's defaults (0, 0, 0)."""
+    row0 = example1["libcosim"][STEPS[0]][0]
+    expected = {"leader": (0.0, 0.0, -5.0), "follower1": (12.0, 2.0, -5.0), "follower2": (8.0, -1.0, -5.0)}
+    for quad, position in expected.items():
+        assert [row0[f"{quad}_plant.{a}"] for a in "xyz"] == pytest.approx(position, abs=1e-12)
+
+
+def test_libcosim_and_ecos_run_the_same_jacobi_step(example1):
+    """Same algorithm, same initialization: libcosim and ecos agree to floating-point rounding;
+    ecos's command line agrees with its Python API to its six decimals."""
+    for h in STEPS:
+        assert interop.position_gap(example1["libcosim"][h], example1["ecos"][h], h) < FLOAT_NOISE
+        assert interop.position_gap(example1["ecos"][h], example1["ecos_cli"][h], h) <= ECOS_ROUNDING + FLOAT_NOISE
+
+
+@pytest.mark.parametrize("tool", list(TOOLS))
+def test_tool_converges_to_the_project_master_at_first_order(example1, lambda_max, tool):
+    gaps = [interop.position_gap(example1["master"][h], example1[tool][h], h) for h in STEPS]
+    rounding = 2 * ECOS_ROUNDING if tool == "ecos_cli" else 0.0
+    for (h, e_h), e_half in zip(zip(STEPS, gaps), gaps[1:]):
+        ratio = e_h / e_half
+        slack = lambda_max * h + 2 * rounding / e_half
+        assert abs(ratio - 2.0) <= slack, f"{tool}: gaps {gaps} at steps {STEPS}: ratio {ratio:.4f}"
+        left_at_zero = 2 * e_half - e_h
+        assert abs(left_at_zero) <= lambda_max * h * e_half + 3 * rounding, \
+            f"{tool}: the extrapolated gap at h -> 0 is {left_at_zero:.3g} m (gaps {gaps})"
+    # the gap is the Jacobi delay, not noise: it is far above rounding at the finest step
+    assert gaps[-1] > 100 * (rounding + FLOAT_NOISE)
+
+
+def _switch_on(result, d_star: float, after: float = 0.1) -> float:
+    """First time after ``after`` that follower 2's supervisor sees its nearest neighbour closer
+    than d*. (fmpy's simulate_ssp feeds all inputs 0.0 in its first steps, so there every quad
+    seems to sit at the origin and the distance is 0 until t = 2h: skip the start.)"""
+    distance = result["follower2_supervisor.distance"]
+    return float(result["time"][np.flatnonzero((distance < d_star) & (result["time"] > after))[0]])
+
+
+EX2_VARIABLES = interop.plant_positions() + ["follower2_supervisor.distance"]
+
+
+@pytest.fixture(scope="module")
+def example2(arrowhead):
+    """Example 2 over EX2_HORIZON: master (Examples 1 and 2), libcosim (example2 set through its
+    initial-value API), ecos (set chosen by name) and fmpy's simulate_ssp."""
+    runs = {"master": {}, "master_example1": {}, "libcosim": {}, "ecos": {}, "fmpy_simulate_ssp": {}}
+    for h in EX2_STEPS:
+        runs["master"][h] = interop.run_master(arrowhead, "example2", EX2_HORIZON, h)
+        runs["master_example1"][h] = interop.run_master(arrowhead, "example1", EX2_HORIZON, h)
+        runs["libcosim"][h] = interop.run_libcosim(arrowhead, "example2", EX2_HORIZON, h, variables=EX2_VARIABLES)
+        runs["ecos"][h] = interop.run_ecos(arrowhead, "example2", EX2_HORIZON, h, variables=EX2_VARIABLES)
+        runs["fmpy_simulate_ssp"][h] = interop.run_fmpy_ssp(arrowhead, "example2", EX2_HORIZON, h)
+    return runs
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos", "fmpy_simulate_ssp"])
+def test_example2_in_each_tool(arrowhead, example2, lambda_max, tool):
+    d_star = read_parameter_set(arrowhead, "example2")["follower2_supervisor.d_star"]
+    coarse, fine = EX2_STEPS
+    master, theirs = example2["master"], example2[tool]
+    t_on = _switch_on(master[fine], d_star)
+    assert 3.0 < t_on < EX2_HORIZON - 0.5, f"the master's supervisor switches on at {t_on} s"
+
+    # smooth part, before either run's supervisor can switch on: first-order convergence
+    before = t_on - 0.2
+    gaps = [_gap_until(master[h], theirs[h], h, before) for h in EX2_STEPS]
+    ratio = gaps[0] / gaps[1]
+    assert abs(ratio - 2.0) <= lambda_max * coarse, f"{tool}: gaps before the switch {gaps}"
+
+    # the switch-on instant: shifted by the distance gap over the closing speed, plus one step
+    for h in EX2_STEPS:
+        t_master, t_tool = _switch_on(master[h], d_star), _switch_on(theirs[h], d_star)
+        d = master[h]["follower2_supervisor.distance"]
+        k = int(round(t_master / h))
+        closing_speed = abs(d[k + 1] - d[k - 1]) / (2 * h)
+        gap_at_switch = _gap_until(master[h], theirs[h], h, t_master)
+        assert abs(t_tool - t_master) <= gap_at_switch / closing_speed + h + 1e-9, \
+            f"{tool}: switch-on at {t_tool} s against the master's {t_master} s (h = {h})"
+
+    # the example2 set really is applied: after the switch the tool follows the master's Example 2
+    # and not its Example 1 (which differs by metres), and halving h still shrinks the gap
+    for h in EX2_STEPS:
+        to_example2 = interop.position_gap(master[h], theirs[h], h)
+        to_example1 = interop.position_gap(example2["master_example1"][h], theirs[h], h)
+        assert to_example2 < 0.05 * to_example1, f"{tool}: {to_example2} m from Example 2, {to_example1} m from Example 1"
+    whole = [interop.position_gap(master[h], theirs[h], h) for h in EX2_STEPS]
+    assert whole[1] < whole[0], f"{tool}: gaps over the whole run {whole}"
+
+
+def _gap_until(ours, theirs, step, until):
+    """position_gap restricted to communication points t <= until."""
+    keep_ours = ours[ours["time"] <= until + 1e-12]
+    keep_theirs = theirs[theirs["time"] <= until + 1e-12]
+    return interop.position_gap(keep_ours, keep_theirs, step)
+
+
+def test_ecos_command_line_chooses_the_parameter_set_by_name(arrowhead, example2):
+    """``ecos simulate --parameterSet example2`` (libpython preloaded) reproduces the Python API's
+    Example 2 to six decimals, switch-on included."""
+    h = EX2_STEPS[0]
+    cli = interop.run_ecos_cli(arrowhead, "example2", EX2_HORIZON, h)
+    api = example2["ecos"][h]
+    assert interop.position_gap(api, cli, h) <= ECOS_ROUNDING + FLOAT_NOISE
+    assert np.abs(cli["follower2_supervisor.distance"] - api["follower2_supervisor.distance"]).max() \
+        <= ECOS_ROUNDING + FLOAT_NOISE
+    assert cli["follower2_supervisor.active"].any()
+
+
+def test_native_host_without_libpython_preloaded_fails_loudly(arrowhead, tmp_path):
+    """The pythonfmu FMUs resolve the CPython C API from the host process. A native host that has
+    no libpython in it (``ecos simulate`` without ``LD_PRELOAD``) dies on the first Python call
+    (SIGSEGV): it must fail, never write a result file and pass silently."""
+    exe = interop.ecos_executable(tmp_path)
+    proc = subprocess.run([str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.01",
+                           "--stepSize", "0.001", "-l", "warn"],
+                          cwd=tmp_path, env=interop.native_env(preload=False), capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode != 0
+    assert proc.returncode in (-11, 139) or "Segmentation" in proc.stderr, (proc.returncode, proc.stderr[-500:])
+    result_file = tmp_path / "arrowhead.csv"
+    assert not result_file.exists() or len(result_file.read_text().splitlines()) <= 1
+    with pytest.raises(interop.ToolError, match="status"):
+        interop.run_ecos_cli(arrowhead, "example1", 0.01, 0.001, preload=False)
+
+
+# --------------------------------------------------------------------------- each FMU on its own
+
+FMUS = ("QuadPlant.fmu", "FormationReference.fmu", "TrackingController.fmu", "CollisionSupervisor.fmu")
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_fmu_passes_fmpy_validation(artefacts, name):
+    assert validate_fmu(str(artefacts[name])) == []
+
+
+def _free_fall(z0: float, g: float, t: float) -> float:
+    return z0 + 0.5 * g * t * t                    # NED: z grows downwards
+
+
+@pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
+def test_plant_alone_in_fmpy(artefacts, fmi_type):
+    """No thrust: free fall from z0 = -5 (exact for the plant's own integrator, to CVode's
+    tolerance in Model Exchange); Ub = m g from an input table: hover."""
+    fmu = str(artefacts["QuadPlant.fmu"])
+    tol = 1e-9 if fmi_type == "CoSimulation" else 1e-5
+    extra = {} if fmi_type == "CoSimulation" else {"relative_tolerance": 1e-9}
+    fall = simulate_fmu(fmu, fmi_type=fmi_type, stop_time=1.0, step_size=1e-3, output_interval=1e-2,
+                        start_values={"z0": -5.0}, **extra)
+    assert fall["z"][-1] == pytest.approx(_free_fall(-5.0, 9.81, 1.0), abs=tol)
+    assert fall["vz"][-1] == pytest.approx(9.81, abs=tol)
+    thrust = np.array([(0.0, 9.81), (1.0, 9.81)], dtype=[("time", float), ("Ub", float)])
+    hover = simulate_fmu(fmu, fmi_type=fmi_type, stop_time=1.0, step_size=1e-3, output_interval=1e-2,
+                         start_values={"z0": -5.0}, input=thrust, **extra)
+    assert np.abs(hover["z"] + 5.0).max() < tol
+
+
+def _circle(t, radius=10.0, omega=0.2):
+    return radius * math.cos(omega * t), radius * math.sin(omega * t)
+
+
+def test_controller_fmus_alone_in_fmpy(artefacts):
+    h = 1e-3
+    # the reference is sampled data: the outputs after doStep(t, h) are the path at t
+    ref = simulate_fmu(str(artefacts["FormationReference.fmu"]), stop_time=1.0, step_size=h, output_interval=h)
+    for row in ref[1::100]:
+        assert (row["x_ref"], row["y_ref"]) == pytest.approx(_circle(row["time"] - h), abs=1e-12)
+    assert np.all(ref["z_ref"] == -5.0)
+    # at rest on its (zero) reference the controller commands hover thrust m g and no torque
+    ctl = simulate_fmu(str(artefacts["TrackingController.fmu"]), stop_time=0.1, step_size=h)
+    assert ctl["Ub"][-1] == pytest.approx(9.81, abs=1e-12)
+    assert [ctl[m][-1] for m in ("Mx", "My", "Mz")] == pytest.approx([0.0, 0.0, 0.0], abs=1e-12)
+    # a disabled supervisor passes the commands through
+    command = np.array([(0.0, 7.0, 0.1), (1.0, 7.0, 0.1)], dtype=[("time", float), ("Ub_cmd", float), ("Mx_cmd", float)])
+    sup = simulate_fmu(str(artefacts["CollisionSupervisor.fmu"]), stop_time=0.1, step_size=h, input=command,
+                       start_values={"enabled": False})
+    assert sup["Ub"][-1] == pytest.approx(7.0) and sup["Mx"][-1] == pytest.approx(0.1)
+    assert not sup["active"].any()
+
+
+def test_each_fmu_alone_in_libcosim(artefacts):
+    h = 1e-3
+    plant = interop.run_fmu_libcosim(artefacts["QuadPlant.fmu"], 1.0, h, {"z0": -5.0})
+    assert plant["time"] == pytest.approx(1.0, abs=1e-12)
+    assert plant["z"] == pytest.approx(_free_fall(-5.0, 9.81, 1.0), abs=1e-9)
+    hover = interop.run_fmu_libcosim(artefacts["QuadPlant.fmu"], 1.0, h, {"z0": -5.0, "Ub": 9.81})
+    assert hover["z"] == pytest.approx(-5.0, abs=1e-9)
+    ref = interop.run_fmu_libcosim(artefacts["FormationReference.fmu"], 1.0, h)
+    assert (ref["x_ref"], ref["y_ref"]) == pytest.approx(_circle(1.0 - h), abs=1e-12)
+    ctl = interop.run_fmu_libcosim(artefacts["TrackingController.fmu"], 0.1, h)
+    assert (ctl["Ub"], ctl["Mx"], ctl["My"], ctl["Mz"]) == pytest.approx((9.81, 0.0, 0.0, 0.0), abs=1e-12)
+    sup = interop.run_fmu_libcosim(artefacts["CollisionSupervisor.fmu"], 0.1, h,
+                                   {"enabled": False, "Ub_cmd": 7.0, "Mx_cmd": 0.1})
+    assert (sup["Ub"], sup["Mx"]) == pytest.approx((7.0, 0.1))
