@@ -5,8 +5,14 @@
 * The model description gets SI units (``UnitDefinitions`` + ``unit`` attributes) and
   ``InitialUnknowns`` for the outputs (``initial="calculated"``: they are computed in
   ``exit_initialization_mode``), which pythonfmu does not write on its own.
-* Parameter errors at initialization are logged (category ``logStatusError``, message naming
-  the parameter) and raised: pythonfmu's wrapper then returns ``fmi2Error``.
+* Never raises into pythonfmu: pythonfmu 0.7.0 turns any Python exception into ``fmi2Fatal``
+  and releases the Python objects of the instance, which its ``fmi2FreeInstance`` then releases
+  a second time (use after free).  Instead, parameter errors at initialization are logged
+  (status ``fmi2Error``, category ``logStatusError``, message ``"<instance>: invalid parameter:
+  <name> ..."``) and the instance refuses to step; non-finite inputs or a failing law in
+  ``doStep`` are logged as ``"invalid input: ..."`` and the step returns ``False``
+  (``fmi2Discard`` from pythonfmu).  The status shim (``fmi2_status_shim.c``) in front of
+  pythonfmu's library sees these messages and returns ``fmi2Error`` for them.
 
 Bundled into each FMU's resources as ``quadfmi_fmubase.py``.
 """
@@ -37,10 +43,6 @@ UNITS = {
     "kg": {"kg": 1},
     "kg.m2": {"kg": 1, "m": 2},
 }
-
-
-class ParameterError(ValueError):
-    """Raised at initialization when parameters are invalid (-> fmi2Error)."""
 
 
 class FastSlave(Fmi2Slave):
@@ -158,12 +160,75 @@ class FastSlave(Fmi2Slave):
         for i, x in zip(vrs, values):
             self._v[i] = bool(x)
 
-    # -- initialization -----------------------------------------------------------------------
+    # -- initialization and stepping ------------------------------------------------------------
+    _failed = False
+    _t_start = 0.0
+
+    def configure(self) -> list:
+        """Read and check the parameters; return the error messages (empty when valid)."""
+        return []
+
+    def update(self, t: float) -> None:
+        """Compute the outputs from the inputs at time ``t``."""
+        raise NotImplementedError
+
     def fail(self, errors):
-        """Log every message as an error and raise (pythonfmu returns fmi2Error)."""
+        """Log every message as an fmi2Error naming the parameter; the instance will not step."""
+        self._failed = True
         for msg in errors:
             self.log(f"{self.instance_name}: invalid parameter: {msg}", Fmi2Status.error)
-        raise ParameterError("; ".join(errors))
+
+    def _bad_input(self, t, exc=None):
+        if exc is None:
+            v = self._v
+            what = "non-finite input(s) " + ", ".join(
+                f"{self.vars[i].name} = {v[i]}" for i in self._in_vrs if not v[i] - v[i] == 0.0)
+        else:
+            what = f"the control law failed: {exc!r}"
+        self.log(f"{self.instance_name}: invalid input: {what} at t = {t}", Fmi2Status.error)
+        return False
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._t_start = start_time
+
+    def exit_initialization_mode(self):
+        self._failed = False
+        errors = self.configure()
+        if errors:
+            self.fail(errors)
+            return
+        if not self._inputs_finite():
+            self._failed = True
+            self._bad_input(self._t_start)
+            return
+        try:
+            self.update(self._t_start)
+        except Exception as exc:          # never raise into pythonfmu (see the module docstring)
+            self._failed = True
+            self._bad_input(self._t_start, exc)
+
+    def _inputs_finite(self):
+        rng = self._in_rng
+        if rng is None:
+            return True
+        x = sum(self._v[rng[0]:rng[1]])
+        return x - x == 0.0               # False for nan and ±inf
+
+    def do_step(self, current_time, step_size):
+        if self._failed:
+            self.log(f"{self.instance_name}: not stepping: invalid parameter or input at "
+                     "initialization", Fmi2Status.error)
+            return False
+        rng = self._in_rng
+        if rng is not None:
+            x = sum(self._v[rng[0]:rng[1]])
+            if not x - x == 0.0:
+                return self._bad_input(current_time)
+        try:
+            self.update(current_time)
+        except Exception as exc:
+            return self._bad_input(current_time, exc)
+        return True
 
     # -- model description ---------------------------------------------------------------------
     def to_xml(self, model_options=dict()):

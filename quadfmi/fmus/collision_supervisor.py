@@ -70,20 +70,17 @@ class CollisionSupervisor(FastSlave):
         self.boolean_output("active", "evasion law in force")
         self._par = None
 
-    def exit_initialization_mode(self):
+    def configure(self):
         v = self._v
         d_star, k1, k2 = (float(x) for x in v[self._p0:self._p0 + 3])
         D1 = tuple(float(x) for x in v[self._d0:self._d0 + 9])
         D2 = tuple(float(x) for x in v[self._d0 + 9:self._d0 + 18])
         model = tuple(float(x) for x in v[self._m0:self._m0 + 5])
-        errors = check_supervisor_parameters(d_star, k1, k2, D1, D2, model)
-        if errors:
-            self.fail(errors)
         slots = [self._nb0 + 9 * k for k in range(K) if v[self._nen[k]]]
         self._par = (bool(v[self._en]), slots, d_star, k1, k2, D1, D2, model)
-        self._update()
+        return check_supervisor_parameters(d_star, k1, k2, D1, D2, model)
 
-    def _update(self):
+    def update(self, t):
         v = self._v
         enabled, slots, d_star, k1, k2, D1, D2, model = self._par
         res = supervisor_law(v[0:12], v[12:16], v[16:19], v[19:22], v[22:25],
@@ -91,7 +88,3 @@ class CollisionSupervisor(FastSlave):
         o = self._out0
         # Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active
         v[o:o + 9] = (res[2], res[3], res[4], res[5], res[1], res[6], res[7], res[8], res[0])
-
-    def do_step(self, current_time, step_size):
-        self._update()
-        return True

@@ -1,16 +1,18 @@
 /*
  * fmi2_status_shim.c -- a thin FMI 2.0 Co-Simulation layer in front of pythonfmu's binary.
  *
- * pythonfmu 0.7.0 turns every Python exception into fmi2Fatal (and drops the Python instance).
- * The controller FMUs reject bad parameters in exit_initialization_mode, which FMI 2.0 calls an
- * fmi2Error (the instance may be reset or freed; other instances are unaffected).  This shim
- * forwards every FMI call to the pythonfmu library shipped next to it (PYTHONFMU_LIBRARY in the
- * same binaries/<platform> folder) and changes one thing: when fmi2ExitInitializationMode
- * returns fmi2Fatal after the Python side logged an "invalid parameter:" error, it returns
- * fmi2Error, and the instance answers fmi2Error to everything but fmi2Reset/fmi2FreeInstance
- * until it is reset.  It also makes sure error messages reach the importer's logger even with
- * loggingOn = fmi2False (pythonfmu drops all messages then): the inner instance always logs, and
- * the shim forwards below-error messages only when the importer asked for logging.
+ * pythonfmu 0.7.0 has no way to return fmi2Error from Python: every Python exception becomes
+ * fmi2Fatal (and its fmi2FreeInstance then releases the instance's Python objects a second
+ * time).  So the controller FMUs never raise: they log "invalid parameter: ..." (bad parameters
+ * at initialization) or "invalid input: ..." (non-finite inputs, a failing law) with status
+ * fmi2Error and return normally (doStep returns False -> fmi2Discard).  This shim forwards every
+ * FMI call to the pythonfmu library shipped next to it (PYTHONFMU_LIBRARY in the same
+ * binaries/<platform> folder) and, when such a message was logged during
+ * fmi2ExitInitializationMode or fmi2DoStep, returns fmi2Error instead; the instance then answers
+ * fmi2Error to everything but fmi2Reset / fmi2FreeInstance until it is reset.  It also makes
+ * sure error messages reach the importer's logger whatever loggingOn and the categories are
+ * (pythonfmu drops all messages when loggingOn = fmi2False): the inner instance always logs
+ * everything, and the shim filters what the importer asked for, errors always passing.
  *
  * No global mutable state except the lazily opened library handle (guarded by dlopen's own
  * reference counting; opening twice returns the same handle).
@@ -29,6 +31,8 @@
 #endif
 
 #define PARAM_MARKER "invalid parameter:"
+#define INPUT_MARKER "invalid input:"
+#define MAX_CATEGORIES 16
 
 typedef struct {
     fmi2GetTypesPlatformTYPE *GetTypesPlatform;
@@ -75,7 +79,9 @@ typedef struct {
     fmi2ComponentEnvironment userEnv;
     char *name;
     int loggingOn;                        /* the importer's wish */
-    int paramError;                       /* an "invalid parameter" error was logged */
+    size_t nCategories;                   /* 0: all categories */
+    char *categories[MAX_CATEGORIES];
+    int paramError;                       /* an "invalid parameter/input" error was logged */
     int failed;                           /* in error state until fmi2Reset */
 } Shim;
 
@@ -121,19 +127,27 @@ static void shimLogger(fmi2ComponentEnvironment env, fmi2String instanceName, fm
     va_start(ap, message);
     vsnprintf(buf, sizeof buf, message ? message : "", ap);
     va_end(ap);
-    if (status == fmi2Error && strstr(buf, PARAM_MARKER)) s->paramError = 1;
-    /* pythonfmu's own report of the exception that carried the parameter errors */
-    if (status == fmi2Fatal && s->paramError && strstr(buf, "Fatal py exception")) return;
-    if (s->userLogger && (s->loggingOn || status >= fmi2Error))
-        s->userLogger(s->userEnv, instanceName, status, category, "%s", buf);
+    int wanted = 0;
+    size_t i;
+    if (status == fmi2Error && (strstr(buf, PARAM_MARKER) || strstr(buf, INPUT_MARKER))) s->paramError = 1;
+    if (status >= fmi2Error) wanted = 1;
+    else if (s->loggingOn) {
+        if (s->nCategories == 0) wanted = 1;
+        for (i = 0; i < s->nCategories && !wanted; i++)
+            if (category && strcmp(category, s->categories[i]) == 0) wanted = 1;
+    }
+    /* already formatted: passed as the message with no arguments, as pythonfmu itself does
+       (fmpy's logger does not format) */
+    if (s->userLogger && wanted)
+        s->userLogger(s->userEnv, instanceName, status, category, buf);
 }
 
 static fmi2Status refuse(Shim *s, const char *what)
 {
-    if (s->userLogger)
-        s->userLogger(s->userEnv, s->name, fmi2Error, "logStatusError",
-                      "%s: the instance is in the error state (invalid parameters); "
-                      "call fmi2Reset or fmi2FreeInstance", what);
+    char buf[512];
+    snprintf(buf, sizeof buf, "%s: %s: the instance is in the error state (invalid parameter or "
+             "input); call fmi2Reset or fmi2FreeInstance", s->name, what);
+    if (s->userLogger) s->userLogger(s->userEnv, s->name, fmi2Error, "logStatusError", buf);
     return fmi2Error;
 }
 
@@ -176,18 +190,30 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return s;
 }
 
+static void clearCategories(Shim *s)
+{
+    size_t i;
+    for (i = 0; i < s->nCategories; i++) free(s->categories[i]);
+    s->nCategories = 0;
+}
+
 void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
     S->api->FreeInstance(S->inner);
+    clearCategories(S);
     free(S->name);
     free(S);
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[])
 {
+    size_t i;
     S->loggingOn = loggingOn;
-    if (loggingOn) return S->api->SetDebugLogging(S->inner, fmi2True, n, categories);
+    clearCategories(S);
+    for (i = 0; i < n && i < MAX_CATEGORIES; i++)
+        if (categories[i]) S->categories[S->nCategories++] = strdup(categories[i]);
+    /* the inner instance logs everything; the shim filters (see shimLogger) */
     return S->api->SetDebugLogging(S->inner, fmi2True, 0, NULL);
 }
 
@@ -210,7 +236,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     GUARD("fmi2ExitInitializationMode")
     S->paramError = 0;
     st = S->api->ExitInitializationMode(S->inner);
-    if (st == fmi2Fatal && S->paramError) {
+    if (S->paramError && st < fmi2Error) {
         S->failed = 1;
         return fmi2Error;
     }
@@ -267,7 +293,17 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 { GUARD("fmi2GetRealOutputDerivatives") return S->api->GetRealOutputDerivatives(S->inner, vr, nvr, order, value); }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
-{ GUARD("fmi2DoStep") return S->api->DoStep(S->inner, t, h, noSetPrior); }
+{
+    fmi2Status st;
+    GUARD("fmi2DoStep")
+    S->paramError = 0;
+    st = S->api->DoStep(S->inner, t, h, noSetPrior);
+    if (S->paramError && st < fmi2Error) {
+        S->failed = 1;
+        return fmi2Error;
+    }
+    return st;
+}
 fmi2Status fmi2CancelStep(fmi2Component c) { GUARD("fmi2CancelStep") return S->api->CancelStep(S->inner); }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)

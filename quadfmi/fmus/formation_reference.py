@@ -52,26 +52,16 @@ class FormationReference(FastSlave):
         self._out0 = len(self._v)
         for name, unit in OUTPUTS:
             self.real_output(name, unit)
-        self._t0 = 0.0
         self._pp = None
 
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self._t0 = start_time
-
-    def exit_initialization_mode(self):
+    def configure(self):
         v = self._v
         pp = PathParameters(*v[0:11])
         errors = check_path_parameters(pp, v[11], v[12])
-        if errors:
-            self.fail(errors)
         self._pp = pp
         self._ox, self._oy = float(v[11]), float(v[12])
-        self._update(self._t0)
+        return errors
 
-    def _update(self, t):
+    def update(self, t):
         o = self._out0
         self._v[o:o + 16] = slot_reference(self._pp, t, self._ox, self._oy)
-
-    def do_step(self, current_time, step_size):
-        self._update(current_time)
-        return True

@@ -65,24 +65,17 @@ class TrackingController(FastSlave):
             self.real_output(name, unit)
         self._par = None
 
-    def exit_initialization_mode(self):
+    def configure(self):
         v = self._v
         gains = tuple(float(x) for x in v[self._g0:self._g0 + 12])
         D1 = tuple(float(x) for x in v[self._d0:self._d0 + 9])
         D2 = tuple(float(x) for x in v[self._d0 + 9:self._d0 + 18])
         model = tuple(float(x) for x in v[self._m0:self._m0 + 5])
-        errors = check_tracking_parameters(gains, D1, D2, model)
-        if errors:
-            self.fail(errors)
         self._par = (gains, D1, D2, model)
-        self._update()
+        return check_tracking_parameters(gains, D1, D2, model)
 
-    def _update(self):
+    def update(self, t):
         v = self._v
         gains, D1, D2, model = self._par
         o = self._out0
         v[o:o + 16] = _PICK(tracking_values(v[0:12], v[12:27], gains, D1, D2, model))
-
-    def do_step(self, current_time, step_size):
-        self._update()
-        return True

@@ -1,0 +1,273 @@
+"""The three controller FMUs through fmpy: model descriptions, semantics, parameter errors, bundling."""
+
+import math
+import struct
+import subprocess
+import sys
+import zipfile
+
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from quadfmi.controller_fmus import FMUInstance, build_controller_fmus
+from quadfmi.laws import (FIGURE_EIGHT, PathParameters, slot_reference, supervisor_law,
+                          tracking_values)
+
+STATE = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
+REF = ["x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "ax_ref", "ay_ref", "az_ref",
+       "jx_ref", "jy_ref", "jz_ref", "sx_ref", "sy_ref", "sz_ref"]
+AD = ["ad_x", "ad_y", "ad_z", "ad_dot_x", "ad_dot_y", "ad_dot_z", "ad_ddot_x", "ad_ddot_y", "ad_ddot_z"]
+GAINS = ["a1", "a2", "b1", "b2", "c1", "c2", "alpha", "beta", "gamma", "delta", "rho", "eta"]
+DMAT = [f"{D}_{i}{j}" for D in ("D1", "D2") for i in (1, 2, 3) for j in (1, 2, 3)]
+MODEL = ["m", "Jxx", "Jyy", "Jzz", "g"]
+NB = [f"n{k}_{v}" for k in (1, 2) for v in ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")]
+
+EXPECTED = {
+    "FormationReference.fmu": dict(
+        parameter=["path", "center_x", "center_y", "radius", "omega", "phase", "altitude",
+                   "start_x", "start_y", "speed_x", "speed_y", "offset_x", "offset_y"],
+        input=[], output=REF + ["eta"]),
+    "TrackingController.fmu": dict(
+        parameter=GAINS + DMAT + MODEL, input=STATE + REF,
+        output=["Ub", "Mx", "My", "Mz", "phi_d", "theta_d", "psi_d"] + AD),
+    "CollisionSupervisor.fmu": dict(
+        parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL,
+        input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB,
+        output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"]),
+}
+
+
+def bits(values):
+    return [struct.pack("<d", v) for v in values]
+
+
+@pytest.mark.parametrize("name", EXPECTED)
+def test_model_description(controller_fmus, name):
+    path = controller_fmus[name]
+    assert validate_fmu(str(path)) == []
+    inst = FMUInstance(path, "md")
+    try:
+        for causality, names in EXPECTED[name].items():
+            got = [v.name for v in inst.md.modelVariables if v.causality == causality]
+            assert got == names, causality
+        for v in inst.md.modelVariables:
+            if v.type == "Real":
+                assert v.unit, v.name            # SI units on every Real
+        # outputs are InitialUnknowns (calculated at the end of initialization)
+        assert len(inst.md.initialUnknowns) == len(EXPECTED[name]["output"])
+        assert inst.md.coSimulation.canHandleVariableCommunicationStepSize
+    finally:
+        inst.free()
+
+
+@pytest.mark.parametrize("name", EXPECTED)
+def test_fmu_bundles_the_laws(controller_fmus, name):
+    with zipfile.ZipFile(controller_fmus[name]) as z:
+        names = set(z.namelist())
+    for module in ("__init__", "reference", "flatness", "attitude", "tracking", "supervisor", "params"):
+        assert f"resources/quadfmi_laws/{module}.py" in names
+    assert "resources/quadfmi_fmubase.py" in names
+    assert "binaries/linux64/pythonfmu-export.so" in names      # behind the status shim
+
+
+def test_fmus_run_without_the_quadfmi_package(controller_fmus, tmp_path):
+    """In a fresh interpreter where ``import quadfmi`` fails, the FMUs still load and step."""
+    code = f"""
+import sys
+sys.modules['quadfmi'] = None            # any import of quadfmi raises ImportError
+from fmpy import simulate_fmu
+for p in {[str(p) for p in controller_fmus.values()]!r}:
+    r = simulate_fmu(p, stop_time=0.01, step_size=0.001)
+    assert len(r) > 0
+print('ok')
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                         timeout=120)
+    assert res.returncode == 0 and "ok" in res.stdout, res.stderr
+
+
+def test_reference_fmu_semantics(controller_fmus):
+    """After init: the reference at the start time; after doStep(t, h): at t (held over the step)."""
+    path = controller_fmus["FormationReference.fmu"]
+    outs = REF + ["eta"]
+    pp = PathParameters(path=FIGURE_EIGHT, radius=6.0, omega=0.5, phase=0.3)
+    inst = FMUInstance(path, "ref", start_time=2.0, integer=dict(path=FIGURE_EIGHT),
+                       real=dict(radius=6.0, omega=0.5, phase=0.3, offset_x=-1.0, offset_y=1.0))
+    try:
+        assert bits(inst.get(outs)) == bits(slot_reference(pp, 2.0, -1.0, 1.0))
+        for k in range(3):
+            t = 2.0 + k * 0.01
+            inst.fmu.doStep(t, 0.01)
+            assert bits(inst.get(outs)) == bits(slot_reference(pp, t, -1.0, 1.0))
+    finally:
+        inst.free()
+    inst = FMUInstance(path, "paper", real=dict(offset_x=-1.0, offset_y=-1.0))
+    try:
+        assert inst.get(["x_ref", "y_ref", "z_ref"]) == pytest.approx([11.0, -1.0, -5.0], abs=1e-14)
+    finally:
+        inst.free()
+
+
+def test_tracking_controller_fmu_is_the_law(controller_fmus):
+    path = controller_fmus["TrackingController.fmu"]
+    state = [12.0, 2.0, -4.5, 0.3, -0.2, 0.1, 0.05, -0.04, 0.01, 0.2, -0.1, 0.05]
+    ref = list(slot_reference(PathParameters(), 0.0, -1.0, 1.0)[:15])
+    gains = dict(zip(GAINS, [1.1, 0.9, 1.2, 0.8, 1.3, 0.7, 0.9, 1.1, 1.2, 0.8, 2.1, 0.95]))
+    inst = FMUInstance(path, "ctl", real={**gains, **dict(zip(STATE + REF, state + ref)), "D1_12": 0.5, "D1_21": 0.5},
+                       initialize=False)
+    try:
+        inst.fmu.exitInitializationMode()
+        D1 = (5.0, 0.5, 0.0, 0.5, 5.0, 0.0, 0.0, 0.0, 5.0)
+        D2 = (5.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 5.0)
+        model = (1.0, 0.125 / 4, 0.125 / 4, 0.25 / 4, 9.81)
+        want = tracking_values(state, ref, tuple(gains.values()), D1, D2, model)
+        pick = [0, 1, 2, 3, 4, 5, 6] + list(range(13, 22))
+        outs = EXPECTED["TrackingController.fmu"]["output"]
+        assert bits(inst.get(outs)) == bits([want[i] for i in pick])       # right after init
+        state[0] += 0.5
+        inst.set(real=dict(zip(STATE, state)))
+        inst.fmu.doStep(0.0, 0.001)
+        want = tracking_values(state, ref, tuple(gains.values()), D1, D2, model)
+        assert bits(inst.get(outs)) == bits([want[i] for i in pick])       # command for t
+    finally:
+        inst.free()
+
+
+def supervisor_inputs(dist, command):
+    state = [0.0, 0.0, -5.0, 0.4, 0.0, 0.0, 0.03, -0.02, 0.0, 0.1, 0.0, 0.0]
+    ad = [0.3, -0.1, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]
+    n1 = [dist, 0.0, -5.0, -0.4, 0.0, 0.0, 0.0, 0.0, 0.0]
+    n2 = [-10.0, 3.0, -5.0] + [0.0] * 6
+    return dict(zip(STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB,
+                    state + command + ad + n1 + n2))
+
+
+def test_supervisor_fmu_passes_through_bitwise_and_evades(controller_fmus):
+    path = controller_fmus["CollisionSupervisor.fmu"]
+    command = [9.8100000000000005, -0.0, 5e-324, -1.2345678901234567e-5]   # -0, a denormal
+    cmd_out = ["Ub", "Mx", "My", "Mz"]
+    inst = FMUInstance(path, "sup", real=supervisor_inputs(3.0, command))
+    vr_active = inst.vr["active"]
+    try:
+        assert bits(inst.get(cmd_out)) == bits(command)
+        assert inst.fmu.getBoolean([vr_active]) == [False]
+        assert inst.get(["distance"]) == [3.0]
+        inputs = supervisor_inputs(1.0, command)
+        inst.set(real=inputs)
+        inst.fmu.doStep(0.0, 0.001)
+        assert inst.fmu.getBoolean([vr_active]) == [True]
+        v = [inputs[k] for k in STATE]
+        want = supervisor_law(v, command, [inputs[k] for k in AD[:3]], [inputs[k] for k in AD[3:6]],
+                              [inputs[k] for k in AD[6:]], [[inputs[k] for k in NB[:9]], [inputs[k] for k in NB[9:]]])
+        got = inst.get(cmd_out + ["distance", "a_cmd_x", "a_cmd_y", "a_cmd_z"])
+        assert bits(got) == bits(list(want[2:6]) + [want[1]] + list(want[6:9]))
+        assert got[5] < inputs["ad_x"]                  # pushed away from the neighbour ahead
+    finally:
+        inst.free()
+    # disabled: never active, still reports the distance; a disabled slot is ignored
+    for params, active, dist in ((dict(enabled=False), False, 1.0), (dict(n1_enabled=False), False, None)):
+        inst = FMUInstance(path, "sup_off", real=supervisor_inputs(1.0, command), boolean=params)
+        try:
+            assert inst.fmu.getBoolean([vr_active]) == [active]
+            assert bits(inst.get(cmd_out)) == bits(command)
+            if dist is None:
+                assert inst.get(["distance"])[0] == pytest.approx(math.hypot(10.0, 3.0))
+            else:
+                assert inst.get(["distance"]) == [dist]
+        finally:
+            inst.free()
+
+
+def test_instances_do_not_interfere(controller_fmus):
+    path = controller_fmus["TrackingController.fmu"]
+    ref = dict(zip(REF, slot_reference(PathParameters(), 0.0)[:15]))
+    a = FMUInstance(path, "a", real={**ref, "x": 11.0, "a1": 2.0})
+    b = FMUInstance(path, "b", real={**ref, "x": 11.0})
+    try:
+        ua, ub = a.get(["Ub"])[0], b.get(["Ub"])[0]
+        assert ua != ub
+        b.fmu.doStep(0.0, 0.001)
+        a.fmu.doStep(0.0, 0.001)
+        assert (a.get(["Ub"])[0], b.get(["Ub"])[0]) == (ua, ub)
+    finally:
+        a.free()
+        b.free()
+
+
+BAD = [
+    ("FormationReference.fmu", dict(integer=dict(path=5)), "path"),
+    ("FormationReference.fmu", dict(real=dict(radius=-1.0)), "radius"),
+    ("FormationReference.fmu", dict(real=dict(omega=0.0)), "omega"),
+    ("FormationReference.fmu", dict(integer=dict(path=1), real=dict(speed_x=0.0, speed_y=0.0)), "speed_x"),
+] + [
+    ("TrackingController.fmu", dict(real={g: v}), g) for g in GAINS for v in (0.0,)
+] + [
+    ("TrackingController.fmu", dict(real=dict(a1=-1.0)), "a1"),
+    ("TrackingController.fmu", dict(real=dict(c1=5.0, c2=5.0)), "c1 + c2"),
+    ("TrackingController.fmu", dict(real=dict(D1_12=1.0)), "D1 must be symmetric"),
+    ("TrackingController.fmu", dict(real=dict(D2_23=1.0, D2_32=1.0 + 1e-6)), "D2 must be symmetric"),
+    ("TrackingController.fmu", dict(real=dict(D1_12=6.0, D1_21=6.0)), "D1 must be positive definite"),
+    ("TrackingController.fmu", dict(real=dict(D2_33=-5.0)), "D2 must be positive definite"),
+    ("TrackingController.fmu", dict(real=dict(m=0.0)), "m ="),
+    ("TrackingController.fmu", dict(real=dict(Jxx=-0.1)), "Jxx"),
+    ("TrackingController.fmu", dict(real=dict(Jyy=0.0)), "Jyy"),
+    ("TrackingController.fmu", dict(real=dict(Jzz=math.nan)), "Jzz"),
+    ("CollisionSupervisor.fmu", dict(real=dict(d_star=0.0)), "d_star"),
+    ("CollisionSupervisor.fmu", dict(real=dict(k1=-2.5)), "k1"),
+    ("CollisionSupervisor.fmu", dict(real=dict(k2=0.0)), "k2"),
+    ("CollisionSupervisor.fmu", dict(real=dict(D1_13=0.2)), "D1 must be symmetric"),
+    ("CollisionSupervisor.fmu", dict(real=dict(D2_11=0.0)), "D2 must be positive definite"),
+    ("CollisionSupervisor.fmu", dict(real=dict(m=-1.0)), "m ="),
+    ("CollisionSupervisor.fmu", dict(real=dict(Jyy=-1.0)), "Jyy"),
+]
+
+
+@pytest.mark.parametrize("fmu, params, needle", BAD, ids=[f"{f.split('.')[0]}-{n}" for f, _, n in BAD])
+def test_bad_parameter_gives_fmi2Error_with_its_message(controller_fmus, fmu, params, needle):
+    inst = FMUInstance(controller_fmus[fmu], "bad", initialize=False, **params)
+    try:
+        with pytest.raises(FMICallException) as exc:
+            inst.fmu.exitInitializationMode()
+        assert exc.value.status == 3                      # fmi2Error, not fmi2Fatal
+        errors = [m for s, c, m in inst.messages if s == 3]
+        assert errors and all("invalid parameter" in m for m in errors)
+        assert any(needle in m for m in errors), errors
+        assert not [m for s, c, m in inst.messages if s == 4]    # no fatal report
+        # the instance refuses to step, and works again after fmi2Reset with good parameters
+        with pytest.raises(FMICallException) as exc:
+            inst.fmu.doStep(0.0, 0.001)
+        assert exc.value.status == 3
+        inst.fmu.reset()
+        inst.fmu.setupExperiment(startTime=0.0)
+        inst.fmu.enterInitializationMode()
+        inst.fmu.exitInitializationMode()
+        inst.fmu.doStep(0.0, 0.001)
+    finally:
+        inst.fmu.freeInstance()
+
+
+def test_rebuild_only_when_sources_change(tmp_path):
+    first = build_controller_fmus(tmp_path / "fmus")
+    stamps = [p.stat().st_mtime_ns for p in first]
+    again = build_controller_fmus(tmp_path / "fmus")
+    assert again == first and [p.stat().st_mtime_ns for p in again] == stamps
+    first[1].unlink()                                    # a missing artefact is rebuilt
+    again = build_controller_fmus(tmp_path / "fmus")
+    assert first[1].exists() and [p.stat().st_mtime_ns for p in (again[0], again[2])] == [stamps[0], stamps[2]]
+
+
+@pytest.mark.parametrize("fmu, name", [("TrackingController.fmu", "vx"), ("CollisionSupervisor.fmu", "n2_ay")])
+@pytest.mark.parametrize("value", [math.nan, math.inf])
+def test_non_finite_input_gives_fmi2Error_not_nan(controller_fmus, fmu, name, value):
+    inst = FMUInstance(controller_fmus[fmu], "nan", logging_on=True)
+    try:
+        inst.fmu.doStep(0.0, 0.001)
+        inst.set(real={name: value})
+        with pytest.raises(FMICallException) as exc:
+            inst.fmu.doStep(0.001, 0.001)
+        assert exc.value.status == 3
+        assert any(s == 3 and "invalid input" in m and name in m for s, c, m in inst.messages)
+        assert all(math.isfinite(v) for v in inst.get(["Ub", "Mx", "My", "Mz"]))   # outputs held
+    finally:
+        inst.fmu.freeInstance()
