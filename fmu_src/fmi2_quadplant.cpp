@@ -271,23 +271,27 @@ fmi2Status validate_and_freeze(Instance* c, const char* fn) {
 
 bool is_input(unsigned vr) { return vr >= kVrWrench && vr < kVrRotors + 4; }
 
-fmi2Status get_real(Instance* c, const char* fn, unsigned vr, double* value) {
+// The derivatives at the current state and inputs, evaluated at most once per fmi2GetReal call.
+struct DerivativeCache {
+    bool evaluated = false;
+    fmi2Status status = fmi2OK;
+    quad::State ds;
+};
+
+fmi2Status get_real(Instance* c, const char* fn, unsigned vr, double* value, DerivativeCache* cache) {
     if (vr < kVrStates + quad::kStates) {
         *value = c->d.s[vr];
         return fmi2OK;
     }
-    if (vr >= kVrAccel && vr < kVrAccel + 3) {
-        quad::State ds;
-        const fmi2Status st = compute_derivatives(c, fn, &ds);
-        if (st != fmi2OK) return st;
-        *value = ds(quad::VX + (vr - kVrAccel));
-        return fmi2OK;
-    }
-    if (vr >= kVrDerivatives && vr < kVrDerivatives + quad::kStates) {
-        quad::State ds;
-        const fmi2Status st = compute_derivatives(c, fn, &ds);
-        if (st != fmi2OK) return st;
-        *value = ds(vr - kVrDerivatives);
+    const bool accel = vr >= kVrAccel && vr < kVrAccel + 3;
+    const bool deriv = vr >= kVrDerivatives && vr < kVrDerivatives + quad::kStates;
+    if (accel || deriv) {
+        if (!cache->evaluated) {
+            cache->status = compute_derivatives(c, fn, &cache->ds);
+            cache->evaluated = true;
+        }
+        if (cache->status != fmi2OK) return cache->status;
+        *value = accel ? cache->ds(quad::VX + (vr - kVrAccel)) : cache->ds(vr - kVrDerivatives);
         return fmi2OK;
     }
     if (vr >= kVrWrench && vr < kVrWrench + 4) {
@@ -443,8 +447,9 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
     ENTER("fmi2GetReal", kGetMode);
     if (!check_array(c, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
     fmi2Status worst = fmi2OK;
+    DerivativeCache cache;
     for (size_t i = 0; i < nvr; ++i) {
-        const fmi2Status st = get_real(c, "fmi2GetReal", vr[i], &value[i]);
+        const fmi2Status st = get_real(c, "fmi2GetReal", vr[i], &value[i], &cache);
         if (st > worst) worst = st;
         if (st == fmi2Error) return st;
     }

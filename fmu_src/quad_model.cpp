@@ -39,16 +39,20 @@ const char* make_params(double m, double Jxx, double Jyy, double Jzz, double Jxy
     return nullptr;
 }
 
-Mat3 rotation(double phi, double theta, double psi) {
-    const double cf = std::cos(phi), sf = std::sin(phi);
-    const double ct = std::cos(theta), st = std::sin(theta);
-    const double cp = std::cos(psi), sp = std::sin(psi);
+Trig trig(double phi, double theta, double psi) {
+    return Trig{std::cos(phi), std::sin(phi), std::cos(theta), std::sin(theta), std::cos(psi), std::sin(psi)};
+}
+
+Mat3 rotation(const Trig& t) {
+    const double cf = t.cf, sf = t.sf, ct = t.ct, st = t.st, cp = t.cp, sp = t.sp;
     Mat3 R;
     R << ct * cp, cp * st * sf - cf * sp, cp * st * cf + sf * sp,
          ct * sp, cf * cp + st * sf * sp, -sf * cp + st * cf * sp,
          -st,     ct * sf,                ct * cf;
     return R;
 }
+
+Mat3 rotation(double phi, double theta, double psi) { return rotation(trig(phi, theta, psi)); }
 
 Mat3 euler_to_body(double phi, double theta) {
     const double cf = std::cos(phi), sf = std::sin(phi);
@@ -60,15 +64,16 @@ Mat3 euler_to_body(double phi, double theta) {
     return M;
 }
 
-Mat3 body_to_euler(double phi, double theta) {
-    const double cf = std::cos(phi), sf = std::sin(phi);
-    const double ct = std::cos(theta), tt = std::tan(theta);
+Mat3 body_to_euler(const Trig& t) {
+    const double cf = t.cf, sf = t.sf, ct = t.ct, tt = t.st / t.ct;
     Mat3 L;
     L << 1.0, sf * tt,  cf * tt,
          0.0, cf,       -sf,
          0.0, sf / ct,  cf / ct;
     return L;
 }
+
+Mat3 body_to_euler(double phi, double theta) { return body_to_euler(trig(phi, theta, 0.0)); }
 
 Mat4 rotor_map(double l, double b, double d) {
     Mat4 H;
@@ -90,15 +95,15 @@ Wrench rotor_wrench(const Mat4& H, const Vec4& omega_sq) {
 bool pitch_regular(double theta) { return std::fabs(theta) < kHalfPi - kPitchMargin; }
 
 State derivatives(const Params& p, const State& s, const Wrench& w) {
-    const double phi = s(PHI), theta = s(THETA), psi = s(PSI);
+    const Trig t = trig(s(PHI), s(THETA), s(PSI));
     const Vec3 v = s.segment<3>(VX);
     const Vec3 omega = s.segment<3>(P);
     const Vec3 F(0.0, 0.0, -w.Ub);
 
     State ds;
     ds.segment<3>(X) = v;
-    ds.segment<3>(VX) = rotation(phi, theta, psi) * F / p.m + Vec3(0.0, 0.0, p.g);
-    ds.segment<3>(PHI) = body_to_euler(phi, theta) * omega;
+    ds.segment<3>(VX) = rotation(t) * F / p.m + Vec3(0.0, 0.0, p.g);
+    ds.segment<3>(PHI) = body_to_euler(t) * omega;
     // J^-1 S(J w) w + J^-1 M, S(a) b = a x b
     ds.segment<3>(P) = p.Jinv * ((p.J * omega).cross(omega) + w.M);
     return ds;

@@ -47,12 +47,20 @@ struct Wrench {
 const char* make_params(double m, double Jxx, double Jyy, double Jzz, double Jxy, double Jxz,
                         double Jyz, double g, Params* out);
 
+// cos and sin of the three Euler angles, computed once per right-hand-side evaluation.
+struct Trig {
+    double cf, sf, ct, st, cp, sp;
+};
+Trig trig(double phi, double theta, double psi);
+
 // The rotation matrix R(xi) of eq. (1): v_inertial = R v_body.
 Mat3 rotation(double phi, double theta, double psi);
+Mat3 rotation(const Trig& t);
 // M(xi) of eq. (2): w_b = M(xi) dxi/dt.
 Mat3 euler_to_body(double phi, double theta);
 // L(xi) = M(xi)^-1 (valid for |theta| < pi/2).
 Mat3 body_to_euler(double phi, double theta);
+Mat3 body_to_euler(const Trig& t);
 // H of eq. (5) from eq. (4): [Ub, Mx, My, Mz] = H [Omega1^2 .. Omega4^2].
 Mat4 rotor_map(double l, double b, double d);
 Wrench rotor_wrench(const Mat4& H, const Vec4& omega_sq);
