@@ -9,7 +9,8 @@
  * FMI call to the pythonfmu library shipped next to it (PYTHONFMU_LIBRARY in the same
  * binaries/<platform> folder) and, when such a message was logged during
  * fmi2ExitInitializationMode or fmi2DoStep, returns fmi2Error instead; the instance then answers
- * fmi2Error to everything but fmi2Reset / fmi2FreeInstance until it is reset.  It also makes
+ * fmi2Error to every call but the getters, fmi2Terminate, fmi2Reset and fmi2FreeInstance until
+ * it is reset.  It also makes
  * sure error messages reach the importer's logger whatever loggingOn and the categories are
  * (pythonfmu drops all messages when loggingOn = fmi2False): the inner instance always logs
  * everything, and the shim filters what the importer asked for, errors always passing.
@@ -243,7 +244,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     return st;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) { GUARD("fmi2Terminate") return S->api->Terminate(S->inner); }
+fmi2Status fmi2Terminate(fmi2Component c) { return S->api->Terminate(S->inner); }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
@@ -255,13 +256,18 @@ fmi2Status fmi2Reset(fmi2Component c)
     return st;
 }
 
+/* getters stay available in the error state (to inquire the held outputs), setters do not */
+#define GET(Name, T) \
+fmi2Status fmi2##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) \
+{ return S->api->Name(S->inner, vr, nvr, value); }
+GET(GetReal, fmi2Real)
+GET(GetInteger, fmi2Integer)
+GET(GetBoolean, fmi2Boolean)
+GET(GetString, fmi2String)
+#undef GET
 #define GETSET(Name, T) \
 fmi2Status fmi2##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) \
 { GUARD("fmi2" #Name) return S->api->Name(S->inner, vr, nvr, value); }
-GETSET(GetReal, fmi2Real)
-GETSET(GetInteger, fmi2Integer)
-GETSET(GetBoolean, fmi2Boolean)
-GETSET(GetString, fmi2String)
 GETSET(SetReal, const fmi2Real)
 GETSET(SetInteger, const fmi2Integer)
 GETSET(SetBoolean, const fmi2Boolean)
