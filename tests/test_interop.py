@@ -210,18 +210,23 @@ def test_ecos_command_line_chooses_the_parameter_set_by_name(arrowhead, example2
 def test_native_host_without_libpython_preloaded_fails_loudly(arrowhead, tmp_path):
     """The pythonfmu FMUs resolve the CPython C API from the host process. A native host that has
     no libpython in it (``ecos simulate`` without ``LD_PRELOAD``) dies on the first Python call
-    (SIGSEGV): it must fail, never write a result file and pass silently."""
+    (SIGSEGV): it must fail, never write a result and pass silently. The same command with
+    libpython preloaded succeeds. (50 steps: ecos itself dies of SIGFPE below 10 steps.)"""
     exe = interop.ecos_executable(tmp_path)
-    proc = subprocess.run([str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.01",
-                           "--stepSize", "0.001", "-l", "warn"],
-                          cwd=tmp_path, env=interop.native_env(preload=False), capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode != 0
-    assert proc.returncode in (-11, 139) or "Segmentation" in proc.stderr, (proc.returncode, proc.stderr[-500:])
+    command = [str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.0505",
+               "--stepSize", "0.001", "-l", "warn"]
     result_file = tmp_path / "arrowhead.csv"
+    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=False),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode in (-11, 139), (proc.returncode, proc.stderr[-500:])   # SIGSEGV
     assert not result_file.exists() or len(result_file.read_text().splitlines()) <= 1
     with pytest.raises(interop.ToolError, match="status"):
-        interop.run_ecos_cli(arrowhead, "example1", 0.01, 0.001, preload=False)
+        interop.run_ecos_cli(arrowhead, "example1", 0.05, 0.001, preload=False)
+
+    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=True),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-500:]
+    assert len(result_file.read_text().splitlines()) == 1 + 51
 
 
 # --------------------------------------------------------------------------- each FMU on its own

@@ -1,0 +1,135 @@
+"""Benchmark: the paper's Example 2 in the project's master, libcosim, ecos and fmpy's simulate_ssp.
+
+All tools run the same ``build/ssp/arrowhead.ssp`` (parameter set ``example2``) one after the
+other in this one run, so the ratios are meaningful on a shared, noisy machine even when absolute
+times drift. Default: 20 s at a 1 ms step (20 000 steps, 12 FMU instances).
+
+    python bench/bench_tools.py [--stop-time 20] [--step 0.001] [--skip-slow]
+
+What each row records (the timing includes it):
+
+* quadfmi master -- ``quadfmi.master.simulate``: every output of every FMU at every step
+  (Gauss-Seidel, batched value references, one Python loop iteration per step).
+* libcosim -- ``CosimExecution.from_ssp_file`` + ``simulate_until`` (Jacobi, libcosim's worker
+  threads); a buffered time-series observer records the nine plant positions every step.
+  ``example2`` is applied through libcosim's initial-value API (libcosim applies only the first
+  set bound in the SSD).
+* ecos (Python API) -- ``EcosSimulation`` stepped with one ``step(N)`` call; the positions are
+  read once at the end (nothing recorded per step: the engine's own speed).
+* ecos (Python API, recording) -- ``step(1)`` and nine ``get_real`` per step from Python.
+* ecos simulate --noCsv -- the native command line in a subprocess with libpython preloaded
+  (process start, SSP unpacking and interpreter start-up included, nothing recorded).
+* fmpy simulate_ssp -- fmpy's own Jacobi loop, one ``getReal``/``setReal`` per variable, every
+  connector recorded.
+
+Prints wall time, real-time factor (simulated s per wall s) and the ratio to the project's master;
+for the master also the share of its step-loop wall time spent inside FMU calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from quadfmi import interop
+from quadfmi.build import PROJECT_DIR, build
+
+
+def time_master(ssp, stop, step):
+    stats = {}
+    t0 = time.perf_counter()
+    interop.run_master(ssp, "example2", stop, step, stats=stats)
+    wall = time.perf_counter() - t0
+    return wall, f"FMU calls {100 * stats['fmu_time'] / stats['wall_time']:.0f} % of the step loop"
+
+
+def time_libcosim(ssp, stop, step):
+    t0 = time.perf_counter()
+    interop.run_libcosim(ssp, "example2", stop, step)
+    return time.perf_counter() - t0, "9 positions per step"
+
+
+def time_ecos_engine(ssp, stop, step):
+    from ecospy import EcosLib, EcosSimulation
+
+    EcosLib.set_log_level("warn")
+    n = round(stop / step)
+    t0 = time.perf_counter()
+    sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
+    sim.init(0.0, "example2")
+    sim.step(n)
+    positions = [sim.get_real(v.replace(".", "::")) for v in interop.plant_positions()]
+    sim.terminate()
+    sim.free()
+    wall = time.perf_counter() - t0
+    assert all(abs(p) < 1e3 for p in positions)
+    return wall, "final values only"
+
+
+def time_ecos_recording(ssp, stop, step):
+    t0 = time.perf_counter()
+    interop.run_ecos(ssp, "example2", stop, step)
+    return time.perf_counter() - t0, "9 positions per step"
+
+
+def time_ecos_cli(ssp, stop, step):
+    n = round(stop / step)
+    with tempfile.TemporaryDirectory(prefix="quadfmi-ecos-") as tmp:
+        exe = interop.ecos_executable(tmp)
+        command = [str(exe), "simulate", "--noCsv", "--path", str(Path(ssp).resolve()),
+                   "--stopTime", repr((n + 0.5) * step), "--stepSize", repr(step),
+                   "--parameterSet", "example2", "-l", "warn"]
+        t0 = time.perf_counter()
+        proc = subprocess.run(command, cwd=tmp, env=interop.native_env(preload=True),
+                              capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"ecos simulate failed ({proc.returncode}): {proc.stderr[-400:]}")
+    return wall, "native process, nothing recorded"
+
+
+def time_fmpy(ssp, stop, step):
+    t0 = time.perf_counter()
+    interop.run_fmpy_ssp(ssp, "example2", stop, step)
+    return time.perf_counter() - t0, "every connector per step"
+
+
+TOOLS = [
+    ("quadfmi master", time_master, False),
+    ("libcosim", time_libcosim, False),
+    ("ecos (Python API)", time_ecos_engine, False),
+    ("ecos (API, recording)", time_ecos_recording, False),
+    ("ecos simulate --noCsv", time_ecos_cli, False),
+    ("fmpy simulate_ssp", time_fmpy, True),
+]
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--stop-time", type=float, default=20.0)
+    parser.add_argument("--step", type=float, default=1e-3)
+    parser.add_argument("--skip-slow", action="store_true", help="leave out fmpy's simulate_ssp")
+    args = parser.parse_args(argv)
+
+    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    rows = []
+    for name, timer, slow in TOOLS:
+        if slow and args.skip_slow:
+            continue
+        wall, note = timer(ssp, args.stop_time, args.step)
+        rows.append((name, wall, note))
+        print(f"  {name}: {wall:.2f} s", flush=True)
+    master = rows[0][1]
+    n = round(args.stop_time / args.step)
+    print(f"\nExample 2, {args.stop_time:g} s at h = {args.step:g} s ({n} steps, 12 FMU instances)\n")
+    print(f"| tool | wall [s] | real-time factor | x master | notes |")
+    print(f"|---|---:|---:|---:|---|")
+    for name, wall, note in rows:
+        print(f"| {name} | {wall:.2f} | {args.stop_time / wall:.1f} | {wall / master:.2f} | {note} |")
+
+
+if __name__ == "__main__":
+    main()
