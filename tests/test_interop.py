@@ -297,3 +297,16 @@ def test_each_fmu_alone_in_libcosim(artefacts):
     sup = interop.run_fmu_libcosim(artefacts["CollisionSupervisor.fmu"], 0.1, h,
                                    {"enabled": False, "Ub_cmd": 7.0, "Mx_cmd": 0.1})
     assert (sup["Ub"], sup["Mx"]) == pytest.approx((7.0, 0.1))
+
+
+def test_libcosim_takes_the_step_from_the_osp_annotation(arrowhead):
+    """Without an explicit step, ``from_ssp_file`` reads the DefaultExperiment's OSP
+    ``FixedStepAlgorithm baseStepSize="0.001"``: one step advances libcosim's clock by 1 ms."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_ssp_file(str(arrowhead))
+    assert execution.num_slaves() == 12
+    assert execution.step(3)
+    assert execution.status().current_time == 3_000_000      # ns
