@@ -296,7 +296,7 @@ def _edited_copy(tmp_path, name, value):
 # ---------------------------------------------------------------- CLI
 
 def test_cli_paper_gains_prints_and_writes_json(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case: (None, "not in this test"))
+    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case, h_star=None: (None, "not in this test"))
     out = tmp_path / "fig"
     assert main(["stability", "--json", str(tmp_path / "a.json"), "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -309,14 +309,14 @@ def test_cli_paper_gains_prints_and_writes_json(tmp_path, capsys, monkeypatch):
 
 
 def test_cli_reads_the_ssp_and_groups_identical_quads(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case: (None, "not in this test"))
+    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case, h_star=None: (None, "not in this test"))
     assert main(["stability", str(ARROWHEAD), "--parameter-set", "example2", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
     assert "arrowhead [example2]: leader, follower1, follower2" in text
 
 
 def test_cli_reports_an_unstable_parameter_set(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case: (None, "not in this test"))
+    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case, h_star=None: (None, "not in this test"))
     copy = _edited_copy(tmp_path, "a1", "-1.0")
     assert main(["stability", str(copy), "--parameter-set", "example1", "--out", str(tmp_path / "f")]) == 1
     text = capsys.readouterr().out

@@ -104,7 +104,7 @@ def test_master_bounded_below_and_reports_divergence_above(artefacts, loop, tmp_
     archive = cosim.hover_ssp(artefacts["QuadPlant.fmu"].parent, tmp_path)
     h = 0.97 * loop["h_star"]
     run = cosim.cosimulate_with_master(archive, X0, h, 60 * h)
-    lin = sd.sampled_linear_response(loop["A"], loop["B"], loop["K"], h, X0, 60)
+    lin = sd.sampled_linear_response(loop["A"], loop["B"], loop["K"], h, X0, 59)  # t_0 .. t_59
     assert np.abs(_deviation(run) - lin).max() <= NONLINEAR * np.abs(X0).max()
     h = 1.5 * loop["h_star"]
     t0 = time.perf_counter()
@@ -117,4 +117,7 @@ def test_cli_writes_the_linear_vs_cosimulation_figure(artefacts, tmp_path, capsy
     assert main(["stability", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
     assert "linear (13) vs co-simulated FMUs (h = 0.001 s)" in text
-    assert {p.name for p in tmp_path.iterdir()} == {"poles.png", "spectral_radius.png", "linear_vs_cosim.png"}
+    assert "co-simulation at h = 0.2814 s (spectral radius 0.913): bounded" in text
+    assert "co-simulation at h = 0.3771 s (spectral radius 1.961): diverged: component solo_plant" in text
+    assert {p.name for p in tmp_path.iterdir()} == {"poles.png", "spectral_radius.png", "linear_vs_cosim.png",
+                                                    "step_runs.png"}

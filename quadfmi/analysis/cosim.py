@@ -98,8 +98,9 @@ def cosimulate_with_master(archive: Path | str, initial_offset, step: float, sto
     Returns
     -------
     dict
-        ``time`` (N,), ``state`` (12, N) plant state, ``reference`` (15, N), ``result`` (the
-        master's structured array).
+        ``time`` (N,) the sample times ``t_0 .. t_{N-1}``, ``state`` (12, N) plant state and
+        ``reference`` (15, N) the reference at those times, ``result`` (the master's structured
+        array, N + 1 rows).
 
     Raises
     ------
@@ -116,17 +117,53 @@ def cosimulate_with_master(archive: Path | str, initial_offset, step: float, sto
     n = round(stop_time / step)
     result = simulate(Path(archive), parameter_set="hover", stop_time=n * step, step=step, start_values=start,
                       output_interval=step)
-    state = np.stack([result[f"{QUAD}_plant.{v}"] for v in _STATE])
-    reference = np.stack([result[f"{QUAD}_reference.{v}"] for v in _REFERENCE])
-    return {"time": result["time"], "state": state, "reference": reference, "result": result}
+    # The master records, at t_{k+1}, the plant's state at t_{k+1} but the sampled blocks' outputs
+    # held over [t_k, t_{k+1}) (computed in doStep(t_k)): the reference at t_k is in row k+1.
+    # Pair them by sample time; the last plant sample has no reference sample and is dropped.
+    state = np.stack([result[f"{QUAD}_plant.{v}"] for v in _STATE])[:, :-1]
+    reference = np.stack([result[f"{QUAD}_reference.{v}"] for v in _REFERENCE])[:, 1:]
+    return {"time": result["time"][:-1], "state": state, "reference": reference, "result": result}
 
 
 class CosimulationError(RuntimeError):
     """An FMU call failed or an output became non-finite in :func:`cosimulate_with_fmpy`."""
 
 
+class _Log:
+    """FMU log messages per instance (kept for error messages instead of printed)."""
+
+    def __init__(self):
+        import ctypes
+
+        from fmpy.fmi1 import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE)
+
+        self.messages: dict[str, list[str]] = {}
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy  # formats printf-style arguments
+
+            addLoggerProxy(ctypes.byref(self.callbacks))
+        except Exception:  # pragma: no cover
+            pass
+
+    def _log(self, _env, instance_name, status, category, message):
+        name = instance_name.decode(errors="replace") if instance_name else "?"
+        self.messages.setdefault(name, []).append(message.decode(errors="replace") if message else "")
+
+    def last(self, name: str) -> str:
+        lines = self.messages.get(name, [])
+        return f" (FMU log: {lines[-1]})" if lines else ""
+
+
 class _Slave:
     """One FMU instance with its value references by name."""
+
+    log: _Log | None = None
 
     def __init__(self, path: Path, workdir: Path, name: str):
         from fmpy import extract, read_model_description
@@ -144,7 +181,8 @@ class _Slave:
         try:
             return fun(*args)
         except Exception as exc:
-            raise CosimulationError(f"component {self.name}: {what} failed at t = {t:.6g} s: {exc}") from None
+            log = self.log.last(self.name) if self.log else ""
+            raise CosimulationError(f"component {self.name}: {what} failed at t = {t:.6g} s: {exc}{log}") from None
 
     def set_parameters(self, values: Mapping[str, Any]) -> None:
         for name, value in values.items():
@@ -200,9 +238,11 @@ def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | No
         ctrl = _Slave(Path(fmus["TrackingController.fmu"]), Path(tmp), f"{QUAD}_controller")
         plt_ = _Slave(Path(fmus["QuadPlant.fmu"]), Path(tmp), f"{QUAD}_plant")
         slaves = (ref, ctrl, plt_)
+        log = _Log()
         try:
             for s in slaves:
-                s.call("instantiate", 0.0, s.fmu.instantiate)
+                s.log = log
+                s.call("instantiate", 0.0, lambda: s.fmu.instantiate(callbacks=log.callbacks, loggingOn=True))
                 s.call("setupExperiment", 0.0, lambda: s.fmu.setupExperiment(startTime=0.0))
             ref.call("setting parameters", 0.0, ref.set_parameters, {
                 "path": 1, "start_x": REFERENCE_START[0], "start_y": REFERENCE_START[1],
