@@ -5,7 +5,7 @@
 
 1. through fmpy: one 1 ms ``doStep`` (one RK4 substep at the default ``max_substep``) as a ratio
    to an empty call on the same FMU in the same run (``fmi2GetReal`` of zero variables through
-   the same fmpy call path), best of R repeats of N calls;
+   the same fmpy call path), best of R interleaved blocks of N calls each;
 2. without fmpy: a small C++ driver (``bench/bench_plant_driver.cpp``) dlopens the same binary
    and times N ``fmi2DoStep`` calls directly;
 3. if valgrind is installed: callgrind's instruction count per ``fmi2DoStep`` (the difference
@@ -74,9 +74,12 @@ def bench_fmpy(fmu_path: Path, steps: int, repeats: int) -> dict:
             fmu.getReal([])
 
     do_steps(1000)  # warm up
-    t_step = best_of(do_steps, steps, repeats)
-    t_empty = best_of(empty_calls, steps, repeats)
-    t_empty_wrapped = best_of(empty_wrapped, steps, repeats)
+    # interleaved blocks, best of each: load changes on a shared machine hit both alike
+    t_step = t_empty = t_empty_wrapped = float("inf")
+    for _ in range(repeats):
+        t_step = min(t_step, best_of(do_steps, steps, 1))
+        t_empty = min(t_empty, best_of(empty_calls, steps, 1))
+        t_empty_wrapped = min(t_empty_wrapped, best_of(empty_wrapped, steps, 1))
     fmu.terminate()
     fmu.freeInstance()
     shutil.rmtree(unzipdir, ignore_errors=True)
@@ -114,8 +117,8 @@ def callgrind_instructions(driver: Path, lib: Path, guid: str) -> float | None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=20000)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=10000)
+    ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--no-callgrind", action="store_true")
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     args = ap.parse_args(argv)
