@@ -4,7 +4,7 @@ All tools run the same ``build/ssp/arrowhead.ssp`` (parameter set ``example2``) 
 other in this one run, so the ratios are meaningful on a shared, noisy machine even when absolute
 times drift. Default: 20 s at a 1 ms step (20 000 steps, 12 FMU instances).
 
-    python bench/bench_tools.py [--stop-time 20] [--step 0.001] [--skip-slow]
+    python bench/bench_tools.py [--stop-time 20] [--step 0.001] [--repeat 1] [--skip-slow]
 
 What each row records (the timing includes it):
 
@@ -22,13 +22,16 @@ What each row records (the timing includes it):
 * fmpy simulate_ssp -- fmpy's own Jacobi loop, one ``getReal``/``setReal`` per variable, every
   connector recorded.
 
-Prints wall time, real-time factor (simulated s per wall s) and the ratio to the project's master;
-for the master also the share of its step-loop wall time spent inside FMU calls.
+Prints wall time, real-time factor (simulated s per wall s), CPU time (this process and its
+children, all threads) and the ratios to the project's master; for the master also the share of
+its step-loop wall time spent inside FMU calls. On a shared machine the CPU time is the steadier
+figure: the multithreaded engines lose most when other processes compete for the two cores.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import tempfile
 import time
@@ -75,13 +78,13 @@ def time_ecos_recording(ssp, stop, step):
     return time.perf_counter() - t0, "9 positions per step"
 
 
-def time_ecos_cli(ssp, stop, step):
+def time_ecos_cli(ssp, stop, step, serial=False):
     n = round(stop / step)
     with tempfile.TemporaryDirectory(prefix="quadfmi-ecos-") as tmp:
         exe = interop.ecos_executable(tmp)
         command = [str(exe), "simulate", "--noCsv", "--path", str(Path(ssp).resolve()),
                    "--stopTime", repr((n + 0.5) * step), "--stepSize", repr(step),
-                   "--parameterSet", "example2", "-l", "warn"]
+                   "--parameterSet", "example2", "-l", "warn"] + (["--noParallel"] if serial else [])
         t0 = time.perf_counter()
         proc = subprocess.run(command, cwd=tmp, env=interop.native_env(preload=True),
                               capture_output=True, text=True)
@@ -103,8 +106,23 @@ TOOLS = [
     ("ecos (Python API)", time_ecos_engine, False),
     ("ecos (API, recording)", time_ecos_recording, False),
     ("ecos simulate --noCsv", time_ecos_cli, False),
+    ("ecos simulate --noCsv --noParallel", lambda *a: time_ecos_cli(*a, serial=True), False),
     ("fmpy simulate_ssp", time_fmpy, True),
 ]
+
+
+def measure(timer, ssp, stop, step):
+    """Wall time (as the timer reports it) and CPU time of this process and its children."""
+    import resource
+
+    def cpu():
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+    c0 = cpu()
+    wall, note = timer(ssp, stop, step)
+    return wall, cpu() - c0, note
 
 
 def main(argv=None) -> None:
@@ -112,6 +130,7 @@ def main(argv=None) -> None:
     parser.add_argument("--stop-time", type=float, default=20.0)
     parser.add_argument("--step", type=float, default=1e-3)
     parser.add_argument("--skip-slow", action="store_true", help="leave out fmpy's simulate_ssp")
+    parser.add_argument("--repeat", type=int, default=1, help="runs per tool, the fastest is kept")
     args = parser.parse_args(argv)
 
     ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
@@ -119,16 +138,19 @@ def main(argv=None) -> None:
     for name, timer, slow in TOOLS:
         if slow and args.skip_slow:
             continue
-        wall, note = timer(ssp, args.stop_time, args.step)
-        rows.append((name, wall, note))
-        print(f"  {name}: {wall:.2f} s", flush=True)
-    master = rows[0][1]
+        runs = [measure(timer, ssp, args.stop_time, args.step) for _ in range(max(1, args.repeat))]
+        wall, cpu, note = min(runs)
+        rows.append((name, wall, cpu, note))
+        print(f"  {name}: {wall:.2f} s wall, {cpu:.2f} s CPU", flush=True)
+    master_wall, master_cpu = rows[0][1], rows[0][2]
     n = round(args.stop_time / args.step)
-    print(f"\nExample 2, {args.stop_time:g} s at h = {args.step:g} s ({n} steps, 12 FMU instances)\n")
-    print(f"| tool | wall [s] | real-time factor | x master | notes |")
-    print(f"|---|---:|---:|---:|---|")
-    for name, wall, note in rows:
-        print(f"| {name} | {wall:.2f} | {args.stop_time / wall:.1f} | {wall / master:.2f} | {note} |")
+    print(f"\nExample 2, {args.stop_time:g} s at h = {args.step:g} s ({n} steps, 12 FMU instances), "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end\n")
+    print("| tool | wall [s] | real-time factor | wall / master | CPU [s] | CPU / master | notes |")
+    print("|---|---:|---:|---:|---:|---:|---|")
+    for name, wall, cpu, note in rows:
+        print(f"| {name} | {wall:.2f} | {args.stop_time / wall:.1f} | {wall / master_wall:.2f} | "
+              f"{cpu:.2f} | {cpu / master_cpu:.2f} | {note} |")
 
 
 if __name__ == "__main__":

@@ -34,8 +34,11 @@ by the distance gap divided by the closing speed plus one step.
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
+import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -232,6 +235,30 @@ def test_native_host_without_libpython_preloaded_fails_loudly(arrowhead, tmp_pat
 # --------------------------------------------------------------------------- each FMU on its own
 
 FMUS = ("QuadPlant.fmu", "FormationReference.fmu", "TrackingController.fmu", "CollisionSupervisor.fmu")
+
+
+PYTHON_FMUS = ("FormationReference.fmu", "TrackingController.fmu", "CollisionSupervisor.fmu")
+
+
+@pytest.mark.parametrize("name", PYTHON_FMUS)
+def test_pythonfmu_code_needs_only_the_standard_library(artefacts, name, tmp_path):
+    """What a host's Python must provide: the slave module and everything it imports come from the
+    FMU's own ``resources/`` (pythonfmu, quadfmi_laws, quadfmi_fmubase) or the standard library.
+    Checked in an isolated interpreter without site-packages (``python -S -I``)."""
+    with zipfile.ZipFile(artefacts[name]) as zf:
+        zf.extractall(tmp_path)
+    resources = tmp_path / "resources"
+    module = (resources / "slavemodule.txt").read_text().strip()
+    bundled = sorted(p.stem if p.is_file() else p.name for p in resources.iterdir()
+                     if p.suffix == ".py" or (p / "__init__.py").exists())
+    probe = ("import importlib, json, sys; sys.path.insert(0, sys.argv[1]); "
+             "importlib.import_module(sys.argv[2]); "
+             "print(json.dumps(sorted({m.split('.')[0] for m in sys.modules} - set(sys.stdlib_module_names))))")
+    proc = subprocess.run([sys.executable, "-S", "-I", "-c", probe, str(resources), module],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    outside = set(json.loads(proc.stdout)) - {"__main__"}
+    assert outside <= set(bundled), f"{name} imports {outside - set(bundled)} from outside its resources"
 
 
 @pytest.mark.parametrize("name", FMUS)
