@@ -113,30 +113,35 @@ PAPER_EXAMPLES = (
     ParameterSet("example2", supervisor_enabled=True),
 )
 
-#: The paper's three-quad arrowhead, Fig. 1 and section V (Examples 1 and 2).
+#: The paper's three-quad arrowhead, Fig. 1 and section V (Examples 1 and 2). As in the paper,
+#: follower 2 evades follower 1 and nobody watches the leader: the leader-follower slot distance
+#: is sqrt(2) = 1.414 m < d* = 1.5 m, so a supervisor watching the leader would stay engaged in
+#: the formation itself and never let it close (measured: follower 2's error stays ~2 m).
 ARROWHEAD = Formation(
     name="arrowhead",
     description="Arogeti & Ailon, section V: three quads in an arrowhead on a 10 m circle",
     quads=(
         Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
-        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0), watches=("leader",)),
-        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1", "leader")),
+        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0)),
+        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1",)),
     ),
     parameter_sets=PAPER_EXAMPLES,
 )
 
-#: Six quads in a horizontal plane as in the paper's Fig. 3 (the paper gives no numbers for it:
-#: slots 1 m apart in three ranks, initial positions scattered around the circle's start).
+#: Six quads in a horizontal plane as in the paper's Fig. 3 (the paper gives no numbers for it).
+#: Slots are 2 m apart in three ranks, so every slot distance (>= 2.83 m) exceeds d* = 1.5 m and
+#: the supervisors can rest once the formation has formed; initial positions are scattered
+#: around the circle's start so that paths cross.
 SIX_QUAD = Formation(
     name="sixquad",
     description="Arogeti & Ailon, Fig. 3: six quads in three ranks on a 10 m circle",
     quads=(
         Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
-        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0), watches=("leader",)),
-        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1", "leader")),
-        Quad("follower3", (-2.0, 2.0), (6.0, 3.0, -5.0), watches=("follower1",)),
-        Quad("follower4", (-2.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2")),
-        Quad("follower5", (-2.0, -2.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4")),
+        Quad("follower1", (-2.0, 2.0), (12.0, 2.0, -5.0), watches=("leader",)),
+        Quad("follower2", (-2.0, -2.0), (8.0, -1.0, -5.0), watches=("follower1", "leader")),
+        Quad("follower3", (-4.0, 4.0), (6.0, 3.0, -5.0), watches=("follower1",)),
+        Quad("follower4", (-4.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2")),
+        Quad("follower5", (-4.0, -4.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4")),
     ),
     parameter_sets=PAPER_EXAMPLES,
 )

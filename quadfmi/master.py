@@ -20,7 +20,7 @@ Semantics (``design.md``, "Co-simulation semantics")
   one ``fmi2GetBoolean`` where a component has Boolean outputs) per FMU per step,
   straight into preallocated buffers through fmpy's ctypes function handles.
 * An FMU that returns ``fmi2Discard`` or worse, or an output that becomes
-  non-finite, stops the run with :class:`SimulationError` naming the component,
+  non-finite (NaN, or infinite after being finite at the start), stops the run with :class:`SimulationError` naming the component,
   the variable or FMI function, the time and the FMU's last log messages.
 """
 
@@ -285,7 +285,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     n_steps = round((stop_time - start) / step)
     if abs(n_steps * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
         raise SSPError(f"{ssp}: stop time {stop_time} is not a whole number of steps of {step}")
-    every = 1 if output_interval is None else round(output_interval / step)
+    output_interval = step if output_interval is None else float(output_interval)
+    every = round(output_interval / step)
     if every < 1 or abs(every * step - output_interval) > 1e-9 * max(1.0, output_interval):
         raise SSPError(f"{ssp}: output interval {output_interval} is not a whole multiple of the step {step}")
 
@@ -480,12 +481,22 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         if n_bool:
             current[bool_slot - n:bool_slot - n + n_bool] = bool_buffer
 
+    watched = np.arange(n)
+
     def check_finite(t):
-        if not np.isfinite(current).all():
-            bad = columns[int(np.flatnonzero(~np.isfinite(current))[0])]
-            component = bad.partition(".")[0]
-            raise SimulationError(f"component {component}: output {bad} is not finite at t = {t:.6g} s"
-                                  f"{log.tail(component)}")
+        # NaN anywhere is an error; so is an infinity in an output that was finite at the start
+        # (an output may declare "none" by +inf from the beginning, e.g. a supervisor's distance
+        # to the nearest neighbour when it watches none).
+        values = current[watched]
+        if not np.isfinite(values).all():
+            bad = columns[int(watched[np.flatnonzero(~np.isfinite(values))[0]])]
+        elif np.isnan(current).any():
+            bad = columns[int(np.flatnonzero(np.isnan(current))[0])]
+        else:
+            return
+        component = bad.partition(".")[0]
+        raise SimulationError(f"component {component}: output {bad} is not finite at t = {t:.6g} s"
+                              f"{log.tail(component)}")
 
     # Initialization: every FMU enters initialization mode, outputs that depend on no input are
     # read, then in step order each FMU gets its inputs, leaves initialization mode and reports.
@@ -501,7 +512,9 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     table[:n] = current
     for plan in plans:
         exchange(plan, start, do_step=False)
-    check_finite(start)
+    if np.isnan(current).any():
+        check_finite(start)
+    watched = np.flatnonzero(np.isfinite(current))
 
     n_rows = n_steps // every + 1
     records = np.empty((n_rows, n))

@@ -89,17 +89,24 @@ def test_example1_followers_collide_as_in_fig5(example1):
     assert abs(result["time"][i] - 4.7) <= 0.15, f"closest approach at t = {result['time'][i]:.3f} s"
 
 
-def test_example2_supervisor_engages_and_followers_do_not_collide(example2):
+def test_example2_supervisor_engages_twice_and_followers_do_not_collide(example2):
+    """Measured: follower 2's supervisor engages twice, as the paper says, and the followers do
+    not collide; but the closest approach is 0.40 m, not above 1 m as the paper claims (see the
+    README: with k1 = 2.5, k2 = 0.8 and the slow attitude loop the evasive acceleration comes
+    too late to hold 1 m at the closing speed of about 2 m/s)."""
     summary = summarize(example2)
     d = follower_distance(example2)
-    follower2 = next(s for s in summary["supervisors"] if s["quad"] == "follower2")
-    assert follower2["activations"], "follower 2's supervisor never engaged"
-    # Engaged only while the pair is inside d* (plus the step it takes to notice).
+    activations = next(s for s in summary["supervisors"] if s["quad"] == "follower2")["activations"]
+    assert len(activations) == 2, activations
     d_star = 1.5
-    for t_on, _ in follower2["activations"]:
-        i = int(np.searchsorted(example2["time"], t_on))
-        assert d[i - 1] < d_star + 1e-2
-    assert d.min() > 0.1, f"followers collide: {d.min():.3f} m"
+    for t_on, t_off in activations:
+        # engaged exactly while the pair is inside d* (it notices one step late)
+        inside = (example2["time"] > t_on) & (example2["time"] < t_off - 2e-3)
+        assert d[inside].max() < d_star + 1e-2
+    assert 0.1 < d.min() < 1.0, f"closest approach {d.min():.3f} m"
+    for s in summary["supervisors"]:
+        if s["quad"] != "follower2":
+            assert s["activations"] == []
 
 
 def test_halving_the_step_converges_at_first_order(arrowhead):
@@ -162,7 +169,7 @@ def test_run_writes_results_summary_and_figures(arrowhead, tmp_path):
 
 def test_figures_have_the_papers_axes_and_shaded_intervals(example2, arrowhead):
     summary = summarize(example2)
-    summary["watched_pairs"] = [["follower1", "leader"], ["follower2", "follower1"], ["follower2", "leader"]]
+    summary["watched_pairs"] = [["follower2", "follower1"]]
     parameters = read_parameter_set(arrowhead, "example2")
     figures = plots.formation_figures(example2, summary, parameters)
     activations = next(s for s in summary["supervisors"] if s["quad"] == "follower2")["activations"]
@@ -182,8 +189,7 @@ def test_figures_have_the_papers_axes_and_shaded_intervals(example2, arrowhead):
         spans = [p for p in a.patches if p.get_facecolor()[:3] == pytest.approx((0.8, 0.8, 0.8))]
         assert len(spans) == len(activations)
         for span, (t_on, t_off) in zip(spans, activations):
-            xs = span.get_xy()[:, 0]
-            assert (xs.min(), xs.max()) == pytest.approx((t_on, t_off))
+            assert (span.get_x(), span.get_x() + span.get_width()) == pytest.approx((t_on, t_off))
     for figure in figures.values():
         plots.close(figure)
 
