@@ -9,8 +9,11 @@ controller FMUs, so the ratios hold on a shared, noisy machine even when absolut
 For each FMU it reports the median over ``--repeat`` runs of
 
 * ``doStep``: one ``fmi2DoStep`` call (h = 1 ms);
-* ``step``: what a master pays per communication step: one batched ``fmi2SetReal`` of all
-  inputs, ``fmi2DoStep``, one batched ``fmi2GetReal`` of all outputs;
+* ``step``: what a master pays per communication step: one batched ``setReal`` of all
+  inputs, ``doStep``, one batched ``getReal`` of all outputs, through fmpy's ``FMU2Slave``
+  methods (which convert the Python lists to ctypes arrays on every call);
+* ``raw step``: the same three calls on fmpy's ctypes functions with preallocated arrays (what
+  a master that batches value references can do);
 
 in microseconds and as ratios to the trivial FMU's.  The inputs are those of a quad converging
 to the paper's follower-1 slot (the supervisor is timed once inactive and once active, with a
@@ -101,7 +104,20 @@ class Instance:
             fmu.doStep(k * h, h)
             fmu.getReal(outs)
         t_step = (time.perf_counter() - t0) / steps
-        return t_do, t_step
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+        cin = (fmi2ValueReference * len(ins))(*ins)
+        cval = (fmi2Real * len(ins))(*vals)
+        cout = (fmi2ValueReference * len(outs))(*outs)
+        oval = (fmi2Real * len(outs))()
+        set_, do_, get_, comp = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal, fmu.component
+        nin, nout = len(ins), len(outs)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            set_(comp, cin, nin, cval)
+            do_(comp, k * h, h, 1)
+            get_(comp, cout, nout, oval)
+        t_raw = (time.perf_counter() - t0) / steps
+        return t_do, t_step, t_raw
 
     def free(self):
         self.fmu.terminate()
@@ -163,24 +179,24 @@ def main(argv=None) -> int:
         if not sup.fmu.getBoolean([active_vr])[0]:
             print("warning: the 'active' supervisor case is not active", file=sys.stderr)
 
-        samples = {name: ([], []) for name in cases}
+        samples = {name: ([], [], []) for name in cases}
         for _ in range(args.repeat):
             for name, inst in instances.items():     # interleaved: drift hits all alike
-                t_do, t_step = inst.time(args.steps)
-                samples[name][0].append(t_do)
-                samples[name][1].append(t_step)
+                for series, value in zip(samples[name], inst.time(args.steps)):
+                    series.append(value)
         for inst in instances.values():
             inst.free()
 
-    med = {name: (statistics.median(a), statistics.median(b)) for name, (a, b) in samples.items()}
-    base_do, base_step = med["Trivial (1 in -> 1 out)"]
+    med = {name: tuple(statistics.median(x) for x in series) for name, series in samples.items()}
+    base = med["Trivial (1 in -> 1 out)"]
     print(f"python {sys.version.split()[0]}, {args.steps} steps x {args.repeat} repeats, h = 1 ms, medians")
-    print(f"{'FMU':36s} {'in/out':>7s} {'doStep us':>10s} {'ratio':>6s} {'step us':>9s} {'ratio':>6s}")
-    for name, (t_do, t_step) in med.items():
+    print(f"{'FMU':34s} {'in/out':>6s} {'doStep us':>9s} {'ratio':>5s} {'step us':>8s} {'ratio':>5s} "
+          f"{'raw step us':>11s} {'ratio':>5s}")
+    for name, times in med.items():
         inst = instances[name]
         io = f"{len(inst.inputs)}/{len(inst.outputs)}"
-        print(f"{name:36s} {io:>7s} {t_do * 1e6:10.2f} {t_do / base_do:6.2f} "
-              f"{t_step * 1e6:9.2f} {t_step / base_step:6.2f}")
+        cols = " ".join(f"{t * 1e6:{w}.2f} {t / b:5.2f}" for t, b, w in zip(times, base, (9, 8, 11)))
+        print(f"{name:34s} {io:>6s} {cols}")
     return 0
 
 
