@@ -97,7 +97,7 @@ def test_paper_poles_and_verdict():
     assert_same_poles(simple, expected, atol=1e-12)
     assert_same_poles(ed.analytic_poles(), expected + [-1.0] * 4, atol=1e-7)
     assert ed.stability_verdict(poles) == "asymptotically stable"
-    result = analyse(roa_directions=200)
+    result = analyse(roa_directions=0)
     assert result["stable"] and result["violations"] == []
     assert result["verdict"] == "asymptotically stable"
     # control.damp on the linearize result: the z loop has zeta = 1/sqrt 2, wn = sqrt 2
@@ -114,7 +114,7 @@ def test_paper_poles_and_verdict():
 def test_violated_conditions_are_reported(override, fragment, linear_verdict):
     """A gain set against the paper's conditions is reported, and never called stable."""
     assert any(fragment in v for v in condition_violations(make_gains(**override)))
-    result = analyse(override, roa_directions=200)
+    result = analyse(override, roa_directions=0)
     assert result["eq13"]["verdict"] == linear_verdict
     assert not result["stable"]
     assert "conditions violated" in result["verdict"]

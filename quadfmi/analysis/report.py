@@ -29,7 +29,7 @@ def analyse(gains: Mapping[str, Any] | None = None, plant: Mapping[str, Any] | N
         Plant constants ``m, g, Jxx, Jyy, Jzz`` when they differ from the controller's model
         (used for the sampled-data loop only; eq. 13 assumes the model is exact).
     roa_directions : int
-        Directions sampled by the region-of-attraction estimate.
+        Directions sampled by the region-of-attraction estimate (0: skip the estimate).
     steps : sequence of float
         Communication steps at which the spectral radius is tabulated.
 
@@ -56,18 +56,20 @@ def analyse(gains: Mapping[str, Any] | None = None, plant: Mapping[str, Any] | N
             "poles": [_c(p) for p in poles],
             "analytic_poles": [_c(p) for p in ed.analytic_poles(**k)],
             "jacobian_error": float(np.abs(lin.A - A).max()),
-            "damping": [{"pole": _c(d["pole"]), "wn": d["wn"], "zeta": d["zeta"]} for d in ed.damping_table(lin)],
+            "damping": [{"pole": _c(d["pole"]), "wn": d["wn"], "zeta": d["zeta"]}
+                        for d in sorted(ed.damping_table(lin), key=lambda d: (d["wn"], d["pole"].imag))],
             "verdict": verdict13,
         },
     }
     if verdict13 == "asymptotically stable":
         P = ed.lyapunov_matrix(A)
         ev = np.linalg.eigvalsh(P)
-        roa = ed.region_of_attraction_estimate(P, k, n_directions=roa_directions)
-        roa["ball_radius"] = math.sqrt(roa["c"] / ev.max())  # largest ball inside {V <= c}
         out["lyapunov"] = {"Q": "identity", "P_eigenvalues": [float(ev.min()), float(ev.max())],
                            "residual": float(np.abs(A.T @ P + P @ A + np.eye(12)).max()), "P": P.tolist()}
-        out["region_of_attraction"] = roa
+        if roa_directions > 0:
+            roa = ed.region_of_attraction_estimate(P, k, n_directions=roa_directions)
+            roa["ball_radius"] = math.sqrt(roa["c"] / ev.max())  # largest ball inside {V <= c}
+            out["region_of_attraction"] = roa
     pk = dict(k)
     if plant:
         pk.update({n: float(plant[n]) for n in ("m", "g", "Jxx", "Jyy", "Jzz") if n in plant})
@@ -104,8 +106,9 @@ def format_report(result: Mapping[str, Any], label: str = "") -> str:
         ly = result["lyapunov"]
         lines.append(f"Lyapunov A'P + PA = -I: eig(P) in [{ly['P_eigenvalues'][0]:.4g}, {ly['P_eigenvalues'][1]:.4g}],"
                      f" residual {ly['residual']:.1e}")
+    if "region_of_attraction" in result:
         roa = result["region_of_attraction"]
-        lines.append(f"region of attraction estimate: V = e'Pe <= {roa['c']:.4g} (contains the ball |e| <= "
+        lines.append(f"region of attraction estimate: V = e'Pe < {roa['c']:.4g} (contains the ball |e| < "
                      f"{roa['ball_radius']:.4g}); {roa['n_directions']} sampled directions x {roa['n_levels']} levels + bisection,"
                      f" SLSQP refinement from {roa['n_refine']}, seed {roa['seed']}")
     s = result["sampled"]
