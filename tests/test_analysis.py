@@ -105,6 +105,23 @@ def test_paper_poles_and_verdict():
     assert len(z) == 2 and all(abs(d["zeta"] - 2**-0.5) < 1e-5 and abs(d["wn"] - 2**0.5) < 1e-5 for d in z)
 
 
+def test_poles_do_not_depend_on_a_constant_reference_acceleration():
+    """Frozen at the paper's circle's centripetal 0.4 m/s^2 (any direction), the trivial solution
+    is still an equilibrium and the Jacobian of (13) keeps its diagonal blocks: same poles. The
+    Jacobian is taken by central differences (step 1e-5: error ~1e-9), which moves the defective
+    -1 poles by ~sqrt(1e-9) ~ 3e-5: tolerance 1e-3 for them, 1e-6 for the simple ones."""
+    k = make_gains()
+    expected = ed.analytic_poles()
+    for acc in [(0.4, 0.0, 0.0), (0.0, -0.4, 0.0), (0.28, 0.28, 0.1)]:
+        f0 = ed.error_dynamics_rhs(np.zeros(12), k, acc)
+        assert np.abs(f0).max() < 1e-15  # still an equilibrium
+        J = sd.central_jacobian(lambda x: ed.error_dynamics_rhs(x, k, acc), np.zeros(12), step=1e-5)
+        assert np.abs(J[3:6, 6:9] - ed.error_dynamics_jacobian()[3:6, 6:9]).max() > 1e-3  # coupling did change
+        poles = np.linalg.eigvals(J)
+        assert np.sum(np.abs(poles + 1) < 1e-3) == 4
+        assert_same_poles(poles[np.abs(poles + 1) >= 1e-3], expected[np.abs(expected + 1) >= 1e-3], atol=1e-6)
+
+
 @pytest.mark.parametrize("override, fragment, linear_verdict", [
     ({"a1": -1.0}, "a1 = -1 must be > 0", "unstable"),         # x loop s^2 + 0 s - 1: a pole at +1
     ({"D1": np.diag([5.0, -2.0, 5.0])}, "D1 must be positive definite", "unstable"),
