@@ -14,15 +14,19 @@ except ModuleNotFoundError as exc:  # running from the source tree
     BUNDLED = False
 if BUNDLED:
     from quadfmi_laws.params import check_supervisor_parameters
-    from quadfmi_laws.supervisor import supervisor_law
+    from quadfmi_laws.supervisor import supervisor_values
     from quadfmi_fmubase import STATE, FastSlave, declare_attitude_gains, declare_model
 else:
     from quadfmi.laws.params import check_supervisor_parameters
-    from quadfmi.laws.supervisor import supervisor_law
+    from quadfmi.laws.supervisor import supervisor_values
     from quadfmi.fmus._base import STATE, FastSlave, declare_attitude_gains, declare_model
+
+from operator import itemgetter
 
 #: number of neighbour slots, fixed at build time
 K = 2
+# SupervisorOutput fields -> Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active
+_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0)
 
 COMMAND = (("Ub_cmd", "N"), ("Mx_cmd", "N.m"), ("My_cmd", "N.m"), ("Mz_cmd", "N.m"))
 DESIRED = (("ad_x", "m/s2"), ("ad_y", "m/s2"), ("ad_z", "m/s2"),
@@ -83,8 +87,7 @@ class CollisionSupervisor(FastSlave):
     def update(self, t):
         v = self._v
         enabled, slots, d_star, k1, k2, D1, D2, model = self._par
-        res = supervisor_law(v[0:12], v[12:16], v[16:19], v[19:22], v[22:25],
-                             [v[s:s + 9] for s in slots], d_star, k1, k2, D1, D2, model, enabled)
         o = self._out0
-        # Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active
-        v[o:o + 9] = (res[2], res[3], res[4], res[5], res[1], res[6], res[7], res[8], res[0])
+        v[o:o + 9] = _PICK(supervisor_values(v[0:12], v[12:16], v[16:19], v[19:22], v[22:25],
+                                             [v[s:s + 9] for s in slots], d_star, k1, k2, D1, D2,
+                                             model, enabled))

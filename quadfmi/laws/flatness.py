@@ -89,12 +89,25 @@ def flatness_inverse_jet(a0: tuple, a1: tuple, a2: tuple, g: float,
         by = -s * ax + c * ay
         by1 = -s1 * ax - s * ax1 + c1 * ay + c * ay1
         by2 = -s2 * ax - 2.0 * s1 * ax1 - s * ax2 + c2 * ay + 2.0 * c1 * ay1 + c * ay2
-    # X = -wz = g - az > 0, Y = -bx
+    # X = -wz = g - az > 0, Y = -bx; θ = atan2(Y, X), N = |(X, Y)|   (atan2_jet, norm_jet inlined)
     X, X1, X2 = g - az, -az1, -az2
-    theta, theta1, theta2 = atan2_jet(-bx, -bx1, -bx2, X, X1, X2)
-    N, N1, N2 = norm_jet(X, X1, X2, bx, bx1, bx2)
-    phi, phi1, phi2 = atan2_jet(by, by1, by2, N, N1, N2)
-    U, U1, U2 = norm_jet(N, N1, N2, by, by1, by2)
+    r2 = X * X + bx * bx
+    q1 = X * X1 + bx * bx1                       # (1/2) d/dt r2
+    theta1 = (bx * X1 - X * bx1) / r2            # (X Ẏ - Y Ẋ)/r2 with Y = -bx
+    theta2 = ((bx * X2 - X * bx2) - theta1 * 2.0 * q1) / r2
+    theta = atan2(-bx, X)
+    N = sqrt(r2)
+    N1 = q1 / N
+    N2 = (X1 * X1 + X * X2 + bx1 * bx1 + bx * bx2 - N1 * N1) / N
+    # φ = atan2(by, N), U = |(N, by)|
+    u2 = N * N + by * by
+    p1 = N * N1 + by * by1
+    phi1 = (N * by1 - by * N1) / u2
+    phi2 = ((N * by2 - by * N2) - phi1 * 2.0 * p1) / u2
+    phi = atan2(by, N)
+    U = sqrt(u2)
+    U1 = p1 / U
+    U2 = (N1 * N1 + N * N2 + by1 * by1 + by * by2 - U1 * U1) / U
     return N, N1, N2, U, U1, U2, phi, phi1, phi2, theta, theta1, theta2
 
 

@@ -133,6 +133,13 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
         the commanded acceleration (``a_d`` when inactive) and, when active, the evasive attitude
         ``ξ*`` with its derivatives and the derivatives of ``a_cmd`` (NaN when inactive).
     """
+    return SupervisorOutput._make(supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star,
+                                                    k1, k2, D1, D2, model, enabled, neighbour_jerks))
+
+
+def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.5, k1=2.5, k2=0.8,
+                      D1=PAPER_D, D2=PAPER_D, model=Model(), enabled=True, neighbour_jerks=None) -> tuple:
+    """:func:`supervisor_law` as a plain tuple in the field order of :class:`SupervisorOutput`."""
     x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = state
     # geometry of every enabled neighbour; the active ones sorted farthest first
     dist = INF
@@ -147,9 +154,9 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
         if s < d_star and s > 0.0:
             close.append((s, i, dx, dy, dz))
     if not enabled or not close:
-        return SupervisorOutput(False, dist, command[0], command[1], command[2], command[3],
-                                ad[0], ad[1], ad[2], NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN,
-                                NAN, NAN, NAN, NAN, NAN, NAN)
+        return (False, dist, command[0], command[1], command[2], command[3],
+                ad[0], ad[1], ad[2], NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN,
+                NAN, NAN, NAN, NAN, NAN, NAN)
     close.sort(reverse=True)
     m, Jxx, Jyy, Jzz, g = model
     cf, sf = cos(phi), sin(phi)
@@ -168,10 +175,8 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
         ux, uy, uz = dx / s, dy / s, dz / s
         s1 = ux * ddx + uy * ddy + uz * ddz
         u1x, u1y, u1z = (ddx - ux * s1) / s, (ddy - uy * s1) / s, (ddz - uz * s1) / s
-        lam = -k1 * (d_star - s) + k2 * s1
-        c = ux * a0x + uy * a0y + uz * a0z
-        kap = lam - c
-        geo.append([i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, a0x, a0y, a0z, kap])
+        kap = -k1 * (d_star - s) + k2 * s1 - (ux * a0x + uy * a0y + uz * a0z)     # λ - d̂·a
+        geo.append((i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, a0x, a0y, a0z, kap))
         a0x += kap * ux
         a0y += kap * uy
         a0z += kap * uz
@@ -183,15 +188,14 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
     axo, ayo, azo = nx * kk, ny * kk, nz * kk + g
     # first order
     a1x, a1y, a1z = ad_dot[0], ad_dot[1], ad_dot[2]
-    for gg in geo:
-        i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap = gg
+    geo1 = []
+    for (i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap) in geo:
         nb = neighbours[i]
         d2x, d2y, d2z = nb[6] - axo, nb[7] - ayo, nb[8] - azo
         s2 = (ddx * ddx + ddy * ddy + ddz * ddz + s * (ux * d2x + uy * d2y + uz * d2z) - s1 * s1) / s
-        lam1 = k1 * s1 + k2 * s2
-        c1 = u1x * apx + u1y * apy + u1z * apz + ux * a1x + uy * a1y + uz * a1z
-        kap1 = lam1 - c1
-        gg.extend((d2x, d2y, d2z, s2, a1x, a1y, a1z, kap1))
+        kap1 = (k1 * s1 + k2 * s2
+                - (u1x * apx + u1y * apy + u1z * apz + ux * a1x + uy * a1y + uz * a1z))
+        geo1.append((d2x, d2y, d2z, s2, a1x, a1y, a1z, kap1))
         a1x += kap1 * ux + kap * u1x
         a1y += kap1 * uy + kap * u1y
         a1z += kap1 * uz + kap * u1z
@@ -205,23 +209,21 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
     jzo = (-q * r1z + p * r2z) * kk + nz * kk1
     # second order
     a2x, a2y, a2z = ad_ddot[0], ad_ddot[1], ad_ddot[2]
-    for gg in geo:
-        (i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap,
-         d2x, d2y, d2z, s2, ap1x, ap1y, ap1z, kap1) = gg
+    for (i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap), \
+            (d2x, d2y, d2z, s2, ap1x, ap1y, ap1z, kap1) in zip(geo, geo1):
         if neighbour_jerks is None:
-            jn = (0.0, 0.0, 0.0)                 # neighbour jerk not among the inputs
+            d3x, d3y, d3z = -jxo, -jyo, -jzo     # neighbour jerk not among the inputs: taken as 0
         else:
             jn = neighbour_jerks[i]
-        d3x, d3y, d3z = jn[0] - jxo, jn[1] - jyo, jn[2] - jzo
+            d3x, d3y, d3z = jn[0] - jxo, jn[1] - jyo, jn[2] - jzo
         s3 = (3.0 * (ddx * d2x + ddy * d2y + ddz * d2z) + s * (ux * d3x + uy * d3y + uz * d3z)
               - 3.0 * s1 * s2) / s
         u2x = (d2x - 2.0 * u1x * s1 - ux * s2) / s
         u2y = (d2y - 2.0 * u1y * s1 - uy * s2) / s
         u2z = (d2z - 2.0 * u1z * s1 - uz * s2) / s
-        lam2 = k1 * s2 + k2 * s3
-        c2 = (u2x * apx + u2y * apy + u2z * apz + 2.0 * (u1x * ap1x + u1y * ap1y + u1z * ap1z)
-              + ux * a2x + uy * a2y + uz * a2z)
-        kap2 = lam2 - c2
+        kap2 = (k1 * s2 + k2 * s3
+                - (u2x * apx + u2y * apy + u2z * apz + 2.0 * (u1x * ap1x + u1y * ap1y + u1z * ap1z)
+                   + ux * a2x + uy * a2y + uz * a2z))
         a2x += kap2 * ux + 2.0 * kap1 * u1x + kap * u2x
         a2y += kap2 * uy + 2.0 * kap1 * u1y + kap * u2y
         a2z += kap2 * uz + 2.0 * kap1 * u1z + kap * u2z
@@ -230,6 +232,6 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
     Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
                                  phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
                                  D1, D2, Jxx, Jyy, Jzz)
-    return SupervisorOutput(True, dist, Ub, Mx, My, Mz, a0x, a0y, a0z,
-                            phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
-                            a1x, a1y, a1z, a2x, a2y, a2z)
+    return (True, dist, Ub, Mx, My, Mz, a0x, a0y, a0z,
+            phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
+            a1x, a1y, a1z, a2x, a2y, a2z)
