@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import tempfile
 import time
@@ -133,7 +134,10 @@ def main(argv=None) -> None:
     parser.add_argument("--repeat", type=int, default=1, help="runs per tool, the fastest is kept")
     args = parser.parse_args(argv)
 
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    # a private copy, so that every tool runs the same archive even if build/ is rebuilt meanwhile
+    workdir = Path(tempfile.mkdtemp(prefix="quadfmi-bench-"))
+    ssp = workdir / "arrowhead.ssp"
+    shutil.copy2(build(PROJECT_DIR / "build")["arrowhead.ssp"], ssp)
     rows = []
     for name, timer, slow in TOOLS:
         if slow and args.skip_slow:
@@ -151,6 +155,7 @@ def main(argv=None) -> None:
     for name, wall, cpu, note in rows:
         print(f"| {name} | {wall:.2f} | {args.stop_time / wall:.1f} | {wall / master_wall:.2f} | "
               f"{cpu:.2f} | {cpu / master_cpu:.2f} | {note} |")
+    shutil.rmtree(workdir, ignore_errors=True)
 
 
 if __name__ == "__main__":
