@@ -196,6 +196,16 @@ def test_example2_in_each_tool(arrowhead, example2, lambda_max, tool):
     assert whole[1] < whole[0], f"{tool}: gaps over the whole run {whole}"
 
 
+def test_libcosim_on_its_own_applies_the_first_set_bound(arrowhead, example2):
+    """Left alone (no initial values set through its API), libcosim runs ``example1``, the first
+    set bound to each component, although the SSD binds ``example2`` as well."""
+    h = EX2_STEPS[0]
+    alone = interop.run_libcosim(arrowhead, None, EX2_HORIZON, h)
+    to_example1 = interop.position_gap(example2["master_example1"][h], alone, h)
+    to_example2 = interop.position_gap(example2["master"][h], alone, h)
+    assert to_example1 < 0.05 * to_example2, (to_example1, to_example2)
+
+
 def _gap_until(ours, theirs, step, until):
     """position_gap restricted to communication points t <= until."""
     keep_ours = ours[ours["time"] <= until + 1e-12]
