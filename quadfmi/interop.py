@@ -117,8 +117,10 @@ def _first_set(ssp: Path) -> str | None:
 
 
 def _result(times: np.ndarray, columns: dict[str, np.ndarray]) -> np.ndarray:
-    dtype = [("time", np.float64)] + [(name, np.asarray(v).dtype if np.asarray(v).dtype == np.bool_
-                                       else np.float64) for name, v in columns.items()]
+    def kind(values):
+        return np.bool_ if np.asarray(values).dtype == np.bool_ else np.float64
+
+    dtype = [("time", np.float64)] + [(name, kind(v)) for name, v in columns.items()]
     out = np.empty(len(times), dtype=dtype)
     out["time"] = times
     for name, values in columns.items():
