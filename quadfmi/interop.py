@@ -217,7 +217,9 @@ def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float
              step: float | None = None, variables: Sequence[str] | None = None) -> np.ndarray:
     """Co-simulate ``ssp`` with the ``ecos`` engine through ``ecospy``'s Python API.
 
-    The parameter set is chosen by name (``EcosSimulation.init(parameter_set=...)``). The run is
+    The parameter set is chosen by name (``EcosSimulation.init(parameter_set=...)``); with no
+    name ecos applies *no* set (FMU defaults), unlike libcosim and the project's master, which
+    apply the first one bound. The run is
     stepped one step at a time (``step(1)``, counted here in integers: ecos's own ``step_until``
     accumulates float time and can stop one step short) and ``variables`` are read with
     ``get_real("component::variable")`` after every step, at full precision.

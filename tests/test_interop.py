@@ -77,23 +77,27 @@ def arrowhead(artefacts, tmp_path_factory):
     return copy
 
 
-@pytest.fixture(scope="module")
-def lambda_max(arrowhead) -> float:
-    """Fastest pole of the linearised error dynamics (13) for the arrowhead's gains (1/s).
+def fastest_pole(ssp, parameter_set: str = "example1") -> float:
+    """Fastest pole of the linearised error dynamics (13) over the quads of ``ssp`` (1/s).
 
     Per axis ``s^2 + (a1+a2) beta s + a1 alpha`` (x; likewise y, z with b, delta, gamma and c,
     eta, rho) and, for the attitude loop, ``s^2 + D2 s + D1`` with diagonal D1, D2."""
-    values = read_parameter_set(arrowhead, "example1")
+    values = read_parameter_set(ssp, parameter_set)
+    controllers = {key.split(".")[0] for key in values if key.split(".")[0].endswith("_controller")}
     rates = []
-    for quad in interop.QUADS:
-        k = {name.partition(".")[2]: v for name, v in values.items()
-             if name.startswith(f"{quad}_controller.")}
+    for component in controllers:
+        k = {name.partition(".")[2]: v for name, v in values.items() if name.startswith(f"{component}.")}
         polys = [(1.0, (k["a1"] + k["a2"]) * k["beta"], k["a1"] * k["alpha"]),
                  (1.0, (k["b1"] + k["b2"]) * k["delta"], k["b1"] * k["gamma"]),
                  (1.0, (k["c1"] + k["c2"]) * k["eta"], k["c1"] * k["rho"])]
         polys += [(1.0, k[f"D2_{i}{i}"], k[f"D1_{i}{i}"]) for i in (1, 2, 3)]
         rates += [abs(r) for p in polys for r in np.roots(p)]
     return max(rates)
+
+
+@pytest.fixture(scope="module")
+def lambda_max(arrowhead) -> float:
+    return fastest_pole(arrowhead)
 
 
 @pytest.fixture(scope="module")
@@ -355,3 +359,32 @@ def test_libcosim_takes_the_step_from_the_osp_annotation(arrowhead):
     assert execution.num_slaves() == 12
     assert execution.step(3)
     assert execution.status().current_time == 3_000_000      # ns
+
+
+def test_ecos_without_a_set_name_applies_no_parameter_set(arrowhead):
+    """Unlike libcosim and the project's master (the first set), ecos applies no set at all when
+    none is named: every quad starts at the FMU defaults (the origin). Always name the set."""
+    unnamed = interop.run_ecos(arrowhead, None, 0.01, 0.001)
+    named = interop.run_ecos(arrowhead, "example1", 0.01, 0.001)
+    assert [unnamed[0][f"follower1_plant.{a}"] for a in "xyz"] == [0.0, 0.0, 0.0]
+    assert [named[0][f"follower1_plant.{a}"] for a in "xyz"] == [12.0, 2.0, -5.0]
+
+
+def test_sixquad_in_libcosim_and_ecos(artefacts, tmp_path):
+    """The paper's six-quad formation (Fig. 3, 24 FMU instances) loads in libcosim and ecos too:
+    the two agree to rounding and converge to the project's master at first order."""
+    ssp = tmp_path / "sixquad.ssp"
+    shutil.copy2(artefacts["sixquad.ssp"], ssp)
+    quads = sorted({key.split(".")[0][:-len("_plant")] for key in read_parameter_set(ssp, "example2")
+                    if key.split(".")[0].endswith("_plant")})
+    assert len(quads) == 6
+    positions = interop.plant_positions(quads)
+    horizon, steps = 0.5, (0.002, 0.001)
+    gaps = []
+    for h in steps:
+        ours = interop.run_master(ssp, "example2", horizon, h)
+        libcosim = interop.run_libcosim(ssp, "example2", horizon, h, variables=positions)
+        ecos = interop.run_ecos(ssp, "example2", horizon, h, variables=positions)
+        assert interop.position_gap(libcosim, ecos, h, positions) < FLOAT_NOISE
+        gaps.append(interop.position_gap(ours, libcosim, h, positions))
+    assert abs(gaps[0] / gaps[1] - 2.0) <= fastest_pole(ssp, "example2") * steps[0], gaps
