@@ -88,7 +88,12 @@ def watched_pairs(ssp: Path, parameters: dict) -> list[tuple[str, str]]:
 
 
 def summarize(result: np.ndarray, settle_fraction: float = 0.5) -> dict:
-    """Minimum pair distances, supervisor activity and formation error of a co-simulation result."""
+    """Minimum pair distances, supervisor activity and formation error of a co-simulation result.
+
+    ``result`` must be recorded at every communication step (the default of
+    :func:`quadfmi.master.simulate`): the formation error pairs each state with the reference
+    recorded one row later.
+    """
     time = result["time"]
     quads = quad_names(result)
     pairs = []
@@ -99,12 +104,15 @@ def summarize(result: np.ndarray, settle_fraction: float = 0.5) -> dict:
                       "collision": bool(distance[i] < COLLISION_DISTANCE)})
     supervisors = [{"quad": q, "activations": active_intervals(time, result[f"{q}_supervisor.active"])}
                    for q in quads if f"{q}_supervisor.active" in result.dtype.names]
-    settled = time >= time[0] + settle_fraction * (time[-1] - time[0])
+    # A row at t holds the FMU outputs at communication point t: the plant's state at t, but the
+    # reference sampled at the previous point (the controllers hold their outputs over a step).
+    # So the reference for the state of row i is found in row i + 1.
+    settled = (time >= time[0] + settle_fraction * (time[-1] - time[0]))[:-1]
     errors = []
     for q in quads[1:]:
-        reference = np.column_stack([result[f"{q}_reference.{axis}_ref"] for axis in "xyz"])
-        e = np.linalg.norm(positions(result, q) - reference, axis=1)[settled]
-        errors.append({"quad": q, "rms": float(np.sqrt(np.mean(e ** 2))), "from_time": float(time[settled][0])})
+        reference = np.column_stack([result[f"{q}_reference.{axis}_ref"] for axis in "xyz"])[1:]
+        e = np.linalg.norm(positions(result, q)[:-1] - reference, axis=1)[settled]
+        errors.append({"quad": q, "rms": float(np.sqrt(np.mean(e ** 2))), "from_time": float(time[:-1][settled][0])})
     return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
 
 

@@ -16,7 +16,8 @@
  * everything, and the shim filters what the importer asked for, errors always passing.
  *
  * No global mutable state except the lazily opened library handle (guarded by dlopen's own
- * reference counting; opening twice returns the same handle).
+ * reference counting; opening twice returns the same handle), closed when this library is
+ * unloaded.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -88,6 +89,18 @@ typedef struct {
 
 static Api api;
 static int apiLoaded = 0;
+static void *innerHandle = NULL;
+
+/* Unload pythonfmu's library together with this one. Left loaded until process exit, its own
+ * finalizer (finalizePythonInterpreter) runs after the C++ static objects it reads have been
+ * destroyed and corrupts the heap (seen under valgrind); unloaded here it finalizes exactly as
+ * when a host loads pythonfmu's library directly and frees it. */
+__attribute__((destructor)) static void unloadApi(void)
+{
+    if (innerHandle) dlclose(innerHandle);
+    innerHandle = NULL;
+    apiLoaded = 0;
+}
 
 static int loadApi(void)
 {
@@ -104,6 +117,7 @@ static int loadApi(void)
     strcat(path, PYTHONFMU_LIBRARY);
     h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!h) return 0;
+    innerHandle = h;
 #define LOAD(f) if (!(api.f = (fmi2##f##TYPE *)dlsym(h, "fmi2" #f))) return 0;
     LOAD(GetTypesPlatform) LOAD(GetVersion) LOAD(SetDebugLogging) LOAD(Instantiate)
     LOAD(FreeInstance) LOAD(SetupExperiment) LOAD(EnterInitializationMode)
