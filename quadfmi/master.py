@@ -157,7 +157,7 @@ def read_system(ssp: Path):
     return ssd
 
 
-class _Log:
+class FmuLog:
     """FMU log messages, kept per instance name, for error reports."""
 
     def __init__(self):
@@ -296,7 +296,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     for key, value in (start_values or {}).items():
         values[key] = (None, value, "start_values")
 
-    log = _Log()
+    log = FmuLog()
     workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
     instances: list[_Instance] = []
     try:
@@ -323,7 +323,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         shutil.rmtree(workdir, ignore_errors=True)
 
 
-def _instantiate(ssp: Path, ssd, workdir: Path, log: _Log) -> list[_Instance]:
+def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog) -> list[_Instance]:
     instances = []
     extracted: dict[str, tuple] = {}
     with zipfile.ZipFile(ssp) as zf:

@@ -21,6 +21,7 @@ import numpy as np
 
 from quadfmi.analysis import error_dynamics as ed
 from quadfmi.analysis.gains import make_gains
+from quadfmi.master import FmuLog
 
 #: Reference position at t = 0 (NED; 5 m above ground as in the paper) and its constant velocity.
 REFERENCE_START = (0.0, 0.0, -5.0)
@@ -129,41 +130,10 @@ class CosimulationError(RuntimeError):
     """An FMU call failed or an output became non-finite in :func:`cosimulate_with_fmpy`."""
 
 
-class _Log:
-    """FMU log messages per instance (kept for error messages instead of printed)."""
-
-    def __init__(self):
-        import ctypes
-
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
-
-        self.messages: dict[str, list[str]] = {}
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy  # formats printf-style arguments
-
-            addLoggerProxy(ctypes.byref(self.callbacks))
-        except Exception:  # pragma: no cover
-            pass
-
-    def _log(self, _env, instance_name, status, category, message):
-        name = instance_name.decode(errors="replace") if instance_name else "?"
-        self.messages.setdefault(name, []).append(message.decode(errors="replace") if message else "")
-
-    def last(self, name: str) -> str:
-        lines = self.messages.get(name, [])
-        return f" (FMU log: {lines[-1]})" if lines else ""
-
-
 class _Slave:
     """One FMU instance with its value references by name."""
 
-    log: _Log | None = None
+    log: FmuLog | None = None
 
     def __init__(self, path: Path, workdir: Path, name: str):
         from fmpy import extract, read_model_description
@@ -181,7 +151,7 @@ class _Slave:
         try:
             return fun(*args)
         except Exception as exc:
-            log = self.log.last(self.name) if self.log else ""
+            log = self.log.tail(self.name, 1) if self.log else ""
             raise CosimulationError(f"component {self.name}: {what} failed at t = {t:.6g} s: {exc}{log}") from None
 
     def set_parameters(self, values: Mapping[str, Any]) -> None:
@@ -238,7 +208,7 @@ def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | No
         ctrl = _Slave(Path(fmus["TrackingController.fmu"]), Path(tmp), f"{QUAD}_controller")
         plt_ = _Slave(Path(fmus["QuadPlant.fmu"]), Path(tmp), f"{QUAD}_plant")
         slaves = (ref, ctrl, plt_)
-        log = _Log()
+        log = FmuLog()
         try:
             for s in slaves:
                 s.log = log
