@@ -271,3 +271,28 @@ def test_non_finite_input_gives_fmi2Error_not_nan(controller_fmus, fmu, name, va
         assert all(math.isfinite(v) for v in inst.get(["Ub", "Mx", "My", "Mz"]))   # outputs held
     finally:
         inst.fmu.freeInstance()
+
+
+def test_processes_exit_cleanly(controller_fmus, tmp_path):
+    """Load, step and free every controller FMU, then exit: no heap corruption at interpreter exit.
+
+    pythonfmu's exit-time finalizer corrupted the heap when its library stayed loaded behind the
+    shim ('corrupted double-linked list' in ~40% of such processes); the shim now unloads it.
+    Five processes detect a 40% failure rate with probability 1 - 0.6^5 = 92%.
+    """
+    code = f"""
+from quadfmi.controller_fmus import FMUInstance
+for p in {[str(p) for p in controller_fmus.values()]!r} * 2:
+    inst = FMUInstance(p, "x")
+    inst.fmu.doStep(0.0, 0.001)
+    inst.free()
+print("ok")
+"""
+    import os
+    from quadfmi.build import PROJECT_DIR
+    env = dict(os.environ, PYTHONPATH=str(PROJECT_DIR))
+    for _ in range(5):
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                             timeout=120, env=env)
+        assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+        assert "corrupt" not in res.stderr and "free()" not in res.stderr, res.stderr[-2000:]
