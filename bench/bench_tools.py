@@ -34,12 +34,55 @@ import argparse
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 from quadfmi import interop
 from quadfmi.build import PROJECT_DIR, build
+
+
+# Prototype of a fix (not in the FMUs): pythonfmu's wrapper enters Python with PyGILState_Ensure
+# and leaves with PyGILState_Release. On an OS thread that has no Python thread state (libcosim's
+# worker threads, a native host's threads) Ensure creates one, with an mmap'ed frame stack, and
+# Release destroys it again: per FMI call. One extra, never released Ensure per thread keeps the
+# thread state alive. Preloaded before libpython it interposes on pythonfmu's calls.
+PIN_SOURCE = r"""
+#define _GNU_SOURCE
+#include <dlfcn.h>
+typedef int PyGILState_STATE;
+static __thread int pinned = 0;
+PyGILState_STATE PyGILState_Ensure(void) {
+    static PyGILState_STATE (*real)(void) = 0;
+    if (!real) real = (PyGILState_STATE (*)(void))dlsym(RTLD_NEXT, "PyGILState_Ensure");
+    PyGILState_STATE state = real();
+    if (!pinned) { pinned = 1; (void)real(); }
+    return state;
+}
+"""
+
+
+def pin_library(workdir: Path) -> Path | None:
+    """Compile the thread-state pinning prototype; None when there is no C compiler."""
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        return None
+    source, library = workdir / "pin_pythread.c", workdir / "libpin_pythread.so"
+    source.write_text(PIN_SOURCE)
+    proc = subprocess.run([compiler, "-O2", "-shared", "-fPIC", "-o", str(library), str(source), "-ldl"],
+                          capture_output=True, text=True)
+    return library if proc.returncode == 0 else None
+
+
+def time_in_subprocess(code: str, env: dict) -> tuple[float, float]:
+    """Run ``code`` (which prints "wall cpu") in a fresh Python with ``env``."""
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          cwd=PROJECT_DIR)
+    if proc.returncode != 0:
+        raise RuntimeError(f"subprocess failed ({proc.returncode}): {proc.stderr[-400:]}")
+    wall, cpu = proc.stdout.split()[-2:]
+    return float(wall), float(cpu)
 
 
 def time_master(ssp, stop, step):
@@ -95,6 +138,32 @@ def time_ecos_cli(ssp, stop, step, serial=False):
     return wall, "native process, nothing recorded"
 
 
+def time_libcosim_pinned(ssp, stop, step, pin=None):
+    code = ("import resource, time\nfrom quadfmi import interop\n"
+            "c = lambda: sum(resource.getrusage(resource.RUSAGE_SELF)[:2])\n"
+            f"c0, t0 = c(), time.perf_counter()\ninterop.run_libcosim({str(ssp)!r}, 'example2', {stop!r}, {step!r})\n"
+            "print(time.perf_counter() - t0, c() - c0)\n")
+    env = dict(os.environ, LD_PRELOAD=str(pin), PYTHONPATH=str(PROJECT_DIR))
+    wall, cpu = time_in_subprocess(code, env)
+    return wall, "9 positions per step; thread-state pinning preloaded", cpu
+
+
+def time_ecos_cli_pinned(ssp, stop, step, pin=None):
+    n = round(stop / step)
+    with tempfile.TemporaryDirectory(prefix="quadfmi-ecos-") as tmp:
+        exe = interop.ecos_executable(tmp)
+        command = [str(exe), "simulate", "--noCsv", "--path", str(Path(ssp).resolve()),
+                   "--stopTime", repr((n + 0.5) * step), "--stepSize", repr(step),
+                   "--parameterSet", "example2", "-l", "warn"]
+        env = dict(os.environ, LD_PRELOAD=f"{pin}:{interop.libpython()}")
+        t0 = time.perf_counter()
+        proc = subprocess.run(command, cwd=tmp, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"ecos simulate failed ({proc.returncode}): {proc.stderr[-400:]}")
+    return wall, "native process; thread-state pinning preloaded before libpython"
+
+
 def time_fmpy(ssp, stop, step):
     t0 = time.perf_counter()
     interop.run_fmpy_ssp(ssp, "example2", stop, step)
@@ -110,6 +179,10 @@ TOOLS = [
     ("ecos simulate --noCsv --noParallel", lambda *a: time_ecos_cli(*a, serial=True), False),
     ("fmpy simulate_ssp", time_fmpy, True),
 ]
+PINNED = [
+    ("libcosim, thread state pinned", time_libcosim_pinned),
+    ("ecos simulate --noCsv, thread state pinned", time_ecos_cli_pinned),
+]
 
 
 def measure(timer, ssp, stop, step):
@@ -122,8 +195,8 @@ def measure(timer, ssp, stop, step):
         return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
     c0 = cpu()
-    wall, note = timer(ssp, stop, step)
-    return wall, cpu() - c0, note
+    wall, note, *own_cpu = timer(ssp, stop, step)
+    return wall, (own_cpu[0] if own_cpu else cpu() - c0), note
 
 
 def main(argv=None) -> None:
@@ -132,6 +205,8 @@ def main(argv=None) -> None:
     parser.add_argument("--step", type=float, default=1e-3)
     parser.add_argument("--skip-slow", action="store_true", help="leave out fmpy's simulate_ssp")
     parser.add_argument("--repeat", type=int, default=1, help="runs per tool, the fastest is kept")
+    parser.add_argument("--no-pin", action="store_true",
+                        help="leave out the rows with the thread-state pinning prototype")
     args = parser.parse_args(argv)
 
     # a private copy, so that every tool runs the same archive even if build/ is rebuilt meanwhile
@@ -143,6 +218,13 @@ def main(argv=None) -> None:
         if slow and args.skip_slow:
             continue
         runs = [measure(timer, ssp, args.stop_time, args.step) for _ in range(max(1, args.repeat))]
+        wall, cpu, note = min(runs)
+        rows.append((name, wall, cpu, note))
+        print(f"  {name}: {wall:.2f} s wall, {cpu:.2f} s CPU", flush=True)
+    pin = None if args.no_pin else pin_library(workdir)
+    for name, timer in PINNED if pin is not None else []:
+        runs = [measure(lambda *a: timer(*a, pin=pin), ssp, args.stop_time, args.step)
+                for _ in range(max(1, args.repeat))]
         wall, cpu, note = min(runs)
         rows.append((name, wall, cpu, note))
         print(f"  {name}: {wall:.2f} s wall, {cpu:.2f} s CPU", flush=True)
