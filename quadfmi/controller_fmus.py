@@ -10,6 +10,7 @@ or the pythonfmu version changed (:func:`quadfmi.build.inputs_digest`).
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -116,6 +117,9 @@ def build_pythonfmu(script: Path, target: Path, extra_files=(), options=None, sh
     script = Path(script)
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
+    # written next to the target and renamed over it at the end: a process reading the FMU while
+    # another rebuilds it sees either the old or the new archive, never a partial one
+    partial = target.with_name(f".{target.stem}.{os.getpid()}.partial.fmu")
     with tempfile.TemporaryDirectory(prefix="quadfmi_fmu_") as tmp:
         stage = Path(tmp)
         staged_script = stage / script.name
@@ -128,15 +132,20 @@ def build_pythonfmu(script: Path, target: Path, extra_files=(), options=None, sh
         _forget_modules(_BUNDLE_MODULES + (script.stem,))
         sys.path.insert(0, str(stage))
         try:
-            built = FmuBuilder.build_FMU(staged_script, dest=target, project_files=project_files,
+            built = FmuBuilder.build_FMU(staged_script, dest=partial, project_files=project_files,
                                          **(options or _OPTIONS))
         finally:
             while str(stage) in sys.path:
                 sys.path.remove(str(stage))
             _forget_modules(_BUNDLE_MODULES + (script.stem,))
-    if shim is not None:
-        _install_shim(Path(built), shim)
-    return Path(built)
+    try:
+        if shim is not None:
+            _install_shim(Path(built), shim)
+        os.replace(built, target)
+    finally:
+        if partial.exists():
+            partial.unlink()
+    return target
 
 
 def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: bool = False) -> list[Path]:
