@@ -296,3 +296,30 @@ print("ok")
                              timeout=120, env=env)
         assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
         assert "corrupt" not in res.stderr and "free()" not in res.stderr, res.stderr[-2000:]
+
+
+def test_invalid_calls_give_fmi2Error_and_change_nothing(controller_fmus):
+    inst = FMUInstance(controller_fmus["CollisionSupervisor.fmu"], "calls",
+                       real=supervisor_inputs(3.0, [9.81, 0.0, 0.0, 0.0]))
+    f, vr = inst.fmu, inst.vr
+    try:
+        before = inst.get(["Ub", "distance"])
+        cases = [
+            lambda: f.setReal([vr["active"]], [1.0]),               # a Boolean through setReal
+            lambda: f.getReal([vr["enabled"]]),
+            lambda: f.getReal([10_000]),                            # unknown value reference
+            lambda: f.setReal([vr["Ub"]], [1.0]),                   # an output
+            lambda: f.setReal([vr["d_star"]], [3.0]),               # a parameter after initialization
+            lambda: f.setBoolean([vr["enabled"]], [False]),
+        ]
+        for call in cases:
+            n = len(inst.messages)
+            with pytest.raises(FMICallException) as exc:
+                call()
+            assert exc.value.status == 3
+            assert any(s == 3 and "invalid call" in m for s, c, m in inst.messages[n:])
+        f.doStep(0.0, 0.001)                                       # still works, nothing changed
+        assert inst.get(["Ub", "distance"]) == before
+        assert f.getBoolean([vr["active"]]) == [False]
+    finally:
+        inst.free()

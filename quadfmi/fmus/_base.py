@@ -11,8 +11,10 @@
   (status ``fmi2Error``, category ``logStatusError``, message ``"<instance>: invalid parameter:
   <name> ..."``) and the instance refuses to step; non-finite inputs or a failing law in
   ``doStep`` are logged as ``"invalid input: ..."`` and the step returns ``False``
-  (``fmi2Discard`` from pythonfmu).  The status shim (``fmi2_status_shim.c``) in front of
-  pythonfmu's library sees these messages and returns ``fmi2Error`` for them.
+  (``fmi2Discard`` from pythonfmu); a get/set with an unknown or mistyped value reference, or
+  setting an output or (after initialization) a parameter, is logged as ``"invalid call: ..."``
+  and ignored.  The status shim (``fmi2_status_shim.c``) in front of pythonfmu's library sees
+  these messages and returns ``fmi2Error`` for them.
 
 Bundled into each FMU's resources as ``quadfmi_fmubase.py``.
 """
@@ -114,17 +116,49 @@ class FastSlave(Fmi2Slave):
         self._in_vrs, self._in_rng = ins, rng(ins)
         self._out_vrs, self._out_rng = outs, rng(outs)
 
+    def _invalid(self, vrs, kind, setting):
+        """The message for a bad value-reference list, or None (the general, slow path)."""
+        n = len(self._kind)
+        for i in vrs:
+            if not 0 <= i < n:
+                return f"unknown value reference {i}"
+            if self._kind[i] != kind:
+                return f"{self.vars[i].name} (value reference {i}) is not of the requested type"
+            if setting:
+                c = self.vars[i].causality
+                if c == Fmi2Causality.parameter and self._initialized:
+                    return f"parameter {self.vars[i].name} is fixed after initialization"
+                if c not in (Fmi2Causality.input, Fmi2Causality.parameter):
+                    return f"{self.vars[i].name} is an output and cannot be set"
+        return None
+
+    def _bad_call(self, what):
+        # logged as an error; the status shim returns fmi2Error for it (never raise: see above)
+        self.log(f"{self.instance_name}: invalid call: {what}", Fmi2Status.error)
+
+    def _get(self, vrs, kind, conv):
+        bad = self._invalid(vrs, kind, False)
+        if bad:
+            self._bad_call(bad)
+            return [conv(0)] * len(vrs)
+        v = self._v
+        return [conv(v[i]) for i in vrs]
+
+    def _set(self, vrs, values, kind, conv):
+        bad = self._invalid(vrs, kind, True)
+        if bad:
+            self._bad_call(bad)
+            return
+        v = self._v
+        for i, x in zip(vrs, values):
+            v[i] = conv(x)
+
     def get_real(self, vrs):
         # fast path: the master's one batched call for all Real outputs
         if vrs == self._out_vrs and self._out_rng is not None:
             a, b = self._out_rng
             return self._v[a:b]
-        v, kind = self._v, self._kind
-        out = [v[i] for i in vrs]
-        for i in vrs:
-            if kind[i] != "r":
-                raise TypeError(f"Variable with valueReference={i} is not of type Real!")
-        return out
+        return self._get(vrs, "r", float)
 
     def set_real(self, vrs, values):
         # fast path: the master's one batched call for all Real inputs
@@ -132,36 +166,23 @@ class FastSlave(Fmi2Slave):
             a, b = self._in_rng
             self._v[a:b] = values
             return
-        v, kind = self._v, self._kind
-        for i, x in zip(vrs, values):
-            if kind[i] != "r":
-                raise TypeError(f"Variable with valueReference={i} is not of type Real!")
-            v[i] = x
+        self._set(vrs, values, "r", float)
 
     def get_integer(self, vrs):
-        if any(self._kind[i] != "i" for i in vrs):
-            raise TypeError("not an Integer variable")
-        return [int(self._v[i]) for i in vrs]
+        return self._get(vrs, "i", int)
 
     def set_integer(self, vrs, values):
-        if any(self._kind[i] != "i" for i in vrs):
-            raise TypeError("not an Integer variable")
-        for i, x in zip(vrs, values):
-            self._v[i] = int(x)
+        self._set(vrs, values, "i", int)
 
     def get_boolean(self, vrs):
-        if any(self._kind[i] != "b" for i in vrs):
-            raise TypeError("not a Boolean variable")
-        return [bool(self._v[i]) for i in vrs]
+        return self._get(vrs, "b", bool)
 
     def set_boolean(self, vrs, values):
-        if any(self._kind[i] != "b" for i in vrs):
-            raise TypeError("not a Boolean variable")
-        for i, x in zip(vrs, values):
-            self._v[i] = bool(x)
+        self._set(vrs, values, "b", bool)
 
     # -- initialization and stepping ------------------------------------------------------------
     _failed = False
+    _initialized = False
     _t_start = 0.0
 
     def configure(self) -> list:
@@ -193,6 +214,7 @@ class FastSlave(Fmi2Slave):
 
     def exit_initialization_mode(self):
         self._failed = False
+        self._initialized = True
         errors = self.configure()
         if errors:
             self.fail(errors)

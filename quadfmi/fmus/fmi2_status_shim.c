@@ -8,7 +8,8 @@
  * fmi2Error and return normally (doStep returns False -> fmi2Discard).  This shim forwards every
  * FMI call to the pythonfmu library shipped next to it (PYTHONFMU_LIBRARY in the same
  * binaries/<platform> folder) and, when such a message was logged during
- * fmi2ExitInitializationMode or fmi2DoStep, returns fmi2Error instead; the instance then answers
+ * fmi2ExitInitializationMode or fmi2DoStep, returns fmi2Error instead (and for "invalid call: ..."
+ * logged by a get/set, which leaves the instance as it was); the instance then answers
  * fmi2Error to every call but the getters, fmi2Terminate, fmi2Reset and fmi2FreeInstance until
  * it is reset.  It also makes
  * sure error messages reach the importer's logger whatever loggingOn and the categories are
@@ -34,6 +35,7 @@
 
 #define PARAM_MARKER "invalid parameter:"
 #define INPUT_MARKER "invalid input:"
+#define CALL_MARKER "invalid call:"
 #define MAX_CATEGORIES 16
 
 typedef struct {
@@ -84,6 +86,7 @@ typedef struct {
     size_t nCategories;                   /* 0: all categories */
     char *categories[MAX_CATEGORIES];
     int paramError;                       /* an "invalid parameter/input" error was logged */
+    int callError;                        /* an "invalid call" error was logged */
     int failed;                           /* in error state until fmi2Reset */
 } Shim;
 
@@ -145,6 +148,7 @@ static void shimLogger(fmi2ComponentEnvironment env, fmi2String instanceName, fm
     int wanted = 0;
     size_t i;
     if (status == fmi2Error && (strstr(buf, PARAM_MARKER) || strstr(buf, INPUT_MARKER))) s->paramError = 1;
+    if (status == fmi2Error && strstr(buf, CALL_MARKER)) s->callError = 1;
     if (status >= fmi2Error) wanted = 1;
     else if (s->loggingOn) {
         if (s->nCategories == 0) wanted = 1;
@@ -270,10 +274,19 @@ fmi2Status fmi2Reset(fmi2Component c)
     return st;
 }
 
+/* a call the Python side rejected ("invalid call": unknown or mistyped value reference, setting
+   an output or a fixed parameter after initialization) returns fmi2Error; nothing was changed */
+static fmi2Status checkCall(Shim *s, fmi2Status st)
+{
+    if (s->callError && st < fmi2Error) st = fmi2Error;
+    s->callError = 0;
+    return st;
+}
+
 /* getters stay available in the error state (to inquire the held outputs), setters do not */
 #define GET(Name, T) \
 fmi2Status fmi2##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) \
-{ return S->api->Name(S->inner, vr, nvr, value); }
+{ S->callError = 0; return checkCall(S, S->api->Name(S->inner, vr, nvr, value)); }
 GET(GetReal, fmi2Real)
 GET(GetInteger, fmi2Integer)
 GET(GetBoolean, fmi2Boolean)
@@ -281,7 +294,7 @@ GET(GetString, fmi2String)
 #undef GET
 #define GETSET(Name, T) \
 fmi2Status fmi2##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) \
-{ GUARD("fmi2" #Name) return S->api->Name(S->inner, vr, nvr, value); }
+{ GUARD("fmi2" #Name) S->callError = 0; return checkCall(S, S->api->Name(S->inner, vr, nvr, value)); }
 GETSET(SetReal, const fmi2Real)
 GETSET(SetInteger, const fmi2Integer)
 GETSET(SetBoolean, const fmi2Boolean)
