@@ -34,6 +34,7 @@ import time as _time
 import warnings
 import zipfile
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
@@ -426,7 +427,8 @@ def _signal_table(instances, order, edges, cut):
         fresh = av in inst_a.feedthrough and (a, b) not in cut and position[a] < position[b]
         inputs.setdefault(b, []).append((bv, slot_of[(a, av)] + (n if fresh else 0)))
     for inst in instances:
-        own = inputs.get(inst.name, [])
+        # in value-reference order: FMUs may have a fast path for their declared input order
+        own = sorted(inputs.get(inst.name, []), key=lambda item: inst.variables[item[0]].valueReference)
         inst.real_inputs = [inst.variables[name] for name, _ in own]
         inst.sources = np.array([src for _, src in own], dtype=np.intp)
     return np.zeros(2 * n), columns
@@ -435,68 +437,70 @@ def _signal_table(instances, order, edges, cut):
 def _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats):
     n = len(columns)
     current = table[n:]
-    double_p = ctypes.POINTER(ctypes.c_double)
+    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     base = table.ctypes.data
     plans = []
     for inst in order:
         f = inst.fmu._functions
+        c = inst.fmu.component
         n_in, n_real, n_bool = len(inst.real_inputs), len(inst.real_outputs), len(inst.bool_outputs)
         in_buffer = np.zeros(n_in)
         bool_buffer = np.zeros(n_bool, dtype=np.int32)
-        plans.append((
-            inst, inst.fmu.component, f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"], f["fmi2GetBoolean"],
-            _vr_array(inst.real_inputs), n_in, in_buffer, in_buffer.ctypes.data_as(double_p), inst.sources,
-            _vr_array(inst.real_outputs), n_real, ctypes.cast(base + 8 * (n + inst.slot), double_p),
-            _vr_array(inst.bool_outputs), n_bool, bool_buffer,
-            bool_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), n + inst.slot + n_real,
-        ))
+        gather = partial(table.take, inst.sources, out=in_buffer) if n_in else None
+        set_args = (c, _vr_array(inst.real_inputs), n_in, in_buffer.ctypes.data_as(double_p)) if n_in else None
+        # Real outputs land directly in the signal table; Booleans through a small buffer
+        get_args = (c, _vr_array(inst.real_outputs), n_real, ctypes.cast(base + 8 * (n + inst.slot), double_p))
+        bool_slot = inst.slot + n_real
+        bool_args = (c, _vr_array(inst.bool_outputs), n_bool, bool_buffer.ctypes.data_as(int_p)) if n_bool else None
+        plans.append((inst, c, gather, f["fmi2SetReal"], set_args, f["fmi2DoStep"], f["fmi2GetReal"], get_args,
+                      f["fmi2GetBoolean"], bool_args, bool_buffer, slice(bool_slot, bool_slot + n_bool)))
 
-    def check(status, inst, function, t):
-        if status > 1:
-            label = STATUS_LABELS[status] if status < len(STATUS_LABELS) else str(status)
-            raise SimulationError(f"component {inst.name}: {function} returned {label} at t = {t:.6g} s"
-                                  f"{log.tail(inst.name)}")
+    def fail(status, inst, function, t):
+        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        raise SimulationError(f"component {inst.name}: {function} returned {label} at t = {t:.6g} s"
+                              f"{log.tail(inst.name)}")
 
-    fmu_time = 0.0
     clock = _time.perf_counter
+    fmu_time = 0.0
 
     def exchange(plan, t, do_step):
+        """Inputs in, one step (or the end of initialization), outputs out, for one FMU."""
         nonlocal fmu_time
-        (inst, c, set_real, do_step_f, get_real, get_bool, in_vrs, n_in, in_buffer, in_p, sources,
-         out_vrs, n_real, out_p, bool_vrs, n_bool, bool_buffer, bool_p, bool_slot) = plan
-        if n_in:
-            np.take(table, sources, out=in_buffer)
+        inst, c, gather, set_real, set_args, do_step_f, get_real, get_args, get_bool, bool_args, bool_buffer, \
+            bool_slice = plan
+        if gather is not None:
+            gather()
         t0 = clock()
-        if n_in:
-            check(set_real(c, in_vrs, n_in, in_p), inst, "fmi2SetReal", t)
+        if set_args is not None and (status := set_real(*set_args)) > 1:
+            fail(status, inst, "fmi2SetReal", t)
         if do_step:
-            check(do_step_f(c, t, step, fmi2True), inst, "fmi2DoStep", t)
-        else:
-            check(inst.fmu._functions["fmi2ExitInitializationMode"](c), inst, "fmi2ExitInitializationMode", t)
-        if n_real:
-            check(get_real(c, out_vrs, n_real, out_p), inst, "fmi2GetReal", t)
-        if n_bool:
-            check(get_bool(c, bool_vrs, n_bool, bool_p), inst, "fmi2GetBoolean", t)
+            if (status := do_step_f(c, t, step, fmi2True)) > 1:
+                fail(status, inst, "fmi2DoStep", t)
+        elif (status := inst.fmu._functions["fmi2ExitInitializationMode"](c)) > 1:
+            fail(status, inst, "fmi2ExitInitializationMode", t)
+        if get_args[2] and (status := get_real(*get_args)) > 1:
+            fail(status, inst, "fmi2GetReal", t)
+        if bool_args is not None:
+            if (status := get_bool(*bool_args)) > 1:
+                fail(status, inst, "fmi2GetBoolean", t)
+            current[bool_slice] = bool_buffer
         fmu_time += clock() - t0
-        if n_bool:
-            current[bool_slot - n:bool_slot - n + n_bool] = bool_buffer
 
-    watched = np.arange(n)
+    def not_finite(column_index, t):
+        column = columns[int(column_index)]
+        component = column.partition(".")[0]
+        raise SimulationError(f"component {component}: output {column} is not finite at t = {t:.6g} s"
+                              f"{log.tail(component)}")
 
     def check_finite(t):
-        # NaN anywhere is an error; so is an infinity in an output that was finite at the start
-        # (an output may declare "none" by +inf from the beginning, e.g. a supervisor's distance
-        # to the nearest neighbour when it watches none).
-        values = current[watched]
-        if not np.isfinite(values).all():
-            bad = columns[int(watched[np.flatnonzero(~np.isfinite(values))[0]])]
-        elif np.isnan(current).any():
-            bad = columns[int(np.flatnonzero(np.isnan(current))[0])]
-        else:
-            return
-        component = bad.partition(".")[0]
-        raise SimulationError(f"component {component}: output {bad} is not finite at t = {t:.6g} s"
-                              f"{log.tail(component)}")
+        """A NaN anywhere, or an infinity in an output that was finite at the start (an output
+        may declare "none" by +inf from the start: a supervisor's distance when it watches none)."""
+        finite = np.isfinite(current)
+        if np.count_nonzero(finite) < n_finite:
+            not_finite(np.flatnonzero(~finite & finite_at_start)[0], t)
+        nan = np.isnan(current[not_finite_at_start])
+        if nan.any():
+            not_finite(not_finite_at_start[np.flatnonzero(nan)[0]], t)
 
     # Initialization: every FMU enters initialization mode, outputs that depend on no input are
     # read, then in step order each FMU gets its inputs, leaves initialization mode and reports.
@@ -504,17 +508,20 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         try:
             inst.fmu.enterInitializationMode()
         except Exception as exc:
-            raise SimulationError(f"component {inst.name}: fmi2EnterInitializationMode failed{log.tail(inst.name)}") from exc
+            raise SimulationError(f"component {inst.name}: fmi2EnterInitializationMode failed"
+                                  f"{log.tail(inst.name)}") from exc
     for plan in plans:
-        inst = plan[0]
-        if plan[12]:
-            check(plan[4](plan[1], plan[11], plan[12], plan[13]), inst, "fmi2GetReal", start)
+        get_args = plan[7]
+        if get_args[2] and (status := plan[6](*get_args)) > 1:
+            fail(status, plan[0], "fmi2GetReal", start)
     table[:n] = current
     for plan in plans:
         exchange(plan, start, do_step=False)
     if np.isnan(current).any():
-        check_finite(start)
-    watched = np.flatnonzero(np.isfinite(current))
+        not_finite(np.flatnonzero(np.isnan(current))[0], start)
+    finite_at_start = np.isfinite(current)
+    not_finite_at_start = np.flatnonzero(~finite_at_start)
+    n_finite = int(np.count_nonzero(finite_at_start))
 
     n_rows = n_steps // every + 1
     records = np.empty((n_rows, n))
@@ -527,7 +534,7 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         t = start + k * step
         table[:n] = current
         for plan in plans:
-            exchange(plan, t, do_step=True)
+            exchange(plan, t, True)
         check_finite(t + step)
         if (k + 1) % every == 0:
             records[row] = current

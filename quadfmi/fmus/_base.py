@@ -54,6 +54,7 @@ class FastSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self._v = []          # values by value reference
         self._kind = []       # "r", "i", "b" by value reference
+        self._valid_requests = set()  # value-reference lists already checked, see _invalid
         self._units = {}
         self._outputs = []
         self._inputs = set()
@@ -117,7 +118,20 @@ class FastSlave(Fmi2Slave):
         self._out_vrs, self._out_rng = outs, rng(outs)
 
     def _invalid(self, vrs, kind, setting):
-        """The message for a bad value-reference list, or None (the general, slow path)."""
+        """The message for a bad value-reference list, or None (the general path).
+
+        Lists found valid are remembered (per type, direction and initialization phase), so a
+        master that sets the same subset of inputs every step pays the check once.
+        """
+        key = (tuple(vrs), kind, setting, self._initialized)
+        if key in self._valid_requests:
+            return None
+        bad = self._check_request(vrs, kind, setting)
+        if bad is None:
+            self._valid_requests.add(key)
+        return bad
+
+    def _check_request(self, vrs, kind, setting):
         n = len(self._kind)
         for i in vrs:
             if not 0 <= i < n:
