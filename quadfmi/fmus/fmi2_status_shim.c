@@ -17,8 +17,8 @@
  * everything, and the shim filters what the importer asked for, errors always passing.
  *
  * No global mutable state except the lazily opened library handle (guarded by dlopen's own
- * reference counting; opening twice returns the same handle), closed when this library is
- * unloaded.
+ * reference counting; opening twice returns the same handle), released when this library is
+ * unloaded (see releaseApi).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -94,13 +94,34 @@ static Api api;
 static int apiLoaded = 0;
 static void *innerHandle = NULL;
 
-/* Unload pythonfmu's library together with this one. Left loaded until process exit, its own
- * finalizer (finalizePythonInterpreter) runs after the C++ static objects it reads have been
- * destroyed and corrupts the heap (seen under valgrind); unloaded here it finalizes exactly as
- * when a host loads pythonfmu's library directly and frees it. */
-__attribute__((destructor)) static void unloadApi(void)
+/* Python hosts (fmpy) load this library while holding the GIL; native hosts (ecos, libcosim's
+ * loader thread) do not, and there pythonfmu's guard may own the interpreter. */
+static int hostOwnsPython = 0;
+
+__attribute__((constructor)) static void detectPythonHost(void)
 {
-    if (innerHandle) dlclose(innerHandle);
+    int (*isInitialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    int (*gilHeld)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Check");
+    hostOwnsPython = isInitialized && gilHeld && isInitialized() && gilHeld();
+}
+
+/* Unload pythonfmu's library together with this one.
+ * pythonfmu keeps its interpreter guard in a static std::shared_ptr and resets it from an
+ * __attribute__((destructor)) function. Unloaded by dlclose, that order is right; but a copy
+ * still loaded at process exit (the first copy loaded in a process stays loaded: libstdc++'s
+ * unique symbols make it NODELETE) has the shared_ptr's exit handler run first and the reset
+ * then releases the freed control block a second time: "corrupted double-linked list" at exit in
+ * about 40% of Python processes that ran a few co-simulations (seen here, and under valgrind).
+ * In a Python host the guard is an empty holder, so emptying it now through pythonfmu's exported
+ * finalizePythonInterpreter() makes both exit-time steps harmless. In a native host the guard
+ * may own the interpreter, and pythonfmu's own teardown is left alone. */
+__attribute__((destructor)) static void releaseApi(void)
+{
+    void (*finalize)(void);
+    if (!innerHandle) return;
+    finalize = hostOwnsPython ? (void (*)(void))dlsym(innerHandle, "finalizePythonInterpreter") : NULL;
+    if (finalize) finalize();
+    dlclose(innerHandle);
     innerHandle = NULL;
     apiLoaded = 0;
 }
@@ -170,8 +191,37 @@ static fmi2Status refuse(Shim *s, const char *what)
     return fmi2Error;
 }
 
+/* pythonfmu enters Python with PyGILState_Ensure and leaves with PyGILState_Release on every FMI
+ * call. On an OS thread without a Python thread state (a native host's threads, libcosim's worker
+ * threads) Ensure creates one, with an mmap'ed frame stack, and Release destroys it again: on
+ * every call (measured: 24 mmap/munmap pairs per co-simulation step, libcosim twice as slow as
+ * with the state kept). So once per thread the shim takes one use of the thread's state and
+ * keeps it: Ensure (creates the state or counts one more use, takes the GIL), then
+ * PyEval_SaveThread (releases the GIL, the state stays). Skipped while Python is not initialized
+ * yet or while the calling thread holds the GIL. The kept state is not freed at thread exit. */
+typedef int (*PyIntFn)(void);
+typedef void *(*PyPtrFn)(void);
+static __thread int threadStateKept = 0;
+
+static void keepThreadState(void)
+{
+    static PyIntFn isInitialized, gilHeld, ensure;
+    static PyPtrFn saveThread;
+    if (threadStateKept) return;
+    if (!ensure) {
+        isInitialized = (PyIntFn)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+        gilHeld = (PyIntFn)dlsym(RTLD_DEFAULT, "PyGILState_Check");
+        saveThread = (PyPtrFn)dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
+        ensure = (PyIntFn)dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    }
+    if (!ensure || !isInitialized || !gilHeld || !saveThread || !isInitialized() || gilHeld()) return;
+    threadStateKept = 1;
+    (void)ensure();
+    (void)saveThread();
+}
+
 #define S ((Shim *)c)
-#define GUARD(what) if (S->failed) return refuse(S, what);
+#define GUARD(what) keepThreadState(); if (S->failed) return refuse(S, what);
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -286,7 +336,7 @@ static fmi2Status checkCall(Shim *s, fmi2Status st)
 /* getters stay available in the error state (to inquire the held outputs), setters do not */
 #define GET(Name, T) \
 fmi2Status fmi2##Name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) \
-{ S->callError = 0; return checkCall(S, S->api->Name(S->inner, vr, nvr, value)); }
+{ keepThreadState(); S->callError = 0; return checkCall(S, S->api->Name(S->inner, vr, nvr, value)); }
 GET(GetReal, fmi2Real)
 GET(GetInteger, fmi2Integer)
 GET(GetBoolean, fmi2Boolean)
