@@ -6,7 +6,7 @@ in it, so no tool inherits another's threads or Python thread states) that repor
 and CPU time; the native ``ecos simulate`` is timed around its process. Default: 20 s at a 1 ms
 step (20 000 steps, 12 FMU instances).
 
-    python bench/bench_tools.py [--stop-time 20] [--step 0.001] [--repeat 1] [--skip-slow] [--no-pin]
+    python bench/bench_tools.py [--stop-time 20] [--step 0.001] [--repeat 1] [--skip-slow]
 
 What each row records (the timing includes it):
 
@@ -23,10 +23,6 @@ What each row records (the timing includes it):
   (process start, SSP unpacking and interpreter start-up included, nothing recorded).
 * fmpy simulate_ssp -- fmpy's own Jacobi loop, one ``getReal``/``setReal`` per variable, every
   connector recorded.
-* "thread state pinned" rows -- libcosim and ``ecos simulate`` again, with a prototype fix for
-  pythonfmu's per-call Python thread-state churn preloaded (see ``PIN_SOURCE``; needs a C
-  compiler, ``--no-pin`` leaves them out).
-
 Prints wall time, real-time factor (simulated s per wall s), CPU time (all threads) and the
 ratios to the project's master; for the master also the share of its step-loop wall time spent
 inside FMU calls. On a shared machine the CPU time is the steadier figure.
@@ -47,38 +43,6 @@ from pathlib import Path
 
 from quadfmi import interop
 from quadfmi.build import PROJECT_DIR, build
-
-# Prototype of a fix (not in the FMUs): pythonfmu's wrapper enters Python with PyGILState_Ensure
-# and leaves with PyGILState_Release. On an OS thread that has no Python thread state (libcosim's
-# worker threads, a native host's threads) Ensure creates one, with an mmap'ed frame stack, and
-# Release destroys it again: on every FMI call. One extra, never released Ensure per thread keeps
-# that thread's state alive. Preloaded (before libpython) it interposes on pythonfmu's calls.
-PIN_SOURCE = r"""
-#define _GNU_SOURCE
-#include <dlfcn.h>
-typedef int PyGILState_STATE;
-static __thread int pinned = 0;
-PyGILState_STATE PyGILState_Ensure(void) {
-    static PyGILState_STATE (*real)(void) = 0;
-    if (!real) real = (PyGILState_STATE (*)(void))dlsym(RTLD_NEXT, "PyGILState_Ensure");
-    PyGILState_STATE state = real();
-    if (!pinned) { pinned = 1; (void)real(); }
-    return state;
-}
-"""
-
-
-def pin_library(workdir: Path) -> Path | None:
-    """Compile the thread-state pinning prototype; None when there is no C compiler."""
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        return None
-    source, library = workdir / "pin_pythread.c", workdir / "libpin_pythread.so"
-    source.write_text(PIN_SOURCE)
-    proc = subprocess.run([compiler, "-O2", "-shared", "-fPIC", "-o", str(library), str(source), "-ldl"],
-                          capture_output=True, text=True)
-    return library if proc.returncode == 0 else None
-
 
 def _cpu() -> float:
     own = resource.getrusage(resource.RUSAGE_SELF)
@@ -139,11 +103,9 @@ def child(name: str, ssp: str, stop: float, step: float) -> None:
     print(json.dumps({"wall": wall, "cpu": cpu, "note": note}))
 
 
-def run_child(name: str, ssp: Path, stop: float, step: float, preload: str | None = None):
+def run_child(name: str, ssp: Path, stop: float, step: float):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(PROJECT_DIR), os.environ.get("PYTHONPATH")])))
     env.pop("LD_PRELOAD", None)
-    if preload:
-        env["LD_PRELOAD"] = preload
     proc = subprocess.run([sys.executable, __file__, "--child", name, str(ssp), repr(stop), repr(step)],
                           env=env, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -152,7 +114,7 @@ def run_child(name: str, ssp: Path, stop: float, step: float, preload: str | Non
     return result["wall"], result["cpu"], result["note"]
 
 
-def run_ecos_cli(ssp: Path, stop: float, step: float, serial=False, pin: Path | None = None):
+def run_ecos_cli(ssp: Path, stop: float, step: float, serial=False):
     n = round(stop / step)
     with tempfile.TemporaryDirectory(prefix="quadfmi-ecos-") as tmp:
         exe = interop.ecos_executable(tmp)
@@ -160,8 +122,6 @@ def run_ecos_cli(ssp: Path, stop: float, step: float, serial=False, pin: Path | 
                    "--stopTime", repr((n + 0.5) * step), "--stepSize", repr(step),
                    "--parameterSet", "example2", "-l", "warn"] + (["--noParallel"] if serial else [])
         env = interop.native_env(preload=True)
-        if pin is not None:
-            env["LD_PRELOAD"] = f"{pin}:{env['LD_PRELOAD']}"
         kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(command, cwd=tmp, env=env, capture_output=True, text=True)
@@ -170,7 +130,7 @@ def run_ecos_cli(ssp: Path, stop: float, step: float, serial=False, pin: Path | 
     if proc.returncode != 0:
         raise RuntimeError(f"ecos simulate failed ({proc.returncode}): {proc.stderr[-400:]}")
     cpu = (kids1.ru_utime + kids1.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
-    return wall, cpu, "native process, nothing recorded" + ("; thread state pinned" if pin else "")
+    return wall, cpu, "native process, nothing recorded"
 
 
 def main(argv=None) -> None:
@@ -179,8 +139,6 @@ def main(argv=None) -> None:
     parser.add_argument("--step", type=float, default=1e-3)
     parser.add_argument("--skip-slow", action="store_true", help="leave out fmpy's simulate_ssp")
     parser.add_argument("--repeat", type=int, default=1, help="runs per tool, the fastest is kept")
-    parser.add_argument("--no-pin", action="store_true",
-                        help="leave out the rows with the thread-state pinning prototype")
     args = parser.parse_args(argv)
 
     # a private copy, so that every tool runs the same archive even if build/ is rebuilt meanwhile
@@ -189,7 +147,6 @@ def main(argv=None) -> None:
         ssp = workdir / "arrowhead.ssp"
         shutil.copy2(build(PROJECT_DIR / "build")["arrowhead.ssp"], ssp)
         stop, step = args.stop_time, args.step
-        pin = None if args.no_pin else pin_library(workdir)
         tools = [
             ("quadfmi master", lambda: run_child("master", ssp, stop, step)),
             ("libcosim", lambda: run_child("libcosim", ssp, stop, step)),
@@ -200,12 +157,6 @@ def main(argv=None) -> None:
         ]
         if not args.skip_slow:
             tools.append(("fmpy simulate_ssp", lambda: run_child("fmpy", ssp, stop, step)))
-        if pin is not None:
-            tools += [
-                ("libcosim, thread state pinned",
-                 lambda: run_child("libcosim", ssp, stop, step, preload=str(pin))),
-                ("ecos simulate --noCsv, thread state pinned", lambda: run_ecos_cli(ssp, stop, step, pin=pin)),
-            ]
         rows = []
         for name, timer in tools:
             wall, cpu, note = min(timer() for _ in range(max(1, args.repeat)))
