@@ -5,21 +5,12 @@
 unchanged.  Sampled data like the controller.
 """
 
-try:  # inside the FMU: the bundled copy of quadfmi/laws (see quadfmi.controller_fmus)
-    import quadfmi_laws  # noqa: F401
-    BUNDLED = True
-except ModuleNotFoundError as exc:  # running from the source tree
-    if exc.name != "quadfmi_laws":
-        raise
-    BUNDLED = False
-if BUNDLED:
-    from quadfmi_laws.params import check_supervisor_parameters
-    from quadfmi_laws.supervisor import supervisor_values
-    from quadfmi_fmubase import STATE, FastSlave, declare_attitude_gains, declare_model
-else:
-    from quadfmi.laws.params import check_supervisor_parameters
-    from quadfmi.laws.supervisor import supervisor_values
-    from quadfmi.fmus._base import STATE, FastSlave, declare_attitude_gains, declare_model
+# The FMU's resources/ hold a copy of quadfmi/laws as quadfmi_laws and quadfmi/fmus/_base.py as
+# quadfmi_fmubase (staged on sys.path for the build by quadfmi.controller_fmus), so the FMU
+# needs nothing but the standard library of its host.
+from quadfmi_laws.params import check_supervisor_parameters
+from quadfmi_laws.supervisor import supervisor_values
+from quadfmi_fmubase import STATE, FastSlave, declare_attitude_gains, declare_model
 
 from operator import itemgetter
 

@@ -5,19 +5,11 @@ Sampled data: after ``doStep(t, h)`` the outputs are the reference at ``t`` (hel
 ``[t, t+h)``); after initialization, at the start time.
 """
 
-try:  # inside the FMU: the bundled copy of quadfmi/laws (see quadfmi.controller_fmus)
-    import quadfmi_laws  # noqa: F401
-    BUNDLED = True
-except ModuleNotFoundError as exc:  # running from the source tree
-    if exc.name != "quadfmi_laws":
-        raise
-    BUNDLED = False
-if BUNDLED:
-    from quadfmi_laws.reference import PathParameters, check_path_parameters, slot_reference
-    from quadfmi_fmubase import FastSlave
-else:
-    from quadfmi.laws.reference import PathParameters, check_path_parameters, slot_reference
-    from quadfmi.fmus._base import FastSlave
+# The FMU's resources/ hold a copy of quadfmi/laws as quadfmi_laws and quadfmi/fmus/_base.py as
+# quadfmi_fmubase (staged on sys.path for the build by quadfmi.controller_fmus), so the FMU
+# needs nothing but the standard library of its host.
+from quadfmi_laws.reference import PathParameters, check_path_parameters, slot_reference
+from quadfmi_fmubase import FastSlave
 
 OUTPUTS = (("x_ref", "m"), ("y_ref", "m"), ("z_ref", "m"),
            ("vx_ref", "m/s"), ("vy_ref", "m/s"), ("vz_ref", "m/s"),
