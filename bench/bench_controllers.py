@@ -35,7 +35,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from quadfmi.build import PROJECT_DIR
-from quadfmi.controller_fmus import build_controller_fmus, build_pythonfmu
+from quadfmi.controller_fmus import build_controller_fmus
 from quadfmi.laws import PathParameters, slot_reference, tracking_law
 
 TRIVIAL_SOURCE = '''

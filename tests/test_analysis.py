@@ -11,7 +11,6 @@ import json
 import math
 import shutil
 import zipfile
-from pathlib import Path
 
 import control
 import numpy as np

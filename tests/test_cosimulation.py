@@ -6,7 +6,6 @@ Horizons are short (the followers meet within 5 s); the 20 s runs belong to ``be
 from __future__ import annotations
 
 import json
-import shutil
 import zipfile
 from pathlib import Path
 
@@ -16,7 +15,7 @@ import pytest
 from quadfmi import plots
 from quadfmi.cli import main as cli_main
 from quadfmi.formations import FORMATIONS
-from quadfmi.master import SimulationError, SSPError, read_parameter_set, simulate
+from quadfmi.master import SimulationError, read_parameter_set, simulate
 from quadfmi.run import active_intervals, positions, run_formation, summarize
 from quadfmi.ssp import SOURCE_DIR, write_formation_sources
 

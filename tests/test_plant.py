@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np

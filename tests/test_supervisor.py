@@ -7,8 +7,7 @@ import sys
 
 import pytest
 
-from quadfmi.laws import (Model, PathParameters, avoidance_acceleration, flatness_inverse_jet,
-                          slot_reference, supervisor_law, tracking_law)
+from quadfmi.laws import Model, avoidance_acceleration, flatness_inverse_jet, supervisor_law
 from test_tracking import plant_rhs, rk4
 
 EPS = sys.float_info.epsilon

@@ -16,6 +16,21 @@ from __future__ import annotations
 from math import cos, sin, tan
 
 
+def attitude_frame(phi: float, theta: float, psi: float) -> tuple:
+    """Trigonometry of the Euler angles and the body axes in the inertial frame (eq. 1).
+
+    Returns ``(cos φ, sin φ, cos θ, sin θ, cos ψ, sin ψ, r1, r2, n)`` flattened to 15 floats:
+    ``r1``, ``r2`` the first two columns of ``R(ξ)`` and ``n = R (0, 0, -1)`` the thrust direction.
+    """
+    cf, sf = cos(phi), sin(phi)
+    ct, st = cos(theta), sin(theta)
+    cp, sp = cos(psi), sin(psi)
+    return (cf, sf, ct, st, cp, sp,
+            ct * cp, ct * sp, -st,
+            cp * st * sf - cf * sp, cf * cp + st * sf * sp, ct * sf,
+            -(cp * st * cf + sf * sp), sf * cp - st * cf * sp, -ct * cf)
+
+
 def euler_rates(phi: float, theta: float, p: float, q: float, r: float) -> tuple[float, float, float]:
     """``ξ̇ = L(ξ) ω_b`` (inverse of eq. 2); singular at ``θ = ±π/2``."""
     cf, sf = cos(phi), sin(phi)

@@ -37,10 +37,10 @@ carry, in order: ``a_cmd`` -> ``Ub`` -> own acceleration (eq. 3 under this ``Ub`
 
 from __future__ import annotations
 
-from math import cos, sin, sqrt
+from math import sqrt
 from typing import NamedTuple, Sequence
 
-from .attitude import attitude_torque
+from .attitude import attitude_frame, attitude_torque
 from .flatness import flatness_inverse_jet
 from .tracking import PAPER_D, Model
 
@@ -159,12 +159,8 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
                 NAN, NAN, NAN, NAN, NAN, NAN)
     close.sort(reverse=True)
     m, Jxx, Jyy, Jzz, g = model
-    cf, sf = cos(phi), sin(phi)
-    ct, st = cos(theta), sin(theta)
-    cp, sp = cos(psi), sin(psi)
-    r1x, r1y, r1z = ct * cp, ct * sp, -st
-    r2x, r2y, r2z = cp * st * sf - cf * sp, cf * cp + st * sf * sp, ct * sf
-    nx, ny, nz = -(cp * st * cf + sf * sp), -(-sf * cp + st * cf * sp), -ct * cf
+    (cf, sf, ct, st, cp, sp, r1x, r1y, r1z, r2x, r2y, r2z,
+     nx, ny, nz) = attitude_frame(phi, theta, psi)
 
     # value level and first-order geometry (needs only positions and velocities)
     geo = []

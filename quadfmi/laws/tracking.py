@@ -32,10 +32,10 @@ those of eq. (3) under the commanded ``Ub`` — exact for the project's plant.
 
 from __future__ import annotations
 
-from math import cos, sin, tanh
+from math import tanh
 from typing import NamedTuple
 
-from .attitude import attitude_torque
+from .attitude import attitude_frame, attitude_torque
 from .flatness import flatness_inverse_jet
 
 
@@ -143,13 +143,9 @@ def tracking_values(state, ref, gains=TrackingGains(), D1=PAPER_D, D2=PAPER_D, m
     a1, a2, b1, b2, c1, c2, alpha, beta, gamma, delta, rho, eta = gains
     m, Jxx, Jyy, Jzz, g = model
 
-    cf, sf = cos(phi), sin(phi)
-    ct, st = cos(theta), sin(theta)
-    cp, sp = cos(psi), sin(psi)
     # R(ξ) columns 1, 2 and the thrust direction n = R (0, 0, -1)
-    r1x, r1y, r1z = ct * cp, ct * sp, -st
-    r2x, r2y, r2z = cp * st * sf - cf * sp, cf * cp + st * sf * sp, ct * sf
-    nx, ny, nz = -(cp * st * cf + sf * sp), sf * cp - st * cf * sp, -ct * cf
+    (cf, sf, ct, st, cp, sp, r1x, r1y, r1z, r2x, r2y, r2z,
+     nx, ny, nz) = attitude_frame(phi, theta, psi)
 
     ex, ey, ez = x - xr, y - yr, z - zr
     ex1, ey1, ez1 = vx - vxr, vy - vyr, vz - vzr
