@@ -301,9 +301,13 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
     instances: list[_Instance] = []
     try:
-        instances = _instantiate(ssp, ssd, workdir, log)
+        _instantiate(ssp, ssd, workdir, log, instances)
         for inst in instances:
-            inst.fmu.setupExperiment(startTime=start, stopTime=stop_time)
+            try:
+                inst.fmu.setupExperiment(startTime=start, stopTime=stop_time)
+            except Exception as exc:
+                raise SimulationError(f"component {inst.name}: fmi2SetupExperiment failed: {exc}"
+                                      f"{log.tail(inst.name)}") from exc
         by_name = {inst.name: inst for inst in instances}
         edges = _connections(ssp, ssd, by_name)
         _apply_start_values(ssp, values, by_name)
@@ -324,8 +328,9 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         shutil.rmtree(workdir, ignore_errors=True)
 
 
-def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog) -> list[_Instance]:
-    instances = []
+def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_Instance]) -> None:
+    """Instantiate every component into ``instances`` (filled as it goes, so that the caller
+    frees what was instantiated when a later component fails)."""
     extracted: dict[str, tuple] = {}
     with zipfile.ZipFile(ssp) as zf:
         names = set(zf.namelist())
@@ -346,9 +351,9 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog) -> list[_Instance]:
                     fz.extractall(unzipdir)
                 extracted[source] = (md, unzipdir)
             md, unzipdir = extracted[source]
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
             try:
+                fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
                 fmu.instantiate(callbacks=log.callbacks)
             except Exception as exc:
                 raise SimulationError(f"component {component.name}: fmi2Instantiate failed: {exc}"
@@ -358,7 +363,6 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog) -> list[_Instance]:
             inst.real_outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
             inst.bool_outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Boolean"]
             instances.append(inst)
-    return instances
 
 
 def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
