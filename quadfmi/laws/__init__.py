@@ -19,7 +19,7 @@ from .params import (GAIN_NAMES, check_model, check_spd, check_supervisor_parame
                      check_tracking_parameters)
 from .reference import (CIRCLE, FIGURE_EIGHT, LINE, PathParameters, check_path_parameters,
                         heading_jet, path_jet, slot_reference, tangent_jet, unit_tangent_jet)
-from .supervisor import (SupervisorOutput, avoidance_acceleration, nearest_distance, supervisor_law,
+from .supervisor import (SupervisorOutput, avoidance_acceleration, supervisor_law,
                          supervisor_values)
 from .tracking import PAPER_D, Model, TrackingGains, TrackingOutput, tracking_law, tracking_values
 
@@ -31,7 +31,7 @@ __all__ = [
     "check_tracking_parameters",
     "CIRCLE", "FIGURE_EIGHT", "LINE", "PathParameters", "check_path_parameters", "heading_jet",
     "path_jet", "slot_reference", "tangent_jet", "unit_tangent_jet",
-    "SupervisorOutput", "avoidance_acceleration", "nearest_distance", "supervisor_law",
+    "SupervisorOutput", "avoidance_acceleration", "supervisor_law",
     "supervisor_values",
     "PAPER_D", "Model", "TrackingGains", "TrackingOutput", "tracking_law", "tracking_values",
 ]

@@ -77,19 +77,6 @@ INF = float("inf")
 NAN = float("nan")
 
 
-def nearest_distance(x: float, y: float, z: float, neighbours: Sequence) -> float:
-    """Distance from ``(x, y, z)`` to the nearest of ``neighbours`` (each ``(x, y, z, ...)``); inf if none."""
-    best = INF
-    for nb in neighbours:
-        dx = nb[0] - x
-        dy = nb[1] - y
-        dz = nb[2] - z
-        s = sqrt(dx * dx + dy * dy + dz * dz)
-        if s < best:
-            best = s
-    return best
-
-
 def avoidance_acceleration(pos, vel, ad, neighbour, d_star: float, k1: float, k2: float):
     """Eqs. (23)-(25) for one neighbour at value level: ``a_cmd`` from ``a_d`` (3-tuples)."""
     dx = neighbour[0] - pos[0]
