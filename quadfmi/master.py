@@ -122,9 +122,12 @@ def parameter_sets(ssd) -> dict[str, dict[str, tuple[str, object, str]]]:
     return sets
 
 
-def read_parameter_set(ssp: Path | str, name: str | None = None) -> dict[str, object]:
-    """The values of one parameter set of an ``.ssp`` (default: the first), as ``{"comp.var": value}``."""
-    ssd = read_system(Path(ssp))
+def read_parameter_set(ssp: Path | str, name: str | None = None, ssd=None) -> dict[str, object]:
+    """The values of one parameter set of an ``.ssp`` (default: the first), as ``{"comp.var": value}``.
+
+    ``ssd`` is the archive's :func:`read_system`, when the caller has read it already.
+    """
+    ssd = read_system(Path(ssp)) if ssd is None else ssd
     sets = parameter_sets(ssd)
     name = _choose_set(Path(ssp), sets, name)
     return {key: _parse_value(kind, value) for key, (kind, value, _) in sets.get(name, {}).items()}
@@ -258,7 +261,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     progress : callable, optional
         Called with the completed fraction (0..1) about a hundred times per run.
     stats : dict, optional
-        Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps`` and ``order``.
+        Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step`` and ``order``.
 
     Returns
     -------
@@ -547,7 +550,8 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
             progress((k + 1) / n_steps)
     wall = clock() - wall0
     if stats is not None:
-        stats.update(wall_time=wall, fmu_time=fmu_time, steps=n_steps, order=[inst.name for inst in order])
+        stats.update(wall_time=wall, fmu_time=fmu_time, steps=n_steps, step=step,
+                     order=[inst.name for inst in order])
 
     dtype = [("time", np.float64)] + [(name, np.float64) for name in columns]
     result = np.empty(n_rows, dtype=dtype)

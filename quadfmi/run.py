@@ -74,9 +74,11 @@ def active_intervals(time: np.ndarray, active: np.ndarray) -> list[list[float]]:
     return intervals
 
 
-def watched_pairs(ssp: Path, parameters: dict) -> list[tuple[str, str]]:
-    """``(quad, neighbour)`` for every enabled neighbour slot of a supervisor (enabled or not)."""
-    ssd = read_system(ssp)
+def watched_pairs(ssd, parameters: dict) -> list[tuple[str, str]]:
+    """``(quad, neighbour)`` for every enabled neighbour slot of a supervisor (enabled or not).
+
+    ``ssd`` is the system as :func:`quadfmi.master.read_system` reads it.
+    """
     pairs = []
     for c in ssd.system.connections:
         if c.endElement.endswith("_supervisor") and c.endConnector.endswith("_x") and c.startConnector == "x":
@@ -148,25 +150,23 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`.
     """
-    from quadfmi.master import read_default_experiment
-
     archive = resolve_ssp(ssp)
-    parameters = read_parameter_set(archive, parameter_set)
-    experiment = read_default_experiment(archive)
-    step = experiment.step if step is None else step
+    ssd = read_system(archive)
+    parameters = read_parameter_set(archive, parameter_set, ssd=ssd)  # an unknown set fails here
     stats: dict = {}
     result = simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
                       progress=progress, stats=stats)
+    step = stats["step"]
     set_name = parameter_set or "default"
     out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_name}"
     out.mkdir(parents=True, exist_ok=True)
 
     summary = {"ssp": str(archive), "parameter_set": parameter_set, "stop_time": float(result["time"][-1]),
                "step": step, **summarize(result),
-               "watched_pairs": [list(p) for p in watched_pairs(archive, parameters)],
+               "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
                "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                "real_time_factor": (result["time"][-1] - result["time"][0]) / stats["wall_time"]}
-    every = max(1, round(output_interval / step)) if step else 1
+    every = max(1, round(output_interval / step))
     from fmpy.util import write_csv
 
     _atomic_write(out / "results.csv", lambda tmp: write_csv(tmp, result[::every]))
