@@ -296,9 +296,9 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
 
     sets = parameter_sets(ssd)
     chosen = _choose_set(ssp, sets, parameter_set)
-    values = {k: (kind, v, src) for k, (kind, v, src) in sets.get(chosen, {}).items()}
+    values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
     for key, value in (start_values or {}).items():
-        values[key] = (None, value, "start_values")
+        values[key] = (value, "start_values")
 
     log = FmuLog()
     workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
@@ -395,7 +395,7 @@ def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str
 
 def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
     setters = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger", "Boolean": "setBoolean"}
-    for key, (_, value, source) in values.items():
+    for key, (value, source) in values.items():
         component, _, variable_name = key.partition(".")
         inst = by_name.get(component)
         if inst is None:
@@ -428,10 +428,10 @@ def _signal_table(instances, order, edges, cut):
             columns.append(f"{inst.name}.{v.name}")
     n = len(columns)
     position = {inst.name: i for i, inst in enumerate(order)}
+    feedthrough = {inst.name: inst.feedthrough for inst in instances}
     inputs: dict[str, list] = {}
     for a, av, b, bv in edges:
-        inst_a = next(i for i in instances if i.name == a)
-        fresh = av in inst_a.feedthrough and (a, b) not in cut and position[a] < position[b]
+        fresh = av in feedthrough[a] and (a, b) not in cut and position[a] < position[b]
         inputs.setdefault(b, []).append((bv, slot_of[(a, av)] + (n if fresh else 0)))
     for inst in instances:
         # in value-reference order: FMUs may have a fast path for their declared input order
