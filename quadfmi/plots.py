@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from quadfmi.run import positions, quad_names  # noqa: E402
+
 #: Line width of the stretches where a quad's supervisor is active (Figs. 6).
 ACTIVE_LINEWIDTH = 4.0
 
@@ -47,8 +49,7 @@ def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str
     fig, ax = plt.subplots(figsize=(7, 4))
     time = result["time"]
     for quad, other in pairs:
-        d = np.linalg.norm(np.column_stack([result[f"{quad}_plant.{a}"] - result[f"{other}_plant.{a}"]
-                                            for a in "xyz"]), axis=1)
+        d = np.linalg.norm(positions(result, quad) - positions(result, other), axis=1)
         ax.plot(time, d, label=f"d({quad}, {other})")
     for value in sorted(set(d_star.values())):
         ax.axhline(value, color="k", linestyle="--", label=f"d* = {value:g} m")
@@ -78,7 +79,7 @@ def controls(result: np.ndarray, quad: str, intervals: list) -> plt.Figure:
 
 def formation_figures(result: np.ndarray, summary: dict, parameters: dict) -> dict[str, plt.Figure]:
     """All figures of a run, by file name."""
-    quads = [name[: -len("_plant.x")] for name in result.dtype.names if name.endswith("_plant.x")]
+    quads = quad_names(result)
     activations = {s["quad"]: s["activations"] for s in summary["supervisors"]}
     pairs = [tuple(p) for p in summary["watched_pairs"]]
     d_star = {q: parameters.get(f"{q}_supervisor.d_star") for q, _ in pairs
