@@ -45,7 +45,7 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2True
 from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy.fmi1 import calloc, free
-from fmpy.ssp.ssd import Component, read_ssd
+from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _SSD_NS = {
@@ -143,6 +143,10 @@ def _choose_set(ssp: Path, sets: dict, name: str | None) -> str | None:
 
 
 def read_system(ssp: Path):
+    """The flat system of an ``.ssp`` archive, read and schema-validated by fmpy's ``read_ssd``.
+
+    Raises :class:`SSPError` naming the archive and, for a schema or XML error, the member file.
+    """
     if not ssp.exists():
         raise SSPError(f"{ssp}: no such file")
     if not zipfile.is_zipfile(ssp):
@@ -153,12 +157,24 @@ def read_system(ssp: Path):
     try:
         ssd = read_ssd(str(ssp))
     except Exception as exc:  # fmpy raises bare Exceptions for schema and parse errors
-        raise SSPError(f"{ssp}: {exc}") from exc
+        raise SSPError(f"{ssp}: {_failing_member(ssp) or 'SystemStructure.ssd'}: {exc}") from exc
     for element in ssd.system.elements:
         if not isinstance(element, Component):
             raise SSPError(f"{ssp}: element {element.name!r} is not an FMU component "
                            "(only flat systems of FMU components are supported)")
     return ssd
+
+
+def _failing_member(ssp: Path) -> str | None:
+    """The ``.ssv`` of the archive that fmpy cannot read, if any (its messages name none)."""
+    with zipfile.ZipFile(ssp) as zf:
+        members = [name for name in zf.namelist() if name.endswith(".ssv")]
+    for member in members:
+        try:
+            read_ssv(str(ssp), resource=member)
+        except Exception:
+            return member
+    return None
 
 
 class FmuLog:

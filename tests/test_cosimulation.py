@@ -259,6 +259,13 @@ def test_parameter_set_naming_an_unknown_variable(capsys, arrowhead, tmp_path):
     _assert_clean_failure(code, err, tmp_path / "out", "follower1_plant", "Jqq", "follower1_plant.ssv")
 
 
+def test_parameter_set_failing_its_schema_names_the_ssv(capsys, arrowhead, tmp_path):
+    broken = _broken(arrowhead, tmp_path, "resources/example2/follower2_supervisor.ssv",
+                     '<ssv:Real value="1.5" />', '<ssv:Real value="wide" />')
+    code, err = _run_cli(capsys, broken, "--parameter-set", "example2", "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "resources/example2/follower2_supervisor.ssv", "wide")
+
+
 @pytest.mark.parametrize("args, message", [
     (("--step", "0"), "step must be positive"),
     (("--step", "-0.001"), "step must be positive"),
