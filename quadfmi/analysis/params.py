@@ -2,22 +2,20 @@
 
 An SSP source folder (``ssp/arrowhead``) or ``.ssp`` archive holds ``SystemStructure.ssd``; each
 component binds one ``.ssv`` per parameter set, whose ``ParameterSet`` is named after the set and
-whose parameters carry the component's local names (``a1``, ``D1_11``, ``m``, ``Jxx``). fmpy's
-``read_ssd`` opens archives only, so the SSD is parsed here with ElementTree (folder or archive
-alike); the ``.ssv`` files are read with fmpy's ``read_ssv`` (schema-validated).
+whose parameters carry the component's local names (``a1``, ``D1_11``, ``m``, ``Jxx``). Both are
+read with the co-simulation master's readers (:func:`quadfmi.master.read_system`,
+:func:`quadfmi.master.parameter_sets`: fmpy's schema-validated SSD and ``.ssv`` readers); a
+source folder is zipped first (its SSD and ``.ssv`` files, no FMUs are needed to read them).
 """
 
 from __future__ import annotations
 
+import tempfile
 import zipfile
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-from fmpy.ssp.ssd import read_ssv
-
-_SSD_NS = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+from quadfmi.master import SSPError, parameter_sets, read_system
 
 
 class SspError(ValueError):
@@ -34,70 +32,42 @@ class QuadParameters:
     plant: dict[str, float] = field(default_factory=dict)
 
 
-class _Source:
-    """Files of an SSP folder or archive, read by relative path."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        if self.path.is_dir():
-            self.zip = None
-        elif self.path.is_file() and zipfile.is_zipfile(self.path):
-            self.zip = zipfile.ZipFile(self.path)
-        else:
-            raise SspError(f"{self.path}: not an SSP folder or .ssp archive")
-
-    def read_bytes(self, name: str) -> bytes:
-        try:
-            if self.zip is None:
-                return (self.path / name).read_bytes()
-            return self.zip.read(name)
-        except (OSError, KeyError):
-            raise SspError(f"{self.path}: missing {name}") from None
-
-    def read_ssv(self, name: str):
-        try:
-            if self.zip is None:
-                return read_ssv(str(self.path / name))
-            return read_ssv(str(self.path), resource=name)
-        except (OSError, KeyError):
-            raise SspError(f"{self.path}: missing {name}") from None
-        except Exception as exc:  # schema violations, XML errors
-            raise SspError(f"{self.path}: {name}: {exc}") from None
+def _read(ssp: Path):
+    """The SSD and its parameter sets (``{set: {"comp.var": (type, value, ssv)}}``)."""
+    if not ssp.is_dir():
+        return _read_archive(ssp, ssp)
+    with tempfile.TemporaryDirectory(prefix="quadfmi-params-") as tmp:
+        archive = Path(tmp) / f"{ssp.name}.ssp"
+        with zipfile.ZipFile(archive, "w") as zf:
+            for path in sorted(p for p in ssp.rglob("*") if p.is_file() and p.suffix in (".ssd", ".ssv")):
+                zf.write(path, path.relative_to(ssp).as_posix())
+        return _read_archive(archive, ssp)
 
 
-def _components(src: _Source) -> list[tuple[str, list[str]]]:
+def _read_archive(archive: Path, shown: Path):
     try:
-        root = ET.fromstring(src.read_bytes("SystemStructure.ssd"))
-    except ET.ParseError as exc:
-        raise SspError(f"{src.path}: SystemStructure.ssd: {exc}") from None
-    out = []
-    for comp in root.iter(f"{_SSD_NS}Component"):
-        bindings = [b.get("source") for b in comp.iter(f"{_SSD_NS}ParameterBinding") if b.get("source")]
-        out.append((comp.get("name", ""), bindings))
-    return out
+        ssd = read_system(archive)
+    except SSPError as exc:  # named after what the user gave (a folder, not its temporary zip)
+        raise SspError(str(exc).replace(str(archive), str(shown))) from None
+    return ssd, parameter_sets(ssd)
 
 
-def _values(parameter_set) -> dict[str, float]:
-    out = {}
-    for p in parameter_set.parameters:
-        try:
-            out[p.name] = float(p.value)
-        except (TypeError, ValueError):
-            pass  # non-real parameters are not gains
-    return out
+def _component_values(values: dict, component: str) -> dict[str, float]:
+    """The Real parameters of one component (local names): the gains and model constants."""
+    prefix = component + "."
+    return {key[len(prefix):]: float(value) for key, (kind, value, _) in values.items()
+            if key.startswith(prefix) and kind == "Real"}
+
+
+def _controllers(ssd) -> list[str]:
+    return [c.name for c in ssd.system.elements if c.name.endswith("_controller")]
 
 
 def parameter_set_names(ssp: str | Path) -> list[str]:
     """Names of the parameter sets bound to the SSP's controller components, in binding order."""
-    src = _Source(Path(ssp))
-    names: list[str] = []
-    for name, bindings in _components(src):
-        if name.endswith("_controller"):
-            for b in bindings:
-                ps = src.read_ssv(b)
-                if ps.name not in names:
-                    names.append(ps.name)
-    return names
+    ssd, sets = _read(Path(ssp))
+    controllers = tuple(f"{name}." for name in _controllers(ssd))
+    return [name for name, values in sets.items() if any(k.startswith(controllers) for k in values)]
 
 
 def read_quad_parameters(ssp: str | Path, parameter_set: str | None = None) -> list[QuadParameters]:
@@ -123,28 +93,23 @@ def read_quad_parameters(ssp: str | Path, parameter_set: str | None = None) -> l
         Unreadable SSP, no controller component, or no such parameter set (the message lists
         the available ones).
     """
-    src = _Source(Path(ssp))
-    comps = _components(src)
-    controllers = [(n, b) for n, b in comps if n.endswith("_controller")]
+    ssd, sets = _read(Path(ssp))
+    controllers = _controllers(ssd)
     if not controllers:
         raise SspError(f"{ssp}: no component named *_controller")
-    sets: dict[str, dict[str, Any]] = {}
-    for name, bindings in comps:
-        for b in bindings:
-            ps = src.read_ssv(b)
-            sets.setdefault(ps.name, {})[name] = _values(ps)
-    available = [ps for ps in sets]
     if parameter_set is None:
-        if not controllers[0][1]:
-            raise SspError(f"{ssp}: {controllers[0][0]} has no parameter binding")
-        parameter_set = src.read_ssv(controllers[0][1][0]).name
+        bound = [name for name, values in sets.items() if any(k.startswith(f"{controllers[0]}.") for k in values)]
+        if not bound:
+            raise SspError(f"{ssp}: {controllers[0]} has no parameter binding")
+        parameter_set = bound[0]
     if parameter_set not in sets:
-        raise SspError(f"{ssp}: no parameter set {parameter_set!r} (available: {', '.join(available) or 'none'})")
+        raise SspError(f"{ssp}: no parameter set {parameter_set!r} (available: {', '.join(sets) or 'none'})")
     chosen = sets[parameter_set]
     out = []
-    for name, _ in controllers:
+    for name in controllers:
         quad = name[: -len("_controller")]
-        if name not in chosen:
+        controller = _component_values(chosen, name)
+        if not controller:
             raise SspError(f"{ssp}: parameter set {parameter_set!r} has no values for {name}")
-        out.append(QuadParameters(quad, parameter_set, chosen[name], chosen.get(f"{quad}_plant", {})))
+        out.append(QuadParameters(quad, parameter_set, controller, _component_values(chosen, f"{quad}_plant")))
     return out
