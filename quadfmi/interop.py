@@ -41,7 +41,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from quadfmi.master import read_default_experiment, read_parameter_set, read_system
+from quadfmi.master import communication_steps, parameter_sets, read_parameter_set, read_system
 
 QUADS = ("leader", "follower1", "follower2")
 
@@ -93,29 +93,6 @@ def plant_positions(quads: Iterable[str] = QUADS) -> list[str]:
     return [f"{q}_plant.{a}" for q in quads for a in "xyz"]
 
 
-def _steps(ssp: Path, stop_time: float | None, step: float | None) -> tuple[float, float, int]:
-    experiment = read_default_experiment(ssp)
-    start = experiment.start_time
-    stop_time = experiment.stop_time if stop_time is None else float(stop_time)
-    step = experiment.step if step is None else float(step)
-    if step is None or step <= 0 or stop_time is None or stop_time < start:
-        raise ValueError(f"bad step {step} or stop time {stop_time}")
-    n = round((stop_time - start) / step)
-    if abs(n * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
-        raise ValueError(f"stop time {stop_time} is not a whole number of steps of {step}")
-    return start, step, n
-
-
-def _first_set(ssp: Path) -> str | None:
-    """Name of the first parameter set bound in the SSD (the one libcosim applies)."""
-    ssd = read_system(ssp)
-    for component in ssd.system.elements:
-        for binding in component.parameterBindings:
-            for parameter_set in binding.parameterValues:
-                return parameter_set.name
-    return None
-
-
 def _result(times: np.ndarray, columns: dict[str, np.ndarray]) -> np.ndarray:
     def kind(values):
         return np.bool_ if np.asarray(values).dtype == np.bool_ else np.float64
@@ -149,7 +126,7 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     from libcosimpy._internal import get_last_error_message, libcosimc
 
     ssp = Path(ssp)
-    start, step, n = _steps(ssp, stop_time, step)
+    start, step, n = communication_steps(ssp, stop_time, step)
     if start != 0.0:
         raise ValueError("run_libcosim supports start time 0 only")
     variables = list(variables or plant_positions())
@@ -169,7 +146,8 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
             raise ToolError(f"libcosim: {ssp.name} has no variable {key}")
         return described[key]
 
-    if parameter_set is not None and parameter_set != _first_set(ssp):
+    first_set = next(iter(parameter_sets(read_system(ssp))), None)  # the set libcosim applies itself
+    if parameter_set is not None and parameter_set != first_set:
         setters = {CosimVariableType.REAL: (execution.real_initial_value, float),
                    CosimVariableType.BOOLEAN: (execution.boolean_initial_value, bool),
                    CosimVariableType.INTEGER: (execution.integer_initial_value, int)}
@@ -227,7 +205,7 @@ def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float
     from ecospy import EcosLib, EcosSimulation
 
     ssp = Path(ssp)
-    start, step, n = _steps(ssp, stop_time, step)
+    start, step, n = communication_steps(ssp, stop_time, step)
     variables = list(variables or plant_positions())
     EcosLib.set_log_level("warn")
     try:
@@ -289,7 +267,7 @@ def run_ecos_cli(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     Raises :class:`ToolError` (with the exit status and the end of the output) if ecos fails.
     """
     ssp = Path(ssp).resolve()
-    start, step, n = _steps(ssp, stop_time, step)
+    start, step, n = communication_steps(ssp, stop_time, step)
     own = workdir is None
     workdir = Path(tempfile.mkdtemp(prefix="quadfmi-ecos-") if own else workdir)
     try:
@@ -327,7 +305,7 @@ def run_fmpy_ssp(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
     ssp = Path(ssp)
-    start, step, n = _steps(ssp, stop_time, step)
+    start, step, n = communication_steps(ssp, stop_time, step)
     values = read_parameter_set(ssp, parameter_set)
     fmpy_set = ParameterSet(name=parameter_set or "default", parameters=[
         Parameter(name=k, type=type(v).__name__, value=v) for k, v in values.items()])
@@ -368,7 +346,7 @@ def run_master(ssp: Path | str, parameter_set: str | None = None, stop_time: flo
     from quadfmi.master import simulate
 
     ssp = Path(ssp)
-    _, h, _ = _steps(ssp, stop_time, step)
+    _, h, _ = communication_steps(ssp, stop_time, step)
     kwargs.setdefault("output_interval", h)
     return simulate(ssp, parameter_set=parameter_set, stop_time=stop_time, step=h, **kwargs)
 

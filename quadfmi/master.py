@@ -104,6 +104,27 @@ def _parse_value(kind: str, text):
     raise ValueError(f"unsupported parameter type {kind}")
 
 
+def communication_steps(ssp: Path, stop_time: float | None = None,
+                        step: float | None = None) -> tuple[float, float, int]:
+    """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment.
+
+    Raises :class:`SSPError` for a missing or non-positive step, a stop time before the start,
+    or a stop time that is not a whole number of steps after it.
+    """
+    experiment = read_default_experiment(ssp)
+    start = experiment.start_time
+    stop_time = experiment.stop_time if stop_time is None else float(stop_time)
+    step = experiment.step if step is None else float(step)
+    if step is None or not math.isfinite(step) or step <= 0:
+        raise SSPError(f"{ssp}: the communication step must be positive, got {step}")
+    if stop_time is None or not math.isfinite(stop_time) or stop_time < start:
+        raise SSPError(f"{ssp}: stop time {stop_time} is before the start time {start}")
+    n_steps = round((stop_time - start) / step)
+    if abs(n_steps * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
+        raise SSPError(f"{ssp}: stop time {stop_time} is not a whole number of steps of {step}")
+    return start, step, n_steps
+
+
 def parameter_sets(ssd) -> dict[str, dict[str, tuple[str, object, str]]]:
     """Parameter sets bound to the SSD's components.
 
@@ -294,17 +315,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     """
     ssp = Path(ssp)
     ssd = read_system(ssp)
-    experiment = read_default_experiment(ssp)
-    start = experiment.start_time
-    stop_time = experiment.stop_time if stop_time is None else float(stop_time)
-    step = experiment.step if step is None else float(step)
-    if step is None or not math.isfinite(step) or step <= 0:
-        raise SSPError(f"{ssp}: the communication step must be positive, got {step}")
-    if stop_time is None or not math.isfinite(stop_time) or stop_time < start:
-        raise SSPError(f"{ssp}: stop time {stop_time} is before the start time {start}")
-    n_steps = round((stop_time - start) / step)
-    if abs(n_steps * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
-        raise SSPError(f"{ssp}: stop time {stop_time} is not a whole number of steps of {step}")
+    start, step, n_steps = communication_steps(ssp, stop_time, step)
+    stop_time = start + n_steps * step
     output_interval = step if output_interval is None else float(output_interval)
     every = round(output_interval / step)
     if every < 1 or abs(every * step - output_interval) > 1e-9 * max(1.0, output_interval):
