@@ -60,7 +60,13 @@ class SSPError(ValueError):
 
 
 class SimulationError(RuntimeError):
-    """An FMU failed or produced a non-finite output during the run."""
+    """An FMU failed or produced a non-finite output during the run.
+
+    ``partial`` holds the rows recorded before the failure (the structured array
+    :func:`simulate` would have returned), or None when the run failed before its first step.
+    """
+
+    partial: np.ndarray | None = None
 
 
 @dataclass
@@ -563,30 +569,36 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     records[0] = current
     row = 1
     report_every = max(1, n_steps // 100)
+    bool_columns = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
+
+    def structured(rows: int) -> np.ndarray:
+        dtype = [("time", np.float64)] + [(name, np.bool_ if name in bool_columns else np.float64)
+                                          for name in columns]
+        result = np.empty(rows, dtype=dtype)
+        result["time"] = start + np.arange(rows) * every * step
+        for i, name in enumerate(columns):
+            result[name] = records[:rows, i]
+        return result
+
     fmu_time = 0.0
     wall0 = clock()
-    for k in range(n_steps):
-        t = start + k * step
-        table[:n] = current
-        for plan in plans:
-            exchange(plan, t, True)
-        check_finite(t + step)
-        if (k + 1) % every == 0:
-            records[row] = current
-            row += 1
-        if progress is not None and (k + 1) % report_every == 0:
-            progress((k + 1) / n_steps)
+    try:
+        for k in range(n_steps):
+            t = start + k * step
+            table[:n] = current
+            for plan in plans:
+                exchange(plan, t, True)
+            check_finite(t + step)
+            if (k + 1) % every == 0:
+                records[row] = current
+                row += 1
+            if progress is not None and (k + 1) % report_every == 0:
+                progress((k + 1) / n_steps)
+    except SimulationError as exc:
+        exc.partial = structured(row)
+        raise
     wall = clock() - wall0
     if stats is not None:
         stats.update(wall_time=wall, fmu_time=fmu_time, steps=n_steps, step=step,
                      order=[inst.name for inst in order])
-
-    dtype = [("time", np.float64)] + [(name, np.float64) for name in columns]
-    result = np.empty(n_rows, dtype=dtype)
-    result["time"] = start + np.arange(n_rows) * every * step
-    for i, name in enumerate(columns):
-        result[name] = records[:, i]
-    bool_columns = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
-    if bool_columns:
-        result = result.astype([(name, np.bool_ if name in bool_columns else t) for name, t in dtype])
-    return result
+    return structured(n_rows)

@@ -281,8 +281,12 @@ def test_fmu_failing_during_the_run(capsys, arrowhead, tmp_path):
     broken = _broken(arrowhead, tmp_path, "resources/example1/follower1_plant.ssv",
                      '<ssv:Parameter name="q0">\n      <ssv:Real value="0.0" />',
                      '<ssv:Parameter name="q0">\n      <ssv:Real value="30.0" />')
-    with pytest.raises(SimulationError, match="follower1"):
+    with pytest.raises(SimulationError, match="follower1") as failure:
         simulate(broken, parameter_set="example1", stop_time=1.0)
+    # the rows recorded before the failure come with the error, finite and in time order
+    partial = failure.value.partial
+    assert 1 < len(partial) < 1001 and np.all(np.diff(partial["time"]) > 0)
+    assert np.all(np.isfinite(partial["follower1_plant.theta"]))
     code, err = _run_cli(capsys, broken, "--parameter-set", "example1", "--stop-time", "1", "--out", tmp_path / "out")
     _assert_clean_failure(code, err, tmp_path / "out", "follower1", "simulation failed")
 
