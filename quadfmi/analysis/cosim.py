@@ -21,7 +21,7 @@ import numpy as np
 
 from quadfmi.analysis import error_dynamics as ed
 from quadfmi.analysis.gains import make_gains
-from quadfmi.master import FmuLog
+from quadfmi.master import SimulationError, simulate
 
 #: Reference position at t = 0 (NED; 5 m above ground as in the paper) and its constant velocity.
 REFERENCE_START = (0.0, 0.0, -5.0)
@@ -106,165 +106,32 @@ def cosimulate_with_master(archive: Path | str, initial_offset, step: float, sto
     Raises
     ------
     quadfmi.master.SimulationError
-        An FMU failed or an output became non-finite (the master's report).
+        An FMU failed or an output became non-finite (the master's report); its ``partial``
+        holds the samples up to the failure, paired as in the result.
     """
-    from quadfmi.master import simulate
-
     nominal = list(REFERENCE_START) + list(REFERENCE_VELOCITY) + [0.0] * 6
     start = {f"{QUAD}_plant.{name}0": float(v) + nominal[i] for i, (name, v) in enumerate(zip(_STATE, initial_offset))}
     for name, v in (plant or {}).items():
         if name in ("m", "g", "Jxx", "Jyy", "Jzz"):
             start[f"{QUAD}_plant.{name}"] = float(v)
     n = round(stop_time / step)
-    result = simulate(Path(archive), parameter_set="hover", stop_time=n * step, step=step, start_values=start,
-                      output_interval=step)
+    try:
+        result = simulate(Path(archive), parameter_set="hover", stop_time=n * step, step=step,
+                          start_values=start, output_interval=step)
+    except SimulationError as exc:
+        if exc.partial is not None:
+            exc.partial = _paired_samples(exc.partial)  # the trajectory up to the failure, for plots
+        raise
+    return _paired_samples(result)
+
+
+def _paired_samples(result: np.ndarray) -> dict[str, np.ndarray]:
     # The master records, at t_{k+1}, the plant's state at t_{k+1} but the sampled blocks' outputs
     # held over [t_k, t_{k+1}) (computed in doStep(t_k)): the reference at t_k is in row k+1.
     # Pair them by sample time; the last plant sample has no reference sample and is dropped.
     state = np.stack([result[f"{QUAD}_plant.{v}"] for v in _STATE])[:, :-1]
     reference = np.stack([result[f"{QUAD}_reference.{v}"] for v in _REFERENCE])[:, 1:]
     return {"time": result["time"][:-1], "state": state, "reference": reference, "result": result}
-
-
-class CosimulationError(RuntimeError):
-    """An FMU call failed or an output became non-finite in :func:`cosimulate_with_fmpy`."""
-
-
-class _Slave:
-    """One FMU instance with its value references by name."""
-
-    log: FmuLog | None = None
-
-    def __init__(self, path: Path, workdir: Path, name: str):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-
-        self.name = name
-        md = read_model_description(str(path))
-        unzip = extract(str(path), unzipdir=str(workdir / name))
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.types = {v.name: v.type for v in md.modelVariables}
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-
-    def call(self, what: str, t: float, fun, *args):
-        try:
-            return fun(*args)
-        except Exception as exc:
-            log = self.log.tail(self.name, 1) if self.log else ""
-            raise CosimulationError(f"component {self.name}: {what} failed at t = {t:.6g} s: {exc}{log}") from None
-
-    def set_parameters(self, values: Mapping[str, Any]) -> None:
-        for name, value in values.items():
-            if self.types[name] == "Integer":
-                self.fmu.setInteger([self.vr[name]], [int(value)])
-            elif self.types[name] == "Boolean":
-                self.fmu.setBoolean([self.vr[name]], [bool(value)])
-            else:
-                self.fmu.setReal([self.vr[name]], [float(value)])
-
-
-def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | None, initial_offset,
-                         step: float, stop_time: float, plant: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
-    """Co-simulate one quad's reference, controller and plant FMUs directly with fmpy's ``FMU2Slave``.
-
-    The same semantics as the project's master (``design.md``): per step ``t_k = k h`` the
-    reference steps, then the controller with the reference and the plant state at ``t_k``,
-    then the plant integrates ``[t_k, t_k + h)`` with the controller's outputs (the supervisor,
-    a pass-through while inactive, is left out).
-
-    Parameters
-    ----------
-    fmus : mapping
-        Built artefacts by file name (``QuadPlant.fmu``, ``FormationReference.fmu``,
-        ``TrackingController.fmu``).
-    gains : mapping or None
-        Controller gains and model (paper's by default).
-    initial_offset : sequence of 12
-        Plant state minus the reference at ``t = 0``.
-    step, stop_time : float
-        Communication step and duration (``round(stop_time / step)`` steps).
-    plant : mapping, optional
-        Plant constants differing from the controller's model.
-
-    Returns
-    -------
-    dict
-        As :func:`cosimulate_with_master` (without ``result``).
-
-    Raises
-    ------
-    CosimulationError
-        An FMU call failed or an output became non-finite; the message names the component. Its
-        ``partial`` attribute holds the trajectory up to the failure (same keys as the result).
-    """
-    k = make_gains(**dict(gains or {}))
-    model = {n: float(k[n]) for n in ("m", "Jxx", "Jyy", "Jzz", "g")}
-    plant_model = {**model, **{n: float(v) for n, v in (plant or {}).items() if n in model}}
-    nominal = list(REFERENCE_START) + list(REFERENCE_VELOCITY) + [0.0] * 6
-    n_steps = round(stop_time / step)
-    with tempfile.TemporaryDirectory(prefix="quadfmi-stability-") as tmp:
-        ref = _Slave(Path(fmus["FormationReference.fmu"]), Path(tmp), f"{QUAD}_reference")
-        ctrl = _Slave(Path(fmus["TrackingController.fmu"]), Path(tmp), f"{QUAD}_controller")
-        plt_ = _Slave(Path(fmus["QuadPlant.fmu"]), Path(tmp), f"{QUAD}_plant")
-        slaves = (ref, ctrl, plt_)
-        log = FmuLog()
-        try:
-            for s in slaves:
-                s.log = log
-                s.call("instantiate", 0.0, lambda: s.fmu.instantiate(callbacks=log.callbacks, loggingOn=True))
-                s.call("setupExperiment", 0.0, lambda: s.fmu.setupExperiment(startTime=0.0))
-            ref.call("setting parameters", 0.0, ref.set_parameters, {
-                "path": 1, "start_x": REFERENCE_START[0], "start_y": REFERENCE_START[1],
-                "speed_x": REFERENCE_VELOCITY[0], "speed_y": REFERENCE_VELOCITY[1], "altitude": REFERENCE_START[2],
-                "offset_x": 0.0, "offset_y": 0.0})
-            ctrl.call("setting parameters", 0.0, ctrl.set_parameters, {**_flat_gains(k), **model})
-            plt_.call("setting parameters", 0.0, plt_.set_parameters, {
-                **plant_model, **{f"{v}0": float(d) + nominal[i] for i, (v, d) in enumerate(zip(_STATE, initial_offset))}})
-            for s in slaves:
-                s.call("fmi2EnterInitializationMode", 0.0, s.fmu.enterInitializationMode)
-                s.call("fmi2ExitInitializationMode", 0.0, s.fmu.exitInitializationMode)
-            ref_out = [ref.vr[v] for v in _REFERENCE]
-            ctrl_in = [ctrl.vr[v] for v in _REFERENCE + _STATE]
-            ctrl_out = [ctrl.vr[v] for v in ("Ub", "Mx", "My", "Mz")]
-            plant_in = [plt_.vr[v] for v in ("Ub", "Mx", "My", "Mz")]
-            plant_out = [plt_.vr[v] for v in _STATE]
-            time = np.arange(n_steps + 1) * step
-            state = np.empty((12, n_steps + 1))
-            reference = np.empty((15, n_steps + 1))
-            x = plt_.call("fmi2GetReal", 0.0, plt_.fmu.getReal, plant_out)
-            filled = 0
-            for j in range(n_steps + 1):
-                t = j * step  # integer step count, no accumulated float time
-                ref.call("fmi2DoStep", t, ref.fmu.doStep, t, step)
-                r = ref.call("fmi2GetReal", t, ref.fmu.getReal, ref_out)
-                state[:, j], reference[:, j] = x, r
-                filled = j + 1
-                if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r))):
-                    bad = f"{QUAD}_plant" if not np.all(np.isfinite(x)) else f"{QUAD}_reference"
-                    raise CosimulationError(f"component {bad}: non-finite output at t = {t:.6g} s")
-                if j == n_steps:
-                    break
-                ctrl.call("fmi2SetReal", t, ctrl.fmu.setReal, ctrl_in, list(r) + list(x))
-                ctrl.call("fmi2DoStep", t, ctrl.fmu.doStep, t, step)
-                u = ctrl.call("fmi2GetReal", t, ctrl.fmu.getReal, ctrl_out)
-                if not np.all(np.isfinite(u)):
-                    raise CosimulationError(f"component {QUAD}_controller: non-finite output at t = {t:.6g} s")
-                plt_.call("fmi2SetReal", t, plt_.fmu.setReal, plant_in, u)
-                plt_.call("fmi2DoStep", t, plt_.fmu.doStep, t, step)
-                x = plt_.call("fmi2GetReal", t + step, plt_.fmu.getReal, plant_out)
-        except CosimulationError as exc:
-            if "filled" in locals():  # the trajectory up to the failure, for plots
-                exc.partial = {"time": time[:filled], "state": state[:, :filled], "reference": reference[:, :filled]}
-            raise
-        finally:
-            for s in slaves:
-                for fun in (s.fmu.terminate, s.fmu.freeInstance):
-                    try:
-                        fun()
-                    except Exception:
-                        pass
-    return {"time": time, "state": state, "reference": reference}
 
 
 def error_states(state, reference, gains: Mapping[str, Any] | None = None) -> np.ndarray:
@@ -317,7 +184,7 @@ def compare_linear_and_cosimulation(fmus: Mapping[str, Path], gains: Mapping[str
                                     plant: Mapping[str, Any] | None = None,
                                     initial_offset=(0.02, -0.02, 0.02, 0, 0, 0, 0, 0, 0, 0, 0, 0),
                                     step: float = 1e-3, stop_time: float = 8.0,
-                                    workdir: Path | str | None = None, driver: str = "fmpy") -> dict[str, Any]:
+                                    workdir: Path | str | None = None) -> dict[str, Any]:
     """Linear (13) response vs the co-simulated FMUs' error trajectory, from a small initial error.
 
     Parameters
@@ -332,8 +199,6 @@ def compare_linear_and_cosimulation(fmus: Mapping[str, Path], gains: Mapping[str
         Communication step and duration.
     workdir : path, optional
         Where to write the one-quad SSP for the master (a temporary folder by default).
-    driver : {"fmpy", "master"}
-        :func:`cosimulate_with_fmpy` (default) or the project's master on a one-quad SSP.
 
     Returns
     -------
@@ -343,12 +208,9 @@ def compare_linear_and_cosimulation(fmus: Mapping[str, Path], gains: Mapping[str
         co-simulated error), ``relative_deviation`` (max |linear - cosim| / peak over all 12
         states), ``initial_state``, ``step``.
     """
-    if driver == "master":
-        with tempfile.TemporaryDirectory(prefix="quadfmi-stability-") as tmp:
-            archive = hover_ssp(Path(fmus["QuadPlant.fmu"]).parent, Path(workdir) if workdir else Path(tmp), gains)
-            run = cosimulate_with_master(archive, initial_offset, step, stop_time, plant)
-    else:
-        run = cosimulate_with_fmpy(fmus, gains, initial_offset, step, stop_time, plant)
+    with tempfile.TemporaryDirectory(prefix="quadfmi-stability-") as tmp:
+        archive = hover_ssp(Path(fmus["QuadPlant.fmu"]).parent, Path(workdir) if workdir else Path(tmp), gains)
+        run = cosimulate_with_master(archive, initial_offset, step, stop_time, plant)
     e = error_states(run["state"], run["reference"], gains)
     lin = linear_response(e[:, 0], run["time"], gains)
     peak = float(np.abs(e).max())
@@ -388,15 +250,18 @@ def step_runs(fmus: Mapping[str, Path], gains: Mapping[str, Any] | None, plant: 
     cl = sd.closed_loop_matrices(gains, plant=plant)
     x0 = np.asarray(initial_offset, float)
     out = []
-    for f in fractions:
-        h = f * h_star
+    with tempfile.TemporaryDirectory(prefix="quadfmi-stability-") as tmp:
+        archive = hover_ssp(Path(fmus["QuadPlant.fmu"]).parent, Path(tmp), gains)
+        runs = []
+        for f in fractions:
+            h = f * h_star
+            try:
+                runs.append((h, cosimulate_with_master(archive, x0, h, n_steps * h, plant), None))
+            except SimulationError as exc:
+                runs.append((h, exc.partial, f"diverged: {exc}"))
+    for h, run, outcome in runs:
         rho = sd.spectral_radius(cl["A"], cl["B"], cl["K"], h)
         lin = np.abs(sd.sampled_linear_response(cl["A"], cl["B"], cl["K"], h, x0, n_steps)).max(axis=0)
-        try:
-            run = cosimulate_with_fmpy(fmus, gains, x0, h, n_steps * h, plant)
-            outcome = None
-        except CosimulationError as exc:
-            run, outcome = exc.partial, f"diverged: {exc}"
         dev = run["state"].copy()
         dev[0:6] -= run["reference"][0:6]
         dev = np.abs(dev).max(axis=0)
