@@ -16,7 +16,8 @@ import argparse
 import time
 
 from quadfmi.build import PROJECT_DIR, build
-from quadfmi.master import read_parameter_set, simulate
+from quadfmi.interop import run_fmpy_ssp
+from quadfmi.master import simulate
 
 
 def run_master(ssp, stop_time, step):
@@ -27,14 +28,8 @@ def run_master(ssp, stop_time, step):
 
 
 def run_fmpy(ssp, stop_time, step):
-    from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import Parameter, ParameterSet
-
-    values = read_parameter_set(ssp, "example2")
-    parameter_set = ParameterSet(name="example2", parameters=[
-        Parameter(name=k, type=type(v).__name__, value=v) for k, v in values.items()])
     t0 = time.perf_counter()
-    simulate_ssp(str(ssp), stop_time=stop_time, step_size=step, parameter_set=parameter_set)
+    run_fmpy_ssp(ssp, "example2", stop_time=stop_time, step=step)
     return time.perf_counter() - t0
 
 

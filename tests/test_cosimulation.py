@@ -125,20 +125,15 @@ def test_fmpy_simulate_ssp_agrees_to_within_its_jacobi_delay(arrowhead):
     """fmpy's simulate_ssp is Jacobi: every connection adds one step of delay (three along
     reference -> controller -> supervisor -> plant), so it differs from this master by O(h):
     the difference must shrink about linearly as the step is halved."""
-    from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import Parameter, ParameterSet
+    from quadfmi.interop import run_fmpy_ssp
 
-    values = read_parameter_set(arrowhead, "example1")
-    parameter_set = ParameterSet(name="example1", parameters=[
-        Parameter(name=k, type=type(v).__name__, value=v) for k, v in values.items()])
     horizon = 1.0
     gaps = []
     for h in (0.004, 0.002):
         ours = simulate(arrowhead, parameter_set="example1", stop_time=horizon, step=h)
-        theirs = simulate_ssp(str(arrowhead), stop_time=horizon, step_size=h, parameter_set=parameter_set)
-        # fmpy labels the row after the step from t with t; ours labels it t + h
-        n = min(len(ours) - 1, len(theirs))
-        gap = max(np.abs(ours[f"{q}_plant.{a}"][1:n + 1] - theirs[f"{q}_plant.{a}"][:n]).max()
+        theirs = run_fmpy_ssp(arrowhead, "example1", stop_time=horizon, step=h)  # rows t = h .. T
+        np.testing.assert_allclose(theirs["time"], ours["time"][1:])
+        gap = max(np.abs(ours[f"{q}_plant.{a}"][1:] - theirs[f"{q}_plant.{a}"]).max()
                   for q in ("leader", "follower1", "follower2") for a in "xyz")
         gaps.append(gap)
     assert gaps[0] < 0.05, f"Jacobi and Gauss-Seidel differ by {gaps[0]:.3g} m at h = 4 ms"
