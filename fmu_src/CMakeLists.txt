@@ -1,14 +1,18 @@
-# QuadPlant FMU binary (FMI 2.0, Co-Simulation + Model Exchange).
+# The FMU binaries (FMI 2.0): QuadPlant (Co-Simulation + Model Exchange) and the native
+# controllers, each one model (plant_model.cpp, controller_model.cpp) over the shared layer
+# fmi2_layer.cpp.
 #
-#   cmake -S . -B build -DFMI2_INCLUDE_DIR=<dir with fmi2Functions.h> \
-#         -DCMAKE_PREFIX_PATH=<Eigen3 prefix> -DCMAKE_BUILD_TYPE=Release
+#   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release [-DFMI2_INCLUDE_DIR=<dir with fmi2Functions.h>]
+#         [-DCMAKE_PREFIX_PATH=<Eigen3 prefix>] [-DQUADFMI_CONTROLLER_SOURCES_DIR=<dir>]
 #   cmake --build build
 #
-# FMI2_INCLUDE_DIR defaults to the c-code/ folder of the installed fmpy package; Eigen 3.4 comes
-# from find_package (the cmeel-eigen wheel: `python -m cmeel cmake` prints its prefix, or a system
-# Eigen3). The library is written to <build>/QuadPlant.so (modelIdentifier QuadPlant).
+# FMI2_INCLUDE_DIR defaults to the c-code/ folder of the installed fmpy package. The plant is built when
+# quad_model.cpp is here (it needs Eigen 3.4: the cmeel-eigen wheel, `python -m cmeel cmake`
+# prints its prefix, or a system Eigen3). A controller <Model> is built for every generated
+# <Model>_table.hpp in the folders QUADFMI_CONTROLLER_SOURCES_DIR (default: this folder), with
+# <Model>_law.c/.h beside it. Each library is written to <build>/<modelIdentifier>.so.
 cmake_minimum_required(VERSION 3.16)
-project(QuadPlant LANGUAGES CXX)
+project(quadfmi_fmus LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -17,9 +21,12 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-option(QUADPLANT_STATIC_RUNTIME "link libstdc++/libgcc statically (a self-contained FMU binary)" ON)
-option(QUADPLANT_SANITIZE "build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(QUADFMI_STATIC_RUNTIME "link libstdc++/libgcc statically (self-contained FMU binaries)" ON)
+option(QUADFMI_SANITIZE "build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(QUADPLANT_DRIVER "also build the benchmark driver (bench/bench_plant_driver.cpp)" OFF)
+option(QUADFMI_STATE_MACHINE_TEST "also build the FMI state-machine test of every model (test/fmi2_state_machine_test.cpp)" OFF)
+set(QUADFMI_CONTROLLER_SOURCES_DIR "${CMAKE_CURRENT_SOURCE_DIR}" CACHE STRING
+    "folders (a ;-list) with the generated <Model>_table.hpp and <Model>_law.c/.h of the controllers")
 
 if(NOT FMI2_INCLUDE_DIR)
   find_package(Python3 COMPONENTS Interpreter)
@@ -33,46 +40,87 @@ if(NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi2Functions.h")
   message(FATAL_ERROR "fmi2Functions.h not found: set FMI2_INCLUDE_DIR (e.g. the c-code/ folder of fmpy)")
 endif()
 
-find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 
-add_library(QuadPlant SHARED quad_model.cpp fmi2_quadplant.cpp)
-target_include_directories(QuadPlant PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
-target_link_libraries(QuadPlant PRIVATE Eigen3::Eigen)
-set_target_properties(QuadPlant PROPERTIES PREFIX "" OUTPUT_NAME QuadPlant
-  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
-# bitwise reproducible floating point: no contraction into FMA, no fast-math
-target_compile_options(QuadPlant PRIVATE -ffp-contract=off -fno-exceptions -fno-rtti -Wall -Wextra)
-target_compile_definitions(QuadPlant PRIVATE EIGEN_NO_DEBUG)
+# One FMU binary: the layer plus a model's sources, named after the modelIdentifier.
+function(add_fmu_library name)
+  add_library(${name} SHARED fmi2_layer.cpp ${ARGN})
+  target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
+  set_target_properties(${name} PROPERTIES PREFIX "" OUTPUT_NAME ${name}
+    C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+  # bitwise reproducible floating point: no contraction into FMA, no fast-math
+  target_compile_options(${name} PRIVATE -ffp-contract=off -Wall -Wextra
+    $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  if(QUADFMI_SANITIZE)
+    target_compile_options(${name} PRIVATE ${SANITIZE_FLAGS})
+    target_link_options(${name} PRIVATE -fsanitize=address,undefined)
+  elseif(QUADFMI_STATIC_RUNTIME)
+    target_link_options(${name} PRIVATE -static-libstdc++ -static-libgcc -Wl,--exclude-libs,ALL)
+  endif()
+  if(QUADFMI_STATE_MACHINE_TEST)
+    add_executable(fmi2_state_machine_test_${name} test/fmi2_state_machine_test.cpp)
+    target_include_directories(fmi2_state_machine_test_${name} PRIVATE
+      "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
+    target_link_libraries(fmi2_state_machine_test_${name} PRIVATE ${name})
+    set_target_properties(fmi2_state_machine_test_${name} PROPERTIES BUILD_RPATH "${CMAKE_CURRENT_BINARY_DIR}")
+    if(QUADFMI_SANITIZE)
+      target_compile_options(fmi2_state_machine_test_${name} PRIVATE ${SANITIZE_FLAGS})
+      target_link_options(fmi2_state_machine_test_${name} PRIVATE -fsanitize=address,undefined)
+    endif()
+  endif()
+endfunction()
 
-if(QUADPLANT_SANITIZE)
-  target_compile_options(QuadPlant PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-  target_link_options(QuadPlant PRIVATE -fsanitize=address,undefined)
-elseif(QUADPLANT_STATIC_RUNTIME)
-  target_link_options(QuadPlant PRIVATE -static-libstdc++ -static-libgcc -Wl,--exclude-libs,ALL)
+# ---- the plant ---------------------------------------------------------------------------------
+if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/quad_model.cpp")
+  find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+  add_fmu_library(QuadPlant quad_model.cpp plant_model.cpp)
+  target_link_libraries(QuadPlant PRIVATE Eigen3::Eigen)
+  target_compile_definitions(QuadPlant PRIVATE EIGEN_NO_DEBUG)
+  if(QUADFMI_STATE_MACHINE_TEST)
+    target_compile_definitions(fmi2_state_machine_test_QuadPlant PRIVATE QUADFMI_TEST_PLANT)
+  endif()
+
+  if(QUADPLANT_DRIVER)
+    if(NOT QUADPLANT_DRIVER_SOURCE)
+      message(FATAL_ERROR "set QUADPLANT_DRIVER_SOURCE to the driver's .cpp file")
+    endif()
+    add_executable(quadplant_driver "${QUADPLANT_DRIVER_SOURCE}")
+    target_include_directories(quadplant_driver PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
+    target_link_libraries(quadplant_driver PRIVATE Eigen3::Eigen ${CMAKE_DL_LIBS})
+    target_compile_options(quadplant_driver PRIVATE -ffp-contract=off)
+    if(QUADFMI_SANITIZE)
+      target_compile_options(quadplant_driver PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer)
+      target_link_options(quadplant_driver PRIVATE -fsanitize=address,undefined)
+    endif()
+  endif()
 endif()
 
-if(QUADPLANT_DRIVER)
-  if(NOT QUADPLANT_DRIVER_SOURCE)
-    message(FATAL_ERROR "set QUADPLANT_DRIVER_SOURCE to the driver's .cpp file")
+# ---- the controllers: one library per generated table ------------------------------------------
+set(CONTROLLER_TABLES "")
+foreach(dir ${QUADFMI_CONTROLLER_SOURCES_DIR})
+  file(GLOB tables "${dir}/*_table.hpp")
+  list(APPEND CONTROLLER_TABLES ${tables})
+endforeach()
+list(FILTER CONTROLLER_TABLES EXCLUDE REGEX "/controller_table\\.hpp$")  # the contract, not a model
+foreach(table ${CONTROLLER_TABLES})
+  get_filename_component(table_name "${table}" NAME)
+  get_filename_component(dir "${table}" DIRECTORY)
+  string(REGEX REPLACE "_table\\.hpp$" "" model "${table_name}")
+  set(law "${dir}/${model}_law.c")
+  if(NOT EXISTS "${law}")
+    message(FATAL_ERROR "${table} has no ${model}_law.c beside it")
   endif()
-  add_executable(quadplant_driver "${QUADPLANT_DRIVER_SOURCE}")
-  target_include_directories(quadplant_driver PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
-  target_link_libraries(quadplant_driver PRIVATE Eigen3::Eigen ${CMAKE_DL_LIBS})
-  target_compile_options(quadplant_driver PRIVATE -ffp-contract=off)
-  if(QUADPLANT_SANITIZE)
-    target_compile_options(quadplant_driver PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer)
-    target_link_options(quadplant_driver PRIVATE -fsanitize=address,undefined)
+  add_fmu_library(${model} controller_model.cpp "${law}")
+  target_include_directories(${model} PRIVATE "${dir}")
+  # CasADi's generated C: exported only through the FMI functions; C99 with libm only
+  set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter")
+  target_compile_definitions(${model} PRIVATE
+    QUADFMI_CONTROLLER_TABLE=${model}_table.hpp QUADFMI_CONTROLLER_LAW=${model}_law.h
+    CASADI_SYMBOL_EXPORT=)
+  target_link_libraries(${model} PRIVATE m)
+  if(QUADFMI_STATE_MACHINE_TEST)
+    target_include_directories(fmi2_state_machine_test_${model} PRIVATE "${dir}")
+    target_compile_definitions(fmi2_state_machine_test_${model} PRIVATE
+      QUADFMI_CONTROLLER_TABLE=${model}_table.hpp)
   endif()
-endif()
-
-option(QUADPLANT_STATE_MACHINE_TEST "also build the FMI state-machine test (test/fmi2_state_machine_test.cpp)" OFF)
-if(QUADPLANT_STATE_MACHINE_TEST)
-  add_executable(fmi2_state_machine_test test/fmi2_state_machine_test.cpp)
-  target_include_directories(fmi2_state_machine_test PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
-  target_link_libraries(fmi2_state_machine_test PRIVATE QuadPlant)
-  set_target_properties(fmi2_state_machine_test PROPERTIES BUILD_RPATH "${CMAKE_CURRENT_BINARY_DIR}")
-  if(QUADPLANT_SANITIZE)
-    target_compile_options(fmi2_state_machine_test PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-    target_link_options(fmi2_state_machine_test PRIVATE -fsanitize=address,undefined)
-  endif()
-endif()
+endforeach()

@@ -15,10 +15,9 @@
 // Integer and Boolean variables travel through u, p and y as doubles (0.0 / 1.0 for Booleans).
 #pragma once
 
-namespace quadfmi {
+#include "fmi2_model.hpp"  // VarType, Causality (a controller has no Local variables)
 
-enum class VarType : unsigned char { Real, Integer, Boolean };
-enum class Causality : unsigned char { Parameter, Input, Output };
+namespace quadfmi {
 
 // One model variable. `slot` indexes the law's input vector u (inputs), its parameter vector p
 // (parameters) or its output vector y (outputs). Parameters are variability "fixed", inputs

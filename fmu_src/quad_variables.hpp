@@ -2,6 +2,8 @@
 // modelDescription.xml: edit the table there, not this file.
 #pragma once
 
+#include "fmi2_model.hpp"
+
 namespace quadplant {
 
 constexpr const char* kGuid = "{10fbb941-c4ee-5402-8a26-c46c160662bb}";
@@ -106,69 +108,72 @@ constexpr RealParameterInfo kRealParameters[] = {
 };
 constexpr bool kRotorModeStart = false;
 
-// name of a Real variable by value reference, nullptr when unknown
-inline const char* real_name(unsigned vr) {
+// the variable behind a value reference, for the FMI layer's checks (fmi2_model.hpp)
+inline bool variable_info(unsigned vr, quadfmi::VariableInfo* info) {
+    using quadfmi::Causality;
+    using quadfmi::VarType;
     switch (vr) {
-    case 0: return "x";
-    case 1: return "y";
-    case 2: return "z";
-    case 3: return "vx";
-    case 4: return "vy";
-    case 5: return "vz";
-    case 6: return "phi";
-    case 7: return "theta";
-    case 8: return "psi";
-    case 9: return "p";
-    case 10: return "q";
-    case 11: return "r";
-    case 12: return "ax";
-    case 13: return "ay";
-    case 14: return "az";
-    case 20: return "Ub";
-    case 21: return "Mx";
-    case 22: return "My";
-    case 23: return "Mz";
-    case 24: return "Omega1_sq";
-    case 25: return "Omega2_sq";
-    case 26: return "Omega3_sq";
-    case 27: return "Omega4_sq";
-    case 60: return "der(x)";
-    case 61: return "der(y)";
-    case 62: return "der(z)";
-    case 63: return "der(vx)";
-    case 64: return "der(vy)";
-    case 65: return "der(vz)";
-    case 66: return "der(phi)";
-    case 67: return "der(theta)";
-    case 68: return "der(psi)";
-    case 69: return "der(p)";
-    case 70: return "der(q)";
-    case 71: return "der(r)";
-    case 30: return "m";
-    case 31: return "Jxx";
-    case 32: return "Jyy";
-    case 33: return "Jzz";
-    case 34: return "Jxy";
-    case 35: return "Jxz";
-    case 36: return "Jyz";
-    case 37: return "g";
-    case 40: return "x0";
-    case 41: return "y0";
-    case 42: return "z0";
-    case 43: return "vx0";
-    case 44: return "vy0";
-    case 45: return "vz0";
-    case 46: return "phi0";
-    case 47: return "theta0";
-    case 48: return "psi0";
-    case 49: return "p0";
-    case 50: return "q0";
-    case 51: return "r0";
-    case 52: return "max_substep";
-    case 53: return "l";
-    case 54: return "b";
-    case 55: return "d";
-    default: return nullptr;
+    case 0: *info = {"x", VarType::Real, Causality::Output}; return true;
+    case 1: *info = {"y", VarType::Real, Causality::Output}; return true;
+    case 2: *info = {"z", VarType::Real, Causality::Output}; return true;
+    case 3: *info = {"vx", VarType::Real, Causality::Output}; return true;
+    case 4: *info = {"vy", VarType::Real, Causality::Output}; return true;
+    case 5: *info = {"vz", VarType::Real, Causality::Output}; return true;
+    case 6: *info = {"phi", VarType::Real, Causality::Output}; return true;
+    case 7: *info = {"theta", VarType::Real, Causality::Output}; return true;
+    case 8: *info = {"psi", VarType::Real, Causality::Output}; return true;
+    case 9: *info = {"p", VarType::Real, Causality::Output}; return true;
+    case 10: *info = {"q", VarType::Real, Causality::Output}; return true;
+    case 11: *info = {"r", VarType::Real, Causality::Output}; return true;
+    case 12: *info = {"ax", VarType::Real, Causality::Output}; return true;
+    case 13: *info = {"ay", VarType::Real, Causality::Output}; return true;
+    case 14: *info = {"az", VarType::Real, Causality::Output}; return true;
+    case 20: *info = {"Ub", VarType::Real, Causality::Input}; return true;
+    case 21: *info = {"Mx", VarType::Real, Causality::Input}; return true;
+    case 22: *info = {"My", VarType::Real, Causality::Input}; return true;
+    case 23: *info = {"Mz", VarType::Real, Causality::Input}; return true;
+    case 24: *info = {"Omega1_sq", VarType::Real, Causality::Input}; return true;
+    case 25: *info = {"Omega2_sq", VarType::Real, Causality::Input}; return true;
+    case 26: *info = {"Omega3_sq", VarType::Real, Causality::Input}; return true;
+    case 27: *info = {"Omega4_sq", VarType::Real, Causality::Input}; return true;
+    case 60: *info = {"der(x)", VarType::Real, Causality::Local}; return true;
+    case 61: *info = {"der(y)", VarType::Real, Causality::Local}; return true;
+    case 62: *info = {"der(z)", VarType::Real, Causality::Local}; return true;
+    case 63: *info = {"der(vx)", VarType::Real, Causality::Local}; return true;
+    case 64: *info = {"der(vy)", VarType::Real, Causality::Local}; return true;
+    case 65: *info = {"der(vz)", VarType::Real, Causality::Local}; return true;
+    case 66: *info = {"der(phi)", VarType::Real, Causality::Local}; return true;
+    case 67: *info = {"der(theta)", VarType::Real, Causality::Local}; return true;
+    case 68: *info = {"der(psi)", VarType::Real, Causality::Local}; return true;
+    case 69: *info = {"der(p)", VarType::Real, Causality::Local}; return true;
+    case 70: *info = {"der(q)", VarType::Real, Causality::Local}; return true;
+    case 71: *info = {"der(r)", VarType::Real, Causality::Local}; return true;
+    case 30: *info = {"m", VarType::Real, Causality::Parameter}; return true;
+    case 31: *info = {"Jxx", VarType::Real, Causality::Parameter}; return true;
+    case 32: *info = {"Jyy", VarType::Real, Causality::Parameter}; return true;
+    case 33: *info = {"Jzz", VarType::Real, Causality::Parameter}; return true;
+    case 34: *info = {"Jxy", VarType::Real, Causality::Parameter}; return true;
+    case 35: *info = {"Jxz", VarType::Real, Causality::Parameter}; return true;
+    case 36: *info = {"Jyz", VarType::Real, Causality::Parameter}; return true;
+    case 37: *info = {"g", VarType::Real, Causality::Parameter}; return true;
+    case 40: *info = {"x0", VarType::Real, Causality::Parameter}; return true;
+    case 41: *info = {"y0", VarType::Real, Causality::Parameter}; return true;
+    case 42: *info = {"z0", VarType::Real, Causality::Parameter}; return true;
+    case 43: *info = {"vx0", VarType::Real, Causality::Parameter}; return true;
+    case 44: *info = {"vy0", VarType::Real, Causality::Parameter}; return true;
+    case 45: *info = {"vz0", VarType::Real, Causality::Parameter}; return true;
+    case 46: *info = {"phi0", VarType::Real, Causality::Parameter}; return true;
+    case 47: *info = {"theta0", VarType::Real, Causality::Parameter}; return true;
+    case 48: *info = {"psi0", VarType::Real, Causality::Parameter}; return true;
+    case 49: *info = {"p0", VarType::Real, Causality::Parameter}; return true;
+    case 50: *info = {"q0", VarType::Real, Causality::Parameter}; return true;
+    case 51: *info = {"r0", VarType::Real, Causality::Parameter}; return true;
+    case 52: *info = {"max_substep", VarType::Real, Causality::Parameter}; return true;
+    case 53: *info = {"l", VarType::Real, Causality::Parameter}; return true;
+    case 54: *info = {"b", VarType::Real, Causality::Parameter}; return true;
+    case 55: *info = {"d", VarType::Real, Causality::Parameter}; return true;
+    case 80: *info = {"rotor_mode", VarType::Boolean, Causality::Parameter}; return true;
+    default: return false;
     }
 }
 

@@ -9,7 +9,8 @@ import zipfile
 import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
-from quadfmi.plant_fmu import _cmake, build_plant_fmu, eigen_prefix, fmi_headers_dir
+from quadfmi.native_build import cmake_executable, eigen_prefix, fmi_headers_dir
+from quadfmi.plant_fmu import build_plant_fmu
 
 
 def test_rebuilds_only_when_changed(plant_fmu_only):
@@ -22,15 +23,15 @@ def test_fmu_contents_and_rebuild_from_its_sources(plant_fmu_only, tmp_path):
     with zipfile.ZipFile(plant_fmu_only) as zf:
         names = set(zf.namelist())
         assert {"modelDescription.xml", "binaries/linux64/QuadPlant.so", "sources/CMakeLists.txt",
-                "sources/quad_model.cpp", "sources/fmi2_quadplant.cpp", "sources/README.txt"} <= names
+                "sources/quad_model.cpp", "sources/plant_model.cpp", "sources/fmi2_layer.cpp", "sources/README.txt"} <= names
         assert not any(n.startswith("sources/fmi2") and n.endswith(".h") for n in names)  # headers not copied
         zf.extractall(tmp_path / "fmu")
-    cmd = [_cmake(), "-S", str(tmp_path / "fmu" / "sources"), "-B", str(tmp_path / "build"),
+    cmd = [cmake_executable(), "-S", str(tmp_path / "fmu" / "sources"), "-B", str(tmp_path / "build"),
            "-DCMAKE_BUILD_TYPE=Release", f"-DFMI2_INCLUDE_DIR={fmi_headers_dir()}"]
     if eigen_prefix():
         cmd.append(f"-DCMAKE_PREFIX_PATH={eigen_prefix()}")
     subprocess.run(cmd, check=True, capture_output=True)
-    subprocess.run([_cmake(), "--build", str(tmp_path / "build")], check=True, capture_output=True)
+    subprocess.run([cmake_executable(), "--build", str(tmp_path / "build")], check=True, capture_output=True)
     # the rebuilt binary replaces the shipped one and behaves identically
     shutil.copy(tmp_path / "build" / "QuadPlant.so", tmp_path / "fmu" / "binaries" / "linux64" / "QuadPlant.so")
     md = read_model_description(str(plant_fmu_only))

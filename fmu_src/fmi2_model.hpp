@@ -1,0 +1,102 @@
+// The model interface of the shared FMI 2.0 layer (fmi2_layer.cpp).
+//
+// Every FMU binary is one model compiled with the layer, in the pattern of the modelica
+// Reference-FMUs (include/model.h over src/fmi2Functions.c): the layer owns the FMI entry
+// points, the state machine, the value-reference and argument checks, logging and the FMU
+// state; the model owns its variables, its data and its equations. The plant (plant_model.cpp)
+// and the controllers (controller_model.cpp over a generated table) are the models.
+//
+// The model's data is one trivially copyable block of kModel.data_size bytes that the layer
+// allocates per instance (no global mutable state) and copies as the body of an FMU state.
+// Before a model function is called the layer has checked the instance state, the value
+// references (known, of the right type, settable in this state) and that Real values are
+// finite; the model checks only what depends on its equations.
+#pragma once
+
+#include <cstddef>
+
+namespace quadfmi {
+
+enum class VarType : unsigned char { Real, Integer, Boolean };
+// Local: computed, never set (the plant's der(x)); Output likewise but part of the interface.
+enum class Causality : unsigned char { Parameter, Input, Output, Local };
+
+enum class Status { Ok, Discard, Error };
+
+// What the layer checks a get/set call against.
+struct VariableInfo {
+    const char* name;
+    VarType type;
+    Causality causality;
+};
+
+// The layer's logger, handed to the model functions: errors and discards are always passed to
+// the host's logger, prefixed with the FMI function's name ("fmi2DoStep: ...").
+class Log {
+public:
+    Log(void* instance, const char* function) : instance_(instance), function_(function) {}
+    void error(const char* format, ...) const __attribute__((format(printf, 2, 3)));
+    void discard(const char* format, ...) const __attribute__((format(printf, 2, 3)));
+    const char* instance_name() const;
+
+private:
+    void* instance_;
+    const char* function_;
+};
+
+// Model Exchange (continuous states, no event indicators); nullptr in ModelInfo for a
+// Co-Simulation-only model.
+struct ModelExchange {
+    std::size_t n_states;
+    const unsigned* state_vr;  // the value reference of each state (known Reals)
+    void (*get_states)(const void* data, double x[]);
+    // x is finite (checked by the layer)
+    void (*set_states)(void* data, const double x[]);
+    Status (*get_derivatives)(void* data, double dx[], const Log& log);
+    // after an accepted integrator step; Error ends the simulation (terminateSimulation)
+    Status (*completed_integrator_step)(const void* data, const Log& log);
+};
+
+struct ModelInfo {
+    const char* identifier;  // modelIdentifier: also the first field of every FMU state
+    const char* guid;
+    std::size_t data_size;   // bytes of the model's trivially copyable data
+    unsigned data_version;   // bumped when the data layout changes (FMU states do not cross)
+    const ModelExchange* model_exchange;
+};
+
+// ---- what every model defines --------------------------------------------------------------
+
+extern const ModelInfo kModel;
+
+// The variable behind a value reference; false when there is none.
+bool model_variable(unsigned vr, VariableInfo* info);
+
+// Start values (fmi2Instantiate, fmi2Reset).
+void model_reset(void* data);
+
+// Values of Real variables (n >= 1, all known Reals). Discard/Error with the cause logged when
+// a value cannot be computed (e.g. the plant's derivatives at the pitch singularity).
+Status model_get_real(void* data, const unsigned vr[], std::size_t n, double value[],
+                      const Log& log);
+// An Integer or Boolean variable as a double (Booleans 0.0 / 1.0).
+double model_get_discrete(const void* data, unsigned vr);
+// Set an input or (before initialization ends) a parameter of any type; Reals are finite,
+// Integers and Booleans arrive as doubles.
+void model_set(void* data, unsigned vr, double value);
+
+// fmi2ExitInitializationMode: check the parameters, compute what they fix and the outputs at
+// the start time. Error (cause logged) keeps the instance in Initialization Mode.
+Status model_initialize(void* data, double start_time, const Log& log);
+
+// fmi2DoStep(t, h), h > 0 finite and t the FMU's time (checked by the layer). Ok: the FMU is
+// at t + h. Discard: *reached is the time the model got to (the step failed there). Error:
+// the call was refused and nothing changed.
+Status model_step(void* data, double t, double h, double* reached, const Log& log);
+
+// The body of an FMU state handed to fmi2SetFMUstate / fmi2DeSerializeFMUstate, whose header
+// (identifier, GUID, sizes, mode) the layer has checked: Ok when it is a state this model
+// could have reached; `initialized` tells whether fmi2ExitInitializationMode succeeded in it.
+Status model_check_state(const void* data, bool initialized, const Log& log);
+
+}  // namespace quadfmi

@@ -1,0 +1,50 @@
+"""FMI 2.0 state-machine test of every FMU binary of the shared layer, under AddressSanitizer
+(+ LeakSanitizer) and UndefinedBehaviorSanitizer.
+
+``fmu_src/test/fmi2_state_machine_test.cpp`` is compiled once per model (the plant in both
+interface types, each controller as Co-Simulation, and ``GainController``, the layer's
+law-independent test model of ``tests/gain_controller.py``). It calls every FMI 2.0 function in
+every reachable state and with a null instance, checks the standard status against a table
+written from the FMI 2.0 standard, then null / too-short arrays, unknown and mistyped value
+references, bad steps, foreign, garbage and crafted FMU states and bad instantiation arguments.
+It is linked against a sanitizer build of the model: any invalid access, undefined behaviour
+or leaked allocation makes it fail.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+
+import pytest
+
+from gain_controller import write_gain_controller
+from quadfmi.build import PROJECT_DIR
+from quadfmi.native_build import cmake_build
+
+BUILD = PROJECT_DIR / "build" / "cmake" / "Sanitize"
+# the least number of checks per model: the state matrix alone is (functions x states) per type
+MIN_CHECKS = {"QuadPlant": 700, "GainController": 400}
+
+
+@pytest.fixture(scope="module")
+def sanitizer_build():
+    gain = write_gain_controller(BUILD.parent / "codegen-tests" / "GainController")
+    return cmake_build(BUILD, controller_sources=[gain["GainController_table.hpp"].parent],
+                       sanitize=True, state_machine_test=True)
+
+
+@pytest.mark.parametrize("model", sorted(MIN_CHECKS))
+def test_fmi2_state_machine_under_sanitizers(sanitizer_build, model):
+    env = dict(os.environ,
+               ASAN_OPTIONS="detect_leaks=1:halt_on_error=1:abort_on_error=0:strict_string_checks=1",
+               UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1")
+    env.pop("LD_PRELOAD", None)
+    res = subprocess.run([str(sanitizer_build / f"fmi2_state_machine_test_{model}")], capture_output=True,
+                         text=True, env=env, timeout=300)
+    report = res.stdout + res.stderr
+    assert res.returncode == 0, report[-4000:]
+    assert not re.search(r"AddressSanitizer|LeakSanitizer|runtime error", report), report[-4000:]
+    m = re.search(r"(\d+) passed, (\d+) failed", res.stdout)
+    assert m and int(m.group(2)) == 0 and int(m.group(1)) > MIN_CHECKS[model], res.stdout
