@@ -148,6 +148,44 @@ def _case(unzipdir: str, case: str) -> dict:
         rec2("nan state", lambda: me.fmu.setContinuousStates((ctypes.c_double * 12)(float("nan")), 12))
         rec2("CS call on ME", raw, me.fmu, "fmi2DoStep", ctypes.c_double(0.0), ctypes.c_double(1e-3), ctypes.c_int(1))
         rec.events.update(rec2.events)
+    elif case == "substep_cap":
+        p = plant(z0=-5.0, max_substep=1e-12)  # h = 1e-3 would need 1e9 RK4 substeps
+        rec = Recorder(p)
+        rec("doStep 1e9 substeps", p.fmu.doStep, 0.0, 1e-3)
+        q = plant(z0=-5.0, name="long")  # max_substep = 1e-3: h = 1e6 would need 1e9 substeps
+        rec2 = Recorder(q)
+        rec2("doStep h=1e6", q.fmu.doStep, 0.0, 1e6)
+        rec2("doStep at the cap", q.fmu.doStep, 0.0, 1000.0)  # 1e6 substeps: allowed
+        rec.events.update(rec2.events)
+        rec("doStep after the refusal", p.fmu.doStep, 0.0, 1e-10)  # nothing changed: still at t = 0
+        out["z"] = p.get(["z"])[0]
+        out["finite"] = rec.outputs_finite()
+    elif case == "crafted_state":
+        # unique values, so that their bytes can be found in the serialized state
+        p = plant(x0=12.3456789012345, m=1.2345678901234, Jxx=0.0312345678901)
+        rec = Recorder(p)
+        p.fmu.doStep(0.0, 1e-3)
+        blob = bytes(p.fmu.serializeFMUstate(p.fmu.getFMUstate()))
+
+        def crafted(old, new):
+            import struct
+
+            at = blob.find(struct.pack("<d", old))
+            assert at >= 0, old
+            return blob[:at] + struct.pack("<d", new) + blob[at + 8:]
+
+        x_now = p.get(["x"])[0]
+        cases = {"x nan": crafted(x_now, float("nan")), "m -1": crafted(1.2345678901234, -1.0),
+                 "m 0": crafted(1.2345678901234, 0.0), "Jxx -0.03": crafted(0.0312345678901, -0.03),
+                 "Jxx inf": crafted(0.0312345678901, float("inf"))}
+        fresh = plant(name="fresh")
+        rec2 = Recorder(fresh)
+        for label, data in cases.items():
+            rec2(label, fresh.fmu.deSerializeFMUstate, data)
+        rec2("untouched", fresh.fmu.deSerializeFMUstate, blob)
+        out["x_fresh"] = fresh.get(["x"])[0]  # no crafted state was applied
+        rec.events.update(rec2.events)
+        out["finite"] = rec2.outputs_finite()
     else:
         raise SystemExit(f"unknown case {case}")
     out["events"] = rec.events
@@ -249,6 +287,33 @@ def test_calls_out_of_order(plant_dir):
     expect(e, "short state array", ERROR, "12 states", "got 3")
     expect(e, "nan state", ERROR, "non-finite", '"x"')
     expect(e, "CS call on ME", ERROR, "Co-Simulation function", "Model Exchange")
+
+
+def test_substep_cap(plant_dir):
+    """A doStep that would need more than 1e6 RK4 substeps is refused at once, naming the cap
+    (today's main ran 1e9 substeps: minutes, and the subprocess would time out)."""
+    r = run_case(plant_dir, "substep_cap")
+    e = r["events"]
+    expect(e, "doStep 1e9 substeps", ERROR, "cap of 1000000 substeps", "max_substep = 1e-12")
+    expect(e, "doStep h=1e6", ERROR, "cap of 1000000 substeps", "h = 1e+06")
+    expect(e, "doStep at the cap", OK)
+    expect(e, "doStep after the refusal", OK)
+    assert r["z"] == pytest.approx(-5.0, abs=1e-15)   # the refused step changed nothing
+    assert r["finite"]
+
+
+def test_crafted_fmu_state_is_rejected(plant_dir):
+    """A serialized state with a valid header but a crafted body fails the parameter and state
+    checks of the plant (today's main accepted it and returned NaN from getReal)."""
+    r = run_case(plant_dir, "crafted_state")
+    e = r["events"]
+    expect(e, "x nan", ERROR, "fmi2DeSerializeFMUstate", "not finite")
+    expect(e, "m -1", ERROR, "mass m must be positive", "m = -1")
+    expect(e, "m 0", ERROR, "mass m must be positive", "m = 0")
+    expect(e, "Jxx -0.03", ERROR, "inertia J is not positive definite")
+    expect(e, "Jxx inf", ERROR, "not finite")
+    expect(e, "untouched", OK)
+    assert r["x_fresh"] == 0.0 and r["finite"]
 
 
 if __name__ == "__main__":
