@@ -50,7 +50,8 @@ def record_build(target: Path, digest: str) -> None:
     stamp.write_text(digest)
 
 
-def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False) -> dict[str, Path]:
+def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False,
+          controllers: str | None = None) -> dict[str, Path]:
     """Build all FMUs into ``out_dir/fmus`` and all SSP archives into ``out_dir/ssp``.
 
     Parameters
@@ -61,6 +62,8 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         Rebuild even when the recorded input digests match.
     verbose : bool
         Print what is rebuilt.
+    controllers : {"native", "python"}, optional
+        The controller FMUs' variant (default: native, see :mod:`quadfmi.controller_fmus`).
 
     Returns
     -------
@@ -68,13 +71,14 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         Artefact file name -> path, e.g. ``{"QuadPlant.fmu": Path(...), "arrowhead.ssp": ...}``.
     """
     from quadfmi.plant_fmu import build_plant_fmu
-    from quadfmi.controller_fmus import build_controller_fmus
+    from quadfmi.controller_fmus import DEFAULT_VARIANT, build_controller_fmus
     from quadfmi.ssp import build_ssp_archives
 
     out = Path(out_dir)
     fmu_dir = out / "fmus"
     fmu_dir.mkdir(parents=True, exist_ok=True)
     artefacts = [build_plant_fmu(fmu_dir, force=force, verbose=verbose)]
-    artefacts += build_controller_fmus(fmu_dir, force=force, verbose=verbose)
+    artefacts += build_controller_fmus(fmu_dir, force=force, verbose=verbose,
+                                       variant=controllers or DEFAULT_VARIANT)
     artefacts += build_ssp_archives(out / "ssp", fmu_dir, force=force, verbose=verbose)
     return {path.name: path for path in artefacts}

@@ -1,6 +1,6 @@
 """Command line: a thin layer over the library functions.
 
-    quadfmi build [--out DIR] [--force]
+    quadfmi build [--out DIR] [--force] [--controllers native|python]
     quadfmi run SSP [--parameter-set NAME] [--stop-time T] [--step H] [--out DIR]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
 """
@@ -18,7 +18,7 @@ class UserError(Exception):
 def _cmd_build(args: argparse.Namespace) -> int:
     from quadfmi.build import build
 
-    for name, path in build(args.out, force=args.force, verbose=True).items():
+    for name, path in build(args.out, force=args.force, verbose=True, controllers=args.controllers).items():
         print(f"{name}: {path}")
     return 0
 
@@ -42,6 +42,8 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="build the FMUs and SSP archives")
     p.add_argument("--out", default="build", help="output folder (default: build)")
     p.add_argument("--force", action="store_true", help="rebuild everything")
+    p.add_argument("--controllers", choices=("native", "python"), default=None,
+                   help="controller FMUs generated from the laws to C (native, default) or pythonfmu FMUs (python)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
