@@ -30,7 +30,16 @@ def plant_fmu_only() -> Path:
 
 @pytest.fixture(scope="session")
 def controller_fmus() -> dict[str, Path]:
-    """The three controller FMUs built by their own builder alone, by file name."""
+    """The three controller FMUs (the default, native variant) built by their own builder alone,
+    by file name."""
     from quadfmi.controller_fmus import build_controller_fmus
 
     return {p.name: p for p in build_controller_fmus(BUILD_DIR / "fmus")}
+
+
+@pytest.fixture(scope="session")
+def python_controller_fmus() -> dict[str, Path]:
+    """The three pythonfmu controller FMUs (``quadfmi build --controllers python``), by file name."""
+    from quadfmi.controller_fmus import build_controller_fmus
+
+    return {p.name: p for p in build_controller_fmus(BUILD_DIR / "python" / "fmus", variant="python")}

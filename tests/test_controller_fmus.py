@@ -1,4 +1,9 @@
-"""The three controller FMUs through fmpy: model descriptions, semantics, parameter errors, bundling."""
+"""The three controller FMUs through fmpy: model descriptions, semantics, parameter errors, bundling.
+
+Every shared behaviour runs against both variants (``native``: generated from the laws to C over
+the shared FMI layer, the default; ``python``: pythonfmu). Where the native FMUs are stricter the
+expectation says so: a non-finite input is refused at fmi2SetReal, not at the next doStep.
+"""
 
 import math
 import struct
@@ -42,9 +47,20 @@ def bits(values):
     return [struct.pack("<d", v) for v in values]
 
 
+@pytest.fixture(params=["native", "python"])
+def variant(request):
+    return request.param
+
+
+@pytest.fixture
+def variant_fmus(request, variant):
+    """The controller FMUs of one variant, by file name."""
+    return request.getfixturevalue({"native": "controller_fmus", "python": "python_controller_fmus"}[variant])
+
+
 @pytest.mark.parametrize("name", EXPECTED)
-def test_model_description(controller_fmus, name):
-    path = controller_fmus[name]
+def test_model_description(variant_fmus, name):
+    path = variant_fmus[name]
     assert validate_fmu(str(path)) == []
     inst = FMUInstance(path, "md")
     try:
@@ -62,8 +78,8 @@ def test_model_description(controller_fmus, name):
 
 
 @pytest.mark.parametrize("name", EXPECTED)
-def test_fmu_bundles_the_laws(controller_fmus, name):
-    with zipfile.ZipFile(controller_fmus[name]) as z:
+def test_fmu_bundles_the_laws(python_controller_fmus, name):
+    with zipfile.ZipFile(python_controller_fmus[name]) as z:
         names = set(z.namelist())
     for module in ("__init__", "reference", "flatness", "attitude", "tracking", "supervisor", "params"):
         assert f"resources/quadfmi_laws/{module}.py" in names
@@ -71,13 +87,13 @@ def test_fmu_bundles_the_laws(controller_fmus, name):
     assert "binaries/linux64/pythonfmu-export.so" in names      # behind the status shim
 
 
-def test_fmus_run_without_the_quadfmi_package(controller_fmus, tmp_path):
+def test_fmus_run_without_the_quadfmi_package(variant_fmus, tmp_path):
     """In a fresh interpreter where ``import quadfmi`` fails, the FMUs still load and step."""
     code = f"""
 import sys
 sys.modules['quadfmi'] = None            # any import of quadfmi raises ImportError
 from fmpy import simulate_fmu
-for p in {[str(p) for p in controller_fmus.values()]!r}:
+for p in {[str(p) for p in variant_fmus.values()]!r}:
     r = simulate_fmu(p, stop_time=0.01, step_size=0.001)
     assert len(r) > 0
 print('ok')
@@ -87,9 +103,9 @@ print('ok')
     assert res.returncode == 0 and "ok" in res.stdout, res.stderr
 
 
-def test_reference_fmu_semantics(controller_fmus):
+def test_reference_fmu_semantics(variant_fmus):
     """After init: the reference at the start time; after doStep(t, h): at t (held over the step)."""
-    path = controller_fmus["FormationReference.fmu"]
+    path = variant_fmus["FormationReference.fmu"]
     outs = REF + ["eta"]
     pp = PathParameters(path=FIGURE_EIGHT, radius=6.0, omega=0.5, phase=0.3)
     inst = FMUInstance(path, "ref", start_time=2.0, integer=dict(path=FIGURE_EIGHT),
@@ -109,8 +125,8 @@ def test_reference_fmu_semantics(controller_fmus):
         inst.free()
 
 
-def test_tracking_controller_fmu_is_the_law(controller_fmus):
-    path = controller_fmus["TrackingController.fmu"]
+def test_tracking_controller_fmu_is_the_law(variant_fmus):
+    path = variant_fmus["TrackingController.fmu"]
     state = [12.0, 2.0, -4.5, 0.3, -0.2, 0.1, 0.05, -0.04, 0.01, 0.2, -0.1, 0.05]
     ref = list(slot_reference(PathParameters(), 0.0, -1.0, 1.0)[:15])
     gains = dict(zip(GAINS, [1.1, 0.9, 1.2, 0.8, 1.3, 0.7, 0.9, 1.1, 1.2, 0.8, 2.1, 0.95]))
@@ -143,8 +159,8 @@ def supervisor_inputs(dist, command):
                     state + command + ad + n1 + n2))
 
 
-def test_supervisor_fmu_passes_through_bitwise_and_evades(controller_fmus):
-    path = controller_fmus["CollisionSupervisor.fmu"]
+def test_supervisor_fmu_passes_through_bitwise_and_evades(variant_fmus):
+    path = variant_fmus["CollisionSupervisor.fmu"]
     command = [9.8100000000000005, -0.0, 5e-324, -1.2345678901234567e-5]   # -0, a denormal
     cmd_out = ["Ub", "Mx", "My", "Mz"]
     inst = FMUInstance(path, "sup", real=supervisor_inputs(3.0, command))
@@ -179,8 +195,8 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(controller_fmus):
             inst.free()
 
 
-def test_instances_do_not_interfere(controller_fmus):
-    path = controller_fmus["TrackingController.fmu"]
+def test_instances_do_not_interfere(variant_fmus):
+    path = variant_fmus["TrackingController.fmu"]
     ref = dict(zip(REF, slot_reference(PathParameters(), 0.0)[:15]))
     a = FMUInstance(path, "a", real={**ref, "x": 11.0, "a1": 2.0})
     b = FMUInstance(path, "b", real={**ref, "x": 11.0})
@@ -224,8 +240,8 @@ BAD = [
 
 
 @pytest.mark.parametrize("fmu, params, needle", BAD, ids=[f"{f.split('.')[0]}-{n}" for f, _, n in BAD])
-def test_bad_parameter_gives_fmi2Error_with_its_message(controller_fmus, fmu, params, needle):
-    inst = FMUInstance(controller_fmus[fmu], "bad", initialize=False, **params)
+def test_bad_parameter_gives_fmi2Error_with_its_message(variant_fmus, fmu, params, needle):
+    inst = FMUInstance(variant_fmus[fmu], "bad", initialize=False, **params)
     try:
         with pytest.raises(FMICallException) as exc:
             inst.fmu.exitInitializationMode()
@@ -247,33 +263,42 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(controller_fmus, fmu, pa
         inst.fmu.freeInstance()
 
 
-def test_rebuild_only_when_sources_change(tmp_path):
-    first = build_controller_fmus(tmp_path / "fmus")
+def test_rebuild_only_when_sources_change(tmp_path, variant):
+    first = build_controller_fmus(tmp_path / "fmus", variant=variant)
     stamps = [p.stat().st_mtime_ns for p in first]
-    again = build_controller_fmus(tmp_path / "fmus")
+    again = build_controller_fmus(tmp_path / "fmus", variant=variant)
     assert again == first and [p.stat().st_mtime_ns for p in again] == stamps
     first[1].unlink()                                    # a missing artefact is rebuilt
-    again = build_controller_fmus(tmp_path / "fmus")
+    again = build_controller_fmus(tmp_path / "fmus", variant=variant)
     assert first[1].exists() and [p.stat().st_mtime_ns for p in (again[0], again[2])] == [stamps[0], stamps[2]]
+    other = "python" if variant == "native" else "native"   # the other variant replaces all three
+    switched = build_controller_fmus(tmp_path / "fmus", variant=other)
+    assert all(p.stat().st_mtime_ns > t for p, t in zip(switched, stamps))
 
 
 @pytest.mark.parametrize("fmu, name", [("TrackingController.fmu", "vx"), ("CollisionSupervisor.fmu", "n2_ay")])
 @pytest.mark.parametrize("value", [math.nan, math.inf])
-def test_non_finite_input_gives_fmi2Error_not_nan(controller_fmus, fmu, name, value):
-    inst = FMUInstance(controller_fmus[fmu], "nan", logging_on=True)
+def test_non_finite_input_gives_fmi2Error_not_nan(variant_fmus, variant, fmu, name, value):
+    inst = FMUInstance(variant_fmus[fmu], "nan", logging_on=True)
     try:
         inst.fmu.doStep(0.0, 0.001)
-        inst.set(real={name: value})
-        with pytest.raises(FMICallException) as exc:
-            inst.fmu.doStep(0.001, 0.001)
+        if variant == "native":          # stricter: refused at fmi2SetReal, naming the variable
+            with pytest.raises(FMICallException) as exc:
+                inst.set(real={name: value})
+            assert any(s == 3 and "non-finite" in m and f'"{name}"' in m for s, c, m in inst.messages)
+            inst.fmu.doStep(0.001, 0.001)                # the value was not applied
+        else:                            # pythonfmu: accepted, refused at the next doStep
+            inst.set(real={name: value})
+            with pytest.raises(FMICallException) as exc:
+                inst.fmu.doStep(0.001, 0.001)
+            assert any(s == 3 and "invalid input" in m and name in m for s, c, m in inst.messages)
         assert exc.value.status == 3
-        assert any(s == 3 and "invalid input" in m and name in m for s, c, m in inst.messages)
         assert all(math.isfinite(v) for v in inst.get(["Ub", "Mx", "My", "Mz"]))   # outputs held
     finally:
         inst.fmu.freeInstance()
 
 
-def test_processes_exit_cleanly(controller_fmus, tmp_path):
+def test_processes_exit_cleanly(variant_fmus, tmp_path):
     """Load, step and free every controller FMU, then exit: no heap corruption at interpreter exit.
 
     pythonfmu's exit-time finalizer corrupted the heap when its library stayed loaded behind the
@@ -282,7 +307,7 @@ def test_processes_exit_cleanly(controller_fmus, tmp_path):
     """
     code = f"""
 from quadfmi.controller_fmus import FMUInstance
-for p in {[str(p) for p in controller_fmus.values()]!r} * 2:
+for p in {[str(p) for p in variant_fmus.values()]!r} * 2:
     inst = FMUInstance(p, "x")
     inst.fmu.doStep(0.0, 0.001)
     inst.free()
@@ -298,26 +323,27 @@ print("ok")
         assert "corrupt" not in res.stderr and "free()" not in res.stderr, res.stderr[-2000:]
 
 
-def test_invalid_calls_give_fmi2Error_and_change_nothing(controller_fmus):
-    inst = FMUInstance(controller_fmus["CollisionSupervisor.fmu"], "calls",
+def test_invalid_calls_give_fmi2Error_and_change_nothing(variant_fmus):
+    inst = FMUInstance(variant_fmus["CollisionSupervisor.fmu"], "calls",
                        real=supervisor_inputs(3.0, [9.81, 0.0, 0.0, 0.0]))
     f, vr = inst.fmu, inst.vr
     try:
         before = inst.get(["Ub", "distance"])
-        cases = [
-            lambda: f.setReal([vr["active"]], [1.0]),               # a Boolean through setReal
-            lambda: f.getReal([vr["enabled"]]),
-            lambda: f.getReal([10_000]),                            # unknown value reference
-            lambda: f.setReal([vr["Ub"]], [1.0]),                   # an output
-            lambda: f.setReal([vr["d_star"]], [3.0]),               # a parameter after initialization
-            lambda: f.setBoolean([vr["enabled"]], [False]),
+        cases = [   # (call, what each variant's message names)
+            (lambda: f.setReal([vr["active"]], [1.0]), ["active"]),       # a Boolean through setReal
+            (lambda: f.getReal([vr["enabled"]]), ["enabled"]),
+            (lambda: f.getReal([10_000]), ["unknown value reference 10000"]),
+            (lambda: f.setReal([vr["Ub"]], [1.0]), ["Ub", "cannot be set"]),     # an output
+            (lambda: f.setReal([vr["d_star"]], [3.0]), ["d_star", "fixed"]),     # a parameter after init
+            (lambda: f.setBoolean([vr["enabled"]], [False]), ["enabled", "fixed"]),
         ]
-        for call in cases:
+        for call, words in cases:
             n = len(inst.messages)
             with pytest.raises(FMICallException) as exc:
                 call()
             assert exc.value.status == 3
-            assert any(s == 3 and "invalid call" in m for s, c, m in inst.messages[n:])
+            errors = [m for s, c, m in inst.messages[n:] if s == 3]
+            assert errors and all(w in errors[0] for w in words), (words, errors)
         f.doStep(0.0, 0.001)                                       # still works, nothing changed
         assert inst.get(["Ub", "distance"]) == before
         assert f.getBoolean([vr["active"]]) == [False]
