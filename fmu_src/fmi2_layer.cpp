@@ -259,6 +259,19 @@ fmi2Status set_discrete(fmi2Component component, const char* fn, VarType type,
     return fmi2OK;
 }
 
+// No model has String variables: only the empty get/set succeeds.
+fmi2Status no_strings(fmi2Component component, const char* fn, std::uint32_t allowed,
+                      const fmi2ValueReference vr[], std::size_t nvr, const void* value) {
+    ENTER(fn, allowed);
+    if (!check_array(c, fn, vr, nvr, value)) return fmi2Error;
+    if (nvr > 0) {
+        logmsg(c, fmi2Error, "%s: unknown value reference %u (%s has no String variables)", fn, vr[0],
+               kModel.identifier);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
 // ---------------------------------------------------------------------------------------------
 // FMU state
 
@@ -300,11 +313,45 @@ const char* check_state(Instance* c, const char* fn, const Header* s, bool own_t
     return nullptr;
 }
 
+// The FMUstate argument of Get/Free/DeSerialize: a pointer to null or to a state of this model.
+bool check_state_slot(Instance* c, const char* fn, fmi2FMUstate* slot) {
+    if (!slot) {
+        logmsg(c, fmi2Error, "%s: null FMUstate pointer", fn);
+        return false;
+    }
+    if (*slot && !header_matches(*static_cast<const Header*>(*slot))) {
+        logmsg(c, fmi2Error, "%s: *FMUstate is not a %s FMU state", fn, kModel.identifier);
+        return false;
+    }
+    return true;
+}
+
 bool state_ok(Instance* c, const char* fn, const Header* s, bool own_type) {
     const char* why = check_state(c, fn, s, own_type);
     if (!why) return true;
     if (why[0]) logmsg(c, fmi2Error, "%s: %s", fn, why);
     return false;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Co-Simulation status getters: each offers one status kind (or none)
+
+constexpr int kNoStatusKind = -1;
+
+template <typename T, typename Get>
+fmi2Status get_status(fmi2Component component, const char* fn, fmi2StatusKind kind, T* value,
+                      int offered, Get get) {
+    ENTER_TYPED(fn, kStepComplete | kStepFailed | kTerminated, fmi2CoSimulation);
+    if (static_cast<int>(kind) != offered) {
+        logmsg(c, fmi2Discard, "%s: status kind %d not available", fn, static_cast<int>(kind));
+        return fmi2Discard;
+    }
+    if (!value) {
+        logmsg(c, fmi2Error, "%s: null value pointer", fn);
+        return fmi2Error;
+    }
+    *value = get(c);
+    return fmi2OK;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -479,14 +526,7 @@ fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 
 fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
                          fmi2String value[]) {
-    ENTER("fmi2GetString", kGetMode);
-    if (!check_array(c, "fmi2GetString", vr, nvr, value)) return fmi2Error;
-    if (nvr > 0) {
-        logmsg(c, fmi2Error, "fmi2GetString: unknown value reference %u (%s has no String variables)",
-               vr[0], kModel.identifier);
-        return fmi2Error;
-    }
-    return fmi2OK;
+    return no_strings(component, "fmi2GetString", kGetMode, vr, nvr, value);
 }
 
 fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
@@ -514,14 +554,8 @@ fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 
 fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
                          const fmi2String value[]) {
-    ENTER("fmi2SetString", kInstantiated | kInitializationMode | kEventMode | kStepComplete);
-    if (!check_array(c, "fmi2SetString", vr, nvr, value)) return fmi2Error;
-    if (nvr > 0) {
-        logmsg(c, fmi2Error, "fmi2SetString: unknown value reference %u (%s has no String variables)",
-               vr[0], kModel.identifier);
-        return fmi2Error;
-    }
-    return fmi2OK;
+    return no_strings(component, "fmi2SetString", kInstantiated | kInitializationMode | kEventMode | kStepComplete,
+                      vr, nvr, value);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -529,19 +563,10 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
 
 fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate* FMUstate) {
     ENTER("fmi2GetFMUstate", kAnyMode);
-    if (!FMUstate) {
-        logmsg(c, fmi2Error, "fmi2GetFMUstate: null FMUstate pointer");
-        return fmi2Error;
-    }
-    Header* saved = static_cast<Header*>(*FMUstate);
+    if (!check_state_slot(c, "fmi2GetFMUstate", FMUstate)) return fmi2Error;
+    Header* saved = *FMUstate ? static_cast<Header*>(*FMUstate) : new_state();
     if (!saved) {
-        saved = new_state();
-        if (!saved) {
-            logmsg(c, fmi2Error, "fmi2GetFMUstate: out of memory");
-            return fmi2Error;
-        }
-    } else if (saved->magic != kMagic || !header_matches(*saved)) {
-        logmsg(c, fmi2Error, "fmi2GetFMUstate: *FMUstate is not a %s FMU state", kModel.identifier);
+        logmsg(c, fmi2Error, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
     std::memcpy(saved, c->state, state_size());
@@ -559,15 +584,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate) {
 
 fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate* FMUstate) {
     ENTER("fmi2FreeFMUstate", kAnyMode);
-    if (!FMUstate) {
-        logmsg(c, fmi2Error, "fmi2FreeFMUstate: null FMUstate pointer");
-        return fmi2Error;
-    }
-    const Header* saved = static_cast<const Header*>(*FMUstate);
-    if (saved && (saved->magic != kMagic || !header_matches(*saved))) {
-        logmsg(c, fmi2Error, "fmi2FreeFMUstate: not a %s FMU state (not freed)", kModel.identifier);
-        return fmi2Error;
-    }
+    if (!check_state_slot(c, "fmi2FreeFMUstate", FMUstate)) return fmi2Error;
     std::free(*FMUstate);
     *FMUstate = nullptr;
     return fmi2OK;
@@ -588,7 +605,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size) {
     ENTER("fmi2SerializeFMUstate", kAnyMode);
     const Header* saved = static_cast<const Header*>(FMUstate);
-    if (!saved || !serializedState || saved->magic != kMagic || !header_matches(*saved)) {
+    if (!saved || !serializedState || !header_matches(*saved)) {
         logmsg(c, fmi2Error, "fmi2SerializeFMUstate: null argument or foreign FMU state");
         return fmi2Error;
     }
@@ -604,10 +621,11 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate FMUstate,
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate* FMUstate) {
     ENTER("fmi2DeSerializeFMUstate", kAnyMode);
-    if (!serializedState || !FMUstate) {
-        logmsg(c, fmi2Error, "fmi2DeSerializeFMUstate: null argument");
+    if (!serializedState) {
+        logmsg(c, fmi2Error, "fmi2DeSerializeFMUstate: null serializedState");
         return fmi2Error;
     }
+    if (!check_state_slot(c, "fmi2DeSerializeFMUstate", FMUstate)) return fmi2Error;
     if (size != state_size()) {
         logmsg(c, fmi2Error, "fmi2DeSerializeFMUstate: %zu bytes is not a %s FMU state (%zu expected)",
                size, kModel.identifier, state_size());
@@ -624,11 +642,6 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte seria
         return fmi2Error;
     }
     Header* saved = static_cast<Header*>(*FMUstate);
-    if (saved && (saved->magic != kMagic || !header_matches(*saved))) {
-        std::free(tmp);
-        logmsg(c, fmi2Error, "fmi2DeSerializeFMUstate: *FMUstate is not a %s FMU state", kModel.identifier);
-        return fmi2Error;
-    }
     if (saved) {
         std::memcpy(saved, tmp, size);
         std::free(tmp);
@@ -806,60 +819,30 @@ fmi2Status fmi2CancelStep(fmi2Component component) {
     return fmi2Error;
 }
 
-constexpr std::uint32_t kStatusMode = kStepComplete | kStepFailed | kTerminated;
-
 fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s, fmi2Status* value) {
-    ENTER_TYPED("fmi2GetStatus", kStatusMode, fmi2CoSimulation);
-    if (!value) {
-        logmsg(c, fmi2Error, "fmi2GetStatus: null value pointer");
-        return fmi2Error;
-    }
-    if (s == fmi2DoStepStatus) {
-        *value = c->state->mode == kStepFailed ? fmi2Discard : fmi2OK;
-        return fmi2OK;
-    }
-    logmsg(c, fmi2Discard, "fmi2GetStatus: status kind %d not available", static_cast<int>(s));
-    return fmi2Discard;
+    return get_status(component, "fmi2GetStatus", s, value, fmi2DoStepStatus,
+                      [](const Instance* c) { return c->state->mode == kStepFailed ? fmi2Discard : fmi2OK; });
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real* value) {
-    ENTER_TYPED("fmi2GetRealStatus", kStatusMode, fmi2CoSimulation);
-    if (!value) {
-        logmsg(c, fmi2Error, "fmi2GetRealStatus: null value pointer");
-        return fmi2Error;
-    }
-    if (s == fmi2LastSuccessfulTime) {
-        *value = c->state->last_successful_time;
-        return fmi2OK;
-    }
-    logmsg(c, fmi2Discard, "fmi2GetRealStatus: status kind %d not available", static_cast<int>(s));
-    return fmi2Discard;
+    return get_status(component, "fmi2GetRealStatus", s, value, fmi2LastSuccessfulTime,
+                      [](const Instance* c) { return c->state->last_successful_time; });
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s, fmi2Integer*) {
-    ENTER_TYPED("fmi2GetIntegerStatus", kStatusMode, fmi2CoSimulation);
-    logmsg(c, fmi2Discard, "fmi2GetIntegerStatus: status kind %d not available", static_cast<int>(s));
-    return fmi2Discard;
+fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s, fmi2Integer* value) {
+    return get_status(component, "fmi2GetIntegerStatus", s, value, kNoStatusKind,
+                      [](const Instance*) { return fmi2Integer{0}; });
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean* value) {
-    ENTER_TYPED("fmi2GetBooleanStatus", kStatusMode, fmi2CoSimulation);
-    if (!value) {
-        logmsg(c, fmi2Error, "fmi2GetBooleanStatus: null value pointer");
-        return fmi2Error;
-    }
-    if (s == fmi2Terminated) {
-        *value = c->state->terminate_requested ? fmi2True : fmi2False;
-        return fmi2OK;
-    }
-    logmsg(c, fmi2Discard, "fmi2GetBooleanStatus: status kind %d not available", static_cast<int>(s));
-    return fmi2Discard;
+    return get_status(component, "fmi2GetBooleanStatus", s, value, fmi2Terminated,
+                      [](const Instance* c) { return c->state->terminate_requested ? fmi2True : fmi2False; });
 }
 
-fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, fmi2String*) {
-    ENTER_TYPED("fmi2GetStringStatus", kStatusMode, fmi2CoSimulation);
-    logmsg(c, fmi2Discard, "fmi2GetStringStatus: status kind %d not available", static_cast<int>(s));
-    return fmi2Discard;
+fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, fmi2String* value) {
+    // fmi2PendingStatus is defined for an asynchronous doStep only: there is none
+    return get_status(component, "fmi2GetStringStatus", s, value, kNoStatusKind,
+                      [](const Instance*) { return fmi2String{nullptr}; });
 }
 
 }  // extern "C"
