@@ -38,8 +38,15 @@ def controller_fmus() -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
-def python_controller_fmus() -> dict[str, Path]:
-    """The three pythonfmu controller FMUs (``quadfmi build --controllers python``), by file name."""
-    from quadfmi.controller_fmus import build_controller_fmus
+def python_artefacts() -> dict[str, Path]:
+    """``quadfmi build --controllers python --out build/python``: the FMUs with the pythonfmu
+    controllers and the SSP archives made of them, by file name."""
+    return build(BUILD_DIR / "python", controllers="python")
 
-    return {p.name: p for p in build_controller_fmus(BUILD_DIR / "python" / "fmus", variant="python")}
+
+@pytest.fixture(scope="session")
+def python_controller_fmus(python_artefacts) -> dict[str, Path]:
+    """The three pythonfmu controller FMUs, by file name."""
+    from quadfmi.controller_fmus import CONTROLLER_FMUS
+
+    return {name: python_artefacts[name] for name in CONTROLLER_FMUS}

@@ -229,11 +229,43 @@ def test_ecos_command_line_chooses_the_parameter_set_by_name(arrowhead, example2
     assert cli["follower2_supervisor.active"].any()
 
 
-def test_native_host_without_libpython_preloaded_fails_loudly(arrowhead, tmp_path):
-    """The pythonfmu FMUs resolve the CPython C API from the host process. A native host that has
-    no libpython in it (``ecos simulate`` without ``LD_PRELOAD``) dies on the first Python call
-    (SIGSEGV): it must fail, never write a result and pass silently. The same command with
-    libpython preloaded succeeds. (50 steps: ecos itself dies of SIGFPE below 10 steps.)"""
+@pytest.fixture(scope="module")
+def python_arrowhead(python_artefacts, tmp_path_factory):
+    """A private copy of the arrowhead archive built with the pythonfmu controllers."""
+    copy = tmp_path_factory.mktemp("interop-python") / "arrowhead.ssp"
+    shutil.copy2(python_artefacts["arrowhead.ssp"], copy)
+    return copy
+
+
+def closest_approach(rows, a: str, b: str) -> tuple[float, float]:
+    """(smallest distance between the plants of quads a and b, the time of it) over the rows."""
+    d = np.sqrt(sum((rows[f"{a}_plant.{v}"] - rows[f"{b}_plant.{v}"]) ** 2 for v in ("x", "y", "z")))
+    k = int(np.argmin(d))
+    return float(d[k]), float(rows["time"][k])
+
+
+def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead):
+    """With the native controllers no FMU embeds Python: ``ecos simulate`` runs Example 1 with no
+    LD_PRELOAD, and its followers collide when the project's master sees them collide. ecos is a
+    Jacobi master: the plant's commands come two steps late (module docstring), which shifts the
+    closest approach by at most those 2 h, plus half a step each for locating the minimum on the
+    two grids."""
+    h, horizon = 0.001, 6.0
+    cli = interop.run_ecos_cli(arrowhead, "example1", horizon, h, preload=False)
+    master = interop.run_master(arrowhead, "example1", horizon, h)
+    d_cli, t_cli = closest_approach(cli, "follower1", "follower2")
+    d_master, t_master = closest_approach(master, "follower1", "follower2")
+    assert d_master < 1.0 and d_cli < 1.0        # the followers collide (paper: at 4.7 s)
+    assert abs(t_cli - t_master) <= 3 * h, (t_cli, t_master)
+
+
+def test_native_host_without_libpython_preloaded_fails_loudly(python_arrowhead, tmp_path):
+    """The pythonfmu FMUs (``--controllers python``) resolve the CPython C API from the host
+    process. A native host that has no libpython in it (``ecos simulate`` without ``LD_PRELOAD``)
+    dies on the first Python call (SIGSEGV): it must fail, never write a result and pass silently.
+    The same command with libpython preloaded succeeds. (50 steps: ecos itself dies of SIGFPE
+    below 10 steps.)"""
+    arrowhead = python_arrowhead
     exe = interop.ecos_executable(tmp_path)
     command = [str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.0505",
                "--stepSize", "0.001", "-l", "warn"]
@@ -260,11 +292,11 @@ PYTHON_FMUS = ("FormationReference.fmu", "TrackingController.fmu", "CollisionSup
 
 
 @pytest.mark.parametrize("name", PYTHON_FMUS)
-def test_pythonfmu_code_needs_only_the_standard_library(artefacts, name, tmp_path):
+def test_pythonfmu_code_needs_only_the_standard_library(python_artefacts, name, tmp_path):
     """What a host's Python must provide: the slave module and everything it imports come from the
     FMU's own ``resources/`` (pythonfmu, quadfmi_laws, quadfmi_fmubase) or the standard library.
     Checked in an isolated interpreter without site-packages (``python -S -I``)."""
-    with zipfile.ZipFile(artefacts[name]) as zf:
+    with zipfile.ZipFile(python_artefacts[name]) as zf:
         zf.extractall(tmp_path)
     resources = tmp_path / "resources"
     module = (resources / "slavemodule.txt").read_text().strip()
