@@ -7,8 +7,10 @@
 // Sampled data: fmi2ExitInitializationMode runs law_check on the parameters (every violated
 // rule is logged, and the instance stays in Initialization Mode) and then law_step at the
 // start time; fmi2DoStep(t, h) computes the outputs from the inputs held at t (law_step at t)
-// and holds them over [t, t + h). A law that returns a non-finite output discards the step and
-// keeps the last good outputs.
+// and holds them over [t, t + h). A law that returns NaN (it failed: 0/0, inf - inf, a function
+// outside its domain) discards the step and keeps the last good outputs. An infinite output is
+// a value, not a failure (the supervisor's distance is +inf when no neighbour slot is enabled);
+// the FMI layer refuses it as an input to any FMU, so it cannot enter another model silently.
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -121,14 +123,14 @@ bool check_rules(const ControllerData& d, const Log& log) {
     return ok;
 }
 
-// The names and values of the non-finite entries of y, for the message.
-void name_non_finite(const double y[], char* out, std::size_t size) {
+// The names of the NaN entries of y, for the message.
+void name_nan(const double y[], char* out, std::size_t size) {
     out[0] = '\0';
     for (int i = 0; i < kNumVariables; ++i) {
         const ControllerVariable& v = kVariables[i];
-        if (v.causality != Causality::Output || std::isfinite(y[v.slot])) continue;
+        if (v.causality != Causality::Output || !std::isnan(y[v.slot])) continue;
         const std::size_t used = std::strlen(out);
-        std::snprintf(out + used, size - used, "%s%s = %g", used ? ", " : "", v.name, y[v.slot]);
+        std::snprintf(out + used, size - used, "%s%s", used ? ", " : "", v.name);
     }
 }
 
@@ -136,6 +138,12 @@ bool all_finite(const double* v, int n) {
     for (int i = 0; i < n; ++i)
         if (!std::isfinite(v[i])) return false;
     return true;
+}
+
+bool any_nan(const double* v, int n) {
+    for (int i = 0; i < n; ++i)
+        if (std::isnan(v[i])) return true;
+    return false;
 }
 
 }  // namespace
@@ -172,10 +180,10 @@ Status model_initialize(void* data, double start_time, const Log& log) {
     ControllerData& d = D(data);
     if (!check_rules(d, log)) return Status::Error;
     double y[kNumOutputs];
-    if (!evaluate_law(d, start_time, y) || !all_finite(y, kNumOutputs)) {
+    if (!evaluate_law(d, start_time, y) || any_nan(y, kNumOutputs)) {
         char names[512];
-        name_non_finite(y, names, sizeof names);
-        log.error("%s: the law gives non-finite outputs at the start time t = %.17g: %s",
+        name_nan(y, names, sizeof names);
+        log.error("%s: the law fails (NaN) at the start time t = %.17g for the outputs %s",
                   log.instance_name(), start_time, names);
         return Status::Error;
     }
@@ -186,10 +194,10 @@ Status model_initialize(void* data, double start_time, const Log& log) {
 Status model_step(void* data, double t, double, double* reached, const Log& log) {
     ControllerData& d = D(data);
     double y[kNumOutputs];
-    if (!evaluate_law(d, t, y) || !all_finite(y, kNumOutputs)) {
+    if (!evaluate_law(d, t, y) || any_nan(y, kNumOutputs)) {
         char names[512];
-        name_non_finite(y, names, sizeof names);
-        log.discard("%s: the law gives non-finite outputs at t = %.17g: %s; step discarded, the "
+        name_nan(y, names, sizeof names);
+        log.discard("%s: the law fails (NaN) at t = %.17g for the outputs %s; step discarded, the "
                     "outputs keep their last values", log.instance_name(), t, names);
         *reached = t;
         return Status::Discard;
@@ -200,9 +208,8 @@ Status model_step(void* data, double t, double, double* reached, const Log& log)
 
 Status model_check_state(const void* data, bool initialized, const Log& log) {
     const ControllerData& d = D(data);
-    if (!all_finite(d.u, kNumInputs) || !all_finite(d.p, kNumParameters) ||
-        !all_finite(d.y, kNumOutputs)) {
-        log.error("crafted FMU state: an input, parameter or output value is not finite");
+    if (!all_finite(d.u, kNumInputs) || !all_finite(d.p, kNumParameters) || any_nan(d.y, kNumOutputs)) {
+        log.error("crafted FMU state: an input or parameter value is not finite, or an output is NaN");
         return Status::Error;
     }
     for (int i = 0; i < kNumVariables; ++i) {

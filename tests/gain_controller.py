@@ -3,8 +3,9 @@ tests of the shared FMI layer and of the native controller build that must not d
 laws: ``GainController``.
 
 Variables (value reference = index): inputs ``u0, u1``; parameters ``k`` (Real, > 0), ``n``
-(Integer, >= 1), ``enabled`` (Boolean); outputs ``y0 = k u0 + t``, ``y1 = n u1 / k`` and
-``active = enabled and u0 > 0`` (Boolean). Rules: ``k > 0``, ``n >= 1``.
+(Integer, >= 1), ``enabled`` (Boolean); outputs ``y0 = k u0 + t``, ``y1 = n sqrt(u1) / k``
+(NaN for u1 < 0: a law that fails) and ``active = enabled and u0 > 0`` (Boolean). Rules:
+``k > 0``, ``n >= 1``.
 
 ``write_gain_controller(out_dir) -> dict[str, Path]`` writes ``GainController_law.c/.h``
 (CasADi's C of ``law_step`` and ``law_check``), ``GainController_table.hpp`` and
@@ -13,6 +14,7 @@ Variables (value reference = index): inputs ``u0, u1``; parameters ``k`` (Real, 
 
 from __future__ import annotations
 
+import math
 import uuid
 from pathlib import Path
 
@@ -34,14 +36,14 @@ GUID = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "quadfmi/tests/" + repr(VARIABLE
 
 def law(t, u0, u1, k, n, enabled):
     """The outputs in Python, for the tests."""
-    return (k * u0 + t, n * u1 / k, 1.0 if enabled and u0 > 0 else 0.0)
+    return (k * u0 + t, n * math.sqrt(u1) / k, 1.0 if enabled and u0 > 0 else 0.0)
 
 
 def _generate_law(out_dir: Path) -> None:
     import casadi as ca
 
     t, u, p = ca.SX.sym("t", 1), ca.SX.sym("u", 2), ca.SX.sym("p", 3)
-    y = ca.vertcat(p[0] * u[0] + t, p[1] * u[1] / p[0], ca.if_else(u[0] > 0, p[2], 0))
+    y = ca.vertcat(p[0] * u[0] + t, p[1] * ca.sqrt(u[1]) / p[0], ca.if_else(u[0] > 0, p[2], 0))
     step = ca.Function("law_step", [t, u, p], [y])
     check = ca.Function("law_check", [p], [ca.vertcat(p[0] <= 0, p[1] < 1)])
     gen = ca.CodeGenerator(f"{MODEL}_law.c", {"with_header": True})

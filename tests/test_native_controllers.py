@@ -97,19 +97,19 @@ def test_no_libpython_in_native_binaries(native_fmu, plant_fmu_only, tmp_path, m
 # GainController: the semantics, each bad call
 
 def test_sampled_data_semantics(gain_fmu):
-    inst = FMUInstance(gain_fmu, "gain", start_time=2.0, real=dict(u0=1.5, u1=-3.0, k=4.0),
+    inst = FMUInstance(gain_fmu, "gain", start_time=2.0, real=dict(u0=1.5, u1=3.0, k=4.0),
                        integer=dict(n=2))
     vr = inst.vr
     try:
-        assert inst.get(["y0", "y1"]) == list(law(2.0, 1.5, -3.0, 4.0, 2, True)[:2])   # at the start time
+        assert inst.get(["y0", "y1"]) == list(law(2.0, 1.5, 3.0, 4.0, 2, True)[:2])   # at the start time
         assert inst.fmu.getBoolean([vr["active"]]) == [True]
         inst.set(real=dict(u0=-1.0))
         inst.fmu.doStep(2.0, 0.5)                        # outputs from the inputs held at t = 2
-        assert inst.get(["y0", "y1"]) == list(law(2.0, -1.0, -3.0, 4.0, 2, True)[:2])
+        assert inst.get(["y0", "y1"]) == list(law(2.0, -1.0, 3.0, 4.0, 2, True)[:2])
         assert inst.fmu.getBoolean([vr["active"]]) == [False]
         assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == 2.5
         inst.fmu.doStep(2.5, 0.5)                        # the FMU is at t + h
-        assert inst.get(["y0"]) == [law(2.5, -1.0, -3.0, 4.0, 2, True)[0]]
+        assert inst.get(["y0"]) == [law(2.5, -1.0, 3.0, 4.0, 2, True)[0]]
         assert inst.fmu.getInteger([vr["n"]]) == [2]
     finally:
         inst.free()
@@ -164,14 +164,19 @@ def test_bad_call_is_refused_and_changes_nothing(gain_fmu, label, action, status
         inst.free()
 
 
-def test_non_finite_law_output_discards_and_keeps_the_last_outputs(gain_fmu):
+def test_failing_law_discards_and_keeps_the_last_outputs(gain_fmu):
+    """A NaN output (here sqrt of a negative u1) discards the step and keeps the last outputs;
+    an infinite one (k u0 overflowing) is a value and passes (the supervisor's distance is +inf
+    with no neighbour enabled)."""
     inst = FMUInstance(gain_fmu, "overflow", real=dict(u0=1.0, u1=1.0, k=4.0))
     try:
+        inst.set(real=dict(u0=1.7e308))
         inst.fmu.doStep(0.0, 0.1)
+        assert inst.get(["y0"]) == [math.inf]
         good = inst.get(["y0", "y1"])
-        inst.set(real=dict(u0=1.7e308))            # k u0 overflows: y0 = inf
+        inst.set(real=dict(u0=1.0, u1=-1.0))
         status, text = call(inst, inst.fmu.doStep, 0.1, 0.1)
-        assert status == DISCARD and "y0 = inf" in text and "y1" not in text, text
+        assert status == DISCARD and "for the outputs y1;" in text and "overflow" in text, text
         assert any(c == "logStatusDiscard" for s, c, _ in inst.messages if s == DISCARD)
         assert inst.get(["y0", "y1"]) == good
         assert inst.fmu.getRealStatus(fmi2LastSuccessfulTime) == pytest.approx(0.1, abs=0.0)

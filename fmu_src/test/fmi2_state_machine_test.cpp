@@ -69,10 +69,18 @@ const std::vector<fmi2Real> kInputValues(kInputs.size(), 0.25);
 const fmi2ValueReference kOutput = select(VarType::Real, false, true).at(0);
 void prepare_step_failure(fmi2Component) {}
 // after initialization: inputs of alternating sign at the edge of the double range, so that the
-// law's differences overflow to a non-finite output
+// law's differences overflow and inf - inf makes a NaN; a supervisor's neighbour inside d*
+// closing at an overflowing speed (its far neighbours take no part in the law)
 void provoke_step_failure(fmi2Component c) {
+    struct Named { const char* name; double value; };
+    const Named close_neighbour[] = {{"x", 0.0}, {"y", 0.0}, {"z", 0.0}, {"n1_x", 1.0}, {"n1_y", 0.0},
+                                     {"n1_z", 0.0}, {"vx", 1.7e308}, {"n1_vx", -1.7e308}};
     std::vector<fmi2Real> v(kInputs.size());
-    for (std::size_t i = 0; i < v.size(); ++i) v[i] = i % 2 ? -1.7e308 : 1.7e308;
+    for (std::size_t i = 0; i < v.size(); ++i) {
+        v[i] = i % 2 ? -1.7e308 : 1.7e308;
+        for (const Named& n : close_neighbour)
+            if (std::strcmp(kVariables[kInputs[i]].name, n.name) == 0) v[i] = n.value;
+    }
     fmi2SetReal(c, kInputs.data(), kInputs.size(), v.data());
 }
 const bool kCanFailStep = !kInputs.empty();
