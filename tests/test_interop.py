@@ -237,26 +237,38 @@ def python_arrowhead(python_artefacts, tmp_path_factory):
     return copy
 
 
-def closest_approach(rows, a: str, b: str) -> tuple[float, float]:
-    """(smallest distance between the plants of quads a and b, the time of it) over the rows."""
+def closest_approach(rows, a: str, b: str, rounding: float = 0.0) -> tuple[float, float, float]:
+    """The closest approach of the plants of quads a and b: (smallest sampled distance, its time
+    refined by the parabola through the three samples around it, the uncertainty of that time).
+
+    A distance error of up to ``rounding`` per sample moves the parabola's vertex by at most
+    ``rounding / (c h)``, ``c`` the parabola's curvature (second difference over h^2)."""
     d = np.sqrt(sum((rows[f"{a}_plant.{v}"] - rows[f"{b}_plant.{v}"]) ** 2 for v in ("x", "y", "z")))
     k = int(np.argmin(d))
-    return float(d[k]), float(rows["time"][k])
+    h = float(rows["time"][k + 1] - rows["time"][k])
+    curvature = (d[k - 1] - 2 * d[k] + d[k + 1]) / h ** 2
+    vertex = float(rows["time"][k]) + 0.5 * h * (d[k - 1] - d[k + 1]) / (curvature * h ** 2)
+    return float(d[k]), vertex, rounding / (curvature * h)
 
 
-def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead):
+def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead, lambda_max):
     """With the native controllers no FMU embeds Python: ``ecos simulate`` runs Example 1 with no
-    LD_PRELOAD, and its followers collide when the project's master sees them collide. ecos is a
-    Jacobi master: the plant's commands come two steps late (module docstring), which shifts the
-    closest approach by at most those 2 h, plus half a step each for locating the minimum on the
-    two grids."""
-    h, horizon = 0.001, 6.0
-    cli = interop.run_ecos_cli(arrowhead, "example1", horizon, h, preload=False)
-    master = interop.run_master(arrowhead, "example1", horizon, h)
-    d_cli, t_cli = closest_approach(cli, "follower1", "follower2")
-    d_master, t_master = closest_approach(master, "follower1", "follower2")
-    assert d_master < 1.0 and d_cli < 1.0        # the followers collide (paper: at 4.7 s)
-    assert abs(t_cli - t_master) <= 3 * h, (t_cli, t_master)
+    LD_PRELOAD, and its followers collide when the project's master sees them collide: the gap
+    between the two collision times is the O(h) gap of a Jacobi master (module docstring), so it
+    halves with the step, ``|r - 2| <= lambda_max h`` for ``r = gap(h) / gap(h/2)``, widened by
+    what ecos's six decimals (2 x 0.5e-6 m on a distance) do to the times."""
+    gaps, uncertainty = {}, {}
+    for h in (0.001, 0.0005):
+        cli = interop.run_ecos_cli(arrowhead, "example1", 6.0, h, preload=False)
+        master = interop.run_master(arrowhead, "example1", 6.0, h)
+        d_cli, t_cli, e_cli = closest_approach(cli, "follower1", "follower2", 2 * ECOS_ROUNDING)
+        d_master, t_master, _ = closest_approach(master, "follower1", "follower2")
+        assert d_master < 0.5 and d_cli < 0.5        # the followers collide (paper: at 4.7 s)
+        assert 4.5 < t_master < 5.0, t_master
+        gaps[h], uncertainty[h] = t_cli - t_master, e_cli
+    r = gaps[0.001] / gaps[0.0005]
+    widen = (uncertainty[0.001] + r * uncertainty[0.0005]) / abs(gaps[0.0005])
+    assert abs(r - 2.0) <= lambda_max * 0.001 + widen, (gaps, r, widen)
 
 
 def test_native_host_without_libpython_preloaded_fails_loudly(python_arrowhead, tmp_path):
