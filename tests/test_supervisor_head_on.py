@@ -50,14 +50,21 @@ class Quad:
         return self.plant.fmu.getReal(self.pv)
 
     def controllers(self, t, h, own, other, init=False):
-        """reference -> controller -> supervisor, at t (Gauss-Seidel); returns the plant command."""
-        if not init:
-            self.ref.fmu.doStep(t, h)
+        """reference -> controller -> supervisor, at t (Gauss-Seidel); returns the plant command.
+
+        Every FMU steps at every t = k h from its own time, as a master steps them (the native
+        FMUs refuse a communication point that is not their time); at t = 0 the step after
+        initialization recomputes the outputs of initialization from the same inputs."""
+        self.ref.fmu.doStep(t, h)
         self.ctl.fmu.setReal(self.cin, own[:12] + self.ref.fmu.getReal(self.rv))
-        self.ctl.fmu.exitInitializationMode() if init else self.ctl.fmu.doStep(t, h)
+        if init:
+            self.ctl.fmu.exitInitializationMode()
+        self.ctl.fmu.doStep(t, h)
         c = self.ctl.fmu.getReal(self.cout)
         self.sup.fmu.setReal(self.sin, own[:12] + c + other[:6] + other[12:15])
-        self.sup.fmu.exitInitializationMode() if init else self.sup.fmu.doStep(t, h)
+        if init:
+            self.sup.fmu.exitInitializationMode()
+        self.sup.fmu.doStep(t, h)
         return self.sup.fmu.getReal(self.sout), self.sup.fmu.getBoolean([self.active])[0]
 
     def free(self):
