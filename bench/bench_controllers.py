@@ -1,13 +1,17 @@
-"""Benchmark: the per-step cost of each controller FMU through fmpy, against a trivial pythonfmu FMU.
+"""Benchmark: the per-step cost of each controller FMU through fmpy, against a trivial pythonfmu FMU
+and against an empty call on the same FMU.
 
 The trivial FMU (one Real input copied to one Real output, a plain pythonfmu ``Fmi2Slave``) is
 built in this run into a temporary folder and timed in the same process, interleaved with the
 controller FMUs, so the ratios hold on a shared, noisy machine even when absolute times drift.
 
-    python bench/bench_controllers.py [--steps 20000] [--repeat 5] [--out build]
+    python bench/bench_controllers.py [--steps 20000] [--repeat 5] [--out build] [--controllers native|python]
 
-For each FMU it reports the median over ``--repeat`` runs of
+``--controllers`` picks the variant (``quadfmi build --controllers``; default native). For each
+FMU it reports the median over ``--repeat`` runs of
 
+* ``empty``: an ``fmi2GetReal`` of no variables through fmpy's ctypes function (the call
+  overhead of this FMU: what a doStep costs beyond it is the FMU's own work);
 * ``doStep``: one ``fmi2DoStep`` call (h = 1 ms);
 * ``step``: what a master pays per communication step: one batched ``setReal`` of all
   inputs, ``doStep``, one batched ``getReal`` of all outputs, through fmpy's ``FMU2Slave``
@@ -15,7 +19,7 @@ For each FMU it reports the median over ``--repeat`` runs of
 * ``raw step``: the same three calls on fmpy's ctypes functions with preallocated arrays (what
   a master that batches value references can do);
 
-in microseconds and as ratios to the trivial FMU's.  The inputs are those of a quad converging
+in microseconds and as ratios to the trivial FMU's (``doStep`` also to ``empty``).  The inputs are those of a quad converging
 to the paper's follower-1 slot (the supervisor is timed once inactive and once active, with a
 neighbour inside ``d*``).
 """
@@ -35,7 +39,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from quadfmi.build import PROJECT_DIR
-from quadfmi.controller_fmus import build_controller_fmus
+from quadfmi.controller_fmus import DEFAULT_VARIANT, VARIANTS, build_controller_fmus
 from quadfmi.laws import PathParameters, slot_reference, tracking_law
 
 TRIVIAL_SOURCE = '''
@@ -91,15 +95,17 @@ class Instance:
         self.values = [float((inputs or {}).get(names[vr], 0.0)) for vr in self.inputs]
         self.fmu.setReal(self.inputs, self.values)
         self.fmu.exitInitializationMode()
+        self.k = 0          # communication steps taken: each doStep starts at the FMU's own time
 
     def time(self, steps: int, h: float = 1e-3):
         fmu, ins, outs, vals = self.fmu, self.inputs, self.outputs, self.values
+        k0 = self.k
         t0 = time.perf_counter()
-        for k in range(steps):
+        for k in range(k0, k0 + steps):
             fmu.doStep(k * h, h)
         t_do = (time.perf_counter() - t0) / steps
         t0 = time.perf_counter()
-        for k in range(steps):
+        for k in range(k0 + steps, k0 + 2 * steps):
             fmu.setReal(ins, vals)
             fmu.doStep(k * h, h)
             fmu.getReal(outs)
@@ -112,12 +118,17 @@ class Instance:
         set_, do_, get_, comp = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal, fmu.component
         nin, nout = len(ins), len(outs)
         t0 = time.perf_counter()
-        for k in range(steps):
+        for k in range(k0 + 2 * steps, k0 + 3 * steps):
             set_(comp, cin, nin, cval)
             do_(comp, k * h, h, 1)
             get_(comp, cout, nout, oval)
         t_raw = (time.perf_counter() - t0) / steps
-        return t_do, t_step, t_raw
+        self.k = k0 + 3 * steps
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            get_(comp, cout, 0, oval)
+        t_empty = (time.perf_counter() - t0) / steps
+        return t_empty, t_do, t_step, t_raw
 
     def free(self):
         self.fmu.terminate()
@@ -129,9 +140,11 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--out", default=str(PROJECT_DIR / "build"))
+    ap.add_argument("--controllers", choices=VARIANTS, default=DEFAULT_VARIANT)
     args = ap.parse_args(argv)
 
-    fmus = {p.name: p for p in build_controller_fmus(Path(args.out) / "fmus")}
+    out = Path(args.out) if args.controllers == DEFAULT_VARIANT else Path(args.out) / args.controllers
+    fmus = {p.name: p for p in build_controller_fmus(out / "fmus", variant=args.controllers)}
     ref = slot_reference(PathParameters(), 0.0, -1.0, 1.0)
     state = dict(zip(STATE, (12.0, 2.0, -5.0, 0.1, -0.2, 0.0, 0.02, -0.03, 0.0, 0.1, 0.05, 0.0)))
     refs = dict(zip(REF, ref[:15]))
@@ -171,15 +184,17 @@ def main(argv=None) -> int:
         fig.fmu.setInteger([vr["path"]], [2])
         fig.fmu.setReal([vr["offset_x"], vr["offset_y"]], [-1.0, 1.0])
         fig.fmu.exitInitializationMode()
+        fig.k = 0
 
         sup = instances["CollisionSupervisor, active"]
         active_vr = read_model_description(fmus["CollisionSupervisor.fmu"])
         active_vr = {v.name: v.valueReference for v in active_vr.modelVariables}["active"]
         sup.fmu.doStep(0.0, 1e-3)
+        sup.k = 1
         if not sup.fmu.getBoolean([active_vr])[0]:
             print("warning: the 'active' supervisor case is not active", file=sys.stderr)
 
-        samples = {name: ([], [], []) for name in cases}
+        samples = {name: ([], [], [], []) for name in cases}
         for _ in range(args.repeat):
             for name, inst in instances.items():     # interleaved: drift hits all alike
                 for series, value in zip(samples[name], inst.time(args.steps)):
@@ -189,14 +204,17 @@ def main(argv=None) -> int:
 
     med = {name: tuple(statistics.median(x) for x in series) for name, series in samples.items()}
     base = med["Trivial (1 in -> 1 out)"]
-    print(f"python {sys.version.split()[0]}, {args.steps} steps x {args.repeat} repeats, h = 1 ms, medians")
-    print(f"{'FMU':34s} {'in/out':>6s} {'doStep us':>9s} {'ratio':>5s} {'step us':>8s} {'ratio':>5s} "
-          f"{'raw step us':>11s} {'ratio':>5s}")
-    for name, times in med.items():
+    print(f"{args.controllers} controllers, python {sys.version.split()[0]}, {args.steps} steps x "
+          f"{args.repeat} repeats, h = 1 ms, medians; ratios to the trivial pythonfmu FMU")
+    print(f"{'FMU':34s} {'in/out':>6s} {'empty us':>8s} {'doStep us':>9s} {'/empty':>6s} {'ratio':>5s} "
+          f"{'step us':>8s} {'ratio':>5s} {'raw step us':>11s} {'ratio':>5s}")
+    for name, (empty, t_do, t_step, t_raw) in med.items():
         inst = instances[name]
         io = f"{len(inst.inputs)}/{len(inst.outputs)}"
-        cols = " ".join(f"{t * 1e6:{w}.2f} {t / b:5.2f}" for t, b, w in zip(times, base, (9, 8, 11)))
-        print(f"{name:34s} {io:>6s} {cols}")
+        _, b_do, b_step, b_raw = base
+        print(f"{name:34s} {io:>6s} {empty * 1e6:8.2f} {t_do * 1e6:9.2f} {t_do / empty:6.2f} "
+              f"{t_do / b_do:5.2f} {t_step * 1e6:8.2f} {t_step / b_step:5.2f} {t_raw * 1e6:11.2f} "
+              f"{t_raw / b_raw:5.2f}")
     return 0
 
 
