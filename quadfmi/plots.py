@@ -1,6 +1,13 @@
-"""Figures of a formation run, after the paper's Figs. 4-8 (matplotlib, no screen needed)."""
+"""Figures of a formation run, after the paper's Figs. 4-8 (matplotlib, no screen needed).
+
+Every figure's title names the system and the parameter set it shows. Legends stand outside the
+axes, so they cover no trajectory and no start marker; the figures use matplotlib's constrained
+layout, so axis labels never overlap tick labels.
+"""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import matplotlib
 
@@ -12,6 +19,10 @@ from quadfmi.run import positions, quad_names  # noqa: E402
 
 #: Line width of the stretches where a quad's supervisor is active (Figs. 6).
 ACTIVE_LINEWIDTH = 4.0
+#: Marker of the closest approach of a colliding pair (in the top view and the distance plot).
+COLLISION_MARKER = "X"
+#: Grey of the intervals during which a supervisor is active (Fig. 8).
+ACTIVE_GREY = "0.8"
 
 
 def _mask(time: np.ndarray, intervals) -> np.ndarray:
@@ -21,74 +32,196 @@ def _mask(time: np.ndarray, intervals) -> np.ndarray:
     return mask
 
 
-def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list]) -> plt.Figure:
-    """Top view of the trajectories (Figs. 4 and 6); supervisor-active stretches drawn thick."""
-    fig, ax = plt.subplots(figsize=(7, 6))
+def figure_title(what: str, system: str | None = None, parameter_set: str | None = None) -> str:
+    """``"<system> [<parameter set>]: <what>"``, leaving out the names that are not given."""
+    names = " ".join(n for n in (system, f"[{parameter_set}]" if parameter_set else None) if n)
+    return f"{names}: {what}" if names else what
+
+
+def _legend_outside(ax: plt.Axes) -> None:
+    """The legend below the axes (and their x label): it can cover no data."""
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=2, fontsize="small")
+
+
+def _collision_label(pair: dict) -> str:
+    return (f"collision {pair['a']}-{pair['b']}: {pair['min_distance']:.3f} m "
+            f"at t = {pair['t_min']:.2f} s")
+
+
+def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list], *,
+             system: str | None = None, parameter_set: str | None = None,
+             collisions: list[dict] = ()) -> plt.Figure:
+    """Top view of the trajectories (Figs. 4 and 6).
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        The master's structured result (``time``, ``<quad>_plant.x`` ...).
+    quads : list of str
+        Quad names, the leader first (its reference is drawn as the leader path).
+    activations : dict
+        ``{quad: [[t_on, t_off], ...]}``: stretches drawn thick (supervisor active).
+    system, parameter_set : str, optional
+        Named in the title.
+    collisions : list of dict
+        Pairs as in ``summary.json`` (``a, b, min_distance, t_min``): each one's closest
+        approach is marked with :data:`COLLISION_MARKER` midway between the two quads.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = plt.subplots(figsize=(7, 7.5), layout="constrained")
     time = result["time"]
     ax.plot(result[f"{quads[0]}_reference.x_ref"], result[f"{quads[0]}_reference.y_ref"],
             ":", color="0.6", label="leader path")
+    any_active = False
     for quad in quads:
         x, y = result[f"{quad}_plant.x"], result[f"{quad}_plant.y"]
         (line,) = ax.plot(x, y, label=quad)
-        ax.plot(x[0], y[0], "o", color=line.get_color())
+        ax.plot(x[0], y[0], "o", color=line.get_color(), gid=f"{quad} start")
         active = _mask(time, activations.get(quad, []))
         if active.any():
+            any_active = True
             ax.plot(np.where(active, x, np.nan), np.where(active, y, np.nan), color=line.get_color(),
                     linewidth=ACTIVE_LINEWIDTH, solid_capstyle="butt", label=f"{quad} evading")
+    for pair in collisions:
+        i = int(np.argmin(np.abs(time - pair["t_min"])))
+        midpoint = 0.5 * (positions(result, pair["a"])[i] + positions(result, pair["b"])[i])
+        ax.plot(midpoint[0], midpoint[1], COLLISION_MARKER, color="red", markersize=12,
+                markeredgecolor="k", label=_collision_label(pair))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title("Top view (thick: collision avoidance active)")
+    what = "top view, dots at the start" + (" (thick: collision avoidance active)" if any_active else "")
+    ax.set_title(figure_title(what, system, parameter_set))
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(loc="best", fontsize="small")
+    _legend_outside(ax)
     ax.grid(True, alpha=0.3)
     return fig
 
 
-def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str, float]) -> plt.Figure:
-    """Distance of each watched pair against time with the ``d*`` line (Figs. 5 and 7)."""
-    fig, ax = plt.subplots(figsize=(7, 4))
+def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str, float], *,
+              system: str | None = None, parameter_set: str | None = None,
+              collisions: list[dict] = (), supervisors_off: frozenset = frozenset()) -> plt.Figure:
+    """Distance of each watched pair against time with the ``d*`` line (Figs. 5 and 7).
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        The master's structured result.
+    pairs : list of (str, str)
+        ``(quad, neighbour)`` pairs to draw.
+    d_star : dict
+        ``{quad: d*}`` of the supervisors watching; one dashed line per distinct value.
+    system, parameter_set : str, optional
+        Named in the title.
+    collisions : list of dict
+        Colliding pairs as in ``summary.json``; the closest approach of each drawn one is marked.
+    supervisors_off : frozenset of str
+        Quads whose supervisor is disabled: a ``d*`` line only they have says so in its label.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = plt.subplots(figsize=(7, 5), layout="constrained")
     time = result["time"]
     for quad, other in pairs:
         d = np.linalg.norm(positions(result, quad) - positions(result, other), axis=1)
         ax.plot(time, d, label=f"d({quad}, {other})")
     for value in sorted(set(d_star.values())):
-        ax.axhline(value, color="k", linestyle="--", label=f"d* = {value:g} m")
+        off = all(q in supervisors_off for q, v in d_star.items() if v == value)
+        ax.axhline(value, color="k", linestyle="--",
+                   label=f"d* = {value:g} m" + (" (supervisor off)" if off else ""))
+    drawn = {frozenset(p) for p in pairs}
+    for pair in collisions:
+        if frozenset((pair["a"], pair["b"])) in drawn:
+            ax.plot(pair["t_min"], pair["min_distance"], COLLISION_MARKER, color="red", markersize=12,
+                    markeredgecolor="k", clip_on=False, label=_collision_label(pair))
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title("Distance between watched pairs")
+    ax.set_title(figure_title("distance between watched pairs", system, parameter_set))
     ax.set_ylim(bottom=0.0)
-    ax.legend(loc="best", fontsize="small")
+    _legend_outside(ax)
     ax.grid(True, alpha=0.3)
     return fig
 
 
-def controls(result: np.ndarray, quad: str, intervals: list) -> plt.Figure:
-    """Thrust and torques applied to ``quad`` with its supervisor's active intervals in grey (Fig. 8)."""
-    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(7, 8))
+def controls(result: np.ndarray, quad: str, intervals: list, *, system: str | None = None,
+             parameter_set: str | None = None) -> plt.Figure:
+    """Thrust and torques applied to ``quad``, its supervisor's active intervals in grey (Fig. 8).
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        The master's structured result (``<quad>_supervisor.Ub`` ...).
+    quad : str
+        The quad.
+    intervals : list
+        ``[[t_on, t_off], ...]`` of its supervisor, shaded grey.
+    system, parameter_set : str, optional
+        Named in the title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(7, 8), layout="constrained")
     time = result["time"]
     for ax, (name, unit) in zip(axes, (("Ub", "N"), ("Mx", "N m"), ("My", "N m"), ("Mz", "N m"))):
         ax.plot(time, result[f"{quad}_supervisor.{name}"], color="C0")
         for t_on, t_off in intervals:
-            ax.axvspan(t_on, t_off, color="0.8", zorder=0)
+            ax.axvspan(t_on, t_off, color=ACTIVE_GREY, zorder=0)
         ax.set_ylabel(f"{name} [{unit}]")
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(f"{quad}: control signals (grey: collision avoidance active)")
+    fig.align_ylabels(axes)
+    what = f"{quad}: control signals" + (" (grey: collision avoidance active)" if intervals else "")
+    axes[0].set_title(figure_title(what, system, parameter_set))
     axes[-1].set_xlabel("t [s]")
     return fig
 
 
-def formation_figures(result: np.ndarray, summary: dict, parameters: dict) -> dict[str, plt.Figure]:
-    """All figures of a run, by file name."""
+def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, system: str | None = None,
+                      parameter_set: str | None = None) -> dict[str, plt.Figure]:
+    """All figures of a run, by file name.
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        The master's structured result.
+    summary : dict
+        The run's summary (``pairs``, ``supervisors``, ``watched_pairs``; ``ssp`` and
+        ``parameter_set`` name the system and the set unless given below).
+    parameters : dict
+        The applied parameter set, ``{"component.variable": value}``.
+    system : str, optional
+        System name for the titles (default: the stem of ``summary["ssp"]``).
+    parameter_set : str, optional
+        Parameter-set name for the titles (default: ``summary["parameter_set"]``).
+
+    Returns
+    -------
+    dict
+        ``{"top_view.png": Figure, "distances.png": ..., "controls_<quad>.png": ...}``.
+    """
+    if system is None and summary.get("ssp"):
+        system = Path(summary["ssp"]).stem
+    if parameter_set is None:
+        parameter_set = summary.get("parameter_set")
+    names = {"system": system, "parameter_set": parameter_set}
     quads = quad_names(result)
     activations = {s["quad"]: s["activations"] for s in summary["supervisors"]}
+    collisions = [p for p in summary["pairs"] if p.get("collision")]
     pairs = [tuple(p) for p in summary["watched_pairs"]]
     d_star = {q: parameters.get(f"{q}_supervisor.d_star") for q, _ in pairs
               if f"{q}_supervisor.d_star" in parameters}
-    figures = {"top_view.png": top_view(result, quads, activations)}
+    off = frozenset(q for q in d_star if not parameters.get(f"{q}_supervisor.enabled", True))
+    figures = {"top_view.png": top_view(result, quads, activations, collisions=collisions, **names)}
     if pairs:
-        figures["distances.png"] = distances(result, pairs, d_star)
+        figures["distances.png"] = distances(result, pairs, d_star, collisions=collisions,
+                                             supervisors_off=off, **names)
     for quad in sorted({q for q, _ in pairs}, key=quads.index):
-        figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []))
+        figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []), **names)
     return figures
 
 

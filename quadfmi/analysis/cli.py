@@ -121,7 +121,7 @@ def stability_cli(args) -> int:
                     print(f"co-simulation at h = {run['step']:.4g} s (spectral radius {run['rho']:.3f}): {run['outcome']}")
                 result["cosimulation"]["step_runs"] = [
                     {k: run[k] for k in ("step", "rho", "outcome")} for run in responses.get("step_runs", [])]
-        files = write_figures(result, out_dir, case["gains"], case["plant"], responses, prefix)
+        files = write_figures(result, out_dir, case["gains"], case["plant"], responses, prefix, label=case["label"])
         print("figures: " + ", ".join(str(f) for f in files))
         print()
         all_stable &= result["stable"]

@@ -243,7 +243,9 @@ def step_runs(fmus: Mapping[str, Path], gains: Mapping[str, Any] | None, plant: 
     -------
     list of dict
         ``step, rho, time, cosim`` (max absolute deviation per step), ``linear`` (same, predicted),
-        ``outcome`` (``"bounded"``, ``"growing"`` or the failure message).
+        ``cosim_states`` (12, N) and ``linear_states`` (12, n_steps + 1) the deviations per state
+        (SI units: m, m/s, rad, rad/s), ``outcome`` (``"bounded"``, ``"growing"`` or the failure
+        message).
     """
     from quadfmi.analysis import sampled as sd
 
@@ -261,11 +263,12 @@ def step_runs(fmus: Mapping[str, Path], gains: Mapping[str, Any] | None, plant: 
                 runs.append((h, exc.partial, f"diverged: {exc}"))
     for h, run, outcome in runs:
         rho = sd.spectral_radius(cl["A"], cl["B"], cl["K"], h)
-        lin = np.abs(sd.sampled_linear_response(cl["A"], cl["B"], cl["K"], h, x0, n_steps)).max(axis=0)
-        dev = run["state"].copy()
-        dev[0:6] -= run["reference"][0:6]
-        dev = np.abs(dev).max(axis=0)
+        lin_states = sd.sampled_linear_response(cl["A"], cl["B"], cl["K"], h, x0, n_steps)
+        dev_states = run["state"].copy()
+        dev_states[0:6] -= run["reference"][0:6]
+        dev, lin = np.abs(dev_states).max(axis=0), np.abs(lin_states).max(axis=0)
         if outcome is None:
             outcome = "bounded" if dev[-1] <= dev[0] else "growing"
-        out.append({"step": h, "rho": rho, "time": run["time"], "cosim": dev, "linear": lin, "outcome": outcome})
+        out.append({"step": h, "rho": rho, "time": run["time"], "cosim": dev, "linear": lin,
+                    "cosim_states": dev_states, "linear_states": lin_states, "outcome": outcome})
     return out

@@ -118,38 +118,47 @@ def format_report(result: Mapping[str, Any], label: str = "") -> str:
     return "\n".join(lines)
 
 
-def write_figures(result: Mapping[str, Any], out_dir: Path | str, gains: Mapping[str, Any] | None = None,
-                  plant: Mapping[str, Any] | None = None, responses: Mapping[str, Any] | None = None,
-                  prefix: str = "") -> list[Path]:
-    """Pole map, spectral radius against ``h`` and (given ``responses``) linear vs co-simulation.
+#: Rows of the linear-vs-co-simulation figure: (state indices, quantity, unit).
+RESPONSE_ROWS = (((0, 1, 2), "position error e1", "m"), ((3, 4, 5), "velocity error e2", "m/s"),
+                 ((6, 7), "attitude error mu1", "rad"))
+#: Panels of the step-runs figure: (state indices of the plant-state deviation, quantity, unit).
+STEP_RUN_PANELS = ((slice(0, 3), "max |position - reference|", "m"),
+                   (slice(6, 9), "max |Euler angle|", "rad"))
+
+
+def stability_figures(result: Mapping[str, Any], gains: Mapping[str, Any] | None = None,
+                      plant: Mapping[str, Any] | None = None, responses: Mapping[str, Any] | None = None,
+                      label: str = "") -> dict[str, Any]:
+    """Pole map, spectral radius against ``h`` and (given ``responses``) the co-simulation checks.
 
     Parameters
     ----------
     result : mapping
         :func:`analyse`'s result.
-    out_dir : path
-        Folder for the PNG files (created).
     gains, plant : mapping, optional
         As :func:`analyse` (needed to recompute the spectral-radius curve).
     responses : mapping, optional
-        From :func:`quadfmi.analysis.cosim.compare_linear_and_cosimulation`.
-    prefix : str
-        File-name prefix (e.g. the quad's name).
+        From :func:`quadfmi.analysis.cosim.compare_linear_and_cosimulation`, with the runs of
+        :func:`quadfmi.analysis.cosim.step_runs` under ``"step_runs"``.
+    label : str
+        What was analysed (system, parameter set, quads), put in front of every title.
 
     Returns
     -------
-    list of Path
-        The files written.
+    dict
+        matplotlib figures by file name: ``poles.png``, ``spectral_radius.png`` and, with
+        ``responses``, ``linear_vs_cosim.png`` (eq. 13's initial response against the FMUs) and
+        ``step_runs.png`` (co-simulations around the largest stable step).
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    files = []
-    # pole map
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    def title(what: str) -> str:
+        return f"{label}: {what}" if label else what
+
+    figures = {}
+    fig, ax = plt.subplots(figsize=(6, 4.5), layout="constrained")
     p = np.array(result["eq13"]["poles"])
     q = np.array(result["sampled"]["continuous_poles"])
     ax.plot(q[:, 0], q[:, 1], "o", mfc="none", ms=11, label="plant (3) + law, A + BK")
@@ -157,14 +166,11 @@ def write_figures(result: Mapping[str, Any], out_dir: Path | str, gains: Mapping
     ax.axvline(0, color="k", lw=0.8)
     ax.set_xlabel("Re s [1/s]")
     ax.set_ylabel("Im s [1/s]")
-    ax.set_title(f"Poles: {result['verdict']}")
+    ax.set_title(title(f"poles, {result['verdict']}"), fontsize=10)
     ax.grid(True, alpha=0.4)
     ax.legend()
-    files.append(out / f"{prefix}poles.png")
-    fig.tight_layout()
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
-    # spectral radius vs h
+    figures["poles.png"] = fig
+
     k = make_gains(**dict(gains or {}))
     pk = dict(k)
     if plant:
@@ -173,55 +179,86 @@ def write_figures(result: Mapping[str, Any], out_dir: Path | str, gains: Mapping
     h_max = result["sampled"]["largest_stable_step"]
     hs = np.geomspace(1e-3, max(2.0 * h_max, 1.0) if math.isfinite(h_max) else 5.0, 300)
     rho = [sd.spectral_radius(cl["A"], cl["B"], cl["K"], h) for h in hs]
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, ax = plt.subplots(figsize=(6, 4.5), layout="constrained")
     ax.semilogx(hs, rho)
     ax.axhline(1.0, color="k", lw=0.8)
     if math.isfinite(h_max) and h_max > 0:
         ax.axvline(h_max, color="r", ls="--", label=f"largest stable h = {h_max:.4g} s")
         ax.legend()
     ax.set_xlabel("communication step h [s]")
-    ax.set_ylabel("spectral radius of Ad + Bd K")
+    ax.set_ylabel("spectral radius of Ad + Bd K [-]")
     ax.set_ylim(0, min(3.0, max(rho) * 1.05))
     ax.grid(True, which="both", alpha=0.4)
-    ax.set_title("Sampled-data closed loop (zero-order hold)")
-    files.append(out / f"{prefix}spectral_radius.png")
-    fig.tight_layout()
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
+    ax.set_title(title("sampled-data closed loop (zero-order hold)"), fontsize=10)
+    figures["spectral_radius.png"] = fig
+
     if responses is not None:
-        fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+        fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, layout="constrained")
         t_lin, t_co = np.asarray(responses["t_linear"]), np.asarray(responses["t_cosim"])
-        for ax, rows, unit in zip(axes, [(0, 1, 2), (3, 4, 5), (6, 7)], ["m", "m/s", "rad"]):
+        for ax, (rows, quantity, unit) in zip(axes, RESPONSE_ROWS):
             for i in rows:
                 name = ed.STATE_NAMES[i]
                 line, = ax.plot(t_co, responses["cosim"][i], lw=2.5, alpha=0.5, label=f"{name} co-sim")
                 ax.plot(t_lin, responses["linear"][i], "--", color=line.get_color(), label=f"{name} linear")
-            ax.set_ylabel(unit)
+            ax.set_ylabel(f"{quantity} [{unit}]")
             ax.grid(True, alpha=0.4)
             ax.legend(ncol=2, fontsize=7)
         axes[-1].set_xlabel("t [s]")
-        axes[0].set_title(f"Linear (13) vs co-simulated FMUs, h = {responses['step']:g} s, "
-                          f"max deviation {100 * responses['relative_deviation']:.2f}% of peak", fontsize=10)
-        files.append(out / f"{prefix}linear_vs_cosim.png")
-        fig.tight_layout()
-        fig.savefig(files[-1], dpi=120)
-        plt.close(fig)
+        fig.align_ylabels(axes)
+        axes[0].set_title(title(f"linear (13) vs co-simulated FMUs, h = {responses['step']:g} s, "
+                                f"max deviation {100 * responses['relative_deviation']:.2f}% of peak"),
+                          fontsize=9)
+        figures["linear_vs_cosim.png"] = fig
+
     if responses is not None and responses.get("step_runs"):
-        fig, ax = plt.subplots(figsize=(6, 4.5))
-        for run in responses["step_runs"]:
-            line, = ax.semilogy(run["time"], run["cosim"], lw=2.5, alpha=0.5,
-                                label=f"co-sim h = {run['step']:.4g} s ({run['outcome'].split(':')[0]})")
-            ax.semilogy(np.arange(len(run["linear"])) * run["step"], run["linear"], "--", color=line.get_color(),
-                        label=f"ZOH prediction, rho = {run['rho']:.3f}")
-        top = max(float(np.max(run["cosim"])) for run in responses["step_runs"])
-        ax.set_ylim(top=10 * top)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("max |plant state - reference|")
-        ax.grid(True, which="both", alpha=0.4)
-        ax.legend(fontsize=8)
-        ax.set_title(f"Around the largest stable step h* = {h_max:.4g} s", fontsize=10)
-        files.append(out / f"{prefix}step_runs.png")
-        fig.tight_layout()
+        runs = responses["step_runs"]
+        fig, axes = plt.subplots(2, 1, figsize=(7, 7), sharex=True, layout="constrained")
+        for ax, (rows, quantity, unit) in zip(axes, STEP_RUN_PANELS):
+            for run in runs:
+                line, = ax.semilogy(run["time"], np.abs(run["cosim_states"][rows]).max(axis=0), lw=2.5,
+                                    alpha=0.5, label=f"co-sim h = {run['step']:.4g} s ({run['outcome'].split(':')[0]})")
+                ax.semilogy(np.arange(run["linear_states"].shape[1]) * run["step"],
+                            np.abs(run["linear_states"][rows]).max(axis=0), "--", color=line.get_color(),
+                            label=f"ZOH prediction, rho = {run['rho']:.3f}")
+            deviations = np.concatenate([np.abs(run["cosim_states"][rows]).ravel() for run in runs])
+            ax.set_ylim(0.5 * deviations[deviations > 0].min(), 10 * deviations.max())
+            ax.set_ylabel(f"{quantity} [{unit}]")
+            ax.grid(True, which="both", alpha=0.4)
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xlabel("t [s]")
+        axes[-1].set_xlim(0.0, max(float(run["time"][-1]) for run in runs))
+        fig.align_ylabels(axes)
+        axes[0].set_title(title(f"around the largest stable step h* = {h_max:.4g} s"), fontsize=10)
+        figures["step_runs.png"] = fig
+    return figures
+
+
+def write_figures(result: Mapping[str, Any], out_dir: Path | str, gains: Mapping[str, Any] | None = None,
+                  plant: Mapping[str, Any] | None = None, responses: Mapping[str, Any] | None = None,
+                  prefix: str = "", label: str = "") -> list[Path]:
+    """Write :func:`stability_figures` as PNG files.
+
+    Parameters
+    ----------
+    result, gains, plant, responses, label
+        As :func:`stability_figures`.
+    out_dir : path
+        Folder for the PNG files (created).
+    prefix : str
+        File-name prefix (e.g. the quad's name).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    for name, fig in stability_figures(result, gains, plant, responses, label).items():
+        files.append(out / f"{prefix}{name}")
         fig.savefig(files[-1], dpi=120)
         plt.close(fig)
     return files
