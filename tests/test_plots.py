@@ -1,0 +1,242 @@
+"""The figures as matplotlib objects: titles, markers, captions, legend and label placement.
+
+The formation figures are drawn from real co-simulations of the paper's Examples 1 and 2 (the
+same horizons as ``tests/test_cosimulation.py``), the stability figures from the analysis of
+the paper's gains and the co-simulated one-quad system.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.transforms import Bbox
+
+from quadfmi import plots
+from quadfmi.master import read_parameter_set, read_system, simulate
+from quadfmi.run import COLLISION_DISTANCE, positions, summarize, watched_pairs
+
+HORIZONS = {"example1": 6.0, "example2": 12.0}  # s: past the collision / past both evasions
+
+
+@pytest.fixture(scope="module", params=sorted(HORIZONS))
+def run(request, artefacts):
+    """``(set name, result, summary, parameters)`` of one example, the summary made as run.py does."""
+    archive = artefacts["arrowhead.ssp"]
+    set_name = request.param
+    ssd = read_system(archive)
+    parameters = read_parameter_set(archive, set_name, ssd=ssd)
+    result = simulate(archive, parameter_set=set_name, stop_time=HORIZONS[set_name])
+    summary = {"ssp": str(archive), "parameter_set": set_name, **summarize(result),
+               "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)]}
+    return set_name, result, summary, parameters
+
+
+@pytest.fixture(scope="module")
+def figures(run):
+    set_name, result, summary, parameters = run
+    drawn = plots.formation_figures(result, summary, parameters)
+    for figure in drawn.values():
+        figure.canvas.draw()
+    yield set_name, result, summary, drawn
+    for figure in drawn.values():
+        plots.close(figure)
+
+
+def _marker_box(ax, line) -> Bbox:
+    """Display-space box of a one-point marker line (its marker size is in points)."""
+    x, y = ax.transData.transform((line.get_xdata()[0], line.get_ydata()[0]))
+    half = 0.5 * line.get_markersize() * ax.figure.dpi / 72.0
+    return Bbox.from_extents(x - half, y - half, x + half, y + half)
+
+
+def start_markers_under_legend(ax) -> list[str]:
+    """The start markers (``gid`` ``"<quad> start"``) that the axes' legend covers."""
+    renderer = ax.figure.canvas.get_renderer()
+    legend = ax.get_legend().get_window_extent(renderer)
+    return [line.get_gid() for line in ax.get_lines()
+            if (line.get_gid() or "").endswith(" start") and legend.overlaps(_marker_box(ax, line))]
+
+
+def label_clashes(ax) -> list[str]:
+    """What is wrong with the axes' x and y labels: overlapping a tick label, or cut off by the figure edge."""
+    figure = ax.figure
+    renderer = figure.canvas.get_renderer()
+    clashes = []
+    for axis, ticks in ((ax.xaxis, ax.get_xticklabels()), (ax.yaxis, ax.get_yticklabels())):
+        label = axis.label
+        if not label.get_visible() or not label.get_text():
+            continue
+        box = label.get_window_extent(renderer)
+        clashes += [f"{label.get_text()!r} overlaps tick {tick.get_text()!r}" for tick in ticks
+                    if tick.get_visible() and tick.get_text() and box.overlaps(tick.get_window_extent(renderer))]
+        if not figure.bbox.containsx(box.x0) or not figure.bbox.containsy(box.y0) \
+                or not figure.bbox.containsx(box.x1) or not figure.bbox.containsy(box.y1):
+            clashes.append(f"{label.get_text()!r} cut off by the figure edge")
+    return clashes
+
+
+def _collision_markers(ax):
+    return [line for line in ax.get_lines() if line.get_marker() == plots.COLLISION_MARKER]
+
+
+# ------------------------------------------------------------------------------------ formation
+
+def test_titles_name_the_system_and_the_parameter_set(figures, run):
+    set_name, result, summary, drawn = figures
+    assert set(drawn) == {"top_view.png", "distances.png", "controls_follower2.png"}
+    for name, figure in drawn.items():
+        assert figure.axes[0].get_title().startswith(f"arrowhead [{set_name}]: "), name
+    _, _, _, parameters = run
+    named = plots.formation_figures(result, summary, parameters, system="my system", parameter_set="my set")
+    try:
+        for name, figure in named.items():
+            assert figure.axes[0].get_title().startswith("my system [my set]: "), name
+    finally:
+        for figure in named.values():
+            plots.close(figure)
+
+
+def test_collision_point_is_marked_only_where_a_pair_collided(figures):
+    """Example 1: the followers' closest approach, found here from the positions, is marked in the
+    top view midway between them and in the distance plot at (t_min, d_min). Example 2: none."""
+    set_name, result, summary, drawn = figures
+    d = np.linalg.norm(positions(result, "follower1") - positions(result, "follower2"), axis=1)
+    i = int(np.argmin(d))
+    top, dist = drawn["top_view.png"].axes[0], drawn["distances.png"].axes[0]
+    if set_name == "example2":
+        assert d[i] > COLLISION_DISTANCE
+        assert _collision_markers(top) == [] and _collision_markers(dist) == []
+        return
+    assert d[i] < COLLISION_DISTANCE
+    (marker,) = _collision_markers(top)
+    midpoint = 0.5 * (positions(result, "follower1")[i] + positions(result, "follower2")[i])
+    assert (marker.get_xdata()[0], marker.get_ydata()[0]) == pytest.approx(tuple(midpoint[:2]), abs=1e-12)
+    (marker,) = _collision_markers(dist)
+    assert (marker.get_xdata()[0], marker.get_ydata()[0]) == pytest.approx((result["time"][i], d[i]), abs=1e-12)
+    assert f"{d[i]:.3f} m" in marker.get_label()
+
+
+def test_active_captions_and_highlights_appear_only_when_a_supervisor_was_active(figures):
+    set_name, result, summary, drawn = figures
+    activations = next(s for s in summary["supervisors"] if s["quad"] == "follower2")["activations"]
+    top = drawn["top_view.png"].axes[0]
+    thick = [line.get_label() for line in top.get_lines() if line.get_linewidth() == plots.ACTIVE_LINEWIDTH]
+    controls = drawn["controls_follower2.png"].axes
+    grey = [[p for p in ax.patches if p.get_facecolor()[:3] == pytest.approx((0.8, 0.8, 0.8))] for ax in controls]
+    if set_name == "example1":
+        assert activations == []
+        assert "thick" not in top.get_title() and thick == []
+        assert "grey" not in controls[0].get_title() and all(g == [] for g in grey)
+    else:
+        assert len(activations) == 2
+        assert "thick: collision avoidance active" in top.get_title() and thick == ["follower2 evading"]
+        assert "grey: collision avoidance active" in controls[0].get_title()
+        assert all(len(g) == len(activations) for g in grey)
+
+
+def test_d_star_line_says_when_the_supervisor_is_off(figures):
+    set_name, _, _, drawn = figures
+    labels = [line.get_label() for line in drawn["distances.png"].axes[0].get_lines()]
+    expected = "d* = 1.5 m (supervisor off)" if set_name == "example1" else "d* = 1.5 m"
+    assert expected in labels
+
+
+def test_no_legend_covers_a_start_marker_or_any_data(figures):
+    """Every legend lies outside its axes; in particular none covers a quad's start marker."""
+    _, _, _, drawn = figures
+    renderer = drawn["top_view.png"].canvas.get_renderer()
+    top = drawn["top_view.png"].axes[0]
+    starts = [line.get_gid() for line in top.get_lines() if (line.get_gid() or "").endswith(" start")]
+    assert starts == ["leader start", "follower1 start", "follower2 start"]
+    assert start_markers_under_legend(top) == []
+    for name, figure in drawn.items():
+        for ax in figure.axes:
+            if ax.get_legend() is not None:
+                legend = ax.get_legend().get_window_extent(renderer)
+                assert not legend.overlaps(ax.get_window_extent(renderer)), name
+
+
+def test_the_start_marker_check_sees_a_covering_legend(figures):
+    """The other direction: a legend placed on the leader's start marker is found."""
+    _, _, _, drawn = figures
+    ax = drawn["top_view.png"].axes[0]
+    leader = next(line for line in ax.get_lines() if line.get_gid() == "leader start")
+    at = ax.transAxes.inverted().transform(ax.transData.transform((leader.get_xdata()[0], leader.get_ydata()[0])))
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles, labels, loc="center", bbox_to_anchor=tuple(at), bbox_transform=ax.transAxes)
+    ax.figure.canvas.draw()
+    try:
+        assert "leader start" in start_markers_under_legend(ax)
+    finally:
+        plots._legend_outside(ax)
+        ax.figure.canvas.draw()
+
+
+def test_axis_labels_clear_their_ticks_and_the_figure_edge(figures):
+    """The Mz label (and every other) overlaps none of its tick labels and is not cut off."""
+    _, _, _, drawn = figures
+    for name, figure in drawn.items():
+        for ax in figure.axes:
+            assert label_clashes(ax) == [], name
+
+
+def test_the_label_check_sees_a_label_on_its_ticks(figures):
+    _, _, _, drawn = figures
+    ax = drawn["controls_follower2.png"].axes[-1]
+    assert ax.get_ylabel() == "Mz [N m]"
+    x, y = ax.yaxis.label.get_position()
+    ax.yaxis.set_label_coords(-0.03, 0.5)  # onto the tick labels, left of the spine
+    ax.figure.canvas.draw()
+    try:
+        assert any("overlaps tick" in c for c in label_clashes(ax))
+    finally:
+        ax.figure.align_ylabels(ax.figure.axes)
+        ax.figure.canvas.draw()
+
+
+# ------------------------------------------------------------------------------------ stability
+
+@pytest.fixture(scope="module")
+def stability_figures(artefacts):
+    """The figures of ``quadfmi stability`` for the paper's gains, with the co-simulation checks."""
+    from quadfmi.analysis import cosim
+    from quadfmi.analysis.report import analyse, stability_figures
+
+    result = analyse(roa_directions=0)
+    responses = cosim.compare_linear_and_cosimulation(artefacts)
+    responses["step_runs"] = cosim.step_runs(artefacts, None, None, result["sampled"]["largest_stable_step"])
+    drawn = stability_figures(result, responses=responses, label="paper's gains")
+    for figure in drawn.values():
+        figure.canvas.draw()
+    yield responses, drawn
+    for figure in drawn.values():
+        plots.close(figure)
+
+
+def test_stability_figures_label_every_axis_with_its_unit(stability_figures):
+    _, drawn = stability_figures
+    assert set(drawn) == {"poles.png", "spectral_radius.png", "linear_vs_cosim.png", "step_runs.png"}
+    for name, figure in drawn.items():
+        assert figure.axes[0].get_title().startswith("paper's gains: "), name
+        for ax in figure.axes:
+            for label in (ax.get_xlabel(), ax.get_ylabel()):
+                if label:
+                    assert label.endswith("]") and "[" in label, (name, label)
+            assert label_clashes(ax) == [], name
+    assert [ax.get_ylabel() for ax in drawn["step_runs.png"].axes] == [
+        "max |position - reference| [m]", "max |Euler angle| [rad]"]
+
+
+def test_step_runs_figure_plots_the_position_and_angle_deviations(stability_figures):
+    """The step-response panels show, per run, the largest position deviation in m and the largest
+    Euler angle in rad of the co-simulated plant, recomputed here from the run's state arrays."""
+    responses, drawn = stability_figures
+    position_ax, angle_ax = drawn["step_runs.png"].axes
+    for ax, rows in ((position_ax, slice(0, 3)), (angle_ax, slice(6, 9))):
+        cosim_lines = [line for line in ax.get_lines() if line.get_label().startswith("co-sim")]
+        assert len(cosim_lines) == len(responses["step_runs"])
+        for line, run in zip(cosim_lines, responses["step_runs"]):
+            np.testing.assert_array_equal(line.get_ydata(), np.abs(run["cosim_states"][rows]).max(axis=0))
+    # the bounded run ends below its start in m, the diverging one far above
+    bounded, diverged = (line.get_ydata() for line in position_ax.get_lines() if line.get_label().startswith("co-sim"))
+    assert bounded[-1] < bounded[0] and diverged[-1] > 10 * diverged[0]
