@@ -34,7 +34,6 @@ import time as _time
 import warnings
 import zipfile
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 from typing import Callable
 
@@ -42,10 +41,12 @@ import numpy as np
 from lxml import etree
 
 from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2True
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy.fmi1 import calloc, free
 from fmpy.ssp.ssd import Component, read_ssd, read_ssv
+
+from quadfmi.steploop import LoopFailure, StepLoop
 
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _SSD_NS = {
@@ -478,70 +479,33 @@ def _signal_table(instances, order, edges, cut):
 def _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats):
     n = len(columns)
     current = table[n:]
-    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
-    base = table.ctypes.data
-    plans = []
-    for inst in order:
-        f = inst.fmu._functions
-        c = inst.fmu.component
-        n_in, n_real, n_bool = len(inst.real_inputs), len(inst.real_outputs), len(inst.bool_outputs)
-        in_buffer = np.zeros(n_in)
-        bool_buffer = np.zeros(n_bool, dtype=np.int32)
-        gather = partial(table.take, inst.sources, out=in_buffer) if n_in else None
-        set_args = (c, _vr_array(inst.real_inputs), n_in, in_buffer.ctypes.data_as(double_p)) if n_in else None
-        # Real outputs land directly in the signal table; Booleans through a small buffer
-        get_args = (c, _vr_array(inst.real_outputs), n_real, ctypes.cast(base + 8 * (n + inst.slot), double_p))
-        bool_slot = inst.slot + n_real
-        bool_args = (c, _vr_array(inst.bool_outputs), n_bool, bool_buffer.ctypes.data_as(int_p)) if n_bool else None
-        plans.append((inst, c, gather, f["fmi2SetReal"], set_args, f["fmi2DoStep"], f["fmi2GetReal"], get_args,
-                      f["fmi2GetBoolean"], bool_args, bool_buffer, slice(bool_slot, bool_slot + n_bool)))
+    clock = _time.perf_counter
 
     def fail(status, inst, function, t):
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
         raise SimulationError(f"component {inst.name}: {function} returned {label} at t = {t:.6g} s"
                               f"{log.tail(inst.name)}")
 
-    clock = _time.perf_counter
-    fmu_time = 0.0
+    def call(inst, function, t, *args):
+        if (status := inst.fmu._functions[function](inst.fmu.component, *args)) > 1:
+            fail(status, inst, function, t)
 
-    def exchange(plan, t, do_step):
-        """Inputs in, one step (or the end of initialization), outputs out, for one FMU."""
-        nonlocal fmu_time
-        inst, c, gather, set_real, set_args, do_step_f, get_real, get_args, get_bool, bool_args, bool_buffer, \
-            bool_slice = plan
-        if gather is not None:
-            gather()
-        t0 = clock()
-        if set_args is not None and (status := set_real(*set_args)) > 1:
-            fail(status, inst, "fmi2SetReal", t)
-        if do_step:
-            if (status := do_step_f(c, t, step, fmi2True)) > 1:
-                fail(status, inst, "fmi2DoStep", t)
-        elif (status := inst.fmu._functions["fmi2ExitInitializationMode"](c)) > 1:
-            fail(status, inst, "fmi2ExitInitializationMode", t)
-        if get_args[2] and (status := get_real(*get_args)) > 1:
-            fail(status, inst, "fmi2GetReal", t)
-        if bool_args is not None:
-            if (status := get_bool(*bool_args)) > 1:
-                fail(status, inst, "fmi2GetBoolean", t)
-            current[bool_slice] = bool_buffer
-        fmu_time += clock() - t0
+    def get_outputs(inst, t):
+        """Real outputs straight into the current half of the table, Booleans as 0.0 / 1.0."""
+        n_real, n_bool = len(inst.real_outputs), len(inst.bool_outputs)
+        if n_real:
+            call(inst, "fmi2GetReal", t, _vr_array(inst.real_outputs), n_real,
+                 current[inst.slot:].ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        if n_bool:
+            values = (ctypes.c_int * n_bool)()
+            call(inst, "fmi2GetBoolean", t, _vr_array(inst.bool_outputs), n_bool, values)
+            current[inst.slot + n_real:inst.slot + n_real + n_bool] = list(values)
 
     def not_finite(column_index, t):
         column = columns[int(column_index)]
         component = column.partition(".")[0]
         raise SimulationError(f"component {component}: output {column} is not finite at t = {t:.6g} s"
                               f"{log.tail(component)}")
-
-    def check_finite(t):
-        """A NaN anywhere, or an infinity in an output that was finite at the start (an output
-        may declare "none" by +inf from the start: a supervisor's distance when it watches none)."""
-        finite = np.isfinite(current)
-        if np.count_nonzero(finite) < n_finite:
-            not_finite(np.flatnonzero(~finite & finite_at_start)[0], t)
-        nan = np.isnan(current[not_finite_at_start])
-        if nan.any():
-            not_finite(not_finite_at_start[np.flatnonzero(nan)[0]], t)
 
     # Initialization: every FMU enters initialization mode, outputs that depend on no input are
     # read, then in step order each FMU gets its inputs, leaves initialization mode and reports.
@@ -551,24 +515,25 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         except Exception as exc:
             raise SimulationError(f"component {inst.name}: fmi2EnterInitializationMode failed"
                                   f"{log.tail(inst.name)}") from exc
-    for plan in plans:
-        get_args = plan[7]
-        if get_args[2] and (status := plan[6](*get_args)) > 1:
-            fail(status, plan[0], "fmi2GetReal", start)
+    for inst in order:
+        get_outputs(inst, start)
     table[:n] = current
-    for plan in plans:
-        exchange(plan, start, do_step=False)
+    for inst in order:
+        if inst.real_inputs:
+            values = table.take(inst.sources)
+            call(inst, "fmi2SetReal", start, _vr_array(inst.real_inputs), len(inst.real_inputs),
+                 values.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        call(inst, "fmi2ExitInitializationMode", start)
+        get_outputs(inst, start)
     if np.isnan(current).any():
         not_finite(np.flatnonzero(np.isnan(current))[0], start)
+    # an output may declare "none" by +inf from the start (a supervisor's distance when it
+    # watches none); any other infinity, and any NaN, stops the run
     finite_at_start = np.isfinite(current)
-    not_finite_at_start = np.flatnonzero(~finite_at_start)
-    n_finite = int(np.count_nonzero(finite_at_start))
 
     n_rows = n_steps // every + 1
     records = np.empty((n_rows, n))
     records[0] = current
-    row = 1
-    report_every = max(1, n_steps // 100)
     bool_columns = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
 
     def structured(rows: int) -> np.ndarray:
@@ -580,25 +545,34 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
             result[name] = records[:rows, i]
         return result
 
-    fmu_time = 0.0
+    loop = StepLoop(order, table, finite_at_start, start, step, every)
+    row = 1
+    chunk = max(every, 256 // every * every)   # grown towards ~20 ms of work per chunk
     wall0 = clock()
+    k = 0
     try:
-        for k in range(n_steps):
-            t = start + k * step
-            table[:n] = current
-            for plan in plans:
-                exchange(plan, t, True)
-            check_finite(t + step)
-            if (k + 1) % every == 0:
-                records[row] = current
-                row += 1
-            if progress is not None and (k + 1) % report_every == 0:
-                progress((k + 1) / n_steps)
+        while k < n_steps:
+            k_end = min(n_steps, k + chunk)
+            c0 = clock()
+            try:
+                row += loop.run(k, k_end, records[row:])
+            except LoopFailure as failure:
+                row += failure.rows
+                t = start + (failure.step + 1) * step
+                inst = order[failure.plan]
+                if failure.function == "output check":
+                    not_finite(failure.column, t)
+                fail(failure.status, inst, failure.function, start + failure.step * step)
+            if clock() - c0 < 0.01 and chunk < 1 << 20:
+                chunk *= 2
+            k = k_end
+            if progress is not None:
+                progress(k / n_steps)
     except SimulationError as exc:
         exc.partial = structured(row)
         raise
     wall = clock() - wall0
     if stats is not None:
-        stats.update(wall_time=wall, fmu_time=fmu_time, steps=n_steps, step=step,
+        stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=n_steps, step=step,
                      order=[inst.name for inst in order])
     return structured(n_rows)

@@ -1,0 +1,141 @@
+/* The master's step loop, compiled: steps a chunk of communication steps over FMUs that fmpy
+ * loaded, instantiated and initialized (quadfmi/steploop.py builds this file with CMake and
+ * loads it with ctypes).
+ *
+ * Semantics (design.md, "Co-simulation semantics"; quadfmi/master.py):
+ *   step k runs at t_k = start + k h (integer step counting);
+ *   the signal table holds every output twice: table[0..n) as it was at t_k, table[n..2n) the
+ *   current values; a component's inputs are gathered from either half by index (fresh values
+ *   from components that stepped before it in the Gauss-Seidel order and have direct
+ *   feedthrough, values at t_k otherwise);
+ *   per component in order: fmi2SetReal (all Real inputs, one call), fmi2DoStep(t_k, h),
+ *   fmi2GetReal (all Real outputs, one call, straight into the table), fmi2GetBoolean (one call);
+ *   its outputs are then checked at once: a NaN, or an infinity in a column that was finite at
+ *   the start, stops the loop naming that component (the one that produced the value);
+ *   after the step, every `every`-th step's current values are copied to the records.
+ *
+ * No global state: everything lives in the caller's arrays.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+#include <time.h>
+
+typedef int (*set_real_fn)(void *, const unsigned *, size_t, const double *);
+typedef int (*do_step_fn)(void *, double, double, int);
+typedef int (*get_real_fn)(void *, const unsigned *, size_t, double *);
+typedef int (*get_boolean_fn)(void *, const unsigned *, size_t, int *);
+
+/* One component in step order; all arrays are owned by the caller. */
+typedef struct {
+    void *component;
+    set_real_fn set_real;
+    do_step_fn do_step;
+    get_real_fn get_real;
+    get_boolean_fn get_boolean;
+    long n_inputs;            /* Real inputs */
+    const unsigned *input_vrs;
+    const long *input_sources; /* index into table[0..2n) */
+    double *input_buffer;
+    long n_reals;             /* Real outputs, stored at table[n + first_column ...] */
+    const unsigned *real_vrs;
+    long n_booleans;          /* Boolean outputs, stored after the Real ones as 0.0 / 1.0 */
+    const unsigned *boolean_vrs;
+    int *boolean_buffer;
+    long first_column;
+} Plan;
+
+/* Where and why a chunk stopped early. */
+typedef struct {
+    long step;      /* k of the failing step */
+    long plan;      /* index into the plans */
+    int function;   /* FN_* below */
+    int status;     /* the FMI status returned */
+    long column;    /* for FN_NOT_FINITE: the column */
+} Failure;
+
+enum { FN_SET_REAL = 1, FN_DO_STEP = 2, FN_GET_REAL = 3, FN_GET_BOOLEAN = 4, FN_NOT_FINITE = 5,
+       FN_RECORDS_FULL = 6 };
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Steps k = k_begin .. k_end - 1. Returns the number of record rows written, or -1 on a
+ * failure (described in *failure; rows written before it are in *rows_done).
+ * finite_at_start[c] is 1 for columns that must stay finite (any NaN always fails).
+ * fmu_seconds (n_plans entries, or NULL) accumulates the time spent inside each component's
+ * FMI calls. */
+long quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_columns,
+                       const unsigned char *finite_at_start, double start, double step,
+                       long k_begin, long k_end, long every, double *records, long max_rows,
+                       long *rows_done, double *fmu_seconds, Failure *failure) {
+    double *current = table + n_columns;
+    long rows = 0;
+    *rows_done = 0;
+    for (long k = k_begin; k < k_end; ++k) {
+        const double t = start + (double)k * step;
+        memcpy(table, current, sizeof(double) * (size_t)n_columns);
+        for (long i = 0; i < n_plans; ++i) {
+            const Plan *p = &plans[i];
+            for (long j = 0; j < p->n_inputs; ++j) p->input_buffer[j] = table[p->input_sources[j]];
+            const double t0 = fmu_seconds ? now() : 0.0;
+            int status = 0, function = 0;
+            if (p->n_inputs > 0 &&
+                (status = p->set_real(p->component, p->input_vrs, (size_t)p->n_inputs, p->input_buffer)) > 1)
+                function = FN_SET_REAL;
+            else if ((status = p->do_step(p->component, t, step, 1)) > 1)
+                function = FN_DO_STEP;
+            else if (p->n_reals > 0 &&
+                     (status = p->get_real(p->component, p->real_vrs, (size_t)p->n_reals,
+                                           current + p->first_column)) > 1)
+                function = FN_GET_REAL;
+            else if (p->n_booleans > 0 &&
+                     (status = p->get_boolean(p->component, p->boolean_vrs, (size_t)p->n_booleans,
+                                              p->boolean_buffer)) > 1)
+                function = FN_GET_BOOLEAN;
+            if (fmu_seconds) fmu_seconds[i] += now() - t0;
+            if (function) {
+                failure->step = k;
+                failure->plan = i;
+                failure->function = function;
+                failure->status = status;
+                failure->column = -1;
+                *rows_done = rows;
+                return -1;
+            }
+            double *out = current + p->first_column;
+            for (long j = 0; j < p->n_booleans; ++j)
+                out[p->n_reals + j] = p->boolean_buffer[j] ? 1.0 : 0.0;
+            for (long j = 0; j < p->n_reals; ++j) {
+                const double v = out[j];
+                if (isnan(v) || (isinf(v) && finite_at_start[p->first_column + j])) {
+                    failure->step = k;
+                    failure->plan = i;
+                    failure->function = FN_NOT_FINITE;
+                    failure->status = 0;
+                    failure->column = p->first_column + j;
+                    *rows_done = rows;
+                    return -1;
+                }
+            }
+        }
+        if ((k + 1) % every == 0) {
+            if (rows == max_rows) { /* the caller sizes the chunk to its records: never here */
+                failure->step = k;
+                failure->plan = -1;
+                failure->function = FN_RECORDS_FULL;
+                failure->status = 0;
+                failure->column = -1;
+                *rows_done = rows;
+                return -1;
+            }
+            memcpy(records + rows * n_columns, current, sizeof(double) * (size_t)n_columns);
+            ++rows;
+        }
+    }
+    *rows_done = rows;
+    return rows;
+}

@@ -1,0 +1,216 @@
+"""The master's compiled step loop: ``quadfmi/native/steploop.c`` built with CMake, loaded with ctypes.
+
+fmpy reads, extracts, loads, instantiates and initializes the FMUs (:mod:`quadfmi.master`);
+this module hands the loaded FMI function pointers, value references and signal-table indices
+to C, which steps a chunk of communication steps without returning to Python. Between chunks
+the master reports progress, lets Ctrl-C through and passes the recorded rows on.
+
+Why C over ctypes and not a JIT: the loop is 100 lines of plain C99 with no dependency, built by
+the same CMake toolchain as the FMUs; a JIT (numba, cffi's API mode) would add a heavy
+dependency for the same machine code, and the FMI calls are foreign function pointers either
+way.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import shutil
+import subprocess
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from quadfmi.build import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+
+SOURCE_DIR = Path(__file__).resolve().parent / "native"
+LIBRARY_NAME = "libquadfmi_steploop.so"
+
+#: the ``function`` codes of a :class:`Failure`, as FMI function names
+FUNCTION_NAMES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal", 4: "fmi2GetBoolean",
+                  5: "output check", 6: "records buffer"}
+NOT_FINITE = 5
+
+_double_p = ctypes.POINTER(ctypes.c_double)
+_uint_p = ctypes.POINTER(ctypes.c_uint)
+_long_p = ctypes.POINTER(ctypes.c_long)
+_int_p = ctypes.POINTER(ctypes.c_int)
+
+
+class Plan(ctypes.Structure):
+    """One component in step order (``Plan`` of steploop.c)."""
+
+    _fields_ = [("component", ctypes.c_void_p),
+                ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("get_real", ctypes.c_void_p), ("get_boolean", ctypes.c_void_p),
+                ("n_inputs", ctypes.c_long), ("input_vrs", _uint_p), ("input_sources", _long_p),
+                ("input_buffer", _double_p),
+                ("n_reals", ctypes.c_long), ("real_vrs", _uint_p),
+                ("n_booleans", ctypes.c_long), ("boolean_vrs", _uint_p), ("boolean_buffer", _int_p),
+                ("first_column", ctypes.c_long)]
+
+
+class Failure(ctypes.Structure):
+    """Where and why a chunk stopped (``Failure`` of steploop.c)."""
+
+    _fields_ = [("step", ctypes.c_long), ("plan", ctypes.c_long), ("function", ctypes.c_int),
+                ("status", ctypes.c_int), ("column", ctypes.c_long)]
+
+
+class StepLoopBuildError(RuntimeError):
+    """CMake could not configure or compile the step loop (the message holds the log tail)."""
+
+
+@contextmanager
+def _locked(lock_file: Path):
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_file, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def build_library(build_dir: Path | str | None = None, force: bool = False) -> Path:
+    """Compile the step loop with CMake into ``build_dir`` (default ``build/cmake/steploop``)
+    when its sources changed; return the library's path."""
+    build_dir = Path(build_dir) if build_dir is not None else PROJECT_DIR / "build" / "cmake" / "steploop"
+    build_dir = build_dir.resolve()
+    target = build_dir / LIBRARY_NAME
+    sources = sorted(SOURCE_DIR.glob("*.c")) + [SOURCE_DIR / "CMakeLists.txt"]
+    digest = inputs_digest(sources, "steploop")
+    with _locked(build_dir.parent / "steploop.lock"):
+        if not force and is_up_to_date(target, digest):
+            return target
+        cmake = shutil.which("cmake")
+        if cmake is None:
+            raise StepLoopBuildError("cmake not found (pip install cmake)")
+        for cmd in ([cmake, "-S", str(SOURCE_DIR), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release"],
+                    [cmake, "--build", str(build_dir)]):
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                tail = "\n".join((res.stdout + res.stderr).splitlines()[-30:])
+                raise StepLoopBuildError(f"command failed ({res.returncode}): {' '.join(cmd)}\n{tail}")
+        record_build(target, digest)
+    return target
+
+
+_LIBRARY: ctypes.CDLL | None = None
+
+
+def library() -> ctypes.CDLL:
+    """The loaded step-loop library (built on first use)."""
+    global _LIBRARY
+    if _LIBRARY is None:
+        lib = ctypes.CDLL(str(build_library()))
+        fn = lib.quadfmi_run_chunk
+        fn.restype = ctypes.c_long
+        fn.argtypes = [ctypes.POINTER(Plan), ctypes.c_long, _double_p, ctypes.c_long,
+                       ctypes.POINTER(ctypes.c_ubyte), ctypes.c_double, ctypes.c_double,
+                       ctypes.c_long, ctypes.c_long, ctypes.c_long, _double_p, ctypes.c_long,
+                       _long_p, _double_p, ctypes.POINTER(Failure)]
+        _LIBRARY = lib
+    return _LIBRARY
+
+
+def _address(function) -> int:
+    return ctypes.cast(function, ctypes.c_void_p).value
+
+
+class StepLoop:
+    """A chunked step loop over loaded FMUs.
+
+    Parameters
+    ----------
+    components : sequence
+        In step order, each with ``fmu`` (an instantiated, initialized fmpy ``FMU2Slave``),
+        ``real_inputs``, ``real_outputs``, ``bool_outputs`` (model-description variables),
+        ``sources`` (signal-table index of each Real input, into both halves) and ``slot``
+        (its first output column).
+    table : numpy.ndarray
+        The signal table, ``2 n`` doubles (values at the step's start, then current ones).
+    finite_at_start : numpy.ndarray of bool
+        Per column: must stay finite (NaN always stops the loop).
+    start, step : float
+        ``t_k = start + k step``.
+    every : int
+        Record every ``every``-th step.
+    timing : bool
+        Accumulate the time inside each component's FMI calls (:attr:`fmu_seconds`).
+    """
+
+    def __init__(self, components, table: np.ndarray, finite_at_start: np.ndarray, start: float,
+                 step: float, every: int, timing: bool = True):
+        self._lib = library()
+        self.table = table
+        self.n_columns = table.size // 2
+        self.start, self.step, self.every = float(start), float(step), int(every)
+        self._finite = np.ascontiguousarray(finite_at_start, dtype=np.uint8)
+        self._keep = []                      # arrays the plans point into
+        self.plans = (Plan * len(components))()
+        for plan, comp in zip(self.plans, components):
+            f = comp.fmu._functions
+            plan.component = comp.fmu.component
+            plan.set_real = _address(f["fmi2SetReal"])
+            plan.do_step = _address(f["fmi2DoStep"])
+            plan.get_real = _address(f["fmi2GetReal"])
+            plan.get_boolean = _address(f["fmi2GetBoolean"])
+            plan.n_inputs = len(comp.real_inputs)
+            plan.input_vrs = self._vrs(comp.real_inputs)
+            plan.input_sources = self._array(np.asarray(comp.sources, dtype=np.int_), _long_p)
+            plan.input_buffer = self._array(np.zeros(len(comp.real_inputs)), _double_p)
+            plan.n_reals = len(comp.real_outputs)
+            plan.real_vrs = self._vrs(comp.real_outputs)
+            plan.n_booleans = len(comp.bool_outputs)
+            plan.boolean_vrs = self._vrs(comp.bool_outputs)
+            plan.boolean_buffer = self._array(np.zeros(len(comp.bool_outputs), dtype=np.intc), _int_p)
+            plan.first_column = comp.slot
+        self.fmu_seconds = np.zeros(len(components)) if timing else None
+        self._failure = Failure()
+        self._rows_done = ctypes.c_long(0)
+
+    def _array(self, array: np.ndarray, pointer_type):
+        array = np.ascontiguousarray(array)
+        self._keep.append(array)
+        return array.ctypes.data_as(pointer_type)
+
+    def _vrs(self, variables):
+        return self._array(np.array([v.valueReference for v in variables], dtype=np.uintc), _uint_p)
+
+    def run(self, k_begin: int, k_end: int, records: np.ndarray) -> int:
+        """Step ``k_begin .. k_end - 1``; recorded rows go to ``records`` (rows x columns, C order,
+        room for every recorded row of the chunk). Returns the number of rows written.
+
+        Raises
+        ------
+        LoopFailure
+            An FMI call failed or an output is not finite; it carries the failing step, the
+            component index in step order, the function, the status, the column and the rows
+            written before the failure.
+        """
+        if records.dtype != np.float64 or not records.flags.c_contiguous or \
+                (records.ndim == 2 and records.shape[1] != self.n_columns):
+            raise ValueError("records must be a C-contiguous float64 array of rows x columns")
+        rows = self._lib.quadfmi_run_chunk(
+            self.plans, len(self.plans), self.table.ctypes.data_as(_double_p), self.n_columns,
+            self._finite.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)), self.start, self.step,
+            k_begin, k_end, self.every, records.ctypes.data_as(_double_p), records.shape[0],
+            ctypes.byref(self._rows_done),
+            self.fmu_seconds.ctypes.data_as(_double_p) if self.fmu_seconds is not None else None,
+            ctypes.byref(self._failure))
+        if rows < 0:
+            f = self._failure
+            raise LoopFailure(step=f.step, plan=f.plan, function=FUNCTION_NAMES.get(f.function, "?"),
+                              status=f.status, column=f.column, rows=self._rows_done.value)
+        return rows
+
+
+class LoopFailure(Exception):
+    """A chunk stopped early (the master turns it into a :class:`~quadfmi.master.SimulationError`)."""
+
+    def __init__(self, step: int, plan: int, function: str, status: int, column: int, rows: int):
+        super().__init__(f"{function} failed at step {step} (component {plan} in step order)")
+        self.step, self.plan, self.function, self.status = step, plan, function, status
+        self.column, self.rows = column, rows
