@@ -92,7 +92,7 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
                 markeredgecolor="k", label=_collision_label(pair))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    what = "top view, dots at the start" + (" (thick: collision avoidance active)" if any_active else "")
+    what = "top view, dots at the start" + ("\n(thick: collision avoidance active)" if any_active else "")
     ax.set_title(figure_title(what, system, parameter_set))
     ax.set_aspect("equal", adjustable="datalim")
     _legend_outside(ax)
@@ -175,7 +175,7 @@ def controls(result: np.ndarray, quad: str, intervals: list, *, system: str | No
         ax.set_ylabel(f"{name} [{unit}]")
         ax.grid(True, alpha=0.3)
     fig.align_ylabels(axes)
-    what = f"{quad}: control signals" + (" (grey: collision avoidance active)" if intervals else "")
+    what = f"{quad}: control signals" + ("\n(grey: collision avoidance active)" if intervals else "")
     axes[0].set_title(figure_title(what, system, parameter_set))
     axes[-1].set_xlabel("t [s]")
     return fig

@@ -57,11 +57,19 @@ def start_markers_under_legend(ax) -> list[str]:
             if (line.get_gid() or "").endswith(" start") and legend.overlaps(_marker_box(ax, line))]
 
 
+def _cut_off(figure, box) -> bool:
+    return not (figure.bbox.containsx(box.x0) and figure.bbox.containsx(box.x1)
+                and figure.bbox.containsy(box.y0) and figure.bbox.containsy(box.y1))
+
+
 def label_clashes(ax) -> list[str]:
-    """What is wrong with the axes' x and y labels: overlapping a tick label, or cut off by the figure edge."""
+    """What is wrong with the axes' labels: an x or y label overlapping a tick label, or a
+    label or the title cut off by the figure edge."""
     figure = ax.figure
     renderer = figure.canvas.get_renderer()
     clashes = []
+    if ax.get_title() and _cut_off(figure, ax.title.get_window_extent(renderer)):
+        clashes.append(f"title {ax.get_title()!r} cut off by the figure edge")
     for axis, ticks in ((ax.xaxis, ax.get_xticklabels()), (ax.yaxis, ax.get_yticklabels())):
         label = axis.label
         if not label.get_visible() or not label.get_text():
@@ -69,8 +77,7 @@ def label_clashes(ax) -> list[str]:
         box = label.get_window_extent(renderer)
         clashes += [f"{label.get_text()!r} overlaps tick {tick.get_text()!r}" for tick in ticks
                     if tick.get_visible() and tick.get_text() and box.overlaps(tick.get_window_extent(renderer))]
-        if not figure.bbox.containsx(box.x0) or not figure.bbox.containsy(box.y0) \
-                or not figure.bbox.containsx(box.x1) or not figure.bbox.containsy(box.y1):
+        if _cut_off(figure, box):
             clashes.append(f"{label.get_text()!r} cut off by the figure edge")
     return clashes
 
@@ -129,7 +136,7 @@ def test_active_captions_and_highlights_appear_only_when_a_supervisor_was_active
         assert "grey" not in controls[0].get_title() and all(g == [] for g in grey)
     else:
         assert len(activations) == 2
-        assert "thick: collision avoidance active" in top.get_title() and thick == ["follower2 evading"]
+        assert "(thick: collision avoidance active)" in top.get_title() and thick == ["follower2 evading"]
         assert "grey: collision avoidance active" in controls[0].get_title()
         assert all(len(g) == len(activations) for g in grey)
 
@@ -156,42 +163,44 @@ def test_no_legend_covers_a_start_marker_or_any_data(figures):
                 assert not legend.overlaps(ax.get_window_extent(renderer)), name
 
 
-def test_the_start_marker_check_sees_a_covering_legend(figures):
+def test_the_start_marker_check_sees_a_covering_legend(run):
     """The other direction: a legend placed on the leader's start marker is found."""
-    _, _, _, drawn = figures
-    ax = drawn["top_view.png"].axes[0]
+    _, result, summary, _ = run
+    figure = plots.top_view(result, ["leader", "follower1", "follower2"], {})
+    ax = figure.axes[0]
+    figure.canvas.draw()
     leader = next(line for line in ax.get_lines() if line.get_gid() == "leader start")
     at = ax.transAxes.inverted().transform(ax.transData.transform((leader.get_xdata()[0], leader.get_ydata()[0])))
-    handles, labels = ax.get_legend_handles_labels()
-    ax.legend(handles, labels, loc="center", bbox_to_anchor=tuple(at), bbox_transform=ax.transAxes)
-    ax.figure.canvas.draw()
+    ax.legend(loc="center", bbox_to_anchor=tuple(at), bbox_transform=ax.transAxes)
+    figure.canvas.draw()
     try:
         assert "leader start" in start_markers_under_legend(ax)
     finally:
-        plots._legend_outside(ax)
-        ax.figure.canvas.draw()
+        plots.close(figure)
 
 
 def test_axis_labels_clear_their_ticks_and_the_figure_edge(figures):
-    """The Mz label (and every other) overlaps none of its tick labels and is not cut off."""
+    """The Mz label (and every other) overlaps none of its tick labels; no label or title is cut off."""
     _, _, _, drawn = figures
     for name, figure in drawn.items():
         for ax in figure.axes:
             assert label_clashes(ax) == [], name
 
 
-def test_the_label_check_sees_a_label_on_its_ticks(figures):
-    _, _, _, drawn = figures
-    ax = drawn["controls_follower2.png"].axes[-1]
+def test_the_label_check_sees_a_label_on_its_ticks_and_a_title_off_the_edge(run):
+    _, result, _, _ = run
+    figure = plots.controls(result, "follower2", [])
+    ax = figure.axes[-1]
     assert ax.get_ylabel() == "Mz [N m]"
-    x, y = ax.yaxis.label.get_position()
     ax.yaxis.set_label_coords(-0.03, 0.5)  # onto the tick labels, left of the spine
-    ax.figure.canvas.draw()
+    ax.set_title("a title much too long for this figure, running off its right edge " * 2)
+    figure.canvas.draw()
     try:
-        assert any("overlaps tick" in c for c in label_clashes(ax))
+        clashes = label_clashes(ax)
+        assert any("overlaps tick" in c for c in clashes)
+        assert any(c.startswith("title") and c.endswith("cut off by the figure edge") for c in clashes)
     finally:
-        ax.figure.align_ylabels(ax.figure.axes)
-        ax.figure.canvas.draw()
+        plots.close(figure)
 
 
 # ------------------------------------------------------------------------------------ stability
@@ -217,7 +226,7 @@ def test_stability_figures_label_every_axis_with_its_unit(stability_figures):
     _, drawn = stability_figures
     assert set(drawn) == {"poles.png", "spectral_radius.png", "linear_vs_cosim.png", "step_runs.png"}
     for name, figure in drawn.items():
-        assert figure.axes[0].get_title().startswith("paper's gains: "), name
+        assert figure.axes[0].get_title().split("\n")[0] == "paper's gains", name
         for ax in figure.axes:
             for label in (ax.get_xlabel(), ax.get_ylabel()):
                 if label:

@@ -141,7 +141,7 @@ def stability_figures(result: Mapping[str, Any], gains: Mapping[str, Any] | None
         From :func:`quadfmi.analysis.cosim.compare_linear_and_cosimulation`, with the runs of
         :func:`quadfmi.analysis.cosim.step_runs` under ``"step_runs"``.
     label : str
-        What was analysed (system, parameter set, quads), put in front of every title.
+        What was analysed (system, parameter set, quads), the first line of every title.
 
     Returns
     -------
@@ -155,7 +155,7 @@ def stability_figures(result: Mapping[str, Any], gains: Mapping[str, Any] | None
     import matplotlib.pyplot as plt
 
     def title(what: str) -> str:
-        return f"{label}: {what}" if label else what
+        return f"{label}\n{what}" if label else what
 
     figures = {}
     fig, ax = plt.subplots(figsize=(6, 4.5), layout="constrained")
@@ -207,7 +207,7 @@ def stability_figures(result: Mapping[str, Any], gains: Mapping[str, Any] | None
         fig.align_ylabels(axes)
         axes[0].set_title(title(f"linear (13) vs co-simulated FMUs, h = {responses['step']:g} s, "
                                 f"max deviation {100 * responses['relative_deviation']:.2f}% of peak"),
-                          fontsize=9)
+                          fontsize=10)
         figures["linear_vs_cosim.png"] = fig
 
     if responses is not None and responses.get("step_runs"):
