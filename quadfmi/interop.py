@@ -6,7 +6,7 @@ NumPy array like :func:`quadfmi.master.simulate`: a ``time`` column, then one
 communication point ``t_k = start + k h`` (``k = 0 .. N``; the row at ``t_0`` is missing where the
 tool does not expose the values after initialization, see :func:`run_fmpy_ssp`).
 
-The tools and their masters (see the README's interoperability section):
+The tools and their masters (see docs/interop.md):
 
 * :func:`run_libcosim` -- libcosim through ``libcosimpy`` (``CosimExecution.from_ssp_file``),
   fixed-step Jacobi, time in integer nanoseconds. libcosim applies the *first* parameter set bound

@@ -185,5 +185,5 @@ def _documentation() -> str:
     return ("<html><body><h1>QuadPlant</h1><p>Rigid-body quadrotor of Arogeti and Ailon, eq. (3)-(5), "
             "NED frame (z down), thrust Ub along -z_b. Co-Simulation integrates with classic RK4 over "
             "equal substeps no longer than the parameter max_substep that divide each communication step; "
-            "Model Exchange exposes the derivatives. See the quadfmi README for the variables.</p>"
+            "Model Exchange exposes the derivatives. See docs/plant.md in the quadfmi repository for the variables.</p>"
             "</body></html>\n")

@@ -2,7 +2,7 @@
 
 Tools: libcosim through ``libcosimpy`` (``CosimExecution.from_ssp_file``), the ``ecos`` engine of
 the ``ecospy`` wheel (its Python API and its native ``ecos simulate`` command line), fmpy's
-``simulate_ssp`` and ``simulate_fmu``. See the README's interoperability section.
+``simulate_ssp`` and ``simulate_fmu``. See docs/interop.md.
 
 What to expect of each master, against the project's Gauss-Seidel master
 -----------------------------------------------------------------------
