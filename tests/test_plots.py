@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from matplotlib.colors import to_rgb
 from matplotlib.transforms import Bbox
 
 from quadfmi import plots
@@ -129,7 +130,7 @@ def test_active_captions_and_highlights_appear_only_when_a_supervisor_was_active
     top = drawn["top_view.png"].axes[0]
     thick = [line.get_label() for line in top.get_lines() if line.get_linewidth() == plots.ACTIVE_LINEWIDTH]
     controls = drawn["controls_follower2.png"].axes
-    grey = [[p for p in ax.patches if p.get_facecolor()[:3] == pytest.approx((0.8, 0.8, 0.8))] for ax in controls]
+    grey = [[p for p in ax.patches if p.get_facecolor()[:3] == pytest.approx(to_rgb(plots.ACTIVE_GREY))] for ax in controls]
     if set_name == "example1":
         assert activations == []
         assert "thick" not in top.get_title() and thick == []
@@ -165,7 +166,7 @@ def test_no_legend_covers_a_start_marker_or_any_data(figures):
 
 def test_the_start_marker_check_sees_a_covering_legend(run):
     """The other direction: a legend placed on the leader's start marker is found."""
-    _, result, summary, _ = run
+    _, result, _, _ = run
     figure = plots.top_view(result, ["leader", "follower1", "follower2"], {})
     ax = figure.axes[0]
     figure.canvas.draw()
