@@ -27,6 +27,7 @@ Semantics (``design.md``, "Co-simulation semantics")
 from __future__ import annotations
 
 import ctypes
+import fnmatch
 import math
 import shutil
 import tempfile
@@ -35,7 +36,7 @@ import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from lxml import etree
@@ -46,6 +47,7 @@ from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy.fmi1 import calloc, free
 from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
+from quadfmi.results import check_format, open_writer, read_results, results_dtype, to_structured
 from quadfmi.steploop import LoopFailure, StepLoop
 
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -54,6 +56,12 @@ _SSD_NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
+
+
+#: largest in-memory result (bytes); longer runs stream to a results file
+MEMORY_RESULTS_LIMIT = 2 << 30
+#: size of the step loop's row buffer (bytes)
+CHUNK_BYTES = 16 << 20
 
 
 class SSPError(ValueError):
@@ -283,7 +291,8 @@ def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tup
 
 def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = None,
              step: float | None = None, start_values: dict | None = None,
-             output_interval: float | None = None,
+             output_interval: float | None = None, outputs: Sequence[str] | None = None,
+             results_file: Path | str | None = None, observers: Sequence = (),
              progress: Callable[[float], None] | None = None,
              stats: dict | None = None) -> np.ndarray:
     """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
@@ -302,15 +311,27 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         Extra start values ``{"component.variable": value}`` applied after the parameter set.
     output_interval : float, optional
         Recording interval, a whole multiple of ``step`` (default: every step).
+    outputs : sequence of str, optional
+        Glob patterns (``fnmatch``) choosing the recorded ``component.variable`` columns, e.g.
+        ``["*_plant.x", "*_plant.y"]`` (default: every output). Each must match a column.
+    results_file : path, optional
+        Stream the recorded rows to this ``.csv`` or ``.npy`` file as they are produced
+        (:mod:`quadfmi.results`) and return it read back (``.npy`` memory-mapped); memory then
+        stays bounded whatever the length of the run. Default: rows kept in memory.
+    observers : sequence, optional
+        Objects with ``start(columns)`` and ``update(time, values)``, given every step's values
+        of every output (``values`` is rows x columns, all columns whatever ``outputs`` and
+        ``output_interval`` record), e.g. :class:`quadfmi.summary.RunSummary`.
     progress : callable, optional
-        Called with the completed fraction (0..1) about a hundred times per run.
+        Called with the completed fraction (0..1) after each chunk of steps.
     stats : dict, optional
         Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step`` and ``order``.
 
     Returns
     -------
     numpy.ndarray
-        Structured array: ``time`` then ``component.variable`` for every output.
+        Structured array: ``time`` then ``component.variable`` for every recorded output
+        (memory-mapped when ``results_file`` is a ``.npy`` file).
 
     Raises
     ------
@@ -329,6 +350,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     if every < 1 or abs(every * step - output_interval) > 1e-9 * max(1.0, output_interval):
         raise SSPError(f"{ssp}: output interval {output_interval} is not a whole multiple of the step {step}")
 
+    if results_file is not None:
+        check_format(results_file)
     sets = parameter_sets(ssd)
     chosen = _choose_set(ssp, sets, parameter_set)
     values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
@@ -351,8 +374,24 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         _apply_start_values(ssp, values, by_name)
         order, cut = _order(instances, [(a, av, b) for a, av, b, _ in edges])
         table, columns = _signal_table(instances, order, edges, cut)
-        return _run(instances, order, table, columns, start, step, n_steps, every, log,
-                    progress, stats)
+        recorded = _recorded_columns(ssp, columns, outputs)
+        boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
+        dtype = results_dtype([columns[i] for i in recorded], boolean)
+        n_rows = n_steps // every + 1
+        if results_file is None:
+            if n_rows * dtype.itemsize > MEMORY_RESULTS_LIMIT:
+                raise SSPError(f"{ssp}: {n_rows} rows of {len(recorded)} columns would take "
+                               f"{n_rows * dtype.itemsize / 2**30:.1f} GiB in memory: stream them to a "
+                               "file (results_file, .npy), or record fewer (output_interval, outputs)")
+            sink = _MemoryRecords(n_rows, dtype)
+        else:
+            sink = open_writer(results_file, dtype)
+        try:
+            _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats,
+                 recorded, sink, observers)
+        finally:
+            sink.close()
+        return sink.result if results_file is None else read_results(results_file)
     finally:
         for inst in instances:
             try:
@@ -476,7 +515,8 @@ def _signal_table(instances, order, edges, cut):
     return np.zeros(2 * n), columns
 
 
-def _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats):
+def _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats,
+         recorded, sink, observers):
     n = len(columns)
     current = table[n:]
     clock = _time.perf_counter
@@ -531,48 +571,98 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     # watches none); any other infinity, and any NaN, stops the run
     finite_at_start = np.isfinite(current)
 
-    n_rows = n_steps // every + 1
-    records = np.empty((n_rows, n))
-    records[0] = current
-    bool_columns = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
+    for observer in observers:
+        observer.start(list(columns))
+        observer.update(np.array([start]), current[None, :].copy())
+    picked = np.asarray(recorded, dtype=np.intp)
+    dtype = sink.dtype
+    sink.write(to_structured(np.array([start]), current[picked][None, :], dtype))
 
-    def structured(rows: int) -> np.ndarray:
-        dtype = [("time", np.float64)] + [(name, np.bool_ if name in bool_columns else np.float64)
-                                          for name in columns]
-        result = np.empty(rows, dtype=dtype)
-        result["time"] = start + np.arange(rows) * every * step
-        for i, name in enumerate(columns):
-            result[name] = records[:rows, i]
-        return result
-
-    loop = StepLoop(order, table, finite_at_start, start, step, every)
-    row = 1
-    chunk = max(every, 256 // every * every)   # grown towards ~20 ms of work per chunk
+    # With observers the loop keeps every step (they see all of them) and the rows to record are
+    # picked here; without, the loop keeps only the recorded steps.
+    loop_every = 1 if observers else every
+    buffer = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n))
+    loop = StepLoop(order, table, finite_at_start, start, step, loop_every)
+    steps = loop_every               # per chunk: grown while a chunk takes under ~20 ms
     wall0 = clock()
     k = 0
-    try:
-        while k < n_steps:
-            k_end = min(n_steps, k + chunk)
-            c0 = clock()
-            try:
-                row += loop.run(k, k_end, records[row:])
-            except LoopFailure as failure:
-                row += failure.rows
-                t = start + (failure.step + 1) * step
-                inst = order[failure.plan]
-                if failure.function == "output check":
-                    not_finite(failure.column, t)
-                fail(failure.status, inst, failure.function, start + failure.step * step)
-            if clock() - c0 < 0.01 and chunk < 1 << 20:
-                chunk *= 2
-            k = k_end
-            if progress is not None:
-                progress(k / n_steps)
-    except SimulationError as exc:
-        exc.partial = structured(row)
-        raise
+    while k < n_steps:
+        k_end = min(n_steps, k + steps)
+        c0 = clock()
+        try:
+            rows = loop.run(k, k_end, buffer)
+            failure = None
+        except LoopFailure as exc:
+            rows, failure = exc.rows, exc
+        # the steps k+1 .. k_end whose values the buffer holds
+        kept = np.arange(k + loop_every, k + (rows + 1) * loop_every, loop_every)
+        time = start + kept * step
+        block = buffer[:rows]
+        for observer in observers:
+            observer.update(time, block)
+        if observers and every > 1:
+            pick = kept % every == 0
+            time, block = time[pick], block[pick]
+        sink.write(to_structured(time, block[:, picked], dtype))
+        if failure is not None:
+            exc = _loop_failure(failure, order, columns, start, step, log)
+            exc.partial = sink.partial() if hasattr(sink, "partial") else None
+            raise exc
+        if clock() - c0 < 0.02:
+            steps = min(steps * 2, buffer.shape[0] * loop_every)
+        k = k_end
+        if progress is not None:
+            progress(k / n_steps)
     wall = clock() - wall0
     if stats is not None:
         stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=n_steps, step=step,
-                     order=[inst.name for inst in order])
-    return structured(n_rows)
+                     order=[inst.name for inst in order],
+                     fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
+
+
+def _loop_failure(failure: LoopFailure, order, columns, start, step, log) -> SimulationError:
+    """The :class:`SimulationError` for a chunk that stopped early, naming the component."""
+    if failure.function == "output check":
+        column = columns[failure.column]
+        component = column.partition(".")[0]
+        return SimulationError(f"component {component}: output {column} is not finite at "
+                               f"t = {start + (failure.step + 1) * step:.6g} s{log.tail(component)}")
+    inst = order[failure.plan]
+    label = STATUS_LABELS[failure.status] if 0 <= failure.status < len(STATUS_LABELS) else str(failure.status)
+    return SimulationError(f"component {inst.name}: {failure.function} returned {label} at "
+                           f"t = {start + failure.step * step:.6g} s{log.tail(inst.name)}")
+
+
+def _recorded_columns(ssp: Path, columns: list[str], patterns: Sequence[str] | None) -> list[int]:
+    """Indices of the columns matching any of ``patterns`` (all when None), in table order."""
+    if patterns is None:
+        return list(range(len(columns)))
+    if isinstance(patterns, str):
+        patterns = [patterns]
+    chosen = set()
+    for pattern in patterns:
+        matches = [i for i, name in enumerate(columns) if fnmatch.fnmatchcase(name, pattern)]
+        if not matches:
+            raise SSPError(f"{ssp}: output pattern {pattern!r} matches no output "
+                           f"(outputs are named component.variable, e.g. {columns[0]!r})")
+        chosen.update(matches)
+    return sorted(chosen)
+
+
+class _MemoryRecords:
+    """The in-memory sink: recorded rows in one preallocated structured array."""
+
+    def __init__(self, n_rows: int, dtype: np.dtype):
+        self.dtype = dtype
+        self.result = np.empty(n_rows, dtype=dtype)
+        self.rows = 0
+
+    def write(self, block: np.ndarray) -> None:
+        self.result[self.rows:self.rows + len(block)] = block
+        self.rows += len(block)
+
+    def partial(self) -> np.ndarray:
+        return self.result[:self.rows].copy()
+
+    def close(self) -> None:
+        pass

@@ -16,9 +16,11 @@ import pytest
 
 from quadfmi import master
 from quadfmi.master import STATUS_LABELS, SimulationError, simulate
+from quadfmi.results import to_structured
 
 
-def reference_run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats):
+def reference_run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats,
+                  recorded, sink, observers):
     """The Python step loop (per step: gather, fmi2SetReal, fmi2DoStep, fmi2GetReal,
     fmi2GetBoolean per FMU in order, then a finiteness check of the whole table)."""
     n = len(columns)
@@ -86,13 +88,8 @@ def reference_run(instances, order, table, columns, start, step, n_steps, every,
         if (k + 1) % every == 0:
             records[row] = current
             row += 1
-    bool_columns = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
-    result = np.empty(row, dtype=[("time", np.float64)] + [
-        (name, np.bool_ if name in bool_columns else np.float64) for name in columns])
-    result["time"] = start + np.arange(row) * every * step
-    for i, name in enumerate(columns):
-        result[name] = records[:row, i]
-    return result
+    time = start + np.arange(row) * every * step
+    sink.write(to_structured(time, records[:row][:, recorded], sink.dtype))
 
 
 @pytest.fixture(scope="module")
