@@ -13,6 +13,7 @@ Run ``python -m quadfmi.formations`` to rewrite the committed sources in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -147,6 +148,96 @@ SIX_QUAD = Formation(
 )
 
 FORMATIONS = (ARROWHEAD, SIX_QUAD)
+
+
+#: Slot layouts of :func:`generate_formation`.
+LAYOUTS = ("grid", "vee")
+
+
+def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> list[tuple[float, float]]:
+    """Slot offsets ``(xi_i, gamma_i)`` of eq. (15) for ``n_quads`` quads, the leader's first.
+
+    ``grid``: ranks of ``ceil(sqrt(n))`` slots, ``spacing`` apart, behind the leader, which flies
+    in the middle of the front rank. ``vee``: the leader at the tip, followers alternately on the
+    right and left arm, rank ``r`` at ``(-r spacing, -+r spacing)`` (with ``spacing = 1`` and three
+    quads, the paper's arrowhead). After the leader, slots are listed nearest to it first.
+    """
+    if n_quads < 1:
+        raise ValueError(f"a formation needs at least one quad, got {n_quads}")
+    if not (math.isfinite(spacing) and spacing > 0.0):
+        raise ValueError(f"the slot spacing must be a positive number, got {spacing}")
+    if layout == "vee":
+        return [(0.0, 0.0)] + [(-spacing * ((k + 1) // 2), spacing * ((k + 1) // 2) * (1 if k % 2 else -1))
+                               for k in range(1, n_quads)]
+    if layout != "grid":
+        raise ValueError(f"unknown layout {layout!r} (one of {', '.join(LAYOUTS)})")
+    columns = math.ceil(math.sqrt(n_quads))
+    lead = (columns - 1) // 2
+    cells = [(0.0 - spacing * r, spacing * (c - lead)) for r in range(math.ceil(n_quads / columns))
+             for c in range(columns)]
+    cells.sort(key=lambda o: (math.hypot(*o), -o[0], o[1]))   # the leader's (0, 0) first
+    return cells[:n_quads]
+
+
+def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0, watch: int = 2,
+                       start: str = "mirrored", name: str | None = None,
+                       path: dict | None = None) -> Formation:
+    """A formation of any size following the paper's leader path (or ``path``).
+
+    Parameters
+    ----------
+    n_quads : int
+        Number of quads, the leader included.
+    layout, spacing
+        Slot layout and distance (m), see :func:`slot_offsets`.
+    watch : int
+        Each follower's supervisor watches the ``watch`` nearest slots among the quads listed
+        before it (the paper's rule: the higher index manoeuvres), at most
+        :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
+    start : {"mirrored", "slots"}
+        Initial positions: ``slots`` puts every quad on its slot at ``t = 0`` (the formation has
+        formed); ``mirrored`` reflects every follower's slot through the leader's (ahead of it
+        instead of behind), so that the followers cross the formation to reach their slots.
+    name : str, optional
+        Formation name (default ``<layout><n_quads>``).
+    path : dict, optional
+        Leader-path parameters of the reference FMU (default: the paper's circle).
+
+    Returns
+    -------
+    Formation
+        With the parameter sets ``example1`` (supervisors off) and ``example2`` (on, the paper's
+        d*, k1, k2).
+    """
+    if not 0 <= watch <= SUPERVISOR_NEIGHBOUR_SLOTS:
+        raise ValueError(f"watch = {watch}: the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} neighbour slots")
+    if start not in ("mirrored", "slots"):
+        raise ValueError(f"unknown start {start!r} (mirrored or slots)")
+    path = dict(PAPER_CIRCLE if path is None else path)
+    offsets = slot_offsets(n_quads, layout, spacing)
+    leader_start, heading = _path_start(path)
+    c, s = math.cos(heading), math.sin(heading)
+    sign = -1.0 if start == "mirrored" else 1.0
+    quads = []
+    for i, (xi, gamma) in enumerate(offsets):
+        dx, dy = sign * xi, sign * gamma
+        position = (leader_start[0] + c * dx - s * dy, leader_start[1] + s * dx + c * dy, path["altitude"])
+        earlier = sorted(range(i), key=lambda j: (math.dist(offsets[i], offsets[j]), j))[:watch]
+        quads.append(Quad("leader" if i == 0 else f"follower{i}", (xi, gamma), position,
+                          watches=tuple("leader" if j == 0 else f"follower{j}" for j in earlier)))
+    return Formation(name=name or f"{layout}{n_quads}",
+                     description=f"{n_quads} quads in a {layout} {spacing:g} m apart, {start} start, "
+                                 f"each supervisor watching its {watch} nearest earlier slots",
+                     quads=tuple(quads), parameter_sets=PAPER_EXAMPLES, path=path)
+
+
+def _path_start(path: dict) -> tuple[tuple[float, float], float]:
+    """The leader reference's position and heading at ``t = 0`` (eq. 14), by the reference law."""
+    from quadfmi.laws.reference import PathParameters, slot_reference
+
+    names = PathParameters.__slots__
+    reference = slot_reference(PathParameters(**{k: path[k] for k in names if k in path}), 0.0)
+    return (reference[0], reference[1]), reference[15]
 
 
 def main() -> None:
