@@ -27,28 +27,33 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
-# unit name -> SI base-unit exponents
-UNITS = {
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "m/s3": {"m": 1, "s": -3},
-    "m/s4": {"m": 1, "s": -4},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "1/s": {"s": -1},
-    "1/m": {"m": -1},
-    "s/m": {"m": -1, "s": 1},
-    "1/s2": {"s": -2},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "kg": {"kg": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-}
+from quadfmi_laws.interfaces import UNITS
+from quadfmi_laws.params import check_parameters
+
+_CLASS = {"Real": (Real, "r"), "Integer": (Integer, "i"), "Boolean": (Boolean, "b")}
+_PINNED = []
+
+
+def pin_module_globals(namespace: dict) -> None:
+    """Keep one more reference to an adapter script's globals; call it at the script's top level.
+
+    pythonfmu 0.7.0 (``findClass`` in its ``PySlaveInstance.cpp``) executes the script again in
+    its module's globals for every instance it creates and then releases that dict once, although
+    ``PyModule_GetDict`` lent it: a reference lost per instance.  A script whose class defines no
+    function of its own holds no other reference to the dict, so the first instance freed it and
+    the interpreter crashed at exit.  One reference taken per execution balances the one lost
+    (the list only grows by one pointer per instance).
+    """
+    _PINNED.append(namespace)
 
 
 class FastSlave(Fmi2Slave):
-    """Base of the controller FMUs: flat variable storage, units, InitialUnknowns."""
+    """Base of the controller FMUs: the variables of ``interface`` (a
+    :class:`quadfmi_laws.interfaces.Interface`) in flat storage, its rules checked at the end
+    of initialization, its step computed in ``doStep``; units, InitialUnknowns."""
+
+    interface = None
+    author = "quadfmi"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -60,51 +65,37 @@ class FastSlave(Fmi2Slave):
         self._inputs = set()
         self._in_vrs = self._out_vrs = None
         self._in_rng = self._out_rng = None
+        for var in self.interface.variables:
+            self._declare(var)
+        self._batches()
+        n_in = len(self.interface.of("input"))
+        self._parameter_names = [v.name for v in self.interface.of("parameter")]
+        self._u = (0, n_in)                                   # inputs, parameters, outputs
+        self._p = (n_in, n_in + len(self._parameter_names))   # follow one another (see the table)
+        self._y = (self._p[1], len(self._v))
+        self._parameters = None
 
     # -- declaration -------------------------------------------------------------------------
-    def _add(self, cls, kind, name, start, causality, variability, initial=None, unit=None,
-             description=None):
+    def _declare(self, var):
+        """Register one variable of the interface table; its value reference is its position."""
+        cls, kind = _CLASS[var.type]
         vr = len(self._v)
-        self._v.append(start)
+        self._v.append(var.start if var.start is not None else (False if var.type == "Boolean" else 0.0))
         self._kind.append(kind)
         values = self._v
-        var = cls(name, causality=causality, variability=variability, initial=initial,
-                  description=description,
-                  getter=lambda: values[vr], setter=lambda x: values.__setitem__(vr, x))
-        self.register_variable(var, nested=False)
-        assert var.value_reference == vr
-        if unit:
-            self._units[name] = unit
+        causality = Fmi2Causality[var.causality]
+        fmi_var = cls(var.name, causality=causality, variability=Fmi2Variability[var.variability],
+                      initial=Fmi2Initial[var.initial] if var.initial else None,
+                      description=var.description,
+                      getter=lambda: values[vr], setter=lambda x: values.__setitem__(vr, x))
+        self.register_variable(fmi_var, nested=False)
+        assert fmi_var.value_reference == vr
+        if var.unit:
+            self._units[var.name] = var.unit
         if causality == Fmi2Causality.output:
             self._outputs.append(vr)
         elif causality == Fmi2Causality.input:
             self._inputs.add(vr)
-        self._batches()
-        return vr
-
-    def real_parameter(self, name, start, unit=None, description=None):
-        return self._add(Real, "r", name, float(start), Fmi2Causality.parameter,
-                         Fmi2Variability.fixed, Fmi2Initial.exact, unit, description)
-
-    def integer_parameter(self, name, start, description=None):
-        return self._add(Integer, "i", name, int(start), Fmi2Causality.parameter,
-                         Fmi2Variability.fixed, Fmi2Initial.exact, None, description)
-
-    def boolean_parameter(self, name, start, description=None):
-        return self._add(Boolean, "b", name, bool(start), Fmi2Causality.parameter,
-                         Fmi2Variability.fixed, Fmi2Initial.exact, None, description)
-
-    def real_input(self, name, start=0.0, unit=None, description=None):
-        return self._add(Real, "r", name, float(start), Fmi2Causality.input,
-                         Fmi2Variability.continuous, None, unit, description)
-
-    def real_output(self, name, unit=None, description=None):
-        return self._add(Real, "r", name, 0.0, Fmi2Causality.output,
-                         Fmi2Variability.continuous, None, unit, description)
-
-    def boolean_output(self, name, description=None):
-        return self._add(Boolean, "b", name, False, Fmi2Causality.output,
-                         Fmi2Variability.discrete, None, None, description)
 
     # -- fast access (value references are list indices) -------------------------------------
     def _batches(self):
@@ -201,11 +192,13 @@ class FastSlave(Fmi2Slave):
 
     def configure(self) -> list:
         """Read and check the parameters; return the error messages (empty when valid)."""
-        return []
+        self._parameters = tuple(self._v[self._p[0]:self._p[1]])
+        return check_parameters(self.interface.rules, dict(zip(self._parameter_names, self._parameters)))
 
     def update(self, t: float) -> None:
-        """Compute the outputs from the inputs at time ``t``."""
-        raise NotImplementedError
+        """Compute the outputs from the inputs at time ``t`` (the interface's step)."""
+        v = self._v
+        v[self._y[0]:self._y[1]] = self.interface.step(t, v[self._u[0]:self._u[1]], self._parameters)
 
     def fail(self, errors):
         """Log every message as an fmi2Error naming the parameter; the instance will not step."""
@@ -288,29 +281,3 @@ class FastSlave(Fmi2Slave):
             for vr in self._outputs:
                 SubElement(init, "Unknown", index=str(vr + 1))
         return root
-
-
-# -- declarations shared by the tracking controller and the supervisor -------------------------
-STATE = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
-         ("phi", "rad"), ("theta", "rad"), ("psi", "rad"),
-         ("p", "rad/s"), ("q", "rad/s"), ("r", "rad/s"))
-MODEL = (("m", 1.0, "kg"), ("Jxx", 0.125 / 4, "kg.m2"), ("Jyy", 0.125 / 4, "kg.m2"),
-         ("Jzz", 0.25 / 4, "kg.m2"), ("g", 9.81, "m/s2"))
-
-def declare_attitude_gains(slave):
-    """``D1_11 ... D1_33``, ``D2_11 ... D2_33`` (paper: 5 I); returns the first value reference."""
-    first = len(slave._v)
-    for D in ("D1", "D2"):
-        for i in range(3):
-            for j in range(3):
-                slave.real_parameter(f"{D}_{i + 1}{j + 1}", 5.0 if i == j else 0.0,
-                                     "1/s2" if D == "D1" else "1/s",
-                                     f"attitude gain {D} (eq. 11), row {i + 1}, column {j + 1}")
-    return first
-
-
-def declare_model(slave):
-    first = len(slave._v)
-    for name, start, unit in MODEL:
-        slave.real_parameter(name, start, unit)
-    return first

@@ -9,15 +9,16 @@ Modules use relative imports only, so the package works under either name.
 * :mod:`.attitude`   — kinematics (2) and the computed-torque attitude loop (11)-(12);
 * :mod:`.tracking`   — the tracking law (8)-(12): :func:`tracking_law`;
 * :mod:`.supervisor` — the collision-avoidance law (21)-(25): :func:`supervisor_law`;
-* :mod:`.params`     — the initialization checks.
+* :mod:`.params`     — the initialization checks as rule tables;
+* :mod:`.backend`    — the arithmetic: ``math`` on floats, CasADi ``SX`` for code generation.
 """
 
 from .attitude import attitude_torque, body_rates, euler_rates
 from .flatness import (atan2_jet, flatness_inverse, flatness_inverse_jet, forward_acceleration,
                        norm_jet, thrust_direction)
-from .params import (GAIN_NAMES, check_model, check_spd, check_supervisor_parameters,
-                     check_tracking_parameters)
-from .reference import (CIRCLE, FIGURE_EIGHT, LINE, PathParameters, check_path_parameters,
+from .params import (GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, Rule,
+                     check_parameters)
+from .reference import (CIRCLE, FIGURE_EIGHT, LINE, PATH_RULES, PathParameters, check_path_parameters,
                         heading_jet, path_jet, slot_reference, tangent_jet, unit_tangent_jet)
 from .supervisor import (SupervisorOutput, avoidance_acceleration, supervisor_law,
                          supervisor_values)
@@ -27,9 +28,8 @@ __all__ = [
     "attitude_torque", "body_rates", "euler_rates",
     "atan2_jet", "flatness_inverse", "flatness_inverse_jet", "forward_acceleration", "norm_jet",
     "thrust_direction",
-    "GAIN_NAMES", "check_model", "check_spd", "check_supervisor_parameters",
-    "check_tracking_parameters",
-    "CIRCLE", "FIGURE_EIGHT", "LINE", "PathParameters", "check_path_parameters", "heading_jet",
+    "GAIN_NAMES", "MODEL_NAMES", "SUPERVISOR_RULES", "TRACKING_RULES", "Rule", "check_parameters",
+    "CIRCLE", "FIGURE_EIGHT", "LINE", "PATH_RULES", "PathParameters", "check_path_parameters", "heading_jet",
     "path_jet", "slot_reference", "tangent_jet", "unit_tangent_jet",
     "SupervisorOutput", "avoidance_acceleration", "supervisor_law",
     "supervisor_values",

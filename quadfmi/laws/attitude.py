@@ -13,7 +13,7 @@ which puts ``ξ̈ = T`` into the plant ``J ω̇ = (J ω) × ω + M`` exactly (``
 
 from __future__ import annotations
 
-from math import cos, sin, tan
+from .backend import cos, sin, tan
 
 
 def attitude_frame(phi: float, theta: float, psi: float) -> tuple:

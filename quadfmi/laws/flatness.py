@@ -18,7 +18,7 @@ finite differences.  Plain floats and :mod:`math` only.
 
 from __future__ import annotations
 
-from math import atan2, cos, sin, sqrt
+from .backend import atan2, cos, sin, sqrt
 
 
 def atan2_jet(y: float, y1: float, y2: float, x: float, x1: float, x2: float) -> tuple[float, float, float]:

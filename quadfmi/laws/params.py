@@ -1,75 +1,109 @@
-"""Parameter checks of the controller FMUs (done at initialization): plain messages, no FMI."""
+"""Parameter checks of the controllers as rule tables (done at initialization): no FMI.
+
+A :class:`Rule` is a condition on the parameter vector, given as a mapping from parameter names to
+values, and a printf format with one ``%.17g`` per argument.  The same table serves
+
+* the Python laws (the pythonfmu FMUs, the tests): :func:`check_parameters` first rejects
+  non-finite values, then formats ``rule.format % values`` for every rule violated;
+* the generated C (:mod:`quadfmi.codegen`): the conditions are traced with the math backend into
+  ``law_check`` and the formats printed with ``snprintf``, so both variants give the same
+  message.  Non-finite parameters never reach ``law_check``: the FMI layer rejects them when
+  they are set, so the conditions need no ``isfinite``.
+
+Conditions use comparisons and the functions of :mod:`.backend` only (they are traced).
+"""
 
 from __future__ import annotations
 
-from math import isfinite, sqrt
+from math import isfinite
+from typing import Callable, Mapping, NamedTuple
+
+from .backend import both, fabs, fmax, negation
 
 GAIN_NAMES = ("a1", "a2", "b1", "b2", "c1", "c2", "alpha", "beta", "gamma", "delta", "rho", "eta")
+MODEL_NAMES = ("m", "Jxx", "Jyy", "Jzz", "g")
 
 
-def check_spd(name: str, D) -> list[str]:
-    """``D`` (row-major 9-tuple) symmetric positive definite?  Messages name ``D`` and its entries."""
-    if not all(isfinite(v) for v in D):
-        return [f"{name} must be finite, got {tuple(D)}"]
-    scale = max(abs(v) for v in D) or 1.0
-    errors = []
-    for i, j in ((0, 1), (0, 2), (1, 2)):
-        a, b = D[3 * i + j], D[3 * j + i]
-        if abs(a - b) > 1e-12 * scale:
-            errors.append(f"{name} must be symmetric: {name}_{i + 1}{j + 1} = {a} != "
-                          f"{name}_{j + 1}{i + 1} = {b}")
-    if errors:
-        return errors
-    # Cholesky: positive pivots <=> positive definite
-    l11 = D[0]
-    if l11 > 0.0:
-        l11 = sqrt(l11)
-        l21, l31 = D[3] / l11, D[6] / l11
-        p2 = D[4] - l21 * l21
-        if p2 > 0.0:
-            l22 = sqrt(p2)
-            l32 = (D[7] - l31 * l21) / l22
-            p3 = D[8] - l31 * l31 - l32 * l32
-            if p3 > 0.0:
-                return []
-    return [f"{name} must be positive definite, got {tuple(D)}"]
+def matrix_names(name: str) -> tuple[str, ...]:
+    """``D_11, D_12, ..., D_33``: the parameter names of a 3x3 gain, row-major."""
+    return tuple(f"{name}_{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
 
 
-def check_model(m: float, Jxx: float, Jyy: float, Jzz: float, g: float) -> list[str]:
-    errors = []
-    if not (isfinite(m) and m > 0.0):
-        errors.append(f"m = {m} must be > 0")
-    for name, v in (("Jxx", Jxx), ("Jyy", Jyy), ("Jzz", Jzz)):
-        if not (isfinite(v) and v > 0.0):
-            errors.append(f"{name} = {v} must be > 0 (J positive definite)")
-    if not (isfinite(g) and g > 0.0):
-        errors.append(f"g = {g} must be > 0")
-    return errors
+class Rule(NamedTuple):
+    """One parameter rule: ``violated(p)`` true means ``format % (p[a] for a in args)`` is the error."""
+    format: str
+    args: tuple[str, ...]
+    violated: Callable[[Mapping], object]
 
 
-def check_tracking_parameters(gains, D1, D2, model) -> list[str]:
-    """Gains > 0, ``c1 + c2 < g``, ``D1``, ``D2`` SPD, ``m > 0``, ``J`` positive."""
-    errors = []
-    for name, v in zip(GAIN_NAMES, gains):
-        if not (isfinite(v) and v > 0.0):
-            errors.append(f"{name} = {v} must be > 0")
-    g = model[4]
-    c1, c2 = gains[4], gains[5]
-    if not (c1 + c2 < g):
-        errors.append(f"c1 + c2 = {c1 + c2} must be < g = {g} (no free fall, eq. 8)")
-    errors += check_spd("D1", D1)
-    errors += check_spd("D2", D2)
-    errors += check_model(*model)
-    return errors
+def check_parameters(rules, values: Mapping[str, float]) -> list[str]:
+    """Messages of the violated rules (empty when all hold); non-finite values are reported first.
+
+    Parameters
+    ----------
+    rules : sequence of Rule
+    values : mapping
+        Parameter name -> value (Integer and Boolean parameters as numbers).
+    """
+    bad = ["%s = %.17g must be finite" % (name, v) for name, v in values.items() if not isfinite(v)]
+    if bad:
+        return bad
+    return [rule.format % tuple(values[a] for a in rule.args) for rule in rules if rule.violated(values)]
 
 
-def check_supervisor_parameters(d_star, k1, k2, D1, D2, model) -> list[str]:
-    """``d_star > 0``, ``k1, k2 > 0``, ``D1``, ``D2`` SPD, ``m > 0``, ``J`` positive."""
-    errors = []
-    for name, v in (("d_star", d_star), ("k1", k1), ("k2", k2)):
-        if not (isfinite(v) and v > 0.0):
-            errors.append(f"{name} = {v} must be > 0")
-    errors += check_spd("D1", D1)
-    errors += check_spd("D2", D2)
-    errors += check_model(*model)
-    return errors
+def positive(name: str, note: str = "") -> Rule:
+    """``name > 0``."""
+    return Rule(f"{name} = %.17g must be > 0{note}", (name,), lambda p: p[name] <= 0.0)
+
+
+def _symmetric(D):
+    """The three symmetry conditions of a row-major 3x3 (entries equal to 1e-12 of the largest)."""
+    scale = fmax(fmax(fmax(fabs(D[0]), fabs(D[1])), fmax(fabs(D[2]), fabs(D[3]))),
+                 fmax(fmax(fabs(D[4]), fabs(D[5])), fmax(fmax(fabs(D[6]), fabs(D[7])), fabs(D[8]))))
+    return [fabs(D[3 * i + j] - D[3 * j + i]) <= 1e-12 * scale for i, j in ((0, 1), (0, 2), (1, 2))]
+
+
+def _positive_definite(D):
+    """Sylvester's criterion: the leading principal minors of a symmetric 3x3 are positive."""
+    minor2 = D[0] * D[4] - D[1] * D[3]
+    det = D[0] * (D[4] * D[8] - D[5] * D[7]) - D[1] * (D[3] * D[8] - D[5] * D[6]) \
+        + D[2] * (D[3] * D[7] - D[4] * D[6])
+    return both(both(D[0] > 0.0, minor2 > 0.0), det > 0.0)
+
+
+def spd_rules(name: str) -> list[Rule]:
+    """``D`` symmetric (three rules, one per entry pair) and, when symmetric, positive definite."""
+    names = matrix_names(name)
+
+    def entries(p):
+        return [p[n] for n in names]
+
+    rules = []
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        a, b = names[3 * i + j], names[3 * j + i]
+        rules.append(Rule(f"{name} must be symmetric: {a} = %.17g != {b} = %.17g", (a, b),
+                          lambda p, k=k: negation(_symmetric(entries(p))[k])))
+
+    def not_spd(p):
+        D = entries(p)
+        s01, s02, s12 = _symmetric(D)
+        return both(both(both(s01, s02), s12), negation(_positive_definite(D)))
+
+    rules.append(Rule(f"{name} must be positive definite, got (" + ", ".join(["%.17g"] * 9) + ")",
+                      names, not_spd))
+    return rules
+
+
+MODEL_RULES = [positive("m")] + [positive(n, " (J positive definite)") for n in ("Jxx", "Jyy", "Jzz")] \
+    + [positive("g")]
+
+#: Gains > 0, ``c1 + c2 < g``, ``D1``, ``D2`` SPD, ``m > 0``, ``J`` positive.
+TRACKING_RULES = [positive(n) for n in GAIN_NAMES] + [
+    Rule("c1 + c2 must be < g (no free fall, eq. 8): c1 = %.17g, c2 = %.17g, g = %.17g",
+         ("c1", "c2", "g"), lambda p: p["c1"] + p["c2"] >= p["g"]),
+] + spd_rules("D1") + spd_rules("D2") + MODEL_RULES
+
+#: ``d_star > 0``, ``k1, k2 > 0``, ``D1``, ``D2`` SPD, ``m > 0``, ``J`` positive.
+SUPERVISOR_RULES = [positive("d_star"), positive("k1"), positive("k2")] \
+    + spd_rules("D1") + spd_rules("D2") + MODEL_RULES
+

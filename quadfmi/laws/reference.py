@@ -18,10 +18,12 @@ this is ``r = p + ξ_i u + γ_i (-u_y, u_x)``, linear in ``u``, so ``r^(k) = p^(
 
 from __future__ import annotations
 
-from math import atan2, cos, isfinite, pi, sin, sqrt
+from math import pi
+
+from .backend import as_float, as_int, atan2, both, branch, choose, cos, either, select, sin, sqrt
+from .params import Rule, check_parameters
 
 CIRCLE, LINE, FIGURE_EIGHT = 0, 1, 2
-PATH_NAMES = {CIRCLE: "circle", LINE: "straight line", FIGURE_EIGHT: "figure-eight"}
 _HALF_PI = 0.5 * pi
 _BINOM = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1), (1, 5, 10, 10, 5, 1))
 
@@ -34,55 +36,68 @@ class PathParameters:
 
     def __init__(self, path=CIRCLE, center_x=0.0, center_y=0.0, radius=10.0, omega=0.2, phase=0.0,
                  altitude=-5.0, start_x=0.0, start_y=0.0, speed_x=1.0, speed_y=0.0):
-        self.path = int(path)
-        self.center_x = float(center_x)
-        self.center_y = float(center_y)
-        self.radius = float(radius)
-        self.omega = float(omega)
-        self.phase = float(phase)
-        self.altitude = float(altitude)
-        self.start_x = float(start_x)
-        self.start_y = float(start_y)
-        self.speed_x = float(speed_x)
-        self.speed_y = float(speed_y)
+        self.path = as_int(path)
+        self.center_x = as_float(center_x)
+        self.center_y = as_float(center_y)
+        self.radius = as_float(radius)
+        self.omega = as_float(omega)
+        self.phase = as_float(phase)
+        self.altitude = as_float(altitude)
+        self.start_x = as_float(start_x)
+        self.start_y = as_float(start_y)
+        self.speed_x = as_float(speed_x)
+        self.speed_y = as_float(speed_y)
+
+
+def _circle_jet(pp: PathParameters, t, order: int):
+    th = pp.omega * t + pp.phase
+    R, w = pp.radius, pp.omega
+    X = [pp.center_x + R * cos(th)]
+    Y = [pp.center_y + R * sin(th)]
+    c, s = cos(th), sin(th)
+    f = R
+    for k in range(1, order + 1):
+        f *= w
+        # d^k/dt^k (cos th, sin th) = w^k (cos(th + k π/2), sin(th + k π/2))
+        c, s = -s, c
+        X.append(f * c)
+        Y.append(f * s)
+    return X, Y
+
+
+def _line_jet(pp: PathParameters, t, order: int):
+    return ([pp.start_x + pp.speed_x * t, pp.speed_x] + [0.0] * (order - 1),
+            [pp.start_y + pp.speed_y * t, pp.speed_y] + [0.0] * (order - 1))
+
+
+def _figure_eight_jet(pp: PathParameters, t, order: int):
+    th = pp.omega * t + pp.phase
+    R, w = pp.radius, pp.omega
+    c, s = cos(th), sin(th)
+    c2, s2 = cos(2.0 * th), sin(2.0 * th)
+    X = [pp.center_x + R * s]
+    Y = [pp.center_y + 0.5 * R * s2]
+    f = R
+    f2 = 0.5 * R
+    for k in range(1, order + 1):
+        f *= w
+        f2 *= 2.0 * w
+        s, c = c, -s            # sin(th + k π/2)
+        s2, c2 = c2, -s2
+        X.append(f * s)
+        Y.append(f2 * s2)
+    return X, Y
+
+
+def _unknown_path(code):
+    raise ValueError(f"path: unknown path code {code} (0 circle, 1 straight line, 2 figure-eight)")
 
 
 def path_jet(pp: PathParameters, t: float, order: int = 5):
     """Leader position and derivatives: lists ``X, Y`` of ``order + 1`` values and the altitude."""
-    if pp.path == CIRCLE:
-        th = pp.omega * t + pp.phase
-        R, w = pp.radius, pp.omega
-        X = [pp.center_x + R * cos(th)]
-        Y = [pp.center_y + R * sin(th)]
-        c, s = cos(th), sin(th)
-        f = R
-        for k in range(1, order + 1):
-            f *= w
-            # d^k/dt^k (cos th, sin th) = w^k (cos(th + k π/2), sin(th + k π/2))
-            c, s = -s, c
-            X.append(f * c)
-            Y.append(f * s)
-    elif pp.path == LINE:
-        X = [pp.start_x + pp.speed_x * t, pp.speed_x] + [0.0] * (order - 1)
-        Y = [pp.start_y + pp.speed_y * t, pp.speed_y] + [0.0] * (order - 1)
-    elif pp.path == FIGURE_EIGHT:
-        th = pp.omega * t + pp.phase
-        R, w = pp.radius, pp.omega
-        c, s = cos(th), sin(th)
-        c2, s2 = cos(2.0 * th), sin(2.0 * th)
-        X = [pp.center_x + R * s]
-        Y = [pp.center_y + 0.5 * R * s2]
-        f = R
-        f2 = 0.5 * R
-        for k in range(1, order + 1):
-            f *= w
-            f2 *= 2.0 * w
-            s, c = c, -s            # sin(th + k π/2)
-            s2, c2 = c2, -s2
-            X.append(f * s)
-            Y.append(f2 * s2)
-    else:
-        raise ValueError(f"path: unknown path code {pp.path} (0 circle, 1 straight line, 2 figure-eight)")
+    X, Y = choose(pp.path, {CIRCLE: lambda: _circle_jet(pp, t, order),
+                            LINE: lambda: _line_jet(pp, t, order),
+                            FIGURE_EIGHT: lambda: _figure_eight_jet(pp, t, order)}, _unknown_path)
     return X, Y, pp.altitude
 
 
@@ -134,23 +149,27 @@ def unit_tangent_jet4(vx, vy):
     return ux, uy
 
 
+def _circle_tangent(pp: PathParameters, t):
+    """The circle's tangent in closed form: ``η = θ ± π/2`` with the sign of ``ω``."""
+    w = pp.omega
+    eta = pp.omega * t + pp.phase + select(w > 0.0, _HALF_PI, -_HALF_PI)
+    c, s = cos(eta), sin(eta)
+    ux, uy = [c], [s]
+    f = 1.0
+    for _ in range(4):
+        f *= w
+        c, s = -s, c
+        ux.append(f * c)
+        uy.append(f * s)
+    return ux, uy
+
+
 def tangent_jet(pp: PathParameters, t: float, X=None, Y=None):
     """Unit tangent ``(cos η, sin η)`` of the path and its derivatives to order 4."""
-    if pp.path == CIRCLE:
-        w = pp.omega
-        eta = pp.omega * t + pp.phase + (_HALF_PI if w > 0.0 else -_HALF_PI)
-        c, s = cos(eta), sin(eta)
-        ux, uy = [c], [s]
-        f = 1.0
-        for _ in range(4):
-            f *= w
-            c, s = -s, c
-            ux.append(f * c)
-            uy.append(f * s)
-        return ux, uy
-    if X is None:
-        X, Y, _ = path_jet(pp, t)
-    return unit_tangent_jet4(X[1:], Y[1:])
+    def generic():
+        jx, jy = (X, Y) if X is not None else path_jet(pp, t)[:2]
+        return unit_tangent_jet4(jx[1:], jy[1:])
+    return branch(pp.path == CIRCLE, lambda: _circle_tangent(pp, t), generic)
 
 
 def heading_jet(ux, uy):
@@ -183,23 +202,25 @@ def slot_reference(pp: PathParameters, t: float, offset_x: float = 0.0, offset_y
     return tuple(out)
 
 
+def _curved(p):
+    return either(p["path"] == CIRCLE, p["path"] == FIGURE_EIGHT)
+
+
+#: The path rules (:class:`.params.Rule`): a known path code, and what that path needs.
+PATH_RULES = [
+    Rule("path = %.17g must be 0 (circle), 1 (straight line) or 2 (figure-eight)", ("path",),
+         lambda p: both(both(p["path"] != CIRCLE, p["path"] != LINE), p["path"] != FIGURE_EIGHT)),
+    Rule("radius = %.17g must be > 0", ("radius",), lambda p: both(_curved(p), p["radius"] <= 0.0)),
+    Rule("omega = %.17g must be nonzero (the path tangent is undefined at rest)", ("omega",),
+         lambda p: both(_curved(p), p["omega"] == 0.0)),
+    Rule("speed_x, speed_y = (%.17g, %.17g) must not both be zero (the path tangent is undefined "
+         "at rest)", ("speed_x", "speed_y"),
+         lambda p: both(p["path"] == LINE, p["speed_x"] * p["speed_x"] + p["speed_y"] * p["speed_y"] <= 0.0)),
+]
+
+
 def check_path_parameters(pp: PathParameters, offset_x: float = 0.0, offset_y: float = 0.0) -> list[str]:
-    """Messages naming each bad parameter (empty when all are valid)."""
-    errors = []
-    for name in PathParameters.__slots__[1:]:
-        if not isfinite(getattr(pp, name)):
-            errors.append(f"{name} = {getattr(pp, name)} must be finite")
-    for name, v in (("offset_x", offset_x), ("offset_y", offset_y)):
-        if not isfinite(v):
-            errors.append(f"{name} = {v} must be finite")
-    if pp.path not in PATH_NAMES:
-        errors.append(f"path = {pp.path} must be 0 (circle), 1 (straight line) or 2 (figure-eight)")
-    elif pp.path in (CIRCLE, FIGURE_EIGHT):
-        if not pp.radius > 0.0:
-            errors.append(f"radius = {pp.radius} must be > 0")
-        if not pp.omega != 0.0:
-            errors.append(f"omega = {pp.omega} must be nonzero (the path tangent is undefined at rest)")
-    elif not (pp.speed_x * pp.speed_x + pp.speed_y * pp.speed_y) > 0.0:
-        errors.append(f"speed_x, speed_y = ({pp.speed_x}, {pp.speed_y}) must not both be zero "
-                      "(the path tangent is undefined at rest)")
-    return errors
+    """Messages naming each bad parameter (empty when all are valid): :data:`PATH_RULES`."""
+    values = {name: getattr(pp, name) for name in PathParameters.__slots__}
+    values.update(offset_x=offset_x, offset_y=offset_y)
+    return check_parameters(PATH_RULES, values)

@@ -37,10 +37,10 @@ carry, in order: ``a_cmd`` -> ``Ub`` -> own acceleration (eq. 3 under this ``Ub`
 
 from __future__ import annotations
 
-from math import sqrt
 from typing import NamedTuple, Sequence
 
 from .attitude import attitude_frame, attitude_torque
+from .backend import both, either, farthest_first, fmin, known_false, select, sqrt
 from .flatness import flatness_inverse_jet
 from .tracking import PAPER_D, Model
 
@@ -125,44 +125,58 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
 
 
 def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.5, k1=2.5, k2=0.8,
-                      D1=PAPER_D, D2=PAPER_D, model=Model(), enabled=True, neighbour_jerks=None) -> tuple:
-    """:func:`supervisor_law` as a plain tuple in the field order of :class:`SupervisorOutput`."""
+                      D1=PAPER_D, D2=PAPER_D, model=Model(), enabled=True, neighbour_jerks=None,
+                      slot_enabled=None) -> tuple:
+    """:func:`supervisor_law` as a plain tuple in the field order of :class:`SupervisorOutput`.
+
+    ``slot_enabled`` (one condition per entry of ``neighbours``, default all true) drops a
+    neighbour slot from the distance and the law.  Memoryless: active exactly while an enabled
+    neighbour is closer than ``d_star`` (there is no on/off state to carry between steps).
+    Traceable (:mod:`.backend`): with symbols every slot is computed and the decisions (which
+    neighbours are close, their order, active or not) are selections.
+    """
     x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = state
-    # geometry of every enabled neighbour; the active ones sorted farthest first
+    # geometry of every enabled neighbour; the close ones (0 < s < d*) ordered farthest first
     dist = INF
-    close = []
+    entries = []
     for i, nb in enumerate(neighbours):
         dx = nb[0] - x
         dy = nb[1] - y
         dz = nb[2] - z
         s = sqrt(dx * dx + dy * dy + dz * dz)
-        if s < dist:
-            dist = s
-        if s < d_star and s > 0.0:
-            close.append((s, i, dx, dy, dz))
-    if not enabled or not close:
-        return (False, dist, command[0], command[1], command[2], command[3],
+        use = True if slot_enabled is None else slot_enabled[i]
+        dist = select(use, fmin(dist, s), dist)
+        jerk = () if neighbour_jerks is None else tuple(neighbour_jerks[i])
+        entries.append((both(use, both(s < d_star, s > 0.0)), s, i, dx, dy, dz, *nb[3:9], *jerk))
+    ordered = farthest_first(entries)
+    close = False
+    for entry in ordered:
+        close = either(close, entry[0])
+    active = both(enabled, close)
+    inactive = (False, dist, command[0], command[1], command[2], command[3],
                 ad[0], ad[1], ad[2], NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN,
                 NAN, NAN, NAN, NAN, NAN, NAN)
-    close.sort(reverse=True)
+    if known_false(active):
+        return inactive
     m, Jxx, Jyy, Jzz, g = model
     (cf, sf, ct, st, cp, sp, r1x, r1y, r1z, r2x, r2y, r2z,
      nx, ny, nz) = attitude_frame(phi, theta, psi)
 
-    # value level and first-order geometry (needs only positions and velocities)
+    # value level and first-order geometry (needs only positions and velocities); an entry that
+    # is not close leaves a_cmd and its derivatives as they are
     geo = []
     a0x, a0y, a0z = ad[0], ad[1], ad[2]
-    for s, i, dx, dy, dz in close:
-        nb = neighbours[i]
-        ddx, ddy, ddz = nb[3] - vx, nb[4] - vy, nb[5] - vz
+    for valid, s, i, dx, dy, dz, nvx, nvy, nvz, nax, nay, naz, *jerk in ordered:
+        ddx, ddy, ddz = nvx - vx, nvy - vy, nvz - vz
         ux, uy, uz = dx / s, dy / s, dz / s
         s1 = ux * ddx + uy * ddy + uz * ddz
         u1x, u1y, u1z = (ddx - ux * s1) / s, (ddy - uy * s1) / s, (ddz - uz * s1) / s
         kap = -k1 * (d_star - s) + k2 * s1 - (ux * a0x + uy * a0y + uz * a0z)     # λ - d̂·a
-        geo.append((i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, a0x, a0y, a0z, kap))
-        a0x += kap * ux
-        a0y += kap * uy
-        a0z += kap * uz
+        geo.append((valid, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, nax, nay, naz, jerk,
+                    a0x, a0y, a0z, kap))
+        a0x = select(valid, a0x + kap * ux, a0x)
+        a0y = select(valid, a0y + kap * uy, a0y)
+        a0z = select(valid, a0z + kap * uz, a0z)
     # Ub (9) for a_cmd, and the own acceleration under it
     G = g - a0z
     Nb = sqrt(a0x * a0x + G * G)
@@ -172,16 +186,16 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
     # first order
     a1x, a1y, a1z = ad_dot[0], ad_dot[1], ad_dot[2]
     geo1 = []
-    for (i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap) in geo:
-        nb = neighbours[i]
-        d2x, d2y, d2z = nb[6] - axo, nb[7] - ayo, nb[8] - azo
+    for (valid, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, nax, nay, naz, jerk,
+         apx, apy, apz, kap) in geo:
+        d2x, d2y, d2z = nax - axo, nay - ayo, naz - azo
         s2 = (ddx * ddx + ddy * ddy + ddz * ddz + s * (ux * d2x + uy * d2y + uz * d2z) - s1 * s1) / s
         kap1 = (k1 * s1 + k2 * s2
                 - (u1x * apx + u1y * apy + u1z * apz + ux * a1x + uy * a1y + uz * a1z))
         geo1.append((d2x, d2y, d2z, s2, a1x, a1y, a1z, kap1))
-        a1x += kap1 * ux + kap * u1x
-        a1y += kap1 * uy + kap * u1y
-        a1z += kap1 * uz + kap * u1z
+        a1x = select(valid, a1x + (kap1 * ux + kap * u1x), a1x)
+        a1y = select(valid, a1y + (kap1 * uy + kap * u1y), a1y)
+        a1z = select(valid, a1z + (kap1 * uz + kap * u1z), a1z)
     # U̇b and the own jerk
     Nb1 = (a0x * a1x - G * a1z) / Nb
     dphi = p + (q * sf + r * cf) * st / ct
@@ -192,13 +206,12 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
     jzo = (-q * r1z + p * r2z) * kk + nz * kk1
     # second order
     a2x, a2y, a2z = ad_ddot[0], ad_ddot[1], ad_ddot[2]
-    for (i, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, apx, apy, apz, kap), \
-            (d2x, d2y, d2z, s2, ap1x, ap1y, ap1z, kap1) in zip(geo, geo1):
-        if neighbour_jerks is None:
-            d3x, d3y, d3z = -jxo, -jyo, -jzo     # neighbour jerk not among the inputs: taken as 0
+    for (valid, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, nax, nay, naz, jerk,
+         apx, apy, apz, kap), (d2x, d2y, d2z, s2, ap1x, ap1y, ap1z, kap1) in zip(geo, geo1):
+        if jerk:
+            d3x, d3y, d3z = jerk[0] - jxo, jerk[1] - jyo, jerk[2] - jzo
         else:
-            jn = neighbour_jerks[i]
-            d3x, d3y, d3z = jn[0] - jxo, jn[1] - jyo, jn[2] - jzo
+            d3x, d3y, d3z = -jxo, -jyo, -jzo     # neighbour jerk not among the inputs: taken as 0
         s3 = (3.0 * (ddx * d2x + ddy * d2y + ddz * d2z) + s * (ux * d3x + uy * d3y + uz * d3z)
               - 3.0 * s1 * s2) / s
         u2x = (d2x - 2.0 * u1x * s1 - ux * s2) / s
@@ -207,14 +220,14 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
         kap2 = (k1 * s2 + k2 * s3
                 - (u2x * apx + u2y * apy + u2z * apz + 2.0 * (u1x * ap1x + u1y * ap1y + u1z * ap1z)
                    + ux * a2x + uy * a2y + uz * a2z))
-        a2x += kap2 * ux + 2.0 * kap1 * u1x + kap * u2x
-        a2y += kap2 * uy + 2.0 * kap1 * u1y + kap * u2y
-        a2z += kap2 * uz + 2.0 * kap1 * u1z + kap * u2z
+        a2x = select(valid, a2x + (kap2 * ux + 2.0 * kap1 * u1x + kap * u2x), a2x)
+        a2y = select(valid, a2y + (kap2 * uy + 2.0 * kap1 * u1y + kap * u2y), a2y)
+        a2z = select(valid, a2z + (kap2 * uz + 2.0 * kap1 * u1z + kap * u2z), a2z)
     (_, _, _, _, _, _, phc, phc1, phc2, thc, thc1, thc2) = flatness_inverse_jet(
         (a0x, a0y, a0z), (a1x, a1y, a1z), (a2x, a2y, a2z), g)
     Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
                                  phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
                                  D1, D2, Jxx, Jyy, Jzz)
-    return (True, dist, Ub, Mx, My, Mz, a0x, a0y, a0z,
-            phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
-            a1x, a1y, a1z, a2x, a2y, a2z)
+    return select(active, (active, dist, Ub, Mx, My, Mz, a0x, a0y, a0z,
+                           phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
+                           a1x, a1y, a1z, a2x, a2y, a2z), inactive)

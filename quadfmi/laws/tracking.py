@@ -32,10 +32,10 @@ those of eq. (3) under the commanded ``Ub`` — exact for the project's plant.
 
 from __future__ import annotations
 
-from math import tanh
 from typing import NamedTuple
 
 from .attitude import attitude_frame, attitude_torque
+from .backend import tanh
 from .flatness import flatness_inverse_jet
 
 

@@ -1,0 +1,184 @@
+"""The arithmetic of the laws: plain floats through :mod:`math`, CasADi ``SX`` symbols for code generation.
+
+Every law takes its functions and its branches from here, so one function is evaluated on
+floats (tests, analysis, the pythonfmu FMUs, which run with the standard library only) and
+traced to C by :mod:`quadfmi.codegen`.  CasADi is imported on the first symbolic call, never at
+import time.
+
+What a traceable law may contain: arithmetic operators and comparisons on its arguments, the
+functions below, Python ``if``/``for`` on values that are Python constants at trace time
+(sizes, slot numbers, literal zeros), and :func:`select` for every decision on a value.  What it
+may not: any ``math`` function on an argument (CasADi 3.8 quietly turns ``math.sin(SX)`` into
+``nan``), a Python ``if``, ``and``, ``or``, ``not``, ``min``, ``max`` or ``sort`` on an argument
+(use :func:`select`, :func:`both`, :func:`either`, :func:`negation`, :func:`fmin`,
+:func:`farthest_first`), and ``float()`` or ``int()`` of an argument.
+
+With floats, :func:`select` returns one of its (already computed) arguments unchanged, so a law
+that selects between a pass-through value and a computed one passes it through bitwise.  In
+generated C it is ``(!c ? b : 0) - (c ? -a : 0)``: ``b - 0`` is ``b`` for every double
+(``-0.0``, ``inf`` and ``nan`` included) and the branch not taken contributes an exact zero even
+when it is ``nan`` (a neighbour at distance 0, an unused path), so the pass-through stays
+bitwise in C too.
+"""
+
+from __future__ import annotations
+
+import math
+
+_NUMBER = (float, int)          # int covers bool
+_casadi = None
+
+
+def _ca():
+    global _casadi
+    if _casadi is None:
+        import casadi
+        _casadi = casadi
+    return _casadi
+
+
+def is_symbolic(x) -> bool:
+    """True for a CasADi expression, False for a Python number."""
+    return not isinstance(x, _NUMBER)
+
+
+def known_false(cond) -> bool:
+    """True only for a condition that is a Python value and false (lets a float path exit early)."""
+    return isinstance(cond, _NUMBER) and not cond
+
+
+def as_float(x):
+    """``float(x)`` for a number; a symbol unchanged."""
+    return float(x) if isinstance(x, _NUMBER) else x
+
+
+def as_int(x):
+    """``int(x)`` for a number; a symbol unchanged."""
+    return int(x) if isinstance(x, _NUMBER) else x
+
+
+def sin(x):
+    return math.sin(x) if isinstance(x, _NUMBER) else _ca().sin(x)
+
+
+def cos(x):
+    return math.cos(x) if isinstance(x, _NUMBER) else _ca().cos(x)
+
+
+def tan(x):
+    return math.tan(x) if isinstance(x, _NUMBER) else _ca().tan(x)
+
+
+def tanh(x):
+    return math.tanh(x) if isinstance(x, _NUMBER) else _ca().tanh(x)
+
+
+def sqrt(x):
+    return math.sqrt(x) if isinstance(x, _NUMBER) else _ca().sqrt(x)
+
+
+def fabs(x):
+    return math.fabs(x) if isinstance(x, _NUMBER) else _ca().fabs(x)
+
+
+def atan2(y, x):
+    if isinstance(y, _NUMBER) and isinstance(x, _NUMBER):
+        return math.atan2(y, x)
+    return _ca().atan2(y, x)
+
+
+def fmin(a, b):
+    """``b if b < a else a`` (C's ``fmin`` when neither is nan)."""
+    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
+        return b if b < a else a
+    return _ca().fmin(a, b)
+
+
+def fmax(a, b):
+    """``b if b > a else a`` (C's ``fmax`` when neither is nan)."""
+    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
+        return b if b > a else a
+    return _ca().fmax(a, b)
+
+
+def both(a, b):
+    """Logical and of two conditions."""
+    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
+        return bool(a) and bool(b)
+    return _ca().logic_and(a, b)
+
+
+def either(a, b):
+    """Logical or of two conditions."""
+    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
+        return bool(a) or bool(b)
+    return _ca().logic_or(a, b)
+
+
+def negation(a):
+    """Logical not of a condition."""
+    return not a if isinstance(a, _NUMBER) else _ca().logic_not(a)
+
+
+def select(cond, a, b):
+    """``a`` where ``cond`` holds, else ``b``; elementwise over (nested) tuples and lists.
+
+    Floats: the chosen argument itself.  Symbols: ``(!c ? b : 0) - (c ? -a : 0)`` (exact for
+    ``b``, ``nan`` in the other branch masked; see the module docstring).
+    """
+    if isinstance(cond, _NUMBER):
+        return a if cond else b
+    if isinstance(a, (tuple, list)):
+        return type(a)(select(cond, x, y) for x, y in zip(a, b, strict=True))
+    ca = _ca()
+    return ca.if_else(ca.logic_not(cond), b, 0.0) - ca.if_else(cond, -a, 0.0)
+
+
+def branch(cond, then, otherwise):
+    """``then()`` if ``cond`` else ``otherwise()``: one evaluated for a Python ``cond``, both
+    evaluated and selected (:func:`select`) for a symbolic one."""
+    if isinstance(cond, _NUMBER):
+        return then() if cond else otherwise()
+    return select(cond, then(), otherwise())
+
+
+def choose(code, cases: dict, unknown):
+    """The value of ``cases[code]()`` for an integer ``code`` (a switch).
+
+    Floats: only that case is evaluated; ``unknown(code)`` is called (and should raise) for a
+    code not in ``cases``.  Symbols: every case is evaluated and the results are selected by
+    ``code`` (the last case stands for any code not listed; the parameter rules reject those).
+    """
+    if isinstance(code, _NUMBER):
+        case = cases.get(code)
+        return unknown(code) if case is None else case()
+    items = list(cases.items())
+    out = items[-1][1]()
+    for value, case in reversed(items[:-1]):
+        out = select(code == value, case(), out)
+    return out
+
+
+def farthest_first(entries):
+    """Order neighbour entries ``(valid, s, i, *payload)`` farthest first, the valid ones first.
+
+    Floats: the valid entries only, in the order of ``sort(reverse=True)`` on ``(s, i)``.
+    Symbols: all entries, through a sorting network of compare-and-swap selections on the key
+    ``(s if valid else -1, i)`` (descending), so the invalid ones come last and ties in ``s``
+    resolve as the float path's (higher slot index first).
+    """
+    if not any(is_symbolic(v) for e in entries for v in e[:3]):
+        valid = [e for e in entries if e[0]]
+        valid.sort(key=lambda e: (e[1], e[2]), reverse=True)
+        return valid
+    out = [tuple(e) for e in entries]
+    n = len(out)
+    for sweep in range(n - 1):            # bubble network: n(n-1)/2 comparators
+        for j in range(n - 1 - sweep):
+            a, b = out[j], out[j + 1]
+            ka = select(a[0], a[1], -1.0)
+            kb = select(b[0], b[1], -1.0)
+            keep = either(ka > kb, both(ka == kb, a[2] > b[2]))
+            out[j] = select(keep, a, b)
+            out[j + 1] = select(keep, b, a)
+    return out

@@ -1,0 +1,228 @@
+"""The interfaces of the three controller FMUs, declared once.
+
+For each controller: its variables in value-reference order (name, type, causality,
+variability, initial, start, unit, description), its parameter rules and its step
+``(t, u, p) -> y``: the outputs from the inputs ``u`` held at time ``t`` and the parameters
+``p``, each vector in value-reference order (Integer and Boolean values as numbers).  Read by
+
+* the pythonfmu adapters (``quadfmi/fmus/_base.py``), which declare their variables from it and
+  compute ``step`` on floats;
+* :mod:`quadfmi.codegen`, which traces ``step`` and the rules to C and writes the table header
+  and ``modelDescription.xml`` from it.
+
+In every controller the inputs come first, then the parameters, then the outputs, so the slot of
+a variable in ``u``, ``p`` or ``y`` is its value reference minus the first of its causality.
+Plain data and the laws only (bundled into the pythonfmu FMUs with the laws).
+"""
+
+from __future__ import annotations
+
+from operator import itemgetter
+from typing import Callable, NamedTuple
+
+from .params import GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, matrix_names
+from .reference import PATH_RULES, PathParameters, slot_reference
+from .supervisor import supervisor_values
+from .tracking import Model, TrackingGains, tracking_values
+
+#: unit name -> SI base-unit exponents (the UnitDefinitions of the model descriptions)
+UNITS = {
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "m/s3": {"m": 1, "s": -3},
+    "m/s4": {"m": 1, "s": -4},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "1/s": {"s": -1},
+    "1/m": {"m": -1},
+    "s/m": {"m": -1, "s": 1},
+    "1/s2": {"s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+}
+
+
+class Variable(NamedTuple):
+    """One model variable (FMI 2.0 ScalarVariable attributes)."""
+    name: str
+    type: str                 # "Real", "Integer", "Boolean"
+    causality: str            # "parameter", "input", "output"
+    variability: str          # "fixed", "continuous", "discrete"
+    initial: str | None       # "exact" for parameters; None (the default) for inputs and outputs
+    start: object             # parameters and inputs; None for outputs
+    unit: str | None = None
+    description: str | None = None
+
+
+class Interface(NamedTuple):
+    """A controller: model identifier, description, variables by value reference, rules, step."""
+    model: str
+    description: str
+    variables: tuple
+    rules: tuple
+    step: Callable
+
+    def of(self, causality: str) -> list[Variable]:
+        """The variables of one causality, in slot order."""
+        return [v for v in self.variables if v.causality == causality]
+
+
+def real_parameter(name, start, unit=None, description=None):
+    return Variable(name, "Real", "parameter", "fixed", "exact", float(start), unit, description)
+
+
+def integer_parameter(name, start, description=None):
+    return Variable(name, "Integer", "parameter", "fixed", "exact", int(start), None, description)
+
+
+def boolean_parameter(name, start, description=None):
+    return Variable(name, "Boolean", "parameter", "fixed", "exact", bool(start), None, description)
+
+
+def real_input(name, unit=None, description=None):
+    return Variable(name, "Real", "input", "continuous", None, 0.0, unit, description)
+
+
+def real_output(name, unit=None, description=None):
+    return Variable(name, "Real", "output", "continuous", None, None, unit, description)
+
+
+def boolean_output(name, description=None):
+    return Variable(name, "Boolean", "output", "discrete", None, None, None, description)
+
+
+# -- blocks shared by the tracking controller and the supervisor --------------------------------
+STATE = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
+         ("phi", "rad"), ("theta", "rad"), ("psi", "rad"),
+         ("p", "rad/s"), ("q", "rad/s"), ("r", "rad/s"))
+MODEL_UNITS = ("kg", "kg.m2", "kg.m2", "kg.m2", "m/s2")
+
+
+def attitude_gains():
+    """``D1_11 ... D1_33``, ``D2_11 ... D2_33`` (paper: 5 I)."""
+    return [real_parameter(name, 5.0 if name[-2] == name[-1] else 0.0, "1/s2" if D == "D1" else "1/s",
+                           f"attitude gain {D} (eq. 11), row {name[-2]}, column {name[-1]}")
+            for D in ("D1", "D2") for name in matrix_names(D)]
+
+
+def model_parameters():
+    return [real_parameter(name, start, unit) for name, start, unit in zip(MODEL_NAMES, Model(), MODEL_UNITS)]
+
+
+# -- FormationReference (eqs. 14-15) ------------------------------------------------------------
+REFERENCE_OUTPUTS = (("x_ref", "m"), ("y_ref", "m"), ("z_ref", "m"),
+                     ("vx_ref", "m/s"), ("vy_ref", "m/s"), ("vz_ref", "m/s"),
+                     ("ax_ref", "m/s2"), ("ay_ref", "m/s2"), ("az_ref", "m/s2"),
+                     ("jx_ref", "m/s3"), ("jy_ref", "m/s3"), ("jz_ref", "m/s3"),
+                     ("sx_ref", "m/s4"), ("sy_ref", "m/s4"), ("sz_ref", "m/s4"))
+
+
+def reference_step(t, u, p):
+    """Eq. (15) at ``t``: ``p`` = the 11 path parameters, ``offset_x``, ``offset_y``."""
+    return slot_reference(PathParameters(*p[0:11]), t, p[11], p[12])
+
+
+FORMATION_REFERENCE = Interface(
+    "FormationReference",
+    "Virtual formation slot (Arogeti & Ailon eqs. 14-15): reference position and derivatives to "
+    "the 4th order, path heading eta",
+    (integer_parameter("path", 0, "0 circle, 1 straight line, 2 figure-eight"),
+     real_parameter("center_x", 0.0, "m", "circle / figure-eight centre"),
+     real_parameter("center_y", 0.0, "m", "circle / figure-eight centre"),
+     real_parameter("radius", 10.0, "m", "circle radius / figure-eight half width"),
+     real_parameter("omega", 0.2, "rad/s", "angular rate of the path parameter"),
+     real_parameter("phase", 0.0, "rad", "path parameter at t = 0"),
+     real_parameter("altitude", -5.0, "m", "z of the path (NED: -5 is 5 m up)"),
+     real_parameter("start_x", 0.0, "m", "straight line: position at t = 0"),
+     real_parameter("start_y", 0.0, "m", "straight line: position at t = 0"),
+     real_parameter("speed_x", 1.0, "m/s", "straight line: velocity"),
+     real_parameter("speed_y", 0.0, "m/s", "straight line: velocity"),
+     real_parameter("offset_x", 0.0, "m", "slot offset xi_i along the path tangent"),
+     real_parameter("offset_y", 0.0, "m", "slot offset gamma_i, left of the tangent"),
+     *[real_output(name, unit) for name, unit in REFERENCE_OUTPUTS + (("eta", "rad"),)]),
+    tuple(PATH_RULES),
+    reference_step)
+
+# -- TrackingController (eqs. 8-12) -------------------------------------------------------------
+GAIN_UNITS = dict(a1="m/s2", a2="m/s2", b1="m/s2", b2="m/s2", c1="m/s2", c2="m/s2",
+                  alpha="1/m", beta="s/m", gamma="1/m", delta="s/m", rho="1/m", eta="s/m")
+TRACKING_OUTPUTS = (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m"),
+                    ("phi_d", "rad"), ("theta_d", "rad"), ("psi_d", "rad"),
+                    ("ad_x", "m/s2"), ("ad_y", "m/s2"), ("ad_z", "m/s2"),
+                    ("ad_dot_x", "m/s3"), ("ad_dot_y", "m/s3"), ("ad_dot_z", "m/s3"),
+                    ("ad_ddot_x", "m/s4"), ("ad_ddot_y", "m/s4"), ("ad_ddot_z", "m/s4"))
+# TrackingOutput fields copied to the outputs, in the order of TRACKING_OUTPUTS
+_TRACKING_PICK = itemgetter(0, 1, 2, 3, 4, 5, 6, 13, 14, 15, 16, 17, 18, 19, 20, 21)
+_NS, _NR, _NG, _ND, _NM = len(STATE), len(REFERENCE_OUTPUTS), len(GAIN_NAMES), 9, len(MODEL_NAMES)
+
+
+def tracking_step(t, u, p):
+    """Eqs. (8)-(12): ``u`` = state, reference; ``p`` = gains, ``D1``, ``D2``, model."""
+    g, d1, d2, m = _NG, _NG + _ND, _NG + 2 * _ND, _NG + 2 * _ND + _NM
+    return _TRACKING_PICK(tracking_values(u[0:_NS], u[_NS:_NS + _NR], p[0:g], p[g:d1], p[d1:d2], p[d2:m]))
+
+
+TRACKING_CONTROLLER = Interface(
+    "TrackingController",
+    "Flatness-based tracking controller of Arogeti & Ailon, eqs. (8)-(12), with exact attitude "
+    "feedforward",
+    (*[real_input(name, unit) for name, unit in STATE + REFERENCE_OUTPUTS],
+     *[real_parameter(name, start, GAIN_UNITS[name], "position-loop gain (eq. 8)")
+       for name, start in zip(GAIN_NAMES, TrackingGains())],
+     *attitude_gains(), *model_parameters(),
+     *[real_output(name, unit) for name, unit in TRACKING_OUTPUTS]),
+    tuple(TRACKING_RULES),
+    tracking_step)
+
+# -- CollisionSupervisor (eqs. 21-26) -----------------------------------------------------------
+#: number of neighbour slots, fixed at build time
+K = 2
+COMMAND = (("Ub_cmd", "N"), ("Mx_cmd", "N.m"), ("My_cmd", "N.m"), ("Mz_cmd", "N.m"))
+DESIRED = (("ad_x", "m/s2"), ("ad_y", "m/s2"), ("ad_z", "m/s2"),
+           ("ad_dot_x", "m/s3"), ("ad_dot_y", "m/s3"), ("ad_dot_z", "m/s3"),
+           ("ad_ddot_x", "m/s4"), ("ad_ddot_y", "m/s4"), ("ad_ddot_z", "m/s4"))
+NEIGHBOUR = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
+             ("ax", "m/s2"), ("ay", "m/s2"), ("az", "m/s2"))
+# SupervisorOutput fields -> Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active
+_SUPERVISOR_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0)
+
+
+def supervisor_step(t, u, p):
+    """Eqs. (21)-(26): ``u`` = state, command, ``a_d`` and derivatives, K neighbours;
+    ``p`` = enabled, K slot flags, ``d_star``, ``k1``, ``k2``, ``D1``, ``D2``, model."""
+    c, a, n = _NS, _NS + len(COMMAND), _NS + len(COMMAND) + len(DESIRED)
+    w = len(NEIGHBOUR)
+    neighbours = [u[n + w * k:n + w * (k + 1)] for k in range(K)]
+    q = 1 + K + 3
+    return _SUPERVISOR_PICK(supervisor_values(
+        u[0:c], u[c:a], u[a:a + 3], u[a + 3:a + 6], u[a + 6:a + 9], neighbours,
+        p[K + 1], p[K + 2], p[K + 3], p[q:q + _ND], p[q + _ND:q + 2 * _ND], p[q + 2 * _ND:q + 2 * _ND + _NM],
+        p[0], slot_enabled=p[1:1 + K]))
+
+
+COLLISION_SUPERVISOR = Interface(
+    "CollisionSupervisor",
+    "Collision supervisor of Arogeti & Ailon, eqs. (21)-(26), with %d neighbour slots" % K,
+    (*[real_input(name, unit) for name, unit in STATE + COMMAND + DESIRED],
+     *[real_input(f"n{k}_{name}", unit, f"neighbour {k}: {name}")
+       for k in range(1, K + 1) for name, unit in NEIGHBOUR],
+     boolean_parameter("enabled", True, "supervisor enabled"),
+     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(1, K + 1)],
+     real_parameter("d_star", 1.5, "m", "activation distance d* (eq. 23)"),
+     real_parameter("k1", 2.5, "1/s2", "line-of-sight stiffness (eq. 23)"),
+     real_parameter("k2", 0.8, "1/s", "line-of-sight damping (eq. 23)"),
+     *attitude_gains(), *model_parameters(),
+     *[real_output(name, unit) for name, unit in (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m"))],
+     real_output("distance", "m", "distance to the nearest enabled neighbour (inf if none)"),
+     *[real_output(name, "m/s2", "commanded acceleration (a_d when inactive)")
+       for name in ("a_cmd_x", "a_cmd_y", "a_cmd_z")],
+     # last, so that the Real outputs are one contiguous batch
+     boolean_output("active", "evasion law in force")),
+    tuple(SUPERVISOR_RULES),
+    supervisor_step)
+
+#: the controllers by model identifier
+CONTROLLERS = {i.model: i for i in (FORMATION_REFERENCE, TRACKING_CONTROLLER, COLLISION_SUPERVISOR)}
