@@ -8,7 +8,7 @@
   functions, in CasADi's calling convention (``law_step(arg, res, iw, w, mem)``,
   ``law_step_work(...)``, ...):
 
-  - ``law_step: (t[1], u[nu], p[np]) -> (y[ny])``, the interface's step: the outputs from the
+  - ``law_step: (t[1], u[nu], p[np]) -> (y[ny])``, the interface's ``step(t, u, prepare(p))``: the outputs from the
     inputs held at ``t`` (sampled data, what the pythonfmu adapter's ``update(t)`` computes);
   - ``law_check: (p[np]) -> (flags[nrules])``, flag ``k`` nonzero when rule ``k`` is violated;
 
@@ -53,7 +53,7 @@ def trace(interface: Interface):
     u = ca.SX.sym("u", len(inputs))
     p = ca.SX.sym("p", len(parameters))
     p_elements = tuple(p[k] for k in range(len(parameters)))
-    y = interface.step(t, tuple(u[k] for k in range(len(inputs))), p_elements)
+    y = interface.step(t, tuple(u[k] for k in range(len(inputs))), interface.prepare(p_elements))
     step = ca.Function("law_step", [t, u, p], [ca.vertcat(*(ca.SX(v) for v in y))],
                        ["t", "u", "p"], ["y"])
     values = dict(zip((v.name for v in parameters), p_elements))

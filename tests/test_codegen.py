@@ -93,6 +93,11 @@ def parameter_starts(model):
     return [float(v.start) for v in interface_of(model).of("parameter")]
 
 
+def python_step(interface, t, u, p):
+    """The Python law as law_step computes it: ``step(t, u, prepare(p))``."""
+    return interface.step(t, tuple(u), interface.prepare(tuple(p)))
+
+
 def assert_agrees(c_out, py_out, what):
     py = [float(v) for v in py_out]
     scale = max(max(abs(v) for v in py), 1e-300)
@@ -177,7 +182,7 @@ def test_reference_law_step(compiled):
         p = random_reference_parameters(rnd, path)
         t = rnd.uniform(0.0, 60.0)
         counts[(path, p[4] > 0)] = counts.get((path, p[4] > 0), 0) + 1
-        assert_agrees(law.step([t], [], p), law.interface.step(t, (), p), (path, p, t))
+        assert_agrees(law.step([t], [], p), python_step(law.interface, t, [], p), (path, p, t))
     # every path code, with both signs of omega, many times
     assert len(counts) == 6 and min(counts.values()) > 200
 
@@ -209,7 +214,7 @@ def test_tracking_law_step(compiled):
         u = random_state(rnd) + [rnd.uniform(-5, 5) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(12)]
         p = random_tracking_parameters(rnd)
         t = rnd.uniform(0, 20)
-        assert_agrees(law.step([t], u, p), law.interface.step(t, tuple(u), tuple(p)), (u, p))
+        assert_agrees(law.step([t], u, p), python_step(law.interface, t, u, p), (u, p))
 
 
 def neighbour_at(rnd, state, direction, distance):
@@ -283,7 +288,7 @@ def test_supervisor_law_step(compiled, case):
     for _ in range(n):
         u, p, active = supervisor_case(rnd, case)
         c = law.step([0.0], u, p)
-        py = law.interface.step(0.0, tuple(u), tuple(p))
+        py = python_step(law.interface, 0.0, u, p)
         assert py[8] == active and c[8] == float(active), case
         if active:
             assert_agrees(c, py, (case, u, p))
@@ -297,13 +302,13 @@ def test_supervisor_order_matters_in_these_cases(monkeypatch, case):
     """In the two-neighbour cases the order changes the command, so the comparison above fails
     for a sorting network that orders them wrongly (here: nearest first)."""
     import quadfmi.laws.supervisor as supervisor
-    step = interface_of("CollisionSupervisor").step
+    interface = interface_of("CollisionSupervisor")
     rnd = random.Random(5)
     cases = [supervisor_case(rnd, case)[:2] for _ in range(50)]
-    right = [step(0.0, tuple(u), tuple(p)) for u, p in cases]
+    right = [python_step(interface, 0.0, u, p) for u, p in cases]
     farthest_first = supervisor.farthest_first
     monkeypatch.setattr(supervisor, "farthest_first", lambda entries: farthest_first(entries)[::-1])
-    wrong = [step(0.0, tuple(u), tuple(p)) for u, p in cases]
+    wrong = [python_step(interface, 0.0, u, p) for u, p in cases]
     differ = sum(max(abs(a - b) for a, b in zip(x[:4], y[:4])) > 1e-6 * max(map(abs, x[:4]))
                  for x, y in zip(right, wrong))
     assert differ >= 45

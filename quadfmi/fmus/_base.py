@@ -192,8 +192,10 @@ class FastSlave(Fmi2Slave):
 
     def configure(self) -> list:
         """Read and check the parameters; return the error messages (empty when valid)."""
-        self._parameters = tuple(self._v[self._p[0]:self._p[1]])
-        return check_parameters(self.interface.rules, dict(zip(self._parameter_names, self._parameters)))
+        parameters = tuple(self._v[self._p[0]:self._p[1]])
+        errors = check_parameters(self.interface.rules, dict(zip(self._parameter_names, parameters)))
+        self._parameters = None if errors else self.interface.prepare(parameters)
+        return errors
 
     def update(self, t: float) -> None:
         """Compute the outputs from the inputs at time ``t`` (the interface's step)."""

@@ -44,7 +44,7 @@ def is_symbolic(x) -> bool:
 
 def known_false(cond) -> bool:
     """True only for a condition that is a Python value and false (lets a float path exit early)."""
-    return isinstance(cond, _NUMBER) and not cond
+    return cond is False or (isinstance(cond, _NUMBER) and not cond)
 
 
 def as_float(x):
@@ -57,28 +57,21 @@ def as_int(x):
     return int(x) if isinstance(x, _NUMBER) else x
 
 
-def sin(x):
-    return math.sin(x) if isinstance(x, _NUMBER) else _ca().sin(x)
+def _unary(name: str):
+    """``math.<name>`` on a number (floats first, the fast path), ``casadi.<name>`` on a symbol."""
+    on_number = getattr(math, name)
+
+    def function(x):
+        if x.__class__ is float or isinstance(x, _NUMBER):
+            return on_number(x)
+        return getattr(_ca(), name)(x)
+
+    function.__name__ = function.__qualname__ = name
+    function.__doc__ = f"``{name}`` of a number (:mod:`math`) or of a symbol (CasADi)."
+    return function
 
 
-def cos(x):
-    return math.cos(x) if isinstance(x, _NUMBER) else _ca().cos(x)
-
-
-def tan(x):
-    return math.tan(x) if isinstance(x, _NUMBER) else _ca().tan(x)
-
-
-def tanh(x):
-    return math.tanh(x) if isinstance(x, _NUMBER) else _ca().tanh(x)
-
-
-def sqrt(x):
-    return math.sqrt(x) if isinstance(x, _NUMBER) else _ca().sqrt(x)
-
-
-def fabs(x):
-    return math.fabs(x) if isinstance(x, _NUMBER) else _ca().fabs(x)
+sin, cos, tan, tanh, sqrt, fabs = (_unary(n) for n in ("sin", "cos", "tan", "tanh", "sqrt", "fabs"))
 
 
 def atan2(y, x):
@@ -89,7 +82,7 @@ def atan2(y, x):
 
 def fmin(a, b):
     """``b if b < a else a`` (C's ``fmin`` when neither is nan)."""
-    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
+    if (a.__class__ is float and b.__class__ is float) or (isinstance(a, _NUMBER) and isinstance(b, _NUMBER)):
         return b if b < a else a
     return _ca().fmin(a, b)
 
@@ -103,6 +96,8 @@ def fmax(a, b):
 
 def both(a, b):
     """Logical and of two conditions."""
+    if a.__class__ is bool and b.__class__ is bool:
+        return a and b
     if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
         return bool(a) and bool(b)
     return _ca().logic_and(a, b)
@@ -110,6 +105,8 @@ def both(a, b):
 
 def either(a, b):
     """Logical or of two conditions."""
+    if a.__class__ is bool and b.__class__ is bool:
+        return a or b
     if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
         return bool(a) or bool(b)
     return _ca().logic_or(a, b)
@@ -126,7 +123,9 @@ def select(cond, a, b):
     Floats: the chosen argument itself.  Symbols: ``(!c ? b : 0) - (c ? -a : 0)`` (exact for
     ``b``, ``nan`` in the other branch masked; see the module docstring).
     """
-    if isinstance(cond, _NUMBER):
+    if cond is True:
+        return a
+    if cond is False or isinstance(cond, _NUMBER):
         return a if cond else b
     if isinstance(a, (tuple, list)):
         return type(a)(select(cond, x, y) for x, y in zip(a, b, strict=True))
@@ -134,16 +133,16 @@ def select(cond, a, b):
     return ca.if_else(ca.logic_not(cond), b, 0.0) - ca.if_else(cond, -a, 0.0)
 
 
-def branch(cond, then, otherwise):
-    """``then()`` if ``cond`` else ``otherwise()``: one evaluated for a Python ``cond``, both
-    evaluated and selected (:func:`select`) for a symbolic one."""
+def branch(cond, then, otherwise, *args):
+    """``then(*args)`` if ``cond`` else ``otherwise(*args)``: one evaluated for a Python
+    ``cond``, both evaluated and selected (:func:`select`) for a symbolic one."""
     if isinstance(cond, _NUMBER):
-        return then() if cond else otherwise()
-    return select(cond, then(), otherwise())
+        return then(*args) if cond else otherwise(*args)
+    return select(cond, then(*args), otherwise(*args))
 
 
-def choose(code, cases: dict, unknown):
-    """The value of ``cases[code]()`` for an integer ``code`` (a switch).
+def choose(code, cases: dict, unknown, *args):
+    """``cases[code](*args)`` for an integer ``code`` (a switch).
 
     Floats: only that case is evaluated; ``unknown(code)`` is called (and should raise) for a
     code not in ``cases``.  Symbols: every case is evaluated and the results are selected by
@@ -151,11 +150,11 @@ def choose(code, cases: dict, unknown):
     """
     if isinstance(code, _NUMBER):
         case = cases.get(code)
-        return unknown(code) if case is None else case()
+        return unknown(code) if case is None else case(*args)
     items = list(cases.items())
-    out = items[-1][1]()
+    out = items[-1][1](*args)
     for value, case in reversed(items[:-1]):
-        out = select(code == value, case(), out)
+        out = select(code == value, case(*args), out)
     return out
 
 
@@ -167,7 +166,9 @@ def farthest_first(entries):
     ``(s if valid else -1, i)`` (descending), so the invalid ones come last and ties in ``s``
     resolve as the float path's (higher slot index first).
     """
-    if not any(is_symbolic(v) for e in entries for v in e[:3]):
+    if not entries:
+        return []
+    if all(isinstance(e[0], _NUMBER) for e in entries):    # a symbolic s or slot flag makes e[0] one
         valid = [e for e in entries if e[0]]
         valid.sort(key=lambda e: (e[1], e[2]), reverse=True)
         return valid

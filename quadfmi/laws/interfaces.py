@@ -1,9 +1,10 @@
 """The interfaces of the three controller FMUs, declared once.
 
 For each controller: its variables in value-reference order (name, type, causality,
-variability, initial, start, unit, description), its parameter rules and its step
-``(t, u, p) -> y``: the outputs from the inputs ``u`` held at time ``t`` and the parameters
-``p``, each vector in value-reference order (Integer and Boolean values as numbers).  Read by
+variability, initial, start, unit, description), its parameter rules, and its law as
+``step(t, u, prepare(p)) -> y``: the outputs from the inputs ``u`` held at time ``t`` and the
+parameters ``p``, each vector in value-reference order (Integer and Boolean values as numbers);
+``prepare`` arranges the parameters once (at initialization), ``step`` runs every step.  Read by
 
 * the pythonfmu adapters (``quadfmi/fmus/_base.py``), which declare their variables from it and
   compute ``step`` on floats;
@@ -58,12 +59,13 @@ class Variable(NamedTuple):
 
 
 class Interface(NamedTuple):
-    """A controller: model identifier, description, variables by value reference, rules, step."""
+    """A controller: model identifier, description, variables by value reference, rules, law."""
     model: str
     description: str
     variables: tuple
     rules: tuple
-    step: Callable
+    prepare: Callable         # p -> the parameters as the step takes them
+    step: Callable            # (t, u, prepare(p)) -> y
 
     def of(self, causality: str) -> list[Variable]:
         """The variables of one causality, in slot order."""
@@ -120,9 +122,15 @@ REFERENCE_OUTPUTS = (("x_ref", "m"), ("y_ref", "m"), ("z_ref", "m"),
                      ("sx_ref", "m/s4"), ("sy_ref", "m/s4"), ("sz_ref", "m/s4"))
 
 
-def reference_step(t, u, p):
-    """Eq. (15) at ``t``: ``p`` = the 11 path parameters, ``offset_x``, ``offset_y``."""
-    return slot_reference(PathParameters(*p[0:11]), t, p[11], p[12])
+def reference_parameters(p):
+    """The path (the first 11 parameters) and the slot offset."""
+    return PathParameters(*p[0:11]), p[11], p[12]
+
+
+def reference_step(t, u, q):
+    """Eq. (15) at ``t`` (no inputs)."""
+    path, offset_x, offset_y = q
+    return slot_reference(path, t, offset_x, offset_y)
 
 
 FORMATION_REFERENCE = Interface(
@@ -144,7 +152,7 @@ FORMATION_REFERENCE = Interface(
      real_parameter("offset_y", 0.0, "m", "slot offset gamma_i, left of the tangent"),
      *[real_output(name, unit) for name, unit in REFERENCE_OUTPUTS + (("eta", "rad"),)]),
     tuple(PATH_RULES),
-    reference_step)
+    reference_parameters, reference_step)
 
 # -- TrackingController (eqs. 8-12) -------------------------------------------------------------
 GAIN_UNITS = dict(a1="m/s2", a2="m/s2", b1="m/s2", b2="m/s2", c1="m/s2", c2="m/s2",
@@ -159,10 +167,15 @@ _TRACKING_PICK = itemgetter(0, 1, 2, 3, 4, 5, 6, 13, 14, 15, 16, 17, 18, 19, 20,
 _NS, _NR, _NG, _ND, _NM = len(STATE), len(REFERENCE_OUTPUTS), len(GAIN_NAMES), 9, len(MODEL_NAMES)
 
 
-def tracking_step(t, u, p):
-    """Eqs. (8)-(12): ``u`` = state, reference; ``p`` = gains, ``D1``, ``D2``, model."""
+def tracking_parameters(p):
+    """Gains, ``D1``, ``D2``, model."""
     g, d1, d2, m = _NG, _NG + _ND, _NG + 2 * _ND, _NG + 2 * _ND + _NM
-    return _TRACKING_PICK(tracking_values(u[0:_NS], u[_NS:_NS + _NR], p[0:g], p[g:d1], p[d1:d2], p[d2:m]))
+    return tuple(p[0:g]), tuple(p[g:d1]), tuple(p[d1:d2]), tuple(p[d2:m])
+
+
+def tracking_step(t, u, q):
+    """Eqs. (8)-(12): ``u`` = state, reference."""
+    return _TRACKING_PICK(tracking_values(u[0:_NS], u[_NS:_NS + _NR], *q))
 
 
 TRACKING_CONTROLLER = Interface(
@@ -175,7 +188,7 @@ TRACKING_CONTROLLER = Interface(
      *attitude_gains(), *model_parameters(),
      *[real_output(name, unit) for name, unit in TRACKING_OUTPUTS]),
     tuple(TRACKING_RULES),
-    tracking_step)
+    tracking_parameters, tracking_step)
 
 # -- CollisionSupervisor (eqs. 21-26) -----------------------------------------------------------
 #: number of neighbour slots, fixed at build time
@@ -190,17 +203,23 @@ NEIGHBOUR = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), (
 _SUPERVISOR_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0)
 
 
-def supervisor_step(t, u, p):
-    """Eqs. (21)-(26): ``u`` = state, command, ``a_d`` and derivatives, K neighbours;
-    ``p`` = enabled, K slot flags, ``d_star``, ``k1``, ``k2``, ``D1``, ``D2``, model."""
-    c, a, n = _NS, _NS + len(COMMAND), _NS + len(COMMAND) + len(DESIRED)
-    w = len(NEIGHBOUR)
-    neighbours = [u[n + w * k:n + w * (k + 1)] for k in range(K)]
+def supervisor_parameters(p):
+    """``d_star``, ``k1``, ``k2``, ``D1``, ``D2``, model, enabled, the K slot flags."""
     q = 1 + K + 3
+    return (p[K + 1], p[K + 2], p[K + 3], tuple(p[q:q + _ND]), tuple(p[q + _ND:q + 2 * _ND]),
+            tuple(p[q + 2 * _ND:q + 2 * _ND + _NM]), p[0], tuple(p[1:1 + K]))
+
+
+_C, _A = _NS + len(COMMAND), _NS + len(COMMAND) + len(DESIRED)
+_NEIGHBOURS = [slice(_A + len(NEIGHBOUR) * k, _A + len(NEIGHBOUR) * (k + 1)) for k in range(K)]
+
+
+def supervisor_step(t, u, q):
+    """Eqs. (21)-(26): ``u`` = state, command, ``a_d`` and derivatives, K neighbours."""
+    d_star, k1, k2, D1, D2, model, enabled, slot_enabled = q
     return _SUPERVISOR_PICK(supervisor_values(
-        u[0:c], u[c:a], u[a:a + 3], u[a + 3:a + 6], u[a + 6:a + 9], neighbours,
-        p[K + 1], p[K + 2], p[K + 3], p[q:q + _ND], p[q + _ND:q + 2 * _ND], p[q + 2 * _ND:q + 2 * _ND + _NM],
-        p[0], slot_enabled=p[1:1 + K]))
+        u[0:_NS], u[_NS:_C], u[_C:_C + 3], u[_C + 3:_C + 6], u[_C + 6:_A], [u[s] for s in _NEIGHBOURS],
+        d_star, k1, k2, D1, D2, model, enabled, slot_enabled=slot_enabled))
 
 
 COLLISION_SUPERVISOR = Interface(
@@ -222,7 +241,7 @@ COLLISION_SUPERVISOR = Interface(
      # last, so that the Real outputs are one contiguous batch
      boolean_output("active", "evasion law in force")),
     tuple(SUPERVISOR_RULES),
-    supervisor_step)
+    supervisor_parameters, supervisor_step)
 
 #: the controllers by model identifier
 CONTROLLERS = {i.model: i for i in (FORMATION_REFERENCE, TRACKING_CONTROLLER, COLLISION_SUPERVISOR)}

@@ -93,11 +93,12 @@ def _unknown_path(code):
     raise ValueError(f"path: unknown path code {code} (0 circle, 1 straight line, 2 figure-eight)")
 
 
+_PATH_JETS = {CIRCLE: _circle_jet, LINE: _line_jet, FIGURE_EIGHT: _figure_eight_jet}
+
+
 def path_jet(pp: PathParameters, t: float, order: int = 5):
     """Leader position and derivatives: lists ``X, Y`` of ``order + 1`` values and the altitude."""
-    X, Y = choose(pp.path, {CIRCLE: lambda: _circle_jet(pp, t, order),
-                            LINE: lambda: _line_jet(pp, t, order),
-                            FIGURE_EIGHT: lambda: _figure_eight_jet(pp, t, order)}, _unknown_path)
+    X, Y = choose(pp.path, _PATH_JETS, _unknown_path, pp, t, order)
     return X, Y, pp.altitude
 
 
@@ -149,8 +150,15 @@ def unit_tangent_jet4(vx, vy):
     return ux, uy
 
 
-def _circle_tangent(pp: PathParameters, t):
-    """The circle's tangent in closed form: ``η = θ ± π/2`` with the sign of ``ω``."""
+def _generic_tangent(pp: PathParameters, t, X, Y):
+    """The tangent from the path's jet (eq. 15: ``u = ṗ/|ṗ|``)."""
+    if X is None:
+        X, Y, _ = path_jet(pp, t)
+    return unit_tangent_jet4(X[1:], Y[1:])
+
+
+def _circle_tangent(pp: PathParameters, t, X=None, Y=None):
+    """The circle's tangent in closed form: ``η = θ ± π/2`` with the sign of ``ω`` (no jet needed)."""
     w = pp.omega
     eta = pp.omega * t + pp.phase + select(w > 0.0, _HALF_PI, -_HALF_PI)
     c, s = cos(eta), sin(eta)
@@ -166,10 +174,7 @@ def _circle_tangent(pp: PathParameters, t):
 
 def tangent_jet(pp: PathParameters, t: float, X=None, Y=None):
     """Unit tangent ``(cos η, sin η)`` of the path and its derivatives to order 4."""
-    def generic():
-        jx, jy = (X, Y) if X is not None else path_jet(pp, t)[:2]
-        return unit_tangent_jet4(jx[1:], jy[1:])
-    return branch(pp.path == CIRCLE, lambda: _circle_tangent(pp, t), generic)
+    return branch(pp.path == CIRCLE, _circle_tangent, _generic_tangent, pp, t, X, Y)
 
 
 def heading_jet(ux, uy):

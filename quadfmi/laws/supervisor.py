@@ -146,8 +146,11 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
         s = sqrt(dx * dx + dy * dy + dz * dz)
         use = True if slot_enabled is None else slot_enabled[i]
         dist = select(use, fmin(dist, s), dist)
+        valid = both(use, both(s < d_star, s > 0.0))
+        if known_false(valid):
+            continue                             # floats: a far neighbour takes no further part
         jerk = () if neighbour_jerks is None else tuple(neighbour_jerks[i])
-        entries.append((both(use, both(s < d_star, s > 0.0)), s, i, dx, dy, dz, *nb[3:9], *jerk))
+        entries.append((valid, s, i, dx, dy, dz, *nb[3:9], *jerk))
     ordered = farthest_first(entries)
     close = False
     for entry in ordered:

@@ -1,0 +1,109 @@
+#!/usr/bin/env python3
+"""Benchmark of the controller laws: the generated C against the Python law (a script, not a test).
+
+    python bench/bench_laws.py [--calls N] [--repeats R]
+
+For each case (the reference on the circle and the figure-eight, the tracking controller, the
+supervisor inactive and active, with the inputs of ``bench/bench_controllers.py``):
+
+* ``instructions``: CasADi's ``n_instructions()`` of the traced ``law_step`` (and ``law_check``);
+* ``C ns``: one ``law_step`` call from C (``bench/bench_law_driver.c`` linked with the generated
+  ``<Model>_law.c``, both ``gcc -O2``), best of R blocks of N calls;
+* ``Python ns``: the interface's ``step`` on floats (its ``prepare`` done once, as the pythonfmu
+  FMU does at initialization), the same inputs, best of R blocks, in the same run;
+  ``ratio`` = Python / C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from quadfmi.codegen import generate_controller_sources, interface_of, trace  # noqa: E402
+from quadfmi.laws import PathParameters, slot_reference, tracking_law  # noqa: E402
+
+DRIVER = Path(__file__).resolve().parent / "bench_law_driver.c"
+
+
+def cases():
+    """(label, model, t, u, p): the inputs of bench_controllers.py."""
+    def starts(model, **changes):
+        params = interface_of(model).of("parameter")
+        return [float(changes.get(v.name, v.start)) for v in params]
+
+    ref = slot_reference(PathParameters(), 0.0, -1.0, 1.0)[:15]
+    state = [12.0, 2.0, -5.0, 0.1, -0.2, 0.0, 0.02, -0.03, 0.0, 0.1, 0.05, 0.0]
+    track = tracking_law(state, ref)
+    command = [track.Ub, track.Mx, track.My, track.Mz] + list(track[13:22])
+    far = [30.0, 2.0, -5.0] + [0.0] * 6 + [-30.0, 2.0, -5.0] + [0.0] * 6
+    near = [12.8, 2.5, -5.0, -0.5] + [0.0] * 5 + [-30.0, 2.0, -5.0] + [0.0] * 6
+    return [
+        ("FormationReference, circle", "FormationReference", 1.0, [],
+         starts("FormationReference", offset_x=-1.0, offset_y=1.0)),
+        ("FormationReference, figure-eight", "FormationReference", 1.0, [],
+         starts("FormationReference", path=2, offset_x=-1.0, offset_y=1.0)),
+        ("TrackingController", "TrackingController", 0.0, state + list(ref), starts("TrackingController")),
+        ("CollisionSupervisor, inactive", "CollisionSupervisor", 0.0, state + command + far,
+         starts("CollisionSupervisor")),
+        ("CollisionSupervisor, active", "CollisionSupervisor", 0.0, state + command + near,
+         starts("CollisionSupervisor")),
+    ]
+
+
+def python_ns(model, t, u, p, calls, repeats):
+    interface = interface_of(model)
+    step, u, q = interface.step, tuple(u), interface.prepare(tuple(p))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            step(t, u, q)
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best * 1e9
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=200000, help="calls per block from C")
+    ap.add_argument("--python-calls", type=int, default=20000, help="calls per block in Python")
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+
+    with tempfile.TemporaryDirectory(prefix="quadfmi_bench_laws_") as tmp:
+        drivers, counts = {}, {}
+        for model in ("FormationReference", "TrackingController", "CollisionSupervisor"):
+            files = generate_controller_sources(model, Path(tmp) / model)
+            exe = Path(tmp) / f"{model}_driver"
+            subprocess.run(["gcc", "-std=c99", "-O2", "-o", str(exe), str(DRIVER), str(files["law_c"]), "-lm"],
+                           check=True)
+            drivers[model] = exe
+            step, check = trace(interface_of(model))
+            counts[model] = (step.n_instructions(), check.n_instructions())
+        rows = []
+        for label, model, t, u, p in cases():
+            text = f"{len(u)} {len(p)}\n{t!r}\n" + " ".join(map(repr, u)) + "\n" + " ".join(map(repr, p)) + "\n"
+            out = subprocess.run([str(drivers[model]), str(args.calls), str(args.repeats)], input=text,
+                                 capture_output=True, text=True, check=True).stdout
+            c_ns = json.loads(out)["ns_per_call"]
+            py_ns = python_ns(model, t, u, p, args.python_calls, args.repeats)
+            y = interface_of(model).step(t, tuple(u), interface_of(model).prepare(tuple(p)))
+            note = f" (active = {bool(y[8])})" if model == "CollisionSupervisor" else ""
+            rows.append((label + note, *counts[model], c_ns, py_ns))
+    print(f"python {sys.version.split()[0]}; C: gcc -O2, best of {args.repeats} x {args.calls} calls; "
+          f"Python: best of {args.repeats} x {args.python_calls} calls")
+    print(f"{'law':44s} {'step instr':>10s} {'check instr':>11s} {'C ns':>7s} {'Python ns':>9s} {'ratio':>6s}")
+    for label, n_step, n_check, c_ns, py_ns in rows:
+        print(f"{label:44s} {n_step:10d} {n_check:11d} {c_ns:7.1f} {py_ns:9.0f} {py_ns / c_ns:6.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
