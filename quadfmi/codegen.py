@@ -31,7 +31,6 @@ from xml.sax.saxutils import quoteattr
 
 from quadfmi.laws.interfaces import CONTROLLERS, UNITS, Interface
 
-_VAR_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"}
 _CAUSALITY = {"parameter": "Parameter", "input": "Input", "output": "Output"}
 
 
@@ -102,7 +101,7 @@ def table_header(interface: Interface) -> str:
          f"constexpr int kNumVariables = {len(interface.variables)};", "",
          "constexpr quadfmi::ControllerVariable kVariables[] = {"]
     for vr, (v, s) in enumerate(zip(interface.variables, _slots(interface))):
-        L.append(f"    {{{vr}, {_c_string(v.name)}, quadfmi::VarType::{_VAR_TYPE[v.type]}, "
+        L.append(f"    {{{vr}, {_c_string(v.name)}, quadfmi::VarType::{v.type}, "
                  f"quadfmi::Causality::{_CAUSALITY[v.causality]}, {s}, {_c_double(v.start)}}},")
     L += ["};", "", "constexpr quadfmi::ParameterRule kRules[] = {"]
     for rule in interface.rules:

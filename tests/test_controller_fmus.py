@@ -323,3 +323,30 @@ def test_invalid_calls_give_fmi2Error_and_change_nothing(controller_fmus):
         assert f.getBoolean([vr["active"]]) == [False]
     finally:
         inst.free()
+
+
+def test_adapter_scripts_keep_their_globals(controller_fmus, tmp_path):
+    """pythonfmu 0.7.0 releases an adapter script's globals once per instance it creates
+    (``_base.pin_module_globals``): the references to that dict must not fall as instances come
+    and go (when they reached zero, the interpreter crashed at exit).  In a fresh process, as a
+    failure frees memory still in use."""
+    code = f"""
+import sys
+from quadfmi.controller_fmus import FMUInstance
+for path, module in {[(str(controller_fmus[f"{m}.fmu"]), s) for m, s in
+                      (("FormationReference", "formation_reference"), ("TrackingController", "tracking_controller"),
+                       ("CollisionSupervisor", "collision_supervisor"))]!r}:
+    counts = []
+    for k in range(6):
+        inst = FMUInstance(path, f"i{{k}}")
+        inst.fmu.doStep(0.0, 0.001)
+        inst.free()
+        counts.append(sys.getrefcount(sys.modules[module].__dict__))
+    assert counts == sorted(counts), (module, counts)
+print("ok")
+"""
+    import os
+    from quadfmi.build import PROJECT_DIR
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120,
+                         env=dict(os.environ, PYTHONPATH=str(PROJECT_DIR)))
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
