@@ -74,42 +74,25 @@ def _unary(name: str):
 sin, cos, tan, tanh, sqrt, fabs = (_unary(n) for n in ("sin", "cos", "tan", "tanh", "sqrt", "fabs"))
 
 
-def atan2(y, x):
-    if isinstance(y, _NUMBER) and isinstance(x, _NUMBER):
-        return math.atan2(y, x)
-    return _ca().atan2(y, x)
+def _binary(name: str, on_numbers, doc: str, on_symbols: str | None = None):
+    """``on_numbers(a, b)`` on two numbers, ``casadi.<on_symbols or name>(a, b)`` otherwise."""
+    def function(a, b):
+        if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
+            return on_numbers(a, b)
+        return getattr(_ca(), on_symbols or name)(a, b)
+
+    function.__name__ = function.__qualname__ = name
+    function.__doc__ = doc
+    return function
 
 
-def fmin(a, b):
-    """``b if b < a else a`` (C's ``fmin`` when neither is nan)."""
-    if (a.__class__ is float and b.__class__ is float) or (isinstance(a, _NUMBER) and isinstance(b, _NUMBER)):
-        return b if b < a else a
-    return _ca().fmin(a, b)
+atan2 = _binary("atan2", math.atan2, "``atan2(y, x)``.")
+fmin = _binary("fmin", lambda a, b: b if b < a else a, "``b if b < a else a`` (C's ``fmin`` when neither is nan).")
+fmax = _binary("fmax", lambda a, b: b if b > a else a, "``b if b > a else a`` (C's ``fmax`` when neither is nan).")
 
 
-def fmax(a, b):
-    """``b if b > a else a`` (C's ``fmax`` when neither is nan)."""
-    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
-        return b if b > a else a
-    return _ca().fmax(a, b)
-
-
-def both(a, b):
-    """Logical and of two conditions."""
-    if a.__class__ is bool and b.__class__ is bool:
-        return a and b
-    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
-        return bool(a) and bool(b)
-    return _ca().logic_and(a, b)
-
-
-def either(a, b):
-    """Logical or of two conditions."""
-    if a.__class__ is bool and b.__class__ is bool:
-        return a or b
-    if isinstance(a, _NUMBER) and isinstance(b, _NUMBER):
-        return bool(a) or bool(b)
-    return _ca().logic_or(a, b)
+both = _binary("both", lambda a, b: bool(a and b), "Logical and of two conditions.", "logic_and")
+either = _binary("either", lambda a, b: bool(a or b), "Logical or of two conditions.", "logic_or")
 
 
 def negation(a):
