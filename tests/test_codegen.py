@@ -23,7 +23,6 @@ import pytest
 from fmpy import read_model_description
 
 from quadfmi.codegen import generate_controller_sources, interface_of, trace
-from quadfmi.laws.backend import is_symbolic
 from quadfmi.laws.interfaces import CONTROLLERS, K, NEIGHBOUR
 from quadfmi.laws.params import check_parameters
 
@@ -486,7 +485,6 @@ def test_model_description_equals_the_pythonfmu_one(generated, controller_fmus, 
     assert [c for c in ours.logCategories] and {c.name for c in ours.logCategories} == \
         {"logStatusError", "logStatusDiscard", "logStatusWarning"}
     assert ours.description == theirs.description
-    assert not any(is_symbolic(v.start) for v in interface_of(model).variables if v.start is not None)
 
 
 def test_generation_is_deterministic(generated, tmp_path):

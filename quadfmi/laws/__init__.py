@@ -1,8 +1,10 @@
-"""The control laws of the paper as plain functions on Python floats (``math`` only, no FMI).
+"""The control laws of the paper as plain functions (no FMI), traceable to C.
 
-Used by the controller FMUs (bundled into their resources as the package ``quadfmi_laws``, so
-an FMU needs nothing beyond the Python standard library), by the tests and by the analysis.
-Modules use relative imports only, so the package works under either name.
+They take their arithmetic from :mod:`.backend`: on Python floats they run with the standard
+library only, on CasADi ``SX`` symbols they are traced by :mod:`quadfmi.codegen` into the C of
+the native controller FMUs.  Used by the pythonfmu controller FMUs (bundled into their
+resources as the package ``quadfmi_laws``), by the tests and by the analysis.  Modules use
+relative imports only, so the package works under either name.
 
 * :mod:`.reference`  — leader paths and the slot offset (eqs. 14-15): :func:`slot_reference`;
 * :mod:`.flatness`   — flatness inverse (26) with two derivatives: :func:`flatness_inverse_jet`;
@@ -10,6 +12,7 @@ Modules use relative imports only, so the package works under either name.
 * :mod:`.tracking`   — the tracking law (8)-(12): :func:`tracking_law`;
 * :mod:`.supervisor` — the collision-avoidance law (21)-(25): :func:`supervisor_law`;
 * :mod:`.params`     — the initialization checks as rule tables;
+* :mod:`.interfaces` — the controllers' variables, rules and steps, declared once;
 * :mod:`.backend`    — the arithmetic: ``math`` on floats, CasADi ``SX`` for code generation.
 """
 

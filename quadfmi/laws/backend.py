@@ -37,11 +37,6 @@ def _ca():
     return _casadi
 
 
-def is_symbolic(x) -> bool:
-    """True for a CasADi expression, False for a Python number."""
-    return not isinstance(x, _NUMBER)
-
-
 def known_false(cond) -> bool:
     """True only for a condition that is a Python value and false (lets a float path exit early)."""
     return cond is False or (isinstance(cond, _NUMBER) and not cond)

@@ -13,7 +13,7 @@ last line divides by ``cos φ`` — printed there as ``cos ψ``).  Valid while `
 
 Derivatives are propagated in order ("jet" arithmetic on ``(value, first, second)`` triples):
 ``(a, ȧ, ä)`` and ``(ψ, ψ̇, ψ̈)`` in, ``(U, U̇, Ü)``, ``(φ, φ̇, φ̈)``, ``(θ, θ̇, θ̈)`` out — exact, no
-finite differences.  Plain floats and :mod:`math` only.
+finite differences.  Arithmetic from :mod:`.backend` (floats or traced symbols).
 """
 
 from __future__ import annotations
