@@ -9,6 +9,9 @@ supervisor inactive and active, with the inputs of ``bench/bench_controllers.py`
 * ``instructions``: CasADi's ``n_instructions()`` of the traced ``law_step`` (and ``law_check``);
 * ``C ns``: one ``law_step`` call from C (``bench/bench_law_driver.c`` linked with the generated
   ``<Model>_law.c``, both ``gcc -O2``), best of R blocks of N calls;
+* ``C instr``: if valgrind is installed, callgrind's machine instructions per ``law_step`` call
+  (the difference between driver runs of two lengths, so start-up cost cancels): a count that
+  the machine's load does not change;
 * ``Python ns``: the interface's ``step`` on floats (its ``prepare`` done once, as the pythonfmu
   FMU does at initialization), the same inputs, best of R blocks, in the same run;
   ``ratio`` = Python / C.
@@ -18,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -70,6 +75,21 @@ def python_ns(model, t, u, p, calls, repeats):
     return best * 1e9
 
 
+def machine_instructions(driver: Path, text: str) -> float | None:
+    """Callgrind's instruction count per call of the driver's loop, or None without valgrind."""
+    if shutil.which("valgrind") is None:
+        return None
+    collected = []
+    for calls in (2000, 6000):
+        res = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", str(driver),
+                              str(calls), "1"], input=text, capture_output=True, text=True)
+        found = re.search(r"Collected\s*:\s*(\d+)", res.stderr)
+        if res.returncode != 0 or found is None:
+            return None
+        collected.append(int(found.group(1)))
+    return (collected[1] - collected[0]) / 4000
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=200000, help="calls per block from C")
@@ -93,15 +113,18 @@ def main(argv=None) -> int:
             out = subprocess.run([str(drivers[model]), str(args.calls), str(args.repeats)], input=text,
                                  capture_output=True, text=True, check=True).stdout
             c_ns = json.loads(out)["ns_per_call"]
+            c_instr = machine_instructions(drivers[model], text)
             py_ns = python_ns(model, t, u, p, args.python_calls, args.repeats)
             y = interface_of(model).step(t, tuple(u), interface_of(model).prepare(tuple(p)))
             note = f" (active = {bool(y[8])})" if model == "CollisionSupervisor" else ""
-            rows.append((label + note, *counts[model], c_ns, py_ns))
+            rows.append((label + note, *counts[model], c_instr, c_ns, py_ns))
     print(f"python {sys.version.split()[0]}; C: gcc -O2, best of {args.repeats} x {args.calls} calls; "
           f"Python: best of {args.repeats} x {args.python_calls} calls")
-    print(f"{'law':44s} {'step instr':>10s} {'check instr':>11s} {'C ns':>7s} {'Python ns':>9s} {'ratio':>6s}")
-    for label, n_step, n_check, c_ns, py_ns in rows:
-        print(f"{label:44s} {n_step:10d} {n_check:11d} {c_ns:7.1f} {py_ns:9.0f} {py_ns / c_ns:6.0f}")
+    print(f"{'law':46s} {'CasADi instr':>12s} {'(check)':>7s} {'C instr':>7s} {'C ns':>6s} {'Python ns':>9s} "
+          f"{'ratio':>5s}")
+    for label, n_step, n_check, c_instr, c_ns, py_ns in rows:
+        instr = "-" if c_instr is None else f"{c_instr:.0f}"
+        print(f"{label:46s} {n_step:12d} {n_check:7d} {instr:>7s} {c_ns:6.0f} {py_ns:9.0f} {py_ns / c_ns:5.0f}")
     return 0
 
 
