@@ -17,8 +17,10 @@ With floats, :func:`select` returns one of its (already computed) arguments unch
 that selects between a pass-through value and a computed one passes it through bitwise.  In
 generated C it is ``(!c ? b : 0) - (c ? -a : 0)``: ``b - 0`` is ``b`` for every double
 (``-0.0``, ``inf`` and ``nan`` included) and the branch not taken contributes an exact zero even
-when it is ``nan`` (a neighbour at distance 0, an unused path), so the pass-through stays
-bitwise in C too.
+when it is ``nan`` (a neighbour at distance 0, an unused path), so the pass-through (put it in
+``b``) stays bitwise in C too; ``0 - (-a)`` is ``a`` except that ``-0.0`` comes out ``+0.0``.
+CasADi's own ``if_else`` on ``SX`` is ``(c ? a : 0) + (!c ? b : 0)``, which loses the sign of a
+zero ``b``.
 """
 
 from __future__ import annotations
