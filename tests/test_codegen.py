@@ -224,7 +224,7 @@ def neighbour_at(rnd, state, direction, distance):
 
 SUPERVISOR_CASES = ("inactive", "first close", "second close", "both close, first nearer",
                     "both close, second nearer", "both close, equal distance", "at distance 0",
-                    "close one disabled", "supervisor disabled", "at d_star exactly")
+                    "close one disabled", "both slots disabled", "supervisor disabled", "at d_star exactly")
 
 
 def supervisor_case(rnd, case):
@@ -255,6 +255,8 @@ def supervisor_case(rnd, case):
         active = dist[1] < d_star
     elif case == "close one disabled":
         dist, slots, active = [near(), far()], [0.0, 1.0], False
+    elif case == "both slots disabled":                    # distance inf: no neighbour
+        dist, slots, active = [near(), near()], [0.0, 0.0], False
     elif case == "supervisor disabled":
         dist, enabled, active = [near(), near()], 0.0, False
     else:                                                   # s = d_star is not closer than d*
@@ -294,6 +296,7 @@ def test_supervisor_law_step(compiled, case):
         else:
             assert bits(c[:4]) == bits(u[12:16])                 # the command, bitwise
             assert bits(c[4:8]) == bits(py[4:8])                 # distance and a_d, bitwise
+            assert (c[4] == math.inf) == (case == "both slots disabled")
 
 
 @pytest.mark.parametrize("case", [c for c in SUPERVISOR_CASES if c.startswith("both close")])
