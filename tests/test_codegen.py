@@ -23,7 +23,7 @@ import pytest
 from fmpy import read_model_description
 
 from quadfmi.codegen import generate_controller_sources, interface_of, trace
-from quadfmi.laws.interfaces import CONTROLLERS, K, NEIGHBOUR
+from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
 
 MODELS = list(CONTROLLERS)
