@@ -2,7 +2,7 @@
 //
 // Each native controller FMU (FormationReference, TrackingController, CollisionSupervisor) is
 // built from three generated files (written by quadfmi.codegen from the Python laws and the
-// interface table in quadfmi/interfaces.py, never committed):
+// interface table in quadfmi/laws/interfaces.py, never committed):
 //
 //   <Model>_table.hpp   this header's structs filled in: the variables in value-reference order,
 //                       the parameter rules, the model identifier and GUID
