@@ -136,10 +136,10 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
 
 def _native_inputs() -> list[Path]:
     """What the generated sources and the binaries are made from."""
-    generator = [PACKAGE_DIR / "codegen.py", PACKAGE_DIR / "interfaces.py"]
+    # the laws with their interface table (quadfmi/laws/interfaces.py), the code generator, the
+    # layer, this builder and the FMI headers
     return ([SOURCE_DIR / n for n in CONTROLLER_SOURCE_FILES] + _law_files() +
-            [p for p in generator if p.exists()] + [Path(__file__).resolve()] +
-            sorted(fmi_headers_dir().glob("fmi2*.h")))
+            [PACKAGE_DIR / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi2*.h")))
 
 
 def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,

@@ -104,5 +104,5 @@ def _documentation() -> str:
             "NED frame (z down), thrust Ub along -z_b. Co-Simulation integrates with classic RK4 over "
             "equal substeps no longer than the parameter max_substep that divide each communication step "
             "(at most 1000000 substeps per step); "
-            "Model Exchange exposes the derivatives. See the quadfmi README for the variables.</p>"
+            "Model Exchange exposes the derivatives. See docs/plant.md in the quadfmi repository for the variables.</p>"
             "</body></html>\n")

@@ -21,18 +21,25 @@ import pytest
 
 from gain_controller import write_gain_controller
 from quadfmi.build import PROJECT_DIR
+from quadfmi.controller_fmus import NATIVE_CONTROLLERS
 from quadfmi.native_build import cmake_build
 
 BUILD = PROJECT_DIR / "build" / "cmake" / "Sanitize"
 # the least number of checks per model: the state matrix alone is (functions x states) per type
-MIN_CHECKS = {"QuadPlant": 700, "GainController": 400}
+MIN_CHECKS = {"QuadPlant": 700, "GainController": 400, "FormationReference": 350,
+              "TrackingController": 400, "CollisionSupervisor": 400}
 
 
 @pytest.fixture(scope="module")
 def sanitizer_build():
-    gain = write_gain_controller(BUILD.parent / "codegen-tests" / "GainController")
-    return cmake_build(BUILD, controller_sources=[gain["GainController_table.hpp"].parent],
-                       sanitize=True, state_machine_test=True)
+    from quadfmi.codegen import generate_controller_sources
+
+    folders = [write_gain_controller(BUILD.parent / "codegen-tests" / "GainController")["modelDescription.xml"].parent]
+    for model in NATIVE_CONTROLLERS:
+        folder = BUILD.parent / "codegen-tests" / model
+        generate_controller_sources(model, folder)
+        folders.append(folder)
+    return cmake_build(BUILD, controller_sources=folders, sanitize=True, state_machine_test=True)
 
 
 @pytest.mark.parametrize("model", sorted(MIN_CHECKS))
