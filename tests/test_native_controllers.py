@@ -16,6 +16,7 @@ import subprocess
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
@@ -285,3 +286,25 @@ def test_rebuild_from_the_fmus_sources(native_fmu, model, tmp_path):
         finally:
             inst.free()
     assert results[0] == results[1]                     # bitwise the shipped binary's outputs
+
+
+# ------------------------------------------------------------------------------------------------
+# the paper's examples: native against pythonfmu controllers in the project's master
+
+@pytest.mark.parametrize("parameter_set", ["example1", "example2"])
+def test_examples_native_against_python_controllers(artefacts, python_artefacts, parameter_set):
+    """Examples 1 and 2, 20 s at 1 ms, every step recorded: the plants' positions with the native
+    controllers against those with the pythonfmu ones (the laws themselves), within the 1e-9 m
+    issue 9 asks for (the laws agree to 1e-12 relative per call, tests/test_codegen.py), and the
+    supervisors' activations identical step by step."""
+    from quadfmi import interop
+
+    native = interop.run_master(artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
+    python = interop.run_master(python_artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
+    assert len(native) == len(python) == 20001
+    assert interop.position_gap(native, python, 0.001) <= 1e-9
+    for quad in ("leader", "follower1", "follower2"):
+        column = f"{quad}_supervisor.active"
+        assert np.array_equal(native[column], python[column]), column
+    if parameter_set == "example2":
+        assert native["follower2_supervisor.active"].any()
