@@ -14,15 +14,12 @@ way.
 from __future__ import annotations
 
 import ctypes
-import fcntl
-import shutil
-import subprocess
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from quadfmi.build import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.native_build import cmake_executable, locked, run_logged
 
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
 LIBRARY_NAME = "libquadfmi_steploop.so"
@@ -58,41 +55,21 @@ class Failure(ctypes.Structure):
                 ("status", ctypes.c_int), ("column", ctypes.c_long)]
 
 
-class StepLoopBuildError(RuntimeError):
-    """CMake could not configure or compile the step loop (the message holds the log tail)."""
-
-
-@contextmanager
-def _locked(lock_file: Path):
-    lock_file.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_file, "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 def build_library(build_dir: Path | str | None = None, force: bool = False) -> Path:
     """Compile the step loop with CMake into ``build_dir`` (default ``build/cmake/steploop``)
-    when its sources changed; return the library's path."""
+    when its sources changed; return the library's path (CMake failures raise
+    :class:`quadfmi.native_build.NativeBuildError` with the log's tail)."""
     build_dir = Path(build_dir) if build_dir is not None else PROJECT_DIR / "build" / "cmake" / "steploop"
     build_dir = build_dir.resolve()
     target = build_dir / LIBRARY_NAME
     sources = sorted(SOURCE_DIR.glob("*.c")) + [SOURCE_DIR / "CMakeLists.txt"]
     digest = inputs_digest(sources, "steploop")
-    with _locked(build_dir.parent / "steploop.lock"):
+    with locked(build_dir.parent / "steploop.lock"):
         if not force and is_up_to_date(target, digest):
             return target
-        cmake = shutil.which("cmake")
-        if cmake is None:
-            raise StepLoopBuildError("cmake not found (pip install cmake)")
-        for cmd in ([cmake, "-S", str(SOURCE_DIR), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release"],
-                    [cmake, "--build", str(build_dir)]):
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                tail = "\n".join((res.stdout + res.stderr).splitlines()[-30:])
-                raise StepLoopBuildError(f"command failed ({res.returncode}): {' '.join(cmd)}\n{tail}")
+        cmake = cmake_executable()
+        run_logged([cmake, "-S", str(SOURCE_DIR), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release"])
+        run_logged([cmake, "--build", str(build_dir)])
         record_build(target, digest)
     return target
 
