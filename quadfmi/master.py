@@ -47,7 +47,7 @@ from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy.fmi1 import calloc, free
 from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
-from quadfmi.results import check_format, open_writer, read_results, results_dtype, to_structured
+from quadfmi.results import check_format, open_writer, read_results, results_dtype
 from quadfmi.steploop import LoopFailure, StepLoop
 
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -574,42 +574,39 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     for observer in observers:
         observer.start(list(columns))
         observer.update(np.array([start]), current[None, :].copy())
-    picked = np.asarray(recorded, dtype=np.intp)
-    dtype = sink.dtype
-    sink.write(to_structured(np.array([start]), current[picked][None, :], dtype))
+    first = sink.reserve(1)
+    first["time"] = start
+    for name in sink.dtype.names[1:]:
+        first[name] = current[columns.index(name)]
+    sink.commit(1)
 
-    # With observers the loop keeps every step (they see all of them) and the rows to record are
-    # picked here; without, the loop keeps only the recorded steps.
-    loop_every = 1 if observers else every
-    buffer = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n))
-    loop = StepLoop(order, table, finite_at_start, start, step, loop_every)
-    steps = loop_every               # per chunk: grown while a chunk takes under ~20 ms
+    loop = StepLoop(order, table, finite_at_start, start, step, every, sink.dtype, columns)
+    # observers see every step through a trace of whole rows; the recorded rows are written by
+    # the loop straight into the sink's block, in the results' own layout
+    trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if observers else None
+    record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
+    steps = 1                        # per chunk: grown while a chunk takes under ~20 ms
     wall0 = clock()
     k = 0
     while k < n_steps:
         k_end = min(n_steps, k + steps)
+        records = sink.reserve(min(record_rows, (k_end - k) // every + 1))
         c0 = clock()
         try:
-            rows = loop.run(k, k_end, buffer)
+            written, traced = loop.run(k, k_end, records, trace)
             failure = None
         except LoopFailure as exc:
-            rows, failure = exc.rows, exc
-        # the steps k+1 .. k_end whose values the buffer holds
-        kept = np.arange(k + loop_every, k + (rows + 1) * loop_every, loop_every)
-        time = start + kept * step
-        block = buffer[:rows]
-        for observer in observers:
-            observer.update(time, block)
-        if observers and every > 1:
-            pick = kept % every == 0
-            time, block = time[pick], block[pick]
-        sink.write(to_structured(time, block[:, picked], dtype))
+            written, traced, failure = exc.records, exc.trace, exc
+        if traced:
+            for observer in observers:
+                observer.update(start + np.arange(k + 1, k + traced + 1) * step, trace[:traced])
+        sink.commit(written)
         if failure is not None:
             exc = _loop_failure(failure, order, columns, start, step, log)
             exc.partial = sink.partial() if hasattr(sink, "partial") else None
             raise exc
         if clock() - c0 < 0.02:
-            steps = min(steps * 2, buffer.shape[0] * loop_every)
+            steps = min(2 * steps, record_rows * every, len(trace) if trace is not None else n_steps)
         k = k_end
         if progress is not None:
             progress(k / n_steps)
@@ -650,16 +647,18 @@ def _recorded_columns(ssp: Path, columns: list[str], patterns: Sequence[str] | N
 
 
 class _MemoryRecords:
-    """The in-memory sink: recorded rows in one preallocated structured array."""
+    """The in-memory sink: recorded rows in one preallocated structured array, filled in place."""
 
     def __init__(self, n_rows: int, dtype: np.dtype):
         self.dtype = dtype
         self.result = np.empty(n_rows, dtype=dtype)
         self.rows = 0
 
-    def write(self, block: np.ndarray) -> None:
-        self.result[self.rows:self.rows + len(block)] = block
-        self.rows += len(block)
+    def reserve(self, rows: int) -> np.ndarray:
+        return self.result[self.rows:self.rows + rows]
+
+    def commit(self, rows: int) -> None:
+        self.rows += rows
 
     def partial(self) -> np.ndarray:
         return self.result[:self.rows].copy()

@@ -44,7 +44,20 @@ def to_structured(time: np.ndarray, values: np.ndarray, dtype: np.dtype) -> np.n
     return result
 
 
-class CsvWriter:
+class _Blocks:
+    """The writers' side of the master's protocol: :meth:`reserve` a block of rows for the step
+    loop to fill in place, :meth:`commit` the rows it filled (written out at once)."""
+
+    def reserve(self, rows: int) -> np.ndarray:
+        if getattr(self, "_buffer", None) is None or len(self._buffer) < rows:
+            self._buffer = np.empty(rows, dtype=self.dtype)
+        return self._buffer[:rows]
+
+    def commit(self, rows: int) -> None:
+        self.write(self._buffer[:rows])
+
+
+class CsvWriter(_Blocks):
     """Appends blocks of rows to an fmpy-style CSV file."""
 
     def __init__(self, path: Path | str, dtype: np.dtype):
@@ -68,7 +81,7 @@ class CsvWriter:
         self._file.close()
 
 
-class NpyWriter:
+class NpyWriter(_Blocks):
     """Appends blocks of rows to a ``.npy`` file (format version 2.0); the row count in its
     header is written at :meth:`close`, into room reserved at the start."""
 

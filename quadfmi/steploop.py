@@ -48,6 +48,13 @@ class Plan(ctypes.Structure):
                 ("first_column", ctypes.c_long)]
 
 
+class RecordLayout(ctypes.Structure):
+    """How a record is laid out (``RecordLayout`` of steploop.c): a NumPy structured row."""
+
+    _fields_ = [("n", ctypes.c_long), ("column", _long_p), ("offset", _long_p),
+                ("boolean", ctypes.POINTER(ctypes.c_ubyte)), ("row_bytes", ctypes.c_long)]
+
+
 class Failure(ctypes.Structure):
     """Where and why a chunk stopped (``Failure`` of steploop.c)."""
 
@@ -83,11 +90,12 @@ def library() -> ctypes.CDLL:
     if _LIBRARY is None:
         lib = ctypes.CDLL(str(build_library()))
         fn = lib.quadfmi_run_chunk
-        fn.restype = ctypes.c_long
+        fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.POINTER(Plan), ctypes.c_long, _double_p, ctypes.c_long,
                        ctypes.POINTER(ctypes.c_ubyte), ctypes.c_double, ctypes.c_double,
-                       ctypes.c_long, ctypes.c_long, ctypes.c_long, _double_p, ctypes.c_long,
-                       _long_p, _double_p, ctypes.POINTER(Failure)]
+                       ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.POINTER(RecordLayout),
+                       ctypes.c_void_p, ctypes.c_long, _long_p, _double_p, ctypes.c_long, _long_p,
+                       _double_p, ctypes.POINTER(Failure)]
         _LIBRARY = lib
     return _LIBRARY
 
@@ -114,18 +122,24 @@ class StepLoop:
         ``t_k = start + k step``.
     every : int
         Record every ``every``-th step.
+    record_dtype : numpy.dtype
+        The records' structured dtype: ``time`` first, then fields named after table columns
+        (``float64`` or ``bool``).
+    columns : sequence of str
+        The table's column names.
     timing : bool
         Accumulate the time inside each component's FMI calls (:attr:`fmu_seconds`).
     """
 
     def __init__(self, components, table: np.ndarray, finite_at_start: np.ndarray, start: float,
-                 step: float, every: int, timing: bool = True):
+                 step: float, every: int, record_dtype: np.dtype, columns, timing: bool = True):
         self._lib = library()
         self.table = table
         self.n_columns = table.size // 2
         self.start, self.step, self.every = float(start), float(step), int(every)
+        self.record_dtype = np.dtype(record_dtype)
         self._finite = np.ascontiguousarray(finite_at_start, dtype=np.uint8)
-        self._keep = []                      # arrays the plans point into
+        self._keep = []                      # arrays the plans and the layout point into
         self.plans = (Plan * len(components))()
         for plan, comp in zip(self.plans, components):
             f = comp.fmu._functions
@@ -144,9 +158,22 @@ class StepLoop:
             plan.boolean_vrs = self._vrs(comp.bool_outputs)
             plan.boolean_buffer = self._array(np.zeros(len(comp.bool_outputs), dtype=np.intc), _int_p)
             plan.first_column = comp.slot
+        index = {name: i for i, name in enumerate(columns)}
+        names = self.record_dtype.names
+        if names[0] != "time" or self.record_dtype.fields["time"][1] != 0:
+            raise ValueError("the record dtype must start with the field 'time'")
+        fields = [self.record_dtype.fields[name] for name in names[1:]]
+        self.layout = RecordLayout(
+            n=len(fields),
+            column=self._array(np.array([index[name] for name in names[1:]], dtype=np.int_), _long_p),
+            offset=self._array(np.array([offset for _, offset in fields], dtype=np.int_), _long_p),
+            boolean=self._array(np.array([kind == np.bool_ for kind, _ in fields], dtype=np.uint8),
+                                ctypes.POINTER(ctypes.c_ubyte)),
+            row_bytes=self.record_dtype.itemsize)
         self.fmu_seconds = np.zeros(len(components)) if timing else None
         self._failure = Failure()
-        self._rows_done = ctypes.c_long(0)
+        self._records_done = ctypes.c_long(0)
+        self._trace_done = ctypes.c_long(0)
 
     def _array(self, array: np.ndarray, pointer_type):
         array = np.ascontiguousarray(array)
@@ -156,38 +183,48 @@ class StepLoop:
     def _vrs(self, variables):
         return self._array(np.array([v.valueReference for v in variables], dtype=np.uintc), _uint_p)
 
-    def run(self, k_begin: int, k_end: int, records: np.ndarray) -> int:
-        """Step ``k_begin .. k_end - 1``; recorded rows go to ``records`` (rows x columns, C order,
-        room for every recorded row of the chunk). Returns the number of rows written.
+    def run(self, k_begin: int, k_end: int, records: np.ndarray, trace: np.ndarray | None = None) -> tuple[int, int]:
+        """Step ``k_begin .. k_end - 1``.
+
+        Every ``every``-th step is written to ``records`` (a contiguous array of the record
+        dtype with room for every record of the chunk); with ``trace`` (a C-contiguous float64
+        array of rows x columns with room for every step of the chunk) every step's values too.
+        Returns the numbers of records and trace rows written.
 
         Raises
         ------
         LoopFailure
             An FMI call failed or an output is not finite; it carries the failing step, the
-            component index in step order, the function, the status, the column and the rows
-            written before the failure.
+            component index in step order, the function, the status, the column and the records
+            and trace rows written before the failure.
         """
-        if records.dtype != np.float64 or not records.flags.c_contiguous or \
-                (records.ndim == 2 and records.shape[1] != self.n_columns):
-            raise ValueError("records must be a C-contiguous float64 array of rows x columns")
-        rows = self._lib.quadfmi_run_chunk(
+        if records.dtype != self.record_dtype or not records.flags.c_contiguous:
+            raise ValueError("records must be a contiguous array of the loop's record dtype")
+        if trace is not None and (trace.dtype != np.float64 or not trace.flags.c_contiguous
+                                  or trace.ndim != 2 or trace.shape[1] != self.n_columns):
+            raise ValueError("trace must be a C-contiguous float64 array of rows x columns")
+        status = self._lib.quadfmi_run_chunk(
             self.plans, len(self.plans), self.table.ctypes.data_as(_double_p), self.n_columns,
             self._finite.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)), self.start, self.step,
-            k_begin, k_end, self.every, records.ctypes.data_as(_double_p), records.shape[0],
-            ctypes.byref(self._rows_done),
+            k_begin, k_end, self.every, ctypes.byref(self.layout), records.ctypes.data, len(records),
+            ctypes.byref(self._records_done),
+            trace.ctypes.data_as(_double_p) if trace is not None else None,
+            len(trace) if trace is not None else 0, ctypes.byref(self._trace_done),
             self.fmu_seconds.ctypes.data_as(_double_p) if self.fmu_seconds is not None else None,
             ctypes.byref(self._failure))
-        if rows < 0:
+        if status < 0:
             f = self._failure
             raise LoopFailure(step=f.step, plan=f.plan, function=FUNCTION_NAMES.get(f.function, "?"),
-                              status=f.status, column=f.column, rows=self._rows_done.value)
-        return rows
+                              status=f.status, column=f.column, records=self._records_done.value,
+                              trace=self._trace_done.value)
+        return self._records_done.value, self._trace_done.value
 
 
 class LoopFailure(Exception):
     """A chunk stopped early (the master turns it into a :class:`~quadfmi.master.SimulationError`)."""
 
-    def __init__(self, step: int, plan: int, function: str, status: int, column: int, rows: int):
+    def __init__(self, step: int, plan: int, function: str, status: int, column: int, records: int,
+                 trace: int):
         super().__init__(f"{function} failed at step {step} (component {plan} in step order)")
         self.step, self.plan, self.function, self.status = step, plan, function, status
-        self.column, self.rows = column, rows
+        self.column, self.records, self.trace = column, records, trace

@@ -89,7 +89,9 @@ def reference_run(instances, order, table, columns, start, step, n_steps, every,
             records[row] = current
             row += 1
     time = start + np.arange(row) * every * step
-    sink.write(to_structured(time, records[:row][:, recorded], sink.dtype))
+    block = sink.reserve(row)
+    block[:] = to_structured(time, records[:row][:, recorded], sink.dtype)
+    sink.commit(row)
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,10 @@
  *   fmi2GetReal (all Real outputs, one call, straight into the table), fmi2GetBoolean (one call);
  *   its outputs are then checked at once: a NaN, or an infinity in a column that was finite at
  *   the start, stops the loop naming that component (the one that produced the value);
- *   after the step, every `every`-th step's current values are copied to the records.
+ *   after the step, every `every`-th step is written as one record in the caller's row layout
+ *   (a NumPy structured dtype: the time, then chosen columns as doubles or as one-byte
+ *   Booleans at given offsets), and, when a trace buffer is given, every step's whole current
+ *   half of the table is copied to it (for observers that must see every step).
  *
  * No global state: everything lives in the caller's arrays.
  */
@@ -45,6 +48,16 @@ typedef struct {
     long first_column;
 } Plan;
 
+/* The layout of one record: `time` (a double at offset 0), then n columns of the table, each
+ * stored at offset[i] as a double or, where boolean[i], as one byte 0/1. */
+typedef struct {
+    long n;
+    const long *column;
+    const long *offset;
+    const unsigned char *boolean;
+    long row_bytes;
+} RecordLayout;
+
 /* Where and why a chunk stopped early. */
 typedef struct {
     long step;      /* k of the failing step */
@@ -63,18 +76,42 @@ static double now(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Steps k = k_begin .. k_end - 1. Returns the number of record rows written, or -1 on a
- * failure (described in *failure; rows written before it are in *rows_done).
+static void fill_failure(Failure *failure, long step, long plan, int function, int status, long column) {
+    failure->step = step;
+    failure->plan = plan;
+    failure->function = function;
+    failure->status = status;
+    failure->column = column;
+}
+
+static void write_record(const RecordLayout *layout, unsigned char *row, double t, const double *current) {
+    memcpy(row, &t, sizeof t);
+    for (long i = 0; i < layout->n; ++i) {
+        const double v = current[layout->column[i]];
+        if (layout->boolean[i])
+            row[layout->offset[i]] = v != 0.0;
+        else
+            memcpy(row + layout->offset[i], &v, sizeof v);
+    }
+}
+
+/* Steps k = k_begin .. k_end - 1. Returns 0, or -1 on a failure (described in *failure).
+ * Records (every `every`-th step, at most max_records) go to `records`, *records_done counts
+ * them; with `trace` non-NULL every step's current values go there too (at most max_trace
+ * rows of n_columns), *trace_done counts them; both count the rows written before a failure.
  * finite_at_start[c] is 1 for columns that must stay finite (any NaN always fails).
  * fmu_seconds (n_plans entries, or NULL) accumulates the time spent inside each component's
  * FMI calls. */
-long quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_columns,
-                       const unsigned char *finite_at_start, double start, double step,
-                       long k_begin, long k_end, long every, double *records, long max_rows,
-                       long *rows_done, double *fmu_seconds, Failure *failure) {
+int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_columns,
+                      const unsigned char *finite_at_start, double start, double step,
+                      long k_begin, long k_end, long every, const RecordLayout *layout,
+                      unsigned char *records, long max_records, long *records_done,
+                      double *trace, long max_trace, long *trace_done,
+                      double *fmu_seconds, Failure *failure) {
     double *current = table + n_columns;
-    long rows = 0;
-    *rows_done = 0;
+    long n_records = 0, n_trace = 0;
+    *records_done = 0;
+    *trace_done = 0;
     for (long k = k_begin; k < k_end; ++k) {
         const double t = start + (double)k * step;
         memcpy(table, current, sizeof(double) * (size_t)n_columns);
@@ -98,12 +135,7 @@ long quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_co
                 function = FN_GET_BOOLEAN;
             if (fmu_seconds) fmu_seconds[i] += now() - t0;
             if (function) {
-                failure->step = k;
-                failure->plan = i;
-                failure->function = function;
-                failure->status = status;
-                failure->column = -1;
-                *rows_done = rows;
+                fill_failure(failure, k, i, function, status, -1);
                 return -1;
             }
             double *out = current + p->first_column;
@@ -112,30 +144,28 @@ long quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_co
             for (long j = 0; j < p->n_reals; ++j) {
                 const double v = out[j];
                 if (isnan(v) || (isinf(v) && finite_at_start[p->first_column + j])) {
-                    failure->step = k;
-                    failure->plan = i;
-                    failure->function = FN_NOT_FINITE;
-                    failure->status = 0;
-                    failure->column = p->first_column + j;
-                    *rows_done = rows;
+                    fill_failure(failure, k, i, FN_NOT_FINITE, 0, p->first_column + j);
                     return -1;
                 }
             }
         }
-        if ((k + 1) % every == 0) {
-            if (rows == max_rows) { /* the caller sizes the chunk to its records: never here */
-                failure->step = k;
-                failure->plan = -1;
-                failure->function = FN_RECORDS_FULL;
-                failure->status = 0;
-                failure->column = -1;
-                *rows_done = rows;
+        if (trace) {
+            if (n_trace == max_trace) { /* the caller sizes the chunk to its buffers: never here */
+                fill_failure(failure, k, -1, FN_RECORDS_FULL, 0, -1);
                 return -1;
             }
-            memcpy(records + rows * n_columns, current, sizeof(double) * (size_t)n_columns);
-            ++rows;
+            memcpy(trace + n_trace * n_columns, current, sizeof(double) * (size_t)n_columns);
+            *trace_done = ++n_trace;
+        }
+        if ((k + 1) % every == 0) {
+            if (n_records == max_records) {
+                fill_failure(failure, k, -1, FN_RECORDS_FULL, 0, -1);
+                return -1;
+            }
+            write_record(layout, records + n_records * layout->row_bytes,
+                         start + (double)(k + 1) * step, current);
+            *records_done = ++n_records;
         }
     }
-    *rows_done = rows;
-    return rows;
+    return 0;
 }
