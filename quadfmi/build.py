@@ -9,45 +9,18 @@ Layout of the output folder (``build`` by default)::
 
 An artefact is rebuilt when the SHA-256 over its input files (paths and
 contents) and its build settings differs from the one recorded when it was
-last built, or when the artefact itself is missing.
+last built, or when the artefact itself is missing (:mod:`quadfmi.build_cache`).
 """
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
-from typing import Iterable
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-PROJECT_DIR = PACKAGE_DIR.parent
+# the cache helpers live in quadfmi.build_cache; re-exported for the FMU builders that import them here
+from quadfmi.build_cache import PACKAGE_DIR, PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+
+__all__ = ["DEFAULT_OUT", "PACKAGE_DIR", "PROJECT_DIR", "build", "inputs_digest", "is_up_to_date", "record_build"]
 DEFAULT_OUT = Path("build")
-
-
-def inputs_digest(inputs: Iterable[Path], settings: str = "") -> str:
-    """SHA-256 over the given files (sorted by path, contents included) and a settings string."""
-    digest = hashlib.sha256(settings.encode())
-    for path in sorted(Path(p).resolve() for p in inputs):
-        digest.update(str(path).encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
-def _stamp_path(target: Path) -> Path:
-    target = Path(target)
-    return target.parent.parent / ".stamps" / (target.name + ".sha256")
-
-
-def is_up_to_date(target: Path, digest: str) -> bool:
-    """True when ``target`` exists and was built from inputs with this digest."""
-    stamp = _stamp_path(target)
-    return Path(target).exists() and stamp.exists() and stamp.read_text() == digest
-
-
-def record_build(target: Path, digest: str) -> None:
-    """Remember that ``target`` now corresponds to inputs with this digest."""
-    stamp = _stamp_path(target)
-    stamp.parent.mkdir(parents=True, exist_ok=True)
-    stamp.write_text(digest)
 
 
 def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False) -> dict[str, Path]:

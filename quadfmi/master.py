@@ -33,6 +33,8 @@ import tempfile
 import time as _time
 import warnings
 import zipfile
+import zlib
+from collections import Counter
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -47,26 +49,17 @@ from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy.fmi1 import calloc, free
 from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
+from quadfmi.errors import SimulationError, SSPError
+
+__all__ = ["SSPError", "SimulationError", "communication_steps", "parameter_sets", "read_default_experiment",
+           "read_parameter_set", "read_system", "simulate"]
+
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _SSD_NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-
-
-class SSPError(ValueError):
-    """The SSP, its parameter sets or the run settings are unusable (raised before the run starts)."""
-
-
-class SimulationError(RuntimeError):
-    """An FMU failed or produced a non-finite output during the run.
-
-    ``partial`` holds the rows recorded before the failure (the structured array
-    :func:`simulate` would have returned), or None when the run failed before its first step.
-    """
-
-    partial: np.ndarray | None = None
 
 
 @dataclass
@@ -183,13 +176,32 @@ def read_system(ssp: Path):
             raise SSPError(f"{ssp}: not an SSP archive (no SystemStructure.ssd)")
     try:
         ssd = read_ssd(str(ssp))
+    except _DAMAGED_ENTRY as exc:
+        raise SSPError(f"{ssp}: entry {_failing_member(ssp) or 'SystemStructure.ssd'} is damaged ({exc})") from None
     except Exception as exc:  # fmpy raises bare Exceptions for schema and parse errors
         raise SSPError(f"{ssp}: {_failing_member(ssp) or 'SystemStructure.ssd'}: {exc}") from exc
     for element in ssd.system.elements:
         if not isinstance(element, Component):
             raise SSPError(f"{ssp}: element {element.name!r} is not an FMU component "
                            "(only flat systems of FMU components are supported)")
+    uses = Counter(element.name for element in ssd.system.elements)
+    for name, count in uses.items():
+        if count > 1:
+            raise SSPError(f"{ssp}: SystemStructure.ssd: {count} components are named {name!r} "
+                           "(component names must be unique)")
     return ssd
+
+
+#: What zipfile and zlib raise for a damaged entry (bad CRC, bad deflate stream, cut short).
+_DAMAGED_ENTRY = (zipfile.BadZipFile, zlib.error, EOFError)
+
+
+def _extract_entry(zf: zipfile.ZipFile, entry: str, folder: Path, archive: str) -> Path:
+    """Extract one entry of an open zip; a damaged entry is an :class:`SSPError` naming both."""
+    try:
+        return Path(zf.extract(entry, folder))
+    except _DAMAGED_ENTRY as exc:
+        raise SSPError(f"{archive}: entry {entry} is damaged ({exc})") from None
 
 
 def _failing_member(ssp: Path) -> str | None:
@@ -376,7 +388,7 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_In
             if source not in extracted:
                 if source not in names:
                     raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
-                fmu_file = Path(zf.extract(source, workdir / "fmus"))
+                fmu_file = _extract_entry(zf, source, workdir / "fmus", str(ssp))
                 try:
                     md = read_model_description(str(fmu_file), validate=False)
                 except Exception as exc:
@@ -385,7 +397,8 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_In
                     raise SSPError(f"{ssp}: component {component.name}: {source} has no Co-Simulation interface")
                 unzipdir = workdir / "unzipped" / str(len(extracted))
                 with zipfile.ZipFile(fmu_file) as fz:
-                    fz.extractall(unzipdir)
+                    for entry in fz.namelist():
+                        _extract_entry(fz, entry, unzipdir, f"{ssp}: {source}")
                 extracted[source] = (md, unzipdir)
             md, unzipdir = extracted[source]
             try:
@@ -403,7 +416,10 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_In
 
 
 def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
+    """The checked connections ``(start, start connector, end, end connector)``: both ends exist
+    with the right causality and type, and no input is fed by two sources."""
     edges = []
+    source_of: dict[tuple[str, str], str] = {}
     for c in ssd.system.connections:
         ends = ((c.startElement, c.startConnector, "output"), (c.endElement, c.endConnector, "input"))
         for element, connector, causality in ends:
@@ -423,6 +439,11 @@ def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str
             if variable.type != "Real":
                 raise SSPError(f"{ssp}: connection to {element}.{connector}: only Real connections "
                                f"are supported, the variable is {variable.type}")
+        source = f"{c.startElement}.{c.startConnector}"
+        earlier = source_of.setdefault((c.endElement, c.endConnector), source)
+        if earlier is not source:
+            raise SSPError(f"{ssp}: input {c.endElement}.{c.endConnector} is connected twice, "
+                           f"from {earlier} and from {source}")
         edges.append((c.startElement, c.startConnector, c.endElement, c.endConnector))
     return edges
 
@@ -497,7 +518,18 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
                       f["fmi2GetBoolean"], bool_args, bool_buffer, slice(bool_slot, bool_slot + n_bool)))
 
     def fail(status, inst, function, t):
+        """Raise for a failed FMI call; when the FMU was handed a non-finite input, the error names
+        the component whose output it was (the receiver refusing it is only the messenger)."""
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        received = table[inst.sources] if len(inst.sources) else np.zeros(0)
+        bad = np.flatnonzero(~np.isfinite(received))
+        if bad.size:
+            source = columns[int(inst.sources[bad[0]]) % n]
+            component = source.partition(".")[0]
+            raise SimulationError(f"component {component}: output {source} is not finite "
+                                  f"({received[bad[0]]}) at t = {t:.6g} s; it fed {inst.name}."
+                                  f"{inst.real_inputs[bad[0]].name}, whose {function} returned {label}"
+                                  f"{log.tail(component)}")
         raise SimulationError(f"component {inst.name}: {function} returned {label} at t = {t:.6g} s"
                               f"{log.tail(inst.name)}")
 
@@ -527,8 +559,15 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
             current[bool_slice] = bool_buffer
         fmu_time += clock() - t0
 
-    def not_finite(column_index, t):
-        column = columns[int(column_index)]
+    # a column's component's place in the step order: of the outputs that went bad in one step,
+    # the earliest component's is the origin (all inputs were finite when that step began)
+    rank = np.empty(n, dtype=np.intp)
+    for position, inst in enumerate(order):
+        rank[inst.slot:inst.slot + len(inst.real_outputs) + len(inst.bool_outputs)] = position
+
+    def not_finite(bad_columns, t):
+        bad_columns = np.asarray(bad_columns)
+        column = columns[int(bad_columns[np.argmin(rank[bad_columns])])]
         component = column.partition(".")[0]
         raise SimulationError(f"component {component}: output {column} is not finite at t = {t:.6g} s"
                               f"{log.tail(component)}")
@@ -537,11 +576,10 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         """A NaN anywhere, or an infinity in an output that was finite at the start (an output
         may declare "none" by +inf from the start: a supervisor's distance when it watches none)."""
         finite = np.isfinite(current)
-        if np.count_nonzero(finite) < n_finite:
-            not_finite(np.flatnonzero(~finite & finite_at_start)[0], t)
         nan = np.isnan(current[not_finite_at_start])
-        if nan.any():
-            not_finite(not_finite_at_start[np.flatnonzero(nan)[0]], t)
+        if np.count_nonzero(finite) < n_finite or nan.any():
+            not_finite(np.concatenate([np.flatnonzero(~finite & finite_at_start),
+                                       not_finite_at_start[np.flatnonzero(nan)]]), t)
 
     # Initialization: every FMU enters initialization mode, outputs that depend on no input are
     # read, then in step order each FMU gets its inputs, leaves initialization mode and reports.
@@ -559,7 +597,7 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     for plan in plans:
         exchange(plan, start, do_step=False)
     if np.isnan(current).any():
-        not_finite(np.flatnonzero(np.isnan(current))[0], start)
+        not_finite(np.flatnonzero(np.isnan(current)), start)
     finite_at_start = np.isfinite(current)
     not_finite_at_start = np.flatnonzero(~finite_at_start)
     n_finite = int(np.count_nonzero(finite_at_start))

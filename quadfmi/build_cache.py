@@ -1,0 +1,42 @@
+"""Build cache: content digests of an artefact's inputs, recorded beside the artefact.
+
+``<out>/.stamps/<artefact>.sha256`` holds the SHA-256 over the input files (paths and contents)
+and the build settings of ``<out>/<kind>/<artefact>`` as it was last built. The FMU and SSP
+builders import these helpers; the orchestration (:func:`quadfmi.build.build`) imports the builders.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Iterable
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+PROJECT_DIR = PACKAGE_DIR.parent
+
+
+def inputs_digest(inputs: Iterable[Path], settings: str = "") -> str:
+    """SHA-256 over the given files (sorted by path, contents included) and a settings string."""
+    digest = hashlib.sha256(settings.encode())
+    for path in sorted(Path(p).resolve() for p in inputs):
+        digest.update(str(path).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _stamp_path(target: Path) -> Path:
+    target = Path(target)
+    return target.parent.parent / ".stamps" / (target.name + ".sha256")
+
+
+def is_up_to_date(target: Path, digest: str) -> bool:
+    """True when ``target`` exists and was built from inputs with this digest."""
+    stamp = _stamp_path(target)
+    return Path(target).exists() and stamp.exists() and stamp.read_text() == digest
+
+
+def record_build(target: Path, digest: str) -> None:
+    """Remember that ``target`` now corresponds to inputs with this digest."""
+    stamp = _stamp_path(target)
+    stamp.parent.mkdir(parents=True, exist_ok=True)
+    stamp.write_text(digest)
