@@ -1,8 +1,13 @@
 """Command line: a thin layer over the library functions.
 
+    quadfmi [--version]
     quadfmi build [--out DIR] [--force]
-    quadfmi run SSP [--parameter-set NAME] [--stop-time T] [--step H] [--out DIR]
+    quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
+                    [--step H] [--out DIR] [--no-figures]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
+
+Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
+mistake (one line on stderr naming it; argparse's own usage errors too), 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -10,14 +15,17 @@ from __future__ import annotations
 import argparse
 import sys
 
+from quadfmi import __version__
+from quadfmi.errors import SimulationError, UserError
 
-class UserError(Exception):
-    """A problem with the user's input: printed as one line, exit status 2."""
+__all__ = ["UserError", "main", "make_parser"]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from quadfmi.build import build
+    from quadfmi.output import check_writable_folder
 
+    check_writable_folder(args.out, "build folder")
     for name, path in build(args.out, force=args.force, verbose=True).items():
         print(f"{name}: {path}")
     return 0
@@ -37,6 +45,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadfmi", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("build", help="build the FMUs and SSP archives")
@@ -47,6 +56,8 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
     p.add_argument("ssp", help="an .ssp archive, or a source folder under ssp/ (built first)")
     p.add_argument("--parameter-set", default=None, help="parameter set name (default: the first)")
+    p.add_argument("--start-value", action="append", metavar="COMP.VAR=VALUE",
+                   help="start value of a parameter, applied after the parameter set (repeatable)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's DefaultExperiment)")
     p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
     p.add_argument("--out", default=None, help="results folder (default: results/<ssp>-<set>)")
@@ -69,8 +80,11 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except SimulationError as exc:
+        print(f"\nquadfmi {args.command}: simulation failed: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("\nquadfmi: interrupted", file=sys.stderr)
         return 130
 
 

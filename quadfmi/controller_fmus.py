@@ -19,7 +19,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from quadfmi.build import PACKAGE_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.build_cache import PACKAGE_DIR, inputs_digest, is_up_to_date, record_build
 
 FMUS_DIR = PACKAGE_DIR / "fmus"
 LAWS_DIR = PACKAGE_DIR / "laws"

@@ -7,14 +7,13 @@ in ``design.md``. Quads are listed in index order; the paper's rule (section IV)
 that the higher index manoeuvres is kept by letting each supervisor watch only
 quads listed before its own.
 
-Run ``python -m quadfmi.formations`` to rewrite the committed sources in
-``ssp/`` from the formations defined here.
+Run ``python -m quadfmi.ssp`` to rewrite the committed sources in ``ssp/`` from
+the formations defined here (this module imports nothing of the SSP writer).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 #: Neighbour slots of the collision supervisor FMU (``n1_*``, ``n2_*``).
 SUPERVISOR_NEIGHBOUR_SLOTS = 2
@@ -148,15 +147,3 @@ SIX_QUAD = Formation(
 
 FORMATIONS = (ARROWHEAD, SIX_QUAD)
 
-
-def main() -> None:
-    from quadfmi.build import PROJECT_DIR
-    from quadfmi.ssp import write_formation_sources
-
-    for formation in FORMATIONS:
-        folder = write_formation_sources(formation, Path(PROJECT_DIR, "ssp", formation.name))
-        print(f"{formation.name}: {folder}")
-
-
-if __name__ == "__main__":
-    main()

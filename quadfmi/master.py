@@ -51,7 +51,7 @@ from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
 from quadfmi.errors import SimulationError, SSPError
 
-__all__ = ["SSPError", "SimulationError", "communication_steps", "parameter_sets", "read_default_experiment",
+__all__ = ["SSPError", "SimulationError", "choose_parameter_set", "communication_steps", "parameter_sets", "read_default_experiment",
            "read_parameter_set", "read_system", "simulate"]
 
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -107,20 +107,25 @@ def communication_steps(ssp: Path, stop_time: float | None = None,
                         step: float | None = None) -> tuple[float, float, int]:
     """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment.
 
-    Raises :class:`SSPError` for a missing or non-positive step, a stop time before the start,
-    or a stop time that is not a whole number of steps after it.
+    Raises :class:`SSPError` for a missing, non-finite or non-positive step, a stop time that is
+    missing, non-finite or not after the start, a step longer than the run, or a stop time that
+    is not a whole number of steps after the start: a run has at least one step.
     """
     experiment = read_default_experiment(ssp)
     start = experiment.start_time
     stop_time = experiment.stop_time if stop_time is None else float(stop_time)
     step = experiment.step if step is None else float(step)
     if step is None or not math.isfinite(step) or step <= 0:
-        raise SSPError(f"{ssp}: the communication step must be positive, got {step}")
-    if stop_time is None or not math.isfinite(stop_time) or stop_time < start:
-        raise SSPError(f"{ssp}: stop time {stop_time} is before the start time {start}")
+        raise SSPError(f"{ssp}: the communication step must be a positive number, got {step}")
+    if stop_time is None or not math.isfinite(stop_time):
+        raise SSPError(f"{ssp}: the stop time must be a finite number, got {stop_time}")
+    if stop_time <= start:
+        raise SSPError(f"{ssp}: stop time {stop_time:g} s is not after the start time {start:g} s")
     n_steps = round((stop_time - start) / step)
+    if n_steps < 1:
+        raise SSPError(f"{ssp}: the step {step:g} s is longer than the run from {start:g} s to {stop_time:g} s")
     if abs(n_steps * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
-        raise SSPError(f"{ssp}: stop time {stop_time} is not a whole number of steps of {step}")
+        raise SSPError(f"{ssp}: stop time {stop_time:g} s is not a whole number of steps of {step:g} s")
     return start, step, n_steps
 
 
@@ -149,11 +154,16 @@ def read_parameter_set(ssp: Path | str, name: str | None = None, ssd=None) -> di
     """
     ssd = read_system(Path(ssp)) if ssd is None else ssd
     sets = parameter_sets(ssd)
-    name = _choose_set(Path(ssp), sets, name)
+    name = choose_parameter_set(Path(ssp), sets, name)
     return {key: _parse_value(kind, value) for key, (kind, value, _) in sets.get(name, {}).items()}
 
 
-def _choose_set(ssp: Path, sets: dict, name: str | None) -> str | None:
+def choose_parameter_set(ssp: Path, sets: dict, name: str | None) -> str | None:
+    """The name of the set a run applies: ``name``, or the first of ``sets`` (None if there is none).
+
+    ``sets`` is :func:`parameter_sets`'s result; an unknown ``name`` is an :class:`SSPError`
+    listing the available ones.
+    """
     if name is None:
         return next(iter(sets), None)
     if name not in sets:
@@ -341,10 +351,10 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         raise SSPError(f"{ssp}: output interval {output_interval} is not a whole multiple of the step {step}")
 
     sets = parameter_sets(ssd)
-    chosen = _choose_set(ssp, sets, parameter_set)
+    chosen = choose_parameter_set(ssp, sets, parameter_set)
     values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
     for key, value in (start_values or {}).items():
-        values[key] = (value, "start_values")
+        values[key] = (value, "start value")
 
     log = FmuLog()
     workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))

@@ -27,7 +27,7 @@ import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from quadfmi.build import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.build_cache import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
 
 FMU_NAME = "QuadPlant.fmu"
 MODEL_IDENTIFIER = "QuadPlant"

@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadfmi.run import positions, quad_names  # noqa: E402
+from quadfmi.summary import positions, quad_names  # noqa: E402
 
 #: Line width of the stretches where a quad's supervisor is active (Figs. 6).
 ACTIVE_LINEWIDTH = 4.0

@@ -1,8 +1,9 @@
 """`quadfmi run`: co-simulate a formation, write results, summary and figures.
 
-Library entry point: :func:`run_formation`. Files written into the output folder
-(each written to a temporary name and renamed, so a failed run leaves none
-half-written, and results of a failed run are never written at all):
+Library entry point: :func:`run_formation`. The output folder is written as a whole
+(:func:`quadfmi.output.results_folder`: staged beside it, then renamed onto it), so a failed or
+interrupted run leaves no partial folder and a rerun no stale files; results of a failed run are
+never written at all. Its files:
 
 ``results.csv``
     ``time`` then one ``component.variable`` column per output (fmpy's CSV format),
@@ -17,172 +18,112 @@ half-written, and results of a failed run are never written at all):
 
 from __future__ import annotations
 
-import itertools
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from quadfmi.build import PROJECT_DIR, build
-from quadfmi.master import SimulationError, SSPError, read_system, read_parameter_set, simulate
-from quadfmi.ssp import SSD_NAME, pack_ssp
-
-#: Pairs of quads closer than this are reported as colliding (m).
-COLLISION_DISTANCE = 0.1
-
+from quadfmi.build_cache import inputs_digest
+from quadfmi.errors import SSPError
+from quadfmi.master import (choose_parameter_set, communication_steps, parameter_sets, read_parameter_set,
+                            read_system, simulate)
+from quadfmi.output import check_output_folder, results_folder
+from quadfmi.ssp import SSD_NAME, pack_ssp, referenced_fmus
+from quadfmi.summary import summarize, watched_pairs
 
 def resolve_ssp(path: Path | str) -> Path:
-    """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs."""
+    """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
+
+    A folder of the project's ``ssp/`` is the archive ``quadfmi build`` packs, ``build/ssp/<name>.ssp``.
+    Any other source folder is packed into ``build/ssp-sources/<name>-<digest>.ssp``, keyed by the
+    SHA-256 of its path and contents and of the FMUs it names: never onto the project's archive of
+    the same name, and never reused once a file of it changed.
+    """
     path = Path(path)
     if path.is_dir():
         if not (path / SSD_NAME).exists():
             raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
-        artefacts = build(PROJECT_DIR / "build")
-        archive = artefacts.get(f"{path.name}.ssp")
-        if archive is None or path.resolve() != (PROJECT_DIR / "ssp" / path.name).resolve():
-            archive = pack_ssp(path, PROJECT_DIR / "build" / "fmus", PROJECT_DIR / "build" / "ssp" / f"{path.name}.ssp")
-        return archive
+        build_dir = PROJECT_DIR / "build"
+        artefacts = build(build_dir)
+        if path.resolve() == (PROJECT_DIR / "ssp" / path.name).resolve():
+            return artefacts[f"{path.name}.ssp"]
+        fmus = [build_dir / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
+        digest = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
+        archive = build_dir / "ssp-sources" / f"{path.name}-{digest[:16]}.ssp"
+        return archive if archive.exists() else pack_ssp(path, build_dir / "fmus", archive)
     if not path.exists():
         raise SSPError(f"{path}: no such file or folder")
     return path
 
 
-def quad_names(result: np.ndarray) -> list[str]:
-    """Quads in the result, in order: every component ``<quad>_plant`` with a position output."""
-    return [name[: -len("_plant.x")] for name in result.dtype.names if name.endswith("_plant.x")]
-
-
-def positions(result: np.ndarray, quad: str) -> np.ndarray:
-    return np.column_stack([result[f"{quad}_plant.{axis}"] for axis in "xyz"])
-
-
-def active_intervals(time: np.ndarray, active: np.ndarray) -> list[list[float]]:
-    """``[[t_on, t_off], ...]`` of the stretches where ``active`` is true (``t_off`` = end if still on)."""
-    active = np.asarray(active, dtype=bool)
-    edges = np.flatnonzero(np.diff(active.astype(np.int8)))
-    starts = list(edges[active[edges + 1]] + 1)
-    ends = list(edges[~active[edges + 1]] + 1)
-    if active[0]:
-        starts.insert(0, 0)
-    intervals = []
-    for i, s in enumerate(starts):
-        e = ends[i] if i < len(ends) else None
-        intervals.append([float(time[s]), float(time[e]) if e is not None else float(time[-1])])
-    return intervals
-
-
-def watched_pairs(ssd, parameters: dict) -> list[tuple[str, str]]:
-    """``(quad, neighbour)`` for every enabled neighbour slot of a supervisor (enabled or not).
-
-    ``ssd`` is the system as :func:`quadfmi.master.read_system` reads it.
-    """
-    pairs = []
-    for c in ssd.system.connections:
-        if c.endElement.endswith("_supervisor") and c.endConnector.endswith("_x") and c.startConnector == "x":
-            slot = c.endConnector[: -len("_x")]
-            sup = c.endElement
-            if parameters.get(f"{sup}.{slot}_enabled", True):
-                pairs.append((sup[: -len("_supervisor")], c.startElement[: -len("_plant")]))
-    return pairs
-
-
-def summarize(result: np.ndarray, settle_fraction: float = 0.5) -> dict:
-    """Minimum pair distances, supervisor activity and formation error of a co-simulation result.
-
-    ``result`` must be recorded at every communication step (the default of
-    :func:`quadfmi.master.simulate`): the formation error pairs each state with the reference
-    recorded one row later.
-    """
-    time = result["time"]
-    quads = quad_names(result)
-    pairs = []
-    for a, b in itertools.combinations(quads, 2):
-        distance = np.linalg.norm(positions(result, a) - positions(result, b), axis=1)
-        i = int(np.argmin(distance))
-        pairs.append({"a": a, "b": b, "min_distance": float(distance[i]), "t_min": float(time[i]),
-                      "collision": bool(distance[i] < COLLISION_DISTANCE)})
-    supervisors = [{"quad": q, "activations": active_intervals(time, result[f"{q}_supervisor.active"])}
-                   for q in quads if f"{q}_supervisor.active" in result.dtype.names]
-    # A row at t holds the FMU outputs at communication point t: the plant's state at t, but the
-    # reference sampled at the previous point (the controllers hold their outputs over a step).
-    # So the reference for the state of row i is found in row i + 1.
-    settled = (time >= time[0] + settle_fraction * (time[-1] - time[0]))[:-1]
-    errors = []
-    for q in quads[1:]:
-        reference = np.column_stack([result[f"{q}_reference.{axis}_ref"] for axis in "xyz"])[1:]
-        e = np.linalg.norm(positions(result, q)[:-1] - reference, axis=1)[settled]
-        errors.append({"quad": q, "rms": float(np.sqrt(np.mean(e ** 2))), "from_time": float(time[:-1][settled][0])})
-    return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Write through ``write(tmp_path)`` then rename onto ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
-                  step: float | None = None, out_dir=None, output_interval: float = 0.01,
-                  figures: bool = True, progress=None) -> dict:
+                  step: float | None = None, start_values: dict | None = None, out_dir=None,
+                  output_interval: float = 0.01, figures: bool = True, progress=None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
+
+    Everything the user gave is checked before the simulation starts (the archive, the parameter
+    set, the stop time and step, the output folder); the start values when the FMUs are loaded.
 
     Parameters
     ----------
     ssp : path
         ``.ssp`` archive or SSP source folder (packed with the built FMUs first).
-    parameter_set, stop_time, step
-        As in :func:`quadfmi.master.simulate`.
+    parameter_set, stop_time, step, start_values
+        As in :func:`quadfmi.master.simulate`; the summary names the set applied (the first when
+        ``parameter_set`` is None).
     out_dir : path, optional
-        Output folder (default ``results/<ssp>-<set>``).
+        Output folder (default ``results/<ssp>-<set>``): missing, empty or an earlier results folder.
     output_interval : float
         Sampling interval of ``results.csv`` (the summary uses every step).
     figures : bool
         Write the figures.
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`.
+
+    Raises
+    ------
+    quadfmi.errors.SSPError, quadfmi.errors.UserError
+        Bad input (before the run).
+    quadfmi.errors.SimulationError
+        The run failed (nothing is written).
     """
     archive = resolve_ssp(ssp)
     ssd = read_system(archive)
-    parameters = read_parameter_set(archive, parameter_set, ssd=ssd)  # an unknown set fails here
+    applied = choose_parameter_set(archive, parameter_sets(ssd), parameter_set)
+    parameters = read_parameter_set(archive, applied, ssd=ssd)
+    communication_steps(archive, stop_time, step)
+    set_label = applied if applied is not None else "none"
+    out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_label}"
+    check_output_folder(out)
     stats: dict = {}
-    result = simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
-                      progress=progress, stats=stats)
+    result = simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
+                      start_values=start_values, progress=progress, stats=stats)
     step = stats["step"]
-    set_name = parameter_set or "default"
-    out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_name}"
-    out.mkdir(parents=True, exist_ok=True)
-
-    summary = {"ssp": str(archive), "parameter_set": parameter_set, "stop_time": float(result["time"][-1]),
-               "step": step, **summarize(result),
+    summary = {"ssp": str(archive), "parameter_set": set_label, "start_values": dict(start_values or {}),
+               "stop_time": float(result["time"][-1]), "step": step, **summarize(result),
                "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
                "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                "real_time_factor": (result["time"][-1] - result["time"][0]) / stats["wall_time"]}
     every = max(1, round(output_interval / step))
     from fmpy.util import write_csv
 
-    _atomic_write(out / "results.csv", lambda tmp: write_csv(tmp, result[::every]))
-    if figures:
-        from quadfmi import plots
+    with results_folder(out) as staging:
+        write_csv(str(staging / "results.csv"), result[::every])
+        if figures:
+            from quadfmi import plots
 
-        for name, figure in plots.formation_figures(result, summary, parameters).items():
-            _atomic_write(out / name, lambda tmp, f=figure: f.savefig(tmp, dpi=120, format="png"))
-            plots.close(figure)
-    _atomic_write(out / "summary.json", lambda tmp: Path(tmp).write_text(json.dumps(summary, indent=2)))
+            for name, figure in plots.formation_figures(result, summary, parameters).items():
+                try:
+                    figure.savefig(staging / name, dpi=120, format="png")
+                finally:
+                    plots.close(figure)
+        (staging / "summary.json").write_text(json.dumps(summary, indent=2))
     summary["out_dir"] = str(out)
     return summary
 
 
 def format_summary(summary: dict) -> str:
-    lines = [f"{summary['ssp']} [{summary['parameter_set'] or 'default'}]: "
+    lines = [f"{summary['ssp']} [{summary['parameter_set']}]: "
              f"{summary['stop_time']:g} s at h = {summary['step']:g} s, "
              f"wall {summary['wall_time']:.1f} s (real-time factor {summary['real_time_factor']:.1f})"]
     for p in summary["pairs"]:
@@ -210,17 +151,23 @@ class _ProgressBar:
         self.stream.flush()
 
 
-def run_cli(args) -> int:
-    from quadfmi.cli import UserError
+def parse_start_values(assignments: list[str] | None) -> dict[str, str]:
+    """``["comp.var=VALUE", ...]`` -> ``{"comp.var": "VALUE"}`` (the master parses each value by the
+    variable's type and names what it cannot use)."""
+    values = {}
+    for text in assignments or []:
+        key, equals, value = text.partition("=")
+        component, dot, variable = key.strip().partition(".")
+        if not equals or not dot or not component or not variable or not value.strip():
+            raise SSPError(f"--start-value {text!r}: expected COMPONENT.VARIABLE=VALUE")
+        values[key.strip()] = value.strip()
+    return values
 
-    try:
-        summary = run_formation(args.ssp, parameter_set=args.parameter_set, stop_time=args.stop_time,
-                                step=args.step, out_dir=args.out, figures=not args.no_figures,
-                                progress=_ProgressBar())
-    except SSPError as exc:
-        raise UserError(str(exc)) from exc
-    except SimulationError as exc:
-        print(f"\nquadfmi run: simulation failed: {exc}", file=sys.stderr)
-        return 1
+
+def run_cli(args) -> int:
+    """Entry point of ``quadfmi run``: errors propagate to :func:`quadfmi.cli.main`."""
+    summary = run_formation(args.ssp, parameter_set=args.parameter_set, stop_time=args.stop_time,
+                            step=args.step, start_values=parse_start_values(args.start_value),
+                            out_dir=args.out, figures=not args.no_figures, progress=_ProgressBar())
     print(format_summary(summary))
     return 0

@@ -14,6 +14,9 @@ plant, controller and supervisor are written with the same values.
 
 :func:`build_ssp_archives` packs every source folder of ``ssp/`` with the built
 FMUs under ``resources/`` into ``build/ssp/<formation>.ssp``.
+
+``python -m quadfmi.ssp`` rewrites the committed sources ``ssp/<formation>/`` from
+:data:`quadfmi.formations.FORMATIONS` (a test fails when they are stale).
 """
 
 from __future__ import annotations
@@ -22,8 +25,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from quadfmi.build import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
-from quadfmi.formations import SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
+from quadfmi.build_cache import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -218,3 +221,14 @@ def build_ssp_archives(ssp_dir: Path, fmu_dir: Path, force: bool = False, verbos
             record_build(archive, digest)
         archives.append(archive)
     return archives
+
+
+def write_committed_sources() -> None:
+    """Rewrite ``ssp/<formation>/`` for every formation of :data:`quadfmi.formations.FORMATIONS`."""
+    for formation in FORMATIONS:
+        folder = write_formation_sources(formation, SOURCE_DIR / formation.name)
+        print(f"{formation.name}: {folder}")
+
+
+if __name__ == "__main__":
+    write_committed_sources()

@@ -21,9 +21,10 @@ import scipy.optimize
 from quadfmi.analysis import error_dynamics as ed
 from quadfmi.analysis import sampled as sd
 from quadfmi.analysis.gains import PAPER_GAINS, condition_violations, make_gains
-from quadfmi.analysis.params import SspError, parameter_set_names, read_quad_parameters
+from quadfmi.analysis.params import parameter_set_names, read_quad_parameters
 from quadfmi.analysis.report import analyse
 from quadfmi.build import PROJECT_DIR
+from quadfmi.errors import SSPError
 from quadfmi.cli import main
 
 ARROWHEAD = PROJECT_DIR / "ssp" / "arrowhead"
@@ -293,7 +294,7 @@ def test_ssp_archive_reads_like_its_folder(tmp_path):
 
 
 def test_unknown_parameter_set_lists_the_available_ones():
-    with pytest.raises(SspError, match=r"no parameter set 'nope' \(available: example1, example2\)"):
+    with pytest.raises(SSPError, match=r"no parameter set 'nope' \(available: example1, example2\)"):
         read_quad_parameters(ARROWHEAD, "nope")
 
 

@@ -16,7 +16,8 @@ from quadfmi import plots
 from quadfmi.cli import main as cli_main
 from quadfmi.formations import FORMATIONS
 from quadfmi.master import SimulationError, read_parameter_set, simulate
-from quadfmi.run import active_intervals, positions, run_formation, summarize
+from quadfmi.run import run_formation
+from quadfmi.summary import active_intervals, positions, summarize
 from quadfmi.ssp import SOURCE_DIR, write_formation_sources
 
 EXAMPLE1_HORIZON = 6.0   # s: past the paper's collision at 4.7 s
@@ -50,7 +51,7 @@ def test_committed_ssp_sources_match_the_formations(tmp_path):
         committed = SOURCE_DIR / formation.name
         fresh_files = sorted(p.relative_to(fresh) for p in fresh.rglob("*") if p.is_file())
         committed_files = sorted(p.relative_to(committed) for p in committed.rglob("*") if p.is_file())
-        assert fresh_files == committed_files, f"ssp/{formation.name} is stale: run python -m quadfmi.formations"
+        assert fresh_files == committed_files, f"ssp/{formation.name} is stale: run python -m quadfmi.ssp"
         for rel in fresh_files:
             assert (fresh / rel).read_bytes() == (committed / rel).read_bytes(), f"ssp/{formation.name}/{rel} is stale"
 
@@ -262,13 +263,22 @@ def test_parameter_set_failing_its_schema_names_the_ssv(capsys, arrowhead, tmp_p
 
 
 @pytest.mark.parametrize("args, message", [
-    (("--step", "0"), "step must be positive"),
-    (("--step", "-0.001"), "step must be positive"),
-    (("--stop-time", "-1"), "before the start time"),
+    (("--step", "0"), "the communication step must be a positive number, got 0.0"),
+    (("--step", "-0.001"), "the communication step must be a positive number, got -0.001"),
+    (("--step", "nan"), "the communication step must be a positive number, got nan"),
+    (("--stop-time", "0"), "stop time 0 s is not after the start time 0 s"),
+    (("--stop-time", "-1"), "stop time -1 s is not after the start time 0 s"),
+    (("--stop-time", "nan"), "the stop time must be a finite number, got nan"),
+    (("--stop-time", "inf"), "the stop time must be a finite number, got inf"),
+    (("--stop-time", "0.5", "--step", "2"), "the step 2 s is longer than the run from 0 s to 0.5 s"),
+    (("--stop-time", "1.0005"), "stop time 1.0005 s is not a whole number of steps of 0.001 s"),
 ])
 def test_bad_run_settings(capsys, arrowhead, tmp_path, args, message):
-    code, err = _run_cli(capsys, arrowhead, *args, "--out", tmp_path / "out")
-    _assert_clean_failure(code, err, tmp_path / "out", message)
+    """One line, exit 2, and no output folder (nor its parent) is created."""
+    code, err = _run_cli(capsys, arrowhead, *args, "--out", tmp_path / "parent" / "out")
+    assert code == 2
+    assert err.strip().splitlines() == [f"quadfmi run: error: {arrowhead}: {message}"], err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_fmu_failing_during_the_run(capsys, arrowhead, tmp_path):

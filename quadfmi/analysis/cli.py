@@ -18,7 +18,10 @@ from pathlib import Path
 from typing import Any
 
 from quadfmi.analysis.gains import PAPER_GAINS, PLANT_CONSTANTS, SCALAR_GAINS
+from quadfmi.analysis.params import read_quad_parameters
 from quadfmi.analysis.report import analyse, format_report, write_figures
+from quadfmi.errors import UserError
+from quadfmi.output import check_output_file, check_writable_folder, write_file_atomically
 
 _KNOWN = set(SCALAR_GAINS) | set(PLANT_CONSTANTS) | {f"D{i}_{r}{c}" for i in (1, 2) for r in "123" for c in "123"}
 
@@ -40,11 +43,9 @@ def analysis_cases(ssp: str | None, parameter_set: str | None) -> list[dict[str,
 
     Raises
     ------
-    quadfmi.cli.UserError
-        Missing SSP, unknown parameter set, unusable values.
+    quadfmi.errors.UserError
+        Missing SSP, unknown parameter set, unusable values (an SSPError is one).
     """
-    from quadfmi.cli import UserError
-    from quadfmi.analysis.params import SspError, read_quad_parameters
 
     if ssp is None:
         if parameter_set is not None:
@@ -54,10 +55,7 @@ def analysis_cases(ssp: str | None, parameter_set: str | None) -> list[dict[str,
     path = Path(ssp)
     if not path.exists():
         raise UserError(f"{ssp}: no such SSP folder or archive")
-    try:
-        quads = read_quad_parameters(path, parameter_set)
-    except SspError as exc:
-        raise UserError(str(exc)) from None
+    quads = read_quad_parameters(path, parameter_set)
     cases: list[dict[str, Any]] = []
     for q in quads:
         gains = {n: v for n, v in q.controller.items() if n in _KNOWN}
@@ -87,8 +85,6 @@ def stability_cli(args) -> int:
     int
         Exit status.
     """
-    from quadfmi.cli import UserError
-
     ssp = getattr(args, "ssp", None)
     cases = analysis_cases(ssp, getattr(args, "parameter_set", None))
     if args.out:
@@ -97,6 +93,9 @@ def stability_cli(args) -> int:
         out_dir = Path("results", "stability-paper")
     else:
         out_dir = Path("results", f"stability-{Path(ssp).stem}-{cases[0]['parameter_set']}")
+    check_writable_folder(out_dir, "figures folder")  # before the analysis, not after it
+    if args.json:
+        check_output_file(args.json)
     report = []
     all_stable = True
     for i, case in enumerate(cases):
@@ -128,8 +127,7 @@ def stability_cli(args) -> int:
         report.append({"label": case["label"], "quads": case["quads"], "parameter_set": case["parameter_set"],
                        "analysis": result})
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"source": ssp, "cases": report}, indent=1))
+        write_file_atomically(args.json, json.dumps({"source": ssp, "cases": report}, indent=1))
         print(f"wrote {args.json}")
     return 0 if all_stable else 1
 

@@ -15,11 +15,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from quadfmi.master import SSPError, parameter_sets, read_system
-
-
-class SspError(ValueError):
-    """The SSP cannot be read or lacks what the analysis needs."""
+from quadfmi.errors import SSPError
+from quadfmi.master import parameter_sets, read_system
 
 
 @dataclass
@@ -48,7 +45,7 @@ def _read_archive(archive: Path, shown: Path):
     try:
         ssd = read_system(archive)
     except SSPError as exc:  # named after what the user gave (a folder, not its temporary zip)
-        raise SspError(str(exc).replace(str(archive), str(shown))) from None
+        raise SSPError(str(exc).replace(str(archive), str(shown))) from None
     return ssd, parameter_sets(ssd)
 
 
@@ -89,27 +86,27 @@ def read_quad_parameters(ssp: str | Path, parameter_set: str | None = None) -> l
 
     Raises
     ------
-    SspError
+    SSPError
         Unreadable SSP, no controller component, or no such parameter set (the message lists
         the available ones).
     """
     ssd, sets = _read(Path(ssp))
     controllers = _controllers(ssd)
     if not controllers:
-        raise SspError(f"{ssp}: no component named *_controller")
+        raise SSPError(f"{ssp}: no component named *_controller")
     if parameter_set is None:
         bound = [name for name, values in sets.items() if any(k.startswith(f"{controllers[0]}.") for k in values)]
         if not bound:
-            raise SspError(f"{ssp}: {controllers[0]} has no parameter binding")
+            raise SSPError(f"{ssp}: {controllers[0]} has no parameter binding")
         parameter_set = bound[0]
     if parameter_set not in sets:
-        raise SspError(f"{ssp}: no parameter set {parameter_set!r} (available: {', '.join(sets) or 'none'})")
+        raise SSPError(f"{ssp}: no parameter set {parameter_set!r} (available: {', '.join(sets) or 'none'})")
     chosen = sets[parameter_set]
     out = []
     for name in controllers:
         quad = name[: -len("_controller")]
         controller = _component_values(chosen, name)
         if not controller:
-            raise SspError(f"{ssp}: parameter set {parameter_set!r} has no values for {name}")
+            raise SSPError(f"{ssp}: parameter set {parameter_set!r} has no values for {name}")
         out.append(QuadParameters(quad, parameter_set, controller, _component_values(chosen, f"{quad}_plant")))
     return out

@@ -1,0 +1,165 @@
+"""Result files and folders that are either complete or absent.
+
+A results folder is staged beside its target (``.<name>.partial-*``, same file system) and renamed
+onto it when every file is written: an interrupted or failed run leaves no partial folder, and a
+rerun replaces the whole folder (no stale figures). SIGINT is held back during the swap itself, so
+Ctrl-C lands before it (nothing changed) or after it (the new folder complete). Files and folders
+get the usual modes (0644 / 0755 under a 022 umask), as ``open`` gives them.
+
+The checks (:func:`check_output_folder`, :func:`check_output_file`) run before any work starts,
+so a path that cannot be written fails at once, not after the simulation or the analysis.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import tempfile
+import threading
+from pathlib import Path
+from typing import Iterator
+
+from quadfmi.errors import UserError
+
+#: The file that marks a folder as a complete results folder (written last).
+RESULTS_MARKER = "summary.json"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _nearest_existing(path: Path) -> Path:
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _check_parent_writable(path: Path, what: str) -> None:
+    """``path``'s nearest existing ancestor must be a writable folder."""
+    ancestor = _nearest_existing(path.absolute().parent)
+    if not ancestor.is_dir():
+        raise UserError(f"{what} {path}: {ancestor} is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise UserError(f"{what} {path}: cannot write into {ancestor} (permission denied)")
+
+
+def check_writable_folder(path: Path | str, what: str = "output folder") -> Path:
+    """Check that ``path`` is a writable folder or can be created as one; raise :class:`UserError` if not."""
+    path = Path(path)
+    if path.exists() or path.is_symlink():
+        if not path.is_dir():
+            raise UserError(f"{what} {path}: exists and is not a folder")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise UserError(f"{what} {path}: not writable (permission denied)")
+    _check_parent_writable(path, what)
+    return path
+
+
+def check_output_folder(path: Path | str, marker: str = RESULTS_MARKER) -> Path:
+    """Check that ``path`` can become a results folder; raise :class:`UserError` if not.
+
+    It may be missing, an empty folder, or an earlier results folder (holding ``marker``), which
+    is then replaced as a whole. A file, or a folder of other things, is refused.
+    """
+    path = check_writable_folder(path)
+    if path.is_dir() and any(path.iterdir()) and not (path / marker).is_file():
+        raise UserError(f"output folder {path}: exists, is not empty and holds no {marker} "
+                        "(not an earlier results folder; refusing to replace it)")
+    return path
+
+
+def check_output_file(path: Path | str) -> Path:
+    """Check that the file ``path`` can be written; raise :class:`UserError` if not."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"output file {path}: is a folder")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UserError(f"output file {path}: not writable (permission denied)")
+    _check_parent_writable(path, "output file")
+    return path
+
+
+def _make_parents(folder: Path) -> list[Path]:
+    """Create the missing ancestors of ``folder``; return those created, deepest first."""
+    created = []
+    parent = folder.absolute().parent
+    while not parent.exists():
+        created.append(parent)
+        parent = parent.parent
+    for p in reversed(created):
+        p.mkdir()
+    return created
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Defer SIGINT over a few file-system calls (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextlib.contextmanager
+def results_folder(target: Path | str, marker: str = RESULTS_MARKER) -> Iterator[Path]:
+    """Stage a results folder: yields an empty folder beside ``target``; on a clean exit it
+    replaces ``target`` as a whole, on any exception (Ctrl-C included) it is removed.
+
+    The body must write ``marker``; a folder without it is never put in place.
+    """
+    target = check_output_folder(target, marker)
+    created = _make_parents(target)
+    try:
+        staging = Path(tempfile.mkdtemp(dir=target.absolute().parent, prefix=f".{target.name}.partial-"))
+    except OSError as exc:
+        _remove_empty(created)
+        raise UserError(f"output folder {target}: cannot create it: {exc.strerror}") from None
+    try:
+        os.chmod(staging, 0o777 & ~_umask())
+        yield staging
+        if not (staging / marker).is_file():
+            raise RuntimeError(f"results folder {target}: {marker} was not written")
+        with _sigint_held():
+            retired = None
+            if target.exists():
+                retired = Path(tempfile.mkdtemp(dir=staging.parent, prefix=f".{target.name}.old-"))
+                os.replace(target, retired / target.name)
+            os.replace(staging, target)
+            if retired is not None:
+                shutil.rmtree(retired, ignore_errors=True)
+    except BaseException:
+        with _sigint_held():
+            shutil.rmtree(staging, ignore_errors=True)
+            _remove_empty(created)
+        raise
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            break
+
+
+def write_file_atomically(path: Path | str, text: str) -> Path:
+    """Write ``text`` to ``path`` through a file beside it renamed into place (mode as ``open`` gives)."""
+    path = check_output_file(path)
+    _make_parents(path)
+    staging = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    try:
+        staging.write_text(text)
+        os.replace(staging, path)
+    except BaseException:
+        staging.unlink(missing_ok=True)
+        raise
+    return path
