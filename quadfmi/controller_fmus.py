@@ -209,6 +209,7 @@ class FMUInstance:
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks = cb
+        self._own_unzip_dir = unzip_dir is None  # extracted here: removed by free()
         self.unzip_dir = unzip_dir or extract(self.path)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
@@ -238,3 +239,5 @@ class FMUInstance:
             self.fmu.terminate()
         finally:
             self.fmu.freeInstance()
+            if self._own_unzip_dir:
+                shutil.rmtree(self.unzip_dir, ignore_errors=True)

@@ -40,12 +40,16 @@ def _nearest_existing(path: Path) -> Path:
 
 
 def _check_parent_writable(path: Path, what: str) -> None:
-    """``path``'s nearest existing ancestor must be a writable folder."""
+    """``path``'s nearest existing ancestor must be a folder that a file can be created in (tried
+    for real: permission bits do not tell for root, nor for read-only or special file systems)."""
     ancestor = _nearest_existing(path.absolute().parent)
     if not ancestor.is_dir():
         raise UserError(f"{what} {path}: {ancestor} is not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise UserError(f"{what} {path}: cannot write into {ancestor} (permission denied)")
+    try:
+        with tempfile.TemporaryFile(dir=ancestor):
+            pass
+    except OSError as exc:
+        raise UserError(f"{what} {path}: cannot write into {ancestor} ({exc.strerror})") from None
 
 
 def check_writable_folder(path: Path | str, what: str = "output folder") -> Path:
@@ -54,9 +58,9 @@ def check_writable_folder(path: Path | str, what: str = "output folder") -> Path
     if path.exists() or path.is_symlink():
         if not path.is_dir():
             raise UserError(f"{what} {path}: exists and is not a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise UserError(f"{what} {path}: not writable (permission denied)")
-    _check_parent_writable(path, what)
+        _check_parent_writable(path / "probe", what)
+    else:
+        _check_parent_writable(path, what)
     return path
 
 
@@ -78,8 +82,6 @@ def check_output_file(path: Path | str) -> Path:
     path = Path(path)
     if path.is_dir():
         raise UserError(f"output file {path}: is a folder")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise UserError(f"output file {path}: not writable (permission denied)")
     _check_parent_writable(path, "output file")
     return path
 

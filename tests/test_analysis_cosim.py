@@ -18,6 +18,7 @@ from typing import Any, Mapping
 import control
 import numpy as np
 import pytest
+from fmpy.fmi1 import FMICallException
 
 from quadfmi.analysis import cosim
 from quadfmi.analysis import sampled as sd
@@ -56,9 +57,11 @@ class _Slave:
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
 
     def call(self, what: str, t: float, fun, *args):
+        """``fun(*args)``; an FMI status above Warning (fmpy's FMICallException, nothing broader:
+        a bug of this driver must not pass for the expected failure) becomes a CosimulationError."""
         try:
             return fun(*args)
-        except Exception as exc:
+        except FMICallException as exc:
             log = self.log.tail(self.name, 1) if self.log else ""
             raise CosimulationError(f"component {self.name}: {what} failed at t = {t:.6g} s: {exc}{log}") from None
 
@@ -170,7 +173,7 @@ def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | No
                 for fun in (s.fmu.terminate, s.fmu.freeInstance):
                     try:
                         fun()
-                    except Exception:
+                    except FMICallException:
                         pass
     return {"time": time, "state": state, "reference": reference}
 

@@ -25,11 +25,6 @@ EXAMPLE2_HORIZON = 12.0  # s: the followers have passed each other and re-formed
 
 
 @pytest.fixture(scope="session")
-def arrowhead(artefacts) -> Path:
-    return artefacts["arrowhead.ssp"]
-
-
-@pytest.fixture(scope="session")
 def example1(arrowhead):
     stats = {}
     result = simulate(arrowhead, parameter_set="example1", stop_time=EXAMPLE1_HORIZON, stats=stats)

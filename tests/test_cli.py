@@ -1,0 +1,303 @@
+"""The command line and the results folder: user mistakes give one line and exit 2 before any work,
+results are whole folders or nothing, and archives are keyed by what they were built from.
+
+Runs are a few steps of the arrowhead (section V) through the real FMUs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import stat
+import struct
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import quadfmi
+from quadfmi.build import PROJECT_DIR
+from quadfmi.cli import main as cli_main
+
+from quadfmi.master import SimulationError, SSPError, read_parameter_set, simulate
+from quadfmi.run import resolve_ssp
+
+SHORT = ("--stop-time", "0.005")
+
+
+def run_cli(capsys, *args):
+    code = cli_main(["run", *map(str, args)])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def one_line_error(code, err, *expected):
+    """Exit 2 and exactly one line on stderr, holding every ``expected`` text."""
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    for text in expected:
+        assert text in lines[0], lines[0]
+
+
+def first_row(results_csv: Path) -> dict[str, float]:
+    """The t = 0 row of a results.csv, the plant positions as floats."""
+    with open(results_csv, newline="") as f:
+        row = next(csv.DictReader(f))
+    return {name: float(value) for name, value in row.items() if name.endswith(("_plant.x", "_plant.y"))}
+
+
+def rewrite(archive: Path, target: Path, edit) -> Path:
+    """Copy an .ssp, passing every member through ``edit(name, data) -> data``."""
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            dst.writestr(item.filename, edit(item.filename, src.read(item.filename)))
+    return target
+
+
+def replace_in(member, old, new, count=1):
+    def edit(name, data):
+        if name != member:
+            return data
+        assert old.encode() in data, f"{old!r} not in {member}"
+        return data.replace(old.encode(), new.encode(), count)
+    return edit
+
+
+def damage(archive: Path, target: Path, entry: str) -> Path:
+    """Copy an archive and invert 16 bytes in the middle of one entry's compressed data."""
+    shutil.copy(archive, target)
+    with zipfile.ZipFile(target) as zf:
+        info = zf.getinfo(entry)
+    with open(target, "r+b") as f:
+        f.seek(info.header_offset)
+        name_length, extra_length = struct.unpack("<HH", f.read(30)[26:30])
+        f.seek(info.header_offset + 30 + name_length + extra_length + info.compress_size // 2)
+        chunk = f.read(16)
+        f.seek(-len(chunk), os.SEEK_CUR)
+        f.write(bytes(b ^ 0xFF for b in chunk))
+    return target
+
+
+# --- version, start values, the applied parameter set ------------------------------------------
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as done:
+        cli_main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"quadfmi {quadfmi.__version__}"
+
+
+def test_start_values_apply_after_the_parameter_set(capsys, arrowhead, tmp_path):
+    """The set puts follower 1 at x0 = 12 m (section V); --start-value overrides it, and only it."""
+    code, _, err = run_cli(capsys, arrowhead, "--parameter-set", "example1", *SHORT, "--no-figures",
+                           "--start-value", "follower1_plant.x0=100", "--start-value", "follower2_plant.y0=-3.5",
+                           "--out", tmp_path / "moved")
+    assert code == 0, err
+    code, _, err = run_cli(capsys, arrowhead, "--parameter-set", "example1", *SHORT, "--no-figures",
+                           "--out", tmp_path / "plain")
+    assert code == 0, err
+    moved, plain = (first_row(tmp_path / name / "results.csv") for name in ("moved", "plain"))
+    assert (moved["follower1_plant.x"], moved["follower2_plant.y"]) == (100.0, -3.5)
+    assert (plain["follower1_plant.x"], plain["follower2_plant.y"]) == (12.0, -1.0)
+    assert moved["leader_plant.x"] == plain["leader_plant.x"] == 0.0
+    summary = json.loads((tmp_path / "moved" / "summary.json").read_text())
+    assert summary["start_values"] == {"follower1_plant.x0": "100", "follower2_plant.y0": "-3.5"}
+
+
+@pytest.mark.parametrize("assignment, expected", [
+    ("ghost_plant.x0=1", ("ghost_plant.x0", "unknown component 'ghost_plant'")),
+    ("follower1_plant.w0=1", ("follower1_plant", "no variable 'w0'")),
+    ("follower1_plant.x0=twelve", ("follower1_plant.x0", "twelve")),
+    ("follower1_plant.x=1", ("follower1_plant.x", "output", "cannot be given a start value")),
+    ("follower1_plant.x0", ("follower1_plant.x0", "COMPONENT.VARIABLE=VALUE")),
+    ("x0=1", ("x0=1", "COMPONENT.VARIABLE=VALUE")),
+])
+def test_bad_start_values(capsys, arrowhead, tmp_path, assignment, expected):
+    code, out, err = run_cli(capsys, arrowhead, *SHORT, "--start-value", assignment, "--out", tmp_path / "out")
+    one_line_error(code, err, *expected)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_without_parameter_set_the_first_set_is_named(capsys, arrowhead, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run_cli(capsys, arrowhead, *SHORT, "--no-figures")
+    assert code == 0, err
+    summary = json.loads((tmp_path / "results" / "arrowhead-example1" / "summary.json").read_text())
+    assert summary["parameter_set"] == "example1"
+    assert f"{arrowhead} [example1]" in out
+
+
+# --- output paths checked before the run ---------------------------------------------------------
+
+@pytest.mark.parametrize("make_out, expected", [
+    (lambda tmp: (tmp / "a_file").write_text("x") and tmp / "a_file", "exists and is not a folder"),
+    (lambda tmp: (tmp / "a_file").write_text("x") and tmp / "a_file" / "out", "is not a folder"),
+    (lambda tmp: Path("/proc/quadfmi-out"), "cannot write into /proc"),
+])
+def test_unusable_out_fails_before_the_simulation(capsys, arrowhead, tmp_path, make_out, expected):
+    out_dir = make_out(tmp_path)
+    code, out, err = run_cli(capsys, arrowhead, *SHORT, "--out", out_dir)
+    one_line_error(code, err, str(out_dir), expected)
+    assert "%" not in err  # the progress bar never started
+
+
+def test_out_holding_other_files_is_not_replaced(capsys, arrowhead, tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("keep me")
+    code, _, err = run_cli(capsys, arrowhead, *SHORT, "--out", mine)
+    one_line_error(code, err, str(mine), "holds no summary.json")
+    assert [p.name for p in mine.iterdir()] == ["thesis.tex"]
+
+
+@pytest.mark.parametrize("json_path, expected", [
+    (lambda tmp: tmp, "is a folder"),
+    (lambda tmp: Path("/proc/quadfmi.json"), "cannot write into /proc"),
+])
+def test_stability_json_unusable_fails_before_the_analysis(capsys, tmp_path, json_path, expected):
+    path = json_path(tmp_path)
+    code = cli_main(["stability", "--json", str(path), "--out", str(tmp_path / "figures")])
+    captured = capsys.readouterr()
+    one_line_error(code, captured.err, str(path), expected)
+    assert captured.out == ""  # no part of the analysis was printed
+    assert not (tmp_path / "figures").exists()
+
+
+def test_build_into_a_file_is_a_user_error(capsys, tmp_path):
+    (tmp_path / "a_file").write_text("x")
+    code = cli_main(["build", "--out", str(tmp_path / "a_file")])
+    one_line_error(code, capsys.readouterr().err, "build folder", "a_file", "not a folder")
+
+
+# --- the results folder: whole, replaced as a whole, usual modes -----------------------------------
+
+def test_rerun_replaces_the_whole_folder_with_usual_modes(capsys, arrowhead, tmp_path):
+    out_dir = tmp_path / "out"
+    code, _, err = run_cli(capsys, arrowhead, "--stop-time", "0.1", "--out", out_dir)
+    assert code == 0, err
+    assert {p.name for p in out_dir.glob("*.png")} >= {"top_view.png", "distances.png"}
+    old_umask = os.umask(0o027)
+    try:
+        code, _, err = run_cli(capsys, arrowhead, *SHORT, "--no-figures", "--out", out_dir)
+    finally:
+        os.umask(old_umask)
+    assert code == 0, err
+    assert sorted(p.name for p in out_dir.iterdir()) == ["results.csv", "summary.json"]  # no stale PNGs
+    assert json.loads((out_dir / "summary.json").read_text())["stop_time"] == pytest.approx(0.005)
+    assert stat.S_IMODE(out_dir.stat().st_mode) == 0o750
+    for name in ("results.csv", "summary.json"):
+        assert stat.S_IMODE((out_dir / name).stat().st_mode) == 0o640
+    assert list(tmp_path.iterdir()) == [out_dir]  # no staging folder left beside it
+
+
+def test_ctrl_c_while_the_figures_are_written_leaves_the_earlier_folder(capsys, arrowhead, tmp_path, monkeypatch):
+    out_dir = tmp_path / "out"
+    code, _, err = run_cli(capsys, arrowhead, *SHORT, "--no-figures", "--out", out_dir)
+    assert code == 0, err
+    before = {p.name: p.read_bytes() for p in out_dir.iterdir()}
+    from matplotlib.figure import Figure
+
+    real_savefig, calls = Figure.savefig, []
+
+    def savefig_then_ctrl_c(self, *args, **kwargs):
+        calls.append(args[0])
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # as SIGINT would, after the first figure is on disk
+        return real_savefig(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig_then_ctrl_c)
+    code, _, err = run_cli(capsys, arrowhead, "--stop-time", "0.02", "--out", out_dir)
+    assert code == 130 and "interrupted" in err
+    assert len(calls) == 2
+    assert {p.name: p.read_bytes() for p in out_dir.iterdir()} == before
+    assert list(tmp_path.iterdir()) == [out_dir]
+
+
+def test_failed_run_leaves_no_folder(capsys, arrowhead, tmp_path):
+    """A pitch rate of 30 rad/s drives follower 1 through the theta = pi/2 singularity: exit 1."""
+    broken = rewrite(arrowhead, tmp_path / "broken.ssp", replace_in(
+        "resources/example1/follower1_plant.ssv", '<ssv:Parameter name="q0">\n      <ssv:Real value="0.0" />',
+        '<ssv:Parameter name="q0">\n      <ssv:Real value="30.0" />'))
+    code, _, err = run_cli(capsys, broken, "--stop-time", "1", "--out", tmp_path / "deep" / "out")
+    assert code == 1 and "simulation failed" in err and "follower1" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.ssp"]
+
+
+# --- archives keyed by what they were built from ---------------------------------------------------
+
+def test_foreign_source_folder_of_a_project_name_neither_overwrites_nor_reuses(arrowhead, tmp_path):
+    """A copy of ssp/arrowhead elsewhere, with follower 1 starting at x = 100 m instead of 12 m."""
+    project_bytes = arrowhead.read_bytes()
+    foreign = tmp_path / "arrowhead"
+    shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", foreign)
+    ssv = foreign / "resources" / "example1" / "follower1_plant.ssv"
+    original = ssv.read_text()
+
+    def place_follower1(x0: str) -> Path:
+        text = original.replace('<ssv:Parameter name="x0">\n      <ssv:Real value="12.0" />',
+                                f'<ssv:Parameter name="x0">\n      <ssv:Real value="{x0}" />')
+        assert text != original
+        ssv.write_text(text)
+        return resolve_ssp(foreign)
+
+    first = place_follower1("100.0")
+    assert first != arrowhead and arrowhead.read_bytes() == project_bytes
+    assert read_parameter_set(first, "example1")["follower1_plant.x0"] == 100.0
+    assert read_parameter_set(resolve_ssp(PROJECT_DIR / "ssp" / "arrowhead"), "example1")["follower1_plant.x0"] == 12.0
+    assert resolve_ssp(foreign) == first  # unchanged: reused
+    second = place_follower1("50.0")  # changed: packed anew, not the stale one
+    assert second != first
+    assert read_parameter_set(second, "example1")["follower1_plant.x0"] == 50.0
+    assert arrowhead.read_bytes() == project_bytes
+
+
+# --- SSP errors naming what is wrong ------------------------------------------------------------------
+
+def test_two_connections_into_one_input(arrowhead, tmp_path):
+    extra = ('<ssd:Connection startElement="follower1_supervisor" startConnector="Ub" '
+             'endElement="leader_plant" endConnector="Ub" />\n    </ssd:Connections>')
+    broken = rewrite(arrowhead, tmp_path / "twice.ssp", replace_in("SystemStructure.ssd", "</ssd:Connections>", extra))
+    with pytest.raises(SSPError) as error:
+        simulate(broken, stop_time=0.002)
+    assert str(error.value) == (f"{broken}: input leader_plant.Ub is connected twice, from leader_supervisor.Ub "
+                                "and from follower1_supervisor.Ub")
+
+
+def test_duplicate_component_names(arrowhead, tmp_path):
+    broken = rewrite(arrowhead, tmp_path / "dup.ssp", replace_in(
+        "SystemStructure.ssd", '<ssd:Component name="follower2_plant"', '<ssd:Component name="follower1_plant"'))
+    with pytest.raises(SSPError, match=r"dup\.ssp: SystemStructure\.ssd: 2 components are named 'follower1_plant'"):
+        simulate(broken, stop_time=0.002)
+
+
+@pytest.mark.parametrize("entry", ["resources/QuadPlant.fmu", "resources/example1/leader_plant.ssv",
+                                   "SystemStructure.ssd"])
+def test_damaged_entry_names_archive_and_entry(capsys, arrowhead, tmp_path, entry):
+    broken = damage(arrowhead, tmp_path / "damaged.ssp", entry)
+    code, _, err = run_cli(capsys, broken, *SHORT, "--out", tmp_path / "out")
+    one_line_error(code, err, f"{broken}: entry {entry} is damaged")
+    assert "Traceback" not in err
+
+
+def test_malformed_ssv_names_the_ssv(capsys, arrowhead, tmp_path):
+    broken = rewrite(arrowhead, tmp_path / "bad_ssv.ssp", replace_in(
+        "resources/example2/follower2_supervisor.ssv", "</ssv:Parameters>", "</ssv:Parameter>"))
+    code, _, err = run_cli(capsys, broken, *SHORT, "--out", tmp_path / "out")
+    one_line_error(code, err, f"{broken}: resources/example2/follower2_supervisor.ssv")
+    assert "SystemStructure.ssd" not in err
+
+
+def test_non_finite_output_blames_the_component_that_produced_it(arrowhead):
+    """k1 = 1e308 with d* = 100 m: follower 2's supervisor is active from t = 0 and its evasive
+    acceleration (eq. 25) overflows; the plant that receives it refuses it, but the error names the
+    supervisor (the origin), not the plant."""
+    with pytest.raises(SimulationError) as failure:
+        simulate(arrowhead, parameter_set="example2", stop_time=0.01,
+                 start_values={"follower2_supervisor.k1": 1e308, "follower2_supervisor.d_star": 100.0})
+    assert str(failure.value).startswith("component follower2_supervisor: ")
+    # the same run with a finite gain is fine (the failure is the overflow, not the settings)
+    simulate(arrowhead, parameter_set="example2", stop_time=0.01,
+             start_values={"follower2_supervisor.k1": 2.5, "follower2_supervisor.d_star": 100.0})
