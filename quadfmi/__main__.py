@@ -1,3 +1,8 @@
-from quadfmi.cli import main
+"""``python -m quadfmi``: the command line (:func:`quadfmi.cli.console_main`)."""
 
-raise SystemExit(main())
+try:
+    from quadfmi.cli import console_main
+except KeyboardInterrupt:  # Ctrl-C while the program is still being imported
+    raise SystemExit(130) from None
+
+console_main()

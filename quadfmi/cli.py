@@ -13,7 +13,9 @@ mistake (one line on stderr naming it; argparse's own usage errors too), 130 int
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 from quadfmi import __version__
 from quadfmi.errors import SimulationError, UserError
@@ -73,20 +75,58 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _CtrlC:
+    """SIGINT as Python's default (KeyboardInterrupt), remembered: Ctrl-C that lands inside an
+    FMU's embedded Python (pythonfmu) comes back as that FMU's fmi2Fatal, a SimulationError, and
+    must still end the command as interrupted."""
+
+    def __init__(self):
+        self.pressed = False
+        self.previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self.pressed = True
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; return its exit status (see the module docstring)."""
     args = make_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except UserError as exc:
-        print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except SimulationError as exc:
-        print(f"\nquadfmi {args.command}: simulation failed: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("\nquadfmi: interrupted", file=sys.stderr)
-        return 130
+    with _CtrlC() as ctrl_c:
+        try:
+            return args.func(args)
+        except UserError as exc:
+            print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except SimulationError as exc:
+            if ctrl_c.pressed:
+                print("\nquadfmi: interrupted", file=sys.stderr)
+                return 130
+            print(f"\nquadfmi {args.command}: simulation failed: {exc}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("\nquadfmi: interrupted", file=sys.stderr)
+            return 130
+
+
+def console_main() -> None:
+    """The ``quadfmi`` program: :func:`main`, then exit with its status. SIGINT is held from then
+    on, so a Ctrl-C after the work is done (during the interpreter's shutdown) no longer changes
+    the status nor kills the process by the signal."""
+    status = main()
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    raise SystemExit(status)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    console_main()

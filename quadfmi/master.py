@@ -46,7 +46,7 @@ from lxml import etree
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2True
 from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
 from quadfmi.errors import SimulationError, SSPError
@@ -55,6 +55,7 @@ __all__ = ["SSPError", "SimulationError", "choose_parameter_set", "communication
            "read_parameter_set", "read_system", "simulate"]
 
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+ERROR, FATAL = 3, 4
 _SSD_NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -264,6 +265,25 @@ class _Instance:
     feedthrough: set = field(default_factory=set)
     slot: int = 0  # index of its first output in the signal table
     sources: np.ndarray | None = None
+    status: int = 0  # the worst status an FMI call returned: decides what may still be called
+
+    def note(self, exc: BaseException) -> None:
+        """Remember the status of a failed fmpy call (fmpy raises FMICallException with it)."""
+        if isinstance(exc, FMICallException):
+            self.status = max(self.status, exc.status)
+
+    def release(self) -> None:
+        """Terminate and free as the FMI 2.0 state machine allows: after fmi2Error only
+        fmi2FreeInstance, after fmi2Fatal nothing at all (pythonfmu's FMUs crash on a call after
+        their fmi2Fatal, e.g. the one they return when Ctrl-C lands inside their Python code)."""
+        if self.status >= FATAL:
+            return
+        if self.status < ERROR:
+            try:
+                self.fmu.terminate()
+            except FMICallException:
+                pass
+        self.fmu.freeInstance()
 
 
 def _vr_array(variables):
@@ -365,6 +385,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             try:
                 inst.fmu.setupExperiment(startTime=start, stopTime=stop_time)
             except Exception as exc:
+                inst.note(exc)
                 raise SimulationError(f"component {inst.name}: fmi2SetupExperiment failed: {exc}"
                                       f"{log.tail(inst.name)}") from exc
         by_name = {inst.name: inst for inst in instances}
@@ -376,14 +397,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
                     progress, stats)
     finally:
         for inst in instances:
-            try:
-                inst.fmu.terminate()
-            except Exception:
-                pass
-            try:
-                inst.fmu.freeInstance()
-            except Exception:
-                pass
+            inst.release()
         shutil.rmtree(workdir, ignore_errors=True)
 
 
@@ -477,6 +491,7 @@ def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
         try:
             getattr(inst.fmu, setters[variable.type])([variable.valueReference], [typed])
         except Exception as exc:
+            inst.note(exc)
             raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
 
 
@@ -531,6 +546,7 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         """Raise for a failed FMI call; when the FMU was handed a non-finite input, the error names
         the component whose output it was (the receiver refusing it is only the messenger)."""
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        inst.status = max(inst.status, status)
         received = table[inst.sources] if len(inst.sources) else np.zeros(0)
         bad = np.flatnonzero(~np.isfinite(received))
         if bad.size:
@@ -597,6 +613,7 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         try:
             inst.fmu.enterInitializationMode()
         except Exception as exc:
+            inst.note(exc)
             raise SimulationError(f"component {inst.name}: fmi2EnterInitializationMode failed"
                                   f"{log.tail(inst.name)}") from exc
     for plan in plans:

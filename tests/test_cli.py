@@ -301,3 +301,15 @@ def test_non_finite_output_blames_the_component_that_produced_it(arrowhead):
     # the same run with a finite gain is fine (the failure is the overflow, not the settings)
     simulate(arrowhead, parameter_set="example2", stop_time=0.01,
              start_values={"follower2_supervisor.k1": 2.5, "follower2_supervisor.d_star": 100.0})
+
+
+def test_ctrl_c_at_a_few_moments_exits_130_and_leaves_no_partial_folder():
+    """bench/interrupt_run.py with 3 tries (start-up, simulation, writing); the 20-try run is the
+    benchmark's. With pythonfmu controllers a SIGINT inside an FMU's Python comes back as its
+    fmi2Fatal: the master must then not call that FMU again (it would crash)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("interrupt_run", PROJECT_DIR / "bench" / "interrupt_run.py")
+    interrupt_run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(interrupt_run)
+    assert interrupt_run.main(["--tries", "3", "--stop-time", "3", "--seed", "2"]) == 0
