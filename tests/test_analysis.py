@@ -23,6 +23,7 @@ from quadfmi.analysis import sampled as sd
 from quadfmi.analysis.gains import PAPER_GAINS, condition_violations, make_gains
 from quadfmi.analysis.params import parameter_set_names, read_quad_parameters
 from quadfmi.analysis.report import analyse
+import hover_loop
 from quadfmi.build import PROJECT_DIR
 from quadfmi.errors import SSPError
 from quadfmi.cli import main
@@ -321,7 +322,11 @@ def test_cli_paper_gains_prints_and_writes_json(tmp_path, capsys, monkeypatch):
     assert "largest stable communication step h = 0.290" in text
     data = json.loads((tmp_path / "a.json").read_text())
     result = data["cases"][0]["analysis"]
-    assert abs(result["sampled"]["largest_stable_step"] - 0.29007) < 1e-4
+    # against the hand-written hover model (tests/hover_loop.py: scipy, no code of quadfmi.analysis).
+    # The analysis differentiates the laws and the plant by central differences with steps of
+    # ~1e-6: rounding makes its matrices ~eps |u| / 1e-6 ~ 1e-9 relative off, which moves h* by
+    # as much (h* is a simple root of rho(h) - 1); both roots are found to 1e-10 or better.
+    assert result["sampled"]["largest_stable_step"] == pytest.approx(hover_loop.largest_stable_step(), rel=1e-8)
     assert {p.name for p in out.iterdir()} == {"poles.png", "spectral_radius.png"}
 
 

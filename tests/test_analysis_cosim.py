@@ -10,6 +10,7 @@ below (reference -> controller -> plant, no supervisor).
 
 from __future__ import annotations
 
+import re
 import tempfile
 import time
 from pathlib import Path
@@ -20,6 +21,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
+import hover_loop
 from quadfmi.analysis import cosim
 from quadfmi.analysis import sampled as sd
 from quadfmi.cli import main
@@ -268,7 +270,14 @@ def test_cli_writes_the_linear_vs_cosimulation_figure(artefacts, tmp_path, capsy
     assert main(["stability", "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
     assert "linear (13) vs co-simulated FMUs (h = 0.001 s)" in text
-    assert "co-simulation at h = 0.2814 s (spectral radius 0.913): bounded" in text
-    assert "co-simulation at h = 0.3771 s (spectral radius 1.961): diverged: component solo_plant" in text
+    # the two runs at 0.97 h* and 1.3 h*, their radii against the hand-written hover model
+    # (tests/hover_loop.py, no code of quadfmi.analysis), to the printed rounding (4 and 3 decimals)
+    h_star = hover_loop.largest_stable_step()
+    runs = re.findall(r"co-simulation at h = ([0-9.]+) s \(spectral radius ([0-9.]+)\): (\w+)", text)
+    assert [outcome for _, _, outcome in runs] == ["bounded", "diverged"]
+    for (h, rho, _), factor in zip(runs, (0.97, 1.3)):
+        assert float(h) == pytest.approx(factor * h_star, abs=5e-5)
+        assert float(rho) == pytest.approx(hover_loop.spectral_radius(factor * h_star), abs=5e-4)
+    assert "diverged: component solo_plant" in text
     assert {p.name for p in tmp_path.iterdir()} == {"poles.png", "spectral_radius.png", "linear_vs_cosim.png",
                                                     "step_runs.png"}
