@@ -302,7 +302,13 @@ def _feedthrough_outputs(md) -> set[str]:
 
 
 def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tuple[list[_Instance], set]:
-    """Topological order over feedthrough edges; returns the order and the edges cut as delayed."""
+    """Topological order over feedthrough edges; returns the order and the edges cut as delayed.
+
+    When every remaining component waits for another, the loop is cut at the earliest component
+    (in SSD order) that lies on a cycle: its inputs from the remaining components are read as of
+    the start of the step, with a warning. A component that merely waits downstream of a loop is
+    never cut.
+    """
     by_name = {inst.name: inst for inst in instances}
     pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
     remaining = [inst.name for inst in instances]
@@ -310,7 +316,7 @@ def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tup
     while remaining:
         ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
         if not ready:
-            victim = remaining[0]
+            victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
             loop = sorted(a for a, b in pending if b == victim and a in remaining)
             warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(loop)}): "
                           f"those inputs are read as of the start of each step")
@@ -320,6 +326,23 @@ def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tup
         order.append(ready[0])
         remaining.remove(ready[0])
     return [by_name[n] for n in order], cut
+
+
+def _on_cycle(name: str, edges: set, among: set) -> bool:
+    """True when ``name`` reaches itself along ``edges`` through components of ``among``."""
+    successors: dict[str, list[str]] = {}
+    for a, b in edges:
+        if a in among and b in among:
+            successors.setdefault(a, []).append(b)
+    seen, stack = set(), list(successors.get(name, []))
+    while stack:
+        node = stack.pop()
+        if node == name:
+            return True
+        if node not in seen:
+            seen.add(node)
+            stack.extend(successors.get(node, []))
+    return False
 
 
 def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = None,

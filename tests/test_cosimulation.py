@@ -84,22 +84,61 @@ def test_example1_followers_collide_as_in_fig5(example1):
     assert abs(result["time"][i] - 4.7) <= 0.15, f"closest approach at t = {result['time'][i]:.3f} s"
 
 
-def test_example2_supervisor_engages_twice_and_followers_do_not_collide(example2):
-    """Measured: follower 2's supervisor engages twice, as the paper says, and the followers do
-    not collide; but the closest approach is 0.40 m, not above 1 m as the paper claims (see the
-    README: with k1 = 2.5, k2 = 0.8 and the slow attitude loop the evasive acceleration comes
-    too late to hold 1 m at the closing speed of about 2 m/s)."""
-    summary = summarize(example2)
+D_STAR = 1.5  # m, the paper's d* (section V), in the example2 parameter set
+
+
+def test_supervisor_is_active_exactly_while_its_neighbour_is_inside_d_star(example2):
+    """Eqs. (21)-(22) both ways, at every step: follower 2's supervisor is active at t_k + h
+    (its output recorded then, held over the step) if and only if follower 1 (its one enabled
+    neighbour) was closer than d* at t_k, the sampled-data offset of one step. Its distance
+    output is that d(t_k), bit for bit. The other supervisors watch no enabled neighbour and
+    are never active."""
     d = follower_distance(example2)
-    activations = next(s for s in summary["supervisors"] if s["quad"] == "follower2")["activations"]
-    assert len(activations) == 2, activations
-    d_star = 1.5
-    for t_on, t_off in activations:
-        # engaged exactly while the pair is inside d* (it notices one step late)
-        inside = (example2["time"] > t_on) & (example2["time"] < t_off - 2e-3)
-        assert d[inside].max() < d_star + 1e-2
-    assert 0.1 < d.min() < 1.0, f"closest approach {d.min():.3f} m"
-    for s in summary["supervisors"]:
+    active = example2["follower2_supervisor.active"]
+    inside = d[:-1] < D_STAR
+    assert inside.any() and not inside.all()
+    np.testing.assert_array_equal(active[1:], inside)  # active wherever inside, and only there
+    np.testing.assert_array_equal(example2["follower2_supervisor.distance"][1:], d[:-1])
+    assert not active[0] and d[0] > D_STAR
+    for quad in ("leader", "follower1"):
+        assert not example2[f"{quad}_supervisor.active"].any()
+
+
+def test_disabled_supervisor_stays_inactive_inside_d_star(example1):
+    """Example 1 (supervisors off): the followers come inside d* and no supervisor engages."""
+    result, _ = example1
+    assert (follower_distance(result) < D_STAR).any()
+    for quad in ("leader", "follower1", "follower2"):
+        assert not result[f"{quad}_supervisor.active"].any()
+
+
+@pytest.fixture(scope="session")
+def example2_half_step(arrowhead):
+    return simulate(arrowhead, parameter_set="example2", stop_time=EXAMPLE2_HORIZON, step=5e-4)
+
+
+def test_example2_outcome_as_measured(example2, example2_half_step):
+    """The measured outcome the README reports (h = 1 ms): follower 2's supervisor engages twice,
+    over [3.713, 6.351] s and [7.780, 10.215] s, and the followers come within 0.395 m (no
+    collision, but not above 1 m as the paper claims; see the README).
+
+    Tolerances from the numerics: the loop is first order in h, so the error of the h = 1 ms run
+    is about twice its difference to the h = 0.5 ms run (Richardson); interval ends are also
+    quantised to the step (one h); the README's numbers are rounded to 1 mm / 1 ms (half of it).
+    """
+    h = 1e-3
+    runs = {}
+    for step, result in ((h, example2), (h / 2, example2_half_step)):
+        d = follower_distance(result)
+        activations = next(s for s in summarize(result)["supervisors"] if s["quad"] == "follower2")["activations"]
+        runs[step] = (d.min(), np.array(activations))
+    (d_min, intervals), (d_min_half, intervals_half) = runs[h], runs[h / 2]
+    assert intervals.shape == intervals_half.shape == (2, 2)
+    assert d_min == pytest.approx(0.395, abs=2 * abs(d_min - d_min_half) + 0.5e-3)
+    tolerance = 2 * np.abs(intervals - intervals_half) + h + 0.5e-3
+    np.testing.assert_array_less(np.abs(intervals - [[3.713, 6.351], [7.780, 10.215]]), tolerance)
+    assert d_min > 0.1  # no collision
+    for s in summarize(example2)["supervisors"]:
         if s["quad"] != "follower2":
             assert s["activations"] == []
 

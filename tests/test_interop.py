@@ -44,8 +44,23 @@ import zipfile
 import numpy as np
 import pytest
 
-pytest.importorskip("libcosimpy")
-pytest.importorskip("ecospy")
+
+def _require(module: str) -> None:
+    """Skip without ``module`` on a developer's machine; under CI (env ``CI`` set, as ``.ci/run``
+    exports it) its absence fails the run instead of silently skipping these tests."""
+    import os
+
+    try:
+        __import__(module)
+    except ImportError as exc:
+        if os.environ.get("CI"):
+            raise RuntimeError(f"CI: the interoperability tests need {module} ({exc}); "
+                               "install the 'test' extra") from exc
+        pytest.skip(f"{module} is not installed", allow_module_level=True)
+
+
+_require("libcosimpy")
+_require("ecospy")
 
 from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402

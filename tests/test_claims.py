@@ -1,0 +1,176 @@
+"""README claims that had no test: the plant's rotor-mode check, the master's algebraic-loop
+warning and its non-finite-output check, summary.json's formation error and real-time factor, and
+the interoperability tests failing (not skipping) under CI when a tool package is missing."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from quadfmi.build import PROJECT_DIR
+from quadfmi.controller_fmus import FMUInstance
+from quadfmi.master import SimulationError, simulate
+from quadfmi.run import run_formation
+from quadfmi.summary import positions
+
+ERROR = 3
+
+
+def rewrite(archive: Path, target: Path, edit) -> Path:
+    """Copy an .ssp with its SSD passed through ``edit(text) -> text``."""
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                edited = edit(data.decode())
+                assert edited != data.decode()
+                data = edited.encode()
+            dst.writestr(item.filename, data)
+    return target
+
+
+# --- the plant: rotor mode needs l, b, d > 0 (a nonsingular H of eq. 5) ----------------------------
+
+@pytest.mark.parametrize("rotor, valid", [
+    ({}, True),                                    # the defaults l = 0.2, b, d > 0
+    ({"l": 0.0}, False), ({"l": -0.2}, False),
+    ({"b": 0.0}, False), ({"b": -1e-5}, False),
+    ({"d": 0.0}, False), ({"d": -1e-6}, False),
+])
+def test_rotor_mode_with_nonpositive_l_b_d_is_fmi2Error(plant_fmu_only, rotor, valid):
+    plant = FMUInstance(plant_fmu_only, "rotor", real=rotor, boolean={"rotor_mode": True}, initialize=False,
+                        logging_on=True)
+    if valid:
+        plant.fmu.exitInitializationMode()
+        plant.set(real={"Omega1_sq": 1.0, "Omega2_sq": 1.0, "Omega3_sq": 1.0, "Omega4_sq": 1.0})
+        plant.fmu.doStep(0.0, 1e-3)
+        assert all(math.isfinite(v) for v in plant.get(["x", "y", "z", "p", "q", "r"]))
+        plant.free()
+        return
+    with pytest.raises(FMICallException) as failure:
+        plant.fmu.exitInitializationMode()
+    assert failure.value.status == ERROR
+    assert any("rotor mode needs l > 0, b > 0, d > 0" in text for _, _, text in plant.messages)
+    with pytest.raises(FMICallException):  # fmi2Terminate is refused in the error state; freed all the same
+        plant.free()
+
+
+# --- the master ------------------------------------------------------------------------------------
+
+def plant_first_with_a_loop(text: str) -> str:
+    """The leader's controller reads x from its supervisor's a_cmd_x (a feedthrough output fed by
+    the controller: an algebraic loop), and the leader's plant, downstream of that loop, is
+    listed first in the SSD."""
+    text = text.replace('<ssd:Connection startElement="leader_plant" startConnector="x" '
+                        'endElement="leader_controller" endConnector="x" />',
+                        '<ssd:Connection startElement="leader_supervisor" startConnector="a_cmd_x" '
+                        'endElement="leader_controller" endConnector="x" />')
+    start = text.index('<ssd:Component name="leader_plant"')
+    end = text.index("</ssd:Component>", start) + len("</ssd:Component>")
+    plant = text[start:end]
+    text = text[:start] + text[end:]
+    elements = text.index("<ssd:Elements>") + len("<ssd:Elements>")
+    return text[:elements] + "\n      " + plant + text[elements:]
+
+
+def test_algebraic_loop_is_cut_inside_the_loop_with_a_warning(arrowhead, tmp_path):
+    looped = rewrite(arrowhead, tmp_path / "loop.ssp", plant_first_with_a_loop)
+    stats = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        simulate(looped, parameter_set="example1", stop_time=0.003, stats=stats)
+    messages = [str(w.message) for w in caught if "algebraic loop" in str(w.message)]
+    assert messages == ["algebraic loop through leader_controller (inputs from leader_supervisor): "
+                        "those inputs are read as of the start of each step"]
+    order = stats["order"]
+    # the plant, first in the SSD but only downstream of the loop, still follows its supervisor
+    assert order.index("leader_controller") < order.index("leader_supervisor") < order.index("leader_plant")
+    # and the unedited system has no loop and no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        simulate(arrowhead, parameter_set="example1", stop_time=0.003)
+
+
+def test_output_becoming_non_finite_stops_the_run(arrowhead, tmp_path):
+    """Follower 2's plant takes its commands from the controller, so the supervisor's outputs
+    only are monitored; with k1 = 1e308 and d* = 100 m its evasive acceleration (eq. 25)
+    overflows at once, in its initialization: the check of every output names it."""
+    def bypass(text):
+        for v in ("Ub", "Mx", "My", "Mz"):
+            text = text.replace(f'<ssd:Connection startElement="follower2_supervisor" startConnector="{v}" '
+                                f'endElement="follower2_plant" endConnector="{v}" />',
+                                f'<ssd:Connection startElement="follower2_controller" startConnector="{v}" '
+                                f'endElement="follower2_plant" endConnector="{v}" />')
+        return text
+    bypassed = rewrite(arrowhead, tmp_path / "bypass.ssp", bypass)
+    overflow = {"follower2_supervisor.k1": 1e308, "follower2_supervisor.d_star": 100.0}
+    with pytest.raises(SimulationError, match=r"^component follower2_supervisor: output follower2_supervisor\.\S+ "
+                                              r"is not finite at t = 0 s") as failure:
+        simulate(bypassed, parameter_set="example2", stop_time=0.01, start_values=overflow)
+    assert failure.value.partial is None  # failed before the first step
+    result = simulate(bypassed, parameter_set="example2", stop_time=0.01)  # finite gains: runs
+    assert np.isfinite(result["follower2_supervisor.a_cmd_x"]).all()
+
+
+# --- summary.json ------------------------------------------------------------------------------------
+
+def slot(t: np.ndarray, offset: tuple[float, float]) -> np.ndarray:
+    """The slot of a follower (eqs. 14-15), written out here: leader path x = 10 cos 0.2t,
+    y = 10 sin 0.2t, z = -5 (section V), the offset in the frame whose x axis is the path tangent."""
+    leader = np.column_stack([10 * np.cos(0.2 * t), 10 * np.sin(0.2 * t), np.full_like(t, -5.0)])
+    heading = 0.2 * t + math.pi / 2
+    forward, left = offset
+    return leader + np.column_stack([forward * np.cos(heading) - left * np.sin(heading),
+                                     forward * np.sin(heading) + left * np.cos(heading), np.zeros_like(t)])
+
+
+def test_summary_formation_error_and_real_time_factor(arrowhead, tmp_path):
+    """formation_error_rms: the RMS distance of each follower from its slot at the same time,
+    over the second half of the run, [T/2, T) (the reference for the state at T is not recorded:
+    the reference FMU holds the slot of t_k over [t_k, t_k + h)), checked against the slot
+    computed here (the FMU evaluates the same closed form: they agree to rounding). real_time_factor: simulated
+    time over the master's wall time, which is part of the whole call's."""
+    stop = 2.0
+    began = time.perf_counter()
+    run_formation(arrowhead, parameter_set="example1", stop_time=stop, out_dir=tmp_path / "out", figures=False)
+    elapsed = time.perf_counter() - began
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    result = simulate(arrowhead, parameter_set="example1", stop_time=stop)
+    t = result["time"]
+    settled = (t >= stop / 2) & (t < stop)
+    for entry, offset in zip(summary["formation_error_rms"], ((-1.0, 1.0), (-1.0, -1.0))):
+        error = np.linalg.norm(positions(result, entry["quad"]) - slot(t, offset), axis=1)[settled]
+        assert entry["rms"] == pytest.approx(np.sqrt(np.mean(error ** 2)), rel=1e-9)
+        assert entry["from_time"] == pytest.approx(stop / 2)
+    assert [e["quad"] for e in summary["formation_error_rms"]] == ["follower1", "follower2"]
+    assert 0 < summary["wall_time"] < elapsed
+    assert summary["real_time_factor"] == pytest.approx(stop / summary["wall_time"], rel=1e-12)
+    assert summary["real_time_factor"] > stop / elapsed
+
+
+# --- CI: a missing tool package fails the interoperability tests -------------------------------------
+
+@pytest.mark.parametrize("ci, expect_failure", [("1", True), ("", False)])
+def test_interop_tests_fail_under_ci_without_their_packages(tmp_path, ci, expect_failure):
+    hidden = tmp_path / "hidden"
+    hidden.mkdir()
+    (hidden / "ecospy.py").write_text('raise ImportError("hidden for this test")\n')
+    env = {**os.environ, "PYTHONPATH": str(hidden), "CI": ci}
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--collect-only",
+                           "tests/test_interop.py"], cwd=PROJECT_DIR, env=env, capture_output=True, text=True,
+                          timeout=300)
+    if expect_failure:
+        assert proc.returncode != 0 and "CI: the interoperability tests need ecospy" in proc.stdout, proc.stdout
+    else:  # skipped at collection: nothing collected (pytest's status 5), no error
+        assert proc.returncode == 5 and "error" not in proc.stdout.lower(), proc.stdout
