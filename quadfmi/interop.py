@@ -26,6 +26,7 @@ delivers the plant's commands two steps later: the difference is O(h) and vanish
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import ctypes
 import os
@@ -208,26 +209,45 @@ def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float
     start, step, n = communication_steps(ssp, stop_time, step)
     variables = list(variables or plant_positions())
     EcosLib.set_log_level("warn")
-    try:
-        sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
-    except Exception as exc:
-        raise ToolError(f"ecos could not load {ssp}: {exc}") from exc
-    try:
-        if not sim.init(start, parameter_set):
-            raise ToolError(f"ecos could not initialize {ssp} with parameter set {parameter_set!r}: "
-                            f"{EcosLib.get_last_error()}")
-        ids = [key.replace(".", "::", 1) for key in variables]
-        get = sim.get_real
-        values = np.empty((n + 1, len(ids)))
-        values[0] = [get(i) for i in ids]
-        for k in range(1, n + 1):
-            sim.step(1)
-            values[k] = [get(i) for i in ids]
-        sim.terminate()
-    finally:
-        sim.free()
+    with _ecos_scratch():
+        try:
+            sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
+        except Exception as exc:
+            raise ToolError(f"ecos could not load {ssp}: {exc}") from exc
+        try:
+            if not sim.init(start, parameter_set):
+                raise ToolError(f"ecos could not initialize {ssp} with parameter set {parameter_set!r}: "
+                                f"{EcosLib.get_last_error()}")
+            ids = [key.replace(".", "::", 1) for key in variables]
+            get = sim.get_real
+            values = np.empty((n + 1, len(ids)))
+            values[0] = [get(i) for i in ids]
+            for k in range(1, n + 1):
+                sim.step(1)
+                values[k] = [get(i) for i in ids]
+            sim.terminate()
+        finally:
+            sim.free()
     times = start + np.arange(n + 1) * step
     return _result(times, {key: values[:, j] for j, key in enumerate(variables)})
+
+
+@contextlib.contextmanager
+def _ecos_scratch():
+    """ecos unpacks the SSP and every FMU into ``ecos_*`` folders of the temporary folder and
+    leaves them there: while it runs in this process, ``TMPDIR`` points at a private folder,
+    removed afterwards."""
+    folder = tempfile.mkdtemp(prefix="quadfmi-ecos-")
+    previous = os.environ.get("TMPDIR")
+    os.environ["TMPDIR"] = folder
+    try:
+        yield Path(folder)
+    finally:
+        if previous is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = previous
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def read_ecos_csv(path: Path | str, step: float, start: float = 0.0) -> np.ndarray:
@@ -276,8 +296,10 @@ def run_ecos_cli(ssp: Path | str, parameter_set: str | None = None, stop_time: f
                    "--stepSize", repr(step), "-l", "warn"]
         if parameter_set is not None:
             command += ["--parameterSet", parameter_set]
-        proc = subprocess.run(command, cwd=workdir, env=native_env(preload), capture_output=True,
-                              text=True, timeout=timeout)
+        scratch = workdir / "tmp"  # ecos unpacks into TMPDIR and leaves it there
+        scratch.mkdir(exist_ok=True)
+        proc = subprocess.run(command, cwd=workdir, env={**native_env(preload), "TMPDIR": str(scratch)},
+                              capture_output=True, text=True, timeout=timeout)
         result_file = workdir / f"{ssp.stem}.csv"
         if proc.returncode != 0 or not result_file.exists():
             tail = (proc.stdout + proc.stderr).strip().splitlines()[-5:]

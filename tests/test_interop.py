@@ -253,14 +253,15 @@ def test_native_host_without_libpython_preloaded_fails_loudly(arrowhead, tmp_pat
     command = [str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.0505",
                "--stepSize", "0.001", "-l", "warn"]
     result_file = tmp_path / "arrowhead.csv"
-    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=False),
+    scratch = {"TMPDIR": str(tmp_path)}  # ecos unpacks into TMPDIR and leaves it there
+    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=False), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode in (-11, 139), (proc.returncode, proc.stderr[-500:])   # SIGSEGV
     assert not result_file.exists() or len(result_file.read_text().splitlines()) <= 1
     with pytest.raises(interop.ToolError, match="status"):
         interop.run_ecos_cli(arrowhead, "example1", 0.05, 0.001, preload=False)
 
-    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=True),
+    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=True), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-500:]
     assert len(result_file.read_text().splitlines()) == 1 + 51
