@@ -235,9 +235,15 @@ class FMUInstance:
         return [v.name for v in self.md.modelVariables if v.causality == causality and v.type == type_]
 
     def free(self):
+        """fmi2Terminate, then :meth:`release`."""
         try:
             self.fmu.terminate()
         finally:
-            self.fmu.freeInstance()
-            if self._own_unzip_dir:
-                shutil.rmtree(self.unzip_dir, ignore_errors=True)
+            self.release()
+
+    def release(self):
+        """fmi2FreeInstance without fmi2Terminate (all FMI 2.0 allows after an fmi2Error), and
+        remove the unzipped copy this instance extracted."""
+        self.fmu.freeInstance()
+        if self._own_unzip_dir:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)

@@ -62,8 +62,7 @@ def test_rotor_mode_with_nonpositive_l_b_d_is_fmi2Error(plant_fmu_only, rotor, v
         plant.fmu.exitInitializationMode()
     assert failure.value.status == ERROR
     assert any("rotor mode needs l > 0, b > 0, d > 0" in text for _, _, text in plant.messages)
-    with pytest.raises(FMICallException):  # fmi2Terminate is refused in the error state; freed all the same
-        plant.free()
+    plant.release()  # fmi2FreeInstance only: fmi2Terminate is not allowed after fmi2Error
 
 
 # --- the master ------------------------------------------------------------------------------------

@@ -244,7 +244,7 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(controller_fmus, fmu, pa
         inst.fmu.exitInitializationMode()
         inst.fmu.doStep(0.0, 0.001)
     finally:
-        inst.fmu.freeInstance()
+        inst.release()
 
 
 def test_rebuild_only_when_sources_change(tmp_path):
@@ -270,7 +270,7 @@ def test_non_finite_input_gives_fmi2Error_not_nan(controller_fmus, fmu, name, va
         assert any(s == 3 and "invalid input" in m and name in m for s, c, m in inst.messages)
         assert all(math.isfinite(v) for v in inst.get(["Ub", "Mx", "My", "Mz"]))   # outputs held
     finally:
-        inst.fmu.freeInstance()
+        inst.release()
 
 
 def test_processes_exit_cleanly(controller_fmus, tmp_path):
