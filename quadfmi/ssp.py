@@ -26,6 +26,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from quadfmi.build_cache import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.errors import SSPError
 from quadfmi.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
 
 NS = {
@@ -182,8 +183,14 @@ def source_folders(source_dir: Path = SOURCE_DIR) -> list[Path]:
 
 
 def referenced_fmus(ssd_path: Path) -> list[str]:
-    """The ``source`` attribute of every component of an SSD, without duplicates."""
-    root = ET.parse(ssd_path).getroot()
+    """The ``source`` attribute of every component of an SSD, without duplicates.
+
+    Raises :class:`~quadfmi.errors.SSPError` naming the SSD when it is not well-formed XML.
+    """
+    try:
+        root = ET.parse(ssd_path).getroot()
+    except ET.ParseError as exc:
+        raise SSPError(f"{ssd_path}: not a readable SSD ({exc})") from None
     sources = [c.get("source") for c in root.iter(f"{{{NS['ssd']}}}Component")]
     return sorted(set(sources))
 
@@ -192,16 +199,22 @@ def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
     """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``)."""
     source, fmu_dir, archive = Path(source), Path(fmu_dir), Path(archive)
     archive.parent.mkdir(parents=True, exist_ok=True)
+    fmus = referenced_fmus(source / SSD_NAME)
+    for fmu_source in fmus:
+        if not (fmu_dir / Path(fmu_source).name).exists():
+            raise SSPError(f"{source / SSD_NAME}: component FMU {fmu_source} is not built "
+                           f"({fmu_dir / Path(fmu_source).name} missing)")
     partial = archive.with_name(archive.name + ".partial")
-    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-        for path in sorted(p for p in source.rglob("*") if p.is_file()):
-            zf.write(path, path.relative_to(source).as_posix())
-        for fmu_source in referenced_fmus(source / SSD_NAME):
-            fmu = fmu_dir / Path(fmu_source).name
-            if not fmu.exists():
-                raise FileNotFoundError(f"{source / SSD_NAME}: component FMU {fmu_source} not built ({fmu} missing)")
-            zf.write(fmu, fmu_source)
-    partial.replace(archive)
+    try:
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(p for p in source.rglob("*") if p.is_file()):
+                zf.write(path, path.relative_to(source).as_posix())
+            for fmu_source in fmus:
+                zf.write(fmu_dir / Path(fmu_source).name, fmu_source)
+        partial.replace(archive)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     return archive
 
 

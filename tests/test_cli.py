@@ -313,3 +313,25 @@ def test_ctrl_c_at_a_few_moments_exits_130_and_leaves_no_partial_folder():
     interrupt_run = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(interrupt_run)
     assert interrupt_run.main(["--tries", "3", "--stop-time", "3", "--seed", "2"]) == 0
+
+
+def test_source_folder_naming_an_unbuilt_fmu(capsys, tmp_path):
+    """A source folder whose SSD names an FMU that `quadfmi build` does not make: one line, exit 2,
+    no archive (nor a partial one) left behind."""
+    source = tmp_path / "odd"
+    shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", source)
+    ssd = source / "SystemStructure.ssd"
+    ssd.write_text(ssd.read_text().replace("resources/QuadPlant.fmu", "resources/HexPlant.fmu"))
+    code, _, err = run_cli(capsys, source, *SHORT, "--out", tmp_path / "out")
+    one_line_error(code, err, str(ssd), "resources/HexPlant.fmu", "is not built")
+    assert not list((PROJECT_DIR / "build" / "ssp-sources").glob("odd-*"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odd"]
+
+
+def test_source_folder_with_a_malformed_ssd(capsys, tmp_path):
+    source = tmp_path / "broken"
+    shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", source)
+    ssd = source / "SystemStructure.ssd"
+    ssd.write_text(ssd.read_text().replace("</ssd:Elements>", "</ssd:Element>"))
+    code, _, err = run_cli(capsys, source, *SHORT, "--out", tmp_path / "out")
+    one_line_error(code, err, str(ssd), "not a readable SSD")
