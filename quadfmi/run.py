@@ -140,8 +140,11 @@ def format_summary(summary: dict) -> str:
 
 
 class _ProgressBar:
-    def __init__(self, stream=sys.stderr, width=40):
-        self.stream, self.width = stream, width
+    """A one-line progress bar on ``stream`` (default: the ``sys.stderr`` of the moment it is
+    created, not of the moment this module was imported)."""
+
+    def __init__(self, stream=None, width=40):
+        self.stream, self.width = stream if stream is not None else sys.stderr, width
 
     def __call__(self, fraction: float) -> None:
         filled = int(round(self.width * fraction))
