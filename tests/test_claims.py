@@ -67,24 +67,38 @@ def test_rotor_mode_with_nonpositive_l_b_d_is_fmi2Error(plant_fmu_only, rotor, v
 
 # --- the master ------------------------------------------------------------------------------------
 
-def plant_first_with_a_loop(text: str) -> str:
-    """The leader's controller reads x from its supervisor's a_cmd_x (a feedthrough output fed by
-    the controller: an algebraic loop), and the leader's plant, downstream of that loop, is
-    listed first in the SSD."""
-    text = text.replace('<ssd:Connection startElement="leader_plant" startConnector="x" '
-                        'endElement="leader_controller" endConnector="x" />',
-                        '<ssd:Connection startElement="leader_supervisor" startConnector="a_cmd_x" '
-                        'endElement="leader_controller" endConnector="x" />')
-    start = text.index('<ssd:Component name="leader_plant"')
+def to_top(text: str, component: str) -> str:
+    """Move a component's element to the head of the SSD's Elements."""
+    start = text.index(f'<ssd:Component name="{component}"')
     end = text.index("</ssd:Component>", start) + len("</ssd:Component>")
-    plant = text[start:end]
+    element = text[start:end]
     text = text[:start] + text[end:]
     elements = text.index("<ssd:Elements>") + len("<ssd:Elements>")
-    return text[:elements] + "\n      " + plant + text[elements:]
+    return text[:elements] + "\n      " + element + text[elements:]
+
+
+def reconnect(text: str, start: str, end: str, new_start: str) -> str:
+    """The connection ``start -> end`` (``component.connector``) now starts at ``new_start``."""
+    def connection(a, b):
+        (ae, ac), (be, bc) = a.split("."), b.split(".")
+        return (f'<ssd:Connection startElement="{ae}" startConnector="{ac}" '
+                f'endElement="{be}" endConnector="{bc}" />')
+    assert connection(start, end) in text
+    return text.replace(connection(start, end), connection(new_start, end))
+
+
+def loop_with_stalled_components_listed_first(text: str) -> str:
+    """The leader's controller reads x from its supervisor's a_cmd_x (a feedthrough output fed by
+    the controller: an algebraic loop). Downstream of that loop, and listed before it in the SSD:
+    the leader's plant and follower 1's controller (which now reads y from the leader's
+    supervisor, and itself feeds follower 1's supervisor: it has successors, but no way back)."""
+    text = reconnect(text, "leader_plant.x", "leader_controller.x", "leader_supervisor.a_cmd_x")
+    text = reconnect(text, "follower1_plant.y", "follower1_controller.y", "leader_supervisor.a_cmd_y")
+    return to_top(to_top(text, "leader_plant"), "follower1_controller")
 
 
 def test_algebraic_loop_is_cut_inside_the_loop_with_a_warning(arrowhead, tmp_path):
-    looped = rewrite(arrowhead, tmp_path / "loop.ssp", plant_first_with_a_loop)
+    looped = rewrite(arrowhead, tmp_path / "loop.ssp", loop_with_stalled_components_listed_first)
     stats = {}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -93,8 +107,9 @@ def test_algebraic_loop_is_cut_inside_the_loop_with_a_warning(arrowhead, tmp_pat
     assert messages == ["algebraic loop through leader_controller (inputs from leader_supervisor): "
                         "those inputs are read as of the start of each step"]
     order = stats["order"]
-    # the plant, first in the SSD but only downstream of the loop, still follows its supervisor
+    # what waits downstream of the loop still follows it, though listed first in the SSD
     assert order.index("leader_controller") < order.index("leader_supervisor") < order.index("leader_plant")
+    assert order.index("leader_supervisor") < order.index("follower1_controller") < order.index("follower1_supervisor")
     # and the unedited system has no loop and no warning
     with warnings.catch_warnings():
         warnings.simplefilter("error")
