@@ -1,23 +1,33 @@
 """Command line: a thin layer over the library functions.
 
+    quadfmi [--version]
     quadfmi build [--out DIR] [--force] [--controllers native|python]
-    quadfmi run SSP [--parameter-set NAME] [--stop-time T] [--step H] [--out DIR]
+    quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
+                    [--step H] [--out DIR] [--no-figures]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
+
+Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
+mistake (one line on stderr naming it; argparse's own usage errors too), 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
+from quadfmi import __version__
+from quadfmi.errors import SimulationError, UserError
 
-class UserError(Exception):
-    """A problem with the user's input: printed as one line, exit status 2."""
+__all__ = ["UserError", "main", "make_parser"]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from quadfmi.build import build
+    from quadfmi.output import check_writable_folder
 
+    check_writable_folder(args.out, "build folder")
     for name, path in build(args.out, force=args.force, verbose=True, controllers=args.controllers).items():
         print(f"{name}: {path}")
     return 0
@@ -37,6 +47,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadfmi", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("build", help="build the FMUs and SSP archives")
@@ -49,6 +60,8 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
     p.add_argument("ssp", help="an .ssp archive, or a source folder under ssp/ (built first)")
     p.add_argument("--parameter-set", default=None, help="parameter set name (default: the first)")
+    p.add_argument("--start-value", action="append", metavar="COMP.VAR=VALUE",
+                   help="start value of a parameter, applied after the parameter set (repeatable)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's DefaultExperiment)")
     p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
     p.add_argument("--out", default=None, help="results folder (default: results/<ssp>-<set>)")
@@ -64,17 +77,58 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _CtrlC:
+    """SIGINT as Python's default (KeyboardInterrupt), remembered: Ctrl-C that lands inside an
+    FMU's embedded Python (pythonfmu) comes back as that FMU's fmi2Fatal, a SimulationError, and
+    must still end the command as interrupted."""
+
+    def __init__(self):
+        self.pressed = False
+        self.previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self.pressed = True
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; return its exit status (see the module docstring)."""
     args = make_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except UserError as exc:
-        print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    with _CtrlC() as ctrl_c:
+        try:
+            return args.func(args)
+        except UserError as exc:
+            print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except SimulationError as exc:
+            if ctrl_c.pressed:
+                print("\nquadfmi: interrupted", file=sys.stderr)
+                return 130
+            print(f"\nquadfmi {args.command}: simulation failed: {exc}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("\nquadfmi: interrupted", file=sys.stderr)
+            return 130
+
+
+def console_main() -> None:
+    """The ``quadfmi`` program: :func:`main`, then exit with its status. SIGINT is held from then
+    on, so a Ctrl-C after the work is done (during the interpreter's shutdown) no longer changes
+    the status nor kills the process by the signal."""
+    status = main()
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    raise SystemExit(status)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    console_main()

@@ -32,7 +32,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from quadfmi.build import PACKAGE_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.build_cache import PACKAGE_DIR, inputs_digest, is_up_to_date, record_build
 from quadfmi.native_build import (LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip, cmake_build,
                                   fmi_headers_dir, locked)
 
@@ -378,6 +378,7 @@ class FMUInstance:
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks = cb
+        self._own_unzip_dir = unzip_dir is None  # extracted here: removed by free()
         self.unzip_dir = unzip_dir or extract(self.path)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
@@ -403,7 +404,15 @@ class FMUInstance:
         return [v.name for v in self.md.modelVariables if v.causality == causality and v.type == type_]
 
     def free(self):
+        """fmi2Terminate, then :meth:`release`."""
         try:
             self.fmu.terminate()
         finally:
-            self.fmu.freeInstance()
+            self.release()
+
+    def release(self):
+        """fmi2FreeInstance without fmi2Terminate (all FMI 2.0 allows after an fmi2Error), and
+        remove the unzipped copy this instance extracted."""
+        self.fmu.freeInstance()
+        if self._own_unzip_dir:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)

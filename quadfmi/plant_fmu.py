@@ -23,7 +23,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-from quadfmi.build import inputs_digest, is_up_to_date, record_build
+from quadfmi.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.native_build import (LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip, cmake_build,
                                   eigen_prefix, fmi_headers_dir, locked)
 

@@ -285,7 +285,7 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(variant_fmus, variant, f
         inst.fmu.exitInitializationMode()
         inst.fmu.doStep(0.0, 0.001)
     finally:
-        inst.fmu.freeInstance()
+        inst.release()
 
 
 def test_rebuild_only_when_sources_change(tmp_path, variant):
@@ -320,7 +320,7 @@ def test_non_finite_input_gives_fmi2Error_not_nan(variant_fmus, variant, fmu, na
         assert exc.value.status == 3
         assert all(math.isfinite(v) for v in inst.get(["Ub", "Mx", "My", "Mz"]))   # outputs held
     finally:
-        inst.fmu.freeInstance()
+        inst.release()
 
 
 def test_processes_exit_cleanly(variant_fmus, tmp_path):

@@ -44,8 +44,23 @@ import zipfile
 import numpy as np
 import pytest
 
-pytest.importorskip("libcosimpy")
-pytest.importorskip("ecospy")
+
+def _require(module: str) -> None:
+    """Skip without ``module`` on a developer's machine; under CI (env ``CI`` set, as ``.ci/run``
+    exports it) its absence fails the run instead of silently skipping these tests."""
+    import os
+
+    try:
+        __import__(module)
+    except ImportError as exc:
+        if os.environ.get("CI"):
+            raise RuntimeError(f"CI: the interoperability tests need {module} ({exc}); "
+                               "install the 'test' extra") from exc
+        pytest.skip(f"{module} is not installed", allow_module_level=True)
+
+
+_require("libcosimpy")
+_require("ecospy")
 
 from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
@@ -282,14 +297,15 @@ def test_native_host_without_libpython_preloaded_fails_loudly(python_arrowhead, 
     command = [str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.0505",
                "--stepSize", "0.001", "-l", "warn"]
     result_file = tmp_path / "arrowhead.csv"
-    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=False),
+    scratch = {"TMPDIR": str(tmp_path)}  # ecos unpacks into TMPDIR and leaves it there
+    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=False), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode in (-11, 139), (proc.returncode, proc.stderr[-500:])   # SIGSEGV
     assert not result_file.exists() or len(result_file.read_text().splitlines()) <= 1
     with pytest.raises(interop.ToolError, match="status"):
         interop.run_ecos_cli(arrowhead, "example1", 0.05, 0.001, preload=False)
 
-    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=True),
+    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=True), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-500:]
     assert len(result_file.read_text().splitlines()) == 1 + 51
