@@ -3,7 +3,8 @@
     quadfmi [--version]
     quadfmi build [--out DIR] [--force] [--controllers native|python]
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
-                    [--step H] [--out DIR] [--no-figures]
+                    [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
+                    [--results-format csv|npy] [--no-figures]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
 
 Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
@@ -65,6 +66,13 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's DefaultExperiment)")
     p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
     p.add_argument("--out", default=None, help="results folder (default: results/<ssp>-<set>)")
+    p.add_argument("--output-interval", type=float, default=0.01,
+                   help="interval of the recorded rows in s, a multiple of the step (default: 0.01)")
+    p.add_argument("--outputs", action="append", metavar="PATTERN",
+                   help="record only the outputs matching this glob, e.g. '*_plant.x' (repeatable; "
+                        "default: all)")
+    p.add_argument("--results-format", choices=("csv", "npy"), default="csv",
+                   help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.set_defaults(func=_cmd_run)
 

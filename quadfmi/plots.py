@@ -202,8 +202,14 @@ def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, sy
     Returns
     -------
     dict
-        ``{"top_view.png": Figure, "distances.png": ..., "controls_<quad>.png": ...}``.
+        ``{"top_view.png": Figure, "distances.png": ..., "controls_<quad>.png": ...}``: the figures
+        whose columns ``result`` holds (a run may record only some outputs).
     """
+    recorded = set(result.dtype.names)
+
+    def holds(*columns: str) -> bool:
+        return recorded.issuperset(columns)
+
     if system is None and summary.get("ssp"):
         system = Path(summary["ssp"]).stem
     if parameter_set is None:
@@ -216,12 +222,16 @@ def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, sy
     d_star = {q: parameters.get(f"{q}_supervisor.d_star") for q, _ in pairs
               if f"{q}_supervisor.d_star" in parameters}
     off = frozenset(q for q in d_star if not parameters.get(f"{q}_supervisor.enabled", True))
-    figures = {"top_view.png": top_view(result, quads, activations, collisions=collisions, **names)}
-    if pairs:
+    figures = {}
+    if quads and holds(f"{quads[0]}_reference.x_ref", f"{quads[0]}_reference.y_ref",
+                       *(f"{q}_plant.y" for q in quads)):
+        figures["top_view.png"] = top_view(result, quads, activations, collisions=collisions, **names)
+    if pairs and holds(*(f"{q}_plant.{axis}" for pair in pairs for q in pair for axis in "xyz")):
         figures["distances.png"] = distances(result, pairs, d_star, collisions=collisions,
                                              supervisors_off=off, **names)
-    for quad in sorted({q for q, _ in pairs}, key=quads.index):
-        figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []), **names)
+    for quad in sorted({q for q, _ in pairs if q in quads}, key=quads.index):
+        if holds(*(f"{quad}_supervisor.{v}" for v in ("Ub", "Mx", "My", "Mz"))):
+            figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []), **names)
     return figures
 
 

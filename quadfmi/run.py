@@ -5,15 +5,18 @@ Library entry point: :func:`run_formation`. The output folder is written as a wh
 interrupted run leaves no partial folder and a rerun no stale files; results of a failed run are
 never written at all. Its files:
 
-``results.csv``
-    ``time`` then one ``component.variable`` column per output (fmpy's CSV format),
-    sampled every ``output_interval``.
+``results.csv`` (or ``results.npy``)
+    ``time`` then one ``component.variable`` column per recorded output (all, or those matching
+    ``outputs``), sampled every ``output_interval``, streamed to disk as the master steps
+    (:mod:`quadfmi.results`: fmpy's CSV layout, or NumPy's ``.npy`` for long or wide runs).
 ``summary.json``
     ``pairs`` (minimum distance of every pair of quads and when), ``supervisors``
     (intervals during which each supervisor was active), ``formation_error_rms``
-    (per follower, over the second half of the run), and the run's settings and speed.
+    (per follower, over the second half of the run), all computed over every step as the master
+    steps (:class:`quadfmi.summary.RunSummary`), and the run's settings and speed.
 ``top_view.png``, ``distances.png``, ``controls_<quad>.png``
-    The paper's Figs. 4/6, 5/7 and 8.
+    The paper's Figs. 4/6, 5/7 and 8, drawn from the recorded rows (left out, and said so in the
+    summary, when the recorded outputs lack what a figure shows).
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ from quadfmi.master import (choose_parameter_set, communication_steps, parameter
                             read_system, simulate)
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.ssp import SSD_NAME, pack_ssp, referenced_fmus
-from quadfmi.summary import summarize, watched_pairs
+from quadfmi.results import FORMATS
+from quadfmi.summary import RunSummary, watched_pairs
 
 def resolve_ssp(path: Path | str) -> Path:
     """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
@@ -58,7 +62,8 @@ def resolve_ssp(path: Path | str) -> Path:
 
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
-                  output_interval: float = 0.01, figures: bool = True, progress=None) -> dict:
+                  output_interval: float = 0.01, outputs=None, results_format: str = "csv",
+                  figures: bool = True, progress=None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -74,7 +79,11 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     out_dir : path, optional
         Output folder (default ``results/<ssp>-<set>``): missing, empty or an earlier results folder.
     output_interval : float
-        Sampling interval of ``results.csv`` (the summary uses every step).
+        Sampling interval of the results file (the summary uses every step).
+    outputs : sequence of str, optional
+        Glob patterns of the recorded ``component.variable`` columns (default: all).
+    results_format : {"csv", "npy"}
+        ``results.csv`` (fmpy's CSV) or ``results.npy`` (NumPy, for long or wide runs).
     figures : bool
         Write the figures.
     progress : callable, optional
@@ -91,28 +100,34 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     ssd = read_system(archive)
     applied = choose_parameter_set(archive, parameter_sets(ssd), parameter_set)
     parameters = read_parameter_set(archive, applied, ssd=ssd)
-    communication_steps(archive, stop_time, step)
+    start, step, n_steps = communication_steps(archive, stop_time, step)
+    if f".{results_format}" not in FORMATS:
+        raise SSPError(f"results format {results_format!r}: use one of "
+                       f"{', '.join(f[1:] for f in FORMATS)}")
     set_label = applied if applied is not None else "none"
     out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_label}"
     check_output_folder(out)
     stats: dict = {}
-    result = simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
-                      start_values=start_values, progress=progress, stats=stats)
-    step = stats["step"]
-    summary = {"ssp": str(archive), "parameter_set": set_label, "start_values": dict(start_values or {}),
-               "stop_time": float(result["time"][-1]), "step": step, **summarize(result),
-               "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
-               "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
-               "real_time_factor": (result["time"][-1] - result["time"][0]) / stats["wall_time"]}
-    every = max(1, round(output_interval / step))
-    from fmpy.util import write_csv
-
+    on_the_fly = RunSummary(start, start + n_steps * step)
     with results_folder(out) as staging:
-        write_csv(str(staging / "results.csv"), result[::every])
+        results_file = staging / f"results.{results_format}"
+        recorded = simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
+                            start_values=start_values, output_interval=output_interval,
+                            outputs=outputs, results_file=results_file, observers=[on_the_fly],
+                            progress=progress, stats=stats)
+        summary = {"ssp": str(archive), "parameter_set": set_label,
+                   "start_values": dict(start_values or {}),
+                   "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
+                   "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
+                   "results": results_file.name, "output_interval": output_interval,
+                   "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
+                   "real_time_factor": n_steps * step / stats["wall_time"]}
         if figures:
             from quadfmi import plots
 
-            for name, figure in plots.formation_figures(result, summary, parameters).items():
+            drawn = plots.formation_figures(recorded, summary, parameters)
+            summary["figures"] = sorted(drawn)
+            for name, figure in drawn.items():
                 try:
                     figure.savefig(staging / name, dpi=120, format="png")
                 finally:
@@ -171,6 +186,8 @@ def run_cli(args) -> int:
     """Entry point of ``quadfmi run``: errors propagate to :func:`quadfmi.cli.main`."""
     summary = run_formation(args.ssp, parameter_set=args.parameter_set, stop_time=args.stop_time,
                             step=args.step, start_values=parse_start_values(args.start_value),
-                            out_dir=args.out, figures=not args.no_figures, progress=_ProgressBar())
+                            out_dir=args.out, output_interval=args.output_interval,
+                            outputs=args.outputs, results_format=args.results_format,
+                            figures=not args.no_figures, progress=_ProgressBar())
     print(format_summary(summary))
     return 0

@@ -14,7 +14,7 @@ from matplotlib.transforms import Bbox
 
 from quadfmi import plots
 from quadfmi.master import read_parameter_set, read_system, simulate
-from quadfmi.run import COLLISION_DISTANCE, positions, summarize, watched_pairs
+from quadfmi.summary import COLLISION_DISTANCE, positions, summarize, watched_pairs
 
 HORIZONS = {"example1": 6.0, "example2": 12.0}  # s: past the collision / past both evasions
 
