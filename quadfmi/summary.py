@@ -11,7 +11,11 @@ supervisors' switching times and sums of squares, so its memory does not grow wi
 * ``formation_error_rms``: per follower, the RMS distance between its position and its slot's
   reference over the last ``1 - settle_fraction`` of the run. A row at ``t`` holds the plant's
   state at ``t`` but the reference sampled at the previous point (the controllers hold their
-  outputs over a step), so each state is paired with the reference of the next row.
+  outputs over a step), so each state is paired with the reference of the next row. The squares
+  are summed in blocks of ``SUM_BLOCK`` steps counted from the start of the sum (each block with
+  ``math.fsum``), so the result does not depend on how the master chunks the run: the master grows
+  its chunks with the wall time they take, and a sum per chunk differed in the last bit from run
+  to run of the same system.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ import numpy as np
 
 #: Pairs of quads closer than this are reported as colliding (m).
 COLLISION_DISTANCE = 0.1
+#: Steps per block of the formation error's sum of squares (blocks fixed from the start).
+SUM_BLOCK = 4096
 
 
 class RunSummary:
@@ -57,6 +63,7 @@ class RunSummary:
         self._reference = {q: [index[f"{q}_reference.{axis}_ref"] for axis in "xyz"]
                            for q in self.quads[1:] if f"{q}_reference.x_ref" in index}
         self._squares = {q: 0.0 for q in self._reference}
+        self._pending = {q: np.empty(0) for q in self._reference}   # squares of the unfinished block
         self._count = {q: 0 for q in self._reference}
         self._from_time = {q: None for q in self._reference}
         self._last = None            # the previous chunk's last row and time
@@ -92,7 +99,11 @@ class RunSummary:
             ref_rows = values[-len(state_rows):] if len(state_rows) else values[:0]
             for q, ref in self._reference.items():
                 e = state_rows[settled][:, self._position[q]] - ref_rows[settled][:, ref]
-                self._squares[q] += float(np.sum(e * e))
+                pending = np.concatenate([self._pending[q], np.sum(e * e, axis=1)])
+                whole = len(pending) // SUM_BLOCK * SUM_BLOCK
+                for block in pending[:whole].reshape(-1, SUM_BLOCK):
+                    self._squares[q] += math.fsum(block)
+                self._pending[q] = pending[whole:]
                 self._count[q] += int(np.count_nonzero(settled))
                 if self._from_time[q] is None:
                     self._from_time[q] = float(state_time[settled][0])
@@ -106,7 +117,7 @@ class RunSummary:
         supervisors = [{"quad": q, "activations": [[on, self._time if off is None else off]
                                                    for on, off in self._intervals[q]]}
                        for q in self._active]
-        errors = [{"quad": q, "rms": math.sqrt(self._squares[q] / self._count[q]) if self._count[q] else math.nan,
+        errors = [{"quad": q, "rms": math.sqrt((self._squares[q] + math.fsum(self._pending[q])) / self._count[q]) if self._count[q] else math.nan,
                    "from_time": self._from_time[q]}
                   for q in self._reference]
         return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}

@@ -80,9 +80,9 @@ def parse_vary(text: str) -> tuple[str, list]:
     stays a string for the master to parse against the variable's type.
     """
     name, values = _split_assignment(text, "--vary")
-    if values.count(":") == 2 and "," not in values:
-        start, stop, num = values.split(":")
+    if ":" in values:
         try:
+            start, stop, num = values.split(":")
             count = int(num)
             grid = np.linspace(float(start), float(stop), count)
         except ValueError:
