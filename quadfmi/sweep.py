@@ -388,8 +388,6 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     KeyboardInterrupt
         Ctrl-C: the runs in flight are cancelled, every finished row stays in ``sweep.csv``.
     """
-    import pandas as pd
-
     archive = resolve_ssp(ssp)
     ssd = read_system(archive)
     vary = {name: list(values) for name, values in (vary or {}).items()}
@@ -423,9 +421,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
         _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, description,
                         client=client, scheduler=scheduler, workers=workers,
                         progress=progress, total=len(points))
-    table = pd.read_csv(csv_path, keep_default_na=False,
-                        na_values={c: [""] for c in columns if c not in ("message", "worker")})
-    table = table.sort_values("run", ignore_index=True)
+    table = read_sweep(out)
     if figure:
         from quadfmi import plots
 
@@ -436,6 +432,21 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
         plots.close(drawn)
     table.attrs["out_dir"] = str(out)
     return table
+
+
+def read_sweep(out_dir) -> "pandas.DataFrame":
+    """The rows of ``<out_dir>/sweep.csv`` as a pandas DataFrame sorted by ``run``.
+
+    Empty fields (the figures of a failed run) are NaN, except in ``message`` and ``worker``,
+    which stay strings; floats are read back exactly as the runs gave them.
+    """
+    import pandas as pd
+
+    path = Path(out_dir) / SWEEP_CSV
+    columns = pd.read_csv(path, nrows=0).columns
+    table = pd.read_csv(path, keep_default_na=False,
+                        na_values={c: [""] for c in columns if c not in ("message", "worker")})
+    return table.sort_values("run", ignore_index=True)
 
 
 def _check_variables(archive: Path, ssd, names: list[str]) -> None:
@@ -528,7 +539,8 @@ def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_dista
     metric : str
         The column shown.
     collision_distance : float
-        Drawn as a line (the ``collided`` threshold); the histogram's title gives the collision rate.
+        Drawn as a line (the ``collided`` threshold); the histogram's title gives the collision
+        rate: the share of runs whose ``metric`` is below it.
     system, parameter_set : str, optional
         Named in the title.
     """
@@ -537,6 +549,7 @@ def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_dista
     from quadfmi.plots import figure_title
 
     ok = table[table["status"] == "ok"]
+    failed = len(table) - len(ok)
     unit = " (m)" if metric.endswith("distance") or metric.endswith("_rms") else ""
     label = f"{metric}{unit}"
     figure, ax = plt.subplots(figsize=(6.4, 4.8), layout="constrained")
@@ -547,30 +560,35 @@ def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_dista
         ax.set_xlabel(vary[0])
         ax.set_ylabel(label)
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize="small")
-        what = f"{metric} against {vary[0]}"
+        what = f"against {vary[0]}"
     elif not sampled and len(vary) == 2:
-        grid = ok.pivot_table(index=vary[1], columns=vary[0], values=metric, aggfunc="first")
-        image = ax.imshow(grid.to_numpy(), origin="lower", aspect="auto", cmap="viridis")
-        for (i, j), value in np.ndenumerate(grid.to_numpy()):
-            if np.isfinite(value):
-                ax.text(j, i, f"{value:.2f}", ha="center", va="center", fontsize="small",
-                        color="white" if value < np.nanmean(grid.to_numpy()) else "black")
+        shown = table[metric].where(table["status"] == "ok")
+        grid = table.assign(shown=shown).pivot_table(index=vary[1], columns=vary[0], values="shown",
+                                                     aggfunc="first", dropna=False)
+        cells = grid.to_numpy(dtype=float)
+        image = ax.imshow(cells, origin="lower", aspect="auto", cmap="viridis")
+        middle = np.nanmean(cells) if np.isfinite(cells).any() else 0.0
+        for (i, j), value in np.ndenumerate(cells):
+            ax.text(j, i, f"{value:.2f}" if np.isfinite(value) else "failed", ha="center", va="center",
+                    fontsize="small", color="black" if not np.isfinite(value) or value >= middle else "white")
         ax.set_xticks(range(grid.shape[1]), [f"{v:g}" for v in grid.columns])
         ax.set_yticks(range(grid.shape[0]), [f"{v:g}" for v in grid.index])
         ax.set_xlabel(vary[0])
         ax.set_ylabel(vary[1])
         figure.colorbar(image, ax=ax, label=label)
-        what = f"{metric} over {vary[0]} x {vary[1]}"
+        what = f"over {vary[0].rpartition('.')[2]} x {vary[1].rpartition('.')[2]}"
     else:
         values = ok[metric].to_numpy(dtype=float)
-        collided = int(ok["collided"].astype(bool).sum())
+        collided = int(np.count_nonzero(values < collision_distance))
         ax.hist(values, bins=max(10, min(50, len(values) // 4)), color="0.4")
         ax.axvline(collision_distance, color="red", linestyle="--", label=f"collision ({collision_distance} m)")
         ax.set_xlabel(label)
         ax.set_ylabel("runs")
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize="small")
-        what = f"{metric}, {len(values)} runs, {collided} collided ({100 * collided / max(1, len(values)):.0f}%)"
-    ax.set_title(figure_title(what, system, parameter_set), fontsize="medium")
+        what = f"{len(values)} runs, {collided} collided ({100 * collided / max(1, len(values)):.0f}%)"
+    if failed:
+        what += f", {failed} failed"
+    ax.set_title(f"{figure_title(metric, system, parameter_set)}\n{what}", fontsize="medium")
     return figure
 
 

@@ -22,6 +22,7 @@ from distributed import Client, LocalCluster
 from quadfmi.build import PROJECT_DIR
 from quadfmi.cli import main
 from quadfmi.master import simulate
+from quadfmi.run import run_formation
 from quadfmi.summary import RunSummary
 from quadfmi.sweep import (SWEEP_CSV, SWEEP_JSON, SWEEP_FIGURE, SweepError, parse_sample, parse_vary,
                            sweep, sweep_figure, sweep_points)
@@ -127,6 +128,17 @@ def test_a_sweep_point_is_bitwise_the_master_run_with_the_same_start_values(clie
         for e in direct["formation_error_rms"]:
             assert row[f"{e['quad']}.formation_error_rms"] == e["rms"]
         assert row["min_distance"] == min(p["min_distance"] for p in direct["pairs"])
+    # `quadfmi run` of the set as it is (d* = 1.5 m, the first point): its summary, from the
+    # in-memory rows, gives the same minima, times and supervisor intervals bitwise; its
+    # formation error is np.mean over all rows, ours sums blocks exactly: equal to rounding
+    run = run_formation(arrowhead, parameter_set="example2", stop_time=3.0, out_dir=tmp_path / "run", figures=False)
+    first = table.iloc[0]
+    for p in run["pairs"]:
+        assert first[f"{p['a']}-{p['b']}.min_distance"] == p["min_distance"]
+        assert first[f"{p['a']}-{p['b']}.t_min"] == p["t_min"]
+    assert first["follower2.activations"] == 0 == len(run["supervisors"][2]["activations"])
+    for e in run["formation_error_rms"]:
+        assert first[f"{e['quad']}.formation_error_rms"] == pytest.approx(e["rms"], rel=1e-12)
     # the varied value reached the supervisor: engaged with d* = 3 m, not with 1.5 m
     assert list(table["follower2.activations"]) == [0, 1]
     assert table["follower2.active_time"][1] > 0.0
