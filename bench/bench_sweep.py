@@ -52,7 +52,7 @@ def main(argv=None) -> None:
         rates = {}
         for workers in (1, 2):
             with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster, Client(cluster) as client:
+                              dashboard_address=":0") as cluster, Client(cluster) as client:
                 client.wait_for_workers(workers)
                 rate, wall = runs_per_minute(client, ssp, values, args.stop_time)
             rates[workers] = rate

@@ -482,7 +482,7 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
             client = Client(scheduler)
         else:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
+                                   processes=True, dashboard_address=":0")
             owned.append(cluster)
             client = Client(cluster)
         owned.insert(0, client)

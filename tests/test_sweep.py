@@ -33,7 +33,7 @@ K1 = "follower2_supervisor.k1"
 
 @pytest.fixture(scope="module")
 def client():
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as c:
         yield c
 
@@ -208,6 +208,33 @@ def test_a_worker_killed_in_the_middle_leaves_every_row_exactly_once(client, arr
         assert not table.loc[table["run"] == i, "worker"].item().endswith(f":{killed['pid']}")
     client.wait_for_workers(2, timeout=60)
     assert killed["pid"] not in client.run(os.getpid).values()
+
+
+def test_ctrl_c_keeps_every_finished_row_and_the_same_command_resumes(client, arrowhead, tmp_path):
+    command = [sys.executable, "-m", "quadfmi", "sweep", str(arrowhead), "--parameter-set", "example2",
+               "--vary", f"{K1}=1:4:8", "--stop-time", "1", "--workers", "2", "--out", str(tmp_path)]
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_DIR)}
+    process = subprocess.Popen(command, env=env, cwd=PROJECT_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    csv_path = tmp_path / SWEEP_CSV
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if csv_path.exists() and len(csv_path.read_text().splitlines()) >= 3:   # header and 2 rows
+            break
+        time.sleep(0.1)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    kept = csv_path.read_text()
+    assert kept.endswith("\n")
+    rows = kept.splitlines()[1:]
+    assert 2 <= len(rows) < 8
+    finished = sorted(int(r.split(",")[0]) for r in rows)
+    calls = []
+    table = sweep(arrowhead, parameter_set="example2", vary={K1: list(np.linspace(1, 4, 8))}, stop_time=1.0,
+                  client=client, out_dir=tmp_path, figure=False, progress=lambda d, t: calls.append(d))
+    assert calls[0] == len(finished) and sorted(table["run"]) == list(range(8))
+    assert csv_path.read_text().startswith(kept)    # the finished rows, untouched
 
 
 def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):
