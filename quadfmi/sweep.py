@@ -395,9 +395,10 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     points = sweep_points(vary, sample, samples, seed)
     varied = [*vary, *sample]
     _check_variables(archive, ssd, varied)
-    if metric not in _columns(varied, _layout(ssd)):
-        raise SweepError(f"metric {metric!r} is not a column of sweep.csv "
-                         f"(choose from {', '.join(_columns(varied, _layout(ssd))[len(varied) + 4:-2])})")
+    columns = _columns(varied, _layout(ssd))
+    figures = [c for c in columns[len(varied) + 3:-2] if not c.endswith("collided")]
+    if metric not in figures:
+        raise SweepError(f"metric {metric!r} is not a figure of sweep.csv (choose from {', '.join(figures)})")
     start, step, n_steps = communication_steps(archive, stop_time, step)
     data = archive.read_bytes()
     plugin = ArchiveOnWorker(data, archive.name)
@@ -409,7 +410,6 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
                    "collision_distance": collision_distance, "runs": len(points),
                    "collided": f"a pair's minimum distance below {collision_distance} m",
                    "versions": _versions()}
-    columns = _columns(varied, _layout(ssd))
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / SWEEP_CSV
     done = _done_runs(csv_path, columns)
@@ -434,7 +434,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     return table
 
 
-def read_sweep(out_dir) -> "pandas.DataFrame":
+def read_sweep(out_dir):
     """The rows of ``<out_dir>/sweep.csv`` as a pandas DataFrame sorted by ``run``.
 
     Empty fields (the figures of a failed run) are NaN, except in ``message`` and ``worker``,

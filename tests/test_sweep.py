@@ -260,6 +260,8 @@ def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):
     # the command line: bad input names the option, exit status 2, nothing written
     assert main(["sweep", str(arrowhead), "--vary", "follower2_plant.mass=1", "--out", str(tmp_path / "bad")]) == 2
     assert main(["sweep", str(arrowhead), "--vary", "follower2_plant.m=1:2", "--out", str(tmp_path / "bad")]) == 2
+    assert main(["sweep", str(arrowhead), "--vary", "follower2_plant.m=1", "--metric", "distance",
+                 "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
 
 
