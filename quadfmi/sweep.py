@@ -585,7 +585,7 @@ def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_dista
         ax.set_xlabel(label)
         ax.set_ylabel("runs")
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize="small")
-        what = f"{len(values)} runs, {collided} collided ({100 * collided / max(1, len(values)):.0f}%)"
+        what = f"{len(values)} runs, {collided} collided ({100 * collided / max(1, len(values)):.1f}%)"
     if failed:
         what += f", {failed} failed"
     ax.set_title(f"{figure_title(metric, system, parameter_set)}\n{what}", fontsize="medium")

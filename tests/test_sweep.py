@@ -251,7 +251,7 @@ def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):
     histogram = sweep_figure(table, vary=[], sampled=True, metric="follower1-follower2.min_distance")
     heights = [patch.get_height() for patch in histogram.axes[0].patches]
     assert sum(heights) == 3
-    assert "3 runs, 0 collided" in histogram.axes[0].get_title()
+    assert "3 runs, 0 collided (0.0%)" in histogram.axes[0].get_title()
     line = sweep_figure(table, vary=["follower2_plant.x0"], sampled=False, metric="min_distance")
     xdata = line.axes[0].lines[0].get_xdata()
     assert list(xdata) == sorted(x0)
