@@ -7,12 +7,15 @@ separate processes with Dask's own command lines. Runs are 1-3 s of the arrowhea
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import psutil
@@ -194,6 +197,7 @@ def test_a_worker_killed_in_the_middle_leaves_every_row_exactly_once(client, arr
             busy = {address: keys for address, keys in client.processing().items() if keys}
             address, keys = next(iter(busy.items()))
             killed["pid"] = client.run(os.getpid, workers=[address])[address]
+            killed["folder"] = client.run(_archive_folder, workers=[address])[address]
             killed["runs"] = {int(str(key).rsplit("-", 1)[1]) for key in keys}
             os.kill(killed["pid"], signal.SIGKILL)
 
@@ -208,6 +212,21 @@ def test_a_worker_killed_in_the_middle_leaves_every_row_exactly_once(client, arr
         assert not table.loc[table["run"] == i, "worker"].item().endswith(f":{killed['pid']}")
     client.wait_for_workers(2, timeout=60)
     assert killed["pid"] not in client.run(os.getpid).values()
+    # every worker holds the archive, bytes as sent, in its own folder; a killed worker's folder
+    # outlives it (no teardown on SIGKILL): removed here
+    digest = hashlib.sha256(arrowhead.read_bytes()).hexdigest()
+    folders = client.run(_archive_folder)
+    assert len(set(folders.values())) == 2 and killed["folder"] not in folders.values()
+    for folder in folders.values():
+        assert hashlib.sha256((Path(folder) / arrowhead.name).read_bytes()).hexdigest() == digest
+    assert Path(killed["folder"]).exists()
+    shutil.rmtree(killed["folder"])
+
+
+def _archive_folder(dask_worker):
+    """The folder where this worker's ArchiveOnWorker plugin wrote the archive."""
+    [plugin] = [p for name, p in dask_worker.plugins.items() if name.startswith("quadfmi-ssp-")]
+    return str(plugin.folder)
 
 
 def test_ctrl_c_keeps_every_finished_row_and_the_same_command_resumes(client, arrowhead, tmp_path):
