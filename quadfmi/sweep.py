@@ -479,7 +479,10 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
     owned = []
     if client is None:
         if scheduler is not None:
-            client = Client(scheduler)
+            try:
+                client = Client(scheduler)
+            except (OSError, TimeoutError) as exc:
+                raise SweepError(f"scheduler {scheduler}: cannot connect ({exc})") from exc
         else:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                    processes=True, dashboard_address=":0")
