@@ -412,8 +412,8 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
                    "versions": _versions()}
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / SWEEP_CSV
+    _write_description(out, description)      # a folder of another sweep is refused here, untouched
     done = _done_runs(csv_path, columns)
-    _write_description(out, description)
     todo = [i for i in range(len(points)) if i not in done]
     if progress is not None:
         progress(len(points) - len(todo), len(points))
