@@ -6,6 +6,8 @@
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
                     [--results-format csv|npy] [--no-figures]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
+    quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
+                      [--start mirrored|slots] [--name NAME] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
 
 Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
@@ -47,6 +49,21 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     return stability_cli(args)
 
 
+def _cmd_formation(args: argparse.Namespace) -> int:
+    from quadfmi.formations import generate_formation
+    from quadfmi.ssp import write_formation_folder
+
+    try:
+        formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
+                                       watch=args.watch, start=args.start, name=args.name)
+    except ValueError as exc:
+        raise UserError(str(exc)) from exc
+    folder = write_formation_folder(formation, args.out)
+    print(f"{formation.name}: {len(formation.quads)} quads, {4 * len(formation.quads)} components, "
+          f"parameter sets {', '.join(s.name for s in formation.parameter_sets)}: {folder}")
+    return 0
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from quadfmi.sweep import sweep_cli
 
@@ -82,6 +99,18 @@ def make_parser() -> argparse.ArgumentParser:
                    help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")
+    p.add_argument("--quads", type=int, required=True, help="number of quads, the leader included")
+    p.add_argument("--layout", choices=("grid", "vee"), default="grid", help="slot layout (default: grid)")
+    p.add_argument("--spacing", type=float, default=2.0, help="slot spacing in m (default: 2)")
+    p.add_argument("--watch", type=int, default=2,
+                   help="neighbours each follower's supervisor watches: its nearest earlier slots (default: 2)")
+    p.add_argument("--start", choices=("mirrored", "slots"), default="mirrored",
+                   help="initial positions: slots reflected through the leader's (default), or on them")
+    p.add_argument("--name", default=None, help="system name (default: <layout><quads>)")
+    p.add_argument("--out", required=True, help="the SSP source folder to write")
+    p.set_defaults(func=_cmd_formation)
 
     p = sub.add_parser("stability", help="stability analysis of the error dynamics (13)")
     p.add_argument("ssp", nargs="?", default=None, help="SSP to read the parameters from")

@@ -177,6 +177,18 @@ def write_formation_sources(formation: Formation, folder: Path) -> Path:
     return folder
 
 
+def write_formation_folder(formation: Formation, folder: Path | str) -> Path:
+    """:func:`write_formation_sources` into ``folder`` as a whole: staged beside it and renamed
+    into place, so an interrupted or failed write leaves nothing; ``folder`` must be missing,
+    empty or an earlier SSP source folder (which is replaced, with no stale files)."""
+    from quadfmi.output import check_output_folder, results_folder
+
+    folder = check_output_folder(folder, marker=SSD_NAME)
+    with results_folder(folder, marker=SSD_NAME) as staging:
+        write_formation_sources(formation, staging)
+    return folder
+
+
 def source_folders(source_dir: Path = SOURCE_DIR) -> list[Path]:
     """The SSP source folders (each holding a ``SystemStructure.ssd``) under ``source_dir``."""
     return sorted(p.parent for p in Path(source_dir).glob(f"*/{SSD_NAME}"))

@@ -448,3 +448,35 @@ def test_sixquad_in_libcosim_and_ecos(artefacts, tmp_path):
         assert interop.position_gap(libcosim, ecos, h, positions) < FLOAT_NOISE
         gaps.append(interop.position_gap(ours, libcosim, h, positions))
     assert abs(gaps[0] / gaps[1] - 2.0) <= fastest_pole(ssp, "example2") * steps[0], gaps
+
+
+@pytest.fixture(scope="module")
+def grid12(artefacts, tmp_path_factory):
+    """A generated 12-quad grid formation (``quadfmi formation --quads 12``) packed with the built FMUs."""
+    from quadfmi.formations import generate_formation
+    from quadfmi.ssp import pack_ssp, write_formation_folder
+
+    folder = tmp_path_factory.mktemp("grid12")
+    formation = generate_formation(12, layout="grid")
+    source = write_formation_folder(formation, folder / formation.name)
+    return pack_ssp(source, artefacts["QuadPlant.fmu"].parent, folder / "grid12.ssp"), formation
+
+
+def test_a_generated_12_quad_formation_runs_in_the_master_libcosim_and_ecos(grid12):
+    """All three masters run the same generated archive (48 FMUs, supervisors on): libcosim and
+    ``ecos simulate`` (no LD_PRELOAD) implement the same Jacobi step, so they agree to ecos's
+    rounding; both converge to the project's Gauss-Seidel master at first order in h."""
+    ssp, formation = grid12
+    positions = interop.plant_positions(q.name for q in formation.quads)
+    lam = fastest_pole(ssp, "example2")
+    runs = {}
+    for h in (0.002, 0.001):
+        runs[h] = {"master": interop.run_master(ssp, "example2", HORIZON, h),
+                   "libcosim": interop.run_libcosim(ssp, "example2", HORIZON, h, variables=positions),
+                   "ecos_cli": interop.run_ecos_cli(ssp, "example2", HORIZON, h, preload=False)}
+        assert interop.position_gap(runs[h]["libcosim"], runs[h]["ecos_cli"], h) <= ECOS_ROUNDING + FLOAT_NOISE
+    for tool, rounding in (("libcosim", 0.0), ("ecos_cli", 2 * ECOS_ROUNDING)):
+        gaps = [interop.position_gap(runs[h]["master"], runs[h][tool], h) for h in (0.002, 0.001)]
+        ratio = gaps[0] / gaps[1]
+        assert abs(ratio - 2.0) <= lam * 0.002 + 2 * rounding / gaps[1], (tool, gaps)
+        assert gaps[1] > 100 * (rounding + FLOAT_NOISE)

@@ -1,0 +1,78 @@
+"""Generated formations of any size (quadfmi.formations.generate_formation, ``quadfmi formation``)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from quadfmi.cli import main
+from quadfmi.formations import ARROWHEAD, SUPERVISOR_NEIGHBOUR_SLOTS, generate_formation, slot_offsets
+from quadfmi.master import read_parameter_set, simulate
+from quadfmi.ssp import SSD_NAME, pack_ssp
+
+
+def test_vee_of_three_at_unit_spacing_is_the_papers_arrowhead():
+    assert slot_offsets(3, "vee", 1.0) == [q.offset for q in ARROWHEAD.quads]
+
+
+@pytest.mark.parametrize("layout", ["grid", "vee"])
+@pytest.mark.parametrize("n", [1, 2, 5, 12, 48])
+def test_slots_are_distinct_at_least_a_spacing_apart_the_leader_first(layout, n):
+    offsets = slot_offsets(n, layout, 2.0)
+    assert len(offsets) == n and offsets[0] == (0.0, 0.0)
+    assert min((math.dist(a, b) for a, b in itertools.combinations(offsets, 2)), default=2.0) >= 2.0 - 1e-12
+    assert all(xi <= 0.0 for xi, _ in offsets)      # nobody's slot is ahead of the leader
+
+
+def test_each_follower_watches_its_nearest_earlier_slots():
+    formation = generate_formation(12, layout="grid", watch=2)
+    names = [q.name for q in formation.quads]
+    offsets = {q.name: q.offset for q in formation.quads}
+    for i, quad in enumerate(formation.quads):
+        earlier = names[:i]
+        assert len(quad.watches) == min(2, i) and set(quad.watches) <= set(earlier)
+        if quad.watches:     # no unwatched earlier slot is nearer than a watched one
+            farthest = max(math.dist(offsets[quad.name], offsets[w]) for w in quad.watches)
+            others = [math.dist(offsets[quad.name], offsets[e]) for e in earlier if e not in quad.watches]
+            assert all(d >= farthest for d in others)
+
+
+def test_start_positions_on_the_slots_or_mirrored_through_the_leader():
+    on = generate_formation(6, layout="vee", start="slots")
+    mirrored = generate_formation(6, layout="vee", start="mirrored")
+    leader = np.array(on.quads[0].initial_position)
+    assert np.allclose(mirrored.quads[0].initial_position, leader)
+    for a, b in zip(on.quads[1:], mirrored.quads[1:]):
+        # reflections through the leader's start: same distance, opposite side
+        assert np.allclose(np.array(a.initial_position) - leader, leader - np.array(b.initial_position))
+        assert math.dist(a.initial_position, leader) == pytest.approx(math.hypot(*a.offset))
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(n_quads=0), "at least one quad"), (dict(n_quads=4, spacing=0.0), "spacing"),
+    (dict(n_quads=4, layout="ring"), "unknown layout"), (dict(n_quads=4, start="random"), "unknown start"),
+    (dict(n_quads=4, watch=SUPERVISOR_NEIGHBOUR_SLOTS + 1), "neighbour slots")])
+def test_bad_requests_are_refused_naming_the_argument(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        generate_formation(**kwargs)
+
+
+def test_the_command_writes_a_folder_that_the_master_runs(artefacts, tmp_path, capsys):
+    out = tmp_path / "vee5"
+    assert main(["formation", "--quads", "5", "--layout", "vee", "--out", str(out)]) == 0
+    assert (out / SSD_NAME).exists() and "vee5: 5 quads, 20 components" in capsys.readouterr().out
+    ssp = pack_ssp(out, artefacts["QuadPlant.fmu"].parent, tmp_path / "vee5.ssp")
+    on = read_parameter_set(ssp, "example2")
+    off = read_parameter_set(ssp, "example1")
+    assert on["follower4_supervisor.enabled"] is True and off["follower4_supervisor.enabled"] is False
+    assert on["follower4_supervisor.d_star"] == 1.5                 # the paper's constants
+    result = simulate(ssp, parameter_set="example2", stop_time=0.5, outputs=["*_plant.x"])
+    assert len(result.dtype.names) == 6 and np.isfinite(result["follower4_plant.x"]).all()
+    # a rerun replaces the folder as a whole; a bad request is one line and exit 2, writing nothing
+    assert main(["formation", "--quads", "3", "--out", str(out)]) == 0
+    assert not (out / "resources" / "example1" / "follower4_plant.ssv").exists()
+    assert main(["formation", "--quads", "3", "--watch", "7", "--out", str(tmp_path / "bad")]) == 2
+    assert "watch = 7" in capsys.readouterr().err and not (tmp_path / "bad").exists()
