@@ -301,18 +301,19 @@ def _feedthrough_outputs(md) -> set[str]:
     return result
 
 
-def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tuple[list[_Instance], set]:
-    """Topological order over feedthrough edges; returns the order and the edges cut as delayed.
+def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> list[_Instance]:
+    """Topological order over feedthrough edges.
 
     When every remaining component waits for another, the loop is cut at the earliest component
-    (in SSD order) that lies on a cycle: its inputs from the remaining components are read as of
-    the start of the step, with a warning. A component that merely waits downstream of a loop is
-    never cut.
+    (in SSD order) that lies on a cycle: it goes next, so its inputs from the remaining components
+    are read as of the start of the step (:func:`_signal_table` reads an input fresh only from a
+    component earlier in the order), with a warning. A component that merely waits downstream of
+    a loop is never cut.
     """
     by_name = {inst.name: inst for inst in instances}
     pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
     remaining = [inst.name for inst in instances]
-    order, cut = [], set()
+    order = []
     while remaining:
         ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
         if not ready:
@@ -320,12 +321,11 @@ def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tup
             loop = sorted(a for a, b in pending if b == victim and a in remaining)
             warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(loop)}): "
                           f"those inputs are read as of the start of each step")
-            cut |= {(a, victim) for a in loop}
-            pending -= cut
+            pending -= {(a, victim) for a in loop}
             ready = [victim]
         order.append(ready[0])
         remaining.remove(ready[0])
-    return [by_name[n] for n in order], cut
+    return [by_name[n] for n in order]
 
 
 def _on_cycle(name: str, edges: set, among: set) -> bool:
@@ -414,8 +414,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         by_name = {inst.name: inst for inst in instances}
         edges = _connections(ssp, ssd, by_name)
         _apply_start_values(ssp, values, by_name)
-        order, cut = _order(instances, [(a, av, b) for a, av, b, _ in edges])
-        table, columns = _signal_table(instances, order, edges, cut)
+        order = _order(instances, [(a, av, b) for a, av, b, _ in edges])
+        table, columns = _signal_table(instances, order, edges)
         return _run(instances, order, table, columns, start, step, n_steps, every, log,
                     progress, stats)
     finally:
@@ -518,7 +518,7 @@ def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
             raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
 
 
-def _signal_table(instances, order, edges, cut):
+def _signal_table(instances, order, edges):
     """Lay out every output in one float table; return it (two halves) and the column names.
 
     ``table[:n]`` holds the values at the start of the step, ``table[n:]`` the current ones.
@@ -534,7 +534,7 @@ def _signal_table(instances, order, edges, cut):
     feedthrough = {inst.name: inst.feedthrough for inst in instances}
     inputs: dict[str, list] = {}
     for a, av, b, bv in edges:
-        fresh = av in feedthrough[a] and (a, b) not in cut and position[a] < position[b]
+        fresh = av in feedthrough[a] and position[a] < position[b]
         inputs.setdefault(b, []).append((bv, slot_of[(a, av)] + (n if fresh else 0)))
     for inst in instances:
         # in value-reference order: FMUs may have a fast path for their declared input order

@@ -15,6 +15,7 @@ import struct
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import quadfmi
@@ -335,3 +336,55 @@ def test_source_folder_with_a_malformed_ssd(capsys, tmp_path):
     ssd.write_text(ssd.read_text().replace("</ssd:Elements>", "</ssd:Element>"))
     code, _, err = run_cli(capsys, source, *SHORT, "--out", tmp_path / "out")
     one_line_error(code, err, str(ssd), "not a readable SSD")
+
+
+# --- what mutmut found untested in the master (see the report of issue 14) -----------------------
+
+def ssd_edit(old, new, count=1):
+    return replace_in("SystemStructure.ssd", old, new, count)
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ('startElement="leader_plant" startConnector="x" endElement="leader_controller"',
+     'startElement="ghost_plant" startConnector="x" endElement="leader_controller"',
+     "connection names unknown component 'ghost_plant'"),
+    ('startElement="leader_plant" startConnector="x" endElement="leader_controller" endConnector="x"',
+     'startElement="leader_plant" startConnector="x" endElement="leader_controller" endConnector="Ub"',
+     "connection to leader_controller.Ub: the variable is output, expected input"),
+    ('startElement="leader_supervisor" startConnector="Ub" endElement="leader_plant"',
+     'startElement="leader_supervisor" startConnector="active" endElement="leader_plant"',
+     "connection to leader_supervisor.active: only Real connections are supported, the variable is Boolean"),
+])
+def test_bad_connections_are_named(arrowhead, tmp_path, old, new, expected):
+    broken = rewrite(arrowhead, tmp_path / "bad.ssp", ssd_edit(old, new))
+    with pytest.raises(SSPError) as error:
+        simulate(broken, stop_time=0.002)
+    assert str(error.value) == f"{broken}: {expected}"
+
+
+def test_start_time_other_than_zero_and_a_single_step(arrowhead, tmp_path):
+    """Steps are counted from the SSD's start time: 1.0 s to 1.005 s is five steps of 1 ms, and
+    one step is a run."""
+    later = rewrite(arrowhead, tmp_path / "later.ssp", ssd_edit('startTime="0.0"', 'startTime="1.0"'))
+    result = simulate(later, parameter_set="example1", stop_time=1.005)
+    np.testing.assert_allclose(result["time"], 1.0 + 1e-3 * np.arange(6), rtol=0, atol=1e-12)
+    assert len(simulate(later, parameter_set="example1", stop_time=1.001)["time"]) == 2
+    with pytest.raises(SSPError, match="stop time 0.5 s is not after the start time 1 s"):
+        simulate(later, stop_time=0.5)
+
+
+def test_system_without_parameter_sets(capsys, arrowhead, tmp_path):
+    """No ParameterBindings at all: no set is applied (the FMUs' own start values) and naming one
+    lists none."""
+    def unbind(name, data):
+        if name != "SystemStructure.ssd":
+            return data
+        text = data.decode()
+        while "<ssd:ParameterBindings>" in text:
+            start = text.index("<ssd:ParameterBindings>")
+            text = text[:start] + text[text.index("</ssd:ParameterBindings>", start) + len("</ssd:ParameterBindings>"):]
+        return text.encode()
+    bare = rewrite(arrowhead, tmp_path / "bare.ssp", unbind)
+    assert read_parameter_set(bare) == {}
+    code, _, err = run_cli(capsys, bare, *SHORT, "--parameter-set", "example1", "--out", tmp_path / "out2")
+    one_line_error(code, err, "unknown parameter set 'example1' (available: none)")
