@@ -55,6 +55,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 # Everything the sweep takes from the master, the run summary and `quadfmi run`.
 from quadfmi.errors import SSPError, UserError
+from quadfmi.interrupts import sigint_held
 from quadfmi.master import communication_steps, read_system, simulate
 from quadfmi.output import write_file_atomically
 from quadfmi.run import resolve_ssp
@@ -481,6 +482,7 @@ def _check_variables(archive: Path, ssd, names: list[str]) -> None:
 def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, description, *,
                     client, scheduler, workers, progress, total) -> None:
     """Submit the runs ``todo``; append each row to ``sweep.csv`` as its run ends."""
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
     owned = []
@@ -491,8 +493,14 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
             except (OSError, TimeoutError) as exc:
                 raise SweepError(f"scheduler {scheduler}: cannot connect ({exc})") from exc
         else:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=":0")
+            # the workers' scratch space and temporary files in one folder of the sweep's, removed
+            # with the cluster: a worker killed mid-run leaves nothing behind
+            scratch = tempfile.mkdtemp(prefix="quadfmi-sweep-cluster-")
+            owned.append(Path(scratch))
+            with dask.config.set({"temporary-directory": scratch}):
+                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=":0", local_directory=scratch,
+                                       env={"TMPDIR": scratch})
             owned.append(cluster)
             client = Client(cluster)
         owned.insert(0, client)
@@ -525,8 +533,15 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
     finally:
         for future in futures:
             future.cancel()
-        for thing in owned:
-            thing.close()
+        with sigint_held():          # client, cluster, then the cluster's scratch folder
+            for thing in owned:
+                if isinstance(thing, Path):
+                    shutil.rmtree(thing, ignore_errors=True)
+                    continue
+                try:
+                    thing.close()
+                except Exception:        # a cluster that will not close must not keep its folder
+                    pass
 
 
 # --------------------------------------------------------------------------- the figure

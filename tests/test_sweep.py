@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
+import dask
 from distributed import Client, LocalCluster
 
 from quadfmi.build import PROJECT_DIR
@@ -35,9 +36,12 @@ K1 = "follower2_supervisor.k1"
 
 
 @pytest.fixture(scope="module")
-def client():
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
-            Client(cluster) as c:
+def client(tmp_path_factory):
+    """2 worker processes whose scratch space and temporary files (a killed worker's included)
+    stay in a pytest folder."""
+    scratch = str(tmp_path_factory.mktemp("dask"))
+    with dask.config.set({"temporary-directory": scratch}), LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      local_directory=scratch, env={"TMPDIR": scratch}) as cluster, Client(cluster) as c:
         yield c
 
 
@@ -285,7 +289,8 @@ def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):
 
 
 def test_scheduler_path_with_dask_command_lines(arrowhead, tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(PROJECT_DIR)}
+    # the scheduler's and worker's scratch and temporary files stay in tmp_path
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_DIR), "TMPDIR": str(tmp_path)}
     scheduler_file = tmp_path / "scheduler.json"
     processes = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                                    "--scheduler-file", str(scheduler_file)], env=env,
@@ -296,7 +301,8 @@ def test_scheduler_path_with_dask_command_lines(arrowhead, tmp_path):
             time.sleep(0.2)
         address = json.loads(scheduler_file.read_text())["address"]
         processes.append(subprocess.Popen(["dask", "worker", address, "--nworkers", "1", "--nthreads", "1",
-                                           "--no-dashboard"], env=env, cwd=tmp_path,
+                                           "--no-dashboard", "--local-directory", str(tmp_path)],
+                                          env=env, cwd=tmp_path,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         with Client(address) as c:
             c.wait_for_workers(1, timeout=60)
