@@ -264,7 +264,7 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(variant_fmus, variant, f
             assert exc.value.status == 3
             assert any(s == 3 and "non-finite" in m and needle in m for s, c, m in inst.messages)
         finally:
-            inst.fmu.freeInstance()
+            inst.release()
         return
     inst = FMUInstance(variant_fmus[fmu], "bad", initialize=False, **params)
     try:

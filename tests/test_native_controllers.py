@@ -185,7 +185,7 @@ def test_failing_law_discards_and_keeps_the_last_outputs(gain_fmu):
         assert status == ERROR and "StepFailed" in text
         inst.fmu.terminate()
     finally:
-        inst.fmu.freeInstance()
+        inst.release()
 
 
 def test_calls_after_terminate(gain_fmu):
@@ -198,7 +198,7 @@ def test_calls_after_terminate(gain_fmu):
             assert status == ERROR and "out of order" in text and "Terminated" in text, text
         assert inst.get(["y0"]) == [0.0]           # getReal stays allowed
     finally:
-        inst.fmu.freeInstance()
+        inst.release()
 
 
 # ------------------------------------------------------------------------------------------------
