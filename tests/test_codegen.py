@@ -261,7 +261,7 @@ def supervisor_case(rnd, case):
         dist, enabled, active = [near(), near()], 0.0, False
     else:                                                   # s = d_star is not closer than d*
         dist, active = [d_star, far()], None
-    nbs = [neighbour_at(rnd, state, dirs[k], dist[k]) for k in range(K)]
+    nbs = [neighbour_at(rnd, state, dirs[k], dist[k]) for k in range(2)]
     if case == "at d_star exactly":
         nbs[0][:3] = [state[0] + d_star, state[1], state[2]]
         s = math.sqrt((nbs[0][0] - state[0]) ** 2)
@@ -278,6 +278,12 @@ def supervisor_case(rnd, case):
     model = [rnd.uniform(0.5, 2.0), rnd.uniform(0.01, 0.1), rnd.uniform(0.01, 0.1), rnd.uniform(0.02, 0.2), 9.81]
     p = [enabled, *slots, d_star, rnd.uniform(0.5, 4), rnd.uniform(0.2, 2)] + random_spd(rnd) + random_spd(rnd) + model
     u = state + command + desired + [v for nb in nbs for v in nb]
+    # the slots and parameters appended to the first table: jerks, far slots 3.. (disabled or
+    # not), the paper's rule
+    u += [rnd.uniform(-3, 3) for _ in range(6)]
+    for k in range(2, K):
+        u += neighbour_at(rnd, state, [rnd.gauss(0, 1) for _ in range(3)], far()) + [rnd.uniform(-3, 3) for _ in range(3)]
+    p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
     return u, p, active
 
 
@@ -340,13 +346,21 @@ def violation(model, rule, p):
         q["omega"] = 0.0
     elif f.startswith("speed_x"):
         q.update(path=1, speed_x=0.0, speed_y=0.0)
+    elif f.startswith("method"):
+        q["method"] = 2
+    elif f.startswith("cbf_k1^2"):
+        q["cbf_k0"] = q["cbf_k1"] ** 2 / 4 * (1 + 1e-12)
+    elif f.startswith("cbf_a_max"):
+        q["cbf_a_max"] = -1e-300
     else:
         raise AssertionError(f"no violation for rule {f!r}")
     return [q[n] for n in names]
 
 
 IMPLIED = {("TrackingController", "g = %.17g must be > 0"):
-           ("c1 + c2 must be < g (no free fall, eq. 8): c1 = %.17g, c2 = %.17g, g = %.17g",)}
+           ("c1 + c2 must be < g (no free fall, eq. 8): c1 = %.17g, c2 = %.17g, g = %.17g",),
+           ("CollisionSupervisor", "cbf_k1 = %.17g must be > 0"):
+           ("cbf_k1^2 must be >= 4 cbf_k0 (real poles of h'' + k1 h' + k0 h): cbf_k0 = %.17g, cbf_k1 = %.17g",)}
 
 
 def snprintf(fmt, values):
@@ -367,7 +381,8 @@ def test_rules_flag_exactly_what_python_rejects(compiled, model):
     formats = [r.format for r in interface.rules]
     for k, rule in enumerate(interface.rules):
         p = violation(model, rule, start)
-        # g <= 0 < c1 + c2 breaks the free-fall rule too: the one rule that cannot fail alone
+        # g <= 0 < c1 + c2 breaks the free-fall rule too, k1 = 0 < 4 k0 the real-pole rule: the
+        # rules that cannot fail alone
         also = [formats.index(f) for f in IMPLIED.get((model, rule.format), ())]
         flags = law.check(p)
         assert flags == [1.0 if j == k or j in also else 0.0 for j in range(len(flags))], rule.format

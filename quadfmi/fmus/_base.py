@@ -21,6 +21,7 @@ Bundled into each FMU's resources as ``quadfmi_fmubase.py``.
 
 from __future__ import annotations
 
+from operator import itemgetter
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -47,6 +48,21 @@ def pin_module_globals(namespace: dict) -> None:
     _PINNED.append(namespace)
 
 
+def _contiguous(vrs):
+    """``(first, last + 1)`` when the value references follow one another, else None."""
+    return (vrs[0], vrs[-1] + 1) if vrs and vrs == list(range(vrs[0], vrs[-1] + 1)) else None
+
+
+def _gather(vrs):
+    """``values -> tuple of values[vr] for vr in vrs`` (a slice when contiguous)."""
+    rng = _contiguous(vrs)
+    if rng is not None:
+        return lambda values: tuple(values[rng[0]:rng[1]])
+    if len(vrs) == 1:
+        return lambda values: (values[vrs[0]],)
+    return itemgetter(*vrs) if vrs else (lambda values: ())
+
+
 class FastSlave(Fmi2Slave):
     """Base of the controller FMUs: the variables of ``interface`` (a
     :class:`quadfmi_laws.interfaces.Interface`) in flat storage, its rules checked at the end
@@ -64,15 +80,18 @@ class FastSlave(Fmi2Slave):
         self._outputs = []
         self._inputs = set()
         self._in_vrs = self._out_vrs = None
-        self._in_rng = self._out_rng = None
+        self._in_rng = self._out_real = None
         for var in self.interface.variables:
             self._declare(var)
         self._batches()
-        n_in = len(self.interface.of("input"))
-        self._parameter_names = [v.name for v in self.interface.of("parameter")]
-        self._u = (0, n_in)                                   # inputs, parameters, outputs
-        self._p = (n_in, n_in + len(self._parameter_names))   # follow one another (see the table)
-        self._y = (self._p[1], len(self._v))
+        by_causality = {c: [vr for vr, v in enumerate(self.interface.variables) if v.causality == c]
+                        for c in ("input", "parameter", "output")}
+        self._parameter_names = [self.interface.variables[vr].name for vr in by_causality["parameter"]]
+        self._u = _gather(by_causality["input"])              # slot order = value-reference order
+        self._p = _gather(by_causality["parameter"])
+        self._y = by_causality["output"]
+        self._y_range = _contiguous(self._y)
+        self._in_real = _gather(self._in_vrs)
         self._parameters = None
 
     # -- declaration -------------------------------------------------------------------------
@@ -103,10 +122,8 @@ class FastSlave(Fmi2Slave):
         kind = self._kind
         ins = [i for i, k in enumerate(kind) if k == "r" and i in self._inputs]
         outs = [i for i in self._outputs if kind[i] == "r"]
-        def rng(vrs):
-            return (vrs[0], vrs[-1] + 1) if vrs and vrs == list(range(vrs[0], vrs[-1] + 1)) else None
-        self._in_vrs, self._in_rng = ins, rng(ins)
-        self._out_vrs, self._out_rng = outs, rng(outs)
+        self._in_vrs, self._in_rng = ins, _contiguous(ins)
+        self._out_vrs, self._out_real = outs, _gather(outs)
 
     def _invalid(self, vrs, kind, setting):
         """The message for a bad value-reference list, or None (the general path).
@@ -160,16 +177,20 @@ class FastSlave(Fmi2Slave):
 
     def get_real(self, vrs):
         # fast path: the master's one batched call for all Real outputs
-        if vrs == self._out_vrs and self._out_rng is not None:
-            a, b = self._out_rng
-            return self._v[a:b]
+        if vrs == self._out_vrs:
+            return list(self._out_real(self._v))
         return self._get(vrs, "r", float)
 
     def set_real(self, vrs, values):
         # fast path: the master's one batched call for all Real inputs
-        if vrs == self._in_vrs and self._in_rng is not None:
-            a, b = self._in_rng
-            self._v[a:b] = values
+        if vrs == self._in_vrs:
+            if self._in_rng is not None:
+                a, b = self._in_rng
+                self._v[a:b] = values
+                return
+            v = self._v
+            for vr, x in zip(vrs, values):
+                v[vr] = float(x)
             return
         self._set(vrs, values, "r", float)
 
@@ -192,7 +213,7 @@ class FastSlave(Fmi2Slave):
 
     def configure(self) -> list:
         """Read and check the parameters; return the error messages (empty when valid)."""
-        parameters = tuple(self._v[self._p[0]:self._p[1]])
+        parameters = self._p(self._v)
         errors = check_parameters(self.interface.rules, dict(zip(self._parameter_names, parameters)))
         self._parameters = None if errors else self.interface.prepare(parameters)
         return errors
@@ -200,7 +221,12 @@ class FastSlave(Fmi2Slave):
     def update(self, t: float) -> None:
         """Compute the outputs from the inputs at time ``t`` (the interface's step)."""
         v = self._v
-        v[self._y[0]:self._y[1]] = self.interface.step(t, v[self._u[0]:self._u[1]], self._parameters)
+        y = self.interface.step(t, self._u(v), self._parameters)
+        if self._y_range is not None:
+            v[self._y_range[0]:self._y_range[1]] = y
+            return
+        for vr, value in zip(self._y, y):
+            v[vr] = value
 
     def fail(self, errors):
         """Log every message as an fmi2Error naming the parameter; the instance will not step."""
@@ -239,10 +265,7 @@ class FastSlave(Fmi2Slave):
             self._bad_input(self._t_start, exc)
 
     def _inputs_finite(self):
-        rng = self._in_rng
-        if rng is None:
-            return True
-        x = sum(self._v[rng[0]:rng[1]])
+        x = sum(self._in_real(self._v))
         return x - x == 0.0               # False for nan and ±inf
 
     def do_step(self, current_time, step_size):
@@ -250,11 +273,8 @@ class FastSlave(Fmi2Slave):
             self.log(f"{self.instance_name}: not stepping: invalid parameter or input at "
                      "initialization", Fmi2Status.error)
             return False
-        rng = self._in_rng
-        if rng is not None:
-            x = sum(self._v[rng[0]:rng[1]])
-            if not x - x == 0.0:
-                return self._bad_input(current_time)
+        if not self._inputs_finite():
+            return self._bad_input(current_time)
         try:
             self.update(current_time)
         except Exception as exc:

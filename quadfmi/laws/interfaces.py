@@ -11,8 +11,11 @@ parameters ``p``, each vector in value-reference order (Integer and Boolean valu
 * :mod:`quadfmi.codegen`, which traces ``step`` and the rules to C and writes the table header
   and ``modelDescription.xml`` from it.
 
-In every controller the inputs come first, then the parameters, then the outputs, so the slot of
-a variable in ``u``, ``p`` or ``y`` is its value reference minus the first of its causality.
+The slot of a variable in ``u``, ``p`` or ``y`` is its rank among the variables of its causality in
+value-reference order.  In the reference and the tracking controller the inputs come first, then
+the parameters, then the outputs; the supervisor appended variables (neighbour jerks, slots 3..K,
+the barrier filter's parameters, its jerk outputs) after its first table, so that the value
+references of the existing variables stay valid.
 Plain data and the laws only (bundled into the pythonfmu FMUs with the laws).
 """
 
@@ -23,6 +26,7 @@ from typing import Callable, NamedTuple
 
 from .params import GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, matrix_names
 from .reference import PATH_RULES, PathParameters, slot_reference
+from .barrier import BarrierParameters
 from .supervisor import supervisor_values
 from .tracking import Model, TrackingGains, tracking_values
 
@@ -190,56 +194,94 @@ TRACKING_CONTROLLER = Interface(
     tuple(TRACKING_RULES),
     tracking_parameters, tracking_step)
 
-# -- CollisionSupervisor (eqs. 21-26) -----------------------------------------------------------
+# -- CollisionSupervisor (eqs. 21-26, or the barrier filter) -----------------------------------
 #: number of neighbour slots, fixed at build time
-K = 2
+K = 4
+#: slots of the first table (value references kept); slots 3.. and the jerks were appended
+_K_FIRST = 2
 COMMAND = (("Ub_cmd", "N"), ("Mx_cmd", "N.m"), ("My_cmd", "N.m"), ("Mz_cmd", "N.m"))
 DESIRED = (("ad_x", "m/s2"), ("ad_y", "m/s2"), ("ad_z", "m/s2"),
            ("ad_dot_x", "m/s3"), ("ad_dot_y", "m/s3"), ("ad_dot_z", "m/s3"),
            ("ad_ddot_x", "m/s4"), ("ad_ddot_y", "m/s4"), ("ad_ddot_z", "m/s4"))
 NEIGHBOUR = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
              ("ax", "m/s2"), ("ay", "m/s2"), ("az", "m/s2"))
-# SupervisorOutput fields -> Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active
-_SUPERVISOR_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0)
+JERK = (("jx", "m/s3"), ("jy", "m/s3"), ("jz", "m/s3"))
+BARRIER = (("d_s", 1.2, "m", "barrier distance d_s: h = |p - p_j|^2 - d_s^2 (method 1)"),
+           ("cbf_k0", 1.0, "1/s2", "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (method 1)"),
+           ("cbf_k1", 2.0, "1/s", "barrier gain k1 of h'' + k1 h' + k0 h >= 0 (method 1)"),
+           ("cbf_a_max", 0.0, "m/s2", "bound on the length of the filter's correction, 0: none (method 1)"))
+# SupervisorOutput fields -> Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active, jx, jy, jz
+_SUPERVISOR_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0, 24, 25, 26)
+
+
+def _neighbour_inputs(k, names):
+    return [real_input(f"n{k}_{name}", unit, f"neighbour {k}: {name}") for name, unit in names]
+
+
+_SUPERVISOR_VARIABLES = (
+    *[real_input(name, unit) for name, unit in STATE + COMMAND + DESIRED],
+    *[v for k in range(1, _K_FIRST + 1) for v in _neighbour_inputs(k, NEIGHBOUR)],
+    boolean_parameter("enabled", True, "supervisor enabled"),
+    *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(1, _K_FIRST + 1)],
+    real_parameter("d_star", 1.5, "m", "activation distance d* (eq. 23)"),
+    real_parameter("k1", 2.5, "1/s2", "line-of-sight stiffness (eq. 23)"),
+    real_parameter("k2", 0.8, "1/s", "line-of-sight damping (eq. 23)"),
+    *attitude_gains(), *model_parameters(),
+    *[real_output(name, unit) for name, unit in (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m"))],
+    real_output("distance", "m", "distance to the nearest enabled neighbour (inf if none)"),
+    *[real_output(name, "m/s2", "commanded acceleration (a_d when inactive)")
+      for name in ("a_cmd_x", "a_cmd_y", "a_cmd_z")],
+    boolean_output("active", "evasion law in force"),
+    # appended after the first table, so that its value references stay valid
+    *[v for k in range(1, _K_FIRST + 1) for v in _neighbour_inputs(k, JERK)],
+    *[v for k in range(_K_FIRST + 1, K + 1) for v in _neighbour_inputs(k, NEIGHBOUR + JERK)],
+    *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(_K_FIRST + 1, K + 1)],
+    integer_parameter("method", 0, "0 the paper's rule (eqs. 21-25), 1 the barrier-function filter"),
+    *[real_parameter(*b) for b in BARRIER],
+    *[real_output(name, unit, "the plant's jerk under the applied command") for name, unit in JERK],
+)
+
+
+def _slot_of(causality: str) -> dict:
+    """Variable name -> its slot in ``u``, ``p`` or ``y`` (value-reference order per causality)."""
+    names = [v.name for v in _SUPERVISOR_VARIABLES if v.causality == causality]
+    return {name: k for k, name in enumerate(names)}
+
+
+_U, _P = _slot_of("input"), _slot_of("parameter")
+_STATE_U = itemgetter(*(_U[n] for n, _ in STATE))
+_COMMAND_U = itemgetter(*(_U[n] for n, _ in COMMAND))
+_DESIRED_U = itemgetter(*(_U[n] for n, _ in DESIRED))
+_NEIGHBOURS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in NEIGHBOUR)) for k in range(1, K + 1)]
+_JERKS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in JERK)) for k in range(1, K + 1)]
+_D_NAMES = matrix_names("D1") + matrix_names("D2")
 
 
 def supervisor_parameters(p):
-    """``d_star``, ``k1``, ``k2``, ``D1``, ``D2``, model, enabled, the K slot flags."""
-    q = 1 + K + 3
-    return (p[K + 1], p[K + 2], p[K + 3], tuple(p[q:q + _ND]), tuple(p[q + _ND:q + 2 * _ND]),
-            tuple(p[q + 2 * _ND:q + 2 * _ND + _NM]), p[0], tuple(p[1:1 + K]))
-
-
-_C, _A = _NS + len(COMMAND), _NS + len(COMMAND) + len(DESIRED)
-_NEIGHBOURS = [slice(_A + len(NEIGHBOUR) * k, _A + len(NEIGHBOUR) * (k + 1)) for k in range(K)]
+    """``d_star``, ``k1``, ``k2``, ``D1``, ``D2``, model, enabled, the K slot flags, method, barrier."""
+    P = _P
+    return (p[P["d_star"]], p[P["k1"]], p[P["k2"]], tuple(p[P[n]] for n in _D_NAMES[:9]),
+            tuple(p[P[n]] for n in _D_NAMES[9:]), tuple(p[P[n]] for n in MODEL_NAMES), p[P["enabled"]],
+            tuple(p[P[f"n{k}_enabled"]] for k in range(1, K + 1)), p[P["method"]],
+            BarrierParameters(*(p[P[b[0]]] for b in BARRIER)))
 
 
 def supervisor_step(t, u, q):
-    """Eqs. (21)-(26): ``u`` = state, command, ``a_d`` and derivatives, K neighbours."""
-    d_star, k1, k2, D1, D2, model, enabled, slot_enabled = q
+    """Eqs. (21)-(26) or the barrier filter: ``u`` = state, command, ``a_d`` and derivatives,
+    K neighbours with their jerks (in value-reference order)."""
+    d_star, k1, k2, D1, D2, model, enabled, slot_enabled, method, barrier = q
+    desired = _DESIRED_U(u)
     return _SUPERVISOR_PICK(supervisor_values(
-        u[0:_NS], u[_NS:_C], u[_C:_C + 3], u[_C + 3:_C + 6], u[_C + 6:_A], [u[s] for s in _NEIGHBOURS],
-        d_star, k1, k2, D1, D2, model, enabled, slot_enabled=slot_enabled))
+        _STATE_U(u), _COMMAND_U(u), desired[0:3], desired[3:6], desired[6:9],
+        [n(u) for n in _NEIGHBOURS_U], d_star, k1, k2, D1, D2, model, enabled,
+        [j(u) for j in _JERKS_U], slot_enabled, method, barrier))
 
 
 COLLISION_SUPERVISOR = Interface(
     "CollisionSupervisor",
-    "Collision supervisor of Arogeti & Ailon, eqs. (21)-(26), with %d neighbour slots" % K,
-    (*[real_input(name, unit) for name, unit in STATE + COMMAND + DESIRED],
-     *[real_input(f"n{k}_{name}", unit, f"neighbour {k}: {name}")
-       for k in range(1, K + 1) for name, unit in NEIGHBOUR],
-     boolean_parameter("enabled", True, "supervisor enabled"),
-     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(1, K + 1)],
-     real_parameter("d_star", 1.5, "m", "activation distance d* (eq. 23)"),
-     real_parameter("k1", 2.5, "1/s2", "line-of-sight stiffness (eq. 23)"),
-     real_parameter("k2", 0.8, "1/s", "line-of-sight damping (eq. 23)"),
-     *attitude_gains(), *model_parameters(),
-     *[real_output(name, unit) for name, unit in (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m"))],
-     real_output("distance", "m", "distance to the nearest enabled neighbour (inf if none)"),
-     *[real_output(name, "m/s2", "commanded acceleration (a_d when inactive)")
-       for name in ("a_cmd_x", "a_cmd_y", "a_cmd_z")],
-     # last, so that the Real outputs are one contiguous batch
-     boolean_output("active", "evasion law in force")),
+    "Collision supervisor of Arogeti & Ailon, eqs. (21)-(26), or a barrier-function safety filter "
+    "(method 1), with %d neighbour slots" % K,
+    _SUPERVISOR_VARIABLES,
     tuple(SUPERVISOR_RULES),
     supervisor_parameters, supervisor_step)
 

@@ -21,14 +21,18 @@ line-of-sight law (23) holds exactly, the others' hold up to the coupling of the
 Between two neighbours on opposite sides this pushes the quad towards the middle, away from the
 nearer.  A neighbour at ``s = 0`` (no direction) is skipped.
 
+``method = 1`` replaces eqs. (21)-(25) by the barrier-function filter of :mod:`.barrier` (every
+enabled neighbour takes part; active while one of its constraints binds); the realisation below
+is the same for both methods.
+
 Derivatives of ``a_cmd`` (hence ``ξ̇*``, ``ξ̈*``) are propagated exactly from what the inputs
 carry, in order: ``a_cmd`` -> ``Ub`` -> own acceleration (eq. 3 under this ``Ub``) -> ``d̈`` ->
 ``ȧ_cmd`` -> ``U̇b`` -> own jerk -> ``d⃛`` -> ``ä_cmd``.  What is approximated, and why:
 
-* the neighbours' jerk: the inputs carry each neighbour's position, velocity and acceleration,
-  not its jerk, so ``d⃛ = j_n - j`` uses ``j_n = 0`` unless the caller passes an estimate
-  (``neighbour_jerks``).  It enters only ``ä_cmd`` (hence ``ξ̈*``), through the line-of-sight
-  terms ``-k2 d̂·d⃛`` and the rotation of ``d̂``;
+* nothing about the neighbours: each supervisor publishes its plant's jerk under the command it
+  applies (``jx, jy, jz``) and receives each watched neighbour's (``neighbour_jerks``), so
+  ``d⃛ = j_n - j`` is exact, like the tracking controller's feedforward.  Without them
+  (``neighbour_jerks`` None) ``j_n = 0``; it enters only ``ä_cmd`` (hence ``ξ̈*``);
 * ``ȧ_d``, ``ä_d`` are the tracking controller's: it computes them with the plant following the
   *tracking* thrust, while under evasion the plant follows ``Ub*``; the difference is
   ``∂a_d/∂v (a* - a_track)`` (and its rate), which the supervisor cannot form without the
@@ -40,13 +44,18 @@ from __future__ import annotations
 from typing import NamedTuple, Sequence
 
 from .attitude import attitude_frame, attitude_torque
-from .backend import both, either, farthest_first, fmin, known_false, select, sqrt
+from .backend import both, choose, either, farthest_first, fmin, known_false, select, sqrt
+from .barrier import BarrierParameters, barrier_filter
 from .flatness import flatness_inverse_jet
+from .jets import Jet
 from .tracking import PAPER_D, Model
 
 
 class SupervisorOutput(NamedTuple):
-    """Result of :func:`supervisor_law` (with ``active`` False the command is the input one)."""
+    """Result of :func:`supervisor_law` (with ``active`` False the command is the input one).
+
+    ``jx, jy, jz``: the plant's jerk under the applied command (eq. 3 differentiated), so that
+    the neighbours' supervisors can form ``d⃛`` exactly."""
     active: bool
     distance: float
     Ub: float
@@ -71,6 +80,9 @@ class SupervisorOutput(NamedTuple):
     a_cmd_ddot_x: float
     a_cmd_ddot_y: float
     a_cmd_ddot_z: float
+    jx: float
+    jy: float
+    jz: float
 
 
 INF = float("inf")
@@ -93,8 +105,9 @@ def avoidance_acceleration(pos, vel, ad, neighbour, d_star: float, k1: float, k2
 def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
                    d_star: float = 1.5, k1: float = 2.5, k2: float = 0.8,
                    D1=PAPER_D, D2=PAPER_D, model=Model(), enabled: bool = True,
-                   neighbour_jerks: Sequence | None = None) -> SupervisorOutput:
-    """The collision supervisor (eqs. 21-26).
+                   neighbour_jerks: Sequence | None = None, method: int = 0,
+                   barrier: BarrierParameters = BarrierParameters()) -> SupervisorOutput:
+    """The collision supervisor (eqs. 21-26, or the barrier filter).
 
     Parameters
     ----------
@@ -111,34 +124,66 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
     enabled : bool
         False: never active (the distance is still reported).
     neighbour_jerks : optional sequence of 3-sequences
-        Estimates of the neighbours' jerks (default zero; see the module docstring).
+        The neighbours' jerks (their supervisors' ``jx, jy, jz``; default zero).
+    method : int
+        0 the paper's rule (eqs. 21-25), 1 the barrier filter (:mod:`.barrier`).
+    barrier : BarrierParameters
+        ``d_s``, gains and bound of the barrier filter.
 
     Returns
     -------
     SupervisorOutput
         ``active``, ``distance`` to the nearest neighbour (inf if none), the command for the plant,
         the commanded acceleration (``a_d`` when inactive) and, when active, the evasive attitude
-        ``ξ*`` with its derivatives and the derivatives of ``a_cmd`` (NaN when inactive).
+        ``ξ*`` with its derivatives and the derivatives of ``a_cmd`` (NaN when inactive); the
+        plant's jerk under the applied command.
     """
     return SupervisorOutput._make(supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star,
-                                                    k1, k2, D1, D2, model, enabled, neighbour_jerks))
+                                                    k1, k2, D1, D2, model, enabled, neighbour_jerks,
+                                                    method=method, barrier=barrier))
+
+
+def thrust_and_acceleration(a0, frame, model):
+    """``Ub`` of eq. (9) realising ``a0`` with the measured roll, and the plant's acceleration
+    under it (eq. 3); also ``Ū`` and ``g - a0_z`` for :func:`thrust_rate_and_jerk`."""
+    m, g = model[0], model[4]
+    cf, nx, ny, nz = frame[0], frame[12], frame[13], frame[14]
+    G = g - a0[2]
+    Nb = sqrt(a0[0] * a0[0] + G * G)
+    Ub = m * Nb / cf
+    kk = Ub / m
+    return Ub, (nx * kk, ny * kk, nz * kk + g), Nb, G
+
+
+def thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, rates, model):
+    """``U̇b`` for ``ȧ = a1`` and the plant's jerk ``R (-q, p, 0) Ub/m + n U̇b/m``."""
+    m = model[0]
+    cf, sf, ct, st = frame[0:4]
+    r1x, r1y, r1z, r2x, r2y, r2z, nx, ny, nz = frame[6:15]
+    p, q, r = rates
+    Nb1 = (a0[0] * a1[0] - G * a1[2]) / Nb
+    dphi = p + (q * sf + r * cf) * st / ct
+    Ub1 = m * (Nb1 + Nb * sf / cf * dphi) / cf
+    kk, kk1 = Ub / m, Ub1 / m
+    return ((-q * r1x + p * r2x) * kk + nx * kk1, (-q * r1y + p * r2y) * kk + ny * kk1,
+            (-q * r1z + p * r2z) * kk + nz * kk1)
 
 
 def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.5, k1=2.5, k2=0.8,
                       D1=PAPER_D, D2=PAPER_D, model=Model(), enabled=True, neighbour_jerks=None,
-                      slot_enabled=None) -> tuple:
+                      slot_enabled=None, method=0, barrier=BarrierParameters()) -> tuple:
     """:func:`supervisor_law` as a plain tuple in the field order of :class:`SupervisorOutput`.
 
     ``slot_enabled`` (one condition per entry of ``neighbours``, default all true) drops a
     neighbour slot from the distance and the law.  Memoryless: active exactly while an enabled
-    neighbour is closer than ``d_star`` (there is no on/off state to carry between steps).
-    Traceable (:mod:`.backend`): with symbols every slot is computed and the decisions (which
-    neighbours are close, their order, active or not) are selections.
+    neighbour is closer than ``d_star`` (method 0) or a barrier constraint binds (method 1);
+    there is no on/off state to carry between steps.  Traceable (:mod:`.backend`): with symbols
+    every slot and both methods are computed and the decisions (which neighbours are close,
+    their order, the active set, the method, active or not) are selections.
     """
     x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = state
-    # geometry of every enabled neighbour; the close ones (0 < s < d*) ordered farthest first
     dist = INF
-    entries = []
+    slots = []
     for i, nb in enumerate(neighbours):
         dx = nb[0] - x
         dy = nb[1] - y
@@ -146,25 +191,59 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
         s = sqrt(dx * dx + dy * dy + dz * dz)
         use = True if slot_enabled is None else slot_enabled[i]
         dist = select(use, fmin(dist, s), dist)
+        jerk = (0.0, 0.0, 0.0) if neighbour_jerks is None else tuple(neighbour_jerks[i])
+        slots.append((use, s, i, dx, dy, dz, nb, jerk))
+    frame = attitude_frame(phi, theta, psi)
+    rates = (p, q, r)
+    # the plant's jerk under the tracking command (a_cmd = a_d), published when inactive
+    Ub_t, _, Nb_t, G_t = thrust_and_acceleration(ad, frame, model)
+    jerk_t = thrust_rate_and_jerk(ad, ad_dot, Nb_t, G_t, Ub_t, frame, rates, model)
+    inactive = (False, dist, command[0], command[1], command[2], command[3],
+                ad[0], ad[1], ad[2], NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN,
+                NAN, NAN, NAN, NAN, NAN, NAN, *jerk_t)
+    if known_false(enabled):
+        return inactive
+    rule = choose(method, {0: _paper_rule, 1: _barrier_rule}, _unknown_method,
+                  state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, frame, model)
+    active = both(enabled, rule[0])
+    if known_false(active):
+        return inactive
+    a0, a1, a2, Ub, jerk = rule[1:4], rule[4:7], rule[7:10], rule[10], rule[11:14]
+    (_, _, _, _, _, _, phc, phc1, phc2, thc, thc1, thc2) = flatness_inverse_jet(a0, a1, a2, model[4])
+    Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
+                                 phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
+                                 D1, D2, model[1], model[2], model[3])
+    return select(active, (active, dist, Ub, Mx, My, Mz, *a0,
+                           phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
+                           *a1, *a2, *jerk), inactive)
+
+
+def _unknown_method(code):
+    raise ValueError(f"method = {code}: 0 (the paper's rule) or 1 (the barrier filter)")
+
+
+_NOT_ACTIVE = (False,) + (NAN,) * 13
+
+
+def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, frame, model):
+    """Eqs. (21)-(25), farthest neighbour first: ``(active, a, ȧ, ä, Ub, jerk)`` flattened.
+
+    ``a`` and its derivatives are propagated exactly, in order: ``a_cmd`` -> ``Ub`` -> own
+    acceleration -> ``d̈`` -> ``ȧ_cmd`` -> ``U̇b`` -> own jerk -> ``d⃛`` -> ``ä_cmd``.
+    """
+    vx, vy, vz = state[3:6]
+    entries = []
+    for use, s, i, dx, dy, dz, nb, jerk in slots:
         valid = both(use, both(s < d_star, s > 0.0))
         if known_false(valid):
             continue                             # floats: a far neighbour takes no further part
-        jerk = () if neighbour_jerks is None else tuple(neighbour_jerks[i])
         entries.append((valid, s, i, dx, dy, dz, *nb[3:9], *jerk))
     ordered = farthest_first(entries)
     close = False
     for entry in ordered:
         close = either(close, entry[0])
-    active = both(enabled, close)
-    inactive = (False, dist, command[0], command[1], command[2], command[3],
-                ad[0], ad[1], ad[2], NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN,
-                NAN, NAN, NAN, NAN, NAN, NAN)
-    if known_false(active):
-        return inactive
-    m, Jxx, Jyy, Jzz, g = model
-    (cf, sf, ct, st, cp, sp, r1x, r1y, r1z, r2x, r2y, r2z,
-     nx, ny, nz) = attitude_frame(phi, theta, psi)
-
+    if known_false(close):
+        return _NOT_ACTIVE
     # value level and first-order geometry (needs only positions and velocities); an entry that
     # is not close leaves a_cmd and its derivatives as they are
     geo = []
@@ -180,12 +259,8 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
         a0x = select(valid, a0x + kap * ux, a0x)
         a0y = select(valid, a0y + kap * uy, a0y)
         a0z = select(valid, a0z + kap * uz, a0z)
-    # Ub (9) for a_cmd, and the own acceleration under it
-    G = g - a0z
-    Nb = sqrt(a0x * a0x + G * G)
-    Ub = m * Nb / cf
-    kk = Ub / m
-    axo, ayo, azo = nx * kk, ny * kk, nz * kk + g
+    a0 = (a0x, a0y, a0z)
+    Ub, (axo, ayo, azo), Nb, G = thrust_and_acceleration(a0, frame, model)
     # first order
     a1x, a1y, a1z = ad_dot[0], ad_dot[1], ad_dot[2]
     geo1 = []
@@ -199,22 +274,13 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
         a1x = select(valid, a1x + (kap1 * ux + kap * u1x), a1x)
         a1y = select(valid, a1y + (kap1 * uy + kap * u1y), a1y)
         a1z = select(valid, a1z + (kap1 * uz + kap * u1z), a1z)
-    # U̇b and the own jerk
-    Nb1 = (a0x * a1x - G * a1z) / Nb
-    dphi = p + (q * sf + r * cf) * st / ct
-    Ub1 = m * (Nb1 + Nb * sf / cf * dphi) / cf
-    kk1 = Ub1 / m
-    jxo = (-q * r1x + p * r2x) * kk + nx * kk1
-    jyo = (-q * r1y + p * r2y) * kk + ny * kk1
-    jzo = (-q * r1z + p * r2z) * kk + nz * kk1
+    a1 = (a1x, a1y, a1z)
+    jxo, jyo, jzo = thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, state[9:12], model)
     # second order
     a2x, a2y, a2z = ad_ddot[0], ad_ddot[1], ad_ddot[2]
     for (valid, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, nax, nay, naz, jerk,
          apx, apy, apz, kap), (d2x, d2y, d2z, s2, ap1x, ap1y, ap1z, kap1) in zip(geo, geo1):
-        if jerk:
-            d3x, d3y, d3z = jerk[0] - jxo, jerk[1] - jyo, jerk[2] - jzo
-        else:
-            d3x, d3y, d3z = -jxo, -jyo, -jzo     # neighbour jerk not among the inputs: taken as 0
+        d3x, d3y, d3z = jerk[0] - jxo, jerk[1] - jyo, jerk[2] - jzo
         s3 = (3.0 * (ddx * d2x + ddy * d2y + ddz * d2z) + s * (ux * d3x + uy * d3y + uz * d3z)
               - 3.0 * s1 * s2) / s
         u2x = (d2x - 2.0 * u1x * s1 - ux * s2) / s
@@ -226,11 +292,39 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
         a2x = select(valid, a2x + (kap2 * ux + 2.0 * kap1 * u1x + kap * u2x), a2x)
         a2y = select(valid, a2y + (kap2 * uy + 2.0 * kap1 * u1y + kap * u2y), a2y)
         a2z = select(valid, a2z + (kap2 * uz + 2.0 * kap1 * u1z + kap * u2z), a2z)
-    (_, _, _, _, _, _, phc, phc1, phc2, thc, thc1, thc2) = flatness_inverse_jet(
-        (a0x, a0y, a0z), (a1x, a1y, a1z), (a2x, a2y, a2z), g)
-    Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
-                                 phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
-                                 D1, D2, Jxx, Jyy, Jzz)
-    return select(active, (active, dist, Ub, Mx, My, Mz, a0x, a0y, a0z,
-                           phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
-                           a1x, a1y, a1z, a2x, a2y, a2z), inactive)
+    return (close, *a0, *a1, a2x, a2y, a2z, Ub, jxo, jyo, jzo)
+
+
+def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, frame, model):
+    """The barrier filter of :mod:`.barrier` with its two derivatives: ``(active, a, ȧ, ä, Ub, jerk)``.
+
+    Three calls in order, as for the paper's rule: on values (``a``, hence ``Ub`` and the own
+    acceleration, hence ``d̈``), on jets carrying ``ḋ, d̈`` and ``ȧ_d`` (``ȧ``, hence ``U̇b`` and the
+    own jerk, hence ``d⃛``), on jets carrying ``d⃛`` and ``ä_d`` (``ä``).
+    """
+    vel = state[3:6]
+    d, e, valid, neighbour_acc, neighbour_jerk = [], [], [], [], []
+    for use, s, i, dx, dy, dz, nb, jerk in slots:
+        ok = both(use, s > 0.0)
+        if known_false(ok):
+            continue
+        d.append((-dx, -dy, -dz))
+        e.append((vel[0] - nb[3], vel[1] - nb[4], vel[2] - nb[5]))
+        valid.append(ok)
+        neighbour_acc.append(nb[6:9])
+        neighbour_jerk.append(jerk)
+    a0, active, decision = barrier_filter(d, e, ad, valid, barrier)
+    if known_false(active):
+        return _NOT_ACTIVE
+    Ub, acc, Nb, G = thrust_and_acceleration(a0, frame, model)
+    d2 = [tuple(acc[c] - na[c] for c in range(3)) for na in neighbour_acc]
+    jd = [tuple(Jet(dk[c], ek[c], d2k[c]) for c in range(3)) for dk, ek, d2k in zip(d, e, d2)]
+    je = [tuple(Jet(ek[c], d2k[c]) for c in range(3)) for ek, d2k in zip(e, d2)]
+    a1 = tuple(c.d1 for c in barrier_filter(jd, je, tuple(Jet(ad[c], ad_dot[c]) for c in range(3)),
+                                            valid, barrier, decision)[0])
+    jerk = thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, state[9:12], model)
+    je = [tuple(Jet(ek[c], d2k[c], jerk[c] - nj[c]) for c in range(3))
+          for ek, d2k, nj in zip(e, d2, neighbour_jerk)]
+    jad = tuple(Jet(ad[c], ad_dot[c], ad_ddot[c]) for c in range(3))
+    a2 = tuple(c.d2 for c in barrier_filter(jd, je, jad, valid, barrier, decision)[0])
+    return (active, *a0, *a1, *a2, Ub, *jerk)
