@@ -17,8 +17,10 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-#: Neighbour slots of the collision supervisor FMU (``n1_*``, ``n2_*``).
-SUPERVISOR_NEIGHBOUR_SLOTS = 2
+from quadfmi.laws.interfaces import K as SUPERVISOR_SLOTS
+
+#: Neighbour slots of the collision supervisor FMU (``n1_*`` ... ``n4_*``): the interface table's K.
+SUPERVISOR_NEIGHBOUR_SLOTS = SUPERVISOR_SLOTS
 
 #: The paper's model parameters, section V (MKS units).
 PAPER_MODEL = {"m": 1.0, "Jxx": 0.125 / 4, "Jyy": 0.125 / 4, "Jzz": 0.250 / 4, "g": 9.81}
@@ -44,6 +46,10 @@ PAPER_CIRCLE = {
 #: The paper's collision avoidance parameters, eq. (23) and section V.
 PAPER_SUPERVISOR = {"d_star": 1.5, "k1": 2.5, "k2": 0.8}
 
+#: The barrier filter's parameters (method 1): d_s below every slot distance of the formations
+#: here (1.414 m in the arrowhead), so the filter does not hold a formed formation apart.
+BARRIER_SUPERVISOR = {"d_s": 1.2, "cbf_k0": 1.0, "cbf_k1": 2.0, "cbf_a_max": 0.0}
+
 
 @dataclass(frozen=True)
 class Quad:
@@ -59,7 +65,10 @@ class Quad:
     initial_position : (float, float, float)
         Initial ``(x, y, z)`` in NED; all other initial states are zero.
     watches : tuple of str
-        Names of earlier quads that this quad's supervisor evades, at most
+        Names of earlier quads that this quad's supervisor evades under the paper's rule.
+    barrier_watches : tuple of str
+        Further quads (any, the leader included) that the barrier filter also watches; the
+        neighbour slots are ``watches + barrier_watches``, at most
         :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
     """
 
@@ -67,15 +76,27 @@ class Quad:
     offset: tuple[float, float]
     initial_position: tuple[float, float, float]
     watches: tuple[str, ...] = ()
+    barrier_watches: tuple[str, ...] = ()
+
+    @property
+    def neighbours(self) -> tuple[str, ...]:
+        """The quads wired into the supervisor's neighbour slots, slot 1 first."""
+        return self.watches + self.barrier_watches
 
 
 @dataclass(frozen=True)
 class ParameterSet:
-    """A named parameter set: whether the supervisors act, and their constants."""
+    """A named parameter set: whether the supervisors act, their method and constants.
+
+    ``method`` 0 (the paper's rule) uses the slots of ``Quad.watches``; 1 (the barrier filter)
+    every wired slot, with the constants ``barrier``.
+    """
 
     name: str
     supervisor_enabled: bool
     supervisor: dict[str, float] = field(default_factory=lambda: dict(PAPER_SUPERVISOR))
+    method: int = 0
+    barrier: dict[str, float] = field(default_factory=lambda: dict(BARRIER_SUPERVISOR))
 
 
 @dataclass(frozen=True)
@@ -97,10 +118,15 @@ class Formation:
         for quad in self.quads:
             if quad.name in seen:
                 raise ValueError(f"formation {self.name}: quad name {quad.name!r} used twice")
-            if len(quad.watches) > SUPERVISOR_NEIGHBOUR_SLOTS:
+            if len(quad.neighbours) > SUPERVISOR_NEIGHBOUR_SLOTS:
                 raise ValueError(
-                    f"formation {self.name}: quad {quad.name} watches {len(quad.watches)} neighbours, "
+                    f"formation {self.name}: quad {quad.name} watches {len(quad.neighbours)} neighbours, "
                     f"the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} slots")
+            names = [q.name for q in self.quads]
+            for other in quad.barrier_watches:
+                if other not in names or other == quad.name or other in quad.watches:
+                    raise ValueError(f"formation {self.name}: quad {quad.name} barrier-watches {other!r}, "
+                                     "which is not another quad of the formation or is watched already")
             for other in quad.watches:
                 if other not in seen:
                     raise ValueError(
@@ -114,19 +140,24 @@ PAPER_EXAMPLES = (
     ParameterSet("example2", supervisor_enabled=True),
 )
 
+#: The paper's examples and the barrier filter on every wired slot (the same gains and start).
+WITH_BARRIER = PAPER_EXAMPLES + (ParameterSet("cbf", supervisor_enabled=True, method=1),)
+
 #: The paper's three-quad arrowhead, Fig. 1 and section V (Examples 1 and 2). As in the paper,
-#: follower 2 evades follower 1 and nobody watches the leader: the leader-follower slot distance
+#: follower 2 evades follower 1 and, under the paper's rule, nobody watches the leader (the
+#: barrier filter, set ``cbf``, watches every pair, reciprocally): the leader-follower slot distance
 #: is sqrt(2) = 1.414 m < d* = 1.5 m, so a supervisor watching the leader would stay engaged in
 #: the formation itself and never let it close (measured: follower 2's error stays ~2 m).
 ARROWHEAD = Formation(
     name="arrowhead",
     description="Arogeti & Ailon, section V: three quads in an arrowhead on a 10 m circle",
     quads=(
-        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
-        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0)),
-        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1",)),
+        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0), barrier_watches=("follower1", "follower2")),
+        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0), barrier_watches=("leader", "follower2")),
+        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1",),
+             barrier_watches=("leader",)),
     ),
-    parameter_sets=PAPER_EXAMPLES,
+    parameter_sets=WITH_BARRIER,
 )
 
 #: Six quads in a horizontal plane as in the paper's Fig. 3 (the paper gives no numbers for it).

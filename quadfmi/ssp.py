@@ -50,6 +50,8 @@ REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in
 COMMAND = ("Ub", "Mx", "My", "Mz")
 DESIRED_ACCELERATION = tuple(f"ad{order}_{axis}" for order in ("", "_dot", "_ddot") for axis in "xyz")
 NEIGHBOUR = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
+#: the supervisor's jerk outputs, wired into the neighbour-jerk inputs of whoever watches it
+JERK = ("jx", "jy", "jz")
 
 #: Outputs that no other component reads but that are declared as connectors so that every tool
 #: shows them: the plant's acceleration, the desired attitude, the path heading and the
@@ -57,7 +59,7 @@ NEIGHBOUR = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
 MONITORED = {
     "reference": ("eta",),
     "controller": ("phi_d", "theta_d", "psi_d"),
-    "supervisor": ("active", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z"),
+    "supervisor": ("active", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z") + JERK,
     "plant": ("ax", "ay", "az"),
 }
 BOOLEAN_CONNECTORS = {"active"}
@@ -78,8 +80,11 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
         connections += [(ctrl, v, sup, f"{v}_cmd") for v in COMMAND]
         connections += [(ctrl, v, sup, v) for v in DESIRED_ACCELERATION]
         connections += [(sup, v, plant, v) for v in COMMAND]
-        for slot, other in enumerate(quad.watches, start=1):
+        for slot, other in enumerate(quad.neighbours, start=1):
             connections += [(component_name(other, "plant"), v, sup, f"n{slot}_{v}") for v in NEIGHBOUR]
+            connections += [(component_name(other, "supervisor"), v, sup, f"n{slot}_{v}") for v in JERK]
+            connections += [(component_name(other, "controller"), v, sup, f"n{slot}_{v}")
+                            for v in DESIRED_ACCELERATION]
     return connections
 
 
@@ -91,10 +96,11 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         return {**formation.tracking_gains, **formation.model}
     if role == "supervisor":
         gains = {k: v for k, v in formation.tracking_gains.items() if k.startswith(("D1_", "D2_"))}
-        slots = {f"n{slot}_enabled": slot <= len(quad.watches)
-                 for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
+        used = len(quad.watches) if parameter_set.method == 0 else len(quad.neighbours)
+        slots = {f"n{slot}_enabled": slot <= used for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
+        barrier = parameter_set.barrier if parameter_set.method == 1 else {}
         return {"enabled": parameter_set.supervisor_enabled, **slots, **parameter_set.supervisor,
-                **gains, **formation.model}
+                **gains, **formation.model, "method": parameter_set.method, **barrier}
     if role == "plant":
         initial = dict.fromkeys((f"{v}0" for v in STATE), 0.0)
         initial.update(zip(("x0", "y0", "z0"), quad.initial_position))

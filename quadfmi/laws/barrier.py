@@ -5,10 +5,18 @@ velocity ``e = ḋ``) the barrier on the distance ``h = ‖d‖² - d_s²`` must
 (exponential) condition ``ḧ + k1 ḣ + k0 h >= 0`` (Nguyen & Sreenath's exponential CBF; with
 ``k1² >= 4 k0`` its poles are real and negative, so ``h`` stays positive from a safe start).
 With ``ḣ = 2 dᵀe`` and ``ḧ = 2 eᵀe + 2 dᵀ(a - a_j)`` this is a half-space on the relative
-acceleration; shared between the two quads (reciprocal, Wang, Ames & Egerstedt, IEEE T-RO 2017)
-each takes half of it on its own commanded acceleration ``a``::
+acceleration, ``dᵀ(a - a_j) >= B = -eᵀe - (k1 ḣ + k0 h)/2``.  Shared between the two quads
+(reciprocal, after Wang, Ames & Egerstedt, IEEE T-RO 2017), each corrects its own commanded
+acceleration by half of the deficit of that condition at the nominal accelerations, its own
+tracking law's ``a_d`` and the neighbour's ``a_d,j`` (an input, with its two derivatives)::
 
-    dᵀ a >= b,   b = -eᵀe/2 - (2 k1 dᵀe + k0 (dᵀd - d_s²))/4
+    dᵀ (a - a_d) >= (B - dᵀ(a_d - a_d,j))/2,   i.e.   dᵀ a >= b = (B + dᵀ(a_d + a_d,j))/2
+
+so that the two corrections together cover the whole deficit.  Splitting around the nominal
+accelerations rather than around zero keeps a formation that turns together (a common
+acceleration, ``dᵀ(a_d - a_d,j) = -eᵀe`` for a rigid motion) free of corrections; splitting
+around the neighbour's *measured* acceleration instead would count its correction twice (the
+two would then cover only 2/3 of the deficit).
 
 The filtered acceleration is the one closest to the tracking law's ``a_d`` under all the
 half-spaces, ``min ‖a - a_d‖²`` (a quadratic programme), solved exactly by enumerating the active
@@ -53,10 +61,12 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def half_space(d, e, barrier: BarrierParameters):
-    """``b`` of ``dᵀ a >= b`` for one neighbour (jets or numbers ``d``, ``e``: 3-tuples)."""
+def half_space(d, e, ad, an, barrier: BarrierParameters):
+    """``b`` of ``dᵀ a >= b`` for one neighbour (jets or numbers; 3-tuples ``d``, ``e``, own
+    ``a_d``, the neighbour's nominal acceleration ``an``)."""
     h = _dot(d, d) - barrier.d_s * barrier.d_s
-    return -_dot(e, e) * 0.5 - (_dot(d, e) * (2.0 * barrier.k1) + h * barrier.k0) * 0.25
+    B = -_dot(e, e) - (_dot(d, e) * (2.0 * barrier.k1) + h * barrier.k0) * 0.5
+    return (B + _dot(d, (ad[0] + an[0], ad[1] + an[1], ad[2] + an[2]))) * 0.5
 
 
 def _solve(S, c, r, ad):
@@ -153,13 +163,14 @@ def nearest_slot(c, valid):
     return flags
 
 
-def barrier_filter(d, e, ad, valid, barrier: BarrierParameters, decision=None):
+def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, decision=None):
     """The filtered acceleration, whether a constraint is active, and the decision taken.
 
     Parameters
     ----------
-    d, e : sequences of 3-tuples
-        Per neighbour slot, ``p - p_j`` and ``v - v_j`` (numbers, symbols or :class:`.jets.Jet`).
+    d, e, an : sequences of 3-tuples
+        Per neighbour slot, ``p - p_j``, ``v - v_j`` and the neighbour's nominal acceleration
+        ``a_d,j`` (numbers, symbols or :class:`.jets.Jet`).
     ad : 3-tuple
         The tracking law's desired acceleration ``a_d``.
     valid : sequence of conditions
@@ -175,7 +186,7 @@ def barrier_filter(d, e, ad, valid, barrier: BarrierParameters, decision=None):
         ``a`` is ``a_d`` itself (the same objects) when no constraint is active.
     """
     n = len(d)
-    b = [half_space(d[k], e[k], barrier) for k in range(n)]
+    b = [half_space(d[k], e[k], ad, an[k], barrier) for k in range(n)]
     if decision is None:
         cv = [tuple(value(x) for x in dk) for dk in d]
         sets, found = choose_active_set(cv, [value(x) for x in b], tuple(value(x) for x in ad), valid)

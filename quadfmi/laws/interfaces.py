@@ -206,6 +206,8 @@ DESIRED = (("ad_x", "m/s2"), ("ad_y", "m/s2"), ("ad_z", "m/s2"),
 NEIGHBOUR = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
              ("ax", "m/s2"), ("ay", "m/s2"), ("az", "m/s2"))
 JERK = (("jx", "m/s3"), ("jy", "m/s3"), ("jz", "m/s3"))
+#: a neighbour's nominal acceleration (its tracking controller's a_d and derivatives), method 1
+NOMINAL = DESIRED
 BARRIER = (("d_s", 1.2, "m", "barrier distance d_s: h = |p - p_j|^2 - d_s^2 (method 1)"),
            ("cbf_k0", 1.0, "1/s2", "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (method 1)"),
            ("cbf_k1", 2.0, "1/s", "barrier gain k1 of h'' + k1 h' + k0 h >= 0 (method 1)"),
@@ -233,8 +235,8 @@ _SUPERVISOR_VARIABLES = (
       for name in ("a_cmd_x", "a_cmd_y", "a_cmd_z")],
     boolean_output("active", "evasion law in force"),
     # appended after the first table, so that its value references stay valid
-    *[v for k in range(1, _K_FIRST + 1) for v in _neighbour_inputs(k, JERK)],
-    *[v for k in range(_K_FIRST + 1, K + 1) for v in _neighbour_inputs(k, NEIGHBOUR + JERK)],
+    *[v for k in range(1, _K_FIRST + 1) for v in _neighbour_inputs(k, JERK + NOMINAL)],
+    *[v for k in range(_K_FIRST + 1, K + 1) for v in _neighbour_inputs(k, NEIGHBOUR + JERK + NOMINAL)],
     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(_K_FIRST + 1, K + 1)],
     integer_parameter("method", 0, "0 the paper's rule (eqs. 21-25), 1 the barrier-function filter"),
     *[real_parameter(*b) for b in BARRIER],
@@ -254,6 +256,7 @@ _COMMAND_U = itemgetter(*(_U[n] for n, _ in COMMAND))
 _DESIRED_U = itemgetter(*(_U[n] for n, _ in DESIRED))
 _NEIGHBOURS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in NEIGHBOUR)) for k in range(1, K + 1)]
 _JERKS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in JERK)) for k in range(1, K + 1)]
+_NOMINAL_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in NOMINAL)) for k in range(1, K + 1)]
 _D_NAMES = matrix_names("D1") + matrix_names("D2")
 
 
@@ -268,13 +271,13 @@ def supervisor_parameters(p):
 
 def supervisor_step(t, u, q):
     """Eqs. (21)-(26) or the barrier filter: ``u`` = state, command, ``a_d`` and derivatives,
-    K neighbours with their jerks (in value-reference order)."""
+    K neighbours with their jerks and nominal accelerations (in value-reference order)."""
     d_star, k1, k2, D1, D2, model, enabled, slot_enabled, method, barrier = q
     desired = _DESIRED_U(u)
     return _SUPERVISOR_PICK(supervisor_values(
         _STATE_U(u), _COMMAND_U(u), desired[0:3], desired[3:6], desired[6:9],
         [n(u) for n in _NEIGHBOURS_U], d_star, k1, k2, D1, D2, model, enabled,
-        [j(u) for j in _JERKS_U], slot_enabled, method, barrier))
+        [j(u) for j in _JERKS_U], slot_enabled, method, barrier, [n(u) for n in _NOMINAL_U]))
 
 
 COLLISION_SUPERVISOR = Interface(
