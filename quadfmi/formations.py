@@ -163,22 +163,26 @@ ARROWHEAD = Formation(
 #: Six quads in a horizontal plane as in the paper's Fig. 3 (the paper gives no numbers for it).
 #: Slots are 2 m apart in three ranks, so every slot distance (>= 2.83 m) exceeds d* = 1.5 m and
 #: the supervisors can rest once the formation has formed; initial positions are scattered
-#: around the circle's start so that paths cross.
+#: around the circle's start so that paths cross.  The barrier filter (set ``cbf``) watches every
+#: pair of slots at most 4 m apart, reciprocally, except leader-follower4 (follower 4 would need
+#: five slots; the leader is the farthest of them).
 SIX_QUAD = Formation(
     name="sixquad",
     description="Arogeti & Ailon, Fig. 3: six quads in three ranks on a 10 m circle",
     quads=(
-        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
-        Quad("follower1", (-2.0, 2.0), (12.0, 2.0, -5.0), watches=("leader",)),
-        Quad("follower2", (-2.0, -2.0), (8.0, -1.0, -5.0), watches=("follower1", "leader")),
-        Quad("follower3", (-4.0, 4.0), (6.0, 3.0, -5.0), watches=("follower1",)),
-        Quad("follower4", (-4.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2")),
+        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0), barrier_watches=("follower1", "follower2")),
+        Quad("follower1", (-2.0, 2.0), (12.0, 2.0, -5.0), watches=("leader",),
+             barrier_watches=("follower2", "follower3", "follower4")),
+        Quad("follower2", (-2.0, -2.0), (8.0, -1.0, -5.0), watches=("follower1", "leader"),
+             barrier_watches=("follower4", "follower5")),
+        Quad("follower3", (-4.0, 4.0), (6.0, 3.0, -5.0), watches=("follower1",), barrier_watches=("follower4",)),
+        Quad("follower4", (-4.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2"),
+             barrier_watches=("follower3", "follower5")),
         Quad("follower5", (-4.0, -4.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4")),
     ),
-    parameter_sets=PAPER_EXAMPLES,
+    parameter_sets=WITH_BARRIER,
 )
 
-FORMATIONS = (ARROWHEAD, SIX_QUAD)
 
 
 #: Slot layouts of :func:`generate_formation`.
@@ -212,7 +216,8 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
 
 def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0, watch: int = 2,
                        start: str = "mirrored", name: str | None = None,
-                       path: dict | None = None) -> Formation:
+                       path: dict | None = None, barrier_watch: int = 0,
+                       description: str | None = None) -> Formation:
     """A formation of any size following the paper's leader path (or ``path``).
 
     Parameters
@@ -225,14 +230,22 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         Each follower's supervisor watches the ``watch`` nearest slots among the quads listed
         before it (the paper's rule: the higher index manoeuvres), at most
         :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
-    start : {"mirrored", "slots"}
+    start : {"mirrored", "slots", "swapped"}
         Initial positions: ``slots`` puts every quad on its slot at ``t = 0`` (the formation has
         formed); ``mirrored`` reflects every follower's slot through the leader's (ahead of it
-        instead of behind), so that the followers cross the formation to reach their slots.
+        instead of behind), so that the followers cross the formation to reach their slots;
+        ``swapped`` reflects every slot across the formation's centre line (``gamma`` about its
+        mean), so that the quads left and right of it swap sides head on.
     name : str, optional
         Formation name (default ``<layout><n_quads>``).
     path : dict, optional
         Leader-path parameters of the reference FMU (default: the paper's circle).
+    barrier_watch : int
+        When > 0, every supervisor's slots are filled up to this many with the nearest further
+        slots among all quads (the leader included; at most :data:`SUPERVISOR_NEIGHBOUR_SLOTS`),
+        and the set ``cbf`` (the barrier filter on all of them) is added.
+    description : str, optional
+        The system's description (default: what the arguments say).
 
     Returns
     -------
@@ -240,26 +253,35 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         With the parameter sets ``example1`` (supervisors off) and ``example2`` (on, the paper's
         d*, k1, k2).
     """
-    if not 0 <= watch <= SUPERVISOR_NEIGHBOUR_SLOTS:
-        raise ValueError(f"watch = {watch}: the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} neighbour slots")
-    if start not in ("mirrored", "slots"):
-        raise ValueError(f"unknown start {start!r} (mirrored or slots)")
+    for what, count in (("watch", watch), ("barrier_watch", barrier_watch)):
+        if not 0 <= count <= SUPERVISOR_NEIGHBOUR_SLOTS:
+            raise ValueError(f"{what} = {count}: the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} neighbour slots")
+    if start not in ("mirrored", "slots", "swapped"):
+        raise ValueError(f"unknown start {start!r} (mirrored, slots or swapped)")
     path = dict(PAPER_CIRCLE if path is None else path)
     offsets = slot_offsets(n_quads, layout, spacing)
     leader_start, heading = _path_start(path)
     c, s = math.cos(heading), math.sin(heading)
     sign = -1.0 if start == "mirrored" else 1.0
+    centre = sum(gamma for _, gamma in offsets) / n_quads
     quads = []
     for i, (xi, gamma) in enumerate(offsets):
-        dx, dy = sign * xi, sign * gamma
+        dx, dy = sign * xi, (2.0 * centre - gamma if start == "swapped" else sign * gamma)
         position = (leader_start[0] + c * dx - s * dy, leader_start[1] + s * dx + c * dy, path["altitude"])
-        earlier = sorted(range(i), key=lambda j: (math.dist(offsets[i], offsets[j]), j))[:watch]
-        quads.append(Quad("leader" if i == 0 else f"follower{i}", (xi, gamma), position,
-                          watches=tuple("leader" if j == 0 else f"follower{j}" for j in earlier)))
-    return Formation(name=name or f"{layout}{n_quads}",
-                     description=f"{n_quads} quads in a {layout} {spacing:g} m apart, {start} start, "
-                                 f"each supervisor watching its {watch} nearest earlier slots",
-                     quads=tuple(quads), parameter_sets=PAPER_EXAMPLES, path=path)
+        nearest = sorted((j for j in range(n_quads) if j != i),
+                         key=lambda j: (math.dist(offsets[i], offsets[j]), j))
+        earlier = [j for j in nearest if j < i][:watch]
+        further = [j for j in nearest if j not in earlier][:max(barrier_watch - len(earlier), 0)]
+        quad_name = lambda j: "leader" if j == 0 else f"follower{j}"
+        quads.append(Quad(quad_name(i), (xi, gamma), position, watches=tuple(map(quad_name, earlier)),
+                          barrier_watches=tuple(map(quad_name, further))))
+    text = (f"{n_quads} quads in a {layout} {spacing:g} m apart, {start} start, each supervisor "
+            f"watching its {watch} nearest earlier slots")
+    if barrier_watch:
+        text += f" (the barrier filter: its {barrier_watch} nearest slots)"
+    return Formation(name=name or f"{layout}{n_quads}", description=description or text,
+                     quads=tuple(quads), parameter_sets=WITH_BARRIER if barrier_watch else PAPER_EXAMPLES,
+                     path=path)
 
 
 def _path_start(path: dict) -> tuple[tuple[float, float], float]:
@@ -269,6 +291,18 @@ def _path_start(path: dict) -> tuple[tuple[float, float], float]:
     names = PathParameters.__slots__
     reference = slot_reference(PathParameters(**{k: path[k] for k in names if k in path}), 0.0)
     return (reference[0], reference[1]), reference[15]
+
+
+#: The crossing scenario: four quads in a 2 m square on a straight line at 1 m/s, starting with
+#: left and right swapped, so that two pairs meet head on (measured without supervision: both
+#: within 0.01 m at t = 3 s).  Sets example1, example2 and cbf (every quad watches the three others).
+CROSSING = generate_formation(
+    4, "grid", 2.0, watch=2, start="swapped", barrier_watch=3, name="crossing",
+    path={"path": 1, "start_x": 0.0, "start_y": 0.0, "speed_x": 1.0, "speed_y": 0.0, "altitude": -5.0},
+    description="Four quads in a 2 m square on a straight line, left and right swapped at the start: "
+                "two pairs meet head on")
+
+FORMATIONS = (ARROWHEAD, SIX_QUAD, CROSSING)
 
 
 def main() -> None:
