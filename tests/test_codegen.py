@@ -280,9 +280,12 @@ def supervisor_case(rnd, case):
     u = state + command + desired + [v for nb in nbs for v in nb]
     # the slots and parameters appended to the first table: jerks, far slots 3.. (disabled or
     # not), the paper's rule
-    u += [rnd.uniform(-3, 3) for _ in range(6)]
+    for k in range(2):                                          # jerk, nominal a_d and derivatives
+        u += [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)]
     for k in range(2, K):
-        u += neighbour_at(rnd, state, [rnd.gauss(0, 1) for _ in range(3)], far()) + [rnd.uniform(-3, 3) for _ in range(3)]
+        u += (neighbour_at(rnd, state, [rnd.gauss(0, 1) for _ in range(3)], far())
+              + [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)])
+    assert len(u) == len(interface_of("CollisionSupervisor").of("input"))
     p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
     return u, p, active
 
@@ -509,3 +512,76 @@ def test_generation_is_deterministic(generated, tmp_path):
     again = generate_controller_sources("CollisionSupervisor", tmp_path)
     for key, path in again.items():
         assert path.read_text() == generated["CollisionSupervisor"][key].read_text(), key
+
+
+# -- the barrier filter (method 1): every active set -----------------------------------------------
+
+def barrier_case(rnd, bound):
+    """A random method-1 case: four neighbours, each either approaching fast inside a few d_s or far."""
+    u, p, _ = supervisor_case(rnd, "inactive")
+    names_u = [v.name for v in interface_of("CollisionSupervisor").of("input")]
+    names_p = [v.name for v in interface_of("CollisionSupervisor").of("parameter")]
+    U, P = {n: k for k, n in enumerate(names_u)}, {n: k for k, n in enumerate(names_p)}
+    d_s = rnd.uniform(0.8, 1.5)
+    state = u[:12]
+    for k in range(1, K + 1):
+        direction = [rnd.gauss(0, 1) for _ in range(3)]
+        if rnd.random() < 0.3:
+            direction[2] *= 0.1 if rnd.random() < 0.5 else 1.0
+        n = math.sqrt(sum(c * c for c in direction))
+        close = rnd.random() < 0.6
+        dist = rnd.uniform(1.05 * d_s, 2.5 * d_s) if close else rnd.uniform(4 * d_s, 8 * d_s)
+        speed = rnd.uniform(0.5, 3.0) if close else 0.0
+        for c, axis in enumerate("xyz"):
+            u[U[f"n{k}_{axis}"]] = state[c] + dist * direction[c] / n
+            u[U[f"n{k}_v{axis}"]] = state[3 + c] - speed * direction[c] / n + rnd.uniform(-0.3, 0.3)
+        p[P[f"n{k}_enabled"]] = rnd.random() < 0.9
+    p[P["method"]], p[P["d_s"]] = 1, d_s
+    p[P["cbf_k0"]] = rnd.uniform(0.3, 3.0)
+    p[P["cbf_k1"]] = 2 * math.sqrt(p[P["cbf_k0"]]) * rnd.uniform(1.0, 2.0)
+    p[P["cbf_a_max"]] = rnd.uniform(0.5, 3.0) if bound else 0.0
+    return u, p
+
+
+def barrier_decision(interface, u, p):
+    """The active set the Python law takes (``"none"`` if infeasible), from the value level."""
+    from quadfmi.laws.barrier import choose_active_set, half_space
+    q = interface.prepare(tuple(p))
+    P = {v.name: k for k, v in enumerate(interface.of("parameter"))}
+    U = {v.name: k for k, v in enumerate(interface.of("input"))}
+    own = u[:6]
+    ad = tuple(u[U[f"ad_{a}"]] for a in "xyz")
+    c, b, valid = [], [], []
+    for k in range(1, K + 1):
+        d = tuple(own[i] - u[U[f"n{k}_{a}"]] for i, a in enumerate("xyz"))
+        e = tuple(own[3 + i] - u[U[f"n{k}_v{a}"]] for i, a in enumerate("xyz"))
+        an = tuple(u[U[f"n{k}_ad_{a}"]] for a in "xyz")
+        use = bool(p[P[f"n{k}_enabled"]])
+        if use:
+            c.append(d)
+            b.append(half_space(d, e, ad, an, q[-1]))
+            valid.append(True)
+    sets, found = choose_active_set(c, b, ad, valid)
+    return sets[0][0] if found else "none"
+
+
+def test_barrier_law_step_in_every_active_set(compiled):
+    """C against Python for the barrier filter, counted per active set (sizes 0-3, the
+    infeasible case) and with the acceleration bound: every branch many times."""
+    law = compiled["CollisionSupervisor"]
+    rnd = random.Random(21)
+    counts = {}
+    for n in range(6000):
+        u, p = barrier_case(rnd, bound=n % 4 == 3)
+        c = law.step([0.0], u, p)
+        py = python_step(law.interface, 0.0, u, p)
+        decision = barrier_decision(law.interface, u, p)
+        size = "none" if decision == "none" else len(decision)
+        counts[size] = counts.get(size, 0) + 1
+        assert c[8] == float(py[8]) and py[8] == (decision != ()), decision
+        if py[8]:
+            assert_agrees(c, py, (decision, u, p))
+        else:
+            assert bits(c[:4]) == bits(u[12:16])
+    assert min(counts.get(k, 0) for k in (0, 1, 2, 3)) >= 100, counts
+    assert counts.get("none", 0) >= 10, counts

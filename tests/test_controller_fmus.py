@@ -23,6 +23,8 @@ DMAT = [f"{D}_{i}{j}" for D in ("D1", "D2") for i in (1, 2, 3) for j in (1, 2, 3
 MODEL = ["m", "Jxx", "Jyy", "Jzz", "g"]
 NB = [f"n{k}_{v}" for k in (1, 2) for v in ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")]
 
+JERK = ["jx", "jy", "jz"]
+NEIGHBOUR = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az"]
 EXPECTED = {
     "FormationReference.fmu": dict(
         parameter=["path", "center_x", "center_y", "radius", "omega", "phase", "altitude",
@@ -32,9 +34,13 @@ EXPECTED = {
         parameter=GAINS + DMAT + MODEL, input=STATE + REF,
         output=["Ub", "Mx", "My", "Mz", "phi_d", "theta_d", "psi_d"] + AD),
     "CollisionSupervisor.fmu": dict(
-        parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL,
-        input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB,
-        output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"]),
+        # the first table, then what was appended (value references of the first kept)
+        parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL
+        + ["n3_enabled", "n4_enabled", "method", "d_s", "cbf_k0", "cbf_k1", "cbf_a_max"],
+        input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB
+        + [f"n{k}_{v}" for k in (1, 2) for v in JERK + AD]
+        + [f"n{k}_{v}" for k in (3, 4) for v in NEIGHBOUR + JERK + AD],
+        output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"] + JERK),
 }
 
 
@@ -147,7 +153,8 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(controller_fmus):
     path = controller_fmus["CollisionSupervisor.fmu"]
     command = [9.8100000000000005, -0.0, 5e-324, -1.2345678901234567e-5]   # -0, a denormal
     cmd_out = ["Ub", "Mx", "My", "Mz"]
-    inst = FMUInstance(path, "sup", real=supervisor_inputs(3.0, command))
+    unused = dict(n3_enabled=False, n4_enabled=False)            # slots 3, 4 not wired here
+    inst = FMUInstance(path, "sup", real=supervisor_inputs(3.0, command), boolean=unused)
     vr_active = inst.vr["active"]
     try:
         assert bits(inst.get(cmd_out)) == bits(command)
@@ -167,7 +174,7 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(controller_fmus):
         inst.free()
     # disabled: never active, still reports the distance; a disabled slot is ignored
     for params, active, dist in ((dict(enabled=False), False, 1.0), (dict(n1_enabled=False), False, None)):
-        inst = FMUInstance(path, "sup_off", real=supervisor_inputs(1.0, command), boolean=params)
+        inst = FMUInstance(path, "sup_off", real=supervisor_inputs(1.0, command), boolean={**unused, **params})
         try:
             assert inst.fmu.getBoolean([vr_active]) == [active]
             assert bits(inst.get(cmd_out)) == bits(command)
