@@ -270,8 +270,8 @@ def test_plant_mismatch_changes_the_sampled_loop():
 # ---------------------------------------------------------------- parameter sets from the SSP
 
 def test_arrowhead_parameter_sets_give_the_paper_gains():
-    assert parameter_set_names(ARROWHEAD) == ["example1", "example2"]
-    for name in ("example1", "example2"):
+    assert parameter_set_names(ARROWHEAD) == ["example1", "example2", "cbf"]
+    for name in ("example1", "example2", "cbf"):
         quads = read_quad_parameters(ARROWHEAD, name)
         assert [q.quad for q in quads] == ["leader", "follower1", "follower2"]
         for q in quads:
