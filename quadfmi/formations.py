@@ -14,12 +14,13 @@ Run ``python -m quadfmi.formations`` to rewrite the committed sources in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from quadfmi.laws.barrier import BarrierParameters
 from quadfmi.laws.interfaces import K as SUPERVISOR_SLOTS
 
-#: Neighbour slots of the collision supervisor FMU (``n1_*`` ... ``n4_*``): the interface table's K.
+#: Neighbour slots of the collision supervisor FMU (``n1_*`` ...): the interface table's K.
 SUPERVISOR_NEIGHBOUR_SLOTS = SUPERVISOR_SLOTS
 
 #: The paper's model parameters, section V (MKS units).
@@ -48,7 +49,7 @@ PAPER_SUPERVISOR = {"d_star": 1.5, "k1": 2.5, "k2": 0.8}
 
 #: The barrier filter's parameters (method 1): d_s below every slot distance of the formations
 #: here (1.414 m in the arrowhead), so the filter does not hold a formed formation apart.
-BARRIER_SUPERVISOR = {"d_s": 1.2, "cbf_k0": 1.0, "cbf_k1": 2.0, "cbf_a_max": 0.0}
+BARRIER_SUPERVISOR = dict(zip(("d_s", "cbf_k0", "cbf_k1", "cbf_a_max"), BarrierParameters()))
 
 
 @dataclass(frozen=True)
@@ -144,15 +145,16 @@ PAPER_EXAMPLES = (
 WITH_BARRIER = PAPER_EXAMPLES + (ParameterSet("cbf", supervisor_enabled=True, method=1),)
 
 #: The paper's three-quad arrowhead, Fig. 1 and section V (Examples 1 and 2). As in the paper,
-#: follower 2 evades follower 1 and, under the paper's rule, nobody watches the leader (the
-#: barrier filter, set ``cbf``, watches every pair, reciprocally): the leader-follower slot distance
+#: follower 2 evades follower 1 and, under the paper's rule, nobody watches the leader (under
+#: the barrier filter, set ``cbf``, both followers watch each other and the leader, which keeps
+#: to its path): the leader-follower slot distance
 #: is sqrt(2) = 1.414 m < d* = 1.5 m, so a supervisor watching the leader would stay engaged in
 #: the formation itself and never let it close (measured: follower 2's error stays ~2 m).
 ARROWHEAD = Formation(
     name="arrowhead",
     description="Arogeti & Ailon, section V: three quads in an arrowhead on a 10 m circle",
     quads=(
-        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0), barrier_watches=("follower1", "follower2")),
+        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
         Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0), barrier_watches=("leader", "follower2")),
         Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1",),
              barrier_watches=("leader",)),
@@ -163,22 +165,24 @@ ARROWHEAD = Formation(
 #: Six quads in a horizontal plane as in the paper's Fig. 3 (the paper gives no numbers for it).
 #: Slots are 2 m apart in three ranks, so every slot distance (>= 2.83 m) exceeds d* = 1.5 m and
 #: the supervisors can rest once the formation has formed; initial positions are scattered
-#: around the circle's start so that paths cross.  The barrier filter (set ``cbf``) watches every
-#: pair of slots at most 4 m apart, reciprocally, except leader-follower4 (follower 4 would need
-#: five slots; the leader is the farthest of them).
+#: around the circle's start so that paths cross.  Under the barrier filter (set ``cbf``) every
+#: follower watches every other quad (five slots): the followers' pairs reciprocally, the leader,
+#: which keeps to its path, with the whole responsibility.
 SIX_QUAD = Formation(
     name="sixquad",
     description="Arogeti & Ailon, Fig. 3: six quads in three ranks on a 10 m circle",
     quads=(
-        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0), barrier_watches=("follower1", "follower2")),
+        Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
         Quad("follower1", (-2.0, 2.0), (12.0, 2.0, -5.0), watches=("leader",),
-             barrier_watches=("follower2", "follower3", "follower4")),
+             barrier_watches=("follower2", "follower3", "follower4", "follower5")),
         Quad("follower2", (-2.0, -2.0), (8.0, -1.0, -5.0), watches=("follower1", "leader"),
-             barrier_watches=("follower4", "follower5")),
-        Quad("follower3", (-4.0, 4.0), (6.0, 3.0, -5.0), watches=("follower1",), barrier_watches=("follower4",)),
+             barrier_watches=("follower3", "follower4", "follower5")),
+        Quad("follower3", (-4.0, 4.0), (6.0, 3.0, -5.0), watches=("follower1",),
+             barrier_watches=("leader", "follower2", "follower4", "follower5")),
         Quad("follower4", (-4.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2"),
-             barrier_watches=("follower3", "follower5")),
-        Quad("follower5", (-4.0, -4.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4")),
+             barrier_watches=("leader", "follower3", "follower5")),
+        Quad("follower5", (-4.0, -4.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4"),
+             barrier_watches=("leader", "follower1", "follower3")),
     ),
     parameter_sets=WITH_BARRIER,
 )
@@ -241,9 +245,10 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
     path : dict, optional
         Leader-path parameters of the reference FMU (default: the paper's circle).
     barrier_watch : int
-        When > 0, every supervisor's slots are filled up to this many with the nearest further
+        When > 0, every follower's slots are filled up to this many with the nearest further
         slots among all quads (the leader included; at most :data:`SUPERVISOR_NEIGHBOUR_SLOTS`),
-        and the set ``cbf`` (the barrier filter on all of them) is added.
+        and the set ``cbf`` (the barrier filter on all of them) is added.  The leader keeps to
+        its path: its followers take the whole responsibility towards it.
     description : str, optional
         The system's description (default: what the arguments say).
 
@@ -271,7 +276,7 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         nearest = sorted((j for j in range(n_quads) if j != i),
                          key=lambda j: (math.dist(offsets[i], offsets[j]), j))
         earlier = [j for j in nearest if j < i][:watch]
-        further = [j for j in nearest if j not in earlier][:max(barrier_watch - len(earlier), 0)]
+        further = [j for j in nearest if j not in earlier][:max(barrier_watch - len(earlier), 0) if i else 0]
         quad_name = lambda j: "leader" if j == 0 else f"follower{j}"
         quads.append(Quad(quad_name(i), (xi, gamma), position, watches=tuple(map(quad_name, earlier)),
                           barrier_watches=tuple(map(quad_name, further))))
@@ -293,14 +298,29 @@ def _path_start(path: dict) -> tuple[tuple[float, float], float]:
     return (reference[0], reference[1]), reference[15]
 
 
-#: The crossing scenario: four quads in a 2 m square on a straight line at 1 m/s, starting with
-#: left and right swapped, so that two pairs meet head on (measured without supervision: both
-#: within 0.01 m at t = 3 s).  Sets example1, example2 and cbf (every quad watches the three others).
-CROSSING = generate_formation(
-    4, "grid", 2.0, watch=2, start="swapped", barrier_watch=3, name="crossing",
-    path={"path": 1, "start_x": 0.0, "start_y": 0.0, "speed_x": 1.0, "speed_y": 0.0, "altitude": -5.0},
-    description="Four quads in a 2 m square on a straight line, left and right swapped at the start: "
-                "two pairs meet head on")
+def crossing_formation(stagger: float = 0.15) -> Formation:
+    """The crossing scenario: four quads in a 2 m square on a straight line at 1 m/s, starting
+    with left and right swapped (``start="swapped"``), so that two pairs meet head on.
+
+    ``stagger`` moves the quads of each meeting pair ``±stagger`` along the track, so that they
+    meet slightly off the line of centres: without supervision they still pass within 0.25 m of
+    each other (measured: 0.205 m for both pairs at t = 3.0 s), and a barrier filter, whose
+    correction lies along the line of centres, is not left in the symmetric deadlock of an exact
+    head-on meeting.  Sets ``example1``, ``example2``, ``cbf`` (every quad watches the three others).
+    """
+    formation = generate_formation(
+        4, "grid", 2.0, watch=2, start="swapped", barrier_watch=3, name="crossing",
+        path={"path": 1, "start_x": 0.0, "start_y": 0.0, "speed_x": 1.0, "speed_y": 0.0, "altitude": -5.0},
+        description="Four quads in a 2 m square on a straight line, left and right swapped at the "
+                    f"start (staggered {stagger:g} m along the track): two pairs meet nearly head on")
+    # the path runs along x: quads 0 and 2 (left of the centre line in their rank) move ahead
+    quads = tuple(replace(q, initial_position=(q.initial_position[0] + (stagger if k % 2 == 0 else -stagger),
+                                               *q.initial_position[1:]))
+                  for k, q in enumerate(formation.quads))
+    return replace(formation, quads=quads)
+
+
+CROSSING = crossing_formation()
 
 FORMATIONS = (ARROWHEAD, SIX_QUAD, CROSSING)
 

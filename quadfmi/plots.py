@@ -7,6 +7,7 @@ layout, so axis labels never overlap tick labels.
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import matplotlib
@@ -15,7 +16,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadfmi.run import positions, quad_names  # noqa: E402
+from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
+from quadfmi.run import COLLISION_DISTANCE, positions, quad_names  # noqa: E402
+
+#: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
+BARRIER_DEFAULT_D_S = BarrierParameters().d_s
 
 #: Line width of the stretches where a quad's supervisor is active (Figs. 6).
 ACTIVE_LINEWIDTH = 4.0
@@ -102,23 +107,30 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
 
 def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str, float], *,
               system: str | None = None, parameter_set: str | None = None,
-              collisions: list[dict] = (), supervisors_off: frozenset = frozenset()) -> plt.Figure:
-    """Distance of each watched pair against time with the ``d*`` line (Figs. 5 and 7).
+              collisions: list[dict] = (), supervisors_off: frozenset = frozenset(),
+              watchers: dict | None = None, d_s: dict[str, float] | None = None) -> plt.Figure:
+    """Distance of each pair against time with the ``d*``, ``d_s`` and collision lines (Figs. 5, 7).
 
     Parameters
     ----------
     result : numpy.ndarray
         The master's structured result.
     pairs : list of (str, str)
-        ``(quad, neighbour)`` pairs to draw.
+        Pairs to draw (:func:`formation_figures` draws every pair of quads).
     d_star : dict
-        ``{quad: d*}`` of the supervisors watching; one dashed line per distinct value.
+        ``{quad: d*}`` of the supervisors watching under the paper's rule; one dashed line per
+        distinct value.
     system, parameter_set : str, optional
         Named in the title.
     collisions : list of dict
         Colliding pairs as in ``summary.json``; the closest approach of each drawn one is marked.
     supervisors_off : frozenset of str
         Quads whose supervisor is disabled: a ``d*`` line only they have says so in its label.
+    watchers : dict, optional
+        ``{frozenset(pair): [quads whose supervisor watches it]}``: named in each pair's label; a
+        pair nobody watches is drawn dotted.
+    d_s : dict, optional
+        ``{quad: d_s}`` of the supervisors running the barrier filter; one dash-dotted line per value.
 
     Returns
     -------
@@ -128,11 +140,19 @@ def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str
     time = result["time"]
     for quad, other in pairs:
         d = np.linalg.norm(positions(result, quad) - positions(result, other), axis=1)
-        ax.plot(time, d, label=f"d({quad}, {other})")
+        label, style = f"d({quad}, {other})", "-"
+        if watchers is not None:
+            by = watchers.get(frozenset((quad, other)), [])
+            label += f", watched by {' and '.join(by)}" if by else ", not watched"
+            style = "-" if by else ":"
+        ax.plot(time, d, style, label=label)
     for value in sorted(set(d_star.values())):
         off = all(q in supervisors_off for q, v in d_star.items() if v == value)
         ax.axhline(value, color="k", linestyle="--",
                    label=f"d* = {value:g} m" + (" (supervisor off)" if off else ""))
+    for value in sorted(set((d_s or {}).values())):
+        ax.axhline(value, color="k", linestyle="-.", label=f"d_s = {value:g} m (barrier filter)")
+    ax.axhline(COLLISION_DISTANCE, color="red", linestyle=":", label=f"collision: < {COLLISION_DISTANCE:g} m")
     drawn = {frozenset(p) for p in pairs}
     for pair in collisions:
         if frozenset((pair["a"], pair["b"])) in drawn:
@@ -140,7 +160,8 @@ def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str
                     markeredgecolor="k", clip_on=False, label=_collision_label(pair))
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title(figure_title("distance between watched pairs", system, parameter_set))
+    what = "distance between every pair" if watchers is not None else "distance between watched pairs"
+    ax.set_title(figure_title(what, system, parameter_set))
     ax.set_ylim(bottom=0.0)
     _legend_outside(ax)
     ax.grid(True, alpha=0.3)
@@ -213,13 +234,19 @@ def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, sy
     activations = {s["quad"]: s["activations"] for s in summary["supervisors"]}
     collisions = [p for p in summary["pairs"] if p.get("collision")]
     pairs = [tuple(p) for p in summary["watched_pairs"]]
+    watchers: dict = {}
+    for quad, other in pairs:
+        watchers.setdefault(frozenset((quad, other)), []).append(quad)
+    barrier = {q for q, _ in pairs if parameters.get(f"{q}_supervisor.method", 0) == 1}
     d_star = {q: parameters.get(f"{q}_supervisor.d_star") for q, _ in pairs
-              if f"{q}_supervisor.d_star" in parameters}
+              if f"{q}_supervisor.d_star" in parameters and q not in barrier}
+    d_s = {q: parameters.get(f"{q}_supervisor.d_s", BARRIER_DEFAULT_D_S) for q in barrier}
     off = frozenset(q for q in d_star if not parameters.get(f"{q}_supervisor.enabled", True))
     figures = {"top_view.png": top_view(result, quads, activations, collisions=collisions, **names)}
-    if pairs:
-        figures["distances.png"] = distances(result, pairs, d_star, collisions=collisions,
-                                             supervisors_off=off, **names)
+    if len(quads) > 1:
+        figures["distances.png"] = distances(result, list(itertools.combinations(quads, 2)), d_star,
+                                             collisions=collisions, supervisors_off=off,
+                                             watchers=watchers, d_s=d_s, **names)
     for quad in sorted({q for q, _ in pairs}, key=quads.index):
         figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []), **names)
     return figures

@@ -98,7 +98,13 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         gains = {k: v for k, v in formation.tracking_gains.items() if k.startswith(("D1_", "D2_"))}
         used = len(quad.watches) if parameter_set.method == 0 else len(quad.neighbours)
         slots = {f"n{slot}_enabled": slot <= used for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
-        barrier = parameter_set.barrier if parameter_set.method == 1 else {}
+        barrier = {}
+        if parameter_set.method == 1:
+            # half of each pair's deficit when the neighbour watches back, all of it otherwise
+            quads = {q.name: q for q in formation.quads}
+            barrier = {**parameter_set.barrier,
+                       **{f"n{slot}_share": 0.5 if quad.name in quads[other].neighbours else 1.0
+                          for slot, other in enumerate(quad.neighbours, start=1)}}
         return {"enabled": parameter_set.supervisor_enabled, **slots, **parameter_set.supervisor,
                 **gains, **formation.model, "method": parameter_set.method, **barrier}
     if role == "plant":

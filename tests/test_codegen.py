@@ -287,6 +287,8 @@ def supervisor_case(rnd, case):
               + [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)])
     assert len(u) == len(interface_of("CollisionSupervisor").of("input"))
     p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
+    p += [rnd.choice((0.5, 1.0)) for _ in range(K)]             # the barrier's shares
+    assert len(p) == len(interface_of("CollisionSupervisor").of("parameter"))
     return u, p, active
 
 
@@ -355,6 +357,8 @@ def violation(model, rule, p):
         q["cbf_k0"] = q["cbf_k1"] ** 2 / 4 * (1 + 1e-12)
     elif f.startswith("cbf_a_max"):
         q["cbf_a_max"] = -1e-300
+    elif "must be in (0, 1]" in f:
+        q[rule.args[0]] = 1.0 + 2 ** -52
     else:
         raise AssertionError(f"no violation for rule {f!r}")
     return [q[n] for n in names]
@@ -540,6 +544,8 @@ def barrier_case(rnd, bound):
     p[P["cbf_k0"]] = rnd.uniform(0.3, 3.0)
     p[P["cbf_k1"]] = 2 * math.sqrt(p[P["cbf_k0"]]) * rnd.uniform(1.0, 2.0)
     p[P["cbf_a_max"]] = rnd.uniform(0.5, 3.0) if bound else 0.0
+    for k in range(1, K + 1):
+        p[P[f"n{k}_share"]] = rnd.choice((0.5, 1.0, rnd.uniform(0.1, 1.0)))
     return u, p
 
 
@@ -559,7 +565,7 @@ def barrier_decision(interface, u, p):
         use = bool(p[P[f"n{k}_enabled"]])
         if use:
             c.append(d)
-            b.append(half_space(d, e, ad, an, q[-1]))
+            b.append(half_space(d, e, ad, an, q[-2], p[P[f"n{k}_share"]]))
             valid.append(True)
     sets, found = choose_active_set(c, b, ad, valid)
     return sets[0][0] if found else "none"

@@ -1,22 +1,26 @@
 """The barrier-function safety filter: the supervisor's ``method = 1`` (beside the paper's rule).
 
-Per watched neighbour ``j`` (own position ``p``, relative position ``d = p - p_j``, relative
-velocity ``e = ḋ``) the barrier on the distance ``h = ‖d‖² - d_s²`` must obey the second-order
-(exponential) condition ``ḧ + k1 ḣ + k0 h >= 0`` (Nguyen & Sreenath's exponential CBF; with
-``k1² >= 4 k0`` its poles are real and negative, so ``h`` stays positive from a safe start).
-With ``ḣ = 2 dᵀe`` and ``ḧ = 2 eᵀe + 2 dᵀ(a - a_j)`` this is a half-space on the relative
-acceleration, ``dᵀ(a - a_j) >= B = -eᵀe - (k1 ḣ + k0 h)/2``.  Shared between the two quads
-(reciprocal, after Wang, Ames & Egerstedt, IEEE T-RO 2017), each corrects its own commanded
-acceleration by half of the deficit of that condition at the nominal accelerations, its own
-tracking law's ``a_d`` and the neighbour's ``a_d,j`` (an input, with its two derivatives)::
+Per watched neighbour ``j`` (own position ``p``, relative position ``d = p - p_j``, distance
+``s = ‖d‖``, relative velocity ``e = ḋ``) the barrier on the distance ``h = s - d_s`` must obey the
+second-order (exponential) condition ``ḧ + k1 ḣ + k0 h >= 0`` (Nguyen & Sreenath's exponential
+CBF; with ``k1² >= 4 k0`` its poles are real and negative, so ``h`` stays positive from a safe
+start).  With ``ṡ = dᵀe/s`` and ``s̈ = (eᵀe - ṡ²)/s + d̂ᵀ(a - a_j)`` this is a half-space on the
+relative acceleration, ``dᵀ(a - a_j) >= B = -(eᵀe - ṡ²) - k1 dᵀe - k0 s (s - d_s)``.  (The
+squared distance ``s² - d_s²`` would do as the barrier too, but its ``ḧ`` holds ``2 ṡ²`` whatever
+the sign of ``ṡ``: the faster two quads close, the weaker its condition.)  Shared between the two
+quads (reciprocal, after Wang, Ames & Egerstedt, IEEE T-RO 2017), each corrects its own
+commanded acceleration by its share ``σ`` of the deficit of that condition at the nominal
+accelerations, its own tracking law's ``a_d`` and the neighbour's ``a_d,j`` (an input, with its
+two derivatives)::
 
-    dᵀ (a - a_d) >= (B - dᵀ(a_d - a_d,j))/2,   i.e.   dᵀ a >= b = (B + dᵀ(a_d + a_d,j))/2
+    dᵀ (a - a_d) >= σ (B - dᵀ(a_d - a_d,j)),   i.e.   dᵀ a >= b = σ (B - dᵀ(a_d - a_d,j)) + dᵀ a_d
 
-so that the two corrections together cover the whole deficit.  Splitting around the nominal
+``σ = 1/2`` when the two watch each other, so that the two corrections together cover the whole
+deficit; ``σ = 1`` towards a neighbour that does not watch back (the leader, say).  Splitting around the nominal
 accelerations rather than around zero keeps a formation that turns together (a common
-acceleration, ``dᵀ(a_d - a_d,j) = -eᵀe`` for a rigid motion) free of corrections; splitting
-around the neighbour's *measured* acceleration instead would count its correction twice (the
-two would then cover only 2/3 of the deficit).
+acceleration, ``dᵀ(a_d - a_d,j) = -(eᵀe - ṡ²)`` for a rigid motion) free of corrections;
+splitting around the neighbour's *measured* acceleration instead would count its correction
+twice (the two would then cover only 2/3 of the deficit).
 
 The filtered acceleration is the one closest to the tracking law's ``a_d`` under all the
 half-spaces, ``min ‖a - a_d‖²`` (a quadratic programme), solved exactly by enumerating the active
@@ -29,7 +33,9 @@ the correction ``a - a_d`` down to that length (the condition may then be violat
 what the bound measures).
 
 On numbers the sets are tried in order and the first optimal one is kept; on symbols every set
-is computed and the decisions are selections, so generated C takes the same branch.  Fed
+is tried and the decisions are selections, so generated C takes the same branch.  The point of
+the chosen set is then computed once, by a Cholesky factorisation masked to it
+(:func:`masked_projection`).  Fed
 :class:`.jets.Jet` inputs the same function returns ``ȧ``, ``ä`` exactly (the active set is
 fixed between switching instants).  Realised like the paper's rule (:mod:`.supervisor`).
 """
@@ -61,66 +67,124 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def half_space(d, e, ad, an, barrier: BarrierParameters):
+def half_space(d, e, ad, an, barrier: BarrierParameters, share=0.5):
     """``b`` of ``dᵀ a >= b`` for one neighbour (jets or numbers; 3-tuples ``d``, ``e``, own
-    ``a_d``, the neighbour's nominal acceleration ``an``)."""
-    h = _dot(d, d) - barrier.d_s * barrier.d_s
-    B = -_dot(e, e) - (_dot(d, e) * (2.0 * barrier.k1) + h * barrier.k0) * 0.5
-    return (B + _dot(d, (ad[0] + an[0], ad[1] + an[1], ad[2] + an[2]))) * 0.5
+    ``a_d``, the neighbour's nominal acceleration ``an``; ``share`` the responsibility σ)."""
+    s2 = _dot(d, d)
+    s = jet_sqrt(s2)
+    de = _dot(d, e)
+    B = -(_dot(e, e) - de * de / s2) - de * barrier.k1 - s * (s - barrier.d_s) * barrier.k0
+    own = _dot(d, ad)
+    return (B - (own - _dot(d, an))) * share + own
 
 
-def _solve(S, c, r, ad):
-    """``a = a_d + C_Sᵀ λ`` on the set ``S`` (residuals ``r = b - C a_d``), ``λ`` and ``det``."""
-    if len(S) == 0:
-        return tuple(ad), (), 1.0
+def gram(c):
+    """``G[i, j] = c_iᵀ c_j`` (both orders) of the constraint normals."""
+    G = {}
+    for i in range(len(c)):
+        for j in range(i + 1):
+            G[i, j] = G[j, i] = _dot(c[i], c[j])
+    return G
+
+
+def _multipliers(S, G, r):
+    """``λ`` of ``(C_S C_Sᵀ) λ = r_S`` (Cramer's rule; the set's Gram matrix regular)."""
     if len(S) == 1:
         i, = S
-        lam = (r[i] / _dot(c[i], c[i]),)
-        det = _dot(c[i], c[i])
-    elif len(S) == 2:
+        return (r[i] / G[i, i],)
+    if len(S) == 2:
         i, j = S
-        g11, g12, g22 = _dot(c[i], c[i]), _dot(c[i], c[j]), _dot(c[j], c[j])
-        det = g11 * g22 - g12 * g12
-        lam = ((r[i] * g22 - r[j] * g12) / det, (r[j] * g11 - r[i] * g12) / det)
-    else:
-        i, j, k = S
-        g11, g12, g13 = _dot(c[i], c[i]), _dot(c[i], c[j]), _dot(c[i], c[k])
-        g22, g23, g33 = _dot(c[j], c[j]), _dot(c[j], c[k]), _dot(c[k], c[k])
-        m11, m12, m13 = g22 * g33 - g23 * g23, g13 * g23 - g12 * g33, g12 * g23 - g13 * g22
-        m22, m23, m33 = g11 * g33 - g13 * g13, g12 * g13 - g11 * g23, g11 * g22 - g12 * g12
-        det = g11 * m11 + g12 * m12 + g13 * m13
-        lam = ((r[i] * m11 + r[j] * m12 + r[k] * m13) / det,
-               (r[i] * m12 + r[j] * m22 + r[k] * m23) / det,
-               (r[i] * m13 + r[j] * m23 + r[k] * m33) / det)
-    a = [ad[0], ad[1], ad[2]]
-    for slot, l in zip(S, lam):
-        a = [a[0] + c[slot][0] * l, a[1] + c[slot][1] * l, a[2] + c[slot][2] * l]
-    return tuple(a), lam, det
+        det = _gram_determinant(S, G)
+        return ((r[i] * G[j, j] - r[j] * G[i, j]) / det, (r[j] * G[i, i] - r[i] * G[i, j]) / det)
+    i, j, k = S
+    m11, m12, m13 = G[j, j] * G[k, k] - G[j, k] * G[j, k], G[i, k] * G[j, k] - G[i, j] * G[k, k], \
+        G[i, j] * G[j, k] - G[i, k] * G[j, j]
+    m22, m23 = G[i, i] * G[k, k] - G[i, k] * G[i, k], G[i, j] * G[i, k] - G[i, i] * G[j, k]
+    m33 = G[i, i] * G[j, j] - G[i, j] * G[i, j]
+    det = G[i, i] * m11 + G[i, j] * m12 + G[i, k] * m13
+    return ((r[i] * m11 + r[j] * m12 + r[k] * m13) / det,
+            (r[i] * m12 + r[j] * m22 + r[k] * m23) / det,
+            (r[i] * m13 + r[j] * m23 + r[k] * m33) / det)
 
 
-def _regular(S, c):
+def _gram_determinant(S, G):
+    """``det(C_S C_Sᵀ)`` for two or three constraints."""
+    if len(S) == 2:
+        i, j = S
+        return G[i, i] * G[j, j] - G[i, j] * G[i, j]
+    i, j, k = S
+    return (G[i, i] * (G[j, j] * G[k, k] - G[j, k] * G[j, k])
+            + G[i, j] * (G[i, k] * G[j, k] - G[i, j] * G[k, k])
+            + G[i, k] * (G[i, j] * G[j, k] - G[i, k] * G[j, j]))
+
+
+def _regular(S, G):
     """The Gram matrix of ``S`` is not singular (its determinant against its diagonal)."""
     if len(S) < 2:
         return True
-    _, _, det = _solve(S, c, [0.0] * len(c), (0.0, 0.0, 0.0))
     scale = 1.0
     for i in S:
-        scale = scale * _dot(c[i], c[i])
-    return det > scale * _TOL
+        scale = scale * G[i, i]
+    return _gram_determinant(S, G) > scale * _TOL
 
 
-def _optimal(S, a, lam, c, b, valid):
-    """KKT of ``S`` at ``a``: ``λ >= 0``, every other valid constraint holds (to a tolerance)."""
+def _optimal(S, lam, G, r, valid):
+    """KKT of ``S``: ``λ >= 0``, and every other valid constraint holds (to a tolerance) at
+    ``a = a_d + C_Sᵀ λ``, i.e. ``Σ_i G_ki λ_i >= r_k``."""
     ok = True
     for l in lam:
         ok = both(ok, l >= 0.0)
-    for k in range(len(c)):
+    for k in range(len(r)):
         if k in S:
             continue
-        slack = _dot(c[k], a) - b[k]
-        tol = 0.0 if not S else (fabs(b[k]) + fabs(_dot(c[k], a)) + 1.0) * _TOL
-        ok = both(ok, either(negation(valid[k]), slack >= -tol))
+        reach = 0.0
+        for i, l in zip(S, lam):
+            reach = reach + G[k, i] * l
+        tol = 0.0 if not S else (fabs(r[k]) + fabs(reach) + 1.0) * _TOL
+        ok = both(ok, either(negation(valid[k]), reach - r[k] >= -tol))
     return ok
+
+
+def masked_projection(mask, c, r, ad):
+    """``a_d + Σ λ_k c_k`` with ``(C_S C_Sᵀ) λ_S = r_S`` on the constraints ``S`` where ``mask``
+    holds (``λ = 0`` elsewhere): the point of the active set, by a Cholesky factorisation.
+
+    On symbols the system is the full ``K x K`` one with the rows and columns outside the mask
+    replaced by the identity (positive definite whenever ``C_S C_Sᵀ`` is), so one factorisation
+    serves every active set; on numbers only the masked rows are formed.
+    """
+    idx = [k for k in range(len(c)) if not known_false(mask[k])]
+
+    def entry(i, j):
+        g = _dot(c[i], c[j])          # only the masked entries (gram() would form them all)
+        if mask[i] is True and mask[j] is True:
+            return g
+        return jet_select(both(mask[i], mask[j]), g, 1.0 if i == j else 0.0)
+
+    L = {}
+    for x, i in enumerate(idx):
+        for j in idx[:x + 1]:
+            t = entry(i, j)
+            for k in idx[:idx.index(j)]:
+                t = t - L[i, k] * L[j, k]
+            L[i, j] = jet_sqrt(t) if i == j else t / L[j, j]
+    y = {}
+    for x, i in enumerate(idx):                       # L y = M r
+        t = r[i] if mask[i] is True else jet_select(mask[i], r[i], 0.0)
+        for k in idx[:x]:
+            t = t - L[i, k] * y[k]
+        y[i] = t / L[i, i]
+    lam = {}
+    for x in reversed(range(len(idx))):               # Lᵀ λ = y
+        i = idx[x]
+        t = y[i]
+        for k in idx[x + 1:]:
+            t = t - L[k, i] * lam[k]
+        lam[i] = t / L[i, i]
+    a = [ad[0], ad[1], ad[2]]
+    for i in idx:
+        a = [a[0] + c[i][0] * lam[i], a[1] + c[i][1] * lam[i], a[2] + c[i][2] * lam[i]]
+    return tuple(a)
 
 
 def choose_active_set(c, b, ad, valid):
@@ -131,6 +195,7 @@ def choose_active_set(c, b, ad, valid):
     """
     n = len(c)
     r = [b[k] - _dot(c[k], ad) for k in range(n)]
+    G = gram(c)
     numeric = all(isinstance(x, _NUMBER) for x in list(valid) + r)
     taken = False
     sets = []
@@ -138,11 +203,13 @@ def choose_active_set(c, b, ad, valid):
         usable = True
         for i in S:
             usable = both(usable, valid[i])
-        regular = _regular(S, c)
-        if known_false(usable) or known_false(regular):
+        if known_false(usable):
             continue
-        a, lam, _ = _solve(S, c, r, ad)
-        flag = both(both(usable, regular), _optimal(S, a, lam, c, b, valid))
+        regular = _regular(S, G)
+        if known_false(regular):
+            continue
+        lam = _multipliers(S, G, r) if S else ()
+        flag = both(both(usable, regular), _optimal(S, lam, G, r, valid))
         if numeric:
             if flag:
                 return [(S, True)], True
@@ -154,16 +221,17 @@ def choose_active_set(c, b, ad, valid):
 
 def nearest_slot(c, valid):
     """Per slot, the condition that it is the nearest valid one (smallest ``‖d‖²``, first on ties)."""
-    flags, best = [], None
+    flags, best, seen = [], None, False
     for k in range(len(c)):
         s2 = _dot(c[k], c[k])
-        closer = valid[k] if best is None else both(valid[k], s2 < best)
+        closer = valid[k] if best is None else both(valid[k], either(negation(seen), s2 < best))
         flags = [both(f, negation(closer)) for f in flags] + [closer]
         best = s2 if best is None else select(closer, s2, best)
+        seen = either(seen, valid[k])
     return flags
 
 
-def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, decision=None):
+def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, decision=None):
     """The filtered acceleration, whether a constraint is active, and the decision taken.
 
     Parameters
@@ -176,6 +244,8 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, decision=Non
     valid : sequence of conditions
         Slot in use and ``d != 0``.
     barrier : BarrierParameters
+    share : sequence, optional
+        Per slot the responsibility σ (default 1/2: the neighbour watches back).
     decision : optional
         The decision returned by a value-level call: a call on jets takes the same active set
         (its value components are those of that call, bit for bit).
@@ -186,23 +256,25 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, decision=Non
         ``a`` is ``a_d`` itself (the same objects) when no constraint is active.
     """
     n = len(d)
-    b = [half_space(d[k], e[k], ad, an[k], barrier) for k in range(n)]
+    share = [0.5] * n if share is None else share
+    b = [half_space(d[k], e[k], ad, an[k], barrier, share[k]) for k in range(n)]
     if decision is None:
         cv = [tuple(value(x) for x in dk) for dk in d]
         sets, found = choose_active_set(cv, [value(x) for x in b], tuple(value(x) for x in ad), valid)
-        decision = (sets, found, nearest_slot(cv, valid))
-    sets, found, nearest = decision
-    active = negation(both(found, sets[0][1])) if sets and not sets[0][0] else True
+        nearest = nearest_slot(cv, valid)
+        in_set = [False] * n
+        for S, chosen in sets:
+            for k in S:
+                in_set[k] = either(in_set[k], chosen)
+        # the constraints in force: the optimal set's, or the nearest neighbour's if none is
+        mask = [either(both(found, in_set[k]), both(negation(found), nearest[k])) for k in range(n)]
+        active = negation(both(found, sets[0][1])) if sets and not sets[0][0] else True
+        decision = (mask, active)
+    mask, active = decision
     if known_false(active):
         return tuple(ad), False, decision
     r = [b[k] - _dot(d[k], ad) for k in range(n)]
-    a = tuple(ad)
-    if found is not True:                    # no optimal set: the nearest neighbour's constraint
-        for k in range(n):
-            if not known_false(nearest[k]):
-                a = jet_select(nearest[k], _solve((k,), d, r, ad)[0], a)
-    for S, chosen in reversed(sets):
-        a = jet_select(chosen, _solve(S, d, r, ad)[0], a)
+    a = masked_projection(mask, d, r, ad)
     # the optional bound on the length of the correction (eq. of the module docstring)
     if known_false(barrier.a_max > 0.0):
         return a, active, decision

@@ -24,7 +24,7 @@ from __future__ import annotations
 from operator import itemgetter
 from typing import Callable, NamedTuple
 
-from .params import GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, matrix_names
+from .params import GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, fraction, matrix_names
 from .reference import PATH_RULES, PathParameters, slot_reference
 from .barrier import BarrierParameters
 from .supervisor import supervisor_values
@@ -195,8 +195,8 @@ TRACKING_CONTROLLER = Interface(
     tracking_parameters, tracking_step)
 
 # -- CollisionSupervisor (eqs. 21-26, or the barrier filter) -----------------------------------
-#: number of neighbour slots, fixed at build time
-K = 4
+#: number of neighbour slots, fixed at build time: every pair of the six-quad system watched
+K = 5
 #: slots of the first table (value references kept); slots 3.. and the jerks were appended
 _K_FIRST = 2
 COMMAND = (("Ub_cmd", "N"), ("Mx_cmd", "N.m"), ("My_cmd", "N.m"), ("Mz_cmd", "N.m"))
@@ -208,10 +208,12 @@ NEIGHBOUR = (("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), (
 JERK = (("jx", "m/s3"), ("jy", "m/s3"), ("jz", "m/s3"))
 #: a neighbour's nominal acceleration (its tracking controller's a_d and derivatives), method 1
 NOMINAL = DESIRED
-BARRIER = (("d_s", 1.2, "m", "barrier distance d_s: h = |p - p_j|^2 - d_s^2 (method 1)"),
-           ("cbf_k0", 1.0, "1/s2", "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (method 1)"),
-           ("cbf_k1", 2.0, "1/s", "barrier gain k1 of h'' + k1 h' + k0 h >= 0 (method 1)"),
-           ("cbf_a_max", 0.0, "m/s2", "bound on the length of the filter's correction, 0: none (method 1)"))
+# in the field order of BarrierParameters, its defaults as start values
+BARRIER = (("d_s", BarrierParameters().d_s, "m", "barrier distance d_s: h = |p - p_j|^2 - d_s^2 (method 1)"),
+           ("cbf_k0", BarrierParameters().k0, "1/s2", "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (method 1)"),
+           ("cbf_k1", BarrierParameters().k1, "1/s", "barrier gain k1 of h'' + k1 h' + k0 h >= 0 (method 1)"),
+           ("cbf_a_max", BarrierParameters().a_max, "m/s2",
+            "bound on the length of the filter's correction, 0: none (method 1)"))
 # SupervisorOutput fields -> Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active, jx, jy, jz
 _SUPERVISOR_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0, 24, 25, 26)
 
@@ -240,6 +242,8 @@ _SUPERVISOR_VARIABLES = (
     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(_K_FIRST + 1, K + 1)],
     integer_parameter("method", 0, "0 the paper's rule (eqs. 21-25), 1 the barrier-function filter"),
     *[real_parameter(*b) for b in BARRIER],
+    *[real_parameter(f"n{k}_share", 0.5, None, f"neighbour slot {k}: share of the pair's barrier deficit "
+                     "(1/2 when it watches back, 1 when not; method 1)") for k in range(1, K + 1)],
     *[real_output(name, unit, "the plant's jerk under the applied command") for name, unit in JERK],
 )
 
@@ -261,23 +265,24 @@ _D_NAMES = matrix_names("D1") + matrix_names("D2")
 
 
 def supervisor_parameters(p):
-    """``d_star``, ``k1``, ``k2``, ``D1``, ``D2``, model, enabled, the K slot flags, method, barrier."""
+    """``d_star``, ``k1``, ``k2``, ``D1``, ``D2``, model, enabled, the K slot flags, method, barrier,
+    the K shares."""
     P = _P
     return (p[P["d_star"]], p[P["k1"]], p[P["k2"]], tuple(p[P[n]] for n in _D_NAMES[:9]),
             tuple(p[P[n]] for n in _D_NAMES[9:]), tuple(p[P[n]] for n in MODEL_NAMES), p[P["enabled"]],
             tuple(p[P[f"n{k}_enabled"]] for k in range(1, K + 1)), p[P["method"]],
-            BarrierParameters(*(p[P[b[0]]] for b in BARRIER)))
+            BarrierParameters(*(p[P[b[0]]] for b in BARRIER)), tuple(p[P[f"n{k}_share"]] for k in range(1, K + 1)))
 
 
 def supervisor_step(t, u, q):
     """Eqs. (21)-(26) or the barrier filter: ``u`` = state, command, ``a_d`` and derivatives,
     K neighbours with their jerks and nominal accelerations (in value-reference order)."""
-    d_star, k1, k2, D1, D2, model, enabled, slot_enabled, method, barrier = q
+    d_star, k1, k2, D1, D2, model, enabled, slot_enabled, method, barrier, shares = q
     desired = _DESIRED_U(u)
     return _SUPERVISOR_PICK(supervisor_values(
         _STATE_U(u), _COMMAND_U(u), desired[0:3], desired[3:6], desired[6:9],
         [n(u) for n in _NEIGHBOURS_U], d_star, k1, k2, D1, D2, model, enabled,
-        [j(u) for j in _JERKS_U], slot_enabled, method, barrier, [n(u) for n in _NOMINAL_U]))
+        [j(u) for j in _JERKS_U], slot_enabled, method, barrier, [n(u) for n in _NOMINAL_U], shares))
 
 
 COLLISION_SUPERVISOR = Interface(
@@ -285,7 +290,7 @@ COLLISION_SUPERVISOR = Interface(
     "Collision supervisor of Arogeti & Ailon, eqs. (21)-(26), or a barrier-function safety filter "
     "(method 1), with %d neighbour slots" % K,
     _SUPERVISOR_VARIABLES,
-    tuple(SUPERVISOR_RULES),
+    tuple(SUPERVISOR_RULES) + tuple(fraction(f"n{k}_share") for k in range(1, K + 1)),
     supervisor_parameters, supervisor_step)
 
 #: the controllers by model identifier

@@ -18,7 +18,7 @@ from __future__ import annotations
 from math import isfinite
 from typing import Callable, Mapping, NamedTuple
 
-from .backend import both, fabs, fmax, negation
+from .backend import both, either, fabs, fmax, negation
 
 GAIN_NAMES = ("a1", "a2", "b1", "b2", "c1", "c2", "alpha", "beta", "gamma", "delta", "rho", "eta")
 MODEL_NAMES = ("m", "Jxx", "Jyy", "Jzz", "g")
@@ -49,6 +49,11 @@ def check_parameters(rules, values: Mapping[str, float]) -> list[str]:
     if bad:
         return bad
     return [rule.format % tuple(values[a] for a in rule.args) for rule in rules if rule.violated(values)]
+
+
+def fraction(name: str) -> Rule:
+    """``0 < name <= 1``."""
+    return Rule(f"{name} = %.17g must be in (0, 1]", (name,), lambda p: either(p[name] <= 0.0, p[name] > 1.0))
 
 
 def positive(name: str, note: str = "") -> Rule:
@@ -104,7 +109,8 @@ TRACKING_RULES = [positive(n) for n in GAIN_NAMES] + [
 ] + spd_rules("D1") + spd_rules("D2") + MODEL_RULES
 
 #: ``d_star > 0``, ``k1, k2 > 0``, ``D1``, ``D2`` SPD, ``m > 0``, ``J`` positive; ``method`` 0 or 1,
-#: the barrier's ``d_s``, ``k0``, ``k1 > 0`` with real poles (``k1² >= 4 k0``), ``a_max >= 0``.
+#: the barrier's ``d_s``, ``k0``, ``k1 > 0`` with real poles (``k1² >= 4 k0``), ``a_max >= 0``
+#: (the slots' shares in (0, 1] come with the interface table's K).
 SUPERVISOR_RULES = [positive("d_star"), positive("k1"), positive("k2")] \
     + spd_rules("D1") + spd_rules("D2") + MODEL_RULES + [
     Rule("method = %.17g must be 0 (the paper's rule) or 1 (the barrier filter)", ("method",),

@@ -172,7 +172,7 @@ def thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, rates, model):
 def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.5, k1=2.5, k2=0.8,
                       D1=PAPER_D, D2=PAPER_D, model=Model(), enabled=True, neighbour_jerks=None,
                       slot_enabled=None, method=0, barrier=BarrierParameters(),
-                      neighbour_nominal=None) -> tuple:
+                      neighbour_nominal=None, slot_share=None) -> tuple:
     """:func:`supervisor_law` as a plain tuple in the field order of :class:`SupervisorOutput`.
 
     ``slot_enabled`` (one condition per entry of ``neighbours``, default all true) drops a
@@ -180,7 +180,8 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
     neighbour is closer than ``d_star`` (method 0) or a barrier constraint binds (method 1);
     there is no on/off state to carry between steps.  ``neighbour_nominal`` (per slot the
     neighbour's tracking ``a_d`` and its two derivatives, 9 values; default its measured
-    acceleration and jerk) is the barrier filter's split point.  Traceable (:mod:`.backend`): with symbols
+    acceleration and jerk) is the barrier filter's split point, ``slot_share`` (per slot, default
+    1/2) its share of each pair's deficit.  Traceable (:mod:`.backend`): with symbols
     every slot and both methods are computed and the decisions (which neighbours are close,
     their order, the active set, the method, active or not) are selections.
     """
@@ -196,7 +197,8 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
         dist = select(use, fmin(dist, s), dist)
         jerk = (0.0, 0.0, 0.0) if neighbour_jerks is None else tuple(neighbour_jerks[i])
         nominal = (*nb[6:9], *jerk, 0.0, 0.0, 0.0) if neighbour_nominal is None else tuple(neighbour_nominal[i])
-        slots.append((use, s, i, dx, dy, dz, nb, jerk, nominal))
+        share = 0.5 if slot_share is None else slot_share[i]
+        slots.append((use, s, i, dx, dy, dz, nb, jerk, nominal, share))
     frame = attitude_frame(phi, theta, psi)
     rates = (p, q, r)
     # the plant's jerk under the tracking command (a_cmd = a_d), published when inactive
@@ -237,7 +239,7 @@ def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fram
     """
     vx, vy, vz = state[3:6]
     entries = []
-    for use, s, i, dx, dy, dz, nb, jerk, _ in slots:
+    for use, s, i, dx, dy, dz, nb, jerk, _, _ in slots:
         valid = both(use, both(s < d_star, s > 0.0))
         if known_false(valid):
             continue                             # floats: a far neighbour takes no further part
@@ -308,8 +310,8 @@ def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fr
     (``ä``).
     """
     vel = state[3:6]
-    d, e, valid, neighbour_acc, neighbour_jerk, nominal = [], [], [], [], [], []
-    for use, s, i, dx, dy, dz, nb, jerk, nom in slots:
+    d, e, valid, neighbour_acc, neighbour_jerk, nominal, shares = [], [], [], [], [], [], []
+    for use, s, i, dx, dy, dz, nb, jerk, nom, share in slots:
         ok = both(use, s > 0.0)
         if known_false(ok):
             continue
@@ -319,7 +321,8 @@ def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fr
         neighbour_acc.append(nb[6:9])
         neighbour_jerk.append(jerk)
         nominal.append(nom)
-    a0, active, decision = barrier_filter(d, e, [n[0:3] for n in nominal], ad, valid, barrier)
+        shares.append(share)
+    a0, active, decision = barrier_filter(d, e, [n[0:3] for n in nominal], ad, valid, barrier, shares)
     if known_false(active):
         return _NOT_ACTIVE
     Ub, acc, Nb, G = thrust_and_acceleration(a0, frame, model)
@@ -328,10 +331,10 @@ def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fr
     je = [tuple(Jet(ek[c], d2k[c]) for c in range(3)) for ek, d2k in zip(e, d2)]
     jan = [tuple(Jet(n[c], n[3 + c], n[6 + c]) for c in range(3)) for n in nominal]
     a1 = tuple(c.d1 for c in barrier_filter(jd, je, jan, tuple(Jet(ad[c], ad_dot[c]) for c in range(3)),
-                                            valid, barrier, decision)[0])
+                                            valid, barrier, shares, decision)[0])
     jerk = thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, state[9:12], model)
     je = [tuple(Jet(ek[c], d2k[c], jerk[c] - nj[c]) for c in range(3))
           for ek, d2k, nj in zip(e, d2, neighbour_jerk)]
     jad = tuple(Jet(ad[c], ad_dot[c], ad_ddot[c]) for c in range(3))
-    a2 = tuple(c.d2 for c in barrier_filter(jd, je, jan, jad, valid, barrier, decision)[0])
+    a2 = tuple(c.d2 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision)[0])
     return (active, *a0, *a1, *a2, Ub, *jerk)

@@ -1,0 +1,201 @@
+"""The barrier-function filter (supervisor method 1): the QP it solves, its derivatives, its
+reciprocity, and the safety it gives double integrators (quadfmi/laws/barrier.py)."""
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from quadfmi.laws import supervisor_law
+from quadfmi.laws.barrier import BarrierParameters, barrier_filter, choose_active_set, half_space
+from quadfmi.laws.jets import Jet, jet_sqrt
+from test_supervisor import EPS, bits, random_case
+from test_tracking import plant_rhs, rk4
+
+BARRIER = BarrierParameters(d_s=1.2, k0=1.0, k1=2.0)
+
+
+def random_pairs(rnd, n):
+    """``n`` neighbours around the origin: relative positions, velocities, nominal accelerations."""
+    d = []
+    for _ in range(n):
+        u = [rnd.gauss(0, 1) for _ in range(3)]
+        norm = math.sqrt(sum(c * c for c in u))
+        s = rnd.uniform(1.0, 2.5)
+        d.append(tuple(s * c / norm for c in u))
+    e = [tuple(rnd.uniform(-2, 2) for _ in range(3)) for _ in range(n)]
+    an = [tuple(rnd.uniform(-1, 1) for _ in range(3)) for _ in range(n)]
+    ad = tuple(rnd.uniform(-2, 2) for _ in range(3))
+    return d, e, an, ad
+
+
+def test_the_filter_solves_its_quadratic_programme():
+    """``min |a - a_d|², d_kᵀ a >= b_k``: every constraint held to rounding, the KKT conditions
+    at the point returned (checked independently of the enumeration), every active-set size
+    met, and a_d itself (bitwise) when it is feasible."""
+    rnd = random.Random(1)
+    seen = set()
+    for _ in range(300):
+        n = rnd.randint(1, 4)
+        d, e, an, ad = random_pairs(rnd, n)
+        a, active, _ = barrier_filter(d, e, an, ad, [True] * n, BARRIER)
+        b = [half_space(d[k], e[k], ad, an[k], BARRIER) for k in range(n)]
+        sets, found = choose_active_set(d, b, ad, [True] * n)
+        feasible = all(np.dot(d[k], ad) >= b[k] for k in range(n))
+        assert active == (not feasible)
+        if not active:
+            assert bits_of(a) == bits_of(ad)
+            continue
+        if not found:
+            continue                            # infeasible: checked below
+        seen.add(len(sets[0][0]))
+        scale = 1.0 + max(abs(v) for v in b) + max(map(abs, ad))
+        for k in range(n):
+            assert np.dot(d[k], a) >= b[k] - 1e-12 * scale
+        # KKT (necessary and sufficient for this convex QP): a - a_d = Σ λ_k d_k over the
+        # constraints that hold with equality, λ >= 0, by least squares on those constraints
+        tight = [k for k in range(n) if abs(np.dot(d[k], a) - b[k]) <= 1e-9 * scale]
+        C = np.array([d[k] for k in tight]).T
+        lam, *_ = np.linalg.lstsq(C, np.subtract(a, ad), rcond=None)
+        assert np.all(lam >= -1e-9 * scale), lam
+        assert C @ lam == pytest.approx(np.subtract(a, ad), abs=1e-9 * scale)
+    assert seen == {1, 2, 3}
+
+
+def bits_of(v):
+    return [bits(x) for x in v]
+
+
+def test_infeasible_constraints_fall_back_to_the_nearest_neighbour():
+    # two neighbours on either side along x, both closing fast: the half-spaces do not meet
+    d = [(1.0, 0.0, 0.0), (-1.1, 0.0, 0.0)]
+    e = [(-3.0, 0.0, 0.0), (3.0, 0.0, 0.0)]
+    an = [(0.0, 0.0, 0.0)] * 2
+    ad = (0.0, 0.0, 0.0)
+    a, active, (mask, _) = barrier_filter(d, e, an, ad, [True, True], BARRIER)
+    b = [half_space(d[k], e[k], ad, an[k], BARRIER) for k in range(2)]
+    assert active and choose_active_set(d, b, ad, [True, True]) == ([], False) and mask == [True, False]
+    b = b[0]
+    assert np.dot(d[0], a) == pytest.approx(b, rel=1e-14)
+
+
+def test_reciprocal_corrections_cover_the_pair_deficit():
+    """Two quads running the filter on each other: equal and opposite corrections, which
+    together meet ḧ + k1 ḣ + k0 h = 0 (h = |d| - d_s, the condition on the relative
+    acceleration) to rounding."""
+    rnd = random.Random(3)
+    for _ in range(50):
+        d, e, an, ad = random_pairs(rnd, 1)
+        d, e = d[0], e[0]
+        ad_j = an[0]
+        ad_j = tuple(ad[c] + 0.0 * ad_j[c] for c in range(3))      # the same nominal: a rigid pair
+        a_i, act_i, _ = barrier_filter([d], [e], [ad_j], ad, [True], BARRIER)
+        minus = lambda v: tuple(-c for c in v)
+        a_j, act_j, _ = barrier_filter([minus(d)], [minus(e)], [ad], ad_j, [True], BARRIER)
+        assert act_i == act_j
+        if not act_i:
+            continue
+        assert np.subtract(a_i, ad) == pytest.approx(-np.subtract(a_j, ad_j), abs=1e-13)
+        dist = np.linalg.norm(d)
+        h = dist - BARRIER.d_s
+        hd = np.dot(d, e) / dist
+        hdd = (np.dot(e, e) - hd * hd) / dist + np.dot(d, np.subtract(a_i, a_j)) / dist
+        assert hdd + BARRIER.k1 * hd + BARRIER.k0 * h == pytest.approx(0.0, abs=1e-12 * (1 + abs(hdd)))
+
+
+def test_jets_apply_the_rules_of_differentiation():
+    t, h = 0.7, 1e-4
+    f = lambda x: (x * x + 3.0) / (x * 2.0 - 5.0) * 1.5 - jet_sqrt(x * x + 1.0) + x
+    x = Jet(math.sin(t), math.cos(t), -math.sin(t))
+    y = f(x)
+    g = lambda s: f(math.sin(s))
+    d1 = (g(t + h) - g(t - h)) / (2 * h)
+    d2 = (g(t + h) - 2 * g(t) + g(t - h)) / (h * h)
+    assert y.v == g(t)                                   # the value bitwise
+    assert y.d1 == pytest.approx(d1, rel=1e-7)           # central differences: O(h²) = 1e-8
+    assert y.d2 == pytest.approx(d2, rel=1e-5)           # plus rounding ~ EPS/h² = 2e-8
+
+
+def test_barrier_feedforward_matches_finite_differences():
+    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* of method 1 vs central differences along a closed loop: the
+    neighbour moves with constant acceleration (its nominal), a_d(t) is smooth with exact
+    derivatives, and the active set does not change over the stretch (checked)."""
+    w = 0.9
+
+    def ad_of(t):
+        return ([0.4 * math.sin(w * t) + 1.0, -0.3 * math.cos(w * t), 0.2 * math.sin(2 * w * t)],
+                [0.4 * w * math.cos(w * t), 0.3 * w * math.sin(w * t), 0.4 * w * math.cos(2 * w * t)],
+                [-0.4 * w * w * math.sin(w * t), 0.3 * w * w * math.cos(w * t), -0.8 * w * w * math.sin(2 * w * t)])
+    an = (0.1, -0.2, 0.05)
+
+    def nb_of(t):
+        p0, v0 = (1.6, 0.3, -5.1), (-0.6, 0.1, 0.0)
+        return [p0[i] + v0[i] * t + 0.5 * an[i] * t * t for i in range(3)] + \
+            [v0[i] + an[i] * t for i in range(3)] + list(an)
+
+    def law(t, s):
+        a0, a1, a2 = ad_of(t)
+        return supervisor_law(s, [9.81, 0, 0, 0], a0, a1, a2, [nb_of(t)], method=1, barrier=BARRIER,
+                              neighbour_jerks=[(0.0, 0.0, 0.0)])
+
+    def f(t, s):
+        out = law(t, s)
+        assert out.active
+        return plant_rhs(s, out.Ub, out[3:6])
+    h, n = 1e-3, 600
+    s = [0.0, 0.0, -5.0, 0.2, 0.0, 0.0, 0.02, -0.01, 0.0, 0.0, 0.0, 0.0]
+    traj = []
+    for k in range(n + 1):
+        traj.append(law(k * h, s))
+        s = rk4(f, s, k * h, h)
+    pairs = [("a_cmd_x", "a_cmd_dot_x"), ("a_cmd_dot_x", "a_cmd_ddot_x"),
+             ("a_cmd_y", "a_cmd_dot_y"), ("a_cmd_dot_y", "a_cmd_ddot_y"),
+             ("a_cmd_z", "a_cmd_dot_z"), ("a_cmd_dot_z", "a_cmd_ddot_z"),
+             ("phi_c", "dphi_c"), ("dphi_c", "ddphi_c"), ("theta_c", "dtheta_c"), ("dtheta_c", "ddtheta_c")]
+    for k in (50, 300, 550):
+        for lo, hi in pairs:
+            val = lambda i: getattr(traj[i], lo)
+            d1 = (val(k + 2) - val(k - 2)) / (4 * h)
+            d2 = (val(k + 1) - val(k - 1)) / (2 * h)
+            tol = 2 * (abs(d1 - d2) / 3 + 4 * EPS * (1 + abs(val(k))) / h) + 1e-9
+            assert getattr(traj[k], hi) == pytest.approx(d2, abs=tol), (lo, k)
+
+
+def test_method_1_passes_the_command_through_bitwise_when_no_constraint_binds():
+    rnd = random.Random(5)
+    for _ in range(20):
+        state, command, ad, nb = random_case(rnd, 6.0)
+        nb[3:6] = state[3:6]                            # far and not closing
+        out = supervisor_law(state, command, ad[:3], ad[3:6], ad[6:], [nb], method=1, barrier=BARRIER)
+        assert not out.active
+        assert [bits(v) for v in out[2:6]] == [bits(v) for v in command]
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.3])
+def test_double_integrators_under_the_filter_keep_d_s(offset):
+    """Two point masses driven at each other (a_d = ±1 m/s² along x, head on or offset), each
+    filtered against the other: the continuous-time barrier keeps h >= 0; with explicit Euler at
+    1 ms the distance may dip below d_s by O(step) (closing speed of a few m/s x 1 ms)."""
+    p = [np.array([0.0, 0.0, 0.0]), np.array([6.0, offset, 0.0])]
+    v = [np.array([1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0])]
+    ad = [(1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)]
+    step, closest = 1e-3, math.inf
+    for _ in range(12000):
+        acc = []
+        for i in (0, 1):
+            j = 1 - i
+            a, _, _ = barrier_filter([tuple(p[i] - p[j])], [tuple(v[i] - v[j])], [ad[j]], ad[i], [True], BARRIER)
+            acc.append(np.array(a))
+        for i in (0, 1):
+            p[i] = p[i] + v[i] * step
+            v[i] = v[i] + acc[i] * step
+        closest = min(closest, float(np.linalg.norm(p[0] - p[1])))
+    assert closest >= BARRIER.d_s - 5e-3
+    if offset == 0.0:
+        # head on, a_d pressing them together: they stop at d_s and stay (the symmetric deadlock)
+        assert closest == pytest.approx(BARRIER.d_s, abs=5e-3)
+        assert p[0][0] < p[1][0]
+    else:
+        # off the line of centres, the constraint's normal turns and they slide past each other
+        assert p[0][0] > p[1][0]
