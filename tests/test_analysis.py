@@ -293,7 +293,7 @@ def test_ssp_archive_reads_like_its_folder(tmp_path):
 
 
 def test_unknown_parameter_set_lists_the_available_ones():
-    with pytest.raises(SspError, match=r"no parameter set 'nope' \(available: example1, example2\)"):
+    with pytest.raises(SspError, match=r"no parameter set 'nope' \(available: example1, example2, cbf\)"):
         read_quad_parameters(ARROWHEAD, "nope")
 
 

@@ -59,8 +59,13 @@ class BarrierParameters(NamedTuple):
 
 _NUMBER = (bool, int, float)
 
-#: relative tolerance of the KKT checks and of a singular Gram matrix
+#: relative tolerance of the KKT checks
 _TOL = 1e-10
+#: a set whose Gram determinant is below this fraction of its diagonal's product (two normals
+#: within 6 degrees, three nearly in a plane) is not used: between quads flying at one altitude
+#: three constraints are nearly coplanar, and meeting them all would take a vertical
+#: acceleration of the order of b / d_z (measured: 8 m/s², a near free fall that flipped a quad)
+_SINGULAR = 1e-2
 
 
 def _dot(a, b):
@@ -119,13 +124,13 @@ def _gram_determinant(S, G):
 
 
 def _regular(S, G):
-    """The Gram matrix of ``S`` is not singular (its determinant against its diagonal)."""
+    """The Gram matrix of ``S`` is far from singular (its determinant against its diagonal)."""
     if len(S) < 2:
         return True
     scale = 1.0
     for i in S:
         scale = scale * G[i, i]
-    return _gram_determinant(S, G) > scale * _TOL
+    return _gram_determinant(S, G) > scale * _SINGULAR
 
 
 def _optimal(S, lam, G, r, valid):

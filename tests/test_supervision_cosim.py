@@ -1,0 +1,129 @@
+"""The barrier filter and the exact evasive feedforward in co-simulation (master, pythonfmu or
+native FMUs as built), on short horizons; the 20 s figures are measured by
+bench/supervision_table.py (docs/supervision.md)."""
+
+import itertools
+import warnings
+
+import numpy as np
+import pytest
+
+from quadfmi import plots
+from quadfmi.master import read_parameter_set, read_system, simulate
+from quadfmi.run import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
+
+D_S = 1.2          # the cbf sets' d_s (quadfmi.formations.BARRIER_SUPERVISOR)
+
+
+def run(archive, parameter_set, stop_time):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # the reciprocal wiring's algebraic-loop notice
+        return simulate(archive, parameter_set=parameter_set, stop_time=stop_time)
+
+
+def pair_minima(result):
+    quads = quad_names(result)
+    return {(a, b): float(np.min(np.linalg.norm(positions(result, a) - positions(result, b), axis=1)))
+            for a, b in itertools.combinations(quads, 2)}
+
+
+@pytest.fixture(scope="module")
+def crossing(artefacts):
+    return artefacts["crossing.ssp"]
+
+
+@pytest.fixture(scope="module")
+def arrowhead(artefacts):
+    return artefacts["arrowhead.ssp"]
+
+
+def test_crossing_brings_two_pairs_within_a_quarter_metre_without_supervision(crossing):
+    minima = pair_minima(run(crossing, "example1", 5.0))
+    assert sorted(minima.values())[1] < 0.25, minima
+    assert sorted(minima.values())[2] > 1.0, minima          # and only those two
+
+
+def test_crossing_with_the_barrier_filter_keeps_every_pair_above_09_d_s(crossing):
+    result = run(crossing, "cbf", 6.0)
+    minima = pair_minima(result)
+    assert min(minima.values()) >= 0.9 * D_S, minima
+    # the filter did act: each supervisor of a meeting pair was active
+    summary = summarize(result)
+    assert all(s["activations"] for s in summary["supervisors"] if s["quad"] != "leader")
+
+
+def test_arrowhead_cbf_keeps_every_pair_above_one_metre_through_the_first_encounter(arrowhead):
+    """Example 1 brings the followers within 0.04 m at 4.8 s; under the barrier filter no pair
+    comes within 1.0 m over the first 8 s (the whole 20 s: docs/supervision.md)."""
+    result = run(arrowhead, "cbf", 8.0)
+    minima = pair_minima(result)
+    assert min(minima.values()) >= 1.0, minima
+
+
+def test_distance_figure_shows_every_pair_who_watches_it_and_the_thresholds(arrowhead):
+    ssd = read_system(arrowhead)
+    parameters = read_parameter_set(arrowhead, "cbf", ssd=ssd)
+    result = run(arrowhead, "cbf", 2.0)
+    summary = {**summarize(result), "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)]}
+    figure = plots.formation_figures(result, summary, parameters, system="arrowhead", parameter_set="cbf")
+    lines = figure["distances.png"].axes[0].get_lines()
+    labels = {line.get_label(): line for line in lines}
+    assert "d(leader, follower1), watched by follower1" in labels
+    assert "d(leader, follower2), watched by follower2" in labels
+    assert "d(follower1, follower2), watched by follower1 and follower2" in labels
+    assert labels[f"collision: < {COLLISION_DISTANCE:g} m"].get_ydata()[0] == COLLISION_DISTANCE
+    assert labels[f"d_s = {D_S:g} m (barrier filter)"].get_ydata()[0] == D_S
+    assert not any(label.startswith("d* =") for label in labels)     # no paper-rule supervisor here
+    for figure in figure.values():
+        plots.close(figure)
+    # under the paper's rule the leader pairs are nobody's: drawn dotted and said so
+    parameters = read_parameter_set(arrowhead, "example2", ssd=ssd)
+    summary["watched_pairs"] = [list(p) for p in watched_pairs(ssd, parameters)]
+    figure = plots.formation_figures(result, summary, parameters)
+    labels = {line.get_label(): line for line in figure["distances.png"].axes[0].get_lines()}
+    assert labels["d(leader, follower1), not watched"].get_linestyle() == ":"
+    assert labels["d(follower1, follower2), watched by follower2"].get_linestyle() == "-"
+    assert "d* = 1.5 m" in labels
+    for figure in figure.values():
+        plots.close(figure)
+
+
+def test_jerk_outputs_are_the_plants_jerk(arrowhead):
+    """The supervisors' jx, jy, jz are the plant's jerk under the applied command, in and out of
+    evasion: the central difference of the plant's acceleration output (rows k + 1 and k - 1;
+    the plant's rows lag the supervisor's by a step) agrees with it to the first-order bound of
+    a difference quotient under a held command, 2 h max|snap| (snap from the jerk itself), plus
+    rounding, while the supervisor passes the tracking command through; under evasion to a few
+    per cent (see below); the steps where the supervisor switches (the command jumps) are left
+    out.  The bound is far below the jerk, so a zero, stale or
+    tracking-only jerk fails."""
+    result = run(arrowhead, "example2", 6.0)
+    h = result["time"][1] - result["time"][0]
+    eps = np.finfo(float).eps
+    evaded = False
+    for quad in ("leader", "follower1", "follower2"):
+        active = result[f"{quad}_supervisor.active"].astype(bool)
+        switch = np.zeros(len(active), dtype=bool)
+        switch[1:] = active[1:] != active[:-1]
+        near_switch = np.convolve(switch, np.ones(51), mode="same") > 0     # 25 ms each side
+        keep = ~near_switch[2:]
+        keep[:10] = False                                        # the first steps from rest
+        for axis in "xy":               # the evasion's plane (z: the thrust's own ZOH dominates)
+            acc = result[f"{quad}_plant.a{axis}"]
+            jerk = result[f"{quad}_supervisor.j{axis}"]
+            difference = (acc[2:] - acc[:-2]) / (2 * h)          # at row k + 1
+            own = jerk[2:]                                       # the supervisor's at row k + 2
+            snap = np.abs(np.diff(jerk[2:]))[keep[1:]] / h
+            tol = 2 * h * snap.max() + 8 * eps * (np.abs(acc).max() + 10) / h
+            error = np.abs(difference - own)
+            calm = keep & ~active[2:]
+            assert np.all(error[calm] <= tol), (quad, axis)
+            # under evasion ȧ_cmd holds the tracking controller's ȧ_d, which assumes the tracking
+            # thrust (the approximation named in quadfmi/laws/supervisor.py): measured up to 5 %
+            # of the jerk's range (follower 2, y), well below the jerk itself
+            evading = keep & active[2:]
+            if evading.any():
+                assert error[evading].max() <= 0.1 * np.abs(own[keep]).max(), (quad, axis)
+            assert tol < 0.1 * np.abs(own[keep]).max(), (quad, axis)
+        evaded |= bool(np.any(active[2:][keep]))
+    assert evaded                                                 # checked under evasion too
