@@ -1,24 +1,38 @@
 """Command line: a thin layer over the library functions.
 
-    quadfmi build [--out DIR] [--force]
-    quadfmi run SSP [--parameter-set NAME] [--stop-time T] [--step H] [--out DIR]
+    quadfmi [--version]
+    quadfmi build [--out DIR] [--force] [--controllers native|python]
+    quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
+                    [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
+                    [--results-format csv|npy] [--no-figures]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
+    quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
+                      [--start mirrored|slots] [--name NAME] --out DIR
+    quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
+
+Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
+mistake (one line on stderr naming it; argparse's own usage errors too), 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
+from quadfmi import __version__
+from quadfmi.errors import SimulationError, UserError
 
-class UserError(Exception):
-    """A problem with the user's input: printed as one line, exit status 2."""
+__all__ = ["UserError", "main", "make_parser"]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from quadfmi.build import build
+    from quadfmi.output import check_writable_folder
 
-    for name, path in build(args.out, force=args.force, verbose=True).items():
+    check_writable_folder(args.out, "build folder")
+    for name, path in build(args.out, force=args.force, verbose=True, controllers=args.controllers).items():
         print(f"{name}: {path}")
     return 0
 
@@ -35,23 +49,68 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     return stability_cli(args)
 
 
+def _cmd_formation(args: argparse.Namespace) -> int:
+    from quadfmi.formations import generate_formation
+    from quadfmi.ssp import write_formation_folder
+
+    try:
+        formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
+                                       watch=args.watch, start=args.start, name=args.name)
+    except ValueError as exc:
+        raise UserError(str(exc)) from exc
+    folder = write_formation_folder(formation, args.out)
+    print(f"{formation.name}: {len(formation.quads)} quads, {4 * len(formation.quads)} components, "
+          f"parameter sets {', '.join(s.name for s in formation.parameter_sets)}: {folder}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from quadfmi.sweep import sweep_cli
+
+    return sweep_cli(args)
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadfmi", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("build", help="build the FMUs and SSP archives")
     p.add_argument("--out", default="build", help="output folder (default: build)")
     p.add_argument("--force", action="store_true", help="rebuild everything")
+    p.add_argument("--controllers", choices=("native", "python"), default=None,
+                   help="controller FMUs generated from the laws to C (native, default) or pythonfmu FMUs (python)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
     p.add_argument("ssp", help="an .ssp archive, or a source folder under ssp/ (built first)")
     p.add_argument("--parameter-set", default=None, help="parameter set name (default: the first)")
+    p.add_argument("--start-value", action="append", metavar="COMP.VAR=VALUE",
+                   help="start value of a parameter, applied after the parameter set (repeatable)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's DefaultExperiment)")
     p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
     p.add_argument("--out", default=None, help="results folder (default: results/<ssp>-<set>)")
+    p.add_argument("--output-interval", type=float, default=0.01,
+                   help="interval of the recorded rows in s, a multiple of the step (default: 0.01)")
+    p.add_argument("--outputs", action="append", metavar="PATTERN",
+                   help="record only the outputs matching this glob, e.g. '*_plant.x' (repeatable; "
+                        "default: all)")
+    p.add_argument("--results-format", choices=("csv", "npy"), default="csv",
+                   help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")
+    p.add_argument("--quads", type=int, required=True, help="number of quads, the leader included")
+    p.add_argument("--layout", choices=("grid", "vee"), default="grid", help="slot layout (default: grid)")
+    p.add_argument("--spacing", type=float, default=2.0, help="slot spacing in m (default: 2)")
+    p.add_argument("--watch", type=int, default=2,
+                   help="neighbours each follower's supervisor watches: its nearest earlier slots (default: 2)")
+    p.add_argument("--start", choices=("mirrored", "slots"), default="mirrored",
+                   help="initial positions: slots reflected through the leader's (default), or on them")
+    p.add_argument("--name", default=None, help="system name (default: <layout><quads>)")
+    p.add_argument("--out", required=True, help="the SSP source folder to write")
+    p.set_defaults(func=_cmd_formation)
 
     p = sub.add_parser("stability", help="stability analysis of the error dynamics (13)")
     p.add_argument("ssp", nargs="?", default=None, help="SSP to read the parameters from")
@@ -59,20 +118,80 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="write the analysis as JSON to this file")
     p.add_argument("--out", default=None, help="folder for the figures")
     p.set_defaults(func=_cmd_stability)
+
+    p = sub.add_parser("sweep", help="parameter sweep or Monte Carlo study on Dask (docs/sweeps.md)")
+    p.add_argument("ssp", help="an .ssp archive, or a source folder under ssp/ (built first)")
+    p.add_argument("--parameter-set", default=None, help="parameter set every run starts from")
+    p.add_argument("--vary", action="append", default=[], metavar="COMP.VAR=START:STOP:NUM|V1,V2,...",
+                   help="a grid axis (repeatable: the runs cover the full grid)")
+    p.add_argument("--sample", action="append", default=[], metavar="COMP.VAR=uniform:A:B|normal:MU:SIGMA",
+                   help="a sampled variable (repeatable), drawn --samples times")
+    p.add_argument("--samples", type=int, default=None, help="number of draws of the --sample variables")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draws (default: 0)")
+    p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's)")
+    p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
+    p.add_argument("--out", default=None, help="output folder (default: results/sweep-<ssp>-<set>); "
+                   "rerun with the same folder to resume")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:port)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--collision-distance", type=float, default=0.1, help="a pair closer than this (m) has collided")
+    p.add_argument("--metric", default="min_distance", help="the sweep.csv column the figure shows")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 
+class _CtrlC:
+    """SIGINT as Python's default (KeyboardInterrupt), remembered: Ctrl-C that lands inside an
+    FMU's embedded Python (pythonfmu) comes back as that FMU's fmi2Fatal, a SimulationError, and
+    must still end the command as interrupted."""
+
+    def __init__(self):
+        self.pressed = False
+        self.previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self.pressed = True
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; return its exit status (see the module docstring)."""
     args = make_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except UserError as exc:
-        print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    with _CtrlC() as ctrl_c:
+        try:
+            return args.func(args)
+        except UserError as exc:
+            print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except SimulationError as exc:
+            if ctrl_c.pressed:
+                print("\nquadfmi: interrupted", file=sys.stderr)
+                return 130
+            print(f"\nquadfmi {args.command}: simulation failed: {exc}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("\nquadfmi: interrupted", file=sys.stderr)
+            return 130
+
+
+def console_main() -> None:
+    """The ``quadfmi`` program: :func:`main`, then exit with its status. SIGINT is held from then
+    on, so a Ctrl-C after the work is done (during the interpreter's shutdown) no longer changes
+    the status nor kills the process by the signal."""
+    status = main()
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    raise SystemExit(status)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    console_main()

@@ -7,15 +7,14 @@ in ``design.md``. Quads are listed in index order; the paper's rule (section IV)
 that the higher index manoeuvres is kept by letting each supervisor watch only
 quads listed before its own.
 
-Run ``python -m quadfmi.formations`` to rewrite the committed sources in
-``ssp/`` from the formations defined here.
+Run ``python -m quadfmi.ssp`` to rewrite the committed sources in ``ssp/`` from
+the formations defined here (this module imports nothing of the SSP writer).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 from quadfmi.laws.barrier import BarrierParameters
 from quadfmi.laws.interfaces import K as SUPERVISOR_SLOTS
@@ -323,16 +322,3 @@ def crossing_formation(stagger: float = 0.15) -> Formation:
 CROSSING = crossing_formation()
 
 FORMATIONS = (ARROWHEAD, SIX_QUAD, CROSSING)
-
-
-def main() -> None:
-    from quadfmi.build import PROJECT_DIR
-    from quadfmi.ssp import write_formation_sources
-
-    for formation in FORMATIONS:
-        folder = write_formation_sources(formation, Path(PROJECT_DIR, "ssp", formation.name))
-        print(f"{formation.name}: {folder}")
-
-
-if __name__ == "__main__":
-    main()

@@ -34,6 +34,8 @@ import tempfile
 import time as _time
 import warnings
 import zipfile
+import zlib
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -44,13 +46,19 @@ from lxml import etree
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
-from quadfmi.results import check_format, open_writer, read_results, results_dtype, to_structured
+from quadfmi.errors import SimulationError, SSPError
+from quadfmi.interrupts import sigint_held
+from quadfmi.results import check_format, open_writer, read_results, results_dtype
 from quadfmi.steploop import LoopFailure, StepLoop
 
+__all__ = ["SSPError", "SimulationError", "choose_parameter_set", "communication_steps", "parameter_sets", "read_default_experiment",
+           "read_parameter_set", "read_system", "simulate"]
+
 STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+ERROR, FATAL = 3, 4
 _SSD_NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -62,20 +70,6 @@ _SSD_NS = {
 MEMORY_RESULTS_LIMIT = 2 << 30
 #: size of the step loop's row buffer (bytes)
 CHUNK_BYTES = 16 << 20
-
-
-class SSPError(ValueError):
-    """The SSP, its parameter sets or the run settings are unusable (raised before the run starts)."""
-
-
-class SimulationError(RuntimeError):
-    """An FMU failed or produced a non-finite output during the run.
-
-    ``partial`` holds the rows recorded before the failure (the structured array
-    :func:`simulate` would have returned), or None when the run failed before its first step.
-    """
-
-    partial: np.ndarray | None = None
 
 
 @dataclass
@@ -123,20 +117,25 @@ def communication_steps(ssp: Path, stop_time: float | None = None,
                         step: float | None = None) -> tuple[float, float, int]:
     """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment.
 
-    Raises :class:`SSPError` for a missing or non-positive step, a stop time before the start,
-    or a stop time that is not a whole number of steps after it.
+    Raises :class:`SSPError` for a missing, non-finite or non-positive step, a stop time that is
+    missing, non-finite or not after the start, a step longer than the run, or a stop time that
+    is not a whole number of steps after the start: a run has at least one step.
     """
     experiment = read_default_experiment(ssp)
     start = experiment.start_time
     stop_time = experiment.stop_time if stop_time is None else float(stop_time)
     step = experiment.step if step is None else float(step)
     if step is None or not math.isfinite(step) or step <= 0:
-        raise SSPError(f"{ssp}: the communication step must be positive, got {step}")
-    if stop_time is None or not math.isfinite(stop_time) or stop_time < start:
-        raise SSPError(f"{ssp}: stop time {stop_time} is before the start time {start}")
+        raise SSPError(f"{ssp}: the communication step must be a positive number, got {step}")
+    if stop_time is None or not math.isfinite(stop_time):
+        raise SSPError(f"{ssp}: the stop time must be a finite number, got {stop_time}")
+    if stop_time <= start:
+        raise SSPError(f"{ssp}: stop time {stop_time:g} s is not after the start time {start:g} s")
     n_steps = round((stop_time - start) / step)
+    if n_steps < 1:
+        raise SSPError(f"{ssp}: the step {step:g} s is longer than the run from {start:g} s to {stop_time:g} s")
     if abs(n_steps * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
-        raise SSPError(f"{ssp}: stop time {stop_time} is not a whole number of steps of {step}")
+        raise SSPError(f"{ssp}: stop time {stop_time:g} s is not a whole number of steps of {step:g} s")
     return start, step, n_steps
 
 
@@ -165,11 +164,16 @@ def read_parameter_set(ssp: Path | str, name: str | None = None, ssd=None) -> di
     """
     ssd = read_system(Path(ssp)) if ssd is None else ssd
     sets = parameter_sets(ssd)
-    name = _choose_set(Path(ssp), sets, name)
+    name = choose_parameter_set(Path(ssp), sets, name)
     return {key: _parse_value(kind, value) for key, (kind, value, _) in sets.get(name, {}).items()}
 
 
-def _choose_set(ssp: Path, sets: dict, name: str | None) -> str | None:
+def choose_parameter_set(ssp: Path, sets: dict, name: str | None) -> str | None:
+    """The name of the set a run applies: ``name``, or the first of ``sets`` (None if there is none).
+
+    ``sets`` is :func:`parameter_sets`'s result; an unknown ``name`` is an :class:`SSPError`
+    listing the available ones.
+    """
     if name is None:
         return next(iter(sets), None)
     if name not in sets:
@@ -192,13 +196,32 @@ def read_system(ssp: Path):
             raise SSPError(f"{ssp}: not an SSP archive (no SystemStructure.ssd)")
     try:
         ssd = read_ssd(str(ssp))
+    except _DAMAGED_ENTRY as exc:
+        raise SSPError(f"{ssp}: entry {_failing_member(ssp) or 'SystemStructure.ssd'} is damaged ({exc})") from None
     except Exception as exc:  # fmpy raises bare Exceptions for schema and parse errors
         raise SSPError(f"{ssp}: {_failing_member(ssp) or 'SystemStructure.ssd'}: {exc}") from exc
     for element in ssd.system.elements:
         if not isinstance(element, Component):
             raise SSPError(f"{ssp}: element {element.name!r} is not an FMU component "
                            "(only flat systems of FMU components are supported)")
+    uses = Counter(element.name for element in ssd.system.elements)
+    for name, count in uses.items():
+        if count > 1:
+            raise SSPError(f"{ssp}: SystemStructure.ssd: {count} components are named {name!r} "
+                           "(component names must be unique)")
     return ssd
+
+
+#: What zipfile and zlib raise for a damaged entry (bad CRC, bad deflate stream, cut short).
+_DAMAGED_ENTRY = (zipfile.BadZipFile, zlib.error, EOFError)
+
+
+def _extract_entry(zf: zipfile.ZipFile, entry: str, folder: Path, archive: str) -> Path:
+    """Extract one entry of an open zip; a damaged entry is an :class:`SSPError` naming both."""
+    try:
+        return Path(zf.extract(entry, folder))
+    except _DAMAGED_ENTRY as exc:
+        raise SSPError(f"{archive}: entry {entry} is damaged ({exc})") from None
 
 
 def _failing_member(ssp: Path) -> str | None:
@@ -251,6 +274,25 @@ class _Instance:
     feedthrough: set = field(default_factory=set)
     slot: int = 0  # index of its first output in the signal table
     sources: np.ndarray | None = None
+    status: int = 0  # the worst status an FMI call returned: decides what may still be called
+
+    def note(self, exc: BaseException) -> None:
+        """Remember the status of a failed fmpy call (fmpy raises FMICallException with it)."""
+        if isinstance(exc, FMICallException):
+            self.status = max(self.status, exc.status)
+
+    def release(self) -> None:
+        """Terminate and free as the FMI 2.0 state machine allows: after fmi2Error only
+        fmi2FreeInstance, after fmi2Fatal nothing at all (pythonfmu's FMUs crash on a call after
+        their fmi2Fatal, e.g. the one they return when Ctrl-C lands inside their Python code)."""
+        if self.status >= FATAL:
+            return
+        if self.status < ERROR:
+            try:
+                self.fmu.terminate()
+            except FMICallException:
+                pass
+        self.fmu.freeInstance()
 
 
 def _vr_array(variables):
@@ -269,7 +311,13 @@ def _feedthrough_outputs(md) -> set[str]:
 
 
 def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tuple[list[_Instance], set]:
-    """Topological order over feedthrough edges; returns the order and the edges cut as delayed."""
+    """Topological order over feedthrough edges; returns the order and the edges cut as delayed.
+
+    When every remaining component waits for another, the loop is cut at the earliest component
+    (in SSD order) that lies on a cycle: its inputs from the remaining components are read as of
+    the start of the step, with a warning. A component that merely waits downstream of a loop is
+    never cut.
+    """
     by_name = {inst.name: inst for inst in instances}
     pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
     remaining = [inst.name for inst in instances]
@@ -277,7 +325,7 @@ def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tup
     while remaining:
         ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
         if not ready:
-            victim = remaining[0]
+            victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
             loop = sorted(a for a, b in pending if b == victim and a in remaining)
             warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(loop)}): "
                           f"those inputs are read as of the start of each step")
@@ -287,6 +335,23 @@ def _order(instances: list[_Instance], edges: list[tuple[str, str, str]]) -> tup
         order.append(ready[0])
         remaining.remove(ready[0])
     return [by_name[n] for n in order], cut
+
+
+def _on_cycle(name: str, edges: set, among: set) -> bool:
+    """True when ``name`` reaches itself along ``edges`` through components of ``among``."""
+    successors: dict[str, list[str]] = {}
+    for a, b in edges:
+        if a in among and b in among:
+            successors.setdefault(a, []).append(b)
+    seen, stack = set(), list(successors.get(name, []))
+    while stack:
+        node = stack.pop()
+        if node == name:
+            return True
+        if node not in seen:
+            seen.add(node)
+            stack.extend(successors.get(node, []))
+    return False
 
 
 def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = None,
@@ -353,20 +418,22 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     if results_file is not None:
         check_format(results_file)
     sets = parameter_sets(ssd)
-    chosen = _choose_set(ssp, sets, parameter_set)
+    chosen = choose_parameter_set(ssp, sets, parameter_set)
     values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
     for key, value in (start_values or {}).items():
-        values[key] = (value, "start_values")
+        values[key] = (value, "start value")
 
     log = FmuLog()
-    workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
+    workdir = None
     instances: list[_Instance] = []
     try:
+        workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
         _instantiate(ssp, ssd, workdir, log, instances)
         for inst in instances:
             try:
                 inst.fmu.setupExperiment(startTime=start, stopTime=stop_time)
             except Exception as exc:
+                inst.note(exc)
                 raise SimulationError(f"component {inst.name}: fmi2SetupExperiment failed: {exc}"
                                       f"{log.tail(inst.name)}") from exc
         by_name = {inst.name: inst for inst in instances}
@@ -393,16 +460,13 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             sink.close()
         return sink.result if results_file is None else read_results(results_file)
     finally:
-        for inst in instances:
+        with sigint_held():     # a Ctrl-C now must not cut the clean-up short
             try:
-                inst.fmu.terminate()
-            except Exception:
-                pass
-            try:
-                inst.fmu.freeInstance()
-            except Exception:
-                pass
-        shutil.rmtree(workdir, ignore_errors=True)
+                for inst in instances:
+                    inst.release()
+            finally:
+                if workdir is not None:
+                    shutil.rmtree(workdir, ignore_errors=True)
 
 
 def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_Instance]) -> None:
@@ -416,7 +480,7 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_In
             if source not in extracted:
                 if source not in names:
                     raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
-                fmu_file = Path(zf.extract(source, workdir / "fmus"))
+                fmu_file = _extract_entry(zf, source, workdir / "fmus", str(ssp))
                 try:
                     md = read_model_description(str(fmu_file), validate=False)
                 except Exception as exc:
@@ -425,7 +489,8 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_In
                     raise SSPError(f"{ssp}: component {component.name}: {source} has no Co-Simulation interface")
                 unzipdir = workdir / "unzipped" / str(len(extracted))
                 with zipfile.ZipFile(fmu_file) as fz:
-                    fz.extractall(unzipdir)
+                    for entry in fz.namelist():
+                        _extract_entry(fz, entry, unzipdir, f"{ssp}: {source}")
                 extracted[source] = (md, unzipdir)
             md, unzipdir = extracted[source]
             try:
@@ -443,7 +508,10 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_In
 
 
 def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
+    """The checked connections ``(start, start connector, end, end connector)``: both ends exist
+    with the right causality and type, and no input is fed by two sources."""
     edges = []
+    source_of: dict[tuple[str, str], str] = {}
     for c in ssd.system.connections:
         ends = ((c.startElement, c.startConnector, "output"), (c.endElement, c.endConnector, "input"))
         for element, connector, causality in ends:
@@ -463,6 +531,11 @@ def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str
             if variable.type != "Real":
                 raise SSPError(f"{ssp}: connection to {element}.{connector}: only Real connections "
                                f"are supported, the variable is {variable.type}")
+        source = f"{c.startElement}.{c.startConnector}"
+        earlier = source_of.setdefault((c.endElement, c.endConnector), source)
+        if earlier is not source:
+            raise SSPError(f"{ssp}: input {c.endElement}.{c.endConnector} is connected twice, "
+                           f"from {earlier} and from {source}")
         edges.append((c.startElement, c.startConnector, c.endElement, c.endConnector))
     return edges
 
@@ -486,6 +559,7 @@ def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
         try:
             getattr(inst.fmu, setters[variable.type])([variable.valueReference], [typed])
         except Exception as exc:
+            inst.note(exc)
             raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
 
 
@@ -522,7 +596,19 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     clock = _time.perf_counter
 
     def fail(status, inst, function, t):
+        """Raise for a failed FMI call; when the FMU was handed a non-finite input, the error names
+        the component whose output it was (the receiver refusing it is only the messenger)."""
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        inst.status = max(inst.status, status)
+        received = table[inst.sources] if len(inst.sources) else np.zeros(0)
+        bad = np.flatnonzero(~np.isfinite(received))
+        if bad.size:
+            source = columns[int(inst.sources[bad[0]]) % n]
+            component = source.partition(".")[0]
+            raise SimulationError(f"component {component}: output {source} is not finite "
+                                  f"({received[bad[0]]}) at t = {t:.6g} s; it fed {inst.name}."
+                                  f"{inst.real_inputs[bad[0]].name}, whose {function} returned {label}"
+                                  f"{log.tail(component)}")
         raise SimulationError(f"component {inst.name}: {function} returned {label} at t = {t:.6g} s"
                               f"{log.tail(inst.name)}")
 
@@ -541,8 +627,15 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
             call(inst, "fmi2GetBoolean", t, _vr_array(inst.bool_outputs), n_bool, values)
             current[inst.slot + n_real:inst.slot + n_real + n_bool] = list(values)
 
-    def not_finite(column_index, t):
-        column = columns[int(column_index)]
+    # a column's component's place in the step order: of the outputs that went bad in one step,
+    # the earliest component's is the origin (all inputs were finite when that step began)
+    rank = np.empty(n, dtype=np.intp)
+    for position, inst in enumerate(order):
+        rank[inst.slot:inst.slot + len(inst.real_outputs) + len(inst.bool_outputs)] = position
+
+    def not_finite(bad_columns, t):
+        bad_columns = np.asarray(bad_columns)
+        column = columns[int(bad_columns[np.argmin(rank[bad_columns])])]
         component = column.partition(".")[0]
         raise SimulationError(f"component {component}: output {column} is not finite at t = {t:.6g} s"
                               f"{log.tail(component)}")
@@ -553,6 +646,7 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         try:
             inst.fmu.enterInitializationMode()
         except Exception as exc:
+            inst.note(exc)
             raise SimulationError(f"component {inst.name}: fmi2EnterInitializationMode failed"
                                   f"{log.tail(inst.name)}") from exc
     for inst in order:
@@ -566,7 +660,7 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         call(inst, "fmi2ExitInitializationMode", start)
         get_outputs(inst, start)
     if np.isnan(current).any():
-        not_finite(np.flatnonzero(np.isnan(current))[0], start)
+        not_finite(np.flatnonzero(np.isnan(current)), start)
     # an output may declare "none" by +inf from the start (a supervisor's distance when it
     # watches none); any other infinity, and any NaN, stops the run
     finite_at_start = np.isfinite(current)
@@ -574,42 +668,39 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     for observer in observers:
         observer.start(list(columns))
         observer.update(np.array([start]), current[None, :].copy())
-    picked = np.asarray(recorded, dtype=np.intp)
-    dtype = sink.dtype
-    sink.write(to_structured(np.array([start]), current[picked][None, :], dtype))
+    first = sink.reserve(1)
+    first["time"] = start
+    for name in sink.dtype.names[1:]:
+        first[name] = current[columns.index(name)]
+    sink.commit(1)
 
-    # With observers the loop keeps every step (they see all of them) and the rows to record are
-    # picked here; without, the loop keeps only the recorded steps.
-    loop_every = 1 if observers else every
-    buffer = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n))
-    loop = StepLoop(order, table, finite_at_start, start, step, loop_every)
-    steps = loop_every               # per chunk: grown while a chunk takes under ~20 ms
+    loop = StepLoop(order, table, finite_at_start, start, step, every, sink.dtype, columns)
+    # observers see every step through a trace of whole rows; the recorded rows are written by
+    # the loop straight into the sink's block, in the results' own layout
+    trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if observers else None
+    record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
+    steps = 1                        # per chunk: grown while a chunk takes under ~20 ms
     wall0 = clock()
     k = 0
     while k < n_steps:
         k_end = min(n_steps, k + steps)
+        records = sink.reserve(min(record_rows, (k_end - k) // every + 1))
         c0 = clock()
         try:
-            rows = loop.run(k, k_end, buffer)
+            written, traced = loop.run(k, k_end, records, trace)
             failure = None
         except LoopFailure as exc:
-            rows, failure = exc.rows, exc
-        # the steps k+1 .. k_end whose values the buffer holds
-        kept = np.arange(k + loop_every, k + (rows + 1) * loop_every, loop_every)
-        time = start + kept * step
-        block = buffer[:rows]
-        for observer in observers:
-            observer.update(time, block)
-        if observers and every > 1:
-            pick = kept % every == 0
-            time, block = time[pick], block[pick]
-        sink.write(to_structured(time, block[:, picked], dtype))
+            written, traced, failure = exc.records, exc.trace, exc
+        if traced:
+            for observer in observers:
+                observer.update(start + np.arange(k + 1, k + traced + 1) * step, trace[:traced])
+        sink.commit(written)
         if failure is not None:
             exc = _loop_failure(failure, order, columns, start, step, log)
             exc.partial = sink.partial() if hasattr(sink, "partial") else None
             raise exc
         if clock() - c0 < 0.02:
-            steps = min(steps * 2, buffer.shape[0] * loop_every)
+            steps = min(2 * steps, record_rows * every, len(trace) if trace is not None else n_steps)
         k = k_end
         if progress is not None:
             progress(k / n_steps)
@@ -628,6 +719,7 @@ def _loop_failure(failure: LoopFailure, order, columns, start, step, log) -> Sim
         return SimulationError(f"component {component}: output {column} is not finite at "
                                f"t = {start + (failure.step + 1) * step:.6g} s{log.tail(component)}")
     inst = order[failure.plan]
+    inst.status = max(inst.status, failure.status)     # decides what its release may still call
     label = STATUS_LABELS[failure.status] if 0 <= failure.status < len(STATUS_LABELS) else str(failure.status)
     return SimulationError(f"component {inst.name}: {failure.function} returned {label} at "
                            f"t = {start + failure.step * step:.6g} s{log.tail(inst.name)}")
@@ -650,16 +742,18 @@ def _recorded_columns(ssp: Path, columns: list[str], patterns: Sequence[str] | N
 
 
 class _MemoryRecords:
-    """The in-memory sink: recorded rows in one preallocated structured array."""
+    """The in-memory sink: recorded rows in one preallocated structured array, filled in place."""
 
     def __init__(self, n_rows: int, dtype: np.dtype):
         self.dtype = dtype
         self.result = np.empty(n_rows, dtype=dtype)
         self.rows = 0
 
-    def write(self, block: np.ndarray) -> None:
-        self.result[self.rows:self.rows + len(block)] = block
-        self.rows += len(block)
+    def reserve(self, rows: int) -> np.ndarray:
+        return self.result[self.rows:self.rows + rows]
+
+    def commit(self, rows: int) -> None:
+        self.rows += rows
 
     def partial(self) -> np.ndarray:
         return self.result[:self.rows].copy()

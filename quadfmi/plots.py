@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.run import COLLISION_DISTANCE, positions, quad_names  # noqa: E402
+from quadfmi.summary import COLLISION_DISTANCE, positions, quad_names  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s
@@ -223,8 +223,14 @@ def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, sy
     Returns
     -------
     dict
-        ``{"top_view.png": Figure, "distances.png": ..., "controls_<quad>.png": ...}``.
+        ``{"top_view.png": Figure, "distances.png": ..., "controls_<quad>.png": ...}``: the figures
+        whose columns ``result`` holds (a run may record only some outputs).
     """
+    recorded = set(result.dtype.names)
+
+    def holds(*columns: str) -> bool:
+        return recorded.issuperset(columns)
+
     if system is None and summary.get("ssp"):
         system = Path(summary["ssp"]).stem
     if parameter_set is None:
@@ -242,13 +248,17 @@ def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, sy
               if f"{q}_supervisor.d_star" in parameters and q not in barrier}
     d_s = {q: parameters.get(f"{q}_supervisor.d_s", BARRIER_DEFAULT_D_S) for q in barrier}
     off = frozenset(q for q in d_star if not parameters.get(f"{q}_supervisor.enabled", True))
-    figures = {"top_view.png": top_view(result, quads, activations, collisions=collisions, **names)}
-    if len(quads) > 1:
+    figures = {}
+    if quads and holds(f"{quads[0]}_reference.x_ref", f"{quads[0]}_reference.y_ref",
+                       *(f"{q}_plant.y" for q in quads)):
+        figures["top_view.png"] = top_view(result, quads, activations, collisions=collisions, **names)
+    if len(quads) > 1 and holds(*(f"{q}_plant.{axis}" for q in quads for axis in "xyz")):
         figures["distances.png"] = distances(result, list(itertools.combinations(quads, 2)), d_star,
                                              collisions=collisions, supervisors_off=off,
                                              watchers=watchers, d_s=d_s, **names)
-    for quad in sorted({q for q, _ in pairs}, key=quads.index):
-        figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []), **names)
+    for quad in sorted({q for q, _ in pairs if q in quads}, key=quads.index):
+        if holds(*(f"{quad}_supervisor.{v}" for v in ("Ub", "Mx", "My", "Mz"))):
+            figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []), **names)
     return figures
 
 

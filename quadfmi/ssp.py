@@ -14,6 +14,9 @@ plant, controller and supervisor are written with the same values.
 
 :func:`build_ssp_archives` packs every source folder of ``ssp/`` with the built
 FMUs under ``resources/`` into ``build/ssp/<formation>.ssp``.
+
+``python -m quadfmi.ssp`` rewrites the committed sources ``ssp/<formation>/`` from
+:data:`quadfmi.formations.FORMATIONS` (a test fails when they are stale).
 """
 
 from __future__ import annotations
@@ -22,8 +25,9 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from quadfmi.build import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
-from quadfmi.formations import SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
+from quadfmi.build_cache import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
+from quadfmi.errors import SSPError
+from quadfmi.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -185,14 +189,32 @@ def write_formation_sources(formation: Formation, folder: Path) -> Path:
     return folder
 
 
+def write_formation_folder(formation: Formation, folder: Path | str) -> Path:
+    """:func:`write_formation_sources` into ``folder`` as a whole: staged beside it and renamed
+    into place, so an interrupted or failed write leaves nothing; ``folder`` must be missing,
+    empty or an earlier SSP source folder (which is replaced, with no stale files)."""
+    from quadfmi.output import check_output_folder, results_folder
+
+    folder = check_output_folder(folder, marker=SSD_NAME)
+    with results_folder(folder, marker=SSD_NAME) as staging:
+        write_formation_sources(formation, staging)
+    return folder
+
+
 def source_folders(source_dir: Path = SOURCE_DIR) -> list[Path]:
     """The SSP source folders (each holding a ``SystemStructure.ssd``) under ``source_dir``."""
     return sorted(p.parent for p in Path(source_dir).glob(f"*/{SSD_NAME}"))
 
 
 def referenced_fmus(ssd_path: Path) -> list[str]:
-    """The ``source`` attribute of every component of an SSD, without duplicates."""
-    root = ET.parse(ssd_path).getroot()
+    """The ``source`` attribute of every component of an SSD, without duplicates.
+
+    Raises :class:`~quadfmi.errors.SSPError` naming the SSD when it is not well-formed XML.
+    """
+    try:
+        root = ET.parse(ssd_path).getroot()
+    except ET.ParseError as exc:
+        raise SSPError(f"{ssd_path}: not a readable SSD ({exc})") from None
     sources = [c.get("source") for c in root.iter(f"{{{NS['ssd']}}}Component")]
     return sorted(set(sources))
 
@@ -201,16 +223,22 @@ def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
     """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``)."""
     source, fmu_dir, archive = Path(source), Path(fmu_dir), Path(archive)
     archive.parent.mkdir(parents=True, exist_ok=True)
+    fmus = referenced_fmus(source / SSD_NAME)
+    for fmu_source in fmus:
+        if not (fmu_dir / Path(fmu_source).name).exists():
+            raise SSPError(f"{source / SSD_NAME}: component FMU {fmu_source} is not built "
+                           f"({fmu_dir / Path(fmu_source).name} missing)")
     partial = archive.with_name(archive.name + ".partial")
-    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-        for path in sorted(p for p in source.rglob("*") if p.is_file()):
-            zf.write(path, path.relative_to(source).as_posix())
-        for fmu_source in referenced_fmus(source / SSD_NAME):
-            fmu = fmu_dir / Path(fmu_source).name
-            if not fmu.exists():
-                raise FileNotFoundError(f"{source / SSD_NAME}: component FMU {fmu_source} not built ({fmu} missing)")
-            zf.write(fmu, fmu_source)
-    partial.replace(archive)
+    try:
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(p for p in source.rglob("*") if p.is_file()):
+                zf.write(path, path.relative_to(source).as_posix())
+            for fmu_source in fmus:
+                zf.write(fmu_dir / Path(fmu_source).name, fmu_source)
+        partial.replace(archive)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     return archive
 
 
@@ -230,3 +258,14 @@ def build_ssp_archives(ssp_dir: Path, fmu_dir: Path, force: bool = False, verbos
             record_build(archive, digest)
         archives.append(archive)
     return archives
+
+
+def write_committed_sources() -> None:
+    """Rewrite ``ssp/<formation>/`` for every formation of :data:`quadfmi.formations.FORMATIONS`."""
+    for formation in FORMATIONS:
+        folder = write_formation_sources(formation, SOURCE_DIR / formation.name)
+        print(f"{formation.name}: {folder}")
+
+
+if __name__ == "__main__":
+    write_committed_sources()

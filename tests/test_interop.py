@@ -44,8 +44,23 @@ import zipfile
 import numpy as np
 import pytest
 
-pytest.importorskip("libcosimpy")
-pytest.importorskip("ecospy")
+
+def _require(module: str) -> None:
+    """Skip without ``module`` on a developer's machine; under CI (env ``CI`` set, as ``.ci/run``
+    exports it) its absence fails the run instead of silently skipping these tests."""
+    import os
+
+    try:
+        __import__(module)
+    except ImportError as exc:
+        if os.environ.get("CI"):
+            raise RuntimeError(f"CI: the interoperability tests need {module} ({exc}); "
+                               "install the 'test' extra") from exc
+        pytest.skip(f"{module} is not installed", allow_module_level=True)
+
+
+_require("libcosimpy")
+_require("ecospy")
 
 from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
@@ -229,23 +244,68 @@ def test_ecos_command_line_chooses_the_parameter_set_by_name(arrowhead, example2
     assert cli["follower2_supervisor.active"].any()
 
 
-def test_native_host_without_libpython_preloaded_fails_loudly(arrowhead, tmp_path):
-    """The pythonfmu FMUs resolve the CPython C API from the host process. A native host that has
-    no libpython in it (``ecos simulate`` without ``LD_PRELOAD``) dies on the first Python call
-    (SIGSEGV): it must fail, never write a result and pass silently. The same command with
-    libpython preloaded succeeds. (50 steps: ecos itself dies of SIGFPE below 10 steps.)"""
+@pytest.fixture(scope="module")
+def python_arrowhead(python_artefacts, tmp_path_factory):
+    """A private copy of the arrowhead archive built with the pythonfmu controllers."""
+    copy = tmp_path_factory.mktemp("interop-python") / "arrowhead.ssp"
+    shutil.copy2(python_artefacts["arrowhead.ssp"], copy)
+    return copy
+
+
+def closest_approach(rows, a: str, b: str, rounding: float = 0.0) -> tuple[float, float, float]:
+    """The closest approach of the plants of quads a and b: (smallest sampled distance, its time
+    refined by the parabola through the three samples around it, the uncertainty of that time).
+
+    A distance error of up to ``rounding`` per sample moves the parabola's vertex by at most
+    ``rounding / (c h)``, ``c`` the parabola's curvature (second difference over h^2)."""
+    d = np.sqrt(sum((rows[f"{a}_plant.{v}"] - rows[f"{b}_plant.{v}"]) ** 2 for v in ("x", "y", "z")))
+    k = int(np.argmin(d))
+    h = float(rows["time"][k + 1] - rows["time"][k])
+    curvature = (d[k - 1] - 2 * d[k] + d[k + 1]) / h ** 2
+    vertex = float(rows["time"][k]) + 0.5 * h * (d[k - 1] - d[k + 1]) / (curvature * h ** 2)
+    return float(d[k]), vertex, rounding / (curvature * h)
+
+
+def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead, lambda_max):
+    """With the native controllers no FMU embeds Python: ``ecos simulate`` runs Example 1 with no
+    LD_PRELOAD, and its followers collide when the project's master sees them collide: the gap
+    between the two collision times is the O(h) gap of a Jacobi master (module docstring), so it
+    halves with the step, ``|r - 2| <= lambda_max h`` for ``r = gap(h) / gap(h/2)``, widened by
+    what ecos's six decimals (2 x 0.5e-6 m on a distance) do to the times."""
+    gaps, uncertainty = {}, {}
+    for h in (0.001, 0.0005):
+        cli = interop.run_ecos_cli(arrowhead, "example1", 6.0, h, preload=False)
+        master = interop.run_master(arrowhead, "example1", 6.0, h)
+        d_cli, t_cli, e_cli = closest_approach(cli, "follower1", "follower2", 2 * ECOS_ROUNDING)
+        d_master, t_master, _ = closest_approach(master, "follower1", "follower2")
+        assert d_master < 0.5 and d_cli < 0.5        # the followers collide (paper: at 4.7 s)
+        assert 4.5 < t_master < 5.0, t_master
+        gaps[h], uncertainty[h] = t_cli - t_master, e_cli
+    r = gaps[0.001] / gaps[0.0005]
+    widen = (uncertainty[0.001] + r * uncertainty[0.0005]) / abs(gaps[0.0005])
+    assert abs(r - 2.0) <= lambda_max * 0.001 + widen, (gaps, r, widen)
+
+
+def test_native_host_without_libpython_preloaded_fails_loudly(python_arrowhead, tmp_path):
+    """The pythonfmu FMUs (``--controllers python``) resolve the CPython C API from the host
+    process. A native host that has no libpython in it (``ecos simulate`` without ``LD_PRELOAD``)
+    dies on the first Python call (SIGSEGV): it must fail, never write a result and pass silently.
+    The same command with libpython preloaded succeeds. (50 steps: ecos itself dies of SIGFPE
+    below 10 steps.)"""
+    arrowhead = python_arrowhead
     exe = interop.ecos_executable(tmp_path)
     command = [str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.0505",
                "--stepSize", "0.001", "-l", "warn"]
     result_file = tmp_path / "arrowhead.csv"
-    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=False),
+    scratch = {"TMPDIR": str(tmp_path)}  # ecos unpacks into TMPDIR and leaves it there
+    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=False), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode in (-11, 139), (proc.returncode, proc.stderr[-500:])   # SIGSEGV
     assert not result_file.exists() or len(result_file.read_text().splitlines()) <= 1
     with pytest.raises(interop.ToolError, match="status"):
         interop.run_ecos_cli(arrowhead, "example1", 0.05, 0.001, preload=False)
 
-    proc = subprocess.run(command, cwd=tmp_path, env=interop.native_env(preload=True),
+    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=True), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-500:]
     assert len(result_file.read_text().splitlines()) == 1 + 51
@@ -260,11 +320,11 @@ PYTHON_FMUS = ("FormationReference.fmu", "TrackingController.fmu", "CollisionSup
 
 
 @pytest.mark.parametrize("name", PYTHON_FMUS)
-def test_pythonfmu_code_needs_only_the_standard_library(artefacts, name, tmp_path):
+def test_pythonfmu_code_needs_only_the_standard_library(python_artefacts, name, tmp_path):
     """What a host's Python must provide: the slave module and everything it imports come from the
     FMU's own ``resources/`` (pythonfmu, quadfmi_laws, quadfmi_fmubase) or the standard library.
     Checked in an isolated interpreter without site-packages (``python -S -I``)."""
-    with zipfile.ZipFile(artefacts[name]) as zf:
+    with zipfile.ZipFile(python_artefacts[name]) as zf:
         zf.extractall(tmp_path)
     resources = tmp_path / "resources"
     module = (resources / "slavemodule.txt").read_text().strip()
@@ -388,3 +448,35 @@ def test_sixquad_in_libcosim_and_ecos(artefacts, tmp_path):
         assert interop.position_gap(libcosim, ecos, h, positions) < FLOAT_NOISE
         gaps.append(interop.position_gap(ours, libcosim, h, positions))
     assert abs(gaps[0] / gaps[1] - 2.0) <= fastest_pole(ssp, "example2") * steps[0], gaps
+
+
+@pytest.fixture(scope="module")
+def grid12(artefacts, tmp_path_factory):
+    """A generated 12-quad grid formation (``quadfmi formation --quads 12``) packed with the built FMUs."""
+    from quadfmi.formations import generate_formation
+    from quadfmi.ssp import pack_ssp, write_formation_folder
+
+    folder = tmp_path_factory.mktemp("grid12")
+    formation = generate_formation(12, layout="grid")
+    source = write_formation_folder(formation, folder / formation.name)
+    return pack_ssp(source, artefacts["QuadPlant.fmu"].parent, folder / "grid12.ssp"), formation
+
+
+def test_a_generated_12_quad_formation_runs_in_the_master_libcosim_and_ecos(grid12):
+    """All three masters run the same generated archive (48 FMUs, supervisors on): libcosim and
+    ``ecos simulate`` (no LD_PRELOAD) implement the same Jacobi step, so they agree to ecos's
+    rounding; both converge to the project's Gauss-Seidel master at first order in h."""
+    ssp, formation = grid12
+    positions = interop.plant_positions(q.name for q in formation.quads)
+    lam = fastest_pole(ssp, "example2")
+    runs = {}
+    for h in (0.002, 0.001):
+        runs[h] = {"master": interop.run_master(ssp, "example2", HORIZON, h),
+                   "libcosim": interop.run_libcosim(ssp, "example2", HORIZON, h, variables=positions),
+                   "ecos_cli": interop.run_ecos_cli(ssp, "example2", HORIZON, h, preload=False)}
+        assert interop.position_gap(runs[h]["libcosim"], runs[h]["ecos_cli"], h) <= ECOS_ROUNDING + FLOAT_NOISE
+    for tool, rounding in (("libcosim", 0.0), ("ecos_cli", 2 * ECOS_ROUNDING)):
+        gaps = [interop.position_gap(runs[h]["master"], runs[h][tool], h) for h in (0.002, 0.001)]
+        ratio = gaps[0] / gaps[1]
+        assert abs(ratio - 2.0) <= lam * 0.002 + 2 * rounding / gaps[1], (tool, gaps)
+        assert gaps[1] > 100 * (rounding + FLOAT_NOISE)
