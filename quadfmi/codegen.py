@@ -42,20 +42,48 @@ def interface_of(model: str) -> Interface:
         raise ValueError(f"unknown controller model {model!r}; known: {', '.join(CONTROLLERS)}") from None
 
 
-def trace(interface: Interface):
-    """``(law_step, law_check)`` as CasADi Functions traced from the interface's step and rules."""
+def trace_laws(interface: Interface) -> list:
+    """The interface's step traced to CasADi ``SX`` Functions ``(t, u, p) -> (y)``: one, or one
+    per code of its selecting parameter (``interface.variants``) with that code fixed."""
     import casadi as ca
 
-    inputs = interface.of("input")
-    parameters = interface.of("parameter")
-    t = ca.SX.sym("t")
-    u = ca.SX.sym("u", len(inputs))
-    p = ca.SX.sym("p", len(parameters))
-    p_elements = tuple(p[k] for k in range(len(parameters)))
-    y = interface.step(t, tuple(u[k] for k in range(len(inputs))), interface.prepare(p_elements))
-    step = ca.Function("law_step", [t, u, p], [ca.vertcat(*(ca.SX(v) for v in y))],
-                       ["t", "u", "p"], ["y"])
-    values = dict(zip((v.name for v in parameters), p_elements))
+    n_u, names = len(interface.of("input")), [v.name for v in interface.of("parameter")]
+    t, u, p = ca.SX.sym("t"), ca.SX.sym("u", n_u), ca.SX.sym("p", len(names))
+
+    def traced(name, fixed=None):
+        q = [p[k] for k in range(len(names))]
+        if fixed is not None:
+            q[names.index(interface.variants[0])] = fixed
+        y = interface.step(t, tuple(u[k] for k in range(n_u)), interface.prepare(tuple(q)))
+        return ca.Function(name, [t, u, p], [ca.vertcat(*(ca.SX(v) for v in y))], ["t", "u", "p"], ["y"])
+
+    if not interface.variants:
+        return [traced("law_step")]
+    name, codes = interface.variants
+    assert list(codes) == list(range(len(codes))), "variant codes must be 0, 1, ..."
+    return [traced(f"law_step_{name}{code}", code) for code in codes]
+
+
+def trace(interface: Interface):
+    """``(law_step, law_check)`` as CasADi Functions traced from the interface's step and rules.
+
+    With variants, ``law_step`` is a run-time switch (casadi's ``conditional``: the law of code k
+    for code k, the last code's for any other) over :func:`trace_laws`, so generated code runs
+    only the selected law.
+    """
+    import casadi as ca
+
+    laws = trace_laws(interface)
+    names = [v.name for v in interface.of("parameter")]
+    if len(laws) == 1:
+        step = laws[0]
+    else:
+        switch = ca.Function.conditional(f"law_step_{interface.variants[0]}", laws[:-1], laws[-1])
+        t, u, p = ca.MX.sym("t"), ca.MX.sym("u", len(interface.of("input"))), ca.MX.sym("p", len(names))
+        step = ca.Function("law_step", [t, u, p], [switch(p[names.index(interface.variants[0])], t, u, p)],
+                           ["t", "u", "p"], ["y"])
+    p = ca.SX.sym("p", len(names))
+    values = dict(zip(names, (p[k] for k in range(len(names)))))
     flags = [ca.SX(rule.violated(values)) for rule in interface.rules]
     check = ca.Function("law_check", [p], [ca.vertcat(*flags)], ["p"], ["flags"])
     return step, check

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from quadfmi.codegen import generate_controller_sources, interface_of, trace
+from quadfmi.codegen import generate_controller_sources, interface_of, trace, trace_laws
 from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
 
@@ -120,7 +120,9 @@ def test_generated_c_compiles_cleanly_and_needs_only_libm(generated, model, tmp_
     libm = subprocess.run(["gcc", "-print-file-name=libm.so.6"], capture_output=True, text=True).stdout.strip()
     exported = {line.split()[-1].split("@")[0] for line in subprocess.run(
         ["nm", "-D", "--defined-only", libm], capture_output=True, text=True, check=True).stdout.splitlines()}
-    assert undefined and undefined <= exported, undefined - exported
+    # and memset (string.h): casadi's run-time switch between a controller's variants clears its
+    # work vectors with it; the C standard library's, present wherever C runs
+    assert undefined and undefined <= exported | {"memset"}, undefined - exported
     # exactly the two functions of the contract
     text = files["law_h"].read_text()
     assert "int law_step(const casadi_real** arg, casadi_real** res" in text
@@ -151,9 +153,12 @@ def test_nan_detector_catches_math_on_a_symbol():
 
 @pytest.mark.parametrize("model", MODELS)
 def test_traced_laws_hold_no_nan_constant(model):
-    step, check = trace(interface_of(model))
-    assert nan_constants(step) == [] and nan_constants(check) == []
-    assert step.n_instructions() > 100            # the law is there, not a constant
+    laws = trace_laws(interface_of(model))
+    _, check = trace(interface_of(model))
+    assert nan_constants(check) == []
+    for law in laws:
+        assert nan_constants(law) == []
+        assert law.n_instructions() > 100         # the law is there, not a constant
 
 
 def test_laws_do_not_import_casadi():

@@ -10,7 +10,7 @@ import pytest
 
 from quadfmi import plots
 from quadfmi.master import read_parameter_set, read_system, simulate
-from quadfmi.run import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
+from quadfmi.summary import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
 
 D_S = 1.2          # the cbf sets' d_s (quadfmi.formations.BARRIER_SUPERVISOR)
 

@@ -70,6 +70,9 @@ class Interface(NamedTuple):
     rules: tuple
     prepare: Callable         # p -> the parameters as the step takes them
     step: Callable            # (t, u, prepare(p)) -> y
+    #: an Integer parameter that selects between laws, and its codes (the last for any other
+    #: code): generated code branches on it at run time instead of computing every law
+    variants: tuple = ()
 
     def of(self, causality: str) -> list[Variable]:
         """The variables of one causality, in slot order."""
@@ -291,7 +294,7 @@ COLLISION_SUPERVISOR = Interface(
     "(method 1), with %d neighbour slots" % K,
     _SUPERVISOR_VARIABLES,
     tuple(SUPERVISOR_RULES) + tuple(fraction(f"n{k}_share") for k in range(1, K + 1)),
-    supervisor_parameters, supervisor_step)
+    supervisor_parameters, supervisor_step, ("method", (0, 1)))
 
 #: the controllers by model identifier
 CONTROLLERS = {i.model: i for i in (FORMATION_REFERENCE, TRACKING_CONTROLLER, COLLISION_SUPERVISOR)}
