@@ -10,8 +10,7 @@ import pytest
 from quadfmi.laws import supervisor_law
 from quadfmi.laws.barrier import BarrierParameters, barrier_filter, choose_active_set, half_space
 from quadfmi.laws.jets import Jet, jet_sqrt
-from test_supervisor import EPS, bits, random_case
-from test_tracking import plant_rhs, rk4
+from test_supervisor import assert_feedforward_matches_finite_differences, bits, random_case
 
 BARRIER = BarrierParameters(d_s=1.2, k0=1.0, k1=2.0)
 
@@ -118,48 +117,11 @@ def test_jets_apply_the_rules_of_differentiation():
 
 
 def test_barrier_feedforward_matches_finite_differences():
-    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* of method 1 vs central differences along a closed loop: the
-    neighbour moves with constant acceleration (its nominal), a_d(t) is smooth with exact
-    derivatives, and the active set does not change over the stretch (checked)."""
-    w = 0.9
-
-    def ad_of(t):
-        return ([0.4 * math.sin(w * t) + 1.0, -0.3 * math.cos(w * t), 0.2 * math.sin(2 * w * t)],
-                [0.4 * w * math.cos(w * t), 0.3 * w * math.sin(w * t), 0.4 * w * math.cos(2 * w * t)],
-                [-0.4 * w * w * math.sin(w * t), 0.3 * w * w * math.cos(w * t), -0.8 * w * w * math.sin(2 * w * t)])
-    an = (0.1, -0.2, 0.05)
-
-    def nb_of(t):
-        p0, v0 = (1.6, 0.3, -5.1), (-0.6, 0.1, 0.0)
-        return [p0[i] + v0[i] * t + 0.5 * an[i] * t * t for i in range(3)] + \
-            [v0[i] + an[i] * t for i in range(3)] + list(an)
-
-    def law(t, s):
-        a0, a1, a2 = ad_of(t)
-        return supervisor_law(s, [9.81, 0, 0, 0], a0, a1, a2, [nb_of(t)], method=1, barrier=BARRIER,
-                              neighbour_jerks=[(0.0, 0.0, 0.0)])
-
-    def f(t, s):
-        out = law(t, s)
-        assert out.active
-        return plant_rhs(s, out.Ub, out[3:6])
-    h, n = 1e-3, 600
-    s = [0.0, 0.0, -5.0, 0.2, 0.0, 0.0, 0.02, -0.01, 0.0, 0.0, 0.0, 0.0]
-    traj = []
-    for k in range(n + 1):
-        traj.append(law(k * h, s))
-        s = rk4(f, s, k * h, h)
-    pairs = [("a_cmd_x", "a_cmd_dot_x"), ("a_cmd_dot_x", "a_cmd_ddot_x"),
-             ("a_cmd_y", "a_cmd_dot_y"), ("a_cmd_dot_y", "a_cmd_ddot_y"),
-             ("a_cmd_z", "a_cmd_dot_z"), ("a_cmd_dot_z", "a_cmd_ddot_z"),
-             ("phi_c", "dphi_c"), ("dphi_c", "ddphi_c"), ("theta_c", "dtheta_c"), ("dtheta_c", "ddtheta_c")]
-    for k in (50, 300, 550):
-        for lo, hi in pairs:
-            val = lambda i: getattr(traj[i], lo)
-            d1 = (val(k + 2) - val(k - 2)) / (4 * h)
-            d2 = (val(k + 1) - val(k - 1)) / (2 * h)
-            tol = 2 * (abs(d1 - d2) / 3 + 4 * EPS * (1 + abs(val(k))) / h) + 1e-9
-            assert getattr(traj[k], hi) == pytest.approx(d2, abs=tol), (lo, k)
+    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* of method 1 vs central differences along a closed loop, a_d
+    pushing towards a neighbour that closes in, so one constraint binds throughout."""
+    assert_feedforward_matches_finite_differences((1.6, 0.3, -5.1), (-0.6, 0.1, 0.0), ad_offset=(1.0, 0.0, 0.0),
+                                                  n=600, checked=(50, 300, 550), method=1, barrier=BARRIER,
+                                                  neighbour_jerks=[(0.0, 0.0, 0.0)])
 
 
 def test_method_1_passes_the_command_through_bitwise_when_no_constraint_binds():

@@ -102,30 +102,38 @@ def test_two_neighbours_inside_d_star():
     assert out2[2:9] == out[2:9]
 
 
-def test_evasive_feedforward_matches_finite_differences():
-    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* vs central differences along a closed loop under the supervisor.
+def assert_feedforward_matches_finite_differences(p0, v0, ad_offset=(0.0, 0.0, 0.0), n=800,
+                                                  checked=(50, 400, 750), **law_options):
+    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* vs central differences along a closed loop under the supervisor
+    (``supervisor_law(..., **law_options)``, active throughout).
 
-    The neighbour moves with constant acceleration (zero jerk, so the law's one approximation
-    is exact here) and a_d(t) is a given smooth signal with its exact derivatives.
+    The neighbour starts at ``p0`` with velocity ``v0`` and moves with constant acceleration
+    (zero jerk, its nominal acceleration), a_d(t) (plus ``ad_offset``) is a given smooth signal
+    with its exact derivatives.  Tolerance: the difference of two central quotients (their
+    O(h²) error) and rounding.
     """
     w = 0.9
+
     def ad_of(t):
-        return ([0.4 * math.sin(w * t), -0.3 * math.cos(w * t), 0.2 * math.sin(2 * w * t)],
+        return ([0.4 * math.sin(w * t) + ad_offset[0], -0.3 * math.cos(w * t) + ad_offset[1],
+                 0.2 * math.sin(2 * w * t) + ad_offset[2]],
                 [0.4 * w * math.cos(w * t), 0.3 * w * math.sin(w * t), 0.4 * w * math.cos(2 * w * t)],
                 [-0.4 * w * w * math.sin(w * t), 0.3 * w * w * math.cos(w * t), -0.8 * w * w * math.sin(2 * w * t)])
     an = (0.1, -0.2, 0.05)
+
     def nb_of(t):
-        p0, v0 = (1.1, 0.3, -5.1), (-0.4, 0.1, 0.0)
         return [p0[i] + v0[i] * t + 0.5 * an[i] * t * t for i in range(3)] + \
             [v0[i] + an[i] * t for i in range(3)] + list(an)
+
     def law(t, s):
         a0, a1, a2 = ad_of(t)
-        return supervisor_law(s, [9.81, 0, 0, 0], a0, a1, a2, [nb_of(t)], 3.0, K1, K2)
+        return supervisor_law(s, [9.81, 0, 0, 0], a0, a1, a2, [nb_of(t)], **law_options)
+
     def f(t, s):
         out = law(t, s)
         assert out.active
         return plant_rhs(s, out.Ub, out[3:6])
-    h, n = 1e-3, 800
+    h = 1e-3
     s = [0.0, 0.0, -5.0, 0.2, 0.0, 0.0, 0.02, -0.01, 0.0, 0.0, 0.0, 0.0]
     traj = []
     for k in range(n + 1):
@@ -135,13 +143,19 @@ def test_evasive_feedforward_matches_finite_differences():
              ("a_cmd_y", "a_cmd_dot_y"), ("a_cmd_dot_y", "a_cmd_ddot_y"),
              ("a_cmd_z", "a_cmd_dot_z"), ("a_cmd_dot_z", "a_cmd_ddot_z"),
              ("phi_c", "dphi_c"), ("dphi_c", "ddphi_c"), ("theta_c", "dtheta_c"), ("dtheta_c", "ddtheta_c")]
-    for k in (50, 400, 750):
+    for k in checked:
         for lo, hi in pairs:
             val = lambda i: getattr(traj[i], lo)
             d1 = (val(k + 2) - val(k - 2)) / (4 * h)
             d2 = (val(k + 1) - val(k - 1)) / (2 * h)
             tol = 2 * (abs(d1 - d2) / 3 + 4 * EPS * (1 + abs(val(k))) / h) + 1e-9
             assert getattr(traj[k], hi) == pytest.approx(d2, abs=tol), (lo, k)
+
+
+def test_evasive_feedforward_matches_finite_differences():
+    """The paper's rule (d* = 3 keeps it active); the neighbour's jerk (zero) is exact here."""
+    assert_feedforward_matches_finite_differences((1.1, 0.3, -5.1), (-0.4, 0.1, 0.0),
+                                                  d_star=3.0, k1=K1, k2=K2)
 
 
 def test_neighbour_jerk_estimate_enters_only_the_second_derivative():
