@@ -105,15 +105,22 @@ def test_algebraic_loop_is_cut_inside_the_loop_with_a_warning(arrowhead, tmp_pat
         simulate(looped, parameter_set="example1", stop_time=0.003, stats=stats)
     messages = [str(w.message) for w in caught if "algebraic loop" in str(w.message)]
     assert messages == ["algebraic loop through leader_controller (inputs from leader_supervisor): "
-                        "those inputs are read as of the start of each step"]
+                        "those inputs are read as of the start of each step", RECIPROCAL]
     order = stats["order"]
     # what waits downstream of the loop still follows it, though listed first in the SSD
     assert order.index("leader_controller") < order.index("leader_supervisor") < order.index("leader_plant")
     assert order.index("leader_supervisor") < order.index("follower1_controller") < order.index("follower1_supervisor")
-    # and the unedited system has no loop and no warning
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    # and the unedited system has only the loop of the followers' reciprocal watching (the
+    # barrier filter's wiring, docs/supervision.md)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         simulate(arrowhead, parameter_set="example1", stop_time=0.003)
+    assert [str(w.message) for w in caught if "algebraic loop" in str(w.message)] == [RECIPROCAL]
+
+
+#: the followers watch each other (set cbf): their supervisors depend on each other in a step
+RECIPROCAL = ("algebraic loop through follower1_supervisor (inputs from follower2_plant, follower2_supervisor): "
+              "those inputs are read as of the start of each step")
 
 
 # the pythonfmu supervisor hands its NaN to the master, whose check of every output names it; the

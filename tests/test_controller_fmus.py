@@ -16,6 +16,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from quadfmi.controller_fmus import FMUInstance, build_controller_fmus
+from quadfmi.laws.interfaces import K
 from quadfmi.laws import (FIGURE_EIGHT, PathParameters, slot_reference, supervisor_law,
                           tracking_values)
 
@@ -41,10 +42,11 @@ EXPECTED = {
     "CollisionSupervisor.fmu": dict(
         # the first table, then what was appended (value references of the first kept)
         parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL
-        + ["n3_enabled", "n4_enabled", "method", "d_s", "cbf_k0", "cbf_k1", "cbf_a_max"],
+        + [f"n{k}_enabled" for k in range(3, K + 1)] + ["method", "d_s", "cbf_k0", "cbf_k1", "cbf_a_max"]
+        + [f"n{k}_share" for k in range(1, K + 1)],
         input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB
         + [f"n{k}_{v}" for k in (1, 2) for v in JERK + AD]
-        + [f"n{k}_{v}" for k in (3, 4) for v in NEIGHBOUR + JERK + AD],
+        + [f"n{k}_{v}" for k in range(3, K + 1) for v in NEIGHBOUR + JERK + AD],
         output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"] + JERK),
 }
 
@@ -183,7 +185,7 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(variant_fmus, variant)
     path = variant_fmus["CollisionSupervisor.fmu"]
     command = [9.8100000000000005, -0.0, 5e-324, -1.2345678901234567e-5]   # -0, a denormal
     cmd_out = ["Ub", "Mx", "My", "Mz"]
-    unused = dict(n3_enabled=False, n4_enabled=False)            # slots 3, 4 not wired here
+    unused = {f"n{k}_enabled": False for k in range(3, K + 1)}   # slots 3.. not wired here
     inst = FMUInstance(path, "sup", real=supervisor_inputs(3.0, command), boolean=unused)
     vr_active = inst.vr["active"]
     try:

@@ -119,8 +119,9 @@ def example2_half_step(arrowhead):
 
 def test_example2_outcome_as_measured(example2, example2_half_step):
     """The measured outcome the README reports (h = 1 ms): follower 2's supervisor engages twice,
-    over [3.713, 6.351] s and [7.780, 10.215] s, and the followers come within 0.395 m (no
-    collision, but not above 1 m as the paper claims; see the README).
+    over [3.713, 6.347] s and [7.789, 10.221] s, and the followers come within 0.394 m (no
+    collision, but not above 1 m as the paper claims; see the README). (Before the neighbours'
+    jerks were wired, docs/supervision.md: [3.713, 6.351], [7.780, 10.215] s and 0.395 m.)
 
     Tolerances from the numerics: the loop is first order in h, so the error of the h = 1 ms run
     is about twice its difference to the h = 0.5 ms run (Richardson); interval ends are also
@@ -134,9 +135,9 @@ def test_example2_outcome_as_measured(example2, example2_half_step):
         runs[step] = (d.min(), np.array(activations))
     (d_min, intervals), (d_min_half, intervals_half) = runs[h], runs[h / 2]
     assert intervals.shape == intervals_half.shape == (2, 2)
-    assert d_min == pytest.approx(0.395, abs=2 * abs(d_min - d_min_half) + 0.5e-3)
+    assert d_min == pytest.approx(0.394, abs=2 * abs(d_min - d_min_half) + 0.5e-3)
     tolerance = 2 * np.abs(intervals - intervals_half) + h + 0.5e-3
-    np.testing.assert_array_less(np.abs(intervals - [[3.713, 6.351], [7.780, 10.215]]), tolerance)
+    np.testing.assert_array_less(np.abs(intervals - [[3.713, 6.347], [7.789, 10.221]]), tolerance)
     assert d_min > 0.1  # no collision
     for s in summarize(example2)["supervisors"]:
         if s["quad"] != "follower2":

@@ -32,6 +32,7 @@ from .tracking import Model, TrackingGains, tracking_values
 
 #: unit name -> SI base-unit exponents (the UnitDefinitions of the model descriptions)
 UNITS = {
+    "1": {},
     "m": {"m": 1},
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
@@ -245,7 +246,7 @@ _SUPERVISOR_VARIABLES = (
     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(_K_FIRST + 1, K + 1)],
     integer_parameter("method", 0, "0 the paper's rule (eqs. 21-25), 1 the barrier-function filter"),
     *[real_parameter(*b) for b in BARRIER],
-    *[real_parameter(f"n{k}_share", 0.5, None, f"neighbour slot {k}: share of the pair's barrier deficit "
+    *[real_parameter(f"n{k}_share", 0.5, "1", f"neighbour slot {k}: share of the pair's barrier deficit "
                      "(1/2 when it watches back, 1 when not; method 1)") for k in range(1, K + 1)],
     *[real_output(name, unit, "the plant's jerk under the applied command") for name, unit in JERK],
 )
