@@ -14,10 +14,13 @@ the formations defined here (this module imports nothing of the SSP writer).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
-#: Neighbour slots of the collision supervisor FMU (``n1_*``, ``n2_*``).
-SUPERVISOR_NEIGHBOUR_SLOTS = 2
+from quadfmi.laws.barrier import BarrierParameters
+from quadfmi.laws.interfaces import K as SUPERVISOR_SLOTS
+
+#: Neighbour slots of the collision supervisor FMU (``n1_*`` ...): the interface table's K.
+SUPERVISOR_NEIGHBOUR_SLOTS = SUPERVISOR_SLOTS
 
 #: The paper's model parameters, section V (MKS units).
 PAPER_MODEL = {"m": 1.0, "Jxx": 0.125 / 4, "Jyy": 0.125 / 4, "Jzz": 0.250 / 4, "g": 9.81}
@@ -43,6 +46,10 @@ PAPER_CIRCLE = {
 #: The paper's collision avoidance parameters, eq. (23) and section V.
 PAPER_SUPERVISOR = {"d_star": 1.5, "k1": 2.5, "k2": 0.8}
 
+#: The barrier filter's parameters (method 1): d_s below every slot distance of the formations
+#: here (1.414 m in the arrowhead), so the filter does not hold a formed formation apart.
+BARRIER_SUPERVISOR = dict(zip(("d_s", "cbf_k0", "cbf_k1", "cbf_a_max"), BarrierParameters()))
+
 
 @dataclass(frozen=True)
 class Quad:
@@ -58,7 +65,10 @@ class Quad:
     initial_position : (float, float, float)
         Initial ``(x, y, z)`` in NED; all other initial states are zero.
     watches : tuple of str
-        Names of earlier quads that this quad's supervisor evades, at most
+        Names of earlier quads that this quad's supervisor evades under the paper's rule.
+    barrier_watches : tuple of str
+        Further quads (any, the leader included) that the barrier filter also watches; the
+        neighbour slots are ``watches + barrier_watches``, at most
         :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
     """
 
@@ -66,15 +76,27 @@ class Quad:
     offset: tuple[float, float]
     initial_position: tuple[float, float, float]
     watches: tuple[str, ...] = ()
+    barrier_watches: tuple[str, ...] = ()
+
+    @property
+    def neighbours(self) -> tuple[str, ...]:
+        """The quads wired into the supervisor's neighbour slots, slot 1 first."""
+        return self.watches + self.barrier_watches
 
 
 @dataclass(frozen=True)
 class ParameterSet:
-    """A named parameter set: whether the supervisors act, and their constants."""
+    """A named parameter set: whether the supervisors act, their method and constants.
+
+    ``method`` 0 (the paper's rule) uses the slots of ``Quad.watches``; 1 (the barrier filter)
+    every wired slot, with the constants ``barrier``.
+    """
 
     name: str
     supervisor_enabled: bool
     supervisor: dict[str, float] = field(default_factory=lambda: dict(PAPER_SUPERVISOR))
+    method: int = 0
+    barrier: dict[str, float] = field(default_factory=lambda: dict(BARRIER_SUPERVISOR))
 
 
 @dataclass(frozen=True)
@@ -96,10 +118,15 @@ class Formation:
         for quad in self.quads:
             if quad.name in seen:
                 raise ValueError(f"formation {self.name}: quad name {quad.name!r} used twice")
-            if len(quad.watches) > SUPERVISOR_NEIGHBOUR_SLOTS:
+            if len(quad.neighbours) > SUPERVISOR_NEIGHBOUR_SLOTS:
                 raise ValueError(
-                    f"formation {self.name}: quad {quad.name} watches {len(quad.watches)} neighbours, "
+                    f"formation {self.name}: quad {quad.name} watches {len(quad.neighbours)} neighbours, "
                     f"the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} slots")
+            names = [q.name for q in self.quads]
+            for other in quad.barrier_watches:
+                if other not in names or other == quad.name or other in quad.watches:
+                    raise ValueError(f"formation {self.name}: quad {quad.name} barrier-watches {other!r}, "
+                                     "which is not another quad of the formation or is watched already")
             for other in quad.watches:
                 if other not in seen:
                     raise ValueError(
@@ -113,8 +140,13 @@ PAPER_EXAMPLES = (
     ParameterSet("example2", supervisor_enabled=True),
 )
 
+#: The paper's examples and the barrier filter on every wired slot (the same gains and start).
+WITH_BARRIER = PAPER_EXAMPLES + (ParameterSet("cbf", supervisor_enabled=True, method=1),)
+
 #: The paper's three-quad arrowhead, Fig. 1 and section V (Examples 1 and 2). As in the paper,
-#: follower 2 evades follower 1 and nobody watches the leader: the leader-follower slot distance
+#: follower 2 evades follower 1 and, under the paper's rule, nobody watches the leader (under
+#: the barrier filter, set ``cbf``, both followers watch each other and the leader, which keeps
+#: to its path): the leader-follower slot distance
 #: is sqrt(2) = 1.414 m < d* = 1.5 m, so a supervisor watching the leader would stay engaged in
 #: the formation itself and never let it close (measured: follower 2's error stays ~2 m).
 ARROWHEAD = Formation(
@@ -122,31 +154,38 @@ ARROWHEAD = Formation(
     description="Arogeti & Ailon, section V: three quads in an arrowhead on a 10 m circle",
     quads=(
         Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
-        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0)),
-        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1",)),
+        Quad("follower1", (-1.0, 1.0), (12.0, 2.0, -5.0), barrier_watches=("leader", "follower2")),
+        Quad("follower2", (-1.0, -1.0), (8.0, -1.0, -5.0), watches=("follower1",),
+             barrier_watches=("leader",)),
     ),
-    parameter_sets=PAPER_EXAMPLES,
+    parameter_sets=WITH_BARRIER,
 )
 
 #: Six quads in a horizontal plane as in the paper's Fig. 3 (the paper gives no numbers for it).
 #: Slots are 2 m apart in three ranks, so every slot distance (>= 2.83 m) exceeds d* = 1.5 m and
 #: the supervisors can rest once the formation has formed; initial positions are scattered
-#: around the circle's start so that paths cross.
+#: around the circle's start so that paths cross.  Under the barrier filter (set ``cbf``) every
+#: follower watches every other quad (five slots): the followers' pairs reciprocally, the leader,
+#: which keeps to its path, with the whole responsibility.
 SIX_QUAD = Formation(
     name="sixquad",
     description="Arogeti & Ailon, Fig. 3: six quads in three ranks on a 10 m circle",
     quads=(
         Quad("leader", (0.0, 0.0), (0.0, 0.0, -5.0)),
-        Quad("follower1", (-2.0, 2.0), (12.0, 2.0, -5.0), watches=("leader",)),
-        Quad("follower2", (-2.0, -2.0), (8.0, -1.0, -5.0), watches=("follower1", "leader")),
-        Quad("follower3", (-4.0, 4.0), (6.0, 3.0, -5.0), watches=("follower1",)),
-        Quad("follower4", (-4.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2")),
-        Quad("follower5", (-4.0, -4.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4")),
+        Quad("follower1", (-2.0, 2.0), (12.0, 2.0, -5.0), watches=("leader",),
+             barrier_watches=("follower2", "follower3", "follower4", "follower5")),
+        Quad("follower2", (-2.0, -2.0), (8.0, -1.0, -5.0), watches=("follower1", "leader"),
+             barrier_watches=("follower3", "follower4", "follower5")),
+        Quad("follower3", (-4.0, 4.0), (6.0, 3.0, -5.0), watches=("follower1",),
+             barrier_watches=("leader", "follower2", "follower4", "follower5")),
+        Quad("follower4", (-4.0, 0.0), (13.0, -3.0, -5.0), watches=("follower1", "follower2"),
+             barrier_watches=("leader", "follower3", "follower5")),
+        Quad("follower5", (-4.0, -4.0), (9.0, -4.0, -5.0), watches=("follower2", "follower4"),
+             barrier_watches=("leader", "follower1", "follower3")),
     ),
-    parameter_sets=PAPER_EXAMPLES,
+    parameter_sets=WITH_BARRIER,
 )
 
-FORMATIONS = (ARROWHEAD, SIX_QUAD)
 
 
 #: Slot layouts of :func:`generate_formation`.
@@ -180,7 +219,8 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
 
 def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0, watch: int = 2,
                        start: str = "mirrored", name: str | None = None,
-                       path: dict | None = None) -> Formation:
+                       path: dict | None = None, barrier_watch: int = 0,
+                       description: str | None = None) -> Formation:
     """A formation of any size following the paper's leader path (or ``path``).
 
     Parameters
@@ -193,14 +233,23 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         Each follower's supervisor watches the ``watch`` nearest slots among the quads listed
         before it (the paper's rule: the higher index manoeuvres), at most
         :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
-    start : {"mirrored", "slots"}
+    start : {"mirrored", "slots", "swapped"}
         Initial positions: ``slots`` puts every quad on its slot at ``t = 0`` (the formation has
         formed); ``mirrored`` reflects every follower's slot through the leader's (ahead of it
-        instead of behind), so that the followers cross the formation to reach their slots.
+        instead of behind), so that the followers cross the formation to reach their slots;
+        ``swapped`` reflects every slot across the formation's centre line (``gamma`` about its
+        mean), so that the quads left and right of it swap sides head on.
     name : str, optional
         Formation name (default ``<layout><n_quads>``).
     path : dict, optional
         Leader-path parameters of the reference FMU (default: the paper's circle).
+    barrier_watch : int
+        When > 0, every follower's slots are filled up to this many with the nearest further
+        slots among all quads (the leader included; at most :data:`SUPERVISOR_NEIGHBOUR_SLOTS`),
+        and the set ``cbf`` (the barrier filter on all of them) is added.  The leader keeps to
+        its path: its followers take the whole responsibility towards it.
+    description : str, optional
+        The system's description (default: what the arguments say).
 
     Returns
     -------
@@ -208,26 +257,35 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         With the parameter sets ``example1`` (supervisors off) and ``example2`` (on, the paper's
         d*, k1, k2).
     """
-    if not 0 <= watch <= SUPERVISOR_NEIGHBOUR_SLOTS:
-        raise ValueError(f"watch = {watch}: the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} neighbour slots")
-    if start not in ("mirrored", "slots"):
-        raise ValueError(f"unknown start {start!r} (mirrored or slots)")
+    for what, count in (("watch", watch), ("barrier_watch", barrier_watch)):
+        if not 0 <= count <= SUPERVISOR_NEIGHBOUR_SLOTS:
+            raise ValueError(f"{what} = {count}: the supervisor has {SUPERVISOR_NEIGHBOUR_SLOTS} neighbour slots")
+    if start not in ("mirrored", "slots", "swapped"):
+        raise ValueError(f"unknown start {start!r} (mirrored, slots or swapped)")
     path = dict(PAPER_CIRCLE if path is None else path)
     offsets = slot_offsets(n_quads, layout, spacing)
     leader_start, heading = _path_start(path)
     c, s = math.cos(heading), math.sin(heading)
     sign = -1.0 if start == "mirrored" else 1.0
+    centre = sum(gamma for _, gamma in offsets) / n_quads
     quads = []
     for i, (xi, gamma) in enumerate(offsets):
-        dx, dy = sign * xi, sign * gamma
+        dx, dy = sign * xi, (2.0 * centre - gamma if start == "swapped" else sign * gamma)
         position = (leader_start[0] + c * dx - s * dy, leader_start[1] + s * dx + c * dy, path["altitude"])
-        earlier = sorted(range(i), key=lambda j: (math.dist(offsets[i], offsets[j]), j))[:watch]
-        quads.append(Quad("leader" if i == 0 else f"follower{i}", (xi, gamma), position,
-                          watches=tuple("leader" if j == 0 else f"follower{j}" for j in earlier)))
-    return Formation(name=name or f"{layout}{n_quads}",
-                     description=f"{n_quads} quads in a {layout} {spacing:g} m apart, {start} start, "
-                                 f"each supervisor watching its {watch} nearest earlier slots",
-                     quads=tuple(quads), parameter_sets=PAPER_EXAMPLES, path=path)
+        nearest = sorted((j for j in range(n_quads) if j != i),
+                         key=lambda j: (math.dist(offsets[i], offsets[j]), j))
+        earlier = [j for j in nearest if j < i][:watch]
+        further = [j for j in nearest if j not in earlier][:max(barrier_watch - len(earlier), 0) if i else 0]
+        quad_name = lambda j: "leader" if j == 0 else f"follower{j}"
+        quads.append(Quad(quad_name(i), (xi, gamma), position, watches=tuple(map(quad_name, earlier)),
+                          barrier_watches=tuple(map(quad_name, further))))
+    text = (f"{n_quads} quads in a {layout} {spacing:g} m apart, {start} start, each supervisor "
+            f"watching its {watch} nearest earlier slots")
+    if barrier_watch:
+        text += f" (the barrier filter: its {barrier_watch} nearest slots)"
+    return Formation(name=name or f"{layout}{n_quads}", description=description or text,
+                     quads=tuple(quads), parameter_sets=WITH_BARRIER if barrier_watch else PAPER_EXAMPLES,
+                     path=path)
 
 
 def _path_start(path: dict) -> tuple[tuple[float, float], float]:
@@ -237,3 +295,30 @@ def _path_start(path: dict) -> tuple[tuple[float, float], float]:
     names = PathParameters.__slots__
     reference = slot_reference(PathParameters(**{k: path[k] for k in names if k in path}), 0.0)
     return (reference[0], reference[1]), reference[15]
+
+
+def crossing_formation(stagger: float = 0.15) -> Formation:
+    """The crossing scenario: four quads in a 2 m square on a straight line at 1 m/s, starting
+    with left and right swapped (``start="swapped"``), so that two pairs meet head on.
+
+    ``stagger`` moves the quads of each meeting pair ``±stagger`` along the track, so that they
+    meet slightly off the line of centres: without supervision they still pass within 0.25 m of
+    each other (measured: 0.205 m for both pairs at t = 3.0 s), and a barrier filter, whose
+    correction lies along the line of centres, is not left in the symmetric deadlock of an exact
+    head-on meeting.  Sets ``example1``, ``example2``, ``cbf`` (every quad watches the three others).
+    """
+    formation = generate_formation(
+        4, "grid", 2.0, watch=2, start="swapped", barrier_watch=3, name="crossing",
+        path={"path": 1, "start_x": 0.0, "start_y": 0.0, "speed_x": 1.0, "speed_y": 0.0, "altitude": -5.0},
+        description="Four quads in a 2 m square on a straight line, left and right swapped at the "
+                    f"start (staggered {stagger:g} m along the track): two pairs meet nearly head on")
+    # the path runs along x: quads 0 and 2 (left of the centre line in their rank) move ahead
+    quads = tuple(replace(q, initial_position=(q.initial_position[0] + (stagger if k % 2 == 0 else -stagger),
+                                               *q.initial_position[1:]))
+                  for k, q in enumerate(formation.quads))
+    return replace(formation, quads=quads)
+
+
+CROSSING = crossing_formation()
+
+FORMATIONS = (ARROWHEAD, SIX_QUAD, CROSSING)

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from quadfmi.codegen import generate_controller_sources, interface_of, trace
+from quadfmi.codegen import generate_controller_sources, interface_of, trace, trace_laws
 from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
 
@@ -120,7 +120,9 @@ def test_generated_c_compiles_cleanly_and_needs_only_libm(generated, model, tmp_
     libm = subprocess.run(["gcc", "-print-file-name=libm.so.6"], capture_output=True, text=True).stdout.strip()
     exported = {line.split()[-1].split("@")[0] for line in subprocess.run(
         ["nm", "-D", "--defined-only", libm], capture_output=True, text=True, check=True).stdout.splitlines()}
-    assert undefined and undefined <= exported, undefined - exported
+    # and memset (string.h): casadi's run-time switch between a controller's variants clears its
+    # work vectors with it; the C standard library's, present wherever C runs
+    assert undefined and undefined <= exported | {"memset"}, undefined - exported
     # exactly the two functions of the contract
     text = files["law_h"].read_text()
     assert "int law_step(const casadi_real** arg, casadi_real** res" in text
@@ -151,9 +153,12 @@ def test_nan_detector_catches_math_on_a_symbol():
 
 @pytest.mark.parametrize("model", MODELS)
 def test_traced_laws_hold_no_nan_constant(model):
-    step, check = trace(interface_of(model))
-    assert nan_constants(step) == [] and nan_constants(check) == []
-    assert step.n_instructions() > 100            # the law is there, not a constant
+    laws = trace_laws(interface_of(model))
+    _, check = trace(interface_of(model))
+    assert nan_constants(check) == []
+    for law in laws:
+        assert nan_constants(law) == []
+        assert law.n_instructions() > 100         # the law is there, not a constant
 
 
 def test_laws_do_not_import_casadi():
@@ -261,7 +266,7 @@ def supervisor_case(rnd, case):
         dist, enabled, active = [near(), near()], 0.0, False
     else:                                                   # s = d_star is not closer than d*
         dist, active = [d_star, far()], None
-    nbs = [neighbour_at(rnd, state, dirs[k], dist[k]) for k in range(K)]
+    nbs = [neighbour_at(rnd, state, dirs[k], dist[k]) for k in range(2)]
     if case == "at d_star exactly":
         nbs[0][:3] = [state[0] + d_star, state[1], state[2]]
         s = math.sqrt((nbs[0][0] - state[0]) ** 2)
@@ -278,6 +283,17 @@ def supervisor_case(rnd, case):
     model = [rnd.uniform(0.5, 2.0), rnd.uniform(0.01, 0.1), rnd.uniform(0.01, 0.1), rnd.uniform(0.02, 0.2), 9.81]
     p = [enabled, *slots, d_star, rnd.uniform(0.5, 4), rnd.uniform(0.2, 2)] + random_spd(rnd) + random_spd(rnd) + model
     u = state + command + desired + [v for nb in nbs for v in nb]
+    # the slots and parameters appended to the first table: jerks, far slots 3.. (disabled or
+    # not), the paper's rule
+    for k in range(2):                                          # jerk, nominal a_d and derivatives
+        u += [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)]
+    for k in range(2, K):
+        u += (neighbour_at(rnd, state, [rnd.gauss(0, 1) for _ in range(3)], far())
+              + [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)])
+    assert len(u) == len(interface_of("CollisionSupervisor").of("input"))
+    p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
+    p += [rnd.choice((0.5, 1.0)) for _ in range(K)]             # the barrier's shares
+    assert len(p) == len(interface_of("CollisionSupervisor").of("parameter"))
     return u, p, active
 
 
@@ -340,13 +356,23 @@ def violation(model, rule, p):
         q["omega"] = 0.0
     elif f.startswith("speed_x"):
         q.update(path=1, speed_x=0.0, speed_y=0.0)
+    elif f.startswith("method"):
+        q["method"] = 2
+    elif f.startswith("cbf_k1^2"):
+        q["cbf_k0"] = q["cbf_k1"] ** 2 / 4 * (1 + 1e-12)
+    elif f.startswith("cbf_a_max"):
+        q["cbf_a_max"] = -1e-300
+    elif "must be in (0, 1]" in f:
+        q[rule.args[0]] = 1.0 + 2 ** -52
     else:
         raise AssertionError(f"no violation for rule {f!r}")
     return [q[n] for n in names]
 
 
 IMPLIED = {("TrackingController", "g = %.17g must be > 0"):
-           ("c1 + c2 must be < g (no free fall, eq. 8): c1 = %.17g, c2 = %.17g, g = %.17g",)}
+           ("c1 + c2 must be < g (no free fall, eq. 8): c1 = %.17g, c2 = %.17g, g = %.17g",),
+           ("CollisionSupervisor", "cbf_k1 = %.17g must be > 0"):
+           ("cbf_k1^2 must be >= 4 cbf_k0 (real poles of h'' + k1 h' + k0 h): cbf_k0 = %.17g, cbf_k1 = %.17g",)}
 
 
 def snprintf(fmt, values):
@@ -367,7 +393,8 @@ def test_rules_flag_exactly_what_python_rejects(compiled, model):
     formats = [r.format for r in interface.rules]
     for k, rule in enumerate(interface.rules):
         p = violation(model, rule, start)
-        # g <= 0 < c1 + c2 breaks the free-fall rule too: the one rule that cannot fail alone
+        # g <= 0 < c1 + c2 breaks the free-fall rule too, k1 = 0 < 4 k0 the real-pole rule: the
+        # rules that cannot fail alone
         also = [formats.index(f) for f in IMPLIED.get((model, rule.format), ())]
         flags = law.check(p)
         assert flags == [1.0 if j == k or j in also else 0.0 for j in range(len(flags))], rule.format
@@ -494,3 +521,78 @@ def test_generation_is_deterministic(generated, tmp_path):
     again = generate_controller_sources("CollisionSupervisor", tmp_path)
     for key, path in again.items():
         assert path.read_text() == generated["CollisionSupervisor"][key].read_text(), key
+
+
+# -- the barrier filter (method 1): every active set -----------------------------------------------
+
+def barrier_case(rnd, bound):
+    """A random method-1 case: four neighbours, each either approaching fast inside a few d_s or far."""
+    u, p, _ = supervisor_case(rnd, "inactive")
+    names_u = [v.name for v in interface_of("CollisionSupervisor").of("input")]
+    names_p = [v.name for v in interface_of("CollisionSupervisor").of("parameter")]
+    U, P = {n: k for k, n in enumerate(names_u)}, {n: k for k, n in enumerate(names_p)}
+    d_s = rnd.uniform(0.8, 1.5)
+    state = u[:12]
+    for k in range(1, K + 1):
+        direction = [rnd.gauss(0, 1) for _ in range(3)]
+        if rnd.random() < 0.3:
+            direction[2] *= 0.1 if rnd.random() < 0.5 else 1.0
+        n = math.sqrt(sum(c * c for c in direction))
+        close = rnd.random() < 0.6
+        dist = rnd.uniform(1.05 * d_s, 2.5 * d_s) if close else rnd.uniform(4 * d_s, 8 * d_s)
+        speed = rnd.uniform(0.5, 3.0) if close else 0.0
+        for c, axis in enumerate("xyz"):
+            u[U[f"n{k}_{axis}"]] = state[c] + dist * direction[c] / n
+            u[U[f"n{k}_v{axis}"]] = state[3 + c] - speed * direction[c] / n + rnd.uniform(-0.3, 0.3)
+        p[P[f"n{k}_enabled"]] = rnd.random() < 0.9
+    p[P["method"]], p[P["d_s"]] = 1, d_s
+    p[P["cbf_k0"]] = rnd.uniform(0.3, 3.0)
+    p[P["cbf_k1"]] = 2 * math.sqrt(p[P["cbf_k0"]]) * rnd.uniform(1.0, 2.0)
+    p[P["cbf_a_max"]] = rnd.uniform(0.5, 3.0) if bound else 0.0
+    for k in range(1, K + 1):
+        p[P[f"n{k}_share"]] = rnd.choice((0.5, 1.0, rnd.uniform(0.1, 1.0)))
+    return u, p
+
+
+def barrier_decision(interface, u, p):
+    """The active set the Python law takes (``"none"`` if infeasible), from the value level."""
+    from quadfmi.laws.barrier import choose_active_set, half_space
+    q = interface.prepare(tuple(p))
+    P = {v.name: k for k, v in enumerate(interface.of("parameter"))}
+    U = {v.name: k for k, v in enumerate(interface.of("input"))}
+    own = u[:6]
+    ad = tuple(u[U[f"ad_{a}"]] for a in "xyz")
+    c, b, valid = [], [], []
+    for k in range(1, K + 1):
+        d = tuple(own[i] - u[U[f"n{k}_{a}"]] for i, a in enumerate("xyz"))
+        e = tuple(own[3 + i] - u[U[f"n{k}_v{a}"]] for i, a in enumerate("xyz"))
+        an = tuple(u[U[f"n{k}_ad_{a}"]] for a in "xyz")
+        use = bool(p[P[f"n{k}_enabled"]])
+        if use:
+            c.append(d)
+            b.append(half_space(d, e, ad, an, q[-2], p[P[f"n{k}_share"]]))
+            valid.append(True)
+    sets, found = choose_active_set(c, b, ad, valid)
+    return sets[0][0] if found else "none"
+
+
+def test_barrier_law_step_in_every_active_set(compiled):
+    """C against Python for the barrier filter, counted per active set (sizes 0-3, the
+    infeasible case) and with the acceleration bound: every branch many times."""
+    law = compiled["CollisionSupervisor"]
+    rnd = random.Random(21)
+    counts = {}
+    for n in range(6000):
+        u, p = barrier_case(rnd, bound=n % 4 == 3)
+        c = law.step([0.0], u, p)
+        py = python_step(law.interface, 0.0, u, p)
+        decision = barrier_decision(law.interface, u, p)
+        size = "none" if decision == "none" else len(decision)
+        counts[size] = counts.get(size, 0) + 1
+        assert c[8] == float(py[8]) and py[8] == (decision != ()), decision
+        if py[8]:
+            assert_agrees(c, py, (decision, u, p))
+        else:
+            assert bits(c[:4]) == bits(u[12:16])
+    assert min(counts.get(k, 0) for k in (0, 1, 2, 3)) >= 100, counts
+    assert counts.get("none", 0) >= 10, counts

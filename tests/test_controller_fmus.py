@@ -16,6 +16,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from quadfmi.controller_fmus import FMUInstance, build_controller_fmus
+from quadfmi.laws.interfaces import K
 from quadfmi.laws import (FIGURE_EIGHT, PathParameters, slot_reference, supervisor_law,
                           tracking_values)
 
@@ -28,6 +29,8 @@ DMAT = [f"{D}_{i}{j}" for D in ("D1", "D2") for i in (1, 2, 3) for j in (1, 2, 3
 MODEL = ["m", "Jxx", "Jyy", "Jzz", "g"]
 NB = [f"n{k}_{v}" for k in (1, 2) for v in ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")]
 
+JERK = ["jx", "jy", "jz"]
+NEIGHBOUR = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az"]
 EXPECTED = {
     "FormationReference.fmu": dict(
         parameter=["path", "center_x", "center_y", "radius", "omega", "phase", "altitude",
@@ -37,9 +40,14 @@ EXPECTED = {
         parameter=GAINS + DMAT + MODEL, input=STATE + REF,
         output=["Ub", "Mx", "My", "Mz", "phi_d", "theta_d", "psi_d"] + AD),
     "CollisionSupervisor.fmu": dict(
-        parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL,
-        input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB,
-        output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"]),
+        # the first table, then what was appended (value references of the first kept)
+        parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL
+        + [f"n{k}_enabled" for k in range(3, K + 1)] + ["method", "d_s", "cbf_k0", "cbf_k1", "cbf_a_max"]
+        + [f"n{k}_share" for k in range(1, K + 1)],
+        input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB
+        + [f"n{k}_{v}" for k in (1, 2) for v in JERK + AD]
+        + [f"n{k}_{v}" for k in range(3, K + 1) for v in NEIGHBOUR + JERK + AD],
+        output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"] + JERK),
 }
 
 
@@ -177,7 +185,8 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(variant_fmus, variant)
     path = variant_fmus["CollisionSupervisor.fmu"]
     command = [9.8100000000000005, -0.0, 5e-324, -1.2345678901234567e-5]   # -0, a denormal
     cmd_out = ["Ub", "Mx", "My", "Mz"]
-    inst = FMUInstance(path, "sup", real=supervisor_inputs(3.0, command))
+    unused = {f"n{k}_enabled": False for k in range(3, K + 1)}   # slots 3.. not wired here
+    inst = FMUInstance(path, "sup", real=supervisor_inputs(3.0, command), boolean=unused)
     vr_active = inst.vr["active"]
     try:
         assert bits(inst.get(cmd_out)) == bits(command)
@@ -197,7 +206,7 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(variant_fmus, variant)
         inst.free()
     # disabled: never active, still reports the distance; a disabled slot is ignored
     for params, active, dist in ((dict(enabled=False), False, 1.0), (dict(n1_enabled=False), False, None)):
-        inst = FMUInstance(path, "sup_off", real=supervisor_inputs(1.0, command), boolean=params)
+        inst = FMUInstance(path, "sup_off", real=supervisor_inputs(1.0, command), boolean={**unused, **params})
         try:
             assert inst.fmu.getBoolean([vr_active]) == [active]
             assert bits(inst.get(cmd_out)) == bits(command)
