@@ -20,6 +20,7 @@ import argparse
 import signal
 import sys
 import threading
+import warnings
 
 from quadfmi import __version__
 from quadfmi.errors import SimulationError, UserError
@@ -165,9 +166,15 @@ class _CtrlC:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; return its exit status (see the module docstring)."""
+    """Run one command; return its exit status (see the module docstring). Warnings (such as the
+    master's note of an algebraic loop it cuts) are printed as one line each, naming the command."""
     args = make_parser().parse_args(argv)
-    with _CtrlC() as ctrl_c:
+
+    def one_line(message, category, filename, lineno, file=None, line=None):
+        print(f"quadfmi {args.command}: warning: {message}", file=sys.stderr)
+
+    with _CtrlC() as ctrl_c, warnings.catch_warnings():
+        warnings.showwarning = one_line
         try:
             return args.func(args)
         except UserError as exc:
