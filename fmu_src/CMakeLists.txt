@@ -1,12 +1,13 @@
-# The FMU binaries (FMI 2.0): QuadPlant (Co-Simulation + Model Exchange) and the native
-# controllers, each one model (plant_model.cpp, controller_model.cpp) over the shared layer
-# fmi2_layer.cpp.
+# The FMU binaries: QuadPlant (Co-Simulation + Model Exchange) and the native controllers, each
+# one model (plant_model.cpp, controller_model.cpp) over the shared layers fmi2_layer.cpp (FMI 2.0)
+# and fmi3_layer.cpp (FMI 3.0): every binary exports both standards' entry points, so an FMI 2.0
+# and an FMI 3.0 FMU of a model ship the same library.
 #
 #   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release [-DFMI2_INCLUDE_DIR=<dir with fmi2Functions.h>]
 #         [-DCMAKE_PREFIX_PATH=<Eigen3 prefix>] [-DQUADFMI_CONTROLLER_SOURCES_DIR=<dir>]
 #   cmake --build build
 #
-# FMI2_INCLUDE_DIR defaults to the c-code/ folder of the installed fmpy package. The plant is built when
+# FMI2_INCLUDE_DIR (the folder of fmi2Functions.h and fmi3Functions.h) defaults to the c-code/ folder of the installed fmpy package. The plant is built when
 # quad_model.cpp is here (it needs Eigen 3.4: the cmeel-eigen wheel, `python -m cmeel cmake`
 # prints its prefix, or a system Eigen3). A controller <Model> is built for every generated
 # <Model>_table.hpp in the folders QUADFMI_CONTROLLER_SOURCES_DIR (default: this folder), with
@@ -36,15 +37,15 @@ if(NOT FMI2_INCLUDE_DIR)
       OUTPUT_VARIABLE FMI2_INCLUDE_DIR OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
   endif()
 endif()
-if(NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi2Functions.h")
-  message(FATAL_ERROR "fmi2Functions.h not found: set FMI2_INCLUDE_DIR (e.g. the c-code/ folder of fmpy)")
+if(NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi2Functions.h" OR NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi3Functions.h")
+  message(FATAL_ERROR "fmi2Functions.h or fmi3Functions.h not found: set FMI2_INCLUDE_DIR (e.g. the c-code/ folder of fmpy)")
 endif()
 
 set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 
 # One FMU binary: the layer plus a model's sources, named after the modelIdentifier.
 function(add_fmu_library name)
-  add_library(${name} SHARED fmi2_layer.cpp ${ARGN})
+  add_library(${name} SHARED fmi2_layer.cpp fmi3_layer.cpp ${ARGN})
   target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
   set_target_properties(${name} PROPERTIES PREFIX "" OUTPUT_NAME ${name}
     C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)

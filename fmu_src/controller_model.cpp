@@ -1,4 +1,4 @@
-// A controller as a model of the shared FMI 2.0 layer (fmi2_model.hpp), compiled once per
+// A controller as a model of the shared FMI 2.0 layer (fmi_model.hpp), compiled once per
 // controller against its generated table and law (controller_table.hpp describes both):
 //
 //   QUADFMI_CONTROLLER_TABLE  the generated <Model>_table.hpp  (namespace generated)
@@ -18,7 +18,7 @@
 #include <type_traits>
 
 #include "controller_table.hpp"
-#include "fmi2_model.hpp"
+#include "fmi_model.hpp"
 
 #define QUADFMI_STRINGIFY2(x) #x
 #define QUADFMI_STRINGIFY(x) QUADFMI_STRINGIFY2(x)

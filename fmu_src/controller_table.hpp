@@ -15,7 +15,7 @@
 // Integer and Boolean variables travel through u, p and y as doubles (0.0 / 1.0 for Booleans).
 #pragma once
 
-#include "fmi2_model.hpp"  // VarType, Causality (a controller has no Local variables)
+#include "fmi_model.hpp"  // VarType, Causality (a controller has no Local variables)
 
 namespace quadfmi {
 

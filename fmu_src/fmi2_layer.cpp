@@ -1,4 +1,4 @@
-// The FMI 2.0 entry points, once for every model (see fmi2_model.hpp).
+// The FMI 2.0 entry points, once for every model (see fmi_model.hpp).
 //
 // The state machine follows the FMI 2.0 standard (sections 3.2.3 and 4.2.4); every call out of
 // order, with a null or too-short array, an unknown or mistyped value reference, a non-finite
@@ -14,7 +14,7 @@
 #include <new>
 
 #include "fmi2Functions.h"
-#include "fmi2_model.hpp"
+#include "fmi_model.hpp"
 
 namespace {
 
@@ -136,6 +136,17 @@ void logmsg(const Instance* c, fmi2Status status, const char* fmt, ...) {
     va_start(ap, fmt);
     vlog(c, status, nullptr, fmt, ap);
     va_end(ap);
+}
+
+// The sink of the quadfmi::Log handed to the model functions.
+void model_log_sink(const void* instance, Status status, const char* function, const char* fmt,
+                    va_list ap) {
+    vlog(static_cast<const Instance*>(instance), status == Status::Error ? fmi2Error : fmi2Discard,
+         function, fmt, ap);
+}
+
+Log model_log(const Instance* c, const char* function) {
+    return Log(c, function, model_log_sink, c->name);
 }
 
 fmi2Status to_fmi2(Status s) {
@@ -307,7 +318,7 @@ const char* check_state(Instance* c, const char* fn, const Header* s, bool own_t
     if (!std::isfinite(s->time) || !std::isfinite(s->last_successful_time))
         return "the FMU state's time is not finite";
     if (s->terminate_requested > 1) return "the FMU state's terminate flag is not 0 or 1";
-    const Log log(c, fn);
+    const Log log = model_log(c, fn);
     if (quadfmi::model_check_state(data_of(s), !(m & kBeforeInitialized), log) != Status::Ok)
         return "";  // the model logged why
     return nullptr;
@@ -370,29 +381,6 @@ bool check_states_array(Instance* c, const char* fn, const void* x, size_t nx, c
 }
 
 }  // namespace
-
-// ---------------------------------------------------------------------------------------------
-// the logger handed to the models
-
-namespace quadfmi {
-
-void Log::error(const char* format, ...) const {
-    va_list ap;
-    va_start(ap, format);
-    vlog(static_cast<const Instance*>(instance_), fmi2Error, function_, format, ap);
-    va_end(ap);
-}
-
-void Log::discard(const char* format, ...) const {
-    va_list ap;
-    va_start(ap, format);
-    vlog(static_cast<const Instance*>(instance_), fmi2Discard, function_, format, ap);
-    va_end(ap);
-}
-
-const char* Log::instance_name() const { return static_cast<const Instance*>(instance_)->name; }
-
-}  // namespace quadfmi
 
 extern "C" {
 
@@ -482,7 +470,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component component) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
     ENTER("fmi2ExitInitializationMode", kInitializationMode);
-    const Log log(c, "fmi2ExitInitializationMode");
+    const Log log = model_log(c, "fmi2ExitInitializationMode");
     const Status st = quadfmi::model_initialize(c->data(), c->state->time, log);
     if (st != Status::Ok) return fmi2Error;  // stays in InitializationMode: parameters can be corrected
     c->state->mode = c->type == fmi2CoSimulation ? kStepComplete : kEventMode;
@@ -510,7 +498,7 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
         VariableInfo info;
         if (!lookup(c, "fmi2GetReal", vr[i], VarType::Real, &info)) return fmi2Error;
     }
-    const Log log(c, "fmi2GetReal");
+    const Log log = model_log(c, "fmi2GetReal");
     return to_fmi2(quadfmi::model_get_real(c->data(), vr, nvr, value, log));
 }
 
@@ -698,7 +686,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component component, fmi2Boolean /*no
     }
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
-    const Log log(c, "fmi2CompletedIntegratorStep");
+    const Log log = model_log(c, "fmi2CompletedIntegratorStep");
     if (kModel.model_exchange->completed_integrator_step(c->data(), log) != Status::Ok) {
         *terminateSimulation = fmi2True;
         return fmi2Error;
@@ -734,7 +722,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component component, const fmi2Real x[], 
 fmi2Status fmi2GetDerivatives(fmi2Component component, fmi2Real derivatives[], size_t nx) {
     ENTER_TYPED("fmi2GetDerivatives", kMeGetMode, fmi2ModelExchange);
     if (!check_states_array(c, "fmi2GetDerivatives", derivatives, nx, "derivatives")) return fmi2Error;
-    const Log log(c, "fmi2GetDerivatives");
+    const Log log = model_log(c, "fmi2GetDerivatives");
     return to_fmi2(kModel.model_exchange->get_derivatives(c->data(), derivatives, log));
 }
 
@@ -797,7 +785,7 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h,
                "fmi2DoStep: communication point t = %.17g does not match the FMU's time %.17g", t, s.time);
         return fmi2Error;
     }
-    const Log log(c, "fmi2DoStep");
+    const Log log = model_log(c, "fmi2DoStep");
     double reached = t;
     const Status st = quadfmi::model_step(c->data(), t, h, &reached, log);
     if (st == Status::Error) return fmi2Error;  // refused: nothing changed

@@ -1,4 +1,4 @@
-// QuadPlant as a model of the shared FMI 2.0 layer (fmi2_model.hpp): the variables of
+// QuadPlant as a model of the shared FMI 2.0 layer (fmi_model.hpp): the variables of
 // quad_variables.hpp over the equations of quad_model.hpp (eq. 1-5), Co-Simulation with RK4
 // substeps inside fmi2DoStep, and Model Exchange.
 #include <cmath>
@@ -6,7 +6,7 @@
 #include <cstring>
 #include <type_traits>
 
-#include "fmi2_model.hpp"
+#include "fmi_model.hpp"
 #include "quad_model.hpp"
 #include "quad_variables.hpp"
 

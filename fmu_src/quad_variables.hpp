@@ -2,7 +2,7 @@
 // modelDescription.xml: edit the table there, not this file.
 #pragma once
 
-#include "fmi2_model.hpp"
+#include "fmi_model.hpp"
 
 namespace quadplant {
 
@@ -108,7 +108,7 @@ constexpr RealParameterInfo kRealParameters[] = {
 };
 constexpr bool kRotorModeStart = false;
 
-// the variable behind a value reference, for the FMI layer's checks (fmi2_model.hpp)
+// the variable behind a value reference, for the FMI layer's checks (fmi_model.hpp)
 inline bool variable_info(unsigned vr, quadfmi::VariableInfo* info) {
     using quadfmi::Causality;
     using quadfmi::VarType;

@@ -139,7 +139,7 @@ def _native_inputs() -> list[Path]:
     # the laws with their interface table (quadfmi/laws/interfaces.py), the code generator, the
     # layer, this builder and the FMI headers
     return ([SOURCE_DIR / n for n in CONTROLLER_SOURCE_FILES] + _law_files() +
-            [PACKAGE_DIR / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi2*.h")))
+            [PACKAGE_DIR / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
 
 
 def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,

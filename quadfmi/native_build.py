@@ -30,8 +30,8 @@ from typing import Iterable
 from quadfmi.build import PROJECT_DIR
 
 SOURCE_DIR = PROJECT_DIR / "fmu_src"
-#: the shared FMI 2.0 layer: every native FMU's sources/ hold these
-LAYER_FILES = ("CMakeLists.txt", "fmi2_model.hpp", "fmi2_layer.cpp")
+#: the shared FMI 2.0 and 3.0 layers: every native FMU's sources/ hold these
+LAYER_FILES = ("CMakeLists.txt", "fmi_model.hpp", "fmi2_layer.cpp", "fmi3_layer.cpp")
 
 
 class NativeBuildError(RuntimeError):

@@ -74,7 +74,7 @@ def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
     target = fmu_dir / FMU_NAME
     headers = fmi_headers_dir()
     prefix = eigen_prefix()
-    inputs = plant_sources() + [SOURCE_DIR / "modelDescription.xml"] + sorted(headers.glob("fmi2*.h"))
+    inputs = plant_sources() + [SOURCE_DIR / "modelDescription.xml"] + sorted(headers.glob("fmi[23]*.h"))
     settings = f"QuadPlant;linux64;eigen={prefix};python={sys.version_info[:2]}"
     digest = inputs_digest(inputs, settings)
     out_root = fmu_dir.resolve().parent

@@ -1,7 +1,8 @@
-// The model interface of the shared FMI 2.0 layer (fmi2_layer.cpp).
+// The model interface of the shared FMI layers (fmi2_layer.cpp: FMI 2.0, fmi3_layer.cpp:
+// FMI 3.0); every FMU binary exports both over the same model.
 //
-// Every FMU binary is one model compiled with the layer, in the pattern of the modelica
-// Reference-FMUs (include/model.h over src/fmi2Functions.c): the layer owns the FMI entry
+// Every FMU binary is one model compiled with the layers, in the pattern of the modelica
+// Reference-FMUs (include/model.h over src/fmi2Functions.c and src/fmi3Functions.c): a layer owns the FMI entry
 // points, the state machine, the value-reference and argument checks, logging and the FMU
 // state; the model owns its variables, its data and its equations. The plant (plant_model.cpp)
 // and the controllers (controller_model.cpp over a generated table) are the models.
@@ -13,6 +14,7 @@
 // finite; the model checks only what depends on its equations.
 #pragma once
 
+#include <cstdarg>
 #include <cstddef>
 
 namespace quadfmi {
@@ -31,17 +33,33 @@ struct VariableInfo {
 };
 
 // The layer's logger, handed to the model functions: errors and discards are always passed to
-// the host's logger, prefixed with the FMI function's name ("fmi2DoStep: ...").
+// the host's logger, prefixed with the FMI function's name ("fmi2DoStep: ...", "fmi3DoStep: ...").
+// Each layer supplies the sink that formats the message for its own logger callback.
 class Log {
 public:
-    Log(void* instance, const char* function) : instance_(instance), function_(function) {}
-    void error(const char* format, ...) const __attribute__((format(printf, 2, 3)));
-    void discard(const char* format, ...) const __attribute__((format(printf, 2, 3)));
-    const char* instance_name() const;
+    using Sink = void (*)(const void* instance, Status status, const char* function,
+                          const char* format, va_list ap);
+    Log(const void* instance, const char* function, Sink sink, const char* instance_name)
+        : instance_(instance), function_(function), sink_(sink), instance_name_(instance_name) {}
+    [[gnu::format(printf, 2, 3)]] void error(const char* format, ...) const {
+        va_list ap;
+        va_start(ap, format);
+        sink_(instance_, Status::Error, function_, format, ap);
+        va_end(ap);
+    }
+    [[gnu::format(printf, 2, 3)]] void discard(const char* format, ...) const {
+        va_list ap;
+        va_start(ap, format);
+        sink_(instance_, Status::Discard, function_, format, ap);
+        va_end(ap);
+    }
+    const char* instance_name() const { return instance_name_; }
 
 private:
-    void* instance_;
+    const void* instance_;
     const char* function_;
+    Sink sink_;
+    const char* instance_name_;
 };
 
 // Model Exchange (continuous states, no event indicators); nullptr in ModelInfo for a
