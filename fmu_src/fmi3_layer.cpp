@@ -231,6 +231,11 @@ bool lookup(Instance* c, const char* fn, unsigned vr, VarType type, VariableInfo
 
 bool check_settable(Instance* c, const char* fn, unsigned vr, VarType type, double value) {
     VariableInfo info;
+    if (vr == quadfmi::kTimeValueReference) {
+        logmsg(c, fmi3Error, "%s: \"time\" (vr %u) is the independent variable and cannot be set",
+               fn, vr);
+        return false;
+    }
     if (!lookup(c, fn, vr, type, &info)) return false;
     if (!std::isfinite(value)) {
         logmsg(c, fmi3Error, "%s: non-finite value %g for \"%s\" (vr %u) rejected", fn, value,
@@ -550,12 +555,26 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     ENTER("fmi3GetFloat64", kGetMode);
     if (!check_arrays(c, "fmi3GetFloat64", vr, nvr, values, nValues)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
+    bool has_time = false;
     for (size_t i = 0; i < nvr; ++i) {
         VariableInfo info;
+        if (vr[i] == quadfmi::kTimeValueReference) {
+            has_time = true;
+            continue;
+        }
         if (!lookup(c, "fmi3GetFloat64", vr[i], VarType::Real, &info)) return fmi3Error;
     }
     const Log log = model_log(c, "fmi3GetFloat64");
-    return to_fmi3(quadfmi::model_get_real(c->data(), vr, nvr, values, log));
+    if (!has_time) return to_fmi3(quadfmi::model_get_real(c->data(), vr, nvr, values, log));
+    for (size_t i = 0; i < nvr; ++i) {  // the independent variable among the model's
+        if (vr[i] == quadfmi::kTimeValueReference) {
+            values[i] = c->state->time;
+            continue;
+        }
+        const Status st = quadfmi::model_get_real(c->data(), &vr[i], 1, &values[i], log);
+        if (st != Status::Ok) return to_fmi3(st);
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,

@@ -83,6 +83,10 @@ struct ModelInfo {
     const ModelExchange* model_exchange;
 };
 
+// The value reference of FMI 3.0's independent variable "time", served by the FMI 3.0 layer
+// (fmi3GetFloat64); no model may use it (the description generators write it).
+constexpr unsigned kTimeValueReference = 999999;
+
 // ---- what every model defines --------------------------------------------------------------
 
 extern const ModelInfo kModel;

@@ -6,6 +6,13 @@ Layout of the output folder (``build`` by default)::
                CollisionSupervisor.fmu
     build/ssp/arrowhead.ssp, ...
     build/.stamps/       content hashes of the inputs of each artefact
+    build/fmi3/fmus/     the same four FMUs as FMI 3.0 (native controllers only)
+    build/fmi3/ssp/      the same SSP archives over the FMI 3.0 FMUs
+
+Both FMI versions are built in one build, in separate folders under the same model names: each
+native binary exports the FMI 2.0 and 3.0 entry points (``fmu_src/fmi2_layer.cpp``,
+``fmu_src/fmi3_layer.cpp``), so the FMI 3.0 FMUs cost no second compile, only their packing.
+pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there is no ``fmi3/`` folder.
 
 An artefact is rebuilt when the SHA-256 over its input files (paths and
 contents) and its build settings differs from the one recorded when it was
@@ -41,10 +48,11 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     Returns
     -------
     dict
-        Artefact file name -> path, e.g. ``{"QuadPlant.fmu": Path(...), "arrowhead.ssp": ...}``.
+        Artefact file name -> path, e.g. ``{"QuadPlant.fmu": Path(...), "arrowhead.ssp": ...}``;
+        the FMI 3.0 ones as ``"fmi3/QuadPlant.fmu"``, ``"fmi3/arrowhead.ssp"``, ...
     """
     from quadfmi.plant_fmu import build_plant_fmu
-    from quadfmi.controller_fmus import DEFAULT_VARIANT, build_controller_fmus
+    from quadfmi.controller_fmus import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
     from quadfmi.ssp import build_ssp_archives
 
     out = Path(out_dir)
@@ -54,4 +62,12 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     artefacts += build_controller_fmus(fmu_dir, force=force, verbose=verbose,
                                        variant=controllers or DEFAULT_VARIANT)
     artefacts += build_ssp_archives(out / "ssp", fmu_dir, force=force, verbose=verbose)
-    return {path.name: path for path in artefacts}
+    built = {path.name: path for path in artefacts}
+    if (controllers or DEFAULT_VARIANT) == "native":
+        fmi3_dir = out / "fmi3" / "fmus"
+        fmi3 = [build_plant_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out)]
+        fmi3 += build_native_controller_fmus(fmi3_dir, force=force, verbose=verbose, fmi_version=3,
+                                             work_dir=out)
+        fmi3 += build_ssp_archives(out / "fmi3" / "ssp", fmi3_dir, force=force, verbose=verbose)
+        built.update((f"fmi3/{path.name}", path) for path in fmi3)
+    return built

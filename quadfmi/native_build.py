@@ -12,7 +12,9 @@ Public functions:
 ``locked(lock_file)``
     a context manager serialising builds into one folder;
 ``add_to_zip(zf, arcname, data, executable=False)``
-    a reproducible archive entry.
+    a reproducible archive entry;
+``FMU_LAYOUT``
+    per FMI version: the modelDescription file in the build and the binaries/ platform folder.
 """
 
 from __future__ import annotations
@@ -32,6 +34,11 @@ from quadfmi.build import PROJECT_DIR
 SOURCE_DIR = PROJECT_DIR / "fmu_src"
 #: the shared FMI 2.0 and 3.0 layers: every native FMU's sources/ hold these
 LAYER_FILES = ("CMakeLists.txt", "fmi_model.hpp", "fmi2_layer.cpp", "fmi3_layer.cpp")
+
+
+#: FMI version -> (the generated model description's file name, the FMU's binaries/ platform
+#: folder): the same library serves both versions (it exports both layers' entry points)
+FMU_LAYOUT = {2: ("modelDescription.xml", "linux64"), 3: ("modelDescription3.xml", "x86_64-linux")}
 
 
 class NativeBuildError(RuntimeError):

@@ -8,8 +8,8 @@ headers or the build settings changed (see :mod:`quadfmi.build`).
 
 Public functions:
 
-``build_plant_fmu(fmu_dir, force=False, verbose=False) -> Path``
-    the FMU ``fmu_dir/QuadPlant.fmu``;
+``build_plant_fmu(fmu_dir, force=False, verbose=False, fmi_version=2, work_dir=None) -> Path``
+    the FMU ``fmu_dir/QuadPlant.fmu`` (FMI 2.0 or 3.0, the same binary);
 ``build_plant_library(build_dir, sanitize=False, driver_source=None, verbose=False) -> Path``
     only the shared library (and optionally the benchmark driver), e.g. for a sanitizer build;
 ``plant_sources() -> list[Path]``
@@ -24,23 +24,25 @@ import zipfile
 from pathlib import Path
 
 from quadfmi.build_cache import inputs_digest, is_up_to_date, record_build
-from quadfmi.native_build import (LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip, cmake_build,
-                                  eigen_prefix, fmi_headers_dir, locked)
+from quadfmi.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
+                                  cmake_build, eigen_prefix, fmi_headers_dir, locked)
 
 FMU_NAME = "QuadPlant.fmu"
 MODEL_IDENTIFIER = "QuadPlant"
 SOURCE_FILES = LAYER_FILES + ("quad_model.hpp", "quad_model.cpp", "plant_model.cpp", "quad_variables.hpp")
 SOURCES_README = """\
-QuadPlant: sources of the FMU binary (FMI 2.0, Co-Simulation and Model Exchange).
+QuadPlant: sources of the FMU binary (FMI 2.0 and 3.0, Co-Simulation and Model Exchange: the
+library exports both standards' entry points, fmi2_layer.cpp and fmi3_layer.cpp).
 
 Rebuild for another platform with CMake >= 3.16, a C++17 compiler and Eigen 3.4:
 
     cmake -S sources -B build -DCMAKE_BUILD_TYPE=Release \\
-          -DFMI2_INCLUDE_DIR=<folder with fmi2Functions.h> -DCMAKE_PREFIX_PATH=<Eigen3 prefix>
+          -DFMI2_INCLUDE_DIR=<folder with fmi2Functions.h and fmi3Functions.h> \\
+          -DCMAKE_PREFIX_PATH=<Eigen3 prefix>
     cmake --build build
 
 and place the library (QuadPlant.so / .dylib / .dll) under binaries/<platform>/.
-The FMI 2.0 headers are the standard ones (also shipped in fmpy's c-code/ folder).
+The FMI headers are the standard ones (also shipped in fmpy's c-code/ folder).
 """
 
 
@@ -67,17 +69,35 @@ def build_plant_library(build_dir: Path | str, sanitize: bool = False,
     return lib
 
 
-def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = False) -> Path:
-    """Build ``fmu_dir/QuadPlant.fmu`` when its inputs changed (or ``force``); return its path."""
+def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = False,
+                    fmi_version: int = 2, work_dir: Path | str | None = None) -> Path:
+    """Build ``fmu_dir/QuadPlant.fmu`` when its inputs changed (or ``force``); return its path.
+
+    Parameters
+    ----------
+    fmu_dir : path
+        Output folder of the FMU.
+    force, verbose : bool
+        Rebuild even when the recorded input digests match; print what is built.
+    fmi_version : {2, 3}
+        The FMU's standard: ``modelDescription.xml`` or ``modelDescription3.xml`` with the same
+        library (under ``binaries/linux64`` or ``binaries/x86_64-linux``).
+    work_dir : path, optional
+        The folder of the CMake build (``<work_dir>/cmake/QuadPlant``); default the parent of
+        ``fmu_dir``. FMUs of both versions built with the same ``work_dir`` share one compile.
+    """
+    if fmi_version not in FMU_LAYOUT:
+        raise ValueError(f"fmi_version must be 2 or 3, not {fmi_version!r}")
+    description, platform = FMU_LAYOUT[fmi_version]
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     target = fmu_dir / FMU_NAME
     headers = fmi_headers_dir()
     prefix = eigen_prefix()
-    inputs = plant_sources() + [SOURCE_DIR / "modelDescription.xml"] + sorted(headers.glob("fmi[23]*.h"))
-    settings = f"QuadPlant;linux64;eigen={prefix};python={sys.version_info[:2]}"
+    inputs = plant_sources() + [SOURCE_DIR / description] + sorted(headers.glob("fmi[23]*.h"))
+    settings = f"QuadPlant;{platform};eigen={prefix};python={sys.version_info[:2]}"
     digest = inputs_digest(inputs, settings)
-    out_root = fmu_dir.resolve().parent
+    out_root = Path(work_dir).resolve() if work_dir is not None else fmu_dir.resolve().parent
     with locked(out_root / ".stamps" / "QuadPlant.lock"):
         if not force and is_up_to_date(target, digest):
             if verbose:
@@ -88,8 +108,8 @@ def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
         lib = build_plant_library(out_root / "cmake" / MODEL_IDENTIFIER, verbose=verbose)
         tmp = target.with_suffix(".fmu.tmp")
         with zipfile.ZipFile(tmp, "w") as zf:
-            add_to_zip(zf, "modelDescription.xml", (SOURCE_DIR / "modelDescription.xml").read_bytes())
-            add_to_zip(zf, f"binaries/linux64/{MODEL_IDENTIFIER}.so", lib.read_bytes(), executable=True)
+            add_to_zip(zf, "modelDescription.xml", (SOURCE_DIR / description).read_bytes())
+            add_to_zip(zf, f"binaries/{platform}/{MODEL_IDENTIFIER}.so", lib.read_bytes(), executable=True)
             for src in plant_sources():
                 add_to_zip(zf, f"sources/{src.name}", src.read_bytes())
             add_to_zip(zf, "sources/README.txt", SOURCES_README.encode())
