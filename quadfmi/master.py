@@ -19,6 +19,11 @@ Semantics (``design.md``, "Co-simulation semantics")
 * Value references are batched: one ``fmi2SetReal`` and one ``fmi2GetReal`` (plus
   one ``fmi2GetBoolean`` where a component has Boolean outputs) per FMU per step,
   straight into preallocated buffers through fmpy's ctypes function handles.
+* FMI 2.0 and FMI 3.0 FMUs (fmpy's ``FMU2Slave`` / ``FMU3Slave``, mixed freely) are hosted
+  with the same semantics: FMI 3.0's ``fmi3SetFloat64`` / ``fmi3DoStep`` / ``fmi3GetFloat64`` /
+  ``fmi3GetBoolean`` take the place of the FMI 2.0 calls (:class:`FmiCalls`), ``Float64`` and
+  ``Int32`` variables that of ``Real`` and ``Integer``; a ``fmi3DoStep`` that sets
+  ``terminateSimulation`` stops the run as a discard does.
 * An FMU that returns ``fmi2Discard`` or worse, or an output that becomes
   non-finite (NaN, or infinite after being finite at the start), stops the run with :class:`SimulationError` naming the component,
   the variable or FMI function, the time and the FMU's last log messages.
@@ -46,6 +51,7 @@ from lxml import etree
 from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi3 import FMU3Slave
 from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
@@ -95,6 +101,40 @@ def read_default_experiment(ssp: Path) -> DefaultExperiment:
         if algorithm is not None:
             experiment.step = float(algorithm.get("baseStepSize"))
     return experiment
+
+
+@dataclass(frozen=True)
+class FmiCalls:
+    """What differs between hosting an FMI 2.0 and an FMI 3.0 Co-Simulation FMU."""
+
+    version: int
+    set_real: str
+    get_real: str
+    get_boolean: str
+    exit_initialization: str
+    boolean: type            # the C type of a Boolean value
+    setters: dict            # variable kind -> the fmpy setter of start values
+
+    def array_args(self, vrs, n: int, values) -> tuple:
+        """The arguments of a get/set call after the instance (FMI 3.0 adds nValues)."""
+        return (vrs, n, values) if self.version == 2 else (vrs, n, values, n)
+
+
+FMI_CALLS = {
+    "2.0": FmiCalls(2, "fmi2SetReal", "fmi2GetReal", "fmi2GetBoolean", "fmi2ExitInitializationMode",
+                    ctypes.c_int, {"Real": "setReal", "Integer": "setInteger",
+                                   "Enumeration": "setInteger", "Boolean": "setBoolean"}),
+    "3.0": FmiCalls(3, "fmi3SetFloat64", "fmi3GetFloat64", "fmi3GetBoolean", "fmi3ExitInitializationMode",
+                    ctypes.c_bool, {"Real": "setFloat64", "Integer": "setInt32",
+                                    "Enumeration": "setInt64", "Boolean": "setBoolean"}),
+}
+#: FMI 3.0 variable types under the FMI 2.0 names the master uses
+_KINDS = {"Float64": "Real", "Int32": "Integer"}
+
+
+def kind(variable) -> str:
+    """The variable's type in FMI 2.0 terms (``Real``, ``Integer``, ``Boolean``, ...)."""
+    return _KINDS.get(variable.type, variable.type)
 
 
 def _parse_value(kind: str, text):
@@ -254,9 +294,16 @@ class FmuLog:
 
     def _log(self, _env, instance_name, status, category, message):
         name = instance_name.decode(errors="replace") if instance_name else "?"
+        self._record(name, status, message)
+
+    def _record(self, name: str, status: int, message) -> None:
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
         text = message.decode(errors="replace") if message else ""
         self.messages.setdefault(name, []).append(f"[{label}] {text}")
+
+    def log_message(self, name: str):
+        """An FMI 3.0 logMessage callback for the instance ``name`` (FMI 3.0 passes no name)."""
+        return lambda _env, status, _category, message: self._record(name, status, message)
 
     def tail(self, name: str, n: int = 3) -> str:
         lines = self.messages.get(name, [])[-n:]
@@ -266,7 +313,8 @@ class FmuLog:
 @dataclass
 class _Instance:
     name: str
-    fmu: FMU2Slave
+    fmu: FMU2Slave | FMU3Slave
+    calls: FmiCalls
     variables: dict
     real_outputs: list = field(default_factory=list)
     bool_outputs: list = field(default_factory=list)
@@ -282,8 +330,8 @@ class _Instance:
             self.status = max(self.status, exc.status)
 
     def release(self) -> None:
-        """Terminate and free as the FMI 2.0 state machine allows: after fmi2Error only
-        fmi2FreeInstance, after fmi2Fatal nothing at all (pythonfmu's FMUs crash on a call after
+        """Terminate and free as the FMI 2.0 and 3.0 state machines allow: after an Error only
+        FreeInstance, after a Fatal nothing at all (pythonfmu's FMUs crash on a call after
         their fmi2Fatal, e.g. the one they return when Ctrl-C lands inside their Python code)."""
         if self.status >= FATAL:
             return
@@ -430,6 +478,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
         _instantiate(ssp, ssd, workdir, log, instances)
         for inst in instances:
+            if inst.calls.version != 2:
+                continue  # FMI 3.0: the times go to fmi3EnterInitializationMode
             try:
                 inst.fmu.setupExperiment(startTime=start, stopTime=stop_time)
             except Exception as exc:
@@ -454,8 +504,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         else:
             sink = open_writer(results_file, dtype)
         try:
-            _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats,
-                 recorded, sink, observers)
+            _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log,
+                 progress, stats, recorded, sink, observers)
         finally:
             sink.close()
         return sink.result if results_file is None else read_results(results_file)
@@ -493,17 +543,26 @@ def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_In
                         _extract_entry(fz, entry, unzipdir, f"{ssp}: {source}")
                 extracted[source] = (md, unzipdir)
             md, unzipdir = extracted[source]
+            calls = FMI_CALLS.get(md.fmiVersion)
+            if calls is None:
+                raise SSPError(f"{ssp}: component {component.name}: {source} is an FMI {md.fmiVersion} "
+                               "FMU; the master hosts FMI 2.0 and 3.0")
+            instantiate = "fmi2Instantiate" if calls.version == 2 else "fmi3InstantiateCoSimulation"
             try:
-                fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
-                fmu.instantiate(callbacks=log.callbacks)
+                slave = FMU2Slave if calls.version == 2 else FMU3Slave
+                fmu = slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+                if calls.version == 2:
+                    fmu.instantiate(callbacks=log.callbacks)
+                else:
+                    fmu.instantiate(logMessage=log.log_message(component.name))
             except Exception as exc:
-                raise SimulationError(f"component {component.name}: fmi2Instantiate failed: {exc}"
+                raise SimulationError(f"component {component.name}: {instantiate} failed: {exc}"
                                       f"{log.tail(component.name)}") from exc
             variables = {v.name: v for v in md.modelVariables}
-            inst = _Instance(component.name, fmu, variables, feedthrough=_feedthrough_outputs(md))
-            inst.real_outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-            inst.bool_outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Boolean"]
+            inst = _Instance(component.name, fmu, calls, variables, feedthrough=_feedthrough_outputs(md))
+            inst.real_outputs = [v for v in md.modelVariables if v.causality == "output" and kind(v) == "Real"]
+            inst.bool_outputs = [v for v in md.modelVariables if v.causality == "output" and kind(v) == "Boolean"]
             instances.append(inst)
 
 
@@ -528,7 +587,7 @@ def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str
             if variable.causality != causality:
                 raise SSPError(f"{ssp}: connection to {element}.{connector}: the variable is "
                                f"{variable.causality}, expected {causality}")
-            if variable.type != "Real":
+            if kind(variable) != "Real":
                 raise SSPError(f"{ssp}: connection to {element}.{connector}: only Real connections "
                                f"are supported, the variable is {variable.type}")
         source = f"{c.startElement}.{c.startConnector}"
@@ -541,7 +600,6 @@ def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str
 
 
 def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
-    setters = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger", "Boolean": "setBoolean"}
     for key, (value, source) in values.items():
         component, _, variable_name = key.partition(".")
         inst = by_name.get(component)
@@ -553,11 +611,11 @@ def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
         if variable.causality not in ("parameter", "input") and variable.initial not in ("exact", "approx"):
             raise SSPError(f"{ssp}: {source}: {key} ({variable.causality}) cannot be given a start value")
         try:
-            typed = _parse_value(variable.type, value)
+            typed = _parse_value(kind(variable), value)
         except ValueError as exc:
             raise SSPError(f"{ssp}: {source}: {key}: {exc}") from exc
         try:
-            getattr(inst.fmu, setters[variable.type])([variable.valueReference], [typed])
+            getattr(inst.fmu, inst.calls.setters[kind(variable)])([variable.valueReference], [typed])
         except Exception as exc:
             inst.note(exc)
             raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
@@ -589,8 +647,8 @@ def _signal_table(instances, order, edges, cut):
     return np.zeros(2 * n), columns
 
 
-def _run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats,
-         recorded, sink, observers):
+def _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
+         stats, recorded, sink, observers):
     n = len(columns)
     current = table[n:]
     clock = _time.perf_counter
@@ -620,11 +678,13 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
         """Real outputs straight into the current half of the table, Booleans as 0.0 / 1.0."""
         n_real, n_bool = len(inst.real_outputs), len(inst.bool_outputs)
         if n_real:
-            call(inst, "fmi2GetReal", t, _vr_array(inst.real_outputs), n_real,
-                 current[inst.slot:].ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+            call(inst, inst.calls.get_real, t, *inst.calls.array_args(
+                _vr_array(inst.real_outputs), n_real,
+                current[inst.slot:].ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
         if n_bool:
-            values = (ctypes.c_int * n_bool)()
-            call(inst, "fmi2GetBoolean", t, _vr_array(inst.bool_outputs), n_bool, values)
+            values = (inst.calls.boolean * n_bool)()
+            call(inst, inst.calls.get_boolean, t,
+                 *inst.calls.array_args(_vr_array(inst.bool_outputs), n_bool, values))
             current[inst.slot + n_real:inst.slot + n_real + n_bool] = list(values)
 
     # a column's component's place in the step order: of the outputs that went bad in one step,
@@ -644,20 +704,24 @@ def _run(instances, order, table, columns, start, step, n_steps, every, log, pro
     # read, then in step order each FMU gets its inputs, leaves initialization mode and reports.
     for inst in instances:
         try:
-            inst.fmu.enterInitializationMode()
+            if inst.calls.version == 2:
+                inst.fmu.enterInitializationMode()
+            else:
+                inst.fmu.enterInitializationMode(startTime=start, stopTime=stop_time)
         except Exception as exc:
             inst.note(exc)
-            raise SimulationError(f"component {inst.name}: fmi2EnterInitializationMode failed"
-                                  f"{log.tail(inst.name)}") from exc
+            raise SimulationError(f"component {inst.name}: fmi{inst.calls.version}EnterInitializationMode "
+                                  f"failed{log.tail(inst.name)}") from exc
     for inst in order:
         get_outputs(inst, start)
     table[:n] = current
     for inst in order:
         if inst.real_inputs:
             values = table.take(inst.sources)
-            call(inst, "fmi2SetReal", start, _vr_array(inst.real_inputs), len(inst.real_inputs),
-                 values.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
-        call(inst, "fmi2ExitInitializationMode", start)
+            call(inst, inst.calls.set_real, start, *inst.calls.array_args(
+                _vr_array(inst.real_inputs), len(inst.real_inputs),
+                values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
+        call(inst, inst.calls.exit_initialization, start)
         get_outputs(inst, start)
     if np.isnan(current).any():
         not_finite(np.flatnonzero(np.isnan(current)), start)

@@ -24,27 +24,30 @@ from quadfmi.native_build import cmake_executable, locked, run_logged
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
 LIBRARY_NAME = "libquadfmi_steploop.so"
 
-#: the ``function`` codes of a :class:`Failure`, as FMI function names
-FUNCTION_NAMES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal", 4: "fmi2GetBoolean",
-                  5: "output check", 6: "records buffer"}
+#: per FMI version, the ``function`` codes of a :class:`Failure` as FMI function names
+FUNCTION_NAMES = {
+    2: {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal", 4: "fmi2GetBoolean",
+        5: "output check", 6: "records buffer"},
+    3: {1: "fmi3SetFloat64", 2: "fmi3DoStep", 3: "fmi3GetFloat64", 4: "fmi3GetBoolean",
+        5: "output check", 6: "records buffer"},
+}
 NOT_FINITE = 5
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 _uint_p = ctypes.POINTER(ctypes.c_uint)
 _long_p = ctypes.POINTER(ctypes.c_long)
-_int_p = ctypes.POINTER(ctypes.c_int)
 
 
 class Plan(ctypes.Structure):
     """One component in step order (``Plan`` of steploop.c)."""
 
-    _fields_ = [("component", ctypes.c_void_p),
+    _fields_ = [("component", ctypes.c_void_p), ("fmi_version", ctypes.c_long),
                 ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
                 ("get_real", ctypes.c_void_p), ("get_boolean", ctypes.c_void_p),
                 ("n_inputs", ctypes.c_long), ("input_vrs", _uint_p), ("input_sources", _long_p),
                 ("input_buffer", _double_p),
                 ("n_reals", ctypes.c_long), ("real_vrs", _uint_p),
-                ("n_booleans", ctypes.c_long), ("boolean_vrs", _uint_p), ("boolean_buffer", _int_p),
+                ("n_booleans", ctypes.c_long), ("boolean_vrs", _uint_p), ("boolean_buffer", ctypes.c_void_p),
                 ("first_column", ctypes.c_long)]
 
 
@@ -110,7 +113,8 @@ class StepLoop:
     Parameters
     ----------
     components : sequence
-        In step order, each with ``fmu`` (an instantiated, initialized fmpy ``FMU2Slave``),
+        In step order, each with ``fmu`` (an instantiated, initialized fmpy ``FMU2Slave`` or
+        ``FMU3Slave``), ``calls`` (its :class:`quadfmi.master.FmiCalls`),
         ``real_inputs``, ``real_outputs``, ``bool_outputs`` (model-description variables),
         ``sources`` (signal-table index of each Real input, into both halves) and ``slot``
         (its first output column).
@@ -143,11 +147,13 @@ class StepLoop:
         self.plans = (Plan * len(components))()
         for plan, comp in zip(self.plans, components):
             f = comp.fmu._functions
+            version = comp.calls.version
             plan.component = comp.fmu.component
-            plan.set_real = _address(f["fmi2SetReal"])
-            plan.do_step = _address(f["fmi2DoStep"])
-            plan.get_real = _address(f["fmi2GetReal"])
-            plan.get_boolean = _address(f["fmi2GetBoolean"])
+            plan.fmi_version = version
+            plan.set_real = _address(f[comp.calls.set_real])
+            plan.do_step = _address(f[f"fmi{version}DoStep"])
+            plan.get_real = _address(f[comp.calls.get_real])
+            plan.get_boolean = _address(f[comp.calls.get_boolean])
             plan.n_inputs = len(comp.real_inputs)
             plan.input_vrs = self._vrs(comp.real_inputs)
             plan.input_sources = self._array(np.asarray(comp.sources, dtype=np.int_), _long_p)
@@ -156,7 +162,8 @@ class StepLoop:
             plan.real_vrs = self._vrs(comp.real_outputs)
             plan.n_booleans = len(comp.bool_outputs)
             plan.boolean_vrs = self._vrs(comp.bool_outputs)
-            plan.boolean_buffer = self._array(np.zeros(len(comp.bool_outputs), dtype=np.intc), _int_p)
+            plan.boolean_buffer = self._array(np.zeros(len(comp.bool_outputs), dtype=np.intc),
+                                              ctypes.c_void_p)  # room for int or bool values
             plan.first_column = comp.slot
         index = {name: i for i, name in enumerate(columns)}
         names = self.record_dtype.names
@@ -214,7 +221,8 @@ class StepLoop:
             ctypes.byref(self._failure))
         if status < 0:
             f = self._failure
-            raise LoopFailure(step=f.step, plan=f.plan, function=FUNCTION_NAMES.get(f.function, "?"),
+            version = self.plans[f.plan].fmi_version if f.plan >= 0 else 2
+            raise LoopFailure(step=f.step, plan=f.plan, function=FUNCTION_NAMES[version].get(f.function, "?"),
                               status=f.status, column=f.column, records=self._records_done.value,
                               trace=self._trace_done.value)
         return self._records_done.value, self._trace_done.value

@@ -10,6 +10,8 @@
  *   feedthrough, values at t_k otherwise);
  *   per component in order: fmi2SetReal (all Real inputs, one call), fmi2DoStep(t_k, h),
  *   fmi2GetReal (all Real outputs, one call, straight into the table), fmi2GetBoolean (one call);
+ *   for an FMI 3.0 component (Plan.fmi_version 3) fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64 and
+ *   fmi3GetBoolean in their places, a terminateSimulation from fmi3DoStep counting as a discard;
  *   its outputs are then checked at once: a NaN, or an infinity in a column that was finite at
  *   the start, stops the loop naming that component (the one that produced the value);
  *   after the step, every `every`-th step is written as one record in the caller's row layout
@@ -20,6 +22,7 @@
  * No global state: everything lives in the caller's arrays.
  */
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <string.h>
 #include <time.h>
@@ -28,14 +31,22 @@ typedef int (*set_real_fn)(void *, const unsigned *, size_t, const double *);
 typedef int (*do_step_fn)(void *, double, double, int);
 typedef int (*get_real_fn)(void *, const unsigned *, size_t, double *);
 typedef int (*get_boolean_fn)(void *, const unsigned *, size_t, int *);
+/* FMI 3.0: one value per value reference (nValues = nvr), DoStep's output flags; Booleans are
+ * C99 bool */
+typedef int (*set_float64_fn)(void *, const unsigned *, size_t, const double *, size_t);
+typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+typedef int (*get_float64_fn)(void *, const unsigned *, size_t, double *, size_t);
+typedef int (*get_boolean3_fn)(void *, const unsigned *, size_t, bool *, size_t);
 
-/* One component in step order; all arrays are owned by the caller. */
+/* One component in step order; all arrays are owned by the caller. The four functions are the
+ * FMI 2.0 ones or, with fmi_version 3, the FMI 3.0 ones (cast to their own types in call_*). */
 typedef struct {
     void *component;
-    set_real_fn set_real;
-    do_step_fn do_step;
-    get_real_fn get_real;
-    get_boolean_fn get_boolean;
+    long fmi_version;
+    void *set_real;
+    void *do_step;
+    void *get_real;
+    void *get_boolean;
     long n_inputs;            /* Real inputs */
     const unsigned *input_vrs;
     const long *input_sources; /* index into table[0..2n) */
@@ -44,9 +55,47 @@ typedef struct {
     const unsigned *real_vrs;
     long n_booleans;          /* Boolean outputs, stored after the Real ones as 0.0 / 1.0 */
     const unsigned *boolean_vrs;
-    int *boolean_buffer;
+    void *boolean_buffer;     /* int (FMI 2.0) or bool (FMI 3.0) per Boolean output */
     long first_column;
 } Plan;
+
+static int call_set_real(const Plan *p) {
+    const size_t n = (size_t)p->n_inputs;
+    if (p->fmi_version == 3)
+        return ((set_float64_fn)p->set_real)(p->component, p->input_vrs, n, p->input_buffer, n);
+    return ((set_real_fn)p->set_real)(p->component, p->input_vrs, n, p->input_buffer);
+}
+
+static int call_do_step(const Plan *p, double t, double h) {
+    if (p->fmi_version == 3) {
+        bool event = false, terminate = false, early = false;
+        double last = t;
+        const int status = ((do_step3_fn)p->do_step)(p->component, t, h, true, &event, &terminate,
+                                                     &early, &last);
+        return terminate && status < 2 ? 2 : status; /* asked to stop: a discard for the master */
+    }
+    return ((do_step_fn)p->do_step)(p->component, t, h, 1);
+}
+
+static int call_get_real(const Plan *p, double *out) {
+    const size_t n = (size_t)p->n_reals;
+    if (p->fmi_version == 3)
+        return ((get_float64_fn)p->get_real)(p->component, p->real_vrs, n, out, n);
+    return ((get_real_fn)p->get_real)(p->component, p->real_vrs, n, out);
+}
+
+static int call_get_boolean(const Plan *p) {
+    const size_t n = (size_t)p->n_booleans;
+    if (p->fmi_version == 3)
+        return ((get_boolean3_fn)p->get_boolean)(p->component, p->boolean_vrs, n,
+                                                 (bool *)p->boolean_buffer, n);
+    return ((get_boolean_fn)p->get_boolean)(p->component, p->boolean_vrs, n, (int *)p->boolean_buffer);
+}
+
+static double boolean_value(const Plan *p, long j) {
+    if (p->fmi_version == 3) return ((const bool *)p->boolean_buffer)[j] ? 1.0 : 0.0;
+    return ((const int *)p->boolean_buffer)[j] ? 1.0 : 0.0;
+}
 
 /* The layout of one record: `time` (a double at offset 0), then n columns of the table, each
  * stored at offset[i] as a double or, where boolean[i], as one byte 0/1. */
@@ -120,18 +169,13 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
             for (long j = 0; j < p->n_inputs; ++j) p->input_buffer[j] = table[p->input_sources[j]];
             const double t0 = fmu_seconds ? now() : 0.0;
             int status = 0, function = 0;
-            if (p->n_inputs > 0 &&
-                (status = p->set_real(p->component, p->input_vrs, (size_t)p->n_inputs, p->input_buffer)) > 1)
+            if (p->n_inputs > 0 && (status = call_set_real(p)) > 1)
                 function = FN_SET_REAL;
-            else if ((status = p->do_step(p->component, t, step, 1)) > 1)
+            else if ((status = call_do_step(p, t, step)) > 1)
                 function = FN_DO_STEP;
-            else if (p->n_reals > 0 &&
-                     (status = p->get_real(p->component, p->real_vrs, (size_t)p->n_reals,
-                                           current + p->first_column)) > 1)
+            else if (p->n_reals > 0 && (status = call_get_real(p, current + p->first_column)) > 1)
                 function = FN_GET_REAL;
-            else if (p->n_booleans > 0 &&
-                     (status = p->get_boolean(p->component, p->boolean_vrs, (size_t)p->n_booleans,
-                                              p->boolean_buffer)) > 1)
+            else if (p->n_booleans > 0 && (status = call_get_boolean(p)) > 1)
                 function = FN_GET_BOOLEAN;
             if (fmu_seconds) fmu_seconds[i] += now() - t0;
             if (function) {
@@ -139,8 +183,7 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
                 return -1;
             }
             double *out = current + p->first_column;
-            for (long j = 0; j < p->n_booleans; ++j)
-                out[p->n_reals + j] = p->boolean_buffer[j] ? 1.0 : 0.0;
+            for (long j = 0; j < p->n_booleans; ++j) out[p->n_reals + j] = boolean_value(p, j);
             for (long j = 0; j < p->n_reals; ++j) {
                 const double v = out[j];
                 if (isnan(v) || (isinf(v) && finite_at_start[p->first_column + j])) {
