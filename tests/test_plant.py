@@ -177,14 +177,15 @@ def test_validate_and_simulate_cs_and_me(plant_fmu_only, md):
 
 
 def test_model_description_generated_from_table():
-    """modelDescription.xml and quad_variables.hpp are what the generator writes."""
+    """modelDescription.xml, modelDescription3.xml and quad_variables.hpp are what the generator writes."""
     src = PROJECT / "fmu_src"
-    before = {f: (src / f).read_text() for f in ("modelDescription.xml", "quad_variables.hpp")}
+    before = {f: (src / f).read_text() for f in ("modelDescription.xml", "modelDescription3.xml", "quad_variables.hpp")}
     import runpy
 
     ns = runpy.run_path(str(src / "generate_model_description.py"), run_name="not_main")
     xml, guid = ns["model_description"]()
     assert xml == before["modelDescription.xml"]
+    assert ns["model_description_fmi3"]() == before["modelDescription3.xml"]
     assert ns["header"](guid) == before["quad_variables.hpp"]
 
 
