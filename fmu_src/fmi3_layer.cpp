@@ -57,9 +57,12 @@ const char* mode_name(std::uint32_t m) {
 enum InterfaceType : std::uint32_t { kModelExchange = 1, kCoSimulation = 2 };
 
 constexpr std::uint32_t kAnyMode = (kLastMode << 1) - 1;
-// fmi3GetFloat64 & co. (standard: InitializationMode, EventMode, ContinuousTimeMode, StepMode,
-// Terminated)
-constexpr std::uint32_t kGetMode = kAnyMode & ~kInstantiated;
+// fmi3GetFloat64 & co.: every state; in Instantiated only the start values of parameters and
+// inputs (check_gettable)
+constexpr std::uint32_t kGetMode = kAnyMode;
+// fmi3GetDirectionalDerivative (standard: InitializationMode, EventMode, ContinuousTimeMode,
+// StepMode, Terminated)
+constexpr std::uint32_t kDerivativeMode = kAnyMode & ~kInstantiated;
 // fmi3SetFloat64 (continuous inputs also in ContinuousTimeMode) and the other types
 constexpr std::uint32_t kSetFloatMode = kInstantiated | kInitializationMode | kEventMode |
                                         kContinuousTimeMode | kStepMode | kTerminated;
@@ -229,6 +232,21 @@ bool lookup(Instance* c, const char* fn, unsigned vr, VarType type, VariableInfo
     return true;
 }
 
+// A get of vr: before fmi3EnterInitializationMode only parameters and inputs have values (their
+// start values); the others are computed from them.
+bool check_gettable(Instance* c, const char* fn, unsigned vr, VarType type) {
+    VariableInfo info;
+    if (!lookup(c, fn, vr, type, &info)) return false;
+    if (c->state->mode == kInstantiated && info.causality != Causality::Parameter &&
+        info.causality != Causality::Input) {
+        logmsg(c, fmi3Error,
+               "%s: \"%s\" (vr %u) is computed: before fmi3EnterInitializationMode only "
+               "parameters and inputs can be read", fn, info.name, vr);
+        return false;
+    }
+    return true;
+}
+
 bool check_settable(Instance* c, const char* fn, unsigned vr, VarType type, double value) {
     VariableInfo info;
     if (vr == quadfmi::kTimeValueReference) {
@@ -264,8 +282,7 @@ fmi3Status get_discrete(fmi3Instance instance, const char* fn, VarType type,
     ENTER(fn, kGetMode);
     if (!check_arrays(c, fn, vr, nvr, value, n_values)) return fmi3Error;
     for (std::size_t i = 0; i < nvr; ++i) {
-        VariableInfo info;
-        if (!lookup(c, fn, vr[i], type, &info)) return fmi3Error;
+        if (!check_gettable(c, fn, vr[i], type)) return fmi3Error;
         const double v = quadfmi::model_get_discrete(c->data(), vr[i]);
         value[i] = type == VarType::Boolean ? static_cast<T>(v != 0.0) : static_cast<T>(v);
     }
@@ -557,12 +574,11 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (nvr == 0) return fmi3OK;
     bool has_time = false;
     for (size_t i = 0; i < nvr; ++i) {
-        VariableInfo info;
         if (vr[i] == quadfmi::kTimeValueReference) {
             has_time = true;
             continue;
         }
-        if (!lookup(c, "fmi3GetFloat64", vr[i], VarType::Real, &info)) return fmi3Error;
+        if (!check_gettable(c, "fmi3GetFloat64", vr[i], VarType::Real)) return fmi3Error;
     }
     const Log log = model_log(c, "fmi3GetFloat64");
     if (!has_time) return to_fmi3(quadfmi::model_get_real(c->data(), vr, nvr, values, log));
@@ -658,28 +674,28 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference,
                                                size_t*) {
-    return not_provided(instance, "fmi3GetNumberOfVariableDependencies", kGetMode,
+    return not_provided(instance, "fmi3GetNumberOfVariableDependencies", kAnyMode,
                         "the dependencies are in modelDescription.xml only");
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference, size_t[],
                                        fmi3ValueReference[], size_t[], fmi3DependencyKind[],
                                        size_t) {
-    return not_provided(instance, "fmi3GetVariableDependencies", kGetMode,
+    return not_provided(instance, "fmi3GetVariableDependencies", kAnyMode,
                         "the dependencies are in modelDescription.xml only");
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference[], size_t,
                                         const fmi3ValueReference[], size_t, const fmi3Float64[],
                                         size_t, fmi3Float64[], size_t) {
-    return not_provided(instance, "fmi3GetDirectionalDerivative", kGetMode,
+    return not_provided(instance, "fmi3GetDirectionalDerivative", kDerivativeMode,
                         "providesDirectionalDerivatives=false");
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference[], size_t,
                                     const fmi3ValueReference[], size_t, const fmi3Float64[],
                                     size_t, fmi3Float64[], size_t) {
-    return not_provided(instance, "fmi3GetAdjointDerivative", kGetMode,
+    return not_provided(instance, "fmi3GetAdjointDerivative", kDerivativeMode,
                         "providesAdjointDerivatives=false");
 }
 
@@ -820,9 +836,8 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 // event mode (Model Exchange only: Co-Simulation instances have no event mode)
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
-    // no discrete states: nothing to evaluate
-    ENTER_TYPED("fmi3EvaluateDiscreteStates", kEventMode | kContinuousTimeMode, kModelExchange);
-    return fmi3OK;
+    return not_provided(instance, "fmi3EvaluateDiscreteStates", kAnyMode,
+                        "providesEvaluateDiscreteStates=false: there are no discrete states");
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean* discreteStatesNeedUpdate,
@@ -930,14 +945,14 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t* nEventIndicators) {
-    ENTER_TYPED("fmi3GetNumberOfEventIndicators", kMeGetMode, kModelExchange);
+    ENTER_TYPED("fmi3GetNumberOfEventIndicators", kAnyMode, kModelExchange);
     if (!check_outputs(c, "fmi3GetNumberOfEventIndicators", {nEventIndicators})) return fmi3Error;
     *nEventIndicators = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t* nContinuousStates) {
-    ENTER_TYPED("fmi3GetNumberOfContinuousStates", kMeGetMode, kModelExchange);
+    ENTER_TYPED("fmi3GetNumberOfContinuousStates", kAnyMode, kModelExchange);
     if (!check_outputs(c, "fmi3GetNumberOfContinuousStates", {nContinuousStates})) return fmi3Error;
     *nContinuousStates = kModel.model_exchange->n_states;
     return fmi3OK;

@@ -1,7 +1,9 @@
-"""FMI 2.0 state-machine test of every FMU binary of the shared layer, under AddressSanitizer
-(+ LeakSanitizer) and UndefinedBehaviorSanitizer.
+"""FMI 2.0 and FMI 3.0 state-machine tests of every FMU binary of the shared layers, under
+AddressSanitizer (+ LeakSanitizer) and UndefinedBehaviorSanitizer.
 
-``fmu_src/test/fmi2_state_machine_test.cpp`` is compiled once per model (the plant in both
+``fmu_src/test/fmi2_state_machine_test.cpp`` and ``fmi3_state_machine_test.cpp`` (the same for
+FMI 3.0: both interface types, the value counts, the independent variable, fmi3DoStep's
+outputs) are each compiled once per model (the plant in both
 interface types, each controller as Co-Simulation, and ``GainController``, the layer's
 law-independent test model of ``tests/gain_controller.py``). It calls every FMI 2.0 function in
 every reachable state and with a null instance, checks the standard status against a table
@@ -43,12 +45,14 @@ def sanitizer_build():
 
 
 @pytest.mark.parametrize("model", sorted(MIN_CHECKS))
-def test_fmi2_state_machine_under_sanitizers(sanitizer_build, model):
+@pytest.mark.parametrize("version", [2, 3])
+def test_state_machine_under_sanitizers(sanitizer_build, model, version):
+    """fmi{version}_state_machine_test_<Model>: the FMI 2.0 or FMI 3.0 table of the model."""
     env = dict(os.environ,
                ASAN_OPTIONS="detect_leaks=1:halt_on_error=1:abort_on_error=0:strict_string_checks=1",
                UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1")
     env.pop("LD_PRELOAD", None)
-    res = subprocess.run([str(sanitizer_build / f"fmi2_state_machine_test_{model}")], capture_output=True,
+    res = subprocess.run([str(sanitizer_build / f"fmi{version}_state_machine_test_{model}")], capture_output=True,
                          text=True, env=env, timeout=300)
     report = res.stdout + res.stderr
     assert res.returncode == 0, report[-4000:]

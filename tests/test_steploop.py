@@ -19,10 +19,11 @@ from quadfmi.master import STATUS_LABELS, SimulationError, simulate
 from quadfmi.results import to_structured
 
 
-def reference_run(instances, order, table, columns, start, step, n_steps, every, log, progress, stats,
-                  recorded, sink, observers):
+def reference_run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
+                  stats, recorded, sink, observers):
     """The Python step loop (per step: gather, fmi2SetReal, fmi2DoStep, fmi2GetReal,
-    fmi2GetBoolean per FMU in order, then a finiteness check of the whole table)."""
+    fmi2GetBoolean per FMU in order, then a finiteness check of the whole table); FMI 2.0 FMUs
+    only (``stop_time`` went to fmi2SetupExperiment already)."""
     n = len(columns)
     current = table[n:]
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
