@@ -18,6 +18,11 @@ The tools and their masters (see docs/interop.md):
 * :func:`run_fmpy_ssp` -- fmpy's ``simulate_ssp``: Jacobi, all connected inputs start at 0.0,
   only an explicit ``ParameterSet`` object (dotted names) is applied.
 
+Which tools load FMI 3.0 (the archives of ``build/fmi3/ssp``): the project's master and ecos
+(both interfaces of its ``EcosSimulation`` and ``ecos simulate``) do; libcosim (FMI 1.0 / 2.0
+only) and fmpy's ``simulate_ssp`` (FMI 2.0 binaries only) do not, and :func:`run_libcosim` /
+:func:`run_fmpy_ssp` refuse such an archive with a :class:`ToolError` naming its FMI 3.0 FMUs.
+
 All of them are fixed-step Jacobi masters: every FMU steps from ``t_k`` with inputs taken from the
 outputs at ``t_k``. The project's master is Gauss-Seidel (reference -> controller -> supervisor
 -> plant), so along the two feedthrough hops controller -> supervisor -> plant a Jacobi master
@@ -127,6 +132,7 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     from libcosimpy._internal import get_last_error_message, libcosimc
 
     ssp = Path(ssp)
+    require_fmi2(ssp, "libcosim")
     start, step, n = communication_steps(ssp, stop_time, step)
     if start != 0.0:
         raise ValueError("run_libcosim supports start time 0 only")
@@ -327,6 +333,7 @@ def run_fmpy_ssp(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
     ssp = Path(ssp)
+    require_fmi2(ssp, "fmpy's simulate_ssp")
     start, step, n = communication_steps(ssp, stop_time, step)
     values = read_parameter_set(ssp, parameter_set)
     fmpy_set = ParameterSet(name=parameter_set or "default", parameters=[
@@ -360,6 +367,27 @@ def archive_fmus(ssp: Path | str) -> list[str]:
     """The FMU files packed in an SSP archive."""
     with zipfile.ZipFile(ssp) as zf:
         return sorted(n for n in zf.namelist() if n.endswith(".fmu"))
+
+
+def archive_fmi_versions(ssp: Path | str) -> dict[str, str]:
+    """The ``fmiVersion`` of each FMU packed in an SSP archive, by its path in the archive."""
+    from fmpy import read_model_description
+
+    versions = {}
+    with zipfile.ZipFile(ssp) as zf:
+        for name in sorted(n for n in zf.namelist() if n.endswith(".fmu")):
+            with zf.open(name) as fmu:
+                versions[name] = read_model_description(fmu, validate=False).fmiVersion
+    return versions
+
+
+def require_fmi2(ssp: Path | str, tool: str) -> None:
+    """:class:`ToolError` when ``ssp`` holds an FMU of another standard than FMI 1.0 / 2.0,
+    which ``tool`` cannot load."""
+    newer = [name for name, version in archive_fmi_versions(ssp).items() if not version.startswith(("1.", "2."))]
+    if newer:
+        raise ToolError(f"{ssp}: {tool} loads FMI 1.0 and 2.0 FMUs only; {', '.join(newer)} "
+                        f"{'is' if len(newer) == 1 else 'are'} FMI 3.0 (use the FMI 2.0 archive)")
 
 
 def run_master(ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,

@@ -448,3 +448,28 @@ def test_sixquad_in_libcosim_and_ecos(artefacts, tmp_path):
         assert interop.position_gap(libcosim, ecos, h, positions) < FLOAT_NOISE
         gaps.append(interop.position_gap(ours, libcosim, h, positions))
     assert abs(gaps[0] / gaps[1] - 2.0) <= fastest_pole(ssp, "example2") * steps[0], gaps
+
+
+# ------------------------------------------------------------------------------------------------
+# FMI 3.0: which tools load the archives of build/fmi3/ssp
+
+def test_ecos_runs_the_fmi3_arrowhead_bitwise_as_the_fmi2_one(artefacts):
+    """ecos loads the FMI 3.0 FMUs (the same binaries' FMI 3.0 entry points): Example 2 over the
+    supervisor's switch-on, through its Python API, is bitwise the FMI 2.0 archive's run, and its
+    command line runs the FMI 3.0 archive too (within its six decimals of the API's values)."""
+    h = 0.004
+    fmi2 = interop.run_ecos(artefacts["arrowhead.ssp"], "example2", EX2_HORIZON, h)
+    fmi3 = interop.run_ecos(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h)
+    assert len(fmi3) == round(EX2_HORIZON / h) + 1
+    assert fmi2.tobytes() == fmi3.tobytes()
+    cli = interop.run_ecos_cli(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h, preload=False)
+    assert interop.position_gap(fmi3, cli, h) <= ECOS_ROUNDING + FLOAT_NOISE
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "fmpy_simulate_ssp"])
+def test_fmi2_only_tools_refuse_the_fmi3_archive_by_name(artefacts, tool):
+    """libcosim (FMI 1.0 / 2.0) and fmpy's simulate_ssp (FMI 2.0) cannot load FMI 3.0: a clear
+    ToolError naming the archive's FMI 3.0 FMUs, not the tool's own opaque failure."""
+    with pytest.raises(interop.ToolError, match=r"FMI 1\.0 and 2\.0 FMUs only; .*QuadPlant\.fmu.* are FMI 3\.0"):
+        TOOLS[tool](artefacts["fmi3/arrowhead.ssp"], "example1", 0.1, 0.01)
+    assert set(interop.archive_fmi_versions(artefacts["arrowhead.ssp"]).values()) == {"2.0"}
