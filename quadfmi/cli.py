@@ -58,7 +58,8 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("build", help="build the FMUs and SSP archives")
+    p = sub.add_parser("build", help="build the FMUs and SSP archives: FMI 2.0 in OUT/fmus and OUT/ssp, "
+                                     "the same as FMI 3.0 in OUT/fmi3/ (native controllers)")
     p.add_argument("--out", default="build", help="output folder (default: build)")
     p.add_argument("--force", action="store_true", help="rebuild everything")
     p.add_argument("--controllers", choices=("native", "python"), default=None,
