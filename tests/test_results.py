@@ -7,8 +7,7 @@ import pytest
 
 from quadfmi.master import SSPError, simulate
 from quadfmi.results import read_results
-from quadfmi.run import summarize
-from quadfmi.summary import RunSummary
+from quadfmi.summary import RunSummary, summarize
 
 STOP = 6.0   # covers Example 2's first engagement, 3.7 s to 6.4 s
 
