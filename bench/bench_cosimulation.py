@@ -1,7 +1,8 @@
 """Benchmark: the paper's Example 2 through the project's master and through fmpy's simulate_ssp.
 
 Both run the same ``build/ssp/arrowhead.ssp`` in this one process, one after the other, so
-the ratio is meaningful on a shared, noisy machine even when absolute times drift.
+the ratio is meaningful on a shared, noisy machine even when absolute times drift; the master
+also runs the FMI 3.0 archive ``build/fmi3/ssp/arrowhead.ssp`` (same binaries, FMI 3.0 calls).
 
     python bench/bench_cosimulation.py [--stop-time 20] [--step 0.001] [--repeat 1]
 
@@ -40,10 +41,12 @@ def main(argv=None) -> None:
     parser.add_argument("--skip-fmpy", action="store_true", help="only the project's master")
     args = parser.parse_args(argv)
 
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    artefacts = build(PROJECT_DIR / "build")
+    ssp = artefacts["arrowhead.ssp"]
     wall, stats = run_master(ssp, args.stop_time, args.step)
     outside = 1.0 - stats["fmu_time"] / stats["wall_time"]
-    rows = [("quadfmi master", wall)]
+    rows = [("quadfmi master", wall),
+            ("master, FMI 3.0", run_master(artefacts["fmi3/arrowhead.ssp"], args.stop_time, args.step)[0])]
     if not args.skip_fmpy:
         rows.append(("fmpy simulate_ssp", run_fmpy(ssp, args.stop_time, args.step)))
     print(f"Example 2, {args.stop_time:g} s at h = {args.step:g} s ({stats['steps']} steps, 12 FMU instances)")
