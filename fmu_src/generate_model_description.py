@@ -159,6 +159,19 @@ def _unit_definitions(w) -> None:
     w('  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="0.001"/>')
 
 
+def _value_attributes(v, ref_of) -> list[str]:
+    """unit, start and derivative (the state by ``ref_of``: its index in FMI 2.0, its value
+    reference in FMI 3.0) of a variable."""
+    out = []
+    if "unit" in v:
+        out.append(f'unit="{v["unit"]}"')
+    if "start" in v:
+        out.append(f'start="{_fmt(v["start"])}"')
+    if v["kind"] == "derivative":
+        out.append(f'derivative="{ref_of[v["state"]]}"')
+    return out
+
+
 def _quoted(text: str) -> str:
     return escape(text, {chr(34): "&quot;"})
 
@@ -189,13 +202,7 @@ def model_description() -> tuple[str, str]:
         if v["causality"] != "input":
             attrs.append(f'initial="{v["initial"]}"')
         attrs.append(f'description="{_quoted(v["descr"])}"')
-        inner = []
-        if "unit" in v:
-            inner.append(f'unit="{v["unit"]}"')
-        if "start" in v:
-            inner.append(f'start="{_fmt(v["start"])}"')
-        if v["kind"] == "derivative":
-            inner.append(f'derivative="{index[v["state"]]}"')
+        inner = _value_attributes(v, index)
         w(f'    <!-- index {k + 1} -->')
         w(f'    <ScalarVariable {" ".join(attrs)}>')
         w(f'      <{v["type"]} {" ".join(inner)}/>'.replace(" />", "/>"))
@@ -250,12 +257,7 @@ def model_description_fmi3() -> str:
                  f'variability="{v["variability"]}"']
         if v["causality"] != "input":
             attrs.append(f'initial="{v["initial"]}"')
-        if "unit" in v:
-            attrs.append(f'unit="{v["unit"]}"')
-        if "start" in v:
-            attrs.append(f'start="{_fmt(v["start"])}"')
-        if v["kind"] == "derivative":
-            attrs.append(f'derivative="{vr_of[v["state"]]}"')
+        attrs += _value_attributes(v, vr_of)
         w(f'    <{fmi3_type[v["type"]]} {" ".join(attrs)}/>')
     w('  </ModelVariables>')
     w('  <ModelStructure>')

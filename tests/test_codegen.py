@@ -110,7 +110,7 @@ def assert_agrees(c_out, py_out, what):
 def test_generated_c_compiles_cleanly_and_needs_only_libm(generated, model, tmp_path):
     files = generated[model]
     assert {p.name for p in files.values()} == {f"{model}_law.c", f"{model}_law.h", f"{model}_table.hpp",
-                                                "modelDescription.xml"}
+                                                "modelDescription.xml", "modelDescription3.xml"}
     obj = tmp_path / "law.o"
     res = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-c", str(files["law_c"]), "-o", str(obj)],
                          capture_output=True, text=True)
