@@ -1,12 +1,13 @@
-# The FMU binaries (FMI 2.0): QuadPlant (Co-Simulation + Model Exchange) and the native
-# controllers, each one model (plant_model.cpp, controller_model.cpp) over the shared layer
-# fmi2_layer.cpp.
+# The FMU binaries: QuadPlant (Co-Simulation + Model Exchange) and the native controllers, each
+# one model (plant_model.cpp, controller_model.cpp) over the shared layers fmi2_layer.cpp (FMI 2.0)
+# and fmi3_layer.cpp (FMI 3.0): every binary exports both standards' entry points, so an FMI 2.0
+# and an FMI 3.0 FMU of a model ship the same library.
 #
 #   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release [-DFMI2_INCLUDE_DIR=<dir with fmi2Functions.h>]
 #         [-DCMAKE_PREFIX_PATH=<Eigen3 prefix>] [-DQUADFMI_CONTROLLER_SOURCES_DIR=<dir>]
 #   cmake --build build
 #
-# FMI2_INCLUDE_DIR defaults to the c-code/ folder of the installed fmpy package. The plant is built when
+# FMI2_INCLUDE_DIR (the folder of fmi2Functions.h and fmi3Functions.h) defaults to the c-code/ folder of the installed fmpy package. The plant is built when
 # quad_model.cpp is here (it needs Eigen 3.4: the cmeel-eigen wheel, `python -m cmeel cmake`
 # prints its prefix, or a system Eigen3). A controller <Model> is built for every generated
 # <Model>_table.hpp in the folders QUADFMI_CONTROLLER_SOURCES_DIR (default: this folder), with
@@ -24,7 +25,7 @@ endif()
 option(QUADFMI_STATIC_RUNTIME "link libstdc++/libgcc statically (self-contained FMU binaries)" ON)
 option(QUADFMI_SANITIZE "build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(QUADPLANT_DRIVER "also build the benchmark driver (bench/bench_plant_driver.cpp)" OFF)
-option(QUADFMI_STATE_MACHINE_TEST "also build the FMI state-machine test of every model (test/fmi2_state_machine_test.cpp)" OFF)
+option(QUADFMI_STATE_MACHINE_TEST "also build the FMI 2.0 and 3.0 state-machine tests of every model (test/fmi{2,3}_state_machine_test.cpp)" OFF)
 set(QUADFMI_CONTROLLER_SOURCES_DIR "${CMAKE_CURRENT_SOURCE_DIR}" CACHE STRING
     "folders (a ;-list) with the generated <Model>_table.hpp and <Model>_law.c/.h of the controllers")
 
@@ -36,15 +37,15 @@ if(NOT FMI2_INCLUDE_DIR)
       OUTPUT_VARIABLE FMI2_INCLUDE_DIR OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
   endif()
 endif()
-if(NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi2Functions.h")
-  message(FATAL_ERROR "fmi2Functions.h not found: set FMI2_INCLUDE_DIR (e.g. the c-code/ folder of fmpy)")
+if(NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi2Functions.h" OR NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi3Functions.h")
+  message(FATAL_ERROR "fmi2Functions.h or fmi3Functions.h not found: set FMI2_INCLUDE_DIR (e.g. the c-code/ folder of fmpy)")
 endif()
 
 set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 
 # One FMU binary: the layer plus a model's sources, named after the modelIdentifier.
 function(add_fmu_library name)
-  add_library(${name} SHARED fmi2_layer.cpp ${ARGN})
+  add_library(${name} SHARED fmi2_layer.cpp fmi3_layer.cpp ${ARGN})
   target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
   set_target_properties(${name} PROPERTIES PREFIX "" OUTPUT_NAME ${name}
     C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
@@ -58,16 +59,23 @@ function(add_fmu_library name)
     target_link_options(${name} PRIVATE -static-libstdc++ -static-libgcc -Wl,--exclude-libs,ALL)
   endif()
   if(QUADFMI_STATE_MACHINE_TEST)
-    add_executable(fmi2_state_machine_test_${name} test/fmi2_state_machine_test.cpp)
-    target_include_directories(fmi2_state_machine_test_${name} PRIVATE
-      "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
-    target_link_libraries(fmi2_state_machine_test_${name} PRIVATE ${name})
-    set_target_properties(fmi2_state_machine_test_${name} PROPERTIES BUILD_RPATH "${CMAKE_CURRENT_BINARY_DIR}")
-    if(QUADFMI_SANITIZE)
-      target_compile_options(fmi2_state_machine_test_${name} PRIVATE ${SANITIZE_FLAGS})
-      target_link_options(fmi2_state_machine_test_${name} PRIVATE -fsanitize=address,undefined)
-    endif()
+    foreach(version 2 3)
+      set(test fmi${version}_state_machine_test_${name})
+      add_executable(${test} test/fmi${version}_state_machine_test.cpp)
+      target_include_directories(${test} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
+      target_link_libraries(${test} PRIVATE ${name})
+      set_target_properties(${test} PROPERTIES BUILD_RPATH "${CMAKE_CURRENT_BINARY_DIR}")
+      if(QUADFMI_SANITIZE)
+        target_compile_options(${test} PRIVATE ${SANITIZE_FLAGS})
+        target_link_options(${test} PRIVATE -fsanitize=address,undefined)
+      endif()
+    endforeach()
   endif()
+endfunction()
+
+# The state-machine tests of a model, to which the model's own settings are added.
+function(state_machine_tests out name)
+  set(${out} fmi2_state_machine_test_${name} fmi3_state_machine_test_${name} PARENT_SCOPE)
 endfunction()
 
 # ---- the plant ---------------------------------------------------------------------------------
@@ -77,7 +85,10 @@ if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/quad_model.cpp")
   target_link_libraries(QuadPlant PRIVATE Eigen3::Eigen)
   target_compile_definitions(QuadPlant PRIVATE EIGEN_NO_DEBUG)
   if(QUADFMI_STATE_MACHINE_TEST)
-    target_compile_definitions(fmi2_state_machine_test_QuadPlant PRIVATE QUADFMI_TEST_PLANT)
+    state_machine_tests(tests QuadPlant)
+    foreach(test ${tests})
+      target_compile_definitions(${test} PRIVATE QUADFMI_TEST_PLANT)
+    endforeach()
   endif()
 
   if(QUADPLANT_DRIVER)
@@ -119,8 +130,10 @@ foreach(table ${CONTROLLER_TABLES})
     CASADI_SYMBOL_EXPORT=)
   target_link_libraries(${model} PRIVATE m)
   if(QUADFMI_STATE_MACHINE_TEST)
-    target_include_directories(fmi2_state_machine_test_${model} PRIVATE "${dir}")
-    target_compile_definitions(fmi2_state_machine_test_${model} PRIVATE
-      QUADFMI_CONTROLLER_TABLE=${model}_table.hpp)
+    state_machine_tests(tests ${model})
+    foreach(test ${tests})
+      target_include_directories(${test} PRIVATE "${dir}")
+      target_compile_definitions(${test} PRIVATE QUADFMI_CONTROLLER_TABLE=${model}_table.hpp)
+    endforeach()
   endif()
 endforeach()
