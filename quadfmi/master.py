@@ -407,7 +407,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              output_interval: float | None = None, outputs: Sequence[str] | None = None,
              results_file: Path | str | None = None, observers: Sequence = (),
              progress: Callable[[float], None] | None = None,
-             stats: dict | None = None) -> np.ndarray:
+             stats: dict | None = None, unpacked: UnpackedArchive | None = None) -> np.ndarray:
     """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
 
     Parameters
@@ -437,6 +437,9 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         ``output_interval`` record), e.g. :class:`quadfmi.summary.RunSummary`.
     progress : callable, optional
         Called with the completed fraction (0..1) after each chunk of steps.
+    unpacked : UnpackedArchive, optional
+        The archive's FMUs already extracted (for many runs of one archive, one at a time);
+        default: extracted for this run into a temporary folder and removed afterwards.
     stats : dict, optional
         Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step`` and ``order``.
 
@@ -472,11 +475,14 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         values[key] = (value, "start value")
 
     log = FmuLog()
-    workdir = None
+    own = None
     instances: list[_Instance] = []
     try:
-        workdir = Path(tempfile.mkdtemp(prefix="quadfmi-"))
-        _instantiate(ssp, ssd, workdir, log, instances)
+        if unpacked is None:
+            unpacked = own = UnpackedArchive(ssp)
+        elif unpacked.ssp.resolve() != ssp.resolve():
+            raise SSPError(f"{ssp}: the unpacked archive given is {unpacked.ssp}")
+        _instantiate(ssp, ssd, unpacked, log, instances)
         for inst in instances:
             if inst.calls.version != 2:
                 continue  # FMI 3.0: the times go to fmi3EnterInitializationMode
@@ -515,34 +521,70 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
                 for inst in instances:
                     inst.release()
             finally:
-                if workdir is not None:
-                    shutil.rmtree(workdir, ignore_errors=True)
+                if own is not None:
+                    own.close()
 
 
-def _instantiate(ssp: Path, ssd, workdir: Path, log: FmuLog, instances: list[_Instance]) -> None:
+class UnpackedArchive:
+    """The FMUs of an ``.ssp`` archive extracted once, for many runs of it.
+
+    :func:`simulate` unpacks the archive's FMUs into a temporary folder for each run and removes
+    it afterwards; a caller that runs the same archive many times (a sweep's worker) passes one
+    of these as ``unpacked=`` instead, and the FMUs are extracted on first use and kept until
+    :meth:`close` (or the end of a ``with`` block).
+
+    Parameters
+    ----------
+    ssp : path
+        The ``.ssp`` archive.
+    """
+
+    def __init__(self, ssp: Path | str):
+        self.ssp = Path(ssp)
+        self.folder = Path(tempfile.mkdtemp(prefix="quadfmi-unpacked-"))
+        self._fmus: dict[str, tuple] = {}
+
+    def fmu(self, zf: zipfile.ZipFile, source: str, component: str):
+        """``(model description, unzipped folder)`` of the archive entry ``source`` (extracted on
+        first use) that ``component`` instantiates."""
+        if source not in self._fmus:
+            ssp = self.ssp
+            fmu_file = _extract_entry(zf, source, self.folder / "fmus", str(ssp))
+            try:
+                md = read_model_description(str(fmu_file), validate=False)
+            except Exception as exc:
+                raise SSPError(f"{ssp}: component {component}: {source} is not a valid FMU: {exc}") from exc
+            if md.coSimulation is None:
+                raise SSPError(f"{ssp}: component {component}: {source} has no Co-Simulation interface")
+            unzipdir = self.folder / "unzipped" / str(len(self._fmus))
+            with zipfile.ZipFile(fmu_file) as fz:
+                for entry in fz.namelist():
+                    _extract_entry(fz, entry, unzipdir, f"{ssp}: {source}")
+            self._fmus[source] = (md, unzipdir)
+        return self._fmus[source]
+
+    def close(self) -> None:
+        """Remove the extracted FMUs (no run of them may be going on)."""
+        shutil.rmtree(self.folder, ignore_errors=True)
+        self._fmus.clear()
+
+    def __enter__(self) -> "UnpackedArchive":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
     """Instantiate every component into ``instances`` (filled as it goes, so that the caller
     frees what was instantiated when a later component fails)."""
-    extracted: dict[str, tuple] = {}
     with zipfile.ZipFile(ssp) as zf:
         names = set(zf.namelist())
         for component in ssd.system.elements:
             source = component.source
-            if source not in extracted:
-                if source not in names:
-                    raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
-                fmu_file = _extract_entry(zf, source, workdir / "fmus", str(ssp))
-                try:
-                    md = read_model_description(str(fmu_file), validate=False)
-                except Exception as exc:
-                    raise SSPError(f"{ssp}: component {component.name}: {source} is not a valid FMU: {exc}") from exc
-                if md.coSimulation is None:
-                    raise SSPError(f"{ssp}: component {component.name}: {source} has no Co-Simulation interface")
-                unzipdir = workdir / "unzipped" / str(len(extracted))
-                with zipfile.ZipFile(fmu_file) as fz:
-                    for entry in fz.namelist():
-                        _extract_entry(fz, entry, unzipdir, f"{ssp}: {source}")
-                extracted[source] = (md, unzipdir)
-            md, unzipdir = extracted[source]
+            if source not in names:
+                raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
+            md, unzipdir = unpacked.fmu(zf, source, component.name)
             calls = FMI_CALLS.get(md.fmiVersion)
             if calls is None:
                 raise SSPError(f"{ssp}: component {component.name}: {source} is an FMI {md.fmiVersion} "

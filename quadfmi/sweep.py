@@ -56,7 +56,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 # Everything the sweep takes from the master, the run summary and `quadfmi run`.
 from quadfmi.errors import SSPError, UserError
 from quadfmi.interrupts import sigint_held
-from quadfmi.master import communication_steps, read_system, simulate
+from quadfmi.master import UnpackedArchive, communication_steps, read_system, simulate
 from quadfmi.output import write_file_atomically
 from quadfmi.run import resolve_ssp
 from quadfmi.summary import COLLISION_DISTANCE, RunSummary
@@ -182,7 +182,8 @@ def sweep_points(vary: Mapping[str, Sequence] | None = None, sample: Mapping[str
 class ArchiveOnWorker(WorkerPlugin):
     """A Dask worker plugin carrying an ``.ssp`` archive to every worker, present and future.
 
-    ``setup`` writes the archive once into a temporary folder of the worker's machine;
+    ``setup`` writes the archive once into a temporary folder of the worker's machine, whose FMUs
+    every run then shares (:class:`quadfmi.master.UnpackedArchive`, unpacked at first use);
     ``teardown`` (the worker closing) removes the folder. The plugin is named after the
     archive's digest and registered idempotently: a second sweep of the same archive on the
     same cluster reuses the copies the workers hold.
@@ -206,9 +207,11 @@ class ArchiveOnWorker(WorkerPlugin):
     def setup(self, worker=None) -> None:
         self.folder = Path(tempfile.mkdtemp(prefix="quadfmi-sweep-"))
         (self.folder / self.file_name).write_bytes(self.data)
+        self.unpacked = UnpackedArchive(self.archive)   # its FMUs, unpacked once for every run
 
     def teardown(self, worker=None) -> None:
         if self.folder is not None:
+            self.unpacked.close()
             shutil.rmtree(self.folder, ignore_errors=True)
             self.folder = None
 
@@ -237,7 +240,8 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
         # record nothing but the first and last rows of the plant positions: the summary sees every step
         simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
                  start_values=start_values, outputs=["*_plant.x"],
-                 output_interval=max(1, n_steps) * step, observers=[summary])
+                 output_interval=max(1, n_steps) * step, observers=[summary],
+                 unpacked=plugin.unpacked)
         result = {"status": "ok", "summary": summary.result()}
     except Exception as exc:  # a failing run is a row of the sweep, not the sweep's end
         message = f"{type(exc).__name__}: {exc}".replace(str(archive), plugin.file_name)

@@ -233,6 +233,24 @@ def _archive_folder(dask_worker):
     return str(plugin.folder)
 
 
+def _unpacked_fmus(dask_worker):
+    """This worker's unpacked FMUs: archive entry -> (unzipped folder, its inode and mtime)."""
+    [plugin] = [p for name, p in dask_worker.plugins.items() if name.startswith("quadfmi-ssp-")]
+    return {source: (str(folder), os.stat(folder).st_ino, os.stat(folder).st_mtime_ns)
+            for source, (_, folder) in plugin.unpacked._fmus.items()}
+
+
+def test_each_worker_unpacks_the_fmus_once_for_all_its_runs(client, arrowhead, tmp_path):
+    settings = dict(parameter_set="example2", vary={K1: [2.0, 2.5, 3.0, 3.5]}, stop_time=0.5,
+                    client=client, figure=False)
+    sweep(arrowhead, out_dir=tmp_path / "first", **settings)
+    before = client.run(_unpacked_fmus)
+    # the four FMUs of the system, on every worker that ran a point (a worker may have had none)
+    assert {len(fmus) for fmus in before.values()} <= {0, 4} and any(before.values()), before
+    sweep(arrowhead, out_dir=tmp_path / "second", **settings)
+    assert client.run(_unpacked_fmus) == before                      # the same folders, not redone
+
+
 def test_ctrl_c_keeps_every_finished_row_and_the_same_command_resumes(client, arrowhead, tmp_path):
     command = [sys.executable, "-m", "quadfmi", "sweep", str(arrowhead), "--parameter-set", "example2",
                "--vary", f"{K1}=1:4:8", "--stop-time", "1", "--workers", "2", "--out", str(tmp_path)]
