@@ -40,6 +40,11 @@ from quadfmi.build import build  # noqa: E402
 EXPECTED_FILES = {"results.csv", "summary.json", "top_view.png", "distances.png"}
 
 
+def sigint_as_default() -> None:
+    """In a child before exec: SIGINT delivered as Python's KeyboardInterrupt, whatever the parent ignores."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def run_command(archive: Path, out: Path, stop_time: float) -> list[str]:
     return [sys.executable, "-m", "quadfmi", "run", str(archive), "--parameter-set", "example2",
             "--stop-time", str(stop_time), "--out", str(out)]
@@ -51,7 +56,10 @@ class WatchedRun:
 
     def __init__(self, archive: Path, out: Path, stop_time: float):
         self.started = time.perf_counter()
+        # SIGINT at its default in the child even when this process was started with it ignored
+        # (a background job of a non-interactive shell): the child is to see Ctrl-C as a user does
         self.proc = subprocess.Popen(run_command(archive, out, stop_time), cwd=PROJECT_DIR,
+                                     preexec_fn=sigint_as_default,
                                      stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
         self.progress, self.first_progress, self.simulated, self.stderr = 0.0, None, None, b""
         self.reader = threading.Thread(target=self._read, daemon=True)

@@ -255,7 +255,9 @@ def test_ctrl_c_keeps_every_finished_row_and_the_same_command_resumes(client, ar
     command = [sys.executable, "-m", "quadfmi", "sweep", str(arrowhead), "--parameter-set", "example2",
                "--vary", f"{K1}=1:4:8", "--stop-time", "1", "--workers", "2", "--out", str(tmp_path)]
     env = {**os.environ, "PYTHONPATH": str(PROJECT_DIR)}
+    # SIGINT at its default in the child even if this test runs with it ignored (a background job)
     process = subprocess.Popen(command, env=env, cwd=PROJECT_DIR, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
                                text=True)
     csv_path = tmp_path / SWEEP_CSV
     deadline = time.monotonic() + 120
