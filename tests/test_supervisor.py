@@ -167,3 +167,29 @@ def test_neighbour_jerk_estimate_enters_only_the_second_derivative():
     assert [a[i] for i in same] == [b[i] for i in same]
     # ä_cmd, hence ξ̈* and the torques (through T of eq. 11) change
     assert a[21:24] != b[21:24] and a.ddphi_c != b.ddphi_c and a[3:6] != b[3:6]
+
+
+@pytest.mark.parametrize("method", [0, 1])
+def test_mass_scales_the_thrust_and_nothing_else(method):
+    """With J and g fixed, the translational loop of eq. (3) sees only Ub/m: twice the mass gives
+    twice the thrust (eq. 9) and the same commanded acceleration, attitude and torques (eqs. 11-12,
+    26). Checked at active points, where the evasive feedforward uses the own acceleration and
+    jerk under Ub (a law that used Ub*m there, as a mutation test showed, passes with m = 1)."""
+    rnd = random.Random(7)
+    checked = 0
+    for _ in range(40):
+        state, command, ad, nb = random_case(rnd, rnd.uniform(0.3, 1.1))
+        one, two = (supervisor_law(state, command, ad[:3], ad[3:6], ad[6:], [nb], D_STAR, K1, K2,
+                                   model=MODEL._replace(m=m), method=method) for m in (1.0, 2.0))
+        assert one.active == two.active      # the barrier binds by geometry, not by mass
+        if not one.active:
+            continue
+        checked += 1
+        assert two.Ub == pytest.approx(2.0 * one.Ub, rel=8 * EPS)
+        rest = [f for f in one._fields if f not in ("active", "Ub") and f in two._fields]
+        for field in rest:
+            a, b = getattr(one, field), getattr(two, field)
+            if isinstance(a, float) and math.isfinite(a):
+                # only the rounding of Ub / m differs (a few ulps, amplified by the jets)
+                assert b == pytest.approx(a, rel=1e-9, abs=1e-12), field
+    assert checked >= 10
