@@ -776,8 +776,8 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
         observer.update(np.array([start]), current[None, :].copy())
     first = sink.reserve(1)
     first["time"] = start
-    for name in sink.dtype.names[1:]:
-        first[name] = current[columns.index(name)]
+    for name, column in zip(sink.dtype.names[1:], recorded):   # the dtype's fields are the recorded columns
+        first[name] = current[column]
     sink.commit(1)
 
     loop = StepLoop(order, table, finite_at_start, start, step, every, sink.dtype, columns)

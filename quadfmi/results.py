@@ -35,15 +35,6 @@ def results_dtype(columns, boolean_columns=()) -> np.dtype:
                                               for name in columns])
 
 
-def to_structured(time: np.ndarray, values: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """Rows of ``values`` (rows x columns, float) with their ``time`` as a structured array."""
-    result = np.empty(len(time), dtype=dtype)
-    result["time"] = time
-    for i, name in enumerate(dtype.names[1:]):
-        result[name] = values[:, i]
-    return result
-
-
 class _Blocks:
     """The writers' side of the master's protocol: :meth:`reserve` a block of rows for the step
     loop to fill in place, :meth:`commit` the rows it filled (written out at once)."""

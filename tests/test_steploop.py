@@ -16,7 +16,6 @@ import pytest
 
 from quadfmi import master
 from quadfmi.master import STATUS_LABELS, SimulationError, simulate
-from quadfmi.results import to_structured
 
 
 def reference_run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
@@ -89,9 +88,10 @@ def reference_run(instances, order, table, columns, start, stop_time, step, n_st
         if (k + 1) % every == 0:
             records[row] = current
             row += 1
-    time = start + np.arange(row) * every * step
     block = sink.reserve(row)
-    block[:] = to_structured(time, records[:row][:, recorded], sink.dtype)
+    block["time"] = start + np.arange(row) * every * step
+    for name, column in zip(sink.dtype.names[1:], recorded):
+        block[name] = records[:row, column]
     sink.commit(row)
 
 
