@@ -36,12 +36,17 @@ int main(int argc, char** argv) {
     for (int k = 0; k < np; ++k) if (scanf("%lf", &p[k]) != 1) return 2;
     long long sz_arg, sz_res, sz_iw, sz_w;
     law_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    /* the work sizes the law asks for (a run-time switch between laws needs a work vector) */
     double y[64];
-    const double* arg[8] = {&t, u, p};
-    double* res[4] = {y};
-    long long iw[1];
-    double w[1];
-    if (sz_arg > 8 || sz_res > 4 || sz_iw > 1 || sz_w > 1) return 3;
+    const double** arg = calloc(sz_arg > 3 ? sz_arg : 3, sizeof *arg);
+    double** res = calloc(sz_res > 1 ? sz_res : 1, sizeof *res);
+    long long* iw = calloc(sz_iw + 1, sizeof *iw);
+    double* w = calloc(sz_w + 1, sizeof *w);
+    if (!arg || !res || !iw || !w) return 3;
+    arg[0] = &t;
+    arg[1] = u;
+    arg[2] = p;
+    res[0] = y;
     double best = 1e300, checksum = 0.0;
     const double t0 = t;
     for (int r = 0; r < repeats; ++r) {
@@ -57,5 +62,9 @@ int main(int argc, char** argv) {
     printf("{\"ns_per_call\": %.2f, \"checksum\": %.17g}\n", best * 1e9, checksum);
     free(u);
     free(p);
+    free(arg);
+    free(res);
+    free(iw);
+    free(w);
     return 0;
 }

@@ -4,9 +4,10 @@
     python bench/bench_laws.py [--calls N] [--repeats R]
 
 For each case (the reference on the circle and the figure-eight, the tracking controller, the
-supervisor inactive and active, with the inputs of ``bench/bench_controllers.py``):
+supervisor disabled, inactive and active, by either method, with two slots in use (the
+arrowhead's) or five, with the inputs of ``bench/bench_controllers.py``):
 
-* ``instructions``: CasADi's ``n_instructions()`` of the traced ``law_step`` (and ``law_check``);
+* ``check``: CasADi's ``n_instructions()`` of the traced ``law_check``;
 * ``C ns``: one ``law_step`` call from C (``bench/bench_law_driver.c`` linked with the generated
   ``<Model>_law.c``, both ``gcc -O2``), best of R blocks of N calls;
 * ``C instr``: if valgrind is installed, callgrind's machine instructions per ``law_step`` call
@@ -38,8 +39,19 @@ from quadfmi.laws import PathParameters, slot_reference, tracking_law  # noqa: E
 DRIVER = Path(__file__).resolve().parent / "bench_law_driver.c"
 
 
+def supervisor_inputs(model, state, command, neighbours):
+    """The supervisor's inputs by name: own state, command and ``a_d`` (with derivatives), and per
+    neighbour slot its position, velocity, acceleration (the other inputs zero)."""
+    names = [v.name for v in interface_of(model).of("input")]
+    values = dict(zip(names[:len(state) + len(command)], state + command))
+    for k, nb in enumerate(neighbours, start=1):
+        values.update({f"n{k}_{name}": v for name, v in zip(("x", "y", "z", "vx", "vy", "vz"), nb)})
+    return [float(values.get(name, 0.0)) for name in names]
+
+
 def cases():
-    """(label, model, t, u, p): the inputs of bench_controllers.py."""
+    """(label, model, t, u, p): the inputs of bench_controllers.py; the supervisor with the
+    arrowhead's two slots in use (3..5 off) and with all five."""
     def starts(model, **changes):
         params = interface_of(model).of("parameter")
         return [float(changes.get(v.name, v.start)) for v in params]
@@ -48,19 +60,26 @@ def cases():
     state = [12.0, 2.0, -5.0, 0.1, -0.2, 0.0, 0.02, -0.03, 0.0, 0.1, 0.05, 0.0]
     track = tracking_law(state, ref)
     command = [track.Ub, track.Mx, track.My, track.Mz] + list(track[13:22])
-    far = [30.0, 2.0, -5.0] + [0.0] * 6 + [-30.0, 2.0, -5.0] + [0.0] * 6
-    near = [12.8, 2.5, -5.0, -0.5] + [0.0] * 5 + [-30.0, 2.0, -5.0] + [0.0] * 6
-    return [
+    far = [(30.0, 2.0, -5.0), (-30.0, 2.0, -5.0), (12.0, 30.0, -5.0), (12.0, -30.0, -5.0), (40.0, 40.0, -5.0)]
+    near = [(12.8, 2.5, -5.0, -3.0)] + far[1:]
+    two = {f"n{k}_enabled": 0 for k in (3, 4, 5)}
+    sup = "CollisionSupervisor"
+    out = [
         ("FormationReference, circle", "FormationReference", 1.0, [],
          starts("FormationReference", offset_x=-1.0, offset_y=1.0)),
         ("FormationReference, figure-eight", "FormationReference", 1.0, [],
          starts("FormationReference", path=2, offset_x=-1.0, offset_y=1.0)),
         ("TrackingController", "TrackingController", 0.0, state + list(ref), starts("TrackingController")),
-        ("CollisionSupervisor, inactive", "CollisionSupervisor", 0.0, state + command + far,
-         starts("CollisionSupervisor")),
-        ("CollisionSupervisor, active", "CollisionSupervisor", 0.0, state + command + near,
-         starts("CollisionSupervisor")),
+        ("CollisionSupervisor, disabled", sup, 0.0, supervisor_inputs(sup, state, command, near),
+         starts(sup, enabled=0, **two)),
     ]
+    for method, label in ((0, ""), (1, ", barrier")):
+        for slots, changes in ((2, two), (5, {})):
+            for what, neighbours in (("inactive", far), ("active", near)):
+                out.append((f"CollisionSupervisor{label}, {slots} slots, {what}", sup, 0.0,
+                            supervisor_inputs(sup, state, command, neighbours),
+                            starts(sup, method=method, **changes)))
+    return out
 
 
 def python_ns(model, t, u, p, calls, repeats):
@@ -106,7 +125,7 @@ def main(argv=None) -> int:
                            check=True)
             drivers[model] = exe
             step, check = trace(interface_of(model))
-            counts[model] = (step.n_instructions(), check.n_instructions())
+            counts[model] = check.n_instructions()
         rows = []
         for label, model, t, u, p in cases():
             text = f"{len(u)} {len(p)}\n{t!r}\n" + " ".join(map(repr, u)) + "\n" + " ".join(map(repr, p)) + "\n"
@@ -117,14 +136,14 @@ def main(argv=None) -> int:
             py_ns = python_ns(model, t, u, p, args.python_calls, args.repeats)
             y = interface_of(model).step(t, tuple(u), interface_of(model).prepare(tuple(p)))
             note = f" (active = {bool(y[8])})" if model == "CollisionSupervisor" else ""
-            rows.append((label + note, *counts[model], c_instr, c_ns, py_ns))
+            assert not note or (note == " (active = True)") == label.endswith(", active"), label
+            rows.append((label + note, counts[model], c_instr, c_ns, py_ns))
     print(f"python {sys.version.split()[0]}; C: gcc -O2, best of {args.repeats} x {args.calls} calls; "
           f"Python: best of {args.repeats} x {args.python_calls} calls")
-    print(f"{'law':46s} {'CasADi instr':>12s} {'(check)':>7s} {'C instr':>7s} {'C ns':>6s} {'Python ns':>9s} "
-          f"{'ratio':>5s}")
-    for label, n_step, n_check, c_instr, c_ns, py_ns in rows:
+    print(f"{'law':58s} {'check':>5s} {'C instr':>7s} {'C ns':>6s} {'Python ns':>9s} {'ratio':>5s}")
+    for label, n_check, c_instr, c_ns, py_ns in rows:
         instr = "-" if c_instr is None else f"{c_instr:.0f}"
-        print(f"{label:46s} {n_step:12d} {n_check:7d} {instr:>7s} {c_ns:6.0f} {py_ns:9.0f} {py_ns / c_ns:5.0f}")
+        print(f"{label:58s} {n_check:5d} {instr:>7s} {c_ns:6.0f} {py_ns:9.0f} {py_ns / c_ns:5.0f}")
     return 0
 
 

@@ -44,47 +44,189 @@ def interface_of(model: str) -> Interface:
         raise ValueError(f"unknown controller model {model!r}; known: {', '.join(CONTROLLERS)}") from None
 
 
+def _slotted(tree) -> bool:
+    """A law's own value object with ``__slots__`` (``PathParameters``, ``Jet``)."""
+    return hasattr(type(tree), "__slots__") and type(tree).__module__.startswith("quadfmi.")
+
+
+def _leaves(tree, out: list) -> list:
+    """The leaves (numbers, symbols) of nested tuples, lists and slotted objects, in order."""
+    if isinstance(tree, (tuple, list)):
+        for item in tree:
+            _leaves(item, out)
+    elif _slotted(tree):
+        for name in type(tree).__slots__:
+            _leaves(getattr(tree, name), out)
+    else:
+        out.append(tree)
+    return out
+
+
+def _rebuilt(tree, leaves):
+    """``tree`` with its leaves taken in order from the iterator ``leaves`` (types kept)."""
+    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
+        return type(tree)._make(_rebuilt(item, leaves) for item in tree)
+    if isinstance(tree, (tuple, list)):
+        return type(tree)(_rebuilt(item, leaves) for item in tree)
+    if _slotted(tree):
+        copy = object.__new__(type(tree))
+        for name in type(tree).__slots__:
+            setattr(copy, name, _rebuilt(getattr(tree, name), leaves))
+        return copy
+    return next(leaves)
+
+
+class _Branches:
+    """Records the symbolic :func:`quadfmi.laws.backend.branch` calls of one traced function.
+
+    Each side is traced as a function of its own over the branch's arguments (symbols of their
+    own; number arguments stay constants), the two joined by ``casadi.Function.if_else`` (an
+    ``if`` in the generated C), and the branch returns fresh symbols standing for its results;
+    :func:`_function` then wires the pieces together in MX.
+    """
+
+    def __init__(self, name: str):
+        self.name, self.records = name, []
+
+    def __call__(self, cond, then, otherwise, args):
+        import casadi as ca
+
+        leaves = _leaves(args, [])
+        symbolic = [x for x in leaves if isinstance(x, ca.SX)]
+        x = ca.SX.sym("x", len(symbolic))
+        it = iter(range(len(symbolic)))
+        inner = _rebuilt(args, iter([x[next(it)] if isinstance(v, ca.SX) else v for v in leaves]))
+        name = f"{self.name}_if{len(self.records)}"
+        results = {}
+
+        def side(label, law):
+            def build():
+                results[label] = law(*inner)
+                return _leaves(results[label], [])
+            return _function(f"{name}_{label}", [x], ["x"], build)
+
+        yes, no = side("then", then), side("else", otherwise)
+        n_out = yes.size1_out(0)
+        if no.size1_out(0) != n_out:
+            raise ValueError(f"{name}: the two sides of a branch return {n_out} and "
+                             f"{no.size1_out(0)} values")
+        out = ca.SX.sym(f"{name}_y", n_out)
+        self.records.append((ca.SX(cond), ca.vertcat(*symbolic), ca.Function.if_else(name, yes, no), out))
+        return _rebuilt(results["then"], iter(out[k] for k in range(n_out)))
+
+
+def _function(name: str, symbols: list, names: list, build) -> "casadi.Function":
+    """A CasADi Function of ``symbols`` (SX) whose outputs ``build()`` traces (a flat list).
+
+    Without a symbolic branch in the law: one SX Function.  With branches: an MX Function that
+    calls, per branch in order, an SX Function for its condition and arguments and then the
+    branch, and last an SX Function for the outputs.  Each piece computes what depends on the
+    latest branch's results; what a later piece needs and could be computed earlier is computed
+    earlier and handed on (``casadi.extract_parametric``), so nothing is computed twice.
+    """
+    import casadi as ca
+
+    from quadfmi.laws.backend import deferred_branches
+
+    with deferred_branches(_Branches(name)) as branches:
+        y = ca.vertcat(*(ca.SX(v) for v in build()))
+    records = branches.records
+    if not records:
+        return ca.Function(name, symbols, [y], names, ["y"])
+    # stage k (k = 0..n) knows the inputs and the results of branches 0..k-1; walking back from
+    # the outputs, each stage's needs are split into what the stage before can compute
+    stages = []
+    need = [y]
+    for k in range(len(records), 0, -1):
+        earlier = ca.vertcat(*symbols, *(r[3] for r in records[:k - 1]))
+        rest, carried, values = ca.extract_parametric(ca.vertcat(*need), earlier)
+        stages.append((rest, ca.vertcat(*carried)))
+        need = [records[k - 1][0], records[k - 1][1], ca.vertcat(*values)]
+    stages.append((ca.vertcat(*need), ca.SX(0, 1)))
+    stages.reverse()
+    mx = [ca.MX.sym(n, s.sparsity()) for n, s in zip(names, symbols)]
+    known, values, carried = list(symbols), list(mx), [ca.MX(0, 1)]
+    for k, (expr, carried_in) in enumerate(stages):
+        piece = ca.Function(f"{name}_{k}", known + [carried_in], [expr])
+        out = piece.call(values + carried)[0]
+        if k == len(records):
+            return ca.Function(name, mx, [out], names, ["y"])
+        cond, args, choice, result = records[k]
+        n_args = args.numel()
+        known.append(result)
+        values.append(choice(out[0], out[1:1 + n_args]))
+        carried = [out[1 + n_args:]]
+
+
+def sx_parts(function) -> list:
+    """The SX Functions a traced law is made of (itself when it is one)."""
+    if function.is_a("SXFunction"):
+        return [function]
+    return [f for f in function.find_functions() if f.is_a("SXFunction")]
+
+
+def _variant_fixings(variants) -> list[dict]:
+    """Per leaf law (the product of the variant axes, the last axis fastest) its fixed parameters."""
+    fixings = [{}]
+    for variant in variants:
+        fixings = [{**f, **variant.fixed(code)} for f in fixings for code in variant.codes]
+    return fixings
+
+
 def trace_laws(interface: Interface) -> list:
-    """The interface's step traced to CasADi ``SX`` Functions ``(t, u, p) -> (y)``: one, or one
-    per code of its selecting parameter (``interface.variants``) with that code fixed."""
+    """The interface's step traced to CasADi Functions ``(t, u, p) -> (y)``: one, or one per
+    combination of the codes of its :class:`~quadfmi.laws.interfaces.Variant` axes (the last
+    axis fastest), with that combination's parameters fixed."""
     import casadi as ca
 
     n_u, names = len(interface.of("input")), [v.name for v in interface.of("parameter")]
     t, u, p = ca.SX.sym("t"), ca.SX.sym("u", n_u), ca.SX.sym("p", len(names))
 
-    def traced(name, fixed=None):
-        q = [p[k] for k in range(len(names))]
-        if fixed is not None:
-            q[names.index(interface.variants[0])] = fixed
-        y = interface.step(t, tuple(u[k] for k in range(n_u)), interface.prepare(tuple(q)))
-        return ca.Function(name, [t, u, p], [ca.vertcat(*(ca.SX(v) for v in y))], ["t", "u", "p"], ["y"])
+    def traced(label, fixed):
+        q = [fixed.get(name, p[k]) for k, name in enumerate(names)]
+        return _function(f"law_step{label}", [t, u, p], ["t", "u", "p"], lambda: interface.step(
+            t, tuple(u[k] for k in range(n_u)), interface.prepare(tuple(q))))
 
     if not interface.variants:
-        return [traced("law_step")]
-    name, codes = interface.variants
-    assert list(codes) == list(range(len(codes))), "variant codes must be 0, 1, ..."
-    return [traced(f"law_step_{name}{code}", code) for code in codes]
+        return [traced("", {})]
+    labels = [""]
+    for variant in interface.variants:
+        labels = [f"{label}_{variant.name}{code}" for label in labels for code in variant.codes]
+    return [traced(label, fixed) for label, fixed in zip(labels, _variant_fixings(interface.variants))]
+
+
+def _variant_index(interface: Interface, p):
+    """The leaf law's index in :func:`trace_laws` order from the parameters ``p`` (SX)."""
+    from quadfmi.laws.backend import select
+
+    values = dict(zip((v.name for v in interface.of("parameter")), (p[k] for k in range(p.numel()))))
+    index, stride = 0.0, 1
+    for variant in reversed(interface.variants):
+        code, position = variant.code(values), float(len(variant.codes) - 1)
+        for j, c in reversed(list(enumerate(variant.codes[:-1]))):
+            position = select(code == c, float(j), position)
+        index, stride = index + stride * position, stride * len(variant.codes)
+    return index
 
 
 def trace(interface: Interface):
     """``(law_step, law_check)`` as CasADi Functions traced from the interface's step and rules.
 
-    With variants, ``law_step`` is a run-time switch (casadi's ``conditional``: the law of code k
-    for code k, the last code's for any other) over :func:`trace_laws`, so generated code runs
-    only the selected law.
+    With variants, ``law_step`` is a run-time switch (casadi's ``conditional``) over
+    :func:`trace_laws` by :func:`_variant_index`, so generated code runs only the selected law.
     """
     import casadi as ca
 
     laws = trace_laws(interface)
     names = [v.name for v in interface.of("parameter")]
+    p = ca.SX.sym("p", len(names))
     if len(laws) == 1:
         step = laws[0]
     else:
-        switch = ca.Function.conditional(f"law_step_{interface.variants[0]}", laws[:-1], laws[-1])
-        t, u, p = ca.MX.sym("t"), ca.MX.sym("u", len(interface.of("input"))), ca.MX.sym("p", len(names))
-        step = ca.Function("law_step", [t, u, p], [switch(p[names.index(interface.variants[0])], t, u, p)],
-                           ["t", "u", "p"], ["y"])
-    p = ca.SX.sym("p", len(names))
+        index = ca.Function("law_variant", [p], [ca.SX(_variant_index(interface, p))])
+        switch = ca.Function.conditional("law_step_variants", laws[:-1], laws[-1])
+        t, u, q = ca.MX.sym("t"), ca.MX.sym("u", len(interface.of("input"))), ca.MX.sym("p", len(names))
+        step = ca.Function("law_step", [t, u, q], [switch(index(q), t, u, q)], ["t", "u", "p"], ["y"])
     values = dict(zip(names, (p[k] for k in range(len(names)))))
     flags = [ca.SX(rule.violated(values)) for rule in interface.rules]
     check = ca.Function("law_check", [p], [ca.vertcat(*flags)], ["p"], ["flags"])

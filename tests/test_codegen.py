@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from quadfmi.codegen import generate_controller_sources, interface_of, trace, trace_laws
+from quadfmi.codegen import generate_controller_sources, interface_of, sx_parts, trace, trace_laws
 from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
 
@@ -157,8 +157,9 @@ def test_traced_laws_hold_no_nan_constant(model):
     _, check = trace(interface_of(model))
     assert nan_constants(check) == []
     for law in laws:
-        assert nan_constants(law) == []
-        assert law.n_instructions() > 100         # the law is there, not a constant
+        parts = sx_parts(law)                     # the pieces around its run-time branches
+        assert [k for part in parts for k in nan_constants(part)] == []
+        assert sum(part.n_instructions() for part in parts) >= 100    # the law is there, not a constant
 
 
 def test_laws_do_not_import_casadi():

@@ -26,6 +26,7 @@ zero ``b``.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 _NUMBER = (float, int)          # int covers bool
 _casadi = None
@@ -88,8 +89,25 @@ fmin = _binary("fmin", lambda a, b: b if b < a else a, "``b if b < a else a`` (C
 fmax = _binary("fmax", lambda a, b: b if b > a else a, "``b if b > a else a`` (C's ``fmax`` when neither is nan).")
 
 
-both = _binary("both", lambda a, b: bool(a and b), "Logical and of two conditions.", "logic_and")
-either = _binary("either", lambda a, b: bool(a or b), "Logical or of two conditions.", "logic_or")
+_logic_and = _binary("both", lambda a, b: bool(a and b), "", "logic_and")
+_logic_or = _binary("either", lambda a, b: bool(a or b), "", "logic_or")
+
+
+def both(a, b):
+    """Logical and of two conditions; ``False`` when either is a known false (a slot fixed off
+    at trace time then drops out of the traced law)."""
+    if known_false(a) or known_false(b):
+        return False
+    return _logic_and(a, b)
+
+
+def either(a, b):
+    """Logical or of two conditions; a known false one leaves the other as it is."""
+    if known_false(a) and not isinstance(b, _NUMBER):
+        return b
+    if known_false(b) and not isinstance(a, _NUMBER):
+        return a
+    return _logic_or(a, b)
 
 
 def negation(a):
@@ -113,11 +131,34 @@ def select(cond, a, b):
     return ca.if_else(ca.logic_not(cond), b, 0.0) - ca.if_else(cond, -a, 0.0)
 
 
+_deferred = None    # the code generator's branch recorder while it traces (deferred_branches)
+
+
+@contextmanager
+def deferred_branches(recorder):
+    """Within the block a symbolic :func:`branch` returns ``recorder(cond, then, otherwise, args)``
+    instead of computing both sides: :mod:`quadfmi.codegen` traces each side as a function of
+    its own and makes the choice an ``if`` in the generated C."""
+    global _deferred
+    outer, _deferred = _deferred, recorder
+    try:
+        yield recorder
+    finally:
+        _deferred = outer
+
+
 def branch(cond, then, otherwise, *args):
     """``then(*args)`` if ``cond`` else ``otherwise(*args)``: one evaluated for a Python
-    ``cond``, both evaluated and selected (:func:`select`) for a symbolic one."""
+    ``cond``; for a symbolic one a run-time branch while the code generator traces
+    (:func:`deferred_branches`), otherwise both evaluated and selected (:func:`select`).
+
+    ``then`` and ``otherwise`` must return the same (nested tuple) structure; ``args`` are
+    numbers, symbols and (nested) tuples and lists of them.
+    """
     if isinstance(cond, _NUMBER):
         return then(*args) if cond else otherwise(*args)
+    if _deferred is not None:
+        return _deferred(cond, then, otherwise, args)
     return select(cond, then(*args), otherwise(*args))
 
 

@@ -26,6 +26,7 @@ from typing import Callable, NamedTuple
 
 from .params import GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, fraction, matrix_names
 from .reference import PATH_RULES, PathParameters, slot_reference
+from .backend import select
 from .barrier import BarrierParameters
 from .supervisor import supervisor_values
 from .tracking import Model, TrackingGains, tracking_values
@@ -71,13 +72,27 @@ class Interface(NamedTuple):
     rules: tuple
     prepare: Callable         # p -> the parameters as the step takes them
     step: Callable            # (t, u, prepare(p)) -> y
-    #: an Integer parameter that selects between laws, and its codes (the last for any other
-    #: code): generated code branches on it at run time instead of computing every law
+    #: the :class:`Variant` axes: generated code branches on them at run time instead of
+    #: computing every law
     variants: tuple = ()
 
     def of(self, causality: str) -> list[Variable]:
         """The variables of one causality, in slot order."""
         return [v for v in self.variables if v.causality == causality]
+
+
+class Variant(NamedTuple):
+    """A choice between laws made from the parameters at run time.
+
+    The generated C computes ``code(values)`` (the parameters by name; traceable) and runs the
+    law traced with the parameters ``fixed(code)`` (name -> value) held constant, the law of the
+    last code for any code not listed (the parameter rules reject those).  On floats the law
+    itself takes the same decisions, so a variant changes what the C computes, not its results.
+    """
+    name: str
+    codes: tuple
+    code: Callable
+    fixed: Callable
 
 
 def real_parameter(name, start, unit=None, description=None):
@@ -289,13 +304,28 @@ def supervisor_step(t, u, q):
         [j(u) for j in _JERKS_U], slot_enabled, method, barrier, [n(u) for n in _NOMINAL_U], shares))
 
 
+def highest_slot(values):
+    """The highest neighbour slot in use (0: none): the slots above it are left out of the law."""
+    code = 0.0
+    for k in range(1, K + 1):
+        code = select(values[f"n{k}_enabled"], float(k), code)
+    return code
+
+
+#: the barrier filter or the paper's rule; slots 1..n (the formation fills slots from the first)
+SUPERVISOR_VARIANTS = (
+    Variant("method", (0, 1), lambda values: values["method"], lambda code: {"method": code}),
+    Variant("slots", tuple(range(K + 1)), highest_slot,
+            lambda code: {f"n{k}_enabled": False for k in range(code + 1, K + 1)}),
+)
+
 COLLISION_SUPERVISOR = Interface(
     "CollisionSupervisor",
     "Collision supervisor of Arogeti & Ailon, eqs. (21)-(26), or a barrier-function safety filter "
     "(method 1), with %d neighbour slots" % K,
     _SUPERVISOR_VARIABLES,
     tuple(SUPERVISOR_RULES) + tuple(fraction(f"n{k}_share") for k in range(1, K + 1)),
-    supervisor_parameters, supervisor_step, ("method", (0, 1)))
+    supervisor_parameters, supervisor_step, SUPERVISOR_VARIANTS)
 
 #: the controllers by model identifier
 CONTROLLERS = {i.model: i for i in (FORMATION_REFERENCE, TRACKING_CONTROLLER, COLLISION_SUPERVISOR)}

@@ -44,7 +44,7 @@ from __future__ import annotations
 from typing import NamedTuple, Sequence
 
 from .attitude import attitude_frame, attitude_torque
-from .backend import both, choose, either, farthest_first, fmin, known_false, select, sqrt
+from .backend import both, branch, choose, either, farthest_first, fmin, known_false, select, sqrt
 from .barrier import BarrierParameters, barrier_filter
 from .flatness import flatness_inverse_jet
 from .jets import Jet
@@ -214,14 +214,25 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
     active = both(enabled, rule[0])
     if known_false(active):
         return inactive
-    a0, a1, a2, Ub, jerk = rule[1:4], rule[4:7], rule[7:10], rule[10], rule[11:14]
+    # generated C computes the realisation only while active (a run-time branch)
+    out = branch(active, _realised, _passed_through, rule[1:], state, D1, D2, model, inactive)
+    return (active, dist, *out[0:7], *select(active, out[7:22], inactive[9:24]), *out[22:25])
+
+
+def _realised(rule, state, D1, D2, model, inactive):
+    """Eq. (26) with the attitude loop for the rule's ``(a, ȧ, ä, Ub, jerk)``: the command, ``a``,
+    ``ξ*`` and its derivatives, ``ȧ``, ``ä``, the jerk (fields 2..26 of the output)."""
+    a0, a1, a2, Ub, jerk = rule[0:3], rule[3:6], rule[6:9], rule[9], rule[10:13]
     (_, _, _, _, _, _, phc, phc1, phc2, thc, thc1, thc2) = flatness_inverse_jet(a0, a1, a2, model[4])
-    Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
-                                 phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
+    Mx, My, Mz = attitude_torque(*state[6:12], phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
                                  D1, D2, model[1], model[2], model[3])
-    return select(active, (active, dist, Ub, Mx, My, Mz, *a0,
-                           phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0,
-                           *a1, *a2, *jerk), inactive)
+    return (Ub, Mx, My, Mz, *a0, phc, thc, 0.0, phc1, thc1, 0.0, phc2, thc2, 0.0, *a1, *a2, *jerk)
+
+
+def _passed_through(rule, state, D1, D2, model, inactive):
+    """The inactive output's fields 2..26, its NaN ones as zeros (the caller selects the NaNs:
+    a traced law then holds no NaN constant)."""
+    return (*inactive[2:9], *(0.0,) * 15, *inactive[24:27])
 
 
 def _unknown_method(code):
@@ -237,19 +248,32 @@ def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fram
     ``a`` and its derivatives are propagated exactly, in order: ``a_cmd`` -> ``Ub`` -> own
     acceleration -> ``d̈`` -> ``ȧ_cmd`` -> ``U̇b`` -> own jerk -> ``d⃛`` -> ``ä_cmd``.
     """
-    vx, vy, vz = state[3:6]
     entries = []
     for use, s, i, dx, dy, dz, nb, jerk, _, _ in slots:
         valid = both(use, both(s < d_star, s > 0.0))
         if known_false(valid):
             continue                             # floats: a far neighbour takes no further part
         entries.append((valid, s, i, dx, dy, dz, *nb[3:9], *jerk))
-    ordered = farthest_first(entries)
     close = False
-    for entry in ordered:
+    for entry in entries:
         close = either(close, entry[0])
     if known_false(close):
         return _NOT_ACTIVE
+    # generated C orders the neighbours and computes the evasion only while one is close (a
+    # run-time branch)
+    return (close, *branch(close, _paper_evasion, _no_evasion, state, ad, ad_dot, ad_ddot, entries,
+                           d_star, k1, k2, frame, model))
+
+
+def _no_evasion(*_):
+    """Zeros in place of the rule's values when no neighbour is close (never read then)."""
+    return (0.0,) * 13
+
+
+def _paper_evasion(state, ad, ad_dot, ad_ddot, entries, d_star, k1, k2, frame, model):
+    """:func:`_paper_rule`'s values for the neighbour ``entries``: ``(a, ȧ, ä, Ub, jerk)``."""
+    vx, vy, vz = state[3:6]
+    ordered = farthest_first(entries)
     # value level and first-order geometry (needs only positions and velocities); an entry that
     # is not close leaves a_cmd and its derivatives as they are
     geo = []
@@ -298,7 +322,7 @@ def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fram
         a2x = select(valid, a2x + (kap2 * ux + 2.0 * kap1 * u1x + kap * u2x), a2x)
         a2y = select(valid, a2y + (kap2 * uy + 2.0 * kap1 * u1y + kap * u2y), a2y)
         a2z = select(valid, a2z + (kap2 * uz + 2.0 * kap1 * u1z + kap * u2z), a2z)
-    return (close, *a0, *a1, a2x, a2y, a2z, Ub, jxo, jyo, jzo)
+    return (*a0, *a1, a2x, a2y, a2z, Ub, jxo, jyo, jzo)
 
 
 def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, frame, model):
@@ -325,6 +349,15 @@ def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fr
     a0, active, decision = barrier_filter(d, e, [n[0:3] for n in nominal], ad, valid, barrier, shares)
     if known_false(active):
         return _NOT_ACTIVE
+    # generated C computes the derivatives only while a constraint binds (a run-time branch)
+    return (active, *branch(active, _barrier_evasion, _no_evasion, state, ad, ad_dot, ad_ddot, a0, d, e,
+                            valid, neighbour_acc, neighbour_jerk, nominal, shares, decision, barrier,
+                            frame, model))
+
+
+def _barrier_evasion(state, ad, ad_dot, ad_ddot, a0, d, e, valid, neighbour_acc, neighbour_jerk, nominal,
+                     shares, decision, barrier, frame, model):
+    """:func:`_barrier_rule`'s values once the value-level filter gave ``a0`` and its decision."""
     Ub, acc, Nb, G = thrust_and_acceleration(a0, frame, model)
     d2 = [tuple(acc[c] - na[c] for c in range(3)) for na in neighbour_acc]
     jd = [tuple(Jet(dk[c], ek[c], d2k[c]) for c in range(3)) for dk, ek, d2k in zip(d, e, d2)]
@@ -337,4 +370,4 @@ def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fr
           for ek, d2k, nj in zip(e, d2, neighbour_jerk)]
     jad = tuple(Jet(ad[c], ad_dot[c], ad_ddot[c]) for c in range(3))
     a2 = tuple(c.d2 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision)[0])
-    return (active, *a0, *a1, *a2, Ub, *jerk)
+    return (*a0, *a1, *a2, Ub, *jerk)
