@@ -38,9 +38,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from quadfmi.build import PROJECT_DIR
-from quadfmi.controller_fmus import DEFAULT_VARIANT, VARIANTS, build_controller_fmus
+from quadfmi.fmu.controllers import DEFAULT_VARIANT, VARIANTS, build_controller_fmus
 from quadfmi.laws import PathParameters, slot_reference, tracking_law
+from quadfmi.paths import PROJECT_DIR
 
 TRIVIAL_SOURCE = '''
 from pythonfmu import Fmi2Slave, Fmi2Causality, Real

@@ -16,9 +16,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from quadfmi.build import PROJECT_DIR, build
+from quadfmi.fmu.build import build
 from quadfmi.interop import run_fmpy_ssp
 from quadfmi.master import simulate
+from quadfmi.paths import PROJECT_DIR
 
 
 def run_master(ssp, stop_time, step):

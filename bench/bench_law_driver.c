@@ -4,7 +4,7 @@
  *   driver CALLS REPEATS < inputs
  *
  * `inputs` (text): nu np, then t, the nu inputs and the np parameters.  Calls law_step (CasADi's
- * calling convention, see quadfmi/codegen.py) CALLS times, best of REPEATS, feeding the first
+ * calling convention, see quadfmi/fmu/codegen.py) CALLS times, best of REPEATS, feeding the first
  * output back into t so that no call can be hoisted.  Prints one JSON line.
  */
 #define _POSIX_C_SOURCE 199309L  /* clock_gettime under -std=c99 */

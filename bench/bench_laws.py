@@ -32,7 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from quadfmi.codegen import generate_controller_sources, interface_of, trace  # noqa: E402
+from quadfmi.fmu.codegen import generate_controller_sources, interface_of, trace  # noqa: E402
 from quadfmi.laws import PathParameters, slot_reference, tracking_law  # noqa: E402
 
 DRIVER = Path(__file__).resolve().parent / "bench_law_driver.c"

@@ -2,7 +2,7 @@
 
 Issue 10's goal: Example 2 for 1000 s at its 1 ms step (10^6 steps, 12 FMU instances), every
 output of every FMU recorded at every step and streamed to a ``.npy`` file
-(``simulate(results_file=...)``, :mod:`quadfmi.results`), stays under 300 MB resident.
+(``simulate(results_file=...)``, :mod:`quadfmi.master.results`), stays under 300 MB resident.
 
 Each run is a fresh Python process (``python -c``) that calls :func:`quadfmi.master.simulate`;
 its peak resident set size is the kernel's ``ru_maxrss`` of that child (``os.wait4``, so no
@@ -26,7 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadfmi.build import PROJECT_DIR, build
+from quadfmi.fmu.build import build
+from quadfmi.paths import PROJECT_DIR
 
 CHILD = """
 import json, sys

@@ -27,7 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from quadfmi.plant_fmu import build_plant_fmu, build_plant_library  # noqa: E402
+from quadfmi.fmu.plant import build_plant_fmu, build_plant_library  # noqa: E402
 
 
 def best_of(fn, n: int, repeats: int) -> float:

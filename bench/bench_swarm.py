@@ -1,6 +1,6 @@
 """Benchmark: formations of 3 to 48 quads in the project's master, in ecos and in libcosim.
 
-For each size a grid formation is generated (:func:`quadfmi.formations.generate_formation`),
+For each size a grid formation is generated (:func:`quadfmi.ssp.formations.generate_formation`),
 packed with the built FMUs, and the same ``.ssp`` runs its ``example2`` set in:
 
 * the project's master (:func:`quadfmi.master.simulate`), recording the plant positions; the
@@ -25,11 +25,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadfmi.build import PROJECT_DIR, build
-from quadfmi.formations import generate_formation
+from quadfmi.fmu.build import build
 from quadfmi.interop import plant_positions, run_ecos_cli, run_libcosim
 from quadfmi.master import simulate
-from quadfmi.ssp import pack_ssp, write_formation_sources
+from quadfmi.paths import PROJECT_DIR
+from quadfmi.ssp.formations import generate_formation
+from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
 
 def timed(function, *args, **kwargs):

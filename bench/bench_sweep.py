@@ -23,7 +23,8 @@ import time
 import numpy as np
 from distributed import Client, LocalCluster
 
-from quadfmi.build import PROJECT_DIR, build
+from quadfmi.fmu.build import build
+from quadfmi.paths import PROJECT_DIR
 from quadfmi.sweep import sweep
 
 

@@ -42,7 +42,8 @@ import time
 from pathlib import Path
 
 from quadfmi import interop
-from quadfmi.build import PROJECT_DIR, build
+from quadfmi.fmu.build import build
+from quadfmi.paths import PROJECT_DIR
 
 def _cpu() -> float:
     own = resource.getrusage(resource.RUSAGE_SELF)

@@ -29,7 +29,7 @@ __all__ = ["UserError", "main", "make_parser"]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from quadfmi.build import build
+    from quadfmi.fmu.build import build
     from quadfmi.output import check_writable_folder
 
     check_writable_folder(args.out, "build folder")
@@ -51,8 +51,8 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 
 def _cmd_formation(args: argparse.Namespace) -> int:
-    from quadfmi.formations import generate_formation
-    from quadfmi.ssp import write_formation_folder
+    from quadfmi.ssp.formations import generate_formation
+    from quadfmi.ssp.writer import write_formation_folder
 
     try:
         formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,

@@ -47,7 +47,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from quadfmi.master import communication_steps, parameter_sets, read_parameter_set, read_system
+from quadfmi.ssp.reader import communication_steps, parameter_sets, read_parameter_set, read_system
 
 QUADS = ("leader", "follower1", "follower2")
 

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.summary import COLLISION_DISTANCE, positions, quad_names  # noqa: E402
+from quadfmi.master.summary import COLLISION_DISTANCE, positions, quad_names  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s

@@ -8,12 +8,12 @@ never written at all. Its files:
 ``results.csv`` (or ``results.npy``)
     ``time`` then one ``component.variable`` column per recorded output (all, or those matching
     ``outputs``), sampled every ``output_interval``, streamed to disk as the master steps
-    (:mod:`quadfmi.results`: fmpy's CSV layout, or NumPy's ``.npy`` for long or wide runs).
+    (:mod:`quadfmi.master.results`: fmpy's CSV layout, or NumPy's ``.npy`` for long or wide runs).
 ``summary.json``
     ``pairs`` (minimum distance of every pair of quads and when), ``supervisors``
     (intervals during which each supervisor was active), ``formation_error_rms``
     (per follower, over the second half of the run), all computed over every step as the master
-    steps (:class:`quadfmi.summary.RunSummary`), and the run's settings and speed.
+    steps (:class:`quadfmi.master.summary.RunSummary`), and the run's settings and speed.
 ``top_view.png``, ``distances.png``, ``controls_<quad>.png``
     The paper's Figs. 4/6, 5/7 and 8, drawn from the recorded rows (left out, and said so in the
     summary, when the recorded outputs lack what a figure shows).
@@ -25,15 +25,16 @@ import json
 import sys
 from pathlib import Path
 
-from quadfmi.build import PROJECT_DIR, build
-from quadfmi.build_cache import inputs_digest
 from quadfmi.errors import SSPError
-from quadfmi.master import (choose_parameter_set, communication_steps, parameter_sets, read_parameter_set,
-                            read_system, simulate)
+from quadfmi.fmu.build import build
+from quadfmi.fmu.build_cache import inputs_digest
+from quadfmi.master import simulate
+from quadfmi.master.results import FORMATS
+from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
-from quadfmi.ssp import SSD_NAME, pack_ssp, referenced_fmus
-from quadfmi.results import FORMATS
-from quadfmi.summary import RunSummary, watched_pairs
+from quadfmi.paths import PROJECT_DIR
+from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_parameter_set, read_system
+from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
 
 def resolve_ssp(path: Path | str) -> Path:
     """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from quadfmi.build import PROJECT_DIR, build
+from quadfmi.fmu.build import build
+from quadfmi.paths import PROJECT_DIR
 
 BUILD_DIR = PROJECT_DIR / "build"
 
@@ -54,7 +55,7 @@ def plant_fmu(artefacts) -> Path:
 @pytest.fixture(scope="session")
 def plant_fmu_only() -> Path:
     """``QuadPlant.fmu`` built by its own builder alone (does not need the other FMUs)."""
-    from quadfmi.plant_fmu import build_plant_fmu
+    from quadfmi.fmu.plant import build_plant_fmu
 
     return build_plant_fmu(BUILD_DIR / "fmus")
 
@@ -63,7 +64,7 @@ def plant_fmu_only() -> Path:
 def controller_fmus() -> dict[str, Path]:
     """The three controller FMUs (the default, native variant) built by their own builder alone,
     by file name."""
-    from quadfmi.controller_fmus import build_controller_fmus
+    from quadfmi.fmu.controllers import build_controller_fmus
 
     return {p.name: p for p in build_controller_fmus(BUILD_DIR / "fmus")}
 
@@ -78,7 +79,7 @@ def python_artefacts() -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def python_controller_fmus(python_artefacts) -> dict[str, Path]:
     """The three pythonfmu controller FMUs, by file name."""
-    from quadfmi.controller_fmus import CONTROLLER_FMUS
+    from quadfmi.fmu.controllers import CONTROLLER_FMUS
 
     return {name: python_artefacts[name] for name in CONTROLLER_FMUS}
 

@@ -1,4 +1,4 @@
-"""A small controller model, written by hand in the form quadfmi.codegen generates, for the
+"""A small controller model, written by hand in the form quadfmi.fmu.codegen generates, for the
 tests of the shared FMI layer and of the native controller build that must not depend on the
 laws: ``GainController``.
 

@@ -24,9 +24,9 @@ from quadfmi.analysis.gains import PAPER_GAINS, condition_violations, make_gains
 from quadfmi.analysis.params import parameter_set_names, read_quad_parameters
 from quadfmi.analysis.report import analyse
 import hover_loop
-from quadfmi.build import PROJECT_DIR
-from quadfmi.errors import SSPError
 from quadfmi.cli import main
+from quadfmi.errors import SSPError
+from quadfmi.paths import PROJECT_DIR
 
 ARROWHEAD = PROJECT_DIR / "ssp" / "arrowhead"
 U = np.finfo(float).eps

@@ -25,7 +25,7 @@ import hover_loop
 from quadfmi.analysis import cosim
 from quadfmi.analysis import sampled as sd
 from quadfmi.cli import main
-from quadfmi.master import FmuLog
+from quadfmi.master.hosting import FmuLog
 
 #: Initial deviation of the plant from the reference: 2 cm on each axis, at rest relative to it.
 X0 = np.array([0.02, -0.02, 0.02, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)

@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from quadfmi.build import PROJECT_DIR
-from quadfmi.controller_fmus import FMUInstance
+from quadfmi.fmu.controllers import FMUInstance
 from quadfmi.master import SimulationError, simulate
+from quadfmi.master.summary import positions
+from quadfmi.paths import PROJECT_DIR
 from quadfmi.run import run_formation
-from quadfmi.summary import positions
 
 ERROR = 3
 

@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 
 import quadfmi
-from quadfmi.build import PROJECT_DIR
 from quadfmi.cli import main as cli_main
+from quadfmi.paths import PROJECT_DIR
 
-from quadfmi.master import SimulationError, SSPError, read_parameter_set, simulate
+from quadfmi.master import SSPError, SimulationError, simulate
 from quadfmi.run import resolve_ssp
+from quadfmi.ssp.reader import read_parameter_set
 
 SHORT = ("--stop-time", "0.005")
 

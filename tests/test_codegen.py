@@ -1,5 +1,5 @@
 """The generated C of the controller laws against the Python laws, the rules, the table header
-and the model description (quadfmi.codegen).
+and the model description (quadfmi.fmu.codegen).
 
 Agreement norm: at each point, ``max_i |y_C,i - y_Py,i| <= 1e-12 max(max_i |y_Py,i|, 1e-300)``
 (the infinity norm of the difference relative to the infinity norm of the Python output).  The
@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from quadfmi.codegen import generate_controller_sources, interface_of, trace, trace_laws
+from quadfmi.fmu.codegen import generate_controller_sources, interface_of, trace, trace_laws
 from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
 

@@ -15,10 +15,10 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from quadfmi.controller_fmus import FMUInstance, build_controller_fmus
-from quadfmi.laws.interfaces import K
+from quadfmi.fmu.controllers import FMUInstance, build_controller_fmus
 from quadfmi.laws import (FIGURE_EIGHT, PathParameters, slot_reference, supervisor_law,
                           tracking_values)
+from quadfmi.laws.interfaces import K
 
 STATE = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
 REF = ["x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "ax_ref", "ay_ref", "az_ref",
@@ -340,7 +340,7 @@ def test_processes_exit_cleanly(variant_fmus, tmp_path):
     Five processes detect a 40% failure rate with probability 1 - 0.6^5 = 92%.
     """
     code = f"""
-from quadfmi.controller_fmus import FMUInstance
+from quadfmi.fmu.controllers import FMUInstance
 for p in {[str(p) for p in variant_fmus.values()]!r} * 2:
     inst = FMUInstance(p, "x")
     inst.fmu.doStep(0.0, 0.001)
@@ -348,7 +348,7 @@ for p in {[str(p) for p in variant_fmus.values()]!r} * 2:
 print("ok")
 """
     import os
-    from quadfmi.build import PROJECT_DIR
+    from quadfmi.paths import PROJECT_DIR
     env = dict(os.environ, PYTHONPATH=str(PROJECT_DIR))
     for _ in range(5):
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
@@ -392,7 +392,7 @@ def test_adapter_scripts_keep_their_globals(python_controller_fmus, tmp_path):
     failure frees memory still in use."""
     code = f"""
 import sys
-from quadfmi.controller_fmus import FMUInstance
+from quadfmi.fmu.controllers import FMUInstance
 for path, module in {[(str(python_controller_fmus[f"{m}.fmu"]), s) for m, s in
                       (("FormationReference", "formation_reference"), ("TrackingController", "tracking_controller"),
                        ("CollisionSupervisor", "collision_supervisor"))]!r}:
@@ -406,7 +406,7 @@ for path, module in {[(str(python_controller_fmus[f"{m}.fmu"]), s) for m, s in
 print("ok")
 """
     import os
-    from quadfmi.build import PROJECT_DIR
+    from quadfmi.paths import PROJECT_DIR
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120,
                          env=dict(os.environ, PYTHONPATH=str(PROJECT_DIR)))
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]

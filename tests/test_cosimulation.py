@@ -14,11 +14,12 @@ import pytest
 
 from quadfmi import plots
 from quadfmi.cli import main as cli_main
-from quadfmi.formations import FORMATIONS
-from quadfmi.master import SimulationError, read_parameter_set, simulate
+from quadfmi.master import SimulationError, simulate
+from quadfmi.master.summary import active_intervals, positions, summarize
 from quadfmi.run import run_formation
-from quadfmi.summary import active_intervals, positions, summarize
-from quadfmi.ssp import SOURCE_DIR, write_formation_sources
+from quadfmi.ssp.formations import FORMATIONS
+from quadfmi.ssp.reader import read_parameter_set
+from quadfmi.ssp.writer import SOURCE_DIR, write_formation_sources
 
 EXAMPLE1_HORIZON = 6.0   # s: past the paper's collision at 4.7 s
 EXAMPLE2_HORIZON = 12.0  # s: the followers have passed each other and re-formed by then

@@ -22,9 +22,9 @@ import subprocess
 import pytest
 
 from gain_controller import write_gain_controller
-from quadfmi.build import PROJECT_DIR
-from quadfmi.controller_fmus import NATIVE_CONTROLLERS
-from quadfmi.native_build import cmake_build
+from quadfmi.fmu.controllers import NATIVE_CONTROLLERS
+from quadfmi.fmu.native_build import cmake_build
+from quadfmi.paths import PROJECT_DIR
 
 BUILD = PROJECT_DIR / "build" / "cmake" / "Sanitize"
 # the least number of checks per model: the state matrix alone is (functions x states) per type
@@ -34,7 +34,7 @@ MIN_CHECKS = {"QuadPlant": 700, "GainController": 400, "FormationReference": 350
 
 @pytest.fixture(scope="module")
 def sanitizer_build():
-    from quadfmi.codegen import generate_controller_sources
+    from quadfmi.fmu.codegen import generate_controller_sources
 
     folders = [write_gain_controller(BUILD.parent / "codegen-tests" / "GainController")["modelDescription.xml"].parent]
     for model in NATIVE_CONTROLLERS:

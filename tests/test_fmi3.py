@@ -19,8 +19,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
-from quadfmi.controller_fmus import NATIVE_CONTROLLERS
-from quadfmi.native_build import fmi_headers_dir
+from quadfmi.fmu.controllers import NATIVE_CONTROLLERS
+from quadfmi.fmu.native_build import fmi_headers_dir
 
 MODELS = ["QuadPlant", *NATIVE_CONTROLLERS]
 DISCARD, ERROR = 2, 3

@@ -1,4 +1,4 @@
-"""Generated formations of any size (quadfmi.formations.generate_formation, ``quadfmi formation``)."""
+"""Generated formations of any size (quadfmi.ssp.formations.generate_formation, ``quadfmi formation``)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from quadfmi.cli import main
-from quadfmi.formations import ARROWHEAD, SUPERVISOR_NEIGHBOUR_SLOTS, generate_formation, slot_offsets
-from quadfmi.master import read_parameter_set, simulate
-from quadfmi.ssp import SSD_NAME, pack_ssp
+from quadfmi.master import simulate
+from quadfmi.ssp.formations import ARROWHEAD, SUPERVISOR_NEIGHBOUR_SLOTS, generate_formation, slot_offsets
+from quadfmi.ssp.reader import read_parameter_set
+from quadfmi.ssp.writer import SSD_NAME, pack_ssp
 
 
 def test_vee_of_three_at_unit_spacing_is_the_papers_arrowhead():

@@ -66,7 +66,7 @@ from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from quadfmi import interop  # noqa: E402
-from quadfmi.master import read_parameter_set  # noqa: E402
+from quadfmi.ssp.reader import read_parameter_set  # noqa: E402
 
 HORIZON = 1.0                      # s, Example 1 convergence runs
 STEPS = (0.004, 0.002, 0.001)      # s, halved twice
@@ -453,8 +453,8 @@ def test_sixquad_in_libcosim_and_ecos(artefacts, tmp_path):
 @pytest.fixture(scope="module")
 def grid12(artefacts, tmp_path_factory):
     """A generated 12-quad grid formation (``quadfmi formation --quads 12``) packed with the built FMUs."""
-    from quadfmi.formations import generate_formation
-    from quadfmi.ssp import pack_ssp, write_formation_folder
+    from quadfmi.ssp.formations import generate_formation
+    from quadfmi.ssp.writer import pack_ssp, write_formation_folder
 
     folder = tmp_path_factory.mktemp("grid12")
     formation = generate_formation(12, layout="grid")

@@ -24,9 +24,9 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime
 from fmpy.validation import validate_fmu
 
 from gain_controller import law, write_gain_controller
-from quadfmi.build import PROJECT_DIR
-from quadfmi.controller_fmus import NATIVE_CONTROLLERS, FMUInstance, build_native_fmus
-from quadfmi.native_build import cmake_executable, fmi_headers_dir
+from quadfmi.fmu.controllers import NATIVE_CONTROLLERS, FMUInstance, build_native_fmus
+from quadfmi.fmu.native_build import cmake_executable, fmi_headers_dir
+from quadfmi.paths import PROJECT_DIR
 
 OK, DISCARD, ERROR = 0, 2, 3
 MODELS = ["GainController", *NATIVE_CONTROLLERS]

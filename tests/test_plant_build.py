@@ -9,8 +9,8 @@ import zipfile
 import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
-from quadfmi.native_build import cmake_executable, eigen_prefix, fmi_headers_dir
-from quadfmi.plant_fmu import build_plant_fmu
+from quadfmi.fmu.native_build import cmake_executable, eigen_prefix, fmi_headers_dir
+from quadfmi.fmu.plant import build_plant_fmu
 
 
 def test_rebuilds_only_when_changed(plant_fmu_only):

@@ -1,4 +1,4 @@
-"""Streamed results (quadfmi.results), recorded-column selection and on-the-fly summaries."""
+"""Streamed results (quadfmi.master.results), recorded-column selection and on-the-fly summaries."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from quadfmi.master import SSPError, simulate
-from quadfmi.results import read_results
-from quadfmi.summary import RunSummary, summarize
+from quadfmi.master.results import read_results
+from quadfmi.master.summary import RunSummary, summarize
 
 STOP = 6.0   # covers Example 2's first engagement, 3.7 s to 6.4 s
 

@@ -1,7 +1,7 @@
 """The master's compiled step loop against the Python loop it replaced (kept here as the reference).
 
 ``reference_run`` is the master's step loop as it was before the loop moved to C
-(quadfmi/native/steploop.c): the same signal table and Gauss-Seidel order, stepped from Python
+(quadfmi/master/native/steploop.c): the same signal table and Gauss-Seidel order, stepped from Python
 through fmpy's ctypes handles. Both must give bitwise the same results, because they make the
 same FMI calls with the same arguments in the same order.
 """
@@ -14,8 +14,9 @@ from functools import partial
 import numpy as np
 import pytest
 
-from quadfmi import master
-from quadfmi.master import STATUS_LABELS, SimulationError, simulate
+from quadfmi.master import hosting, simulation
+from quadfmi.master import SimulationError, simulate
+from quadfmi.master.hosting import STATUS_LABELS
 
 
 def reference_run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
@@ -35,10 +36,10 @@ def reference_run(instances, order, table, columns, start, stop_time, step, n_st
         in_buffer = np.zeros(n_in)
         bool_buffer = np.zeros(n_bool, dtype=np.int32)
         gather = partial(table.take, inst.sources, out=in_buffer) if n_in else None
-        set_args = (c, master._vr_array(inst.real_inputs), n_in, in_buffer.ctypes.data_as(double_p)) if n_in else None
-        get_args = (c, master._vr_array(inst.real_outputs), n_real, ctypes.cast(base + 8 * (n + inst.slot), double_p))
+        set_args = (c, hosting._vr_array(inst.real_inputs), n_in, in_buffer.ctypes.data_as(double_p)) if n_in else None
+        get_args = (c, hosting._vr_array(inst.real_outputs), n_real, ctypes.cast(base + 8 * (n + inst.slot), double_p))
         bool_slot = inst.slot + n_real
-        bool_args = (c, master._vr_array(inst.bool_outputs), n_bool, bool_buffer.ctypes.data_as(int_p)) if n_bool else None
+        bool_args = (c, hosting._vr_array(inst.bool_outputs), n_bool, bool_buffer.ctypes.data_as(int_p)) if n_bool else None
         plans.append((inst, c, gather, f["fmi2SetReal"], set_args, f["fmi2DoStep"], f["fmi2GetReal"], get_args,
                       f["fmi2GetBoolean"], bool_args, bool_buffer, slice(bool_slot, bool_slot + n_bool)))
 
@@ -106,7 +107,7 @@ def arrowhead(artefacts):
 def test_compiled_loop_is_bitwise_the_python_loop(arrowhead, monkeypatch, parameter_set, output_interval):
     compiled = simulate(arrowhead, parameter_set=parameter_set, stop_time=8.0, output_interval=output_interval)
     with monkeypatch.context() as m:
-        m.setattr(master, "_run", reference_run)
+        m.setattr(simulation, "_run", reference_run)
         reference = simulate(arrowhead, parameter_set=parameter_set, stop_time=8.0,
                              output_interval=output_interval)
     assert compiled.dtype == reference.dtype

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from quadfmi import plots
-from quadfmi.master import read_parameter_set, read_system, simulate
-from quadfmi.summary import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
+from quadfmi.master import simulate
+from quadfmi.master.summary import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
+from quadfmi.ssp.reader import read_parameter_set, read_system
 
-D_S = 1.2          # the cbf sets' d_s (quadfmi.formations.BARRIER_SUPERVISOR)
+D_S = 1.2          # the cbf sets' d_s (quadfmi.ssp.formations.BARRIER_SUPERVISOR)
 
 
 def run(archive, parameter_set, stop_time):

@@ -16,7 +16,7 @@ import math
 
 import pytest
 
-from quadfmi.controller_fmus import FMUInstance
+from quadfmi.fmu.controllers import FMUInstance
 
 STATE = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
 REF = ["x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "ax_ref", "ay_ref", "az_ref",

@@ -23,11 +23,11 @@ import pytest
 import dask
 from distributed import Client, LocalCluster
 
-from quadfmi.build import PROJECT_DIR
 from quadfmi.cli import main
 from quadfmi.master import simulate
+from quadfmi.master.summary import RunSummary
+from quadfmi.paths import PROJECT_DIR
 from quadfmi.run import run_formation
-from quadfmi.summary import RunSummary
 from quadfmi.sweep import (SWEEP_CSV, SWEEP_JSON, SWEEP_FIGURE, SweepError, parse_sample, parse_vary,
                            sweep, sweep_figure, sweep_points)
 

@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from quadfmi.controller_fmus import FMUInstance
+from quadfmi.fmu.controllers import FMUInstance
 from quadfmi.laws import PathParameters, slot_reference, tracking_law
 
 STATE = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]

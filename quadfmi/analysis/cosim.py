@@ -1,7 +1,7 @@
 """One quad's FMUs co-simulated about a constant-velocity reference, to compare with the analysis.
 
 The system is a one-quad formation (reference, tracking controller, supervisor, plant: the same
-FMUs and wiring as ``ssp/arrowhead``, written with :mod:`quadfmi.ssp`) whose leader path is the
+FMUs and wiring as ``ssp/arrowhead``, written with :mod:`quadfmi.ssp.writer`) whose leader path is the
 reference FMU's straight line (``path = 1``) at constant velocity :data:`REFERENCE_VELOCITY`:
 zero reference acceleration, jerk and snap. That is the analysis' operating point: eq. (3) has no
 velocity-dependent term, so the linearisation about constant velocity is the one about hover
@@ -34,7 +34,8 @@ QUAD = "solo"
 
 def fmu_paths(build_dir: Path | str | None = None) -> dict[str, Path]:
     """Built artefacts by file name (``QuadPlant.fmu`` ...), building what changed."""
-    from quadfmi.build import PROJECT_DIR, build
+    from quadfmi.fmu.build import build
+    from quadfmi.paths import PROJECT_DIR
 
     return build(Path(build_dir) if build_dir else PROJECT_DIR / "build")
 
@@ -63,8 +64,8 @@ def hover_ssp(fmu_dir: Path | str, folder: Path | str, gains: Mapping[str, Any] 
     -------
     Path
     """
-    from quadfmi.formations import Formation, ParameterSet, Quad
-    from quadfmi.ssp import pack_ssp, write_formation_sources
+    from quadfmi.ssp.formations import Formation, ParameterSet, Quad
+    from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
     k = make_gains(**dict(gains or {}))
     formation = Formation(

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadfmi.errors import SSPError
-from quadfmi.master import parameter_sets, read_system
+from quadfmi.ssp.reader import parameter_sets, read_system
 
 
 @dataclass

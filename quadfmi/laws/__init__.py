@@ -1,7 +1,7 @@
 """The control laws of the paper as plain functions (no FMI), traceable to C.
 
 They take their arithmetic from :mod:`.backend`: on Python floats they run with the standard
-library only, on CasADi ``SX`` symbols they are traced by :mod:`quadfmi.codegen` into the C of
+library only, on CasADi ``SX`` symbols they are traced by :mod:`quadfmi.fmu.codegen` into the C of
 the native controller FMUs.  Used by the pythonfmu controller FMUs (bundled into their
 resources as the package ``quadfmi_laws``), by the tests and by the analysis.  Modules use
 relative imports only, so the package works under either name.

@@ -2,7 +2,7 @@
 
 Every law takes its functions and its branches from here, so one function is evaluated on
 floats (tests, analysis, the pythonfmu FMUs, which run with the standard library only) and
-traced to C by :mod:`quadfmi.codegen`.  CasADi is imported on the first symbolic call, never at
+traced to C by :mod:`quadfmi.fmu.codegen`.  CasADi is imported on the first symbolic call, never at
 import time.
 
 What a traceable law may contain: arithmetic operators and comparisons on its arguments, the

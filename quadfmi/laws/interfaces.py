@@ -6,9 +6,9 @@ variability, initial, start, unit, description), its parameter rules, and its la
 parameters ``p``, each vector in value-reference order (Integer and Boolean values as numbers);
 ``prepare`` arranges the parameters once (at initialization), ``step`` runs every step.  Read by
 
-* the pythonfmu adapters (``quadfmi/fmus/_base.py``), which declare their variables from it and
+* the pythonfmu adapters (``quadfmi/fmu/pythonfmu/_base.py``), which declare their variables from it and
   compute ``step`` on floats;
-* :mod:`quadfmi.codegen`, which traces ``step`` and the rules to C and writes the table header
+* :mod:`quadfmi.fmu.codegen`, which traces ``step`` and the rules to C and writes the table header
   and ``modelDescription.xml`` from it.
 
 The slot of a variable in ``u``, ``p`` or ``y`` is its rank among the variables of its causality in

@@ -5,7 +5,7 @@ values, and a printf format with one ``%.17g`` per argument.  The same table ser
 
 * the Python laws (the pythonfmu FMUs, the tests): :func:`check_parameters` first rejects
   non-finite values, then formats ``rule.format % values`` for every rule violated;
-* the generated C (:mod:`quadfmi.codegen`): the conditions are traced with the math backend into
+* the generated C (:mod:`quadfmi.fmu.codegen`): the conditions are traced with the math backend into
   ``law_check`` and the formats printed with ``snprintf``, so both variants give the same
   message.  Non-finite parameters never reach ``law_check``: the FMI layer rejects them when
   they are set, so the conditions need no ``isfinite``.

@@ -4,21 +4,21 @@
 two variants with the same file names and interfaces (``build_controller_fmus(..., variant=)``):
 
 ``native`` (the default)
-    :func:`quadfmi.codegen.generate_controller_sources` writes each law's C code, variable table
+    :func:`quadfmi.fmu.codegen.generate_controller_sources` writes each law's C code, variable table
     and ``modelDescription.xml`` into ``<out>/codegen/<Model>/``; CMake compiles
     ``fmu_src/controller_model.cpp`` against them with the shared FMI layer (the same project
     as the plant, in ``<out>/cmake/controllers``); each FMU ships ``sources/`` (the generated
     C, the table, the layer, a CMakeLists.txt and README.txt) that rebuild its binary with
     CMake alone. No Python in the binary.
 ``python``
-    pythonfmu FMUs from the adapter classes in ``quadfmi/fmus/``. Each FMU's ``resources/``
+    pythonfmu FMUs from the adapter classes in ``quadfmi/fmu/pythonfmu/``. Each FMU's ``resources/``
     holds the adapter script, a copy of ``quadfmi/laws`` under the top-level name
-    ``quadfmi_laws`` and ``quadfmi/fmus/_base.py`` as ``quadfmi_fmubase.py``, so the FMU needs
+    ``quadfmi_laws`` and ``quadfmi/fmu/pythonfmu/_base.py`` as ``quadfmi_fmubase.py``, so the FMU needs
     only a Python standard library (plus the pythonfmu runtime pythonfmu itself bundles); the
     route for a law that cannot be traced.
 
 An FMU is rebuilt only when one of its sources, this file or the tool versions changed
-(:func:`quadfmi.build.inputs_digest`); switching the variant rebuilds.
+(:func:`quadfmi.fmu.build_cache.inputs_digest`); switching the variant rebuilds.
 """
 
 from __future__ import annotations
@@ -32,14 +32,15 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from quadfmi.build_cache import PACKAGE_DIR, inputs_digest, is_up_to_date, record_build
-from quadfmi.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
                                   cmake_build, fmi_headers_dir, locked)
+from quadfmi.paths import PACKAGE_DIR
 
-FMUS_DIR = PACKAGE_DIR / "fmus"
+FMUS_DIR = PACKAGE_DIR / "fmu" / "pythonfmu"
 LAWS_DIR = PACKAGE_DIR / "laws"
 
-#: FMU file name -> adapter script in quadfmi/fmus
+#: FMU file name -> adapter script in quadfmi/fmu/pythonfmu
 CONTROLLER_FMUS = {
     "FormationReference.fmu": FMUS_DIR / "formation_reference.py",
     "TrackingController.fmu": FMUS_DIR / "tracking_controller.py",
@@ -70,7 +71,7 @@ The FMI headers are the standard ones (also shipped in fmpy's c-code/ folder).
 
 
 def generated_files(model: str) -> list[str]:
-    """The file names quadfmi.codegen writes for ``model`` that the binary is compiled from."""
+    """The file names quadfmi.fmu.codegen writes for ``model`` that the binary is compiled from."""
     return [f"{model}_law.c", f"{model}_law.h", f"{model}_table.hpp"]
 
 
@@ -146,7 +147,7 @@ def _native_inputs() -> list[Path]:
     # the laws with their interface table (quadfmi/laws/interfaces.py), the code generator, the
     # layer, this builder and the FMI headers
     return ([SOURCE_DIR / n for n in CONTROLLER_SOURCE_FILES] + _law_files() +
-            [PACKAGE_DIR / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
+            [PACKAGE_DIR / "fmu" / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
 
 
 def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
@@ -162,7 +163,7 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
     """
     import casadi
 
-    from quadfmi.codegen import generate_controller_sources
+    from quadfmi.fmu.codegen import generate_controller_sources
 
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-# The master's compiled step loop (quadfmi/native/steploop.c), loaded by quadfmi/steploop.py
+# The master's compiled step loop (quadfmi/master/native/steploop.c), loaded by quadfmi/master/steploop.py
 # with ctypes. Plain C99 + libm; no FMI headers needed (the FMI function types are declared in
 # the source).
 cmake_minimum_required(VERSION 3.16)

@@ -1,7 +1,7 @@
 """The CMake build of the native FMU binaries in ``fmu_src/`` (the plant and the controllers).
 
 One CMake project (``fmu_src/CMakeLists.txt``) compiles every model over the shared FMI 2.0
-layer; :mod:`quadfmi.plant_fmu` and :mod:`quadfmi.controller_fmus` call it and pack the FMUs.
+layer; :mod:`quadfmi.fmu.plant` and :mod:`quadfmi.fmu.controllers` call it and pack the FMUs.
 
 Public functions:
 
@@ -29,7 +29,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable
 
-from quadfmi.build import PROJECT_DIR
+from quadfmi.paths import PROJECT_DIR
 
 SOURCE_DIR = PROJECT_DIR / "fmu_src"
 #: the shared FMI 2.0 and 3.0 layers: every native FMU's sources/ hold these

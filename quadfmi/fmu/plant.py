@@ -2,9 +2,9 @@
 
 The plant model (``plant_model.cpp`` over ``quad_model.cpp``, eq. 1-5) and the shared FMI 2.0
 layer are compiled out of source in ``<out>/cmake/QuadPlant`` (``<out>`` being the parent of the
-FMU folder, ``build`` by default) by :func:`quadfmi.native_build.cmake_build`, then packed with
+FMU folder, ``build`` by default) by :func:`quadfmi.fmu.native_build.cmake_build`, then packed with
 ``modelDescription.xml`` and ``sources/``. The FMU is rebuilt only when a source, the FMI
-headers or the build settings changed (see :mod:`quadfmi.build`).
+headers or the build settings changed (see :mod:`quadfmi.fmu.build`).
 
 Public functions:
 
@@ -23,8 +23,8 @@ import sys
 import zipfile
 from pathlib import Path
 
-from quadfmi.build_cache import inputs_digest, is_up_to_date, record_build
-from quadfmi.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
                                   cmake_build, eigen_prefix, fmi_headers_dir, locked)
 
 FMU_NAME = "QuadPlant.fmu"

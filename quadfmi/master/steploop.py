@@ -1,4 +1,4 @@
-"""The master's compiled step loop: ``quadfmi/native/steploop.c`` built with CMake, loaded with ctypes.
+"""The master's compiled step loop: ``quadfmi/master/native/steploop.c`` built with CMake, loaded with ctypes.
 
 fmpy reads, extracts, loads, instantiates and initializes the FMUs (:mod:`quadfmi.master`);
 this module hands the loaded FMI function pointers, value references and signal-table indices
@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmi.build import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
-from quadfmi.native_build import cmake_executable, locked, run_logged
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.native_build import cmake_executable, locked, run_logged
+from quadfmi.paths import PROJECT_DIR
 
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
 LIBRARY_NAME = "libquadfmi_steploop.so"
@@ -68,7 +69,7 @@ class Failure(ctypes.Structure):
 def build_library(build_dir: Path | str | None = None, force: bool = False) -> Path:
     """Compile the step loop with CMake into ``build_dir`` (default ``build/cmake/steploop``)
     when its sources changed; return the library's path (CMake failures raise
-    :class:`quadfmi.native_build.NativeBuildError` with the log's tail)."""
+    :class:`quadfmi.fmu.native_build.NativeBuildError` with the log's tail)."""
     build_dir = Path(build_dir) if build_dir is not None else PROJECT_DIR / "build" / "cmake" / "steploop"
     build_dir = build_dir.resolve()
     target = build_dir / LIBRARY_NAME

@@ -16,17 +16,14 @@ pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there is no ``fmi3/
 
 An artefact is rebuilt when the SHA-256 over its input files (paths and
 contents) and its build settings differs from the one recorded when it was
-last built, or when the artefact itself is missing (:mod:`quadfmi.build_cache`).
+last built, or when the artefact itself is missing (:mod:`quadfmi.fmu.build_cache`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-# the cache helpers live in quadfmi.build_cache; re-exported for the FMU builders that import them here
-from quadfmi.build_cache import PACKAGE_DIR, PROJECT_DIR, inputs_digest, is_up_to_date, record_build
-
-__all__ = ["DEFAULT_OUT", "PACKAGE_DIR", "PROJECT_DIR", "build", "inputs_digest", "is_up_to_date", "record_build"]
+__all__ = ["DEFAULT_OUT", "build"]
 DEFAULT_OUT = Path("build")
 
 
@@ -43,7 +40,7 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     verbose : bool
         Print what is rebuilt.
     controllers : {"native", "python"}, optional
-        The controller FMUs' variant (default: native, see :mod:`quadfmi.controller_fmus`).
+        The controller FMUs' variant (default: native, see :mod:`quadfmi.fmu.controllers`).
 
     Returns
     -------
@@ -51,9 +48,9 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         Artefact file name -> path, e.g. ``{"QuadPlant.fmu": Path(...), "arrowhead.ssp": ...}``;
         the FMI 3.0 ones as ``"fmi3/QuadPlant.fmu"``, ``"fmi3/arrowhead.ssp"``, ...
     """
-    from quadfmi.plant_fmu import build_plant_fmu
-    from quadfmi.controller_fmus import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
-    from quadfmi.ssp import build_ssp_archives
+    from quadfmi.fmu.controllers import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
+    from quadfmi.fmu.plant import build_plant_fmu
+    from quadfmi.ssp.writer import build_ssp_archives
 
     out = Path(out_dir)
     fmu_dir = out / "fmus"

@@ -6,8 +6,8 @@ Sampled data: ``doStep(t, h)`` computes the outputs from the inputs at ``t`` and
 over ``[t, t+h)``; the outputs are also computed at the end of initialization.
 """
 
-# The FMU's resources/ hold a copy of quadfmi/laws as quadfmi_laws and quadfmi/fmus/_base.py as
-# quadfmi_fmubase (staged on sys.path for the build by quadfmi.controller_fmus), so the FMU
+# The FMU's resources/ hold a copy of quadfmi/laws as quadfmi_laws and quadfmi/fmu/pythonfmu/_base.py as
+# quadfmi_fmubase (staged on sys.path for the build by quadfmi.fmu.controllers), so the FMU
 # needs nothing but the standard library of its host.
 from quadfmi_laws.interfaces import COLLISION_SUPERVISOR
 from quadfmi_fmubase import FastSlave, pin_module_globals

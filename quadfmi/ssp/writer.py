@@ -9,14 +9,14 @@ Each component carries one ``ParameterBinding`` per set, pointing to an ``.ssv``
 whose ``ParameterSet`` is named after the set and uses the component's local
 variable names: the one layout that fmpy, libcosim and ecos all apply (see
 ``design.md``, "Interoperability facts"). The model parameters of a quad come
-from one entry of the formation (:class:`quadfmi.formations.Formation`), so its
+from one entry of the formation (:class:`quadfmi.ssp.formations.Formation`), so its
 plant, controller and supervisor are written with the same values.
 
 :func:`build_ssp_archives` packs every source folder of ``ssp/`` with the built
 FMUs under ``resources/`` into ``build/ssp/<formation>.ssp``.
 
 ``python -m quadfmi.ssp`` rewrites the committed sources ``ssp/<formation>/`` from
-:data:`quadfmi.formations.FORMATIONS` (a test fails when they are stale).
+:data:`quadfmi.ssp.formations.FORMATIONS` (a test fails when they are stale).
 """
 
 from __future__ import annotations
@@ -25,9 +25,10 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from quadfmi.build_cache import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
 from quadfmi.errors import SSPError
-from quadfmi.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.paths import PROJECT_DIR
+from quadfmi.ssp.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -261,11 +262,8 @@ def build_ssp_archives(ssp_dir: Path, fmu_dir: Path, force: bool = False, verbos
 
 
 def write_committed_sources() -> None:
-    """Rewrite ``ssp/<formation>/`` for every formation of :data:`quadfmi.formations.FORMATIONS`."""
+    """Rewrite ``ssp/<formation>/`` for every formation of :data:`quadfmi.ssp.formations.FORMATIONS`."""
     for formation in FORMATIONS:
         folder = write_formation_sources(formation, SOURCE_DIR / formation.name)
         print(f"{formation.name}: {folder}")
 
-
-if __name__ == "__main__":
-    write_committed_sources()

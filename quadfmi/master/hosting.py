@@ -1,0 +1,270 @@
+"""Hosting FMI 2.0 and 3.0 Co-Simulation FMUs with fmpy: the version differences, instances,
+log, start values and connections of a system's components.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi3 import FMU3Slave
+from fmpy.fmi1 import FMICallException, calloc, free
+
+from quadfmi.errors import SimulationError, SSPError
+from quadfmi.master.ordering import feedthrough_outputs
+from quadfmi.ssp.reader import extract_entry, parse_value
+
+STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+ERROR, FATAL = 3, 4
+
+
+@dataclass(frozen=True)
+class FmiCalls:
+    """What differs between hosting an FMI 2.0 and an FMI 3.0 Co-Simulation FMU."""
+
+    version: int
+    set_real: str
+    get_real: str
+    get_boolean: str
+    exit_initialization: str
+    boolean: type            # the C type of a Boolean value
+    setters: dict            # variable kind -> the fmpy setter of start values
+
+    def array_args(self, vrs, n: int, values) -> tuple:
+        """The arguments of a get/set call after the instance (FMI 3.0 adds nValues)."""
+        return (vrs, n, values) if self.version == 2 else (vrs, n, values, n)
+
+
+FMI_CALLS = {
+    "2.0": FmiCalls(2, "fmi2SetReal", "fmi2GetReal", "fmi2GetBoolean", "fmi2ExitInitializationMode",
+                    ctypes.c_int, {"Real": "setReal", "Integer": "setInteger",
+                                   "Enumeration": "setInteger", "Boolean": "setBoolean"}),
+    "3.0": FmiCalls(3, "fmi3SetFloat64", "fmi3GetFloat64", "fmi3GetBoolean", "fmi3ExitInitializationMode",
+                    ctypes.c_bool, {"Real": "setFloat64", "Integer": "setInt32",
+                                    "Enumeration": "setInt64", "Boolean": "setBoolean"}),
+}
+#: FMI 3.0 variable types under the FMI 2.0 names the master uses
+_KINDS = {"Float64": "Real", "Int32": "Integer"}
+
+
+def kind(variable) -> str:
+    """The variable's type in FMI 2.0 terms (``Real``, ``Integer``, ``Boolean``, ...)."""
+    return _KINDS.get(variable.type, variable.type)
+
+
+class FmuLog:
+    """FMU log messages, kept per instance name, for error reports."""
+
+    def __init__(self):
+        self.messages: dict[str, list[str]] = {}
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy  # formats the printf-style arguments natively
+
+            addLoggerProxy(ctypes.byref(self.callbacks))
+        except Exception:  # pragma: no cover - the proxy ships with fmpy on every supported platform
+            pass
+
+    def _log(self, _env, instance_name, status, category, message):
+        name = instance_name.decode(errors="replace") if instance_name else "?"
+        self._record(name, status, message)
+
+    def _record(self, name: str, status: int, message) -> None:
+        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+        text = message.decode(errors="replace") if message else ""
+        self.messages.setdefault(name, []).append(f"[{label}] {text}")
+
+    def log_message(self, name: str):
+        """An FMI 3.0 logMessage callback for the instance ``name`` (FMI 3.0 passes no name)."""
+        return lambda _env, status, _category, message: self._record(name, status, message)
+
+    def tail(self, name: str, n: int = 3) -> str:
+        lines = self.messages.get(name, [])[-n:]
+        return ("; FMU log: " + " | ".join(lines)) if lines else ""
+
+
+@dataclass
+class _Instance:
+    name: str
+    fmu: FMU2Slave | FMU3Slave
+    calls: FmiCalls
+    variables: dict
+    real_outputs: list = field(default_factory=list)
+    bool_outputs: list = field(default_factory=list)
+    real_inputs: list = field(default_factory=list)
+    feedthrough: set = field(default_factory=set)
+    slot: int = 0  # index of its first output in the signal table
+    sources: np.ndarray | None = None
+    status: int = 0  # the worst status an FMI call returned: decides what may still be called
+
+    def note(self, exc: BaseException) -> None:
+        """Remember the status of a failed fmpy call (fmpy raises FMICallException with it)."""
+        if isinstance(exc, FMICallException):
+            self.status = max(self.status, exc.status)
+
+    def release(self) -> None:
+        """Terminate and free as the FMI 2.0 and 3.0 state machines allow: after an Error only
+        FreeInstance, after a Fatal nothing at all (pythonfmu's FMUs crash on a call after
+        their fmi2Fatal, e.g. the one they return when Ctrl-C lands inside their Python code)."""
+        if self.status >= FATAL:
+            return
+        if self.status < ERROR:
+            try:
+                self.fmu.terminate()
+            except FMICallException:
+                pass
+        self.fmu.freeInstance()
+
+
+def _vr_array(variables):
+    return (ctypes.c_uint * len(variables))(*(v.valueReference for v in variables))
+
+
+class UnpackedArchive:
+    """The FMUs of an ``.ssp`` archive extracted once, for many runs of it.
+
+    :func:`simulate` unpacks the archive's FMUs into a temporary folder for each run and removes
+    it afterwards; a caller that runs the same archive many times (a sweep's worker) passes one
+    of these as ``unpacked=`` instead, and the FMUs are extracted on first use and kept until
+    :meth:`close` (or the end of a ``with`` block).
+
+    Parameters
+    ----------
+    ssp : path
+        The ``.ssp`` archive.
+    """
+
+    def __init__(self, ssp: Path | str):
+        self.ssp = Path(ssp)
+        self.folder = Path(tempfile.mkdtemp(prefix="quadfmi-unpacked-"))
+        self._fmus: dict[str, tuple] = {}
+
+    def fmu(self, zf: zipfile.ZipFile, source: str, component: str):
+        """``(model description, unzipped folder)`` of the archive entry ``source`` (extracted on
+        first use) that ``component`` instantiates."""
+        if source not in self._fmus:
+            ssp = self.ssp
+            fmu_file = extract_entry(zf, source, self.folder / "fmus", str(ssp))
+            try:
+                md = read_model_description(str(fmu_file), validate=False)
+            except Exception as exc:
+                raise SSPError(f"{ssp}: component {component}: {source} is not a valid FMU: {exc}") from exc
+            if md.coSimulation is None:
+                raise SSPError(f"{ssp}: component {component}: {source} has no Co-Simulation interface")
+            unzipdir = self.folder / "unzipped" / str(len(self._fmus))
+            with zipfile.ZipFile(fmu_file) as fz:
+                for entry in fz.namelist():
+                    extract_entry(fz, entry, unzipdir, f"{ssp}: {source}")
+            self._fmus[source] = (md, unzipdir)
+        return self._fmus[source]
+
+    def close(self) -> None:
+        """Remove the extracted FMUs (no run of them may be going on)."""
+        shutil.rmtree(self.folder, ignore_errors=True)
+        self._fmus.clear()
+
+    def __enter__(self) -> "UnpackedArchive":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
+    """Instantiate every component into ``instances`` (filled as it goes, so that the caller
+    frees what was instantiated when a later component fails)."""
+    with zipfile.ZipFile(ssp) as zf:
+        names = set(zf.namelist())
+        for component in ssd.system.elements:
+            source = component.source
+            if source not in names:
+                raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
+            md, unzipdir = unpacked.fmu(zf, source, component.name)
+            calls = FMI_CALLS.get(md.fmiVersion)
+            if calls is None:
+                raise SSPError(f"{ssp}: component {component.name}: {source} is an FMI {md.fmiVersion} "
+                               "FMU; the master hosts FMI 2.0 and 3.0")
+            instantiate = "fmi2Instantiate" if calls.version == 2 else "fmi3InstantiateCoSimulation"
+            try:
+                slave = FMU2Slave if calls.version == 2 else FMU3Slave
+                fmu = slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+                if calls.version == 2:
+                    fmu.instantiate(callbacks=log.callbacks)
+                else:
+                    fmu.instantiate(logMessage=log.log_message(component.name))
+            except Exception as exc:
+                raise SimulationError(f"component {component.name}: {instantiate} failed: {exc}"
+                                      f"{log.tail(component.name)}") from exc
+            variables = {v.name: v for v in md.modelVariables}
+            inst = _Instance(component.name, fmu, calls, variables, feedthrough=feedthrough_outputs(md))
+            inst.real_outputs = [v for v in md.modelVariables if v.causality == "output" and kind(v) == "Real"]
+            inst.bool_outputs = [v for v in md.modelVariables if v.causality == "output" and kind(v) == "Boolean"]
+            instances.append(inst)
+
+
+def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
+    """The checked connections ``(start, start connector, end, end connector)``: both ends exist
+    with the right causality and type, and no input is fed by two sources."""
+    edges = []
+    source_of: dict[tuple[str, str], str] = {}
+    for c in ssd.system.connections:
+        ends = ((c.startElement, c.startConnector, "output"), (c.endElement, c.endConnector, "input"))
+        for element, connector, causality in ends:
+            if element is None:
+                raise SSPError(f"{ssp}: connection {c.startElement}.{c.startConnector} -> "
+                               f"{c.endElement}.{c.endConnector}: connections to the system's own "
+                               "connectors are not supported (flat systems only)")
+            if element not in by_name:
+                raise SSPError(f"{ssp}: connection names unknown component {element!r}")
+            variable = by_name[element].variables.get(connector)
+            if variable is None:
+                raise SSPError(f"{ssp}: connection to {element}.{connector}: "
+                               f"the FMU of {element} has no variable {connector!r}")
+            if variable.causality != causality:
+                raise SSPError(f"{ssp}: connection to {element}.{connector}: the variable is "
+                               f"{variable.causality}, expected {causality}")
+            if kind(variable) != "Real":
+                raise SSPError(f"{ssp}: connection to {element}.{connector}: only Real connections "
+                               f"are supported, the variable is {variable.type}")
+        source = f"{c.startElement}.{c.startConnector}"
+        earlier = source_of.setdefault((c.endElement, c.endConnector), source)
+        if earlier is not source:
+            raise SSPError(f"{ssp}: input {c.endElement}.{c.endConnector} is connected twice, "
+                           f"from {earlier} and from {source}")
+        edges.append((c.startElement, c.startConnector, c.endElement, c.endConnector))
+    return edges
+
+
+def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
+    for key, (value, source) in values.items():
+        component, _, variable_name = key.partition(".")
+        inst = by_name.get(component)
+        if inst is None:
+            raise SSPError(f"{ssp}: {source}: parameter {key!r} names unknown component {component!r}")
+        variable = inst.variables.get(variable_name)
+        if variable is None:
+            raise SSPError(f"{ssp}: {source}: component {component} has no variable {variable_name!r}")
+        if variable.causality not in ("parameter", "input") and variable.initial not in ("exact", "approx"):
+            raise SSPError(f"{ssp}: {source}: {key} ({variable.causality}) cannot be given a start value")
+        try:
+            typed = parse_value(kind(variable), value)
+        except ValueError as exc:
+            raise SSPError(f"{ssp}: {source}: {key}: {exc}") from exc
+        try:
+            getattr(inst.fmu, inst.calls.setters[kind(variable)])([variable.valueReference], [typed])
+        except Exception as exc:
+            inst.note(exc)
+            raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc

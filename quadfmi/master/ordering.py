@@ -1,0 +1,87 @@
+"""The step order of a system's components and the signal table that wires them."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+def feedthrough_outputs(md) -> set[str]:
+    """Names of outputs that depend on an input (missing ``dependencies`` counts as depending on all)."""
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    result = set()
+    for unknown in md.outputs:
+        deps = unknown.dependencies
+        if deps is None or any(d.name in inputs for d in deps):
+            result.add(unknown.variable.name)
+    return result
+
+
+def _order(instances: list, edges: list[tuple[str, str, str]]) -> list:
+    """Topological order over feedthrough edges.
+
+    When every remaining component waits for another, the loop is cut at the earliest component
+    (in SSD order) that lies on a cycle: it goes next, so its inputs from the remaining components
+    are read as of the start of the step (:func:`_signal_table` reads an input fresh only from a
+    component earlier in the order), with a warning. A component that merely waits downstream of
+    a loop is never cut.
+    """
+    by_name = {inst.name: inst for inst in instances}
+    pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
+    remaining = [inst.name for inst in instances]
+    order = []
+    while remaining:
+        ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
+        if not ready:
+            victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
+            loop = sorted(a for a, b in pending if b == victim and a in remaining)
+            warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(loop)}): "
+                          f"those inputs are read as of the start of each step")
+            pending -= {(a, victim) for a in loop}
+            ready = [victim]
+        order.append(ready[0])
+        remaining.remove(ready[0])
+    return [by_name[n] for n in order]
+
+
+def _on_cycle(name: str, edges: set, among: set) -> bool:
+    """True when ``name`` reaches itself along ``edges`` through components of ``among``."""
+    successors: dict[str, list[str]] = {}
+    for a, b in edges:
+        if a in among and b in among:
+            successors.setdefault(a, []).append(b)
+    seen, stack = set(), list(successors.get(name, []))
+    while stack:
+        node = stack.pop()
+        if node == name:
+            return True
+        if node not in seen:
+            seen.add(node)
+            stack.extend(successors.get(node, []))
+    return False
+
+
+def _signal_table(instances, order, edges):
+    """Lay out every output in one float table; return it (two halves) and the column names.
+
+    ``table[:n]`` holds the values at the start of the step, ``table[n:]`` the current ones.
+    """
+    columns, slot_of = [], {}
+    for inst in instances:
+        inst.slot = len(columns)
+        for v in inst.real_outputs + inst.bool_outputs:
+            slot_of[(inst.name, v.name)] = len(columns)
+            columns.append(f"{inst.name}.{v.name}")
+    n = len(columns)
+    position = {inst.name: i for i, inst in enumerate(order)}
+    feedthrough = {inst.name: inst.feedthrough for inst in instances}
+    inputs: dict[str, list] = {}
+    for a, av, b, bv in edges:
+        fresh = av in feedthrough[a] and position[a] < position[b]
+        inputs.setdefault(b, []).append((bv, slot_of[(a, av)] + (n if fresh else 0)))
+    for inst in instances:
+        # in value-reference order: FMUs may have a fast path for their declared input order
+        own = sorted(inputs.get(inst.name, []), key=lambda item: inst.variables[item[0]].valueReference)
+        inst.real_inputs = [inst.variables[name] for name, _ in own]
+        inst.sources = np.array([src for _, src in own], dtype=np.intp)
+    return np.zeros(2 * n), columns
