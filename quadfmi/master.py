@@ -405,7 +405,7 @@ def _on_cycle(name: str, edges: set, among: set) -> bool:
 def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = None,
              step: float | None = None, start_values: dict | None = None,
              output_interval: float | None = None, outputs: Sequence[str] | None = None,
-             results_file: Path | str | None = None, observers: Sequence = (),
+             results_file: Path | str | None = None, observers: Sequence | None = (),
              progress: Callable[[float], None] | None = None,
              stats: dict | None = None, unpacked: UnpackedArchive | None = None) -> np.ndarray:
     """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
@@ -458,6 +458,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         An FMU call failed or an output became non-finite during the run.
     """
     ssp = Path(ssp)
+    observers = () if observers is None else observers
     ssd = read_system(ssp)
     start, step, n_steps = communication_steps(ssp, stop_time, step)
     stop_time = start + n_steps * step
@@ -781,9 +782,14 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
     sink.commit(1)
 
     loop = StepLoop(order, table, finite_at_start, start, step, every, sink.dtype, columns)
-    # observers see every step through a trace of whole rows; the recorded rows are written by
-    # the loop straight into the sink's block, in the results' own layout
-    trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if observers else None
+    # the first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
+    # itself; the others see every step through a trace of whole rows. The recorded rows are
+    # written by the loop straight into the sink's block, in the results' own layout
+    native = next((o for o in observers if getattr(o, "accumulator", None) is not None), None)
+    traced = [o for o in observers if o is not native]
+    trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if traced else None
+    longest = min(len(trace) if trace is not None else n_steps,
+                  native.accumulator.steps_per_drain if native is not None else n_steps)
     record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
     steps = 1                        # per chunk: grown while a chunk takes under ~20 ms
     wall0 = clock()
@@ -793,20 +799,22 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
         records = sink.reserve(min(record_rows, (k_end - k) // every + 1))
         c0 = clock()
         try:
-            written, traced = loop.run(k, k_end, records, trace)
+            written, rows = loop.run(k, k_end, records, trace, native.accumulator if native else None)
             failure = None
         except LoopFailure as exc:
-            written, traced, failure = exc.records, exc.trace, exc
-        if traced:
-            for observer in observers:
-                observer.update(start + np.arange(k + 1, k + traced + 1) * step, trace[:traced])
+            written, rows, failure = exc.records, exc.trace, exc
+        if rows:
+            for observer in traced:
+                observer.update(start + np.arange(k + 1, k + rows + 1) * step, trace[:rows])
+        if native is not None:
+            native.accumulator.set_aside()
         sink.commit(written)
         if failure is not None:
             exc = _loop_failure(failure, order, columns, start, step, log)
             exc.partial = sink.partial() if hasattr(sink, "partial") else None
             raise exc
         if clock() - c0 < 0.02:
-            steps = min(2 * steps, record_rows * every, len(trace) if trace is not None else n_steps)
+            steps = min(2 * steps, record_rows * every, longest)
         k = k_end
         if progress is not None:
             progress(k / n_steps)

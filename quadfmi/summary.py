@@ -17,10 +17,12 @@ supervisors' switching times and sums of squares, so its memory does not grow wi
   reference over the last ``1 - settle_fraction`` of the run. A row at ``t`` holds the plant's
   state at ``t`` but the reference sampled at the previous point (the controllers hold their
   outputs over a step), so each state is paired with the reference of the next row. The squares
-  are summed in blocks of ``SUM_BLOCK`` steps counted from the start of the sum (each block with
-  ``math.fsum``), so the result does not depend on how the master chunks the run: the master grows
-  its chunks with the wall time they take, and a sum per chunk differed in the last bit from run
-  to run of the same system.
+  are summed row by row in C with Neumaier's compensated sum, so the result does not depend on
+  how the master chunks the run (its chunks grow with the wall time they take).
+
+:class:`RunSummary` runs inside the compiled step loop (``quadfmi/native/summary.c``): every
+pair of quads is visited at every step, at a few nanoseconds a pair, and the minima are bitwise
+those :func:`summarize` finds in a result recorded at every step.
 """
 
 from __future__ import annotations
@@ -32,12 +34,14 @@ import numpy as np
 
 #: Pairs of quads closer than this are reported as colliding (m).
 COLLISION_DISTANCE = 0.1
-#: Steps per block of the formation error's sum of squares (blocks fixed from the start).
-SUM_BLOCK = 4096
 
 
 class RunSummary:
-    """Minimum pair distances, supervisor activity and formation error, accumulated per chunk.
+    """Minimum pair distances, supervisor activity and formation error, accumulated in C.
+
+    The master hands its :attr:`accumulator` to the compiled step loop, which accounts for every
+    step's row as it steps (:class:`quadfmi.steploop.SummaryAccumulator`); :meth:`update` feeds
+    it rows from elsewhere (any chunking gives the same result, bitwise).
 
     Parameters
     ----------
@@ -54,77 +58,53 @@ class RunSummary:
                  collision_distance: float = COLLISION_DISTANCE):
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
+        self.accumulator = None
 
     def start(self, columns: list[str]) -> None:
         """Find the quads (components ``<quad>_plant`` with a position), supervisors, references."""
+        from quadfmi.steploop import SummaryAccumulator
+
         index = {name: i for i, name in enumerate(columns)}
         self.quads = [name[: -len("_plant.x")] for name in columns if name.endswith("_plant.x")]
-        self._position = {q: [index[f"{q}_plant.{axis}"] for axis in "xyz"] for q in self.quads}
-        self._pairs = [[a, b, math.inf, math.nan] for a, b in itertools.combinations(self.quads, 2)]
-        self._active = {q: index[f"{q}_supervisor.active"] for q in self.quads
-                        if f"{q}_supervisor.active" in index}
-        self._intervals = {q: [] for q in self._active}
-        self._on = {q: False for q in self._active}
-        self._reference = {q: [index[f"{q}_reference.{axis}_ref"] for axis in "xyz"]
-                           for q in self.quads[1:] if f"{q}_reference.x_ref" in index}
-        self._squares = {q: 0.0 for q in self._reference}
-        self._pending = {q: np.empty(0) for q in self._reference}   # squares of the unfinished block
-        self._count = {q: 0 for q in self._reference}
-        self._from_time = {q: None for q in self._reference}
-        self._last = None            # the previous chunk's last row and time
-        self._time = None
+        position = {q: [index[f"{q}_plant.{axis}"] for axis in "xyz"] for q in self.quads}
+        self._supervised = [q for q in self.quads if f"{q}_supervisor.active" in index]
+        self._followers = [q for q in self.quads[1:] if f"{q}_reference.x_ref" in index]
+        self.accumulator = SummaryAccumulator(
+            position=[position[q] for q in self.quads],
+            active=[index[f"{q}_supervisor.active"] for q in self._supervised],
+            follower_position=[position[q] for q in self._followers],
+            reference=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
+            settle_time=self.settle_time)
+        self._intervals = {q: [] for q in self._supervised}
 
     def update(self, time: np.ndarray, values: np.ndarray) -> None:
         """Account for the rows ``values`` (rows x columns) at ``time``."""
-        if len(time) == 0:
-            return
-        for pair in self._pairs:
-            d = np.linalg.norm(values[:, self._position[pair[0]]] - values[:, self._position[pair[1]]], axis=1)
-            i = int(np.argmin(d))
-            if d[i] < pair[2]:
-                pair[2], pair[3] = float(d[i]), float(time[i])
-        for q, column in self._active.items():
-            active = values[:, column] != 0.0
-            switches = np.flatnonzero(active != np.concatenate(([self._on[q]], active[:-1])))
-            for i in switches:
-                if active[i]:
-                    self._intervals[q].append([float(time[i]), None])
-                else:
-                    self._intervals[q][-1][1] = float(time[i])
-            self._on[q] = bool(active[-1])
-        # states of the previous chunk's last row and of this chunk's rows but the last,
-        # against the references of this chunk's rows
-        if self._last is not None:
-            state_rows = np.vstack([self._last[1][None, :], values[:-1]])
-            state_time = np.concatenate(([self._last[0]], time[:-1]))
-        else:
-            state_rows, state_time = values[:-1], time[:-1]
-        settled = state_time >= self.settle_time
-        if settled.any():
-            ref_rows = values[-len(state_rows):] if len(state_rows) else values[:0]
-            for q, ref in self._reference.items():
-                e = state_rows[settled][:, self._position[q]] - ref_rows[settled][:, ref]
-                pending = np.concatenate([self._pending[q], np.sum(e * e, axis=1)])
-                whole = len(pending) // SUM_BLOCK * SUM_BLOCK
-                for block in pending[:whole].reshape(-1, SUM_BLOCK):
-                    self._squares[q] += math.fsum(block)
-                self._pending[q] = pending[whole:]
-                self._count[q] += int(np.count_nonzero(settled))
-                if self._from_time[q] is None:
-                    self._from_time[q] = float(state_time[settled][0])
-        self._last = (float(time[-1]), values[-1].copy())
-        self._time = float(time[-1])
+        self.accumulator.rows(time, values)
+
+    def _switches(self) -> None:
+        """Take the supervisors' switches from the accumulator into the intervals."""
+        for q, t, on in self.accumulator.drain():
+            intervals = self._intervals[self._supervised[q]]
+            if on:
+                intervals.append([t, None])
+            else:
+                intervals[-1][1] = t
 
     def result(self) -> dict:
         """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...]}``."""
-        pairs = [{"a": a, "b": b, "min_distance": d, "t_min": t, "collision": bool(d < self.collision_distance)}
-                 for a, b, d, t in self._pairs]
-        supervisors = [{"quad": q, "activations": [[on, self._time if off is None else off]
+        self._switches()
+        acc = self.accumulator
+        pairs = [{"a": a, "b": b, "min_distance": float(d), "t_min": float(t),
+                  "collision": bool(d < self.collision_distance)}
+                 for (a, b), d, t in zip(itertools.combinations(self.quads, 2), acc.pair_min, acc.pair_time)]
+        end = acc.last_time
+        supervisors = [{"quad": q, "activations": [[on, end if off is None else off]
                                                    for on, off in self._intervals[q]]}
-                       for q in self._active]
-        errors = [{"quad": q, "rms": math.sqrt((self._squares[q] + math.fsum(self._pending[q])) / self._count[q]) if self._count[q] else math.nan,
-                   "from_time": self._from_time[q]}
-                  for q in self._reference]
+                       for q in self._supervised]
+        errors = [{"quad": q, "rms": math.sqrt((acc.sum[f] + acc.compensation[f]) / acc.count[f])
+                   if acc.count[f] else math.nan,
+                   "from_time": float(acc.from_time[f]) if acc.count[f] else None}
+                  for f, q in enumerate(self._followers)]
         return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
 
 

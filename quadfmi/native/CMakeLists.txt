@@ -1,4 +1,4 @@
-# The master's compiled step loop (quadfmi/native/steploop.c), loaded by quadfmi/steploop.py
+# The master's compiled step loop (quadfmi/native/steploop.c, its run summary summary.c), loaded by quadfmi/steploop.py
 # with ctypes. Plain C99 + libm; no FMI headers needed (the FMI function types are declared in
 # the source).
 cmake_minimum_required(VERSION 3.16)
@@ -6,7 +6,7 @@ project(quadfmi_steploop LANGUAGES C)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-add_library(quadfmi_steploop SHARED steploop.c)
+add_library(quadfmi_steploop SHARED steploop.c summary.c)
 set_target_properties(quadfmi_steploop PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON
   C_VISIBILITY_PRESET default)
 target_compile_options(quadfmi_steploop PRIVATE -Wall -Wextra -ffp-contract=off)

@@ -17,7 +17,9 @@
  *   after the step, every `every`-th step is written as one record in the caller's row layout
  *   (a NumPy structured dtype: the time, then chosen columns as doubles or as one-byte
  *   Booleans at given offsets), and, when a trace buffer is given, every step's whole current
- *   half of the table is copied to it (for observers that must see every step).
+ *   half of the table is copied to it (for observers that must see every step), and, when a
+ *   summary is given, the row is accounted for in it (summary.c: pair minima, supervisor
+ *   switches, formation error).
  *
  * No global state: everything lives in the caller's arrays.
  */
@@ -26,6 +28,8 @@
 #include <stddef.h>
 #include <string.h>
 #include <time.h>
+
+#include "summary.h"
 
 typedef int (*set_real_fn)(void *, const unsigned *, size_t, const double *);
 typedef int (*do_step_fn)(void *, double, double, int);
@@ -117,7 +121,7 @@ typedef struct {
 } Failure;
 
 enum { FN_SET_REAL = 1, FN_DO_STEP = 2, FN_GET_REAL = 3, FN_GET_BOOLEAN = 4, FN_NOT_FINITE = 5,
-       FN_RECORDS_FULL = 6 };
+       FN_RECORDS_FULL = 6, FN_SUMMARY_FULL = 7 };
 
 static double now(void) {
     struct timespec ts;
@@ -150,13 +154,14 @@ static void write_record(const RecordLayout *layout, unsigned char *row, double 
  * rows of n_columns), *trace_done counts them; both count the rows written before a failure.
  * finite_at_start[c] is 1 for columns that must stay finite (any NaN always fails).
  * fmu_seconds (n_plans entries, or NULL) accumulates the time spent inside each component's
- * FMI calls. */
+ * FMI calls. summary (or NULL) accounts for every step's row (its switch buffer sized by the
+ * caller for the chunk). */
 int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_columns,
                       const unsigned char *finite_at_start, double start, double step,
                       long k_begin, long k_end, long every, const RecordLayout *layout,
                       unsigned char *records, long max_records, long *records_done,
                       double *trace, long max_trace, long *trace_done,
-                      double *fmu_seconds, Failure *failure) {
+                      double *fmu_seconds, Failure *failure, Summary *summary) {
     double *current = table + n_columns;
     long n_records = 0, n_trace = 0;
     *records_done = 0;
@@ -199,6 +204,10 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
             }
             memcpy(trace + n_trace * n_columns, current, sizeof(double) * (size_t)n_columns);
             *trace_done = ++n_trace;
+        }
+        if (summary && quadfmi_summary_row(summary, current, start + (double)(k + 1) * step) < 0) {
+            fill_failure(failure, k, -1, FN_SUMMARY_FULL, 0, -1);
+            return -1;
         }
         if ((k + 1) % every == 0) {
             if (n_records == max_records) {

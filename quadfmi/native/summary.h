@@ -1,0 +1,53 @@
+/* The run summary, accumulated inside the compiled step loop (summary.c; the Python side is
+ * quadfmi/steploop.py's SummaryAccumulator, used by quadfmi/summary.py's RunSummary).
+ *
+ * Per row of the signal table at time t (every communication step, the start included):
+ *   every pair (i < j) of quads: its minimum distance and the first time it was reached;
+ *   every supervisor's `active` output: its switches (on/off and the time), into a buffer that
+ *   the caller drains between chunks;
+ *   every follower's formation error: the state of the previous row against the reference of
+ *   this one (the controllers hold their outputs over a step), summed as squares (Neumaier's
+ *   compensated sum) over the rows whose state time is at or after settle_time.
+ * All arrays are owned by the caller. */
+#ifndef QUADFMI_SUMMARY_H
+#define QUADFMI_SUMMARY_H
+
+typedef struct {
+    long n_quads;
+    const long *position;     /* 3 per quad: the columns of x, y, z */
+    double *xyz;              /* 3 n_quads scratch: x[], then y[], then z[] */
+    double *pair_min;         /* n_quads (n_quads - 1) / 2, pairs in itertools.combinations order;
+                                 +inf before the first row */
+    double *pair_min_sq;      /* the squares the minima are the square roots of (+inf before) */
+    double *pair_time;        /* the first time each minimum was reached */
+    long n_active;
+    const long *active_column;
+    unsigned char *active_on; /* per supervisor: active after the last row */
+    long max_events;
+    long n_events;            /* switches since the caller last drained them */
+    long *event_supervisor;
+    double *event_time;
+    unsigned char *event_on;
+    long n_followers;
+    const long *follower_position; /* 3 per follower */
+    const long *reference;         /* 3 per follower: x_ref, y_ref, z_ref */
+    double settle_time;
+    double *previous_state;   /* 3 per follower: the positions of the previous row */
+    long have_previous;
+    double previous_time;
+    double *sum;              /* per follower: sum of squares and its compensation */
+    double *compensation;
+    long *count;
+    double *from_time;        /* per follower: the first state time summed (NaN before) */
+    double last_time;
+} Summary;
+
+/* Account for one row of the table at time t; returns -1 when the switch buffer is full (the
+ * row is then accounted for but for its switches past the buffer's end), else 0. */
+int quadfmi_summary_row(Summary *s, const double *row, double t);
+
+/* Account for n_rows rows (row r at rows + r n_columns, at times[r]); returns as above. */
+int quadfmi_summary_rows(Summary *s, const double *rows, long n_rows, long n_columns,
+                         const double *times);
+
+#endif
