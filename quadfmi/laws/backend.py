@@ -2,7 +2,7 @@
 
 Every law takes its functions and its branches from here, so one function is evaluated on
 floats (tests, analysis, the pythonfmu FMUs, which run with the standard library only) and
-traced to C by :mod:`quadfmi.codegen`.  CasADi is imported on the first symbolic call, never at
+traced to C by :mod:`quadfmi.fmu.codegen`.  CasADi is imported on the first symbolic call, never at
 import time.
 
 What a traceable law may contain: arithmetic operators and comparisons on its arguments, the
@@ -137,7 +137,7 @@ _deferred = None    # the code generator's branch recorder while it traces (defe
 @contextmanager
 def deferred_branches(recorder):
     """Within the block a symbolic :func:`branch` returns ``recorder(cond, then, otherwise, args)``
-    instead of computing both sides: :mod:`quadfmi.codegen` traces each side as a function of
+    instead of computing both sides: :mod:`quadfmi.fmu.codegen` traces each side as a function of
     its own and makes the choice an ``if`` in the generated C."""
     global _deferred
     outer, _deferred = _deferred, recorder
