@@ -140,10 +140,10 @@ def main(argv=None) -> int:
             rows.append((label + note, counts[model], c_instr, c_ns, py_ns))
     print(f"python {sys.version.split()[0]}; C: gcc -O2, best of {args.repeats} x {args.calls} calls; "
           f"Python: best of {args.repeats} x {args.python_calls} calls")
-    print(f"{'law':58s} {'check':>5s} {'C instr':>7s} {'C ns':>6s} {'Python ns':>9s} {'ratio':>5s}")
+    print(f"{'law':66s} {'check':>5s} {'C instr':>7s} {'C ns':>6s} {'Python ns':>9s} {'ratio':>5s}")
     for label, n_check, c_instr, c_ns, py_ns in rows:
         instr = "-" if c_instr is None else f"{c_instr:.0f}"
-        print(f"{label:58s} {n_check:5d} {instr:>7s} {c_ns:6.0f} {py_ns:9.0f} {py_ns / c_ns:5.0f}")
+        print(f"{label:66s} {n_check:5d} {instr:>7s} {c_ns:6.0f} {py_ns:9.0f} {py_ns / c_ns:5.0f}")
     return 0
 
 

@@ -16,11 +16,12 @@ import pytest
 
 from quadfmi.master import hosting, simulation
 from quadfmi.master import SimulationError, simulate
+from quadfmi.errors import SSPError
 from quadfmi.master.hosting import STATUS_LABELS
 
 
 def reference_run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
-                  stats, recorded, sink, observers):
+                  stats, recorded, sink, observers, threads=None):
     """The Python step loop (per step: gather, fmi2SetReal, fmi2DoStep, fmi2GetReal,
     fmi2GetBoolean per FMU in order, then a finiteness check of the whole table); FMI 2.0 FMUs
     only (``stop_time`` went to fmi2SetupExperiment already)."""
@@ -130,3 +131,74 @@ def test_a_failing_fmu_is_named_with_the_function_and_time_and_the_rows_before_i
     # the rows before the failing step, every step recorded: t_0 .. t_fail
     assert len(partial_rows) == round(t_fail / 0.001) + 1
     assert partial_rows["time"][-1] == pytest.approx(t_fail, abs=1e-12)
+
+
+# -- threads over the waves ------------------------------------------------------------------------
+
+def test_waves_split_exactly_where_a_fresh_value_is_read(arrowhead):
+    """Each wave reads no fresh value from itself (so its components may step at once) and each
+    wave but the first reads one from the wave just before (so no wave could be longer)."""
+    from quadfmi.master.steploop import waves
+    stats = {}
+    simulate(arrowhead, parameter_set="example2", stop_time=0.01, stats=stats)
+    seen = {}
+
+    class Spy(steploop_module().StepLoop):
+        def __init__(self, components, table, *args, **kwargs):
+            seen["components"], seen["n"] = list(components), table.size // 2
+            super().__init__(components, table, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(simulation, "StepLoop", Spy)
+        simulate(arrowhead, parameter_set="example2", stop_time=0.01)
+    components, n = seen["components"], seen["n"]
+    starts = waves(components, n)
+    assert starts[0] == 0 and starts[-1] == len(components) and len(starts) >= 3
+    owner = {}
+    for position, comp in enumerate(components):
+        for c in range(comp.slot, comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)):
+            owner[c] = position
+    wave_of = {i: w for w in range(len(starts) - 1) for i in range(starts[w], starts[w + 1])}
+    for w in range(len(starts) - 1):
+        fresh_from = {wave_of[owner[int(src) - n]] for comp in components[starts[w]:starts[w + 1]]
+                      for src in comp.sources if src >= n}
+        assert w not in fresh_from
+        assert w == 0 or (w - 1) in fresh_from
+    # the arrowhead: references and the leader's controller, then controllers, supervisors, plants
+    assert stats["threads"] == 1                 # 12 components: too small to gain (the default)
+
+
+def steploop_module():
+    from quadfmi.master import steploop
+    return steploop
+
+
+@pytest.mark.parametrize("archive, stop_time, threads", [("arrowhead.ssp", 5.0, 2), ("sixquad.ssp", 1.0, 3)])
+def test_threads_give_bitwise_the_sequential_results(artefacts, archive, stop_time, threads):
+    """Example 2 (the arrowhead's supervisor engages at 3.7 s): every column of every step the
+    same to the bit on one and on several threads."""
+    ssp = artefacts[archive]
+    one, many = {}, {}
+    sequential = simulate(ssp, parameter_set="example2", stop_time=stop_time, threads=1, stats=one)
+    threaded = simulate(ssp, parameter_set="example2", stop_time=stop_time, threads=threads, stats=many)
+    assert one["threads"] == 1 and many["threads"] == threads
+    for name in sequential.dtype.names:
+        assert np.array_equal(sequential[name], threaded[name], equal_nan=True), name
+    if archive == "arrowhead.ssp":
+        assert sequential["follower2_supervisor.active"].any()
+
+
+def test_a_failure_under_threads_names_the_same_component(arrowhead):
+    bad = {"follower1_plant.theta0": 1.5707, "follower1_plant.q0": 5.0}
+    messages = []
+    for threads in (1, 2):
+        with pytest.raises(SimulationError) as failure:
+            simulate(arrowhead, parameter_set="example1", stop_time=1.0, start_values=bad, threads=threads)
+        messages.append(str(failure.value))
+    assert messages[0] == messages[1] and "follower1_plant: fmi2DoStep returned Discard" in messages[0]
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True])
+def test_bad_thread_counts_are_refused(arrowhead, threads):
+    with pytest.raises(SSPError, match="threads"):
+        simulate(arrowhead, stop_time=0.01, threads=threads)

@@ -45,7 +45,7 @@ from quadfmi.master.hosting import (STATUS_LABELS, FmuLog, UnpackedArchive, _Ins
                                     _connections, _instantiate, _vr_array)
 from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.results import check_format, open_writer, read_results, results_dtype
-from quadfmi.master.steploop import LoopFailure, StepLoop
+from quadfmi.master.steploop import LoopFailure, StepLoop, default_threads
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_system
 
 __all__ = ["simulate"]
@@ -61,7 +61,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              output_interval: float | None = None, outputs: Sequence[str] | None = None,
              results_file: Path | str | None = None, observers: Sequence | None = (),
              progress: Callable[[float], None] | None = None,
-             stats: dict | None = None, unpacked: UnpackedArchive | None = None) -> np.ndarray:
+             stats: dict | None = None, unpacked: UnpackedArchive | None = None,
+             threads: int | None = None) -> np.ndarray:
     """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
 
     Parameters
@@ -95,7 +96,12 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         The archive's FMUs already extracted (for many runs of one archive, one at a time);
         default: extracted for this run into a temporary folder and removed afterwards.
     stats : dict, optional
-        Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step`` and ``order``.
+        Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step``, ``order``
+        and ``threads``.
+    threads : int, optional
+        Threads stepping the independent components of each Gauss-Seidel wave at once
+        (:func:`quadfmi.master.steploop.waves`; results bitwise those of one thread). Default:
+        the machine's cores where the waves are wide enough to gain, else 1.
 
     Returns
     -------
@@ -123,6 +129,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
 
     if results_file is not None:
         check_format(results_file)
+    if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
+        raise SSPError(f"{ssp}: threads = {threads!r}: a whole number >= 1")
     sets = parameter_sets(ssd)
     chosen = choose_parameter_set(ssp, sets, parameter_set)
     values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
@@ -166,7 +174,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             sink = open_writer(results_file, dtype)
         try:
             _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log,
-                 progress, stats, recorded, sink, observers)
+                 progress, stats, recorded, sink, observers, threads)
         finally:
             sink.close()
         return sink.result if results_file is None else read_results(results_file)
@@ -181,7 +189,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
 
 
 def _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
-         stats, recorded, sink, observers):
+         stats, recorded, sink, observers, threads=None):
     n = len(columns)
     current = table[n:]
     clock = _time.perf_counter
@@ -271,7 +279,9 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
         first[name] = current[column]
     sink.commit(1)
 
-    loop = StepLoop(order, table, finite_at_start, start, step, every, sink.dtype, columns)
+    if threads is None:
+        threads = default_threads(order, n)
+    loop = StepLoop(order, table, finite_at_start, start, step, every, sink.dtype, columns, threads=threads)
     # the first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
     # itself; the others see every step through a trace of whole rows. The recorded rows are
     # written by the loop straight into the sink's block, in the results' own layout
@@ -311,7 +321,7 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
     wall = clock() - wall0
     if stats is not None:
         stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=n_steps, step=step,
-                     order=[inst.name for inst in order],
+                     order=[inst.name for inst in order], threads=loop.threads,
                      fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
 
 

@@ -14,6 +14,7 @@ way.
 from __future__ import annotations
 
 import ctypes
+import os
 from pathlib import Path
 
 import numpy as np
@@ -28,9 +29,9 @@ LIBRARY_NAME = "libquadfmi_steploop.so"
 #: per FMI version, the ``function`` codes of a :class:`Failure` as FMI function names
 FUNCTION_NAMES = {
     2: {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal", 4: "fmi2GetBoolean",
-        5: "output check", 6: "records buffer", 7: "summary buffer"},
+        5: "output check", 6: "records buffer", 7: "summary buffer", 8: "memory for the step loop"},
     3: {1: "fmi3SetFloat64", 2: "fmi3DoStep", 3: "fmi3GetFloat64", 4: "fmi3GetBoolean",
-        5: "output check", 6: "records buffer", 7: "summary buffer"},
+        5: "output check", 6: "records buffer", 7: "summary buffer", 8: "memory for the step loop"},
 }
 NOT_FINITE = 5
 
@@ -99,12 +100,48 @@ def library() -> ctypes.CDLL:
                        ctypes.POINTER(ctypes.c_ubyte), ctypes.c_double, ctypes.c_double,
                        ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.POINTER(RecordLayout),
                        ctypes.c_void_p, ctypes.c_long, _long_p, _double_p, ctypes.c_long, _long_p,
-                       _double_p, ctypes.POINTER(Failure), ctypes.c_void_p]
+                       _double_p, ctypes.POINTER(Failure), ctypes.c_void_p, ctypes.POINTER(Waves)]
         rows = lib.quadfmi_summary_rows
         rows.restype = ctypes.c_int
         rows.argtypes = [ctypes.c_void_p, _double_p, ctypes.c_long, ctypes.c_long, _double_p]
         _LIBRARY = lib
     return _LIBRARY
+
+
+class Waves(ctypes.Structure):
+    """The waves of the step order and the threads to step them on (``Waves`` of pool.h)."""
+
+    _fields_ = [("n_waves", ctypes.c_long), ("start", _long_p), ("n_threads", ctypes.c_long)]
+
+
+def waves(components, n_columns: int) -> list[int]:
+    """The first component of each wave of the step order, and ``len(components)`` last.
+
+    A wave is a run of consecutive components none of which reads a fresh value (a
+    ``source >= n_columns``, this step's output) from another component of the run: they can
+    step in any order, and so at once, with the values of the sequential loop.
+    """
+    owner = np.empty(n_columns, dtype=np.intp)
+    for position, comp in enumerate(components):
+        owner[comp.slot:comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)] = position
+    starts = [0]
+    for position, comp in enumerate(components):
+        fresh = np.asarray(comp.sources, dtype=np.intp)
+        fresh = fresh[fresh >= n_columns] - n_columns
+        if fresh.size and owner[fresh].max() >= starts[-1]:
+            starts.append(position)
+    return starts + [len(components)]
+
+
+#: the mean wave width below which a second thread does not pay for its synchronisation
+MIN_WAVE_WIDTH = 8
+
+
+def default_threads(components, n_columns: int) -> int:
+    """The machine's cores when the waves are wide enough to gain (:data:`MIN_WAVE_WIDTH`), else 1."""
+    starts = waves(components, n_columns)
+    width = len(components) / max(1, len(starts) - 1)
+    return max(1, os.cpu_count() or 1) if width >= MIN_WAVE_WIDTH else 1
 
 
 def _address(function) -> int:
@@ -137,11 +174,17 @@ class StepLoop:
         The table's column names.
     timing : bool
         Accumulate the time inside each component's FMI calls (:attr:`fmu_seconds`).
+    threads : int
+        Threads stepping the components of each wave (:func:`waves`) at once, the caller's
+        included; the results are bitwise those of one thread.
     """
 
     def __init__(self, components, table: np.ndarray, finite_at_start: np.ndarray, start: float,
-                 step: float, every: int, record_dtype: np.dtype, columns, timing: bool = True):
+                 step: float, every: int, record_dtype: np.dtype, columns, timing: bool = True,
+                 threads: int = 1):
         self._lib = library()
+        if int(threads) < 1:
+            raise ValueError(f"threads = {threads}: at least 1")
         self.table = table
         self.n_columns = table.size // 2
         self.start, self.step, self.every = float(start), float(step), int(every)
@@ -181,6 +224,10 @@ class StepLoop:
             boolean=self._array(np.array([kind == np.bool_ for kind, _ in fields], dtype=np.uint8),
                                 ctypes.POINTER(ctypes.c_ubyte)),
             row_bytes=self.record_dtype.itemsize)
+        starts = waves(components, self.n_columns)
+        self.threads = int(threads)
+        self.waves = Waves(n_waves=len(starts) - 1, start=self._array(np.array(starts, dtype=np.int_), _long_p),
+                           n_threads=self.threads)
         self.fmu_seconds = np.zeros(len(components)) if timing else None
         self._failure = Failure()
         self._records_done = ctypes.c_long(0)
@@ -226,7 +273,8 @@ class StepLoop:
             trace.ctypes.data_as(_double_p) if trace is not None else None,
             len(trace) if trace is not None else 0, ctypes.byref(self._trace_done),
             self.fmu_seconds.ctypes.data_as(_double_p) if self.fmu_seconds is not None else None,
-            ctypes.byref(self._failure), summary.pointer if summary is not None else None)
+            ctypes.byref(self._failure), summary.pointer if summary is not None else None,
+            ctypes.byref(self.waves))
         if status < 0:
             f = self._failure
             version = self.plans[f.plan].fmi_version if f.plan >= 0 else 2

@@ -1,14 +1,15 @@
 # The master's compiled step loop (quadfmi/master/native/steploop.c, its run summary summary.c), loaded by
-# quadfmi/master/steploop.py with ctypes. Plain C99 + libm; no FMI headers needed (the FMI function types are declared in
+# quadfmi/master/steploop.py with ctypes. Plain C11 + libm and POSIX threads (pool.c); no FMI headers needed (the FMI function types are declared in
 # the source).
 cmake_minimum_required(VERSION 3.16)
 project(quadfmi_steploop LANGUAGES C)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-add_library(quadfmi_steploop SHARED steploop.c summary.c)
-set_target_properties(quadfmi_steploop PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON
+add_library(quadfmi_steploop SHARED steploop.c summary.c pool.c)
+find_package(Threads REQUIRED)
+set_target_properties(quadfmi_steploop PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON
   C_VISIBILITY_PRESET default)
 target_compile_options(quadfmi_steploop PRIVATE -Wall -Wextra -ffp-contract=off)
-target_compile_definitions(quadfmi_steploop PRIVATE _POSIX_C_SOURCE=199309L)
-target_link_libraries(quadfmi_steploop PRIVATE m)
+target_compile_definitions(quadfmi_steploop PRIVATE _POSIX_C_SOURCE=200809L)
+target_link_libraries(quadfmi_steploop PRIVATE m Threads::Threads)

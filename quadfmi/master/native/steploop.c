@@ -21,14 +21,21 @@
  *   summary is given, the row is accounted for in it (summary.c: pair minima, supervisor
  *   switches, formation error).
  *
+ * Threads (pool.c): the components of one wave (none reads a fresh value from another of the
+ * same wave) step on several threads at once; the order of the waves, the fresh-value rule and
+ * so every value are those of the sequential loop. Trace, summary and records stay on the
+ * caller's thread, after each step's last wave.
+ *
  * No global state: everything lives in the caller's arrays.
  */
 #include <math.h>
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
+#include "pool.h"
 #include "summary.h"
 
 typedef int (*set_real_fn)(void *, const unsigned *, size_t, const double *);
@@ -121,7 +128,7 @@ typedef struct {
 } Failure;
 
 enum { FN_SET_REAL = 1, FN_DO_STEP = 2, FN_GET_REAL = 3, FN_GET_BOOLEAN = 4, FN_NOT_FINITE = 5,
-       FN_RECORDS_FULL = 6, FN_SUMMARY_FULL = 7 };
+       FN_RECORDS_FULL = 6, FN_SUMMARY_FULL = 7, FN_NO_MEMORY = 8 };
 
 static double now(void) {
     struct timespec ts;
@@ -148,54 +155,90 @@ static void write_record(const RecordLayout *layout, unsigned char *row, double 
     }
 }
 
-/* Steps k = k_begin .. k_end - 1. Returns 0, or -1 on a failure (described in *failure).
- * Records (every `every`-th step, at most max_records) go to `records`, *records_done counts
- * them; with `trace` non-NULL every step's current values go there too (at most max_trace
- * rows of n_columns), *trace_done counts them; both count the rows written before a failure.
- * finite_at_start[c] is 1 for columns that must stay finite (any NaN always fails).
- * fmu_seconds (n_plans entries, or NULL) accumulates the time spent inside each component's
- * FMI calls. summary (or NULL) accounts for every step's row (its switch buffer sized by the
- * caller for the chunk). */
-int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_columns,
-                      const unsigned char *finite_at_start, double start, double step,
-                      long k_begin, long k_end, long every, const RecordLayout *layout,
-                      unsigned char *records, long max_records, long *records_done,
-                      double *trace, long max_trace, long *trace_done,
-                      double *fmu_seconds, Failure *failure, Summary *summary) {
+/* What one step of the components needs (the task of pool.h over plan indices). */
+typedef struct {
+    const Plan *plans;
+    const double *table;        /* the values at t_k */
+    double *current;
+    const unsigned char *finite_at_start;
+    double t, h;
+    double *fmu_seconds;        /* or NULL */
+    Failure *failures;          /* per plan: what failed (function, status, column) */
+} StepWork;
+
+/* Component i's step: inputs gathered and set, fmi2DoStep, outputs read and checked. 0, or -1
+ * with work->failures[i] filled. */
+static int step_plan(void *context, long i) {
+    const StepWork *w = context;
+    const Plan *p = &w->plans[i];
+    for (long j = 0; j < p->n_inputs; ++j) p->input_buffer[j] = w->table[p->input_sources[j]];
+    const double t0 = w->fmu_seconds ? now() : 0.0;
+    int status = 0, function = 0;
+    if (p->n_inputs > 0 && (status = call_set_real(p)) > 1)
+        function = FN_SET_REAL;
+    else if ((status = call_do_step(p, w->t, w->h)) > 1)
+        function = FN_DO_STEP;
+    else if (p->n_reals > 0 && (status = call_get_real(p, w->current + p->first_column)) > 1)
+        function = FN_GET_REAL;
+    else if (p->n_booleans > 0 && (status = call_get_boolean(p)) > 1)
+        function = FN_GET_BOOLEAN;
+    if (w->fmu_seconds) w->fmu_seconds[i] += now() - t0;
+    if (function) {
+        fill_failure(&w->failures[i], 0, i, function, status, -1);
+        return -1;
+    }
+    double *out = w->current + p->first_column;
+    for (long j = 0; j < p->n_booleans; ++j) out[p->n_reals + j] = boolean_value(p, j);
+    for (long j = 0; j < p->n_reals; ++j) {
+        const double v = out[j];
+        if (isnan(v) || (isinf(v) && w->finite_at_start[p->first_column + j])) {
+            fill_failure(&w->failures[i], 0, i, FN_NOT_FINITE, 0, p->first_column + j);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* Every component once, in order, or wave by wave on the pool (a wave of one on this thread).
+ * Returns the first failing plan in the step order, or -1. */
+static long step_components(const StepWork *w, long n_plans, const Waves *waves, Pool *pool) {
+    if (!pool) {
+        for (long i = 0; i < n_plans; ++i)
+            if (step_plan((void *)w, i)) return i;
+        return -1;
+    }
+    for (long v = 0; v < waves->n_waves; ++v) {
+        const long first = waves->start[v], last = waves->start[v + 1];
+        if (last - first < 2) {
+            if (last > first && step_plan((void *)w, first)) return first;
+            continue;
+        }
+        const long failed = quadfmi_pool_run(pool, step_plan, (void *)w, first, last);
+        if (failed >= 0) return failed;
+    }
+    return -1;
+}
+
+/* The chunk's steps on the components (step_components) and, per step, the trace, the summary
+ * and the records on this thread. */
+static int run_steps(const Plan *plans, long n_plans, double *table, long n_columns,
+                     const unsigned char *finite_at_start, double start, double step,
+                     long k_begin, long k_end, long every, const RecordLayout *layout,
+                     unsigned char *records, long max_records, long *records_done,
+                     double *trace, long max_trace, long *trace_done,
+                     double *fmu_seconds, Failure *failure, Summary *summary,
+                     const Waves *waves, Pool *pool, Failure *failures) {
     double *current = table + n_columns;
     long n_records = 0, n_trace = 0;
-    *records_done = 0;
-    *trace_done = 0;
+    StepWork work = {plans, table, current, finite_at_start, 0.0, step, fmu_seconds, failures};
     for (long k = k_begin; k < k_end; ++k) {
-        const double t = start + (double)k * step;
+        work.t = start + (double)k * step;
         memcpy(table, current, sizeof(double) * (size_t)n_columns);
-        for (long i = 0; i < n_plans; ++i) {
-            const Plan *p = &plans[i];
-            for (long j = 0; j < p->n_inputs; ++j) p->input_buffer[j] = table[p->input_sources[j]];
-            const double t0 = fmu_seconds ? now() : 0.0;
-            int status = 0, function = 0;
-            if (p->n_inputs > 0 && (status = call_set_real(p)) > 1)
-                function = FN_SET_REAL;
-            else if ((status = call_do_step(p, t, step)) > 1)
-                function = FN_DO_STEP;
-            else if (p->n_reals > 0 && (status = call_get_real(p, current + p->first_column)) > 1)
-                function = FN_GET_REAL;
-            else if (p->n_booleans > 0 && (status = call_get_boolean(p)) > 1)
-                function = FN_GET_BOOLEAN;
-            if (fmu_seconds) fmu_seconds[i] += now() - t0;
-            if (function) {
-                fill_failure(failure, k, i, function, status, -1);
-                return -1;
-            }
-            double *out = current + p->first_column;
-            for (long j = 0; j < p->n_booleans; ++j) out[p->n_reals + j] = boolean_value(p, j);
-            for (long j = 0; j < p->n_reals; ++j) {
-                const double v = out[j];
-                if (isnan(v) || (isinf(v) && finite_at_start[p->first_column + j])) {
-                    fill_failure(failure, k, i, FN_NOT_FINITE, 0, p->first_column + j);
-                    return -1;
-                }
-            }
+        const long failed = step_components(&work, n_plans, waves, pool);
+        if (failed >= 0) {
+            *failure = failures[failed];
+            failure->step = k;
+            return -1;
         }
         if (trace) {
             if (n_trace == max_trace) { /* the caller sizes the chunk to its buffers: never here */
@@ -220,4 +263,37 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
         }
     }
     return 0;
+}
+
+/* Steps k = k_begin .. k_end - 1. Returns 0, or -1 on a failure (described in *failure).
+ * Records (every `every`-th step, at most max_records) go to `records`, *records_done counts
+ * them; with `trace` non-NULL every step's current values go there too (at most max_trace
+ * rows of n_columns), *trace_done counts them; both count the rows written before a failure.
+ * finite_at_start[c] is 1 for columns that must stay finite (any NaN always fails).
+ * fmu_seconds (n_plans entries, or NULL) accumulates the time spent inside each component's
+ * FMI calls. summary (or NULL) accounts for every step's row (its switch buffer sized by the
+ * caller for the chunk). waves (or NULL: one thread) with n_threads > 1 steps the components
+ * of each wave on that many threads (pool.h); the results are those of one thread, bitwise.
+ * When several components of one wave fail, the first in the step order is reported. */
+int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_columns,
+                      const unsigned char *finite_at_start, double start, double step,
+                      long k_begin, long k_end, long every, const RecordLayout *layout,
+                      unsigned char *records, long max_records, long *records_done,
+                      double *trace, long max_trace, long *trace_done,
+                      double *fmu_seconds, Failure *failure, Summary *summary, const Waves *waves) {
+    *records_done = 0;
+    *trace_done = 0;
+    Failure *failures = calloc((size_t)(n_plans > 0 ? n_plans : 1), sizeof *failures);
+    if (!failures) {
+        fill_failure(failure, k_begin, -1, FN_NO_MEMORY, 0, -1);
+        return -1;
+    }
+    Pool *pool = waves && waves->n_threads > 1 ? quadfmi_pool_start(waves->n_threads - 1) : NULL;
+    const int rc = run_steps(plans, n_plans, table, n_columns, finite_at_start, start, step, k_begin,
+                             k_end, every, layout, records, max_records, records_done, trace,
+                             max_trace, trace_done, fmu_seconds, failure, summary, waves, pool,
+                             failures);
+    quadfmi_pool_stop(pool);
+    free(failures);
+    return rc;
 }
