@@ -100,6 +100,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--results-format", choices=("csv", "npy"), default="csv",
                    help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--threads", type=int, default=None,
+                   help="threads stepping each wave of independent components (default: the cores, "
+                        "or 1 for a system too small to gain); results are the same to the bit")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")
@@ -136,6 +139,8 @@ def make_parser() -> argparse.ArgumentParser:
                    "rerun with the same folder to resume")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:port)")
     p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="threads of each run (default: 1, the workers occupy the cores)")
     p.add_argument("--collision-distance", type=float, default=0.1, help="a pair closer than this (m) has collided")
     p.add_argument("--metric", default="min_distance", help="the sweep.csv column the figure shows")
     p.set_defaults(func=_cmd_sweep)

@@ -64,7 +64,7 @@ def resolve_ssp(path: Path | str) -> Path:
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
                   output_interval: float = 0.01, outputs=None, results_format: str = "csv",
-                  figures: bool = True, progress=None) -> dict:
+                  figures: bool = True, progress=None, threads: int | None = None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -115,13 +115,14 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         recorded = simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
                             start_values=start_values, output_interval=output_interval,
                             outputs=outputs, results_file=results_file, observers=[on_the_fly],
-                            progress=progress, stats=stats)
+                            progress=progress, stats=stats, threads=threads)
         summary = {"ssp": str(archive), "parameter_set": set_label,
                    "start_values": dict(start_values or {}),
                    "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
                    "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
                    "results": results_file.name, "output_interval": output_interval,
                    "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
+                   "setup_time": stats["setup_time"], "threads": stats["threads"],
                    "real_time_factor": n_steps * step / stats["wall_time"]}
         if figures:
             from quadfmi import plots
@@ -141,7 +142,9 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
 def format_summary(summary: dict) -> str:
     lines = [f"{summary['ssp']} [{summary['parameter_set']}]: "
              f"{summary['stop_time']:g} s at h = {summary['step']:g} s, "
-             f"wall {summary['wall_time']:.1f} s (real-time factor {summary['real_time_factor']:.1f})"]
+             f"wall {summary['wall_time']:.1f} s (real-time factor {summary['real_time_factor']:.1f}, "
+             f"{summary['threads']} thread{'s' if summary['threads'] > 1 else ''}), "
+             f"set-up {summary['setup_time']:.2f} s"]
     for p in summary["pairs"]:
         flag = "  COLLISION" if p["collision"] else ""
         lines.append(f"  d({p['a']}, {p['b']}): min {p['min_distance']:.3f} m at t = {p['t_min']:.3f} s{flag}")
@@ -189,6 +192,6 @@ def run_cli(args) -> int:
                             step=args.step, start_values=parse_start_values(args.start_value),
                             out_dir=args.out, output_interval=args.output_interval,
                             outputs=args.outputs, results_format=args.results_format,
-                            figures=not args.no_figures, progress=_ProgressBar())
+                            figures=not args.no_figures, progress=_ProgressBar(), threads=args.threads)
     print(format_summary(summary))
     return 0

@@ -21,7 +21,7 @@ from quadfmi.master.hosting import STATUS_LABELS
 
 
 def reference_run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
-                  stats, recorded, sink, observers, threads=None):
+                  stats, recorded, sink, observers, threads=None, entered=None):
     """The Python step loop (per step: gather, fmi2SetReal, fmi2DoStep, fmi2GetReal,
     fmi2GetBoolean per FMU in order, then a finiteness check of the whole table); FMI 2.0 FMUs
     only (``stop_time`` went to fmi2SetupExperiment already)."""
@@ -202,3 +202,14 @@ def test_a_failure_under_threads_names_the_same_component(arrowhead):
 def test_bad_thread_counts_are_refused(arrowhead, threads):
     with pytest.raises(SSPError, match="threads"):
         simulate(arrowhead, stop_time=0.01, threads=threads)
+
+
+def test_run_takes_threads_and_reports_them_with_the_set_up_time(arrowhead, tmp_path, capsys):
+    import json
+    from quadfmi.cli import main
+    assert main(["run", str(arrowhead), "--parameter-set", "example2", "--stop-time", "0.5", "--threads", "2",
+                 "--no-figures", "--out", str(tmp_path / "out")]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["threads"] == 2
+    assert 0.0 < summary["setup_time"] < 30.0 and summary["wall_time"] > 0.0
+    assert "2 threads), set-up " in capsys.readouterr().out

@@ -125,6 +125,7 @@ def _function(name: str, symbols: list, names: list, build) -> "casadi.Function"
     earlier and handed on (``casadi.extract_parametric``), so nothing is computed twice.
     """
     import casadi as ca
+    import numpy as np
 
     from quadfmi.laws.backend import deferred_branches
 
@@ -140,22 +141,22 @@ def _function(name: str, symbols: list, names: list, build) -> "casadi.Function"
     for k in range(len(records), 0, -1):
         earlier = ca.vertcat(*symbols, *(r[3] for r in records[:k - 1]))
         rest, carried, values = ca.extract_parametric(ca.vertcat(*need), earlier)
-        stages.append((rest, ca.vertcat(*carried)))
+        sizes = [0] + list(np.cumsum([x.numel() for x in need]))
+        stages.append((ca.vertsplit(rest, [int(n) for n in sizes]), ca.vertcat(*carried)))
         need = [records[k - 1][0], records[k - 1][1], ca.vertcat(*values)]
-    stages.append((ca.vertcat(*need), ca.SX(0, 1)))
+    stages.append((need, ca.SX(0, 1)))
     stages.reverse()
     mx = [ca.MX.sym(n, s.sparsity()) for n, s in zip(names, symbols)]
-    known, values, carried = list(symbols), list(mx), [ca.MX(0, 1)]
-    for k, (expr, carried_in) in enumerate(stages):
-        piece = ca.Function(f"{name}_{k}", known + [carried_in], [expr])
-        out = piece.call(values + carried)[0]
+    known, values, carried = list(symbols), list(mx), ca.MX(0, 1)
+    for k, (outputs, carried_in) in enumerate(stages):
+        # separate outputs (condition, arguments, handed on): the generated C passes each by
+        # pointer, no copy
+        out = ca.Function(f"{name}_{k}", known + [carried_in], outputs).call(values + [carried])
         if k == len(records):
-            return ca.Function(name, mx, [out], names, ["y"])
-        cond, args, choice, result = records[k]
-        n_args = args.numel()
-        known.append(result)
-        values.append(choice(out[0], out[1:1 + n_args]))
-        carried = [out[1 + n_args:]]
+            return ca.Function(name, mx, out, names, ["y"])
+        known.append(records[k][3])
+        values.append(records[k][2](out[0], out[1]))
+        carried = out[2]
 
 
 def sx_parts(function) -> list:

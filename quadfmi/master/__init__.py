@@ -7,7 +7,7 @@ order, signal table), :mod:`~quadfmi.master.steploop` (the compiled step loop),
 """
 
 from quadfmi.errors import SimulationError, SSPError
-from quadfmi.master.hosting import UnpackedArchive
+from quadfmi.master.hosting import LoadedSystem, UnpackedArchive
 from quadfmi.master.simulation import simulate
 
-__all__ = ["SSPError", "SimulationError", "UnpackedArchive", "simulate"]
+__all__ = ["LoadedSystem", "SSPError", "SimulationError", "UnpackedArchive", "simulate"]

@@ -182,6 +182,58 @@ class UnpackedArchive:
         self.close()
 
 
+class LoadedSystem(UnpackedArchive):
+    """An archive read, its FMUs extracted and instantiated once, for many runs one at a time.
+
+    Passed to :func:`quadfmi.master.simulate` as ``unpacked=``: the first run instantiates the
+    components and keeps them; each later run resets them (``fmi2Reset`` / ``fmi3Reset``: back to
+    the state after instantiation, start values included) and initializes them again, with the
+    system structure read once. A component that cannot be reset (a Fatal status, a failing
+    reset) makes the next run instantiate them all anew. :meth:`close` frees them and removes
+    the files.
+
+    Parameters
+    ----------
+    ssp : path
+        The ``.ssp`` archive.
+    """
+
+    def __init__(self, ssp: Path | str):
+        super().__init__(ssp)
+        self.ssd = None                   # the system structure, read by the first run
+        self.instances: list = []
+        self.log = None
+        self.runs = 0
+
+    def reset(self) -> bool:
+        """Reset the kept instances for the next run; False (and nothing kept) when there are
+        none or one cannot be reset."""
+        if self.instances and all(inst.status < FATAL for inst in self.instances):
+            for inst in self.instances:
+                try:
+                    inst.fmu.reset()
+                except FMICallException as exc:
+                    inst.note(exc)
+                    break
+                inst.status = 0
+            else:
+                self.log.messages.clear()
+                return True
+        self.release()
+        return False
+
+    def release(self) -> None:
+        """Free the kept instances (their files stay)."""
+        instances, self.instances = self.instances, []
+        for inst in instances:
+            inst.release()
+
+    def close(self) -> None:
+        """Free the instances and remove the extracted FMUs."""
+        self.release()
+        super().close()
+
+
 def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
     """Instantiate every component into ``instances`` (filled as it goes, so that the caller
     frees what was instantiated when a later component fails)."""

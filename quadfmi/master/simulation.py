@@ -41,7 +41,7 @@ import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.interrupts import sigint_held
-from quadfmi.master.hosting import (STATUS_LABELS, FmuLog, UnpackedArchive, _Instance, _apply_start_values,
+from quadfmi.master.hosting import (STATUS_LABELS, FmuLog, LoadedSystem, UnpackedArchive, _Instance, _apply_start_values,
                                     _connections, _instantiate, _vr_array)
 from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.results import check_format, open_writer, read_results, results_dtype
@@ -94,10 +94,13 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         Called with the completed fraction (0..1) after each chunk of steps.
     unpacked : UnpackedArchive, optional
         The archive's FMUs already extracted (for many runs of one archive, one at a time);
-        default: extracted for this run into a temporary folder and removed afterwards.
+        default: extracted for this run into a temporary folder and removed afterwards. A
+        :class:`~quadfmi.master.hosting.LoadedSystem` also keeps the system read and the
+        instances between runs (reset and initialized again instead of instantiated).
     stats : dict, optional
-        Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step``, ``order``
-        and ``threads``.
+        Filled with ``wall_time`` (the step loop), ``setup_time`` (from the call to the loop's
+        start: reading, loading, instantiating, initializing), ``fmu_time`` (inside FMU calls),
+        ``steps``, ``step``, ``order`` and ``threads``.
     threads : int, optional
         Threads stepping the independent components of each Gauss-Seidel wave at once
         (:func:`quadfmi.master.steploop.waves`; results bitwise those of one thread). Default:
@@ -117,9 +120,13 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     SimulationError
         An FMU call failed or an output became non-finite during the run.
     """
+    entered = _time.perf_counter()
     ssp = Path(ssp)
     observers = () if observers is None else observers
-    ssd = read_system(ssp)
+    if isinstance(unpacked, LoadedSystem) and unpacked.ssd is not None and unpacked.ssp.resolve() == ssp.resolve():
+        ssd = unpacked.ssd                # read by an earlier run of the loaded system
+    else:
+        ssd = read_system(ssp)
     start, step, n_steps = communication_steps(ssp, stop_time, step)
     stop_time = start + n_steps * step
     output_interval = step if output_interval is None else float(output_interval)
@@ -137,7 +144,6 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     for key, value in (start_values or {}).items():
         values[key] = (value, "start value")
 
-    log = FmuLog()
     own = None
     instances: list[_Instance] = []
     try:
@@ -145,7 +151,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             unpacked = own = UnpackedArchive(ssp)
         elif unpacked.ssp.resolve() != ssp.resolve():
             raise SSPError(f"{ssp}: the unpacked archive given is {unpacked.ssp}")
-        _instantiate(ssp, ssd, unpacked, log, instances)
+        log = _components(ssp, ssd, unpacked, instances)
         for inst in instances:
             if inst.calls.version != 2:
                 continue  # FMI 3.0: the times go to fmi3EnterInitializationMode
@@ -174,22 +180,43 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             sink = open_writer(results_file, dtype)
         try:
             _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log,
-                 progress, stats, recorded, sink, observers, threads)
+                 progress, stats, recorded, sink, observers, threads, entered)
         finally:
             sink.close()
         return sink.result if results_file is None else read_results(results_file)
     finally:
         with sigint_held():     # a Ctrl-C now must not cut the clean-up short
             try:
-                for inst in instances:
-                    inst.release()
+                if isinstance(unpacked, LoadedSystem) and len(instances) == len(ssd.system.elements):
+                    unpacked.ssd, unpacked.instances = ssd, instances    # reset by the next run
+                    unpacked.runs += 1
+                else:
+                    for inst in instances:
+                        inst.release()
             finally:
                 if own is not None:
                     own.close()
 
 
+def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> FmuLog:
+    """The components into ``instances``: a :class:`LoadedSystem`'s kept ones reset, or
+    instantiated (filled as it goes, so that the caller frees what was instantiated when a later
+    component fails); returns the log their messages go to."""
+    if isinstance(unpacked, LoadedSystem):
+        if unpacked.reset():
+            instances.extend(unpacked.instances)
+            unpacked.instances = []       # the run holds them now; kept again at its end
+            return unpacked.log
+        unpacked.log = FmuLog()
+        _instantiate(ssp, ssd, unpacked, unpacked.log, instances)
+        return unpacked.log
+    log = FmuLog()
+    _instantiate(ssp, ssd, unpacked, log, instances)
+    return log
+
+
 def _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
-         stats, recorded, sink, observers, threads=None):
+         stats, recorded, sink, observers, threads=None, entered=None):
     n = len(columns)
     current = table[n:]
     clock = _time.perf_counter
@@ -293,6 +320,7 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
     record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
     steps = 1                        # per chunk: grown while a chunk takes under ~20 ms
     wall0 = clock()
+    setup = wall0 - (wall0 if entered is None else entered)
     k = 0
     while k < n_steps:
         k_end = min(n_steps, k + steps)
@@ -321,7 +349,7 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
     wall = clock() - wall0
     if stats is not None:
         stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=n_steps, step=step,
-                     order=[inst.name for inst in order], threads=loop.threads,
+                     order=[inst.name for inst in order], threads=loop.threads, setup_time=setup,
                      fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
 
 

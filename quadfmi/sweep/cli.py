@@ -47,7 +47,7 @@ def sweep_cli(args) -> int:
                       samples=args.samples, seed=args.seed, stop_time=args.stop_time, step=args.step,
                       scheduler=args.scheduler, workers=args.workers, out_dir=args.out,
                       collision_distance=args.collision_distance, metric=args.metric,
-                      progress=ProgressBar())
+                      progress=ProgressBar(), threads=args.threads)
     except (SweepError, SSPError) as exc:
         raise UserError(str(exc)) from exc
     failed = int((table["status"] != "ok").sum())

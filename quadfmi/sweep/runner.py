@@ -20,7 +20,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
           stop_time: float | None = None, step: float | None = None, client=None,
           scheduler: str | None = None, workers: int | None = None, out_dir=None,
           collision_distance: float = COLLISION_DISTANCE, metric: str = "min_distance",
-          figure: bool = True, progress: Callable[[int, int], None] | None = None):
+          figure: bool = True, progress: Callable[[int, int], None] | None = None, threads: int = 1):
     """Run a parameter sweep or Monte Carlo study of an SSP system on Dask.
 
     Parameters
@@ -57,6 +57,9 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
         Write ``sweep.png``.
     progress : callable, optional
         Called as ``progress(done, total)`` before the first run and after each run that ends.
+    threads : int
+        Threads of each run (:func:`quadfmi.master.simulate`; default 1: the workers occupy the
+        cores).
 
     Returns
     -------
@@ -71,6 +74,8 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     KeyboardInterrupt
         Ctrl-C: the runs in flight are cancelled, every finished row stays in ``sweep.csv``.
     """
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise SweepError(f"threads = {threads!r}: a whole number >= 1")
     archive = resolve_ssp(ssp)
     ssd = read_system(archive)
     vary = {name: list(values) for name, values in (vary or {}).items()}
@@ -91,7 +96,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
                    "stop_time": start + n_steps * step, "step": step, "vary": vary, "sample": sample,
                    "samples": samples if sample else None, "seed": seed if sample else None,
                    "collision_distance": collision_distance, "runs": len(points),
-                   "collided": f"a pair's minimum distance below {collision_distance} m",
+                   "collided": f"a pair's minimum distance below {collision_distance} m", "threads": threads,
                    "versions": _versions()}
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / SWEEP_CSV

@@ -9,13 +9,15 @@ import os
 import shutil
 import socket
 import tempfile
+import threading
 import time as _time
+from contextlib import contextmanager
 from pathlib import Path
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from quadfmi.interrupts import sigint_held
-from quadfmi.master import UnpackedArchive, simulate
+from quadfmi.master import LoadedSystem, simulate
 from quadfmi.master.summary import RunSummary
 from quadfmi.ssp.reader import communication_steps
 from quadfmi.sweep.points import SweepError
@@ -25,7 +27,8 @@ class ArchiveOnWorker(WorkerPlugin):
     """A Dask worker plugin carrying an ``.ssp`` archive to every worker, present and future.
 
     ``setup`` writes the archive once into a temporary folder of the worker's machine, whose FMUs
-    every run then shares (:class:`quadfmi.master.UnpackedArchive`, unpacked at first use);
+    every run then shares (:class:`quadfmi.master.LoadedSystem`: unpacked and instantiated by
+    the first run, reset by each further one);
     ``teardown`` (the worker closing) removes the folder. The plugin is named after the
     archive's digest and registered idempotently: a second sweep of the same archive on the
     same cluster reuses the copies the workers hold.
@@ -49,7 +52,21 @@ class ArchiveOnWorker(WorkerPlugin):
     def setup(self, worker=None) -> None:
         self.folder = Path(tempfile.mkdtemp(prefix="quadfmi-sweep-"))
         (self.folder / self.file_name).write_bytes(self.data)
-        self.unpacked = UnpackedArchive(self.archive)   # its FMUs, unpacked once for every run
+        # its FMUs unpacked and instantiated once, reset for every further run
+        self.unpacked = LoadedSystem(self.archive)
+        self._lock = threading.Lock()
+
+    @contextmanager
+    def loaded(self):
+        """The worker's :class:`~quadfmi.master.LoadedSystem` while no other run holds it, else
+        None (that run unpacks its own)."""
+        if not self._lock.acquire(blocking=False):
+            yield None
+            return
+        try:
+            yield self.unpacked
+        finally:
+            self._lock.release()
 
     def teardown(self, worker=None) -> None:
         if self.folder is not None:
@@ -63,7 +80,7 @@ class ArchiveOnWorker(WorkerPlugin):
 
 
 def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, step: float,
-              start_values: dict, collision_distance: float) -> dict:
+              start_values: dict, collision_distance: float, threads: int = 1) -> dict:
     """One run on a Dask worker, from the archive its :class:`ArchiveOnWorker` wrote.
 
     Returns ``{"status": "ok", "summary": RunSummary.result(), "wall_seconds", "worker"}``, or
@@ -79,11 +96,14 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
         start, step, n_steps = communication_steps(archive, stop_time, step)
         summary = RunSummary(start_time=start, stop_time=start + n_steps * step,
                              collision_distance=collision_distance)
-        # record nothing but the first and last rows of the plant positions: the summary sees every step
-        simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
-                 start_values=start_values, outputs=["*_plant.x"],
-                 output_interval=max(1, n_steps) * step, observers=[summary],
-                 unpacked=plugin.unpacked)
+        # record nothing but the first and last rows of the plant positions: the summary sees
+        # every step; the loaded system serves one run at a time (a worker of several threads
+        # runs the others from their own copies)
+        with plugin.loaded() as loaded:
+            simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
+                     start_values=start_values, outputs=["*_plant.x"],
+                     output_interval=max(1, n_steps) * step, observers=[summary],
+                     unpacked=loaded, threads=threads)
         result = {"status": "ok", "summary": summary.result()}
     except Exception as exc:  # a failing run is a row of the sweep, not the sweep's end
         message = f"{type(exc).__name__}: {exc}".replace(str(archive), plugin.file_name)
@@ -124,6 +144,7 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
         for i in todo:
             future = client.submit(run_point, plugin.name, parameter_set, description["stop_time"],
                                    description["step"], points[i], description["collision_distance"],
+                                   description["threads"],
                                    key=f"quadfmi-run-{plugin.digest[:12]}-{i}", pure=False)
             futures[future] = i
         done = total - len(todo)
