@@ -4,7 +4,8 @@
     quadfmi build [--out DIR] [--force] [--controllers native|python]
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
-                    [--results-format csv|npy] [--no-figures]
+                    [--results-format csv|npy] [--no-figures] [--no-report] [--animate]
+    quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
                       [--start mirrored|slots] [--name NAME] --out DIR
@@ -42,6 +43,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quadfmi.run import run_cli
 
     return run_cli(args)
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from quadfmi.animate import animate_cli
+
+    return animate_cli(args)
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
@@ -100,7 +107,18 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--results-format", choices=("csv", "npy"), default="csv",
                    help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--no-report", action="store_true", help="skip report.html (the interactive report)")
+    p.add_argument("--animate", action="store_true", help="also write flight.mp4 (see quadfmi animate)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("animate", help="a results folder as a video: MP4 or GIF")
+    p.add_argument("results_dir", help="a results folder of quadfmi run (results.csv or results.npy)")
+    p.add_argument("--out", default=None, help="flight.mp4 or flight.gif (default: RESULTS_DIR/flight.mp4)")
+    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: 20)")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default: 1)")
+    p.add_argument("--view", choices=("top", "3d"), default="top", help="seen from above (default) or in 3-D")
+    p.add_argument("--dpi", type=int, default=100, help="the frame is 8 x 8 inches at this dpi (default: 100)")
+    p.set_defaults(func=_cmd_animate)
 
     p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")
     p.add_argument("--quads", type=int, required=True, help="number of quads, the leader included")

@@ -17,6 +17,9 @@ never written at all. Its files:
 ``top_view.png``, ``distances.png``, ``controls_<quad>.png``
     The paper's Figs. 4/6, 5/7 and 8, drawn from the recorded rows (left out, and said so in the
     summary, when the recorded outputs lack what a figure shows).
+``report.html``, ``flight.mp4``
+    The interactive report (:mod:`quadfmi.report`, unless ``report=False``) and the animation
+    (:mod:`quadfmi.animate`, if ``animate=True``).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from pathlib import Path
 from quadfmi.build import PROJECT_DIR, build
 from quadfmi.build_cache import inputs_digest
 from quadfmi.errors import SSPError
+from quadfmi.flight import positions_recorded, supervision
 from quadfmi.master import (choose_parameter_set, communication_steps, parameter_sets, read_parameter_set,
                             read_system, simulate)
 from quadfmi.output import check_output_folder, results_folder
@@ -63,7 +67,7 @@ def resolve_ssp(path: Path | str) -> Path:
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
                   output_interval: float = 0.01, outputs=None, results_format: str = "csv",
-                  figures: bool = True, progress=None) -> dict:
+                  figures: bool = True, report: bool = True, animate: bool = False, progress=None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -86,6 +90,10 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         ``results.csv`` (fmpy's CSV) or ``results.npy`` (NumPy, for long or wide runs).
     figures : bool
         Write the figures.
+    report : bool
+        Write ``report.html`` (:func:`quadfmi.report.write_report`).
+    animate : bool
+        Write ``flight.mp4`` (:func:`quadfmi.animate.animate`, its defaults).
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`.
 
@@ -119,6 +127,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                    "start_values": dict(start_values or {}),
                    "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
                    "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
+                   "supervision": supervision(watched_pairs(ssd, parameters), parameters),
                    "results": results_file.name, "output_interval": output_interval,
                    "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                    "real_time_factor": n_steps * step / stats["wall_time"]}
@@ -132,7 +141,19 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                     figure.savefig(staging / name, dpi=120, format="png")
                 finally:
                     plots.close(figure)
+        # the report and the animation draw the quads' positions: without them, neither
+        drawable = bool(positions_recorded(recorded.dtype.names))
+        summary["report"] = "report.html" if report and drawable else None
+        summary["animation"] = "flight.mp4" if animate and drawable else None
         (staging / "summary.json").write_text(json.dumps(summary, indent=2))
+        if summary["report"]:
+            from quadfmi.report import write_report
+
+            write_report(staging)
+        if summary["animation"]:
+            from quadfmi.animate import animate as write_animation
+
+            write_animation(staging, progress=progress)
     summary["out_dir"] = str(out)
     return summary
 
@@ -188,6 +209,7 @@ def run_cli(args) -> int:
                             step=args.step, start_values=parse_start_values(args.start_value),
                             out_dir=args.out, output_interval=args.output_interval,
                             outputs=args.outputs, results_format=args.results_format,
-                            figures=not args.no_figures, progress=_ProgressBar())
+                            figures=not args.no_figures, report=not args.no_report,
+                            animate=args.animate, progress=_ProgressBar())
     print(format_summary(summary))
     return 0

@@ -186,10 +186,10 @@ def test_rerun_replaces_the_whole_folder_with_usual_modes(capsys, arrowhead, tmp
     finally:
         os.umask(old_umask)
     assert code == 0, err
-    assert sorted(p.name for p in out_dir.iterdir()) == ["results.csv", "summary.json"]  # no stale PNGs
+    assert sorted(p.name for p in out_dir.iterdir()) == ["report.html", "results.csv", "summary.json"]  # no stale PNGs
     assert json.loads((out_dir / "summary.json").read_text())["stop_time"] == pytest.approx(0.005)
     assert stat.S_IMODE(out_dir.stat().st_mode) == 0o750
-    for name in ("results.csv", "summary.json"):
+    for name in ("report.html", "results.csv", "summary.json"):
         assert stat.S_IMODE((out_dir / name).stat().st_mode) == 0o640
     assert list(tmp_path.iterdir()) == [out_dir]  # no staging folder left beside it
 

@@ -1,0 +1,309 @@
+"""A results folder read for drawing: sampled at chosen times, in bounded memory whatever its size.
+
+Shared by the animation (:mod:`quadfmi.animate`) and the interactive report
+(:mod:`quadfmi.report`). :func:`read_flight` reads, for a list of times, the recorded row nearest
+to each one: ``results.npy`` memory-mapped (only the rows asked for are touched), ``results.csv``
+streamed in blocks of :data:`CHUNK_ROWS` rows (only the needed columns parsed, only the chosen
+rows kept). ``summary.json`` gives the watched pairs, the supervisors' activation intervals (exact,
+from every step) and their radii ``d*`` and ``d_s``; a folder without it is drawn from the results
+file alone (the activations then from the recorded ``<quad>_supervisor.active`` columns, no radii).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from quadfmi.errors import UserError
+from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
+from quadfmi.results import FORMATS
+
+#: Rows per block when a CSV results file is streamed.
+CHUNK_ROWS = 65536
+#: Above this many quads the views show the closest pairs instead of every pair.
+LARGE_FORMATION = 6
+#: The supervisor's parameter start values (what an FMU uses when the parameter set is silent).
+_SUPERVISOR_STARTS = {v.name: v.start for v in COLLISION_SUPERVISOR.of("parameter")}
+
+
+@dataclass
+class Flight:
+    """A formation run sampled at chosen times.
+
+    Attributes
+    ----------
+    time : numpy.ndarray
+        ``(n,)`` the recorded time of each sample (the row nearest to the time asked for).
+    quads : list of str
+        Quad names, in the results file's order (the leader first).
+    positions : numpy.ndarray
+        ``(n, quads, 3)`` positions ``x, y, z`` (m).
+    active : numpy.ndarray
+        ``(n, quads)`` True where the quad's supervisor is active (evading).
+    error : numpy.ndarray
+        ``(n, quads)`` distance of each quad to its slot's reference (m; NaN for the leader and
+        for quads whose reference was not recorded).
+    reference : numpy.ndarray or None
+        ``(n, 2)`` the leader's reference path ``x_ref, y_ref`` if recorded.
+    supervision : dict
+        ``{quad: {"method", "d_star", "d_s", "enabled", "neighbours"}}`` of every watching quad.
+    summary : dict
+        ``summary.json`` (empty when the folder has none).
+    """
+
+    time: np.ndarray
+    quads: list
+    positions: np.ndarray
+    active: np.ndarray
+    error: np.ndarray
+    reference: np.ndarray | None = None
+    supervision: dict = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
+
+    def index(self, quad: str) -> int:
+        return self.quads.index(quad)
+
+    def take(self, rows) -> "Flight":
+        """The samples ``rows`` (a slice or indices) of this flight."""
+        reference = None if self.reference is None else self.reference[rows]
+        return Flight(self.time[rows], self.quads, self.positions[rows], self.active[rows],
+                      self.error[rows], reference, self.supervision, self.summary)
+
+
+def supervision(watched_pairs, parameters: dict) -> dict:
+    """``{quad: {"method", "d_star", "d_s", "enabled", "neighbours"}}`` of every quad that watches.
+
+    Parameters
+    ----------
+    watched_pairs : sequence of (str, str)
+        ``(quad, neighbour)`` as :func:`quadfmi.summary.watched_pairs` gives them.
+    parameters : dict
+        The applied parameter set, ``{"component.variable": value}``; a parameter it does not set
+        has the supervisor FMU's start value.
+    """
+    out: dict = {}
+    for quad, neighbour in watched_pairs:
+        if quad not in out:
+            value = {name: parameters.get(f"{quad}_supervisor.{name}", _SUPERVISOR_STARTS[name])
+                     for name in ("method", "d_star", "d_s", "enabled")}
+            out[quad] = {"method": int(value["method"]), "d_star": float(value["d_star"]),
+                         "d_s": float(value["d_s"]), "enabled": bool(value["enabled"]), "neighbours": []}
+        out[quad]["neighbours"].append(neighbour)
+    return out
+
+
+def results_file(folder: Path | str) -> Path:
+    """The results file of a results folder (``summary.json``'s ``results``, else the one there is)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise UserError(f"results folder {folder}: no such folder")
+    summary = load_summary(folder)
+    names = [summary["results"]] if "results" in summary else [f"results{s}" for s in FORMATS]
+    for name in names:
+        if (folder / name).is_file():
+            return folder / name
+    raise UserError(f"results folder {folder}: no {' or '.join(names)}")
+
+
+def load_summary(folder: Path | str) -> dict:
+    """``summary.json`` of ``folder`` ({} if it has none)."""
+    path = Path(folder) / "summary.json"
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: unreadable ({exc})") from None
+
+
+def columns_of(path: Path) -> list[str]:
+    """The column names of a results file (``time`` first), read from its header only."""
+    try:
+        if path.suffix.lower() == ".npy":
+            return list(np.load(path, mmap_mode="r").dtype.names or ())
+        with open(path, newline="") as f:
+            return next(csv.reader(f), [])
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: not a readable results file ({exc})") from None
+
+
+def positions_recorded(names) -> list[str]:
+    """The quads of the columns ``names`` if each one's position ``x, y, z`` is recorded, else []."""
+    quads = [n[: -len("_plant.x")] for n in names if n.endswith("_plant.x")]
+    return quads if all(f"{q}_plant.{a}" in names for q in quads for a in "yz") else []
+
+
+def _nearest(row_time: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Index of the row nearest to each target (``row_time`` ascending, ties to the earlier row)."""
+    i = np.clip(np.searchsorted(row_time, targets), 1, max(len(row_time) - 1, 1))
+    if len(row_time) == 1:
+        return np.zeros(len(targets), dtype=int)
+    earlier = np.abs(targets - row_time[i - 1]) <= np.abs(row_time[i] - targets)
+    return np.where(earlier, i - 1, i)
+
+
+def sample_rows(path: Path, times, columns: list[str]) -> np.ndarray:
+    """The rows nearest to ``times`` (any order, returned in that order), ``(len(times), columns)``
+    floats: the ``.npy`` memory-mapped, the ``.csv`` streamed, neither read whole."""
+    times = np.asarray(times, dtype=float)
+    order = np.argsort(times, kind="stable")
+    targets = times[order]
+    if path.suffix.lower() == ".npy":
+        data = np.load(path, mmap_mode="r")
+        if len(data) == 0:
+            raise UserError(f"{path}: holds no rows")
+        rows = data[_nearest(data["time"], targets)]
+        picked = np.column_stack([np.asarray(rows[c], dtype=float) for c in columns])
+    else:
+        picked = _sample_csv(path, targets, columns)
+    out = np.empty_like(picked)
+    out[order] = picked
+    return out
+
+
+def _sample_csv(path: Path, targets: np.ndarray, columns: list[str]) -> np.ndarray:
+    """:func:`sample_rows` of a CSV file: blocks of rows, the previous block's last row carried
+    over, so each target is resolved once the rows around it have been seen."""
+    import pandas as pd
+
+    picked = np.empty((len(targets), len(columns)))
+    done, tail = 0, None
+    try:
+        blocks = pd.read_csv(path, usecols=["time", *columns], chunksize=CHUNK_ROWS, dtype=float)
+        for block in blocks:
+            block = block[["time", *columns]].to_numpy()
+            if tail is not None:
+                block = np.vstack([tail, block])
+            resolved = done + int(np.searchsorted(targets[done:], block[-1, 0], side="right"))
+            picked[done:resolved] = block[_nearest(block[:, 0], targets[done:resolved]), 1:]
+            done, tail = resolved, block[-1:]
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: not a readable results file ({exc})") from None
+    if tail is None:
+        raise UserError(f"{path}: holds no rows")
+    picked[done:] = tail[0, 1:]
+    return picked
+
+
+def time_span(path: Path) -> tuple[float, float]:
+    """First and last recorded time of a results file (a CSV's last line read from its end)."""
+    if path.suffix.lower() == ".npy":
+        t = np.load(path, mmap_mode="r")["time"]
+        if len(t) == 0:
+            raise UserError(f"{path}: holds no rows")
+        return float(t[0]), float(t[-1])
+    with open(path, "rb") as f:
+        f.readline()
+        first = f.readline()
+        f.seek(0, 2)
+        f.seek(max(f.tell() - 65536, 0))
+        last = f.read().rstrip(b"\n").rsplit(b"\n", 1)[-1]
+    try:
+        return float(first.split(b",")[0]), float(last.split(b",")[0])
+    except ValueError:
+        raise UserError(f"{path}: holds no rows") from None
+
+
+def row_count(folder: Path | str, at_most: int) -> int:
+    """``at_most``, or fewer when the folder's results hold fewer rows (by ``summary.json``'s
+    stop time and output interval): samples that would repeat a row are not asked for."""
+    summary = load_summary(folder)
+    if "output_interval" in summary and "stop_time" in summary:
+        start, stop = time_span(results_file(folder))
+        return max(min(at_most, int(round((stop - start) / summary["output_interval"])) + 1), 2)
+    return at_most
+
+
+def _mask(time: np.ndarray, intervals) -> np.ndarray:
+    mask = np.zeros(time.shape, dtype=bool)
+    for t_on, t_off in intervals:
+        mask |= (time >= t_on) & (time <= t_off)
+    return mask
+
+
+def read_flight(folder: Path | str, times) -> Flight:
+    """A results folder sampled at ``times`` (each the nearest recorded row).
+
+    The formation error of a follower is its distance to its reference, the reference advanced
+    by one communication step ``h`` with its velocity (a row at ``t`` holds the reference
+    sampled at ``t - h``: the controllers hold their outputs over a step).
+    """
+    path = results_file(folder)
+    summary = load_summary(folder)
+    names = columns_of(path)
+    quads = positions_recorded(names)
+    if not quads:
+        raise UserError(f"{path}: records no quad positions (<quad>_plant.x, .y, .z)")
+    wanted = [f"{q}_plant.{a}" for q in quads for a in "xyz"]
+    referenced = [q for q in quads[1:] if all(f"{q}_reference.{a}_ref" in names for a in ("x", "y", "z", "vx", "vy", "vz"))]
+    wanted += [f"{q}_reference.{a}_ref" for q in referenced for a in ("x", "y", "z", "vx", "vy", "vz")]
+    leader_path = [f"{quads[0]}_reference.{a}_ref" for a in "xy"]
+    leader_path = leader_path if set(leader_path) <= set(names) else []
+    activations = {s["quad"]: s["activations"] for s in summary.get("supervisors", [])}
+    from_columns = [] if summary else [q for q in quads if f"{q}_supervisor.active" in names]
+    rows = sample_rows(path, times, ["time"] + wanted + leader_path
+                       + [f"{q}_supervisor.active" for q in from_columns])
+    time, n = rows[:, 0], len(quads)
+    positions = rows[:, 1:1 + 3 * n].reshape(len(time), n, 3)
+    error = np.full((len(time), n), np.nan)
+    step = float(summary.get("step", 0.0))
+    for k, q in enumerate(referenced):
+        ref = rows[:, 1 + 3 * n + 6 * k:1 + 3 * n + 6 * k + 6]
+        error[:, quads.index(q)] = np.linalg.norm(positions[:, quads.index(q)] - ref[:, :3] - step * ref[:, 3:], axis=1)
+    column = 1 + 3 * n + 6 * len(referenced)
+    reference = rows[:, column:column + 2] if leader_path else None
+    active = np.zeros((len(time), n), dtype=bool)
+    for q in quads:
+        active[:, quads.index(q)] = _mask(time, activations.get(q, []))
+    for k, q in enumerate(from_columns):
+        active[:, quads.index(q)] = rows[:, column + len(leader_path) + k] != 0.0
+    return Flight(time, quads, positions, active, error, reference,
+                  summary.get("supervision", {}), summary)
+
+
+def box_aspect(positions: np.ndarray) -> tuple[float, float, float]:
+    """A 3-D view's box: x and y to scale, z at least a third of the larger (flights are flat)."""
+    span = np.maximum(np.nanmax(positions, axis=(0, 1)) - np.nanmin(positions, axis=(0, 1)), 1e-3)
+    x, y, z = span / span[:2].max()
+    return float(x), float(y), float(min(max(z, 1.0 / 3.0), 1.0))
+
+
+def pairs_of(flight: Flight) -> list[tuple[int, int]]:
+    """Every pair of quads, as index pairs."""
+    return list(itertools.combinations(range(len(flight.quads)), 2))
+
+
+def watched_index_pairs(flight: Flight) -> list[tuple[int, int]]:
+    """The watched pairs (each once, whoever watches), as index pairs."""
+    pairs = {tuple(sorted((flight.index(q), flight.index(n))))
+             for q, s in flight.supervision.items() for n in s["neighbours"] if n in flight.quads}
+    return sorted(pairs)
+
+
+def pair_distances(positions: np.ndarray, pairs) -> np.ndarray:
+    """``(n, len(pairs))`` distances of the index pairs at every sample."""
+    a, b = (np.array([p[i] for p in pairs], dtype=int) for i in (0, 1))
+    return np.linalg.norm(positions[:, a] - positions[:, b], axis=2)
+
+
+def closest_pair(positions: np.ndarray, pairs, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """At every sample, the smallest distance among ``pairs`` and which pair it is.
+
+    Returns
+    -------
+    distance : numpy.ndarray
+        ``(n,)`` the closest pair's distance (m).
+    pair : numpy.ndarray
+        ``(n,)`` its index in ``pairs``.
+    """
+    distance, which = np.empty(len(positions)), np.empty(len(positions), dtype=int)
+    for start in range(0, len(positions), block):      # blocks: n x pairs distances stay small
+        d = pair_distances(positions[start:start + block], pairs)
+        which[start:start + block] = np.argmin(d, axis=1)
+        distance[start:start + block] = d[np.arange(len(d)), which[start:start + block]]
+    return distance, which

@@ -1,0 +1,260 @@
+"""``report.html``: a results folder as one self-contained, offline interactive page (plotly).
+
+The page embeds plotly's JavaScript and every number it shows; it fetches nothing. It holds, each
+in a ``div`` of its own id:
+
+``paths``
+    The 3-D paths of the quads (thick where a supervisor is active), and one marker trace with
+    every quad's position, moved by a time slider and a play button (:data:`SLIDER_FRAMES`
+    positions, on the drawn samples).
+``distances``
+    Every pair's distance against time with the ``d*``, ``d_s`` and collision lines; above
+    :data:`quadfmi.flight.LARGE_FORMATION` quads the closest pair and the closest watched pair
+    instead (the pair named on hover).
+``activations``
+    The intervals during which each supervisor was active (from ``summary.json``: every step).
+``error``
+    Each follower's distance to its slot's reference; the largest and the mean over the
+    followers for large formations.
+
+and a summary table (the run's settings and speed, the closest pairs, the activations, the
+formation error RMS). The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
+the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.flight`).
+"""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import numpy as np
+
+from quadfmi.flight import (LARGE_FORMATION, Flight, box_aspect, closest_pair, pair_distances, pairs_of, read_flight,
+                            results_file, row_count, time_span, watched_index_pairs)
+from quadfmi.summary import COLLISION_DISTANCE
+
+#: Samples of the paths and curves.
+REPORT_SAMPLES = 1000
+#: Positions of the time slider (and frames of the play button).
+SLIDER_FRAMES = 101
+#: Rows of the summary table's pair and formation-error lists for large formations.
+TABLE_ROWS = 10
+#: Decimals kept in the page (0.1 mm, 0.1 ms).
+DECIMALS = 4
+_ANIMATE = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
+#: The play and pause buttons above the paths. Plotly's own animate buttons leave the promise of an
+#: interrupted animation (Pause, or the slider while playing) rejected and unhandled, an error in
+#: the console: these catch it.
+_PLAY_BUTTONS = """<div><button id="paths-play">Play</button> <button id="paths-pause">Pause</button></div>"""
+_PLAY_SCRIPT = """
+const gd = document.getElementById('{plot_id}');
+document.getElementById('paths-play').onclick = () => Plotly.animate(gd, null,
+    {mode: 'immediate', fromcurrent: true, frame: {duration: 80, redraw: true}, transition: {duration: 0}})
+    .catch(() => {});
+document.getElementById('paths-pause').onclick = () => Plotly.animate(gd, [null],
+    {mode: 'immediate', frame: {duration: 0, redraw: false}, transition: {duration: 0}}).catch(() => {});
+"""
+
+
+def _colours(n: int) -> list[str]:
+    from plotly.colors import qualitative, sample_colorscale
+
+    if n <= len(qualitative.Plotly):
+        return list(qualitative.Plotly[:n])
+    return sample_colorscale("Viridis", [i / max(n - 1, 1) for i in range(n)])
+
+
+def _r(values) -> list:
+    """Values rounded to :data:`DECIMALS`, as a list (plain JSON numbers in the page, NaN as null)."""
+    return np.round(np.asarray(values, dtype=float), DECIMALS).tolist()
+
+
+def slider_indices(n_samples: int) -> np.ndarray:
+    """The samples the slider's positions stand at: :data:`SLIDER_FRAMES` evenly spread."""
+    return np.unique(np.linspace(0, n_samples - 1, min(SLIDER_FRAMES, n_samples)).round().astype(int))
+
+
+def paths_figure(flight: Flight):
+    """The 3-D paths, the markers and their time slider (traces: the paths, one per quad; an
+    evading stretch per quad whose supervisor acted; last the markers)."""
+    import plotly.graph_objects as go
+
+    colours = _colours(len(flight.quads))
+    fig = go.Figure()
+    for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
+        x, y, z = (_r(flight.positions[:, q, a]) for a in range(3))
+        fig.add_trace(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=quad, legendgroup=quad,
+                                   line={"color": colour, "width": 3}, hoverinfo="name",
+                                   showlegend=len(flight.quads) <= LARGE_FORMATION))
+    for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
+        if flight.active[:, q].any():
+            on = flight.active[:, q]
+            x, y, z = (_r(np.where(on, flight.positions[:, q, a], np.nan)) for a in range(3))
+            fig.add_trace(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=f"{quad} evading",
+                                       legendgroup=quad, line={"color": colour, "width": 10}))
+    frames = slider_indices(len(flight.time))
+
+    def markers(k: int) -> dict:
+        return {"x": _r(flight.positions[k, :, 0]), "y": _r(flight.positions[k, :, 1]),
+                "z": _r(flight.positions[k, :, 2])}
+
+    fig.add_trace(go.Scatter3d(**markers(frames[0]), mode="markers", name="quads at the slider's time",
+                               text=flight.quads, marker={"color": colours, "size": 5,
+                                                          "line": {"color": "black", "width": 1}}))
+    marker_trace = len(fig.data) - 1
+    names = [f"{flight.time[k]:.{DECIMALS}f}" for k in frames]
+    fig.frames = [go.Frame(name=name, data=[go.Scatter3d(**markers(k))], traces=[marker_trace])
+                  for name, k in zip(names, frames)]
+    fig.update_layout(
+        scene={"aspectmode": "manual", "aspectratio": dict(zip("xyz", box_aspect(flight.positions))),
+               "camera": {"eye": {"x": 0.9, "y": 0.9, "z": 0.7}},
+               "xaxis_title": "x [m]", "yaxis_title": "y [m]", "zaxis_title": "z [m]"},
+        sliders=[{"active": 0, "currentvalue": {"prefix": "t = ", "suffix": " s"}, "pad": {"t": 30},
+                  "steps": [{"label": f"{float(n):.2f}", "method": "animate", "args": [[n], _ANIMATE]}
+                            for n in names]}],
+        height=700, title="Paths (thick: supervisor active); the slider moves the markers")
+    return fig
+
+
+def _radius_lines(fig, flight: Flight) -> None:
+    sup = flight.supervision.values()
+    for value in sorted({s["d_star"] for s in sup if s["method"] == 0}):
+        fig.add_hline(y=value, line_dash="dash", line_color="black", annotation_text=f"d* = {value:g} m")
+    for value in sorted({s["d_s"] for s in sup if s["method"] == 1}):
+        fig.add_hline(y=value, line_dash="dashdot", line_color="black", annotation_text=f"d_s = {value:g} m")
+    fig.add_hline(y=COLLISION_DISTANCE, line_dash="dot", line_color="red",
+                  annotation_text=f"collision < {COLLISION_DISTANCE:g} m")
+
+
+def distances_figure(flight: Flight):
+    """Every pair's distance (one trace per pair), or for a large formation the closest pair and
+    the closest watched pair (two traces, one if nobody watches), with the radius lines."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    pairs, t = pairs_of(flight), _r(flight.time)
+    if len(flight.quads) <= LARGE_FORMATION:
+        d = pair_distances(flight.positions, pairs)
+        for k, (a, b) in enumerate(pairs):
+            fig.add_trace(go.Scatter(x=t, y=_r(d[:, k]), mode="lines",
+                                     name=f"d({flight.quads[a]}, {flight.quads[b]})"))
+        what = "Distance between every pair"
+    else:
+        for label, chosen in (("closest pair", pairs), ("closest watched pair", watched_index_pairs(flight))):
+            if chosen:
+                d, which = closest_pair(flight.positions, chosen)
+                text = [f"{flight.quads[chosen[i][0]]} - {flight.quads[chosen[i][1]]}" for i in which]
+                fig.add_trace(go.Scatter(x=t, y=_r(d), mode="lines", name=label, text=text,
+                                         hovertemplate="t = %{x} s: %{y} m, %{text}"))
+        what = f"Closest pairs of {len(flight.quads)} quads"
+    _radius_lines(fig, flight)
+    fig.update_layout(title=what, xaxis_title="t [s]", yaxis_title="distance [m]", yaxis_rangemode="tozero")
+    return fig
+
+
+def activations_figure(flight: Flight):
+    """One trace of every supervisor's active intervals (none if no supervisor acted)."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    x, y = [], []
+    for s in flight.summary.get("supervisors", []):
+        for t_on, t_off in s["activations"]:
+            x += [t_on, t_off, None]
+            y += [s["quad"], s["quad"], None]
+    if x:
+        fig.add_trace(go.Scatter(x=x, y=y, mode="lines", line={"width": 12, "color": "firebrick"},
+                                 name="supervisor active"))
+    else:
+        fig.add_annotation(text="no supervisor was active", showarrow=False, x=0.5, y=0.5,
+                           xref="paper", yref="paper")
+    fig.update_layout(title="Supervisors active (collision avoidance)", xaxis_title="t [s]",
+                      xaxis_range=[float(flight.time[0]), float(flight.time[-1])], height=300)
+    return fig
+
+
+def error_figure(flight: Flight):
+    """Each follower's formation error (one trace each), or their largest and mean (two traces)."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    t = _r(flight.time)
+    followers = [q for q in range(len(flight.quads)) if not np.isnan(flight.error[:, q]).all()]
+    if len(flight.quads) <= LARGE_FORMATION:
+        for q in followers:
+            fig.add_trace(go.Scatter(x=t, y=_r(flight.error[:, q]), mode="lines", name=flight.quads[q]))
+    elif followers:
+        errors = flight.error[:, followers]
+        fig.add_trace(go.Scatter(x=t, y=_r(errors.max(axis=1)), mode="lines", name="largest"))
+        fig.add_trace(go.Scatter(x=t, y=_r(errors.mean(axis=1)), mode="lines", name="mean"))
+    fig.update_layout(title="Formation error: distance to the slot's reference", xaxis_title="t [s]",
+                      yaxis_title="error [m]", yaxis_rangemode="tozero")
+    return fig
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def summary_html(summary: dict, quads: int) -> str:
+    """The summary tables: settings, closest pairs, activations, formation error RMS."""
+    settings = [[k, summary[k]] for k in ("ssp", "parameter_set", "stop_time", "step", "output_interval",
+                                           "wall_time", "real_time_factor") if k in summary]
+    pairs = sorted(summary.get("pairs", []), key=lambda p: p["min_distance"])
+    shown = pairs if quads <= LARGE_FORMATION else pairs[:TABLE_ROWS]
+    pair_rows = [[p["a"], p["b"], f"{p['min_distance']:.3f}", f"{p['t_min']:.3f}",
+                  "COLLISION" if p["collision"] else ""] for p in shown]
+    active = [[s["quad"], ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in s["activations"])]
+              for s in summary.get("supervisors", []) if s["activations"]]
+    errors = sorted(summary.get("formation_error_rms", []), key=lambda e: -(e["rms"] or 0.0))
+    errors = errors if quads <= LARGE_FORMATION else errors[:TABLE_ROWS]
+    parts = ["<h2>Summary</h2>", _table(["setting", "value"], settings),
+             f"<h3>Closest pairs ({len(shown)} of {len(pairs)})</h3>",
+             _table(["a", "b", "min distance [m]", "at t [s]", ""], pair_rows),
+             f"<h3>Supervisors active ({len(active)})</h3>", _table(["quad", "intervals [s]"], active),
+             f"<h3>Formation error RMS ({len(errors)} largest)</h3>",
+             _table(["quad", "RMS [m]", "from t [s]"],
+                    [[e["quad"], f"{e['rms']:.4f}", e["from_time"]] for e in errors])]
+    return "\n".join(parts)
+
+
+_STYLE = ("body{font-family:sans-serif;margin:1em 2em}table{border-collapse:collapse;margin-bottom:1em}"
+          "td,th{border:1px solid #bbb;padding:2px 8px;text-align:left}")
+
+
+def report_html(flight: Flight) -> str:
+    """The whole page: plotly's JavaScript, the four figures, the summary tables."""
+    import plotly.io as pio
+    from plotly.offline import get_plotlyjs
+
+    summary = flight.summary
+    system = summary.get("system") or Path(summary.get("ssp", "flight")).stem
+    title = html.escape(f"{system} [{summary.get('parameter_set', '')}]: "
+                        f"{len(flight.quads)} quads, {flight.time[-1]:g} s")
+    figures = {"paths": paths_figure(flight), "distances": distances_figure(flight),
+               "activations": activations_figure(flight), "error": error_figure(flight)}
+    divs = [_PLAY_BUTTONS]
+    for name, fig in figures.items():
+        fig.update_layout(template="plotly_white")
+        divs.append(pio.to_html(fig, full_html=False, include_plotlyjs=False, auto_play=False, div_id=name,
+                                config={"displaylogo": False}, default_height=fig.layout.height or 450,
+                                post_script=_PLAY_SCRIPT if name == "paths" else None))
+    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>"
+            f"<style>{_STYLE}</style>\n<script type=\"text/javascript\">{get_plotlyjs()}</script></head>\n"
+            f"<body><h1>{title}</h1>\n" + "\n".join(divs) + "\n" + summary_html(summary, len(flight.quads))
+            + "\n</body></html>\n")
+
+
+def write_report(folder: Path | str, out: Path | str | None = None) -> Path:
+    """Write the report of a results folder (default ``<folder>/report.html``); return its path.
+
+    Written beside itself and renamed into place: complete or absent.
+    """
+    from quadfmi.output import write_file_atomically
+
+    start, stop = time_span(results_file(folder))
+    flight = read_flight(folder, np.linspace(start, stop, row_count(folder, REPORT_SAMPLES)))
+    return write_file_atomically(Path(out) if out is not None else Path(folder) / "report.html",
+                                 report_html(flight))

@@ -1,0 +1,154 @@
+"""``report.html`` opened in a real browser (Debian's chromium, driven by Playwright): offline, no
+console error, the expected traces, a slider and a play button that move the markers to the
+recorded positions, a non-blank picture; for the paper's 3 quads and a generated 48-quad grid."""
+
+import io
+import os
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from quadfmi.cli import main as cli_main
+from quadfmi.flight import LARGE_FORMATION
+from quadfmi.run import run_formation
+
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+DIVS = ("paths", "distances", "activations", "error")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Debian's chromium through Playwright (skipped without it on a developer's machine; a
+    failure under CI, whose .ci/run installs it)."""
+    executable = shutil.which("chromium")
+    if executable is None:
+        if os.environ.get("CI"):
+            raise RuntimeError("CI: the report tests need Debian's chromium (.ci/run installs it)")
+        pytest.skip("no chromium")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture(scope="module")
+def three(artefacts, tmp_path_factory):
+    """Example 2 for 6 s: follower 2's supervisor acts once."""
+    out = tmp_path_factory.mktemp("report") / "example2"
+    run_formation(artefacts["arrowhead.ssp"], parameter_set="example2", stop_time=6.0, out_dir=out, figures=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def forty_eight(artefacts, tmp_path_factory):
+    """A generated 48-quad grid (quadfmi formation), 0.5 s."""
+    root = tmp_path_factory.mktemp("report48")
+    assert cli_main(["formation", "--quads", "48", "--out", str(root / "grid48")]) == 0
+    run_formation(root / "grid48", stop_time=0.5, out_dir=root / "out", figures=False)
+    return root / "out"
+
+
+def open_report(browser, folder):
+    """The report loaded with every request recorded and every console error kept."""
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    seen = {"errors": [], "requests": []}
+    page.on("console", lambda m: seen["errors"].append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: seen["errors"].append(str(e)))
+    page.on("request", lambda r: seen["requests"].append(r.url))
+    url = (folder / "report.html").resolve().as_uri()
+    page.goto(url)
+    page.wait_for_function(f"document.querySelectorAll('.js-plotly-plot').length == {len(DIVS)}")
+    return page, seen, url
+
+
+def markers(page):
+    """The marker trace's positions as the page holds them, and the slider's position."""
+    return page.evaluate("""() => { const gd = document.getElementById('paths'), m = gd.data[gd.data.length - 1];
+        return {x: Array.from(m.x), y: Array.from(m.y), z: Array.from(m.z), active: gd.layout.sliders[0].active,
+                time: Number(gd.layout.sliders[0].steps[gd.layout.sliders[0].active].args[0][0])}; }""")
+
+
+def recorded_positions(folder, time, quads):
+    rows = pd.read_csv(folder / "results.csv")
+    row = rows.iloc[int(np.argmin(np.abs(rows["time"] - time)))]
+    return np.array([[row[f"{q}_plant.{a}"] for q in quads] for a in "xyz"])
+
+
+def expected_traces(summary, quads):
+    acted = sum(1 for s in summary["supervisors"] if s["activations"])
+    small = len(quads) <= LARGE_FORMATION
+    return {"paths": len(quads) + acted + 1,
+            "distances": len(quads) * (len(quads) - 1) // 2 if small else 2,
+            "activations": 1 if acted else 0,
+            "error": len(quads) - 1 if small else 2}
+
+
+@pytest.mark.parametrize("case", ["three", "forty_eight"])
+def test_report_in_chromium(browser, request, case):
+    import json
+
+    folder = request.getfixturevalue(case)
+    summary = json.loads((folder / "summary.json").read_text())
+    quads = [q for q in pd.read_csv(folder / "results.csv", nrows=0).columns
+             if q.endswith("_plant.x")]
+    quads = [q[: -len("_plant.x")] for q in quads]
+    assert len(quads) == {"three": 3, "forty_eight": 48}[case] and summary["report"] == "report.html"
+    page, seen, url = open_report(browser, folder)
+    try:
+        counts = page.evaluate(f"{list(DIVS)}.map(id => document.getElementById(id).data.length)")
+        assert dict(zip(DIVS, counts)) == expected_traces(summary, quads)
+        # the markers start on the first recorded row
+        start = markers(page)
+        assert start["active"] == 0
+        assert np.array([start["x"], start["y"], start["z"]]) == pytest.approx(
+            recorded_positions(folder, start["time"], quads), abs=1e-4)
+        # a click on the slider's rail moves every marker to the recorded positions at its time
+        rail = page.locator("#paths .slider-rail-rect").bounding_box()
+        page.mouse.click(rail["x"] + 0.6 * rail["width"], rail["y"] + rail["height"] / 2)
+        page.wait_for_function("document.getElementById('paths').layout.sliders[0].active > 0")
+        page.wait_for_timeout(200)
+        moved = markers(page)
+        assert moved["time"] == pytest.approx(0.6 * summary["stop_time"], abs=0.03 * summary["stop_time"])
+        assert np.array([moved["x"], moved["y"], moved["z"]]) == pytest.approx(
+            recorded_positions(folder, moved["time"], quads), abs=1e-4)
+        assert not np.allclose(moved["x"] + moved["y"], start["x"] + start["y"], atol=1e-3)
+        # the play button moves them on from there
+        page.click("#paths-play")
+        page.wait_for_function(f"document.getElementById('paths').layout.sliders[0].active > {moved['active']}")
+        page.click("#paths-pause")
+        picture = np.asarray(Image.open(io.BytesIO(page.locator("#paths").screenshot())).convert("RGB"))
+        assert (picture.min(axis=2) < 200).mean() > 0.01                       # not blank
+        assert len(np.unique(picture.reshape(-1, 3), axis=0)) > 50             # the quads' colours
+        assert seen["errors"] == []
+        assert set(seen["requests"]) == {url}                                 # nothing fetched
+    finally:
+        page.close()
+
+
+def test_no_report_writes_none(artefacts, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli_main(["run", str(artefacts["arrowhead.ssp"]), "--stop-time", "0.05", "--no-figures",
+                     "--no-report", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "summary.json"]
+
+
+def test_run_animate_writes_the_video_beside_the_figures(artefacts, tmp_path):
+    out = tmp_path / "out"
+    summary = run_formation(artefacts["arrowhead.ssp"], parameter_set="example2", stop_time=0.5, out_dir=out,
+                            animate=True)
+    assert summary["animation"] == "flight.mp4" and (out / "flight.mp4").stat().st_size > 0
+    assert {"top_view.png", "distances.png", "report.html", "flight.mp4"} <= {p.name for p in out.iterdir()}
+
+
+def test_without_positions_neither_report_nor_animation(artefacts, tmp_path):
+    out = tmp_path / "out"
+    summary = run_formation(artefacts["arrowhead.ssp"], stop_time=0.05, out_dir=out, outputs=["*_plant.x"],
+                            figures=False, animate=True)
+    assert summary["report"] is None and summary["animation"] is None
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "summary.json"]
