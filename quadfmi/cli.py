@@ -11,7 +11,8 @@
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
 
 Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
-mistake (one line on stderr naming it; argparse's own usage errors too), 130 interrupted (Ctrl-C).
+mistake (one line on stderr naming it; argparse's own usage errors too), 128 + the signal when
+interrupted: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (nothing staged nor unpacked is left).
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import threading
 import warnings
 
 from quadfmi import __version__
 from quadfmi.errors import SimulationError, UserError
+from quadfmi.interrupts import INTERRUPTS, Interrupted
 
 __all__ = ["UserError", "main", "make_parser"]
 
@@ -59,7 +60,8 @@ def _cmd_formation(args: argparse.Namespace) -> int:
                                        watch=args.watch, start=args.start, name=args.name)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
-    folder = write_formation_folder(formation, args.out)
+    folder = write_formation_folder(formation, args.out, quads=args.quads, layout=args.layout,
+                                    spacing=args.spacing, watch=args.watch, start=args.start)
     print(f"{formation.name}: {len(formation.quads)} quads, {4 * len(formation.quads)} components, "
           f"parameter sets {', '.join(s.name for s in formation.parameter_sets)}: {folder}")
     return 0
@@ -85,7 +87,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
-    p.add_argument("ssp", help="an .ssp archive, or a source folder under ssp/ (built first)")
+    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
     p.add_argument("--parameter-set", default=None, help="parameter set name (default: the first)")
     p.add_argument("--start-value", action="append", metavar="COMP.VAR=VALUE",
                    help="start value of a parameter, applied after the parameter set (repeatable)")
@@ -111,18 +113,20 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", choices=("mirrored", "slots"), default="mirrored",
                    help="initial positions: slots reflected through the leader's (default), or on them")
     p.add_argument("--name", default=None, help="system name (default: <layout><quads>)")
-    p.add_argument("--out", required=True, help="the SSP source folder to write")
+    p.add_argument("--out", required=True, help="the SSP source folder to write: missing, empty or one "
+                   "this command wrote (never a folder holding anything else)")
     p.set_defaults(func=_cmd_formation)
 
     p = sub.add_parser("stability", help="stability analysis of the error dynamics (13)")
     p.add_argument("ssp", nargs="?", default=None, help="SSP to read the parameters from")
     p.add_argument("--parameter-set", default=None, help="parameter set name")
-    p.add_argument("--json", default=None, help="write the analysis as JSON to this file")
+    p.add_argument("--json", default=None, metavar="FILE",
+                   help="write the analysis as JSON to this file ('-': to stdout, the report then on stderr)")
     p.add_argument("--out", default=None, help="folder for the figures")
     p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser("sweep", help="parameter sweep or Monte Carlo study on Dask (docs/sweeps.md)")
-    p.add_argument("ssp", help="an .ssp archive, or a source folder under ssp/ (built first)")
+    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
     p.add_argument("--parameter-set", default=None, help="parameter set every run starts from")
     p.add_argument("--vary", action="append", default=[], metavar="COMP.VAR=START:STOP:NUM|V1,V2,...",
                    help="a grid axis (repeatable: the runs cover the full grid)")
@@ -142,39 +146,17 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _CtrlC:
-    """SIGINT as Python's default (KeyboardInterrupt), remembered: Ctrl-C that lands inside an
-    FMU's embedded Python (pythonfmu) comes back as that FMU's fmi2Fatal, a SimulationError, and
-    must still end the command as interrupted."""
-
-    def __init__(self):
-        self.pressed = False
-        self.previous = None
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread() \
-                and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            self.previous = signal.signal(signal.SIGINT, self._handler)
-        return self
-
-    def _handler(self, signum, frame):
-        self.pressed = True
-        raise KeyboardInterrupt
-
-    def __exit__(self, *exc):
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run one command; return its exit status (see the module docstring). Warnings (such as the
-    master's note of an algebraic loop it cuts) are printed as one line each, naming the command."""
+    master's note of an algebraic loop it cuts) are printed as one line each, naming the command.
+    SIGTERM and SIGHUP end the command as Ctrl-C does (:class:`quadfmi.interrupts.Interrupted`):
+    its clean-up runs, and the status is 128 + the signal's number."""
     args = make_parser().parse_args(argv)
 
     def one_line(message, category, filename, lineno, file=None, line=None):
         print(f"quadfmi {args.command}: warning: {message}", file=sys.stderr)
 
-    with _CtrlC() as ctrl_c, warnings.catch_warnings():
+    with Interrupted() as interrupted, warnings.catch_warnings():
         warnings.showwarning = one_line
         try:
             return args.func(args)
@@ -182,22 +164,26 @@ def main(argv: list[str] | None = None) -> int:
             print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
             return 2
         except SimulationError as exc:
-            if ctrl_c.pressed:
-                print("\nquadfmi: interrupted", file=sys.stderr)
-                return 130
+            if interrupted.signum is not None:
+                return _interrupted(interrupted)
             print(f"\nquadfmi {args.command}: simulation failed: {exc}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
-            print("\nquadfmi: interrupted", file=sys.stderr)
-            return 130
+            return _interrupted(interrupted)
+
+
+def _interrupted(interrupted: Interrupted) -> int:
+    what = "interrupted" if interrupted.exit_status == 128 + signal.SIGINT else f"terminated ({interrupted.name})"
+    print(f"\nquadfmi: {what}", file=sys.stderr)
+    return interrupted.exit_status
 
 
 def console_main() -> None:
-    """The ``quadfmi`` program: :func:`main`, then exit with its status. SIGINT is held from then
-    on, so a Ctrl-C after the work is done (during the interpreter's shutdown) no longer changes
-    the status nor kills the process by the signal."""
+    """The ``quadfmi`` program: :func:`main`, then exit with its status. SIGINT, SIGTERM and
+    SIGHUP are held from then on, so a signal after the work is done (during the interpreter's
+    shutdown) no longer changes the status nor kills the process by the signal."""
     status = main()
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    signal.pthread_sigmask(signal.SIG_BLOCK, set(INTERRUPTS))
     raise SystemExit(status)
 
 

@@ -2,9 +2,10 @@
 
 A results folder is staged beside its target (``.<name>.partial-*``, same file system) and renamed
 onto it when every file is written: an interrupted or failed run leaves no partial folder, and a
-rerun replaces the whole folder (no stale figures). SIGINT is held back during the swap itself, so
-Ctrl-C lands before it (nothing changed) or after it (the new folder complete). Files and folders
-get the usual modes (0644 / 0755 under a 022 umask), as ``open`` gives them.
+rerun replaces the whole folder (no stale figures). SIGINT, SIGTERM and SIGHUP are held back during
+the swap itself, so a signal lands before it (nothing changed) or after it (the new folder
+complete). Files and folders get the usual modes (0644 / 0755 under a 022 umask), as ``open``
+gives them.
 
 The checks (:func:`check_output_folder`, :func:`check_output_file`) run before any work starts,
 so a path that cannot be written fails at once, not after the simulation or the analysis.
@@ -13,6 +14,8 @@ so a path that cannot be written fails at once, not after the simulation or the 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -20,7 +23,7 @@ from pathlib import Path
 from typing import Iterator
 
 from quadfmi.errors import UserError
-from quadfmi.interrupts import sigint_held
+from quadfmi.interrupts import interrupts_held
 
 #: The file that marks a folder as a complete results folder (written last).
 RESULTS_MARKER = "summary.json"
@@ -76,6 +79,45 @@ def check_output_folder(path: Path | str, marker: str = RESULTS_MARKER) -> Path:
     return path
 
 
+def _file_digests(folder: Path, skip: str) -> dict[str, str]:
+    """SHA-256 of every file under ``folder`` but ``skip``, by POSIX path relative to it."""
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file() and p.relative_to(folder).as_posix() != skip}
+
+
+def check_generated_folder(path: Path | str, manifest: str, writer: str) -> Path:
+    """Check that ``path`` can be (re)written by ``writer``; raise :class:`UserError` if not.
+
+    It may be missing, an empty folder, or a folder that ``writer`` wrote earlier and nobody
+    changed since: it holds ``manifest`` (see :func:`write_manifest`) and exactly the files the
+    manifest lists, with the same contents. Anything else (a committed source folder, a file
+    added or edited by hand) is refused, named in the one-line error.
+    """
+    path = check_writable_folder(path)
+    if not path.is_dir() or not any(path.iterdir()):
+        return path
+    try:
+        listed = json.loads((path / manifest).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise UserError(f"output folder {path}: exists, is not empty and was not written by {writer} "
+                        f"(no {manifest}); refusing to replace it") from None
+    found = _file_digests(path, manifest)
+    foreign = sorted(set(found) ^ set(listed)) + sorted(n for n in found if n in listed and found[n] != listed[n])
+    if foreign:
+        raise UserError(f"output folder {path}: holds files {writer} did not write as they are "
+                        f"({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); refusing to replace it")
+    return path
+
+
+def write_manifest(folder: Path | str, manifest: str, writer: str, **about) -> Path:
+    """Write ``folder/manifest``: who wrote the folder, ``about`` it, and the SHA-256 of every
+    other file in it (the list :func:`check_generated_folder` compares against)."""
+    folder = Path(folder)
+    record = {"written_by": writer, **about, "files": _file_digests(folder, manifest)}
+    (folder / manifest).write_text(json.dumps(record, indent=1) + "\n")
+    return folder / manifest
+
+
 def check_output_file(path: Path | str) -> Path:
     """Check that the file ``path`` can be written; raise :class:`UserError` if not."""
     path = Path(path)
@@ -116,7 +158,7 @@ def results_folder(target: Path | str, marker: str = RESULTS_MARKER) -> Iterator
         yield staging
         if not (staging / marker).is_file():
             raise RuntimeError(f"results folder {target}: {marker} was not written")
-        with sigint_held():
+        with interrupts_held():
             retired = None
             if target.exists():
                 retired = Path(tempfile.mkdtemp(dir=staging.parent, prefix=f".{target.name}.old-"))
@@ -125,7 +167,7 @@ def results_folder(target: Path | str, marker: str = RESULTS_MARKER) -> Iterator
             if retired is not None:
                 shutil.rmtree(retired, ignore_errors=True)
     except BaseException:
-        with sigint_held():
+        with interrupts_held():
             shutil.rmtree(staging, ignore_errors=True)
             _remove_empty(created)
         raise

@@ -40,6 +40,8 @@ for _prefix, _uri in NS.items():
 
 SOURCE_DIR = PROJECT_DIR / "ssp"
 SSD_NAME = "SystemStructure.ssd"
+#: What ``quadfmi formation`` writes beside the sources it generated: how, and every file's SHA-256.
+FORMATION_MANIFEST = "formation.json"
 
 #: The FMU of each component role.
 ROLE_FMU = {
@@ -189,15 +191,19 @@ def write_formation_sources(formation: Formation, folder: Path) -> Path:
     return folder
 
 
-def write_formation_folder(formation: Formation, folder: Path | str) -> Path:
+def write_formation_folder(formation: Formation, folder: Path | str, **about) -> Path:
     """:func:`write_formation_sources` into ``folder`` as a whole: staged beside it and renamed
-    into place, so an interrupted or failed write leaves nothing; ``folder`` must be missing,
-    empty or an earlier SSP source folder (which is replaced, with no stale files)."""
-    from quadfmi.output import check_output_folder, results_folder
+    into place, so an interrupted or failed write leaves nothing, with :data:`FORMATION_MANIFEST`
+    listing the files written (and ``about``: how the formation was generated). ``folder`` must
+    be missing, empty or one this function wrote and nobody changed since (then it is replaced,
+    with no stale files): never a committed source folder, nor one edited by hand."""
+    from quadfmi.output import check_generated_folder, results_folder, write_manifest
 
-    folder = check_output_folder(folder, marker=SSD_NAME)
-    with results_folder(folder, marker=SSD_NAME) as staging:
+    writer = "quadfmi formation"
+    folder = check_generated_folder(folder, FORMATION_MANIFEST, writer)
+    with results_folder(folder, marker=FORMATION_MANIFEST) as staging:
         write_formation_sources(formation, staging)
+        write_manifest(staging, FORMATION_MANIFEST, writer, formation=formation.name, **about)
     return folder
 
 

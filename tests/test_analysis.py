@@ -330,6 +330,18 @@ def test_cli_paper_gains_prints_and_writes_json(tmp_path, capsys, monkeypatch):
     assert {p.name for p in out.iterdir()} == {"poles.png", "spectral_radius.png"}
 
 
+def test_cli_json_dash_writes_the_json_to_stdout_and_the_report_to_stderr(tmp_path, capsys, monkeypatch):
+    """``--json -`` is stdout (no file named ``-``); stdout then holds the JSON alone."""
+    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case, h_star=None: (None, "not in this test"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["stability", "--json", "-", "--out", str(tmp_path / "fig")]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    assert data["cases"][0]["analysis"]["stable"] is True
+    assert "verdict: asymptotically stable" in captured.err
+    assert not (tmp_path / "-").exists()
+
+
 def test_cli_reads_the_ssp_and_groups_identical_quads(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case, h_star=None: (None, "not in this test"))
     assert main(["stability", str(ARROWHEAD), "--parameter-set", "example2", "--out", str(tmp_path)]) == 0

@@ -103,6 +103,78 @@ def test_reciprocal_corrections_cover_the_pair_deficit():
         assert hdd + BARRIER.k1 * hd + BARRIER.k0 * h == pytest.approx(0.0, abs=1e-12 * (1 + abs(hdd)))
 
 
+def _condition(d, e, a_i, a_j):
+    """``ḧ + k1 ḣ + k0 h`` of the pair (h = |d| - d_s) under the accelerations ``a_i``, ``a_j``."""
+    dist = np.linalg.norm(d)
+    hd = np.dot(d, e) / dist
+    hdd = (np.dot(e, e) - hd * hd) / dist + np.dot(d, np.subtract(a_i, a_j)) / dist
+    return hdd + BARRIER.k1 * hd + BARRIER.k0 * (dist - BARRIER.d_s)
+
+
+@pytest.mark.parametrize("share", [1.0, 0.5, 0.25])
+def test_a_share_corrects_that_fraction_of_the_deficit_by_value(share):
+    """One quad filtering against a neighbour that keeps its nominal acceleration (one-way: σ = 1
+    covers the whole deficit alone; σ = 1/2 half of it, the mutual neighbour doing the rest):
+    the condition's residual after the correction is (1 - σ) times the one before, to rounding."""
+    rnd = random.Random(7)
+    checked = 0
+    for _ in range(60):
+        d, e, an, ad = random_pairs(rnd, 1)
+        a, active, _ = barrier_filter(d, e, an, ad, [True], BARRIER, share=[share])
+        before = _condition(d[0], e[0], ad, an[0])
+        if not active:
+            assert before >= 0.0
+            continue
+        checked += 1
+        after = _condition(d[0], e[0], a, an[0])
+        assert before < 0.0
+        assert after == pytest.approx((1.0 - share) * before, abs=1e-12 * (1 + abs(before)))
+    assert checked >= 10
+
+
+def _watches(folder):
+    """``{supervisor component: {slot: watched quad}}`` from an SSD's ``<quad>_plant.x -> n<k>_x``."""
+    from xml.etree import ElementTree as ET
+
+    watched = {}
+    for c in ET.parse(folder / "SystemStructure.ssd").getroot().iter():
+        if c.tag.endswith("Connection") and c.get("startConnector") == "x" and c.get("endConnector", "").endswith("_x") \
+                and c.get("endConnector").startswith("n"):
+            watched.setdefault(c.get("endElement"), {})[c.get("endConnector")[:-2]] = c.get("startElement")[:-len("_plant")]
+    return watched
+
+
+def _shares(folder, component):
+    from xml.etree import ElementTree as ET
+
+    root = ET.parse(folder / "resources" / "cbf" / f"{component}.ssv").getroot()
+    return {p.get("name")[:-len("_share")]: float(p[0].get("value"))
+            for p in root.iter() if p.tag.endswith("Parameter") and p.get("name", "").endswith("_share")}
+
+
+def test_the_barrier_shares_of_the_formations_are_a_half_when_mutual_and_one_when_one_way():
+    """The committed sets ``cbf``, by value: the arrowhead's as the paper's geometry gives them
+    (both followers watch the leader, which watches nobody, and each other), and in every
+    formation σ = 1/2 exactly for a neighbour that watches back, 1 for one that does not."""
+    from quadfmi.build import PROJECT_DIR
+
+    arrowhead = PROJECT_DIR / "ssp" / "arrowhead"
+    assert _watches(arrowhead) == {"follower1_supervisor": {"n1": "leader", "n2": "follower2"},
+                                   "follower2_supervisor": {"n1": "follower1", "n2": "leader"}}
+    assert _shares(arrowhead, "follower1_supervisor") == {"n1": 1.0, "n2": 0.5}
+    assert _shares(arrowhead, "follower2_supervisor") == {"n1": 0.5, "n2": 1.0}
+    seen = set()
+    for folder in sorted((PROJECT_DIR / "ssp").iterdir()):
+        watches = _watches(folder)
+        for supervisor, slots in watches.items():
+            me = supervisor[:-len("_supervisor")]
+            expected = {slot: 0.5 if me in watches.get(f"{other}_supervisor", {}).values() else 1.0
+                        for slot, other in slots.items()}
+            assert _shares(folder, supervisor) == expected, (folder.name, supervisor)
+            seen.update(expected.values())
+    assert seen == {0.5, 1.0}
+
+
 def test_jets_apply_the_rules_of_differentiation():
     t, h = 0.7, 1e-4
     f = lambda x: (x * x + 3.0) / (x * 2.0 - 5.0) * 1.5 - jet_sqrt(x * x + 1.0) + x

@@ -304,16 +304,56 @@ def test_non_finite_output_blames_the_component_that_produced_it(arrowhead):
              start_values={"follower2_supervisor.k1": 2.5, "follower2_supervisor.d_star": 100.0})
 
 
-def test_ctrl_c_at_a_few_moments_exits_130_and_leaves_no_partial_folder():
-    """bench/interrupt_run.py with 3 tries (start-up, simulation, writing); the 20-try run is the
-    benchmark's. With pythonfmu controllers a SIGINT inside an FMU's Python comes back as its
-    fmi2Fatal: the master must then not call that FMU again (it would crash)."""
+def load_interrupt_bench():
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("interrupt_run", PROJECT_DIR / "bench" / "interrupt_run.py")
     interrupt_run = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(interrupt_run)
-    assert interrupt_run.main(["--tries", "3", "--stop-time", "3", "--seed", "2"]) == 0
+    return interrupt_run
+
+
+@pytest.mark.parametrize("signal_name", ["INT", "TERM"])
+def test_a_signal_at_a_few_moments_exits_128_plus_it_and_leaves_nothing(signal_name):
+    """bench/interrupt_run.py with 3 tries (start-up, simulation, writing); the 20-try run is the
+    benchmark's. SIGTERM left an 816 MB ``.run.partial-*`` folder and a ``quadfmi-unpacked-*``
+    folder (exit -15): it must do as Ctrl-C does, exit 143, and leave neither (nor anything else in
+    its TMPDIR). With pythonfmu controllers a SIGINT inside an FMU's Python comes back as its
+    fmi2Fatal: the master must then not call that FMU again (it would crash)."""
+    assert load_interrupt_bench().main(["--signal", signal_name, "--tries", "3", "--stop-time", "3",
+                                        "--seed", "2"]) == 0
+
+
+def test_sigterm_and_sighup_end_a_command_as_ctrl_c_does(monkeypatch, capsys):
+    """In-process: SIGHUP during a command's work is a KeyboardInterrupt there (its clean-up runs),
+    the status 129 and one line; a signal the caller ignores (SIGHUP under nohup) stays ignored."""
+    import signal as signals
+
+    cleaned = []
+
+    def work(args):
+        try:
+            os.kill(os.getpid(), signals.SIGHUP)     # its handler runs before the next line
+            return 0
+        finally:
+            cleaned.append(True)
+
+    monkeypatch.setattr("quadfmi.cli._cmd_build", work)
+    assert cli_main(["build"]) == 129 and cleaned == [True]
+    assert capsys.readouterr().err.strip() == "quadfmi: terminated (SIGHUP)"
+    previous = signals.signal(signals.SIGHUP, signals.SIG_IGN)
+    try:
+        assert cli_main(["build"]) == 0
+    finally:
+        signals.signal(signals.SIGHUP, previous)
+    assert signals.getsignal(signals.SIGTERM) is signals.SIG_DFL      # put back after the command
+
+
+def test_run_help_does_not_restrict_sources_to_the_project(capsys):
+    with pytest.raises(SystemExit):
+        cli_main(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "under ssp/" not in text and "an SSP source folder (packed with the built FMUs first)" in text
 
 
 def test_source_folder_naming_an_unbuilt_fmu(capsys, tmp_path):

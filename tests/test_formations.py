@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -76,3 +78,44 @@ def test_the_command_writes_a_folder_that_the_master_runs(artefacts, tmp_path, c
     assert not (out / "resources" / "example1" / "follower4_plant.ssv").exists()
     assert main(["formation", "--quads", "3", "--watch", "7", "--out", str(tmp_path / "bad")]) == 2
     assert "watch = 7" in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
+def _tree(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def _one_line_refusal(capsys, folder):
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"output folder {folder}" in err and "refusing to replace it" in err, err
+    return err
+
+
+def test_the_command_never_replaces_a_folder_it_did_not_write(tmp_path, capsys):
+    """``quadfmi formation --quads 12 --out ssp/arrowhead`` replaced the committed sources (its
+    cbf set gone, 80 files added), exit 0; here on a copy of them: refused, one line, untouched."""
+    from quadfmi.build import PROJECT_DIR
+
+    committed = tmp_path / "arrowhead"
+    shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", committed)
+    before = _tree(committed)
+    assert main(["formation", "--quads", "12", "--out", str(committed)]) == 2
+    assert "(no formation.json)" in _one_line_refusal(capsys, committed)
+    assert _tree(committed) == before and sorted(p.name for p in tmp_path.iterdir()) == ["arrowhead"]
+
+
+@pytest.mark.parametrize("change, named", [
+    (lambda out: (out / "notes.txt").write_text("mine"), "notes.txt"),
+    (lambda out: (out / SSD_NAME).write_text((out / SSD_NAME).read_text().replace("grid3", "mine")), SSD_NAME),
+    (lambda out: (out / "resources" / "example1" / "leader_plant.ssv").unlink(), "leader_plant.ssv"),
+])
+def test_a_folder_it_wrote_is_replaced_only_while_nobody_changed_it(tmp_path, capsys, change, named):
+    out = tmp_path / "grid3"
+    assert main(["formation", "--quads", "3", "--out", str(out)]) == 0
+    assert main(["formation", "--quads", "3", "--spacing", "3", "--out", str(out)]) == 0   # its own: replaced
+    assert json.loads((out / "formation.json").read_text())["spacing"] == 3.0
+    capsys.readouterr()
+    change(out)
+    before = _tree(out)
+    assert main(["formation", "--quads", "4", "--out", str(out)]) == 2
+    assert named in _one_line_refusal(capsys, out)
+    assert _tree(out) == before

@@ -75,6 +75,31 @@ def test_zero_error_gives_the_reference_acceleration():
         assert (out.ad_x, out.ad_y, out.ad_z) == pytest.approx(ref[6:9], abs=8 * EPS * 3)
 
 
+#: Gains that differ on every axis and between the two terms of each (the paper's are all 1 but
+#: rho = 2, which hides a gain of one axis used on another); stable, c1 + c2 < g - |z̈*|.
+DISTINCT_GAINS = TrackingGains(a1=1.3, a2=0.7, b1=0.9, b2=1.4, c1=1.1, c2=0.6,
+                               alpha=0.8, beta=1.2, gamma=1.5, delta=0.9, rho=2.2, eta=1.3)
+DISTINCT_D1 = (4.0, 0.0, 0.0, 0.0, 5.5, 0.0, 0.0, 0.0, 6.5)
+DISTINCT_D2 = (3.5, 0.0, 0.0, 0.0, 4.5, 0.0, 0.0, 0.0, 5.0)
+
+
+def test_each_axis_uses_its_own_gains():
+    """a_d = (-ρ1, σ1, -ρ2) of eq. (8) written out per axis with gains distinct on every axis."""
+    k = DISTINCT_GAINS
+    rnd = random.Random(17)
+    for _ in range(20):
+        ref = [rnd.uniform(-2, 2) for _ in range(15)]
+        state = [rnd.uniform(-2, 2) for _ in range(6)] + [rnd.uniform(-0.3, 0.3) for _ in range(3)] + \
+            [rnd.uniform(-1, 1) for _ in range(3)]
+        e = [state[i] - ref[i] for i in range(3)]
+        ed = [state[3 + i] - ref[3 + i] for i in range(3)]
+        rho1 = -ref[6] + k.a1 * math.tanh(k.alpha * e[0] + k.beta * ed[0]) + k.a2 * math.tanh(k.beta * ed[0])
+        sig1 = ref[7] - k.b1 * math.tanh(k.gamma * e[1] + k.delta * ed[1]) - k.b2 * math.tanh(k.delta * ed[1])
+        rho2 = -ref[8] + k.c1 * math.tanh(k.rho * e[2] + k.eta * ed[2]) + k.c2 * math.tanh(k.eta * ed[2])
+        out = tracking_law(state, ref, DISTINCT_GAINS, DISTINCT_D1, DISTINCT_D2)
+        assert (out.ad_x, out.ad_y, out.ad_z) == pytest.approx((-rho1, sig1, -rho2), abs=16 * EPS * 10)
+
+
 def test_flatness_inverse_round_trips_through_the_force_equation():
     rnd = random.Random(5)
     for _ in range(50):
@@ -158,14 +183,18 @@ def test_attitude_loop_gives_eq_13_instantaneously():
             assert fine[i] == pytest.approx(T[i], abs=tol)
 
 
+@pytest.mark.parametrize("gains", ["paper", "distinct"])
 @pytest.mark.parametrize("reference", ["circle", "climbing"])
-def test_feedforward_matches_finite_differences_along_a_trajectory(reference):
-    """ξ̇_d, ξ̈_d and ȧ_d, ä_d of the law vs central differences of ξ_d(t), a_d(t) in closed loop."""
+def test_feedforward_matches_finite_differences_along_a_trajectory(reference, gains):
+    """ξ̇_d, ξ̈_d and ȧ_d, ä_d of the law vs central differences of ξ_d(t), a_d(t) in closed loop,
+    with the paper's gains and with gains distinct per axis (a derivative that takes another
+    axis's gain shows only there)."""
     ref = climbing_reference if reference == "climbing" else \
         (lambda t: slot_reference(PathParameters(), t, -1.0, 1.0)[:15])
     h = 1e-3
     s0 = [12.0, 2.0, -4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    traj = closed_loop(s0, ref, 1.5, h)
+    laws = dict(gains=DISTINCT_GAINS, D1=DISTINCT_D1, D2=DISTINCT_D2) if gains == "distinct" else {}
+    traj = closed_loop(s0, ref, 1.5, h, **laws)
     fields = [("phi_d", "dphi_d", "ddphi_d"), ("theta_d", "dtheta_d", "ddtheta_d"),
               ("ad_x", "ad_dot_x", "ad_ddot_x"), ("ad_y", "ad_dot_y", "ad_ddot_y"),
               ("ad_z", "ad_dot_z", "ad_ddot_z")]

@@ -6,12 +6,13 @@ constants of its ``*_plant`` in the chosen parameter set (default: the first) ar
 quads with identical parameters are analysed once. Prints poles, damping, the verdict and the
 largest stable communication step; writes the figures into ``DIR`` (default
 ``results/stability-<ssp>-<set>`` or ``results/stability-paper``) and the whole analysis as JSON
-when ``--json`` is given. Exit status 0 when every analysed loop is stable and meets the paper's
-conditions, 1 otherwise, 2 on bad input.
+when ``--json`` is given (``--json -``: to stdout, the report then on stderr). Exit status 0 when
+every analysed loop is stable and meets the paper's conditions, 1 otherwise, 2 on bad input.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -94,42 +95,48 @@ def stability_cli(args) -> int:
     else:
         out_dir = Path("results", f"stability-{Path(ssp).stem}-{cases[0]['parameter_set']}")
     check_writable_folder(out_dir, "figures folder")  # before the analysis, not after it
-    if args.json:
+    if args.json and args.json != "-":
         check_output_file(args.json)
-    report = []
-    all_stable = True
-    for i, case in enumerate(cases):
-        try:
-            result = analyse(case["gains"], case["plant"])
-        except ValueError as exc:
-            raise UserError(f"{case['label']}: {exc}") from None
-        print(format_report(result, case["label"]))
-        if case["ignored"]:
-            print(f"(parameters not used by the analysis: {', '.join(case['ignored'])})")
-        prefix = f"{case['quads'][0]}_" if len(cases) > 1 else ""
-        responses = None
-        if result["stable"]:
-            responses, why = _cosim_responses(case, result["sampled"]["largest_stable_step"])
-            if responses is None:
-                print(f"linear-vs-co-simulation figure skipped: {why}", file=sys.stderr)
-            else:
-                result["cosimulation"] = {k: responses[k] for k in ("step", "relative_deviation", "peak", "initial_state")}
-                print(f"linear (13) vs co-simulated FMUs (h = {responses['step']:g} s): max deviation "
-                      f"{100 * responses['relative_deviation']:.3f}% of the peak")
-                for run in responses.get("step_runs", []):
-                    print(f"co-simulation at h = {run['step']:.4g} s (spectral radius {run['rho']:.3f}): {run['outcome']}")
-                result["cosimulation"]["step_runs"] = [
-                    {k: run[k] for k in ("step", "rho", "outcome")} for run in responses.get("step_runs", [])]
-        files = write_figures(result, out_dir, case["gains"], case["plant"], responses, prefix, label=case["label"])
-        print("figures: " + ", ".join(str(f) for f in files))
-        print()
-        all_stable &= result["stable"]
-        report.append({"label": case["label"], "quads": case["quads"], "parameter_set": case["parameter_set"],
-                       "analysis": result})
-    if args.json:
-        write_file_atomically(args.json, json.dumps({"source": ssp, "cases": report}, indent=1))
+    # with --json - the JSON is stdout's only content: the report goes to stderr
+    with contextlib.redirect_stdout(sys.stderr) if args.json == "-" else contextlib.nullcontext():
+        report = [_analyse_case(case, out_dir, prefix=f"{case['quads'][0]}_" if len(cases) > 1 else "")
+                  for case in cases]
+    document = json.dumps({"source": ssp, "cases": report}, indent=1)
+    if args.json == "-":
+        print(document)
+    elif args.json:
+        write_file_atomically(args.json, document)
         print(f"wrote {args.json}")
-    return 0 if all_stable else 1
+    return 0 if all(entry["analysis"]["stable"] for entry in report) else 1
+
+
+def _analyse_case(case: dict, out_dir: Path, prefix: str) -> dict:
+    """Analyse one gain set: print its report, write its figures; return its entry of the JSON."""
+    try:
+        result = analyse(case["gains"], case["plant"])
+    except ValueError as exc:
+        raise UserError(f"{case['label']}: {exc}") from None
+    print(format_report(result, case["label"]))
+    if case["ignored"]:
+        print(f"(parameters not used by the analysis: {', '.join(case['ignored'])})")
+    responses = None
+    if result["stable"]:
+        responses, why = _cosim_responses(case, result["sampled"]["largest_stable_step"])
+        if responses is None:
+            print(f"linear-vs-co-simulation figure skipped: {why}", file=sys.stderr)
+        else:
+            result["cosimulation"] = {k: responses[k] for k in ("step", "relative_deviation", "peak", "initial_state")}
+            print(f"linear (13) vs co-simulated FMUs (h = {responses['step']:g} s): max deviation "
+                  f"{100 * responses['relative_deviation']:.3f}% of the peak")
+            for run in responses.get("step_runs", []):
+                print(f"co-simulation at h = {run['step']:.4g} s (spectral radius {run['rho']:.3f}): {run['outcome']}")
+            result["cosimulation"]["step_runs"] = [
+                {k: run[k] for k in ("step", "rho", "outcome")} for run in responses.get("step_runs", [])]
+    files = write_figures(result, out_dir, case["gains"], case["plant"], responses, prefix, label=case["label"])
+    print("figures: " + ", ".join(str(f) for f in files))
+    print()
+    return {"label": case["label"], "quads": case["quads"], "parameter_set": case["parameter_set"],
+            "analysis": result}
 
 
 def _cosim_responses(case, h_star=None):
