@@ -3,8 +3,8 @@
 An SSP source folder (``ssp/arrowhead``) or ``.ssp`` archive holds ``SystemStructure.ssd``; each
 component binds one ``.ssv`` per parameter set, whose ``ParameterSet`` is named after the set and
 whose parameters carry the component's local names (``a1``, ``D1_11``, ``m``, ``Jxx``). Both are
-read with the co-simulation master's readers (:func:`quadfmi.master.read_system`,
-:func:`quadfmi.master.parameter_sets`: fmpy's schema-validated SSD and ``.ssv`` readers); a
+read with the SSP reader's functions (:func:`quadfmi.ssp.reader.read_system`,
+:func:`quadfmi.ssp.reader.parameter_sets`: fmpy's schema-validated SSD and ``.ssv`` readers); a
 source folder is zipped first (its SSD and ``.ssv`` files, no FMUs are needed to read them).
 """
 
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadfmi.errors import SSPError
-from quadfmi.master import parameter_sets, read_system
+from quadfmi.ssp.reader import parameter_sets, read_system
 
 
 @dataclass
