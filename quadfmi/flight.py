@@ -21,7 +21,7 @@ import numpy as np
 
 from quadfmi.errors import UserError
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
-from quadfmi.results import FORMATS
+from quadfmi.master.results import FORMATS
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536

@@ -31,7 +31,7 @@ import numpy as np
 
 from quadfmi.flight import (LARGE_FORMATION, Flight, box_aspect, closest_pair, pair_distances, pairs_of, read_flight,
                             results_file, row_count, time_span, watched_index_pairs)
-from quadfmi.summary import COLLISION_DISTANCE
+from quadfmi.master.summary import COLLISION_DISTANCE
 
 #: Samples of the paths and curves.
 REPORT_SAMPLES = 1000

@@ -11,7 +11,7 @@ from quadfmi import flight
 from quadfmi.animate import animate, animation_frames, frame_times
 from quadfmi.cli import main as cli_main
 from quadfmi.run import run_formation
-from quadfmi.summary import COLLISION_DISTANCE
+from quadfmi.master.summary import COLLISION_DISTANCE
 
 #: Example 1's collision (README): followers 1 and 2 closest, 0.039 m, at t = 4.771 s.
 COLLISION_TIME = 4.771
