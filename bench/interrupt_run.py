@@ -20,6 +20,8 @@ is counted apart and does not pass for an interruption. Exit status 0 when every
 from __future__ import annotations
 
 import argparse
+import os
+import pty
 import random
 import re
 import signal
@@ -58,15 +60,25 @@ class WatchedRun:
         self.started = time.perf_counter()
         # SIGINT at its default in the child even when this process was started with it ignored
         # (a background job of a non-interactive shell): the child is to see Ctrl-C as a user does
+        # stderr on a terminal of its own: the progress bar is drawn on terminals only
+        self._terminal, child_end = pty.openpty()
         self.proc = subprocess.Popen(run_command(archive, out, stop_time), cwd=PROJECT_DIR,
                                      preexec_fn=sigint_as_default,
-                                     stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+                                     stderr=child_end, stdout=subprocess.DEVNULL)
+        os.close(child_end)
         self.progress, self.first_progress, self.simulated, self.stderr = 0.0, None, None, b""
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()
 
     def _read(self) -> None:
-        while chunk := self.proc.stderr.read1(4096):
+        while True:
+            try:
+                chunk = os.read(self._terminal, 4096)
+            except OSError:          # EIO: the child's end closed
+                chunk = b""
+            if not chunk:
+                os.close(self._terminal)
+                return
             self.stderr += chunk
             fractions = re.findall(rb"(\d+\.\d)%", self.stderr[-200:])
             if fractions:

@@ -4,7 +4,7 @@
     quadfmi build [--out DIR] [--force] [--controllers native|python]
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
-                    [--results-format csv|npy] [--no-figures]
+                    [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
                       [--start mirrored|slots] [--name NAME] --out DIR
@@ -100,6 +100,10 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--results-format", choices=("csv", "npy"), default="csv",
                    help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--figures-for", action="append", metavar="QUAD",
+                   help="draw this quad's controls figure although its supervisor never acted (repeatable)")
+    p.add_argument("--force", action="store_true",
+                   help="run even past the step cap (1e8 steps) or the free disk space")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")

@@ -57,7 +57,7 @@ from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.interrupts import sigint_held
-from quadfmi.results import check_format, open_writer, read_results, results_dtype
+from quadfmi.results import CsvResults, Decimated, check_format, open_writer, results_dtype
 from quadfmi.steploop import LoopFailure, StepLoop
 
 __all__ = ["SSPError", "SimulationError", "choose_parameter_set", "communication_steps", "parameter_sets", "read_default_experiment",
@@ -407,7 +407,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              output_interval: float | None = None, outputs: Sequence[str] | None = None,
              results_file: Path | str | None = None, observers: Sequence | None = (),
              progress: Callable[[float], None] | None = None,
-             stats: dict | None = None, unpacked: UnpackedArchive | None = None) -> np.ndarray:
+             stats: dict | None = None, unpacked: UnpackedArchive | None = None,
+             decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None):
     """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
 
     Parameters
@@ -429,7 +430,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         ``["*_plant.x", "*_plant.y"]`` (default: every output). Each must match a column.
     results_file : path, optional
         Stream the recorded rows to this ``.csv`` or ``.npy`` file as they are produced
-        (:mod:`quadfmi.results`) and return it read back (``.npy`` memory-mapped); memory then
+        (:mod:`quadfmi.results`) and return it memory-mapped (``.npy``) or as a
+        :class:`quadfmi.results.CsvResults` handle (``.csv``, columns read on demand); memory then
         stays bounded whatever the length of the run. Default: rows kept in memory.
     observers : sequence, optional
         Objects with ``start(columns)`` and ``update(time, values)``, given every step's values
@@ -442,12 +444,19 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         default: extracted for this run into a temporary folder and removed afterwards.
     stats : dict, optional
         Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step`` and ``order``.
+    decimated : quadfmi.results.Decimated, optional
+        Given every recorded row as it is produced: keeps a bounded, evenly thinned copy (what
+        the figures of a long run are drawn from).
+    plan : callable, optional
+        Called once the FMUs are loaded, before the first step, with ``{"steps", "rows",
+        "dtype", "results_file"}`` (the recorded rows and their structured dtype); it may raise
+        to refuse the run (nothing is stepped nor written then).
 
     Returns
     -------
-    numpy.ndarray
+    numpy.ndarray or quadfmi.results.CsvResults
         Structured array: ``time`` then ``component.variable`` for every recorded output
-        (memory-mapped when ``results_file`` is a ``.npy`` file).
+        (memory-mapped when ``results_file`` is a ``.npy`` file); a handle for a ``.csv`` file.
 
     Raises
     ------
@@ -502,6 +511,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
         dtype = results_dtype([columns[i] for i in recorded], boolean)
         n_rows = n_steps // every + 1
+        if plan is not None:
+            plan({"steps": n_steps, "rows": n_rows, "dtype": dtype, "results_file": results_file})
         if results_file is None:
             if n_rows * dtype.itemsize > MEMORY_RESULTS_LIMIT:
                 raise SSPError(f"{ssp}: {n_rows} rows of {len(recorded)} columns would take "
@@ -510,12 +521,17 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             sink = _MemoryRecords(n_rows, dtype)
         else:
             sink = open_writer(results_file, dtype)
+        sink.decimated = decimated
         try:
             _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log,
                  progress, stats, recorded, sink, observers)
         finally:
             sink.close()
-        return sink.result if results_file is None else read_results(results_file)
+        if results_file is None:
+            return sink.result
+        if check_format(results_file) == ".npy":
+            return np.load(results_file, mmap_mode="r")
+        return CsvResults(results_file, dtype, sink.rows)
     finally:
         with sigint_held():     # a Ctrl-C now must not cut the clean-up short
             try:
@@ -862,11 +878,14 @@ class _MemoryRecords:
         self.dtype = dtype
         self.result = np.empty(n_rows, dtype=dtype)
         self.rows = 0
+        self.decimated = None
 
     def reserve(self, rows: int) -> np.ndarray:
         return self.result[self.rows:self.rows + rows]
 
     def commit(self, rows: int) -> None:
+        if self.decimated is not None:
+            self.decimated.add(self.result[self.rows:self.rows + rows])
         self.rows += rows
 
     def partial(self) -> np.ndarray:

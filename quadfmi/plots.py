@@ -1,8 +1,15 @@
 """Figures of a formation run, after the paper's Figs. 4-8 (matplotlib, no screen needed).
 
-Every figure's title names the system and the parameter set it shows. Legends stand outside the
-axes, so they cover no trajectory and no start marker; the figures use matplotlib's constrained
-layout, so axis labels never overlap tick labels.
+Every figure's title names the system (the SSD's own name) and the parameter set it shows.
+Legends stand outside the axes, so they cover no trajectory and no start marker; the figures use
+matplotlib's constrained layout, so axis labels never overlap tick labels.
+
+Figures that scale: above :data:`MANY_QUADS` quads the top view colours the quads by index with
+a colour bar (no legend entry per quad), and the distances of every pair give way to the
+closest pair against time (:func:`closest_pair`), each quad's minimum distance
+(:func:`quad_minima`) and the formation error against time (:func:`formation_error`). Controls
+figures are drawn for the quads whose supervisor acted (above :data:`MANY_QUADS` quads the
+:data:`MAX_CONTROLS` active longest) and for those asked for.
 """
 
 from __future__ import annotations
@@ -17,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.summary import COLLISION_DISTANCE, positions, quad_names  # noqa: E402
+from quadfmi.summary import COLLISION_DISTANCE, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s
@@ -28,6 +35,13 @@ ACTIVE_LINEWIDTH = 4.0
 COLLISION_MARKER = "X"
 #: Grey of the intervals during which a supervisor is active (Fig. 8).
 ACTIVE_GREY = "0.8"
+#: Above this many quads the figures scale: colours by index, no pair-by-pair plot.
+MANY_QUADS = 6
+#: Controls figures drawn unasked for many quads (those whose supervisor was active longest).
+MAX_CONTROLS = 3
+#: The columns the figures draw (a run keeps a decimated copy of these while it steps).
+FIGURE_COLUMNS = ("*_plant.[xyz]", "*_reference.[xyz]_ref", "*_supervisor.active", "*_supervisor.Ub",
+                  "*_supervisor.M[xyz]")
 
 
 def _mask(time: np.ndarray, intervals) -> np.ndarray:
@@ -80,16 +94,24 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
     time = result["time"]
     ax.plot(result[f"{quads[0]}_reference.x_ref"], result[f"{quads[0]}_reference.y_ref"],
             ":", color="0.6", label="leader path")
+    many = len(quads) > MANY_QUADS
+    colours = plt.get_cmap("viridis")(np.linspace(0.0, 1.0, len(quads))) if many else [None] * len(quads)
     any_active = False
-    for quad in quads:
+    for quad, colour in zip(quads, colours):
         x, y = result[f"{quad}_plant.x"], result[f"{quad}_plant.y"]
-        (line,) = ax.plot(x, y, label=quad)
-        ax.plot(x[0], y[0], "o", color=line.get_color(), gid=f"{quad} start")
+        (line,) = ax.plot(x, y, color=colour, linewidth=0.8 if many else None,
+                          label="_nolegend_" if many else quad)
+        ax.plot(x[0], y[0], "o", color=line.get_color(), markersize=3 if many else None, gid=f"{quad} start")
         active = _mask(time, activations.get(quad, []))
         if active.any():
+            label = ("_nolegend_" if any_active else "evading (supervisor active)") if many else f"{quad} evading"
             any_active = True
             ax.plot(np.where(active, x, np.nan), np.where(active, y, np.nan), color=line.get_color(),
-                    linewidth=ACTIVE_LINEWIDTH, solid_capstyle="butt", label=f"{quad} evading")
+                    linewidth=ACTIVE_LINEWIDTH, solid_capstyle="butt", label=label)
+    if many:
+        bar = fig.colorbar(plt.cm.ScalarMappable(plt.Normalize(0, len(quads) - 1), "viridis"), ax=ax,
+                           location="right", shrink=0.6)
+        bar.set_label(f"quad index (0 = {quads[0]})")
     for pair in collisions:
         i = int(np.argmin(np.abs(time - pair["t_min"])))
         midpoint = 0.5 * (positions(result, pair["a"])[i] + positions(result, pair["b"])[i])
@@ -202,41 +224,159 @@ def controls(result: np.ndarray, quad: str, intervals: list, *, system: str | No
     return fig
 
 
+def closest_pair(result: np.ndarray, pairs: list[dict], watched: list[tuple[str, str]], *,
+                 system: str | None = None, parameter_set: str | None = None) -> plt.Figure:
+    """The smallest distance over all pairs, and over the watched pairs, against time.
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        Recorded rows with every quad's position (a decimated copy will do).
+    pairs : list of dict
+        Every pair as in ``summary.json`` (its minimum over every step): the closest one is
+        marked and named at its minimum.
+    watched : list of (str, str)
+        The pairs some supervisor watches.
+    system, parameter_set : str, optional
+        Named in the title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax = plt.subplots(figsize=(7, 5), layout="constrained")
+    every = closest_pairs(result)
+    ax.plot(every["time"], every["distance"], color="C0", label="closest pair (all pairs)")
+    if watched:
+        seen = closest_pairs(result, watched)
+        ax.plot(seen["time"], seen["distance"], "--", color="C1", label="closest watched pair")
+    ax.axhline(COLLISION_DISTANCE, color="red", linestyle=":", label=f"collision: < {COLLISION_DISTANCE:g} m")
+    if pairs:
+        best = min(pairs, key=lambda p: p["min_distance"])
+        ax.plot(best["t_min"], best["min_distance"], COLLISION_MARKER if best["collision"] else "o",
+                color="red" if best["collision"] else "k", markersize=9, clip_on=False,
+                label=f"closest: {best['a']}-{best['b']} {best['min_distance']:.3f} m at t = {best['t_min']:.2f} s")
+        ax.annotate(f"{best['a']}-{best['b']}", (best["t_min"], best["min_distance"]),
+                    textcoords="offset points", xytext=(6, 6))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance [m]")
+    ax.set_title(figure_title("closest pair of quads", system, parameter_set))
+    ax.set_ylim(bottom=0.0)
+    _legend_outside(ax)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def quad_minima(quads: list[str], pairs: list[dict], *, system: str | None = None,
+                parameter_set: str | None = None) -> plt.Figure:
+    """Each quad's minimum distance to any other over the run, against its index.
+
+    ``pairs`` as in ``summary.json``; each bar names (in the data) the neighbour it was closest to.
+    """
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    minima = minima_per_quad(quads, pairs)
+    d = np.array([minima[q]["min_distance"] for q in quads])
+    ax.bar(np.arange(len(quads)), d, color=np.where(d < COLLISION_DISTANCE, "red", "C0"))
+    ax.axhline(COLLISION_DISTANCE, color="red", linestyle=":", label=f"collision: < {COLLISION_DISTANCE:g} m")
+    ax.set_xlabel(f"quad index (0 = {quads[0]})")
+    ax.set_ylabel("minimum distance to any other [m]")
+    ax.set_title(figure_title("each quad's closest approach", system, parameter_set))
+    ax.set_ylim(bottom=0.0)
+    _legend_outside(ax)
+    ax.grid(True, axis="y", alpha=0.3)
+    return fig
+
+
+def formation_error(result: np.ndarray, followers: list[str], *, system: str | None = None,
+                    parameter_set: str | None = None) -> plt.Figure:
+    """Distance of each follower to its slot's reference against time (RMS and largest over the
+    followers above :data:`MANY_QUADS` quads), the reference as recorded in the same row."""
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    time = result["time"]
+    e = np.column_stack([np.linalg.norm(positions(result, q) - np.column_stack(
+        [result[f"{q}_reference.{axis}_ref"] for axis in "xyz"]), axis=1) for q in followers])
+    if len(followers) > MANY_QUADS:
+        ax.plot(time, np.sqrt(np.mean(e * e, axis=1)), label=f"RMS over the {len(followers)} followers")
+        ax.plot(time, e.max(axis=1), "--", label="largest")
+    else:
+        for i, q in enumerate(followers):
+            ax.plot(time, e[:, i], label=q)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("formation error [m]")
+    ax.set_title(figure_title("distance to the formation slot", system, parameter_set))
+    ax.set_ylim(bottom=0.0)
+    _legend_outside(ax)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
 def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, system: str | None = None,
-                      parameter_set: str | None = None) -> dict[str, plt.Figure]:
+                      parameter_set: str | None = None, figures_for=(),
+                      left_out: dict | None = None) -> dict[str, plt.Figure]:
     """All figures of a run, by file name.
 
     Parameters
     ----------
     result : numpy.ndarray
-        The master's structured result.
+        The master's structured result, or a decimated copy of it (:data:`FIGURE_COLUMNS`).
     summary : dict
-        The run's summary (``pairs``, ``supervisors``, ``watched_pairs``; ``ssp`` and
-        ``parameter_set`` name the system and the set unless given below).
+        The run's summary (``pairs``, ``supervisors``, ``watched_pairs``; ``system`` (or the stem
+        of ``ssp``) and ``parameter_set`` name the system and the set unless given below).
     parameters : dict
         The applied parameter set, ``{"component.variable": value}``.
     system : str, optional
-        System name for the titles (default: the stem of ``summary["ssp"]``).
+        System name for the titles (default: ``summary["system"]``, else the stem of ``summary["ssp"]``).
     parameter_set : str, optional
         Parameter-set name for the titles (default: ``summary["parameter_set"]``).
+    figures_for : sequence of str
+        Quads whose controls are drawn although their supervisor never acted.
+    left_out : dict, optional
+        Filled with ``{file name: the columns it lacks}`` for the figures ``result`` cannot give.
 
     Returns
     -------
     dict
-        ``{"top_view.png": Figure, "distances.png": ..., "controls_<quad>.png": ...}``: the figures
-        whose columns ``result`` holds (a run may record only some outputs).
+        ``{"top_view.png": Figure, ...}``: up to :data:`MANY_QUADS` quads ``distances.png`` (every
+        pair), above it ``closest_pair.png``, ``min_distance.png`` and ``formation_error.png``;
+        ``controls_<quad>.png`` for each quad whose supervisor acted or that ``figures_for``
+        names; only those whose columns ``result`` holds (a run may record only some outputs).
     """
-    recorded = set(result.dtype.names)
+    return {name: draw() for name, draw in _drawable(result, summary, parameters, system, parameter_set,
+                                                     figures_for, left_out)}
 
-    def holds(*columns: str) -> bool:
-        return recorded.issuperset(columns)
 
-    if system is None and summary.get("ssp"):
-        system = Path(summary["ssp"]).stem
+def _drawable(result, summary, parameters, system, parameter_set, figures_for, left_out) -> list:
+    """``[(file name, function drawing it)]`` of the figures whose columns ``result`` holds; the
+    others go to ``left_out`` (if given) with the columns they lack."""
+    if system is None:
+        system = summary.get("system") or (Path(summary["ssp"]).stem if summary.get("ssp") else None)
     if parameter_set is None:
         parameter_set = summary.get("parameter_set")
     names = {"system": system, "parameter_set": parameter_set}
-    quads = quad_names(result)
+    recorded = set(result.dtype.names)
+    drawable = []
+    for name, (columns, draw) in _planned(result, summary, parameters, set(figures_for), names).items():
+        missing = [c for c in columns if c not in recorded]
+        if not missing:
+            drawable.append((name, draw))
+        elif left_out is not None:
+            left_out[name] = missing
+    return drawable
+
+
+def controlled_quads(quads: list[str], activations: dict, figures_for=()) -> list[str]:
+    """The quads whose controls are drawn: those ``figures_for`` names and those whose supervisor
+    acted, for many quads only the :data:`MAX_CONTROLS` that were active longest, in quad order."""
+    acted = [q for q in quads if activations.get(q)]
+    if len(quads) > MANY_QUADS:
+        active_for = {q: sum(off - on for on, off in activations[q]) for q in acted}
+        acted = sorted(acted, key=lambda q: -active_for[q])[:MAX_CONTROLS]
+    return [q for q in quads if q in acted or q in figures_for]
+
+
+def _planned(result, summary: dict, parameters: dict, figures_for: set, names: dict) -> dict:
+    """``{file name: (the columns it needs, a function drawing it)}`` for the run's figures."""
+    quads = quad_names(result) or [s["quad"] for s in summary["supervisors"]]
     activations = {s["quad"]: s["activations"] for s in summary["supervisors"]}
     collisions = [p for p in summary["pairs"] if p.get("collision")]
     pairs = [tuple(p) for p in summary["watched_pairs"]]
@@ -248,18 +388,43 @@ def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, sy
               if f"{q}_supervisor.d_star" in parameters and q not in barrier}
     d_s = {q: parameters.get(f"{q}_supervisor.d_s", BARRIER_DEFAULT_D_S) for q in barrier}
     off = frozenset(q for q in d_star if not parameters.get(f"{q}_supervisor.enabled", True))
-    figures = {}
-    if quads and holds(f"{quads[0]}_reference.x_ref", f"{quads[0]}_reference.y_ref",
-                       *(f"{q}_plant.y" for q in quads)):
-        figures["top_view.png"] = top_view(result, quads, activations, collisions=collisions, **names)
-    if len(quads) > 1 and holds(*(f"{q}_plant.{axis}" for q in quads for axis in "xyz")):
-        figures["distances.png"] = distances(result, list(itertools.combinations(quads, 2)), d_star,
-                                             collisions=collisions, supervisors_off=off,
-                                             watchers=watchers, d_s=d_s, **names)
-    for quad in sorted({q for q, _ in pairs if q in quads}, key=quads.index):
-        if holds(*(f"{quad}_supervisor.{v}" for v in ("Ub", "Mx", "My", "Mz"))):
-            figures[f"controls_{quad}.png"] = controls(result, quad, activations.get(quad, []), **names)
-    return figures
+    xyz = [f"{q}_plant.{axis}" for q in quads for axis in "xyz"]
+    planned = {}
+    if quads:
+        planned["top_view.png"] = (
+            [f"{quads[0]}_reference.x_ref", f"{quads[0]}_reference.y_ref", *xyz],
+            lambda: top_view(result, quads, activations, collisions=collisions, **names))
+    if 1 < len(quads) <= MANY_QUADS:
+        planned["distances.png"] = (xyz, lambda: distances(
+            result, list(itertools.combinations(quads, 2)), d_star, collisions=collisions,
+            supervisors_off=off, watchers=watchers, d_s=d_s, **names))
+    elif len(quads) > MANY_QUADS:
+        followers = [f"{q}_reference.{axis}_ref" for q in quads[1:] for axis in "xyz"]
+        planned["closest_pair.png"] = (xyz, lambda: closest_pair(result, summary["pairs"], pairs, **names))
+        planned["min_distance.png"] = ([], lambda: quad_minima(quads, summary["pairs"], **names))
+        planned["formation_error.png"] = (xyz + followers, lambda: formation_error(result, quads[1:], **names))
+    for quad in controlled_quads(quads, activations, figures_for):
+        planned[f"controls_{quad}.png"] = (
+            [f"{quad}_supervisor.{v}" for v in ("Ub", "Mx", "My", "Mz")],
+            lambda quad=quad: controls(result, quad, activations.get(quad, []), **names))
+    return planned
+
+
+def save_formation_figures(folder: Path | str, result: np.ndarray, summary: dict, parameters: dict, *,
+                           system: str | None = None, parameter_set: str | None = None, figures_for=(),
+                           left_out: dict | None = None, dpi: int = 120) -> list[str]:
+    """Draw the figures of :func:`formation_figures` (same arguments) one at a time into
+    ``folder`` as PNG files at ``dpi``, each closed once written (so few are open at once);
+    return their file names, sorted."""
+    written = []
+    for name, draw in _drawable(result, summary, parameters, system, parameter_set, figures_for, left_out):
+        figure = draw()
+        try:
+            figure.savefig(Path(folder) / name, dpi=dpi, format="png")
+        finally:
+            close(figure)
+        written.append(name)
+    return sorted(written)
 
 
 def close(figure: plt.Figure) -> None:

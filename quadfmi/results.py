@@ -15,7 +15,10 @@ Two formats, chosen by the file's suffix:
     plain file writes, so memory stays bounded whatever the length of the run.
 
 :func:`open_writer` returns a writer with ``write(block)`` and ``close()``; :func:`read_results`
-reads either format into a structured array (memory-mapped for ``.npy``).
+reads either format into a structured array (memory-mapped for ``.npy``, whole for ``.csv``);
+:class:`CsvResults` is the light handle :func:`quadfmi.master.simulate` returns for a ``.csv``
+file (a column read on demand); :class:`Decimated` keeps a bounded, evenly thinned copy of the
+rows while they are written (what the figures of a long run are drawn from).
 """
 
 from __future__ import annotations
@@ -46,6 +49,8 @@ class _Blocks:
 
     def commit(self, rows: int) -> None:
         self.write(self._buffer[:rows])
+        if getattr(self, "decimated", None) is not None:
+            self.decimated.add(self._buffer[:rows])
 
 
 class CsvWriter(_Blocks):
@@ -59,13 +64,16 @@ class CsvWriter(_Blocks):
         self._boolean = [dtype[name] == np.bool_ for name in dtype.names]
         self.rows = 0
 
+    #: rows formatted at a time (the text of a piece is held in memory)
+    PIECE_ROWS = 1024
+
     def write(self, block: np.ndarray) -> None:
-        columns = [block[name].tolist() for name in block.dtype.names]
-        lines = []
-        for row in zip(*columns):
-            lines.append(",".join(("1" if v else "0") if b else repr(v) for v, b in zip(row, self._boolean)))
-        if lines:
-            self._file.write("\n".join(lines) + "\n")
+        for a in range(0, len(block), self.PIECE_ROWS):
+            piece = block[a:a + self.PIECE_ROWS]
+            # Booleans as ints, so that repr gives 1 / 0 (floats: the shortest round trip)
+            columns = [piece[name].astype(np.int8).tolist() if b else piece[name].tolist()
+                       for name, b in zip(piece.dtype.names, self._boolean)]
+            self._file.write("\n".join(",".join(map(repr, row)) for row in zip(*columns)) + "\n")
         self.rows += len(block)
 
     def close(self) -> None:
@@ -130,3 +138,108 @@ def read_results(path: Path | str) -> np.ndarray:
     from fmpy.util import read_csv
 
     return read_csv(os.fspath(path))
+
+
+class CsvResults:
+    """A results ``.csv`` file as :func:`quadfmi.master.simulate` returns it: a light handle, not
+    the rows (a long run's file may not fit in memory).
+
+    ``handle["comp.var"]`` reads one column (as float, one pass over the file);
+    :meth:`read` reads them all (:func:`read_results`).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+    dtype : numpy.dtype
+        The rows' structured dtype as written (Booleans as ``bool``).
+    rows : int
+        The number of rows written.
+    """
+
+    def __init__(self, path: Path | str, dtype: np.dtype, rows: int):
+        self.path, self.dtype, self.rows = Path(path), np.dtype(dtype), int(rows)
+
+    def __len__(self) -> int:
+        return self.rows
+
+    def __repr__(self) -> str:
+        return f"CsvResults({str(self.path)!r}, {self.rows} rows, {len(self.dtype.names)} columns)"
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self.dtype.names:
+            raise KeyError(f"{self.path}: no column {name!r}")
+        import pandas
+
+        return pandas.read_csv(self.path, usecols=[name], dtype=np.float64, engine="c")[name].to_numpy()
+
+    def read(self) -> np.ndarray:
+        """Every row, read into memory (every column float)."""
+        return read_results(self.path)
+
+
+class Decimated:
+    """A bounded copy of the recorded rows, thinned evenly as they come.
+
+    Keeps every ``stride``-th row (``stride`` starts at 1) of the columns matching ``patterns``;
+    when ``max_rows`` are kept, every other one is dropped and the stride doubles. So at most
+    ``max_rows`` rows (plus the last one) are held, whatever the length of the run, evenly
+    spread over it.
+
+    Parameters
+    ----------
+    max_rows : int
+        The most rows kept (even, at least 2).
+    patterns : sequence of str, optional
+        Glob patterns of the columns kept (default: all); ``time`` is always kept.
+    """
+
+    def __init__(self, max_rows: int = 4096, patterns=None):
+        self.max_rows = max(2, int(max_rows) // 2 * 2)
+        self.patterns = None if patterns is None else list(patterns)
+        self.stride = 1
+        self.seen = 0          # rows given so far
+        self._kept = None
+        self._n = 0
+        self._last = None
+
+    def _fields(self, dtype: np.dtype) -> list[str]:
+        import fnmatch
+
+        names = dtype.names[1:]
+        if self.patterns is not None:
+            names = [n for n in names if any(fnmatch.fnmatchcase(n, p) for p in self.patterns)]
+        return ["time", *names]
+
+    def add(self, block: np.ndarray) -> None:
+        """Account for the next recorded rows (a structured array)."""
+        if len(block) == 0:
+            return
+        if self._kept is None:
+            fields = self._fields(block.dtype)
+            self._dtype = np.dtype([(name, block.dtype[name]) for name in fields])
+            self._kept = np.empty(self.max_rows, dtype=self._dtype)
+        first = (-self.seen) % self.stride
+        while first < len(block):
+            if self._n == self.max_rows:
+                self._kept[: self._n // 2] = self._kept[: self._n : 2]
+                self._n //= 2
+                if (self.seen + first) % (2 * self.stride):
+                    first += self.stride
+                self.stride *= 2
+                continue
+            take = block[first::self.stride][: self.max_rows - self._n]
+            for name in self._dtype.names:
+                self._kept[name][self._n:self._n + len(take)] = take[name]
+            self._n += len(take)
+            first += len(take) * self.stride
+        self._last = block[-1:][list(self._dtype.names)].copy()
+        self.seen += len(block)
+
+    def rows(self) -> np.ndarray:
+        """The kept rows, the last one given included (a structured array of its own)."""
+        if self._kept is None:
+            return np.empty(0, dtype=[("time", np.float64)])
+        kept = self._kept[: self._n]
+        if (self.seen - 1) % self.stride:
+            kept = np.concatenate([kept, self._last.astype(self._dtype)])
+        return kept.copy()

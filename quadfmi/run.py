@@ -21,18 +21,20 @@ never written at all. Its files:
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
+import time
 from pathlib import Path
 
 from quadfmi.build import PROJECT_DIR, build
 from quadfmi.build_cache import inputs_digest
-from quadfmi.errors import SSPError
+from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.master import (choose_parameter_set, communication_steps, parameter_sets, read_parameter_set,
                             read_system, simulate)
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.ssp import SSD_NAME, pack_ssp, referenced_fmus
-from quadfmi.results import FORMATS
+from quadfmi.results import FORMATS, Decimated
 from quadfmi.summary import RunSummary, watched_pairs
 
 def resolve_ssp(path: Path | str) -> Path:
@@ -60,14 +62,65 @@ def resolve_ssp(path: Path | str) -> Path:
     return path
 
 
+#: The most communication steps a run takes unless forced (``--force``): 10^8 steps is 27.8 h
+#: of simulated time at 1 ms, hours of wall time even for the paper's three quads.
+MAX_STEPS = 10 ** 8
+#: Results files above this size (bytes) are announced by a one-line warning before the run.
+WARN_BYTES = 1 << 30
+#: Bytes a value takes in a results file (``.csv``: a shortest round-trip float and its comma,
+#: about 20 characters; a Boolean 2), for the estimate made before the run.
+CSV_FLOAT_BYTES, CSV_BOOLEAN_BYTES = 20, 2
+#: Rows of the decimated copy the figures are drawn from (whatever the length of the run).
+FIGURE_ROWS = 4096
+
+
+def results_bytes(results_format: str, rows: int, dtype) -> int:
+    """The size a results file of ``rows`` rows of ``dtype`` takes (``npy`` exact, ``csv`` about)."""
+    if results_format == "npy":
+        return rows * dtype.itemsize
+    booleans = sum(dtype[name] == bool for name in dtype.names)
+    return rows * (CSV_FLOAT_BYTES * (len(dtype.names) - booleans) + CSV_BOOLEAN_BYTES * booleans)
+
+
+def check_run_size(steps: int, size: int, folder: Path, force: bool = False) -> None:
+    """Refuse (:class:`~quadfmi.errors.UserError`) a run of more than :data:`MAX_STEPS` steps or
+    whose results (``size`` bytes) would not fit the free space of ``folder``, unless ``force``;
+    warn in one line above :data:`WARN_BYTES`."""
+    import shutil
+    import warnings
+
+    if steps > MAX_STEPS and not force:
+        raise UserError(f"{steps:.3g} communication steps is more than the {MAX_STEPS:.0e} a run may take "
+                        "(a larger --step or a shorter --stop-time; --force to run it anyway)")
+    free = shutil.disk_usage(folder).free
+    if size > free and not force:
+        raise UserError(f"the results would take about {_size(size)} and {folder} has {_size(free)} free "
+                        "(--output-interval or --outputs record less; --force to run anyway)")
+    if size > WARN_BYTES:
+        warnings.warn(f"the results will take about {_size(size)} ({steps:.3g} steps); "
+                      "--output-interval or --outputs record less")
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+
+
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
                   output_interval: float = 0.01, outputs=None, results_format: str = "csv",
-                  figures: bool = True, progress=None) -> dict:
+                  figures: bool = True, progress=None, figures_for=(), force: bool = False) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
-    set, the stop time and step, the output folder); the start values when the FMUs are loaded.
+    set, the stop time and step, the output folder, the size of the run against
+    :data:`MAX_STEPS` and the free disk space: :func:`check_run_size`); the start values when the
+    FMUs are loaded. Memory stays bounded whatever the length of the run: the results stream to
+    their file, the summary is accumulated by the step loop and the figures are drawn from a
+    decimated copy of the recorded rows (:data:`FIGURE_ROWS`). A results file that the disk
+    cannot hold is a :class:`~quadfmi.errors.SimulationError` (nothing is kept).
 
     Parameters
     ----------
@@ -87,14 +140,19 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     figures : bool
         Write the figures.
     progress : callable, optional
-        Progress callback, see :func:`quadfmi.master.simulate`.
+        Progress callback, see :func:`quadfmi.master.simulate`; if it has a ``plan`` method,
+        that is given the run's plan before the first step too.
+    figures_for : sequence of str
+        Quads whose controls figure is drawn although their supervisor never acted.
+    force : bool
+        Run even past :data:`MAX_STEPS` or the free disk space.
 
     Raises
     ------
     quadfmi.errors.SSPError, quadfmi.errors.UserError
         Bad input (before the run).
     quadfmi.errors.SimulationError
-        The run failed (nothing is written).
+        The run failed, or the disk filled up (nothing is written).
     """
     archive = resolve_ssp(ssp)
     ssd = read_system(archive)
@@ -104,68 +162,155 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
+    quads = {e.name[: -len("_plant")] for e in ssd.system.elements if e.name.endswith("_plant")}
+    for quad in figures_for:
+        if quad not in quads:
+            raise UserError(f"--figures-for {quad}: {archive} has no quad {quad!r} "
+                            f"(quads: {', '.join(sorted(quads))})")
     set_label = applied if applied is not None else "none"
     out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_label}"
     check_output_folder(out)
     stats: dict = {}
     on_the_fly = RunSummary(start, start + n_steps * step)
+    if figures:
+        from quadfmi import plots
+    decimated = Decimated(FIGURE_ROWS, plots.FIGURE_COLUMNS) if figures else None
     with results_folder(out) as staging:
         results_file = staging / f"results.{results_format}"
-        recorded = simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
-                            start_values=start_values, output_interval=output_interval,
-                            outputs=outputs, results_file=results_file, observers=[on_the_fly],
-                            progress=progress, stats=stats)
-        summary = {"ssp": str(archive), "parameter_set": set_label,
-                   "start_values": dict(start_values or {}),
-                   "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
-                   "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
-                   "results": results_file.name, "output_interval": output_interval,
-                   "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
-                   "real_time_factor": n_steps * step / stats["wall_time"]}
-        if figures:
-            from quadfmi import plots
 
-            drawn = plots.formation_figures(recorded, summary, parameters)
-            summary["figures"] = sorted(drawn)
-            for name, figure in drawn.items():
-                try:
-                    figure.savefig(staging / name, dpi=120, format="png")
-                finally:
-                    plots.close(figure)
-        (staging / "summary.json").write_text(json.dumps(summary, indent=2))
+        def plan(info):
+            size = results_bytes(results_format, info["rows"], info["dtype"])
+            check_run_size(info["steps"], size, staging, force)
+            if hasattr(progress, "plan"):
+                progress.plan(info["steps"], size)
+
+        try:
+            simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
+                     start_values=start_values, output_interval=output_interval, outputs=outputs,
+                     results_file=results_file, observers=[on_the_fly], progress=progress,
+                     stats=stats, decimated=decimated, plan=plan)
+            summary = {"ssp": str(archive), "system": ssd.name, "parameter_set": set_label,
+                       "start_values": dict(start_values or {}),
+                       "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
+                       "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
+                       "results": results_file.name, "output_interval": output_interval,
+                       "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
+                       "real_time_factor": n_steps * step / stats["wall_time"]}
+            if figures:
+                _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
+            (staging / "summary.json").write_text(json.dumps(summary, indent=2))
+        except OSError as exc:
+            if exc.errno not in _DISK_FULL:
+                raise
+            raise SimulationError(f"results folder {out}: {exc.strerror} while writing "
+                                  f"{Path(exc.filename).name if exc.filename else 'the results'}; "
+                                  "nothing was kept") from None
     summary["out_dir"] = str(out)
     return summary
 
 
+def _write_figures(folder: Path, rows, summary: dict, parameters: dict, figures_for) -> None:
+    """Draw the figures into ``folder``; name them in ``summary["figures"]``, and those left out
+    (columns not recorded, controls of quads not drawn) in ``summary["figures_left_out"]``."""
+    from quadfmi import plots
+
+    missing: dict = {}
+    summary["figures"] = plots.save_formation_figures(folder, rows, summary, parameters,
+                                                      figures_for=figures_for, left_out=missing)
+    left_out = {name: f"needs {', '.join(columns[:3])}{' ...' if len(columns) > 3 else ''} (not recorded)"
+                for name, columns in missing.items()}
+    unshown = [s["quad"] for s in summary["supervisors"]
+               if s["activations"] and f"controls_{s['quad']}.png" not in summary["figures"]
+               and f"controls_{s['quad']}.png" not in missing]
+    if unshown:
+        left_out["controls_<quad>.png"] = (f"{len(unshown)} more quads whose supervisor acted "
+                                           f"({', '.join(unshown[:3])}{', ...' if len(unshown) > 3 else ''}); "
+                                           "--figures-for QUAD draws one")
+    if left_out:
+        summary["figures_left_out"] = left_out
+
+
+#: What a write returns when the disk (or the file-size limit) is full.
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+#: Pairs listed on stdout (the closest ones; summary.json keeps every pair).
+LISTED_PAIRS = 10
+
+
 def format_summary(summary: dict) -> str:
+    """The run in a few lines: the closest :data:`LISTED_PAIRS` pairs, the supervisors that acted,
+    the formation error (followers' RMS, or its range for many), counts of the rest."""
     lines = [f"{summary['ssp']} [{summary['parameter_set']}]: "
              f"{summary['stop_time']:g} s at h = {summary['step']:g} s, "
              f"wall {summary['wall_time']:.1f} s (real-time factor {summary['real_time_factor']:.1f})"]
-    for p in summary["pairs"]:
+    pairs = sorted(summary["pairs"], key=lambda p: p["min_distance"])
+    collisions = sum(p["collision"] for p in pairs)
+    if len(pairs) > LISTED_PAIRS:
+        lines.append(f"  {len(pairs)} pairs, {collisions} colliding; the {LISTED_PAIRS} closest "
+                     "(every pair in summary.json):")
+    for p in pairs[:LISTED_PAIRS]:
         flag = "  COLLISION" if p["collision"] else ""
         lines.append(f"  d({p['a']}, {p['b']}): min {p['min_distance']:.3f} m at t = {p['t_min']:.3f} s{flag}")
-    for s in summary["supervisors"]:
-        if s["activations"]:
-            spans = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in s["activations"])
-            lines.append(f"  {s['quad']} supervisor active {len(s['activations'])}x: {spans} s")
-    for e in summary["formation_error_rms"]:
+    acted = [s for s in summary["supervisors"] if s["activations"]]
+    for s in acted[:LISTED_PAIRS]:
+        spans = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in s["activations"][:3])
+        more = f", ... ({len(s['activations'])} in all)" if len(s["activations"]) > 3 else ""
+        lines.append(f"  {s['quad']} supervisor active {len(s['activations'])}x: {spans}{more} s")
+    if len(acted) > LISTED_PAIRS:
+        lines.append(f"  ... {len(acted)} of {len(summary['supervisors'])} supervisors acted")
+    errors = summary["formation_error_rms"]
+    for e in errors if len(errors) <= LISTED_PAIRS else []:
         lines.append(f"  {e['quad']} formation error RMS (t >= {e['from_time']:g} s): {e['rms']:.4f} m")
+    if len(errors) > LISTED_PAIRS:
+        worst = max(errors, key=lambda e: e["rms"])
+        lines.append(f"  formation error RMS of {len(errors)} followers (t >= {worst['from_time']:g} s): "
+                     f"{min(e['rms'] for e in errors):.4f} to {worst['rms']:.4f} m ({worst['quad']})")
+    for name, why in summary.get("figures_left_out", {}).items():
+        lines.append(f"  figure {name} left out: {why}")
     lines.append(f"  results in {summary['out_dir']}")
     return "\n".join(lines)
 
 
 class _ProgressBar:
-    """A one-line progress bar on ``stream`` (default: the ``sys.stderr`` of the moment it is
-    created, not of the moment this module was imported)."""
+    """A one-line progress bar on a terminal ``stream`` (default: the ``sys.stderr`` of the moment
+    it is created), redrawn at most every :attr:`INTERVAL` s; on any stream, one line with the
+    run's size and, from the first chunks, its estimated duration when that is long."""
 
-    def __init__(self, stream=None, width=40):
-        self.stream, self.width = stream if stream is not None else sys.stderr, width
+    INTERVAL = 0.25           # s between redraws
+    ANNOUNCE = 30.0           # s: a run estimated longer is announced in one line
+
+    def __init__(self, stream=None, width=40, clock=time.monotonic):
+        self.stream, self.width, self.clock = stream if stream is not None else sys.stderr, width, clock
+        self.terminal = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.steps = self.size = None
+        self.started = self.drawn = None
+
+    def plan(self, steps: int, size: int) -> None:
+        """The run about to start: its steps and results size (bytes)."""
+        self.steps, self.size, self.started = steps, size, self.clock()
 
     def __call__(self, fraction: float) -> None:
+        now = self.clock()
+        if self.started is None:
+            self.started = now
+        elapsed = now - self.started
+        if self.drawn is None and (elapsed >= 0.5 or fraction >= 1.0):    # the first chunks
+            self.drawn = -1.0
+            estimate = elapsed / max(fraction, 1e-12)
+            if estimate > self.ANNOUNCE and fraction < 1.0:
+                self._write(f"quadfmi run: {self.steps or 0:.3g} steps, results about {_size(self.size or 0)}, "
+                            f"estimated {estimate:.0f} s\n")
+        if not self.terminal or (fraction < 1.0 and self.drawn is not None and now - self.drawn < self.INTERVAL):
+            return
+        self.drawn = now
         filled = int(round(self.width * fraction))
-        self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%")
-        if fraction >= 1.0:
-            self.stream.write("\n")
+        left = f", {elapsed * (1 - fraction) / fraction:.0f} s left" if 0 < fraction < 1 else ""
+        self._write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%{left}   "
+                    + ("\n" if fraction >= 1.0 else ""))
+
+    def _write(self, text: str) -> None:
+        self.stream.write(text)
         self.stream.flush()
 
 
@@ -188,6 +333,7 @@ def run_cli(args) -> int:
                             step=args.step, start_values=parse_start_values(args.start_value),
                             out_dir=args.out, output_interval=args.output_interval,
                             outputs=args.outputs, results_format=args.results_format,
-                            figures=not args.no_figures, progress=_ProgressBar())
+                            figures=not args.no_figures, progress=_ProgressBar(),
+                            figures_for=args.figures_for or (), force=args.force)
     print(format_summary(summary))
     return 0

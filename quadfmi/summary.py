@@ -174,3 +174,48 @@ def summarize(result: np.ndarray, settle_fraction: float = 0.5) -> dict:
         e = np.linalg.norm(positions(result, q)[:-1] - reference, axis=1)[settled]
         errors.append({"quad": q, "rms": float(np.sqrt(np.mean(e ** 2))), "from_time": float(time[:-1][settled][0])})
     return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
+
+
+def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 20) -> dict:
+    """Row by row, the smallest distance over ``pairs`` of quads and which pair it is.
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        Rows with ``time`` and every quad's ``<quad>_plant.x/y/z`` (a result, a memory-mapped
+        ``results.npy`` or a decimated copy: read ``block_values`` pair distances at a time).
+    pairs : sequence of (str, str), optional
+        The pairs to look at (default: every pair of quads).
+
+    Returns
+    -------
+    dict
+        ``time``, ``distance`` (the smallest per row), ``pair`` (per row, its index into
+        ``pairs``) and ``pairs`` (the list of ``(a, b)`` looked at).
+    """
+    quads = quad_names(result)
+    pairs = list(itertools.combinations(quads, 2)) if pairs is None else [tuple(p) for p in pairs]
+    index = {q: i for i, q in enumerate(quads)}
+    a = np.array([index[p[0]] for p in pairs], dtype=np.intp)
+    b = np.array([index[p[1]] for p in pairs], dtype=np.intp)
+    n = len(result)
+    distance, which = np.empty(n), np.empty(n, dtype=np.intp)
+    step = max(1, block_values // max(1, len(pairs)))
+    for r in range(0, n, step):
+        block = result[r:r + step]
+        xyz = np.stack([positions(block, q) for q in quads], axis=1)      # rows x quads x 3
+        d = np.linalg.norm(xyz[:, a] - xyz[:, b], axis=2) if len(pairs) else np.full((len(block), 1), np.inf)
+        which[r:r + step] = np.argmin(d, axis=1)
+        distance[r:r + step] = d[np.arange(len(block)), which[r:r + step]]
+    return {"time": np.asarray(result["time"], dtype=float), "distance": distance, "pair": which, "pairs": pairs}
+
+
+def minima_per_quad(quads, pairs: list[dict]) -> dict[str, dict]:
+    """Per quad, its closest approach to any other: ``{quad: {"min_distance", "t_min", "other"}}``
+    from the ``pairs`` of a summary (every pair)."""
+    best = {q: {"min_distance": math.inf, "t_min": math.nan, "other": None} for q in quads}
+    for p in pairs:
+        for q, other in ((p["a"], p["b"]), (p["b"], p["a"])):
+            if q in best and p["min_distance"] < best[q]["min_distance"]:
+                best[q] = {"min_distance": p["min_distance"], "t_min": p["t_min"], "other": other}
+    return best

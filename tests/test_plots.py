@@ -35,7 +35,8 @@ def run(request, artefacts):
 @pytest.fixture(scope="module")
 def figures(run):
     set_name, result, summary, parameters = run
-    drawn = plots.formation_figures(result, summary, parameters)
+    # follower 2's controls asked for: Example 1's supervisor never acts
+    drawn = plots.formation_figures(result, summary, parameters, figures_for=["follower2"])
     for figure in drawn.values():
         figure.canvas.draw()
     yield set_name, result, summary, drawn
@@ -95,12 +96,36 @@ def test_titles_name_the_system_and_the_parameter_set(figures, run):
     for name, figure in drawn.items():
         assert figure.axes[0].get_title().startswith(f"arrowhead [{set_name}]: "), name
     _, _, _, parameters = run
-    named = plots.formation_figures(result, summary, parameters, system="my system", parameter_set="my set")
+    named = plots.formation_figures(result, summary, parameters, system="my system", parameter_set="my set",
+                                    figures_for=["follower2"])
     try:
         for name, figure in named.items():
             assert figure.axes[0].get_title().startswith("my system [my set]: "), name
     finally:
         for figure in named.values():
+            plots.close(figure)
+
+
+def test_controls_are_drawn_for_the_quads_whose_supervisor_acted_and_those_asked_for(run):
+    set_name, result, summary, parameters = run
+    left_out: dict = {}
+    drawn = plots.formation_figures(result, summary, parameters, left_out=left_out)
+    try:
+        acted = {s["quad"] for s in summary["supervisors"] if s["activations"]}
+        assert acted == (set() if set_name == "example1" else {"follower2"})
+        assert {n for n in drawn if n.startswith("controls_")} == {f"controls_{q}.png" for q in acted}
+        assert left_out == {}
+    finally:
+        for figure in drawn.values():
+            plots.close(figure)
+    # a run that recorded no controls: the figure is left out, naming what it lacks
+    positions_only = result[[n for n in result.dtype.names if "_supervisor." not in n]]
+    drawn = plots.formation_figures(positions_only, summary, parameters, figures_for=["leader"], left_out=left_out)
+    try:
+        assert "controls_leader.png" not in drawn and "top_view.png" in drawn
+        assert left_out["controls_leader.png"] == [f"leader_supervisor.{v}" for v in ("Ub", "Mx", "My", "Mz")]
+    finally:
+        for figure in drawn.values():
             plots.close(figure)
 
 
