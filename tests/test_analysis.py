@@ -24,9 +24,9 @@ from quadfmi.analysis.gains import PAPER_GAINS, condition_violations, make_gains
 from quadfmi.analysis.params import parameter_set_names, read_quad_parameters
 from quadfmi.analysis.report import analyse
 import hover_loop
-from quadfmi.build import PROJECT_DIR
-from quadfmi.errors import SSPError
 from quadfmi.cli import main
+from quadfmi.errors import SSPError
+from quadfmi.paths import PROJECT_DIR
 
 ARROWHEAD = PROJECT_DIR / "ssp" / "arrowhead"
 U = np.finfo(float).eps
@@ -328,6 +328,18 @@ def test_cli_paper_gains_prints_and_writes_json(tmp_path, capsys, monkeypatch):
     # as much (h* is a simple root of rho(h) - 1); both roots are found to 1e-10 or better.
     assert result["sampled"]["largest_stable_step"] == pytest.approx(hover_loop.largest_stable_step(), rel=1e-8)
     assert {p.name for p in out.iterdir()} == {"poles.png", "spectral_radius.png"}
+
+
+def test_cli_json_dash_writes_the_json_to_stdout_and_the_report_to_stderr(tmp_path, capsys, monkeypatch):
+    """``--json -`` is stdout (no file named ``-``); stdout then holds the JSON alone."""
+    monkeypatch.setattr("quadfmi.analysis.cli._cosim_responses", lambda case, h_star=None: (None, "not in this test"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["stability", "--json", "-", "--out", str(tmp_path / "fig")]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    assert data["cases"][0]["analysis"]["stable"] is True
+    assert "verdict: asymptotically stable" in captured.err
+    assert not (tmp_path / "-").exists()
 
 
 def test_cli_reads_the_ssp_and_groups_identical_quads(tmp_path, capsys, monkeypatch):

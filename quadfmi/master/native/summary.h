@@ -1,5 +1,5 @@
 /* The run summary, accumulated inside the compiled step loop (summary.c; the Python side is
- * quadfmi/steploop.py's SummaryAccumulator, used by quadfmi/summary.py's RunSummary).
+ * quadfmi/master/steploop.py's SummaryAccumulator, used by quadfmi/master/summary.py's RunSummary).
  *
  * Per row of the signal table at time t (every communication step, the start included):
  *   every pair (i < j) of quads: its minimum distance and the first time it was reached;

@@ -20,7 +20,7 @@ supervisors' switching times and sums of squares, so its memory does not grow wi
   are summed row by row in C with Neumaier's compensated sum, so the result does not depend on
   how the master chunks the run (its chunks grow with the wall time they take).
 
-:class:`RunSummary` runs inside the compiled step loop (``quadfmi/native/summary.c``): every
+:class:`RunSummary` runs inside the compiled step loop (``quadfmi/master/native/summary.c``): every
 pair of quads is visited at every step, at a few nanoseconds a pair, and the minima are bitwise
 those :func:`summarize` finds in a result recorded at every step.
 """
@@ -40,7 +40,7 @@ class RunSummary:
     """Minimum pair distances, supervisor activity and formation error, accumulated in C.
 
     The master hands its :attr:`accumulator` to the compiled step loop, which accounts for every
-    step's row as it steps (:class:`quadfmi.steploop.SummaryAccumulator`); :meth:`update` feeds
+    step's row as it steps (:class:`quadfmi.master.steploop.SummaryAccumulator`); :meth:`update` feeds
     it rows from elsewhere (any chunking gives the same result, bitwise).
 
     Parameters
@@ -62,7 +62,7 @@ class RunSummary:
 
     def start(self, columns: list[str]) -> None:
         """Find the quads (components ``<quad>_plant`` with a position), supervisors, references."""
-        from quadfmi.steploop import SummaryAccumulator
+        from quadfmi.master.steploop import SummaryAccumulator
 
         index = {name: i for i, name in enumerate(columns)}
         self.quads = [name[: -len("_plant.x")] for name in columns if name.endswith("_plant.x")]
@@ -135,7 +135,7 @@ def active_intervals(time: np.ndarray, active: np.ndarray) -> list[list[float]]:
 def watched_pairs(ssd, parameters: dict) -> list[tuple[str, str]]:
     """``(quad, neighbour)`` for every enabled neighbour slot of a supervisor (enabled or not).
 
-    ``ssd`` is the system as :func:`quadfmi.master.read_system` reads it.
+    ``ssd`` is the system as :func:`quadfmi.ssp.reader.read_system` reads it.
     """
     pairs = []
     for c in ssd.system.connections:

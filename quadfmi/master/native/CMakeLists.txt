@@ -1,5 +1,5 @@
-# The master's compiled step loop (quadfmi/native/steploop.c, its run summary summary.c), loaded by quadfmi/steploop.py
-# with ctypes. Plain C99 + libm; no FMI headers needed (the FMI function types are declared in
+# The master's compiled step loop (quadfmi/master/native/steploop.c, its run summary summary.c), loaded by
+# quadfmi/master/steploop.py with ctypes. Plain C99 + libm; no FMI headers needed (the FMI function types are declared in
 # the source).
 cmake_minimum_required(VERSION 3.16)
 project(quadfmi_steploop LANGUAGES C)

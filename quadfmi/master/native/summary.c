@@ -2,7 +2,7 @@
  *
  * Distances are computed as NumPy's norm computes them, sqrt((dx^2 + dy^2) + dz^2) without
  * fused multiply-adds (-ffp-contract=off), so the minima are bitwise those of
- * quadfmi.summary.summarize over a result recorded at every step. All pairs are visited
+ * quadfmi.master.summary.summarize over a result recorded at every step. All pairs are visited
  * (n (n - 1) / 2 per step, compared by their squares first: a square root only when a pair
  * may have come closer than ever). */
 #include <math.h>
