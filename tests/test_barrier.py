@@ -156,7 +156,7 @@ def test_the_barrier_shares_of_the_formations_are_a_half_when_mutual_and_one_whe
     """The committed sets ``cbf``, by value: the arrowhead's as the paper's geometry gives them
     (both followers watch the leader, which watches nobody, and each other), and in every
     formation σ = 1/2 exactly for a neighbour that watches back, 1 for one that does not."""
-    from quadfmi.build import PROJECT_DIR
+    from quadfmi.paths import PROJECT_DIR
 
     arrowhead = PROJECT_DIR / "ssp" / "arrowhead"
     assert _watches(arrowhead) == {"follower1_supervisor": {"n1": "leader", "n2": "follower2"},

@@ -94,7 +94,7 @@ def _one_line_refusal(capsys, folder):
 def test_the_command_never_replaces_a_folder_it_did_not_write(tmp_path, capsys):
     """``quadfmi formation --quads 12 --out ssp/arrowhead`` replaced the committed sources (its
     cbf set gone, 80 files added), exit 0; here on a copy of them: refused, one line, untouched."""
-    from quadfmi.build import PROJECT_DIR
+    from quadfmi.paths import PROJECT_DIR
 
     committed = tmp_path / "arrowhead"
     shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", committed)
