@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import pty
 import random
 import re
 import signal
@@ -86,15 +87,25 @@ class WatchedCommand:
         self.command, self.folder = command, folder
         (folder / "tmp").mkdir(parents=True)
         self.started = time.perf_counter()
+        # stderr on a terminal of its own: quadfmi run draws its progress bar on terminals only
+        self._terminal, child_end = pty.openpty()
         self.proc = subprocess.Popen(command_line(command, archive, folder / "out", stop_time), cwd=PROJECT_DIR,
                                      preexec_fn=signals_at_default, env={**os.environ, "TMPDIR": str(folder / "tmp")},
-                                     stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+                                     stderr=child_end, stdout=subprocess.DEVNULL)
+        os.close(child_end)
         self.progress, self.done, self.first_progress, self.simulated, self.stderr = 0.0, 0, None, None, b""
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()
 
     def _read(self) -> None:
-        while chunk := self.proc.stderr.read1(4096):
+        while True:
+            try:
+                chunk = os.read(self._terminal, 4096)
+            except OSError:          # EIO: the child's end closed
+                chunk = b""
+            if not chunk:
+                os.close(self._terminal)
+                return
             self.stderr += chunk
             found = re.findall(PROGRESS[self.command], self.stderr[-200:])
             if found:

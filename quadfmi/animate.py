@@ -4,7 +4,7 @@ Each frame shows the quads at one time, with short trails (thick where the quad'
 active: evading), a circle of radius ``d*`` around every watching quad (``d_s`` too for the
 barrier filter, method 1; red while it evades, dotted grey if its supervisor is off), the time on
 screen, and below a distance panel with a moving cursor: every pair for small formations, the
-closest pair and the closest watched pair above :data:`quadfmi.flight.LARGE_FORMATION` quads.
+closest pair and the closest watched pair above :data:`quadfmi.master.summary.MANY_QUADS` quads.
 
 The frames are the run sampled at ``speed / fps`` intervals of simulated time, each the recorded
 row nearest to its time (:func:`animation_frames` returns exactly what is drawn, for tests and
@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from quadfmi.errors import UserError
-from quadfmi.flight import (LARGE_FORMATION, Flight, box_aspect, closest_pair, pair_distances, pairs_of,
-                            read_flight, results_file, row_count, time_span, watched_index_pairs)
-from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, read_flight, results_file, row_count,
+                            time_span, watched_pairs_of)
+from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 
 #: Output formats by suffix.
 VIDEO_FORMATS = (".mp4", ".gif")
@@ -80,13 +80,14 @@ def _colours(n: int) -> list:
 def _panel_curves(panel: Flight) -> list[tuple[str, np.ndarray]]:
     """``(label, distances)`` of the distance panel: every pair, or the closest pairs."""
     pairs = pairs_of(panel)
-    if len(panel.quads) <= LARGE_FORMATION:
+    if len(panel.quads) <= MANY_QUADS:
         d = pair_distances(panel.positions, pairs)
         return [(f"d({panel.quads[a]}, {panel.quads[b]})", d[:, k]) for k, (a, b) in enumerate(pairs)]
-    curves = [("closest pair", closest_pair(panel.positions, pairs)[0])]
-    watched = watched_index_pairs(panel)
+    result = panel.as_result()
+    curves = [("closest pair", closest_pairs(result)["distance"])]
+    watched = watched_pairs_of(panel)
     if watched:
-        curves.append(("closest watched pair", closest_pair(panel.positions, watched)[0]))
+        curves.append(("closest watched pair", closest_pairs(result, watched)["distance"]))
     return curves
 
 
@@ -221,7 +222,7 @@ class _View3D:
 
 
 def _title(summary: dict, n: int) -> str:
-    system = Path(summary["ssp"]).stem if summary.get("ssp") else "flight"
+    system = summary.get("system") or (Path(summary["ssp"]).stem if summary.get("ssp") else "flight")
     label = f" [{summary['parameter_set']}]" if summary.get("parameter_set") else ""
     return f"{system}{label}: {n} quads"
 
@@ -241,7 +242,7 @@ def _figure(frames: Flight, panel: Flight, view: str, dpi: int):
     cursor, dots, curves, panel_time = _draw_panel(panel_ax, panel, frames)
     fig.suptitle(_title(frames.summary, len(frames.quads)), fontsize="medium", y=0.99)
     clock = fig.text(0.02, 0.975, "", fontsize="large", family="monospace", va="top")
-    if len(frames.quads) <= LARGE_FORMATION:
+    if len(frames.quads) <= MANY_QUADS:
         from matplotlib.lines import Line2D
 
         handles = [Line2D([], [], marker="o", linestyle="", color=c, markeredgecolor="k", label=q)
@@ -353,7 +354,9 @@ def animate_cli(args) -> int:
     """Entry point of ``quadfmi animate``."""
     from quadfmi.run import _ProgressBar
 
+    bar = _ProgressBar()
+    bar.ANNOUNCE = float("inf")          # the run's size announcement does not apply to frames
     path = animate(args.results_dir, out=args.out, fps=args.fps, speed=args.speed, view=args.view,
-                   dpi=args.dpi, progress=_ProgressBar())
+                   dpi=args.dpi, progress=bar)
     print(path)
     return 0

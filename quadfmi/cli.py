@@ -4,7 +4,8 @@
     quadfmi build [--out DIR] [--force] [--controllers native|python]
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
-                    [--results-format csv|npy] [--no-figures] [--no-report] [--animate]
+                    [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
+                    [--no-report] [--animate]
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
@@ -109,6 +110,10 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--results-format", choices=("csv", "npy"), default="csv",
                    help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--figures-for", action="append", metavar="QUAD",
+                   help="draw this quad's controls figure although its supervisor never acted (repeatable)")
+    p.add_argument("--force", action="store_true",
+                   help="run even past the step cap (1e8 steps) or the free disk space")
     p.add_argument("--no-report", action="store_true", help="skip report.html (the interactive report)")
     p.add_argument("--animate", action="store_true", help="also write flight.mp4 (see quadfmi animate)")
     p.set_defaults(func=_cmd_run)

@@ -25,8 +25,6 @@ from quadfmi.master.results import FORMATS
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536
-#: Above this many quads the views show the closest pairs instead of every pair.
-LARGE_FORMATION = 6
 #: The supervisor's parameter start values (what an FMU uses when the parameter set is silent).
 _SUPERVISOR_STARTS = {v.name: v.start for v in COLLISION_SUPERVISOR.of("parameter")}
 
@@ -67,6 +65,17 @@ class Flight:
 
     def index(self, quad: str) -> int:
         return self.quads.index(quad)
+
+    def as_result(self) -> np.ndarray:
+        """``time`` and every quad's ``<quad>_plant.x/y/z`` as a structured array, the form
+        :mod:`quadfmi.master.summary`'s functions read."""
+        names = ["time"] + [f"{q}_plant.{a}" for q in self.quads for a in "xyz"]
+        result = np.empty(len(self.time), dtype=[(n, np.float64) for n in names])
+        result["time"] = self.time
+        for q, quad in enumerate(self.quads):
+            for a, axis in enumerate("xyz"):
+                result[f"{quad}_plant.{axis}"] = self.positions[:, q, a]
+        return result
 
     def take(self, rows) -> "Flight":
         """The samples ``rows`` (a slice or indices) of this flight."""
@@ -278,32 +287,14 @@ def pairs_of(flight: Flight) -> list[tuple[int, int]]:
     return list(itertools.combinations(range(len(flight.quads)), 2))
 
 
-def watched_index_pairs(flight: Flight) -> list[tuple[int, int]]:
-    """The watched pairs (each once, whoever watches), as index pairs."""
+def watched_pairs_of(flight: Flight) -> list[tuple[str, str]]:
+    """The watched pairs (each once, whoever watches), in the quads' order."""
     pairs = {tuple(sorted((flight.index(q), flight.index(n))))
              for q, s in flight.supervision.items() for n in s["neighbours"] if n in flight.quads}
-    return sorted(pairs)
+    return [(flight.quads[a], flight.quads[b]) for a, b in sorted(pairs)]
 
 
 def pair_distances(positions: np.ndarray, pairs) -> np.ndarray:
     """``(n, len(pairs))`` distances of the index pairs at every sample."""
     a, b = (np.array([p[i] for p in pairs], dtype=int) for i in (0, 1))
     return np.linalg.norm(positions[:, a] - positions[:, b], axis=2)
-
-
-def closest_pair(positions: np.ndarray, pairs, block: int = 256) -> tuple[np.ndarray, np.ndarray]:
-    """At every sample, the smallest distance among ``pairs`` and which pair it is.
-
-    Returns
-    -------
-    distance : numpy.ndarray
-        ``(n,)`` the closest pair's distance (m).
-    pair : numpy.ndarray
-        ``(n,)`` its index in ``pairs``.
-    """
-    distance, which = np.empty(len(positions)), np.empty(len(positions), dtype=int)
-    for start in range(0, len(positions), block):      # blocks: n x pairs distances stay small
-        d = pair_distances(positions[start:start + block], pairs)
-        which[start:start + block] = np.argmin(d, axis=1)
-        distance[start:start + block] = d[np.arange(len(d)), which[start:start + block]]
-    return distance, which

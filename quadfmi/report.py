@@ -9,7 +9,7 @@ in a ``div`` of its own id:
     positions, on the drawn samples).
 ``distances``
     Every pair's distance against time with the ``d*``, ``d_s`` and collision lines; above
-    :data:`quadfmi.flight.LARGE_FORMATION` quads the closest pair and the closest watched pair
+    :data:`quadfmi.master.summary.MANY_QUADS` quads the closest pair and the closest watched pair
     instead (the pair named on hover).
 ``activations``
     The intervals during which each supervisor was active (from ``summary.json``: every step).
@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmi.flight import (LARGE_FORMATION, Flight, box_aspect, closest_pair, pair_distances, pairs_of, read_flight,
-                            results_file, row_count, time_span, watched_index_pairs)
-from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, read_flight, results_file, row_count,
+                            time_span, watched_pairs_of)
+from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 
 #: Samples of the paths and curves.
 REPORT_SAMPLES = 1000
@@ -85,7 +85,7 @@ def paths_figure(flight: Flight):
         x, y, z = (_r(flight.positions[:, q, a]) for a in range(3))
         fig.add_trace(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=quad, legendgroup=quad,
                                    line={"color": colour, "width": 3}, hoverinfo="name",
-                                   showlegend=len(flight.quads) <= LARGE_FORMATION))
+                                   showlegend=len(flight.quads) <= MANY_QUADS))
     for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
         if flight.active[:, q].any():
             on = flight.active[:, q]
@@ -133,18 +133,19 @@ def distances_figure(flight: Flight):
 
     fig = go.Figure()
     pairs, t = pairs_of(flight), _r(flight.time)
-    if len(flight.quads) <= LARGE_FORMATION:
+    if len(flight.quads) <= MANY_QUADS:
         d = pair_distances(flight.positions, pairs)
         for k, (a, b) in enumerate(pairs):
             fig.add_trace(go.Scatter(x=t, y=_r(d[:, k]), mode="lines",
                                      name=f"d({flight.quads[a]}, {flight.quads[b]})"))
         what = "Distance between every pair"
     else:
-        for label, chosen in (("closest pair", pairs), ("closest watched pair", watched_index_pairs(flight))):
-            if chosen:
-                d, which = closest_pair(flight.positions, chosen)
-                text = [f"{flight.quads[chosen[i][0]]} - {flight.quads[chosen[i][1]]}" for i in which]
-                fig.add_trace(go.Scatter(x=t, y=_r(d), mode="lines", name=label, text=text,
+        result = flight.as_result()
+        for label, chosen in (("closest pair", None), ("closest watched pair", watched_pairs_of(flight))):
+            if chosen is None or chosen:
+                closest = closest_pairs(result, chosen)
+                text = ["%s - %s" % closest["pairs"][i] for i in closest["pair"]]
+                fig.add_trace(go.Scatter(x=t, y=_r(closest["distance"]), mode="lines", name=label, text=text,
                                          hovertemplate="t = %{x} s: %{y} m, %{text}"))
         what = f"Closest pairs of {len(flight.quads)} quads"
     _radius_lines(fig, flight)
@@ -180,7 +181,7 @@ def error_figure(flight: Flight):
     fig = go.Figure()
     t = _r(flight.time)
     followers = [q for q in range(len(flight.quads)) if not np.isnan(flight.error[:, q]).all()]
-    if len(flight.quads) <= LARGE_FORMATION:
+    if len(flight.quads) <= MANY_QUADS:
         for q in followers:
             fig.add_trace(go.Scatter(x=t, y=_r(flight.error[:, q]), mode="lines", name=flight.quads[q]))
     elif followers:
@@ -203,13 +204,13 @@ def summary_html(summary: dict, quads: int) -> str:
     settings = [[k, summary[k]] for k in ("ssp", "parameter_set", "stop_time", "step", "output_interval",
                                            "wall_time", "real_time_factor") if k in summary]
     pairs = sorted(summary.get("pairs", []), key=lambda p: p["min_distance"])
-    shown = pairs if quads <= LARGE_FORMATION else pairs[:TABLE_ROWS]
+    shown = pairs if quads <= MANY_QUADS else pairs[:TABLE_ROWS]
     pair_rows = [[p["a"], p["b"], f"{p['min_distance']:.3f}", f"{p['t_min']:.3f}",
                   "COLLISION" if p["collision"] else ""] for p in shown]
     active = [[s["quad"], ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in s["activations"])]
               for s in summary.get("supervisors", []) if s["activations"]]
     errors = sorted(summary.get("formation_error_rms", []), key=lambda e: -(e["rms"] or 0.0))
-    errors = errors if quads <= LARGE_FORMATION else errors[:TABLE_ROWS]
+    errors = errors if quads <= MANY_QUADS else errors[:TABLE_ROWS]
     parts = ["<h2>Summary</h2>", _table(["setting", "value"], settings),
              f"<h3>Closest pairs ({len(shown)} of {len(pairs)})</h3>",
              _table(["a", "b", "min distance [m]", "at t [s]", ""], pair_rows),

@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 
 from quadfmi.cli import main as cli_main
-from quadfmi.flight import LARGE_FORMATION
+from quadfmi.master.summary import MANY_QUADS
 from quadfmi.run import run_formation
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -82,7 +82,7 @@ def recorded_positions(folder, time, quads):
 
 def expected_traces(summary, quads):
     acted = sum(1 for s in summary["supervisors"] if s["activations"])
-    small = len(quads) <= LARGE_FORMATION
+    small = len(quads) <= MANY_QUADS
     return {"paths": len(quads) + acted + 1,
             "distances": len(quads) * (len(quads) - 1) // 2 if small else 2,
             "activations": 1 if acted else 0,
