@@ -27,6 +27,7 @@ from xml.etree import ElementTree as ET
 
 from quadfmi.build_cache import PROJECT_DIR, inputs_digest, is_up_to_date, record_build
 from quadfmi.errors import SSPError
+from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
 
 NS = {
@@ -53,6 +54,8 @@ STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in "xyz")
 COMMAND = ("Ub", "Mx", "My", "Mz")
 DESIRED_ACCELERATION = tuple(f"ad{order}_{axis}" for order in ("", "_dot", "_ddot") for axis in "xyz")
+#: the tracking controller's partials of a_d, wired into its own supervisor (evasive feedforward)
+PARTIALS = tuple(name for name, _, _ in TRACKING_PARTIALS)
 NEIGHBOUR = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
 #: the supervisor's jerk outputs, wired into the neighbour-jerk inputs of whoever watches it
 JERK = ("jx", "jy", "jz")
@@ -82,7 +85,7 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
         connections += [(plant, v, ctrl, v) for v in STATE]
         connections += [(plant, v, sup, v) for v in STATE]
         connections += [(ctrl, v, sup, f"{v}_cmd") for v in COMMAND]
-        connections += [(ctrl, v, sup, v) for v in DESIRED_ACCELERATION]
+        connections += [(ctrl, v, sup, v) for v in DESIRED_ACCELERATION + PARTIALS]
         connections += [(sup, v, plant, v) for v in COMMAND]
         for slot, other in enumerate(quad.neighbours, start=1):
             connections += [(component_name(other, "plant"), v, sup, f"n{slot}_{v}") for v in NEIGHBOUR]

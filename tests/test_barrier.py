@@ -10,7 +10,7 @@ import pytest
 from quadfmi.laws import supervisor_law
 from quadfmi.laws.barrier import BarrierParameters, barrier_filter, choose_active_set, half_space
 from quadfmi.laws.jets import Jet, jet_sqrt
-from test_supervisor import assert_feedforward_matches_finite_differences, bits, random_case
+from test_supervisor import assert_feedforward_matches_finite_differences, bits, random_case, sine_desired
 
 BARRIER = BarrierParameters(d_s=1.2, k0=1.0, k1=2.0)
 
@@ -119,7 +119,7 @@ def test_jets_apply_the_rules_of_differentiation():
 def test_barrier_feedforward_matches_finite_differences():
     """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* of method 1 vs central differences along a closed loop, a_d
     pushing towards a neighbour that closes in, so one constraint binds throughout."""
-    assert_feedforward_matches_finite_differences((1.6, 0.3, -5.1), (-0.6, 0.1, 0.0), ad_offset=(1.0, 0.0, 0.0),
+    assert_feedforward_matches_finite_differences((1.6, 0.3, -5.1), (-0.6, 0.1, 0.0), sine_desired((1.0, 0.0, 0.0)),
                                                   n=600, checked=(50, 300, 550), method=1, barrier=BARRIER,
                                                   neighbour_jerks=[(0.0, 0.0, 0.0)])
 

@@ -30,6 +30,8 @@ MODEL = ["m", "Jxx", "Jyy", "Jzz", "g"]
 NB = [f"n{k}_{v}" for k in (1, 2) for v in ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")]
 
 JERK = ["jx", "jy", "jz"]
+#: the tracking controller's partials of a_d (evasive feedforward), appended to both tables
+PARTIALS = [f"ad_{what}_{axis}" for what in ("dp", "dv", "dv_dot", "dv_dv") for axis in "xyz"]
 NEIGHBOUR = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az"]
 EXPECTED = {
     "FormationReference.fmu": dict(
@@ -38,7 +40,7 @@ EXPECTED = {
         input=[], output=REF + ["eta"]),
     "TrackingController.fmu": dict(
         parameter=GAINS + DMAT + MODEL, input=STATE + REF,
-        output=["Ub", "Mx", "My", "Mz", "phi_d", "theta_d", "psi_d"] + AD),
+        output=["Ub", "Mx", "My", "Mz", "phi_d", "theta_d", "psi_d"] + AD + PARTIALS),
     "CollisionSupervisor.fmu": dict(
         # the first table, then what was appended (value references of the first kept)
         parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL
@@ -46,7 +48,7 @@ EXPECTED = {
         + [f"n{k}_share" for k in range(1, K + 1)],
         input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB
         + [f"n{k}_{v}" for k in (1, 2) for v in JERK + AD]
-        + [f"n{k}_{v}" for k in range(3, K + 1) for v in NEIGHBOUR + JERK + AD],
+        + [f"n{k}_{v}" for k in range(3, K + 1) for v in NEIGHBOUR + JERK + AD] + PARTIALS,
         output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"] + JERK),
 }
 
@@ -160,7 +162,7 @@ def test_tracking_controller_fmu_is_the_law(variant_fmus, variant):
         D2 = (5.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0, 5.0)
         model = (1.0, 0.125 / 4, 0.125 / 4, 0.25 / 4, 9.81)
         want = tracking_values(state, ref, tuple(gains.values()), D1, D2, model)
-        pick = [0, 1, 2, 3, 4, 5, 6] + list(range(13, 22))
+        pick = [0, 1, 2, 3, 4, 5, 6] + list(range(13, 34))
         outs = EXPECTED["TrackingController.fmu"]["output"]
         assert_law_outputs(inst.get(outs), [want[i] for i in pick], variant)       # right after init
         state[0] += 0.5
@@ -177,8 +179,9 @@ def supervisor_inputs(dist, command):
     ad = [0.3, -0.1, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]
     n1 = [dist, 0.0, -5.0, -0.4, 0.0, 0.0, 0.0, 0.0, 0.0]
     n2 = [-10.0, 3.0, -5.0] + [0.0] * 6
-    return dict(zip(STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB,
-                    state + command + ad + n1 + n2))
+    partials = [-1.5, -0.9, -1.8, -1.2, -1.1, -1.4, 0.3, -0.2, 0.1, 0.4, 0.25, -0.3]
+    return dict(zip(STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB + PARTIALS,
+                    state + command + ad + n1 + n2 + partials))
 
 
 def test_supervisor_fmu_passes_through_bitwise_and_evades(variant_fmus, variant):
@@ -198,7 +201,8 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(variant_fmus, variant)
         assert inst.fmu.getBoolean([vr_active]) == [True]
         v = [inputs[k] for k in STATE]
         want = supervisor_law(v, command, [inputs[k] for k in AD[:3]], [inputs[k] for k in AD[3:6]],
-                              [inputs[k] for k in AD[6:]], [[inputs[k] for k in NB[:9]], [inputs[k] for k in NB[9:]]])
+                              [inputs[k] for k in AD[6:]], [[inputs[k] for k in NB[:9]], [inputs[k] for k in NB[9:]]],
+                              partials=[inputs[k] for k in PARTIALS])
         got = inst.get(cmd_out + ["distance", "a_cmd_x", "a_cmd_y", "a_cmd_z"])
         assert_law_outputs(got, list(want[2:6]) + [want[1]] + list(want[6:9]), variant)
         assert got[5] < inputs["ad_x"]                  # pushed away from the neighbour ahead

@@ -119,9 +119,9 @@ def example2_half_step(arrowhead):
 
 def test_example2_outcome_as_measured(example2, example2_half_step):
     """The measured outcome the README reports (h = 1 ms): follower 2's supervisor engages twice,
-    over [3.713, 6.347] s and [7.789, 10.221] s, and the followers come within 0.394 m (no
-    collision, but not above 1 m as the paper claims; see the README). (Before the neighbours'
-    jerks were wired, docs/supervision.md: [3.713, 6.351], [7.780, 10.215] s and 0.395 m.)
+    over [3.713, 6.244] s and [7.872, 10.234] s, and the followers come within 0.402 m (no
+    collision, but not above 1 m as the paper claims; see the README). (Before the exact evasive
+    feedforward, docs/supervision.md: [3.713, 6.347], [7.789, 10.221] s and 0.394 m.)
 
     Tolerances from the numerics: the loop is first order in h, so the error of the h = 1 ms run
     is about twice its difference to the h = 0.5 ms run (Richardson); interval ends are also
@@ -135,13 +135,41 @@ def test_example2_outcome_as_measured(example2, example2_half_step):
         runs[step] = (d.min(), np.array(activations))
     (d_min, intervals), (d_min_half, intervals_half) = runs[h], runs[h / 2]
     assert intervals.shape == intervals_half.shape == (2, 2)
-    assert d_min == pytest.approx(0.394, abs=2 * abs(d_min - d_min_half) + 0.5e-3)
+    assert d_min == pytest.approx(0.402, abs=2 * abs(d_min - d_min_half) + 0.5e-3)
     tolerance = 2 * np.abs(intervals - intervals_half) + h + 0.5e-3
-    np.testing.assert_array_less(np.abs(intervals - [[3.713, 6.347], [7.789, 10.221]]), tolerance)
+    np.testing.assert_array_less(np.abs(intervals - [[3.713, 6.244], [7.872, 10.234]]), tolerance)
     assert d_min > 0.1  # no collision
     for s in summarize(example2)["supervisors"]:
         if s["quad"] != "follower2":
             assert s["activations"] == []
+
+
+@pytest.fixture(scope="module")
+def monolithic_example2():
+    """The independent monolithic integration (tests/monolithic.py, about 20 s): exact evasive
+    feedforward by automatic differentiation, and the tracking controller's ȧ_d, ä_d as before."""
+    from monolithic import follower_separation
+
+    return {exact: follower_separation(6.0, exact=exact, rtol=1e-9) for exact in (True, False)}
+
+
+def test_example2_converges_to_the_monolithic_integration_with_exact_feedforward(
+        example2, example2_half_step, monolithic_example2):
+    """The co-simulation's minimum follower separation at h and h/2 against the monolithic
+    integration with exact evasive feedforward (its own error: rtol 1e-9, below 1e-7 m measured
+    against rtol 1e-11).  First order in h: the error at h is about 2 (d(h) - d(h/2))
+    (Richardson), so |d(h) - d_ref| must be within 2 |d(h) - d(h/2)| and |d(h/2) - d_ref| within
+    half of that (measured: 3.9e-4 and 5.3e-5 m against 6.8e-4 m).  Both directions: the same reference with the tracking controller's
+    ȧ_d, ä_d (what the supervisor used before the partials were wired) is farther from the
+    co-simulation than that tolerance by an order of magnitude."""
+    (d_ref, t_ref), (d_old, _) = monolithic_example2[True], monolithic_example2[False]
+    d_h, d_h2 = (follower_distance(r).min() for r in (example2, example2_half_step))
+    richardson = 2 * abs(d_h - d_h2)
+    assert abs(d_h - d_ref) <= richardson + 1e-6, (d_h, d_h2, d_ref)
+    assert abs(d_h2 - d_ref) <= richardson / 2 + 1e-6, (d_h, d_h2, d_ref)   # and halves with h
+    assert abs(d_h - d_old) > 10 * richardson, (d_h, d_old)
+    assert t_ref == pytest.approx(4.8136, abs=1e-3)
+    assert d_ref == pytest.approx(0.4026, abs=1e-4)                      # what docs/supervision.md reports
 
 
 def test_halving_the_step_converges_at_first_order(arrowhead):

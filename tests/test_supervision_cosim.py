@@ -93,9 +93,8 @@ def test_jerk_outputs_are_the_plants_jerk(arrowhead):
     evasion: the central difference of the plant's acceleration output (rows k + 1 and k - 1;
     the plant's rows lag the supervisor's by a step) agrees with it to the first-order bound of
     a difference quotient under a held command, 2 h max|snap| (snap from the jerk itself), plus
-    rounding, while the supervisor passes the tracking command through; under evasion to a few
-    per cent (see below); the steps where the supervisor switches (the command jumps) are left
-    out.  The bound is far below the jerk, so a zero, stale or
+    rounding, whether the supervisor passes the tracking command through or evades; the steps
+    where the supervisor switches (the command jumps) are left out.  The bound is far below the jerk, so a zero, stale or
     tracking-only jerk fails."""
     result = run(arrowhead, "example2", 6.0)
     h = result["time"][1] - result["time"][0]
@@ -116,14 +115,10 @@ def test_jerk_outputs_are_the_plants_jerk(arrowhead):
             snap = np.abs(np.diff(jerk[2:]))[keep[1:]] / h
             tol = 2 * h * snap.max() + 8 * eps * (np.abs(acc).max() + 10) / h
             error = np.abs(difference - own)
-            calm = keep & ~active[2:]
-            assert np.all(error[calm] <= tol), (quad, axis)
-            # under evasion ȧ_cmd holds the tracking controller's ȧ_d, which assumes the tracking
-            # thrust (the approximation named in quadfmi/laws/supervisor.py): measured up to 5 %
-            # of the jerk's range (follower 2, y), well below the jerk itself
-            evading = keep & active[2:]
-            if evading.any():
-                assert error[evading].max() <= 0.1 * np.abs(own[keep]).max(), (quad, axis)
-            assert tol < 0.1 * np.abs(own[keep]).max(), (quad, axis)
+            # in and out of evasion: under evasion ȧ_cmd holds ȧ_d under the evasive thrust (the
+            # tracking controller's partials of a_d); with the tracking controller's ȧ_d alone the
+            # error was up to 5 % of the jerk's range (follower 2, y), above this bound
+            assert np.all(error[keep] <= tol), (quad, axis)
+            assert tol < (0.02 if np.any(keep & active[2:]) else 0.1) * np.abs(own[keep]).max(), (quad, axis)
         evaded |= bool(np.any(active[2:][keep]))
     assert evaded                                                 # checked under evasion too

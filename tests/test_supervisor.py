@@ -7,7 +7,9 @@ import sys
 
 import pytest
 
-from quadfmi.laws import Model, avoidance_acceleration, flatness_inverse_jet, supervisor_law
+from quadfmi.laws import (Model, PathParameters, avoidance_acceleration, flatness_inverse_jet, slot_reference,
+                          supervisor_law, tracking_values)
+from quadfmi.laws.barrier import BarrierParameters
 from test_tracking import plant_rhs, rk4
 
 EPS = sys.float_info.epsilon
@@ -102,23 +104,36 @@ def test_two_neighbours_inside_d_star():
     assert out2[2:9] == out[2:9]
 
 
-def assert_feedforward_matches_finite_differences(p0, v0, ad_offset=(0.0, 0.0, 0.0), n=800,
-                                                  checked=(50, 400, 750), **law_options):
-    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* vs central differences along a closed loop under the supervisor
-    (``supervisor_law(..., **law_options)``, active throughout).
-
-    The neighbour starts at ``p0`` with velocity ``v0`` and moves with constant acceleration
-    (zero jerk, its nominal acceleration), a_d(t) (plus ``ad_offset``) is a given smooth signal
-    with its exact derivatives.  Tolerance: the difference of two central quotients (their
-    O(h²) error) and rounding.
-    """
-    w = 0.9
-
-    def ad_of(t):
+def sine_desired(ad_offset=(0.0, 0.0, 0.0), w=0.9):
+    """``(t, s) -> (a_d, ȧ_d, ä_d, partials)``: a given smooth signal (independent of the state,
+    so its partials are None), plus ``ad_offset``."""
+    def desired(t, s):
         return ([0.4 * math.sin(w * t) + ad_offset[0], -0.3 * math.cos(w * t) + ad_offset[1],
                  0.2 * math.sin(2 * w * t) + ad_offset[2]],
                 [0.4 * w * math.cos(w * t), 0.3 * w * math.sin(w * t), 0.4 * w * math.cos(2 * w * t)],
-                [-0.4 * w * w * math.sin(w * t), 0.3 * w * w * math.cos(w * t), -0.8 * w * w * math.sin(2 * w * t)])
+                [-0.4 * w * w * math.sin(w * t), 0.3 * w * w * math.cos(w * t), -0.8 * w * w * math.sin(2 * w * t)],
+                None)
+    return desired
+
+
+def tracking_desired(offset=(2.0, 0.5), partials=True):
+    """``(t, s) -> (a_d, ȧ_d, ä_d, partials)`` of the tracking law (8) on the paper's circle
+    with slot ``offset``: state dependent; its partials of a_d, or None (``partials`` False)."""
+    def desired(t, s):
+        out = tracking_values(s, slot_reference(PathParameters(), t, *offset)[:15])
+        return out[13:16], out[16:19], out[19:22], (out[22:34] if partials else None)
+    return desired
+
+
+def feedforward_errors(p0, v0, desired=sine_desired(), n=800, checked=(50, 400, 750), **law_options):
+    """ȧ_cmd, ä_cmd and ξ̇*, ξ̈* vs central differences along a closed loop under the supervisor
+    (``supervisor_law(..., **law_options)``, active throughout): per checked point and pair
+    ``(name, step, error, tolerance)``.
+
+    The neighbour starts at ``p0`` with velocity ``v0`` and moves with constant acceleration
+    (zero jerk, its nominal acceleration); a_d and its derivatives come from ``desired``.
+    Tolerance: the difference of two central quotients (their O(h²) error) and rounding.
+    """
     an = (0.1, -0.2, 0.05)
 
     def nb_of(t):
@@ -126,8 +141,8 @@ def assert_feedforward_matches_finite_differences(p0, v0, ad_offset=(0.0, 0.0, 0
             [v0[i] + an[i] * t for i in range(3)] + list(an)
 
     def law(t, s):
-        a0, a1, a2 = ad_of(t)
-        return supervisor_law(s, [9.81, 0, 0, 0], a0, a1, a2, [nb_of(t)], **law_options)
+        a0, a1, a2, partials = desired(t, s)
+        return supervisor_law(s, [9.81, 0, 0, 0], a0, a1, a2, [nb_of(t)], partials=partials, **law_options)
 
     def f(t, s):
         out = law(t, s)
@@ -143,19 +158,42 @@ def assert_feedforward_matches_finite_differences(p0, v0, ad_offset=(0.0, 0.0, 0
              ("a_cmd_y", "a_cmd_dot_y"), ("a_cmd_dot_y", "a_cmd_ddot_y"),
              ("a_cmd_z", "a_cmd_dot_z"), ("a_cmd_dot_z", "a_cmd_ddot_z"),
              ("phi_c", "dphi_c"), ("dphi_c", "ddphi_c"), ("theta_c", "dtheta_c"), ("dtheta_c", "ddtheta_c")]
+    errors = []
     for k in checked:
         for lo, hi in pairs:
             val = lambda i: getattr(traj[i], lo)
             d1 = (val(k + 2) - val(k - 2)) / (4 * h)
             d2 = (val(k + 1) - val(k - 1)) / (2 * h)
             tol = 2 * (abs(d1 - d2) / 3 + 4 * EPS * (1 + abs(val(k))) / h) + 1e-9
-            assert getattr(traj[k], hi) == pytest.approx(d2, abs=tol), (lo, k)
+            errors.append((hi, k, abs(getattr(traj[k], hi) - d2), tol))
+    return errors
+
+
+def assert_feedforward_matches_finite_differences(p0, v0, desired=sine_desired(), **law_options):
+    for name, k, error, tol in feedforward_errors(p0, v0, desired, **law_options):
+        assert error <= tol, (name, k, error, tol)
 
 
 def test_evasive_feedforward_matches_finite_differences():
     """The paper's rule (d* = 3 keeps it active); the neighbour's jerk (zero) is exact here."""
     assert_feedforward_matches_finite_differences((1.1, 0.3, -5.1), (-0.4, 0.1, 0.0),
                                                   d_star=3.0, k1=K1, k2=K2)
+
+
+@pytest.mark.parametrize("method", [0, 1])
+def test_evasive_feedforward_under_the_tracking_law_matches_finite_differences(method):
+    """a_d from the tracking law (8), which depends on the own position and velocity: with the
+    controller's partials of a_d, ȧ_cmd, ä_cmd, ξ̇*, ξ̈* are the time derivatives along the loop
+    under the evasive command; with the tracking controller's ȧ_d, ä_d alone (partials None,
+    the supervisor before issue 19) some are off by far more than the tolerance."""
+    options = dict(d_star=3.0, k1=K1, k2=K2) if method == 0 else \
+        dict(method=1, barrier=BarrierParameters(d_s=1.2, k0=1.0, k1=2.0))
+    start = ((1.1, 0.3, -5.1), (-0.4, 0.1, 0.0)) if method == 0 else ((1.3, 0.1, -5.0), (-0.9, 0.0, 0.0))
+    assert_feedforward_matches_finite_differences(*start, desired=tracking_desired(), n=400,
+                                                  checked=(50, 200, 350), **options)
+    errors = feedforward_errors(*start, desired=tracking_desired(partials=False), n=400,
+                                checked=(50, 200, 350), **options)
+    assert max(error / tol for _, _, error, tol in errors) > 100
 
 
 def test_neighbour_jerk_estimate_enters_only_the_second_derivative():

@@ -14,7 +14,8 @@ parameters ``p``, each vector in value-reference order (Integer and Boolean valu
 The slot of a variable in ``u``, ``p`` or ``y`` is its rank among the variables of its causality in
 value-reference order.  In the reference and the tracking controller the inputs come first, then
 the parameters, then the outputs; the supervisor appended variables (neighbour jerks, slots 3..K,
-the barrier filter's parameters, its jerk outputs) after its first table, so that the value
+the barrier filter's parameters, its jerk outputs, the partials of ``a_d``) after its first table,
+and the tracking controller its outputs of those partials after its first outputs, so that the value
 references of the existing variables stay valid.
 Plain data and the laws only (bundled into the pythonfmu FMUs with the laws).
 """
@@ -170,8 +171,14 @@ TRACKING_OUTPUTS = (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m"),
                     ("ad_x", "m/s2"), ("ad_y", "m/s2"), ("ad_z", "m/s2"),
                     ("ad_dot_x", "m/s3"), ("ad_dot_y", "m/s3"), ("ad_dot_z", "m/s3"),
                     ("ad_ddot_x", "m/s4"), ("ad_ddot_y", "m/s4"), ("ad_ddot_z", "m/s4"))
-# TrackingOutput fields copied to the outputs, in the order of TRACKING_OUTPUTS
-_TRACKING_PICK = itemgetter(0, 1, 2, 3, 4, 5, 6, 13, 14, 15, 16, 17, 18, 19, 20, 21)
+#: the partials of a_d per axis (tracking.desired_partials), for the supervisor's evasive
+#: feedforward: appended after the first table of outputs
+PARTIALS = (*((f"ad_dp_{a}", "1/s2", f"d a_d,{a} / d {a}") for a in "xyz"),
+            *((f"ad_dv_{a}", "1/s", f"d a_d,{a} / d v{a}") for a in "xyz"),
+            *((f"ad_dv_dot_{a}", "1/s2", f"rate of d a_d,{a} / d v{a} under the tracking thrust") for a in "xyz"),
+            *((f"ad_dv_dv_{a}", "1/m", f"d2 a_d,{a} / d v{a}2") for a in "xyz"))
+# TrackingOutput fields copied to the outputs, in the order of TRACKING_OUTPUTS and PARTIALS
+_TRACKING_PICK = itemgetter(0, 1, 2, 3, 4, 5, 6, *range(13, 34))
 _NS, _NR, _NG, _ND, _NM = len(STATE), len(REFERENCE_OUTPUTS), len(GAIN_NAMES), 9, len(MODEL_NAMES)
 
 
@@ -194,7 +201,8 @@ TRACKING_CONTROLLER = Interface(
      *[real_parameter(name, start, GAIN_UNITS[name], "position-loop gain (eq. 8)")
        for name, start in zip(GAIN_NAMES, TrackingGains())],
      *attitude_gains(), *model_parameters(),
-     *[real_output(name, unit) for name, unit in TRACKING_OUTPUTS]),
+     *[real_output(name, unit) for name, unit in TRACKING_OUTPUTS],
+     *[real_output(*p) for p in PARTIALS]),
     tuple(TRACKING_RULES),
     tracking_parameters, tracking_step)
 
@@ -249,6 +257,7 @@ _SUPERVISOR_VARIABLES = (
     *[real_parameter(f"n{k}_share", 0.5, "1", f"neighbour slot {k}: share of the pair's barrier deficit "
                      "(1/2 when it watches back, 1 when not; method 1)") for k in range(1, K + 1)],
     *[real_output(name, unit, "the plant's jerk under the applied command") for name, unit in JERK],
+    *[real_input(name, unit, "tracking controller: " + text) for name, unit, text in PARTIALS],
 )
 
 
@@ -262,6 +271,7 @@ _U, _P = _slot_of("input"), _slot_of("parameter")
 _STATE_U = itemgetter(*(_U[n] for n, _ in STATE))
 _COMMAND_U = itemgetter(*(_U[n] for n, _ in COMMAND))
 _DESIRED_U = itemgetter(*(_U[n] for n, _ in DESIRED))
+_PARTIALS_U = itemgetter(*(_U[n] for n, _, _ in PARTIALS))
 _NEIGHBOURS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in NEIGHBOUR)) for k in range(1, K + 1)]
 _JERKS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in JERK)) for k in range(1, K + 1)]
 _NOMINAL_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in NOMINAL)) for k in range(1, K + 1)]
@@ -280,13 +290,15 @@ def supervisor_parameters(p):
 
 def supervisor_step(t, u, q):
     """Eqs. (21)-(26) or the barrier filter: ``u`` = state, command, ``a_d`` and derivatives,
-    K neighbours with their jerks and nominal accelerations (in value-reference order)."""
+    K neighbours with their jerks and nominal accelerations, the partials of ``a_d`` (in
+    value-reference order)."""
     d_star, k1, k2, D1, D2, model, enabled, slot_enabled, method, barrier, shares = q
     desired = _DESIRED_U(u)
     return _SUPERVISOR_PICK(supervisor_values(
         _STATE_U(u), _COMMAND_U(u), desired[0:3], desired[3:6], desired[6:9],
         [n(u) for n in _NEIGHBOURS_U], d_star, k1, k2, D1, D2, model, enabled,
-        [j(u) for j in _JERKS_U], slot_enabled, method, barrier, [n(u) for n in _NOMINAL_U], shares))
+        [j(u) for j in _JERKS_U], slot_enabled, method, barrier, [n(u) for n in _NOMINAL_U], shares,
+        _PARTIALS_U(u)))
 
 
 COLLISION_SUPERVISOR = Interface(

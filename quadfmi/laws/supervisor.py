@@ -33,10 +33,19 @@ carry, in order: ``a_cmd`` -> ``Ub`` -> own acceleration (eq. 3 under this ``Ub`
   applies (``jx, jy, jz``) and receives each watched neighbour's (``neighbour_jerks``), so
   ``d⃛ = j_n - j`` is exact, like the tracking controller's feedforward.  Without them
   (``neighbour_jerks`` None) ``j_n = 0``; it enters only ``ä_cmd`` (hence ``ξ̈*``);
-* ``ȧ_d``, ``ä_d`` are the tracking controller's: it computes them with the plant following the
-  *tracking* thrust, while under evasion the plant follows ``Ub*``; the difference is
-  ``∂a_d/∂v (a* - a_track)`` (and its rate), which the supervisor cannot form without the
-  reference and the position-loop gains, which it does not receive.
+* nothing about the own ``a_d`` either: the tracking controller computes ``ȧ_d``, ``ä_d`` with
+  the plant following the *tracking* thrust, while under evasion it follows ``Ub*``; the
+  controller also publishes the partials of ``a_d`` (``partials``: ``P = ∂a_d/∂p``,
+  ``V = ∂a_d/∂v``, ``V̇``, ``H = ∂V/∂v`` per axis, :func:`.tracking.desired_partials`), and the
+  jets here use ``ȧ_d + V δ`` and ``ä_d + V (j - j_t) + δ (P + 2 V̇ + H δ)`` with ``δ = a - a_t``,
+  ``a, j`` the plant's acceleration and jerk under ``Ub*`` and ``a_t, j_t`` under the tracking
+  thrust (:class:`Feedforward`).  Without them (``partials`` None) the tracking controller's
+  ``ȧ_d``, ``ä_d`` are taken as they are.
+
+What remains approximate is the sampled data of a co-simulation (inputs held over a step) and,
+for the barrier filter, the neighbours' nominal ``ȧ_d,j``, ``ä_d,j``, which are their tracking
+controllers' (computed for their tracking thrust) and only set the split point of each pair's
+deficit, not the constraint.
 """
 
 from __future__ import annotations
@@ -89,6 +98,37 @@ INF = float("inf")
 NAN = float("nan")
 
 
+class Feedforward(NamedTuple):
+    """The own ``a_d``'s derivatives as the tracking controller computes them, for the tracking
+    thrust (``ad_dot``, ``ad_ddot``, the plant's acceleration ``acc`` and jerk ``jerk`` under it),
+    and its partials (12 values ``P, V, V̇, H`` per axis, :func:`.tracking.desired_partials`; None:
+    the derivatives are taken as they are)."""
+    ad_dot: tuple
+    ad_ddot: tuple
+    partials: tuple | None
+    acc: tuple
+    jerk: tuple
+
+    def rate(self, acc):
+        """``ȧ_d`` with the plant's acceleration ``acc`` instead of the tracking one."""
+        if self.partials is None:
+            return tuple(self.ad_dot)
+        V = self.partials[3:6]
+        return tuple(self.ad_dot[c] + V[c] * (acc[c] - self.acc[c]) for c in range(3))
+
+    def second_rate(self, acc, jerk):
+        """``ä_d`` with the plant's acceleration ``acc`` and jerk ``jerk`` instead of the tracking ones."""
+        if self.partials is None:
+            return tuple(self.ad_ddot)
+        P, V, V1, H = (self.partials[3 * k:3 * k + 3] for k in range(4))
+        out = []
+        for c in range(3):
+            delta = acc[c] - self.acc[c]
+            out.append(self.ad_ddot[c] + V[c] * (jerk[c] - self.jerk[c])
+                       + delta * (P[c] + 2.0 * V1[c] + H[c] * delta))
+        return tuple(out)
+
+
 def avoidance_acceleration(pos, vel, ad, neighbour, d_star: float, k1: float, k2: float):
     """Eqs. (23)-(25) for one neighbour at value level: ``a_cmd`` from ``a_d`` (3-tuples)."""
     dx = neighbour[0] - pos[0]
@@ -106,7 +146,8 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
                    d_star: float = 1.5, k1: float = 2.5, k2: float = 0.8,
                    D1=PAPER_D, D2=PAPER_D, model=Model(), enabled: bool = True,
                    neighbour_jerks: Sequence | None = None, method: int = 0,
-                   barrier: BarrierParameters = BarrierParameters()) -> SupervisorOutput:
+                   barrier: BarrierParameters = BarrierParameters(),
+                   partials: Sequence | None = None) -> SupervisorOutput:
     """The collision supervisor (eqs. 21-26, or the barrier filter).
 
     Parameters
@@ -129,6 +170,9 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
         0 the paper's rule (eqs. 21-25), 1 the barrier filter (:mod:`.barrier`).
     barrier : BarrierParameters
         ``d_s``, gains and bound of the barrier filter.
+    partials : optional 12-sequence
+        The tracking controller's partials of ``a_d`` (``P, V, V̇, H`` per axis, x y z each): the
+        evasive jets then use ``ȧ_d``, ``ä_d`` under the applied command (default: as given).
 
     Returns
     -------
@@ -140,7 +184,7 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
     """
     return SupervisorOutput._make(supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star,
                                                     k1, k2, D1, D2, model, enabled, neighbour_jerks,
-                                                    method=method, barrier=barrier))
+                                                    method=method, barrier=barrier, partials=partials))
 
 
 def thrust_and_acceleration(a0, frame, model):
@@ -172,7 +216,7 @@ def thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, rates, model):
 def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.5, k1=2.5, k2=0.8,
                       D1=PAPER_D, D2=PAPER_D, model=Model(), enabled=True, neighbour_jerks=None,
                       slot_enabled=None, method=0, barrier=BarrierParameters(),
-                      neighbour_nominal=None, slot_share=None) -> tuple:
+                      neighbour_nominal=None, slot_share=None, partials=None) -> tuple:
     """:func:`supervisor_law` as a plain tuple in the field order of :class:`SupervisorOutput`.
 
     ``slot_enabled`` (one condition per entry of ``neighbours``, default all true) drops a
@@ -181,7 +225,7 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
     there is no on/off state to carry between steps.  ``neighbour_nominal`` (per slot the
     neighbour's tracking ``a_d`` and its two derivatives, 9 values; default its measured
     acceleration and jerk) is the barrier filter's split point, ``slot_share`` (per slot, default
-    1/2) its share of each pair's deficit.  Traceable (:mod:`.backend`): with symbols
+    1/2) its share of each pair's deficit; ``partials`` those of :func:`supervisor_law`.  Traceable (:mod:`.backend`): with symbols
     every slot and both methods are computed and the decisions (which neighbours are close,
     their order, the active set, the method, active or not) are selections.
     """
@@ -202,15 +246,17 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
     frame = attitude_frame(phi, theta, psi)
     rates = (p, q, r)
     # the plant's jerk under the tracking command (a_cmd = a_d), published when inactive
-    Ub_t, _, Nb_t, G_t = thrust_and_acceleration(ad, frame, model)
+    Ub_t, acc_t, Nb_t, G_t = thrust_and_acceleration(ad, frame, model)
     jerk_t = thrust_rate_and_jerk(ad, ad_dot, Nb_t, G_t, Ub_t, frame, rates, model)
+    feed = Feedforward(tuple(ad_dot), tuple(ad_ddot), None if partials is None else tuple(partials),
+                       acc_t, jerk_t)
     inactive = (False, dist, command[0], command[1], command[2], command[3],
                 ad[0], ad[1], ad[2], NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN,
                 NAN, NAN, NAN, NAN, NAN, NAN, *jerk_t)
     if known_false(enabled):
         return inactive
     rule = choose(method, {0: _paper_rule, 1: _barrier_rule}, _unknown_method,
-                  state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, frame, model)
+                  state, ad, feed, slots, d_star, k1, k2, barrier, frame, model)
     active = both(enabled, rule[0])
     if known_false(active):
         return inactive
@@ -231,7 +277,7 @@ def _unknown_method(code):
 _NOT_ACTIVE = (False,) + (NAN,) * 13
 
 
-def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, frame, model):
+def _paper_rule(state, ad, feed, slots, d_star, k1, k2, barrier, frame, model):
     """Eqs. (21)-(25), farthest neighbour first: ``(active, a, ȧ, ä, Ub, jerk)`` flattened.
 
     ``a`` and its derivatives are propagated exactly, in order: ``a_cmd`` -> ``Ub`` -> own
@@ -267,8 +313,8 @@ def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fram
         a0z = select(valid, a0z + kap * uz, a0z)
     a0 = (a0x, a0y, a0z)
     Ub, (axo, ayo, azo), Nb, G = thrust_and_acceleration(a0, frame, model)
-    # first order
-    a1x, a1y, a1z = ad_dot[0], ad_dot[1], ad_dot[2]
+    # first order: ȧ_d with the own acceleration under this Ub
+    a1x, a1y, a1z = feed.rate((axo, ayo, azo))
     geo1 = []
     for (valid, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, nax, nay, naz, jerk,
          apx, apy, apz, kap) in geo:
@@ -282,8 +328,8 @@ def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fram
         a1z = select(valid, a1z + (kap1 * uz + kap * u1z), a1z)
     a1 = (a1x, a1y, a1z)
     jxo, jyo, jzo = thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, state[9:12], model)
-    # second order
-    a2x, a2y, a2z = ad_ddot[0], ad_ddot[1], ad_ddot[2]
+    # second order: ä_d with the own acceleration and jerk under this Ub
+    a2x, a2y, a2z = feed.second_rate((axo, ayo, azo), (jxo, jyo, jzo))
     for (valid, s, ux, uy, uz, s1, u1x, u1y, u1z, ddx, ddy, ddz, nax, nay, naz, jerk,
          apx, apy, apz, kap), (d2x, d2y, d2z, s2, ap1x, ap1y, ap1z, kap1) in zip(geo, geo1):
         d3x, d3y, d3z = jerk[0] - jxo, jerk[1] - jyo, jerk[2] - jzo
@@ -301,7 +347,7 @@ def _paper_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fram
     return (close, *a0, *a1, a2x, a2y, a2z, Ub, jxo, jyo, jzo)
 
 
-def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, frame, model):
+def _barrier_rule(state, ad, feed, slots, d_star, k1, k2, barrier, frame, model):
     """The barrier filter of :mod:`.barrier` with its two derivatives: ``(active, a, ȧ, ä, Ub, jerk)``.
 
     Three calls in order, as for the paper's rule: on values (``a``, hence ``Ub`` and the own
@@ -330,11 +376,13 @@ def _barrier_rule(state, ad, ad_dot, ad_ddot, slots, d_star, k1, k2, barrier, fr
     jd = [tuple(Jet(dk[c], ek[c], d2k[c]) for c in range(3)) for dk, ek, d2k in zip(d, e, d2)]
     je = [tuple(Jet(ek[c], d2k[c]) for c in range(3)) for ek, d2k in zip(e, d2)]
     jan = [tuple(Jet(n[c], n[3 + c], n[6 + c]) for c in range(3)) for n in nominal]
+    ad_dot = feed.rate(acc)
     a1 = tuple(c.d1 for c in barrier_filter(jd, je, jan, tuple(Jet(ad[c], ad_dot[c]) for c in range(3)),
                                             valid, barrier, shares, decision)[0])
     jerk = thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, state[9:12], model)
     je = [tuple(Jet(ek[c], d2k[c], jerk[c] - nj[c]) for c in range(3))
           for ek, d2k, nj in zip(e, d2, neighbour_jerk)]
+    ad_ddot = feed.second_rate(acc, jerk)
     jad = tuple(Jet(ad[c], ad_dot[c], ad_ddot[c]) for c in range(3))
     a2 = tuple(c.d2 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision)[0])
     return (active, *a0, *a1, *a2, Ub, *jerk)

@@ -28,6 +28,16 @@ Exact feedforward ``ξ̇_d``, ``ξ̈_d`` for (11), computed in order, without al
 
 The only approximation is the one of the model itself: the plant's acceleration and jerk are
 those of eq. (3) under the commanded ``Ub`` — exact for the project's plant.
+
+For the supervisor, which applies another thrust under evasion, the law also publishes per axis
+the partial derivatives of ``a_d`` (diagonal for (8): axis ``k`` of ``a_d`` depends on axis ``k``
+of the position and velocity errors only), ``P = ∂a_d/∂p``, ``V = ∂a_d/∂v``, the rate ``V̇`` along
+the tracking command and ``H = ∂V/∂v``: with ``δ = a - a_t`` the own acceleration under another
+command less the one under the tracking thrust (and ``j - j_t`` likewise for the jerk)::
+
+    ȧ_d(a) = ȧ_d + V δ,     ä_d(a, j) = ä_d + V (j - j_t) + δ (P + 2 V̇ + H δ)
+
+exactly (see :func:`desired_partials`).
 """
 
 from __future__ import annotations
@@ -92,6 +102,18 @@ class TrackingOutput(NamedTuple):
     ad_ddot_x: float
     ad_ddot_y: float
     ad_ddot_z: float
+    ad_dp_x: float
+    ad_dp_y: float
+    ad_dp_z: float
+    ad_dv_x: float
+    ad_dv_y: float
+    ad_dv_z: float
+    ad_dv_dot_x: float
+    ad_dv_dot_y: float
+    ad_dv_dot_z: float
+    ad_dv_dv_x: float
+    ad_dv_dv_y: float
+    ad_dv_dv_z: float
 
 
 def _tanh_terms(k1: float, k2: float, ga: float, gb: float, e: float, e1: float, e2: float, e3: float):
@@ -109,6 +131,21 @@ def _tanh_terms(k1: float, k2: float, ga: float, gb: float, e: float, e1: float,
     return (k1 * tu + k2 * tw,
             k1 * su * u1 + k2 * sw * w1,
             k1 * su * (u2 - 2.0 * tu * u1 * u1) + k2 * sw * (w2 - 2.0 * tw * w1 * w1))
+
+
+def desired_partials(k1, k2, ga, gb, tu, tw, u1, w1):
+    """One axis of ``a_d = a_ref - (k1 tanh u + k2 tanh w)``, ``u = ga e + gb ė``, ``w = gb ė``:
+    ``P = ∂a_d/∂e``, ``V = ∂a_d/∂ė``, its rate ``V̇`` (``u̇ = u1``, ``ẇ = w1``) and ``H = ∂V/∂ė``.
+
+    ``tu, tw`` are ``tanh u, tanh w``; ``d/du (1 - tanh² u) = -2 tanh u (1 - tanh² u)``.  Along any
+    motion ``ä_d = s_ref + Ṗ ė + P ë + V̇ ë + V e⃛`` with ``Ṗ = ∂P/∂e ė + H_eė ë`` and
+    ``V̇ = H_eė ė + H ë``, so an acceleration ``ë + δ`` instead of ``ë`` adds ``V δ`` to ``ȧ_d``
+    and ``V Δe⃛ + δ (P + 2 V̇ + H δ)`` to ``ä_d`` (the mixed partial ``H_eė`` cancels).
+    """
+    su, sw = 1.0 - tu * tu, 1.0 - tw * tw
+    cu, cw = k1 * tu * su, k2 * tw * sw
+    return (-k1 * su * ga, -(k1 * su + k2 * sw) * gb, (cu * u1 + cw * w1) * gb * 2.0,
+            (cu + cw) * gb * gb * 2.0)
 
 
 def position_loop(e, ed, k1, k2, ga, gb):
@@ -204,5 +241,10 @@ def tracking_values(state, ref, gains=TrackingGains(), D1=PAPER_D, D2=PAPER_D, m
     Mx, My, Mz = attitude_torque(phi, theta, psi, p, q, r,
                                  phd, thd, 0.0, phd1, thd1, 0.0, phd2, thd2, 0.0,
                                  D1, D2, Jxx, Jyy, Jzz)
+    # the partials of a_d for the supervisor's evasive feedforward, P, V, V̇, H per axis
+    px, vx_, dvx, hx = desired_partials(a1, a2, alpha, beta, Tux, Twx, ux1, wx1)
+    py, vy_, dvy, hy = desired_partials(b1, b2, gamma, delta, Tuy, Twy, uy1, wy1)
+    pz, vz_, dvz, hz = desired_partials(c1, c2, rho, eta, Tuz, Twz, uz1, wz1)
     return (Ub, Mx, My, Mz, phd, thd, 0.0, phd1, thd1, 0.0, phd2, thd2, 0.0,
-            ad[0], ad[1], ad[2], ad1[0], ad1[1], ad1[2], ad2[0], ad2[1], ad2[2])
+            ad[0], ad[1], ad[2], ad1[0], ad1[1], ad1[2], ad2[0], ad2[1], ad2[2],
+            px, py, pz, vx_, vy_, vz_, dvx, dvy, dvz, hx, hy, hz)
