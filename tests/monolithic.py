@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from quadfmi.formations import ARROWHEAD, PAPER_SUPERVISOR
+from quadfmi.ssp.formations import ARROWHEAD, PAPER_SUPERVISOR
 from quadfmi.laws import PathParameters, slot_reference, supervisor_values, tracking_values
 from quadfmi.laws.tracking import Model
 
