@@ -290,6 +290,7 @@ def supervisor_case(rnd, case):
     for k in range(2, K):
         u += (neighbour_at(rnd, state, [rnd.gauss(0, 1) for _ in range(3)], far())
               + [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)])
+    u += [rnd.uniform(-2, 2) for _ in range(12)]                 # the tracking controller's partials of a_d
     assert len(u) == len(interface_of("CollisionSupervisor").of("input"))
     p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
     p += [rnd.choice((0.5, 1.0)) for _ in range(K)]             # the barrier's shares
