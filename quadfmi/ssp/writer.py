@@ -27,6 +27,7 @@ from xml.etree import ElementTree as ET
 
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
 
@@ -41,6 +42,8 @@ for _prefix, _uri in NS.items():
 
 SOURCE_DIR = PROJECT_DIR / "ssp"
 SSD_NAME = "SystemStructure.ssd"
+#: What ``quadfmi formation`` writes beside the sources it generated: how, and every file's SHA-256.
+FORMATION_MANIFEST = "formation.json"
 
 #: The FMU of each component role.
 ROLE_FMU = {
@@ -54,6 +57,8 @@ STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in "xyz")
 COMMAND = ("Ub", "Mx", "My", "Mz")
 DESIRED_ACCELERATION = tuple(f"ad{order}_{axis}" for order in ("", "_dot", "_ddot") for axis in "xyz")
+#: the tracking controller's partials of a_d, wired into its own supervisor (evasive feedforward)
+PARTIALS = tuple(name for name, _, _ in TRACKING_PARTIALS)
 NEIGHBOUR = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
 #: the supervisor's jerk outputs, wired into the neighbour-jerk inputs of whoever watches it
 JERK = ("jx", "jy", "jz")
@@ -83,7 +88,7 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
         connections += [(plant, v, ctrl, v) for v in STATE]
         connections += [(plant, v, sup, v) for v in STATE]
         connections += [(ctrl, v, sup, f"{v}_cmd") for v in COMMAND]
-        connections += [(ctrl, v, sup, v) for v in DESIRED_ACCELERATION]
+        connections += [(ctrl, v, sup, v) for v in DESIRED_ACCELERATION + PARTIALS]
         connections += [(sup, v, plant, v) for v in COMMAND]
         for slot, other in enumerate(quad.neighbours, start=1):
             connections += [(component_name(other, "plant"), v, sup, f"n{slot}_{v}") for v in NEIGHBOUR]
@@ -190,15 +195,19 @@ def write_formation_sources(formation: Formation, folder: Path) -> Path:
     return folder
 
 
-def write_formation_folder(formation: Formation, folder: Path | str) -> Path:
+def write_formation_folder(formation: Formation, folder: Path | str, **about) -> Path:
     """:func:`write_formation_sources` into ``folder`` as a whole: staged beside it and renamed
-    into place, so an interrupted or failed write leaves nothing; ``folder`` must be missing,
-    empty or an earlier SSP source folder (which is replaced, with no stale files)."""
-    from quadfmi.output import check_output_folder, results_folder
+    into place, so an interrupted or failed write leaves nothing, with :data:`FORMATION_MANIFEST`
+    listing the files written (and ``about``: how the formation was generated). ``folder`` must
+    be missing, empty or one this function wrote and nobody changed since (then it is replaced,
+    with no stale files): never a committed source folder, nor one edited by hand."""
+    from quadfmi.output import check_generated_folder, results_folder, write_manifest
 
-    folder = check_output_folder(folder, marker=SSD_NAME)
-    with results_folder(folder, marker=SSD_NAME) as staging:
+    writer = "quadfmi formation"
+    folder = check_generated_folder(folder, FORMATION_MANIFEST, writer)
+    with results_folder(folder, marker=FORMATION_MANIFEST) as staging:
         write_formation_sources(formation, staging)
+        write_manifest(staging, FORMATION_MANIFEST, writer, formation=formation.name, **about)
     return folder
 
 
