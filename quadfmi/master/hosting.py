@@ -4,6 +4,7 @@ log, start values and connections of a system's components.
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import shutil
 import tempfile
@@ -150,6 +151,7 @@ class UnpackedArchive:
         self.ssp = Path(ssp)
         self.folder = Path(tempfile.mkdtemp(prefix="quadfmi-unpacked-"))
         self._fmus: dict[str, tuple] = {}
+        self._templates: dict[str, object] = {}
 
     def fmu(self, zf: zipfile.ZipFile, source: str, component: str):
         """``(model description, unzipped folder)`` of the archive entry ``source`` (extracted on
@@ -170,8 +172,30 @@ class UnpackedArchive:
             self._fmus[source] = (md, unzipdir)
         return self._fmus[source]
 
+    def slave(self, source: str, version: int, name: str):
+        """A new fmpy slave of the entry ``source`` named ``name``, not yet instantiated.
+
+        fmpy loads the FMI functions of a slave one by one (about 50, through ``inspect``): the
+        first slave of an entry does, the others are copies sharing its functions, each with its
+        own reference to the loaded library (which their ``freeInstance`` releases).
+        """
+        template = self._templates.get(source)
+        if template is None:
+            md, unzipdir = self._fmus[source]
+            template = (FMU2Slave if version == 2 else FMU3Slave)(
+                guid=md.guid, unzipDirectory=str(unzipdir), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=name)
+            self._templates[source] = template
+        fmu = copy.copy(template)
+        fmu.instanceName = name
+        fmu.dll = ctypes.CDLL(template.dll._name)
+        return fmu
+
     def close(self) -> None:
         """Remove the extracted FMUs (no run of them may be going on)."""
+        for template in self._templates.values():
+            template.freeLibrary()
+        self._templates.clear()
         shutil.rmtree(self.folder, ignore_errors=True)
         self._fmus.clear()
 
@@ -243,16 +267,14 @@ def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instanc
             source = component.source
             if source not in names:
                 raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
-            md, unzipdir = unpacked.fmu(zf, source, component.name)
+            md, _ = unpacked.fmu(zf, source, component.name)
             calls = FMI_CALLS.get(md.fmiVersion)
             if calls is None:
                 raise SSPError(f"{ssp}: component {component.name}: {source} is an FMI {md.fmiVersion} "
                                "FMU; the master hosts FMI 2.0 and 3.0")
             instantiate = "fmi2Instantiate" if calls.version == 2 else "fmi3InstantiateCoSimulation"
             try:
-                slave = FMU2Slave if calls.version == 2 else FMU3Slave
-                fmu = slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+                fmu = unpacked.slave(source, calls.version, component.name)
                 if calls.version == 2:
                     fmu.instantiate(callbacks=log.callbacks)
                 else:

@@ -28,19 +28,29 @@ def _order(instances: list, edges: list[tuple[str, str, str]]) -> list:
     """
     by_name = {inst.name: inst for inst in instances}
     pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
+    waiting = dict.fromkeys(by_name, 0)          # per component: its pending predecessors left
+    successors: dict[str, list[str]] = {}
+    for a, b in pending:
+        waiting[b] += 1
+        successors.setdefault(a, []).append(b)
     remaining = [inst.name for inst in instances]
     order = []
     while remaining:
-        ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
-        if not ready:
-            victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
-            loop = sorted(a for a, b in pending if b == victim and a in remaining)
-            warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(loop)}): "
+        ready = next((n for n in remaining if not waiting[n]), None)
+        if ready is None:
+            among = set(remaining)
+            ready = next(n for n in remaining if _on_cycle(n, pending, among))
+            loop = sorted(a for a, b in pending if b == ready and a in among)
+            warnings.warn(f"algebraic loop through {ready} (inputs from {', '.join(loop)}): "
                           f"those inputs are read as of the start of each step")
-            pending -= {(a, victim) for a in loop}
-            ready = [victim]
-        order.append(ready[0])
-        remaining.remove(ready[0])
+            pending -= {(a, ready) for a in loop}
+            for a in loop:
+                successors[a].remove(ready)
+            waiting[ready] = 0
+        order.append(ready)
+        remaining.remove(ready)
+        for b in successors.get(ready, ()):
+            waiting[b] -= 1
     return [by_name[n] for n in order]
 
 

@@ -8,9 +8,12 @@ the master (:mod:`quadfmi.master`), ``quadfmi run``, the sweep and the analysis 
 from __future__ import annotations
 
 import math
+import os
+import threading
 import zipfile
 import zlib
 from collections import Counter
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -154,7 +157,8 @@ def read_system(ssp: Path):
         if "SystemStructure.ssd" not in zf.namelist():
             raise SSPError(f"{ssp}: not an SSP archive (no SystemStructure.ssd)")
     try:
-        ssd = read_ssd(str(ssp))
+        with _read_once(ssp):
+            ssd = read_ssd(str(ssp))
     except _DAMAGED_ENTRY as exc:
         raise SSPError(f"{ssp}: entry {_failing_member(ssp) or 'SystemStructure.ssd'} is damaged ({exc})") from None
     except Exception as exc:  # fmpy raises bare Exceptions for schema and parse errors
@@ -169,6 +173,51 @@ def read_system(ssp: Path):
             raise SSPError(f"{ssp}: SystemStructure.ssd: {count} components are named {name!r} "
                            "(component names must be unique)")
     return ssd
+
+
+_READING = threading.Lock()
+
+
+@contextmanager
+def _read_once(ssp: Path):
+    """While fmpy's ``read_ssd`` reads ``ssp``: the archive opened once, each schema loaded once.
+
+    fmpy 0.3.32 opens the archive again, and loads the SSV schema again, for every parameter
+    binding it reads: quadratic in the components (7 s for the 384 bindings of 48 quads on a
+    loaded machine). Within this block its module's ``zipfile.ZipFile`` of ``ssp`` is the one
+    archive opened here and its ``validate_tree`` keeps the schemas it loaded; both are put back
+    on leaving (one reader at a time).
+    """
+    import fmpy.ssp.ssd as fmpy_ssd
+
+    schemas: dict = {}
+    folder = os.path.join(os.path.dirname(fmpy_ssd.__file__), "schema")
+
+    def validate_tree(root, schema_file):           # fmpy's, with the schema loaded once
+        if schema_file not in schemas:
+            schemas[schema_file] = etree.XMLSchema(file=os.path.join(folder, schema_file))
+        schema = schemas[schema_file]
+        if not schema.validate(root):
+            message = "Failed to validate SystemStructure.ssd:"
+            for entry in schema.error_log:
+                message += "\n%s (line %d, column %d): %s" % (entry.level_name, entry.line, entry.column,
+                                                              entry.message)
+            raise Exception(message)
+
+    with _READING, zipfile.ZipFile(ssp) as archive:
+        class _Zip:                                  # what fmpy_ssd sees as its zipfile module
+            @staticmethod
+            def ZipFile(filename, mode="r", *args, **kwargs):
+                if mode == "r" and not args and not kwargs and Path(filename) == ssp:
+                    return nullcontext(archive)
+                return zipfile.ZipFile(filename, mode, *args, **kwargs)
+
+        saved = fmpy_ssd.zipfile, fmpy_ssd.validate_tree
+        fmpy_ssd.zipfile, fmpy_ssd.validate_tree = _Zip, validate_tree
+        try:
+            yield
+        finally:
+            fmpy_ssd.zipfile, fmpy_ssd.validate_tree = saved
 
 
 #: What zipfile and zlib raise for a damaged entry (bad CRC, bad deflate stream, cut short).

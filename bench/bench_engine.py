@@ -1,0 +1,179 @@
+#!/usr/bin/env python3
+"""Benchmark of the engine against another checkout of the project, side by side (a script, not a test).
+
+    python bench/bench_engine.py [--baseline DIR] [--repeat 2] [--stop-time 20] [--quads 48]
+                                 [--quads-stop-time 2] [--sweep-runs 6] [--sweep-stop-time 10]
+
+Each measurement runs in a fresh Python process, once for this checkout and once for
+``--baseline`` (another checkout, e.g. ``git worktree add /tmp/base main``, its FMUs built with
+its own ``quadfmi build``), alternating, ``--repeat`` times, so that both see the same load of a
+shared machine; each process imports the checkout it is given (``PYTHONPATH``) and its own
+``build/`` FMUs. The measurements:
+
+* ``example2``: :func:`quadfmi.master.simulate` of ``build/ssp/arrowhead.ssp``, Example 2,
+  ``--stop-time`` s: real-time factors of the step loop (``stats["wall_time"]``) and of the
+  whole call;
+* ``quads``: ``quadfmi run`` (:func:`quadfmi.run.run_formation`, no figures, no report) of a
+  ``--quads`` grid formation packed from that checkout's FMUs, Example 2, ``--quads-stop-time``
+  s: the step loop's real-time factor and the set-up (the whole call less the step loop, less
+  what follows it: the summary's ``setup_time`` where the checkout reports it), on 1 thread and,
+  for a checkout with threads, on 2;
+* ``sweep``: :func:`quadfmi.sweep.sweep` of ``--sweep-runs`` runs of Example 2
+  (``--sweep-stop-time`` s, varying follower 2's ``k1``) on a ``LocalCluster`` of one worker:
+  runs per minute per worker.
+
+Prints one line per measurement, tree and repeat, then the medians and the ratio this / baseline,
+with the load (``os.getloadavg``) before each measurement.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent.parent
+
+
+def measure_example2(stop_time: float) -> dict:
+    from quadfmi.fmu.build import build
+    from quadfmi.master import simulate
+    from quadfmi.paths import PROJECT_DIR
+
+    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    simulate(ssp, parameter_set="example2", stop_time=0.1)           # warm: the step loop built
+    stats: dict = {}
+    t0 = time.perf_counter()
+    simulate(ssp, parameter_set="example2", stop_time=stop_time, stats=stats)
+    whole = time.perf_counter() - t0
+    return {"loop_rtf": stop_time / stats["wall_time"], "whole_rtf": stop_time / whole}
+
+
+def _formation_archive(n_quads: int, folder: Path) -> Path:
+    from quadfmi.fmu.build import build
+    from quadfmi.paths import PROJECT_DIR
+    from quadfmi.ssp.formations import generate_formation
+    from quadfmi.ssp.writer import pack_ssp, write_formation_sources
+
+    fmus = build(PROJECT_DIR / "build")["QuadPlant.fmu"].parent
+    formation = generate_formation(n_quads, layout="grid")
+    source = write_formation_sources(formation, folder / formation.name)
+    return pack_ssp(source, fmus, folder / f"{formation.name}.ssp")
+
+
+def measure_quads(n_quads: int, stop_time: float, threads: int | None) -> dict:
+    import inspect
+
+    from quadfmi.run import run_formation
+
+    with tempfile.TemporaryDirectory(prefix="quadfmi-bench-engine-") as tmp:
+        ssp = _formation_archive(n_quads, Path(tmp))
+        extra = {} if threads is None else {"threads": threads}
+        if "report" in inspect.signature(run_formation).parameters:
+            extra["report"] = False
+        t0 = time.perf_counter()
+        summary = run_formation(ssp, parameter_set="example2", stop_time=stop_time, figures=False,
+                                out_dir=Path(tmp) / "out", **extra)
+        whole = time.perf_counter() - t0
+    return {"loop_rtf": stop_time / summary["wall_time"], "whole_s": whole,
+            "setup_s": summary.get("setup_time", whole - summary["wall_time"]),
+            "threads": summary.get("threads", 1)}
+
+
+def measure_sweep(runs: int, stop_time: float) -> dict:
+    import numpy as np
+    from distributed import Client, LocalCluster
+
+    from quadfmi.fmu.build import build
+    from quadfmi.paths import PROJECT_DIR
+    from quadfmi.sweep import sweep
+
+    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    values = [float(v) for v in np.linspace(2.0, 4.0, runs)]
+    with tempfile.TemporaryDirectory(prefix="quadfmi-bench-engine-") as scratch:
+        with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0",
+                          local_directory=scratch) as cluster, Client(cluster) as client:
+            sweep(ssp, parameter_set="example2", vary={"follower2_supervisor.k1": values[:1]},
+                  stop_time=0.1, client=client, out_dir=Path(scratch) / "warm", figure=False)
+            t0 = time.perf_counter()
+            table = sweep(ssp, parameter_set="example2", vary={"follower2_supervisor.k1": values},
+                          stop_time=stop_time, client=client, out_dir=Path(scratch) / "out", figure=False)
+            wall = time.perf_counter() - t0
+    if not (table["status"] == "ok").all():
+        raise SystemExit(f"a run failed: {table.loc[table['status'] != 'ok', 'message'].iloc[0]}")
+    return {"runs_per_min_per_worker": 60.0 * runs / wall}
+
+
+def run_in(tree: Path, what: str, args) -> dict:
+    """One measurement in a fresh process importing ``tree``'s quadfmi."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    load = os.getloadavg()[0]
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--measure", what,
+                          *sys.argv[1:]], env=env, cwd=tree, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"{tree}: {what} failed:\n{out.stderr[-2000:]}")
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result["load"] = load
+    return result
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", type=Path, default=None, help="another checkout to compare with")
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--stop-time", type=float, default=20.0)
+    ap.add_argument("--quads", type=int, default=48)
+    ap.add_argument("--quads-stop-time", type=float, default=2.0)
+    ap.add_argument("--sweep-runs", type=int, default=6)
+    ap.add_argument("--sweep-stop-time", type=float, default=10.0)
+    ap.add_argument("--only", nargs="+", default=["example2", "quads1", "quads2", "sweep"])
+    ap.add_argument("--measure", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.measure is not None:
+        what = args.measure
+        if what == "example2":
+            result = measure_example2(args.stop_time)
+        elif what.startswith("quads"):
+            result = measure_quads(args.quads, args.quads_stop_time, None if what == "quads" else int(what[5:]))
+        else:
+            result = measure_sweep(args.sweep_runs, args.sweep_stop_time)
+        print(json.dumps(result))
+        return 0
+    trees = [("this", HERE)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
+    results: dict = {}
+    for _ in range(args.repeat):
+        for what in args.only:
+            for label, tree in trees:
+                # the baseline may have no threads: its quads run once, on its one thread
+                if label == "baseline" and what.startswith("quads"):
+                    if what != "quads1":
+                        continue
+                    what_here = "quads"
+                else:
+                    what_here = what
+                r = run_in(tree, what_here, args)
+                results.setdefault((what, label), []).append(r)
+                print(f"{what:9s} {label:9s} " + " ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+                                                         for k, v in r.items()), flush=True)
+    print("medians (this / baseline):")
+    for what in args.only:
+        mine = results.get((what, "this"), [])
+        base = results.get((what, "baseline"), [])
+        for key in (k for k in (mine[0] if mine else {}) if k not in ("load", "threads")):
+            m = statistics.median(r[key] for r in mine)
+            line = f"  {what:9s} {key:24s} this {m:9.3g}"
+            if base and key in base[0]:
+                b = statistics.median(r[key] for r in base)
+                line += f"  baseline {b:9.3g}  ratio {m / b:6.2f}"
+            print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
