@@ -132,10 +132,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     entered = _time.perf_counter()
     ssp = Path(ssp)
     observers = () if observers is None else observers
-    if isinstance(unpacked, LoadedSystem) and unpacked.ssd is not None and unpacked.ssp.resolve() == ssp.resolve():
-        ssd = unpacked.ssd                # read by an earlier run of the loaded system
-    else:
-        ssd = read_system(ssp)
+    ssd = _system(ssp, unpacked, threads)
     start, step, n_steps = communication_steps(ssp, stop_time, step)
     stop_time = start + n_steps * step
     output_interval = step if output_interval is None else float(output_interval)
@@ -145,8 +142,6 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
 
     if results_file is not None:
         check_format(results_file)
-    if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
-        raise SSPError(f"{ssp}: threads = {threads!r}: a whole number >= 1")
     sets = parameter_sets(ssd)
     chosen = choose_parameter_set(ssp, sets, parameter_set)
     values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
@@ -203,15 +198,30 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     finally:
         with sigint_held():     # a Ctrl-C now must not cut the clean-up short
             try:
-                if isinstance(unpacked, LoadedSystem) and len(instances) == len(ssd.system.elements):
-                    unpacked.ssd, unpacked.instances = ssd, instances    # reset by the next run
-                    unpacked.runs += 1
-                else:
-                    for inst in instances:
-                        inst.release()
+                _keep_or_release(unpacked, ssd, instances)
             finally:
                 if own is not None:
                     own.close()
+
+
+def _system(ssp: Path, unpacked, threads):
+    """The system of ``ssp``: a :class:`LoadedSystem`'s, or read; ``threads`` checked."""
+    if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
+        raise SSPError(f"{ssp}: threads = {threads!r}: a whole number >= 1")
+    if isinstance(unpacked, LoadedSystem) and unpacked.ssd is not None and unpacked.ssp.resolve() == ssp.resolve():
+        return unpacked.ssd                # read by an earlier run of the loaded system
+    return read_system(ssp)
+
+
+def _keep_or_release(unpacked, ssd, instances: list) -> None:
+    """After a run: a :class:`LoadedSystem` keeps all the instances (reset by its next run),
+    otherwise they are released."""
+    if isinstance(unpacked, LoadedSystem) and len(instances) == len(ssd.system.elements):
+        unpacked.ssd, unpacked.instances = ssd, instances
+        unpacked.runs += 1
+        return
+    for inst in instances:
+        inst.release()
 
 
 def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> FmuLog:

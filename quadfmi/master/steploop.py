@@ -5,7 +5,7 @@ this module hands the loaded FMI function pointers, value references and signal-
 to C, which steps a chunk of communication steps without returning to Python. Between chunks
 the master reports progress, lets Ctrl-C through and passes the recorded rows on.
 
-Why C over ctypes and not a JIT: the loop is 100 lines of plain C99 with no dependency, built by
+Why C over ctypes and not a JIT: the loop is a few hundred lines of plain C11 (POSIX threads its only dependency), built by
 the same CMake toolchain as the FMUs; a JIT (numba, cffi's API mode) would add a heavy
 dependency for the same machine code, and the FMI calls are foreign function pointers either
 way.
