@@ -288,10 +288,11 @@ def _write_mp4(path: Path, frames, size, fps: float) -> None:
 def _write_gif(path: Path, frames, size, fps: float) -> None:
     from PIL import Image
 
-    images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.MEDIANCUT,
+    # fast octree keeps the quads' colours apart (median cut at 64 merged blue into green)
+    images = [Image.fromarray(f).quantize(colors=128, method=Image.Quantize.FASTOCTREE,
                                           dither=Image.Dither.NONE) for f in frames]
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
-                   duration=round(1000.0 / fps), loop=0, optimize=False, disposal=1)
+                   duration=round(1000.0 / fps), loop=0, disposal=1)
 
 
 def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0, speed: float = 1.0,

@@ -21,7 +21,7 @@ import numpy as np
 
 from quadfmi.errors import UserError
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
-from quadfmi.master.results import FORMATS
+from quadfmi.master.results import FORMATS, load_npy
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536
@@ -134,7 +134,7 @@ def columns_of(path: Path) -> list[str]:
     """The column names of a results file (``time`` first), read from its header only."""
     try:
         if path.suffix.lower() == ".npy":
-            return list(np.load(path, mmap_mode="r").dtype.names or ())
+            return list(load_npy(path).dtype.names or ())
         with open(path, newline="") as f:
             return next(csv.reader(f), [])
     except (OSError, ValueError) as exc:
@@ -163,7 +163,7 @@ def sample_rows(path: Path, times, columns: list[str]) -> np.ndarray:
     order = np.argsort(times, kind="stable")
     targets = times[order]
     if path.suffix.lower() == ".npy":
-        data = np.load(path, mmap_mode="r")
+        data = load_npy(path)
         if len(data) == 0:
             raise UserError(f"{path}: holds no rows")
         rows = data[_nearest(data["time"], targets)]
@@ -202,7 +202,7 @@ def _sample_csv(path: Path, targets: np.ndarray, columns: list[str]) -> np.ndarr
 def time_span(path: Path) -> tuple[float, float]:
     """First and last recorded time of a results file (a CSV's last line read from its end)."""
     if path.suffix.lower() == ".npy":
-        t = np.load(path, mmap_mode="r")["time"]
+        t = load_npy(path)["time"]
         if len(t) == 0:
             raise UserError(f"{path}: holds no rows")
         return float(t[0]), float(t[-1])

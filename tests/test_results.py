@@ -73,3 +73,18 @@ def test_a_result_too_large_for_memory_is_refused_before_the_run(arrowhead, tmp_
     # 1e6 s at 1 ms, every step of ~150 columns: over a terabyte
     with pytest.raises(SSPError, match=r"GiB in memory: stream them to a file"):
         simulate(arrowhead, parameter_set="example2", stop_time=1e6)
+
+
+def test_a_wide_npy_result_reads_back(tmp_path):
+    """48 quads with every output: 2800 columns, a header far above NumPy's default 10000-byte limit."""
+    from quadfmi.master.results import open_writer, results_dtype
+
+    dtype = results_dtype([f"follower{q}_plant.output_number_{k}" for q in range(48) for k in range(59)])
+    writer = open_writer(tmp_path / "wide.npy", dtype)
+    block = writer.reserve(3)
+    block[:] = 0.0
+    block["time"] = [0.0, 0.5, 1.0]
+    writer.commit(3)
+    writer.close()
+    result = read_results(tmp_path / "wide.npy")
+    assert len(result.dtype.names) == 1 + 48 * 59 and list(result["time"]) == [0.0, 0.5, 1.0]

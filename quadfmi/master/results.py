@@ -129,12 +129,22 @@ def open_writer(path: Path | str, dtype: np.dtype):
     return (CsvWriter if check_format(path) == ".csv" else NpyWriter)(path, dtype)
 
 
+#: The largest ``.npy`` header read (NumPy refuses headers above 10000 bytes unless told: a wide
+#: result's header, e.g. 48 quads with every output, holds 2800 field names, 131 kB).
+MAX_NPY_HEADER = 1 << 26
+
+
+def load_npy(path: Path | str) -> np.ndarray:
+    """A ``.npy`` results file memory-mapped, whatever the width of its header (no pickles)."""
+    return np.load(path, mmap_mode="r", allow_pickle=False, max_header_size=MAX_NPY_HEADER)
+
+
 def read_results(path: Path | str) -> np.ndarray:
     """A results file as a structured array (``.npy`` memory-mapped, ``.csv`` read into memory
     with every column float)."""
     path = Path(path)
     if path.suffix.lower() == ".npy":
-        return np.load(path, mmap_mode="r")
+        return load_npy(path)
     from fmpy.util import read_csv
 
     return read_csv(os.fspath(path))

@@ -44,7 +44,7 @@ from quadfmi.interrupts import sigint_held
 from quadfmi.master.hosting import (STATUS_LABELS, FmuLog, UnpackedArchive, _Instance, _apply_start_values,
                                     _connections, _instantiate, _vr_array)
 from quadfmi.master.ordering import _order, _signal_table
-from quadfmi.master.results import CsvResults, Decimated, check_format, open_writer, results_dtype
+from quadfmi.master.results import CsvResults, Decimated, check_format, load_npy, open_writer, results_dtype
 from quadfmi.master.steploop import LoopFailure, StepLoop
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_system
 
@@ -184,7 +184,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         if results_file is None:
             return sink.result
         if check_format(results_file) == ".npy":
-            return np.load(results_file, mmap_mode="r")
+            return load_npy(results_file)
         return CsvResults(results_file, dtype, sink.rows)
     finally:
         with sigint_held():     # a Ctrl-C now must not cut the clean-up short
