@@ -167,12 +167,12 @@ class _TopView:
     def update(self, k: int) -> None:
         f = self.frames
         j = int(np.searchsorted(f.time, f.time[k] - TRAIL_SECONDS))
-        points = f.positions[j:k + 1, :, :2]
-        segments = np.stack([points[:-1], points[1:]], axis=2).transpose(1, 0, 2, 3).reshape(-1, 2, 2)
-        evading = f.active[j + 1:k + 1].T.reshape(-1)
-        self.trails.set_segments(segments)
-        self.trails.set_color(np.repeat(self.colours, max(len(points) - 1, 0), axis=0))
-        self.trails.set_linewidths(np.where(evading, 3.5, 1.2))
+        points = f.positions[j:k + 1, :, :2].transpose(1, 0, 2)            # quads x samples x 2
+        # one polyline per quad, and over it one of its evading stretches (NaN breaks the line)
+        evading = np.where(f.active[j:k + 1].T[:, :, None], points, np.nan)
+        self.trails.set_segments(list(points) + list(evading))
+        self.trails.set_color(np.concatenate([self.colours, self.colours]))
+        self.trails.set_linewidths([1.2] * len(points) + [3.5] * len(points))
         self.markers.set_offsets(f.positions[k, :, :2])
         self.markers.set_edgecolors([EVADING if a else "k" for a in f.active[k]])
         self.markers.set_linewidths(np.where(f.active[k], 2.0, 0.5))
@@ -320,6 +320,7 @@ def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0
     from quadfmi.output import check_output_file
     from quadfmi import plots
 
+    results_file(folder)                        # a results folder, before anything else
     out = Path(out) if out is not None else Path(folder) / "flight.mp4"
     if out.suffix.lower() not in VIDEO_FORMATS:
         raise UserError(f"--out {out}: use a .mp4 or .gif file")

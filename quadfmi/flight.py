@@ -156,6 +156,22 @@ def _nearest(row_time: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.where(earlier, i - 1, i)
 
 
+def _nearest_mapped(row_time: np.ndarray, targets: np.ndarray, coarse: int = 65536) -> np.ndarray:
+    """:func:`_nearest` for a memory-mapped time column, touching only a few of its pages: every
+    ``stride``-th time first, then the stretch of ``stride`` rows around each target."""
+    n = len(row_time)
+    stride = max(1, -(-n // coarse))
+    marks = np.arange(0, n, stride)
+    block = np.clip(np.searchsorted(np.asarray(row_time[marks]), targets, side="right") - 1, 0, len(marks) - 1)
+    index = np.empty(len(targets), dtype=np.intp)
+    for b in np.unique(block):
+        low = max(marks[b] - 1, 0)                  # the row before the stretch may be the nearest
+        stretch = np.asarray(row_time[low:min(marks[b] + stride + 1, n)])
+        chosen = block == b
+        index[chosen] = low + _nearest(stretch, targets[chosen])
+    return index
+
+
 def sample_rows(path: Path, times, columns: list[str]) -> np.ndarray:
     """The rows nearest to ``times`` (any order, returned in that order), ``(len(times), columns)``
     floats: the ``.npy`` memory-mapped, the ``.csv`` streamed, neither read whole."""
@@ -166,7 +182,7 @@ def sample_rows(path: Path, times, columns: list[str]) -> np.ndarray:
         data = load_npy(path)
         if len(data) == 0:
             raise UserError(f"{path}: holds no rows")
-        rows = data[_nearest(data["time"], targets)]
+        rows = data[_nearest_mapped(data["time"], targets)]
         picked = np.column_stack([np.asarray(rows[c], dtype=float) for c in columns])
     else:
         picked = _sample_csv(path, targets, columns)
@@ -209,9 +225,14 @@ def time_span(path: Path) -> tuple[float, float]:
     with open(path, "rb") as f:
         f.readline()
         first = f.readline()
-        f.seek(0, 2)
-        f.seek(max(f.tell() - 65536, 0))
-        last = f.read().rstrip(b"\n").rsplit(b"\n", 1)[-1]
+        end, size = f.seek(0, 2), 65536
+        while True:                     # back from the end until the last line is whole
+            f.seek(max(end - size, 0))
+            tail = f.read().rstrip(b"\n")
+            if b"\n" in tail or size >= end:
+                break
+            size *= 4
+        last = tail.rsplit(b"\n", 1)[-1]
     try:
         return float(first.split(b",")[0]), float(last.split(b",")[0])
     except ValueError:

@@ -133,3 +133,21 @@ def test_cli_writes_the_default_file_and_names_bad_input(example, tmp_path, caps
     assert "no results.csv" in capsys.readouterr().err
     assert cli_main(["animate", str(tmp_path / "nowhere")]) == 2
     assert "no such folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("rows, coarse", [(1, 4), (2, 1), (1000, 16), (20001, 64)])
+def test_nearest_rows_of_a_mapped_column_are_the_nearest(rows, coarse):
+    rng = np.random.default_rng(rows)
+    time = np.cumsum(rng.uniform(0.001, 0.02, rows))
+    targets = np.sort(rng.uniform(time[0] - 1.0, time[-1] + 1.0, 500))
+    chosen = flight._nearest_mapped(time, targets, coarse=coarse)
+    best = np.abs(time[None, :] - targets[:, None]).min(axis=1)
+    assert np.array_equal(np.abs(time[chosen] - targets), best)
+
+
+def test_the_time_span_of_a_csv_whose_rows_are_longer_than_the_tail_read(tmp_path):
+    path = tmp_path / "results.csv"
+    columns = [f"q{k}_plant.x" for k in range(6000)]             # rows of about 100 kB
+    row = ",".join(["0.123456789012345"] * len(columns))
+    path.write_text('"time",' + ",".join(f'"{c}"' for c in columns) + f"\n0.0,{row}\n0.5,{row}\n1.25,{row}\n")
+    assert flight.time_span(path) == (0.0, 1.25)
