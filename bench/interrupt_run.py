@@ -11,9 +11,10 @@ each try starts the same command into a fresh folder, with a temporary folder of
 (``TMPDIR``), and sends the signal to its process at a random moment of one phase: a tenth of the
 tries in the start-up (uniform from 0.2 s, once the interpreter runs the program, to the first
 progress), the others half in the work (``run``: at a uniform fraction of the steps, watched on
-the progress bar; ``sweep``: at a uniform moment between its first progress and its last run),
-half in the writing (uniform over 90% of its measured length after the bar showed 100%; the rest
-is left out because run-to-run noise would let the signal miss the command).
+the progress bar; ``sweep``: a uniform fraction of a run's measured time after the bar counted a
+uniform number of finished runs), half in the writing (uniform over 90% (run) or 50% (sweep) of
+its measured length after the bar showed 100%; the rest is left out because run-to-run noise
+would let the signal miss the command).
 
 A try passes when the process exits 128 + the signal (a process killed by the signal itself,
 Popen's negative status, counts: that happens only before the interpreter installed its
@@ -52,6 +53,11 @@ from quadfmi.fmu.build import build  # noqa: E402
 #: What each command writes into its output folder when it completes.
 EXPECTED_FILES = {"run": {"results.csv", "summary.json", "top_view.png", "distances.png"},
                   "sweep": {"sweep.json", "sweep.csv", "sweep.png"}}
+#: The sweep's runs (a grid of follower 2's k1).
+SWEEP_RUNS = 6
+#: The share of the measured writing time the "writing" tries sample (the rest is left out: run-to-
+#: run noise would let the signal miss the command; a sweep's closing of its cluster varies most).
+WRITING_SHARE = {"run": 0.9, "sweep": 0.5}
 #: Default stop time of each command's runs (s).
 STOP_TIME = {"run": 6.0, "sweep": 1.0}
 #: The progress bars: ``[###...]  42.0%`` (run) and ``[###...] 3/6 runs`` (sweep).
@@ -73,7 +79,7 @@ def command_line(command: str, archive: Path, out: Path, stop_time: float) -> li
     argv = [sys.executable, "-m", "quadfmi", command, str(archive), "--parameter-set", "example2",
             "--stop-time", str(stop_time), "--out", str(out)]
     if command == "sweep":
-        argv += ["--vary", "follower2_supervisor.k1=1:4:6", "--workers", "2"]
+        argv += ["--vary", f"follower2_supervisor.k1=1:4:{SWEEP_RUNS}", "--workers", "2"]
     return argv
 
 
@@ -165,16 +171,20 @@ def judge(run: WatchedCommand, code: int, signum: int) -> tuple[str, bool | None
 
 
 def interrupted_command(command: str, archive: Path, folder: Path, stop_time: float, signum: int,
-                        phase: str, when: float):
+                        phase: str, when: float, per_run: float):
     """Run into ``folder/out`` and send ``signum``: in "start-up" ``when`` s after the start; in
-    "work" (run) when the progress bar passed the fraction ``when``, (sweep) ``when`` s after the
-    start; in "writing" ``when`` s after the bar showed 100%. Return (exit status, verdict, passed)."""
+    "work" (run) when the progress bar passed the fraction ``when``, (sweep) ``when % 1`` times
+    ``per_run`` s after the bar counted ``int(when)`` finished runs; in "writing" ``when`` s after
+    the bar showed 100%. Return (exit status, verdict, passed)."""
     run = WatchedCommand(command, archive, folder, stop_time)
-    if phase == "start-up" or (phase == "work" and command == "sweep"):
+    if phase == "start-up":
         run.wait_until(lambda: time.perf_counter() - run.started >= when)
-    elif phase == "work":
+    elif phase == "work" and command == "run":
         run.wait_until(lambda: run.progress >= when)
-    elif run.wait_until(lambda: run.simulated is not None):
+    elif phase == "work" and run.wait_until(lambda: run.first_progress is not None and run.done >= int(when)):
+        mark = time.perf_counter()
+        run.wait_until(lambda: time.perf_counter() - mark >= when % 1.0 * per_run)
+    elif phase == "writing" and run.wait_until(lambda: run.simulated is not None):
         mark = time.perf_counter()
         run.wait_until(lambda: time.perf_counter() - mark >= when)
     if run.proc.poll() is None:
@@ -209,16 +219,18 @@ def main(argv=None) -> int:
         phases = ["start-up"] * max(1, args.tries // 10)
         phases += ["work", "writing"] * ((args.tries - len(phases)) // 2)
         phases += ["work"] * (args.tries - len(phases))
+        runs = SWEEP_RUNS if args.command == "sweep" else 1
+        per_run = (full.simulated - full.first_progress) / runs
         for i, phase in enumerate(phases):
             when = {"start-up": lambda: rng.uniform(0.2, full.first_progress),
-                    "work": lambda: rng.uniform(0.01, 0.99) if args.command == "run"
-                    else rng.uniform(full.first_progress, full.simulated),
-                    "writing": lambda: rng.uniform(0.0, 0.9 * writing)}[phase]()
+                    "work": lambda: rng.uniform(0.01, 0.99) if args.command == "run" else rng.uniform(0.0, runs - 0.5),
+                    "writing": lambda: rng.uniform(0.0, WRITING_SHARE[args.command] * writing)}[phase]()
             code, verdict, passed = interrupted_command(args.command, archive, workdir / f"try{i}", stop_time,
-                                                        signum, phase, when)
+                                                        signum, phase, when, per_run)
             finished += passed is None
             failures += passed is False
-            at = f"{100 * when:4.1f}% of the steps" if phase == "work" and args.command == "run" else f"{when:.2f} s"
+            at = {"run": f"{100 * when:4.1f}% of the steps", "sweep": f"run {when:.2f}"}[args.command] \
+                if phase == "work" else f"{when:.2f} s"
             print(f"try {i:2d}: SIG{args.signal} in {phase:8s} at {at:18s} exit {code:4d}  {verdict}")
     interrupted = args.tries - finished
     print(f"{interrupted} interrupted tries, {failures} failed; {finished} finished before the signal")

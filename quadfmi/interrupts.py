@@ -94,7 +94,3 @@ def interrupts_held() -> Iterator[None]:
                 handler(signum, frame)
             elif handler == signal.SIG_DFL:
                 os.kill(os.getpid(), signum)
-
-
-#: The former name, until master and sweep (being moved into packages) take the new one.
-sigint_held = interrupts_held

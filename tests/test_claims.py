@@ -97,30 +97,45 @@ def loop_with_stalled_components_listed_first(text: str) -> str:
     return to_top(to_top(text, "leader_plant"), "follower1_controller")
 
 
+#: the followers watch each other (set cbf): their supervisors depend on each other in a step
+RECIPROCAL = ("algebraic loop through follower1_supervisor (inputs from follower2_plant, follower2_supervisor): "
+              "those inputs are read as of the start of each step")
+
+
+def loop_warnings(archive, parameter_set, **kwargs) -> list[str]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        simulate(archive, parameter_set=parameter_set, stop_time=0.003, **kwargs)
+    return [str(w.message) for w in caught if "algebraic loop" in str(w.message)]
+
+
 def test_algebraic_loop_is_cut_inside_the_loop_with_a_warning(arrowhead, tmp_path):
     looped = rewrite(arrowhead, tmp_path / "loop.ssp", loop_with_stalled_components_listed_first)
     stats = {}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        simulate(looped, parameter_set="example1", stop_time=0.003, stats=stats)
-    messages = [str(w.message) for w in caught if "algebraic loop" in str(w.message)]
-    assert messages == ["algebraic loop through leader_controller (inputs from leader_supervisor): "
-                        "those inputs are read as of the start of each step", RECIPROCAL]
+    assert loop_warnings(looped, "cbf", stats=stats) == [
+        "algebraic loop through leader_controller (inputs from leader_supervisor): "
+        "those inputs are read as of the start of each step", RECIPROCAL]
     order = stats["order"]
     # what waits downstream of the loop still follows it, though listed first in the SSD
     assert order.index("leader_controller") < order.index("leader_supervisor") < order.index("leader_plant")
     assert order.index("leader_supervisor") < order.index("follower1_controller") < order.index("follower1_supervisor")
-    # and the unedited system has only the loop of the followers' reciprocal watching (the
-    # barrier filter's wiring, docs/supervision.md)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        simulate(arrowhead, parameter_set="example1", stop_time=0.003)
-    assert [str(w.message) for w in caught if "algebraic loop" in str(w.message)] == [RECIPROCAL]
+    # a loop the controller reads whatever the set: warned in the paper's examples too, alone
+    assert loop_warnings(looped, "example1") == ["algebraic loop through leader_controller (inputs from "
+                                                     "leader_supervisor): those inputs are read as of the start of each step"]
 
 
-#: the followers watch each other (set cbf): their supervisors depend on each other in a step
-RECIPROCAL = ("algebraic loop through follower1_supervisor (inputs from follower2_plant, follower2_supervisor): "
-              "those inputs are read as of the start of each step")
+@pytest.mark.parametrize("parameter_set, start_values, expected", [
+    ("cbf", {}, [RECIPROCAL]),                      # the followers watch each other (barrier filter)
+    ("example1", {}, []),                            # follower 1 watches nobody: its slot 2 is off
+    ("example2", {}, []),
+    ("example2", {"follower1_supervisor.n2_enabled": "true"}, [RECIPROCAL]),   # switched on by hand
+    ("cbf", {"follower1_supervisor.n2_enabled": False}, []),
+])
+def test_the_loop_of_reciprocal_watching_is_warned_only_when_the_slot_is_read(arrowhead, parameter_set,
+                                                                              start_values, expected):
+    """The arrowhead's SSD wires follower 2 into follower 1's slot 2 in every set (a loop); the
+    warning said so on every run of the paper's examples, where that slot is switched off."""
+    assert loop_warnings(arrowhead, parameter_set, start_values=start_values) == expected
 
 
 # the pythonfmu supervisor hands its NaN to the master, whose check of every output names it; the

@@ -82,8 +82,24 @@ def test_points_are_the_full_grid_times_reproducible_draws():
     assert [p["follower2_plant.x0"] for p in drawn[50:]] == list(x0)
     with pytest.raises(SweepError, match="both varied and sampled"):
         sweep_points({"follower2_plant.x0": [1.0]}, sample, samples=2)
-    with pytest.raises(SweepError, match="number of samples"):
+    with pytest.raises(SweepError, match="needs the number of draws: --samples N"):
         sweep_points(sample=sample)
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--vary", f"{K1}=1:2:2", "--workers", "0"], "--workers 0: a sweep needs at least 1 worker process"),
+    ([], "nothing to vary: give a grid axis (--vary) or a sampled variable (--sample)"),
+    (["--sample", "follower2_plant.x0=uniform:7:9"], "--sample follower2_plant.x0 needs the number of draws: --samples N"),
+    (["--sample", "follower2_plant.x0=uniform:7:9", "--samples", "0"], "--samples 0: the number of draws must be at least 1"),
+])
+def test_a_sweep_that_cannot_run_is_one_line_naming_the_option(arrowhead, tmp_path, capsys, argv, expected):
+    """``--workers 0`` and a sweep with nothing to vary were accepted silently (one run, no
+    worker); ``--sample`` without ``--samples`` said "got None"."""
+    assert main(["sweep", str(arrowhead), *argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"quadfmi sweep: error: {expected}" or (err.startswith("quadfmi sweep: error: ")
+                                                          and expected in err and "\n" not in err), err
+    assert not (tmp_path / "out").exists()
 
 
 # --------------------------------------------------------------------------- runs
@@ -278,6 +294,40 @@ def test_ctrl_c_keeps_every_finished_row_and_the_same_command_resumes(client, ar
                   client=client, out_dir=tmp_path, figure=False, progress=lambda d, t: calls.append(d))
     assert calls[0] == len(finished) and sorted(table["run"]) == list(range(8))
     assert csv_path.read_text().startswith(kept)    # the finished rows, untouched
+
+
+def test_a_sweep_prints_its_warnings_once_as_one_line_and_no_dask_log(arrowhead, tmp_path):
+    """Every sweep printed ``distributed.diskutils - ERROR - Failed to remove ...`` (the scratch
+    folder went before the cluster), and each run's algebraic-loop warning came as a raw
+    ``UserWarning`` with its source line inside the progress bar. Set ``cbf`` (the followers watch
+    each other: the loop is read) warns once for both runs; ``example2`` (nobody's cut slot is on)
+    not at all. Nothing is left in the command's TMPDIR."""
+    for parameter_set, expected in (("cbf", ["quadfmi sweep: warning: algebraic loop through follower1_supervisor "
+                                             "(inputs from follower2_plant, follower2_supervisor): those inputs are "
+                                             "read as of the start of each step (2 of 2 runs)"]),
+                                    ("example2", [])):
+        folder = tmp_path / parameter_set
+        (folder / "tmp").mkdir(parents=True)
+        done = subprocess.run([sys.executable, "-m", "quadfmi", "sweep", str(arrowhead), "--parameter-set",
+                               parameter_set, "--vary", f"{K1}=1,2", "--stop-time", "0.2", "--workers", "1",
+                               "--out", str(folder / "out")], cwd=PROJECT_DIR, capture_output=True, text=True,
+                              env={**os.environ, "PYTHONPATH": str(PROJECT_DIR), "TMPDIR": str(folder / "tmp")},
+                              timeout=300)
+        assert done.returncode == 0, done.stderr
+        lines = [line for line in done.stderr.replace("\r", "\n").splitlines() if line.strip() and not line.startswith("[")]
+        assert lines == expected, done.stderr
+        assert not list((folder / "tmp").iterdir())
+
+
+def test_sigterm_at_a_few_moments_of_a_sweep_exits_143_keeping_the_finished_rows():
+    """bench/interrupt_run.py --command sweep, 3 tries (start-up, a run, the figure): exit 143, one
+    line, no worker traceback, no cluster scratch, every finished row kept whole."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("interrupt_run", PROJECT_DIR / "bench" / "interrupt_run.py")
+    interrupt_run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(interrupt_run)
+    assert interrupt_run.main(["--command", "sweep", "--signal", "TERM", "--tries", "3", "--seed", "4"]) == 0
 
 
 def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):

@@ -248,7 +248,9 @@ def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str
     return edges
 
 
-def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
+def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> dict:
+    """Set every ``"component.variable": (value, source)``; return the values as set, typed."""
+    applied = {}
     for key, (value, source) in values.items():
         component, _, variable_name = key.partition(".")
         inst = by_name.get(component)
@@ -268,3 +270,5 @@ def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> None:
         except Exception as exc:
             inst.note(exc)
             raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
+        applied[key] = typed
+    return applied

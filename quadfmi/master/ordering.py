@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import numpy as np
@@ -17,17 +18,37 @@ def feedthrough_outputs(md) -> set[str]:
     return result
 
 
-def _order(instances: list, edges: list[tuple[str, str, str]]) -> list:
-    """Topological order over feedthrough edges.
+#: A supervisor's input ``n<k>_<variable>`` is of its neighbour slot ``k``, which its parameter
+#: ``n<k>_enabled`` switches on (:mod:`quadfmi.ssp.writer`'s connectors): a slot switched off
+#: is not read, so an input of it cut out of a loop changes nothing.
+_SLOT = re.compile(r"(n\d+)_")
+
+
+def _slot_read(inst, connector: str, applied: dict) -> bool:
+    """Whether ``inst`` reads its input ``connector``: not when it is of a neighbour slot whose
+    ``n<k>_enabled`` is false as applied (or, when not applied, by its start value)."""
+    slot = _SLOT.match(connector)
+    switch = inst.variables.get(f"{slot[1]}_enabled") if slot else None
+    if switch is None:
+        return True
+    value = applied.get(f"{inst.name}.{switch.name}", switch.start)
+    return value not in (False, "false", "0", 0)
+
+
+def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dict | None = None) -> list:
+    """Topological order over feedthrough edges ``(start, its output, end, its input)``.
 
     When every remaining component waits for another, the loop is cut at the earliest component
     (in SSD order) that lies on a cycle: it goes next, so its inputs from the remaining components
     are read as of the start of the step (:func:`_signal_table` reads an input fresh only from a
-    component earlier in the order), with a warning. A component that merely waits downstream of
-    a loop is never cut.
+    component earlier in the order), with a warning when it reads any of them (``applied``, the
+    start values set: a supervisor does not read a neighbour slot switched off). A component that
+    merely waits downstream of a loop is never cut.
     """
     by_name = {inst.name: inst for inst in instances}
-    pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
+    applied = applied or {}
+    feeding = [(a, b, bv) for a, av, b, bv in edges if av in by_name[a].feedthrough and a != b]
+    pending = {(a, b) for a, b, _ in feeding}
     remaining = [inst.name for inst in instances]
     order = []
     while remaining:
@@ -35,8 +56,11 @@ def _order(instances: list, edges: list[tuple[str, str, str]]) -> list:
         if not ready:
             victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
             loop = sorted(a for a, b in pending if b == victim and a in remaining)
-            warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(loop)}): "
-                          f"those inputs are read as of the start of each step")
+            read = sorted({a for a, b, bv in feeding if b == victim and a in loop
+                           and _slot_read(by_name[victim], bv, applied)})
+            if read:
+                warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(read)}): "
+                              f"those inputs are read as of the start of each step")
             pending -= {(a, victim) for a in loop}
             ready = [victim]
         order.append(ready[0])

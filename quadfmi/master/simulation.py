@@ -40,7 +40,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
-from quadfmi.interrupts import sigint_held
+from quadfmi.interrupts import interrupts_held
 from quadfmi.master.hosting import (STATUS_LABELS, FmuLog, UnpackedArchive, _Instance, _apply_start_values,
                                     _connections, _instantiate, _vr_array)
 from quadfmi.master.ordering import _order, _signal_table
@@ -149,8 +149,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
                                       f"{log.tail(inst.name)}") from exc
         by_name = {inst.name: inst for inst in instances}
         edges = _connections(ssp, ssd, by_name)
-        _apply_start_values(ssp, values, by_name)
-        order = _order(instances, [(a, av, b) for a, av, b, _ in edges])
+        applied = _apply_start_values(ssp, values, by_name)
+        order = _order(instances, edges, applied)
         table, columns = _signal_table(instances, order, edges)
         recorded = _recorded_columns(ssp, columns, outputs)
         boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
@@ -171,7 +171,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             sink.close()
         return sink.result if results_file is None else read_results(results_file)
     finally:
-        with sigint_held():     # a Ctrl-C now must not cut the clean-up short
+        with interrupts_held():     # a Ctrl-C now must not cut the clean-up short
             try:
                 for inst in instances:
                     inst.release()

@@ -92,6 +92,9 @@ def sweep_points(vary: Mapping[str, Sequence] | None = None, sample: Mapping[str
     variable in the order ``sample`` names them, so the same arguments give the same points.
     """
     vary, sample = dict(vary or {}), dict(sample or {})
+    if not vary and not sample:
+        raise SweepError("nothing to vary: give a grid axis (--vary) or a sampled variable (--sample); "
+                         "one run is `quadfmi run`")
     both = set(vary) & set(sample)
     if both:
         raise SweepError(f"{', '.join(sorted(both))}: both varied and sampled")
@@ -101,10 +104,12 @@ def sweep_points(vary: Mapping[str, Sequence] | None = None, sample: Mapping[str
     grid = [dict(zip(vary, combination)) for combination in itertools.product(*vary.values())]
     if not sample:
         if samples is not None:
-            raise SweepError("samples given but nothing to sample")
+            raise SweepError(f"--samples {samples} given but nothing to sample (no --sample)")
         return grid
-    if samples is None or int(samples) < 1:
-        raise SweepError(f"sampling needs a number of samples of at least 1, got {samples}")
+    if samples is None:
+        raise SweepError(f"--sample {', '.join(sample)} needs the number of draws: --samples N")
+    if int(samples) < 1:
+        raise SweepError(f"--samples {samples}: the number of draws must be at least 1")
     rng = np.random.default_rng(seed)
     draws = {}
     for name, spec in sample.items():

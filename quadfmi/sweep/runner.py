@@ -71,6 +71,8 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     KeyboardInterrupt
         Ctrl-C: the runs in flight are cancelled, every finished row stays in ``sweep.csv``.
     """
+    if workers is not None and workers < 1:
+        raise SweepError(f"--workers {workers}: a sweep needs at least 1 worker process")
     archive = resolve_ssp(ssp)
     ssd = read_system(archive)
     vary = {name: list(values) for name, values in (vary or {}).items()}

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import logging
 import math
 import os
 import shutil
+import signal
 import socket
 import tempfile
 import time as _time
+import warnings
 from pathlib import Path
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from quadfmi.interrupts import sigint_held
+from quadfmi.interrupts import interrupts_held
 from quadfmi.master import UnpackedArchive, simulate
 from quadfmi.master.summary import RunSummary
 from quadfmi.ssp.reader import communication_steps
@@ -66,8 +69,9 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
               start_values: dict, collision_distance: float) -> dict:
     """One run on a Dask worker, from the archive its :class:`ArchiveOnWorker` wrote.
 
-    Returns ``{"status": "ok", "summary": RunSummary.result(), "wall_seconds", "worker"}``, or
-    ``status = "error"`` with the ``message`` of whatever stopped the run.
+    Returns ``{"status": "ok", "summary": RunSummary.result(), "wall_seconds", "worker",
+    "warnings"}`` (the run's warnings, for the client to show), or ``status = "error"`` with the
+    ``message`` of whatever stopped the run.
     """
     from distributed import get_worker
 
@@ -75,6 +79,16 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
     plugin = worker.plugins[plugin_name]
     archive = plugin.archive
     wall = _time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:      # handed to the client, one line each
+        warnings.simplefilter("always")
+        result = _run(archive, plugin, parameter_set, stop_time, step, start_values, collision_distance)
+    result.update(wall_seconds=_time.perf_counter() - wall, worker=f"{socket.gethostname()}:{os.getpid()}",
+                  warnings=sorted({str(w.message) for w in caught}))
+    return result
+
+
+def _run(archive, plugin, parameter_set, stop_time, step, start_values, collision_distance) -> dict:
+    """The run of :func:`run_point`: ``{"status": "ok", "summary"}`` or ``{"status": "error", "message"}``."""
     try:
         start, step, n_steps = communication_steps(archive, stop_time, step)
         summary = RunSummary(start_time=start, stop_time=start + n_steps * step,
@@ -88,36 +102,82 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
     except Exception as exc:  # a failing run is a row of the sweep, not the sweep's end
         message = f"{type(exc).__name__}: {exc}".replace(str(archive), plugin.file_name)
         result = {"status": "error", "message": message}
-    result.update(wall_seconds=_time.perf_counter() - wall, worker=f"{socket.gethostname()}:{os.getpid()}")
     return result
+
+
+def _local_cluster(workers: int | None) -> list:
+    """A ``LocalCluster`` of ``workers`` processes (default: one per core) and its client:
+    ``[client, cluster, scratch folder]``, the order to close them in.
+
+    The workers' scratch space and temporary files are in one folder of the sweep's, removed
+    after the cluster: a worker killed mid-run leaves nothing behind. The workers are started
+    with SIGINT and SIGHUP blocked (the thread that starts them, and so every worker it starts
+    or restarts, keeps them blocked): Ctrl-C at a terminal, which signals the whole process
+    group, or the terminal closing, reaches the sweep's own process only, which closes the
+    cluster; no worker dies of it mid-run with a traceback. A signal while the cluster starts is
+    held until it is up (then closed whole). The workers' log shows errors only (not the
+    warnings of runs cancelled by an interruption).
+    """
+    from multiprocessing import resource_tracker
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    # multiprocessing starts its resource tracker at the first spawn and then unblocks SIGINT and
+    # SIGTERM in the spawning thread (it blocks them around that spawn): started now, before the
+    # mask, it leaves the mask alone
+    resource_tracker.ensure_running()
+    owned: list = []
+    try:
+        with interrupts_held():        # a signal meanwhile lands once the cluster is up, to close it
+            scratch = Path(tempfile.mkdtemp(prefix="quadfmi-sweep-cluster-"))
+            owned.append(scratch)
+            previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGHUP})
+            try:
+                with dask.config.set({"temporary-directory": str(scratch)}):
+                    owned.insert(0, LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                                 processes=True, dashboard_address=":0",
+                                                 local_directory=str(scratch), env={"TMPDIR": str(scratch)},
+                                                 silence_logs=logging.ERROR))
+                owned.insert(0, Client(owned[0]))
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+    except BaseException:
+        _close(owned)
+        raise
+    return owned
+
+
+def _close(owned: list) -> None:
+    """Close clients and clusters, then remove folders, in that order, whatever fails."""
+    with interrupts_held():
+        for thing in owned:
+            if isinstance(thing, Path):
+                shutil.rmtree(thing, ignore_errors=True)
+                continue
+            try:
+                thing.close()
+            except Exception:        # a cluster that will not close must not keep its folder
+                pass
 
 
 def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, description, *,
                     client, scheduler, workers, progress, total) -> None:
-    """Submit the runs ``todo``; append each row to ``sweep.csv`` as its run ends."""
-    import dask
-    from distributed import Client, LocalCluster, as_completed
+    """Submit the runs ``todo``; append each row to ``sweep.csv`` as its run ends; then show
+    each distinct warning of the runs once (a warning, one line, with the number of runs)."""
+    from distributed import Client, as_completed
 
     owned = []
-    if client is None:
-        if scheduler is not None:
-            try:
-                client = Client(scheduler)
-            except (OSError, TimeoutError) as exc:
-                raise SweepError(f"scheduler {scheduler}: cannot connect ({exc})") from exc
-        else:
-            # the workers' scratch space and temporary files in one folder of the sweep's, removed
-            # with the cluster: a worker killed mid-run leaves nothing behind
-            scratch = tempfile.mkdtemp(prefix="quadfmi-sweep-cluster-")
-            owned.append(Path(scratch))
-            with dask.config.set({"temporary-directory": scratch}):
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=":0", local_directory=scratch,
-                                       env={"TMPDIR": scratch})
-            owned.append(cluster)
-            client = Client(cluster)
-        owned.insert(0, client)
-    futures = {}
+    if client is None and scheduler is not None:
+        try:
+            client = Client(scheduler)
+        except (OSError, TimeoutError) as exc:
+            raise SweepError(f"scheduler {scheduler}: cannot connect ({exc})") from exc
+        owned = [client]
+    elif client is None:
+        owned = _local_cluster(workers)
+        client = owned[0]
+    futures, warned = {}, {}
     new_file = not csv_path.exists() or csv_path.stat().st_size == 0
     try:
         client.register_plugin(plugin, name=plugin.name)
@@ -138,6 +198,8 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
                 except Exception as exc:  # the worker died running it, more often than Dask allows
                     outcome = {"status": "error", "message": f"{type(exc).__name__}: {exc}",
                                "wall_seconds": math.nan, "worker": ""}
+                for message in outcome.pop("warnings", ()):
+                    warned[message] = warned.get(message, 0) + 1
                 writer.writerow(_row(i, points[i], outcome))
                 f.flush()
                 done += 1
@@ -146,12 +208,6 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
     finally:
         for future in futures:
             future.cancel()
-        with sigint_held():          # client, cluster, then the cluster's scratch folder
-            for thing in owned:
-                if isinstance(thing, Path):
-                    shutil.rmtree(thing, ignore_errors=True)
-                    continue
-                try:
-                    thing.close()
-                except Exception:        # a cluster that will not close must not keep its folder
-                    pass
+        _close(owned)
+    for message, runs in warned.items():
+        warnings.warn(f"{message} ({runs} of {len(todo)} runs)", stacklevel=2)
