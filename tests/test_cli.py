@@ -292,6 +292,42 @@ def test_malformed_ssv_names_the_ssv(capsys, arrowhead, tmp_path):
     assert "SystemStructure.ssd" not in err
 
 
+def test_a_value_its_type_cannot_read_names_the_ssv_and_the_parameter(capsys, arrowhead, tmp_path):
+    """``1,5`` for a Real was "Failed to validate SystemStructure.ssd", on two lines."""
+    broken = rewrite(arrowhead, tmp_path / "comma.ssp", replace_in(
+        "resources/example2/follower2_supervisor.ssv", '<ssv:Real value="1.5"', '<ssv:Real value="1,5"'))
+    code, _, err = run_cli(capsys, broken, "--parameter-set", "example2", *SHORT, "--out", tmp_path / "out")
+    one_line_error(code, err, f"{broken}: resources/example2/follower2_supervisor.ssv: parameter d_star: "
+                              "Real value '1,5' is not a number")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ('baseStepSize="0.001"', 'baseStepSize="abc"', "FixedStepAlgorithm baseStepSize='abc' is not a number"),
+    # the schema's own check (xs:double), as one line
+    ('stopTime="20.0"', 'stopTime="soon"', "attribute 'stopTime': 'soon' is not a valid value"),
+])
+def test_a_default_experiment_that_is_not_a_number_names_the_ssd(capsys, arrowhead, tmp_path, old, new, expected):
+    """A non-numeric ``baseStepSize`` annotation was a traceback (``ValueError: could not convert
+    string to float: 'abc'``)."""
+    broken = rewrite(arrowhead, tmp_path / "bad.ssp", replace_in("SystemStructure.ssd", old, new))
+    code, _, err = run_cli(capsys, broken, "--out", tmp_path / "out")
+    one_line_error(code, err, f"{broken}: SystemStructure.ssd: ", expected)
+
+
+@pytest.mark.parametrize("step", ["1e-300", "1e-320"])
+def test_a_step_count_past_what_a_run_counts_is_one_line(capsys, arrowhead, tmp_path, step):
+    """``--step 1e-300`` killed the process by SIGFPE (exit 136) when forced past the step cap, and
+    the library and sweeps took it (every sweep run failed); 1e-320 steps overflow to inf."""
+    code, _, err = run_cli(capsys, arrowhead, "--step", step, "--stop-time", "1", "--force", "--out", tmp_path / "out")
+    one_line_error(code, err, "communication steps of", "more than 2**53, the most a run counts exactly")
+    with pytest.raises(SSPError, match=r"more than 2\*\*53"):
+        simulate(arrowhead, step=float(step), stop_time=1.0)
+    assert cli_main(["sweep", str(arrowhead), "--vary", "follower2_supervisor.k1=1,2", "--step", step,
+                     "--out", str(tmp_path / "sweep")]) == 2
+    assert "more than 2**53" in capsys.readouterr().err and not (tmp_path / "sweep").exists()
+
+
 def test_non_finite_output_blames_the_component_that_produced_it(arrowhead):
     """k1 = 1e308 with d* = 100 m: follower 2's supervisor is active from t = 0 and its evasive
     acceleration (eq. 25) overflows; the plant that receives it refuses it, but the error names the

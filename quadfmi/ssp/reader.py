@@ -47,13 +47,25 @@ def read_default_experiment(ssp: Path) -> DefaultExperiment:
     experiment = DefaultExperiment()
     element = root.find("ssd:DefaultExperiment", _SSD_NS)
     if element is not None:
-        experiment.start_time = float(element.get("startTime", 0.0))
-        if element.get("stopTime") is not None:
-            experiment.stop_time = float(element.get("stopTime"))
+        experiment.start_time = _number(ssp, element, "startTime", 0.0)
+        experiment.stop_time = _number(ssp, element, "stopTime", None)
         algorithm = element.find(".//osp:FixedStepAlgorithm", _SSD_NS)
         if algorithm is not None:
-            experiment.step = float(algorithm.get("baseStepSize"))
+            experiment.step = _number(ssp, algorithm, "baseStepSize", None)
     return experiment
+
+
+def _number(ssp: Path, element, attribute: str, default):
+    """The number an attribute of the SSD holds (``default`` when it is absent); SSPError naming
+    the archive, the SSD, the element and the attribute when it is not a number."""
+    text = element.get(attribute)
+    if text is None:
+        return default
+    try:
+        return float(text)
+    except ValueError:
+        tag = etree.QName(element).localname
+        raise SSPError(f"{ssp}: SystemStructure.ssd: {tag} {attribute}={text!r} is not a number") from None
 
 
 def parse_value(kind: str, text):
@@ -72,13 +84,20 @@ def parse_value(kind: str, text):
     raise ValueError(f"unsupported parameter type {kind}")
 
 
+#: The most communication steps a run can take: its times ``start + k h`` are computed from the
+#: integer step count ``k``, exact in a double up to 2**53 (the compiled loop's counter is 64-bit).
+#: ``quadfmi run`` refuses far fewer by default (:data:`quadfmi.run.MAX_STEPS`, ``--force``).
+MAX_COUNTED_STEPS = 2 ** 53
+
+
 def communication_steps(ssp: Path, stop_time: float | None = None,
                         step: float | None = None) -> tuple[float, float, int]:
     """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment.
 
     Raises :class:`SSPError` for a missing, non-finite or non-positive step, a stop time that is
-    missing, non-finite or not after the start, a step longer than the run, or a stop time that
-    is not a whole number of steps after the start: a run has at least one step.
+    missing, non-finite or not after the start, a step longer than the run, more steps than
+    :data:`MAX_COUNTED_STEPS`, or a stop time that is not a whole number of steps after the
+    start: a run has at least one step.
     """
     experiment = read_default_experiment(ssp)
     start = experiment.start_time
@@ -90,7 +109,11 @@ def communication_steps(ssp: Path, stop_time: float | None = None,
         raise SSPError(f"{ssp}: the stop time must be a finite number, got {stop_time}")
     if stop_time <= start:
         raise SSPError(f"{ssp}: stop time {stop_time:g} s is not after the start time {start:g} s")
-    n_steps = round((stop_time - start) / step)
+    ratio = (stop_time - start) / step
+    if not ratio <= MAX_COUNTED_STEPS:
+        raise SSPError(f"{ssp}: {ratio:.3g} communication steps of {step:g} s from {start:g} s to {stop_time:g} s: "
+                       f"more than 2**53, the most a run counts exactly (a larger step or a shorter run)")
+    n_steps = round(ratio)
     if n_steps < 1:
         raise SSPError(f"{ssp}: the step {step:g} s is longer than the run from {start:g} s to {stop_time:g} s")
     if abs(n_steps * step - (stop_time - start)) > 1e-9 * max(1.0, abs(stop_time)):
@@ -158,7 +181,13 @@ def read_system(ssp: Path):
     except _DAMAGED_ENTRY as exc:
         raise SSPError(f"{ssp}: entry {_failing_member(ssp) or 'SystemStructure.ssd'} is damaged ({exc})") from None
     except Exception as exc:  # fmpy raises bare Exceptions for schema and parse errors
-        raise SSPError(f"{ssp}: {_failing_member(ssp) or 'SystemStructure.ssd'}: {exc}") from exc
+        damaged = _damaged_member(ssp)      # a damaged entry can inflate to XML that does not parse
+        if damaged:
+            raise SSPError(f"{ssp}: entry {damaged} is damaged (bad CRC)") from None
+        member = _failing_member(ssp)
+        problem = _bad_parameter_value(ssp, member) if member else None
+        raise SSPError(f"{ssp}: {member or 'SystemStructure.ssd'}: "
+                       f"{problem or ' '.join(str(exc).split())}") from exc
     for element in ssd.system.elements:
         if not isinstance(element, Component):
             raise SSPError(f"{ssp}: element {element.name!r} is not an FMU component "
@@ -183,6 +212,23 @@ def extract_entry(zf: zipfile.ZipFile, entry: str, folder: Path, archive: str) -
         raise SSPError(f"{archive}: entry {entry} is damaged ({exc})") from None
 
 
+def _damaged_member(ssp: Path) -> str | None:
+    """The first entry of the archive whose data does not match its CRC (or does not inflate)."""
+    with zipfile.ZipFile(ssp) as zf:
+        try:
+            return zf.testzip()
+        except _DAMAGED_ENTRY:
+            return next((info.filename for info in zf.infolist() if not _inflates(zf, info)), None)
+
+
+def _inflates(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> bool:
+    try:
+        zf.read(info)
+        return True
+    except _DAMAGED_ENTRY:
+        return False
+
+
 def _failing_member(ssp: Path) -> str | None:
     """The ``.ssv`` of the archive that fmpy cannot read, if any (its messages name none)."""
     with zipfile.ZipFile(ssp) as zf:
@@ -192,4 +238,31 @@ def _failing_member(ssp: Path) -> str | None:
             read_ssv(str(ssp), resource=member)
         except Exception:
             return member
+    return None
+
+
+#: How an ``.ssv`` value of each type must read (SSP 1.0's xs:double, xs:int, xs:boolean).
+_VALUE_CHECKS = {"Real": float, "Integer": int,
+                 "Boolean": lambda text: {"true": True, "false": False, "1": True, "0": False}[text.strip()]}
+
+
+def _bad_parameter_value(ssp: Path, member: str) -> str | None:
+    """``"parameter NAME: Real value '1,5' is not a number"`` for the first value of the ``.ssv``
+    ``member`` that its type cannot read, or None (fmpy's schema message then stands)."""
+    with zipfile.ZipFile(ssp) as zf:
+        try:
+            root = etree.fromstring(zf.read(member))
+        except etree.XMLSyntaxError:
+            return None
+    for parameter in root.iter("{*}Parameter"):
+        for value in parameter:
+            kind = etree.QName(value).localname
+            text = value.get("value")
+            if kind not in _VALUE_CHECKS or text is None:
+                continue
+            try:
+                _VALUE_CHECKS[kind](text)
+            except (ValueError, KeyError):
+                what = {"Real": "a number", "Integer": "an integer", "Boolean": "true or false"}[kind]
+                return f"parameter {parameter.get('name')}: {kind} value {text!r} is not {what}"
     return None
