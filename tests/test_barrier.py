@@ -8,11 +8,14 @@ import numpy as np
 import pytest
 
 from quadfmi.laws import supervisor_law
-from quadfmi.laws.barrier import BarrierParameters, barrier_filter, choose_active_set, half_space
+from quadfmi.laws.barrier import (TURN_BAND, BarrierParameters, barrier_filter, choose_active_set, half_space,
+                                  turned_nominal)
 from quadfmi.laws.jets import Jet, jet_sqrt
 from test_supervisor import assert_feedforward_matches_finite_differences, bits, random_case, sine_desired
 
-BARRIER = BarrierParameters(d_s=1.2, k0=1.0, k1=2.0)
+#: the filter as it was before the right-hand rule (turn = 0), and with it (the default turn = 1)
+BARRIER = BarrierParameters(d_s=1.2, k0=1.0, k1=2.0, turn=0.0)
+TURNING = BARRIER._replace(turn=1.0)
 
 
 def random_pairs(rnd, n):
@@ -29,23 +32,31 @@ def random_pairs(rnd, n):
     return d, e, an, ad
 
 
-def test_the_filter_solves_its_quadratic_programme():
-    """``min |a - a_d|², d_kᵀ a >= b_k``: every constraint held to rounding, the KKT conditions
-    at the point returned (checked independently of the enumeration), every active-set size
-    met, and a_d itself (bitwise) when it is feasible."""
+@pytest.mark.parametrize("barrier", [BARRIER, TURNING], ids=["without turn", "right-hand rule"])
+def test_the_filter_solves_its_quadratic_programme(barrier):
+    """``min |a - a_t|², d_kᵀ a >= b_k`` (``a_t`` the nominal, turned by the right-hand rule or
+    ``a_d`` itself; the half-spaces ``b_k`` those of ``a_d`` either way): every constraint held
+    to rounding, the KKT conditions at the point returned (checked independently of the
+    enumeration), every active-set size met, and a_d itself (bitwise) when it is feasible and
+    not turned."""
     rnd = random.Random(1)
     seen = set()
     for _ in range(300):
         n = rnd.randint(1, 4)
         d, e, an, ad = random_pairs(rnd, n)
-        a, active, _ = barrier_filter(d, e, an, ad, [True] * n, BARRIER)
-        b = [half_space(d[k], e[k], ad, an[k], BARRIER) for k in range(n)]
-        sets, found = choose_active_set(d, b, ad, [True] * n)
-        feasible = all(np.dot(d[k], ad) >= b[k] for k in range(n))
-        assert active == (not feasible)
+        a, active, _ = barrier_filter(d, e, an, ad, [True] * n, barrier)
+        b = [half_space(d[k], e[k], ad, an[k], barrier) for k in range(n)]
+        target, turning = turned_nominal(d, ad, [True] * n, barrier)
+        sets, found = choose_active_set(d, b, target, [True] * n)
+        feasible = all(np.dot(d[k], target) >= b[k] for k in range(n))
+        assert active == (not feasible or turning)
         if not active:
             assert bits_of(a) == bits_of(ad)
             continue
+        if feasible:
+            assert bits_of(a) == bits_of(target)
+            continue
+        ad = target
         if not found:
             continue                            # infeasible: checked below
         seen.add(len(sets[0][0]))
@@ -233,3 +244,60 @@ def test_double_integrators_under_the_filter_keep_d_s(offset):
     else:
         # off the line of centres, the constraint's normal turns and they slide past each other
         assert p[0][0] > p[1][0]
+
+
+def test_the_right_hand_rule_turns_the_inward_nominal_to_the_right_within_its_band():
+    """``turned_nominal`` by value: the inward part ``c`` of a_d towards a neighbour, times the
+    closeness (1 at d_s, falling linearly to 0 at d_s (1 + TURN_BAND)), times the gain, added
+    along the horizontal right of the line of sight; nothing when a_d points away, beyond the
+    band, for a disabled slot, or with turn = 0."""
+    d_s = TURNING.d_s
+    ad = (1.5, 0.2, -0.1)                        # north, into a neighbour due north
+    for s, w in ((d_s, 1.0), (d_s * (1 + TURN_BAND / 2), 0.5), (0.5 * d_s, 1.0)):
+        (ax, ay, az), turning = turned_nominal([(-s, 0.0, 0.0)], ad, [True], TURNING._replace(turn=2.0))
+        assert turning and ax == ad[0] and az == ad[2]
+        assert ay - ad[1] == pytest.approx(2.0 * 1.5 * w, rel=1e-12)      # right of north: east (+y)
+    # a neighbour due east: the inward part is a_d's y component, turned to the south (-x)
+    (ax, ay, _), turning = turned_nominal([(0.0, -1.3, 0.0)], ad, [True], TURNING)
+    w = (d_s * (1 + TURN_BAND) - 1.3) / (d_s * TURN_BAND)
+    assert turning and ax - ad[0] == pytest.approx(-0.2 * w, rel=1e-12) and ay == ad[1]
+    for d, valid, barrier in (([(-1.3, 0.0, 0.0)], [True], BARRIER),                     # turn = 0
+                              ([(1.3, 0.0, 0.0)], [True], TURNING),                      # pointing away
+                              ([(-d_s * (1 + TURN_BAND) - 1e-9, 0.0, 0.0)], [True], TURNING),  # beyond
+                              ([(-1.3, 0.0, 0.0)], [False], TURNING)):                   # slot off
+        target, turning = turned_nominal(d, ad, valid, barrier)
+        assert not turning and target == ad
+
+
+def test_barrier_feedforward_with_the_right_hand_rule_matches_finite_differences():
+    """The turned nominal's derivatives come out of the same jets: method 1 with turn = 1 on a
+    loop that stays inside the band with the rule acting."""
+    assert_feedforward_matches_finite_differences((1.6, 0.3, -5.1), (-0.6, 0.1, 0.0), sine_desired((1.0, 0.0, 0.0)),
+                                                  n=600, checked=(50, 300, 550), method=1, barrier=TURNING,
+                                                  neighbour_jerks=[(0.0, 0.0, 0.0)])
+
+
+def test_the_right_hand_rule_resolves_the_head_on_deadlock_and_keeps_d_s():
+    """The head-on pair of ``test_double_integrators_under_the_filter_keep_d_s`` (which stops face
+    to face without the rule): with it, each turns to its own right, they pass (quad 0 east of
+    quad 1 as they do, i.e. on its right), reach their nominal's side and the barrier still
+    holds to the Euler step's O(h) margin."""
+    p = [np.array([0.0, 0.0, 0.0]), np.array([6.0, 0.0, 0.0])]
+    v = [np.array([1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0])]
+    ad = [(1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)]
+    step, closest, side = 1e-3, math.inf, None
+    for _ in range(12000):
+        acc = []
+        for i in (0, 1):
+            j = 1 - i
+            a, _, _ = barrier_filter([tuple(p[i] - p[j])], [tuple(v[i] - v[j])], [ad[j]], ad[i], [True], TURNING)
+            acc.append(np.array(a))
+        for i in (0, 1):
+            p[i] = p[i] + v[i] * step
+            v[i] = v[i] + acc[i] * step
+        closest = min(closest, float(np.linalg.norm(p[0] - p[1])))
+        if side is None and abs(p[0][0] - p[1][0]) < 1e-2:
+            side = p[0][1] - p[1][1]
+    assert closest >= BARRIER.d_s - 5e-3
+    assert p[0][0] > p[1][0] + 10.0                       # passed and gone on
+    assert side is not None and side > BARRIER.d_s - 5e-3  # quad 0 passed on the east

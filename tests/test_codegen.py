@@ -294,6 +294,7 @@ def supervisor_case(rnd, case):
     assert len(u) == len(interface_of("CollisionSupervisor").of("input"))
     p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
     p += [rnd.choice((0.5, 1.0)) for _ in range(K)]             # the barrier's shares
+    p += [rnd.choice((0.0, 1.0, rnd.uniform(0.2, 3.0)))]         # the right-hand rule's gain
     assert len(p) == len(interface_of("CollisionSupervisor").of("parameter"))
     return u, p, active
 
@@ -363,6 +364,8 @@ def violation(model, rule, p):
         q["cbf_k0"] = q["cbf_k1"] ** 2 / 4 * (1 + 1e-12)
     elif f.startswith("cbf_a_max"):
         q["cbf_a_max"] = -1e-300
+    elif f.startswith("cbf_turn"):
+        q["cbf_turn"] = -1e-300
     elif "must be in (0, 1]" in f:
         q[rule.args[0]] = 1.0 + 2 ** -52
     else:
@@ -550,14 +553,16 @@ def barrier_case(rnd, bound):
     p[P["cbf_k0"]] = rnd.uniform(0.3, 3.0)
     p[P["cbf_k1"]] = 2 * math.sqrt(p[P["cbf_k0"]]) * rnd.uniform(1.0, 2.0)
     p[P["cbf_a_max"]] = rnd.uniform(0.5, 3.0) if bound else 0.0
+    p[P["cbf_turn"]] = rnd.choice((0.0, 1.0, rnd.uniform(0.2, 3.0)))
     for k in range(1, K + 1):
         p[P[f"n{k}_share"]] = rnd.choice((0.5, 1.0, rnd.uniform(0.1, 1.0)))
     return u, p
 
 
 def barrier_decision(interface, u, p):
-    """The active set the Python law takes (``"none"`` if infeasible), from the value level."""
-    from quadfmi.laws.barrier import choose_active_set, half_space
+    """The active set the Python law takes (``"none"`` if infeasible), from the value level, and
+    whether the right-hand rule turns the nominal."""
+    from quadfmi.laws.barrier import choose_active_set, half_space, turned_nominal
     q = interface.prepare(tuple(p))
     P = {v.name: k for k, v in enumerate(interface.of("parameter"))}
     U = {v.name: k for k, v in enumerate(interface.of("input"))}
@@ -573,13 +578,15 @@ def barrier_decision(interface, u, p):
             c.append(d)
             b.append(half_space(d, e, ad, an, q[-2], p[P[f"n{k}_share"]]))
             valid.append(True)
-    sets, found = choose_active_set(c, b, ad, valid)
-    return sets[0][0] if found else "none"
+    target, turning = turned_nominal(c, ad, valid, q[-2])
+    sets, found = choose_active_set(c, b, target, valid)
+    return (sets[0][0] if found else "none"), turning
 
 
 def test_barrier_law_step_in_every_active_set(compiled):
     """C against Python for the barrier filter, counted per active set (sizes 0-3, the
-    infeasible case) and with the acceleration bound: every branch many times."""
+    infeasible case), with the acceleration bound and with the right-hand rule acting: every
+    branch many times."""
     law = compiled["CollisionSupervisor"]
     rnd = random.Random(21)
     counts = {}
@@ -587,13 +594,14 @@ def test_barrier_law_step_in_every_active_set(compiled):
         u, p = barrier_case(rnd, bound=n % 4 == 3)
         c = law.step([0.0], u, p)
         py = python_step(law.interface, 0.0, u, p)
-        decision = barrier_decision(law.interface, u, p)
+        decision, turning = barrier_decision(law.interface, u, p)
         size = "none" if decision == "none" else len(decision)
         counts[size] = counts.get(size, 0) + 1
-        assert c[8] == float(py[8]) and py[8] == (decision != ()), decision
+        counts["turning"] = counts.get("turning", 0) + turning
+        assert c[8] == float(py[8]) and py[8] == (decision != () or turning), decision
         if py[8]:
             assert_agrees(c, py, (decision, u, p))
         else:
             assert bits(c[:4]) == bits(u[12:16])
     assert min(counts.get(k, 0) for k in (0, 1, 2, 3)) >= 100, counts
-    assert counts.get("none", 0) >= 10, counts
+    assert counts.get("none", 0) >= 10 and counts["turning"] >= 100, counts

@@ -120,3 +120,31 @@ def test_a_folder_it_wrote_is_replaced_only_while_nobody_changed_it(tmp_path, ca
     assert main(["formation", "--quads", "4", "--out", str(out)]) == 2
     assert named in _one_line_refusal(capsys, out)
     assert _tree(out) == before
+
+
+def test_a_yielding_leader_takes_its_share_and_its_followers_the_rest():
+    """``leader_share``: the leader watches its nearest slots in set ``cbf`` with that share of
+    each pair's deficit, the followers the complement towards it and 1/2 among themselves;
+    without it the leader's slots are off and its followers take the whole deficit (1)."""
+    from quadfmi.ssp.formations import ParameterSet
+    from quadfmi.ssp.writer import component_parameters
+
+    def supervisor(formation, quad):
+        q = next(q for q in formation.quads if q.name == quad)
+        values = component_parameters(formation, q, "supervisor", formation.parameter_sets[-1])
+        return ({other: values[f"n{k}_share"] for k, other in enumerate(q.neighbours, start=1)},
+                [values[f"n{k}_enabled"] for k in range(1, len(q.neighbours) + 1)])
+
+    for share in (0.25, None):
+        formation = generate_formation(4, start="swapped", barrier_watch=3, leader_share=share)
+        assert formation.parameter_sets[-1].name == "cbf"
+        leader, enabled = supervisor(formation, "leader")
+        follower, _ = supervisor(formation, "follower1")
+        if share is None:
+            assert not any(enabled) and follower["leader"] == 1.0
+        else:
+            assert all(enabled) and set(leader.values()) == {0.25} and follower["leader"] == 0.75
+        assert follower["follower2"] == follower["follower3"] == 0.5
+    for bad in (0.0, 1.0, -0.1, 1.5):
+        with pytest.raises(ValueError, match="leader_share"):
+            ParameterSet("cbf", supervisor_enabled=True, method=1, leader_share=bad)

@@ -28,6 +28,21 @@ def pair_minima(result):
             for a, b in itertools.combinations(quads, 2)}
 
 
+def formation_rms(result):
+    """Per quad, the leader included, the RMS distance to its slot over the second half."""
+    half = result["time"] >= result["time"][-1] / 2
+    out = {}
+    for quad in quad_names(result):
+        slot = np.stack([result[f"{quad}_reference.{a}_ref"] for a in "xyz"], axis=1)
+        error = np.linalg.norm(positions(result, quad) - slot, axis=1)[half]
+        out[quad] = float(np.sqrt(np.mean(error ** 2)))
+    return out
+
+
+def every_supervisor(archive, name, value):
+    return {f"{quad}_supervisor.{name}": value for quad in quad_names(run(archive, "cbf", 0.002))}
+
+
 @pytest.fixture(scope="module")
 def crossing(artefacts):
     return artefacts["crossing.ssp"]
@@ -123,3 +138,34 @@ def test_jerk_outputs_are_the_plants_jerk(arrowhead):
             assert tol < (0.02 if np.any(keep & active[2:]) else 0.1) * np.abs(own[keep]).max(), (quad, axis)
         evaded |= bool(np.any(active[2:][keep]))
     assert evaded                                                 # checked under evasion too
+
+
+def test_crossing_with_the_barrier_filter_forms_up_in_20_s_and_deadlocks_without_the_right_hand_rule(crossing):
+    """Set ``cbf`` (right-hand rule, the leader yielding half of each pair's deficit) over 20 s:
+    every pair >= 0.9 d_s and every quad's formation error RMS over the last 10 s below 0.3 m
+    (measured: closest 1.255 m, RMS <= 0.073 m).  Without the rule (``cbf_turn = 0``, the filter
+    before issue 19) the followers meeting head on stall beside each other: RMS above 1 m
+    (measured 1.18 m)."""
+    result = run(crossing, "cbf", 20.0)
+    minima, rms = pair_minima(result), formation_rms(result)
+    assert min(minima.values()) >= 0.9 * D_S, minima
+    assert max(rms.values()) < 0.3, rms
+    stalled = simulate(crossing, parameter_set="cbf", stop_time=20.0,
+                       start_values=every_supervisor(crossing, "cbf_turn", 0.0))
+    assert max(formation_rms(stalled).values()) > 1.0
+    assert min(pair_minima(stalled).values()) >= 0.9 * D_S        # still safe, only stuck
+
+
+def test_arrowhead_cbf_keeps_one_metre_at_the_formation_cost_of_the_papers_rule(arrowhead):
+    """Over 20 s: every pair >= 1.0 m, and each follower's formation error RMS over the last
+    10 s within twice example 2's or 0.05 m, whichever is larger (measured: follower 1 0.009 m
+    against 0.0016 m, follower 2 0.20 m against 1.06 m).  Without the right-hand rule follower 1
+    was held behind the leader (0.099 m) and misses its bound."""
+    cbf, example2 = run(arrowhead, "cbf", 20.0), run(arrowhead, "example2", 20.0)
+    assert min(pair_minima(cbf).values()) >= 1.0
+    rms, paper = formation_rms(cbf), formation_rms(example2)
+    for quad in ("follower1", "follower2"):
+        assert rms[quad] <= max(2 * paper[quad], 0.05), (quad, rms[quad], paper[quad])
+    old = simulate(arrowhead, parameter_set="cbf", stop_time=20.0,
+                   start_values=every_supervisor(arrowhead, "cbf_turn", 0.0))
+    assert formation_rms(old)["follower1"] > max(2 * paper["follower1"], 0.05)

@@ -22,14 +22,15 @@ acceleration, ``dᵀ(a_d - a_d,j) = -(eᵀe - ṡ²)`` for a rigid motion) free 
 splitting around the neighbour's *measured* acceleration instead would count its correction
 twice (the two would then cover only 2/3 of the deficit).
 
-The filtered acceleration is the one closest to the tracking law's ``a_d`` under all the
-half-spaces, ``min ‖a - a_d‖²`` (a quadratic programme), solved exactly by enumerating the active
-sets (at most 3 of the ``K`` constraints in 3-D): for a set ``S``, ``a = a_d + C_Sᵀ λ`` with
-``(C_S C_Sᵀ) λ = b_S - C_S a_d``; the optimum is the first set, in order of size then slot
+The filtered acceleration is the one closest to the nominal under all the half-spaces: the
+tracking law's ``a_d``, turned by the right-hand rule near a neighbour it points into
+(:func:`turned_nominal`, ``turn = 0``: ``a_d`` itself), ``min ‖a - a_t‖²`` (a quadratic
+programme), solved exactly by enumerating the active sets (at most 3 of the ``K`` constraints
+in 3-D): for a set ``S``, ``a = a_t + C_Sᵀ λ`` with ``(C_S C_Sᵀ) λ = b_S - C_S a_t``; the optimum is the first set, in order of size then slot
 numbers, whose multipliers are ``>= 0`` and whose solution satisfies every other constraint
 (the KKT conditions).  If no set does (the half-spaces have no common point), the solution of
 the nearest neighbour's constraint alone is taken.  An optional bound ``a_max > 0`` then scales
-the correction ``a - a_d`` down to that length (the condition may then be violated: that is
+the correction ``a - a_t`` down to that length (the condition may then be violated: that is
 what the bound measures).
 
 On numbers the sets are tried in order and the first optimal one is kept; on symbols every set
@@ -50,11 +51,17 @@ from .jets import jet_select, jet_sqrt, value
 
 
 class BarrierParameters(NamedTuple):
-    """``d_s`` (m), ``k0`` (1/s²), ``k1`` (1/s) of ``ḧ + k1 ḣ + k0 h >= 0``; ``a_max`` (m/s², 0: none)."""
+    """``d_s`` (m), ``k0`` (1/s²), ``k1`` (1/s) of ``ḧ + k1 ḣ + k0 h >= 0``; ``a_max`` (m/s², 0: none);
+    ``turn`` the gain of the right-hand rule (:func:`turned_nominal`; 0: the filter without it)."""
     d_s: float = 1.2
     k0: float = 1.0
     k1: float = 2.0
     a_max: float = 0.0
+    turn: float = 1.0
+
+
+#: the right-hand rule acts within this fraction of d_s beyond d_s (full strength at d_s)
+TURN_BAND = 0.5
 
 
 _NUMBER = (bool, int, float)
@@ -236,6 +243,50 @@ def nearest_slot(c, valid):
     return flags
 
 
+def _clamp01(x):
+    """``x`` limited to ``[0, 1]`` (jets or numbers; the branch taken from the value)."""
+    x = jet_select(value(x) > 1.0, 1.0, x)
+    return jet_select(value(x) < 0.0, 0.0, x)
+
+
+def turned_nominal(d, ad, valid, barrier: BarrierParameters):
+    """The nominal acceleration with the right-hand rule: ``(a_t, turning)``.
+
+    A reactive filter stalls where the nominal ``a_d`` points into a neighbour along the line of
+    sight: the filter then cancels the inward part, the filtered acceleration is small while the
+    nominal is not, and nothing moves the pair off that line (Grover et al., "The Before, During
+    and After of Multi-Robot Deadlock", IJRR 2023; the right-hand rule of Wang, Ames & Egerstedt,
+    "Safety Barrier Certificates for Collisions-Free Multirobot Systems", T-RO 2017).  Per valid
+    neighbour, with ``n = -d/s`` the unit vector towards it, the stall measure is the inward
+    part of the nominal ``c = max(0, nᵀ a_d)`` (what the filter would cancel) times the
+    closeness ``w = clamp((d_s (1 + TURN_BAND) - s) / (d_s TURN_BAND))`` (1 at ``d_s``, 0 beyond
+    the band); the rule adds ``turn c w`` along ``r = (-n_y, n_x, 0)``, the horizontal right of
+    ``n`` (NED: x north, y east).  Every quad turns to its own right, so two that meet head on
+    circle round each other instead of stopping face to face; one held behind a neighbour that
+    keeps its path goes round it.  As the pair turns, the line of sight turns with it and ``c``
+    falls to zero.  Only the nominal changes: the half-spaces are those of the controllers'
+    ``a_d`` (:func:`half_space`), so the certificate holds as without the rule.
+    ``turning`` is the condition that the correction is nonzero.
+    """
+    if known_false(barrier.turn > 0.0):
+        return tuple(ad), False
+    ax, ay, az = ad
+    turning = False
+    for dk, ok in zip(d, valid):
+        if known_false(ok):
+            continue
+        s = jet_sqrt(_dot(dk, dk))
+        inward = _dot(dk, ad) / s * -1.0
+        w = _clamp01((barrier.d_s * (1.0 + TURN_BAND) - s) / (barrier.d_s * TURN_BAND))
+        push = inward * w * barrier.turn
+        on = both(both(ok, barrier.turn > 0.0), both(value(inward) > 0.0, value(w) > 0.0))
+        push = jet_select(on, push, 0.0)
+        ax = ax + dk[1] / s * push               # r = (-n_y, n_x, 0) with n = -d/s
+        ay = ay - dk[0] / s * push
+        turning = either(turning, on)
+    return (ax, ay, az), turning
+
+
 def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, decision=None):
     """The filtered acceleration, whether a constraint is active, and the decision taken.
 
@@ -245,7 +296,8 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, 
         Per neighbour slot, ``p - p_j``, ``v - v_j`` and the neighbour's nominal acceleration
         ``a_d,j`` (numbers, symbols or :class:`.jets.Jet`).
     ad : 3-tuple
-        The tracking law's desired acceleration ``a_d``.
+        The tracking law's desired acceleration ``a_d``: the half-spaces' split point; the
+        filter's target is ``a_d`` turned by the right-hand rule (:func:`turned_nominal`).
     valid : sequence of conditions
         Slot in use and ``d != 0``.
     barrier : BarrierParameters
@@ -258,14 +310,16 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, 
     Returns
     -------
     (a, active, decision)
-        ``a`` is ``a_d`` itself (the same objects) when no constraint is active.
+        ``a`` is ``a_d`` itself (the same objects) when no constraint is active and the
+        right-hand rule does not act.
     """
     n = len(d)
     share = [0.5] * n if share is None else share
     b = [half_space(d[k], e[k], ad, an[k], barrier, share[k]) for k in range(n)]
+    target, turning = turned_nominal(d, ad, valid, barrier)
     if decision is None:
         cv = [tuple(value(x) for x in dk) for dk in d]
-        sets, found = choose_active_set(cv, [value(x) for x in b], tuple(value(x) for x in ad), valid)
+        sets, found = choose_active_set(cv, [value(x) for x in b], tuple(value(x) for x in target), valid)
         nearest = nearest_slot(cv, valid)
         in_set = [False] * n
         for S, chosen in sets:
@@ -273,20 +327,20 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, 
                 in_set[k] = either(in_set[k], chosen)
         # the constraints in force: the optimal set's, or the nearest neighbour's if none is
         mask = [either(both(found, in_set[k]), both(negation(found), nearest[k])) for k in range(n)]
-        active = negation(both(found, sets[0][1])) if sets and not sets[0][0] else True
-        decision = (mask, active)
+        binding = negation(both(found, sets[0][1])) if sets and not sets[0][0] else True
+        decision = (mask, either(binding, turning))
     mask, active = decision
     if known_false(active):
         return tuple(ad), False, decision
-    r = [b[k] - _dot(d[k], ad) for k in range(n)]
-    a = masked_projection(mask, d, r, ad)
-    # the optional bound on the length of the correction (eq. of the module docstring)
+    r = [b[k] - _dot(d[k], target) for k in range(n)]
+    a = masked_projection(mask, d, r, target)
+    # the optional bound on the length of the filter's correction (of the module docstring)
     if known_false(barrier.a_max > 0.0):
         return a, active, decision
-    delta = [a[0] - ad[0], a[1] - ad[1], a[2] - ad[2]]
+    delta = [a[0] - target[0], a[1] - target[1], a[2] - target[2]]
     norm = jet_sqrt(_dot(delta, delta))
     bounded = both(barrier.a_max > 0.0, value(norm) > barrier.a_max)
     if not known_false(bounded):
         scale = (1.0 / jet_select(bounded, norm, 1.0)) * barrier.a_max
-        a = jet_select(bounded, tuple(ad[i] + delta[i] * scale for i in range(3)), a)
+        a = jet_select(bounded, tuple(target[i] + delta[i] * scale for i in range(3)), a)
     return a, active, decision

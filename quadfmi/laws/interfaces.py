@@ -226,6 +226,9 @@ BARRIER = (("d_s", BarrierParameters().d_s, "m", "barrier distance d_s: h = |p -
            ("cbf_k1", BarrierParameters().k1, "1/s", "barrier gain k1 of h'' + k1 h' + k0 h >= 0 (method 1)"),
            ("cbf_a_max", BarrierParameters().a_max, "m/s2",
             "bound on the length of the filter's correction, 0: none (method 1)"))
+#: the right-hand rule of the barrier filter (BarrierParameters.turn), appended after the partials
+BARRIER_TURN = ("cbf_turn", BarrierParameters().turn, "1",
+                "gain of the barrier filter's right-hand rule against deadlock, 0: none (method 1)")
 # SupervisorOutput fields -> Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active, jx, jy, jz
 _SUPERVISOR_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0, 24, 25, 26)
 
@@ -258,6 +261,7 @@ _SUPERVISOR_VARIABLES = (
                      "(1/2 when it watches back, 1 when not; method 1)") for k in range(1, K + 1)],
     *[real_output(name, unit, "the plant's jerk under the applied command") for name, unit in JERK],
     *[real_input(name, unit, "tracking controller: " + text) for name, unit, text in PARTIALS],
+    real_parameter(*BARRIER_TURN),
 )
 
 
@@ -285,7 +289,7 @@ def supervisor_parameters(p):
     return (p[P["d_star"]], p[P["k1"]], p[P["k2"]], tuple(p[P[n]] for n in _D_NAMES[:9]),
             tuple(p[P[n]] for n in _D_NAMES[9:]), tuple(p[P[n]] for n in MODEL_NAMES), p[P["enabled"]],
             tuple(p[P[f"n{k}_enabled"]] for k in range(1, K + 1)), p[P["method"]],
-            BarrierParameters(*(p[P[b[0]]] for b in BARRIER)), tuple(p[P[f"n{k}_share"]] for k in range(1, K + 1)))
+            BarrierParameters(*(p[P[b[0]]] for b in BARRIER + (BARRIER_TURN,))), tuple(p[P[f"n{k}_share"]] for k in range(1, K + 1)))
 
 
 def supervisor_step(t, u, q):

@@ -48,7 +48,7 @@ PAPER_SUPERVISOR = {"d_star": 1.5, "k1": 2.5, "k2": 0.8}
 
 #: The barrier filter's parameters (method 1): d_s below every slot distance of the formations
 #: here (1.414 m in the arrowhead), so the filter does not hold a formed formation apart.
-BARRIER_SUPERVISOR = dict(zip(("d_s", "cbf_k0", "cbf_k1", "cbf_a_max"), BarrierParameters()))
+BARRIER_SUPERVISOR = dict(zip(("d_s", "cbf_k0", "cbf_k1", "cbf_a_max", "cbf_turn"), BarrierParameters()))
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,9 @@ class ParameterSet:
     """A named parameter set: whether the supervisors act, their method and constants.
 
     ``method`` 0 (the paper's rule) uses the slots of ``Quad.watches``; 1 (the barrier filter)
-    every wired slot, with the constants ``barrier``.
+    every wired slot, with the constants ``barrier``, except the leader's (the first quad's)
+    unless ``leader_share`` is set: then the leader yields, taking that share of the deficit of
+    each pair with a quad it watches, the quad the rest (:func:`barrier_share`).
     """
 
     name: str
@@ -97,6 +99,11 @@ class ParameterSet:
     supervisor: dict[str, float] = field(default_factory=lambda: dict(PAPER_SUPERVISOR))
     method: int = 0
     barrier: dict[str, float] = field(default_factory=lambda: dict(BARRIER_SUPERVISOR))
+    leader_share: float | None = None
+
+    def __post_init__(self):
+        if self.leader_share is not None and not 0.0 < self.leader_share < 1.0:
+            raise ValueError(f"parameter set {self.name}: leader_share = {self.leader_share} must be in (0, 1)")
 
 
 @dataclass(frozen=True)
@@ -133,6 +140,28 @@ class Formation:
                         f"formation {self.name}: quad {quad.name} watches {other!r}, "
                         "which is not an earlier quad of the formation")
             seen.append(quad.name)
+
+
+def watched(formation: "Formation", quad: Quad, parameter_set: ParameterSet) -> tuple[str, ...]:
+    """The quads whose slots ``quad``'s supervisor uses in ``parameter_set`` (slot 1 first)."""
+    if parameter_set.method == 0:
+        return quad.watches
+    if quad is formation.quads[0] and parameter_set.leader_share is None:
+        return ()                                     # the leader keeps to its path
+    return quad.neighbours
+
+
+def barrier_share(formation: "Formation", quad: Quad, other: str, parameter_set: ParameterSet) -> float:
+    """``quad``'s share of the barrier deficit of its pair with ``other`` (method 1): 1 when
+    ``other`` does not watch back; else the leader's ``leader_share`` and its complement for the
+    other quad of a pair with the leader, 1/2 between followers."""
+    quads = {q.name: q for q in formation.quads}
+    if quad.name not in watched(formation, quads[other], parameter_set):
+        return 1.0
+    leader = formation.quads[0].name
+    if leader in (quad.name, other):
+        return parameter_set.leader_share if quad.name == leader else 1.0 - parameter_set.leader_share
+    return 0.5
 
 
 PAPER_EXAMPLES = (
@@ -220,7 +249,7 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
 def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0, watch: int = 2,
                        start: str = "mirrored", name: str | None = None,
                        path: dict | None = None, barrier_watch: int = 0,
-                       description: str | None = None) -> Formation:
+                       description: str | None = None, leader_share: float | None = None) -> Formation:
     """A formation of any size following the paper's leader path (or ``path``).
 
     Parameters
@@ -250,6 +279,10 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         its path: its followers take the whole responsibility towards it.
     description : str, optional
         The system's description (default: what the arguments say).
+    leader_share : float, optional
+        With ``barrier_watch``: the leader yields in set ``cbf``: it watches its
+        ``barrier_watch`` nearest slots too and takes this share of each pair's deficit (its
+        followers the rest, :func:`barrier_share`).
 
     Returns
     -------
@@ -275,7 +308,8 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         nearest = sorted((j for j in range(n_quads) if j != i),
                          key=lambda j: (math.dist(offsets[i], offsets[j]), j))
         earlier = [j for j in nearest if j < i][:watch]
-        further = [j for j in nearest if j not in earlier][:max(barrier_watch - len(earlier), 0) if i else 0]
+        leads = leader_share is not None or i
+        further = [j for j in nearest if j not in earlier][:max(barrier_watch - len(earlier), 0) if leads else 0]
         quad_name = lambda j: "leader" if j == 0 else f"follower{j}"
         quads.append(Quad(quad_name(i), (xi, gamma), position, watches=tuple(map(quad_name, earlier)),
                           barrier_watches=tuple(map(quad_name, further))))
@@ -283,9 +317,11 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
             f"watching its {watch} nearest earlier slots")
     if barrier_watch:
         text += f" (the barrier filter: its {barrier_watch} nearest slots)"
+    sets = PAPER_EXAMPLES
+    if barrier_watch:
+        sets += (ParameterSet("cbf", supervisor_enabled=True, method=1, leader_share=leader_share),)
     return Formation(name=name or f"{layout}{n_quads}", description=description or text,
-                     quads=tuple(quads), parameter_sets=WITH_BARRIER if barrier_watch else PAPER_EXAMPLES,
-                     path=path)
+                     quads=tuple(quads), parameter_sets=sets, path=path)
 
 
 def _path_start(path: dict) -> tuple[tuple[float, float], float]:
@@ -297,7 +333,7 @@ def _path_start(path: dict) -> tuple[tuple[float, float], float]:
     return (reference[0], reference[1]), reference[15]
 
 
-def crossing_formation(stagger: float = 0.15) -> Formation:
+def crossing_formation(stagger: float = 0.15, leader_share: float | None = 0.5) -> Formation:
     """The crossing scenario: four quads in a 2 m square on a straight line at 1 m/s, starting
     with left and right swapped (``start="swapped"``), so that two pairs meet head on.
 
@@ -305,10 +341,12 @@ def crossing_formation(stagger: float = 0.15) -> Formation:
     meet slightly off the line of centres: without supervision they still pass within 0.25 m of
     each other (measured: 0.205 m for both pairs at t = 3.0 s), and a barrier filter, whose
     correction lies along the line of centres, is not left in the symmetric deadlock of an exact
-    head-on meeting.  Sets ``example1``, ``example2``, ``cbf`` (every quad watches the three others).
+    head-on meeting.  Sets ``example1``, ``example2``, ``cbf`` (every quad watches the three
+    others; the leader, meeting follower 1 nearly head on, yields with ``leader_share`` of each
+    pair's deficit, see :func:`generate_formation`).
     """
     formation = generate_formation(
-        4, "grid", 2.0, watch=2, start="swapped", barrier_watch=3, name="crossing",
+        4, "grid", 2.0, watch=2, start="swapped", barrier_watch=3, name="crossing", leader_share=leader_share,
         path={"path": 1, "start_x": 0.0, "start_y": 0.0, "speed_x": 1.0, "speed_y": 0.0, "altitude": -5.0},
         description="Four quads in a 2 m square on a straight line, left and right swapped at the "
                     f"start (staggered {stagger:g} m along the track): two pairs meet nearly head on")

@@ -29,7 +29,8 @@ from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
-from quadfmi.ssp.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
+from quadfmi.ssp.formations import (FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad,
+                                    barrier_share, watched)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -106,14 +107,14 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         return {**formation.tracking_gains, **formation.model}
     if role == "supervisor":
         gains = {k: v for k, v in formation.tracking_gains.items() if k.startswith(("D1_", "D2_"))}
-        used = len(quad.watches) if parameter_set.method == 0 else len(quad.neighbours)
+        used = len(watched(formation, quad, parameter_set))
         slots = {f"n{slot}_enabled": slot <= used for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
         barrier = {}
         if parameter_set.method == 1:
             # half of each pair's deficit when the neighbour watches back, all of it otherwise
-            quads = {q.name: q for q in formation.quads}
+            # (the leader's share when it yields)
             barrier = {**parameter_set.barrier,
-                       **{f"n{slot}_share": 0.5 if quad.name in quads[other].neighbours else 1.0
+                       **{f"n{slot}_share": barrier_share(formation, quad, other, parameter_set)
                           for slot, other in enumerate(quad.neighbours, start=1)}}
         return {"enabled": parameter_set.supervisor_enabled, **slots, **parameter_set.supervisor,
                 **gains, **formation.model, "method": parameter_set.method, **barrier}
