@@ -17,6 +17,9 @@ never written at all. Its files:
 ``top_view.png``, ``distances.png``, ``controls_<quad>.png``
     The paper's Figs. 4/6, 5/7 and 8, drawn from the recorded rows (left out, and said so in the
     summary, when the recorded outputs lack what a figure shows).
+``report.html``, ``flight.mp4``
+    The interactive report (:mod:`quadfmi.report`, unless ``report=False``) and the animation
+    (:mod:`quadfmi.animate`, if ``animate=True``).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import time
 from pathlib import Path
 
 from quadfmi.errors import SimulationError, SSPError, UserError
+from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.fmu.build import build
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
@@ -109,10 +113,28 @@ def _size(n: float) -> str:
         n /= 1000
 
 
+def _write_views(staging: Path, summary: dict, report: bool, animate: bool, progress) -> None:
+    """``summary.json``, then ``report.html`` and ``flight.mp4`` drawn from the folder (neither when
+    the quads' positions were not recorded)."""
+    drawable = bool(positions_recorded(columns_of(staging / summary["results"])))
+    summary["report"] = "report.html" if report and drawable else None
+    summary["animation"] = "flight.mp4" if animate and drawable else None
+    (staging / "summary.json").write_text(json.dumps(summary, indent=2))
+    if summary["report"]:
+        from quadfmi.report import write_report
+
+        write_report(staging)
+    if summary["animation"]:
+        from quadfmi.animate import animate as write_animation
+
+        write_animation(staging, progress=progress)
+
+
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
                   output_interval: float = 0.01, outputs=None, results_format: str = "csv",
-                  figures: bool = True, progress=None, figures_for=(), force: bool = False) -> dict:
+                  figures: bool = True, progress=None, figures_for=(), force: bool = False,
+                  report: bool = True, animate: bool = False) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -140,6 +162,10 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         ``results.csv`` (fmpy's CSV) or ``results.npy`` (NumPy, for long or wide runs).
     figures : bool
         Write the figures.
+    report : bool
+        Write ``report.html`` (:func:`quadfmi.report.write_report`).
+    animate : bool
+        Write ``flight.mp4`` (:func:`quadfmi.animate.animate`, its defaults).
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`; if it has a ``plan`` method,
         that is given the run's plan before the first step too.
@@ -194,12 +220,13 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
                        "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
+                       "supervision": supervision(watched_pairs(ssd, parameters), parameters),
                        "results": results_file.name, "output_interval": output_interval,
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
-            (staging / "summary.json").write_text(json.dumps(summary, indent=2))
+            _write_views(staging, summary, report, animate, progress)
         except OSError as exc:
             if exc.errno not in _DISK_FULL:
                 raise
@@ -335,6 +362,7 @@ def run_cli(args) -> int:
                             out_dir=args.out, output_interval=args.output_interval,
                             outputs=args.outputs, results_format=args.results_format,
                             figures=not args.no_figures, progress=_ProgressBar(),
-                            figures_for=args.figures_for or (), force=args.force)
+                            figures_for=args.figures_for or (), force=args.force,
+                            report=not args.no_report, animate=args.animate)
     print(format_summary(summary))
     return 0
