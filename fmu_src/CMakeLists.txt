@@ -45,7 +45,7 @@ set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-san
 
 # One FMU binary: the layer plus a model's sources, named after the modelIdentifier.
 function(add_fmu_library name)
-  add_library(${name} SHARED fmi2_layer.cpp fmi3_layer.cpp ${ARGN})
+  add_library(${name} SHARED fmi_core.cpp fmi_state.cpp fmi2_layer.cpp fmi3_layer.cpp ${ARGN})
   target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
   set_target_properties(${name} PROPERTIES PREFIX "" OUTPUT_NAME ${name}
     C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)

@@ -17,6 +17,14 @@
 #include <cstdarg>
 #include <cstddef>
 
+// printf-style format checking of the loggers; MinGW's C++ runtime formats with its ANSI stdio
+// (%zu, %g as in C99), which GCC checks as gnu_printf there.
+#if defined(__MINGW32__)
+#define QUADFMI_PRINTF(format_index, first_arg) [[gnu::format(gnu_printf, format_index, first_arg)]]
+#else
+#define QUADFMI_PRINTF(format_index, first_arg) [[gnu::format(printf, format_index, first_arg)]]
+#endif
+
 namespace quadfmi {
 
 enum class VarType : unsigned char { Real, Integer, Boolean };
@@ -41,13 +49,13 @@ public:
                           const char* format, va_list ap);
     Log(const void* instance, const char* function, Sink sink, const char* instance_name)
         : instance_(instance), function_(function), sink_(sink), instance_name_(instance_name) {}
-    [[gnu::format(printf, 2, 3)]] void error(const char* format, ...) const {
+    QUADFMI_PRINTF(2, 3) void error(const char* format, ...) const {
         va_list ap;
         va_start(ap, format);
         sink_(instance_, Status::Error, function_, format, ap);
         va_end(ap);
     }
-    [[gnu::format(printf, 2, 3)]] void discard(const char* format, ...) const {
+    QUADFMI_PRINTF(2, 3) void discard(const char* format, ...) const {
         va_list ap;
         va_start(ap, format);
         sink_(instance_, Status::Discard, function_, format, ap);

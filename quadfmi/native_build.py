@@ -33,7 +33,8 @@ from quadfmi.build import PROJECT_DIR
 
 SOURCE_DIR = PROJECT_DIR / "fmu_src"
 #: the shared FMI 2.0 and 3.0 layers: every native FMU's sources/ hold these
-LAYER_FILES = ("CMakeLists.txt", "fmi_model.hpp", "fmi2_layer.cpp", "fmi3_layer.cpp")
+LAYER_FILES = ("CMakeLists.txt", "fmi_model.hpp", "fmi_core.hpp", "fmi_core.cpp", "fmi_state.cpp",
+               "fmi2_layer.cpp", "fmi3_layer.cpp")
 
 
 #: FMI version -> (the generated model description's file name, the FMU's binaries/ platform
