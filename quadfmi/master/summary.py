@@ -17,10 +17,12 @@ supervisors' switching times and sums of squares, so its memory does not grow wi
   reference over the last ``1 - settle_fraction`` of the run. A row at ``t`` holds the plant's
   state at ``t`` but the reference sampled at the previous point (the controllers hold their
   outputs over a step), so each state is paired with the reference of the next row. The squares
-  are summed in blocks of ``SUM_BLOCK`` steps counted from the start of the sum (each block with
-  ``math.fsum``), so the result does not depend on how the master chunks the run: the master grows
-  its chunks with the wall time they take, and a sum per chunk differed in the last bit from run
-  to run of the same system.
+  are summed row by row in C with Neumaier's compensated sum, so the result does not depend on
+  how the master chunks the run (its chunks grow with the wall time they take).
+
+:class:`RunSummary` runs inside the compiled step loop (``quadfmi/master/native/summary.c``): every
+pair of quads is visited at every step, at a few nanoseconds a pair, and the minima are bitwise
+those :func:`summarize` finds in a result recorded at every step.
 """
 
 from __future__ import annotations
@@ -32,12 +34,16 @@ import numpy as np
 
 #: Pairs of quads closer than this are reported as colliding (m).
 COLLISION_DISTANCE = 0.1
-#: Steps per block of the formation error's sum of squares (blocks fixed from the start).
-SUM_BLOCK = 4096
+#: Above this many quads the figures, the report and the animation show the closest pairs, not every pair.
+MANY_QUADS = 6
 
 
 class RunSummary:
-    """Minimum pair distances, supervisor activity and formation error, accumulated per chunk.
+    """Minimum pair distances, supervisor activity and formation error, accumulated in C.
+
+    The master hands its :attr:`accumulator` to the compiled step loop, which accounts for every
+    step's row as it steps (:class:`quadfmi.master.steploop.SummaryAccumulator`); :meth:`update` feeds
+    it rows from elsewhere (any chunking gives the same result, bitwise).
 
     Parameters
     ----------
@@ -54,77 +60,53 @@ class RunSummary:
                  collision_distance: float = COLLISION_DISTANCE):
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
+        self.accumulator = None
 
     def start(self, columns: list[str]) -> None:
         """Find the quads (components ``<quad>_plant`` with a position), supervisors, references."""
+        from quadfmi.master.steploop import SummaryAccumulator
+
         index = {name: i for i, name in enumerate(columns)}
         self.quads = [name[: -len("_plant.x")] for name in columns if name.endswith("_plant.x")]
-        self._position = {q: [index[f"{q}_plant.{axis}"] for axis in "xyz"] for q in self.quads}
-        self._pairs = [[a, b, math.inf, math.nan] for a, b in itertools.combinations(self.quads, 2)]
-        self._active = {q: index[f"{q}_supervisor.active"] for q in self.quads
-                        if f"{q}_supervisor.active" in index}
-        self._intervals = {q: [] for q in self._active}
-        self._on = {q: False for q in self._active}
-        self._reference = {q: [index[f"{q}_reference.{axis}_ref"] for axis in "xyz"]
-                           for q in self.quads[1:] if f"{q}_reference.x_ref" in index}
-        self._squares = {q: 0.0 for q in self._reference}
-        self._pending = {q: np.empty(0) for q in self._reference}   # squares of the unfinished block
-        self._count = {q: 0 for q in self._reference}
-        self._from_time = {q: None for q in self._reference}
-        self._last = None            # the previous chunk's last row and time
-        self._time = None
+        position = {q: [index[f"{q}_plant.{axis}"] for axis in "xyz"] for q in self.quads}
+        self._supervised = [q for q in self.quads if f"{q}_supervisor.active" in index]
+        self._followers = [q for q in self.quads[1:] if f"{q}_reference.x_ref" in index]
+        self.accumulator = SummaryAccumulator(
+            position=[position[q] for q in self.quads],
+            active=[index[f"{q}_supervisor.active"] for q in self._supervised],
+            follower_position=[position[q] for q in self._followers],
+            reference=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
+            settle_time=self.settle_time)
+        self._intervals = {q: [] for q in self._supervised}
 
     def update(self, time: np.ndarray, values: np.ndarray) -> None:
         """Account for the rows ``values`` (rows x columns) at ``time``."""
-        if len(time) == 0:
-            return
-        for pair in self._pairs:
-            d = np.linalg.norm(values[:, self._position[pair[0]]] - values[:, self._position[pair[1]]], axis=1)
-            i = int(np.argmin(d))
-            if d[i] < pair[2]:
-                pair[2], pair[3] = float(d[i]), float(time[i])
-        for q, column in self._active.items():
-            active = values[:, column] != 0.0
-            switches = np.flatnonzero(active != np.concatenate(([self._on[q]], active[:-1])))
-            for i in switches:
-                if active[i]:
-                    self._intervals[q].append([float(time[i]), None])
-                else:
-                    self._intervals[q][-1][1] = float(time[i])
-            self._on[q] = bool(active[-1])
-        # states of the previous chunk's last row and of this chunk's rows but the last,
-        # against the references of this chunk's rows
-        if self._last is not None:
-            state_rows = np.vstack([self._last[1][None, :], values[:-1]])
-            state_time = np.concatenate(([self._last[0]], time[:-1]))
-        else:
-            state_rows, state_time = values[:-1], time[:-1]
-        settled = state_time >= self.settle_time
-        if settled.any():
-            ref_rows = values[-len(state_rows):] if len(state_rows) else values[:0]
-            for q, ref in self._reference.items():
-                e = state_rows[settled][:, self._position[q]] - ref_rows[settled][:, ref]
-                pending = np.concatenate([self._pending[q], np.sum(e * e, axis=1)])
-                whole = len(pending) // SUM_BLOCK * SUM_BLOCK
-                for block in pending[:whole].reshape(-1, SUM_BLOCK):
-                    self._squares[q] += math.fsum(block)
-                self._pending[q] = pending[whole:]
-                self._count[q] += int(np.count_nonzero(settled))
-                if self._from_time[q] is None:
-                    self._from_time[q] = float(state_time[settled][0])
-        self._last = (float(time[-1]), values[-1].copy())
-        self._time = float(time[-1])
+        self.accumulator.rows(time, values)
+
+    def _switches(self) -> None:
+        """Take the supervisors' switches from the accumulator into the intervals."""
+        for q, t, on in self.accumulator.drain():
+            intervals = self._intervals[self._supervised[q]]
+            if on:
+                intervals.append([t, None])
+            else:
+                intervals[-1][1] = t
 
     def result(self) -> dict:
         """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...]}``."""
-        pairs = [{"a": a, "b": b, "min_distance": d, "t_min": t, "collision": bool(d < self.collision_distance)}
-                 for a, b, d, t in self._pairs]
-        supervisors = [{"quad": q, "activations": [[on, self._time if off is None else off]
+        self._switches()
+        acc = self.accumulator
+        pairs = [{"a": a, "b": b, "min_distance": float(d), "t_min": float(t),
+                  "collision": bool(d < self.collision_distance)}
+                 for (a, b), d, t in zip(itertools.combinations(self.quads, 2), acc.pair_min, acc.pair_time)]
+        end = acc.last_time
+        supervisors = [{"quad": q, "activations": [[on, end if off is None else off]
                                                    for on, off in self._intervals[q]]}
-                       for q in self._active]
-        errors = [{"quad": q, "rms": math.sqrt((self._squares[q] + math.fsum(self._pending[q])) / self._count[q]) if self._count[q] else math.nan,
-                   "from_time": self._from_time[q]}
-                  for q in self._reference]
+                       for q in self._supervised]
+        errors = [{"quad": q, "rms": math.sqrt((acc.sum[f] + acc.compensation[f]) / acc.count[f])
+                   if acc.count[f] else math.nan,
+                   "from_time": float(acc.from_time[f]) if acc.count[f] else None}
+                  for f, q in enumerate(self._followers)]
         return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
 
 
@@ -155,7 +137,7 @@ def active_intervals(time: np.ndarray, active: np.ndarray) -> list[list[float]]:
 def watched_pairs(ssd, parameters: dict) -> list[tuple[str, str]]:
     """``(quad, neighbour)`` for every enabled neighbour slot of a supervisor (enabled or not).
 
-    ``ssd`` is the system as :func:`quadfmi.master.read_system` reads it.
+    ``ssd`` is the system as :func:`quadfmi.ssp.reader.read_system` reads it.
     """
     pairs = []
     for c in ssd.system.connections:
@@ -194,3 +176,48 @@ def summarize(result: np.ndarray, settle_fraction: float = 0.5) -> dict:
         e = np.linalg.norm(positions(result, q)[:-1] - reference, axis=1)[settled]
         errors.append({"quad": q, "rms": float(np.sqrt(np.mean(e ** 2))), "from_time": float(time[:-1][settled][0])})
     return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
+
+
+def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 20) -> dict:
+    """Row by row, the smallest distance over ``pairs`` of quads and which pair it is.
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        Rows with ``time`` and every quad's ``<quad>_plant.x/y/z`` (a result, a memory-mapped
+        ``results.npy`` or a decimated copy: read ``block_values`` pair distances at a time).
+    pairs : sequence of (str, str), optional
+        The pairs to look at (default: every pair of quads).
+
+    Returns
+    -------
+    dict
+        ``time``, ``distance`` (the smallest per row), ``pair`` (per row, its index into
+        ``pairs``) and ``pairs`` (the list of ``(a, b)`` looked at).
+    """
+    quads = quad_names(result)
+    pairs = list(itertools.combinations(quads, 2)) if pairs is None else [tuple(p) for p in pairs]
+    index = {q: i for i, q in enumerate(quads)}
+    a = np.array([index[p[0]] for p in pairs], dtype=np.intp)
+    b = np.array([index[p[1]] for p in pairs], dtype=np.intp)
+    n = len(result)
+    distance, which = np.empty(n), np.empty(n, dtype=np.intp)
+    step = max(1, block_values // max(1, len(pairs)))
+    for r in range(0, n, step):
+        block = result[r:r + step]
+        xyz = np.stack([positions(block, q) for q in quads], axis=1)      # rows x quads x 3
+        d = np.linalg.norm(xyz[:, a] - xyz[:, b], axis=2) if len(pairs) else np.full((len(block), 1), np.inf)
+        which[r:r + step] = np.argmin(d, axis=1)
+        distance[r:r + step] = d[np.arange(len(block)), which[r:r + step]]
+    return {"time": np.asarray(result["time"], dtype=float), "distance": distance, "pair": which, "pairs": pairs}
+
+
+def minima_per_quad(quads, pairs: list[dict]) -> dict[str, dict]:
+    """Per quad, its closest approach to any other: ``{quad: {"min_distance", "t_min", "other"}}``
+    from the ``pairs`` of a summary (every pair)."""
+    best = {q: {"min_distance": math.inf, "t_min": math.nan, "other": None} for q in quads}
+    for p in pairs:
+        for q, other in ((p["a"], p["b"]), (p["b"], p["a"])):
+            if q in best and p["min_distance"] < best[q]["min_distance"]:
+                best[q] = {"min_distance": p["min_distance"], "t_min": p["t_min"], "other": other}
+    return best
