@@ -21,7 +21,7 @@ import numpy as np
 
 from quadfmi.errors import UserError
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
-from quadfmi.master.results import FORMATS
+from quadfmi.master.results import FORMATS, load_npy
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536
@@ -134,7 +134,7 @@ def columns_of(path: Path) -> list[str]:
     """The column names of a results file (``time`` first), read from its header only."""
     try:
         if path.suffix.lower() == ".npy":
-            return list(np.load(path, mmap_mode="r").dtype.names or ())
+            return list(load_npy(path).dtype.names or ())
         with open(path, newline="") as f:
             return next(csv.reader(f), [])
     except (OSError, ValueError) as exc:
@@ -156,6 +156,22 @@ def _nearest(row_time: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.where(earlier, i - 1, i)
 
 
+def _nearest_mapped(row_time: np.ndarray, targets: np.ndarray, coarse: int = 65536) -> np.ndarray:
+    """:func:`_nearest` for a memory-mapped time column, touching only a few of its pages: every
+    ``stride``-th time first, then the stretch of ``stride`` rows around each target."""
+    n = len(row_time)
+    stride = max(1, -(-n // coarse))
+    marks = np.arange(0, n, stride)
+    block = np.clip(np.searchsorted(np.asarray(row_time[marks]), targets, side="right") - 1, 0, len(marks) - 1)
+    index = np.empty(len(targets), dtype=np.intp)
+    for b in np.unique(block):
+        low = max(marks[b] - 1, 0)                  # the row before the stretch may be the nearest
+        stretch = np.asarray(row_time[low:min(marks[b] + stride + 1, n)])
+        chosen = block == b
+        index[chosen] = low + _nearest(stretch, targets[chosen])
+    return index
+
+
 def sample_rows(path: Path, times, columns: list[str]) -> np.ndarray:
     """The rows nearest to ``times`` (any order, returned in that order), ``(len(times), columns)``
     floats: the ``.npy`` memory-mapped, the ``.csv`` streamed, neither read whole."""
@@ -163,10 +179,10 @@ def sample_rows(path: Path, times, columns: list[str]) -> np.ndarray:
     order = np.argsort(times, kind="stable")
     targets = times[order]
     if path.suffix.lower() == ".npy":
-        data = np.load(path, mmap_mode="r")
+        data = load_npy(path)
         if len(data) == 0:
             raise UserError(f"{path}: holds no rows")
-        rows = data[_nearest(data["time"], targets)]
+        rows = data[_nearest_mapped(data["time"], targets)]
         picked = np.column_stack([np.asarray(rows[c], dtype=float) for c in columns])
     else:
         picked = _sample_csv(path, targets, columns)
@@ -202,16 +218,21 @@ def _sample_csv(path: Path, targets: np.ndarray, columns: list[str]) -> np.ndarr
 def time_span(path: Path) -> tuple[float, float]:
     """First and last recorded time of a results file (a CSV's last line read from its end)."""
     if path.suffix.lower() == ".npy":
-        t = np.load(path, mmap_mode="r")["time"]
+        t = load_npy(path)["time"]
         if len(t) == 0:
             raise UserError(f"{path}: holds no rows")
         return float(t[0]), float(t[-1])
     with open(path, "rb") as f:
         f.readline()
         first = f.readline()
-        f.seek(0, 2)
-        f.seek(max(f.tell() - 65536, 0))
-        last = f.read().rstrip(b"\n").rsplit(b"\n", 1)[-1]
+        end, size = f.seek(0, 2), 65536
+        while True:                     # back from the end until the last line is whole
+            f.seek(max(end - size, 0))
+            tail = f.read().rstrip(b"\n")
+            if b"\n" in tail or size >= end:
+                break
+            size *= 4
+        last = tail.rsplit(b"\n", 1)[-1]
     try:
         return float(first.split(b",")[0]), float(last.split(b",")[0])
     except ValueError:

@@ -40,11 +40,11 @@ from typing import Callable, Sequence
 import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
-from quadfmi.interrupts import sigint_held
+from quadfmi.interrupts import interrupts_held
 from quadfmi.master.hosting import (STATUS_LABELS, FmuLog, UnpackedArchive, _Instance, _apply_start_values,
                                     _connections, _instantiate, _vr_array)
 from quadfmi.master.ordering import _order, _signal_table
-from quadfmi.master.results import CsvResults, Decimated, check_format, open_writer, results_dtype
+from quadfmi.master.results import CsvResults, Decimated, check_format, load_npy, open_writer, results_dtype
 from quadfmi.master.steploop import LoopFailure, StepLoop
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_system
 
@@ -158,8 +158,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
                                       f"{log.tail(inst.name)}") from exc
         by_name = {inst.name: inst for inst in instances}
         edges = _connections(ssp, ssd, by_name)
-        _apply_start_values(ssp, values, by_name)
-        order = _order(instances, [(a, av, b) for a, av, b, _ in edges])
+        applied = _apply_start_values(ssp, values, by_name)
+        order = _order(instances, edges, applied)
         table, columns = _signal_table(instances, order, edges)
         recorded = _recorded_columns(ssp, columns, outputs)
         boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
@@ -184,10 +184,10 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         if results_file is None:
             return sink.result
         if check_format(results_file) == ".npy":
-            return np.load(results_file, mmap_mode="r")
+            return load_npy(results_file)
         return CsvResults(results_file, dtype, sink.rows)
     finally:
-        with sigint_held():     # a Ctrl-C now must not cut the clean-up short
+        with interrupts_held():     # a Ctrl-C now must not cut the clean-up short
             try:
                 for inst in instances:
                     inst.release()
