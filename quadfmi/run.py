@@ -83,19 +83,23 @@ def results_bytes(results_format: str, rows: int, dtype) -> int:
     return rows * (CSV_FLOAT_BYTES * (len(dtype.names) - booleans) + CSV_BOOLEAN_BYTES * booleans)
 
 
-def check_run_size(steps: int, size: int, folder: Path, force: bool = False) -> None:
-    """Refuse (:class:`~quadfmi.errors.UserError`) a run of more than :data:`MAX_STEPS` steps or
-    whose results (``size`` bytes) would not fit the free space of ``folder``, unless ``force``;
-    warn in one line above :data:`WARN_BYTES`."""
-    import shutil
-    import warnings
-
+def check_steps(steps: int, force: bool = False) -> None:
+    """Refuse (:class:`~quadfmi.errors.UserError`) a run of more than :data:`MAX_STEPS` steps,
+    unless ``force``."""
     if steps > MAX_STEPS and not force:
         raise UserError(f"{steps:.3g} communication steps is more than the {MAX_STEPS:.0e} a run may take "
                         "(a larger --step or a shorter --stop-time; --force to run it anyway)")
+
+
+def check_room(steps: int, size: int, folder: Path, force: bool = False) -> None:
+    """Refuse (:class:`~quadfmi.errors.UserError`) a run whose results (``size`` bytes) would not
+    fit the free space of ``folder`` (the staged results folder: named by its parent), unless ``force``; warn in one line above :data:`WARN_BYTES`."""
+    import shutil
+    import warnings
+
     free = shutil.disk_usage(folder).free
     if size > free and not force:
-        raise UserError(f"the results would take about {_size(size)} and {folder} has {_size(free)} free "
+        raise UserError(f"the results would take about {_size(size)} and {folder.parent} has {_size(free)} free "
                         "(--output-interval or --outputs record less; --force to run anyway)")
     if size > WARN_BYTES:
         warnings.warn(f"the results will take about {_size(size)} ({steps:.3g} steps); "
@@ -116,9 +120,9 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
-    set, the stop time and step, the output folder, the size of the run against
-    :data:`MAX_STEPS` and the free disk space: :func:`check_run_size`); the start values when the
-    FMUs are loaded. Memory stays bounded whatever the length of the run: the results stream to
+    set, the stop time and step, the output folder, the number of steps against
+    :data:`MAX_STEPS`: :func:`check_steps`); the start values and the free disk space
+    (:func:`check_room`) when the FMUs are loaded, before the first step. Memory stays bounded whatever the length of the run: the results stream to
     their file, the summary is accumulated by the step loop and the figures are drawn from a
     decimated copy of the recorded rows (:data:`FIGURE_ROWS`). A results file that the disk
     cannot hold is a :class:`~quadfmi.errors.SimulationError` (nothing is kept).
@@ -160,6 +164,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     applied = choose_parameter_set(archive, parameter_sets(ssd), parameter_set)
     parameters = read_parameter_set(archive, applied, ssd=ssd)
     start, step, n_steps = communication_steps(archive, stop_time, step)
+    check_steps(n_steps, force)
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
@@ -181,7 +186,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
 
         def plan(info):
             size = results_bytes(results_format, info["rows"], info["dtype"])
-            check_run_size(info["steps"], size, staging, force)
+            check_room(info["steps"], size, staging, force)
             if hasattr(progress, "plan"):
                 progress.plan(info["steps"], size)
 
@@ -286,6 +291,7 @@ class _ProgressBar:
         self.terminal = bool(getattr(self.stream, "isatty", lambda: False)())
         self.steps = self.size = None
         self.started = self.drawn = None
+        self.estimated = False
 
     def plan(self, steps: int, size: int) -> None:
         """The run about to start: its steps and results size (bytes)."""
@@ -296,8 +302,8 @@ class _ProgressBar:
         if self.started is None:
             self.started = now
         elapsed = now - self.started
-        if self.drawn is None and (elapsed >= 0.5 or fraction >= 1.0):    # the first chunks
-            self.drawn = -1.0
+        if not self.estimated and (elapsed >= 0.5 or fraction >= 1.0):    # the first chunks
+            self.estimated = True
             estimate = elapsed / max(fraction, 1e-12)
             if estimate > self.ANNOUNCE and fraction < 1.0:
                 self._write(f"quadfmi run: {self.steps or 0:.3g} steps, results about {_size(self.size or 0)}, "
