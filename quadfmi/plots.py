@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.master.summary import COLLISION_DISTANCE, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
+from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s
@@ -35,8 +35,6 @@ ACTIVE_LINEWIDTH = 4.0
 COLLISION_MARKER = "X"
 #: Grey of the intervals during which a supervisor is active (Fig. 8).
 ACTIVE_GREY = "0.8"
-#: Above this many quads the figures scale: colours by index, no pair-by-pair plot.
-MANY_QUADS = 6
 #: Controls figures drawn unasked for many quads (those whose supervisor was active longest).
 MAX_CONTROLS = 3
 #: The columns the figures draw (a run keeps a decimated copy of these while it steps).
