@@ -21,7 +21,7 @@ import numpy as np
 
 from quadfmi.errors import UserError
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
-from quadfmi.master.results import FORMATS
+from quadfmi.master.results import FORMATS, npy_column, npy_rows
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536
@@ -163,10 +163,10 @@ def sample_rows(path: Path, times, columns: list[str]) -> np.ndarray:
     order = np.argsort(times, kind="stable")
     targets = times[order]
     if path.suffix.lower() == ".npy":
-        data = np.load(path, mmap_mode="r")
-        if len(data) == 0:
+        time = npy_column(path, "time")       # file reads, not a memory map: nothing stays resident
+        if len(time) == 0:
             raise UserError(f"{path}: holds no rows")
-        rows = data[_nearest(data["time"], targets)]
+        rows = npy_rows(path, _nearest(time, targets))
         picked = np.column_stack([np.asarray(rows[c], dtype=float) for c in columns])
     else:
         picked = _sample_csv(path, targets, columns)

@@ -179,14 +179,16 @@ def test_a_run_past_the_step_cap_or_the_free_disk_is_refused_before_it_starts(ca
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "2e+08 communication steps" in err[0] and "--force" in err[0], err
     assert not out.exists() and list(tmp_path.iterdir()) == []
-    # 1e8 steps (the cap) of every output at every step: 1.4e11 bytes of .npy
-    if shutil.disk_usage(tmp_path).free > 1.4e11:
+    # 1e8 steps (the cap) of every output at every step as .npy
+    size = 1e8 * simulate(arrowhead, stop_time=0.001).dtype.itemsize
+    if shutil.disk_usage(tmp_path).free > size:
         pytest.skip("more free disk space than the largest run the cap allows")
     code = cli_main(["run", str(arrowhead), "--stop-time", "1e5", "--output-interval", "0.001",
                      "--results-format", "npy", "--out", str(out)])
     err = [line for line in capsys.readouterr().err.strip().splitlines() if "warning: algebraic loop" not in line]
     assert code == 2 and len(err) == 1, err
-    assert re.search(rf"error: the results would take about 14\d GB and {tmp_path} has [\d.]+ GB free", err[0]), err
+    assert re.search(rf"error: the results would take about {size / 1e9:.3g} GB and {tmp_path} has [\d.]+ GB free",
+                     err[0]), err
     assert list(tmp_path.iterdir()) == []
 
 

@@ -140,6 +140,40 @@ def read_results(path: Path | str) -> np.ndarray:
     return read_csv(os.fspath(path))
 
 
+def _npy_header(f) -> tuple[int, np.dtype]:
+    """Rows and dtype of the open ``.npy`` file ``f``, left at its first row."""
+    major, _ = np.lib.format.read_magic(f)
+    read_header = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+    shape, _, dtype = read_header(f)
+    return shape[0], dtype
+
+
+def npy_column(path: Path | str, name: str, block_bytes: int = 4 << 20) -> np.ndarray:
+    """One column of a results ``.npy`` file, read in blocks of rows (about ``block_bytes``)
+    through plain file reads: unlike a memory map's pages (and those the kernel maps in around
+    each one touched), they do not stay resident with the process."""
+    with open(path, "rb") as f:
+        n, dtype = _npy_header(f)
+        column = np.empty(n, dtype=dtype[name])
+        block_rows = max(1, block_bytes // dtype.itemsize)
+        for a in range(0, n, block_rows):
+            block = np.fromfile(f, dtype=dtype, count=min(block_rows, n - a))
+            column[a:a + len(block)] = block[name]
+    return column
+
+
+def npy_rows(path: Path | str, indices) -> np.ndarray:
+    """The rows ``indices`` of a results ``.npy`` file (in that order), each read on its own."""
+    with open(path, "rb") as f:
+        _, dtype = _npy_header(f)
+        first = f.tell()
+        rows = np.empty(len(indices), dtype=dtype)
+        for k, i in enumerate(indices):
+            f.seek(first + int(i) * dtype.itemsize)
+            rows[k:k + 1] = np.frombuffer(f.read(dtype.itemsize), dtype=dtype)
+    return rows
+
+
 class CsvResults:
     """A results ``.csv`` file as :func:`quadfmi.master.simulate` returns it: a light handle, not
     the rows (a long run's file may not fit in memory).
