@@ -12,7 +12,7 @@ import fmpy.ssp.ssd as fmpy_ssd
 import pytest
 
 from quadfmi.errors import SSPError
-from quadfmi.master.ordering import _on_cycle, _order
+from quadfmi.master.ordering import _on_cycle, _order, _slot_read
 from quadfmi.ssp.reader import parameter_sets, read_system
 
 
@@ -42,14 +42,18 @@ def test_a_bad_parameter_file_is_still_named(artefacts, tmp_path):
 def quadratic_order(instances, edges):
     """The step order as the master computed it before (every round scans every pending edge)."""
     by_name = {inst.name: inst for inst in instances}
-    pending = {(a, b) for a, var, b in edges if var in by_name[a].feedthrough and a != b}
+    feeding = [(a, b, bv) for a, av, b, bv in edges if av in by_name[a].feedthrough and a != b]
+    pending = {(a, b) for a, b, _ in feeding}
     remaining = [inst.name for inst in instances]
     order = []
     while remaining:
         ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
         if not ready:
             victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
-            pending -= {(a, victim) for a, b in set(pending) if b == victim and a in remaining}
+            loop = sorted(a for a, b in pending if b == victim and a in remaining)
+            if any(b == victim and a in loop and _slot_read(by_name[victim], bv, {}) for a, b, bv in feeding):
+                warnings.warn(f"loop through {victim}")
+            pending -= {(a, victim) for a in loop}
             ready = [victim]
         order.append(ready[0])
         remaining.remove(ready[0])
@@ -61,12 +65,17 @@ def test_the_order_is_the_quadratic_definitions_on_random_graphs():
     cut = 0
     for _ in range(400):
         n = rnd.randint(1, 12)
-        instances = [SimpleNamespace(name=f"c{i}", feedthrough={"y"} if rnd.random() < 0.8 else set())
+        instances = [SimpleNamespace(name=f"c{i}", feedthrough={"y"} if rnd.random() < 0.8 else set(), variables={})
                      for i in range(n)]
-        edges = [(f"c{rnd.randrange(n)}", rnd.choice("yz"), f"c{rnd.randrange(n)}")
-                 for _ in range(rnd.randint(0, 3 * n))]
-        with warnings.catch_warnings(record=True) as caught:
+        edges = [(f"c{rnd.randrange(n)}", rnd.choice("yz"), f"c{rnd.randrange(n)}", f"u{k}")
+                 for k in range(rnd.randint(0, 3 * n))]
+        with warnings.catch_warnings(record=True) as new:
             warnings.simplefilter("always")
-            assert [inst.name for inst in _order(instances, edges)] == quadratic_order(instances, edges)
-        cut += bool(caught)
+            got = [inst.name for inst in _order(instances, edges)]
+            cuts = len(new)
+        with warnings.catch_warnings(record=True) as old:
+            warnings.simplefilter("always")
+            assert got == quadratic_order(instances, edges)
+        assert cuts == len(old)
+        cut += bool(cuts)
     assert 50 < cut < 350          # graphs with loops to cut and graphs without, many of each
