@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadfmi.fmu.build import build
+from quadfmi.build import build
 from quadfmi.paths import PROJECT_DIR
 
 CHILD = """

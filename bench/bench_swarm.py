@@ -21,16 +21,19 @@ Prints per size and tool the wall time of the whole run (loading included), its 
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from quadfmi.fmu.build import build
-from quadfmi.interop import plant_positions, run_ecos_cli, run_libcosim
+from quadfmi.build import build
 from quadfmi.master import simulate
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import pack_ssp, write_formation_sources
+
+sys.path.insert(0, str(PROJECT_DIR / "tests"))   # the other tools' harness: tests/interop.py
+from interop import plant_positions, run_ecos_cli, run_libcosim  # noqa: E402
 
 
 def timed(function, *args, **kwargs):

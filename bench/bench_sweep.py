@@ -23,7 +23,7 @@ import time
 import numpy as np
 from distributed import Client, LocalCluster
 
-from quadfmi.fmu.build import build
+from quadfmi.build import build
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.sweep import sweep
 

@@ -41,9 +41,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadfmi import interop
-from quadfmi.fmu.build import build
+from quadfmi.build import build
 from quadfmi.paths import PROJECT_DIR
+
+sys.path.insert(0, str(PROJECT_DIR / "tests"))   # the other tools' harness: tests/interop.py
+import interop  # noqa: E402
 
 def _cpu() -> float:
     own = resource.getrusage(resource.RUSAGE_SELF)

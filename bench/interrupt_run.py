@@ -35,7 +35,7 @@ from pathlib import Path
 PROJECT_DIR = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(PROJECT_DIR))
 
-from quadfmi.fmu.build import build  # noqa: E402
+from quadfmi.build import build  # noqa: E402
 
 EXPECTED_FILES = {"results.csv", "summary.json", "top_view.png", "distances.png"}
 

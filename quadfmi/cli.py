@@ -29,7 +29,7 @@ __all__ = ["UserError", "main", "make_parser"]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from quadfmi.fmu.build import build
+    from quadfmi.build import build
     from quadfmi.output import check_writable_folder
 
     check_writable_folder(args.out, "build folder")

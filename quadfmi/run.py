@@ -26,15 +26,16 @@ import sys
 from pathlib import Path
 
 from quadfmi.errors import SSPError
-from quadfmi.fmu.build import build
+from quadfmi.build import build
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import PROJECT_DIR
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_parameter_set, read_system
+from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
+
 
 def resolve_ssp(path: Path | str) -> Path:
     """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
@@ -97,11 +98,11 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     quadfmi.errors.SimulationError
         The run failed (nothing is written).
     """
-    archive = resolve_ssp(ssp)
-    ssd = read_system(archive)
-    applied = choose_parameter_set(archive, parameter_sets(ssd), parameter_set)
-    parameters = read_parameter_set(archive, applied, ssd=ssd)
-    start, step, n_steps = communication_steps(archive, stop_time, step)
+    system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
+    archive = system.path
+    applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
+    parameters = read_parameter_set(system, applied)
+    start, step, n_steps = communication_steps(system, stop_time, step)
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
@@ -112,14 +113,14 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     on_the_fly = RunSummary(start, start + n_steps * step)
     with results_folder(out) as staging:
         results_file = staging / f"results.{results_format}"
-        recorded = simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
+        recorded = simulate(system, parameter_set=applied, stop_time=stop_time, step=step,
                             start_values=start_values, output_interval=output_interval,
                             outputs=outputs, results_file=results_file, observers=[on_the_fly],
                             progress=progress, stats=stats)
         summary = {"ssp": str(archive), "parameter_set": set_label,
                    "start_values": dict(start_values or {}),
                    "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
-                   "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
+                   "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
                    "results": results_file.name, "output_interval": output_interval,
                    "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                    "real_time_factor": n_steps * step / stats["wall_time"]}

@@ -162,7 +162,7 @@ def test_fmpy_simulate_ssp_agrees_to_within_its_jacobi_delay(arrowhead):
     """fmpy's simulate_ssp is Jacobi: every connection adds one step of delay (three along
     reference -> controller -> supervisor -> plant), so it differs from this master by O(h):
     the difference must shrink about linearly as the step is halved."""
-    from quadfmi.interop import run_fmpy_ssp
+    from interop import run_fmpy_ssp
 
     horizon = 1.0
     gaps = []

@@ -65,7 +65,7 @@ _require("ecospy")
 from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from quadfmi import interop  # noqa: E402
+import interop  # noqa: E402
 from quadfmi.ssp.reader import read_parameter_set  # noqa: E402
 
 HORIZON = 1.0                      # s, Example 1 convergence runs

@@ -15,7 +15,7 @@ from matplotlib.transforms import Bbox
 from quadfmi import plots
 from quadfmi.master import simulate
 from quadfmi.master.summary import COLLISION_DISTANCE, positions, summarize, watched_pairs
-from quadfmi.ssp.reader import read_parameter_set, read_system
+from quadfmi.ssp.reader import read_parameter_set, read_ssp
 
 HORIZONS = {"example1": 6.0, "example2": 12.0}  # s: past the collision / past both evasions
 
@@ -25,11 +25,11 @@ def run(request, artefacts):
     """``(set name, result, summary, parameters)`` of one example, the summary made as run.py does."""
     archive = artefacts["arrowhead.ssp"]
     set_name = request.param
-    ssd = read_system(archive)
-    parameters = read_parameter_set(archive, set_name, ssd=ssd)
-    result = simulate(archive, parameter_set=set_name, stop_time=HORIZONS[set_name])
+    system = read_ssp(archive)
+    parameters = read_parameter_set(system, set_name)
+    result = simulate(system, parameter_set=set_name, stop_time=HORIZONS[set_name])
     summary = {"ssp": str(archive), "parameter_set": set_name, **summarize(result),
-               "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)]}
+               "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)]}
     return set_name, result, summary, parameters
 
 

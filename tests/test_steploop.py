@@ -1,99 +1,95 @@
 """The master's compiled step loop against the Python loop it replaced (kept here as the reference).
 
-``reference_run`` is the master's step loop as it was before the loop moved to C
+``PythonStepLoop`` is the master's step loop as it was before the loop moved to C
 (quadfmi/master/native/steploop.c): the same signal table and Gauss-Seidel order, stepped from Python
-through fmpy's ctypes handles. Both must give bitwise the same results, because they make the
-same FMI calls with the same arguments in the same order.
+through fmpy's ctypes handles. It takes the compiled loop's place inside the master's own set-up,
+initialization and chunk driver (:func:`quadfmi.master.simulation.drive`). Both must give bitwise
+the same results, because they make the same FMI calls with the same arguments in the same order.
 """
 
 from __future__ import annotations
 
 import ctypes
-from functools import partial
 
 import numpy as np
 import pytest
 
-from quadfmi.master import hosting, simulation
-from quadfmi.master import SimulationError, simulate
-from quadfmi.master.hosting import STATUS_LABELS
+from quadfmi.master import SimulationError, hosting, simulate, simulation
+from quadfmi.master.steploop import LoopFailure
+
+DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
-def reference_run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
-                  stats, recorded, sink, observers):
-    """The Python step loop (per step: gather, fmi2SetReal, fmi2DoStep, fmi2GetReal,
-    fmi2GetBoolean per FMU in order, then a finiteness check of the whole table); FMI 2.0 FMUs
-    only (``stop_time`` went to fmi2SetupExperiment already)."""
-    n = len(columns)
-    current = table[n:]
-    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
-    base = table.ctypes.data
-    plans = []
-    for inst in order:
-        f = inst.fmu._functions
-        c = inst.fmu.component
+class PythonStepLoop:
+    """The step loop in Python, with :class:`quadfmi.master.steploop.StepLoop`'s interface: per
+    step, in order, gather the inputs, fmi2SetReal, fmi2DoStep, fmi2GetReal, fmi2GetBoolean, then
+    the finiteness check of the component's outputs; a record every ``every``-th step. FMI 2.0
+    FMUs only, through fmpy's ctypes handles. The master's own set-up and chunk driver run it."""
+
+    def __init__(self, components, table, finite_at_start, start, step, every, record_dtype, columns,
+                 timing=True):
+        self.components, self.table, self.finite = list(components), table, finite_at_start
+        self.n = table.size // 2
+        self.current = table[self.n:]
+        self.start, self.step, self.every = start, step, every
+        self.record_columns = [list(columns).index(name) for name in record_dtype.names[1:]]
+        self.fmu_seconds = np.zeros(len(self.components))
+
+    def _step_component(self, inst, t):
+        """One component's step; returns the failure ``(function, status, column)`` or None."""
+        assert inst.calls.version == 2, "the Python loop steps FMI 2.0 FMUs only"
+        f, c = inst.fmu._functions, inst.fmu.component
         n_in, n_real, n_bool = len(inst.real_inputs), len(inst.real_outputs), len(inst.bool_outputs)
-        in_buffer = np.zeros(n_in)
-        bool_buffer = np.zeros(n_bool, dtype=np.int32)
-        gather = partial(table.take, inst.sources, out=in_buffer) if n_in else None
-        set_args = (c, hosting._vr_array(inst.real_inputs), n_in, in_buffer.ctypes.data_as(double_p)) if n_in else None
-        get_args = (c, hosting._vr_array(inst.real_outputs), n_real, ctypes.cast(base + 8 * (n + inst.slot), double_p))
-        bool_slot = inst.slot + n_real
-        bool_args = (c, hosting._vr_array(inst.bool_outputs), n_bool, bool_buffer.ctypes.data_as(int_p)) if n_bool else None
-        plans.append((inst, c, gather, f["fmi2SetReal"], set_args, f["fmi2DoStep"], f["fmi2GetReal"], get_args,
-                      f["fmi2GetBoolean"], bool_args, bool_buffer, slice(bool_slot, bool_slot + n_bool)))
+        inputs = self.table.take(inst.sources)
+        if n_in and (status := f["fmi2SetReal"](c, hosting._vr_array(inst.real_inputs), n_in,
+                                                 inputs.ctypes.data_as(DOUBLE_P))) > 1:
+            return "fmi2SetReal", status, -1
+        if (status := f["fmi2DoStep"](c, t, self.step, 1)) > 1:
+            return "fmi2DoStep", status, -1
+        out = self.current[inst.slot:]
+        if n_real and (status := f["fmi2GetReal"](c, hosting._vr_array(inst.real_outputs), n_real,
+                                                   out.ctypes.data_as(DOUBLE_P))) > 1:
+            return "fmi2GetReal", status, -1
+        booleans = (ctypes.c_int * n_bool)()
+        if n_bool and (status := f["fmi2GetBoolean"](c, hosting._vr_array(inst.bool_outputs), n_bool,
+                                                      booleans)) > 1:
+            return "fmi2GetBoolean", status, -1
+        out[n_real:n_real + n_bool] = [1.0 if b else 0.0 for b in booleans]
+        values = out[:n_real]
+        bad = np.flatnonzero(np.isnan(values) | (np.isinf(values) & self.finite[inst.slot:inst.slot + n_real]))
+        return ("output check", 0, inst.slot + int(bad[0])) if bad.size else None
 
-    def fail(status, inst, function, t):
-        raise SimulationError(f"component {inst.name}: {function} returned {STATUS_LABELS[status]} "
-                              f"at t = {t:.6g} s")
+    def run(self, k_begin, k_end, records, trace=None, summary=None):
+        assert summary is None, "the Python loop keeps no compiled summary"
+        written = traced = 0
+        for k in range(k_begin, k_end):
+            t = self.start + k * self.step
+            self.table[:self.n] = self.current
+            for i, inst in enumerate(self.components):
+                if (failure := self._step_component(inst, t)) is not None:
+                    function, status, column = failure
+                    raise LoopFailure(step=k, plan=i, function=function, status=status, column=column,
+                                      records=written, trace=traced)
+            if trace is not None:
+                trace[traced] = self.current
+                traced += 1
+            if (k + 1) % self.every == 0:
+                records[written]["time"] = self.start + (k + 1) * self.step
+                for name, column in zip(records.dtype.names[1:], self.record_columns):
+                    records[written][name] = self.current[column]
+                written += 1
+        return written, traced
 
-    def exchange(plan, t, do_step):
-        inst, c, gather, set_real, set_args, do_step_f, get_real, get_args, get_bool, bool_args, \
-            bool_buffer, bool_slice = plan
-        if gather is not None:
-            gather()
-        if set_args is not None and (status := set_real(*set_args)) > 1:
-            fail(status, inst, "fmi2SetReal", t)
-        if do_step:
-            if (status := do_step_f(c, t, step, 1)) > 1:
-                fail(status, inst, "fmi2DoStep", t)
-        elif (status := inst.fmu._functions["fmi2ExitInitializationMode"](c)) > 1:
-            fail(status, inst, "fmi2ExitInitializationMode", t)
-        if get_args[2] and (status := get_real(*get_args)) > 1:
-            fail(status, inst, "fmi2GetReal", t)
-        if bool_args is not None:
-            if (status := get_bool(*bool_args)) > 1:
-                fail(status, inst, "fmi2GetBoolean", t)
-            current[bool_slice] = bool_buffer
 
-    for inst in instances:
-        inst.fmu.enterInitializationMode()
-    for plan in plans:
-        if plan[7][2] and (status := plan[6](*plan[7])) > 1:
-            fail(status, plan[0], "fmi2GetReal", start)
-    table[:n] = current
-    for plan in plans:
-        exchange(plan, start, do_step=False)
-    finite_at_start = np.isfinite(current)
-    records = np.empty((n_steps // every + 1, n))
-    records[0] = current
-    row = 1
-    for k in range(n_steps):
-        t = start + k * step
-        table[:n] = current
-        for plan in plans:
-            exchange(plan, t, True)
-        bad = np.isnan(current) | (np.isinf(current) & finite_at_start)
-        if bad.any():
-            raise SimulationError(f"output {columns[np.flatnonzero(bad)[0]]} is not finite")
-        if (k + 1) % every == 0:
-            records[row] = current
-            row += 1
-    block = sink.reserve(row)
-    block["time"] = start + np.arange(row) * every * step
-    for name, column in zip(sink.dtype.names[1:], recorded):
-        block[name] = records[:row, column]
-    sink.commit(row)
+class Recorder:
+    """An observer keeping every row it is given (not a RunSummary: the loop's trace feeds it)."""
+
+    def start(self, columns):
+        self.columns, self.times, self.rows = columns, [], []
+
+    def update(self, times, rows):
+        self.times.append(np.array(times))
+        self.rows.append(np.array(rows))
 
 
 @pytest.fixture(scope="module")
@@ -105,11 +101,17 @@ def arrowhead(artefacts):
 @pytest.mark.parametrize("parameter_set", ["example1", "example2"])
 @pytest.mark.parametrize("output_interval", [None, 0.005])
 def test_compiled_loop_is_bitwise_the_python_loop(arrowhead, monkeypatch, parameter_set, output_interval):
-    compiled = simulate(arrowhead, parameter_set=parameter_set, stop_time=8.0, output_interval=output_interval)
+    seen = {"compiled": Recorder(), "python": Recorder()}
+    compiled = simulate(arrowhead, parameter_set=parameter_set, stop_time=8.0, output_interval=output_interval,
+                        observers=[seen["compiled"]])
     with monkeypatch.context() as m:
-        m.setattr(simulation, "_run", reference_run)
+        m.setattr(simulation, "StepLoop", PythonStepLoop)
         reference = simulate(arrowhead, parameter_set=parameter_set, stop_time=8.0,
-                             output_interval=output_interval)
+                             output_interval=output_interval, observers=[seen["python"]])
+    # the observers see every step, whatever is recorded, bitwise alike
+    for recorder in seen.values():
+        assert np.array_equal(np.concatenate(recorder.times), np.arange(8001) * 0.001)
+    assert np.array_equal(np.concatenate(seen["compiled"].rows), np.concatenate(seen["python"].rows))
     assert compiled.dtype == reference.dtype
     assert len(compiled) == len(reference) == round(8.0 / (output_interval or 0.001)) + 1
     for name in compiled.dtype.names:
@@ -118,7 +120,10 @@ def test_compiled_loop_is_bitwise_the_python_loop(arrowhead, monkeypatch, parame
         assert compiled["follower2_supervisor.active"].any()
 
 
-def test_a_failing_fmu_is_named_with_the_function_and_time_and_the_rows_before_it(arrowhead):
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_a_failing_fmu_is_named_with_the_function_and_time_and_the_rows_before_it(arrowhead, monkeypatch, loop):
+    if loop == "python":
+        monkeypatch.setattr(simulation, "StepLoop", PythonStepLoop)
     # follower 1 starts pitched beyond what its plant can hold: its plant discards a step
     with pytest.raises(SimulationError) as failure:
         simulate(arrowhead, parameter_set="example1", stop_time=1.0,

@@ -11,7 +11,7 @@ import pytest
 from quadfmi import plots
 from quadfmi.master import simulate
 from quadfmi.master.summary import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
-from quadfmi.ssp.reader import read_parameter_set, read_system
+from quadfmi.ssp.reader import read_parameter_set, read_ssp
 
 D_S = 1.2          # the cbf sets' d_s (quadfmi.ssp.formations.BARRIER_SUPERVISOR)
 
@@ -62,8 +62,9 @@ def test_arrowhead_cbf_keeps_every_pair_above_one_metre_through_the_first_encoun
 
 
 def test_distance_figure_shows_every_pair_who_watches_it_and_the_thresholds(arrowhead):
-    ssd = read_system(arrowhead)
-    parameters = read_parameter_set(arrowhead, "cbf", ssd=ssd)
+    system = read_ssp(arrowhead)
+    ssd = system.ssd
+    parameters = read_parameter_set(system, "cbf")
     result = run(arrowhead, "cbf", 2.0)
     summary = {**summarize(result), "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)]}
     figure = plots.formation_figures(result, summary, parameters, system="arrowhead", parameter_set="cbf")
@@ -78,7 +79,7 @@ def test_distance_figure_shows_every_pair_who_watches_it_and_the_thresholds(arro
     for figure in figure.values():
         plots.close(figure)
     # under the paper's rule the leader pairs are nobody's: drawn dotted and said so
-    parameters = read_parameter_set(arrowhead, "example2", ssd=ssd)
+    parameters = read_parameter_set(system, "example2")
     summary["watched_pairs"] = [list(p) for p in watched_pairs(ssd, parameters)]
     figure = plots.formation_figures(result, summary, parameters)
     labels = {line.get_label(): line for line in figure["distances.png"].axes[0].get_lines()}

@@ -34,7 +34,7 @@ QUAD = "solo"
 
 def fmu_paths(build_dir: Path | str | None = None) -> dict[str, Path]:
     """Built artefacts by file name (``QuadPlant.fmu`` ...), building what changed."""
-    from quadfmi.fmu.build import build
+    from quadfmi.build import build
     from quadfmi.paths import PROJECT_DIR
 
     return build(Path(build_dir) if build_dir else PROJECT_DIR / "build")

@@ -152,12 +152,23 @@ def stability_figures(result: Mapping[str, Any], gains: Mapping[str, Any] | None
     """
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     def title(what: str) -> str:
         return f"{label}\n{what}" if label else what
 
-    figures = {}
+    figures = {"poles.png": _poles_figure(result, title),
+               "spectral_radius.png": _spectral_radius_figure(result, gains, plant, title)}
+    if responses is not None:
+        figures["linear_vs_cosim.png"] = _linear_vs_cosim_figure(responses, title)
+    if responses is not None and responses.get("step_runs"):
+        figures["step_runs.png"] = _step_runs_figure(responses["step_runs"], result["sampled"]["largest_stable_step"],
+                                                     title)
+    return figures
+
+
+def _poles_figure(result, title):
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6, 4.5), layout="constrained")
     p = np.array(result["eq13"]["poles"])
     q = np.array(result["sampled"]["continuous_poles"])
@@ -169,7 +180,11 @@ def stability_figures(result: Mapping[str, Any], gains: Mapping[str, Any] | None
     ax.set_title(title(f"poles, {result['verdict']}"), fontsize=10)
     ax.grid(True, alpha=0.4)
     ax.legend()
-    figures["poles.png"] = fig
+    return fig
+
+
+def _spectral_radius_figure(result, gains, plant, title):
+    import matplotlib.pyplot as plt
 
     k = make_gains(**dict(gains or {}))
     pk = dict(k)
@@ -190,47 +205,51 @@ def stability_figures(result: Mapping[str, Any], gains: Mapping[str, Any] | None
     ax.set_ylim(0, min(3.0, max(rho) * 1.05))
     ax.grid(True, which="both", alpha=0.4)
     ax.set_title(title("sampled-data closed loop (zero-order hold)"), fontsize=10)
-    figures["spectral_radius.png"] = fig
+    return fig
 
-    if responses is not None:
-        fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, layout="constrained")
-        t_lin, t_co = np.asarray(responses["t_linear"]), np.asarray(responses["t_cosim"])
-        for ax, (rows, quantity, unit) in zip(axes, RESPONSE_ROWS):
-            for i in rows:
-                name = ed.STATE_NAMES[i]
-                line, = ax.plot(t_co, responses["cosim"][i], lw=2.5, alpha=0.5, label=f"{name} co-sim")
-                ax.plot(t_lin, responses["linear"][i], "--", color=line.get_color(), label=f"{name} linear")
-            ax.set_ylabel(f"{quantity} [{unit}]")
-            ax.grid(True, alpha=0.4)
-            ax.legend(ncol=2, fontsize=7)
-        axes[-1].set_xlabel("t [s]")
-        fig.align_ylabels(axes)
-        axes[0].set_title(title(f"linear (13) vs co-simulated FMUs, h = {responses['step']:g} s, "
-                                f"max deviation {100 * responses['relative_deviation']:.2f}% of peak"),
-                          fontsize=10)
-        figures["linear_vs_cosim.png"] = fig
 
-    if responses is not None and responses.get("step_runs"):
-        runs = responses["step_runs"]
-        fig, axes = plt.subplots(2, 1, figsize=(7, 7), sharex=True, layout="constrained")
-        for ax, (rows, quantity, unit) in zip(axes, STEP_RUN_PANELS):
-            for run in runs:
-                line, = ax.semilogy(run["time"], np.abs(run["cosim_states"][rows]).max(axis=0), lw=2.5,
-                                    alpha=0.5, label=f"co-sim h = {run['step']:.4g} s ({run['outcome'].split(':')[0]})")
-                ax.semilogy(np.arange(run["linear_states"].shape[1]) * run["step"],
-                            np.abs(run["linear_states"][rows]).max(axis=0), "--", color=line.get_color(),
-                            label=f"ZOH prediction, rho = {run['rho']:.3f}")
-            deviations = np.concatenate([np.abs(run["cosim_states"][rows]).ravel() for run in runs])
-            ax.set_ylim(0.5 * deviations[deviations > 0].min(), 10 * deviations.max())
-            ax.set_ylabel(f"{quantity} [{unit}]")
-            ax.grid(True, which="both", alpha=0.4)
-        axes[0].legend(fontsize=8)
-        axes[-1].set_xlabel("t [s]")
-        axes[-1].set_xlim(0.0, max(float(run["time"][-1]) for run in runs))
-        fig.align_ylabels(axes)
-        axes[0].set_title(title(f"around the largest stable step h* = {h_max:.4g} s"), fontsize=10)
-        figures["step_runs.png"] = fig
-    return figures
+def _linear_vs_cosim_figure(responses, title):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, layout="constrained")
+    t_lin, t_co = np.asarray(responses["t_linear"]), np.asarray(responses["t_cosim"])
+    for ax, (rows, quantity, unit) in zip(axes, RESPONSE_ROWS):
+        for i in rows:
+            name = ed.STATE_NAMES[i]
+            line, = ax.plot(t_co, responses["cosim"][i], lw=2.5, alpha=0.5, label=f"{name} co-sim")
+            ax.plot(t_lin, responses["linear"][i], "--", color=line.get_color(), label=f"{name} linear")
+        ax.set_ylabel(f"{quantity} [{unit}]")
+        ax.grid(True, alpha=0.4)
+        ax.legend(ncol=2, fontsize=7)
+    axes[-1].set_xlabel("t [s]")
+    fig.align_ylabels(axes)
+    axes[0].set_title(title(f"linear (13) vs co-simulated FMUs, h = {responses['step']:g} s, "
+                            f"max deviation {100 * responses['relative_deviation']:.2f}% of peak"),
+                      fontsize=10)
+    return fig
+
+
+def _step_runs_figure(runs, h_max, title):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(7, 7), sharex=True, layout="constrained")
+    for ax, (rows, quantity, unit) in zip(axes, STEP_RUN_PANELS):
+        for run in runs:
+            line, = ax.semilogy(run["time"], np.abs(run["cosim_states"][rows]).max(axis=0), lw=2.5,
+                                alpha=0.5, label=f"co-sim h = {run['step']:.4g} s ({run['outcome'].split(':')[0]})")
+            ax.semilogy(np.arange(run["linear_states"].shape[1]) * run["step"],
+                        np.abs(run["linear_states"][rows]).max(axis=0), "--", color=line.get_color(),
+                        label=f"ZOH prediction, rho = {run['rho']:.3f}")
+        deviations = np.concatenate([np.abs(run["cosim_states"][rows]).ravel() for run in runs])
+        ax.set_ylim(0.5 * deviations[deviations > 0].min(), 10 * deviations.max())
+        ax.set_ylabel(f"{quantity} [{unit}]")
+        ax.grid(True, which="both", alpha=0.4)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    axes[-1].set_xlim(0.0, max(float(run["time"][-1]) for run in runs))
+    fig.align_ylabels(axes)
+    axes[0].set_title(title(f"around the largest stable step h* = {h_max:.4g} s"), fontsize=10)
+    return fig
 
 
 def write_figures(result: Mapping[str, Any], out_dir: Path | str, gains: Mapping[str, Any] | None = None,

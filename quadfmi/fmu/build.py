@@ -1,40 +1,32 @@
-"""`quadfmi build`: build every FMU and SSP archive, rebuilding only what changed.
-
-Layout of the output folder (``build`` by default)::
-
-    build/fmus/QuadPlant.fmu, FormationReference.fmu, TrackingController.fmu,
-               CollisionSupervisor.fmu
-    build/ssp/arrowhead.ssp, ...
-    build/.stamps/       content hashes of the inputs of each artefact
-    build/fmi3/fmus/     the same four FMUs as FMI 3.0 (native controllers only)
-    build/fmi3/ssp/      the same SSP archives over the FMI 3.0 FMUs
+"""Building every FMU, rebuilding only what changed: the plant and the controllers, FMI 2.0 and 3.0.
 
 Both FMI versions are built in one build, in separate folders under the same model names: each
 native binary exports the FMI 2.0 and 3.0 entry points (``fmu_src/fmi2_layer.cpp``,
 ``fmu_src/fmi3_layer.cpp``), so the FMI 3.0 FMUs cost no second compile, only their packing.
-pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there is no ``fmi3/`` folder.
+pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there are no FMI 3.0 FMUs.
+The SSP archives over them are packed by :func:`quadfmi.build.build` (``quadfmi build``).
 
-An artefact is rebuilt when the SHA-256 over its input files (paths and
-contents) and its build settings differs from the one recorded when it was
-last built, or when the artefact itself is missing (:mod:`quadfmi.fmu.build_cache`).
+An artefact is rebuilt when the SHA-256 over its input files (paths and contents) and its build
+settings differs from the one recorded when it was last built, or when the artefact itself is
+missing (:mod:`quadfmi.fmu.build_cache`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["DEFAULT_OUT", "build"]
-DEFAULT_OUT = Path("build")
+__all__ = ["build_fmus"]
 
 
-def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False,
-          controllers: str | None = None) -> dict[str, Path]:
-    """Build all FMUs into ``out_dir/fmus`` and all SSP archives into ``out_dir/ssp``.
+def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
+               controllers: str | None = None) -> dict[str, list[Path]]:
+    """Build all FMUs into ``out_dir/fmus`` (FMI 2.0) and ``out_dir/fmi3/fmus`` (FMI 3.0, native
+    controllers only).
 
     Parameters
     ----------
     out_dir : path
-        Output folder (default ``build``).
+        Output folder.
     force : bool
         Rebuild even when the recorded input digests match.
     verbose : bool
@@ -45,26 +37,22 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     Returns
     -------
     dict
-        Artefact file name -> path, e.g. ``{"QuadPlant.fmu": Path(...), "arrowhead.ssp": ...}``;
-        the FMI 3.0 ones as ``"fmi3/QuadPlant.fmu"``, ``"fmi3/arrowhead.ssp"``, ...
+        The folder under ``out_dir`` holding ``fmus/`` (``""``, and ``"fmi3"`` for FMI 3.0) ->
+        the FMUs built there.
     """
     from quadfmi.fmu.controllers import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
     from quadfmi.fmu.plant import build_plant_fmu
-    from quadfmi.ssp.writer import build_ssp_archives
 
     out = Path(out_dir)
     fmu_dir = out / "fmus"
     fmu_dir.mkdir(parents=True, exist_ok=True)
-    artefacts = [build_plant_fmu(fmu_dir, force=force, verbose=verbose)]
-    artefacts += build_controller_fmus(fmu_dir, force=force, verbose=verbose,
-                                       variant=controllers or DEFAULT_VARIANT)
-    artefacts += build_ssp_archives(out / "ssp", fmu_dir, force=force, verbose=verbose)
-    built = {path.name: path for path in artefacts}
+    fmi2 = [build_plant_fmu(fmu_dir, force=force, verbose=verbose)]
+    fmi2 += build_controller_fmus(fmu_dir, force=force, verbose=verbose, variant=controllers or DEFAULT_VARIANT)
+    built = {"": fmi2}
     if (controllers or DEFAULT_VARIANT) == "native":
         fmi3_dir = out / "fmi3" / "fmus"
         fmi3 = [build_plant_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out)]
         fmi3 += build_native_controller_fmus(fmi3_dir, force=force, verbose=verbose, fmi_version=3,
                                              work_dir=out)
-        fmi3 += build_ssp_archives(out / "fmi3" / "ssp", fmi3_dir, force=force, verbose=verbose)
-        built.update((f"fmi3/{path.name}", path) for path in fmi3)
+        built["fmi3"] = fmi3
     return built

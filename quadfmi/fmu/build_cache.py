@@ -2,7 +2,7 @@
 
 ``<out>/.stamps/<artefact>.sha256`` holds the SHA-256 over the input files (paths and contents)
 and the build settings of ``<out>/<kind>/<artefact>`` as it was last built. The FMU and SSP
-builders import these helpers; the orchestration (:func:`quadfmi.fmu.build.build`) imports the builders.
+builders import these helpers; the orchestration (:func:`quadfmi.build.build`) imports the builders.
 """
 
 from __future__ import annotations

@@ -27,30 +27,62 @@ STATUS_LABELS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 ERROR, FATAL = 3, 4
 
 
+def status_label(status: int) -> str:
+    """The name of an FMI status (the same numbers in FMI 2.0 and 3.0), or the number itself."""
+    return STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+
+
 @dataclass(frozen=True)
 class FmiCalls:
-    """What differs between hosting an FMI 2.0 and an FMI 3.0 Co-Simulation FMU."""
+    """What differs between hosting an FMI 2.0 and an FMI 3.0 Co-Simulation FMU: every branch on
+    the version is here."""
 
     version: int
     set_real: str
     get_real: str
     get_boolean: str
+    do_step: str
     exit_initialization: str
+    instantiate_function: str
     boolean: type            # the C type of a Boolean value
     setters: dict            # variable kind -> the fmpy setter of start values
+    slave: type              # fmpy's FMU2Slave or FMU3Slave
 
     def array_args(self, vrs, n: int, values) -> tuple:
         """The arguments of a get/set call after the instance (FMI 3.0 adds nValues)."""
         return (vrs, n, values) if self.version == 2 else (vrs, n, values, n)
 
+    def instantiate(self, fmu, log: "FmuLog", name: str) -> None:
+        """Instantiate ``fmu`` with ``log`` taking its messages (FMI 3.0's callback has no name)."""
+        if self.version == 2:
+            fmu.instantiate(callbacks=log.callbacks)
+        else:
+            fmu.instantiate(logMessage=log.log_message(name))
+
+    def setup_experiment(self, fmu, start: float, stop: float) -> str | None:
+        """FMI 2.0's ``fmi2SetupExperiment``; returns the function called (None for FMI 3.0,
+        whose times go to :meth:`enter_initialization`)."""
+        if self.version != 2:
+            return None
+        fmu.setupExperiment(startTime=start, stopTime=stop)
+        return "fmi2SetupExperiment"
+
+    def enter_initialization(self, fmu, start: float, stop: float) -> None:
+        if self.version == 2:
+            fmu.enterInitializationMode()
+        else:
+            fmu.enterInitializationMode(startTime=start, stopTime=stop)
+
 
 FMI_CALLS = {
-    "2.0": FmiCalls(2, "fmi2SetReal", "fmi2GetReal", "fmi2GetBoolean", "fmi2ExitInitializationMode",
-                    ctypes.c_int, {"Real": "setReal", "Integer": "setInteger",
-                                   "Enumeration": "setInteger", "Boolean": "setBoolean"}),
-    "3.0": FmiCalls(3, "fmi3SetFloat64", "fmi3GetFloat64", "fmi3GetBoolean", "fmi3ExitInitializationMode",
-                    ctypes.c_bool, {"Real": "setFloat64", "Integer": "setInt32",
-                                    "Enumeration": "setInt64", "Boolean": "setBoolean"}),
+    "2.0": FmiCalls(2, "fmi2SetReal", "fmi2GetReal", "fmi2GetBoolean", "fmi2DoStep", "fmi2ExitInitializationMode",
+                    "fmi2Instantiate", ctypes.c_int, {"Real": "setReal", "Integer": "setInteger",
+                                                      "Enumeration": "setInteger", "Boolean": "setBoolean"},
+                    FMU2Slave),
+    "3.0": FmiCalls(3, "fmi3SetFloat64", "fmi3GetFloat64", "fmi3GetBoolean", "fmi3DoStep",
+                    "fmi3ExitInitializationMode", "fmi3InstantiateCoSimulation", ctypes.c_bool,
+                    {"Real": "setFloat64", "Integer": "setInt32", "Enumeration": "setInt64",
+                     "Boolean": "setBoolean"}, FMU3Slave),
 }
 #: FMI 3.0 variable types under the FMI 2.0 names the master uses
 _KINDS = {"Float64": "Real", "Int32": "Integer"}
@@ -82,9 +114,8 @@ class FmuLog:
         self._record(name, status, message)
 
     def _record(self, name: str, status: int, message) -> None:
-        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
         text = message.decode(errors="replace") if message else ""
-        self.messages.setdefault(name, []).append(f"[{label}] {text}")
+        self.messages.setdefault(name, []).append(f"[{status_label(status)}] {text}")
 
     def log_message(self, name: str):
         """An FMI 3.0 logMessage callback for the instance ``name`` (FMI 3.0 passes no name)."""
@@ -196,17 +227,12 @@ def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instanc
             if calls is None:
                 raise SSPError(f"{ssp}: component {component.name}: {source} is an FMI {md.fmiVersion} "
                                "FMU; the master hosts FMI 2.0 and 3.0")
-            instantiate = "fmi2Instantiate" if calls.version == 2 else "fmi3InstantiateCoSimulation"
             try:
-                slave = FMU2Slave if calls.version == 2 else FMU3Slave
-                fmu = slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
-                if calls.version == 2:
-                    fmu.instantiate(callbacks=log.callbacks)
-                else:
-                    fmu.instantiate(logMessage=log.log_message(component.name))
+                fmu = calls.slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+                calls.instantiate(fmu, log, component.name)
             except Exception as exc:
-                raise SimulationError(f"component {component.name}: {instantiate} failed: {exc}"
+                raise SimulationError(f"component {component.name}: {calls.instantiate_function} failed: {exc}"
                                       f"{log.tail(component.name)}") from exc
             variables = {v.name: v for v in md.modelVariables}
             inst = _Instance(component.name, fmu, calls, variables, feedthrough=feedthrough_outputs(md))

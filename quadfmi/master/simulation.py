@@ -31,9 +31,9 @@ Semantics (``design.md``, "Co-simulation semantics")
 
 from __future__ import annotations
 
-import ctypes
 import fnmatch
 import time as _time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -41,12 +41,13 @@ import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.interrupts import sigint_held
-from quadfmi.master.hosting import (STATUS_LABELS, FmuLog, UnpackedArchive, _Instance, _apply_start_values,
-                                    _connections, _instantiate, _vr_array)
+from quadfmi.master.hosting import (FmuLog, UnpackedArchive, _Instance, _apply_start_values, _connections,
+                                    _instantiate, status_label)
+from quadfmi.master.initialization import initialize
 from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.results import check_format, open_writer, read_results, results_dtype
 from quadfmi.master.steploop import LoopFailure, StepLoop
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_system
+from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_ssp
 
 __all__ = ["simulate"]
 
@@ -66,8 +67,9 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
 
     Parameters
     ----------
-    ssp : path
-        ``.ssp`` archive (FMUs under ``resources/``).
+    ssp : path or System
+        ``.ssp`` archive (FMUs under ``resources/``), or the :class:`~quadfmi.ssp.reader.System`
+        :func:`~quadfmi.ssp.reader.read_ssp` read from it (then it is not read again).
     parameter_set : str, optional
         Name of the parameter set to apply (default: the first bound in the SSD).
     stop_time, step : float, optional
@@ -111,23 +113,13 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     SimulationError
         An FMU call failed or an output became non-finite during the run.
     """
-    ssp = Path(ssp)
+    system = ssp if isinstance(ssp, System) else read_ssp(ssp)
+    ssp = system.path
     observers = () if observers is None else observers
-    ssd = read_system(ssp)
-    start, step, n_steps = communication_steps(ssp, stop_time, step)
-    stop_time = start + n_steps * step
-    output_interval = step if output_interval is None else float(output_interval)
-    every = round(output_interval / step)
-    if every < 1 or abs(every * step - output_interval) > 1e-9 * max(1.0, output_interval):
-        raise SSPError(f"{ssp}: output interval {output_interval} is not a whole multiple of the step {step}")
-
+    steps = Steps(*communication_steps(system, stop_time, step), output_interval=output_interval, ssp=ssp)
     if results_file is not None:
         check_format(results_file)
-    sets = parameter_sets(ssd)
-    chosen = choose_parameter_set(ssp, sets, parameter_set)
-    values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
-    for key, value in (start_values or {}).items():
-        values[key] = (value, "start value")
+    values = _start_values(system, parameter_set, start_values)
 
     log = FmuLog()
     own = None
@@ -137,38 +129,27 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             unpacked = own = UnpackedArchive(ssp)
         elif unpacked.ssp.resolve() != ssp.resolve():
             raise SSPError(f"{ssp}: the unpacked archive given is {unpacked.ssp}")
-        _instantiate(ssp, ssd, unpacked, log, instances)
-        for inst in instances:
-            if inst.calls.version != 2:
-                continue  # FMI 3.0: the times go to fmi3EnterInitializationMode
-            try:
-                inst.fmu.setupExperiment(startTime=start, stopTime=stop_time)
-            except Exception as exc:
-                inst.note(exc)
-                raise SimulationError(f"component {inst.name}: fmi2SetupExperiment failed: {exc}"
-                                      f"{log.tail(inst.name)}") from exc
+        _instantiate(ssp, system.ssd, unpacked, log, instances)
+        _setup_experiments(instances, steps, log)
         by_name = {inst.name: inst for inst in instances}
-        edges = _connections(ssp, ssd, by_name)
+        edges = _connections(ssp, system.ssd, by_name)
         _apply_start_values(ssp, values, by_name)
         order = _order(instances, [(a, av, b) for a, av, b, _ in edges])
         table, columns = _signal_table(instances, order, edges)
         recorded = _recorded_columns(ssp, columns, outputs)
-        boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
-        dtype = results_dtype([columns[i] for i in recorded], boolean)
-        n_rows = n_steps // every + 1
-        if results_file is None:
-            if n_rows * dtype.itemsize > MEMORY_RESULTS_LIMIT:
-                raise SSPError(f"{ssp}: {n_rows} rows of {len(recorded)} columns would take "
-                               f"{n_rows * dtype.itemsize / 2**30:.1f} GiB in memory: stream them to a "
-                               "file (results_file, .npy), or record fewer (output_interval, outputs)")
-            sink = _MemoryRecords(n_rows, dtype)
-        else:
-            sink = open_writer(results_file, dtype)
+        sink = _open_sink(ssp, instances, columns, recorded, steps, results_file)
         try:
-            _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log,
-                 progress, stats, recorded, sink, observers)
+            finite_at_start = initialize(instances, order, table, columns, steps.start, steps.stop, log)
+            _start_records(observers, sink, columns, recorded, table[len(columns):], steps.start)
+            loop = StepLoop(order, table, finite_at_start, steps.start, steps.step, steps.every, sink.dtype,
+                            columns)
+            wall = drive(loop, sink, observers, order, columns, steps, log, progress)
         finally:
             sink.close()
+        if stats is not None:
+            stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=steps.n_steps,
+                         step=steps.step, order=[inst.name for inst in order],
+                         fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
         return sink.result if results_file is None else read_results(results_file)
     finally:
         with sigint_held():     # a Ctrl-C now must not cut the clean-up short
@@ -180,88 +161,69 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
                     own.close()
 
 
-def _run(instances, order, table, columns, start, stop_time, step, n_steps, every, log, progress,
-         stats, recorded, sink, observers):
-    n = len(columns)
-    current = table[n:]
-    clock = _time.perf_counter
+@dataclass(frozen=True)
+class Steps:
+    """The communication points of a run: ``t_k = start + k step``, ``k = 0 .. n_steps``, every
+    ``every``-th recorded (``output_interval``, default every step, a whole multiple of the step)."""
 
-    def fail(status, inst, function, t):
-        """Raise for a failed FMI call; when the FMU was handed a non-finite input, the error names
-        the component whose output it was (the receiver refusing it is only the messenger)."""
-        label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
-        inst.status = max(inst.status, status)
-        received = table[inst.sources] if len(inst.sources) else np.zeros(0)
-        bad = np.flatnonzero(~np.isfinite(received))
-        if bad.size:
-            source = columns[int(inst.sources[bad[0]]) % n]
-            component = source.partition(".")[0]
-            raise SimulationError(f"component {component}: output {source} is not finite "
-                                  f"({received[bad[0]]}) at t = {t:.6g} s; it fed {inst.name}."
-                                  f"{inst.real_inputs[bad[0]].name}, whose {function} returned {label}"
-                                  f"{log.tail(component)}")
-        raise SimulationError(f"component {inst.name}: {function} returned {label} at t = {t:.6g} s"
-                              f"{log.tail(inst.name)}")
+    start: float
+    step: float
+    n_steps: int
+    output_interval: float | None = None
+    ssp: Path | None = None          # named in the error
+    every: int = field(init=False)
 
-    def call(inst, function, t, *args):
-        if (status := inst.fmu._functions[function](inst.fmu.component, *args)) > 1:
-            fail(status, inst, function, t)
+    def __post_init__(self):
+        interval = self.step if self.output_interval is None else float(self.output_interval)
+        every = round(interval / self.step)
+        if every < 1 or abs(every * self.step - interval) > 1e-9 * max(1.0, interval):
+            raise SSPError(f"{self.ssp}: output interval {interval} is not a whole multiple of the step {self.step}")
+        object.__setattr__(self, "every", every)    # frozen: set once, here
 
-    def get_outputs(inst, t):
-        """Real outputs straight into the current half of the table, Booleans as 0.0 / 1.0."""
-        n_real, n_bool = len(inst.real_outputs), len(inst.bool_outputs)
-        if n_real:
-            call(inst, inst.calls.get_real, t, *inst.calls.array_args(
-                _vr_array(inst.real_outputs), n_real,
-                current[inst.slot:].ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
-        if n_bool:
-            values = (inst.calls.boolean * n_bool)()
-            call(inst, inst.calls.get_boolean, t,
-                 *inst.calls.array_args(_vr_array(inst.bool_outputs), n_bool, values))
-            current[inst.slot + n_real:inst.slot + n_real + n_bool] = list(values)
+    @property
+    def stop(self) -> float:
+        return self.start + self.n_steps * self.step
 
-    # a column's component's place in the step order: of the outputs that went bad in one step,
-    # the earliest component's is the origin (all inputs were finite when that step began)
-    rank = np.empty(n, dtype=np.intp)
-    for position, inst in enumerate(order):
-        rank[inst.slot:inst.slot + len(inst.real_outputs) + len(inst.bool_outputs)] = position
 
-    def not_finite(bad_columns, t):
-        bad_columns = np.asarray(bad_columns)
-        column = columns[int(bad_columns[np.argmin(rank[bad_columns])])]
-        component = column.partition(".")[0]
-        raise SimulationError(f"component {component}: output {column} is not finite at t = {t:.6g} s"
-                              f"{log.tail(component)}")
+def _start_values(system: System, parameter_set: str | None, start_values: dict | None) -> dict:
+    """``{"component.variable": (value, where it comes from)}``: the parameter set, then ``start_values``."""
+    sets = system.parameter_sets
+    chosen = choose_parameter_set(system.path, sets, parameter_set)
+    values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
+    for key, value in (start_values or {}).items():
+        values[key] = (value, "start value")
+    return values
 
-    # Initialization: every FMU enters initialization mode, outputs that depend on no input are
-    # read, then in step order each FMU gets its inputs, leaves initialization mode and reports.
+
+def _setup_experiments(instances, steps: Steps, log: FmuLog) -> None:
+    """Give every FMI 2.0 instance the run's start and stop time (FMI 3.0 takes them on entering
+    initialization mode)."""
     for inst in instances:
         try:
-            if inst.calls.version == 2:
-                inst.fmu.enterInitializationMode()
-            else:
-                inst.fmu.enterInitializationMode(startTime=start, stopTime=stop_time)
+            inst.calls.setup_experiment(inst.fmu, steps.start, steps.stop)
         except Exception as exc:
             inst.note(exc)
-            raise SimulationError(f"component {inst.name}: fmi{inst.calls.version}EnterInitializationMode "
-                                  f"failed{log.tail(inst.name)}") from exc
-    for inst in order:
-        get_outputs(inst, start)
-    table[:n] = current
-    for inst in order:
-        if inst.real_inputs:
-            values = table.take(inst.sources)
-            call(inst, inst.calls.set_real, start, *inst.calls.array_args(
-                _vr_array(inst.real_inputs), len(inst.real_inputs),
-                values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
-        call(inst, inst.calls.exit_initialization, start)
-        get_outputs(inst, start)
-    if np.isnan(current).any():
-        not_finite(np.flatnonzero(np.isnan(current)), start)
-    # an output may declare "none" by +inf from the start (a supervisor's distance when it
-    # watches none); any other infinity, and any NaN, stops the run
-    finite_at_start = np.isfinite(current)
+            raise SimulationError(f"component {inst.name}: fmi2SetupExperiment failed: {exc}"
+                                  f"{log.tail(inst.name)}") from exc
 
+
+def _open_sink(ssp: Path, instances, columns: list[str], recorded: list[int], steps: Steps, results_file):
+    """Where the recorded rows go: a results file, or memory (refused above MEMORY_RESULTS_LIMIT)."""
+    boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
+    dtype = results_dtype([columns[i] for i in recorded], boolean)
+    if results_file is not None:
+        return open_writer(results_file, dtype)
+    n_rows = steps.n_steps // steps.every + 1
+    if n_rows * dtype.itemsize > MEMORY_RESULTS_LIMIT:
+        raise SSPError(f"{ssp}: {n_rows} rows of {len(recorded)} columns would take "
+                       f"{n_rows * dtype.itemsize / 2**30:.1f} GiB in memory: stream them to a "
+                       "file (results_file, .npy), or record fewer (output_interval, outputs)")
+    return _MemoryRecords(n_rows, dtype)
+
+
+def _start_records(observers, sink, columns: list[str], recorded: list[int], current: np.ndarray,
+                   start: float) -> None:
+    """The values at the start: the observers' first row, the first recorded row."""
     for observer in observers:
         observer.start(list(columns))
         observer.update(np.array([start]), current[None, :].copy())
@@ -271,21 +233,30 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
         first[name] = current[column]
     sink.commit(1)
 
-    loop = StepLoop(order, table, finite_at_start, start, step, every, sink.dtype, columns)
-    # the first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
-    # itself; the others see every step through a trace of whole rows. The recorded rows are
-    # written by the loop straight into the sink's block, in the results' own layout
+
+def drive(loop, sink, observers, order, columns: list[str], steps: Steps, log: FmuLog,
+          progress: Callable[[float], None] | None = None) -> float:
+    """Step the run in chunks through ``loop`` (a :class:`~quadfmi.master.steploop.StepLoop` or
+    any object with its ``run``), feeding ``sink`` and ``observers``; return the wall time.
+
+    The first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
+    itself; the others see every step through a trace of whole rows. The recorded rows are
+    written by the loop straight into the sink's block, in the results' own layout. A chunk
+    grows while it takes under ~20 ms.
+    """
+    clock = _time.perf_counter
+    n, n_steps, every = len(columns), steps.n_steps, steps.every
     native = next((o for o in observers if getattr(o, "accumulator", None) is not None), None)
     traced = [o for o in observers if o is not native]
     trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if traced else None
     longest = min(len(trace) if trace is not None else n_steps,
                   native.accumulator.steps_per_drain if native is not None else n_steps)
     record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
-    steps = 1                        # per chunk: grown while a chunk takes under ~20 ms
+    chunk = 1
     wall0 = clock()
     k = 0
     while k < n_steps:
-        k_end = min(n_steps, k + steps)
+        k_end = min(n_steps, k + chunk)
         records = sink.reserve(min(record_rows, (k_end - k) // every + 1))
         c0 = clock()
         try:
@@ -295,27 +266,23 @@ def _run(instances, order, table, columns, start, stop_time, step, n_steps, ever
             written, rows, failure = exc.records, exc.trace, exc
         if rows:
             for observer in traced:
-                observer.update(start + np.arange(k + 1, k + rows + 1) * step, trace[:rows])
+                observer.update(steps.start + np.arange(k + 1, k + rows + 1) * steps.step, trace[:rows])
         if native is not None:
             native.accumulator.set_aside()
         sink.commit(written)
         if failure is not None:
-            exc = _loop_failure(failure, order, columns, start, step, log)
+            exc = _loop_failure(failure, order, columns, steps.start, steps.step, log)
             exc.partial = sink.partial() if hasattr(sink, "partial") else None
             raise exc
         if clock() - c0 < 0.02:
-            steps = min(2 * steps, record_rows * every, longest)
+            chunk = min(2 * chunk, record_rows * every, longest)
         k = k_end
         if progress is not None:
             progress(k / n_steps)
-    wall = clock() - wall0
-    if stats is not None:
-        stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=n_steps, step=step,
-                     order=[inst.name for inst in order],
-                     fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
+    return clock() - wall0
 
 
-def _loop_failure(failure: LoopFailure, order, columns, start, step, log) -> SimulationError:
+def _loop_failure(failure: LoopFailure, order, columns, start: float, step: float, log) -> SimulationError:
     """The :class:`SimulationError` for a chunk that stopped early, naming the component."""
     if failure.function == "output check":
         column = columns[failure.column]
@@ -324,8 +291,7 @@ def _loop_failure(failure: LoopFailure, order, columns, start, step, log) -> Sim
                                f"t = {start + (failure.step + 1) * step:.6g} s{log.tail(component)}")
     inst = order[failure.plan]
     inst.status = max(inst.status, failure.status)     # decides what its release may still call
-    label = STATUS_LABELS[failure.status] if 0 <= failure.status < len(STATUS_LABELS) else str(failure.status)
-    return SimulationError(f"component {inst.name}: {failure.function} returned {label} at "
+    return SimulationError(f"component {inst.name}: {failure.function} returned {status_label(failure.status)} at "
                            f"t = {start + failure.step * step:.6g} s{log.tail(inst.name)}")
 
 

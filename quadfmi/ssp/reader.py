@@ -20,15 +20,14 @@ from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
 from quadfmi.errors import SSPError
 
-__all__ = ["DefaultExperiment", "choose_parameter_set", "communication_steps", "parameter_sets",
-           "read_default_experiment", "read_parameter_set", "read_system"]
+__all__ = ["DefaultExperiment", "System", "choose_parameter_set", "communication_steps", "parameter_sets",
+           "read_default_experiment", "read_parameter_set", "read_ssp", "read_system"]
 
 _SSD_NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-
 
 
 @dataclass
@@ -56,6 +55,25 @@ def read_default_experiment(ssp: Path) -> DefaultExperiment:
     return experiment
 
 
+@dataclass(frozen=True)
+class System:
+    """An ``.ssp`` archive read once (:func:`read_ssp`): what the master, ``quadfmi run``, the
+    sweep and the analysis read from it, handed on instead of the archive's path."""
+
+    path: Path
+    ssd: object                      # fmpy's SystemStructureDescription (``ssd.system.elements``, ...)
+    experiment: DefaultExperiment
+    parameter_sets: dict             # :func:`parameter_sets` of ``ssd``
+
+
+def read_ssp(ssp: Path | str) -> System:
+    """Read and check an ``.ssp`` archive: its system (:func:`read_system`), default experiment
+    and parameter sets."""
+    path = Path(ssp)
+    ssd = read_system(path)
+    return System(path, ssd, read_default_experiment(path), parameter_sets(ssd))
+
+
 def parse_value(kind: str, text):
     if kind == "Real":
         return float(text)
@@ -72,15 +90,19 @@ def parse_value(kind: str, text):
     raise ValueError(f"unsupported parameter type {kind}")
 
 
-def communication_steps(ssp: Path, stop_time: float | None = None,
+def communication_steps(ssp: Path | System, stop_time: float | None = None,
                         step: float | None = None) -> tuple[float, float, int]:
-    """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment.
+    """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment
+    (of the archive ``ssp``, or of the :class:`System` read from it).
 
     Raises :class:`SSPError` for a missing, non-finite or non-positive step, a stop time that is
     missing, non-finite or not after the start, a step longer than the run, or a stop time that
     is not a whole number of steps after the start: a run has at least one step.
     """
-    experiment = read_default_experiment(ssp)
+    if isinstance(ssp, System):
+        ssp, experiment = ssp.path, ssp.experiment
+    else:
+        experiment = read_default_experiment(ssp)
     start = experiment.start_time
     stop_time = experiment.stop_time if stop_time is None else float(stop_time)
     step = experiment.step if step is None else float(step)
@@ -116,14 +138,14 @@ def parameter_sets(ssd) -> dict[str, dict[str, tuple[str, object, str]]]:
     return sets
 
 
-def read_parameter_set(ssp: Path | str, name: str | None = None, ssd=None) -> dict[str, object]:
+def read_parameter_set(ssp: Path | str | System, name: str | None = None) -> dict[str, object]:
     """The values of one parameter set of an ``.ssp`` (default: the first), as ``{"comp.var": value}``.
 
-    ``ssd`` is the archive's :func:`read_system`, when the caller has read it already.
+    ``ssp`` is the archive, or the :class:`System` read from it (then it is not read again).
     """
-    ssd = read_system(Path(ssp)) if ssd is None else ssd
-    sets = parameter_sets(ssd)
-    name = choose_parameter_set(Path(ssp), sets, name)
+    system = ssp if isinstance(ssp, System) else read_ssp(ssp)
+    sets = system.parameter_sets
+    name = choose_parameter_set(system.path, sets, name)
     return {key: parse_value(kind, value) for key, (kind, value, _) in sets.get(name, {}).items()}
 
 

@@ -9,7 +9,7 @@ from typing import Callable, Mapping, Sequence
 
 from quadfmi.master.summary import COLLISION_DISTANCE
 from quadfmi.run import resolve_ssp
-from quadfmi.ssp.reader import communication_steps, read_system
+from quadfmi.ssp.reader import communication_steps, read_ssp
 from quadfmi.sweep.figure import sweep_figure
 from quadfmi.sweep.points import SweepError, _distribution, sweep_points
 from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, _columns, _done_runs, _layout, _versions, _write_description
@@ -72,17 +72,17 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
         Ctrl-C: the runs in flight are cancelled, every finished row stays in ``sweep.csv``.
     """
     archive = resolve_ssp(ssp)
-    ssd = read_system(archive)
+    system = read_ssp(archive)
     vary = {name: list(values) for name, values in (vary or {}).items()}
     sample = {name: _distribution(name, spec) for name, spec in (sample or {}).items()}
     points = sweep_points(vary, sample, samples, seed)
     varied = [*vary, *sample]
-    _check_variables(archive, ssd, varied)
-    columns = _columns(varied, _layout(ssd))
+    _check_variables(archive, system.ssd, varied)
+    columns = _columns(varied, _layout(system.ssd))
     figures = [c for c in columns[len(varied) + 3:-2] if not c.endswith("collided")]
     if metric not in figures:
         raise SweepError(f"metric {metric!r} is not a figure of sweep.csv (choose from {', '.join(figures)})")
-    start, step, n_steps = communication_steps(archive, stop_time, step)
+    start, step, n_steps = communication_steps(system, stop_time, step)
     data = archive.read_bytes()
     plugin = ArchiveOnWorker(data, archive.name)
     set_name = parameter_set or "default"

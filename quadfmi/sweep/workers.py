@@ -17,7 +17,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from quadfmi.interrupts import sigint_held
 from quadfmi.master import UnpackedArchive, simulate
 from quadfmi.master.summary import RunSummary
-from quadfmi.ssp.reader import communication_steps
+from quadfmi.ssp.reader import System, communication_steps, read_ssp
 from quadfmi.sweep.points import SweepError
 from quadfmi.sweep.table import _row
 
@@ -50,6 +50,7 @@ class ArchiveOnWorker(WorkerPlugin):
         self.folder = Path(tempfile.mkdtemp(prefix="quadfmi-sweep-"))
         (self.folder / self.file_name).write_bytes(self.data)
         self.unpacked = UnpackedArchive(self.archive)   # its FMUs, unpacked once for every run
+        self._system = None
 
     def teardown(self, worker=None) -> None:
         if self.folder is not None:
@@ -60,6 +61,13 @@ class ArchiveOnWorker(WorkerPlugin):
     @property
     def archive(self) -> Path:
         return self.folder / self.file_name
+
+    @property
+    def system(self) -> System:
+        """The archive read once, by the first run on this worker (its errors are that run's)."""
+        if self._system is None:
+            self._system = read_ssp(self.archive)
+        return self._system
 
 
 def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, step: float,
@@ -76,11 +84,11 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
     archive = plugin.archive
     wall = _time.perf_counter()
     try:
-        start, step, n_steps = communication_steps(archive, stop_time, step)
+        start, step, n_steps = communication_steps(plugin.system, stop_time, step)
         summary = RunSummary(start_time=start, stop_time=start + n_steps * step,
                              collision_distance=collision_distance)
         # record nothing but the first and last rows of the plant positions: the summary sees every step
-        simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
+        simulate(plugin.system, parameter_set=parameter_set, stop_time=stop_time, step=step,
                  start_values=start_values, outputs=["*_plant.x"],
                  output_interval=max(1, n_steps) * step, observers=[summary],
                  unpacked=plugin.unpacked)

@@ -1,5 +1,8 @@
 """Run the project's ``.ssp`` archives in other FMI tools and get the results in the project's shape.
 
+A harness of the tests (``tests/test_interop.py``) and the benchmarks (``bench/``), not of the
+package: ``import interop`` with ``tests/`` on ``sys.path`` (pytest puts it there; the benchmarks do).
+
 Every ``run_*`` function co-simulates an SSP archive in another tool and returns a structured
 NumPy array like :func:`quadfmi.master.simulate`: a ``time`` column, then one
 ``component.variable`` column per recorded variable, and row ``k`` holds the outputs at the
