@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from quadfmi.fmu.build import build
+from quadfmi.build import build
 from quadfmi.paths import PROJECT_DIR
 
 BUILD_DIR = PROJECT_DIR / "build"
@@ -78,10 +78,10 @@ def python_artefacts() -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def python_controller_fmus(python_artefacts) -> dict[str, Path]:
-    """The three pythonfmu controller FMUs, by file name."""
-    from quadfmi.fmu.controllers import CONTROLLER_FMUS
+    """The pythonfmu controller FMUs, by file name."""
+    from quadfmi.fmu.controllers import controller_models
 
-    return {name: python_artefacts[name] for name in CONTROLLER_FMUS}
+    return {f"{model}.fmu": python_artefacts[f"{model}.fmu"] for model in controller_models()}
 
 
 @pytest.fixture(scope="session")

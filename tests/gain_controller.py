@@ -10,6 +10,11 @@ Variables (value reference = index): inputs ``u0, u1``; parameters ``k`` (Real, 
 ``write_gain_controller(out_dir) -> dict[str, Path]`` writes ``GainController_law.c/.h``
 (CasADi's C of ``law_step`` and ``law_check``), ``GainController_table.hpp`` and
 ``modelDescription.xml``.
+
+``GAIN_CONTROLLER`` is the same model as an entry of the controllers' table
+(:class:`quadfmi.laws.interfaces.Interface`: its variables, rules and law), from which
+``VARIABLES`` and ``RULES`` of the hand-written sources are read; the test that adds a controller
+through the table alone (``tests/test_add_controller.py``) builds it from there.
 """
 
 from __future__ import annotations
@@ -18,19 +23,32 @@ import math
 import uuid
 from pathlib import Path
 
+from quadfmi.laws.backend import both, select, sqrt
+from quadfmi.laws.interfaces import (Interface, boolean_output, boolean_parameter, integer_parameter, real_input,
+                                     real_output, real_parameter)
+from quadfmi.laws.params import Rule, positive
+
 MODEL = "GainController"
-# (name, type, causality, slot, start)
-VARIABLES = [
-    ("u0", "Real", "Input", 0, 0.0),
-    ("u1", "Real", "Input", 1, 0.0),
-    ("k", "Real", "Parameter", 0, 2.0),
-    ("n", "Integer", "Parameter", 1, 1.0),
-    ("enabled", "Boolean", "Parameter", 2, 1.0),
-    ("y0", "Real", "Output", 0, 0.0),
-    ("y1", "Real", "Output", 1, 0.0),
-    ("active", "Boolean", "Output", 2, 0.0),
-]
-RULES = [("k = %.17g must be > 0", [0]), ("n = %.17g must be >= 1", [1])]
+
+
+def gain_step(t, u, p):
+    """The law, traceable (:mod:`quadfmi.laws.backend`): ``y0 = k u0 + t``, ``y1 = n sqrt(u1) / k``,
+    ``active = enabled and u0 > 0``."""
+    k, n, enabled = p
+    return k * u[0] + t, n * sqrt(u[1]) / k, select(both(enabled, u[0] > 0), 1.0, 0.0)
+
+
+GAIN_CONTROLLER = Interface(
+    MODEL, "A test controller: y0 = k u0 + t, y1 = n sqrt(u1) / k, active = enabled and u0 > 0",
+    (real_input("u0"), real_input("u1"), real_parameter("k", 2.0), integer_parameter("n", 1),
+     boolean_parameter("enabled", True), real_output("y0"), real_output("y1"), boolean_output("active")),
+    (positive("k"), Rule("n = %.17g must be >= 1", ("n",), lambda p: p["n"] < 1)),
+    tuple, gain_step)
+# (name, type, causality, slot, start) of the hand-written table
+VARIABLES = [(v.name, v.type, v.causality.capitalize(), [w.name for w in GAIN_CONTROLLER.of(v.causality)].index(v.name),
+              float(v.start or 0.0)) for v in GAIN_CONTROLLER.variables]
+RULES = [(rule.format, [[v.name for v in GAIN_CONTROLLER.of("parameter")].index(a) for a in rule.args])
+         for rule in GAIN_CONTROLLER.rules]
 GUID = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "quadfmi/tests/" + repr(VARIABLES))) + "}"
 
 

@@ -21,15 +21,22 @@ import subprocess
 
 import pytest
 
-from gain_controller import write_gain_controller
-from quadfmi.fmu.controllers import NATIVE_CONTROLLERS
+from gain_controller import GAIN_CONTROLLER, write_gain_controller
 from quadfmi.fmu.native_build import cmake_build
+from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.paths import PROJECT_DIR
 
 BUILD = PROJECT_DIR / "build" / "cmake" / "Sanitize"
-# the least number of checks per model: the state matrix alone is (functions x states) per type
-MIN_CHECKS = {"QuadPlant": 700, "GainController": 400, "FormationReference": 350,
-              "TrackingController": 400, "CollisionSupervisor": 400}
+
+def min_checks(interface) -> int:
+    """The least number of checks of a controller's test: the state matrix alone is (functions x
+    states) per type; a controller with inputs has their checks too."""
+    return 400 if interface.of("input") else 350
+
+
+# per model: the plant's, the test controller's and every controller's of the table
+MIN_CHECKS = {"QuadPlant": 700, "GainController": min_checks(GAIN_CONTROLLER),
+              **{model: min_checks(interface) for model, interface in CONTROLLERS.items()}}
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +44,7 @@ def sanitizer_build():
     from quadfmi.fmu.codegen import generate_controller_sources
 
     folders = [write_gain_controller(BUILD.parent / "codegen-tests" / "GainController")["modelDescription.xml"].parent]
-    for model in NATIVE_CONTROLLERS:
+    for model in CONTROLLERS:
         folder = BUILD.parent / "codegen-tests" / model
         generate_controller_sources(model, folder)
         folders.append(folder)

@@ -19,10 +19,10 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
-from quadfmi.fmu.controllers import NATIVE_CONTROLLERS
 from quadfmi.fmu.native_build import fmi_headers_dir
+from quadfmi.laws.interfaces import CONTROLLERS
 
-MODELS = ["QuadPlant", *NATIVE_CONTROLLERS]
+MODELS = ["QuadPlant", *CONTROLLERS]
 DISCARD, ERROR = 2, 3
 
 
@@ -189,7 +189,7 @@ def test_fmu_state_roundtrip_and_no_fmi2_states(artefacts, fmi3, tmp_path):
         q.free()
 
 
-@pytest.mark.parametrize("model", NATIVE_CONTROLLERS)
+@pytest.mark.parametrize("model", list(CONTROLLERS))
 def test_controllers_have_no_model_exchange_nor_event_mode(fmi3, model, tmp_path):
     """Co-Simulation only, without event mode: asking for either is refused with the reason."""
     md = read_model_description(str(fmi3[f"{model}.fmu"]))

@@ -24,12 +24,13 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime
 from fmpy.validation import validate_fmu
 
 from gain_controller import law, write_gain_controller
-from quadfmi.fmu.controllers import NATIVE_CONTROLLERS, FMUInstance, build_native_fmus
+from quadfmi.fmu.controllers import FMUInstance, build_native_fmus
 from quadfmi.fmu.native_build import cmake_executable, fmi_headers_dir
+from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.paths import PROJECT_DIR
 
 OK, DISCARD, ERROR = 0, 2, 3
-MODELS = ["GainController", *NATIVE_CONTROLLERS]
+MODELS = ["GainController", *CONTROLLERS]
 
 
 @pytest.fixture(scope="module")
@@ -297,7 +298,7 @@ def test_examples_native_against_python_controllers(artefacts, python_artefacts,
     controllers against those with the pythonfmu ones (the laws themselves), within the 1e-9 m
     issue 9 asks for (the laws agree to 1e-12 relative per call, tests/test_codegen.py), and the
     supervisors' activations identical step by step."""
-    from quadfmi import interop
+    import interop
 
     native = interop.run_master(artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
     python = interop.run_master(python_artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)

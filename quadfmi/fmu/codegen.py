@@ -31,6 +31,7 @@ import uuid
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from quadfmi.fmu.native_build import time_value_reference
 from quadfmi.laws.interfaces import CONTROLLERS, UNITS, Interface
 
 _CAUSALITY = {"parameter": "Parameter", "input": "Input", "output": "Output"}
@@ -208,8 +209,6 @@ def model_description(interface: Interface) -> str:
 
 
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
-#: FMI 3.0's independent variable "time", served by fmu_src/fmi3_layer.cpp (kTimeValueReference)
-TIME_VALUE_REFERENCE = 999999
 
 
 def model_description_fmi3(interface: Interface) -> str:
@@ -232,7 +231,7 @@ def model_description_fmi3(interface: Interface) -> str:
          ]
     L += _units_and_log_categories(interface)
     L += ["  <ModelVariables>",
-          f'    <Float64 name="time" valueReference="{TIME_VALUE_REFERENCE}" description="simulation time" '
+          f'    <Float64 name="time" valueReference="{time_value_reference()}" description="simulation time" '
           'causality="independent" variability="continuous"/>']
     for vr, v in enumerate(interface.variables):
         attrs, unit = _variable_attributes(vr, v)

@@ -1,6 +1,7 @@
-"""Build the three controller FMUs (FMI 2.0 Co-Simulation), native or with pythonfmu.
+"""Build the controller FMUs (FMI 2.0 / 3.0 Co-Simulation), native or with pythonfmu.
 
-``FormationReference.fmu``, ``TrackingController.fmu``, ``CollisionSupervisor.fmu``, in one of
+One ``<Model>.fmu`` per entry of :data:`quadfmi.laws.interfaces.CONTROLLERS`
+(``FormationReference.fmu``, ``TrackingController.fmu``, ``CollisionSupervisor.fmu``), in one of
 two variants with the same file names and interfaces (``build_controller_fmus(..., variant=)``):
 
 ``native`` (the default)
@@ -11,7 +12,8 @@ two variants with the same file names and interfaces (``build_controller_fmus(..
     C, the table, the layer, a CMakeLists.txt and README.txt) that rebuild its binary with
     CMake alone. No Python in the binary.
 ``python``
-    pythonfmu FMUs from the adapter classes in ``quadfmi/fmu/pythonfmu/``. Each FMU's ``resources/``
+    pythonfmu FMUs, each from an adapter script written from :data:`ADAPTER` (a ``FastSlave`` of
+    ``quadfmi/fmu/pythonfmu/_base.py`` over the table's entry). Each FMU's ``resources/``
     holds the adapter script, a copy of ``quadfmi/laws`` under the top-level name
     ``quadfmi_laws`` and ``quadfmi/fmu/pythonfmu/_base.py`` as ``quadfmi_fmubase.py``, so the FMU needs
     only a Python standard library (plus the pythonfmu runtime pythonfmu itself bundles); the
@@ -23,6 +25,7 @@ An FMU is rebuilt only when one of its sources, this file or the tool versions c
 
 from __future__ import annotations
 
+import inspect
 import os
 import shutil
 import subprocess
@@ -31,24 +34,55 @@ import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
+from typing import Sequence
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
                                   cmake_build, fmi_headers_dir, locked)
+from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.paths import PACKAGE_DIR
 
 FMUS_DIR = PACKAGE_DIR / "fmu" / "pythonfmu"
 LAWS_DIR = PACKAGE_DIR / "laws"
 
-#: FMU file name -> adapter script in quadfmi/fmu/pythonfmu
-CONTROLLER_FMUS = {
-    "FormationReference.fmu": FMUS_DIR / "formation_reference.py",
-    "TrackingController.fmu": FMUS_DIR / "tracking_controller.py",
-    "CollisionSupervisor.fmu": FMUS_DIR / "collision_supervisor.py",
-}
+#: The pythonfmu adapter script of a controller, written at build time for each model.
+ADAPTER = '''"""{model}.fmu: a thin pythonfmu adapter over the law of quadfmi.laws.interfaces.CONTROLLERS["{model}"].
 
-#: model identifiers of the native controllers (the FMU file is <Model>.fmu)
-NATIVE_CONTROLLERS = ("FormationReference", "TrackingController", "CollisionSupervisor")
+Sampled data: ``doStep(t, h)`` computes the outputs from the inputs at ``t`` and holds them
+over ``[t, t+h)``; the outputs are also computed at the end of initialization.
+"""
+
+# The FMU's resources/ hold a copy of quadfmi/laws as quadfmi_laws and quadfmi/fmu/pythonfmu/_base.py
+# as quadfmi_fmubase (staged on sys.path for the build by quadfmi.fmu.controllers), so the FMU
+# needs nothing but the standard library of its host.
+from quadfmi_laws.interfaces import CONTROLLERS
+from quadfmi_fmubase import FastSlave, pin_module_globals
+
+pin_module_globals(globals())     # see there: pythonfmu releases this dict once per instance
+
+
+class {model}(FastSlave):
+    interface = CONTROLLERS["{model}"]
+    description = interface.description
+'''
+
+
+def controller_models() -> tuple[str, ...]:
+    """The controllers' model identifiers (each FMU is ``<Model>.fmu``): the entries of
+    :data:`quadfmi.laws.interfaces.CONTROLLERS` as they are when called."""
+    return tuple(CONTROLLERS)
+
+
+def adapter_module(model: str) -> str:
+    """The module name of a model's adapter script: ``TrackingController`` -> ``tracking_controller``."""
+    return "".join(f"_{c.lower()}" if c.isupper() else c for c in model).lstrip("_")
+
+
+def _law_source(model: str) -> Path:
+    """The file that defines a controller's law (the laws package's, or a test's own)."""
+    return Path(inspect.getsourcefile(CONTROLLERS[model].step)).resolve()
+
+
 VARIANTS = ("native", "python")
 DEFAULT_VARIANT = "native"
 #: fmu_src files in every native controller's sources/, beside the generated ones
@@ -142,18 +176,21 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
     return out
 
 
-def _native_inputs() -> list[Path]:
-    """What the generated sources and the binaries are made from."""
-    # the laws with their interface table (quadfmi/laws/interfaces.py), the code generator, the
-    # layer, this builder and the FMI headers
-    return ([SOURCE_DIR / n for n in CONTROLLER_SOURCE_FILES] + _law_files() +
-            [PACKAGE_DIR / "fmu" / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
+def _native_inputs(model: str) -> list[Path]:
+    """What a model's generated sources and binary are made from."""
+    # the laws with their interface table (quadfmi/laws/interfaces.py) and the model's own law,
+    # the code generator, the layer, this builder and the FMI headers
+    inputs = ([SOURCE_DIR / n for n in CONTROLLER_SOURCE_FILES] + _law_files() +
+              [PACKAGE_DIR / "fmu" / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
+    return list(dict.fromkeys([p.resolve() for p in inputs] + [_law_source(model)]))
 
 
 def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
                                  verbose: bool = False, fmi_version: int = 2,
-                                 work_dir: Path | str | None = None) -> list[Path]:
-    """Generate, compile and pack the three native controller FMUs into ``fmu_dir``.
+                                 work_dir: Path | str | None = None,
+                                 models: Sequence[str] | None = None) -> list[Path]:
+    """Generate, compile and pack native controller FMUs into ``fmu_dir``: those of ``models``
+    (default: every one of :func:`controller_models`).
 
     The generated sources go to ``<out>/codegen/<Model>/`` and the CMake build to
     ``<out>/cmake/controllers`` (``<out>`` being ``work_dir``, by default the parent of
@@ -168,12 +205,13 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     out_root = Path(work_dir).resolve() if work_dir is not None else fmu_dir.resolve().parent
-    digest = inputs_digest(_native_inputs(), f"native;casadi={casadi.__version__};fmi{fmi_version}")
-    targets = {model: fmu_dir / f"{model}.fmu" for model in NATIVE_CONTROLLERS}
+    settings = f"native;casadi={casadi.__version__};fmi{fmi_version}"
+    targets = {model: fmu_dir / f"{model}.fmu" for model in (models or controller_models())}
+    digests = {model: inputs_digest(_native_inputs(model), settings) for model in targets}
     with locked(out_root / ".stamps" / "controllers.lock"):
-        stale = [m for m, target in targets.items() if force or not is_up_to_date(target, digest)]
+        stale = [m for m, target in targets.items() if force or not is_up_to_date(target, digests[m])]
         if verbose:
-            for model in NATIVE_CONTROLLERS:
+            for model in targets:
                 print(f"{model}.fmu: {'building (native)' if model in stale else 'up to date'}")
         if stale:
             sources = {}
@@ -184,7 +222,7 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
             build_native_fmus(sources, fmu_dir, out_root / "cmake" / "controllers", verbose=verbose,
                               fmi_version=fmi_version)
             for model in stale:
-                record_build(targets[model], digest)
+                record_build(targets[model], digests[model])
     return list(targets.values())
 
 
@@ -247,8 +285,9 @@ def _law_files() -> list[Path]:
     return sorted(LAWS_DIR.glob("*.py"))
 
 
-def _inputs(script: Path) -> list[Path]:
-    return [script, FMUS_DIR / "_base.py", SHIM_SOURCE, Path(__file__).resolve()] + _law_files()
+def _inputs() -> list[Path]:
+    """What a pythonfmu FMU is made from (its adapter script is :data:`ADAPTER`, in this file)."""
+    return [FMUS_DIR / "_base.py", SHIM_SOURCE, Path(__file__).resolve()] + _law_files()
 
 
 def _settings() -> str:
@@ -307,7 +346,7 @@ def build_pythonfmu(script: Path, target: Path, extra_files=(), options=None, sh
 
 def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: bool = False,
                           variant: str = DEFAULT_VARIANT) -> list[Path]:
-    """Build the reference, tracking-controller and supervisor FMUs into ``fmu_dir``.
+    """Build the controller FMUs (:func:`controller_models`) into ``fmu_dir``.
 
     Parameters
     ----------
@@ -323,7 +362,7 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
     Returns
     -------
     list of Path
-        The three FMUs (rebuilt only when their sources changed, or ``force``).
+        The controller FMUs (rebuilt only when their sources changed, or ``force``).
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown controller variant {variant!r} (expected one of {', '.join(VARIANTS)})")
@@ -333,16 +372,19 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
 
 
 def build_python_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: bool = False) -> list[Path]:
-    """Build the three pythonfmu controller FMUs into ``fmu_dir`` (rebuilt only when changed)."""
+    """Build the pythonfmu controller FMUs (:func:`controller_models`) into ``fmu_dir`` (rebuilt
+    only when changed)."""
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     out = []
     with tempfile.TemporaryDirectory(prefix="quadfmi_shim_") as tmp:
         shim = None
         shim_done = False
-        for name, script in CONTROLLER_FMUS.items():
-            target = fmu_dir / name
-            digest = inputs_digest(_inputs(script), _settings())
+        for model in controller_models():
+            target = fmu_dir / f"{model}.fmu"
+            script = Path(tmp) / f"{adapter_module(model)}.py"
+            script.write_text(ADAPTER.format(model=model))
+            digest = inputs_digest(_inputs(), f"{_settings()};{model}")
             if force or not is_up_to_date(target, digest):
                 if not shim_done:
                     shim = compile_status_shim(Path(tmp))

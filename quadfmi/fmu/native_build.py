@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -53,6 +54,16 @@ def fmi_headers_dir() -> Path:
     if not (path / "fmi2Functions.h").exists():
         raise NativeBuildError(f"fmi2Functions.h not found in {path}")
     return path
+
+
+def time_value_reference() -> int:
+    """The value reference of FMI 3.0's independent variable ``time``: ``kTimeValueReference`` of
+    the native layer's headers (``fmu_src/*.hpp``), its one definition."""
+    found = {int(m.group(1)) for header in sorted(SOURCE_DIR.glob("*.hpp"))
+             for m in re.finditer(r"\bkTimeValueReference\s*=\s*(\d+)", header.read_text())}
+    if len(found) != 1:
+        raise NativeBuildError(f"{SOURCE_DIR}: kTimeValueReference is defined {len(found)} ways ({sorted(found)})")
+    return found.pop()
 
 
 def eigen_prefix() -> str | None:

@@ -1,4 +1,4 @@
-"""The interfaces of the three controller FMUs, declared once.
+"""The interfaces of the controller FMUs, declared once: :data:`CONTROLLERS` is the table of them.
 
 For each controller: its variables in value-reference order (name, type, causality,
 variability, initial, start, unit, description), its parameter rules, and its law as
@@ -74,6 +74,9 @@ class Interface(NamedTuple):
     #: an Integer parameter that selects between laws, and its codes (the last for any other
     #: code): generated code branches on it at run time instead of computing every law
     variants: tuple = ()
+    #: the component role of each quad of a formation's SSP that runs this controller
+    #: (``quadfmi.ssp.writer`` wires the roles), None for a controller no formation uses
+    role: str | None = None
 
     def of(self, causality: str) -> list[Variable]:
         """The variables of one causality, in slot order."""
@@ -160,7 +163,7 @@ FORMATION_REFERENCE = Interface(
      real_parameter("offset_y", 0.0, "m", "slot offset gamma_i, left of the tangent"),
      *[real_output(name, unit) for name, unit in REFERENCE_OUTPUTS + (("eta", "rad"),)]),
     tuple(PATH_RULES),
-    reference_parameters, reference_step)
+    reference_parameters, reference_step, role="reference")
 
 # -- TrackingController (eqs. 8-12) -------------------------------------------------------------
 GAIN_UNITS = dict(a1="m/s2", a2="m/s2", b1="m/s2", b2="m/s2", c1="m/s2", c2="m/s2",
@@ -196,7 +199,7 @@ TRACKING_CONTROLLER = Interface(
      *attitude_gains(), *model_parameters(),
      *[real_output(name, unit) for name, unit in TRACKING_OUTPUTS]),
     tuple(TRACKING_RULES),
-    tracking_parameters, tracking_step)
+    tracking_parameters, tracking_step, role="controller")
 
 # -- CollisionSupervisor (eqs. 21-26, or the barrier filter) -----------------------------------
 #: number of neighbour slots, fixed at build time: every pair of the six-quad system watched
@@ -213,7 +216,7 @@ JERK = (("jx", "m/s3"), ("jy", "m/s3"), ("jz", "m/s3"))
 #: a neighbour's nominal acceleration (its tracking controller's a_d and derivatives), method 1
 NOMINAL = DESIRED
 # in the field order of BarrierParameters, its defaults as start values
-BARRIER = (("d_s", BarrierParameters().d_s, "m", "barrier distance d_s: h = |p - p_j|^2 - d_s^2 (method 1)"),
+BARRIER = (("d_s", BarrierParameters().d_s, "m", "barrier distance d_s: h = |p - p_j| - d_s (method 1)"),
            ("cbf_k0", BarrierParameters().k0, "1/s2", "barrier gain k0 of h'' + k1 h' + k0 h >= 0 (method 1)"),
            ("cbf_k1", BarrierParameters().k1, "1/s", "barrier gain k1 of h'' + k1 h' + k0 h >= 0 (method 1)"),
            ("cbf_a_max", BarrierParameters().a_max, "m/s2",
@@ -295,7 +298,9 @@ COLLISION_SUPERVISOR = Interface(
     "(method 1), with %d neighbour slots" % K,
     _SUPERVISOR_VARIABLES,
     tuple(SUPERVISOR_RULES) + tuple(fraction(f"n{k}_share") for k in range(1, K + 1)),
-    supervisor_parameters, supervisor_step, ("method", (0, 1)))
+    supervisor_parameters, supervisor_step, ("method", (0, 1)), role="supervisor")
 
-#: the controllers by model identifier
+#: The controllers by model identifier: one entry makes a controller FMU (docs/controllers.md, "Add
+#: a controller FMU"): the native build, the pythonfmu variant, the SSP roles and the tests take
+#: their lists from here.
 CONTROLLERS = {i.model: i for i in (FORMATION_REFERENCE, TRACKING_CONTROLLER, COLLISION_SUPERVISOR)}

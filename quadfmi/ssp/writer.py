@@ -27,6 +27,7 @@ from xml.etree import ElementTree as ET
 
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
 
@@ -42,13 +43,10 @@ for _prefix, _uri in NS.items():
 SOURCE_DIR = PROJECT_DIR / "ssp"
 SSD_NAME = "SystemStructure.ssd"
 
-#: The FMU of each component role.
-ROLE_FMU = {
-    "reference": "FormationReference.fmu",
-    "controller": "TrackingController.fmu",
-    "supervisor": "CollisionSupervisor.fmu",
-    "plant": "QuadPlant.fmu",
-}
+#: The FMU of each component role: the controllers' of the table (:data:`CONTROLLERS`, in its
+#: order: reference, controller, supervisor), then the plant.
+ROLE_FMU = {**{c.role: f"{c.model}.fmu" for c in CONTROLLERS.values() if c.role is not None},
+            "plant": "QuadPlant.fmu"}
 
 STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in "xyz")
