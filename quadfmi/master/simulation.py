@@ -45,7 +45,7 @@ from quadfmi.master.hosting import (FmuLog, UnpackedArchive, _Instance, _apply_s
                                     _instantiate, status_label)
 from quadfmi.master.initialization import initialize
 from quadfmi.master.ordering import _order, _signal_table
-from quadfmi.master.results import check_format, open_writer, read_results, results_dtype
+from quadfmi.master.results import CsvResults, Decimated, check_format, open_writer, results_dtype
 from quadfmi.master.steploop import LoopFailure, StepLoop
 from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_ssp
 
@@ -62,7 +62,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              output_interval: float | None = None, outputs: Sequence[str] | None = None,
              results_file: Path | str | None = None, observers: Sequence | None = (),
              progress: Callable[[float], None] | None = None,
-             stats: dict | None = None, unpacked: UnpackedArchive | None = None) -> np.ndarray:
+             stats: dict | None = None, unpacked: UnpackedArchive | None = None,
+             decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None):
     """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
 
     Parameters
@@ -85,8 +86,9 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         ``["*_plant.x", "*_plant.y"]`` (default: every output). Each must match a column.
     results_file : path, optional
         Stream the recorded rows to this ``.csv`` or ``.npy`` file as they are produced
-        (:mod:`quadfmi.master.results`) and return it read back (``.npy`` memory-mapped); memory then
-        stays bounded whatever the length of the run. Default: rows kept in memory.
+        (:mod:`quadfmi.master.results`) and return it memory-mapped (``.npy``) or as a
+        :class:`quadfmi.master.results.CsvResults` handle (``.csv``, columns read on demand);
+        memory then stays bounded whatever the length of the run. Default: rows kept in memory.
     observers : sequence, optional
         Objects with ``start(columns)`` and ``update(time, values)``, given every step's values
         of every output (``values`` is rows x columns, all columns whatever ``outputs`` and
@@ -98,12 +100,19 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         default: extracted for this run into a temporary folder and removed afterwards.
     stats : dict, optional
         Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step`` and ``order``.
+    decimated : quadfmi.master.results.Decimated, optional
+        Given every recorded row as it is produced: keeps a bounded, evenly thinned copy (what
+        the figures of a long run are drawn from).
+    plan : callable, optional
+        Called once the FMUs are loaded, before the first step, with ``{"steps", "rows",
+        "dtype", "results_file"}`` (the recorded rows and their structured dtype); it may raise
+        to refuse the run (nothing is stepped nor written then).
 
     Returns
     -------
-    numpy.ndarray
+    numpy.ndarray or quadfmi.master.results.CsvResults
         Structured array: ``time`` then ``component.variable`` for every recorded output
-        (memory-mapped when ``results_file`` is a ``.npy`` file).
+        (memory-mapped when ``results_file`` is a ``.npy`` file); a handle for a ``.csv`` file.
 
     Raises
     ------
@@ -137,7 +146,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         order = _order(instances, [(a, av, b) for a, av, b, _ in edges])
         table, columns = _signal_table(instances, order, edges)
         recorded = _recorded_columns(ssp, columns, outputs)
-        sink = _open_sink(ssp, instances, columns, recorded, steps, results_file)
+        sink = _open_sink(ssp, instances, columns, recorded, steps, results_file, plan)
+        sink.decimated = decimated
         try:
             finite_at_start = initialize(instances, order, table, columns, steps.start, steps.stop, log)
             _start_records(observers, sink, columns, recorded, table[len(columns):], steps.start)
@@ -150,7 +160,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=steps.n_steps,
                          step=steps.step, order=[inst.name for inst in order],
                          fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
-        return sink.result if results_file is None else read_results(results_file)
+        return _results(sink, results_file)
     finally:
         with sigint_held():     # a Ctrl-C now must not cut the clean-up short
             try:
@@ -207,18 +217,32 @@ def _setup_experiments(instances, steps: Steps, log: FmuLog) -> None:
                                   f"{log.tail(inst.name)}") from exc
 
 
-def _open_sink(ssp: Path, instances, columns: list[str], recorded: list[int], steps: Steps, results_file):
-    """Where the recorded rows go: a results file, or memory (refused above MEMORY_RESULTS_LIMIT)."""
+def _open_sink(ssp: Path, instances, columns: list[str], recorded: list[int], steps: Steps, results_file,
+               plan: Callable[[dict], None] | None = None):
+    """Where the recorded rows go: a results file, or memory (refused above MEMORY_RESULTS_LIMIT);
+    ``plan`` is shown the run's size first and may refuse it."""
     boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
     dtype = results_dtype([columns[i] for i in recorded], boolean)
+    n_rows = steps.n_steps // steps.every + 1
+    if plan is not None:
+        plan({"steps": steps.n_steps, "rows": n_rows, "dtype": dtype, "results_file": results_file})
     if results_file is not None:
         return open_writer(results_file, dtype)
-    n_rows = steps.n_steps // steps.every + 1
     if n_rows * dtype.itemsize > MEMORY_RESULTS_LIMIT:
         raise SSPError(f"{ssp}: {n_rows} rows of {len(recorded)} columns would take "
                        f"{n_rows * dtype.itemsize / 2**30:.1f} GiB in memory: stream them to a "
                        "file (results_file, .npy), or record fewer (output_interval, outputs)")
     return _MemoryRecords(n_rows, dtype)
+
+
+def _results(sink, results_file):
+    """What :func:`simulate` returns: the rows in memory, the ``.npy`` file memory-mapped, or a
+    handle on the ``.csv`` file."""
+    if results_file is None:
+        return sink.result
+    if check_format(results_file) == ".npy":
+        return np.load(results_file, mmap_mode="r")
+    return CsvResults(results_file, sink.dtype, sink.rows)
 
 
 def _start_records(observers, sink, columns: list[str], recorded: list[int], current: np.ndarray,
@@ -318,11 +342,14 @@ class _MemoryRecords:
         self.dtype = dtype
         self.result = np.empty(n_rows, dtype=dtype)
         self.rows = 0
+        self.decimated = None
 
     def reserve(self, rows: int) -> np.ndarray:
         return self.result[self.rows:self.rows + rows]
 
     def commit(self, rows: int) -> None:
+        if self.decimated is not None:
+            self.decimated.add(self.result[self.rows:self.rows + rows])
         self.rows += rows
 
     def partial(self) -> np.ndarray:
