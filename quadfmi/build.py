@@ -32,12 +32,9 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     ----------
     out_dir : path
         Output folder (default ``build``).
-    force : bool
-        Rebuild even when the recorded input digests match.
-    verbose : bool
-        Print what is rebuilt.
-    controllers : {"native", "python"}, optional
-        The controller FMUs' variant (default: native, see :mod:`quadfmi.fmu.controllers`).
+    force, verbose, controllers
+        As :func:`quadfmi.fmu.build.build_fmus` (rebuild everything, say what is rebuilt, the
+        controllers' variant); the archives are rebuilt when their FMUs or sources changed.
 
     Returns
     -------

@@ -81,7 +81,7 @@ def cosimulate_with_fmpy(fmus: Mapping[str, Path], gains: Mapping[str, Any] | No
                          step: float, stop_time: float, plant: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
     """Co-simulate one quad's reference, controller and plant FMUs directly with fmpy's ``FMU2Slave``.
 
-    The same semantics as the project's master (``design.md``): per step ``t_k = k h`` the
+    The same semantics as the project's master (docs/architecture.md, "Co-simulation semantics"): per step ``t_k = k h`` the
     reference steps, then the controller with the reference and the plant state at ``t_k``,
     then the plant integrates ``[t_k, t_k + h)`` with the controller's outputs (the supervisor,
     a pass-through while inactive, is left out).

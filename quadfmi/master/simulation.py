@@ -4,8 +4,8 @@
 component as a structured NumPy array (a ``time`` column, then one
 ``component.variable`` column per output), as fmpy's ``simulate_fmu`` does.
 
-Semantics (``design.md``, "Co-simulation semantics")
-------------------------------------------------------
+Semantics (``docs/architecture.md``, "Co-simulation semantics")
+---------------------------------------------------------------
 * Time is counted in integer steps: ``t_k = start + k h``.
 * Components are ordered from the connection graph. A connection orders its
   two components only when the source output has *direct feedthrough*, i.e. its

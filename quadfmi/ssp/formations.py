@@ -1,9 +1,9 @@
 """Formations as data: quads, their slots, the leader path and the parameter sets.
 
 A :class:`Formation` is everything needed to write an SSP system
-(:func:`quadfmi.ssp.write_formation_sources`): per quad one reference, one
+(:func:`quadfmi.ssp.writer.write_formation_sources`): per quad one reference, one
 tracking controller, one collision supervisor and one plant component, wired as
-in ``design.md``. Quads are listed in index order; the paper's rule (section IV)
+:func:`quadfmi.ssp.writer.formation_connections` does (``docs/architecture.md``, "The SSP systems"). Quads are listed in index order; the paper's rule (section IV)
 that the higher index manoeuvres is kept by letting each supervisor watch only
 quads listed before its own.
 

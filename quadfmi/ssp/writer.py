@@ -8,7 +8,7 @@ Sources (committed, readable) live in ``ssp/<formation>/``::
 Each component carries one ``ParameterBinding`` per set, pointing to an ``.ssv``
 whose ``ParameterSet`` is named after the set and uses the component's local
 variable names: the one layout that fmpy, libcosim and ecos all apply (see
-``design.md``, "Interoperability facts"). The model parameters of a quad come
+``docs/architecture.md``, "The SSP systems", and docs/interop.md). The model parameters of a quad come
 from one entry of the formation (:class:`quadfmi.ssp.formations.Formation`), so its
 plant, controller and supervisor are written with the same values.
 

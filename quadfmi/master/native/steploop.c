@@ -2,7 +2,7 @@
  * loaded, instantiated and initialized (quadfmi/master/steploop.py builds this file with CMake and
  * loads it with ctypes).
  *
- * Semantics (design.md, "Co-simulation semantics"; quadfmi/master/simulation.py):
+ * Semantics (docs/architecture.md, "Co-simulation semantics"; quadfmi/master/simulation.py):
  *   step k runs at t_k = start + k h (integer step counting);
  *   the signal table holds every output twice: table[0..n) as it was at t_k, table[n..2n) the
  *   current values; a component's inputs are gathered from either half by index (fresh values
