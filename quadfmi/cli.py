@@ -5,6 +5,8 @@
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
                     [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
+                    [--no-report] [--animate]
+    quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
                       [--start mirrored|slots] [--name NAME] --out DIR
@@ -43,6 +45,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quadfmi.run import run_cli
 
     return run_cli(args)
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    """``quadfmi animate``, with ``quadfmi run``'s progress bar (animate does not import run)."""
+    from quadfmi.animate import animate
+    from quadfmi.run import _ProgressBar
+
+    bar = _ProgressBar()
+    bar.ANNOUNCE = float("inf")          # the run's size announcement does not apply to frames
+    path = animate(args.results_dir, out=args.out, fps=args.fps, speed=args.speed, view=args.view,
+                   dpi=args.dpi, progress=bar)
+    print(path)
+    return 0
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
@@ -106,7 +121,18 @@ def make_parser() -> argparse.ArgumentParser:
                    help="draw this quad's controls figure although its supervisor never acted (repeatable)")
     p.add_argument("--force", action="store_true",
                    help="run even past the step cap (1e8 steps) or the free disk space")
+    p.add_argument("--no-report", action="store_true", help="skip report.html (the interactive report)")
+    p.add_argument("--animate", action="store_true", help="also write flight.mp4 (see quadfmi animate)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("animate", help="a results folder as a video: MP4 or GIF")
+    p.add_argument("results_dir", help="a results folder of quadfmi run (results.csv or results.npy)")
+    p.add_argument("--out", default=None, help="flight.mp4 or flight.gif (default: RESULTS_DIR/flight.mp4)")
+    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: 20)")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default: 1)")
+    p.add_argument("--view", choices=("top", "3d"), default="top", help="seen from above (default) or in 3-D")
+    p.add_argument("--dpi", type=int, default=100, help="the frame is 8 x 8 inches at this dpi (default: 100)")
+    p.set_defaults(func=_cmd_animate)
 
     p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")
     p.add_argument("--quads", type=int, required=True, help="number of quads, the leader included")

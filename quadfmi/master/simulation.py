@@ -45,7 +45,7 @@ from quadfmi.master.hosting import (FmuLog, UnpackedArchive, _Instance, _apply_s
                                     _instantiate, status_label)
 from quadfmi.master.initialization import initialize
 from quadfmi.master.ordering import _order, _signal_table
-from quadfmi.master.results import CsvResults, Decimated, check_format, open_writer, results_dtype
+from quadfmi.master.results import CsvResults, Decimated, check_format, load_npy, open_writer, results_dtype
 from quadfmi.master.steploop import LoopFailure, StepLoop
 from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_ssp
 
@@ -241,7 +241,7 @@ def _results(sink, results_file):
     if results_file is None:
         return sink.result
     if check_format(results_file) == ".npy":
-        return np.load(results_file, mmap_mode="r")
+        return load_npy(results_file)
     return CsvResults(results_file, sink.dtype, sink.rows)
 
 

@@ -34,6 +34,8 @@ import numpy as np
 
 #: Pairs of quads closer than this are reported as colliding (m).
 COLLISION_DISTANCE = 0.1
+#: Above this many quads the figures, the report and the animation show the closest pairs, not every pair.
+MANY_QUADS = 6
 
 
 class RunSummary:
