@@ -42,6 +42,7 @@ class FmiCalls:
     get_real: str
     get_boolean: str
     do_step: str
+    enter_initialization_function: str
     exit_initialization: str
     instantiate_function: str
     boolean: type            # the C type of a Boolean value
@@ -75,14 +76,18 @@ class FmiCalls:
 
 
 FMI_CALLS = {
-    "2.0": FmiCalls(2, "fmi2SetReal", "fmi2GetReal", "fmi2GetBoolean", "fmi2DoStep", "fmi2ExitInitializationMode",
-                    "fmi2Instantiate", ctypes.c_int, {"Real": "setReal", "Integer": "setInteger",
-                                                      "Enumeration": "setInteger", "Boolean": "setBoolean"},
-                    FMU2Slave),
-    "3.0": FmiCalls(3, "fmi3SetFloat64", "fmi3GetFloat64", "fmi3GetBoolean", "fmi3DoStep",
-                    "fmi3ExitInitializationMode", "fmi3InstantiateCoSimulation", ctypes.c_bool,
-                    {"Real": "setFloat64", "Integer": "setInt32", "Enumeration": "setInt64",
-                     "Boolean": "setBoolean"}, FMU3Slave),
+    "2.0": FmiCalls(version=2, set_real="fmi2SetReal", get_real="fmi2GetReal", get_boolean="fmi2GetBoolean",
+                    do_step="fmi2DoStep", enter_initialization_function="fmi2EnterInitializationMode",
+                    exit_initialization="fmi2ExitInitializationMode", instantiate_function="fmi2Instantiate",
+                    boolean=ctypes.c_int, slave=FMU2Slave,
+                    setters={"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
+                             "Boolean": "setBoolean"}),
+    "3.0": FmiCalls(version=3, set_real="fmi3SetFloat64", get_real="fmi3GetFloat64", get_boolean="fmi3GetBoolean",
+                    do_step="fmi3DoStep", enter_initialization_function="fmi3EnterInitializationMode",
+                    exit_initialization="fmi3ExitInitializationMode",
+                    instantiate_function="fmi3InstantiateCoSimulation", boolean=ctypes.c_bool, slave=FMU3Slave,
+                    setters={"Real": "setFloat64", "Integer": "setInt32", "Enumeration": "setInt64",
+                             "Boolean": "setBoolean"}),
 }
 #: FMI 3.0 variable types under the FMI 2.0 names the master uses
 _KINDS = {"Float64": "Real", "Int32": "Integer"}

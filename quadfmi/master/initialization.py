@@ -89,7 +89,7 @@ def initialize(instances, order, table: np.ndarray, columns: list[str], start: f
             inst.calls.enter_initialization(inst.fmu, start, stop)
         except Exception as exc:
             inst.note(exc)
-            raise SimulationError(f"component {inst.name}: fmi{inst.calls.version}EnterInitializationMode "
+            raise SimulationError(f"component {inst.name}: {inst.calls.enter_initialization_function} "
                                   f"failed{log.tail(inst.name)}") from exc
     for inst in order:
         exchange.get_outputs(inst, start)

@@ -25,14 +25,18 @@ from quadfmi.paths import PROJECT_DIR
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
 LIBRARY_NAME = "libquadfmi_steploop.so"
 
-#: per FMI version, the ``function`` codes of a :class:`Failure` as FMI function names
-FUNCTION_NAMES = {
-    2: {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal", 4: "fmi2GetBoolean",
-        5: "output check", 6: "records buffer", 7: "summary buffer"},
-    3: {1: "fmi3SetFloat64", 2: "fmi3DoStep", 3: "fmi3GetFloat64", 4: "fmi3GetBoolean",
-        5: "output check", 6: "records buffer", 7: "summary buffer"},
-}
+#: the ``function`` codes of a :class:`Failure` that name no FMI call (1-4 are the component's
+#: set, do-step, get and get-Boolean calls, named by its FmiCalls)
+LOOP_CHECKS = {5: "output check", 6: "records buffer", 7: "summary buffer"}
 NOT_FINITE = 5
+
+
+def function_name(calls, code: int) -> str:
+    """The name of a :class:`Failure`'s ``function`` code for a component hosted with ``calls``
+    (its :class:`quadfmi.master.hosting.FmiCalls`; None for no component)."""
+    if calls is not None and 1 <= code <= 4:
+        return (calls.set_real, calls.do_step, calls.get_real, calls.get_boolean)[code - 1]
+    return LOOP_CHECKS.get(code, "?")
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 _uint_p = ctypes.POINTER(ctypes.c_uint)
@@ -149,13 +153,13 @@ class StepLoop:
         self._finite = np.ascontiguousarray(finite_at_start, dtype=np.uint8)
         self._keep = []                      # arrays the plans and the layout point into
         self.plans = (Plan * len(components))()
+        self._calls = [comp.calls for comp in components]
         for plan, comp in zip(self.plans, components):
             f = comp.fmu._functions
-            version = comp.calls.version
             plan.component = comp.fmu.component
-            plan.fmi_version = version
+            plan.fmi_version = comp.calls.version
             plan.set_real = _address(f[comp.calls.set_real])
-            plan.do_step = _address(f[f"fmi{version}DoStep"])
+            plan.do_step = _address(f[comp.calls.do_step])
             plan.get_real = _address(f[comp.calls.get_real])
             plan.get_boolean = _address(f[comp.calls.get_boolean])
             plan.n_inputs = len(comp.real_inputs)
@@ -229,8 +233,8 @@ class StepLoop:
             ctypes.byref(self._failure), summary.pointer if summary is not None else None)
         if status < 0:
             f = self._failure
-            version = self.plans[f.plan].fmi_version if f.plan >= 0 else 2
-            raise LoopFailure(step=f.step, plan=f.plan, function=FUNCTION_NAMES[version].get(f.function, "?"),
+            calls = self._calls[f.plan] if f.plan >= 0 else None
+            raise LoopFailure(step=f.step, plan=f.plan, function=function_name(calls, f.function),
                               status=f.status, column=f.column, records=self._records_done.value,
                               trace=self._trace_done.value)
         return self._records_done.value, self._trace_done.value

@@ -180,6 +180,9 @@ def read_system(ssp: Path):
     except _DAMAGED_ENTRY as exc:
         raise SSPError(f"{ssp}: entry {_failing_member(ssp) or 'SystemStructure.ssd'} is damaged ({exc})") from None
     except Exception as exc:  # fmpy raises bare Exceptions for schema and parse errors
+        damaged = _damaged_entry(ssp)       # a garbled deflate stream may parse before its CRC fails
+        if damaged is not None:
+            raise SSPError(f"{ssp}: entry {damaged[0]} is damaged ({damaged[1]})") from None
         raise SSPError(f"{ssp}: {_failing_member(ssp) or 'SystemStructure.ssd'}: {exc}") from exc
     for element in ssd.system.elements:
         if not isinstance(element, Component):
@@ -203,6 +206,17 @@ def extract_entry(zf: zipfile.ZipFile, entry: str, folder: Path, archive: str) -
         return Path(zf.extract(entry, folder))
     except _DAMAGED_ENTRY as exc:
         raise SSPError(f"{archive}: entry {entry} is damaged ({exc})") from None
+
+
+def _damaged_entry(ssp: Path) -> tuple[str, BaseException] | None:
+    """The first entry of the archive whose data do not decompress to their CRC, and the error."""
+    with zipfile.ZipFile(ssp) as zf:
+        for name in zf.namelist():
+            try:
+                zf.read(name)
+            except _DAMAGED_ENTRY as exc:
+                return name, exc
+    return None
 
 
 def _failing_member(ssp: Path) -> str | None:
