@@ -25,6 +25,8 @@ never written at all. Its files:
 from __future__ import annotations
 
 import errno
+import glob
+import hashlib
 import json
 import sys
 import time
@@ -46,9 +48,11 @@ def resolve_ssp(path: Path | str) -> Path:
     """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
 
     A folder of the project's ``ssp/`` is the archive ``quadfmi build`` packs, ``build/ssp/<name>.ssp``.
-    Any other source folder is packed into ``build/ssp-sources/<name>-<digest>.ssp``, keyed by the
-    SHA-256 of its path and contents and of the FMUs it names: never onto the project's archive of
-    the same name, and never reused once a file of it changed.
+    Any other source folder is packed into ``build/ssp-sources/<name>-<where>-<what>.ssp``, keyed
+    by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
+    never onto the project's archive of the same name, and never reused once a file of it
+    changed. Only the newest archive of each source folder is kept: packing one removes the
+    folder's earlier ones.
     """
     path = Path(path)
     if path.is_dir():
@@ -59,9 +63,16 @@ def resolve_ssp(path: Path | str) -> Path:
         if path.resolve() == (PROJECT_DIR / "ssp" / path.name).resolve():
             return artefacts[f"{path.name}.ssp"]
         fmus = [build_dir / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
-        digest = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
-        archive = build_dir / "ssp-sources" / f"{path.name}-{digest[:16]}.ssp"
-        return archive if archive.exists() else pack_ssp(path, build_dir / "fmus", archive)
+        where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
+        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
+        archive = build_dir / "ssp-sources" / f"{path.name}-{where}-{what[:16]}.ssp"
+        if archive.exists():
+            return archive
+        pack_ssp(path, build_dir / "fmus", archive)
+        for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
+            if older != archive:
+                older.unlink(missing_ok=True)
+        return archive
     if not path.exists():
         raise SSPError(f"{path}: no such file or folder")
     return path

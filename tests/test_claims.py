@@ -219,3 +219,74 @@ def test_interop_tests_fail_under_ci_without_their_packages(tmp_path, ci, expect
         assert proc.returncode != 0 and "CI: the interoperability tests need ecospy" in proc.stdout, proc.stdout
     else:  # skipped at collection: nothing collected (pytest's status 5), no error
         assert proc.returncode == 5 and "error" not in proc.stdout.lower(), proc.stdout
+
+
+# --- the front page's numbers and the paper table of docs/ssp-and-master.md, from the runs ---------
+
+def _summary(ssp, parameter_set):
+    from quadfmi.master.summary import RunSummary
+
+    summary = RunSummary(start_time=0.0, stop_time=20.0)
+    simulate(ssp, parameter_set=parameter_set, stop_time=20.0, outputs=["*_plant.x"], observers=[summary])
+    result = summary.result()
+    return {"pairs": {f"{p['a']}-{p['b']}": (p["min_distance"], p["t_min"]) for p in result["pairs"]},
+            "active": {s["quad"]: s["activations"] for s in result["supervisors"]},
+            "rms": {e["quad"]: e["rms"] for e in result["formation_error_rms"]}}
+
+
+def _quoted(text: str, pattern: str) -> tuple[str, ...]:
+    """The numbers a page writes where ``pattern`` (a regex with groups) says."""
+    found = __import__("re").search(pattern, " ".join(text.split()))
+    assert found, f"the page no longer says {pattern!r}"
+    return found.groups()
+
+
+@pytest.fixture(scope="module")
+def twenty_seconds(artefacts):
+    """Every run the front page quotes: 20 s at the SSD's 1 ms."""
+    runs = {(system, parameter_set): _summary(artefacts[f"{system}.ssp"], parameter_set)
+            for system, parameter_set in (("arrowhead", "example1"), ("arrowhead", "example2"),
+                                          ("arrowhead", "cbf"), ("sixquad", "cbf"),
+                                          ("crossing", "example1"), ("crossing", "cbf"))}
+    return runs
+
+
+def test_the_front_page_quotes_the_runs(twenty_seconds):
+    """README's results, read from the README itself and compared with the runs at the digits it
+    prints (it said 1.108 m and "0.383 m at t = 12.04 s" where the runs gave 1.1036 m and 0.382 m
+    at 12.030 s): a page edited without a run, or a change of the results without the page, fails."""
+    readme = (PROJECT_DIR / "README.md").read_text()
+    ex1, ex2, cbf = (twenty_seconds[("arrowhead", s)] for s in ("example1", "example2", "cbf"))
+    d, t = ex1["pairs"]["follower1-follower2"]
+    assert _quoted(readme, r"collide, closest ([\d.]+) m at t = ([\d.]+) s") == (f"{d:.3f}", f"{t:.3f}")
+    (a, b), (c, e) = ex2["active"]["follower2"]
+    assert _quoted(readme, r"\(\[([\d.]+), ([\d.]+)\] s and \[([\d.]+), ([\d.]+)\] s\)") == \
+        tuple(f"{v:.3f}" for v in (a, b, c, e))
+    assert _quoted(readme, r"come within \*\*([\d.]+) m\*\*") == (f"{ex2['pairs']['follower1-follower2'][0]:.3f}",)
+    closest = {key: min(d for d, _ in run["pairs"].values()) for key, run in twenty_seconds.items()}
+    assert _quoted(readme, r"arrowhead every pair ≥ ([\d.]+) m over 20 s \(the paper's rule: ([\d.]+) m\)") == \
+        (f"{closest[('arrowhead', 'cbf')]:.3f}", f"{closest[('arrowhead', 'example2')]:.3f}")
+    assert _quoted(readme, r"six quads ≥ ([\d.]+) m") == (f"{closest[('sixquad', 'cbf')]:.3f}",)
+    assert _quoted(readme, r"crossing scenario ≥ ([\d.]+) m where unsupervised pairs pass within ([\d.]+) m") == \
+        (f"{closest[('crossing', 'cbf')]:.3f}", f"{closest[('crossing', 'example1')]:.3f}")
+    rms = max(twenty_seconds[("crossing", "cbf")]["rms"].values())
+    assert _quoted(readme, r"back on their slots \(RMS ≤ ([\d.]+) m\)") == (f"{rms:.3f}",)
+    assert cbf["active"]                    # the filter acted (the distances are its doing)
+
+
+def test_the_paper_table_of_the_docs_quotes_the_runs(twenty_seconds):
+    """docs/ssp-and-master.md, "Measured against the paper": its measured column."""
+    page = (PROJECT_DIR / "docs" / "ssp-and-master.md").read_text()
+    ex1, ex2 = twenty_seconds[("arrowhead", "example1")], twenty_seconds[("arrowhead", "example2")]
+    d, t = ex1["pairs"]["follower1-follower2"]
+    assert _quoted(page, r"\| closest ([\d.]+) m at t = ([\d.]+) s \(test") == (f"{d:.3f}", f"{t:.3f}")
+    (a, b), (c, e) = ex2["active"]["follower2"]
+    assert _quoted(page, r"\| 2: \[([\d.]+), ([\d.]+)\] s and \[([\d.]+), ([\d.]+)\] s \(with") == \
+        tuple(f"{v:.3f}" for v in (a, b, c, e))
+    d, t = ex2["pairs"]["follower1-follower2"]
+    assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(before") == (f"{d:.3f}", f"{t:.3f}")
+    d, t = ex2["pairs"]["leader-follower2"]
+    assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(the leader") == (f"{d:.3f}", f"{t:.2f}")
+    assert _quoted(page, r"Ex\. 1: follower1 ([\d.]+) m, follower2 ([\d.]+) m; Ex\. 2: ([\d.]+) m, ([\d.]+) m") == (
+        f"{ex1['rms']['follower1']:.4f}", f"{ex1['rms']['follower2']:.4f}",
+        f"{ex2['rms']['follower1']:.4f}", f"{ex2['rms']['follower2']:.3f}")

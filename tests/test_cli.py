@@ -254,6 +254,37 @@ def test_foreign_source_folder_of_a_project_name_neither_overwrites_nor_reuses(a
     assert second != first
     assert read_parameter_set(second, "example1")["follower1_plant.x0"] == 50.0
     assert arrowhead.read_bytes() == project_bytes
+    # build/ssp-sources kept one archive per edit forever: now the folder's newest only, and a
+    # folder of the same name elsewhere keeps its own
+    other = tmp_path / "elsewhere" / "arrowhead"
+    shutil.copytree(foreign, other)
+    theirs = resolve_ssp(other)
+    assert not first.exists() and second.exists() and theirs.exists() and theirs != second
+    place_follower1("100.0")
+    assert not second.exists() and theirs.exists()
+    assert sum(1 for p in second.parent.glob(f"arrowhead-{second.stem.split('-')[1]}-*.ssp")) == 1
+
+
+def test_the_same_sources_and_fmus_pack_the_same_bytes(artefacts, tmp_path):
+    """``quadfmi build --force`` with unchanged sources gave an ``.ssp`` of other bytes (zip
+    timestamps), so an interrupted sweep would not resume (``differs in ssp_sha256``): the same
+    files, copied at another time into another folder, pack bitwise the same archive."""
+    import time
+
+    from quadfmi.ssp.writer import pack_ssp
+
+    fmus = artefacts["QuadPlant.fmu"].parent
+    first = pack_ssp(PROJECT_DIR / "ssp" / "arrowhead", fmus, tmp_path / "first.ssp")
+    time.sleep(2.1)                          # past the zip format's 2 s resolution
+    copy = shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", tmp_path / "copy" / "arrowhead")
+    second = pack_ssp(copy, fmus, tmp_path / "second.ssp")
+    assert first.read_bytes() == second.read_bytes()
+    assert artefacts["arrowhead.ssp"].read_bytes() == first.read_bytes()   # as quadfmi build packs it
+    with zipfile.ZipFile(first) as zf:
+        names = zf.namelist()
+        assert {info.date_time for info in zf.infolist()} == {(2020, 1, 1, 0, 0, 0)}
+    assert names[0] == "SystemStructure.ssd" and names[-4:] == sorted(names[-4:]) \
+        and all(n.endswith(".fmu") for n in names[-4:])
 
 
 # --- SSP errors naming what is wrong ------------------------------------------------------------------

@@ -27,6 +27,7 @@ from xml.etree import ElementTree as ET
 
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.native_build import add_to_zip
 from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import (FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad,
@@ -231,7 +232,12 @@ def referenced_fmus(ssd_path: Path) -> list[str]:
 
 
 def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
-    """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``)."""
+    """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``).
+
+    Reproducible: the same files give the same bytes (entries in the order of their names, the
+    sources' first, with a fixed date and mode), so a rebuild of unchanged sources and FMUs
+    leaves the archive's digest, which a sweep's resume checks, as it was.
+    """
     source, fmu_dir, archive = Path(source), Path(fmu_dir), Path(archive)
     archive.parent.mkdir(parents=True, exist_ok=True)
     fmus = referenced_fmus(source / SSD_NAME)
@@ -242,10 +248,10 @@ def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
     partial = archive.with_name(archive.name + ".partial")
     try:
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(p for p in source.rglob("*") if p.is_file()):
-                zf.write(path, path.relative_to(source).as_posix())
+            for name in sorted(p.relative_to(source).as_posix() for p in source.rglob("*") if p.is_file()):
+                add_to_zip(zf, name, (source / name).read_bytes())
             for fmu_source in fmus:
-                zf.write(fmu_dir / Path(fmu_source).name, fmu_source)
+                add_to_zip(zf, fmu_source, (fmu_dir / Path(fmu_source).name).read_bytes())
         partial.replace(archive)
     except BaseException:
         partial.unlink(missing_ok=True)
