@@ -40,7 +40,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
-from quadfmi.interrupts import sigint_held
+from quadfmi.interrupts import interrupts_held
 from quadfmi.master.hosting import (FmuLog, UnpackedArchive, _Instance, _apply_start_values, _connections,
                                     _instantiate, status_label)
 from quadfmi.master.initialization import initialize
@@ -142,8 +142,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         _setup_experiments(instances, steps, log)
         by_name = {inst.name: inst for inst in instances}
         edges = _connections(ssp, system.ssd, by_name)
-        _apply_start_values(ssp, values, by_name)
-        order = _order(instances, [(a, av, b) for a, av, b, _ in edges])
+        applied = _apply_start_values(ssp, values, by_name)
+        order = _order(instances, edges, applied)
         table, columns = _signal_table(instances, order, edges)
         recorded = _recorded_columns(ssp, columns, outputs)
         sink = _open_sink(ssp, instances, columns, recorded, steps, results_file, plan)
@@ -162,7 +162,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
                          fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
         return _results(sink, results_file)
     finally:
-        with sigint_held():     # a Ctrl-C now must not cut the clean-up short
+        with interrupts_held():     # a Ctrl-C now must not cut the clean-up short
             try:
                 for inst in instances:
                     inst.release()

@@ -27,10 +27,12 @@ from xml.etree import ElementTree as ET
 
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.native_build import add_to_zip
 from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
-from quadfmi.ssp.formations import FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad
+from quadfmi.ssp.formations import (FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad,
+                                    barrier_share, watched)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -104,14 +106,14 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         return {**formation.tracking_gains, **formation.model}
     if role == "supervisor":
         gains = {k: v for k, v in formation.tracking_gains.items() if k.startswith(("D1_", "D2_"))}
-        used = len(quad.watches) if parameter_set.method == 0 else len(quad.neighbours)
+        used = len(watched(formation, quad, parameter_set))
         slots = {f"n{slot}_enabled": slot <= used for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
         barrier = {}
         if parameter_set.method == 1:
             # half of each pair's deficit when the neighbour watches back, all of it otherwise
-            quads = {q.name: q for q in formation.quads}
+            # (the leader's share when it yields)
             barrier = {**parameter_set.barrier,
-                       **{f"n{slot}_share": 0.5 if quad.name in quads[other].neighbours else 1.0
+                       **{f"n{slot}_share": barrier_share(formation, quad, other, parameter_set)
                           for slot, other in enumerate(quad.neighbours, start=1)}}
         return {"enabled": parameter_set.supervisor_enabled, **slots, **parameter_set.supervisor,
                 **gains, **formation.model, "method": parameter_set.method, **barrier}
@@ -228,7 +230,12 @@ def referenced_fmus(ssd_path: Path) -> list[str]:
 
 
 def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
-    """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``)."""
+    """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``).
+
+    Reproducible: the same files give the same bytes (entries in the order of their names, the
+    sources' first, with a fixed date and mode), so a rebuild of unchanged sources and FMUs
+    leaves the archive's digest, which a sweep's resume checks, as it was.
+    """
     source, fmu_dir, archive = Path(source), Path(fmu_dir), Path(archive)
     archive.parent.mkdir(parents=True, exist_ok=True)
     fmus = referenced_fmus(source / SSD_NAME)
@@ -239,10 +246,10 @@ def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
     partial = archive.with_name(archive.name + ".partial")
     try:
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(p for p in source.rglob("*") if p.is_file()):
-                zf.write(path, path.relative_to(source).as_posix())
+            for name in sorted(p.relative_to(source).as_posix() for p in source.rglob("*") if p.is_file()):
+                add_to_zip(zf, name, (source / name).read_bytes())
             for fmu_source in fmus:
-                zf.write(fmu_dir / Path(fmu_source).name, fmu_source)
+                add_to_zip(zf, fmu_source, (fmu_dir / Path(fmu_source).name).read_bytes())
         partial.replace(archive)
     except BaseException:
         partial.unlink(missing_ok=True)
