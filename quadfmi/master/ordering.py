@@ -50,9 +50,16 @@ def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dic
     feeding = [(a, b, bv) for a, av, b, bv in edges if av in by_name[a].feedthrough and a != b]
     pending = {(a, b) for a, b, _ in feeding}
     remaining = [inst.name for inst in instances]
+    # per component, the pending edges into it from the remaining ones (kept as they go: a scan
+    # of every edge per component was quadratic, seconds for 48 quads)
+    waiting = {n: 0 for n in remaining}
+    successors: dict[str, list[str]] = {}
+    for a, b in pending:
+        waiting[b] += 1
+        successors.setdefault(a, []).append(b)
     order = []
     while remaining:
-        ready = [n for n in remaining if not any(b == n and a in remaining for a, b in pending)]
+        ready = [n for n in remaining if not waiting[n]]
         if not ready:
             victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
             loop = sorted(a for a, b in pending if b == victim and a in remaining)
@@ -62,9 +69,13 @@ def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dic
                 warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(read)}): "
                               f"those inputs are read as of the start of each step")
             pending -= {(a, victim) for a in loop}
+            waiting[victim] -= len(loop)
             ready = [victim]
         order.append(ready[0])
         remaining.remove(ready[0])
+        for b in successors.get(ready[0], ()):
+            if (ready[0], b) in pending:
+                waiting[b] -= 1
     return [by_name[n] for n in order]
 
 

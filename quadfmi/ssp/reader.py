@@ -141,13 +141,30 @@ def choose_parameter_set(ssp: Path, sets: dict, name: str | None) -> str | None:
     return name
 
 
+#: The system read last: ``(archive path, its modification time, size and inode), system``. A
+#: run reads its archive's system twice (``quadfmi run`` for the summary, ``simulate`` for the
+#: run), and fmpy's reader opens the archive once per parameter binding: seconds for 48 quads.
+_LAST_READ: list = [None, None]
+
+
 def read_system(ssp: Path):
-    """The flat system of an ``.ssp`` archive, read and schema-validated by fmpy's ``read_ssd``.
+    """The flat system of an ``.ssp`` archive, read and schema-validated by fmpy's ``read_ssd``
+    (the same archive, unchanged since, is not read again: the system read last is kept).
 
     Raises :class:`SSPError` naming the archive and, for a schema or XML error, the member file.
     """
     if not ssp.exists():
         raise SSPError(f"{ssp}: no such file")
+    stat = ssp.stat()
+    key = (str(ssp.resolve()), stat.st_mtime_ns, stat.st_size, stat.st_ino)
+    if _LAST_READ[0] == key:
+        return _LAST_READ[1]
+    ssd = _read_system(ssp)
+    _LAST_READ[:] = [key, ssd]
+    return ssd
+
+
+def _read_system(ssp: Path):
     if not zipfile.is_zipfile(ssp):
         raise SSPError(f"{ssp}: not an SSP archive (not a zip file)")
     with zipfile.ZipFile(ssp) as zf:
