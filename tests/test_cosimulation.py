@@ -369,5 +369,6 @@ def test_cli_end_to_end_in_a_subprocess(arrowhead, tmp_path):
                            "--stop-time", "1", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "d(follower1, follower2)" in proc.stdout
-    assert "100.0%" in proc.stderr  # the progress bar
+    # the progress bar is drawn on a terminal only (tests/test_paths.py draws it through a pty)
+    assert "100.0%" not in proc.stderr
     assert (out / "summary.json").exists() and (out / "results.csv").exists()
