@@ -49,32 +49,33 @@ def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dic
     applied = applied or {}
     feeding = [(a, b, bv) for a, av, b, bv in edges if av in by_name[a].feedthrough and a != b]
     pending = {(a, b) for a, b, _ in feeding}
-    waiting = dict.fromkeys(by_name, 0)          # per component: its pending predecessors left
+    remaining = [inst.name for inst in instances]
+    # per component, the pending edges into it from the remaining ones (kept as they go: a scan
+    # of every edge per component was quadratic, seconds for 48 quads)
+    waiting = {n: 0 for n in remaining}
     successors: dict[str, list[str]] = {}
     for a, b in pending:
         waiting[b] += 1
         successors.setdefault(a, []).append(b)
-    remaining = [inst.name for inst in instances]
     order = []
     while remaining:
-        ready = next((n for n in remaining if not waiting[n]), None)
-        if ready is None:
-            among = set(remaining)
-            ready = next(n for n in remaining if _on_cycle(n, pending, among))
-            loop = sorted(a for a, b in pending if b == ready and a in among)
-            read = sorted({a for a, b, bv in feeding if b == ready and a in loop
-                           and _slot_read(by_name[ready], bv, applied)})
+        ready = [n for n in remaining if not waiting[n]]
+        if not ready:
+            victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
+            loop = sorted(a for a, b in pending if b == victim and a in remaining)
+            read = sorted({a for a, b, bv in feeding if b == victim and a in loop
+                           and _slot_read(by_name[victim], bv, applied)})
             if read:
-                warnings.warn(f"algebraic loop through {ready} (inputs from {', '.join(read)}): "
+                warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(read)}): "
                               f"those inputs are read as of the start of each step")
-            pending -= {(a, ready) for a in loop}
-            for a in loop:
-                successors[a].remove(ready)
-            waiting[ready] = 0
-        order.append(ready)
-        remaining.remove(ready)
-        for b in successors.get(ready, ()):
-            waiting[b] -= 1
+            pending -= {(a, victim) for a in loop}
+            waiting[victim] -= len(loop)
+            ready = [victim]
+        order.append(ready[0])
+        remaining.remove(ready[0])
+        for b in successors.get(ready[0], ()):
+            if (ready[0], b) in pending:
+                waiting[b] -= 1
     return [by_name[n] for n in order]
 
 

@@ -8,7 +8,7 @@ Sources (committed, readable) live in ``ssp/<formation>/``::
 Each component carries one ``ParameterBinding`` per set, pointing to an ``.ssv``
 whose ``ParameterSet`` is named after the set and uses the component's local
 variable names: the one layout that fmpy, libcosim and ecos all apply (see
-``design.md``, "Interoperability facts"). The model parameters of a quad come
+``docs/architecture.md``, "The SSP systems", and docs/interop.md). The model parameters of a quad come
 from one entry of the formation (:class:`quadfmi.ssp.formations.Formation`), so its
 plant, controller and supervisor are written with the same values.
 
@@ -27,6 +27,8 @@ from xml.etree import ElementTree as ET
 
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.native_build import add_to_zip
+from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import (FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad,
@@ -46,13 +48,10 @@ SSD_NAME = "SystemStructure.ssd"
 #: What ``quadfmi formation`` writes beside the sources it generated: how, and every file's SHA-256.
 FORMATION_MANIFEST = "formation.json"
 
-#: The FMU of each component role.
-ROLE_FMU = {
-    "reference": "FormationReference.fmu",
-    "controller": "TrackingController.fmu",
-    "supervisor": "CollisionSupervisor.fmu",
-    "plant": "QuadPlant.fmu",
-}
+#: The FMU of each component role: the controllers' of the table (:data:`CONTROLLERS`, in its
+#: order: reference, controller, supervisor), then the plant.
+ROLE_FMU = {**{c.role: f"{c.model}.fmu" for c in CONTROLLERS.values() if c.role is not None},
+            "plant": "QuadPlant.fmu"}
 
 STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in "xyz")
@@ -231,7 +230,12 @@ def referenced_fmus(ssd_path: Path) -> list[str]:
 
 
 def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
-    """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``)."""
+    """Zip a source folder and the FMUs its SSD names (``resources/X.fmu`` from ``fmu_dir``).
+
+    Reproducible: the same files give the same bytes (entries in the order of their names, the
+    sources' first, with a fixed date and mode), so a rebuild of unchanged sources and FMUs
+    leaves the archive's digest, which a sweep's resume checks, as it was.
+    """
     source, fmu_dir, archive = Path(source), Path(fmu_dir), Path(archive)
     archive.parent.mkdir(parents=True, exist_ok=True)
     fmus = referenced_fmus(source / SSD_NAME)
@@ -242,10 +246,10 @@ def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
     partial = archive.with_name(archive.name + ".partial")
     try:
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(p for p in source.rglob("*") if p.is_file()):
-                zf.write(path, path.relative_to(source).as_posix())
+            for name in sorted(p.relative_to(source).as_posix() for p in source.rglob("*") if p.is_file()):
+                add_to_zip(zf, name, (source / name).read_bytes())
             for fmu_source in fmus:
-                zf.write(fmu_dir / Path(fmu_source).name, fmu_source)
+                add_to_zip(zf, fmu_source, (fmu_dir / Path(fmu_source).name).read_bytes())
         partial.replace(archive)
     except BaseException:
         partial.unlink(missing_ok=True)

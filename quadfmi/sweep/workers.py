@@ -22,7 +22,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from quadfmi.interrupts import interrupts_held
 from quadfmi.master import LoadedSystem, simulate
 from quadfmi.master.summary import RunSummary
-from quadfmi.ssp.reader import communication_steps
+from quadfmi.ssp.reader import System, communication_steps, read_ssp
 from quadfmi.sweep.points import SweepError
 from quadfmi.sweep.table import _row
 
@@ -58,6 +58,7 @@ class ArchiveOnWorker(WorkerPlugin):
         # its FMUs unpacked and instantiated once, reset for every further run
         self.unpacked = LoadedSystem(self.archive)
         self._lock = threading.Lock()
+        self._system = None
 
     @contextmanager
     def loaded(self):
@@ -80,6 +81,13 @@ class ArchiveOnWorker(WorkerPlugin):
     @property
     def archive(self) -> Path:
         return self.folder / self.file_name
+
+    @property
+    def system(self) -> System:
+        """The archive read once, by the first run on this worker (its errors are that run's)."""
+        if self._system is None:
+            self._system = read_ssp(self.archive)
+        return self._system
 
 
 def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, step: float,
@@ -107,14 +115,14 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
 def _run(archive, plugin, parameter_set, stop_time, step, start_values, collision_distance, threads) -> dict:
     """The run of :func:`run_point`: ``{"status": "ok", "summary"}`` or ``{"status": "error", "message"}``."""
     try:
-        start, step, n_steps = communication_steps(archive, stop_time, step)
+        start, step, n_steps = communication_steps(plugin.system, stop_time, step)
         summary = RunSummary(start_time=start, stop_time=start + n_steps * step,
                              collision_distance=collision_distance)
         # record nothing but the first and last rows of the plant positions: the summary sees
         # every step; the loaded system serves one run at a time (a worker of several threads
         # runs the others from their own copies)
         with plugin.loaded() as loaded:
-            simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
+            simulate(plugin.system, parameter_set=parameter_set, stop_time=stop_time, step=step,
                      start_values=start_values, outputs=["*_plant.x"],
                      output_interval=max(1, n_steps) * step, observers=[summary],
                      unpacked=loaded, threads=threads)
