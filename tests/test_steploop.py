@@ -29,13 +29,14 @@ class PythonStepLoop:
     FMUs only, through fmpy's ctypes handles. The master's own set-up and chunk driver run it."""
 
     def __init__(self, components, table, finite_at_start, start, step, every, record_dtype, columns,
-                 timing=True):
+                 timing=True, threads=1):
         self.components, self.table, self.finite = list(components), table, finite_at_start
         self.n = table.size // 2
         self.current = table[self.n:]
         self.start, self.step, self.every = start, step, every
         self.record_columns = [list(columns).index(name) for name in record_dtype.names[1:]]
         self.fmu_seconds = np.zeros(len(self.components))
+        self.threads = threads
 
     def _step_component(self, inst, t):
         """One component's step; returns the failure ``(function, status, column)`` or None."""
