@@ -12,14 +12,18 @@ Per repetition, alternating so that the machine's load falls on both alike:
     (results.csv every 10 ms, the figures, the report): its wall time from start to exit, the
     step loop's real-time factor it reports (``summary.json``, the summary accumulated by the
     compiled loop included), its stdout lines.
-``no summary``
+``no summary`` / ``summary``
     the same run through :func:`quadfmi.master.simulate` in a fresh process, the same results.csv,
-    no observer: the step loop's real-time factor without the summary.
+    without an observer and with :class:`~quadfmi.master.summary.RunSummary`: the step loop's
+    real-time factor, and its CPU time per step (load-proof: the machine's load stretches wall
+    times, not a process's CPU time).
 
     PYTHONPATH=. python bench/bench_run.py [--quads 48] [--stop-time 5] [--repeat 2]
 
-Prints each repetition, then the median ratio of the two real-time factors (the summary's
-cost), the median ratio of the command's wall time to its step loop's and the stdout line count.
+Prints each repetition, the compiled summary's own time per step (one row of the formation's
+table fed to it repeatedly) against the step loop's time per step, then the median ratio of the
+two real-time factors (the summary's cost, in the noise of the load), the median ratio of the
+command's wall time to its step loop's and the stdout line count.
 """
 
 from __future__ import annotations
@@ -37,13 +41,18 @@ from pathlib import Path
 from quadfmi.paths import PROJECT_DIR
 
 CHILD = """
-import json, sys
+import json, sys, time
 from quadfmi.master import simulate
+from quadfmi.master.summary import RunSummary
 from quadfmi.run import resolve_ssp
-stats = {}
-simulate(resolve_ssp(sys.argv[1]), parameter_set="example2", stop_time=float(sys.argv[2]), output_interval=0.01,
-         results_file=sys.argv[3], stats=stats)
-print(json.dumps(stats["wall_time"]))
+stats, marks = {}, []
+stop_time = float(sys.argv[2])
+observers = [RunSummary(0.0, stop_time)] if sys.argv[4] == "summary" else None
+simulate(resolve_ssp(sys.argv[1]), parameter_set="example2", stop_time=stop_time, output_interval=0.01,
+         results_file=sys.argv[3], stats=stats, observers=observers,
+         progress=lambda f: marks.append((time.process_time(), f)))
+(c0, f0), (c1, f1) = marks[0], marks[-1]
+print(json.dumps({"wall": stats["wall_time"], "cpu_per_step": (c1 - c0) / ((f1 - f0) * stats["steps"])}))
 """
 
 
@@ -69,13 +78,42 @@ def command_run(folder: Path, stop_time: float, tmp: Path) -> dict:
             "lines": len(proc.stdout.splitlines()), "figures": len(summary.get("figures", []))}
 
 
-def api_run(folder: Path, stop_time: float, tmp: Path) -> dict:
-    proc = subprocess.run([sys.executable, "-c", CHILD, str(folder), repr(stop_time), str(tmp / "api.csv")],
-                          capture_output=True, text=True, env=_env(), cwd=tmp)
+def api_run(folder: Path, stop_time: float, tmp: Path, summary: bool) -> dict:
+    """The same run through ``simulate`` in a fresh process, with the summary or without: the step
+    loop's wall time and real-time factor, and its CPU time per step (the process's, between the
+    first and the last chunk: what the machine's load does not inflate)."""
+    proc = subprocess.run([sys.executable, "-c", CHILD, str(folder), repr(stop_time), str(tmp / "api.csv"),
+                           "summary" if summary else "none"], capture_output=True, text=True, env=_env(), cwd=tmp)
     if proc.returncode != 0:
         raise SystemExit(f"bench_run: the API run failed: {proc.stderr[-500:]}")
-    loop = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {"loop": loop, "rtf": stop_time / loop}
+    run = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {"loop": run["wall"], "rtf": stop_time / run["wall"], "cpu_per_step": run["cpu_per_step"]}
+
+
+def summary_row_cost(folder: Path, tmp: Path, rows: int = 20000) -> float:
+    """CPU seconds :class:`~quadfmi.master.summary.RunSummary`'s compiled accumulator takes for one row
+    of the formation's signal table (a recorded row, fed ``rows`` times from the cache, as the
+    step loop feeds it the table it just wrote)."""
+    import ctypes
+
+    import numpy as np
+
+    from quadfmi.master import simulate
+    from quadfmi.master.steploop import _double_p
+    from quadfmi.master.summary import RunSummary
+    from quadfmi.run import resolve_ssp
+
+    result = simulate(resolve_ssp(folder), parameter_set="example2", stop_time=0.002)
+    columns = list(result.dtype.names[1:])
+    summary = RunSummary(0.0, 1.0)
+    summary.start(columns)
+    row = np.array([[float(result[c][-1]) for c in columns]])
+    times = np.arange(rows) * 1e-3
+    acc = summary.accumulator
+    t0 = time.process_time()
+    acc._lib.quadfmi_summary_rows(acc.pointer, row.ctypes.data_as(_double_p), rows, 0,   # 0: the same row
+                                  times.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+    return (time.process_time() - t0) / rows
 
 
 def main(argv=None) -> int:
@@ -92,17 +130,27 @@ def main(argv=None) -> int:
         quadfmi("run", str(folder), "--stop-time", "0.01", "--no-figures", "--no-report", "--out", str(tmp / "warm"), cwd=tmp)
         print(f"{args.quads} quads, {args.stop_time:g} s at 1 ms, example2 ({os.getloadavg()[0]:.1f} load at the start)")
         print(f"{'rep':>3} {'command wall [s]':>16} {'its loop [s]':>12} {'RTF reported':>12} "
-              f"{'RTF no summary':>14} {'stdout lines':>12} {'figures':>7}")
-        ratios, overheads, lines = [], [], []
+              f"{'RTF no summary':>14} {'CPU/step summary':>16} {'CPU/step none':>13} {'stdout lines':>12} {'figures':>7}")
+        ratios, cpu_ratios, overheads, lines, cpu_none = [], [], [], [], []
         for rep in range(args.repeat):
             cmd = command_run(folder, args.stop_time, tmp)
-            api = api_run(folder, args.stop_time, tmp)
-            ratios.append(cmd["rtf"] / api["rtf"])
+            none = api_run(folder, args.stop_time, tmp, summary=False)
+            with_summary = api_run(folder, args.stop_time, tmp, summary=True)
+            ratios.append(cmd["rtf"] / none["rtf"])
+            cpu_ratios.append(with_summary["cpu_per_step"] / none["cpu_per_step"])
+            cpu_none.append(none["cpu_per_step"])
             overheads.append(cmd["wall"] / cmd["loop"])
             lines.append(cmd["lines"])
-            print(f"{rep:3d} {cmd['wall']:16.2f} {cmd['loop']:12.2f} {cmd['rtf']:12.2f} {api['rtf']:14.2f} "
+            print(f"{rep:3d} {cmd['wall']:16.2f} {cmd['loop']:12.2f} {cmd['rtf']:12.2f} {none['rtf']:14.2f} "
+                  f"{with_summary['cpu_per_step'] * 1e6:14.1f}us {none['cpu_per_step'] * 1e6:11.1f}us "
                   f"{cmd['lines']:12d} {cmd['figures']:7d}")
-    print(f"reported RTF / RTF without the summary: median {statistics.median(ratios):.3f}")
+        per_row = summary_row_cost(folder, tmp)
+    step = statistics.median(cpu_none)
+    print(f"the compiled summary alone: {per_row * 1e6:.2f} us CPU a step ({args.quads} quads, "
+          f"{args.quads * (args.quads - 1) // 2} pairs), {100 * per_row / step:.1f} % of the step loop's "
+          f"{step * 1e6:.0f} us CPU a step without it")
+    print(f"step loop CPU a step, with the summary / without: median {statistics.median(cpu_ratios):.3f}")
+    print(f"RTF quadfmi run reports / RTF of the loop without the summary (wall): median {statistics.median(ratios):.3f}")
     print(f"command wall / its step loop: median {statistics.median(overheads):.2f}")
     print(f"stdout lines: {max(lines)}; load at the end {os.getloadavg()[0]:.1f}")
     return 0

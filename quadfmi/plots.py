@@ -60,6 +60,16 @@ def _legend_outside(ax: plt.Axes) -> None:
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=2, fontsize="small")
 
 
+def _finish(ax: plt.Axes, xlabel: str, ylabel: str, title: str, grid_axis: str = "both") -> None:
+    """Labels, title, y from 0, the legend below, a light grid: the plots of values against t or index."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.set_ylim(bottom=0.0)
+    _legend_outside(ax)
+    ax.grid(True, axis=grid_axis, alpha=0.3)
+
+
 def _collision_label(pair: dict) -> str:
     return (f"collision {pair['a']}-{pair['b']}: {pair['min_distance']:.3f} m "
             f"at t = {pair['t_min']:.2f} s")
@@ -178,13 +188,8 @@ def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str
         if frozenset((pair["a"], pair["b"])) in drawn:
             ax.plot(pair["t_min"], pair["min_distance"], COLLISION_MARKER, color="red", markersize=12,
                     markeredgecolor="k", clip_on=False, label=_collision_label(pair))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("distance [m]")
     what = "distance between every pair" if watchers is not None else "distance between watched pairs"
-    ax.set_title(figure_title(what, system, parameter_set))
-    ax.set_ylim(bottom=0.0)
-    _legend_outside(ax)
-    ax.grid(True, alpha=0.3)
+    _finish(ax, "t [s]", "distance [m]", figure_title(what, system, parameter_set))
     return fig
 
 
@@ -256,12 +261,7 @@ def closest_pair(result: np.ndarray, pairs: list[dict], watched: list[tuple[str,
                 label=f"closest: {best['a']}-{best['b']} {best['min_distance']:.3f} m at t = {best['t_min']:.2f} s")
         ax.annotate(f"{best['a']}-{best['b']}", (best["t_min"], best["min_distance"]),
                     textcoords="offset points", xytext=(6, 6))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("distance [m]")
-    ax.set_title(figure_title("closest pair of quads", system, parameter_set))
-    ax.set_ylim(bottom=0.0)
-    _legend_outside(ax)
-    ax.grid(True, alpha=0.3)
+    _finish(ax, "t [s]", "distance [m]", figure_title("closest pair of quads", system, parameter_set))
     return fig
 
 
@@ -276,12 +276,8 @@ def quad_minima(quads: list[str], pairs: list[dict], *, system: str | None = Non
     d = np.array([minima[q]["min_distance"] for q in quads])
     ax.bar(np.arange(len(quads)), d, color=np.where(d < COLLISION_DISTANCE, "red", "C0"))
     ax.axhline(COLLISION_DISTANCE, color="red", linestyle=":", label=f"collision: < {COLLISION_DISTANCE:g} m")
-    ax.set_xlabel(f"quad index (0 = {quads[0]})")
-    ax.set_ylabel("minimum distance to any other [m]")
-    ax.set_title(figure_title("each quad's closest approach", system, parameter_set))
-    ax.set_ylim(bottom=0.0)
-    _legend_outside(ax)
-    ax.grid(True, axis="y", alpha=0.3)
+    _finish(ax, f"quad index (0 = {quads[0]})", "minimum distance to any other [m]",
+            figure_title("each quad's closest approach", system, parameter_set), grid_axis="y")
     return fig
 
 
@@ -299,12 +295,7 @@ def formation_error(result: np.ndarray, followers: list[str], *, system: str | N
     else:
         for i, q in enumerate(followers):
             ax.plot(time, e[:, i], label=q)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("formation error [m]")
-    ax.set_title(figure_title("distance to the formation slot", system, parameter_set))
-    ax.set_ylim(bottom=0.0)
-    _legend_outside(ax)
-    ax.grid(True, alpha=0.3)
+    _finish(ax, "t [s]", "formation error [m]", figure_title("distance to the formation slot", system, parameter_set))
     return fig
 
 
