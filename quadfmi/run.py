@@ -344,7 +344,7 @@ class _ProgressBar:
             self.estimated = True
             estimate = elapsed / max(fraction, 1e-12)
             if estimate > self.ANNOUNCE and fraction < 1.0:
-                self._write(f"quadfmi run: {self.steps or 0:.3g} steps, results about {_size(self.size or 0)}, "
+                self._write(f"quadfmi run: {self.steps or 0} steps, results about {_size(self.size or 0)}, "
                             f"estimated {estimate:.0f} s\n")
         if not self.terminal or (fraction < 1.0 and self.drawn is not None and now - self.drawn < self.INTERVAL):
             return

@@ -238,7 +238,7 @@ def test_the_progress_bar_redraws_a_few_times_a_second_on_a_terminal_only():
     bar.plan(10 ** 6, 10 ** 9)
     for i in range(1, 50):
         bar(i / 50)
-    assert log.getvalue() == "quadfmi run: 1e+06 steps, results about 1 GB, estimated 50 s\n"
+    assert log.getvalue() == "quadfmi run: 1000000 steps, results about 1 GB, estimated 50 s\n"
 
 
 def test_dropped_outputs_are_named_in_the_summary(capsys, arrowhead, tmp_path):

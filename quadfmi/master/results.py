@@ -64,12 +64,13 @@ class CsvWriter(_Blocks):
         self._boolean = [dtype[name] == np.bool_ for name in dtype.names]
         self.rows = 0
 
-    #: rows formatted at a time (the text of a piece is held in memory)
-    PIECE_ROWS = 1024
+    #: values formatted at a time (a piece's Python floats and text are held in memory)
+    PIECE_VALUES = 1 << 16
 
     def write(self, block: np.ndarray) -> None:
-        for a in range(0, len(block), self.PIECE_ROWS):
-            piece = block[a:a + self.PIECE_ROWS]
+        rows = max(1, self.PIECE_VALUES // len(self.dtype.names))
+        for a in range(0, len(block), rows):
+            piece = block[a:a + rows]
             # Booleans as ints, so that repr gives 1 / 0 (floats: the shortest round trip)
             columns = [piece[name].astype(np.int8).tolist() if b else piece[name].tolist()
                        for name, b in zip(piece.dtype.names, self._boolean)]

@@ -178,7 +178,7 @@ def summarize(result: np.ndarray, settle_fraction: float = 0.5) -> dict:
     return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
 
 
-def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 20) -> dict:
+def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -> dict:
     """Row by row, the smallest distance over ``pairs`` of quads and which pair it is.
 
     Parameters
