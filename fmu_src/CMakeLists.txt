@@ -1,7 +1,8 @@
 # The FMU binaries: QuadPlant (Co-Simulation + Model Exchange) and the native controllers, each
-# one model (plant_model.cpp, controller_model.cpp) over the shared layers fmi2_layer.cpp (FMI 2.0)
-# and fmi3_layer.cpp (FMI 3.0): every binary exports both standards' entry points, so an FMI 2.0
-# and an FMI 3.0 FMU of a model ship the same library.
+# one model (plant_model.cpp, controller_model.cpp) under the shared layers fmi2_layer.cpp (FMI 2.0)
+# and fmi3_layer.cpp (FMI 3.0) over one version-neutral core (fmi_core.cpp, fmi_state.cpp): every
+# binary exports both standards' entry points, so an FMI 2.0 and an FMI 3.0 FMU of a model ship
+# the same library.
 #
 #   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release [-DFMI2_INCLUDE_DIR=<dir with fmi2Functions.h>]
 #         [-DCMAKE_PREFIX_PATH=<Eigen3 prefix>] [-DQUADFMI_CONTROLLER_SOURCES_DIR=<dir>]
@@ -43,7 +44,7 @@ endif()
 
 set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 
-# One FMU binary: the layer plus a model's sources, named after the modelIdentifier.
+# One FMU binary: the core and both layers plus a model's sources, named after the modelIdentifier.
 function(add_fmu_library name)
   add_library(${name} SHARED fmi_core.cpp fmi_state.cpp fmi2_layer.cpp fmi3_layer.cpp ${ARGN})
   target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")

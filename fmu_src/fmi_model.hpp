@@ -1,15 +1,16 @@
-// The model interface of the shared FMI layers (fmi2_layer.cpp: FMI 2.0, fmi3_layer.cpp:
-// FMI 3.0); every FMU binary exports both over the same model.
+// The model interface of the shared FMI core (fmi_core.hpp) under the FMI 2.0 and 3.0 layers
+// (fmi2_layer.cpp, fmi3_layer.cpp); every FMU binary exports both over the same model.
 //
-// Every FMU binary is one model compiled with the layers, in the pattern of the modelica
-// Reference-FMUs (include/model.h over src/fmi2Functions.c and src/fmi3Functions.c): a layer owns the FMI entry
-// points, the state machine, the value-reference and argument checks, logging and the FMU
-// state; the model owns its variables, its data and its equations. The plant (plant_model.cpp)
-// and the controllers (controller_model.cpp over a generated table) are the models.
+// Every FMU binary is one model compiled with the core and the layers, in the pattern of the
+// modelica Reference-FMUs (include/model.h under src/cosimulation.c, src/fmi2Functions.c and
+// src/fmi3Functions.c): the core owns the state machine, the value-reference and argument
+// checks, logging and the FMU state, each layer its standard's entry points; the model owns its
+// variables, its data and its equations. The plant (plant_model.cpp) and the controllers
+// (controller_model.cpp over a generated table) are the models.
 //
-// The model's data is one trivially copyable block of kModel.data_size bytes that the layer
+// The model's data is one trivially copyable block of kModel.data_size bytes that the core
 // allocates per instance (no global mutable state) and copies as the body of an FMU state.
-// Before a model function is called the layer has checked the instance state, the value
+// Before a model function is called the core has checked the instance state, the value
 // references (known, of the right type, settable in this state) and that Real values are
 // finite; the model checks only what depends on its equations.
 #pragma once
@@ -33,16 +34,16 @@ enum class Causality : unsigned char { Parameter, Input, Output, Local };
 
 enum class Status { Ok, Discard, Error };
 
-// What the layer checks a get/set call against.
+// What the core checks a get/set call against.
 struct VariableInfo {
     const char* name;
     VarType type;
     Causality causality;
 };
 
-// The layer's logger, handed to the model functions: errors and discards are always passed to
+// The core's logger, handed to the model functions: errors and discards are always passed to
 // the host's logger, prefixed with the FMI function's name ("fmi2DoStep: ...", "fmi3DoStep: ...").
-// Each layer supplies the sink that formats the message for its own logger callback.
+// The core formats the message for the layer's own logger callback (Layer::emit).
 class Log {
 public:
     using Sink = void (*)(const void* instance, Status status, const char* function,
@@ -76,7 +77,7 @@ struct ModelExchange {
     std::size_t n_states;
     const unsigned* state_vr;  // the value reference of each state (known Reals)
     void (*get_states)(const void* data, double x[]);
-    // x is finite (checked by the layer)
+    // x is finite (checked by the core)
     void (*set_states)(void* data, const double x[]);
     Status (*get_derivatives)(void* data, double dx[], const Log& log);
     // after an accepted integrator step; Error ends the simulation (terminateSimulation)
@@ -91,8 +92,8 @@ struct ModelInfo {
     const ModelExchange* model_exchange;
 };
 
-// The value reference of FMI 3.0's independent variable "time", served by the FMI 3.0 layer
-// (fmi3GetFloat64); no model may use it (the description generators write it).
+// The value reference of FMI 3.0's independent variable "time", served by the core to the FMI 3.0
+// layer (fmi3GetFloat64); no model may use it (the description generators write it).
 constexpr unsigned kTimeValueReference = 999999;
 
 // ---- what every model defines --------------------------------------------------------------
@@ -119,13 +120,13 @@ void model_set(void* data, unsigned vr, double value);
 // the start time. Error (cause logged) keeps the instance in Initialization Mode.
 Status model_initialize(void* data, double start_time, const Log& log);
 
-// fmi2DoStep(t, h), h > 0 finite and t the FMU's time (checked by the layer). Ok: the FMU is
+// fmi2DoStep(t, h), h > 0 finite and t the FMU's time (checked by the core). Ok: the FMU is
 // at t + h. Discard: *reached is the time the model got to (the step failed there). Error:
 // the call was refused and nothing changed.
 Status model_step(void* data, double t, double h, double* reached, const Log& log);
 
 // The body of an FMU state handed to fmi2SetFMUstate / fmi2DeSerializeFMUstate, whose header
-// (identifier, GUID, sizes, mode) the layer has checked: Ok when it is a state this model
+// (identifier, GUID, sizes, mode) the core has checked: Ok when it is a state this model
 // could have reached; `initialized` tells whether fmi2ExitInitializationMode succeeded in it.
 Status model_check_state(const void* data, bool initialized, const Log& log);
 

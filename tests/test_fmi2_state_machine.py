@@ -1,9 +1,10 @@
 """FMI 2.0 and FMI 3.0 state-machine tests of every FMU binary of the shared layers, under
 AddressSanitizer (+ LeakSanitizer) and UndefinedBehaviorSanitizer.
 
-``fmu_src/test/fmi2_state_machine_test.cpp`` and ``fmi3_state_machine_test.cpp`` (the same for
-FMI 3.0: both interface types, the value counts, the independent variable, fmi3DoStep's
-outputs) are each compiled once per model (the plant in both
+``fmu_src/test/fmi2_state_machine_test.cpp`` and ``fmi3_state_machine_test.cpp``, one harness
+(``state_machine_harness.hpp``) through each standard's functions plus what only that standard
+has (FMI 3.0: the value counts, the independent variable, fmi3DoStep's outputs), are each
+compiled once per model (the plant in both
 interface types, each controller as Co-Simulation, and ``GainController``, the layer's
 law-independent test model of ``tests/gain_controller.py``). It calls every FMI 2.0 function in
 every reachable state and with a null instance, checks the standard status against a table

@@ -120,8 +120,8 @@ constexpr const char* kAllCs = "INSDT";
     Fn{"fmi3Set" #Type_, 0, "INET", kAllCs, fmi3OK,                                              \
        [](fmi3Instance c, Type) { return fmi3Set##Type_(c, nullptr, 0, static_cast<const CType*>(nullptr), 0); }}
 
-// What only FMI 3.0 has, in its state tables.
-std::vector<Fn> own_rows() {
+// What only FMI 3.0 has, in its state tables: the variables.
+std::vector<Fn> own_variable_rows() {
     return {
         // parameters (their start values) and the independent variable: in every state
         {"fmi3GetFloat64 (parameters, time)", 0, kAllMe, kAllCs, fmi3OK,
@@ -148,6 +148,12 @@ std::vector<Fn> own_rows() {
          [](fmi3Instance c, Type) { return fmi3GetClock(c, nullptr, 0, nullptr); }},
         {"fmi3SetClock", 0, "INET", kAllCs, fmi3OK,
          [](fmi3Instance c, Type) { return fmi3SetClock(c, nullptr, 0, nullptr); }},
+    };
+}
+
+// The features this FMU does not provide, its Model Exchange counts, its Co-Simulation extras.
+std::vector<Fn> own_feature_rows() {
+    return {
         NOT_PROVIDED(fmi3GetNumberOfVariableDependencies, fixture::kOutput, nullptr),
         NOT_PROVIDED(fmi3GetVariableDependencies, fixture::kOutput, nullptr, nullptr, nullptr, nullptr, 0),
         NOT_PROVIDED(fmi3GetAdjointDerivative, nullptr, 0, nullptr, 0, nullptr, 0, nullptr, 0),
@@ -190,6 +196,13 @@ std::vector<Fn> own_rows() {
 }
 #undef NOT_PROVIDED
 #undef NO_VARIABLES
+
+std::vector<Fn> own_rows() {
+    std::vector<Fn> rows = own_variable_rows();
+    const std::vector<Fn> features = own_feature_rows();
+    rows.insert(rows.end(), features.begin(), features.end());
+    return rows;
+}
 
 // In StepMode after two steps: the value counts, the independent variable, fmi3DoStep's outputs.
 void step_mode_checks(fmi3Instance cs) {

@@ -13,9 +13,8 @@
 // value references, bad steps, foreign, garbage and crafted FMU states, Model Exchange arrays
 // and many instances.
 //
-// Compiled once per model: with QUADFMI_TEST_PLANT against quad_variables.hpp, else against
-// the controller's generated table QUADFMI_CONTROLLER_TABLE; the fixture below is all that
-// differs. run() prints "N passed, M failed" and returns non-zero on any failure.
+// Compiled once per model (state_machine_fixture.hpp: the model's variables); run() prints
+// "N passed, M failed" and returns non-zero on any failure.
 #pragma once
 
 #include <cmath>
@@ -26,72 +25,7 @@
 #include <string>
 #include <vector>
 
-#ifdef QUADFMI_TEST_PLANT
-#include "quad_variables.hpp"
-#else
-#include "controller_table.hpp"
-#define QUADFMI_STRINGIFY2(x) #x
-#define QUADFMI_STRINGIFY(x) QUADFMI_STRINGIFY2(x)
-#include QUADFMI_STRINGIFY(QUADFMI_CONTROLLER_TABLE)
-#endif
-
-namespace fixture {
-using Vrs = std::vector<unsigned>;
-#ifdef QUADFMI_TEST_PLANT
-using namespace quadplant;
-constexpr bool kModelExchange = true;
-const Vrs kGetReals = {kVr_x, kVr_theta, kVr_ax, kVr_az, kVr_Ub, kVr_Omega1_sq,
-                       kVr_m, kVr_max_substep, kVr_der_phi, kVr_der_r};
-const Vrs kRealParameters = {kVr_m, kVr_Jxx, kVr_max_substep};
-const Vrs kBooleans = {kVr_rotor_mode};
-const Vrs kBooleanParameters = {kVr_rotor_mode};
-const Vrs kInputs = {kVr_Ub, kVr_Mz};
-const std::vector<double> kInputValues = {9.81, 0.0};
-const unsigned kOutput = kVr_x;
-// before initialization: a pitch rate that reaches theta = pi/2 within the first step
-const Vrs kFailingStepStart = {kVr_theta0, kVr_q0};
-const std::vector<double> kFailingStepStartValues = {1.5, 2.0};
-std::vector<double> failing_step_inputs() { return {}; }
-constexpr bool kCanFailStep = true;
-#else
-using namespace generated;
-using quadfmi::Causality;
-using quadfmi::VarType;
-constexpr bool kModelExchange = false;
-Vrs select(VarType type, bool any_causality, Causality causality = Causality::Input) {
-    Vrs out;
-    for (const auto& v : kVariables)
-        if (v.type == type && (any_causality || v.causality == causality)) out.push_back(v.vr);
-    return out;
-}
-const Vrs kGetReals = select(VarType::Real, true);
-const Vrs kRealParameters = select(VarType::Real, false, Causality::Parameter);
-const Vrs kBooleans = select(VarType::Boolean, true);
-const Vrs kBooleanParameters = select(VarType::Boolean, false, Causality::Parameter);
-const Vrs kInputs = select(VarType::Real, false, Causality::Input);
-const std::vector<double> kInputValues(kInputs.size(), 0.25);
-const unsigned kOutput = select(VarType::Real, false, Causality::Output).at(0);
-const Vrs kFailingStepStart = {};
-const std::vector<double> kFailingStepStartValues = {};
-// after initialization: inputs of alternating sign at the edge of the double range, so that the
-// law's differences overflow and inf - inf makes a NaN; a supervisor's neighbour inside d*
-// closing at an overflowing speed (its far neighbours take no part in the law)
-std::vector<double> failing_step_inputs() {
-    struct Named { const char* name; double value; };
-    const Named close_neighbour[] = {{"x", 0.0}, {"y", 0.0}, {"z", 0.0}, {"n1_x", 1.0}, {"n1_y", 0.0},
-                                     {"n1_z", 0.0}, {"vx", 1.7e308}, {"n1_vx", -1.7e308}};
-    std::vector<double> v(kInputs.size());
-    for (std::size_t i = 0; i < v.size(); ++i) {
-        v[i] = i % 2 ? -1.7e308 : 1.7e308;
-        for (const Named& n : close_neighbour)
-            if (std::strcmp(kVariables[kInputs[i]].name, n.name) == 0) v[i] = n.value;
-    }
-    return v;
-}
-const bool kCanFailStep = !kInputs.empty();
-#endif
-constexpr unsigned kTime = quadfmi::kTimeValueReference;
-}  // namespace fixture
+#include "state_machine_fixture.hpp"
 
 namespace harness {
 
@@ -218,15 +152,18 @@ struct Helper {
     }
 };
 
-// The rows of the functions both standards have (their names without the fmi2/fmi3 prefix).
+// The allowed states of a function allowed in every state of both standards.
+constexpr Allowed kEverywhere = {"INEKT", "INCFT", "INEKT", "INSDT"};
+
+// The rows of the functions both standards have (their names without the fmi2/fmi3 prefix):
+// the common functions and the variable values.
 template <typename A>
-std::vector<Fn<A>> common_rows(const A& api) {
+std::vector<Fn<A>> value_rows(const A& api) {
     using fixture::kGetReals;
     using fixture::kInputs;
     const char* all_me = "INEKT";
-    const char* all_cs2 = "INCFT";
     const char* all_cs3 = "INSDT";
-    const Allowed everywhere = {all_me, all_cs2, all_me, all_cs3};
+    const Allowed everywhere = kEverywhere;
     const auto ok = api.ok;
     return {
         row(api, "SetDebugLogging", 0, everywhere, ok, [&api](void* c, Type) {
@@ -261,7 +198,15 @@ std::vector<Fn<A>> common_rows(const A& api) {
             [&api](void* c, Type) { return api.get_strings(c, nullptr, 0, nullptr); }),
         row(api, "SetString", 0, {"INE", "INC", "INET", all_cs3}, ok,
             [&api](void* c, Type) { return api.set_strings(c, nullptr, 0, nullptr); }),
-        // FMU state: every state
+    };
+}
+
+// FMU state: every state.
+template <typename A>
+std::vector<Fn<A>> fmu_state_rows(const A& api) {
+    const Allowed everywhere = kEverywhere;
+    const auto ok = api.ok;
+    return {
         row(api, "GetFMUState", 0, everywhere, ok, [&api](void* c, Type) {
             void* s = nullptr;
             const auto st = api.get_state(c, &s);
@@ -298,7 +243,14 @@ std::vector<Fn<A>> common_rows(const A& api) {
         row(api, "GetDirectionalDerivative", 0, everywhere, api.error, [&api](void* c, Type) {
             return api.directional_derivative(c, fixture::kOutput, fixture::kOutput);
         }),
-        // Model Exchange
+    };
+}
+
+// Model Exchange and Co-Simulation.
+template <typename A>
+std::vector<Fn<A>> interface_rows(const A& api) {
+    const auto ok = api.ok;
+    return {
         row(api, "EnterEventMode", 1, {"EK", "", "K", ""}, ok, [&api](void* c, Type) { return api.enter_event_mode(c); }),
         row(api, "UpdateDiscreteStates", 1, {"E", "", "E", ""}, ok,
             [&api](void* c, Type) { return api.update_discrete_states(c); }),
@@ -483,6 +435,10 @@ void fmu_state_checks(const A& api, void* cs) {
     check_corrupted(api, cs, buf, 6, Byte(5 - api.version), "Deserialize a state of the other FMI version's layer");
     check_corrupted(api, cs, buf, 8, Byte(buf[8] ^ 0x5a), "Deserialize a state of another model identifier");
     check_corrupted(api, cs, buf, 8 + 64 + 3, Byte(buf[75] ^ 0x5a), "Deserialize a state of another token");
+    // the mode (one bit each: 1 Instantiated, 2 InitializationMode, 4 EventMode) after the
+    // sizes (at 136 + 8 + 4): two modes at once, and a Model Exchange mode in a CS state
+    check_corrupted(api, cs, buf, 148, Byte(3), "Deserialize a state in two modes at once");
+    check_corrupted(api, cs, buf, 148, Byte(4), "Deserialize a Co-Simulation state in EventMode");
     check(api.deserialize(cs, buf.data(), n, &t) == api.ok && t != nullptr, "Deserialize");
     check(api.set_state(cs, t) == api.ok, "SetFMUState");
     crafted_state_check(api, cs, buf);
@@ -550,8 +506,9 @@ void many_instances(const A& api) {
 template <typename A>
 int run(const A& api, const std::vector<Fn<A>>& own_rows, const std::function<void(void*)>& step_mode_checks,
         const std::function<void()>& own_checks) {
-    std::vector<Fn<A>> fns = common_rows(api);
-    fns.insert(fns.end(), own_rows.begin(), own_rows.end());
+    std::vector<Fn<A>> fns = value_rows(api);
+    for (const std::vector<Fn<A>>& rows : {fmu_state_rows(api), interface_rows(api), own_rows})
+        fns.insert(fns.end(), rows.begin(), rows.end());
     state_matrix(api, fns);
     co_simulation_checks(api, step_mode_checks);
     if (fixture::kModelExchange) model_exchange_checks(api);

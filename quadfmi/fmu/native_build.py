@@ -32,7 +32,7 @@ from typing import Iterable
 from quadfmi.paths import PROJECT_DIR
 
 SOURCE_DIR = PROJECT_DIR / "fmu_src"
-#: the shared FMI 2.0 and 3.0 layers: every native FMU's sources/ hold these
+#: the FMI core and the FMI 2.0 and 3.0 layers over it: every native FMU's sources/ hold these
 LAYER_FILES = ("CMakeLists.txt", "fmi_model.hpp", "fmi_core.hpp", "fmi_core.cpp", "fmi_state.cpp",
                "fmi2_layer.cpp", "fmi3_layer.cpp")
 
