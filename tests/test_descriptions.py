@@ -98,3 +98,4 @@ def test_one_time_value_reference():
     spec.loader.exec_module(plant)
     assert plant.TIME_VR == time_value_reference()
     assert f'name="time" valueReference="{time_value_reference()}"' in model_description_fmi3(COLLISION_SUPERVISOR)
+

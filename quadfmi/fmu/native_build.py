@@ -57,14 +57,19 @@ def fmi_headers_dir() -> Path:
     return path
 
 
-def time_value_reference() -> int:
-    """The value reference of FMI 3.0's independent variable ``time``: ``kTimeValueReference`` of
-    the native layer's headers (``fmu_src/*.hpp``), its one definition."""
-    found = {int(m.group(1)) for header in sorted(SOURCE_DIR.glob("*.hpp"))
-             for m in re.finditer(r"\bkTimeValueReference\s*=\s*(\d+)", header.read_text())}
+def native_constant(name: str) -> int:
+    """The integer ``constexpr`` ``name`` of the native sources (``fmu_src/*.hpp``, ``*.cpp``), its
+    one definition, for the Python side that must state the same number."""
+    found = {int(m.group(1)) for source in sorted([*SOURCE_DIR.glob("*.hpp"), *SOURCE_DIR.glob("*.cpp")])
+             for m in re.finditer(rf"\bconstexpr\s+[\w:]+\s+{name}\s*=\s*(\d+)", source.read_text())}
     if len(found) != 1:
-        raise NativeBuildError(f"{SOURCE_DIR}: kTimeValueReference is defined {len(found)} ways ({sorted(found)})")
+        raise NativeBuildError(f"{SOURCE_DIR}: {name} is defined {len(found)} ways ({sorted(found)})")
     return found.pop()
+
+
+def time_value_reference() -> int:
+    """The value reference of FMI 3.0's independent variable ``time`` (the layer's ``kTimeValueReference``)."""
+    return native_constant("kTimeValueReference")
 
 
 def eigen_prefix() -> str | None:

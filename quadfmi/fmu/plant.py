@@ -25,7 +25,7 @@ from pathlib import Path
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
-                                  cmake_build, eigen_prefix, fmi_headers_dir, locked)
+                                  cmake_build, eigen_prefix, fmi_headers_dir, locked, native_constant)
 
 FMU_NAME = "QuadPlant.fmu"
 MODEL_IDENTIFIER = "QuadPlant"
@@ -123,6 +123,6 @@ def _documentation() -> str:
     return ("<html><body><h1>QuadPlant</h1><p>Rigid-body quadrotor of Arogeti and Ailon, eq. (3)-(5), "
             "NED frame (z down), thrust Ub along -z_b. Co-Simulation integrates with classic RK4 over "
             "equal substeps no longer than the parameter max_substep that divide each communication step "
-            "(at most 1000000 substeps per step); "
+            f"(at most {native_constant('kMaxSubstepsPerStep')} substeps per step); "
             "Model Exchange exposes the derivatives. See docs/plant.md in the quadfmi repository for the variables.</p>"
             "</body></html>\n")
