@@ -49,7 +49,7 @@ from pathlib import Path
 PROJECT_DIR = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(PROJECT_DIR))
 
-from quadfmi.fmu.build import build  # noqa: E402
+from quadfmi.build import build  # noqa: E402
 
 #: What each command writes into its output folder when it completes.
 EXPECTED_FILES = {"run": {"results.csv", "summary.json", "top_view.png", "distances.png"},

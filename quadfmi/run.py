@@ -25,30 +25,35 @@ never written at all. Its files:
 from __future__ import annotations
 
 import errno
+import glob
+import hashlib
 import json
 import sys
 import time
 from pathlib import Path
 
+from quadfmi.build import build
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.flight import columns_of, positions_recorded, supervision
-from quadfmi.fmu.build import build
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import PROJECT_DIR
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_parameter_set, read_system
+from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
+
 
 def resolve_ssp(path: Path | str) -> Path:
     """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
 
     A folder of the project's ``ssp/`` is the archive ``quadfmi build`` packs, ``build/ssp/<name>.ssp``.
-    Any other source folder is packed into ``build/ssp-sources/<name>-<digest>.ssp``, keyed by the
-    SHA-256 of its path and contents and of the FMUs it names: never onto the project's archive of
-    the same name, and never reused once a file of it changed.
+    Any other source folder is packed into ``build/ssp-sources/<name>-<where>-<what>.ssp``, keyed
+    by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
+    never onto the project's archive of the same name, and never reused once a file of it
+    changed. Only the newest archive of each source folder is kept: packing one removes the
+    folder's earlier ones.
     """
     path = Path(path)
     if path.is_dir():
@@ -59,9 +64,16 @@ def resolve_ssp(path: Path | str) -> Path:
         if path.resolve() == (PROJECT_DIR / "ssp" / path.name).resolve():
             return artefacts[f"{path.name}.ssp"]
         fmus = [build_dir / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
-        digest = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
-        archive = build_dir / "ssp-sources" / f"{path.name}-{digest[:16]}.ssp"
-        return archive if archive.exists() else pack_ssp(path, build_dir / "fmus", archive)
+        where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
+        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
+        archive = build_dir / "ssp-sources" / f"{path.name}-{where}-{what[:16]}.ssp"
+        if archive.exists():
+            return archive
+        pack_ssp(path, build_dir / "fmus", archive)
+        for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
+            if older != archive:
+                older.unlink(missing_ok=True)
+        return archive
     if not path.exists():
         raise SSPError(f"{path}: no such file or folder")
     return path
@@ -185,16 +197,16 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     quadfmi.errors.SimulationError
         The run failed, or the disk filled up (nothing is written).
     """
-    archive = resolve_ssp(ssp)
-    ssd = read_system(archive)
-    applied = choose_parameter_set(archive, parameter_sets(ssd), parameter_set)
-    parameters = read_parameter_set(archive, applied, ssd=ssd)
-    start, step, n_steps = communication_steps(archive, stop_time, step)
+    system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
+    archive = system.path
+    applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
+    parameters = read_parameter_set(system, applied)
+    start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
-    quads = {e.name[: -len("_plant")] for e in ssd.system.elements if e.name.endswith("_plant")}
+    quads = {e.name[: -len("_plant")] for e in system.ssd.system.elements if e.name.endswith("_plant")}
     for quad in figures_for:
         if quad not in quads:
             raise UserError(f"--figures-for {quad}: {archive} has no quad {quad!r} "
@@ -217,15 +229,15 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                 progress.plan(info["steps"], size)
 
         try:
-            simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
+            simulate(system, parameter_set=applied, stop_time=stop_time, step=step,
                      start_values=start_values, output_interval=output_interval, outputs=outputs,
                      results_file=results_file, observers=[on_the_fly], progress=progress,
                      stats=stats, decimated=decimated, plan=plan)
-            summary = {"ssp": str(archive), "system": ssd.name, "parameter_set": set_label,
+            summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
-                       "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
-                       "supervision": supervision(watched_pairs(ssd, parameters), parameters),
+                       "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
+                       "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
                        "results": results_file.name, "output_interval": output_interval,
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
