@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -151,6 +152,12 @@ def test_a_sweep_point_is_bitwise_the_master_run_with_the_same_start_values(clie
         for e in direct["formation_error_rms"]:
             assert row[f"{e['quad']}.formation_error_rms"] == e["rms"]
         assert row["min_distance"] == min(p["min_distance"] for p in direct["pairs"])
+        # each quad's distance to its slot at the end (the leader too), from the last row
+        last = simulate(arrowhead, parameter_set="example2", stop_time=3.0, start_values={D_STAR: row[D_STAR]})[-1]
+        for quad in ("leader", "follower1", "follower2"):
+            error = math.dist([last[f"{quad}_plant.{a}"] for a in "xyz"], [last[f"{quad}_reference.{a}_ref"] for a in "xyz"])
+            assert row[f"{quad}.final_error"] == pytest.approx(error, rel=1e-15, abs=1e-15)
+        assert row["follower2.final_error"] > 1.0                        # not formed at 3 s
     # `quadfmi run` of the set as it is (d* = 1.5 m, the first point): its summary, from the
     # in-memory rows, gives the same minima, times and supervisor intervals bitwise; its
     # formation error is np.mean over all rows, ours sums blocks exactly: equal to rounding

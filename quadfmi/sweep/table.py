@@ -28,7 +28,8 @@ def _layout(ssd) -> dict:
     quads = [n[: -len("_plant")] for n in names if n.endswith("_plant")]
     return {"pairs": [f"{a}-{b}" for a, b in itertools.combinations(quads, 2)],
             "supervised": [q for q in quads if f"{q}_supervisor" in names],
-            "followers": [q for q in quads[1:] if f"{q}_reference" in names]}
+            "followers": [q for q in quads[1:] if f"{q}_reference" in names],
+            "slotted": [q for q in quads if f"{q}_reference" in names]}
 
 
 def _columns(varied: list[str], layout: dict) -> list[str]:
@@ -38,6 +39,7 @@ def _columns(varied: list[str], layout: dict) -> list[str]:
     for quad in layout["supervised"]:
         columns += [f"{quad}.activations", f"{quad}.active_time"]
     columns += [f"{quad}.formation_error_rms" for quad in layout["followers"]]
+    columns += [f"{quad}.final_error" for quad in layout["slotted"]]
     return columns + ["wall_seconds", "worker"]
 
 
@@ -60,6 +62,8 @@ def _row(index: int, point: dict, outcome: dict) -> dict:
         row[f"{s['quad']}.active_time"] = float(sum(off - on for on, off in s["activations"]))
     for e in summary["formation_error_rms"]:
         row[f"{e['quad']}.formation_error_rms"] = e["rms"]
+    for e in summary.get("final_error", ()):
+        row[f"{e['quad']}.final_error"] = e["error"]
     return row
 
 

@@ -15,6 +15,7 @@ import time as _time
 import warnings
 from pathlib import Path
 
+import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from quadfmi.interrupts import interrupts_held
@@ -93,16 +94,26 @@ def _run(archive, plugin, parameter_set, stop_time, step, start_values, collisio
         start, step, n_steps = communication_steps(archive, stop_time, step)
         summary = RunSummary(start_time=start, stop_time=start + n_steps * step,
                              collision_distance=collision_distance)
-        # record nothing but the first and last rows of the plant positions: the summary sees every step
-        simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
-                 start_values=start_values, outputs=["*_plant.x"],
-                 output_interval=max(1, n_steps) * step, observers=[summary],
-                 unpacked=plugin.unpacked)
-        result = {"status": "ok", "summary": summary.result()}
+        # record nothing but the first and last rows of the positions and slots: the summary
+        # sees every step, the last row gives each quad's distance to its slot at the end
+        rows = simulate(archive, parameter_set=parameter_set, stop_time=stop_time, step=step,
+                        start_values=start_values, outputs=["*_plant.[xyz]", "*_reference.[xyz]_ref"],
+                        output_interval=max(1, n_steps) * step, observers=[summary],
+                        unpacked=plugin.unpacked)
+        result = {"status": "ok", "summary": {**summary.result(), "final_error": final_slot_errors(rows)}}
     except Exception as exc:  # a failing run is a row of the sweep, not the sweep's end
         message = f"{type(exc).__name__}: {exc}".replace(str(archive), plugin.file_name)
         result = {"status": "error", "message": message}
     return result
+
+
+def final_slot_errors(rows) -> list[dict]:
+    """Per quad with a reference (the leader included), its distance to its slot in the last row."""
+    last = rows[-1]
+    quads = [n[: -len("_plant.x")] for n in rows.dtype.names if n.endswith("_plant.x")]
+    return [{"quad": q, "error": float(np.sqrt(sum((last[f"{q}_plant.{a}"] - last[f"{q}_reference.{a}_ref"]) ** 2
+                                                   for a in "xyz")))}
+            for q in quads if f"{q}_reference.x_ref" in rows.dtype.names]
 
 
 def _local_cluster(workers: int | None) -> list:
