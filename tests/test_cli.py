@@ -254,6 +254,37 @@ def test_foreign_source_folder_of_a_project_name_neither_overwrites_nor_reuses(a
     assert second != first
     assert read_parameter_set(second, "example1")["follower1_plant.x0"] == 50.0
     assert arrowhead.read_bytes() == project_bytes
+    # build/ssp-sources kept one archive per edit forever: now the folder's newest only, and a
+    # folder of the same name elsewhere keeps its own
+    other = tmp_path / "elsewhere" / "arrowhead"
+    shutil.copytree(foreign, other)
+    theirs = resolve_ssp(other)
+    assert not first.exists() and second.exists() and theirs.exists() and theirs != second
+    place_follower1("100.0")
+    assert not second.exists() and theirs.exists()
+    assert sum(1 for p in second.parent.glob(f"arrowhead-{second.stem.split('-')[1]}-*.ssp")) == 1
+
+
+def test_the_same_sources_and_fmus_pack_the_same_bytes(artefacts, tmp_path):
+    """``quadfmi build --force`` with unchanged sources gave an ``.ssp`` of other bytes (zip
+    timestamps), so an interrupted sweep would not resume (``differs in ssp_sha256``): the same
+    files, copied at another time into another folder, pack bitwise the same archive."""
+    import time
+
+    from quadfmi.ssp.writer import pack_ssp
+
+    fmus = artefacts["QuadPlant.fmu"].parent
+    first = pack_ssp(PROJECT_DIR / "ssp" / "arrowhead", fmus, tmp_path / "first.ssp")
+    time.sleep(2.1)                          # past the zip format's 2 s resolution
+    copy = shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", tmp_path / "copy" / "arrowhead")
+    second = pack_ssp(copy, fmus, tmp_path / "second.ssp")
+    assert first.read_bytes() == second.read_bytes()
+    assert artefacts["arrowhead.ssp"].read_bytes() == first.read_bytes()   # as quadfmi build packs it
+    with zipfile.ZipFile(first) as zf:
+        names = zf.namelist()
+        assert {info.date_time for info in zf.infolist()} == {(2020, 1, 1, 0, 0, 0)}
+    assert names[0] == "SystemStructure.ssd" and names[-4:] == sorted(names[-4:]) \
+        and all(n.endswith(".fmu") for n in names[-4:])
 
 
 # --- SSP errors naming what is wrong ------------------------------------------------------------------
@@ -290,6 +321,42 @@ def test_malformed_ssv_names_the_ssv(capsys, arrowhead, tmp_path):
     code, _, err = run_cli(capsys, broken, *SHORT, "--out", tmp_path / "out")
     one_line_error(code, err, f"{broken}: resources/example2/follower2_supervisor.ssv")
     assert "SystemStructure.ssd" not in err
+
+
+def test_a_value_its_type_cannot_read_names_the_ssv_and_the_parameter(capsys, arrowhead, tmp_path):
+    """``1,5`` for a Real was "Failed to validate SystemStructure.ssd", on two lines."""
+    broken = rewrite(arrowhead, tmp_path / "comma.ssp", replace_in(
+        "resources/example2/follower2_supervisor.ssv", '<ssv:Real value="1.5"', '<ssv:Real value="1,5"'))
+    code, _, err = run_cli(capsys, broken, "--parameter-set", "example2", *SHORT, "--out", tmp_path / "out")
+    one_line_error(code, err, f"{broken}: resources/example2/follower2_supervisor.ssv: parameter d_star: "
+                              "Real value '1,5' is not a number")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ('baseStepSize="0.001"', 'baseStepSize="abc"', "FixedStepAlgorithm baseStepSize='abc' is not a number"),
+    # the schema's own check (xs:double), as one line
+    ('stopTime="20.0"', 'stopTime="soon"', "attribute 'stopTime': 'soon' is not a valid value"),
+])
+def test_a_default_experiment_that_is_not_a_number_names_the_ssd(capsys, arrowhead, tmp_path, old, new, expected):
+    """A non-numeric ``baseStepSize`` annotation was a traceback (``ValueError: could not convert
+    string to float: 'abc'``)."""
+    broken = rewrite(arrowhead, tmp_path / "bad.ssp", replace_in("SystemStructure.ssd", old, new))
+    code, _, err = run_cli(capsys, broken, "--out", tmp_path / "out")
+    one_line_error(code, err, f"{broken}: SystemStructure.ssd: ", expected)
+
+
+@pytest.mark.parametrize("step", ["1e-300", "1e-320"])
+def test_a_step_count_past_what_a_run_counts_is_one_line(capsys, arrowhead, tmp_path, step):
+    """``--step 1e-300`` killed the process by SIGFPE (exit 136) when forced past the step cap, and
+    the library and sweeps took it (every sweep run failed); 1e-320 steps overflow to inf."""
+    code, _, err = run_cli(capsys, arrowhead, "--step", step, "--stop-time", "1", "--force", "--out", tmp_path / "out")
+    one_line_error(code, err, "communication steps of", "more than 2**53, the most a run counts exactly")
+    with pytest.raises(SSPError, match=r"more than 2\*\*53"):
+        simulate(arrowhead, step=float(step), stop_time=1.0)
+    assert cli_main(["sweep", str(arrowhead), "--vary", "follower2_supervisor.k1=1,2", "--step", step,
+                     "--out", str(tmp_path / "sweep")]) == 2
+    assert "more than 2**53" in capsys.readouterr().err and not (tmp_path / "sweep").exists()
 
 
 def test_non_finite_output_blames_the_component_that_produced_it(arrowhead):
