@@ -4,6 +4,7 @@ log, start values and connections of a system's components.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import shutil
 import tempfile
@@ -149,6 +150,9 @@ class UnpackedArchive:
     def __init__(self, ssp: Path | str):
         self.ssp = Path(ssp)
         self.folder = Path(tempfile.mkdtemp(prefix="quadfmi-unpacked-"))
+        # and at the interpreter's exit if not closed before: a signal whose KeyboardInterrupt
+        # lands on the very way into the caller's clean-up (before it holds the signals) skips it
+        atexit.register(self.close)
         self._fmus: dict[str, tuple] = {}
 
     def fmu(self, zf: zipfile.ZipFile, source: str, component: str):
@@ -174,6 +178,7 @@ class UnpackedArchive:
         """Remove the extracted FMUs (no run of them may be going on)."""
         shutil.rmtree(self.folder, ignore_errors=True)
         self._fmus.clear()
+        atexit.unregister(self.close)
 
     def __enter__(self) -> "UnpackedArchive":
         return self

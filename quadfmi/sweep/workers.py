@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import csv
 import hashlib
 import logging
@@ -128,6 +129,9 @@ def _local_cluster(workers: int | None) -> list:
     # mask, it leaves the mask alone
     resource_tracker.ensure_running()
     owned: list = []
+    # closed at the interpreter's exit if not before: a signal whose KeyboardInterrupt lands on
+    # the very way into the caller's clean-up (before it holds the signals) skips it
+    atexit.register(_close, owned)
     try:
         with interrupts_held():        # a signal meanwhile lands once the cluster is up, to close it
             scratch = Path(tempfile.mkdtemp(prefix="quadfmi-sweep-cluster-"))
@@ -149,9 +153,11 @@ def _local_cluster(workers: int | None) -> list:
 
 
 def _close(owned: list) -> None:
-    """Close clients and clusters, then remove folders, in that order, whatever fails."""
+    """Close clients and clusters, then remove folders, in that order, whatever fails; ``owned``
+    is emptied (a second call does nothing)."""
     with interrupts_held():
-        for thing in owned:
+        while owned:
+            thing = owned.pop(0)
             if isinstance(thing, Path):
                 shutil.rmtree(thing, ignore_errors=True)
                 continue
