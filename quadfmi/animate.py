@@ -350,15 +350,3 @@ def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0
         staging.unlink(missing_ok=True)
         plots.close(fig)
     return out
-
-
-def animate_cli(args) -> int:
-    """Entry point of ``quadfmi animate``."""
-    from quadfmi.run import _ProgressBar
-
-    bar = _ProgressBar()
-    bar.ANNOUNCE = float("inf")          # the run's size announcement does not apply to frames
-    path = animate(args.results_dir, out=args.out, fps=args.fps, speed=args.speed, view=args.view,
-                   dpi=args.dpi, progress=bar)
-    print(path)
-    return 0

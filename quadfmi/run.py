@@ -32,17 +32,18 @@ import sys
 import time
 from pathlib import Path
 
+from quadfmi.build import build
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.flight import columns_of, positions_recorded, supervision
-from quadfmi.fmu.build import build
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import PROJECT_DIR
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, parameter_sets, read_parameter_set, read_system
+from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
+
 
 def resolve_ssp(path: Path | str) -> Path:
     """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
@@ -196,16 +197,16 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     quadfmi.errors.SimulationError
         The run failed, or the disk filled up (nothing is written).
     """
-    archive = resolve_ssp(ssp)
-    ssd = read_system(archive)
-    applied = choose_parameter_set(archive, parameter_sets(ssd), parameter_set)
-    parameters = read_parameter_set(archive, applied, ssd=ssd)
-    start, step, n_steps = communication_steps(archive, stop_time, step)
+    system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
+    archive = system.path
+    applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
+    parameters = read_parameter_set(system, applied)
+    start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
-    quads = {e.name[: -len("_plant")] for e in ssd.system.elements if e.name.endswith("_plant")}
+    quads = {e.name[: -len("_plant")] for e in system.ssd.system.elements if e.name.endswith("_plant")}
     for quad in figures_for:
         if quad not in quads:
             raise UserError(f"--figures-for {quad}: {archive} has no quad {quad!r} "
@@ -228,15 +229,15 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                 progress.plan(info["steps"], size)
 
         try:
-            simulate(archive, parameter_set=applied, stop_time=stop_time, step=step,
+            simulate(system, parameter_set=applied, stop_time=stop_time, step=step,
                      start_values=start_values, output_interval=output_interval, outputs=outputs,
                      results_file=results_file, observers=[on_the_fly], progress=progress,
                      stats=stats, decimated=decimated, plan=plan)
-            summary = {"ssp": str(archive), "system": ssd.name, "parameter_set": set_label,
+            summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
-                       "watched_pairs": [list(p) for p in watched_pairs(ssd, parameters)],
-                       "supervision": supervision(watched_pairs(ssd, parameters), parameters),
+                       "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
+                       "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
                        "results": results_file.name, "output_interval": output_interval,
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}

@@ -190,7 +190,7 @@ def test_fmpy_simulate_ssp_agrees_to_within_its_jacobi_delay(arrowhead):
     """fmpy's simulate_ssp is Jacobi: every connection adds one step of delay (three along
     reference -> controller -> supervisor -> plant), so it differs from this master by O(h):
     the difference must shrink about linearly as the step is halved."""
-    from quadfmi.interop import run_fmpy_ssp
+    from interop import run_fmpy_ssp
 
     horizon = 1.0
     gaps = []
@@ -369,5 +369,6 @@ def test_cli_end_to_end_in_a_subprocess(arrowhead, tmp_path):
                            "--stop-time", "1", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "d(follower1, follower2)" in proc.stdout
-    assert "100.0%" in proc.stderr  # the progress bar
+    # the progress bar is drawn on a terminal only (tests/test_paths.py draws it through a pty)
+    assert "100.0%" not in proc.stderr
     assert (out / "summary.json").exists() and (out / "results.csv").exists()

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -54,6 +55,21 @@ def fmi_headers_dir() -> Path:
     if not (path / "fmi2Functions.h").exists():
         raise NativeBuildError(f"fmi2Functions.h not found in {path}")
     return path
+
+
+def native_constant(name: str) -> int:
+    """The integer ``constexpr`` ``name`` of the native sources (``fmu_src/*.hpp``, ``*.cpp``), its
+    one definition, for the Python side that must state the same number."""
+    found = {int(m.group(1)) for source in sorted([*SOURCE_DIR.glob("*.hpp"), *SOURCE_DIR.glob("*.cpp")])
+             for m in re.finditer(rf"\bconstexpr\s+[\w:]+\s+{name}\s*=\s*(\d+)", source.read_text())}
+    if len(found) != 1:
+        raise NativeBuildError(f"{SOURCE_DIR}: {name} is defined {len(found)} ways ({sorted(found)})")
+    return found.pop()
+
+
+def time_value_reference() -> int:
+    """The value reference of FMI 3.0's independent variable ``time`` (the layer's ``kTimeValueReference``)."""
+    return native_constant("kTimeValueReference")
 
 
 def eigen_prefix() -> str | None:

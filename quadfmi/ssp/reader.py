@@ -20,15 +20,14 @@ from fmpy.ssp.ssd import Component, read_ssd, read_ssv
 
 from quadfmi.errors import SSPError
 
-__all__ = ["DefaultExperiment", "choose_parameter_set", "communication_steps", "parameter_sets",
-           "read_default_experiment", "read_parameter_set", "read_system"]
+__all__ = ["DefaultExperiment", "System", "choose_parameter_set", "communication_steps", "parameter_sets",
+           "read_default_experiment", "read_parameter_set", "read_ssp", "read_system"]
 
 _SSD_NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-
 
 
 @dataclass
@@ -68,6 +67,25 @@ def _number(ssp: Path, element, attribute: str, default):
         raise SSPError(f"{ssp}: SystemStructure.ssd: {tag} {attribute}={text!r} is not a number") from None
 
 
+@dataclass(frozen=True)
+class System:
+    """An ``.ssp`` archive read once (:func:`read_ssp`): what the master, ``quadfmi run``, the
+    sweep and the analysis read from it, handed on instead of the archive's path."""
+
+    path: Path
+    ssd: object                      # fmpy's SystemStructureDescription (``ssd.system.elements``, ...)
+    experiment: DefaultExperiment
+    parameter_sets: dict             # :func:`parameter_sets` of ``ssd``
+
+
+def read_ssp(ssp: Path | str) -> System:
+    """Read and check an ``.ssp`` archive: its system (:func:`read_system`), default experiment
+    and parameter sets."""
+    path = Path(ssp)
+    ssd = read_system(path)
+    return System(path, ssd, read_default_experiment(path), parameter_sets(ssd))
+
+
 def parse_value(kind: str, text):
     if kind == "Real":
         return float(text)
@@ -90,16 +108,20 @@ def parse_value(kind: str, text):
 MAX_COUNTED_STEPS = 2 ** 53
 
 
-def communication_steps(ssp: Path, stop_time: float | None = None,
+def communication_steps(ssp: Path | System, stop_time: float | None = None,
                         step: float | None = None) -> tuple[float, float, int]:
-    """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment.
+    """``(start time, step, number of steps)`` of a run, defaults from the SSD's DefaultExperiment
+    (of the archive ``ssp``, or of the :class:`System` read from it).
 
     Raises :class:`SSPError` for a missing, non-finite or non-positive step, a stop time that is
     missing, non-finite or not after the start, a step longer than the run, more steps than
     :data:`MAX_COUNTED_STEPS`, or a stop time that is not a whole number of steps after the
     start: a run has at least one step.
     """
-    experiment = read_default_experiment(ssp)
+    if isinstance(ssp, System):
+        ssp, experiment = ssp.path, ssp.experiment
+    else:
+        experiment = read_default_experiment(ssp)
     start = experiment.start_time
     stop_time = experiment.stop_time if stop_time is None else float(stop_time)
     step = experiment.step if step is None else float(step)
@@ -139,14 +161,14 @@ def parameter_sets(ssd) -> dict[str, dict[str, tuple[str, object, str]]]:
     return sets
 
 
-def read_parameter_set(ssp: Path | str, name: str | None = None, ssd=None) -> dict[str, object]:
+def read_parameter_set(ssp: Path | str | System, name: str | None = None) -> dict[str, object]:
     """The values of one parameter set of an ``.ssp`` (default: the first), as ``{"comp.var": value}``.
 
-    ``ssd`` is the archive's :func:`read_system`, when the caller has read it already.
+    ``ssp`` is the archive, or the :class:`System` read from it (then it is not read again).
     """
-    ssd = read_system(Path(ssp)) if ssd is None else ssd
-    sets = parameter_sets(ssd)
-    name = choose_parameter_set(Path(ssp), sets, name)
+    system = ssp if isinstance(ssp, System) else read_ssp(ssp)
+    sets = system.parameter_sets
+    name = choose_parameter_set(system.path, sets, name)
     return {key: parse_value(kind, value) for key, (kind, value, _) in sets.get(name, {}).items()}
 
 
@@ -164,13 +186,30 @@ def choose_parameter_set(ssp: Path, sets: dict, name: str | None) -> str | None:
     return name
 
 
+#: The system read last: ``(archive path, its modification time, size and inode), system``. A
+#: run reads its archive's system twice (``quadfmi run`` for the summary, ``simulate`` for the
+#: run), and fmpy's reader opens the archive once per parameter binding: seconds for 48 quads.
+_LAST_READ: list = [None, None]
+
+
 def read_system(ssp: Path):
-    """The flat system of an ``.ssp`` archive, read and schema-validated by fmpy's ``read_ssd``.
+    """The flat system of an ``.ssp`` archive, read and schema-validated by fmpy's ``read_ssd``
+    (the same archive, unchanged since, is not read again: the system read last is kept).
 
     Raises :class:`SSPError` naming the archive and, for a schema or XML error, the member file.
     """
     if not ssp.exists():
         raise SSPError(f"{ssp}: no such file")
+    stat = ssp.stat()
+    key = (str(ssp.resolve()), stat.st_mtime_ns, stat.st_size, stat.st_ino)
+    if _LAST_READ[0] == key:
+        return _LAST_READ[1]
+    ssd = _read_system(ssp)
+    _LAST_READ[:] = [key, ssd]
+    return ssd
+
+
+def _read_system(ssp: Path):
     if not zipfile.is_zipfile(ssp):
         raise SSPError(f"{ssp}: not an SSP archive (not a zip file)")
     with zipfile.ZipFile(ssp) as zf:
