@@ -322,12 +322,9 @@ def test_a_sweep_prints_its_warnings_once_as_one_line_and_no_dask_log(arrowhead,
 def test_sigterm_at_a_few_moments_of_a_sweep_exits_143_keeping_the_finished_rows():
     """bench/interrupt_run.py --command sweep, 3 tries (start-up, a run, the figure): exit 143, one
     line, no worker traceback, no cluster scratch, every finished row kept whole."""
-    import importlib.util
+    from test_cli import load_interrupt_bench
 
-    spec = importlib.util.spec_from_file_location("interrupt_run", PROJECT_DIR / "bench" / "interrupt_run.py")
-    interrupt_run = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(interrupt_run)
-    assert interrupt_run.main(["--command", "sweep", "--signal", "TERM", "--tries", "3", "--seed", "4"]) == 0
+    assert load_interrupt_bench().main(["--command", "sweep", "--signal", "TERM", "--tries", "3", "--seed", "4"]) == 0
 
 
 def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):
