@@ -8,7 +8,7 @@ Sources (committed, readable) live in ``ssp/<formation>/``::
 Each component carries one ``ParameterBinding`` per set, pointing to an ``.ssv``
 whose ``ParameterSet`` is named after the set and uses the component's local
 variable names: the one layout that fmpy, libcosim and ecos all apply (see
-``design.md``, "Interoperability facts"). The model parameters of a quad come
+``docs/architecture.md``, "The SSP systems", and docs/interop.md). The model parameters of a quad come
 from one entry of the formation (:class:`quadfmi.ssp.formations.Formation`), so its
 plant, controller and supervisor are written with the same values.
 
@@ -28,6 +28,7 @@ from xml.etree import ElementTree as ET
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.native_build import add_to_zip
+from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import (FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad,
@@ -47,13 +48,10 @@ SSD_NAME = "SystemStructure.ssd"
 #: What ``quadfmi formation`` writes beside the sources it generated: how, and every file's SHA-256.
 FORMATION_MANIFEST = "formation.json"
 
-#: The FMU of each component role.
-ROLE_FMU = {
-    "reference": "FormationReference.fmu",
-    "controller": "TrackingController.fmu",
-    "supervisor": "CollisionSupervisor.fmu",
-    "plant": "QuadPlant.fmu",
-}
+#: The FMU of each component role: the controllers' of the table (:data:`CONTROLLERS`, in its
+#: order: reference, controller, supervisor), then the plant.
+ROLE_FMU = {**{c.role: f"{c.model}.fmu" for c in CONTROLLERS.values() if c.role is not None},
+            "plant": "QuadPlant.fmu"}
 
 STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in "xyz")
