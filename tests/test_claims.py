@@ -290,3 +290,14 @@ def test_the_paper_table_of_the_docs_quotes_the_runs(twenty_seconds):
     assert _quoted(page, r"Ex\. 1: follower1 ([\d.]+) m, follower2 ([\d.]+) m; Ex\. 2: ([\d.]+) m, ([\d.]+) m") == (
         f"{ex1['rms']['follower1']:.4f}", f"{ex1['rms']['follower2']:.4f}",
         f"{ex2['rms']['follower1']:.4f}", f"{ex2['rms']['follower2']:.3f}")
+
+
+def test_the_front_page_quotes_the_stability_analysis():
+    """README: "the sampled loop stays stable up to a communication step of 0.29 s", from the
+    analysis of the paper's gains (`quadfmi stability`), at the digits the page prints."""
+    from quadfmi.analysis.gains import PAPER_GAINS
+    from quadfmi.analysis.report import analyse
+
+    readme = (PROJECT_DIR / "README.md").read_text()
+    h_star = analyse(dict(PAPER_GAINS), None)["sampled"]["largest_stable_step"]
+    assert _quoted(readme, r"stable up to a communication step of ([\d.]+) s") == (f"{h_star:.2f}",)

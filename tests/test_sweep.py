@@ -327,6 +327,33 @@ def test_sigterm_at_a_few_moments_of_a_sweep_exits_143_keeping_the_finished_rows
     assert load_interrupt_bench().main(["--command", "sweep", "--signal", "TERM", "--tries", "3", "--seed", "4"]) == 0
 
 
+def test_ctrl_c_at_a_terminal_stops_a_sweep_with_one_line(arrowhead, tmp_path):
+    """A terminal's Ctrl-C signals the whole process group, Dask's workers too: they printed their
+    ``KeyboardInterrupt`` tracebacks and, in two of three tries, left ``quadfmi-sweep-cluster-*``.
+    Now the workers do not take SIGINT (blocked from their start): exit 130, the finished rows,
+    one line on stderr besides the bar, nothing in TMPDIR."""
+    (tmp_path / "tmp").mkdir()
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "quadfmi", "sweep", str(arrowhead), "--parameter-set", "example2",
+                                "--vary", f"{K1}=1:4:6", "--stop-time", "1", "--workers", "2", "--out", str(out)],
+                               cwd=PROJECT_DIR, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONPATH": str(PROJECT_DIR), "TMPDIR": str(tmp_path / "tmp")},
+                               preexec_fn=lambda: (signal.signal(signal.SIGINT, signal.SIG_DFL), os.setpgrp()))
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and process.poll() is None:
+        if (out / SWEEP_CSV).exists() and len((out / SWEEP_CSV).read_text().splitlines()) >= 3:   # 2 rows
+            break
+        time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130, stderr
+    lines = [line for line in stderr.replace("\r", "\n").splitlines() if line.strip() and not line.startswith("[")]
+    assert lines == ["quadfmi: interrupted"], stderr
+    assert not list((tmp_path / "tmp").iterdir())
+    rows = (out / SWEEP_CSV).read_text().splitlines()[1:]
+    assert 2 <= len(rows) < 6
+
+
 def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):
     sample = {"follower2_plant.x0": {"distribution": "uniform", "a": 7.0, "b": 9.0}}
     table = sweep(arrowhead, parameter_set="example2", sample=sample, samples=3, seed=1, stop_time=1.0,
