@@ -110,7 +110,9 @@ def test_the_summary_of_a_system_starting_after_zero(arrowhead, tmp_path):
 
 
 def test_simulate_takes_observers_none_and_returns_a_csv_handle(arrowhead, tmp_path):
-    in_memory = simulate(arrowhead, parameter_set="example2", stop_time=0.5, observers=None)
+    kept = Decimated(max_rows=64, patterns=["*_plant.x"])
+    in_memory = simulate(arrowhead, parameter_set="example2", stop_time=0.5, observers=None, decimated=kept)
+    assert kept.stride == 8 and np.array_equal(kept.rows()["leader_plant.x"][:-1], in_memory["leader_plant.x"][::8])
     handle = simulate(arrowhead, parameter_set="example2", stop_time=0.5, results_file=tmp_path / "r.csv")
     assert isinstance(handle, CsvResults) and len(handle) == len(in_memory) == 501
     assert handle.dtype == in_memory.dtype
