@@ -12,6 +12,7 @@ import os
 import shutil
 import stat
 import struct
+import time
 import zipfile
 from pathlib import Path
 
@@ -415,6 +416,34 @@ def test_sigterm_and_sighup_end_a_command_as_ctrl_c_does(monkeypatch, capsys):
     finally:
         signals.signal(signals.SIGHUP, previous)
     assert signals.getsignal(signals.SIGTERM) is signals.SIG_DFL      # put back after the command
+
+
+def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path):
+    """``quadfmi build`` interrupted (SIGTERM at 12 s of ``--force``) left the compiler's
+    ``cc*.s`` in TMPDIR: subprocess.run SIGKILLed cmake and left ninja and gcc running. A build
+    command now runs in its own process group, which gets SIGTERM (here a shell whose trap
+    removes its temporary file, and its background child) and is waited for."""
+    import signal as signals
+    import threading
+
+    from quadfmi.fmu.native_build import run_logged
+
+    scratch, pid_file = tmp_path / "scratch.s", tmp_path / "child.pid"
+    script = (f"trap 'rm -f {scratch}; exit 1' TERM; touch {scratch}; sleep 60 & echo $! > {pid_file}; wait")
+    def interrupt_once_started():
+        deadline = time.monotonic() + 30
+        while not (pid_file.exists() and pid_file.read_text().strip()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.kill(os.getpid(), signals.SIGINT)
+
+    threading.Thread(target=interrupt_once_started, daemon=True).start()
+    with pytest.raises(KeyboardInterrupt):
+        run_logged(["sh", "-c", script])
+    assert not scratch.exists()
+    child = int(pid_file.read_text())
+    time.sleep(0.2)
+    with pytest.raises(ProcessLookupError):
+        os.kill(child, 0)
 
 
 def test_run_help_does_not_restrict_sources_to_the_project(capsys):

@@ -23,6 +23,7 @@ import fcntl
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import zipfile
@@ -94,12 +95,35 @@ def run_logged(cmd: list[str], verbose: bool = False) -> None:
     """Run a build command; NativeBuildError with the last 40 lines of its output on failure."""
     if verbose:
         print("+", " ".join(cmd), flush=True)
-    res = subprocess.run(cmd, capture_output=True, text=True)
-    if res.returncode != 0:
-        tail = "\n".join((res.stdout + res.stderr).splitlines()[-40:])
-        raise NativeBuildError(f"command failed ({res.returncode}): {' '.join(cmd)}\n{tail}")
-    if verbose and res.stdout.strip():
-        print(res.stdout.rstrip())
+    # its own process group: interrupted (a signal's KeyboardInterrupt here), the whole tree of
+    # build tools gets SIGTERM and is waited for, so that the compilers remove their temporary
+    # files (subprocess.run would SIGKILL the first process only, and leave its children running)
+    process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    try:
+        stdout, stderr = process.communicate()
+    except BaseException:
+        _stop_group(process)
+        raise
+    if process.returncode != 0:
+        tail = "\n".join((stdout + stderr).splitlines()[-40:])
+        raise NativeBuildError(f"command failed ({process.returncode}): {' '.join(cmd)}\n{tail}")
+    if verbose and stdout.strip():
+        print(stdout.rstrip())
+
+
+def _stop_group(process: subprocess.Popen, grace: float = 10.0) -> None:
+    """SIGTERM to ``process``'s process group, SIGKILL after ``grace`` s; wait for it."""
+    for signum in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(process.pid, signum)
+        except ProcessLookupError:
+            break
+        try:
+            process.communicate(timeout=grace)
+            break
+        except subprocess.TimeoutExpired:
+            continue
 
 
 @contextmanager
