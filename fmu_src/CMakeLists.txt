@@ -11,7 +11,8 @@
 # quad_model.cpp is here (it needs Eigen 3.4: the cmeel-eigen wheel, `python -m cmeel cmake`
 # prints its prefix, or a system Eigen3). A controller <Model> is built for every generated
 # <Model>_table.hpp in the folders QUADFMI_CONTROLLER_SOURCES_DIR (default: this folder), with
-# <Model>_law.c/.h beside it. Each library is written to <build>/<modelIdentifier>.so.
+# <Model>_law.c/.h beside it. Each library is written to <build>/<modelIdentifier>.so, or .dll when
+# cross-built for win64 with -DCMAKE_TOOLCHAIN_FILE=mingw-w64-x86_64.cmake (mingw-w64).
 cmake_minimum_required(VERSION 3.16)
 project(quadfmi_fmus LANGUAGES C CXX)
 
@@ -52,9 +53,16 @@ function(add_fmu_library name)
   # bitwise reproducible floating point: no contraction into FMA, no fast-math
   target_compile_options(${name} PRIVATE -ffp-contract=off -Wall -Wextra
     $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  if(WIN32)
+    # mingw-w64: its own C99 printf family (%zu, %g as on Linux) rather than msvcrt.dll's
+    target_compile_definitions(${name} PRIVATE __USE_MINGW_ANSI_STDIO=1)
+  endif()
   if(QUADFMI_SANITIZE)
     target_compile_options(${name} PRIVATE ${SANITIZE_FLAGS})
     target_link_options(${name} PRIVATE -fsanitize=address,undefined)
+  elseif(QUADFMI_STATIC_RUNTIME AND WIN32)
+    # everything but Windows' own DLLs linked in: the DLL imports only KERNEL32 and msvcrt
+    target_link_options(${name} PRIVATE -static -static-libstdc++ -static-libgcc)
   elseif(QUADFMI_STATIC_RUNTIME)
     target_link_options(${name} PRIVATE -static-libstdc++ -static-libgcc -Wl,--exclude-libs,ALL)
   endif()
