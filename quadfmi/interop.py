@@ -47,7 +47,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from quadfmi.master import communication_steps, parameter_sets, read_parameter_set, read_system
+from quadfmi.ssp.reader import communication_steps, parameter_sets, read_parameter_set, read_system
 
 QUADS = ("leader", "follower1", "follower2")
 
@@ -323,7 +323,7 @@ def run_fmpy_ssp(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     """Co-simulate ``ssp`` with fmpy's ``simulate_ssp`` and return rows ``k = 1 .. N``.
 
     fmpy ignores the SSD's parameter bindings; the chosen set (default: the first) is read with
-    :func:`quadfmi.master.read_parameter_set` and passed as fmpy ``ParameterSet`` with dotted
+    :func:`quadfmi.ssp.reader.read_parameter_set` and passed as fmpy ``ParameterSet`` with dotted
     names. fmpy labels the row recorded after the step from ``t`` with ``t`` and never records
     the values after initialization: rows are relabelled ``t + h`` here, and there is no row 0.
     fmpy accumulates its time in floats (``while time < stop_time``), so it may take one step
