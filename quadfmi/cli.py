@@ -1,7 +1,7 @@
 """Command line: a thin layer over the library functions.
 
     quadfmi [--version]
-    quadfmi build [--out DIR] [--force] [--controllers native|python]
+    quadfmi build [--out DIR] [--force] [--controllers native|python] [--platforms linux64,win64]
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
                     [--results-format csv|npy] [--no-figures]
@@ -9,6 +9,8 @@
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
                       [--start mirrored|slots] [--name NAME] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
+    quadfmi container SSP --parameter-set NAME [--fmi 2|3] [--quad NAME] [--out F.fmu]
+                      [--schedule sequential|parallel]
 
 Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
 mistake (one line on stderr naming it; argparse's own usage errors too), 128 + the signal when
@@ -34,7 +36,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from quadfmi.output import check_writable_folder
 
     check_writable_folder(args.out, "build folder")
-    for name, path in build(args.out, force=args.force, verbose=True, controllers=args.controllers).items():
+    for name, path in build(args.out, force=args.force, verbose=True, controllers=args.controllers,
+                            platforms=args.platforms).items():
         print(f"{name}: {path}")
     return 0
 
@@ -73,6 +76,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_cli(args)
 
 
+def _cmd_container(args: argparse.Namespace) -> int:
+    from quadfmi.container import container_cli
+
+    return container_cli(args)
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadfmi", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -84,6 +93,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="rebuild everything")
     p.add_argument("--controllers", choices=("native", "python"), default=None,
                    help="controller FMUs generated from the laws to C (native, default) or pythonfmu FMUs (python)")
+    p.add_argument("--platforms", default=None, metavar="LIST",
+                   help="binaries in the native FMUs, comma-separated: linux64, win64 (mingw-w64) "
+                        "(default: every platform whose compiler is installed)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
@@ -143,6 +155,18 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--collision-distance", type=float, default=0.1, help="a pair closer than this (m) has collided")
     p.add_argument("--metric", default="min_distance", help="the sweep.csv column the figure shows")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("container", help="one FMU of a whole formation (or of one quad) with fmucontainer "
+                                         "(docs/interop.md)")
+    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
+    p.add_argument("--parameter-set", required=True, help="the set whose values become the start values")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="the container's FMI version (default 2)")
+    p.add_argument("--quad", default=None, help="only this quad's components (e.g. follower2)")
+    p.add_argument("--out", default=None, help="the FMU to write (default: <system>[_<quad>]_<set>.fmu)")
+    p.add_argument("--schedule", choices=("sequential", "parallel"), default="sequential",
+                   help="sequential: Gauss-Seidel in the master's order (default); parallel: the "
+                        "container's Jacobi mode")
+    p.set_defaults(func=_cmd_container)
     return parser
 
 

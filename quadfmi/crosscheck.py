@@ -34,10 +34,12 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from quadfmi.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.errors import SSPError
-from quadfmi.master import _feedthrough_outputs, read_parameter_set, read_system, simulate
-from quadfmi.native_build import SOURCE_DIR, fmi_headers_dir, run_logged
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.native_build import SOURCE_DIR, fmi_headers_dir, run_logged
+from quadfmi.master import simulate
+from quadfmi.master.ordering import feedthrough_outputs
+from quadfmi.ssp.reader import read_parameter_set, read_system
 
 DRIVER_SOURCE = SOURCE_DIR / "test" / "crosscheck_driver.c"
 #: platform -> (C compiler, executable name, FMI 2.0 binaries folder, FMI 3.0 one, library suffix)
@@ -107,7 +109,7 @@ def record(ssp: Path | str, out_dir: Path | str, quad: str, parameter_set: str |
         for source, data in fmus.items():
             (Path(tmp) / Path(source).name).write_bytes(data)
             descriptions[source] = read_model_description(str(Path(tmp) / Path(source).name))
-    feedthrough = {c.name: _feedthrough_outputs(descriptions[c.source]) for c in ssd.system.elements}
+    feedthrough = {c.name: feedthrough_outputs(descriptions[c.source]) for c in ssd.system.elements}
     start, step, stop = float(rows["time"][0]), float(rows["time"][1] - rows["time"][0]), float(rows["time"][-1])
     folders = {}
     for component in components:
@@ -136,6 +138,26 @@ def record(ssp: Path | str, out_dir: Path | str, quad: str, parameter_set: str |
         _write_csv(folder / f"{model}_par.csv", list(own), np.array([[float(v) for v in own.values()]]))
         folders[model] = folder
     return folders
+
+
+def record_fmu(fmu: Path | str, out_dir: Path | str, stop_time: float, step: float) -> Path:
+    """The cross-check folder of an FMU without inputs (a container): ``_ref.csv`` from
+    ``fmpy.simulate_fmu`` on linux64 at its start values, every output every step."""
+    from fmpy import simulate_fmu
+
+    fmu = Path(fmu)
+    md = read_model_description(str(fmu))
+    model = md.coSimulation.modelIdentifier
+    folder = Path(out_dir) / model
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / fmu.name).write_bytes(fmu.read_bytes())
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    rows = simulate_fmu(str(fmu), stop_time=stop_time, step_size=step, output_interval=step, output=outputs)
+    _write_csv(folder / f"{model}_ref.csv", ["time", *outputs],
+               np.column_stack([rows["time"], *(rows[o].astype(float) for o in outputs)]))
+    (folder / f"{model}_ref.opt").write_text(
+        f"StartTime, {float(rows['time'][0])!r}\nStopTime, {float(stop_time)!r}\nStepSize, {float(step)!r}\nRelTol, 0\n")
+    return folder
 
 
 def _write_csv(path: Path, header: list[str], data: np.ndarray) -> None:
@@ -185,8 +207,24 @@ def _write_plan(path: Path, md, folder: Path, model: str, inputs: list[str], out
     path.write_text("\n".join(lines) + "\n")
 
 
+def _command(platform: str, driver: Path, version: int, token: str, files: list[Path],
+             wine_prefix) -> tuple[list[str], dict]:
+    """The driver's command line and environment: the paths as the platform's program sees them,
+    the resources as a ``file:`` URI (FMI 2.0) or a folder ending in a separator (FMI 3.0)."""
+    library, resources, *rest = files
+    if platform == "win64":
+        paths = [_wine_path(f) for f in files]
+        folder = paths[1] + "\\"
+        location = "file:///" + folder.replace("\\", "/") if version == 2 else folder
+        env = {"WINEDEBUG": "-all", **({"WINEPREFIX": str(wine_prefix)} if wine_prefix else {})}
+        return [shutil.which("wine64") or "wine", str(driver), paths[0], str(version), token, location,
+                *paths[2:]], env
+    location = resources.resolve().as_uri() + "/" if version == 2 else f"{resources.resolve()}/"
+    return [str(driver), str(library), str(version), token, location, *map(str, rest)], {}
+
+
 def replay(folder: Path | str, platform: str, work_dir: Path | str, wine_prefix: Path | str | None = None,
-           timeout: float = 600.0) -> Path:
+           env: dict | None = None, timeout: float = 600.0) -> Path:
     """Step the ``platform`` binary of the FMU in a cross-check ``folder`` with its recorded inputs.
 
     Parameters
@@ -199,6 +237,8 @@ def replay(folder: Path | str, platform: str, work_dir: Path | str, wine_prefix:
         Where the driver is built and the FMU unpacked (``<work_dir>/drivers``, a temporary folder).
     wine_prefix : path, optional
         The ``WINEPREFIX`` for win64 (created by the first run, about 5 s); default wine's own.
+    env : dict, optional
+        More environment variables for the driver (wine keeps its server's folder in ``TMPDIR``).
 
     Returns
     -------
@@ -232,18 +272,9 @@ def replay(folder: Path | str, platform: str, work_dir: Path | str, wine_prefix:
             in_csv = Path(tmp) / "no_inputs.csv"
             in_csv.write_text("time\n")
         token = md.guid if version == 2 else md.instantiationToken
-        args = [unpacked / member, str(version), token, unpacked / "resources", plan, in_csv, out_csv]
-        env = dict(os.environ)
-        if platform == "win64":
-            args = [_wine_path(a) if isinstance(a, Path) else a for a in args]
-            resources = args[3] + "\\"
-            args[3] = "file:///" + resources.replace("\\", "/") if version == 2 else resources
-            cmd = [shutil.which("wine64") or "wine", str(driver), *args]
-            env.update(WINEDEBUG="-all", **({"WINEPREFIX": str(wine_prefix)} if wine_prefix else {}))
-        else:
-            resources = unpacked.joinpath("resources").resolve().as_uri() + "/"
-            args[3] = resources if version == 2 else str(unpacked / "resources") + "/"
-            cmd = [str(driver), *map(str, args)]
+        files = [unpacked / member, unpacked / "resources", plan, in_csv, out_csv]
+        cmd, extra = _command(platform, driver, version, token, files, wine_prefix)
+        env = {**os.environ, **extra, **(env or {})}
         res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
         if res.returncode != 0:
             tail = "\n".join(res.stderr.strip().splitlines()[-5:])
@@ -261,4 +292,7 @@ def compare(a: Path | str, b: Path | str) -> dict[str, float]:
     if header_a != header_b or data_a.shape != data_b.shape:
         raise ValueError(f"{a} and {b} differ in their columns or rows "
                          f"({len(header_a)}x{len(data_a)} against {len(header_b)}x{len(data_b)})")
-    return {name: float(np.max(np.abs(data_a[:, j] - data_b[:, j]))) for j, name in enumerate(header_a)}
+    # equal values differ by 0, infinities too (a supervisor that watches no one reports +inf)
+    with np.errstate(invalid="ignore"):
+        diff = np.where(data_a == data_b, 0.0, np.abs(data_a - data_b))
+    return {name: float(np.max(diff[:, j])) for j, name in enumerate(header_a)}

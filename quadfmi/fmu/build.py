@@ -14,6 +14,10 @@ native binary exports the FMI 2.0 and 3.0 entry points (``fmu_src/fmi2_layer.cpp
 ``fmu_src/fmi3_layer.cpp``), so the FMI 3.0 FMUs cost no second compile, only their packing.
 pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there is no ``fmi3/`` folder.
 
+Every native FMU carries a binary per platform (``platforms``): linux64 compiled natively, win64
+cross-compiled with mingw-w64 (``fmu_src/mingw-w64-x86_64.cmake``) in ``build/cmake/<name>-win64``
+when ``x86_64-w64-mingw32-g++`` is installed.
+
 An artefact is rebuilt when the SHA-256 over its input files (paths and
 contents) and its build settings differs from the one recorded when it was
 last built, or when the artefact itself is missing (:mod:`quadfmi.fmu.build_cache`).
@@ -28,7 +32,7 @@ DEFAULT_OUT = Path("build")
 
 
 def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False,
-          controllers: str | None = None) -> dict[str, Path]:
+          controllers: str | None = None, platforms=None) -> dict[str, Path]:
     """Build all FMUs into ``out_dir/fmus`` and all SSP archives into ``out_dir/ssp``.
 
     Parameters
@@ -41,6 +45,10 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         Print what is rebuilt.
     controllers : {"native", "python"}, optional
         The controller FMUs' variant (default: native, see :mod:`quadfmi.fmu.controllers`).
+    platforms : str or sequence of str, optional
+        The binaries the native FMUs carry, e.g. ``"linux64,win64"`` (default: every platform
+        whose compiler is installed; one line on stderr names those left out), see
+        :func:`quadfmi.fmu.native_build.resolve_platforms`.
 
     Returns
     -------
@@ -49,22 +57,25 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         the FMI 3.0 ones as ``"fmi3/QuadPlant.fmu"``, ``"fmi3/arrowhead.ssp"``, ...
     """
     from quadfmi.fmu.controllers import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
+    from quadfmi.fmu.native_build import resolve_platforms
     from quadfmi.fmu.plant import build_plant_fmu
     from quadfmi.ssp.writer import build_ssp_archives
 
     out = Path(out_dir)
     fmu_dir = out / "fmus"
     fmu_dir.mkdir(parents=True, exist_ok=True)
-    artefacts = [build_plant_fmu(fmu_dir, force=force, verbose=verbose)]
+    platforms = resolve_platforms(platforms)
+    artefacts = [build_plant_fmu(fmu_dir, force=force, verbose=verbose, platforms=platforms)]
     artefacts += build_controller_fmus(fmu_dir, force=force, verbose=verbose,
-                                       variant=controllers or DEFAULT_VARIANT)
+                                       variant=controllers or DEFAULT_VARIANT, platforms=platforms)
     artefacts += build_ssp_archives(out / "ssp", fmu_dir, force=force, verbose=verbose)
     built = {path.name: path for path in artefacts}
     if (controllers or DEFAULT_VARIANT) == "native":
         fmi3_dir = out / "fmi3" / "fmus"
-        fmi3 = [build_plant_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out)]
+        fmi3 = [build_plant_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out,
+                                platforms=platforms)]
         fmi3 += build_native_controller_fmus(fmi3_dir, force=force, verbose=verbose, fmi_version=3,
-                                             work_dir=out)
+                                             work_dir=out, platforms=platforms)
         fmi3 += build_ssp_archives(out / "fmi3" / "ssp", fmi3_dir, force=force, verbose=verbose)
         built.update((f"fmi3/{path.name}", path) for path in fmi3)
     return built

@@ -33,8 +33,9 @@ import zipfile
 from pathlib import Path
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
-from quadfmi.fmu.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
-                                  cmake_build, fmi_headers_dir, locked)
+from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
+                                      NativeBuildError, add_to_zip, cmake_build, fmi_headers_dir, for_platforms, locked,
+                                      platform_build_dir, resolve_platforms)
 from quadfmi.paths import PACKAGE_DIR
 
 FMUS_DIR = PACKAGE_DIR / "fmu" / "pythonfmu"
@@ -64,10 +65,7 @@ Rebuild for another platform with CMake >= 3.16 and a C++17 / C99 compiler:
     cmake -S sources -B build -DCMAKE_BUILD_TYPE=Release \\
           -DFMI2_INCLUDE_DIR=<folder with fmi2Functions.h and fmi3Functions.h>
     cmake --build build
-
-and place the library ({model}.so / .dylib / .dll) under binaries/<platform>/.
-The FMI headers are the standard ones (also shipped in fmpy's c-code/ folder).
-"""
+""" + SOURCES_REBUILD
 
 
 def generated_files(model: str) -> list[str]:
@@ -75,22 +73,25 @@ def generated_files(model: str) -> list[str]:
     return [f"{model}_law.c", f"{model}_law.h", f"{model}_table.hpp"]
 
 
-def pack_native_fmu(model: str, generated_dir: Path, library: Path, target: Path,
+def pack_native_fmu(model: str, generated_dir: Path, libraries: dict[str, Path], target: Path,
                     fmi_version: int = 2) -> Path:
-    """Write ``target`` (``<Model>.fmu``) from the generated folder and the compiled library.
+    """Write ``target`` (``<Model>.fmu``) from the generated folder and the compiled libraries
+    (platform -> library, each packed under its ``binaries/`` folder).
 
-    ``fmi_version`` (2 or 3) picks the generated model description and the binaries/ folder.
+    ``fmi_version`` (2 or 3) picks the generated model description and the binaries/ folders.
 
     The archive is written beside ``target`` and renamed over it: a reader sees the old or the
     new FMU, never a partial one.
     """
     generated_dir = Path(generated_dir)
-    description, platform = FMU_LAYOUT[fmi_version]
+    description = MODEL_DESCRIPTIONS[fmi_version]
     tmp = target.with_name(f".{target.stem}.{os.getpid()}.partial.fmu")
     try:
         with zipfile.ZipFile(tmp, "w") as zf:
             add_to_zip(zf, "modelDescription.xml", (generated_dir / description).read_bytes())
-            add_to_zip(zf, f"binaries/{platform}/{model}.so", Path(library).read_bytes(), executable=True)
+            for platform, library in libraries.items():
+                add_to_zip(zf, PLATFORMS[platform].binary(fmi_version, model), Path(library).read_bytes(),
+                           executable=True)
             for name in generated_files(model):
                 add_to_zip(zf, f"sources/{name}", (generated_dir / name).read_bytes())
             for name in CONTROLLER_SOURCE_FILES:
@@ -104,7 +105,8 @@ def pack_native_fmu(model: str, generated_dir: Path, library: Path, target: Path
 
 
 def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: Path | str,
-                      verbose: bool = False, fmi_version: int = 2) -> list[Path]:
+                      verbose: bool = False, fmi_version: int = 2,
+                      platforms: tuple[str, ...] = ("linux64",)) -> list[Path]:
     """Compile and pack native controller FMUs from generated sources.
 
     Parameters
@@ -115,11 +117,13 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
     fmu_dir : path
         Where ``<Model>.fmu`` is written.
     build_dir : path
-        The CMake binary folder.
+        The CMake binary folder of linux64 (another platform's is ``<build_dir>-<platform>``).
     verbose : bool
         Print the build commands.
     fmi_version : {2, 3}
         The FMUs' standard (the same library either way).
+    platforms : tuple of str
+        The platforms compiled and packed (keys of :data:`quadfmi.fmu.native_build.PLATFORMS`).
 
     Returns
     -------
@@ -129,17 +133,22 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     for model, folder in sources.items():
-        missing = [n for n in generated_files(model) + [FMU_LAYOUT[fmi_version][0]] if not (Path(folder) / n).exists()]
+        missing = [n for n in generated_files(model) + [MODEL_DESCRIPTIONS[fmi_version]] if not (Path(folder) / n).exists()]
         if missing:
             raise NativeBuildError(f"{model}: {folder} lacks the generated {', '.join(missing)}")
-    build = cmake_build(build_dir, controller_sources=sources.values(), targets=list(sources), verbose=verbose)
-    out = []
-    for model, folder in sources.items():
-        library = build / f"{model}.so"
-        if not library.exists():
-            raise NativeBuildError(f"the build did not produce {library}")
-        out.append(pack_native_fmu(model, Path(folder), library, fmu_dir / f"{model}.fmu", fmi_version))
-    return out
+    def build_one(platform: str) -> dict[str, Path]:
+        build = cmake_build(platform_build_dir(build_dir, platform), controller_sources=sources.values(),
+                            targets=list(sources), verbose=verbose, platform=platform)
+        libraries = {model: build / f"{model}{PLATFORMS[platform].suffix}" for model in sources}
+        for library in libraries.values():
+            if not library.exists():
+                raise NativeBuildError(f"the build did not produce {library}")
+        return libraries
+
+    built = for_platforms(platforms, build_one)
+    return [pack_native_fmu(model, Path(folder), {p: built[p][model] for p in platforms}, fmu_dir / f"{model}.fmu",
+                            fmi_version)
+            for model, folder in sources.items()]
 
 
 def _native_inputs() -> list[Path]:
@@ -152,14 +161,15 @@ def _native_inputs() -> list[Path]:
 
 def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
                                  verbose: bool = False, fmi_version: int = 2,
-                                 work_dir: Path | str | None = None) -> list[Path]:
+                                 work_dir: Path | str | None = None, platforms=None) -> list[Path]:
     """Generate, compile and pack the three native controller FMUs into ``fmu_dir``.
 
     The generated sources go to ``<out>/codegen/<Model>/`` and the CMake build to
     ``<out>/cmake/controllers`` (``<out>`` being ``work_dir``, by default the parent of
     ``fmu_dir``). Only FMUs whose inputs changed (or all, with ``force``) are regenerated and
     rebuilt. ``fmi_version`` (2 or 3) is the FMUs' standard: FMUs of both versions built with
-    the same ``work_dir`` share one compile.
+    the same ``work_dir`` share one compile. ``platforms`` as for
+    :func:`quadfmi.fmu.native_build.resolve_platforms` (default: every one installed).
     """
     import casadi
 
@@ -168,7 +178,9 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     out_root = Path(work_dir).resolve() if work_dir is not None else fmu_dir.resolve().parent
-    digest = inputs_digest(_native_inputs(), f"native;casadi={casadi.__version__};fmi{fmi_version}")
+    platforms = resolve_platforms(platforms, verbose=verbose)
+    digest = inputs_digest(_native_inputs(), f"native;casadi={casadi.__version__};fmi{fmi_version};"
+                                             f"{','.join(platforms)}")
     targets = {model: fmu_dir / f"{model}.fmu" for model in NATIVE_CONTROLLERS}
     with locked(out_root / ".stamps" / "controllers.lock"):
         stale = [m for m, target in targets.items() if force or not is_up_to_date(target, digest)]
@@ -182,7 +194,7 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
                 generate_controller_sources(model, folder)
                 sources[model] = folder
             build_native_fmus(sources, fmu_dir, out_root / "cmake" / "controllers", verbose=verbose,
-                              fmi_version=fmi_version)
+                              fmi_version=fmi_version, platforms=platforms)
             for model in stale:
                 record_build(targets[model], digest)
     return list(targets.values())
@@ -306,7 +318,7 @@ def build_pythonfmu(script: Path, target: Path, extra_files=(), options=None, sh
 
 
 def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: bool = False,
-                          variant: str = DEFAULT_VARIANT) -> list[Path]:
+                          variant: str = DEFAULT_VARIANT, platforms=None) -> list[Path]:
     """Build the reference, tracking-controller and supervisor FMUs into ``fmu_dir``.
 
     Parameters
@@ -319,6 +331,9 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
         Print what is rebuilt.
     variant : {"native", "python"}
         Native FMUs generated from the laws, or pythonfmu FMUs (see the module docstring).
+    platforms : str or sequence of str, optional
+        The native FMUs' binaries (default: every platform installed); pythonfmu FMUs carry
+        what pythonfmu builds (linux64 here).
 
     Returns
     -------
@@ -328,7 +343,7 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
     if variant not in VARIANTS:
         raise ValueError(f"unknown controller variant {variant!r} (expected one of {', '.join(VARIANTS)})")
     if variant == "native":
-        return build_native_controller_fmus(fmu_dir, force=force, verbose=verbose)
+        return build_native_controller_fmus(fmu_dir, force=force, verbose=verbose, platforms=platforms)
     return build_python_controller_fmus(fmu_dir, force=force, verbose=verbose)
 
 

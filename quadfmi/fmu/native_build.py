@@ -5,16 +5,19 @@ layer; :mod:`quadfmi.fmu.plant` and :mod:`quadfmi.fmu.controllers` call it and p
 
 Public functions:
 
-``cmake_build(build_dir, controller_sources=(), sanitize=False, driver_source=None, state_machine_test=False, targets=None, verbose=False) -> Path``
+``cmake_build(build_dir, controller_sources=(), sanitize=False, driver_source=None, state_machine_test=False, targets=None, verbose=False, platform="linux64") -> Path``
     configure and compile in ``build_dir``; return ``build_dir``;
+``PLATFORMS``, ``resolve_platforms(platforms=None, verbose=True) -> tuple[str, ...]``, ``for_platforms(platforms, build_one)``
+    the platforms an FMU can carry (linux64 natively, win64 cross-built with mingw-w64 through
+    the toolchain file ``fmu_src/mingw-w64-x86_64.cmake``), and those a build makes;
 ``fmi_headers_dir() -> Path``, ``eigen_prefix() -> str | None``
     where the FMI 2.0 headers and Eigen come from;
 ``locked(lock_file)``
     a context manager serialising builds into one folder;
 ``add_to_zip(zf, arcname, data, executable=False)``
     a reproducible archive entry;
-``FMU_LAYOUT``
-    per FMI version: the modelDescription file in the build and the binaries/ platform folder.
+``MODEL_DESCRIPTIONS``
+    per FMI version: the modelDescription file in the build.
 """
 
 from __future__ import annotations
@@ -26,19 +29,106 @@ import subprocess
 import sys
 import zipfile
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
+from quadfmi.errors import UserError
 from quadfmi.paths import PROJECT_DIR
 
 SOURCE_DIR = PROJECT_DIR / "fmu_src"
-#: the shared FMI 2.0 and 3.0 layers: every native FMU's sources/ hold these
-LAYER_FILES = ("CMakeLists.txt", "fmi_model.hpp", "fmi2_layer.cpp", "fmi3_layer.cpp")
+#: the shared FMI 2.0 and 3.0 layers and the build files: every native FMU's sources/ hold these
+LAYER_FILES = ("CMakeLists.txt", "mingw-w64-x86_64.cmake", "fmi_model.hpp", "fmi2_layer.cpp", "fmi3_layer.cpp")
 
 
-#: FMI version -> (the generated model description's file name, the FMU's binaries/ platform
-#: folder): the same library serves both versions (it exports both layers' entry points)
-FMU_LAYOUT = {2: ("modelDescription.xml", "linux64"), 3: ("modelDescription3.xml", "x86_64-linux")}
+#: the end of every native FMU's sources/README.txt (``{model}``: its model identifier)
+SOURCES_REBUILD = """\
+For win64 from Linux with mingw-w64 (Debian's g++-mingw-w64-x86-64) add
+-DCMAKE_TOOLCHAIN_FILE=sources/mingw-w64-x86_64.cmake: the DLL is linked statically and imports
+only Windows' own DLLs.
+
+Place the library ({model}.so / .dylib / .dll) under binaries/<platform>/ (FMI 2.0: linux64,
+win64; FMI 3.0: x86_64-linux, x86_64-windows). The FMI headers are the standard ones (also
+shipped in fmpy's c-code/ folder).
+"""
+
+#: FMI version -> the generated model description's file name; the same library serves both
+#: versions (it exports both layers' entry points)
+MODEL_DESCRIPTIONS = {2: "modelDescription.xml", 3: "modelDescription3.xml"}
+
+
+@dataclass(frozen=True)
+class Platform:
+    """A platform an FMU carries a binary for.
+
+    ``folders`` maps the FMI version to the ``binaries/`` folder, ``suffix`` is the library's,
+    ``toolchain`` the CMake toolchain file in ``fmu_src/`` (None: the host's compilers) and
+    ``compiler`` the C++ compiler that must be installed to build it.
+    """
+
+    name: str
+    folders: dict
+    suffix: str
+    toolchain: str | None
+    compiler: str
+    package: str
+
+    def binary(self, fmi_version: int, model: str) -> str:
+        """The library's path inside an FMU of ``fmi_version``."""
+        return f"binaries/{self.folders[fmi_version]}/{model}{self.suffix}"
+
+    def available(self) -> bool:
+        return shutil.which(self.compiler) is not None
+
+
+PLATFORMS = {
+    "linux64": Platform("linux64", {2: "linux64", 3: "x86_64-linux"}, ".so", None, "c++", "g++"),
+    "win64": Platform("win64", {2: "win64", 3: "x86_64-windows"}, ".dll", "mingw-w64-x86_64.cmake",
+                      "x86_64-w64-mingw32-g++", "g++-mingw-w64-x86-64"),
+}
+
+
+def resolve_platforms(platforms=None, verbose: bool = True) -> tuple[str, ...]:
+    """The platforms a build makes: ``platforms`` (names, or one comma-separated string), default
+    every platform whose compiler is installed, saying in one line on stderr which are left out.
+
+    An unknown name, or one whose compiler is missing, is a :class:`quadfmi.errors.UserError`.
+    """
+    if platforms is None:
+        chosen = tuple(name for name, p in PLATFORMS.items() if p.available())
+        for name in PLATFORMS.keys() - set(chosen):
+            if verbose:
+                p = PLATFORMS[name]
+                print(f"{name}: not built ({p.compiler} not found; Debian package {p.package}): "
+                      f"{', '.join(chosen) or 'no platform'} only", file=sys.stderr)
+        return chosen
+    names = [n.strip() for n in platforms.split(",")] if isinstance(platforms, str) else list(platforms)
+    unknown = [n for n in names if n not in PLATFORMS]
+    if unknown or not names:
+        raise UserError(f"unknown platform {', '.join(unknown) or '(none)'}: expected a comma-separated "
+                               f"list of {', '.join(PLATFORMS)}")
+    for name in names:
+        if not PLATFORMS[name].available():
+            raise UserError(f"platform {name} needs {PLATFORMS[name].compiler}, which is not installed "
+                                   f"(Debian package {PLATFORMS[name].package})")
+    return tuple(dict.fromkeys(names))
+
+
+def platform_build_dir(build_dir: Path, platform: str) -> Path:
+    """The CMake folder of ``platform`` for a build whose linux64 folder is ``build_dir``:
+    ``build_dir`` itself, or ``<build_dir>-<platform>`` beside it."""
+    build_dir = Path(build_dir)
+    return build_dir if platform == "linux64" else build_dir.with_name(f"{build_dir.name}-{platform}")
+
+
+def for_platforms(platforms, build_one) -> dict:
+    """``{platform: build_one(platform)}``, the platforms' builds run at the same time (each is
+    CMake and compiler processes: their serial parts, configuring and linking, overlap)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    platforms = tuple(platforms)
+    with ThreadPoolExecutor(max_workers=max(1, len(platforms))) as pool:
+        return dict(zip(platforms, pool.map(build_one, platforms)))
 
 
 class NativeBuildError(RuntimeError):
@@ -100,13 +190,14 @@ def locked(lock_file: Path):
 def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] = (),
                 sanitize: bool = False, driver_source: Path | str | None = None,
                 state_machine_test: bool = False, targets: list[str] | None = None,
-                verbose: bool = False) -> Path:
+                verbose: bool = False, platform: str = "linux64") -> Path:
     """Configure and compile ``fmu_src/`` with CMake in ``build_dir``; return ``build_dir``.
 
     Parameters
     ----------
     build_dir : path
-        CMake binary folder; each model's library is ``build_dir/<modelIdentifier>.so``.
+        CMake binary folder; each model's library is ``build_dir/<modelIdentifier>.so``
+        (``.dll`` for win64).
     controller_sources : iterable of paths
         Folders with generated ``<Model>_table.hpp`` and ``<Model>_law.c/.h``: one controller
         library per table (none when empty).
@@ -120,6 +211,8 @@ def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] 
         Build only these CMake targets (default: all).
     verbose : bool
         Print the commands and their output.
+    platform : str
+        A key of :data:`PLATFORMS`: win64 is cross-compiled with its CMake toolchain file.
     """
     build_dir = Path(build_dir).resolve()
     build_dir.mkdir(parents=True, exist_ok=True)
@@ -137,6 +230,9 @@ def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] 
     prefix = eigen_prefix()
     if prefix:
         cmd.append(f"-DCMAKE_PREFIX_PATH={prefix}")
+    toolchain = PLATFORMS[platform].toolchain
+    if toolchain:
+        cmd.append(f"-DCMAKE_TOOLCHAIN_FILE={SOURCE_DIR / toolchain}")
     if driver_source is not None:
         cmd += ["-DQUADPLANT_DRIVER=ON", f"-DQUADPLANT_DRIVER_SOURCE={Path(driver_source).resolve()}"]
     else:

@@ -8,9 +8,9 @@ headers or the build settings changed (see :mod:`quadfmi.fmu.build`).
 
 Public functions:
 
-``build_plant_fmu(fmu_dir, force=False, verbose=False, fmi_version=2, work_dir=None) -> Path``
+``build_plant_fmu(fmu_dir, force=False, verbose=False, fmi_version=2, work_dir=None, platforms=None) -> Path``
     the FMU ``fmu_dir/QuadPlant.fmu`` (FMI 2.0 or 3.0, the same binary);
-``build_plant_library(build_dir, sanitize=False, driver_source=None, verbose=False) -> Path``
+``build_plant_library(build_dir, sanitize=False, driver_source=None, verbose=False, platform="linux64") -> Path``
     only the shared library (and optionally the benchmark driver), e.g. for a sanitizer build;
 ``plant_sources() -> list[Path]``
     the files packed into ``sources/``.
@@ -24,8 +24,9 @@ import zipfile
 from pathlib import Path
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
-from quadfmi.fmu.native_build import (FMU_LAYOUT, LAYER_FILES, SOURCE_DIR, NativeBuildError, add_to_zip,
-                                  cmake_build, eigen_prefix, fmi_headers_dir, locked)
+from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
+                                      NativeBuildError, add_to_zip, cmake_build, eigen_prefix, fmi_headers_dir,
+                                      for_platforms, locked, platform_build_dir, resolve_platforms)
 
 FMU_NAME = "QuadPlant.fmu"
 MODEL_IDENTIFIER = "QuadPlant"
@@ -40,10 +41,7 @@ Rebuild for another platform with CMake >= 3.16, a C++17 compiler and Eigen 3.4:
           -DFMI2_INCLUDE_DIR=<folder with fmi2Functions.h and fmi3Functions.h> \\
           -DCMAKE_PREFIX_PATH=<Eigen3 prefix>
     cmake --build build
-
-and place the library (QuadPlant.so / .dylib / .dll) under binaries/<platform>/.
-The FMI headers are the standard ones (also shipped in fmpy's c-code/ folder).
-"""
+""" + SOURCES_REBUILD.format(model=MODEL_IDENTIFIER)
 
 
 def plant_sources() -> list[Path]:
@@ -53,8 +51,9 @@ def plant_sources() -> list[Path]:
 
 def build_plant_library(build_dir: Path | str, sanitize: bool = False,
                         driver_source: Path | str | None = None, state_machine_test: bool = False,
-                        verbose: bool = False) -> Path:
-    """Configure and compile the plant with CMake in ``build_dir``; return the ``.so`` path.
+                        verbose: bool = False, platform: str = "linux64") -> Path:
+    """Configure and compile the plant with CMake in ``build_dir``; return the library's path
+    (``.so``, or ``.dll`` for ``platform="win64"``).
 
     ``sanitize`` builds with AddressSanitizer + UndefinedBehaviorSanitizer (dynamic runtime,
     RelWithDebInfo); ``driver_source`` also builds that C++ file as the executable
@@ -62,15 +61,16 @@ def build_plant_library(build_dir: Path | str, sanitize: bool = False,
     ``build_dir/fmi2_state_machine_test_QuadPlant`` from ``fmu_src/test/``.
     """
     build_dir = cmake_build(build_dir, sanitize=sanitize, driver_source=driver_source,
-                            state_machine_test=state_machine_test, verbose=verbose)
-    lib = build_dir / f"{MODEL_IDENTIFIER}.so"
+                            state_machine_test=state_machine_test, verbose=verbose, platform=platform)
+    lib = build_dir / f"{MODEL_IDENTIFIER}{PLATFORMS[platform].suffix}"
     if not lib.exists():
         raise NativeBuildError(f"the build did not produce {lib}")
     return lib
 
 
 def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = False,
-                    fmi_version: int = 2, work_dir: Path | str | None = None) -> Path:
+                    fmi_version: int = 2, work_dir: Path | str | None = None,
+                    platforms=None) -> Path:
     """Build ``fmu_dir/QuadPlant.fmu`` when its inputs changed (or ``force``); return its path.
 
     Parameters
@@ -81,21 +81,26 @@ def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
         Rebuild even when the recorded input digests match; print what is built.
     fmi_version : {2, 3}
         The FMU's standard: ``modelDescription.xml`` or ``modelDescription3.xml`` with the same
-        library (under ``binaries/linux64`` or ``binaries/x86_64-linux``).
+        libraries (under ``binaries/linux64``, ``win64`` or ``x86_64-linux``, ``x86_64-windows``).
     work_dir : path, optional
-        The folder of the CMake build (``<work_dir>/cmake/QuadPlant``); default the parent of
-        ``fmu_dir``. FMUs of both versions built with the same ``work_dir`` share one compile.
+        The folder of the CMake builds (``<work_dir>/cmake/QuadPlant``, ``QuadPlant-win64``);
+        default the parent of ``fmu_dir``. FMUs of both versions built with the same ``work_dir``
+        share one compile.
+    platforms : str or sequence of str, optional
+        The binaries the FMU carries (:func:`quadfmi.fmu.native_build.resolve_platforms`; default
+        every platform whose compiler is installed).
     """
-    if fmi_version not in FMU_LAYOUT:
+    if fmi_version not in MODEL_DESCRIPTIONS:
         raise ValueError(f"fmi_version must be 2 or 3, not {fmi_version!r}")
-    description, platform = FMU_LAYOUT[fmi_version]
+    description = MODEL_DESCRIPTIONS[fmi_version]
+    platforms = resolve_platforms(platforms, verbose=verbose)
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
     target = fmu_dir / FMU_NAME
     headers = fmi_headers_dir()
     prefix = eigen_prefix()
     inputs = plant_sources() + [SOURCE_DIR / description] + sorted(headers.glob("fmi[23]*.h"))
-    settings = f"QuadPlant;{platform};eigen={prefix};python={sys.version_info[:2]}"
+    settings = f"QuadPlant;fmi{fmi_version};{','.join(platforms)};eigen={prefix};python={sys.version_info[:2]}"
     digest = inputs_digest(inputs, settings)
     out_root = Path(work_dir).resolve() if work_dir is not None else fmu_dir.resolve().parent
     with locked(out_root / ".stamps" / "QuadPlant.lock"):
@@ -105,11 +110,14 @@ def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
             return target
         if verbose:
             print(f"{FMU_NAME}: building")
-        lib = build_plant_library(out_root / "cmake" / MODEL_IDENTIFIER, verbose=verbose)
+        libraries = for_platforms(platforms, lambda platform: build_plant_library(
+            platform_build_dir(out_root / "cmake" / MODEL_IDENTIFIER, platform), verbose=verbose, platform=platform))
         tmp = target.with_suffix(".fmu.tmp")
         with zipfile.ZipFile(tmp, "w") as zf:
             add_to_zip(zf, "modelDescription.xml", (SOURCE_DIR / description).read_bytes())
-            add_to_zip(zf, f"binaries/{platform}/{MODEL_IDENTIFIER}.so", lib.read_bytes(), executable=True)
+            for platform, lib in libraries.items():
+                add_to_zip(zf, PLATFORMS[platform].binary(fmi_version, MODEL_IDENTIFIER), lib.read_bytes(),
+                           executable=True)
             for src in plant_sources():
                 add_to_zip(zf, f"sources/{src.name}", src.read_bytes())
             add_to_zip(zf, "sources/README.txt", SOURCES_README.encode())

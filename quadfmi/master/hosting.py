@@ -7,6 +7,7 @@ from __future__ import annotations
 import ctypes
 import shutil
 import tempfile
+import weakref
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,21 +62,50 @@ def kind(variable) -> str:
     return _KINDS.get(variable.type, variable.type)
 
 
-class FmuLog:
-    """FMU log messages, kept per instance name, for error reports."""
+#: the FmuLog that receives the FMI 2.0 log messages (a weak reference), see _shared_callbacks
+_ACTIVE_LOG: list = [None]
+_CALLBACKS: list = []
 
-    def __init__(self):
-        self.messages: dict[str, list[str]] = {}
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+
+def _forward(env, instance_name, status, category, message):
+    log = _ACTIVE_LOG[0]() if _ACTIVE_LOG[0] is not None else None
+    if log is not None:
+        log._log(env, instance_name, status, category, message)
+
+
+def _shared_callbacks() -> fmi2CallbackFunctions:
+    """The FMI 2.0 callbacks of every run, created once for the process.
+
+    fmpy's native logger proxy (``fmpy.logging.addLoggerProxy``, which formats the printf-style
+    arguments) keeps one Python logger for the whole process, the last registered, and calls it
+    for every FMI 2.0 FMU that logs, whoever instantiated it. A logger freed with its run left it
+    dangling: the next FMU to log in the process crashed (seen: ``fmpy.simulate_fmu`` of a
+    container FMU after a master run). So one logger is registered, lives as long as the process
+    and hands each message to the run's :class:`FmuLog`.
+    """
+    if not _CALLBACKS:
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(_forward)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
             from fmpy.logging import addLoggerProxy  # formats the printf-style arguments natively
 
-            addLoggerProxy(ctypes.byref(self.callbacks))
+            addLoggerProxy(ctypes.byref(callbacks))
         except Exception:  # pragma: no cover - the proxy ships with fmpy on every supported platform
             pass
+        _CALLBACKS.append(callbacks)
+    return _CALLBACKS[0]
+
+
+class FmuLog:
+    """FMU log messages, kept per instance name, for error reports (the latest FmuLog created
+    receives the FMI 2.0 messages: :func:`_shared_callbacks`)."""
+
+    def __init__(self):
+        self.messages: dict[str, list[str]] = {}
+        self.callbacks = _shared_callbacks()
+        _ACTIVE_LOG[0] = weakref.ref(self)
 
     def _log(self, _env, instance_name, status, category, message):
         name = instance_name.decode(errors="replace") if instance_name else "?"
