@@ -38,7 +38,8 @@ from quadfmi.paths import PROJECT_DIR
 
 SOURCE_DIR = PROJECT_DIR / "fmu_src"
 #: the shared FMI 2.0 and 3.0 layers and the build files: every native FMU's sources/ hold these
-LAYER_FILES = ("CMakeLists.txt", "mingw-w64-x86_64.cmake", "fmi_model.hpp", "fmi2_layer.cpp", "fmi3_layer.cpp")
+LAYER_FILES = ("CMakeLists.txt", "mingw-w64-x86_64.cmake", "fmi_model.hpp", "fmi_core.hpp", "fmi_core.cpp",
+               "fmi_state.cpp", "fmi2_layer.cpp", "fmi3_layer.cpp")
 
 
 #: the end of every native FMU's sources/README.txt (``{model}``: its model identifier)
