@@ -72,7 +72,7 @@ def _descriptions(ssp: Path, ssd, folder: Path) -> dict[str, object]:
     return out
 
 
-def step_order(names: list[str], connections, md_of: dict) -> list[str]:
+def step_order(names: list[str], connections, md_of: dict, values: dict) -> list[str]:
     """The order in which a sequential container steps the FMUs: the master's Gauss-Seidel order
     (:mod:`quadfmi.master.ordering`), with the FMUs that have outputs depending on no input (the
     plants' states) moved last, so that every FMU reads those as of the start of the step.
@@ -83,12 +83,15 @@ def step_order(names: list[str], connections, md_of: dict) -> list[str]:
     the feedthrough outputs of a plant (``ax, ay, az``) that the master reads fresh in a
     neighbour's supervisor stepped after that plant: here they are read as of the start of the
     step, with the plant's position (``docs/interop.md`` measures what that changes).
+    ``values`` are the start values applied (``component.variable``), as the master takes them.
     """
     feedthrough = {n: feedthrough_outputs(md) for n, md in md_of.items()}
-    edges = [(a, av, b) for a, av, b, _ in connections if a in md_of and b in md_of]
+    edges = [(a, av, b, bv) for a, av, b, bv in connections if a in md_of and b in md_of]
+    instances = [SimpleNamespace(name=n, feedthrough=feedthrough[n],
+                                 variables={v.name: v for v in md_of[n].modelVariables}) for n in names]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")     # the loop the master cuts is cut the same way here
-        master = _order([SimpleNamespace(name=n, feedthrough=feedthrough[n]) for n in names], edges)
+        master = _order(instances, edges, values)
     stateful = {n for n, md in md_of.items() if any(u.variable.name not in feedthrough[n] for u in md.outputs)}
     return sorted((inst.name for inst in master), key=lambda n: n in stateful)
 
@@ -120,7 +123,7 @@ def container_description(ssp: Path | str, parameter_set: str | None, fmu_dir: P
     md_of = {c.name: descriptions[c.source] for c in components}
     names = [c.name for c in components]
     connections = [(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections]
-    order = step_order(names, connections, md_of)
+    order = step_order(names, connections, md_of, values)
     # the embedded FMUs are named <component>_fmu: the container names the local variable of each
     # connection <FMU>.<output>, and <component>.<output> is the name of an exposed output
     fmu = {n: f"{n}_fmu.fmu" for n in names}
