@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from quadfmi.container import build_container  # noqa: E402
-from quadfmi.fmu.build import build  # noqa: E402
+from quadfmi.build import build  # noqa: E402
 from quadfmi.master import simulate  # noqa: E402
 
 QUADS = ("leader", "follower1", "follower2")

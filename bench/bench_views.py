@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from quadfmi.animate import animate, frame_times
-from quadfmi.fmu.build import build
+from quadfmi.build import build
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.report import write_report
 from quadfmi.run import run_formation

@@ -34,7 +34,7 @@ __all__ = ["UserError", "main", "make_parser"]
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from quadfmi.fmu.build import build
+    from quadfmi.build import build
     from quadfmi.output import check_writable_folder
 
     check_writable_folder(args.out, "build folder")
@@ -51,9 +51,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
-    from quadfmi.animate import animate_cli
+    """``quadfmi animate``, with ``quadfmi run``'s progress bar (animate does not import run)."""
+    from quadfmi.animate import animate
+    from quadfmi.run import _ProgressBar
 
-    return animate_cli(args)
+    bar = _ProgressBar()
+    bar.ANNOUNCE = float("inf")          # the run's size announcement does not apply to frames
+    path = animate(args.results_dir, out=args.out, fps=args.fps, speed=args.speed, view=args.view,
+                   dpi=args.dpi, progress=bar)
+    print(path)
+    return 0
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:

@@ -248,7 +248,7 @@ def container_cli(args) -> int:
     A source folder of the project's ``ssp/`` stands for its built archive (with ``--fmi 3``,
     the archive of FMI 3.0 FMUs); the default ``--out`` is ``<system>[_<quad>]_<set>.fmu``.
     """
-    from quadfmi.fmu.build import build
+    from quadfmi.build import build
     from quadfmi.output import check_output_file
     from quadfmi.paths import PROJECT_DIR
     from quadfmi.run import resolve_ssp

@@ -29,10 +29,10 @@ import pytest
 
 from quadfmi import crosscheck
 from quadfmi.errors import UserError
-from quadfmi.fmu.controllers import NATIVE_CONTROLLERS
+from quadfmi.fmu.controllers import controller_models
 from quadfmi.fmu.native_build import PLATFORMS, Platform, resolve_platforms
 
-MODELS = ["QuadPlant", *NATIVE_CONTROLLERS]
+MODELS = ["QuadPlant", *controller_models()]
 OBJDUMP = "x86_64-w64-mingw32-objdump"
 #: DLLs a Windows installation always has
 SYSTEM_DLLS = {"kernel32.dll", "msvcrt.dll", "user32.dll", "advapi32.dll", "ws2_32.dll", "ntdll.dll"}
