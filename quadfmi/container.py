@@ -117,7 +117,7 @@ def container_description(ssp: Path | str, parameter_set: str | None, fmu_dir: P
     ssp, fmu_dir = Path(ssp), Path(fmu_dir)
     ssd = read_system(ssp)
     _, step, _ = communication_steps(ssp)
-    values = read_parameter_set(ssp, parameter_set, ssd=ssd)
+    values = read_parameter_set(ssp, parameter_set)
     components = _components(ssp, ssd, quad)
     descriptions = _descriptions(ssp, ssd, fmu_dir)
     md_of = {c.name: descriptions[c.source] for c in components}

@@ -101,7 +101,7 @@ def record(ssp: Path | str, out_dir: Path | str, quad: str, parameter_set: str |
     stats: dict = {}
     rows = simulate(ssp, parameter_set=parameter_set, stop_time=stop_time, stats=stats)
     order = {name: i for i, name in enumerate(stats["order"])}
-    values = read_parameter_set(ssp, parameter_set, ssd=ssd)
+    values = read_parameter_set(ssp, parameter_set)
     with zipfile.ZipFile(ssp) as zf:
         fmus = {c.source: zf.read(c.source) for c in ssd.system.elements}
     with tempfile.TemporaryDirectory() as tmp:
