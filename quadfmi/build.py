@@ -25,16 +25,16 @@ DEFAULT_OUT = Path("build")
 
 
 def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False,
-          controllers: str | None = None) -> dict[str, Path]:
+          controllers: str | None = None, platforms=None) -> dict[str, Path]:
     """Build all FMUs into ``out_dir/fmus`` and all SSP archives into ``out_dir/ssp``.
 
     Parameters
     ----------
     out_dir : path
         Output folder (default ``build``).
-    force, verbose, controllers
+    force, verbose, controllers, platforms
         As :func:`quadfmi.fmu.build.build_fmus` (rebuild everything, say what is rebuilt, the
-        controllers' variant); the archives are rebuilt when their FMUs or sources changed.
+        controllers' variant, the binaries' platforms); the archives are rebuilt when their FMUs or sources changed.
 
     Returns
     -------
@@ -44,7 +44,8 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     """
     out = Path(out_dir)
     built = {}
-    for folder, fmus in build_fmus(out, force=force, verbose=verbose, controllers=controllers).items():
+    for folder, fmus in build_fmus(out, force=force, verbose=verbose, controllers=controllers,
+                                     platforms=platforms).items():
         archives = build_ssp_archives(out / folder / "ssp", out / folder / "fmus", force=force, verbose=verbose)
         built.update((f"{folder}/{path.name}" if folder else path.name, path) for path in fmus + archives)
     return built
