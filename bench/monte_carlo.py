@@ -147,8 +147,8 @@ def figure(results: list[dict], path: Path) -> None:
         width = 0.8 / len(rows)
         for i, r in enumerate(rows):
             rates = [100 * r["kinds"][k]["rate"] for k in KINDS]
-            lo = [100 * (r["kinds"][k]["rate"] - r["kinds"][k]["interval"][0]) for k in KINDS]
-            hi = [100 * (r["kinds"][k]["interval"][1] - r["kinds"][k]["rate"]) for k in KINDS]
+            lo = [100 * max(0.0, r["kinds"][k]["rate"] - r["kinds"][k]["interval"][0]) for k in KINDS]
+            hi = [100 * max(0.0, r["kinds"][k]["interval"][1] - r["kinds"][k]["rate"]) for k in KINDS]
             ax.bar(np.arange(len(KINDS)) + i * width, rates, width, yerr=[lo, hi], capsize=3,
                    label=f"{METHODS[r['set']]} ({r['ok']} runs)")
         ax.set_xticks(np.arange(len(KINDS)) + width * (len(rows) - 1) / 2, KINDS)
