@@ -1,7 +1,8 @@
 # The FMU binaries: QuadPlant (Co-Simulation + Model Exchange) and the native controllers, each
-# one model (plant_model.cpp, controller_model.cpp) over the shared layers fmi2_layer.cpp (FMI 2.0)
-# and fmi3_layer.cpp (FMI 3.0): every binary exports both standards' entry points, so an FMI 2.0
-# and an FMI 3.0 FMU of a model ship the same library.
+# one model (plant_model.cpp, controller_model.cpp) under the shared layers fmi2_layer.cpp (FMI 2.0)
+# and fmi3_layer.cpp (FMI 3.0) over one version-neutral core (fmi_core.cpp, fmi_state.cpp): every
+# binary exports both standards' entry points, so an FMI 2.0 and an FMI 3.0 FMU of a model ship
+# the same library.
 #
 #   cmake -S . -B build -DCMAKE_BUILD_TYPE=Release [-DFMI2_INCLUDE_DIR=<dir with fmi2Functions.h>]
 #         [-DCMAKE_PREFIX_PATH=<Eigen3 prefix>] [-DQUADFMI_CONTROLLER_SOURCES_DIR=<dir>]
@@ -11,7 +12,8 @@
 # quad_model.cpp is here (it needs Eigen 3.4: the cmeel-eigen wheel, `python -m cmeel cmake`
 # prints its prefix, or a system Eigen3). A controller <Model> is built for every generated
 # <Model>_table.hpp in the folders QUADFMI_CONTROLLER_SOURCES_DIR (default: this folder), with
-# <Model>_law.c/.h beside it. Each library is written to <build>/<modelIdentifier>.so.
+# <Model>_law.c/.h beside it. Each library is written to <build>/<modelIdentifier>.so, or .dll when
+# cross-built for win64 with -DCMAKE_TOOLCHAIN_FILE=mingw-w64-x86_64.cmake (mingw-w64).
 cmake_minimum_required(VERSION 3.16)
 project(quadfmi_fmus LANGUAGES C CXX)
 
@@ -43,7 +45,7 @@ endif()
 
 set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 
-# One FMU binary: the layer plus a model's sources, named after the modelIdentifier.
+# One FMU binary: the core and both layers plus a model's sources, named after the modelIdentifier.
 function(add_fmu_library name)
   add_library(${name} SHARED fmi_core.cpp fmi_state.cpp fmi2_layer.cpp fmi3_layer.cpp ${ARGN})
   target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
@@ -52,9 +54,16 @@ function(add_fmu_library name)
   # bitwise reproducible floating point: no contraction into FMA, no fast-math
   target_compile_options(${name} PRIVATE -ffp-contract=off -Wall -Wextra
     $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  if(WIN32)
+    # mingw-w64: its own C99 printf family (%zu, %g as on Linux) rather than msvcrt.dll's
+    target_compile_definitions(${name} PRIVATE __USE_MINGW_ANSI_STDIO=1)
+  endif()
   if(QUADFMI_SANITIZE)
     target_compile_options(${name} PRIVATE ${SANITIZE_FLAGS})
     target_link_options(${name} PRIVATE -fsanitize=address,undefined)
+  elseif(QUADFMI_STATIC_RUNTIME AND WIN32)
+    # everything but Windows' own DLLs linked in: the DLL imports only KERNEL32 and msvcrt
+    target_link_options(${name} PRIVATE -static -static-libstdc++ -static-libgcc)
   elseif(QUADFMI_STATIC_RUNTIME)
     target_link_options(${name} PRIVATE -static-libstdc++ -static-libgcc -Wl,--exclude-libs,ALL)
   endif()

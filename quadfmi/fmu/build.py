@@ -6,6 +6,10 @@ native binary exports the FMI 2.0 and 3.0 entry points (``fmu_src/fmi2_layer.cpp
 pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there are no FMI 3.0 FMUs.
 The SSP archives over them are packed by :func:`quadfmi.build.build` (``quadfmi build``).
 
+Every native FMU carries a binary per platform (``platforms``): linux64 compiled natively, win64
+cross-compiled with mingw-w64 (``fmu_src/mingw-w64-x86_64.cmake``) in ``build/cmake/<name>-win64``
+when ``x86_64-w64-mingw32-g++`` is installed.
+
 An artefact is rebuilt when the SHA-256 over its input files (paths and contents) and its build
 settings differs from the one recorded when it was last built, or when the artefact itself is
 missing (:mod:`quadfmi.fmu.build_cache`).
@@ -19,7 +23,7 @@ __all__ = ["build_fmus"]
 
 
 def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
-               controllers: str | None = None) -> dict[str, list[Path]]:
+               controllers: str | None = None, platforms=None) -> dict[str, list[Path]]:
     """Build all FMUs into ``out_dir/fmus`` (FMI 2.0) and ``out_dir/fmi3/fmus`` (FMI 3.0, native
     controllers only).
 
@@ -33,6 +37,10 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
         Print what is rebuilt.
     controllers : {"native", "python"}, optional
         The controller FMUs' variant (default: native, see :mod:`quadfmi.fmu.controllers`).
+    platforms : str or sequence of str, optional
+        The binaries the native FMUs carry, e.g. ``"linux64,win64"`` (default: every platform
+        whose compiler is installed; one line on stderr names those left out), see
+        :func:`quadfmi.fmu.native_build.resolve_platforms`.
 
     Returns
     -------
@@ -41,18 +49,22 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
         the FMUs built there.
     """
     from quadfmi.fmu.controllers import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
+    from quadfmi.fmu.native_build import resolve_platforms
     from quadfmi.fmu.plant import build_plant_fmu
 
     out = Path(out_dir)
     fmu_dir = out / "fmus"
     fmu_dir.mkdir(parents=True, exist_ok=True)
-    fmi2 = [build_plant_fmu(fmu_dir, force=force, verbose=verbose)]
-    fmi2 += build_controller_fmus(fmu_dir, force=force, verbose=verbose, variant=controllers or DEFAULT_VARIANT)
+    platforms = resolve_platforms(platforms)
+    fmi2 = [build_plant_fmu(fmu_dir, force=force, verbose=verbose, platforms=platforms)]
+    fmi2 += build_controller_fmus(fmu_dir, force=force, verbose=verbose, variant=controllers or DEFAULT_VARIANT,
+                                  platforms=platforms)
     built = {"": fmi2}
     if (controllers or DEFAULT_VARIANT) == "native":
         fmi3_dir = out / "fmi3" / "fmus"
-        fmi3 = [build_plant_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out)]
+        fmi3 = [build_plant_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out,
+                                platforms=platforms)]
         fmi3 += build_native_controller_fmus(fmi3_dir, force=force, verbose=verbose, fmi_version=3,
-                                             work_dir=out)
+                                             work_dir=out, platforms=platforms)
         built["fmi3"] = fmi3
     return built
