@@ -23,7 +23,7 @@ Files written into the output folder:
     pair ``<a>-<b>.min_distance``, ``.t_min`` and ``.collided`` (distance below
     ``collision_distance`` of ``sweep.json``), per supervised quad ``<quad>.activations`` (count)
     and ``.active_time`` (s), per follower ``<quad>.formation_error_rms`` (m, second half of the
-    run), ``wall_seconds`` (the run on its worker) and ``worker``.
+    run), per quad with a slot ``<quad>.final_error`` (m, at the end), ``wall_seconds`` (the run on its worker) and ``worker``.
 ``sweep.png``
     The metric against one varied parameter (a line), two (a heatmap) or, for sampled studies,
     its histogram with the collision rate.
