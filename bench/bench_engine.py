@@ -42,7 +42,7 @@ HERE = Path(__file__).resolve().parent.parent
 
 
 def measure_example2(stop_time: float) -> dict:
-    from quadfmi.fmu.build import build
+    from quadfmi.build import build
     from quadfmi.master import simulate
     from quadfmi.paths import PROJECT_DIR
 
@@ -56,7 +56,7 @@ def measure_example2(stop_time: float) -> dict:
 
 
 def _formation_archive(n_quads: int, folder: Path) -> Path:
-    from quadfmi.fmu.build import build
+    from quadfmi.build import build
     from quadfmi.paths import PROJECT_DIR
     from quadfmi.ssp.formations import generate_formation
     from quadfmi.ssp.writer import pack_ssp, write_formation_sources
@@ -90,7 +90,7 @@ def measure_sweep(runs: int, stop_time: float) -> dict:
     import numpy as np
     from distributed import Client, LocalCluster
 
-    from quadfmi.fmu.build import build
+    from quadfmi.build import build
     from quadfmi.paths import PROJECT_DIR
     from quadfmi.sweep import sweep
 

@@ -142,9 +142,11 @@ def test_a_failing_fmu_is_named_with_the_function_and_time_and_the_rows_before_i
 
 # -- threads over the waves ------------------------------------------------------------------------
 
-def test_waves_split_exactly_where_a_fresh_value_is_read(arrowhead):
-    """Each wave reads no fresh value from itself (so its components may step at once) and each
-    wave but the first reads one from the wave just before (so no wave could be longer)."""
+def test_waves_step_every_fresh_value_before_it_is_read_and_none_within_a_wave(arrowhead):
+    """The threads' order: each component after every component it reads a fresh value from, in a
+    later wave; within a wave no fresh read; each wave but the first reads a fresh value from the
+    one just before (no wave could start earlier); the components nobody reads fresh all in the
+    last wave."""
     from quadfmi.master.steploop import waves
     stats = {}
     simulate(arrowhead, parameter_set="example2", stop_time=0.01, stats=stats)
@@ -159,19 +161,24 @@ def test_waves_split_exactly_where_a_fresh_value_is_read(arrowhead):
         m.setattr(simulation, "StepLoop", Spy)
         simulate(arrowhead, parameter_set="example2", stop_time=0.01)
     components, n = seen["components"], seen["n"]
-    starts = waves(components, n)
+    order, starts = waves(components, n)
+    assert sorted(order) == list(range(len(components)))
     assert starts[0] == 0 and starts[-1] == len(components) and len(starts) >= 3
     owner = {}
     for position, comp in enumerate(components):
         for c in range(comp.slot, comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)):
             owner[c] = position
-    wave_of = {i: w for w in range(len(starts) - 1) for i in range(starts[w], starts[w + 1])}
+    wave_of = {order[k]: w for w in range(len(starts) - 1) for k in range(starts[w], starts[w + 1])}
+    read_fresh = set()
     for w in range(len(starts) - 1):
-        fresh_from = {wave_of[owner[int(src) - n]] for comp in components[starts[w]:starts[w + 1]]
-                      for src in comp.sources if src >= n}
-        assert w not in fresh_from
-        assert w == 0 or (w - 1) in fresh_from
-    # the arrowhead: references and the leader's controller, then controllers, supervisors, plants
+        producers = {owner[int(src) - n] for i in order[starts[w]:starts[w + 1]]
+                     for src in components[i].sources if src >= n}
+        read_fresh |= producers
+        assert all(wave_of[j] < w for j in producers)
+        assert w == 0 or any(wave_of[j] == w - 1 for j in producers) or w == len(starts) - 2
+    last = set(order[starts[-2]:])
+    assert {i for i in range(len(components)) if i not in read_fresh} <= last
+    assert components[order[-1]].name.endswith("_plant")
     assert stats["threads"] == 1                 # 12 components: too small to gain (the default)
 
 

@@ -115,37 +115,54 @@ def library() -> ctypes.CDLL:
 class Waves(ctypes.Structure):
     """The waves of the step order and the threads to step them on (``Waves`` of pool.h)."""
 
-    _fields_ = [("n_waves", ctypes.c_long), ("start", _long_p), ("n_threads", ctypes.c_long)]
+    _fields_ = [("n_waves", ctypes.c_long), ("start", _long_p), ("n_threads", ctypes.c_long),
+                ("min_width", ctypes.c_long)]
 
 
-def waves(components, n_columns: int) -> list[int]:
-    """The first component of each wave of the step order, and ``len(components)`` last.
+def waves(components, n_columns: int) -> tuple[list[int], list[int]]:
+    """The order in which threads step the components, and where each wave starts in it.
 
-    A wave is a run of consecutive components none of which reads a fresh value (a
-    ``source >= n_columns``, this step's output) from another component of the run: they can
-    step in any order, and so at once, with the values of the sequential loop.
+    A component goes one wave after the latest component it reads a fresh value from (a
+    ``source >= n_columns``, this step's output), the first wave when it reads none; one that no
+    component reads a fresh value from (a plant) goes to the last wave. Within a wave no
+    component reads another's fresh value, so they may step at once; every fresh value is still
+    produced before it is read and every other input is read from the values at ``t_k``, so each
+    component gets the inputs of the sequential order: the results are bitwise its results.
+
+    Returns
+    -------
+    (order, starts)
+        ``order``: the components' indices, wave by wave (in the given order within a wave);
+        ``starts``: the first position of each wave in ``order``, then ``len(components)``.
     """
     owner = np.empty(n_columns, dtype=np.intp)
     for position, comp in enumerate(components):
         owner[comp.slot:comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)] = position
-    starts = [0]
-    for position, comp in enumerate(components):
-        fresh = np.asarray(comp.sources, dtype=np.intp)
-        fresh = fresh[fresh >= n_columns] - n_columns
-        if fresh.size and owner[fresh].max() >= starts[-1]:
-            starts.append(position)
-    return starts + [len(components)]
+    level, read_fresh = [], set()
+    for comp in components:
+        sources = np.asarray(comp.sources, dtype=np.intp)
+        producers = set(owner[sources[sources >= n_columns] - n_columns].tolist())
+        read_fresh |= producers
+        level.append(1 + max((level[j] for j in producers), default=-1))
+    last = max(level, default=0)
+    level = [lv if i in read_fresh else last for i, lv in enumerate(level)]
+    order = sorted(range(len(components)), key=lambda i: (level[i], i))
+    starts = [k for k in range(len(order)) if k == 0 or level[order[k]] != level[order[k - 1]]]
+    return order, starts + [len(components)]
 
 
-#: the mean wave width below which a second thread does not pay for its synchronisation
-MIN_WAVE_WIDTH = 8
+#: waves narrower than this run on the calling thread alone (a wake-up of the others costs more)
+MIN_WAVE_WIDTH = 4
+#: components in waves at least this wide that make a second thread pay
+MIN_PARALLEL_COMPONENTS = 24
 
 
 def default_threads(components, n_columns: int) -> int:
-    """The machine's cores when the waves are wide enough to gain (:data:`MIN_WAVE_WIDTH`), else 1."""
-    starts = waves(components, n_columns)
-    width = len(components) / max(1, len(starts) - 1)
-    return max(1, os.cpu_count() or 1) if width >= MIN_WAVE_WIDTH else 1
+    """The machine's cores when at least :data:`MIN_PARALLEL_COMPONENTS` components step in waves
+    of :data:`MIN_WAVE_WIDTH` or more (a formation of 8 quads and more), else 1."""
+    _, starts = waves(components, n_columns)
+    wide = sum(b - a for a, b in zip(starts, starts[1:]) if b - a >= MIN_WAVE_WIDTH)
+    return max(1, os.cpu_count() or 1) if wide >= MIN_PARALLEL_COMPONENTS else 1
 
 
 def _address(function) -> int:
@@ -195,6 +212,11 @@ class StepLoop:
         self.record_dtype = np.dtype(record_dtype)
         self._finite = np.ascontiguousarray(finite_at_start, dtype=np.uint8)
         self._keep = []                      # arrays the plans and the layout point into
+        self.threads = int(threads)
+        # one thread: the step order; several: wave by wave (results bitwise the same)
+        self._order, starts = (waves(components, self.n_columns) if self.threads > 1
+                               else (list(range(len(components))), [0, len(components)]))
+        components = [components[i] for i in self._order]
         self.plans = (Plan * len(components))()
         self._calls = [comp.calls for comp in components]
         for plan, comp in zip(self.plans, components):
@@ -228,14 +250,21 @@ class StepLoop:
             boolean=self._array(np.array([kind == np.bool_ for kind, _ in fields], dtype=np.uint8),
                                 ctypes.POINTER(ctypes.c_ubyte)),
             row_bytes=self.record_dtype.itemsize)
-        starts = waves(components, self.n_columns)
-        self.threads = int(threads)
         self.waves = Waves(n_waves=len(starts) - 1, start=self._array(np.array(starts, dtype=np.int_), _long_p),
-                           n_threads=self.threads)
-        self.fmu_seconds = np.zeros(len(components)) if timing else None
+                           n_threads=self.threads, min_width=MIN_WAVE_WIDTH)
+        self._seconds = np.zeros(len(components)) if timing else None
         self._failure = Failure()
         self._records_done = ctypes.c_long(0)
         self._trace_done = ctypes.c_long(0)
+
+    @property
+    def fmu_seconds(self) -> np.ndarray | None:
+        """Per component, in the given step order: the time inside its FMI calls (None without timing)."""
+        if self._seconds is None:
+            return None
+        out = np.empty_like(self._seconds)
+        out[self._order] = self._seconds
+        return out
 
     def _array(self, array: np.ndarray, pointer_type):
         array = np.ascontiguousarray(array)
@@ -276,13 +305,14 @@ class StepLoop:
             ctypes.byref(self._records_done),
             trace.ctypes.data_as(_double_p) if trace is not None else None,
             len(trace) if trace is not None else 0, ctypes.byref(self._trace_done),
-            self.fmu_seconds.ctypes.data_as(_double_p) if self.fmu_seconds is not None else None,
+            self._seconds.ctypes.data_as(_double_p) if self._seconds is not None else None,
             ctypes.byref(self._failure), summary.pointer if summary is not None else None,
             ctypes.byref(self.waves))
         if status < 0:
             f = self._failure
             calls = self._calls[f.plan] if f.plan >= 0 else None
-            raise LoopFailure(step=f.step, plan=f.plan, function=function_name(calls, f.function),
+            plan = self._order[f.plan] if f.plan >= 0 else f.plan       # its place in the step order
+            raise LoopFailure(step=f.step, plan=plan, function=function_name(calls, f.function),
                               status=f.status, column=f.column, records=self._records_done.value,
                               trace=self._trace_done.value)
         return self._records_done.value, self._trace_done.value

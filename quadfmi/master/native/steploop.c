@@ -199,7 +199,7 @@ static int step_plan(void *context, long i) {
     return 0;
 }
 
-/* Every component once, in order, or wave by wave on the pool (a wave of one on this thread).
+/* Every component once, in order, or wave by wave on the pool (a narrow wave on this thread).
  * Returns the first failing plan in the step order, or -1. */
 static long step_components(const StepWork *w, long n_plans, const Waves *waves, Pool *pool) {
     if (!pool) {
@@ -209,11 +209,12 @@ static long step_components(const StepWork *w, long n_plans, const Waves *waves,
     }
     for (long v = 0; v < waves->n_waves; ++v) {
         const long first = waves->start[v], last = waves->start[v + 1];
-        if (last - first < 2) {
-            if (last > first && step_plan((void *)w, first)) return first;
+        if (last - first < 2 || last - first < waves->min_width) {
+            for (long i = first; i < last; ++i)
+                if (step_plan((void *)w, i)) return i;
             continue;
         }
-        const long failed = quadfmi_pool_run(pool, step_plan, (void *)w, first, last);
+        const long failed = quadfmi_pool_run(pool, first, last);
         if (failed >= 0) return failed;
     }
     return -1;
@@ -221,22 +222,20 @@ static long step_components(const StepWork *w, long n_plans, const Waves *waves,
 
 /* The chunk's steps on the components (step_components) and, per step, the trace, the summary
  * and the records on this thread. */
-static int run_steps(const Plan *plans, long n_plans, double *table, long n_columns,
-                     const unsigned char *finite_at_start, double start, double step,
-                     long k_begin, long k_end, long every, const RecordLayout *layout,
-                     unsigned char *records, long max_records, long *records_done,
-                     double *trace, long max_trace, long *trace_done,
-                     double *fmu_seconds, Failure *failure, Summary *summary,
-                     const Waves *waves, Pool *pool, Failure *failures) {
-    double *current = table + n_columns;
+static int run_steps(StepWork *work, long n_plans, long n_columns, double start, long k_begin,
+                     long k_end, long every, const RecordLayout *layout, unsigned char *records,
+                     long max_records, long *records_done, double *trace, long max_trace,
+                     long *trace_done, Failure *failure, Summary *summary, const Waves *waves,
+                     Pool *pool) {
+    double *table = (double *)work->table, *current = work->current;
+    const double step = work->h;
     long n_records = 0, n_trace = 0;
-    StepWork work = {plans, table, current, finite_at_start, 0.0, step, fmu_seconds, failures};
     for (long k = k_begin; k < k_end; ++k) {
-        work.t = start + (double)k * step;
+        work->t = start + (double)k * step;
         memcpy(table, current, sizeof(double) * (size_t)n_columns);
-        const long failed = step_components(&work, n_plans, waves, pool);
+        const long failed = step_components(work, n_plans, waves, pool);
         if (failed >= 0) {
-            *failure = failures[failed];
+            *failure = work->failures[failed];
             failure->step = k;
             return -1;
         }
@@ -288,11 +287,12 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
         fill_failure(failure, k_begin, -1, FN_NO_MEMORY, 0, -1);
         return -1;
     }
-    Pool *pool = waves && waves->n_threads > 1 ? quadfmi_pool_start(waves->n_threads - 1) : NULL;
-    const int rc = run_steps(plans, n_plans, table, n_columns, finite_at_start, start, step, k_begin,
-                             k_end, every, layout, records, max_records, records_done, trace,
-                             max_trace, trace_done, fmu_seconds, failure, summary, waves, pool,
-                             failures);
+    StepWork work = {plans, table, table + n_columns, finite_at_start, 0.0, step, fmu_seconds, failures};
+    Pool *pool = waves && waves->n_threads > 1 && n_plans < QUADFMI_POOL_MAX_TASKS
+                     ? quadfmi_pool_start(waves->n_threads - 1, step_plan, &work) : NULL;
+    const int rc = run_steps(&work, n_plans, n_columns, start, k_begin, k_end, every, layout, records,
+                             max_records, records_done, trace, max_trace, trace_done, failure, summary,
+                             waves, pool);
     quadfmi_pool_stop(pool);
     free(failures);
     return rc;
