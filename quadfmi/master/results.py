@@ -262,7 +262,15 @@ class Decimated:
         if self._kept is None:
             fields = self._fields(block.dtype)
             self._dtype = np.dtype([(name, block.dtype[name]) for name in fields])
+            # the kept fields in the block's own layout: a view, so rows are copied in one go
+            self._view = np.dtype({"names": fields, "formats": [block.dtype[n] for n in fields],
+                                   "offsets": [block.dtype.fields[n][1] for n in fields],
+                                   "itemsize": block.dtype.itemsize})
             self._kept = np.empty(self.max_rows, dtype=self._dtype)
+        # the last row in the block's own dtype, through its bytes (a structured copy goes field
+        # by field: 0.7 ms for a 48-quad row)
+        self._last = np.frombuffer(block[-1:].tobytes(), dtype=block.dtype)
+        block = block.view(self._view)
         first = (-self.seen) % self.stride
         while first < len(block):
             if self._n == self.max_rows:
@@ -273,11 +281,9 @@ class Decimated:
                 self.stride *= 2
                 continue
             take = block[first::self.stride][: self.max_rows - self._n]
-            for name in self._dtype.names:
-                self._kept[name][self._n:self._n + len(take)] = take[name]
+            self._kept[self._n:self._n + len(take)] = take       # field by field, in C
             self._n += len(take)
             first += len(take) * self.stride
-        self._last = block[-1:][list(self._dtype.names)].copy()
         self.seen += len(block)
 
     def rows(self) -> np.ndarray:
@@ -286,5 +292,5 @@ class Decimated:
             return np.empty(0, dtype=[("time", np.float64)])
         kept = self._kept[: self._n]
         if (self.seen - 1) % self.stride:
-            kept = np.concatenate([kept, self._last.astype(self._dtype)])
+            kept = np.concatenate([kept, self._last.view(self._view).astype(self._dtype)])
         return kept.copy()
