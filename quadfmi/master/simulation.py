@@ -41,12 +41,12 @@ import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.interrupts import interrupts_held
-from quadfmi.master.hosting import (FmuLog, UnpackedArchive, _Instance, _apply_start_values, _connections,
-                                    _instantiate, status_label)
+from quadfmi.master.hosting import (FmuLog, LoadedSystem, UnpackedArchive, _Instance, _apply_start_values,
+                                    _connections, _instantiate, status_label)
 from quadfmi.master.initialization import initialize
 from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.results import CsvResults, Decimated, check_format, load_npy, open_writer, results_dtype
-from quadfmi.master.steploop import LoopFailure, StepLoop
+from quadfmi.master.steploop import LoopFailure, StepLoop, default_threads
 from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_ssp
 
 __all__ = ["simulate"]
@@ -63,7 +63,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              results_file: Path | str | None = None, observers: Sequence | None = (),
              progress: Callable[[float], None] | None = None,
              stats: dict | None = None, unpacked: UnpackedArchive | None = None,
-             decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None):
+             decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None,
+             threads: int | None = None):
     """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
 
     Parameters
@@ -97,9 +98,13 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         Called with the completed fraction (0..1) after each chunk of steps.
     unpacked : UnpackedArchive, optional
         The archive's FMUs already extracted (for many runs of one archive, one at a time);
-        default: extracted for this run into a temporary folder and removed afterwards.
+        default: extracted for this run into a temporary folder and removed afterwards. A
+        :class:`~quadfmi.master.hosting.LoadedSystem` also keeps the instances between runs
+        (reset and initialized again instead of instantiated).
     stats : dict, optional
-        Filled with ``wall_time``, ``fmu_time`` (inside FMU calls), ``steps``, ``step`` and ``order``.
+        Filled with ``wall_time`` (the step loop), ``setup_time`` (from the call to the loop's
+        start: reading, loading, instantiating, initializing), ``fmu_time`` (inside FMU calls),
+        ``steps``, ``step``, ``order`` and ``threads``.
     decimated : quadfmi.master.results.Decimated, optional
         Given every recorded row as it is produced: keeps a bounded, evenly thinned copy (what
         the figures of a long run are drawn from).
@@ -107,6 +112,10 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         Called once the FMUs are loaded, before the first step, with ``{"steps", "rows",
         "dtype", "results_file"}`` (the recorded rows and their structured dtype); it may raise
         to refuse the run (nothing is stepped nor written then).
+    threads : int, optional
+        Threads stepping the independent components of each Gauss-Seidel wave at once
+        (:func:`quadfmi.master.steploop.waves`; results bitwise those of one thread). Default:
+        the machine's cores where the waves are wide enough to gain, else 1.
 
     Returns
     -------
@@ -122,6 +131,9 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     SimulationError
         An FMU call failed or an output became non-finite during the run.
     """
+    entered = _time.perf_counter()
+    if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
+        raise SSPError(f"{ssp}: threads = {threads!r}: a whole number >= 1")
     system = ssp if isinstance(ssp, System) else read_ssp(ssp)
     ssp = system.path
     observers = () if observers is None else observers
@@ -130,7 +142,6 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         check_format(results_file)
     values = _start_values(system, parameter_set, start_values)
 
-    log = FmuLog()
     own = None
     instances: list[_Instance] = []
     try:
@@ -138,7 +149,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             unpacked = own = UnpackedArchive(ssp)
         elif unpacked.ssp.resolve() != ssp.resolve():
             raise SSPError(f"{ssp}: the unpacked archive given is {unpacked.ssp}")
-        _instantiate(ssp, system.ssd, unpacked, log, instances)
+        log = _components(ssp, system.ssd, unpacked, instances)
         _setup_experiments(instances, steps, log)
         by_name = {inst.name: inst for inst in instances}
         edges = _connections(ssp, system.ssd, by_name)
@@ -152,23 +163,52 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             finite_at_start = initialize(instances, order, table, columns, steps.start, steps.stop, log)
             _start_records(observers, sink, columns, recorded, table[len(columns):], steps.start)
             loop = StepLoop(order, table, finite_at_start, steps.start, steps.step, steps.every, sink.dtype,
-                            columns)
+                            columns, threads=default_threads(order, len(columns)) if threads is None else threads)
+            setup = _time.perf_counter() - entered
             wall = drive(loop, sink, observers, order, columns, steps, log, progress)
         finally:
             sink.close()
         if stats is not None:
             stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=steps.n_steps,
-                         step=steps.step, order=[inst.name for inst in order],
+                         step=steps.step, order=[inst.name for inst in order], threads=loop.threads,
+                         setup_time=setup,
                          fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
         return _results(sink, results_file)
     finally:
         with interrupts_held():     # a Ctrl-C now must not cut the clean-up short
             try:
-                for inst in instances:
-                    inst.release()
+                _keep_or_release(unpacked, system.ssd, instances)
             finally:
                 if own is not None:
                     own.close()
+
+
+def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> FmuLog:
+    """The components into ``instances``: a :class:`LoadedSystem`'s kept ones reset, or
+    instantiated (filled as it goes, so that the caller frees what was instantiated when a later
+    component fails); returns the log their messages go to."""
+    if isinstance(unpacked, LoadedSystem):
+        if unpacked.reset():
+            instances.extend(unpacked.instances)
+            unpacked.instances = []       # the run holds them now; kept again at its end
+            return unpacked.log
+        unpacked.log = FmuLog()
+        _instantiate(ssp, ssd, unpacked, unpacked.log, instances)
+        return unpacked.log
+    log = FmuLog()
+    _instantiate(ssp, ssd, unpacked, log, instances)
+    return log
+
+
+def _keep_or_release(unpacked, ssd, instances: list) -> None:
+    """After a run: a :class:`LoadedSystem` keeps all the instances (reset by its next run),
+    otherwise they are released."""
+    if isinstance(unpacked, LoadedSystem) and len(instances) == len(ssd.system.elements):
+        unpacked.instances = instances
+        unpacked.runs += 1
+        return
+    for inst in instances:
+        inst.release()
 
 
 @dataclass(frozen=True)
