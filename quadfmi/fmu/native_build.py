@@ -126,13 +126,10 @@ def platform_build_dir(build_dir: Path, platform: str) -> Path:
 
 
 def for_platforms(platforms, build_one) -> dict:
-    """``{platform: build_one(platform)}``, the platforms' builds run at the same time (each is
-    CMake and compiler processes: their serial parts, configuring and linking, overlap)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    platforms = tuple(platforms)
-    with ThreadPoolExecutor(max_workers=max(1, len(platforms))) as pool:
-        return dict(zip(platforms, pool.map(build_one, platforms)))
+    """``{platform: build_one(platform)}``, one platform after the other, in this thread: an
+    interrupt then reaches the build tool tree that :func:`run_logged` is waiting for (threads
+    would leave the other platform's compilers running until they finish)."""
+    return {platform: build_one(platform) for platform in platforms}
 
 
 class NativeBuildError(RuntimeError):
