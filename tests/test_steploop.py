@@ -14,6 +14,8 @@ import ctypes
 import numpy as np
 import pytest
 
+from quadfmi.errors import SSPError
+
 from quadfmi.master import SimulationError, hosting, simulate, simulation
 from quadfmi.master.steploop import LoopFailure
 
@@ -27,13 +29,14 @@ class PythonStepLoop:
     FMUs only, through fmpy's ctypes handles. The master's own set-up and chunk driver run it."""
 
     def __init__(self, components, table, finite_at_start, start, step, every, record_dtype, columns,
-                 timing=True):
+                 timing=True, threads=1):
         self.components, self.table, self.finite = list(components), table, finite_at_start
         self.n = table.size // 2
         self.current = table[self.n:]
         self.start, self.step, self.every = start, step, every
         self.record_columns = [list(columns).index(name) for name in record_dtype.names[1:]]
         self.fmu_seconds = np.zeros(len(self.components))
+        self.threads = threads
 
     def _step_component(self, inst, t):
         """One component's step; returns the failure ``(function, status, column)`` or None."""
@@ -135,3 +138,85 @@ def test_a_failing_fmu_is_named_with_the_function_and_time_and_the_rows_before_i
     # the rows before the failing step, every step recorded: t_0 .. t_fail
     assert len(partial_rows) == round(t_fail / 0.001) + 1
     assert partial_rows["time"][-1] == pytest.approx(t_fail, abs=1e-12)
+
+
+# -- threads over the waves ------------------------------------------------------------------------
+
+def test_waves_split_exactly_where_a_fresh_value_is_read(arrowhead):
+    """Each wave reads no fresh value from itself (so its components may step at once) and each
+    wave but the first reads one from the wave just before (so no wave could be longer)."""
+    from quadfmi.master.steploop import waves
+    stats = {}
+    simulate(arrowhead, parameter_set="example2", stop_time=0.01, stats=stats)
+    seen = {}
+
+    class Spy(steploop_module().StepLoop):
+        def __init__(self, components, table, *args, **kwargs):
+            seen["components"], seen["n"] = list(components), table.size // 2
+            super().__init__(components, table, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(simulation, "StepLoop", Spy)
+        simulate(arrowhead, parameter_set="example2", stop_time=0.01)
+    components, n = seen["components"], seen["n"]
+    starts = waves(components, n)
+    assert starts[0] == 0 and starts[-1] == len(components) and len(starts) >= 3
+    owner = {}
+    for position, comp in enumerate(components):
+        for c in range(comp.slot, comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)):
+            owner[c] = position
+    wave_of = {i: w for w in range(len(starts) - 1) for i in range(starts[w], starts[w + 1])}
+    for w in range(len(starts) - 1):
+        fresh_from = {wave_of[owner[int(src) - n]] for comp in components[starts[w]:starts[w + 1]]
+                      for src in comp.sources if src >= n}
+        assert w not in fresh_from
+        assert w == 0 or (w - 1) in fresh_from
+    # the arrowhead: references and the leader's controller, then controllers, supervisors, plants
+    assert stats["threads"] == 1                 # 12 components: too small to gain (the default)
+
+
+def steploop_module():
+    from quadfmi.master import steploop
+    return steploop
+
+
+@pytest.mark.parametrize("archive, stop_time, threads", [("arrowhead.ssp", 5.0, 2), ("sixquad.ssp", 1.0, 3)])
+def test_threads_give_bitwise_the_sequential_results(artefacts, archive, stop_time, threads):
+    """Example 2 (the arrowhead's supervisor engages at 3.7 s): every column of every step the
+    same to the bit on one and on several threads."""
+    ssp = artefacts[archive]
+    one, many = {}, {}
+    sequential = simulate(ssp, parameter_set="example2", stop_time=stop_time, threads=1, stats=one)
+    threaded = simulate(ssp, parameter_set="example2", stop_time=stop_time, threads=threads, stats=many)
+    assert one["threads"] == 1 and many["threads"] == threads
+    for name in sequential.dtype.names:
+        assert np.array_equal(sequential[name], threaded[name], equal_nan=True), name
+    if archive == "arrowhead.ssp":
+        assert sequential["follower2_supervisor.active"].any()
+
+
+def test_a_failure_under_threads_names_the_same_component(arrowhead):
+    bad = {"follower1_plant.theta0": 1.5707, "follower1_plant.q0": 5.0}
+    messages = []
+    for threads in (1, 2):
+        with pytest.raises(SimulationError) as failure:
+            simulate(arrowhead, parameter_set="example1", stop_time=1.0, start_values=bad, threads=threads)
+        messages.append(str(failure.value))
+    assert messages[0] == messages[1] and "follower1_plant: fmi2DoStep returned Discard" in messages[0]
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True])
+def test_bad_thread_counts_are_refused(arrowhead, threads):
+    with pytest.raises(SSPError, match="threads"):
+        simulate(arrowhead, stop_time=0.01, threads=threads)
+
+
+def test_run_takes_threads_and_reports_them_with_the_set_up_time(arrowhead, tmp_path, capsys):
+    import json
+    from quadfmi.cli import main
+    assert main(["run", str(arrowhead), "--parameter-set", "example2", "--stop-time", "0.5", "--threads", "2",
+                 "--no-figures", "--out", str(tmp_path / "out")]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["threads"] == 2
+    assert 0.0 < summary["setup_time"] < 30.0 and summary["wall_time"] > 0.0
+    assert "2 threads), set-up " in capsys.readouterr().out

@@ -5,6 +5,7 @@ log, start values and connections of a system's components.
 from __future__ import annotations
 
 import atexit
+import copy
 import ctypes
 import shutil
 import tempfile
@@ -220,6 +221,7 @@ class UnpackedArchive:
         # lands on the very way into the caller's clean-up (before it holds the signals) skips it
         atexit.register(self.close)
         self._fmus: dict[str, tuple] = {}
+        self._templates: dict[str, object] = {}
 
     def fmu(self, zf: zipfile.ZipFile, source: str, component: str):
         """``(model description, unzipped folder)`` of the archive entry ``source`` (extracted on
@@ -240,8 +242,30 @@ class UnpackedArchive:
             self._fmus[source] = (md, unzipdir)
         return self._fmus[source]
 
+    def slave(self, source: str, slave_class: type, name: str):
+        """A new fmpy slave of the entry ``source`` named ``name``, not yet instantiated.
+
+        fmpy loads the FMI functions of a slave one by one (about 50, through ``inspect``): the
+        first slave of an entry does, the others are copies sharing its functions, each with its
+        own reference to the loaded library (which their ``freeInstance`` releases).
+        """
+        template = self._templates.get(source)
+        if template is None:
+            md, unzipdir = self._fmus[source]
+            template = slave_class(
+                guid=md.guid, unzipDirectory=str(unzipdir), modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=name)
+            self._templates[source] = template
+        fmu = copy.copy(template)
+        fmu.instanceName = name
+        fmu.dll = ctypes.CDLL(template.dll._name)
+        return fmu
+
     def close(self) -> None:
         """Remove the extracted FMUs (no run of them may be going on)."""
+        for template in self._templates.values():
+            template.freeLibrary()
+        self._templates.clear()
         shutil.rmtree(self.folder, ignore_errors=True)
         self._fmus.clear()
         atexit.unregister(self.close)
@@ -253,6 +277,56 @@ class UnpackedArchive:
         self.close()
 
 
+class LoadedSystem(UnpackedArchive):
+    """An archive's FMUs extracted and instantiated once, for many runs one at a time.
+
+    Passed to :func:`quadfmi.master.simulate` as ``unpacked=``: the first run instantiates the
+    components and keeps them; each later run resets them (``fmi2Reset`` / ``fmi3Reset``: back to
+    the state after instantiation, start values included) and initializes them again. A
+    component that cannot be reset (a Fatal status, a failing reset) makes the next run
+    instantiate them all anew. :meth:`close` frees them and removes the files.
+
+    Parameters
+    ----------
+    ssp : path
+        The ``.ssp`` archive.
+    """
+
+    def __init__(self, ssp: Path | str):
+        super().__init__(ssp)
+        self.instances: list = []
+        self.log = None
+        self.runs = 0
+
+    def reset(self) -> bool:
+        """Reset the kept instances for the next run; False (and nothing kept) when there are
+        none or one cannot be reset."""
+        if self.instances and all(inst.status < FATAL for inst in self.instances):
+            for inst in self.instances:
+                try:
+                    inst.fmu.reset()
+                except FMICallException as exc:
+                    inst.note(exc)
+                    break
+                inst.status = 0
+            else:
+                self.log.messages.clear()
+                return True
+        self.release()
+        return False
+
+    def release(self) -> None:
+        """Free the kept instances (their files stay)."""
+        instances, self.instances = self.instances, []
+        for inst in instances:
+            inst.release()
+
+    def close(self) -> None:
+        """Free the instances and remove the extracted FMUs."""
+        self.release()
+        super().close()
+
+
 def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
     """Instantiate every component into ``instances`` (filled as it goes, so that the caller
     frees what was instantiated when a later component fails)."""
@@ -262,14 +336,13 @@ def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instanc
             source = component.source
             if source not in names:
                 raise SSPError(f"{ssp}: component {component.name}: FMU {source!r} is not in the archive")
-            md, unzipdir = unpacked.fmu(zf, source, component.name)
+            md, _ = unpacked.fmu(zf, source, component.name)
             calls = FMI_CALLS.get(md.fmiVersion)
             if calls is None:
                 raise SSPError(f"{ssp}: component {component.name}: {source} is an FMI {md.fmiVersion} "
                                "FMU; the master hosts FMI 2.0 and 3.0")
             try:
-                fmu = calls.slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+                fmu = unpacked.slave(source, calls.slave, component.name)
                 calls.instantiate(fmu, log, component.name)
             except Exception as exc:
                 raise SimulationError(f"component {component.name}: {calls.instantiate_function} failed: {exc}"
