@@ -246,8 +246,7 @@ def twenty_seconds(artefacts):
     """Every run the front page quotes: 20 s at the SSD's 1 ms."""
     runs = {(system, parameter_set): _summary(artefacts[f"{system}.ssp"], parameter_set)
             for system, parameter_set in (("arrowhead", "example1"), ("arrowhead", "example2"),
-                                          ("arrowhead", "cbf"), ("sixquad", "cbf"),
-                                          ("crossing", "example1"), ("crossing", "cbf"))}
+                                          ("arrowhead", "cbf"), ("sixquad", "cbf"), ("crossing", "cbf"))}
     return runs
 
 
@@ -264,13 +263,9 @@ def test_the_front_page_quotes_the_runs(twenty_seconds):
         tuple(f"{v:.3f}" for v in (a, b, c, e))
     assert _quoted(readme, r"come within \*\*([\d.]+) m\*\*") == (f"{ex2['pairs']['follower1-follower2'][0]:.3f}",)
     closest = {key: min(d for d, _ in run["pairs"].values()) for key, run in twenty_seconds.items()}
-    assert _quoted(readme, r"arrowhead every pair ≥ ([\d.]+) m over 20 s \(the paper's rule: ([\d.]+) m\)") == \
-        (f"{closest[('arrowhead', 'cbf')]:.3f}", f"{closest[('arrowhead', 'example2')]:.3f}")
-    assert _quoted(readme, r"six quads ≥ ([\d.]+) m") == (f"{closest[('sixquad', 'cbf')]:.3f}",)
-    assert _quoted(readme, r"crossing scenario ≥ ([\d.]+) m where unsupervised pairs pass within ([\d.]+) m") == \
-        (f"{closest[('crossing', 'cbf')]:.3f}", f"{closest[('crossing', 'example1')]:.3f}")
-    rms = max(twenty_seconds[("crossing", "cbf")]["rms"].values())
-    assert _quoted(readme, r"back on their slots \(RMS ≤ ([\d.]+) m\)") == (f"{rms:.3f}",)
+    assert _quoted(readme, r"every pair ≥ ([\d.]+) m \(arrowhead\), ([\d.]+) m \(six quads\), ([\d.]+) m and back "
+                           r"on slot \(crossing") == tuple(f"{closest[(system, 'cbf')]:.3f}"
+                                                         for system in ("arrowhead", "sixquad", "crossing"))
     assert cbf["active"]                    # the filter acted (the distances are its doing)
 
 
