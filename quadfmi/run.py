@@ -150,7 +150,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
                   output_interval: float = 0.01, outputs=None, results_format: str = "csv",
                   figures: bool = True, progress=None, figures_for=(), force: bool = False,
-                  report: bool = True, animate: bool = False) -> dict:
+                  report: bool = True, animate: bool = False, threads: int | None = None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -182,6 +182,9 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         Write ``report.html`` (:func:`quadfmi.report.write_report`).
     animate : bool
         Write ``flight.mp4`` (:func:`quadfmi.animate.animate`, its defaults).
+    threads : int, optional
+        Threads of the step loop (:func:`quadfmi.master.simulate`; default: the cores where the
+        system is wide enough to gain).
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`; if it has a ``plan`` method,
         that is given the run's plan before the first step too.
@@ -232,7 +235,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
             simulate(system, parameter_set=applied, stop_time=stop_time, step=step,
                      start_values=start_values, output_interval=output_interval, outputs=outputs,
                      results_file=results_file, observers=[on_the_fly], progress=progress,
-                     stats=stats, decimated=decimated, plan=plan)
+                     stats=stats, decimated=decimated, plan=plan, threads=threads)
             summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
@@ -240,6 +243,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
                        "results": results_file.name, "output_interval": output_interval,
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
+                       "setup_time": stats["setup_time"], "threads": stats["threads"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
@@ -288,7 +292,9 @@ def format_summary(summary: dict) -> str:
     the formation error (followers' RMS, or its range for many), counts of the rest."""
     lines = [f"{summary['ssp']} [{summary['parameter_set']}]: "
              f"{summary['stop_time']:g} s at h = {summary['step']:g} s, "
-             f"wall {summary['wall_time']:.1f} s (real-time factor {summary['real_time_factor']:.1f})"]
+             f"wall {summary['wall_time']:.1f} s (real-time factor {summary['real_time_factor']:.1f}, "
+             f"{summary['threads']} thread{'s' if summary['threads'] > 1 else ''}), "
+             f"set-up {summary['setup_time']:.2f} s"]
     pairs = sorted(summary["pairs"], key=lambda p: p["min_distance"])
     collisions = sum(p["collision"] for p in pairs)
     if len(pairs) > LISTED_PAIRS:
@@ -381,6 +387,6 @@ def run_cli(args) -> int:
                             outputs=args.outputs, results_format=args.results_format,
                             figures=not args.no_figures, progress=_ProgressBar(),
                             figures_for=args.figures_for or (), force=args.force,
-                            report=not args.no_report, animate=args.animate)
+                            report=not args.no_report, animate=args.animate, threads=args.threads)
     print(format_summary(summary))
     return 0
