@@ -11,8 +11,8 @@ shared machine; each process imports the checkout it is given (``PYTHONPATH``) a
 ``build/`` FMUs. The measurements:
 
 * ``example2``: :func:`quadfmi.master.simulate` of ``build/ssp/arrowhead.ssp``, Example 2,
-  ``--stop-time`` s: real-time factors of the step loop (``stats["wall_time"]``) and of the
-  whole call;
+  ``--stop-time`` s, the best of three: real-time factors of the step loop
+  (``stats["wall_time"]``) and of the whole call;
 * ``quads``: ``quadfmi run`` (:func:`quadfmi.run.run_formation`, no figures, no report) of a
   ``--quads`` grid formation packed from that checkout's FMUs, Example 2, ``--quads-stop-time``
   s: the step loop's real-time factor and the set-up (the whole call less the step loop, less
@@ -48,11 +48,14 @@ def measure_example2(stop_time: float) -> dict:
 
     ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
     simulate(ssp, parameter_set="example2", stop_time=0.1)           # warm: the step loop built
-    stats: dict = {}
-    t0 = time.perf_counter()
-    simulate(ssp, parameter_set="example2", stop_time=stop_time, stats=stats)
-    whole = time.perf_counter() - t0
-    return {"loop_rtf": stop_time / stats["wall_time"], "whole_rtf": stop_time / whole}
+    loop = whole = float("inf")
+    for _ in range(3):                                                 # the best of three
+        stats: dict = {}
+        t0 = time.perf_counter()
+        simulate(ssp, parameter_set="example2", stop_time=stop_time, stats=stats)
+        whole = min(whole, time.perf_counter() - t0)
+        loop = min(loop, stats["wall_time"])
+    return {"loop_rtf": stop_time / loop, "whole_rtf": stop_time / whole}
 
 
 def _formation_archive(n_quads: int, folder: Path) -> Path:

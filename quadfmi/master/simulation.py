@@ -115,7 +115,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     threads : int, optional
         Threads stepping the independent components of each Gauss-Seidel wave at once
         (:func:`quadfmi.master.steploop.waves`; results bitwise those of one thread). Default:
-        the machine's cores where the waves are wide enough to gain, else 1.
+        the machine's cores where the waves are wide enough and a core is free, else 1
+        (:func:`quadfmi.master.steploop.default_threads`).
 
     Returns
     -------

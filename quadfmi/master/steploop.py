@@ -159,10 +159,16 @@ MIN_PARALLEL_COMPONENTS = 24
 
 def default_threads(components, n_columns: int) -> int:
     """The machine's cores when at least :data:`MIN_PARALLEL_COMPONENTS` components step in waves
-    of :data:`MIN_WAVE_WIDTH` or more (a formation of 8 quads and more), else 1."""
+    of :data:`MIN_WAVE_WIDTH` or more (a formation of 8 quads and more) and a core is free (the
+    load average over the last minute at most the cores less one), else 1.
+
+    Measured on a shared 2-core machine at load 4: 2 threads 1.7x slower than 1 (the waves wait
+    for a thread that has no core); at load 1.4 about even."""
+    cores = max(1, os.cpu_count() or 1)
     _, starts = waves(components, n_columns)
     wide = sum(b - a for a, b in zip(starts, starts[1:]) if b - a >= MIN_WAVE_WIDTH)
-    return max(1, os.cpu_count() or 1) if wide >= MIN_PARALLEL_COMPONENTS else 1
+    free = os.getloadavg()[0] <= cores - 1
+    return cores if wide >= MIN_PARALLEL_COMPONENTS and free else 1
 
 
 def _address(function) -> int:
