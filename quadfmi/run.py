@@ -340,26 +340,34 @@ class _ProgressBar:
 
     def plan(self, steps: int, size: int) -> None:
         """The run about to start: its steps and results size (bytes)."""
-        self.steps, self.size, self.started = steps, size, self.clock()
+        self.steps, self.size = steps, size
 
     def __call__(self, fraction: float) -> None:
         now = self.clock()
-        if self.started is None:
-            self.started = now
-        elapsed = now - self.started
-        if not self.estimated and (elapsed >= 0.5 or fraction >= 1.0):    # the first chunks
+        if self.started is None:        # the first step's report: the rate is timed from here,
+            self.started = (now, fraction)      # not from the set-up before it
+        seconds_per_run = self._seconds_per_run(now, fraction)
+        if not self.estimated and (now - self.started[0] >= 0.5 or fraction >= 1.0):    # the first chunks
             self.estimated = True
-            estimate = elapsed / max(fraction, 1e-12)
-            if estimate > self.ANNOUNCE and fraction < 1.0:
+            if seconds_per_run is not None and seconds_per_run > self.ANNOUNCE and fraction < 1.0:
                 self._write(f"quadfmi run: {self.steps or 0} steps, results about {_size(self.size or 0)}, "
-                            f"estimated {estimate:.0f} s\n")
+                            f"estimated {seconds_per_run:.0f} s\n")
         if not self.terminal or (fraction < 1.0 and self.drawn is not None and now - self.drawn < self.INTERVAL):
             return
         self.drawn = now
         filled = int(round(self.width * fraction))
-        left = f", {elapsed * (1 - fraction) / fraction:.0f} s left" if 0 < fraction < 1 else ""
+        left = (f", {seconds_per_run * (1 - fraction):.0f} s left"
+                if seconds_per_run is not None and fraction < 1 else "")
         self._write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%{left}   "
                     + ("\n" if fraction >= 1.0 else ""))
+
+    def _seconds_per_run(self, now: float, fraction: float) -> float | None:
+        """The whole run's duration at the rate stepped since the first report (None before any
+        progress was made since)."""
+        first_time, first_fraction = self.started
+        if fraction <= first_fraction:
+            return None
+        return (now - first_time) / (fraction - first_fraction)
 
     def _write(self, text: str) -> None:
         self.stream.write(text)

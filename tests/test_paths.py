@@ -243,6 +243,21 @@ def test_the_progress_bar_redraws_a_few_times_a_second_on_a_terminal_only():
     assert log.getvalue() == "quadfmi run: 1000000 steps, results about 1 GB, estimated 50 s\n"
 
 
+def test_the_estimate_times_the_stepping_not_the_set_up():
+    """A 10 s run after a 60 s set-up (loading, instantiating) is not announced as a long one:
+    the rate is timed from the first step's report (it was timed from the plan, before set-up)."""
+    from io import StringIO
+
+    now = [0.0]
+    log = StringIO()
+    bar = _ProgressBar(stream=log, clock=lambda: now[0])
+    bar.plan(10 ** 4, 10 ** 6)
+    for i in range(1, 1000):
+        now[0] = 60.0 + 0.01 * i
+        bar(i / 1000)
+    assert log.getvalue() == ""
+
+
 def test_dropped_outputs_are_named_in_the_summary(capsys, arrowhead, tmp_path):
     code = cli_main(["run", str(arrowhead), "--parameter-set", "example2", "--stop-time", "5",
                      "--outputs", "*_plant.x", "--out", str(tmp_path / "out")])
