@@ -227,3 +227,21 @@ def test_run_takes_threads_and_reports_them_with_the_set_up_time(arrowhead, tmp_
     assert summary["threads"] == 2
     assert 0.0 < summary["setup_time"] < 30.0 and summary["wall_time"] > 0.0
     assert "2 threads), set-up " in capsys.readouterr().out
+
+
+def test_a_build_folder_configured_from_moved_sources_is_rebuilt(tmp_path):
+    """A ``build/`` made before the sources moved (the step loop was ``quadfmi/native/``): its CMake
+    cache names the old source folder, which CMake refuses; the build starts the folder afresh."""
+    import shutil as _shutil
+
+    from quadfmi.fmu.native_build import cmake_executable, run_logged
+    from quadfmi.master import steploop as steploop_module
+
+    old_sources = tmp_path / "old" / "native"
+    _shutil.copytree(steploop_module.SOURCE_DIR, old_sources)
+    build_dir = tmp_path / "cmake" / "steploop"
+    run_logged([cmake_executable(), "-S", str(old_sources), "-B", str(build_dir)])
+    library = steploop_module.build_library(build_dir, force=True)
+    assert library.is_file()
+    cache = (build_dir / "CMakeCache.txt").read_text()
+    assert f"CMAKE_HOME_DIRECTORY:INTERNAL={steploop_module.SOURCE_DIR}" in cache

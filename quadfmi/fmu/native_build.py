@@ -179,6 +179,20 @@ def cmake_executable() -> str:
     return exe
 
 
+def forget_cache_of_other_source(build_dir: Path, source_dir: Path) -> None:
+    """Remove ``build_dir`` when its CMake cache was configured from another source folder (a
+    ``build/`` made before the sources moved: CMake refuses it with "does not match the source
+    ... used to generate cache")."""
+    cache = build_dir / "CMakeCache.txt"
+    if not cache.is_file():
+        return
+    for line in cache.read_text(errors="replace").splitlines():
+        if line.startswith("CMAKE_HOME_DIRECTORY:INTERNAL="):
+            if Path(line.partition("=")[2]).resolve() != Path(source_dir).resolve():
+                shutil.rmtree(build_dir)
+            return
+
+
 def run_logged(cmd: list[str], verbose: bool = False) -> None:
     """Run a build command; NativeBuildError with the last 40 lines of its output on failure."""
     if verbose:
@@ -254,6 +268,7 @@ def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] 
         A key of :data:`PLATFORMS`: win64 is cross-compiled with its CMake toolchain file.
     """
     build_dir = Path(build_dir).resolve()
+    forget_cache_of_other_source(build_dir, SOURCE_DIR)
     build_dir.mkdir(parents=True, exist_ok=True)
     build_type = "RelWithDebInfo" if sanitize else "Release"
     # an empty folder when there are no controllers (the default would be fmu_src/ itself)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
-from quadfmi.fmu.native_build import cmake_executable, locked, run_logged
+from quadfmi.fmu.native_build import cmake_executable, forget_cache_of_other_source, locked, run_logged
 from quadfmi.paths import PROJECT_DIR
 
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
@@ -84,6 +84,7 @@ def build_library(build_dir: Path | str | None = None, force: bool = False) -> P
         if not force and is_up_to_date(target, digest):
             return target
         cmake = cmake_executable()
+        forget_cache_of_other_source(build_dir, SOURCE_DIR)
         run_logged([cmake, "-S", str(SOURCE_DIR), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release"])
         run_logged([cmake, "--build", str(build_dir)])
         record_build(target, digest)
