@@ -288,6 +288,22 @@ def test_the_same_sources_and_fmus_pack_the_same_bytes(artefacts, tmp_path):
         and all(n.endswith(".fmu") for n in names[-4:])
 
 
+def test_packing_leaves_another_process_staging_file_alone(artefacts, tmp_path):
+    """Two processes packing the same archive (a test run beside a benchmark) shared one
+    ``<name>.ssp.partial``: one renamed it away under the other (``FileNotFoundError``). Each
+    call stages into a file of its own, and the archive is readable as before."""
+    from quadfmi.ssp.writer import pack_ssp
+
+    theirs = tmp_path / "arrowhead.ssp.partial"
+    theirs.write_bytes(b"another process is writing this")
+    archive = pack_ssp(PROJECT_DIR / "ssp" / "arrowhead", artefacts["QuadPlant.fmu"].parent,
+                       tmp_path / "arrowhead.ssp")
+    assert theirs.read_bytes() == b"another process is writing this"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arrowhead.ssp", "arrowhead.ssp.partial"]
+    assert archive.read_bytes() == artefacts["arrowhead.ssp"].read_bytes()
+    assert archive.stat().st_mode & 0o777 == 0o644
+
+
 # --- SSP errors naming what is wrong ------------------------------------------------------------------
 
 def test_two_connections_into_one_input(arrowhead, tmp_path):

@@ -21,6 +21,8 @@ FMUs under ``resources/`` into ``build/ssp/<formation>.ssp``.
 
 from __future__ import annotations
 
+import os
+import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -243,7 +245,11 @@ def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
         if not (fmu_dir / Path(fmu_source).name).exists():
             raise SSPError(f"{source / SSD_NAME}: component FMU {fmu_source} is not built "
                            f"({fmu_dir / Path(fmu_source).name} missing)")
-    partial = archive.with_name(archive.name + ".partial")
+    # a staging file of this call's own: two processes packing the same archive do not share one
+    handle, staged = tempfile.mkstemp(dir=archive.parent, prefix=f".{archive.name}.", suffix=".partial")
+    os.close(handle)
+    partial = Path(staged)
+    partial.chmod(0o644)                    # as an archive written in place would be (mkstemp: 0600)
     try:
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
             for name in sorted(p.relative_to(source).as_posix() for p in source.rglob("*") if p.is_file()):
