@@ -342,7 +342,7 @@ def test_ctrl_c_at_a_terminal_stops_a_sweep_with_one_line(arrowhead, tmp_path):
     (tmp_path / "tmp").mkdir()
     out = tmp_path / "out"
     process = subprocess.Popen([sys.executable, "-m", "quadfmi", "sweep", str(arrowhead), "--parameter-set", "example2",
-                                "--vary", f"{K1}=1:4:6", "--stop-time", "1", "--workers", "2", "--out", str(out)],
+                                "--vary", f"{K1}=1:4:60", "--stop-time", "1", "--workers", "2", "--out", str(out)],
                                cwd=PROJECT_DIR, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                env={**os.environ, "PYTHONPATH": str(PROJECT_DIR), "TMPDIR": str(tmp_path / "tmp")},
                                preexec_fn=lambda: (signal.signal(signal.SIGINT, signal.SIG_DFL), os.setpgrp()))
@@ -358,7 +358,7 @@ def test_ctrl_c_at_a_terminal_stops_a_sweep_with_one_line(arrowhead, tmp_path):
     assert lines == ["quadfmi: interrupted"], stderr
     assert not list((tmp_path / "tmp").iterdir())
     rows = (out / SWEEP_CSV).read_text().splitlines()[1:]
-    assert 2 <= len(rows) < 6
+    assert 2 <= len(rows) < 60     # 60 runs: with reused instances 6 could all finish before the signal
 
 
 def test_sampled_study_figure_and_cli(client, arrowhead, tmp_path):
