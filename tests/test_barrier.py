@@ -217,25 +217,35 @@ def test_method_1_passes_the_command_through_bitwise_when_no_constraint_binds():
         assert [bits(v) for v in out[2:6]] == [bits(v) for v in command]
 
 
+def _fly_head_on(barrier, offset: float, steps: int = 12000, step: float = 1e-3) -> np.ndarray:
+    """Two point masses 6 m apart (the second ``offset`` m off the line) driven at each other with
+    a_d = ±1 m/s² along x, each filtered against the other, explicit Euler at ``step``: the
+    positions after every step, shape ``(steps, 2, 3)``."""
+    p = [np.array([0.0, 0.0, 0.0]), np.array([6.0, offset, 0.0])]
+    v = [np.array([1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0])]
+    ad = [(1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)]
+    trajectory = np.empty((steps, 2, 3))
+    for k in range(steps):
+        acc = []
+        for i in (0, 1):
+            j = 1 - i
+            a, _, _ = barrier_filter([tuple(p[i] - p[j])], [tuple(v[i] - v[j])], [ad[j]], ad[i], [True], barrier)
+            acc.append(np.array(a))
+        for i in (0, 1):
+            p[i] = p[i] + v[i] * step
+            v[i] = v[i] + acc[i] * step
+        trajectory[k] = p
+    return trajectory
+
+
 @pytest.mark.parametrize("offset", [0.0, 0.3])
 def test_double_integrators_under_the_filter_keep_d_s(offset):
     """Two point masses driven at each other (a_d = ±1 m/s² along x, head on or offset), each
     filtered against the other: the continuous-time barrier keeps h >= 0; with explicit Euler at
     1 ms the distance may dip below d_s by O(step) (closing speed of a few m/s x 1 ms)."""
-    p = [np.array([0.0, 0.0, 0.0]), np.array([6.0, offset, 0.0])]
-    v = [np.array([1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0])]
-    ad = [(1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)]
-    step, closest = 1e-3, math.inf
-    for _ in range(12000):
-        acc = []
-        for i in (0, 1):
-            j = 1 - i
-            a, _, _ = barrier_filter([tuple(p[i] - p[j])], [tuple(v[i] - v[j])], [ad[j]], ad[i], [True], BARRIER)
-            acc.append(np.array(a))
-        for i in (0, 1):
-            p[i] = p[i] + v[i] * step
-            v[i] = v[i] + acc[i] * step
-        closest = min(closest, float(np.linalg.norm(p[0] - p[1])))
+    p = _fly_head_on(BARRIER, offset)
+    closest = float(np.linalg.norm(p[:, 0] - p[:, 1], axis=1).min())
+    p = p[-1]
     assert closest >= BARRIER.d_s - 5e-3
     if offset == 0.0:
         # head on, a_d pressing them together: they stop at d_s and stay (the symmetric deadlock)
@@ -282,22 +292,11 @@ def test_the_right_hand_rule_resolves_the_head_on_deadlock_and_keeps_d_s():
     to face without the rule): with it, each turns to its own right, they pass (quad 0 east of
     quad 1 as they do, i.e. on its right), reach their nominal's side and the barrier still
     holds to the Euler step's O(h) margin."""
-    p = [np.array([0.0, 0.0, 0.0]), np.array([6.0, 0.0, 0.0])]
-    v = [np.array([1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0])]
-    ad = [(1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)]
-    step, closest, side = 1e-3, math.inf, None
-    for _ in range(12000):
-        acc = []
-        for i in (0, 1):
-            j = 1 - i
-            a, _, _ = barrier_filter([tuple(p[i] - p[j])], [tuple(v[i] - v[j])], [ad[j]], ad[i], [True], TURNING)
-            acc.append(np.array(a))
-        for i in (0, 1):
-            p[i] = p[i] + v[i] * step
-            v[i] = v[i] + acc[i] * step
-        closest = min(closest, float(np.linalg.norm(p[0] - p[1])))
-        if side is None and abs(p[0][0] - p[1][0]) < 1e-2:
-            side = p[0][1] - p[1][1]
+    trajectory = _fly_head_on(TURNING, 0.0)
+    closest = float(np.linalg.norm(trajectory[:, 0] - trajectory[:, 1], axis=1).min())
+    level = np.flatnonzero(np.abs(trajectory[:, 0, 0] - trajectory[:, 1, 0]) < 1e-2)
+    side = trajectory[level[0], 0, 1] - trajectory[level[0], 1, 1] if level.size else None
+    p = trajectory[-1]
     assert closest >= BARRIER.d_s - 5e-3
     assert p[0][0] > p[1][0] + 10.0                       # passed and gone on
     assert side is not None and side > BARRIER.d_s - 5e-3  # quad 0 passed on the east
