@@ -76,6 +76,34 @@ def test_arrowhead_cbf_keeps_every_pair_above_one_metre_through_the_first_encoun
     assert min(minima.values()) >= 1.0, minima
 
 
+#: run 728 of the Monte Carlo study (``bench/monte_carlo.py``, seed 19): follower 2 comes between
+#: the leader, closing from behind, and follower 1 (two constraints with nearly opposite normals)
+SANDWICH = {"leader_plant.x0": 0.872658778195242, "leader_plant.y0": -0.5747782652247149,
+            "follower1_plant.x0": 12.077026202871478, "follower1_plant.y0": 1.219600130638655,
+            "follower2_plant.x0": 7.939549029260668, "follower2_plant.y0": -1.1981038109480575}
+
+
+@pytest.mark.parametrize("gains", ["cbf", "paper"])
+def test_the_sandwich_keeps_d_s_with_the_barrier_sets_attitude_gains_and_not_with_the_papers(arrowhead, gains):
+    """Both ways: with set ``cbf``'s supervisor attitude gains (D1 = 100 I, D2 = 20 I) every pair
+    stays beyond d_s through the sandwich (closest 1.37 m at 6.3 s); with the paper's D1 = D2 =
+    5 I in the supervisors too (the tracking controllers' own) the filter's kinks leave the
+    command unrealised and the followers come within 0.9 d_s (0.885 m at 8.8 s).  The two runs
+    differ only in those six values per supervisor."""
+    start = dict(SANDWICH)
+    if gains == "paper":
+        start.update({f"{quad}_supervisor.{name}": 5.0 for quad in ("leader", "follower1", "follower2")
+                      for name in ("D1_11", "D1_22", "D1_33", "D2_11", "D2_22", "D2_33")})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = simulate(arrowhead, parameter_set="cbf", stop_time=10.0, start_values=start)
+    closest = min(pair_minima(result).values())
+    if gains == "cbf":
+        assert closest >= D_S, closest
+    else:
+        assert closest < 0.9 * D_S, closest
+
+
 def test_distance_figure_shows_every_pair_who_watches_it_and_the_thresholds(arrowhead):
     system = read_ssp(arrowhead)
     ssd = system.ssd

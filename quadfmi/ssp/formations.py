@@ -50,6 +50,17 @@ PAPER_SUPERVISOR = {"d_star": 1.5, "k1": 2.5, "k2": 0.8}
 #: here (1.414 m in the arrowhead), so the filter does not hold a formed formation apart.
 BARRIER_SUPERVISOR = dict(zip(("d_s", "cbf_k0", "cbf_k1", "cbf_a_max", "cbf_turn", "cbf_margin"), BarrierParameters()))
 
+#: The supervisors' attitude gains under the barrier filter (eq. 11's D1, D2 in the realisation
+#: of its command): attitude error poles at -10 (double), ten times the barrier condition's own
+#: (k0 = 1, k1 = 2: a double pole at -1).  The filter certifies the commanded acceleration and the
+#: plant realises it through the attitude loop; a kink of the command (an active set changing)
+#: kicks the attitude rate by some Δ, and the velocity error the kick leaves is g Δ / D1 (the
+#: impulse response of (13) integrates to 1 / D1).  With the paper's D1 = D2 = 5 I (poles -1.38,
+#: -3.62, not separated from the barrier's) that was 20 times larger: up to 2 m/s² of the command
+#: unrealised for about a second, and 18 of 1000 random arrowhead starts closer than d_s (worst
+#: 0.885 m, docs/supervision.md).  The tracking controllers keep the paper's gains.
+BARRIER_ATTITUDE_GAINS = {**_diagonal("D1", 100.0), **_diagonal("D2", 20.0)}
+
 
 @dataclass(frozen=True)
 class Quad:
@@ -89,7 +100,8 @@ class ParameterSet:
     """A named parameter set: whether the supervisors act, their method and constants.
 
     ``method`` 0 (the paper's rule) uses the slots of ``Quad.watches``; 1 (the barrier filter)
-    every wired slot, with the constants ``barrier``, except the leader's (the first quad's)
+    every wired slot, with the supervisors' values ``barrier`` (the filter's constants and the
+    attitude gains of its realisation, :data:`BARRIER_ATTITUDE_GAINS`), except the leader's (the first quad's)
     unless ``leader_share`` is set: then the leader yields, taking that share of the deficit of
     each pair with a quad it watches, the quad the rest (:func:`barrier_share`).
     """
@@ -98,7 +110,7 @@ class ParameterSet:
     supervisor_enabled: bool
     supervisor: dict[str, float] = field(default_factory=lambda: dict(PAPER_SUPERVISOR))
     method: int = 0
-    barrier: dict[str, float] = field(default_factory=lambda: dict(BARRIER_SUPERVISOR))
+    barrier: dict[str, float] = field(default_factory=lambda: {**BARRIER_SUPERVISOR, **BARRIER_ATTITUDE_GAINS})
     leader_share: float | None = None
 
     def __post_init__(self):

@@ -117,8 +117,9 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         slots = {f"n{slot}_enabled": slot <= used for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
         barrier = {}
         if parameter_set.method == 1:
-            # half of each pair's deficit when the neighbour watches back, all of it otherwise
-            # (the leader's share when it yields)
+            # the filter's constants and attitude gains (in place of the tracking ones); half of
+            # each pair's deficit when the neighbour watches back, all of it otherwise (the
+            # leader's share when it yields)
             barrier = {**parameter_set.barrier,
                        **{f"n{slot}_share": barrier_share(formation, quad, other, parameter_set)
                           for slot, other in enumerate(quad.neighbours, start=1)}}
