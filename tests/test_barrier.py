@@ -48,7 +48,7 @@ def test_the_filter_solves_its_soft_quadratic_programme(barrier):
         d, e, an, ad = random_pairs(rnd, n)
         a, active, _ = barrier_filter(d, e, an, ad, [True] * n, barrier)
         b = [half_space(d[k], e[k], ad, an[k], barrier) for k in range(n)]
-        target, turning = turned_nominal(d, ad, an, [True] * n, barrier)
+        target, turning = turned_nominal(d, ad, b, [True] * n, barrier)
         sets, found = choose_active_set(d, b, target, [True] * n)
         feasible = all(np.dot(d[k], target) >= b[k] for k in range(n))
         assert found and active == (not feasible or turning)
@@ -103,7 +103,7 @@ def test_the_filter_is_continuous_as_two_neighbours_come_into_line_and_bounded()
     0.05 degrees from opposite): the filtered acceleration changes by less than a Lipschitz bound
     from one angle to the next, where the hard QP with its singular sets dropped at 6 degrees
     jumped back from its far-off wedge vertex (measured on the arrowhead, the jump that flung
-    follower 2); and with the default bound a_max = 4 m/s² its change to a_d stays below 4 m/s²,
+    follower 2); and with a bound a_max = 4 m/s² its change to a_d stays below 4 m/s²,
     while unbounded it runs off to several times that."""
     angles = np.radians(np.linspace(20.0, 0.05, 800))
     for barrier, limit in ((BARRIER, None), (TURNING._replace(a_max=4.0), 4.0)):
@@ -291,33 +291,49 @@ def test_double_integrators_under_the_filter_keep_d_s(offset):
         assert p[0][0] > p[1][0]
 
 
-def test_the_right_hand_rule_turns_the_relative_nominal_to_the_right_within_its_band():
-    """``turned_nominal`` by value: the share σ of the inward part of the relative nominal
-    ``a_d - a_d,j`` towards a neighbour, times the closeness (1 at d_s, falling linearly to 0 at
-    d_s (1 + TURN_BAND)), times the gain, added along the horizontal right of the line of sight;
-    nothing when the nominals draw the pair apart, when they are equal (a formation moving
-    rigidly: its common acceleration may point into the neighbour, as the circle's centripetal
-    one does in the arrowhead, and the rule before, on a_d's own inward part, turned there and
-    held follower 2 0.23 m off its slot), beyond the band, for a disabled slot, or with turn = 0."""
-    d_s = TURNING.d_s
+def _turned(d, e, ad, an, barrier, share=0.5, valid=True):
+    """``turned_nominal`` for one neighbour, its half-space from :func:`half_space`."""
+    return turned_nominal([d], ad, [half_space(d, e, ad, an, barrier, share)], [valid], barrier)
+
+
+def test_the_right_hand_rule_turns_the_deficit_to_the_right_within_its_band():
+    """``turned_nominal`` by value: the deficit of the half-space at the nominal per unit of
+    distance, ``σ (k1 v - k0 h + nᵀ(a_d - a_d,j))`` for a neighbour closed on at ``v`` along the
+    line of sight, times the closeness (1 at d_s, falling linearly to 0 at d_s (1 + TURN_BAND)),
+    times the gain, added along the horizontal right of the line of sight.
+
+    Both ways against the rule before (the share of the inward part of the relative nominal):
+    a quad chasing a neighbour whose nominal is its own (both saturated alike) and closing on it
+    by speed alone is turned (the rule before saw nothing), and two quads whose nominals press
+    together while they draw apart fast enough are not (the rule before turned them).  Nothing
+    for a formation moving rigidly (its common acceleration may point into the neighbour, as
+    the circle's centripetal one does in the arrowhead), beyond the band, for a disabled slot,
+    or with turn = 0."""
+    d_s, k0, k1 = TURNING.d_s, TURNING.k0, TURNING.k1
     ad = (1.5, 0.2, -0.1)                        # north, into a neighbour due north
-    an = [(0.3, 0.0, 0.0)]                       # whose nominal goes north too, slower
     for s, w in ((d_s, 1.0), (d_s * (1 + TURN_BAND / 2), 0.5), (0.5 * d_s, 1.0)):
         for share in (0.5, 1.0):
-            (ax, ay, az), turning = turned_nominal([(-s, 0.0, 0.0)], ad, an, [True], TURNING._replace(turn=2.0),
-                                                   [share])
-            assert turning and ax == ad[0] and az == ad[2]
-            assert ay - ad[1] == pytest.approx(2.0 * share * (1.5 - 0.3) * w, rel=1e-12)   # right of north: east
-    # a neighbour due east: the inward part is the y component, turned to the south (-x); σ = 1/2
-    (ax, ay, _), turning = turned_nominal([(0.0, -1.3, 0.0)], ad, [(0.0, 0.0, 0.0)], [True], TURNING)
+            for v, an in ((0.8, ad), (0.0, (0.3, 0.0, 0.0)), (0.4, (0.3, 0.0, 0.0))):
+                (ax, ay, az), turning = _turned((-s, 0.0, 0.0), (v, 0.0, 0.0), ad, an,
+                                                TURNING._replace(turn=2.0), share)
+                deficit = share * (k1 * v - k0 * (s - d_s) + ad[0] - an[0])
+                assert turning and ax == ad[0] and az == ad[2]
+                assert ay - ad[1] == pytest.approx(2.0 * deficit * w, rel=1e-12)   # right of north: east
+    # a neighbour due east, no relative speed: the inward part is the y component, turned to the
+    # south (-x); σ = 1/2
+    (ax, ay, _), turning = _turned((0.0, -1.3, 0.0), (0.0,) * 3, ad, (0.0,) * 3, TURNING)
     w = (d_s * (1 + TURN_BAND) - 1.3) / (d_s * TURN_BAND)
-    assert turning and ax - ad[0] == pytest.approx(-0.5 * 0.2 * w, rel=1e-12) and ay == ad[1]
-    for d, nominal, valid, barrier in (([(-1.3, 0.0, 0.0)], an, [True], BARRIER),                  # turn = 0
-                                       ([(1.3, 0.0, 0.0)], an, [True], TURNING),                   # drawn apart
-                                       ([(-1.3, 0.0, 0.0)], [ad], [True], TURNING),                # rigid
-                                       ([(-d_s * (1 + TURN_BAND) - 1e-9, 0.0, 0.0)], an, [True], TURNING),  # beyond
-                                       ([(-1.3, 0.0, 0.0)], an, [False], TURNING)):                # slot off
-        target, turning = turned_nominal(d, ad, nominal, valid, barrier)
+    assert turning and ax - ad[0] == pytest.approx(-0.5 * (0.2 - k0 * (1.3 - d_s)) * w, rel=1e-12)
+    assert ay == ad[1]
+    an = (0.3, 0.0, 0.0)
+    for d, e, nominal, valid, barrier in (((-1.3, 0.0, 0.0), (0.8, 0, 0), an, True, BARRIER),       # turn = 0
+                                          ((1.3, 0.0, 0.0), (0.0, 0, 0), an, True, TURNING),        # drawn apart
+                                          ((-1.3, 0.0, 0.0), (-1.0, 0, 0), an, True, TURNING),      # opening
+                                          ((-1.3, 0.0, 0.0), (0.0, 0, 0), ad, True, TURNING),       # rigid
+                                          ((-d_s * (1 + TURN_BAND) - 1e-9, 0.0, 0.0), (0.8, 0, 0), an, True,
+                                           TURNING),                                                # beyond
+                                          ((-1.3, 0.0, 0.0), (0.8, 0, 0), an, False, TURNING)):    # slot off
+        target, turning = _turned(d, e, ad, nominal, barrier, valid=valid)
         assert not turning and target == ad
 
 

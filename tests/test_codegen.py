@@ -575,7 +575,7 @@ def barrier_decision(interface, u, p):
     U = {v.name: k for k, v in enumerate(interface.of("input"))}
     own = u[:6]
     ad = tuple(u[U[f"ad_{a}"]] for a in "xyz")
-    c, b, valid, nominal, shares = [], [], [], [], []
+    c, b, valid = [], [], []
     for k in range(1, K + 1):
         d = tuple(own[i] - u[U[f"n{k}_{a}"]] for i, a in enumerate("xyz"))
         e = tuple(own[3 + i] - u[U[f"n{k}_v{a}"]] for i, a in enumerate("xyz"))
@@ -585,9 +585,7 @@ def barrier_decision(interface, u, p):
             c.append(d)
             b.append(half_space(d, e, ad, an, q[-2], p[P[f"n{k}_share"]]))
             valid.append(True)
-            nominal.append(an)
-            shares.append(p[P[f"n{k}_share"]])
-    target, turning = turned_nominal(c, ad, nominal, valid, q[-2], shares)
+    target, turning = turned_nominal(c, ad, b, valid, q[-2])
     sets, found = choose_active_set(c, b, target, valid)
     return (sets[0][0] if found else "none"), turning
 

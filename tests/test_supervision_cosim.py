@@ -76,21 +76,23 @@ def test_arrowhead_cbf_keeps_every_pair_above_one_metre_through_the_first_encoun
     assert min(minima.values()) >= 1.0, minima
 
 
-#: run 728 of the Monte Carlo study (``bench/monte_carlo.py``, seed 19): follower 2 comes between
-#: the leader, closing from behind, and follower 1 (two constraints with nearly opposite normals)
-SANDWICH = {"leader_plant.x0": 0.872658778195242, "leader_plant.y0": -0.5747782652247149,
-            "follower1_plant.x0": 12.077026202871478, "follower1_plant.y0": 1.219600130638655,
-            "follower2_plant.x0": 7.939549029260668, "follower2_plant.y0": -1.1981038109480575}
+#: run 779 of the Monte Carlo study (``bench/monte_carlo.py``, seed 19): of its 1000 starts the
+#: one whose followers come closest with the paper's attitude gains in the supervisors (0.427 m;
+#: run 728, the worst before issue 19's session-5 defaults, 1.283 m with them now)
+REALISATION = {"leader_plant.x0": 0.05724235812280698, "leader_plant.y0": -0.729889994649521,
+            "follower1_plant.x0": 11.19368310632601, "follower1_plant.y0": 1.597735274608296,
+            "follower2_plant.x0": 8.45695616727761, "follower2_plant.y0": -0.9458812049453995}
 
 
 @pytest.mark.parametrize("gains", ["cbf", "paper"])
-def test_the_sandwich_keeps_d_s_with_the_barrier_sets_attitude_gains_and_not_with_the_papers(arrowhead, gains):
+def test_the_barrier_sets_attitude_gains_keep_d_s_where_the_papers_do_not(arrowhead, gains):
     """Both ways: with set ``cbf``'s supervisor attitude gains (D1 = 100 I, D2 = 20 I) every pair
-    stays beyond d_s through the sandwich (closest 1.37 m at 6.3 s); with the paper's D1 = D2 =
-    5 I in the supervisors too (the tracking controllers' own) the filter's kinks leave the
-    command unrealised and the followers come within 0.9 d_s (0.885 m at 8.8 s).  The two runs
+    stays beyond d_s (closest 1.294 m at 6.6 s); with the paper's D1 = D2 = 5 I in the
+    supervisors too (the tracking controllers' own) the filter's kinks leave the command
+    unrealised (the commanded condition holds, the realised one misses it by up to 1.7 m/s²)
+    and the followers come within 0.9 d_s (0.427 m at 9.1 s).  The two runs
     differ only in those six values per supervisor."""
-    start = dict(SANDWICH)
+    start = dict(REALISATION)
     if gains == "paper":
         start.update({f"{quad}_supervisor.{name}": 5.0 for quad in ("leader", "follower1", "follower2")
                       for name in ("D1_11", "D1_22", "D1_33", "D2_11", "D2_22", "D2_33")})
@@ -234,3 +236,19 @@ def test_arrowhead_cbf_keeps_one_metre_at_the_formation_cost_of_the_papers_rule(
     old = simulate(arrowhead, parameter_set="cbf", stop_time=20.0,
                    start_values=every_supervisor(arrowhead, "cbf_turn", 0.0))
     assert formation_rms(old)["follower1"] > max(2 * paper["follower1"], 0.05)
+
+
+def test_sixquad_cbf_forms_followers_1_to_4_within_the_goal_and_follower_5_late(artefacts):
+    """Six quads, set ``cbf``, 20 s: every pair >= d_s, followers 1-4's formation error RMS over
+    the last 10 s within twice example 2's or 0.05 m, whichever is larger, and follower 5's below
+    0.4 m (measured: 0.010 / 0.031 / 0.011 / 0.025 m, follower 5 0.335 m; with the rule's stall
+    measure before, the share of the relative nominal pressing the pair together, follower 2
+    0.078 m and follower 5 0.493 m).  Follower 5 misses 0.05 m for the reason measured in
+    docs/supervision.md (its way to its slot passes its neighbours closer than d_s)."""
+    sixquad = artefacts["sixquad.ssp"]
+    cbf, example2 = run(sixquad, "cbf", 20.0), run(sixquad, "example2", 20.0)
+    assert min(pair_minima(cbf).values()) >= D_S
+    rms, paper = formation_rms(cbf), formation_rms(example2)
+    for quad in ("follower1", "follower2", "follower3", "follower4"):
+        assert rms[quad] <= max(2 * paper[quad], 0.05), (quad, rms[quad], paper[quad])
+    assert rms["follower5"] < 0.4, rms

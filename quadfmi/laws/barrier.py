@@ -23,8 +23,8 @@ splitting around the neighbour's *measured* acceleration instead would count its
 twice (the two would then cover only 2/3 of the deficit).
 
 The filtered acceleration is the one closest to the nominal under all the half-spaces: the
-tracking law's ``a_d``, turned by the right-hand rule near a neighbour the two nominals press it
-into (:func:`turned_nominal`, ``turn = 0``: ``a_d`` itself), ``min ‖a - a_t‖²`` (a quadratic
+tracking law's ``a_d``, turned by the right-hand rule near a neighbour whose half-space ``a_d``
+violates (:func:`turned_nominal`, ``turn = 0``: ``a_d`` itself), ``min ‖a - a_t‖²`` (a quadratic
 programme) with *soft* constraints (a relaxed CBF-QP, Ames et al., "Control Barrier Functions:
 Theory and Applications", ECC 2019): each violation ``u_k`` of ``c_kᵀ a >= b_k`` costs
 ``u_k² / (SOFT ‖c_k‖²)``, so a constraint in force is met to ``1/(1 + SOFT)`` of its deficit
@@ -61,21 +61,30 @@ from .jets import jet_select, jet_sqrt, value
 
 
 #: default bound on the filter's change to a_d (m/s², :func:`bounded_change`): a tilt of at most
-#: atan(4 / g) = 22 degrees on top of the nominal, whose own bound per axis is |ẍ*| + a1 + a2 =
-#: 2.4 m/s² for the paper's gains and circle (eq. 16); on 40 random starts of the arrowhead and
-#: the crossing the change comes within 1.5 % of it (the soft QP's point running off between
-#: two neighbours in line)
-A_MAX = 4.0
-#: default gain of the right-hand rule (:func:`turned_nominal`): measured on 100 random starts of
-#: the arrowhead and the crossing with the margin, 1 / 1.5 / 2: 1.5 the one with neither a d_s
-#: violation nor a crossing quad's RMS above 0.3 m (docs/supervision.md)
-TURN = 1.5
+#: atan(8 / g) = 39 degrees on top of the nominal, whose own bound per axis is |ẍ*| + a1 + a2 =
+#: 2.4 m/s² for the paper's gains and circle (eq. 16).  It binds where the soft QP's point runs
+#: off between two neighbours nearly in line: the arrowhead's follower 2 between the leader,
+#: which keeps to its path, and follower 1.  There the bound, not the constraints, decides, and
+#: the pair closes below d_s.  Measured on 1000 random arrowhead starts (seeds 19 and 7; the
+#: right-hand rule's gain 2.5): 4 m/s² 1 and 2 runs below d_s (down to 1.186 m), 8 m/s² 0 and 1
+#: (1.194 m; the margin takes the rest, see MARGIN)
+A_MAX = 8.0
+#: default gain of the right-hand rule (:func:`turned_nominal`, the stall measure the deficit):
+#: measured on 1000 random starts of the arrowhead and the crossing (seed 19, the bound 4 m/s²)
+#: and on the six quads' committed start (follower 5's formation error RMS over 10-20 s).
+#: 1.5: 5 crossing runs below d_s (1.131 m), follower 5 0.393 m; 2: 1 arrowhead run below d_s
+#: (1.196 m) and, on seed 7, a crossing run at 1.118 m (a released pair the tracking loop
+#: realises late), follower 5 0.350 m; 2.5: only the bound's arrowhead runs (A_MAX), follower 5
+#: 0.327 m; 3: 3 arrowhead runs (1.196 m), follower 5 0.316 m
+TURN = 2.5
 #: default margin on d_s (m): the certificate is on the commanded acceleration, and the
-#: attitude loop (poles -1.38, -3.62 for D1 = D2 = 5) realises it with an error ε left by each
-#: kink of the filter's command (an active set changing); a pair held at the barrier settles
-#: where k0 h = -ε, and ε was measured at 0.015-0.02 m/s² (a held follower of the arrowhead,
-#: docs/supervision.md), so ε / k0 with k0 = 1 is 0.02 m
-MARGIN = 0.02
+#: attitude loop realises it with an error ε left by each kink of the filter's command (an
+#: active set changing); a pair held at the barrier settles where k0 h = -ε, and ε was measured
+#: at 0.015-0.02 m/s² (a held follower of the arrowhead, docs/supervision.md), so ε / k0 with
+#: k0 = 1 is 0.02 m.  To it 0.01 m for the sandwich of A_MAX: follower 2 between the leader and
+#: follower 1, where the soft QP shares the violation of the two constraints that cannot both
+#: hold (measured 0.026 m below d_s + 0.02 m in 1 of 1000 random arrowhead starts, seed 7)
+MARGIN = 0.03
 
 
 class BarrierParameters(NamedTuple):
@@ -284,7 +293,7 @@ def _clamp01(x):
     return jet_select(value(x) < 0.0, 0.0, x)
 
 
-def turned_nominal(d, ad, an, valid, barrier: BarrierParameters, share=None):
+def turned_nominal(d, ad, b, valid, barrier: BarrierParameters):
     """The nominal acceleration with the right-hand rule: ``(a_t, turning)``.
 
     A reactive filter stalls where the nominal ``a_d`` points into a neighbour along the line of
@@ -292,37 +301,37 @@ def turned_nominal(d, ad, an, valid, barrier: BarrierParameters, share=None):
     nominal is not, and nothing moves the pair off that line (Grover et al., "The Before, During
     and After of Multi-Robot Deadlock", IJRR 2023; the right-hand rule of Wang, Ames & Egerstedt,
     "Safety Barrier Certificates for Collisions-Free Multirobot Systems", T-RO 2017).  Per valid
-    neighbour (``n = -d/s`` the unit vector towards it, ``an`` its nominal acceleration ``a_d,j``,
-    ``σ`` the share) the stall measure is this quad's share of the inward part of the *relative*
-    nominal, ``c = σ max(0, nᵀ(a_d - a_d,j))``: what the two nominals press the pair together
-    with, of which the filter cancels this share.  It is the relative acceleration of the two
-    slots, so at its slot in a formation that moves rigidly it is only the slots' centripetal
-    part (0.057 m/s² for the arrowhead's 1.414 m pair on the paper's circle), where the inward
-    part of ``a_d`` alone (the rule before) held the formation's whole centripetal acceleration
-    (0.4 m/s²: follower 2 settled 0.23 m off its slot, inside the band).  It is multiplied by
-    the closeness ``w = clamp((d_p (1 + TURN_BAND) - s) / (d_p TURN_BAND))`` (``d_p = d_s +
-    margin``; 1 at ``d_p``, 0 beyond the band); the rule adds ``turn c w`` along ``r = (-n_y,
-    n_x, 0)``, the horizontal right of ``n`` (NED: x north, y east).  Every quad turns to its
-    own right, so two that meet head on circle round each other instead of stopping face to
-    face; one held behind a neighbour that keeps its path goes round it.  As the pair turns, the
-    line of sight turns with it and ``c`` falls to zero.  Only the nominal changes: the
-    half-spaces are those of the controllers' ``a_d`` (:func:`half_space`), so the certificate
-    holds as without the rule.  ``turning`` is the condition that the correction is nonzero.
+    neighbour (``n = -d/s`` the unit vector towards it, ``b`` its half-space, :func:`half_space`)
+    the stall measure is the *deficit* of this quad's half-space at the nominal per unit of
+    distance, ``c = max(0, b - dᵀa_d) / s``: the acceleration the filter takes off ``a_d`` along
+    the line of sight.  It holds the share σ, the relative nominal ``a_d - a_d,j`` and the
+    barrier's velocity terms, so it also sees a quad that chases a neighbour moving the same way
+    (their nominals alike, both saturated, eq. 16) and closes on it by its speed alone, which
+    the inward part of the relative nominal (the rule before) does not; a formation that moves
+    rigidly at its slots has no deficit (:func:`half_space`), so it is not turned.  It is
+    multiplied by the closeness ``w = clamp((d_p (1 + TURN_BAND) - s) / (d_p TURN_BAND))``
+    (``d_p = d_s + margin``; 1 at ``d_p``, 0 beyond the band); the rule adds ``turn c w`` along
+    ``r = (-n_y, n_x, 0)``, the horizontal right of ``n`` (NED: x north, y east): with ``turn =
+    1`` what the filter cancels along the line of sight is given back at right angles to it.
+    Every quad turns to its own right, so two that meet head on circle round each other instead
+    of stopping face to face; one held behind a neighbour that keeps its path goes round it.  As
+    the pair turns, the line of sight turns with it and ``c`` falls to zero.  Only the nominal
+    changes: the half-spaces are those of the controllers' ``a_d``, so the certificate holds as
+    without the rule.  ``turning`` is the condition that the correction is nonzero.
     """
     if known_false(barrier.turn > 0.0):
         return tuple(ad), False
     ax, ay, az = ad
     turning = False
     guarded = barrier.d_s + barrier.margin
-    share = [0.5] * len(d) if share is None else share
-    for dk, ank, sk, ok in zip(d, an, share, valid):
+    for dk, bk, ok in zip(d, b, valid):
         if known_false(ok):
             continue
         s = jet_sqrt(_dot(dk, dk))
-        inward = (_dot(dk, ank) - _dot(dk, ad)) / s * sk
+        deficit = (bk - _dot(dk, ad)) / s
         w = _clamp01((guarded * (1.0 + TURN_BAND) - s) / (guarded * TURN_BAND))
-        push = inward * w * barrier.turn
-        on = both(both(ok, barrier.turn > 0.0), both(value(inward) > 0.0, value(w) > 0.0))
+        push = deficit * w * barrier.turn
+        on = both(both(ok, barrier.turn > 0.0), both(value(deficit) > 0.0, value(w) > 0.0))
         push = jet_select(on, push, 0.0)
         ax = ax + dk[1] / s * push               # r = (-n_y, n_x, 0) with n = -d/s
         ay = ay - dk[0] / s * push
@@ -380,7 +389,7 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, 
     n = len(d)
     share = [0.5] * n if share is None else share
     b = [half_space(d[k], e[k], ad, an[k], barrier, share[k]) for k in range(n)]
-    target, turning = turned_nominal(d, ad, an, valid, barrier, share)
+    target, turning = turned_nominal(d, ad, b, valid, barrier)
     if decision is None:
         cv = [tuple(value(x) for x in dk) for dk in d]
         sets, _ = choose_active_set(cv, [value(x) for x in b], tuple(value(x) for x in target), valid)
