@@ -86,7 +86,7 @@ SANDWICH = {"leader_plant.x0": 0.872658778195242, "leader_plant.y0": -0.57477826
 @pytest.mark.parametrize("gains", ["cbf", "paper"])
 def test_the_sandwich_keeps_d_s_with_the_barrier_sets_attitude_gains_and_not_with_the_papers(arrowhead, gains):
     """Both ways: with set ``cbf``'s supervisor attitude gains (D1 = 100 I, D2 = 20 I) every pair
-    stays beyond d_s through the sandwich (closest 1.37 m at 6.3 s); with the paper's D1 = D2 =
+    stays beyond d_s through the sandwich (closest 1.359 m at 6.40 s over 20 s); with the paper's D1 = D2 =
     5 I in the supervisors too (the tracking controllers' own) the filter's kinks leave the
     command unrealised and the followers come within 0.9 d_s (0.885 m at 8.8 s).  The two runs
     differ only in those six values per supervisor."""

@@ -71,10 +71,12 @@ A_MAX = 4.0
 #: violation nor a crossing quad's RMS above 0.3 m (docs/supervision.md)
 TURN = 1.5
 #: default margin on d_s (m): the certificate is on the commanded acceleration, and the
-#: attitude loop (poles -1.38, -3.62 for D1 = D2 = 5) realises it with an error ε left by each
-#: kink of the filter's command (an active set changing); a pair held at the barrier settles
-#: where k0 h = -ε, and ε was measured at 0.015-0.02 m/s² (a held follower of the arrowhead,
-#: docs/supervision.md), so ε / k0 with k0 = 1 is 0.02 m
+#: attitude loop realises it with an error ε left by each kink of the filter's command (an
+#: active set changing); a pair held at the barrier settles where k0 h = -ε, and ε was measured
+#: at 0.015-0.02 m/s² with the paper's attitude gains (poles -1.38, -3.62; a held follower of
+#: the arrowhead, docs/supervision.md), so ε / k0 with k0 = 1 is 0.02 m.  With the sets' cbf
+#: attitude gains (poles -10) the closest pair of 2000 random starts came 12 mm inside d_s +
+#: margin, still outside d_s
 MARGIN = 0.02
 
 

@@ -26,6 +26,9 @@ nearer.  A neighbour at ``s = 0`` (no direction) is skipped.
 ``method = 1`` replaces eqs. (21)-(25) by the barrier-function filter of :mod:`.barrier` (every
 enabled neighbour takes part; active while one of its constraints binds), realised the same way
 except for the thrust: the barrier filter, our extension, keeps eq. (9)'s ``m Ū(a_cmd)/cos φ``.
+The attitude gains ``D1``, ``D2`` are the supervisor's own parameters (the paper's 5 I by
+default; the SSP sets ``cbf`` give 100 I and 20 I, an attitude loop ten times faster than the
+barrier condition, so that the filter's command is realised: docs/supervision.md).
 
 Derivatives of ``a_cmd`` (hence ``ξ̇*``, ``ξ̈*``) are propagated exactly from what the inputs
 carry, in order: ``a_cmd`` -> ``Ub`` -> own acceleration (eq. 3 under this ``Ub``) -> ``d̈`` ->
