@@ -80,8 +80,8 @@ def test_arrowhead_cbf_keeps_every_pair_above_one_metre_through_the_first_encoun
 #: one whose followers come closest with the paper's attitude gains in the supervisors (0.427 m;
 #: run 728, the worst before issue 19's session-5 defaults, 1.283 m with them now)
 REALISATION = {"leader_plant.x0": 0.05724235812280698, "leader_plant.y0": -0.729889994649521,
-            "follower1_plant.x0": 11.19368310632601, "follower1_plant.y0": 1.597735274608296,
-            "follower2_plant.x0": 8.45695616727761, "follower2_plant.y0": -0.9458812049453995}
+               "follower1_plant.x0": 11.19368310632601, "follower1_plant.y0": 1.597735274608296,
+               "follower2_plant.x0": 8.45695616727761, "follower2_plant.y0": -0.9458812049453995}
 
 
 @pytest.mark.parametrize("gains", ["cbf", "paper"])
