@@ -292,9 +292,10 @@ def test_rebuild_from_the_fmus_sources(native_fmu, model, tmp_path):
 # ------------------------------------------------------------------------------------------------
 # the paper's examples: native against pythonfmu controllers in the project's master
 
-@pytest.mark.parametrize("parameter_set", ["example1", "example2"])
+@pytest.mark.parametrize("parameter_set", ["example1", "example2", "cbf"])
 def test_examples_native_against_python_controllers(artefacts, python_artefacts, parameter_set):
-    """Examples 1 and 2, 20 s at 1 ms, every step recorded: the plants' positions with the native
+    """Examples 1 and 2 and the barrier filter's set ``cbf`` (its own attitude gains, the
+    reciprocal wiring), 20 s at 1 ms, every step recorded: the plants' positions with the native
     controllers against those with the pythonfmu ones (the laws themselves), within the 1e-9 m
     issue 9 asks for (the laws agree to 1e-12 relative per call, tests/test_codegen.py), and the
     supervisors' activations identical step by step."""
@@ -307,5 +308,5 @@ def test_examples_native_against_python_controllers(artefacts, python_artefacts,
     for quad in ("leader", "follower1", "follower2"):
         column = f"{quad}_supervisor.active"
         assert np.array_equal(native[column], python[column]), column
-    if parameter_set == "example2":
+    if parameter_set != "example1":
         assert native["follower2_supervisor.active"].any()
