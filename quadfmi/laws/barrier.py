@@ -83,7 +83,7 @@ TURN = 2.5
 #: at 0.015-0.02 m/s² with the paper's attitude gains (poles -1.38, -3.62; a held follower of
 #: the arrowhead, docs/supervision.md), so ε / k0 with k0 = 1 is 0.02 m.  With the sets' cbf
 #: attitude gains (poles -10) the closest pair of 2000 random starts came 12 mm inside d_s +
-#: margin, still outside d_s.  To it 0.01 m for the sandwich of A_MAX (the right-hand rule's
+#: 0.02 m, still outside d_s.  To it 0.01 m for the sandwich of A_MAX (the right-hand rule's
 #: deficit measure): follower 2 between the leader and follower 1, where the soft QP shares the
 #: violation of the two constraints that cannot both hold (measured 0.026 m inside d_s + 0.02 m
 #: in 1 of 1000 random arrowhead starts, seed 7)

@@ -101,9 +101,9 @@ class ParameterSet:
 
     ``method`` 0 (the paper's rule) uses the slots of ``Quad.watches``; 1 (the barrier filter)
     every wired slot, with the supervisors' values ``barrier`` (the filter's constants and the
-    attitude gains of its realisation, :data:`BARRIER_ATTITUDE_GAINS`), except the leader's (the first quad's)
-    unless ``leader_share`` is set: then the leader yields, taking that share of the deficit of
-    each pair with a quad it watches, the quad the rest (:func:`barrier_share`).
+    attitude gains of its realisation, :data:`BARRIER_ATTITUDE_GAINS`), except the leader's
+    (the first quad's) unless ``leader_share`` is set: then the leader yields, taking that share
+    of the deficit of each pair with a quad it watches, the quad the rest (:func:`barrier_share`).
     """
 
     name: str
