@@ -18,20 +18,21 @@ from __future__ import annotations
 from pathlib import Path
 
 from quadfmi.fmu.build import build_fmus
+from quadfmi.paths import build_dir
 from quadfmi.ssp.writer import build_ssp_archives
 
-__all__ = ["DEFAULT_OUT", "build"]
-DEFAULT_OUT = Path("build")
+__all__ = ["build"]
 
 
-def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False,
+def build(out_dir: Path | str | None = None, force: bool = False, verbose: bool = False,
           controllers: str | None = None, platforms=None) -> dict[str, Path]:
     """Build all FMUs into ``out_dir/fmus`` and all SSP archives into ``out_dir/ssp``.
 
     Parameters
     ----------
     out_dir : path
-        Output folder (default ``build``).
+        Output folder (default :func:`quadfmi.paths.build_dir`: ``$QUADFMI_BUILD_DIR``, else the
+        checkout's ``build/``).
     force, verbose, controllers, platforms
         As :func:`quadfmi.fmu.build.build_fmus` (rebuild everything, say what is rebuilt, the
         controllers' variant, the binaries' platforms); the archives are rebuilt when their FMUs or sources changed.
@@ -42,7 +43,7 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         Artefact file name -> path, e.g. ``{"QuadPlant.fmu": Path(...), "arrowhead.ssp": ...}``;
         the FMI 3.0 ones as ``"fmi3/QuadPlant.fmu"``, ``"fmi3/arrowhead.ssp"``, ...
     """
-    out = Path(out_dir)
+    out = Path(out_dir) if out_dir is not None else build_dir()
     built = {}
     for folder, fmus in build_fmus(out, force=force, verbose=verbose, controllers=controllers,
                                      platforms=platforms).items():

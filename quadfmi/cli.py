@@ -36,9 +36,11 @@ __all__ = ["UserError", "main", "make_parser"]
 def _cmd_build(args: argparse.Namespace) -> int:
     from quadfmi.build import build
     from quadfmi.output import check_writable_folder
+    from quadfmi.paths import build_dir
 
-    check_writable_folder(args.out, "build folder")
-    for name, path in build(args.out, force=args.force, verbose=True, controllers=args.controllers,
+    out = args.out or build_dir()
+    check_writable_folder(out, "build folder")
+    for name, path in build(out, force=args.force, verbose=True, controllers=args.controllers,
                             platforms=args.platforms).items():
         print(f"{name}: {path}")
     return 0
@@ -104,7 +106,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("build", help="build the FMUs and SSP archives: FMI 2.0 in OUT/fmus and OUT/ssp, "
                                      "the same as FMI 3.0 in OUT/fmi3/ (native controllers)")
-    p.add_argument("--out", default="build", help="output folder (default: build)")
+    p.add_argument("--out", help="output folder (default: $QUADFMI_BUILD_DIR, else the checkout's build/)")
     p.add_argument("--force", action="store_true", help="rebuild everything")
     p.add_argument("--controllers", choices=("native", "python"), default=None,
                    help="controller FMUs generated from the laws to C (native, default) or pythonfmu FMUs (python)")

@@ -250,13 +250,13 @@ def container_cli(args) -> int:
     """
     from quadfmi.build import build
     from quadfmi.output import check_output_file
-    from quadfmi.paths import PROJECT_DIR
+    from quadfmi.paths import build_dir as default_build_dir
     from quadfmi.run import resolve_ssp
 
     ssp = resolve_ssp(args.ssp)
-    built = PROJECT_DIR / "build" / "ssp" / ssp.name
+    built = default_build_dir() / "ssp" / ssp.name
     if args.fmi == 3 and ssp.resolve() == built.resolve():
-        ssp = build(PROJECT_DIR / "build")[f"fmi3/{ssp.name}"]
+        ssp = build(default_build_dir())[f"fmi3/{ssp.name}"]
     name = "_".join(p for p in (ssp.stem, args.quad, args.parameter_set) if p)
     out = check_output_file(args.out or f"{name}.fmu")
     sequential = args.schedule == "sequential"

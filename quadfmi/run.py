@@ -40,7 +40,7 @@ from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import PROJECT_DIR, build_dir as default_build_dir
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
 
@@ -59,7 +59,7 @@ def resolve_ssp(path: Path | str) -> Path:
     if path.is_dir():
         if not (path / SSD_NAME).exists():
             raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
-        build_dir = PROJECT_DIR / "build"
+        build_dir = default_build_dir()
         artefacts = build(build_dir)
         if path.resolve() == (PROJECT_DIR / "ssp" / path.name).resolve():
             return artefacts[f"{path.name}.ssp"]

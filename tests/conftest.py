@@ -1,7 +1,13 @@
-"""Shared fixtures: the FMUs and SSP archives are built once per test session by `quadfmi build`.
+"""Shared fixtures: the FMUs and SSP archives are built once per test run by `quadfmi build`, into a
+build folder of the run's own (never the checkout's ``build/``), shared by every pytest-xdist
+worker under a lock.
 
-The session runs with a temporary folder of its own (``TMPDIR``, inherited by subprocesses) that
-must be empty at the end: whoever extracts an FMU or stages a file there must remove it.
+The run has a temporary folder of its own (``TMPDIR``, inherited by the workers and by every
+subprocess) that must be empty at the end but for the build folder and pytest's ``tmp_path``
+folders: whoever extracts an FMU or stages a file there must remove it. ``QUADFMI_BUILD_DIR``
+points every default build of the package (``quadfmi run``, ``quadfmi build``, the step loop) at the
+run's build folder; ``QUADFMI_TEST_BUILD_DIR`` names a folder to build into instead (kept, and
+so reused by the next run: for a developer's repeated runs, not for CI).
 """
 
 import os
@@ -12,39 +18,67 @@ from pathlib import Path
 import pytest
 
 from quadfmi.build import build
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.fmu.native_build import locked
+from quadfmi.paths import BUILD_DIR_VARIABLE
 
-BUILD_DIR = PROJECT_DIR / "build"
+#: a build folder to keep between runs instead of the run's own
+_KEPT_BUILD_VARIABLE = "QUADFMI_TEST_BUILD_DIR"
+
+
+def _is_xdist_worker() -> bool:
+    return "PYTEST_XDIST_WORKER" in os.environ
 
 
 def pytest_configure(config):
-    """Point every temporary file of the session (and of its subprocesses) at a fresh folder."""
-    config.quadfmi_tmp = Path(tempfile.mkdtemp(prefix="quadfmi-test-session-"))
-    config.quadfmi_tmp_before = (os.environ.get("TMPDIR"), tempfile.tempdir)
-    os.environ["TMPDIR"] = str(config.quadfmi_tmp)
-    tempfile.tempdir = str(config.quadfmi_tmp)
+    """Point every temporary file of the run (and of its workers and subprocesses) at a fresh folder,
+    and every default build at the run's build folder (made by the controlling process only)."""
+    config.quadfmi_environment_before = {name: os.environ.get(name) for name in
+                                         ("TMPDIR", BUILD_DIR_VARIABLE)}
+    config.quadfmi_tempdir_before = tempfile.tempdir
+    if not _is_xdist_worker():
+        run_tmp = config.quadfmi_run_tmp = Path(tempfile.mkdtemp(prefix="quadfmi-test-session-"))
+        os.environ[BUILD_DIR_VARIABLE] = os.environ.get(_KEPT_BUILD_VARIABLE) or str(run_tmp / "build")
+        os.environ["TMPDIR"] = str(run_tmp)
+    tempfile.tempdir = os.environ["TMPDIR"]
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """Fail the session when it left anything in its temporary folder but pytest's own ``tmp_path``
-    folders (``pytest-of-<user>``, removed with it)."""
+    """In the controlling process: fail the run when it left anything in its temporary folder but its
+    build folder and pytest's own ``tmp_path`` folders (``pytest-of-<user>``), then remove it."""
     config = session.config
-    environ_tmpdir, tempfile.tempdir = config.quadfmi_tmp_before
-    if environ_tmpdir is None:
-        os.environ.pop("TMPDIR", None)
-    else:
-        os.environ["TMPDIR"] = environ_tmpdir
-    left = sorted(p.name for p in config.quadfmi_tmp.iterdir() if not p.name.startswith("pytest-of-"))
-    shutil.rmtree(config.quadfmi_tmp, ignore_errors=True)
+    tempfile.tempdir = config.quadfmi_tempdir_before
+    for name, value in config.quadfmi_environment_before.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
+    if _is_xdist_worker():
+        return
+    run_tmp = config.quadfmi_run_tmp
+    left = sorted(p.name for p in run_tmp.iterdir() if not p.name.startswith("pytest-of-") and p.name != "build")
+    shutil.rmtree(run_tmp, ignore_errors=True)
     if left:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
         print(f"\nthe test session left {len(left)} entries in its temporary folder: {', '.join(left[:10])}")
 
 
 @pytest.fixture(scope="session")
-def artefacts() -> dict[str, Path]:
+def build_root() -> Path:
+    """The run's build folder (``$QUADFMI_BUILD_DIR``), shared by every worker."""
+    return Path(os.environ[BUILD_DIR_VARIABLE])
+
+
+def _built(build_root: Path, name: str, make):
+    """``make()``, run by one worker at a time (the others wait, then find the build up to date)."""
+    build_root.mkdir(parents=True, exist_ok=True)
+    with locked(build_root / f".test-{name}.lock"):
+        return make()
+
+
+@pytest.fixture(scope="session")
+def artefacts(build_root) -> dict[str, Path]:
     """Built FMUs and SSP archives, by file name (``QuadPlant.fmu``, ``arrowhead.ssp``, ...)."""
-    return build(BUILD_DIR)
+    return _built(build_root, "build", lambda: build(build_root))
 
 
 @pytest.fixture(scope="session")
@@ -53,27 +87,27 @@ def plant_fmu(artefacts) -> Path:
 
 
 @pytest.fixture(scope="session")
-def plant_fmu_only() -> Path:
+def plant_fmu_only(build_root) -> Path:
     """``QuadPlant.fmu`` built by its own builder alone (does not need the other FMUs)."""
     from quadfmi.fmu.plant import build_plant_fmu
 
-    return build_plant_fmu(BUILD_DIR / "fmus")
+    return _built(build_root, "build", lambda: build_plant_fmu(build_root / "fmus"))
 
 
 @pytest.fixture(scope="session")
-def controller_fmus() -> dict[str, Path]:
+def controller_fmus(build_root) -> dict[str, Path]:
     """The three controller FMUs (the default, native variant) built by their own builder alone,
     by file name."""
     from quadfmi.fmu.controllers import build_controller_fmus
 
-    return {p.name: p for p in build_controller_fmus(BUILD_DIR / "fmus")}
+    return _built(build_root, "build", lambda: {p.name: p for p in build_controller_fmus(build_root / "fmus")})
 
 
 @pytest.fixture(scope="session")
-def python_artefacts() -> dict[str, Path]:
-    """``quadfmi build --controllers python --out build/python``: the FMUs with the pythonfmu
+def python_artefacts(build_root) -> dict[str, Path]:
+    """``quadfmi build --controllers python --out <build>/python``: the FMUs with the pythonfmu
     controllers and the SSP archives made of them, by file name."""
-    return build(BUILD_DIR / "python", controllers="python")
+    return _built(build_root, "python", lambda: build(build_root / "python", controllers="python"))
 
 
 @pytest.fixture(scope="session")
@@ -86,5 +120,5 @@ def python_controller_fmus(python_artefacts) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def arrowhead(artefacts) -> Path:
-    """The paper's arrowhead system (section V), ``build/ssp/arrowhead.ssp``."""
+    """The paper's arrowhead system (section V), ``<build>/ssp/arrowhead.ssp``."""
     return artefacts["arrowhead.ssp"]

@@ -20,8 +20,9 @@ import numpy as np
 import pytest
 
 import quadfmi
+from bitwise import assert_same_bytes
 from quadfmi.cli import main as cli_main
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import PROJECT_DIR, build_dir
 
 from quadfmi.master import SSPError, SimulationError, simulate
 from quadfmi.run import resolve_ssp
@@ -215,7 +216,9 @@ def test_ctrl_c_while_the_figures_are_written_leaves_the_earlier_folder(capsys, 
     code, _, err = run_cli(capsys, arrowhead, "--stop-time", "0.02", "--out", out_dir)
     assert code == 130 and "interrupted" in err
     assert len(calls) == 2
-    assert {p.name: p.read_bytes() for p in out_dir.iterdir()} == before
+    assert sorted(p.name for p in out_dir.iterdir()) == sorted(before)
+    for name, data in before.items():
+        assert_same_bytes(out_dir / name, data, name)
     assert list(tmp_path.iterdir()) == [out_dir]
 
 
@@ -247,14 +250,15 @@ def test_foreign_source_folder_of_a_project_name_neither_overwrites_nor_reuses(a
         return resolve_ssp(foreign)
 
     first = place_follower1("100.0")
-    assert first != arrowhead and arrowhead.read_bytes() == project_bytes
+    assert first != arrowhead
+    assert_same_bytes(arrowhead, project_bytes, arrowhead.name)
     assert read_parameter_set(first, "example1")["follower1_plant.x0"] == 100.0
     assert read_parameter_set(resolve_ssp(PROJECT_DIR / "ssp" / "arrowhead"), "example1")["follower1_plant.x0"] == 12.0
     assert resolve_ssp(foreign) == first  # unchanged: reused
     second = place_follower1("50.0")  # changed: packed anew, not the stale one
     assert second != first
     assert read_parameter_set(second, "example1")["follower1_plant.x0"] == 50.0
-    assert arrowhead.read_bytes() == project_bytes
+    assert_same_bytes(arrowhead, project_bytes, arrowhead.name)
     # build/ssp-sources kept one archive per edit forever: now the folder's newest only, and a
     # folder of the same name elsewhere keeps its own
     other = tmp_path / "elsewhere" / "arrowhead"
@@ -279,8 +283,8 @@ def test_the_same_sources_and_fmus_pack_the_same_bytes(artefacts, tmp_path):
     time.sleep(2.1)                          # past the zip format's 2 s resolution
     copy = shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", tmp_path / "copy" / "arrowhead")
     second = pack_ssp(copy, fmus, tmp_path / "second.ssp")
-    assert first.read_bytes() == second.read_bytes()
-    assert artefacts["arrowhead.ssp"].read_bytes() == first.read_bytes()   # as quadfmi build packs it
+    assert_same_bytes(first, second, "the archive packed from a copy")
+    assert_same_bytes(artefacts["arrowhead.ssp"], first, "arrowhead.ssp as quadfmi build packs it")
     with zipfile.ZipFile(first) as zf:
         names = zf.namelist()
         assert {info.date_time for info in zf.infolist()} == {(2020, 1, 1, 0, 0, 0)}
@@ -300,7 +304,7 @@ def test_packing_leaves_another_process_staging_file_alone(artefacts, tmp_path):
                        tmp_path / "arrowhead.ssp")
     assert theirs.read_bytes() == b"another process is writing this"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["arrowhead.ssp", "arrowhead.ssp.partial"]
-    assert archive.read_bytes() == artefacts["arrowhead.ssp"].read_bytes()
+    assert_same_bytes(archive, artefacts["arrowhead.ssp"], archive.name)
     assert archive.stat().st_mode & 0o777 == 0o644
 
 
@@ -478,7 +482,7 @@ def test_source_folder_naming_an_unbuilt_fmu(capsys, tmp_path):
     ssd.write_text(ssd.read_text().replace("resources/QuadPlant.fmu", "resources/HexPlant.fmu"))
     code, _, err = run_cli(capsys, source, *SHORT, "--out", tmp_path / "out")
     one_line_error(code, err, str(ssd), "resources/HexPlant.fmu", "is not built")
-    assert not list((PROJECT_DIR / "build" / "ssp-sources").glob("odd-*"))
+    assert not list((build_dir() / "ssp-sources").glob("odd-*"))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["odd"]
 
 

@@ -25,9 +25,9 @@ import pytest
 from gain_controller import GAIN_CONTROLLER, write_gain_controller
 from quadfmi.fmu.native_build import cmake_build
 from quadfmi.laws.interfaces import CONTROLLERS
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import PROJECT_DIR, build_dir
 
-BUILD = PROJECT_DIR / "build" / "cmake" / "Sanitize"
+BUILD = build_dir() / "cmake" / "Sanitize"
 
 def min_checks(interface) -> int:
     """The least number of checks of a controller's test: the state matrix alone is (functions x

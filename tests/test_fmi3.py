@@ -19,6 +19,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
+from bitwise import assert_same_bytes
 from quadfmi.fmu.native_build import fmi_headers_dir
 from quadfmi.laws.interfaces import CONTROLLERS
 
@@ -94,7 +95,7 @@ def test_plant_cosimulation_bitwise_fmi2(artefacts, fmi3):
                   output=["x", "z", "vz", "phi", "ax"])
     fmi2 = simulate_fmu(str(artefacts["QuadPlant.fmu"]), **kwargs)
     fmi3_cs = simulate_fmu(str(fmi3["QuadPlant.fmu"]), **kwargs)
-    assert fmi2.tobytes() == fmi3_cs.tobytes()
+    assert_same_bytes(fmi2, fmi3_cs)
     me = simulate_fmu(str(fmi3["QuadPlant.fmu"]), fmi_type="ModelExchange", stop_time=1.0,
                       start_values={"z0": -5.0}, output=["z"], relative_tolerance=1e-8)
     np.testing.assert_allclose(me["z"], -5.0 + 9.81 * me["time"] ** 2 / 2, rtol=1e-6, atol=1e-6)
@@ -219,7 +220,7 @@ def test_examples_fmi3_archive_bitwise_fmi2_archive(artefacts, fmi3, parameter_s
                                  results_file=tmp_path / f"{version}.npy")
     assert len(runs["fmi2"]) == 20001
     assert runs["fmi2"].dtype == runs["fmi3"].dtype
-    assert runs["fmi2"].tobytes() == runs["fmi3"].tobytes()
-    assert (tmp_path / "fmi2.npy").read_bytes() == (tmp_path / "fmi3.npy").read_bytes()
+    assert_same_bytes(runs["fmi2"], runs["fmi3"])
+    assert_same_bytes((tmp_path / "fmi2.npy"), (tmp_path / "fmi3.npy"), "fmi2.npy against fmi3.npy")
     if parameter_set == "example2":
         assert runs["fmi3"]["follower2_supervisor.active"].any()

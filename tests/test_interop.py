@@ -65,6 +65,7 @@ _require("ecospy")
 from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
+from bitwise import assert_same_bytes  # noqa: E402
 import interop  # noqa: E402
 from quadfmi.ssp.reader import read_parameter_set  # noqa: E402
 
@@ -493,7 +494,7 @@ def test_ecos_runs_the_fmi3_arrowhead_bitwise_as_the_fmi2_one(artefacts):
     fmi2 = interop.run_ecos(artefacts["arrowhead.ssp"], "example2", EX2_HORIZON, h)
     fmi3 = interop.run_ecos(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h)
     assert len(fmi3) == round(EX2_HORIZON / h) + 1
-    assert fmi2.tobytes() == fmi3.tobytes()
+    assert_same_bytes(fmi2, fmi3)
     cli = interop.run_ecos_cli(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h, preload=False)
     assert interop.position_gap(fmi3, cli, h) <= ECOS_ROUNDING + FLOAT_NOISE
 

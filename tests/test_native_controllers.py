@@ -27,7 +27,7 @@ from gain_controller import law, write_gain_controller
 from quadfmi.fmu.controllers import FMUInstance, build_native_fmus
 from quadfmi.fmu.native_build import cmake_executable, fmi_headers_dir
 from quadfmi.laws.interfaces import CONTROLLERS
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import PROJECT_DIR, build_dir
 
 OK, DISCARD, ERROR = 0, 2, 3
 MODELS = ["GainController", *CONTROLLERS]
@@ -35,10 +35,10 @@ MODELS = ["GainController", *CONTROLLERS]
 
 @pytest.fixture(scope="module")
 def gain_fmu() -> Path:
-    sources = write_gain_controller(PROJECT_DIR / "build" / "codegen-tests" / "GainController")
+    sources = write_gain_controller(build_dir() / "codegen-tests" / "GainController")
     return build_native_fmus({"GainController": sources["modelDescription.xml"].parent},
-                             PROJECT_DIR / "build" / "tests-native" / "fmus",
-                             PROJECT_DIR / "build" / "cmake" / "tests-native")[0]
+                             build_dir() / "tests-native" / "fmus",
+                             build_dir() / "cmake" / "tests-native")[0]
 
 
 @pytest.fixture

@@ -23,6 +23,8 @@ from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy import calloc, free
 
+from bitwise import assert_same_bytes
+
 STATES = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
 OUTPUTS = STATES + ["ax", "ay", "az"]
 DEFAULTS = dict(m=1.0, Jxx=0.125 / 4, Jyy=0.125 / 4, Jzz=0.25 / 4, Jxy=0.0, Jxz=0.0, Jyz=0.0, g=9.81,
@@ -357,13 +359,13 @@ def test_fmu_state_get_set_serialize_bitwise(plant_dir, md):
     first = run_from_t1(plant)
     plant.fmu.setFMUstate(saved)
     second = run_from_t1(plant)
-    assert first.tobytes() == second.tobytes()
+    assert_same_bytes(first, second)
     # a serialized state restored into a fresh instance continues identically
     other = Plant(plant_dir, md, name="other")
     state = other.fmu.deSerializeFMUstate(blob)
     other.fmu.setFMUstate(state)
     third = run_from_t1(other)
-    assert first.tobytes() == third.tobytes()
+    assert_same_bytes(first, third)
     other.fmu.freeFMUstate(state)
     plant.fmu.freeFMUstate(saved)
     plant.free()
@@ -394,8 +396,8 @@ def test_two_instances_do_not_interfere(plant_dir, md):
         b.fmu.doStep(k * h, h)
         rows_a.append(a.get())
         rows_b.append(b.get())
-    assert np.array(rows_a).tobytes() == alone_a[:, 1:].tobytes()
-    assert np.array(rows_b).tobytes() == alone_b[:, 1:].tobytes()
+    assert_same_bytes(np.array(rows_a), alone_a[:, 1:])
+    assert_same_bytes(np.array(rows_b), alone_b[:, 1:])
     assert not np.array_equal(alone_a[:, 1:], alone_b[:, 1:])
     a.free()
     b.free()

@@ -35,9 +35,9 @@ QUAD = "solo"
 def fmu_paths(build_dir: Path | str | None = None) -> dict[str, Path]:
     """Built artefacts by file name (``QuadPlant.fmu`` ...), building what changed."""
     from quadfmi.build import build
-    from quadfmi.paths import PROJECT_DIR
+    from quadfmi.paths import build_dir as default_build_dir
 
-    return build(Path(build_dir) if build_dir else PROJECT_DIR / "build")
+    return build(Path(build_dir) if build_dir else default_build_dir())
 
 
 def _flat_gains(k: Mapping[str, Any]) -> dict[str, float]:

@@ -25,7 +25,7 @@ import numpy as np
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.native_build import cmake_executable, forget_cache_of_other_source, locked, run_logged
 from quadfmi.master.schedule import check_schedule, dependencies, schedule
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import build_dir as default_build_dir
 
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
 LIBRARY_NAME = "libquadfmi_steploop.so"
@@ -80,7 +80,7 @@ def build_library(build_dir: Path | str | None = None, force: bool = False) -> P
     """Compile the step loop with CMake into ``build_dir`` (default ``build/cmake/steploop``)
     when its sources changed; return the library's path (CMake failures raise
     :class:`quadfmi.fmu.native_build.NativeBuildError` with the log's tail)."""
-    build_dir = Path(build_dir) if build_dir is not None else PROJECT_DIR / "build" / "cmake" / "steploop"
+    build_dir = Path(build_dir) if build_dir is not None else default_build_dir() / "cmake" / "steploop"
     build_dir = build_dir.resolve()
     target = build_dir / LIBRARY_NAME
     sources = sorted(SOURCE_DIR.rglob("*.[ch]")) + [SOURCE_DIR / "CMakeLists.txt"]
