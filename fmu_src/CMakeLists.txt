@@ -135,6 +135,11 @@ foreach(table ${CONTROLLER_TABLES})
   # CasADi's generated C: exported only through the FMI functions; C99 with libm only. No errno
   # from libm (the values are the same): repeated sin, cos of one angle computed once, sqrt inline
   set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno")
+  if(QUADFMI_SANITIZE)
+    # instrumented as the rest, but unoptimised: the supervisor's straight-line law took 300 s to
+    # compile with the sanitizers at -O2, 38 s at -O0 (and -O0 hides no undefined behaviour)
+    set_property(SOURCE "${law}" APPEND PROPERTY COMPILE_OPTIONS "-O0")
+  endif()
   target_compile_definitions(${model} PRIVATE
     QUADFMI_CONTROLLER_TABLE=${model}_table.hpp QUADFMI_CONTROLLER_LAW=${model}_law.h
     CASADI_SYMBOL_EXPORT=)
