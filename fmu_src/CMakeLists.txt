@@ -54,9 +54,14 @@ function(add_fmu_library name)
   # bitwise reproducible floating point: no contraction into FMA, no fast-math
   target_compile_options(${name} PRIVATE -ffp-contract=off -Wall -Wextra
     $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
+  # reproducible: no build folder in the binary (the same bytes from any source and build folder)
+  target_compile_options(${name} PRIVATE "-ffile-prefix-map=${CMAKE_CURRENT_SOURCE_DIR}=fmu_src"
+    "-ffile-prefix-map=${CMAKE_BINARY_DIR}=build")
   if(WIN32)
     # mingw-w64: its own C99 printf family (%zu, %g as on Linux) rather than msvcrt.dll's
     target_compile_definitions(${name} PRIVATE __USE_MINGW_ANSI_STDIO=1)
+    # reproducible DLLs: ld writes no link time stamp and picks no image base from the output path
+    target_link_options(${name} PRIVATE -Wl,--no-insert-timestamp -Wl,--disable-auto-image-base)
   endif()
   if(QUADFMI_SANITIZE)
     target_compile_options(${name} PRIVATE ${SANITIZE_FLAGS})
@@ -132,6 +137,7 @@ foreach(table ${CONTROLLER_TABLES})
   endif()
   add_fmu_library(${model} controller_model.cpp "${law}")
   target_include_directories(${model} PRIVATE "${dir}")
+  target_compile_options(${model} PRIVATE "-ffile-prefix-map=${dir}=${model}")
   # CasADi's generated C: exported only through the FMI functions; C99 with libm only. No errno
   # from libm (the values are the same): repeated sin, cos of one angle computed once, sqrt inline
   set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno")

@@ -33,8 +33,10 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     out_dir : path
         Output folder (default ``build``).
     force, verbose, controllers, platforms
-        As :func:`quadfmi.fmu.build.build_fmus` (rebuild everything, say what is rebuilt, the
-        controllers' variant, the binaries' platforms); the archives are rebuilt when their FMUs or sources changed.
+        As :func:`quadfmi.fmu.build.build_fmus` (rebuild everything, print the build commands,
+        the controllers' variant, the binaries' platforms); the archives are rebuilt when their
+        FMUs or sources changed. Each FMU and archive built is one line on stderr with its time;
+        nothing is printed for those up to date.
 
     Returns
     -------
@@ -46,6 +48,6 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
     built = {}
     for folder, fmus in build_fmus(out, force=force, verbose=verbose, controllers=controllers,
                                      platforms=platforms).items():
-        archives = build_ssp_archives(out / folder / "ssp", out / folder / "fmus", force=force, verbose=verbose)
+        archives = build_ssp_archives(out / folder / "ssp", out / folder / "fmus", force=force)
         built.update((f"{folder}/{path.name}" if folder else path.name, path) for path in fmus + archives)
     return built

@@ -1,7 +1,7 @@
 """Command line: a thin layer over the library functions.
 
     quadfmi [--version]
-    quadfmi build [--out DIR] [--force] [--controllers native|python] [--platforms linux64,win64]
+    quadfmi build [--out DIR] [--force] [--controllers native|python] [--platforms linux64,win64] [--verbose]
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
                     [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
@@ -38,7 +38,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from quadfmi.output import check_writable_folder
 
     check_writable_folder(args.out, "build folder")
-    for name, path in build(args.out, force=args.force, verbose=True, controllers=args.controllers,
+    for name, path in build(args.out, force=args.force, verbose=args.verbose, controllers=args.controllers,
                             platforms=args.platforms).items():
         print(f"{name}: {path}")
     return 0
@@ -111,6 +111,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--platforms", default=None, metavar="LIST",
                    help="binaries in the native FMUs, comma-separated: linux64, win64 (mingw-w64) "
                         "(default: every platform whose compiler is installed)")
+    p.add_argument("--verbose", action="store_true",
+                   help="print the build commands and their output (default: one line per FMU or archive built)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")

@@ -34,7 +34,8 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     force : bool
         Rebuild even when the recorded input digests match.
     verbose : bool
-        Print what is rebuilt.
+        Print the build commands and their output (each FMU built is one line on stderr with
+        its time either way, nothing for those up to date).
     controllers : {"native", "python"}, optional
         The controller FMUs' variant (default: native, see :mod:`quadfmi.fmu.controllers`).
     platforms : str or sequence of str, optional
@@ -52,10 +53,10 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     from quadfmi.fmu.native_build import resolve_platforms
     from quadfmi.fmu.plant import build_plant_fmu
 
+    platforms = resolve_platforms(platforms)        # before any folder is made: a refusal leaves none
     out = Path(out_dir)
     fmu_dir = out / "fmus"
     fmu_dir.mkdir(parents=True, exist_ok=True)
-    platforms = resolve_platforms(platforms)
     fmi2 = [build_plant_fmu(fmu_dir, force=force, verbose=verbose, platforms=platforms)]
     fmi2 += build_controller_fmus(fmu_dir, force=force, verbose=verbose, variant=controllers or DEFAULT_VARIANT,
                                   platforms=platforms)

@@ -3,11 +3,15 @@
 ``<out>/.stamps/<artefact>.sha256`` holds the SHA-256 over the input files (paths and contents)
 and the build settings of ``<out>/<kind>/<artefact>`` as it was last built. The FMU and SSP
 builders import these helpers; the orchestration (:func:`quadfmi.build.build`) imports the builders.
+Every builder says what it built, one line on stderr per artefact with its time
+(:func:`report_built`), and nothing for what was up to date.
 """
 
 from __future__ import annotations
 
 import hashlib
+import sys
+import time
 from pathlib import Path
 from typing import Iterable
 
@@ -37,3 +41,12 @@ def record_build(target: Path, digest: str) -> None:
     stamp = _stamp_path(target)
     stamp.parent.mkdir(parents=True, exist_ok=True)
     stamp.write_text(digest)
+
+
+def report_built(target: Path | str, started: float, shared_with: Iterable[str] = ()) -> None:
+    """Say on stderr, in one line, that ``target`` was just built, with the seconds since
+    ``started`` (a :func:`time.monotonic` reading); ``shared_with`` names the artefacts built in
+    the same compile."""
+    shared = sorted(set(shared_with) - {Path(target).name})
+    also = f" (one compile with {', '.join(shared)})" if shared else ""
+    print(f"built {target} in {time.monotonic() - started:.1f} s{also}", file=sys.stderr, flush=True)

@@ -399,7 +399,17 @@ def _write(path: Path, text: str) -> None:
     """Write ``text`` through a temporary file renamed over ``path`` (never half-written)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text)
-    os.replace(tmp, path)
+    _replace_if_changed(tmp, path)
+
+
+def _replace_if_changed(staged: Path, path: Path) -> None:
+    """Rename ``staged`` over ``path``, or drop it when ``path`` holds the same bytes already: an
+    unchanged file keeps its time stamp, so the build tool does not compile it again (the FMI 3.0
+    FMUs regenerate the sources the FMI 2.0 ones were just compiled from)."""
+    if path.is_file() and path.read_bytes() == staged.read_bytes():
+        staged.unlink()
+    else:
+        os.replace(staged, path)
 
 
 def generate_controller_sources(model: str, out_dir) -> dict[str, Path]:
@@ -433,7 +443,7 @@ def generate_controller_sources(model: str, out_dir) -> dict[str, Path]:
         generator.add(check)
         generator.generate(str(stage) + os.sep)
         for suffix in ("c", "h"):
-            os.replace(stage / f"{model}_law.{suffix}", out_dir / f"{model}_law.{suffix}")
+            _replace_if_changed(stage / f"{model}_law.{suffix}", out_dir / f"{model}_law.{suffix}")
     finally:
         for leftover in stage.iterdir():
             leftover.unlink()

@@ -32,11 +32,12 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from typing import Sequence
 
-from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
                                       NativeBuildError, add_to_zip, cmake_build, fmi_headers_dir, for_platforms, locked,
                                       platform_build_dir, resolve_platforms)
@@ -221,9 +222,7 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
     digests = {model: inputs_digest(_native_inputs(model), settings) for model in targets}
     with locked(out_root / ".stamps" / "controllers.lock"):
         stale = [m for m, target in targets.items() if force or not is_up_to_date(target, digests[m])]
-        if verbose:
-            for model in targets:
-                print(f"{model}.fmu: {'building (native)' if model in stale else 'up to date'}")
+        started = time.monotonic()
         if stale:
             sources = {}
             for model in stale:
@@ -234,6 +233,7 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
                               fmi_version=fmi_version, platforms=platforms)
             for model in stale:
                 record_build(targets[model], digests[model])
+                report_built(targets[model], started, shared_with=(f"{m}.fmu" for m in stale))
     return list(targets.values())
 
 
@@ -366,7 +366,8 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
     force : bool
         Rebuild even when the recorded input digests match.
     verbose : bool
-        Print what is rebuilt.
+        Print the native build's commands and their output (each FMU built is one line on stderr
+        either way).
     variant : {"native", "python"}
         Native FMUs generated from the laws, or pythonfmu FMUs (see the module docstring).
     platforms : str or sequence of str, optional
@@ -382,10 +383,10 @@ def build_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: boo
         raise ValueError(f"unknown controller variant {variant!r} (expected one of {', '.join(VARIANTS)})")
     if variant == "native":
         return build_native_controller_fmus(fmu_dir, force=force, verbose=verbose, platforms=platforms)
-    return build_python_controller_fmus(fmu_dir, force=force, verbose=verbose)
+    return build_python_controller_fmus(fmu_dir, force=force)
 
 
-def build_python_controller_fmus(fmu_dir: Path | str, force: bool = False, verbose: bool = False) -> list[Path]:
+def build_python_controller_fmus(fmu_dir: Path | str, force: bool = False) -> list[Path]:
     """Build the pythonfmu controller FMUs (:func:`controller_models`) into ``fmu_dir`` (rebuilt
     only when changed)."""
     fmu_dir = Path(fmu_dir)
@@ -400,18 +401,16 @@ def build_python_controller_fmus(fmu_dir: Path | str, force: bool = False, verbo
             script.write_text(ADAPTER.format(model=model))
             digest = inputs_digest(_inputs(), f"{_settings()};{model}")
             if force or not is_up_to_date(target, digest):
+                started = time.monotonic()
                 if not shim_done:
                     shim = compile_status_shim(Path(tmp))
                     shim_done = True
                     if shim is None:
                         print("warning: no C compiler: controller FMUs report bad parameters "
                               "as fmi2Fatal (pythonfmu's status) instead of fmi2Error", file=sys.stderr)
-                if verbose:
-                    print(f"building {target}")
                 build_pythonfmu(script, target, shim=shim)
                 record_build(target, digest)
-            elif verbose:
-                print(f"{target} is up to date")
+                report_built(target, started)
             out.append(target)
     return out
 

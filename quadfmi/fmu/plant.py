@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 import zipfile
 from pathlib import Path
 
-from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
                                       NativeBuildError, add_to_zip, cmake_build, eigen_prefix, fmi_headers_dir,
                                       for_platforms, locked, native_constant, platform_build_dir,
@@ -79,7 +80,8 @@ def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
     fmu_dir : path
         Output folder of the FMU.
     force, verbose : bool
-        Rebuild even when the recorded input digests match; print what is built.
+        Rebuild even when the recorded input digests match; print the build commands and their
+        output (a rebuilt FMU is one line on stderr either way, :func:`report_built`).
     fmi_version : {2, 3}
         The FMU's standard: ``modelDescription.xml`` or ``modelDescription3.xml`` with the same
         libraries (under ``binaries/linux64``, ``win64`` or ``x86_64-linux``, ``x86_64-windows``).
@@ -106,11 +108,8 @@ def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
     out_root = Path(work_dir).resolve() if work_dir is not None else fmu_dir.resolve().parent
     with locked(out_root / ".stamps" / "QuadPlant.lock"):
         if not force and is_up_to_date(target, digest):
-            if verbose:
-                print(f"{FMU_NAME}: up to date")
             return target
-        if verbose:
-            print(f"{FMU_NAME}: building")
+        started = time.monotonic()
         libraries = for_platforms(platforms, lambda platform: build_plant_library(
             platform_build_dir(out_root / "cmake" / MODEL_IDENTIFIER, platform), verbose=verbose, platform=platform))
         tmp = target.with_suffix(".fmu.tmp")
@@ -125,6 +124,7 @@ def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
             add_to_zip(zf, "documentation/index.html", _documentation().encode())
         os.replace(tmp, target)
         record_build(target, digest)
+    report_built(target, started)
     return target
 
 

@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from quadfmi.errors import SSPError
-from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.native_build import add_to_zip
 from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
@@ -269,9 +270,10 @@ def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
     return archive
 
 
-def build_ssp_archives(ssp_dir: Path, fmu_dir: Path, force: bool = False, verbose: bool = False,
+def build_ssp_archives(ssp_dir: Path, fmu_dir: Path, force: bool = False,
                        source_dir: Path = SOURCE_DIR) -> list[Path]:
-    """Pack every SSP source folder under ``source_dir`` into ``ssp_dir/<name>.ssp``."""
+    """Pack every SSP source folder under ``source_dir`` into ``ssp_dir/<name>.ssp`` when its
+    sources or FMUs changed (or ``force``), each packed archive one line on stderr."""
     archives = []
     for source in source_folders(source_dir):
         archive = Path(ssp_dir) / f"{source.name}.ssp"
@@ -279,10 +281,10 @@ def build_ssp_archives(ssp_dir: Path, fmu_dir: Path, force: bool = False, verbos
         inputs = [p for p in source.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()]
         digest = inputs_digest(inputs)
         if force or not is_up_to_date(archive, digest):
-            if verbose:
-                print(f"packing {archive}")
+            started = time.monotonic()
             pack_ssp(source, fmu_dir, archive)
             record_build(archive, digest)
+            report_built(archive, started)
         archives.append(archive)
     return archives
 

@@ -12,6 +12,7 @@ target_include_directories(quadfmi_steploop PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 find_package(Threads REQUIRED)
 set_target_properties(quadfmi_steploop PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON
   C_VISIBILITY_PRESET default)
-target_compile_options(quadfmi_steploop PRIVATE -Wall -Wextra -ffp-contract=off)
+target_compile_options(quadfmi_steploop PRIVATE -Wall -Wextra -ffp-contract=off
+  "-ffile-prefix-map=${CMAKE_CURRENT_SOURCE_DIR}=native")   # no build folder in the library
 target_compile_definitions(quadfmi_steploop PRIVATE _POSIX_C_SOURCE=200809L)
 target_link_libraries(quadfmi_steploop PRIVATE m Threads::Threads)

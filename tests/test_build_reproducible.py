@@ -1,0 +1,152 @@
+"""Reproducible builds and builds that say what they do: ``quadfmi build`` twice, into two
+folders of different path lengths, gives the same bytes for every FMU and SSP archive (no link
+time stamp, no image base chosen from the path, no build folder in a binary), one line per
+artefact built and none when nothing is rebuilt; a sweep made over one build resumes over the
+other.
+
+The two builds compile everything twice (both platforms): the one test that must.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import re
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from quadfmi.build import build
+from quadfmi.cli import main as cli_main
+from quadfmi.fmu.native_build import PLATFORMS
+from quadfmi.paths import PROJECT_DIR
+
+ALL_PLATFORMS = ",".join(PLATFORMS)
+
+
+def member_digests(data: bytes) -> dict[str, str]:
+    """A zip archive's members, in their order, each with its SHA-256 (an ``.fmu`` inside an
+    ``.ssp`` by its members in turn, as ``member!inner``)."""
+    digests = {}
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        for info in archive.infolist():
+            content = archive.read(info)
+            digests[info.filename] = (hashlib.sha256(content).hexdigest(), info.date_time, info.external_attr)
+            if info.filename.endswith(".fmu"):
+                digests.update((f"{info.filename}!{name}", digest) for name, digest in member_digests(content).items())
+    return digests
+
+
+def first_difference(a: bytes, b: bytes) -> str | None:
+    """None when the archives are the same bytes, else the first member (in ``a``'s order) whose
+    bytes, date or mode differ, or that is missing or in another place."""
+    if hashlib.sha256(a).digest() == hashlib.sha256(b).digest():
+        return None
+    in_a, in_b = member_digests(a), member_digests(b)
+    for name, digest in in_a.items():
+        if in_b.get(name) != digest:
+            return name
+    return "the member order or the archive's own bytes" if list(in_a) == list(in_b) else "a member only in the second"
+
+
+def binaries_naming(data: bytes, needles: list[bytes]) -> list[str]:
+    """The members of a zip archive (and of the ``.fmu`` archives in it) that hold one of ``needles``."""
+    found = []
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        for info in archive.infolist():
+            content = archive.read(info)
+            if info.filename.endswith(".fmu"):
+                found += [f"{info.filename}!{name}" for name in binaries_naming(content, needles)]
+            elif any(needle in content for needle in needles):
+                found.append(info.filename)
+    return found
+
+
+@pytest.fixture(scope="module")
+def two_builds(tmp_path_factory):
+    """Two ``quadfmi build --force`` of every platform into two folders, one nested deeper and
+    with a longer name; the second's stderr kept. Returns the two folders and that stderr."""
+    import contextlib
+import csv
+
+    root = tmp_path_factory.mktemp("reproducible")
+    first, second = root / "a", root / "second-build" / "of-the-same-sources"
+    assert cli_main(["build", "--out", str(first), "--force", "--platforms", ALL_PLATFORMS]) == 0
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert cli_main(["build", "--out", str(second), "--force", "--platforms", ALL_PLATFORMS]) == 0
+    return first, second, err.getvalue()
+
+
+def artefact_paths(folder: Path) -> list[str]:
+    return sorted(p.relative_to(folder).as_posix() for p in folder.glob("**/*") if p.suffix in (".fmu", ".ssp")
+                  and p.parent.name in ("fmus", "ssp"))
+
+
+def test_two_builds_into_two_folders_give_the_same_bytes(two_builds):
+    first, second, _ = two_builds
+    names = artefact_paths(first)
+    assert names == artefact_paths(second)
+    assert {"fmus/QuadPlant.fmu", "fmi3/fmus/CollisionSupervisor.fmu", "ssp/arrowhead.ssp", "fmi3/ssp/crossing.ssp"} <= set(names)
+    differing = {name: first_difference((first / name).read_bytes(), (second / name).read_bytes()) for name in names}
+    assert {name: member for name, member in differing.items() if member is not None} == {}
+
+
+def test_no_build_folder_in_any_binary(two_builds):
+    """Neither build folder, nor the checkout, appears in any member of any FMU or archive (the
+    binaries' debug paths, ``__FILE__``, the generated sources' comments)."""
+    first, second, _ = two_builds
+    needles = [str(first).encode(), str(second).encode(), str(PROJECT_DIR).encode()]
+    found = {name: binaries_naming((second / name).read_bytes(), needles) for name in artefact_paths(second)}
+    assert {name: members for name, members in found.items() if members} == {}
+
+
+def test_a_build_says_one_line_per_artefact_built_with_its_time(two_builds, capsys):
+    """The forced build: one line on stderr per FMU and archive, with its seconds, nothing else;
+    a build with nothing to do prints nothing on stderr."""
+    first, second, err = two_builds
+    names = artefact_paths(second)
+    lines = err.strip().splitlines()
+    built = [re.fullmatch(rf"built {re.escape(str(second))}/(\S+) in \d+\.\d s(?: \(one compile with [\w., ]+\))?",
+                          line) for line in lines]
+    assert all(built), lines
+    assert sorted(match.group(1) for match in built) == names
+    assert cli_main(["build", "--out", str(second), "--platforms", ALL_PLATFORMS]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    assert len(captured.out.splitlines()) == len(names)     # the artefacts listed, on stdout
+
+
+def test_a_refused_platform_leaves_no_folder(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli_main(["build", "--out", str(out), "--platforms", "win32"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown platform win32" in err[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sweep_over_one_build_resumes_over_the_other(two_builds, tmp_path, capsys):
+    """The archive's digest is the sweep's identity (``ssp_sha256``): a sweep of the first
+    build's archive, cut to its first row as a kill would leave it, is taken up over the second
+    build's archive and runs only the missing point."""
+    first, second, _ = two_builds
+    out = tmp_path / "sweep"
+
+    def sweep(build_folder: Path) -> int:
+        return cli_main(["sweep", str(build_folder / "ssp" / "arrowhead.ssp"), "--parameter-set", "example2",
+                         "--stop-time", "0.1", "--workers", "1", "--vary", "follower2_supervisor.d_star=1.5,2.0",
+                         "--out", str(out)])
+
+    assert sweep(first) == 0
+    header, *rows = (out / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 2
+    (out / "sweep.csv").write_text("\n".join([header, rows[0]]) + "\n")
+    capsys.readouterr()
+    assert sweep(second) == 0, capsys.readouterr().err
+    resumed = (out / "sweep.csv").read_text().splitlines()
+    assert resumed[:2] == [header, rows[0]] and len(resumed) == 3
+    # the point run again gives the same figures (all but its wall time and worker)
+    assert next(csv.reader([resumed[2]]))[:-2] == next(csv.reader([rows[1]]))[:-2]
