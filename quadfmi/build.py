@@ -11,16 +11,26 @@ Layout of the output folder (``build`` by default)::
 
 The FMUs come from :func:`quadfmi.fmu.build.build_fmus`, the archives from
 :func:`quadfmi.ssp.writer.build_ssp_archives` (the committed ``ssp/`` sources over those FMUs).
+
+:func:`project_artefacts` is what the commands use: the checkout's ``build/`` (built on first
+use), or, installed from a wheel, the prebuilt artefacts :func:`bundle` put into it, copied
+once into the user cache folder (:func:`quadfmi.paths.build_dir`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
+import shutil
 from pathlib import Path
 
 from quadfmi.fmu.build import build_fmus
+from quadfmi.fmu.native_build import PLATFORMS
+from quadfmi.paths import CHECKOUT_DIR, MANIFEST, PREBUILT_DIR, build_dir, prebuilt_manifest
 from quadfmi.ssp.writer import build_ssp_archives
 
-__all__ = ["DEFAULT_OUT", "build"]
+__all__ = ["DEFAULT_OUT", "build", "bundle", "project_artefacts"]
 DEFAULT_OUT = Path("build")
 
 
@@ -51,3 +61,42 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         archives = build_ssp_archives(out / folder / "ssp", out / folder / "fmus", force=force)
         built.update((f"{folder}/{path.name}" if folder else path.name, path) for path in fmus + archives)
     return built
+
+
+def project_artefacts() -> dict[str, Path]:
+    """The project's FMUs and archives by name, as :func:`build` returns them: built (only what
+    changed) into the checkout's ``build/``, or, installed from a wheel, the wheel's prebuilt
+    ones, copied once into the user cache folder (no compiler needed)."""
+    folder = build_dir()
+    if CHECKOUT_DIR is not None:
+        return build(folder)
+    if not (folder / MANIFEST).is_file():
+        # staged beside and renamed: a reader sees every file or none; of two first runs one wins
+        staging = folder.with_name(f".{folder.name}.partial-{os.getpid()}")
+        shutil.rmtree(staging, ignore_errors=True)
+        shutil.copytree(PREBUILT_DIR, staging)
+        try:
+            staging.rename(folder)
+        except OSError:
+            shutil.rmtree(staging)
+    return {name: folder / path for name, path in prebuilt_manifest()["artefacts"].items()}
+
+
+def bundle(out_dir: Path | str, bundle_dir: Path | str) -> Path:
+    """Build every FMU and archive for every platform into ``out_dir`` (only what changed) and
+    the step-loop library, and copy them with ``manifest.json`` into ``bundle_dir/build``: the
+    prebuilt part of a wheel (``setup.py`` calls this when the wheel is built)."""
+    from quadfmi.master.steploop import LIBRARY_NAME, build_library
+
+    out = Path(out_dir).resolve()
+    target = Path(bundle_dir) / "build"
+    shutil.rmtree(target, ignore_errors=True)
+    artefacts = {name: path.relative_to(out).as_posix() for name, path in build(out, platforms=tuple(PLATFORMS)).items()}
+    sources = {relative: out / relative for relative in artefacts.values()}
+    sources[LIBRARY_NAME] = build_library(out / "cmake" / "steploop")
+    for relative, source in sources.items():
+        (target / relative).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source, target / relative)
+    digests = {relative: hashlib.sha256((target / relative).read_bytes()).hexdigest() for relative in sorted(sources)}
+    (target / MANIFEST).write_text(json.dumps({"artefacts": artefacts, "sha256": digests}, indent=1) + "\n")
+    return target

@@ -116,7 +116,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
-    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
+    p.add_argument("ssp", help="an .ssp archive, an SSP source folder (packed with the built FMUs first) "
+                        "or the name of a committed system (arrowhead, crossing, sixquad)")
     p.add_argument("--parameter-set", default=None, help="parameter set name (default: the first)")
     p.add_argument("--start-value", action="append", metavar="COMP.VAR=VALUE",
                    help="start value of a parameter, applied after the parameter set (repeatable)")
@@ -173,7 +174,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser("sweep", help="parameter sweep or Monte Carlo study on Dask (docs/sweeps.md)")
-    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
+    p.add_argument("ssp", help="an .ssp archive, an SSP source folder (packed with the built FMUs first) "
+                        "or the name of a committed system (arrowhead, crossing, sixquad)")
     p.add_argument("--parameter-set", default=None, help="parameter set every run starts from")
     p.add_argument("--vary", action="append", default=[], metavar="COMP.VAR=START:STOP:NUM|V1,V2,...",
                    help="a grid axis (repeatable: the runs cover the full grid)")
@@ -195,7 +197,8 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("container", help="one FMU of a whole formation (or of one quad) with fmucontainer "
                                          "(docs/interop.md)")
-    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
+    p.add_argument("ssp", help="an .ssp archive, an SSP source folder (packed with the built FMUs first) "
+                        "or the name of a committed system (arrowhead, crossing, sixquad)")
     p.add_argument("--parameter-set", required=True, help="the set whose values become the start values")
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="the container's FMI version (default 2)")
     p.add_argument("--quad", default=None, help="only this quad's components (e.g. follower2)")

@@ -248,15 +248,14 @@ def container_cli(args) -> int:
     A source folder of the project's ``ssp/`` stands for its built archive (with ``--fmi 3``,
     the archive of FMI 3.0 FMUs); the default ``--out`` is ``<system>[_<quad>]_<set>.fmu``.
     """
-    from quadfmi.build import build
+    from quadfmi.build import project_artefacts
     from quadfmi.output import check_output_file
-    from quadfmi.paths import PROJECT_DIR
     from quadfmi.run import resolve_ssp
 
     ssp = resolve_ssp(args.ssp)
-    built = PROJECT_DIR / "build" / "ssp" / ssp.name
-    if args.fmi == 3 and ssp.resolve() == built.resolve():
-        ssp = build(PROJECT_DIR / "build")[f"fmi3/{ssp.name}"]
+    artefacts = project_artefacts()
+    if args.fmi == 3 and ssp.name in artefacts and ssp.resolve() == artefacts[ssp.name].resolve():
+        ssp = artefacts[f"fmi3/{ssp.name}"]
     name = "_".join(p for p in (ssp.stem, args.quad, args.parameter_set) if p)
     out = check_output_file(args.out or f"{name}.fmu")
     sequential = args.schedule == "sequential"

@@ -32,7 +32,8 @@ import sys
 import time
 from pathlib import Path
 
-from quadfmi.build import build
+from quadfmi import paths
+from quadfmi.build import project_artefacts
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.fmu.build_cache import inputs_digest
@@ -40,28 +41,32 @@ from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
-from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
-from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
+from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, pack_ssp, referenced_fmus
 
 
 def resolve_ssp(path: Path | str) -> Path:
     """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
 
-    A folder of the project's ``ssp/`` is the archive ``quadfmi build`` packs, ``build/ssp/<name>.ssp``.
-    Any other source folder is packed into ``build/ssp-sources/<name>-<where>-<what>.ssp``, keyed
+    A folder of the project's ``ssp/``, or the bare name of one (``arrowhead``) when no file or
+    folder of that name is here, is the archive ``quadfmi build`` packs, ``<build>/ssp/<name>.ssp``
+    (``<build>``: :func:`quadfmi.paths.build_dir`, the checkout's ``build/`` or, installed from a
+    wheel, the user cache folder). Any other source folder is packed into
+    ``<build>/ssp-sources/<name>-<where>-<what>.ssp``, keyed
     by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
     never onto the project's archive of the same name, and never reused once a file of it
     changed. Only the newest archive of each source folder is kept: packing one removes the
     folder's earlier ones.
     """
     path = Path(path)
+    if not path.exists() and path.name == str(path) and (SOURCE_DIR / path.name / SSD_NAME).is_file():
+        return project_artefacts()[f"{path.name}.ssp"]
     if path.is_dir():
         if not (path / SSD_NAME).exists():
             raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
-        build_dir = PROJECT_DIR / "build"
-        artefacts = build(build_dir)
-        if path.resolve() == (PROJECT_DIR / "ssp" / path.name).resolve():
+        build_dir = paths.build_dir()
+        artefacts = project_artefacts()
+        if path.resolve() == (SOURCE_DIR / path.name).resolve():
             return artefacts[f"{path.name}.ssp"]
         fmus = [build_dir / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
         where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]

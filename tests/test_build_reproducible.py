@@ -69,9 +69,6 @@ def binaries_naming(data: bytes, needles: list[bytes]) -> list[str]:
 def two_builds(tmp_path_factory):
     """Two ``quadfmi build --force`` of every platform into two folders, one nested deeper and
     with a longer name; the second's stderr kept. Returns the two folders and that stderr."""
-    import contextlib
-import csv
-
     root = tmp_path_factory.mktemp("reproducible")
     first, second = root / "a", root / "second-build" / "of-the-same-sources"
     assert cli_main(["build", "--out", str(first), "--force", "--platforms", ALL_PLATFORMS]) == 0
@@ -104,20 +101,22 @@ def test_no_build_folder_in_any_binary(two_builds):
     assert {name: members for name, members in found.items() if members} == {}
 
 
-def test_a_build_says_one_line_per_artefact_built_with_its_time(two_builds, capsys):
-    """The forced build: one line on stderr per FMU and archive, with its seconds, nothing else;
-    a build with nothing to do prints nothing on stderr."""
-    first, second, err = two_builds
-    names = artefact_paths(second)
+def test_a_build_says_one_line_per_artefact_built_with_its_time(two_builds):
+    """The forced build: one line on stderr per FMU and archive, with its seconds, nothing else."""
+    _, second, err = two_builds
     lines = err.strip().splitlines()
     built = [re.fullmatch(rf"built {re.escape(str(second))}/(\S+) in \d+\.\d s(?: \(one compile with [\w., ]+\))?",
                           line) for line in lines]
     assert all(built), lines
-    assert sorted(match.group(1) for match in built) == names
+    assert sorted(match.group(1) for match in built) == artefact_paths(second)
+
+
+def test_a_build_with_nothing_to_do_says_nothing(two_builds, capsys):
+    _, second, _ = two_builds
     assert cli_main(["build", "--out", str(second), "--platforms", ALL_PLATFORMS]) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
-    assert len(captured.out.splitlines()) == len(names)     # the artefacts listed, on stdout
+    assert len(captured.out.splitlines()) == len(artefact_paths(second))     # the artefacts listed, on stdout
 
 
 def test_a_refused_platform_leaves_no_folder(tmp_path, capsys):

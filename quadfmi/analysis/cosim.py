@@ -33,11 +33,11 @@ QUAD = "solo"
 
 
 def fmu_paths(build_dir: Path | str | None = None) -> dict[str, Path]:
-    """Built artefacts by file name (``QuadPlant.fmu`` ...), building what changed."""
-    from quadfmi.build import build
-    from quadfmi.paths import PROJECT_DIR
+    """Built artefacts by file name (``QuadPlant.fmu`` ...), building what changed (default:
+    the project's, :func:`quadfmi.build.project_artefacts`)."""
+    from quadfmi.build import build, project_artefacts
 
-    return build(Path(build_dir) if build_dir else PROJECT_DIR / "build")
+    return build(Path(build_dir)) if build_dir else project_artefacts()
 
 
 def _flat_gains(k: Mapping[str, Any]) -> dict[str, float]:

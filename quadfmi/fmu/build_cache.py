@@ -15,14 +15,25 @@ import time
 from pathlib import Path
 from typing import Iterable
 
+from quadfmi.paths import PROJECT_DIR
+
 
 def inputs_digest(inputs: Iterable[Path], settings: str = "") -> str:
-    """SHA-256 over the given files (sorted by path, contents included) and a settings string."""
+    """SHA-256 over the given files (sorted by path, contents included) and a settings string.
+
+    A file of the project counts by its path inside the project (:data:`quadfmi.paths.PROJECT_DIR`),
+    any other by its absolute path: a copy of the checkout, or the unpacked sdist a wheel is
+    built from, finds the artefacts of the same sources up to date.
+    """
     digest = hashlib.sha256(settings.encode())
     for path in sorted(Path(p).resolve() for p in inputs):
-        digest.update(str(path).encode())
+        digest.update(_path_in_project(path).encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def _path_in_project(path: Path) -> str:
+    return path.relative_to(PROJECT_DIR).as_posix() if path.is_relative_to(PROJECT_DIR) else str(path)
 
 
 def _stamp_path(target: Path) -> Path:

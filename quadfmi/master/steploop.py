@@ -18,14 +18,16 @@ way.
 from __future__ import annotations
 
 import ctypes
+import time
 from pathlib import Path
 
 import numpy as np
 
-from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi import paths
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.native_build import cmake_executable, forget_cache_of_other_source, locked, run_logged
 from quadfmi.master.schedule import check_schedule, dependencies, schedule
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import CHECKOUT_DIR, PREBUILT_DIR
 
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
 LIBRARY_NAME = "libquadfmi_steploop.so"
@@ -77,10 +79,13 @@ class Failure(ctypes.Structure):
 
 
 def build_library(build_dir: Path | str | None = None, force: bool = False) -> Path:
-    """Compile the step loop with CMake into ``build_dir`` (default ``build/cmake/steploop``)
-    when its sources changed; return the library's path (CMake failures raise
-    :class:`quadfmi.fmu.native_build.NativeBuildError` with the log's tail)."""
-    build_dir = Path(build_dir) if build_dir is not None else PROJECT_DIR / "build" / "cmake" / "steploop"
+    """Compile the step loop with CMake into ``build_dir`` (default the checkout's
+    ``build/cmake/steploop``) when its sources changed, saying so in one line on stderr; return
+    the library's path (CMake failures raise :class:`quadfmi.fmu.native_build.NativeBuildError`
+    with the log's tail). Installed from a wheel, the default is the wheel's prebuilt library."""
+    if build_dir is None and CHECKOUT_DIR is None and (PREBUILT_DIR / LIBRARY_NAME).is_file():
+        return PREBUILT_DIR / LIBRARY_NAME
+    build_dir = Path(build_dir) if build_dir is not None else paths.build_dir() / "cmake" / "steploop"
     build_dir = build_dir.resolve()
     target = build_dir / LIBRARY_NAME
     sources = sorted(SOURCE_DIR.rglob("*.[ch]")) + [SOURCE_DIR / "CMakeLists.txt"]
@@ -88,11 +93,13 @@ def build_library(build_dir: Path | str | None = None, force: bool = False) -> P
     with locked(build_dir.parent / "steploop.lock"):
         if not force and is_up_to_date(target, digest):
             return target
+        started = time.monotonic()
         cmake = cmake_executable()
         forget_cache_of_other_source(build_dir, SOURCE_DIR)
         run_logged([cmake, "-S", str(SOURCE_DIR), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release"])
         run_logged([cmake, "--build", str(build_dir)])
         record_build(target, digest)
+    report_built(target, started)
     return target
 
 
