@@ -14,7 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import Distribution, setup
 from setuptools.command.bdist_wheel import bdist_wheel
 from setuptools.command.build_py import build_py
 
@@ -39,16 +39,20 @@ class BuildPyWithFMUs(build_py):
                         str(out), str(bundle)], cwd=ROOT, env=env, check=True)
 
 
-class PlatformWheel(bdist_wheel):
-    """A wheel for this platform (the step loop is a linux x86_64 library) and any Python 3: the
-    library is loaded with ctypes, it uses no Python ABI."""
+class WithBinaries(Distribution):
+    """The package holds binaries (the step loop, the FMUs): a platform wheel, its files at the
+    root of the platform's library folder."""
 
-    def finalize_options(self):
-        super().finalize_options()
-        self.root_is_pure = False
+    def has_ext_modules(self):
+        return True
+
+
+class PlatformWheel(bdist_wheel):
+    """Tagged for this platform (the step loop is a linux x86_64 library) and any Python 3: the
+    library is loaded with ctypes and uses no Python ABI."""
 
     def get_tag(self):
         return ("py3", "none", super().get_tag()[2])
 
 
-setup(cmdclass={"build_py": BuildPyWithFMUs, "bdist_wheel": PlatformWheel})
+setup(distclass=WithBinaries, cmdclass={"build_py": BuildPyWithFMUs, "bdist_wheel": PlatformWheel})

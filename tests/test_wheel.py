@@ -49,8 +49,10 @@ def wheel(artefacts, tmp_path_factory) -> Path:
         else:
             shutil.copy2(PROJECT_DIR / name, sources / name)
     build_folder = artefacts["QuadPlant.fmu"].parent.parent
-    run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", root / "dist", sources],
-        env={**_environ(), "QUADFMI_WHEEL_BUILD": str(build_folder)})
+    done = run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", root / "dist", sources],
+               env={**_environ(), "QUADFMI_WHEEL_BUILD": str(build_folder)})
+    # the copy's build stamps are the checkout's (the project's files count by their path in it)
+    assert not re.search(r"^built .*\.(fmu|ssp) in", done.stderr, re.MULTILINE), done.stderr[-2000:]
     (found,) = (root / "dist").glob("quadfmi-*.whl")
     return found
 

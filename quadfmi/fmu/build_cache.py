@@ -19,15 +19,15 @@ from quadfmi.paths import PROJECT_DIR
 
 
 def inputs_digest(inputs: Iterable[Path], settings: str = "") -> str:
-    """SHA-256 over the given files (sorted by path, contents included) and a settings string.
+    """SHA-256 over the given files (their paths, sorted, and contents) and a settings string.
 
     A file of the project counts by its path inside the project (:data:`quadfmi.paths.PROJECT_DIR`),
     any other by its absolute path: a copy of the checkout, or the unpacked sdist a wheel is
     built from, finds the artefacts of the same sources up to date.
     """
     digest = hashlib.sha256(settings.encode())
-    for path in sorted(Path(p).resolve() for p in inputs):
-        digest.update(_path_in_project(path).encode())
+    for name, path in sorted((_path_in_project(path), path) for path in (Path(p).resolve() for p in inputs)):
+        digest.update(name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
 

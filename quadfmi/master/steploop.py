@@ -18,13 +18,12 @@ way.
 from __future__ import annotations
 
 import ctypes
-import time
 from pathlib import Path
 
 import numpy as np
 
 from quadfmi import paths
-from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.native_build import cmake_executable, forget_cache_of_other_source, locked, run_logged
 from quadfmi.master.schedule import check_schedule, dependencies, schedule
 from quadfmi.paths import CHECKOUT_DIR, PREBUILT_DIR
@@ -80,9 +79,9 @@ class Failure(ctypes.Structure):
 
 def build_library(build_dir: Path | str | None = None, force: bool = False) -> Path:
     """Compile the step loop with CMake into ``build_dir`` (default the checkout's
-    ``build/cmake/steploop``) when its sources changed, saying so in one line on stderr; return
-    the library's path (CMake failures raise :class:`quadfmi.fmu.native_build.NativeBuildError`
-    with the log's tail). Installed from a wheel, the default is the wheel's prebuilt library."""
+    ``build/cmake/steploop``) when its sources changed; return the library's path (CMake
+    failures raise :class:`quadfmi.fmu.native_build.NativeBuildError` with the log's tail).
+    Installed from a wheel, the default is the wheel's prebuilt library."""
     if build_dir is None and CHECKOUT_DIR is None and (PREBUILT_DIR / LIBRARY_NAME).is_file():
         return PREBUILT_DIR / LIBRARY_NAME
     build_dir = Path(build_dir) if build_dir is not None else paths.build_dir() / "cmake" / "steploop"
@@ -93,13 +92,11 @@ def build_library(build_dir: Path | str | None = None, force: bool = False) -> P
     with locked(build_dir.parent / "steploop.lock"):
         if not force and is_up_to_date(target, digest):
             return target
-        started = time.monotonic()
         cmake = cmake_executable()
         forget_cache_of_other_source(build_dir, SOURCE_DIR)
         run_logged([cmake, "-S", str(SOURCE_DIR), "-B", str(build_dir), "-DCMAKE_BUILD_TYPE=Release"])
         run_logged([cmake, "--build", str(build_dir)])
         record_build(target, digest)
-    report_built(target, started)
     return target
 
 
