@@ -51,8 +51,9 @@ def wheel(artefacts, tmp_path_factory) -> Path:
     build_folder = artefacts["QuadPlant.fmu"].parent.parent
     done = run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", root / "dist", sources],
                env={**_environ(), "QUADFMI_WHEEL_BUILD": str(build_folder)})
-    # the copy's build stamps are the checkout's (the project's files count by their path in it)
-    assert not re.search(r"^built .*\.(fmu|ssp) in", done.stderr, re.MULTILINE), done.stderr[-2000:]
+    # nothing compiled: the FMUs' stamps count the project's files by their path inside it, so the
+    # copy finds them up to date (an archive may be repacked: it names its FMUs by where they are)
+    assert not re.search(r"^built .*\.fmu in", done.stderr, re.MULTILINE), done.stderr[-2000:]
     (found,) = (root / "dist").glob("quadfmi-*.whl")
     return found
 
