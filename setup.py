@@ -4,8 +4,8 @@ and the compiled step loop) and puts them, with ``fmu_src/`` and the committed S
 ``ssp/``, into the package's ``bundle/`` folder. An editable install (``pip install -e .``)
 bundles nothing: a checkout builds into its own ``build/`` on first use.
 
-``QUADFMI_WHEEL_BUILD`` names the folder the wheel's FMUs are built in (default ``build/``:
-only what changed is rebuilt).
+The wheel's FMUs are built in ``$QUADFMI_BUILD_DIR``, default ``build/`` (only what changed is
+rebuilt).
 """
 
 import os
@@ -32,7 +32,7 @@ class BuildPyWithFMUs(build_py):
         shutil.rmtree(bundle, ignore_errors=True)
         for name in ("fmu_src", "ssp"):
             shutil.copytree(ROOT / name, bundle / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        out = Path(os.environ.get("QUADFMI_WHEEL_BUILD") or ROOT / "build").resolve()
+        out = Path(os.environ.get("QUADFMI_BUILD_DIR") or ROOT / "build").resolve()
         # the sources' own package (not an installed quadfmi), in the interpreter that builds the wheel
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
         subprocess.run([sys.executable, "-c", "import sys; from quadfmi.build import bundle; bundle(sys.argv[1], sys.argv[2])",

@@ -30,18 +30,18 @@ from quadfmi.fmu.native_build import PLATFORMS
 from quadfmi.paths import CHECKOUT_DIR, MANIFEST, PREBUILT_DIR, build_dir, prebuilt_manifest
 from quadfmi.ssp.writer import build_ssp_archives
 
-__all__ = ["DEFAULT_OUT", "build", "bundle", "project_artefacts"]
-DEFAULT_OUT = Path("build")
+__all__ = ["build", "bundle", "project_artefacts"]
 
 
-def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool = False,
+def build(out_dir: Path | str | None = None, force: bool = False, verbose: bool = False,
           controllers: str | None = None, platforms=None) -> dict[str, Path]:
     """Build all FMUs into ``out_dir/fmus`` and all SSP archives into ``out_dir/ssp``.
 
     Parameters
     ----------
     out_dir : path
-        Output folder (default ``build``).
+        Output folder (default :func:`quadfmi.paths.build_dir`: ``$QUADFMI_BUILD_DIR``, else the
+        checkout's ``build/``, else the user cache folder).
     force, verbose, controllers, platforms
         As :func:`quadfmi.fmu.build.build_fmus` (rebuild everything, print the build commands,
         the controllers' variant, the binaries' platforms); the archives are rebuilt when their
@@ -54,7 +54,7 @@ def build(out_dir: Path | str = DEFAULT_OUT, force: bool = False, verbose: bool 
         Artefact file name -> path, e.g. ``{"QuadPlant.fmu": Path(...), "arrowhead.ssp": ...}``;
         the FMI 3.0 ones as ``"fmi3/QuadPlant.fmu"``, ``"fmi3/arrowhead.ssp"``, ...
     """
-    out = Path(out_dir)
+    out = Path(out_dir) if out_dir is not None else build_dir()
     built = {}
     for folder, fmus in build_fmus(out, force=force, verbose=verbose, controllers=controllers,
                                      platforms=platforms).items():

@@ -1,16 +1,19 @@
-"""Where the package, the project's sources and its built FMUs are (the bottom of the import layers).
+"""Where the package, the project's sources and its built FMUs are, and where builds go (the
+bottom of the import layers).
 
 In a source checkout (the package's parent holds ``pyproject.toml`` and ``fmu_src/``),
 :data:`PROJECT_DIR` is the checkout and the FMUs and SSP archives are built into its ``build/``.
 Installed from a wheel, :data:`PROJECT_DIR` is the package's ``bundle/`` folder, which holds
 what the wheel carries: ``fmu_src/``, the committed SSP sources ``ssp/`` and, prebuilt,
 ``build/`` (the FMUs, the archives, the step-loop library and ``manifest.json``); the FMUs and
-archives are then used from a user cache folder (:func:`build_dir`).
+archives are then used from a user cache folder. ``$QUADFMI_BUILD_DIR`` moves either
+(:func:`build_dir`).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from quadfmi.errors import UserError
@@ -22,6 +25,8 @@ BUNDLE_DIR = PACKAGE_DIR / "bundle"
 PREBUILT_DIR = BUNDLE_DIR / "build"
 #: in :data:`PREBUILT_DIR`: the artefacts by name (as ``quadfmi.build.build`` returns them) and their SHA-256
 MANIFEST = "manifest.json"
+#: the environment variable that moves every default build (FMUs, archives, the step loop)
+BUILD_DIR_VARIABLE = "QUADFMI_BUILD_DIR"
 
 
 def is_checkout(folder: Path) -> bool:
@@ -36,9 +41,12 @@ PROJECT_DIR = CHECKOUT_DIR or BUNDLE_DIR
 
 
 def build_dir() -> Path:
-    """The folder of the project's FMUs and archives: the checkout's ``build/``, or (installed
-    from a wheel) ``build-<digest>`` in the user cache folder (platformdirs), ``<digest>`` that of
-    the wheel's manifest, so another wheel never reuses this one's files."""
+    """The folder that ``quadfmi build`` and every command that needs the FMUs use by default:
+    ``$QUADFMI_BUILD_DIR`` when it is set, else the checkout's ``build/``, else (installed from a
+    wheel) ``build-<digest>`` in the user cache folder (platformdirs), ``<digest>`` that of the
+    wheel's manifest, so that another wheel never reuses this one's files."""
+    if os.environ.get(BUILD_DIR_VARIABLE):
+        return Path(os.environ[BUILD_DIR_VARIABLE]).resolve()
     if CHECKOUT_DIR is not None:
         return CHECKOUT_DIR / "build"
     import hashlib

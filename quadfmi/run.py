@@ -32,7 +32,6 @@ import sys
 import time
 from pathlib import Path
 
-from quadfmi import paths
 from quadfmi.build import project_artefacts
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.flight import columns_of, positions_recorded, supervision
@@ -41,6 +40,7 @@ from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
+from quadfmi.paths import build_dir as default_build_dir
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, pack_ssp, referenced_fmus
 
@@ -64,7 +64,7 @@ def resolve_ssp(path: Path | str) -> Path:
     if path.is_dir():
         if not (path / SSD_NAME).exists():
             raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
-        build_dir = paths.build_dir()
+        build_dir = default_build_dir()
         artefacts = project_artefacts()
         if path.resolve() == (SOURCE_DIR / path.name).resolve():
             return artefacts[f"{path.name}.ssp"]

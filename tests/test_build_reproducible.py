@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import hashlib
 import io
 import re
 import zipfile
@@ -19,37 +18,12 @@ from pathlib import Path
 
 import pytest
 
-from quadfmi.build import build
+from bitwise import first_difference
 from quadfmi.cli import main as cli_main
 from quadfmi.fmu.native_build import PLATFORMS
 from quadfmi.paths import PROJECT_DIR
 
 ALL_PLATFORMS = ",".join(PLATFORMS)
-
-
-def member_digests(data: bytes) -> dict[str, str]:
-    """A zip archive's members, in their order, each with its SHA-256 (an ``.fmu`` inside an
-    ``.ssp`` by its members in turn, as ``member!inner``)."""
-    digests = {}
-    with zipfile.ZipFile(io.BytesIO(data)) as archive:
-        for info in archive.infolist():
-            content = archive.read(info)
-            digests[info.filename] = (hashlib.sha256(content).hexdigest(), info.date_time, info.external_attr)
-            if info.filename.endswith(".fmu"):
-                digests.update((f"{info.filename}!{name}", digest) for name, digest in member_digests(content).items())
-    return digests
-
-
-def first_difference(a: bytes, b: bytes) -> str | None:
-    """None when the archives are the same bytes, else the first member (in ``a``'s order) whose
-    bytes, date or mode differ, or that is missing or in another place."""
-    if hashlib.sha256(a).digest() == hashlib.sha256(b).digest():
-        return None
-    in_a, in_b = member_digests(a), member_digests(b)
-    for name, digest in in_a.items():
-        if in_b.get(name) != digest:
-            return name
-    return "the member order or the archive's own bytes" if list(in_a) == list(in_b) else "a member only in the second"
 
 
 def binaries_naming(data: bytes, needles: list[bytes]) -> list[str]:
@@ -89,7 +63,7 @@ def test_two_builds_into_two_folders_give_the_same_bytes(two_builds):
     assert names == artefact_paths(second)
     assert {"fmus/QuadPlant.fmu", "fmi3/fmus/CollisionSupervisor.fmu", "ssp/arrowhead.ssp", "fmi3/ssp/crossing.ssp"} <= set(names)
     differing = {name: first_difference((first / name).read_bytes(), (second / name).read_bytes()) for name in names}
-    assert {name: member for name, member in differing.items() if member is not None} == {}
+    assert {name: where for name, where in differing.items() if where} == {}
 
 
 def test_no_build_folder_in_any_binary(two_builds):

@@ -12,7 +12,6 @@ is installed with ``--no-deps``.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import pytest
 
+from bitwise import assert_same_bytes
 from quadfmi.paths import PROJECT_DIR
 
 #: what the wheel is built from (the files an sdist holds)
@@ -50,7 +50,7 @@ def wheel(artefacts, tmp_path_factory) -> Path:
             shutil.copy2(PROJECT_DIR / name, sources / name)
     build_folder = artefacts["QuadPlant.fmu"].parent.parent
     done = run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", root / "dist", sources],
-               env={**_environ(), "QUADFMI_WHEEL_BUILD": str(build_folder)})
+               env={**_environ(), "QUADFMI_BUILD_DIR": str(build_folder)})
     # nothing compiled: the FMUs' stamps count the project's files by their path inside it, so the
     # copy finds them up to date (an archive may be repacked: it names its FMUs by where they are)
     assert not re.search(r"^built .*\.fmu in", done.stderr, re.MULTILINE), done.stderr[-2000:]
@@ -59,7 +59,7 @@ def wheel(artefacts, tmp_path_factory) -> Path:
 
 
 def _environ() -> dict:
-    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "QUADFMI_WHEEL_BUILD")}
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "QUADFMI_BUILD_DIR")}
 
 
 def test_the_wheel_carries_the_prebuilt_fmus_and_the_ssp_sources(wheel, artefacts):
@@ -73,7 +73,7 @@ def test_the_wheel_carries_the_prebuilt_fmus_and_the_ssp_sources(wheel, artefact
     assert set(manifest["artefacts"]) == set(artefacts)
     with zipfile.ZipFile(artefacts["QuadPlant.fmu"]) as fmu:
         assert {"binaries/linux64/QuadPlant.so", "binaries/win64/QuadPlant.dll"} <= set(fmu.namelist())
-    assert hashlib.sha256(plant).digest() == hashlib.sha256(artefacts["QuadPlant.fmu"].read_bytes()).digest()
+    assert_same_bytes(plant, artefacts["QuadPlant.fmu"], "the wheel's QuadPlant.fmu")
 
 
 def test_the_wheel_in_a_fresh_environment_without_a_compiler_runs_example2(wheel, artefacts, tmp_path):
@@ -98,4 +98,4 @@ def test_the_wheel_in_a_fresh_environment_without_a_compiler_runs_example2(wheel
     summary = json.loads((work / "results" / "arrowhead-example2" / "summary.json").read_text())
     archive = Path(summary["ssp"])
     assert archive.is_relative_to(tmp_path / "cache" / "quadfmi"), archive
-    assert hashlib.sha256(archive.read_bytes()).digest() == hashlib.sha256(artefacts["arrowhead.ssp"].read_bytes()).digest()
+    assert_same_bytes(archive, artefacts["arrowhead.ssp"], "the cached arrowhead.ssp")

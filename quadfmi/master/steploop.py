@@ -22,11 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmi import paths
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.native_build import cmake_executable, forget_cache_of_other_source, locked, run_logged
 from quadfmi.master.schedule import check_schedule, dependencies, schedule
-from quadfmi.paths import CHECKOUT_DIR, PREBUILT_DIR
+from quadfmi.paths import CHECKOUT_DIR, PREBUILT_DIR, build_dir as default_build_dir
 
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
 LIBRARY_NAME = "libquadfmi_steploop.so"
@@ -78,13 +77,13 @@ class Failure(ctypes.Structure):
 
 
 def build_library(build_dir: Path | str | None = None, force: bool = False) -> Path:
-    """Compile the step loop with CMake into ``build_dir`` (default the checkout's
-    ``build/cmake/steploop``) when its sources changed; return the library's path (CMake
+    """Compile the step loop with CMake into ``build_dir`` (default ``build/cmake/steploop`` of
+    :func:`quadfmi.paths.build_dir`) when its sources changed; return the library's path (CMake
     failures raise :class:`quadfmi.fmu.native_build.NativeBuildError` with the log's tail).
     Installed from a wheel, the default is the wheel's prebuilt library."""
     if build_dir is None and CHECKOUT_DIR is None and (PREBUILT_DIR / LIBRARY_NAME).is_file():
         return PREBUILT_DIR / LIBRARY_NAME
-    build_dir = Path(build_dir) if build_dir is not None else paths.build_dir() / "cmake" / "steploop"
+    build_dir = Path(build_dir) if build_dir is not None else default_build_dir() / "cmake" / "steploop"
     build_dir = build_dir.resolve()
     target = build_dir / LIBRARY_NAME
     sources = sorted(SOURCE_DIR.rglob("*.[ch]")) + [SOURCE_DIR / "CMakeLists.txt"]
