@@ -93,6 +93,29 @@ def test_a_build_with_nothing_to_do_says_nothing(two_builds, capsys):
     assert len(captured.out.splitlines()) == len(artefact_paths(second))     # the artefacts listed, on stdout
 
 
+def test_a_copy_of_the_project_finds_its_build_up_to_date(tmp_path, monkeypatch):
+    """The build stamps count the project's files by their path inside it: two copies of the
+    project, one before and one after a file outside it in path order (the FMI headers in
+    site-packages), give one digest, so a wheel built from a copy compiles nothing again; a
+    file renamed or changed gives another."""
+    import quadfmi.fmu.build_cache as build_cache
+
+    outside = tmp_path / "m" / "fmi2Functions.h"
+    outside.parent.mkdir()
+    outside.write_text("header")
+    digests = []
+    for root in (tmp_path / "a", tmp_path / "z"):
+        (root / "fmu_src").mkdir(parents=True)
+        (root / "fmu_src" / "quad_model.cpp").write_text("model")
+        monkeypatch.setattr(build_cache, "PROJECT_DIR", root)
+        digests.append(build_cache.inputs_digest([root / "fmu_src" / "quad_model.cpp", outside], "settings"))
+    assert digests[0] == digests[1]
+    (root / "fmu_src" / "quad_model.cpp").rename(root / "fmu_src" / "plant_model.cpp")
+    assert build_cache.inputs_digest([root / "fmu_src" / "plant_model.cpp", outside], "settings") != digests[0]
+    (root / "fmu_src" / "plant_model.cpp").write_text("model!")
+    assert build_cache.inputs_digest([root / "fmu_src" / "plant_model.cpp", outside], "settings") != digests[0]
+
+
 def test_a_refused_platform_leaves_no_folder(tmp_path, capsys):
     out = tmp_path / "out"
     assert cli_main(["build", "--out", str(out), "--platforms", "win32"]) == 2
