@@ -1,7 +1,7 @@
 """Command line: a thin layer over the library functions.
 
     quadfmi [--version]
-    quadfmi build [--out DIR] [--force] [--controllers native|python] [--platforms linux64,win64]
+    quadfmi build [--out DIR] [--force] [--controllers native|python] [--platforms linux64,win64] [--verbose]
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
                     [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
@@ -40,7 +40,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
     out = args.out or build_dir()
     check_writable_folder(out, "build folder")
-    for name, path in build(out, force=args.force, verbose=True, controllers=args.controllers,
+    for name, path in build(out, force=args.force, verbose=args.verbose, controllers=args.controllers,
                             platforms=args.platforms).items():
         print(f"{name}: {path}")
     return 0
@@ -106,17 +106,21 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("build", help="build the FMUs and SSP archives: FMI 2.0 in OUT/fmus and OUT/ssp, "
                                      "the same as FMI 3.0 in OUT/fmi3/ (native controllers)")
-    p.add_argument("--out", help="output folder (default: $QUADFMI_BUILD_DIR, else the checkout's build/)")
+    p.add_argument("--out", help="output folder (default: $QUADFMI_BUILD_DIR, else the checkout's build/, "
+                                  "else the user cache folder)")
     p.add_argument("--force", action="store_true", help="rebuild everything")
     p.add_argument("--controllers", choices=("native", "python"), default=None,
                    help="controller FMUs generated from the laws to C (native, default) or pythonfmu FMUs (python)")
     p.add_argument("--platforms", default=None, metavar="LIST",
                    help="binaries in the native FMUs, comma-separated: linux64, win64 (mingw-w64) "
                         "(default: every platform whose compiler is installed)")
+    p.add_argument("--verbose", action="store_true",
+                   help="print the build commands and their output (default: one line per FMU or archive built)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("run", help="co-simulate a formation from its SSP")
-    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
+    p.add_argument("ssp", help="an .ssp archive, an SSP source folder (packed with the built FMUs first) "
+                        "or the name of a committed system (arrowhead, crossing, sixquad)")
     p.add_argument("--parameter-set", default=None, help="parameter set name (default: the first)")
     p.add_argument("--start-value", action="append", metavar="COMP.VAR=VALUE",
                    help="start value of a parameter, applied after the parameter set (repeatable)")
@@ -173,7 +177,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser("sweep", help="parameter sweep or Monte Carlo study on Dask (docs/sweeps.md)")
-    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
+    p.add_argument("ssp", help="an .ssp archive, an SSP source folder (packed with the built FMUs first) "
+                        "or the name of a committed system (arrowhead, crossing, sixquad)")
     p.add_argument("--parameter-set", default=None, help="parameter set every run starts from")
     p.add_argument("--vary", action="append", default=[], metavar="COMP.VAR=START:STOP:NUM|V1,V2,...",
                    help="a grid axis (repeatable: the runs cover the full grid)")
@@ -195,7 +200,8 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("container", help="one FMU of a whole formation (or of one quad) with fmucontainer "
                                          "(docs/interop.md)")
-    p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
+    p.add_argument("ssp", help="an .ssp archive, an SSP source folder (packed with the built FMUs first) "
+                        "or the name of a committed system (arrowhead, crossing, sixquad)")
     p.add_argument("--parameter-set", required=True, help="the set whose values become the start values")
     p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="the container's FMI version (default 2)")
     p.add_argument("--quad", default=None, help="only this quad's components (e.g. follower2)")

@@ -3,22 +3,37 @@
 ``<out>/.stamps/<artefact>.sha256`` holds the SHA-256 over the input files (paths and contents)
 and the build settings of ``<out>/<kind>/<artefact>`` as it was last built. The FMU and SSP
 builders import these helpers; the orchestration (:func:`quadfmi.build.build`) imports the builders.
+Every builder says what it built, one line on stderr per artefact with its time
+(:func:`report_built`), and nothing for what was up to date.
 """
 
 from __future__ import annotations
 
 import hashlib
+import sys
+import time
 from pathlib import Path
 from typing import Iterable
 
+from quadfmi.paths import PROJECT_DIR
+
 
 def inputs_digest(inputs: Iterable[Path], settings: str = "") -> str:
-    """SHA-256 over the given files (sorted by path, contents included) and a settings string."""
+    """SHA-256 over the given files (their paths, sorted, and contents) and a settings string.
+
+    A file of the project counts by its path inside the project (:data:`quadfmi.paths.PROJECT_DIR`),
+    any other by its absolute path: a copy of the checkout, or the unpacked sdist a wheel is
+    built from, finds the artefacts of the same sources up to date.
+    """
     digest = hashlib.sha256(settings.encode())
-    for path in sorted(Path(p).resolve() for p in inputs):
-        digest.update(str(path).encode())
+    for name, path in sorted((_path_in_project(path), path) for path in (Path(p).resolve() for p in inputs)):
+        digest.update(name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def _path_in_project(path: Path) -> str:
+    return path.relative_to(PROJECT_DIR).as_posix() if path.is_relative_to(PROJECT_DIR) else str(path)
 
 
 def _stamp_path(target: Path) -> Path:
@@ -37,3 +52,12 @@ def record_build(target: Path, digest: str) -> None:
     stamp = _stamp_path(target)
     stamp.parent.mkdir(parents=True, exist_ok=True)
     stamp.write_text(digest)
+
+
+def report_built(target: Path | str, started: float, shared_with: Iterable[str] = ()) -> None:
+    """Say on stderr, in one line, that ``target`` was just built, with the seconds since
+    ``started`` (a :func:`time.monotonic` reading); ``shared_with`` names the artefacts built in
+    the same compile."""
+    shared = sorted(set(shared_with) - {Path(target).name})
+    also = f" (one compile with {', '.join(shared)})" if shared else ""
+    print(f"built {target} in {time.monotonic() - started:.1f} s{also}", file=sys.stderr, flush=True)
