@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from quadfmi.errors import UserError
-from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, read_flight, results_file, row_count,
-                            time_span, watched_pairs_of)
+from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
+                            row_count, time_span, watched_pairs_of)
 from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 
 #: Output formats by suffix.
@@ -30,8 +30,15 @@ VIDEO_FORMATS = (".mp4", ".gif")
 TRAIL_SECONDS = 2.0
 #: Samples of the distance panel's curves.
 PANEL_SAMPLES = 2000
-#: A GIF is held in memory until written (one byte per pixel and frame): longer ones go to MP4.
-MAX_GIF_FRAMES = 1500
+#: A GIF is held in memory until written, one byte per pixel and frame: at most this many bytes
+#: (1500 frames at the default 100 dpi); longer ones go to MP4.
+MAX_GIF_BYTES = 1500 * 800 * 800
+#: The frame rates a video may have (frames per second).
+FPS_RANGE = (1.0, 120.0)
+#: The resolutions a frame may have (dots per inch of its 8 x 8 inches).
+DPI_RANGE = (20, 300)
+#: The most frames a video may have: 100,000 frames, 83 min at 20 fps, drawn in about half an hour.
+MAX_FRAMES = 100_000
 #: Colour of a supervisor while it evades.
 EVADING = "red"
 
@@ -40,13 +47,20 @@ def frame_times(start: float, stop: float, fps: float, speed: float) -> np.ndarr
     """The simulated time of each frame: ``start, start + speed/fps, ...`` up to ``stop``.
 
     The video lasts ``len(frame_times) / fps`` seconds, ``(stop - start) / speed`` up to a frame.
+    ``fps`` must lie in :data:`FPS_RANGE`, and the video have at most :data:`MAX_FRAMES` frames.
     """
     if not (np.isfinite(fps) and fps > 0):
         raise UserError(f"--fps {fps}: must be a positive number of frames per second")
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise UserError(f"--fps {fps:g}: must be from {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} frames per second")
     if not (np.isfinite(speed) and speed > 0):
         raise UserError(f"--speed {speed}: must be a positive factor of simulated per real time")
     interval = speed / fps
-    return start + interval * np.arange(int(np.floor((stop - start) / interval + 1e-9)) + 1)
+    count = np.floor((stop - start) / interval + 1e-9) + 1
+    if count > MAX_FRAMES:
+        raise UserError(f"--fps {fps:g} --speed {speed:g}: {count:.3g} frames for {stop - start:g} s of flight, "
+                        f"a video has at most {MAX_FRAMES:,} (lower --fps or raise --speed)")
+    return start + interval * np.arange(int(count))
 
 
 def _read(folder, fps: float, speed: float) -> tuple[Flight, Flight]:
@@ -68,13 +82,6 @@ def animation_frames(folder: Path | str, fps: float = 20.0, speed: float = 1.0) 
         markers and evading flags.
     """
     return _read(folder, fps, speed)[0]
-
-
-def _colours(n: int) -> list:
-    import matplotlib
-
-    cmap = matplotlib.colormaps["tab10" if n <= 10 else "viridis"]
-    return [cmap(i if n <= 10 else i / max(n - 1, 1)) for i in range(n)]
 
 
 def _panel_curves(panel: Flight) -> list[tuple[str, np.ndarray]]:
@@ -233,7 +240,7 @@ def _figure(frames: Flight, panel: Flight, view: str, dpi: int):
     import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=(8, 8), dpi=dpi)
-    colours = _colours(len(frames.quads))
+    colours = quad_colours(len(frames.quads))
     if view == "3d":
         main = _View3D(fig.add_axes((0.02, 0.33, 0.96, 0.6), projection="3d"), frames, colours)
     else:
@@ -295,9 +302,63 @@ def _write_gif(path: Path, frames, size, fps: float) -> None:
                    duration=round(1000.0 / fps), loop=0, disposal=1)
 
 
+def _check_options(out: Path, view: str, dpi) -> None:
+    """The output's format, the view and the resolution, before anything is read."""
+    if out.suffix.lower() not in VIDEO_FORMATS:
+        raise UserError(f"--out {out}: use a .mp4 or .gif file")
+    if view not in ("top", "3d"):
+        raise UserError(f"--view {view!r}: use top or 3d")
+    if not (isinstance(dpi, (int, np.integer)) and DPI_RANGE[0] <= dpi <= DPI_RANGE[1]):
+        raise UserError(f"--dpi {dpi}: must be a whole number from {DPI_RANGE[0]} to {DPI_RANGE[1]} "
+                        f"(a frame of 8 x 8 inches)")
+    if out.suffix.lower() == ".mp4" and (8 * dpi) % 16:
+        raise UserError(f"--dpi {dpi}: an MP4 frame of 8 x {dpi} pixels must be a multiple of 16 (use an even dpi)")
+
+
+def _check_gif_memory(out: Path, frames: int, dpi: int) -> None:
+    size = frames * (8 * dpi) ** 2
+    if out.suffix.lower() == ".gif" and size > MAX_GIF_BYTES:
+        raise UserError(f"--out {out}: {frames} frames of {8 * dpi} x {8 * dpi} pixels take {size / 1e6:.0f} MB "
+                        f"until written, a GIF at most {MAX_GIF_BYTES / 1e6:.0f} MB "
+                        "(lower --fps or --dpi, raise --speed, or write an .mp4)")
+
+
+def _video_check(out: Path, frames: int, size):
+    """A check of the staged video: it reads back with ``frames`` frames of ``size`` pixels."""
+    def check(staged: Path) -> None:
+        try:
+            if out.suffix.lower() == ".gif":
+                from PIL import Image
+
+                with Image.open(staged) as gif:
+                    found, found_size = gif.n_frames, gif.size
+            else:
+                import imageio_ffmpeg
+
+                reader = imageio_ffmpeg.read_frames(str(staged))
+                found_size = tuple(next(reader)["size"])
+                found = sum(1 for _ in reader)
+        except (OSError, RuntimeError, ValueError, StopIteration) as exc:
+            reason = (str(exc).splitlines() or [type(exc).__name__])[0].split(". ")[0].replace(str(staged), "it")
+            raise UserError(f"--out {out}: the video written ({staged.stat().st_size} bytes) does not read back "
+                            f"({reason}); nothing was replaced") from None
+        if (found, tuple(found_size)) != (frames, tuple(size)):
+            raise UserError(f"--out {out}: the video written reads back with {found} frames of {found_size}, "
+                            f"not {frames} of {tuple(size)}; nothing was replaced")
+    return check
+
+
 def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0, speed: float = 1.0,
             view: str = "top", dpi: int = 100, progress=None) -> Path:
     """Write the animation of a results folder; return its path.
+
+    Every option is checked before a frame is drawn (:data:`FPS_RANGE`, :data:`DPI_RANGE`,
+    :data:`MAX_FRAMES`, :data:`MAX_GIF_BYTES`), and ``out`` too: a file that exists is replaced
+    only if quadfmi wrote it (:func:`quadfmi.output.check_replaceable_file`). The video is written
+    beside ``out``, read back (its frame count and size) and only then renamed onto it, and
+    recorded, with the options, in the folder's manifest (:mod:`quadfmi.output`): a rerun of
+    ``quadfmi run`` over a results folder redraws it. A failure (a full disk, a video that does
+    not read back) is one :class:`~quadfmi.errors.UserError` and leaves ``out`` as it was.
 
     Parameters
     ----------
@@ -305,7 +366,6 @@ def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0
         A results folder (``results.csv`` or ``results.npy``, and ``summary.json`` if there is one).
     out : path, optional
         ``.mp4`` (H.264 through imageio-ffmpeg) or ``.gif`` (Pillow); default ``<folder>/flight.mp4``.
-        Written beside itself and renamed into place: complete or absent.
     fps : float
         Frames per second of the video.
     speed : float
@@ -317,22 +377,15 @@ def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0
     progress : callable, optional
         Called with the fraction of frames drawn.
     """
-    from quadfmi.output import check_output_file
+    from quadfmi.output import check_replaceable_file, staged_file
     from quadfmi import plots
 
     results_file(folder)                        # a results folder, before anything else
     out = Path(out) if out is not None else Path(folder) / "flight.mp4"
-    if out.suffix.lower() not in VIDEO_FORMATS:
-        raise UserError(f"--out {out}: use a .mp4 or .gif file")
-    if view not in ("top", "3d"):
-        raise UserError(f"--view {view!r}: use top or 3d")
-    if out.suffix.lower() == ".mp4" and (8 * dpi) % 16:
-        raise UserError(f"--dpi {dpi}: an MP4 frame of 8 x {dpi} pixels must be a multiple of 16 (use an even dpi)")
-    check_output_file(out)
+    _check_options(out, view, dpi)
+    check_replaceable_file(out)
     frames, panel = _read(folder, fps, speed)
-    if out.suffix.lower() == ".gif" and len(frames.time) > MAX_GIF_FRAMES:
-        raise UserError(f"--out {out}: {len(frames.time)} frames, a GIF holds at most {MAX_GIF_FRAMES} "
-                        "(lower --fps, raise --speed, or write an .mp4)")
+    _check_gif_memory(out, len(frames.time), dpi)
     fig, draw = _figure(frames, panel, view, dpi)
     size = fig.canvas.get_width_height()
 
@@ -342,11 +395,14 @@ def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0
             if progress is not None:
                 progress((k + 1) / len(frames.time))
 
-    staging = out.with_name(f".{out.stem}.partial-{os.getpid()}{out.suffix}")
+    options = {"fps": fps, "speed": speed, "view": view, "dpi": int(dpi)}
     try:
-        (_write_mp4 if out.suffix.lower() == ".mp4" else _write_gif)(staging, drawn(), size, fps)
-        os.replace(staging, out)
+        with staged_file(out, "quadfmi animate", check=_video_check(out, len(frames.time), size),
+                         options=options) as staging:
+            (_write_mp4 if out.suffix.lower() == ".mp4" else _write_gif)(staging, drawn(), size, fps)
+    except OSError as exc:
+        raise UserError(f"--out {out}: could not be written ({exc.strerror or str(exc).splitlines()[0]}); "
+                        "nothing was replaced") from None
     finally:
-        staging.unlink(missing_ok=True)
         plots.close(fig)
     return out

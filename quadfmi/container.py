@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
 import warnings
 import tempfile
 import zipfile
@@ -210,6 +211,8 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
     from fmu_manipulation_toolbox.assembly import Assembly, AssemblyError
     from fmu_manipulation_toolbox.container import FMUContainerError
 
+    from quadfmi.output import staged_file
+
     if fmi_version not in (2, 3):
         raise UserError(f"--fmi must be 2 or 3, not {fmi_version}")
     out = Path(out)
@@ -237,8 +240,8 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
         built = folder / f"{name}.fmu"
         if not built.exists():
             raise UserError(f"{ssp}: fmucontainer wrote no {built.name}")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_bytes(built.read_bytes())
+        with staged_file(out, "quadfmi container") as staging:
+            shutil.copyfile(built, staging)
     return out
 
 

@@ -7,6 +7,10 @@ streamed in blocks of :data:`CHUNK_ROWS` rows (only the needed columns parsed, o
 rows kept). ``summary.json`` gives the watched pairs, the supervisors' activation intervals (exact,
 from every step) and their radii ``d*`` and ``d_s``; a folder without it is drawn from the results
 file alone (the activations then from the recorded ``<quad>_supervisor.active`` columns, no radii).
+A ``summary.json`` that lacks what is drawn from it, or a non-finite position or time in the rows
+drawn, is one :class:`~quadfmi.errors.UserError` naming the file and the entry.
+
+:func:`quad_colours` is the one palette of the quads, in the figures, the report and the animation.
 """
 
 from __future__ import annotations
@@ -22,11 +26,21 @@ import numpy as np
 from quadfmi.errors import UserError
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
 from quadfmi.master.results import FORMATS, load_npy, npy_column, npy_rows
+from quadfmi.master.summary import MANY_QUADS
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536
 #: The supervisor's parameter start values (what an FMU uses when the parameter set is silent).
 _SUPERVISOR_STARTS = {v.name: v.start for v in COLLISION_SUPERVISOR.of("parameter")}
+#: The entries of ``summary.json`` drawn from: each list's items must have these keys of these kinds.
+_SUMMARY_LISTS = {
+    "pairs": {"a": "name", "b": "name", "min_distance": "number", "t_min": "number", "collision": "flag"},
+    "supervisors": {"quad": "name", "activations": "intervals"},
+    "formation_error_rms": {"quad": "name", "rms": "number or null", "from_time": "number"},
+}
+#: The keys of each quad of ``summary.json``'s ``supervision``, and their kinds.
+_SUPERVISION_KEYS = {"method": "integer", "d_star": "number", "d_s": "number", "enabled": "flag",
+                     "neighbours": "names"}
 
 
 @dataclass
@@ -120,14 +134,59 @@ def results_file(folder: Path | str) -> Path:
 
 
 def load_summary(folder: Path | str) -> dict:
-    """``summary.json`` of ``folder`` ({} if it has none)."""
+    """``summary.json`` of ``folder`` ({} if it has none), checked (:func:`check_summary`)."""
     path = Path(folder) / "summary.json"
     if not path.is_file():
         return {}
     try:
-        return json.loads(path.read_text())
+        summary = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: unreadable ({exc})") from None
+    check_summary(summary, path)
+    return summary
+
+
+def _is(value, kind: str) -> bool:
+    """Whether a JSON ``value`` is of ``kind`` (the words of :data:`_SUMMARY_LISTS`)."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    return {"name": isinstance(value, str), "flag": isinstance(value, bool), "number": number,
+            "number or null": number or value is None,
+            "integer": isinstance(value, int) and not isinstance(value, bool),
+            "names": isinstance(value, list) and all(isinstance(v, str) for v in value),
+            "intervals": isinstance(value, list) and all(
+                isinstance(v, list) and len(v) == 2 and all(_is(t, "number") and np.isfinite(t) for t in v)
+                for v in value)}[kind]
+
+
+def check_summary(summary, path: Path) -> None:
+    """Raise :class:`~quadfmi.errors.UserError`, naming ``path`` and the entry, unless ``summary``
+    holds what the drawings read from it as ``quadfmi run`` writes it: the lists of
+    :data:`_SUMMARY_LISTS`, ``supervision``, ``step`` and a positive ``output_interval``."""
+    def fail(what: str):
+        raise UserError(f"{path}: {what} (not a summary as quadfmi run writes it)")
+
+    if not isinstance(summary, dict):
+        fail("not a JSON object")
+    for name, keys in _SUMMARY_LISTS.items():
+        items = summary.get(name, [])
+        if not isinstance(items, list):
+            fail(f"{name} is not a list")
+        for k, item in enumerate(items):
+            for key, kind in keys.items():
+                if not isinstance(item, dict) or not _is(item.get(key), kind):
+                    fail(f"{name}[{k}] has no {key} ({kind})")
+    supervision = summary.get("supervision", {})
+    for quad, entry in supervision.items() if isinstance(supervision, dict) else [("", None)]:
+        for key, kind in _SUPERVISION_KEYS.items():
+            if not isinstance(entry, dict) or not _is(entry.get(key), kind):
+                fail(f"supervision {quad!r} has no {key} ({kind})")
+    for key in ("step", "stop_time", "output_interval"):
+        if key in summary and not (_is(summary[key], "number") and np.isfinite(summary[key]) and summary[key] >= 0):
+            fail(f"{key} is {summary[key]!r}, not a number of seconds")
+    if summary.get("output_interval", 1) <= 0:
+        fail(f"output_interval is {summary['output_interval']!r}, not a positive number of seconds")
+    if not isinstance(summary.get("results", ""), str):
+        fail("results is not a file name")
 
 
 def columns_of(path: Path) -> list[str]:
@@ -221,7 +280,7 @@ def time_span(path: Path) -> tuple[float, float]:
         t = load_npy(path)["time"]
         if len(t) == 0:
             raise UserError(f"{path}: holds no rows")
-        return float(t[0]), float(t[-1])
+        return _span(path, float(t[0]), float(t[-1]))
     with open(path, "rb") as f:
         f.readline()
         first = f.readline()
@@ -234,9 +293,15 @@ def time_span(path: Path) -> tuple[float, float]:
             size *= 4
         last = tail.rsplit(b"\n", 1)[-1]
     try:
-        return float(first.split(b",")[0]), float(last.split(b",")[0])
+        return _span(path, float(first.split(b",")[0]), float(last.split(b",")[0]))
     except ValueError:
         raise UserError(f"{path}: holds no rows") from None
+
+
+def _span(path: Path, start: float, stop: float) -> tuple[float, float]:
+    if not (np.isfinite(start) and np.isfinite(stop) and stop >= start):
+        raise UserError(f"{path}: its time runs from {start} to {stop} s, not a finite span")
+    return start, stop
 
 
 def row_count(folder: Path | str, at_most: int) -> int:
@@ -249,7 +314,8 @@ def row_count(folder: Path | str, at_most: int) -> int:
     return at_most
 
 
-def _mask(time: np.ndarray, intervals) -> np.ndarray:
+def active_mask(time: np.ndarray, intervals) -> np.ndarray:
+    """True at the times inside any of the ``[[t_on, t_off], ...]`` intervals (ends included)."""
     mask = np.zeros(time.shape, dtype=bool)
     for t_on, t_off in intervals:
         mask |= (time >= t_on) & (time <= t_off)
@@ -280,6 +346,7 @@ def read_flight(folder: Path | str, times) -> Flight:
                        + [f"{q}_supervisor.active" for q in from_columns])
     time, n = rows[:, 0], len(quads)
     positions = rows[:, 1:1 + 3 * n].reshape(len(time), n, 3)
+    _check_finite(path, time, positions, quads)
     error = np.full((len(time), n), np.nan)
     step = float(summary.get("step", 0.0))
     for k, q in enumerate(referenced):
@@ -289,11 +356,34 @@ def read_flight(folder: Path | str, times) -> Flight:
     reference = rows[:, column:column + 2] if leader_path else None
     active = np.zeros((len(time), n), dtype=bool)
     for q in quads:
-        active[:, quads.index(q)] = _mask(time, activations.get(q, []))
+        active[:, quads.index(q)] = active_mask(time, activations.get(q, []))
     for k, q in enumerate(from_columns):
         active[:, quads.index(q)] = rows[:, column + len(leader_path) + k] != 0.0
     return Flight(time, quads, positions, active, error, reference,
                   summary.get("supervision", {}), summary)
+
+
+def _check_finite(path: Path, time: np.ndarray, positions: np.ndarray, quads: list) -> None:
+    """A :class:`~quadfmi.errors.UserError` naming the first sample whose time or position is not finite."""
+    bad = ~np.isfinite(positions).all(axis=(1, 2)) | ~np.isfinite(time)
+    if bad.any():
+        k = int(np.argmax(bad))
+        where = [(f"{quads[q]}_plant.{'xyz'[a]}", positions[k, q, a]) for q in range(len(quads)) for a in range(3)
+                 if not np.isfinite(positions[k, q, a])] or [("time", time[k])]
+        raise UserError(f"{path}: {where[0][0]} is {where[0][1]} in the row of t = {time[k]} s "
+                        "(a flight with non-finite values cannot be drawn)")
+
+
+def quad_colours(n: int) -> list[str]:
+    """The colour of each of ``n`` quads, as ``#rrggbb``: matplotlib's default cycle (``C0``, ``C1``,
+    ...) up to :data:`~quadfmi.master.summary.MANY_QUADS` quads, above by index along viridis
+    (the colour bar of the figures)."""
+    import matplotlib
+    from matplotlib.colors import to_hex
+
+    if n <= MANY_QUADS:
+        return [to_hex(f"C{i}") for i in range(n)]
+    return [to_hex(c) for c in matplotlib.colormaps["viridis"](np.linspace(0.0, 1.0, n))]
 
 
 def box_aspect(positions: np.ndarray) -> tuple[float, float, float]:

@@ -2,10 +2,11 @@
 
 Every figure's title names the system (the SSD's own name) and the parameter set it shows.
 Legends stand outside the axes, so they cover no trajectory and no start marker; the figures use
-matplotlib's constrained layout, so axis labels never overlap tick labels.
+matplotlib's constrained layout, so axis labels never overlap tick labels. The quads have the
+colours of :func:`quadfmi.flight.quad_colours`, as in the report and the animation.
 
 Figures that scale: above :data:`MANY_QUADS` quads the top view colours the quads by index with
-a colour bar (no legend entry per quad), and the distances of every pair give way to the
+a colour bar (no legend entry per quad, and one for all the collisions), and the distances of every pair give way to the
 closest pair against time (:func:`closest_pair`), each quad's minimum distance
 (:func:`quad_minima`) and the formation error against time (:func:`formation_error`). Controls
 figures are drawn for the quads whose supervisor acted (above :data:`MANY_QUADS` quads the
@@ -23,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from quadfmi.flight import active_mask, quad_colours  # noqa: E402
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
 from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
 
@@ -40,13 +42,6 @@ MAX_CONTROLS = 3
 #: The columns the figures draw (a run keeps a decimated copy of these while it steps).
 FIGURE_COLUMNS = ("*_plant.[xyz]", "*_reference.[xyz]_ref", "*_supervisor.active", "*_supervisor.Ub",
                   "*_supervisor.M[xyz]")
-
-
-def _mask(time: np.ndarray, intervals) -> np.ndarray:
-    mask = np.zeros(time.shape, dtype=bool)
-    for t_on, t_off in intervals:
-        mask |= (time >= t_on) & (time <= t_off)
-    return mask
 
 
 def figure_title(what: str, system: str | None = None, parameter_set: str | None = None) -> str:
@@ -103,14 +98,13 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
     ax.plot(result[f"{quads[0]}_reference.x_ref"], result[f"{quads[0]}_reference.y_ref"],
             ":", color="0.6", label="leader path")
     many = len(quads) > MANY_QUADS
-    colours = plt.get_cmap("viridis")(np.linspace(0.0, 1.0, len(quads))) if many else [None] * len(quads)
     any_active = False
-    for quad, colour in zip(quads, colours):
+    for quad, colour in zip(quads, quad_colours(len(quads))):
         x, y = result[f"{quad}_plant.x"], result[f"{quad}_plant.y"]
         (line,) = ax.plot(x, y, color=colour, linewidth=0.8 if many else None,
                           label="_nolegend_" if many else quad)
         ax.plot(x[0], y[0], "o", color=line.get_color(), markersize=3 if many else None, gid=f"{quad} start")
-        active = _mask(time, activations.get(quad, []))
+        active = active_mask(time, activations.get(quad, []))
         if active.any():
             label = ("_nolegend_" if any_active else "evading (supervisor active)") if many else f"{quad} evading"
             any_active = True
@@ -120,11 +114,14 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
         bar = fig.colorbar(plt.cm.ScalarMappable(plt.Normalize(0, len(quads) - 1), "viridis"), ax=ax,
                            location="right", shrink=0.6)
         bar.set_label(f"quad index (0 = {quads[0]})")
-    for pair in collisions:
+    for k, pair in enumerate(collisions):
         i = int(np.argmin(np.abs(time - pair["t_min"])))
         midpoint = 0.5 * (positions(result, pair["a"])[i] + positions(result, pair["b"])[i])
+        label = _collision_label(pair)
+        if many:        # one entry for them all: a legend line per pair outgrows the figure
+            label = f"{len(collisions)} collisions (each pair's closest approach)" if k == 0 else "_nolegend_"
         ax.plot(midpoint[0], midpoint[1], COLLISION_MARKER, color="red", markersize=12,
-                markeredgecolor="k", label=_collision_label(pair))
+                markeredgecolor="k", label=label)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     what = "top view, dots at the start" + ("\n(thick: collision avoidance active)" if any_active else "")

@@ -17,8 +17,9 @@ in a ``div`` of its own id:
     Each follower's distance to its slot's reference; the largest and the mean over the
     followers for large formations.
 
-and a summary table (the run's settings and speed, the closest pairs, the activations, the
-formation error RMS). The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
+and a summary table (the run's settings and speed, each rounded to what it means:
+:data:`SETTINGS`; the closest pairs, the activations, the formation error RMS). The quads have
+the colours of :func:`quadfmi.flight.quad_colours`, as in the figures and the animation. The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
 the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.flight`).
 """
 
@@ -29,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, read_flight, results_file, row_count,
-                            time_span, watched_pairs_of)
+from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
+                            row_count, time_span, watched_pairs_of)
 from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 
 #: Samples of the paths and curves.
@@ -41,6 +42,10 @@ SLIDER_FRAMES = 101
 TABLE_ROWS = 10
 #: Decimals kept in the page (0.1 mm, 0.1 ms).
 DECIMALS = 4
+#: The settings of the summary table and how each is shown: the times a run was given as given,
+#: the wall time to the millisecond (runs differ by more), the real-time factor to three digits.
+SETTINGS = {"ssp": "{}", "parameter_set": "{}", "stop_time": "{:g} s", "step": "{:g} s",
+            "output_interval": "{:g} s", "wall_time": "{:.3f} s", "real_time_factor": "{:.3g}"}
 _ANIMATE = {"mode": "immediate", "frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0}}
 #: The play and pause buttons above the paths. Plotly's own animate buttons leave the promise of an
 #: interrupted animation (Pause, or the slider while playing) rejected and unhandled, an error in
@@ -54,14 +59,6 @@ document.getElementById('paths-play').onclick = () => Plotly.animate(gd, null,
 document.getElementById('paths-pause').onclick = () => Plotly.animate(gd, [null],
     {mode: 'immediate', frame: {duration: 0, redraw: false}, transition: {duration: 0}}).catch(() => {});
 """
-
-
-def _colours(n: int) -> list[str]:
-    from plotly.colors import qualitative, sample_colorscale
-
-    if n <= len(qualitative.Plotly):
-        return list(qualitative.Plotly[:n])
-    return sample_colorscale("Viridis", [i / max(n - 1, 1) for i in range(n)])
 
 
 def _r(values) -> list:
@@ -79,7 +76,7 @@ def paths_figure(flight: Flight):
     evading stretch per quad whose supervisor acted; last the markers)."""
     import plotly.graph_objects as go
 
-    colours = _colours(len(flight.quads))
+    colours = quad_colours(len(flight.quads))
     fig = go.Figure()
     for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
         x, y, z = (_r(flight.positions[:, q, a]) for a in range(3))
@@ -201,23 +198,23 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 def summary_html(summary: dict, quads: int) -> str:
     """The summary tables: settings, closest pairs, activations, formation error RMS."""
-    settings = [[k, summary[k]] for k in ("ssp", "parameter_set", "stop_time", "step", "output_interval",
-                                           "wall_time", "real_time_factor") if k in summary]
+    settings = [[k, form.format(summary[k])] for k, form in SETTINGS.items() if k in summary]
     pairs = sorted(summary.get("pairs", []), key=lambda p: p["min_distance"])
     shown = pairs if quads <= MANY_QUADS else pairs[:TABLE_ROWS]
     pair_rows = [[p["a"], p["b"], f"{p['min_distance']:.3f}", f"{p['t_min']:.3f}",
-                  "COLLISION" if p["collision"] else ""] for p in shown]
+                  "yes" if p["collision"] else "no"] for p in shown]
     active = [[s["quad"], ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in s["activations"])]
               for s in summary.get("supervisors", []) if s["activations"]]
     errors = sorted(summary.get("formation_error_rms", []), key=lambda e: -(e["rms"] or 0.0))
     errors = errors if quads <= MANY_QUADS else errors[:TABLE_ROWS]
     parts = ["<h2>Summary</h2>", _table(["setting", "value"], settings),
              f"<h3>Closest pairs ({len(shown)} of {len(pairs)})</h3>",
-             _table(["a", "b", "min distance [m]", "at t [s]", ""], pair_rows),
+             _table(["a", "b", "min distance [m]", "at t [s]", f"collision (< {COLLISION_DISTANCE:g} m)"], pair_rows),
              f"<h3>Supervisors active ({len(active)})</h3>", _table(["quad", "intervals [s]"], active),
              f"<h3>Formation error RMS ({len(errors)} largest)</h3>",
              _table(["quad", "RMS [m]", "from t [s]"],
-                    [[e["quad"], f"{e['rms']:.4f}", e["from_time"]] for e in errors])]
+                    [[e["quad"], "-" if e["rms"] is None else f"{e['rms']:.4f}", f"{e['from_time']:g}"]
+                     for e in errors])]
     return "\n".join(parts)
 
 

@@ -3,7 +3,10 @@
 Library entry point: :func:`run_formation`. The output folder is written as a whole
 (:func:`quadfmi.output.results_folder`: staged beside it, then renamed onto it), so a failed or
 interrupted run leaves no partial folder and a rerun no stale files; results of a failed run are
-never written at all. Its files:
+never written at all. Its manifest (:data:`quadfmi.output.MANIFEST`) lists its files: a rerun
+replaces a folder that holds only those, and refuses one that holds anything else. An animation
+that ``quadfmi animate`` added to the folder is redrawn by the rerun, with the options it was
+drawn with (it never shows an earlier run's flight, and is never deleted). Its files:
 
 ``results.csv`` (or ``results.npy``)
     ``time`` then one ``component.variable`` column per recorded output (all, or those matching
@@ -39,7 +42,7 @@ from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, watched_pairs
-from quadfmi.output import check_output_folder, results_folder
+from quadfmi.output import check_output_folder, record_file, results_folder
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
@@ -129,9 +132,10 @@ def _size(n: float) -> str:
         n /= 1000
 
 
-def _write_views(staging: Path, summary: dict, report: bool, animate: bool, progress) -> None:
+def _write_views(staging: Path, summary: dict, report: bool, animate: bool, progress, redrawn: dict) -> None:
     """``summary.json``, then ``report.html`` and ``flight.mp4`` drawn from the folder (neither when
-    the quads' positions were not recorded)."""
+    the quads' positions were not recorded), then the animations ``redrawn`` names
+    (``{file name: {"options": animate's options}}``, the earlier folder's)."""
     drawable = bool(positions_recorded(columns_of(staging / summary["results"])))
     summary["report"] = "report.html" if report and drawable else None
     summary["animation"] = "flight.mp4" if animate and drawable else None
@@ -140,10 +144,17 @@ def _write_views(staging: Path, summary: dict, report: bool, animate: bool, prog
         from quadfmi.report import write_report
 
         write_report(staging)
-    if summary["animation"]:
-        from quadfmi.animate import animate as write_animation
+    from quadfmi.animate import animate as write_animation
 
+    if summary["animation"]:
         write_animation(staging, progress=progress)
+        record_file(staging, summary["animation"], "quadfmi run", digest=False)   # the run's, not animate's
+    for name, entry in redrawn.items():
+        if name != summary["animation"]:
+            if not drawable:
+                raise UserError(f"{name}: drawn by quadfmi animate into the earlier results, and this run records "
+                                "no quad positions to redraw it from; move it away first")
+            write_animation(staging, out=staging / name, progress=progress, **entry["options"])
 
 
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
@@ -169,7 +180,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         As in :func:`quadfmi.master.simulate`; the summary names the set applied (the first when
         ``parameter_set`` is None).
     out_dir : path, optional
-        Output folder (default ``results/<ssp>-<set>``): missing, empty or an earlier results folder.
+        Output folder (default ``results/<ssp>-<set>``): missing, empty or an earlier results
+        folder holding nothing its manifest does not list.
     output_interval : float
         Sampling interval of the results file (the summary uses every step).
     outputs : sequence of str, optional
@@ -215,13 +227,13 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                             f"(quads: {', '.join(sorted(quads))})")
     set_label = applied if applied is not None else "none"
     out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_label}"
-    check_output_folder(out)
+    redrawn = _animations(out, check_output_folder(out))
     stats: dict = {}
     on_the_fly = RunSummary(start, start + n_steps * step)
     if figures:
         from quadfmi import plots
     decimated = Decimated(FIGURE_ROWS, plots.FIGURE_COLUMNS) if figures else None
-    with results_folder(out) as staging:
+    with results_folder(out, writer="quadfmi run") as staging:
         results_file = staging / f"results.{results_format}"
 
         def plan(info):
@@ -246,7 +258,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "real_time_factor": n_steps * step / stats["wall_time"]}
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
-            _write_views(staging, summary, report, animate, progress)
+            _write_views(staging, summary, report, animate, progress, redrawn)
         except OSError as exc:
             if exc.errno not in _DISK_FULL:
                 raise
@@ -255,6 +267,23 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                                   "nothing was kept") from None
     summary["out_dir"] = str(out)
     return summary
+
+
+#: The options of :func:`quadfmi.animate.animate` a manifest records for each animation.
+_ANIMATION_OPTIONS = {"fps", "speed", "view", "dpi"}
+
+
+def _animations(folder: Path, files: dict) -> dict:
+    """The entries of the manifest ``files`` of ``folder`` that ``quadfmi animate`` wrote, their
+    options checked (one line naming the manifest when they are not animate's)."""
+    from quadfmi.output import MANIFEST
+
+    drawn = {name: entry for name, entry in files.items() if entry.get("written_by") == "quadfmi animate"}
+    for name, entry in drawn.items():
+        options = entry.get("options")
+        if not isinstance(options, dict) or not set(options) <= _ANIMATION_OPTIONS:
+            raise UserError(f"{folder / MANIFEST}: {name} has no options of quadfmi animate to redraw it with")
+    return drawn
 
 
 def _write_figures(folder: Path, rows, summary: dict, parameters: dict, figures_for) -> None:

@@ -12,6 +12,7 @@ from quadfmi.animate import animate, animation_frames, frame_times
 from quadfmi.cli import main as cli_main
 from quadfmi.run import run_formation
 from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.output import MANIFEST, read_manifest
 
 #: Example 1's collision (README): followers 1 and 2 closest, 0.039 m, at t = 4.771 s.
 COLLISION_TIME = 4.771
@@ -101,7 +102,8 @@ def test_the_mp4_reads_back_with_its_frames_size_and_rate(example, tmp_path, vie
     assert all(len(f) == 320 * 320 * 3 for f in frames)
     assert frames[0].std() > 10 and not np.array_equal(frames[0], frames[-1])   # drawn, and moving
     assert seen[-1] == 1.0 and len(seen) == 13
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.mp4"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST, "flight.mp4"]      # nothing staged left
+    assert read_manifest(tmp_path)["flight.mp4"]["options"] == {"fps": 4, "speed": 2.0, "view": view, "dpi": 40}
 
 
 def test_the_gif_has_a_frame_per_time_and_the_frame_duration(example, tmp_path):

@@ -24,6 +24,7 @@ from quadfmi.cli import main as cli_main
 from quadfmi.paths import PROJECT_DIR
 
 from quadfmi.master import SSPError, SimulationError, simulate
+from quadfmi.output import MANIFEST
 from quadfmi.run import resolve_ssp
 from quadfmi.ssp.reader import read_parameter_set
 
@@ -152,7 +153,7 @@ def test_out_holding_other_files_is_not_replaced(capsys, arrowhead, tmp_path):
     mine.mkdir()
     (mine / "thesis.tex").write_text("keep me")
     code, _, err = run_cli(capsys, arrowhead, *SHORT, "--out", mine)
-    one_line_error(code, err, str(mine), "holds no summary.json")
+    one_line_error(code, err, str(mine), f"holds no {MANIFEST}")
     assert [p.name for p in mine.iterdir()] == ["thesis.tex"]
 
 
@@ -188,10 +189,10 @@ def test_rerun_replaces_the_whole_folder_with_usual_modes(capsys, arrowhead, tmp
     finally:
         os.umask(old_umask)
     assert code == 0, err
-    assert sorted(p.name for p in out_dir.iterdir()) == ["report.html", "results.csv", "summary.json"]  # no stale PNGs
+    assert sorted(p.name for p in out_dir.iterdir()) == [MANIFEST, "report.html", "results.csv", "summary.json"]  # no stale PNGs
     assert json.loads((out_dir / "summary.json").read_text())["stop_time"] == pytest.approx(0.005)
     assert stat.S_IMODE(out_dir.stat().st_mode) == 0o750
-    for name in ("report.html", "results.csv", "summary.json"):
+    for name in (MANIFEST, "report.html", "results.csv", "summary.json"):
         assert stat.S_IMODE((out_dir / name).stat().st_mode) == 0o640
     assert list(tmp_path.iterdir()) == [out_dir]  # no staging folder left beside it
 

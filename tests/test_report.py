@@ -13,6 +13,7 @@ from PIL import Image
 
 from quadfmi.cli import main as cli_main
 from quadfmi.master.summary import MANY_QUADS
+from quadfmi.output import MANIFEST
 from quadfmi.run import run_formation
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -135,7 +136,7 @@ def test_no_report_writes_none(artefacts, tmp_path, capsys):
     out = tmp_path / "out"
     assert cli_main(["run", str(artefacts["arrowhead.ssp"]), "--stop-time", "0.05", "--no-figures",
                      "--no-report", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "results.csv", "summary.json"]
 
 
 def test_run_animate_writes_the_video_beside_the_figures(artefacts, tmp_path):
@@ -151,4 +152,4 @@ def test_without_positions_neither_report_nor_animation(artefacts, tmp_path):
     summary = run_formation(artefacts["arrowhead.ssp"], stop_time=0.05, out_dir=out, outputs=["*_plant.x"],
                             figures=False, animate=True)
     assert summary["report"] is None and summary["animation"] is None
-    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "results.csv", "summary.json"]
