@@ -316,11 +316,11 @@ def _check_options(out: Path, view: str, dpi) -> None:
 
 
 def _check_gif_memory(out: Path, frames: int, dpi: int) -> None:
-    size = frames * (8 * dpi) ** 2
-    if out.suffix.lower() == ".gif" and size > MAX_GIF_BYTES:
-        raise UserError(f"--out {out}: {frames} frames of {8 * dpi} x {8 * dpi} pixels take {size / 1e6:.0f} MB "
-                        f"until written, a GIF at most {MAX_GIF_BYTES / 1e6:.0f} MB "
-                        "(lower --fps or --dpi, raise --speed, or write an .mp4)")
+    pixels = (8 * dpi) ** 2
+    if out.suffix.lower() == ".gif" and frames * pixels > MAX_GIF_BYTES:
+        raise UserError(f"--out {out}: {frames} frames of {8 * dpi} x {8 * dpi} pixels, a GIF of that size holds "
+                        f"at most {MAX_GIF_BYTES // pixels} (kept in memory until written: at most "
+                        f"{MAX_GIF_BYTES / 1e6:.0f} MB; lower --fps or --dpi, raise --speed, or write an .mp4)")
 
 
 def _video_check(out: Path, frames: int, size):

@@ -1,6 +1,9 @@
 """`quadfmi animate`: what each frame draws (the data, not the pixels), the frame count and
 duration against --fps and --speed, and the MP4 and GIF files read back."""
 
+import subprocess
+import sys
+
 import imageio_ffmpeg
 import numpy as np
 import pandas as pd
@@ -153,3 +156,104 @@ def test_the_time_span_of_a_csv_whose_rows_are_longer_than_the_tail_read(tmp_pat
     row = ",".join(["0.123456789012345"] * len(columns))
     path.write_text('"time",' + ",".join(f'"{c}"' for c in columns) + f"\n0.0,{row}\n0.5,{row}\n1.25,{row}\n")
     assert flight.time_span(path) == (0.0, 1.25)
+
+
+# --- bad input: one line naming the option or file and its limit, nothing replaced ---------------
+
+@pytest.fixture
+def good_video(example, tmp_path):
+    """A copy of Example 1's results folder holding a good flight.mp4 that quadfmi animate wrote."""
+    folder = tmp_path / "copy"
+    folder.mkdir()
+    for name in ("results.csv", "summary.json"):
+        (folder / name).write_bytes((example["example1", "csv"] / name).read_bytes())
+    animate(folder, fps=2, speed=3.0, dpi=20)
+    return folder, (folder / "flight.mp4").read_bytes()
+
+
+def assert_refused(code, err, folder, video, *words):
+    """Exit 2, one line holding ``words``, the good video as it was and nothing staged left."""
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and all(w in err for w in words), err
+    assert (folder / "flight.mp4").read_bytes() == video
+    assert not [p.name for p in folder.iterdir() if ".partial-" in p.name]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--fps", "1e-6"], ["--fps 1e-06", "from 1 to 120"]),             # no frame at all in a second
+    (["--fps", "1e6"], ["--fps 1e+06", "from 1 to 120"]),
+    (["--speed", "1e-9"], ["--speed 1e-09", "1.2e+11 frames", "at most 100,000"]),  # 298 GiB of times once
+    (["--speed", "0.001"], ["--speed 0.001", "1.2e+05 frames", "at most 100,000"]),
+    (["--dpi", "0"], ["--dpi 0", "from 20 to 300"]),
+    (["--dpi", "1000"], ["--dpi 1000", "from 20 to 300"]),
+    (["--out", "{folder}/summary.json/flight.gif"], ["summary.json is not a folder"]),
+    (["--out", "{folder}/flight.gif", "--fps", "40", "--dpi", "300"], ["241 frames", "2400 x 2400", "at most 166"]),
+])
+def test_bad_options_are_refused_before_drawing(good_video, capsys, monkeypatch, args, words):
+    folder, video = good_video
+    from quadfmi import animate as module
+
+    monkeypatch.setattr(module, "_figure", lambda *a: pytest.fail("drew frames"))
+    code = cli_main(["animate", str(folder), *(a.format(folder=folder) for a in args)])
+    assert_refused(code, capsys.readouterr().err, folder, video, *words)
+
+
+@pytest.mark.parametrize("out", ["flight.mp4", "flight.gif"])
+def test_a_full_disk_is_one_line_and_the_good_video_stays(good_video, out):
+    """A file-size limit of 8 kB (as a full disk: ffmpeg is killed, Pillow gets EFBIG) over the
+    good video: MP4's staged file does not read back, the GIF's write fails; neither replaces it."""
+    folder, video = good_video
+    script = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (8000, 8000)); "
+              "from quadfmi.cli import main; sys.exit(main(sys.argv[1:]))")
+    done = subprocess.run([sys.executable, "-c", script, "animate", str(folder), "--out", str(folder / out),
+                           "--fps", "10", "--dpi", "40"], capture_output=True, text=True, timeout=300)
+    words = ["does not read back", "nothing was replaced"] if out.endswith("mp4") else ["File too large"]
+    assert_refused(done.returncode, done.stderr, folder, video, f"--out {folder / out}", *words)
+    assert done.stdout == ""
+    assert not (folder / "flight.gif").exists()
+
+
+def test_a_missing_folder_of_out_is_created(good_video, tmp_path):
+    folder, _ = good_video
+    out = tmp_path / "new" / "deeper" / "flight.gif"
+    assert animate(folder, out=out, fps=1, speed=6.0, dpi=20) == out
+    with Image.open(out) as gif:
+        assert gif.n_frames == 2
+
+
+def _set_cell(rows, row, column, text):
+    """``rows[row]``'s cell of the CSV column ``column`` set to ``text``."""
+    cells = rows[row].split(",")
+    cells[rows[0].split(",").index(f'"{column}"')] = text
+    rows[row] = ",".join(cells)
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda s, r: s["supervisors"][1].pop("activations"), ["summary.json", "supervisors[1] has no activations"]),
+    (lambda s, r: s.update(output_interval=0), ["summary.json", "output_interval is 0"]),
+    (lambda s, r: s.update(supervision={"follower2": {"method": 0}}), ["summary.json", "'follower2' has no d_star"]),
+    (lambda s, r: _set_cell(r, 301, "follower1_plant.x", "nan"), ["results.csv", "follower1_plant.x is nan", "t = 3.0 s"]),
+    (lambda s, r: _set_cell(r, 1, "leader_plant.y", "inf"), ["results.csv", "leader_plant.y is inf", "t = 0.0 s"]),
+])
+def test_a_broken_results_folder_is_one_line_for_the_report_and_the_animation(example, tmp_path, capsys, edit,
+                                                                               words):
+    import json
+
+    from quadfmi.errors import UserError
+    from quadfmi.report import write_report
+
+    source = example["example1", "csv"]
+    summary = json.loads((source / "summary.json").read_text())
+    rows = (source / "results.csv").read_text().splitlines()
+    edit(summary, rows)
+    folder = tmp_path / "broken"
+    folder.mkdir()
+    (folder / "summary.json").write_text(json.dumps(summary))
+    (folder / "results.csv").write_text("\n".join(rows) + "\n")
+    with pytest.raises(UserError) as refused:
+        write_report(folder)
+    assert all(w in str(refused.value) for w in words) and "\n" not in str(refused.value), refused.value
+    assert cli_main(["animate", str(folder), "--fps", "10", "--dpi", "20"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and all(w in err for w in words), err
+    assert sorted(p.name for p in folder.iterdir()) == ["results.csv", "summary.json"]

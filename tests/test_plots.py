@@ -276,3 +276,76 @@ def test_step_runs_figure_plots_the_position_and_angle_deviations(stability_figu
     # the bounded run ends below its start in m, the diverging one far above
     bounded, diverged = (line.get_ydata() for line in position_ax.get_lines() if line.get_label().startswith("co-sim"))
     assert bounded[-1] < bounded[0] and diverged[-1] > 10 * diverged[0]
+
+
+# ------------------------------------------------------------------------------ many quads, colours
+
+def grid_flight(n: int, collisions: int = 0):
+    """A flight of ``n`` quads on a grid moving in x over 1 s; the first ``collisions`` pairs of
+    neighbours in a row meet (their closest approach 0.01 m at t = 0.5 s): as summary.json lists them."""
+    from quadfmi.flight import Flight
+
+    time = np.linspace(0.0, 1.0, 11)
+    quads = ["leader"] + [f"follower{k}" for k in range(1, n)]
+    start = np.array([[2.0 * (k % 8), 2.0 * (k // 8), 1.0] for k in range(n)])
+    positions = start[None] + np.array([1.0, 0.0, 0.0]) * time[:, None, None]
+    pairs = [{"a": quads[2 * k], "b": quads[2 * k + 1], "min_distance": 0.01, "t_min": 0.5, "collision": True}
+             for k in range(collisions)]
+    return Flight(time, quads, positions, np.zeros((len(time), n), dtype=bool), np.full((len(time), n), np.nan)), pairs
+
+
+def with_leader_path(flight) -> np.ndarray:
+    result = flight.as_result()
+    names = list(result.dtype.names) + [f"{flight.quads[0]}_reference.{a}_ref" for a in ("x", "y")]
+    out = np.empty(len(result), dtype=[(n, np.float64) for n in names])
+    for name in result.dtype.names:
+        out[name] = result[name]
+    out[f"{flight.quads[0]}_reference.x_ref"], out[f"{flight.quads[0]}_reference.y_ref"] = result["leader_plant.x"], 0.0
+    return out
+
+
+def test_the_top_view_legend_of_48_quads_with_collisions_fits_the_figure():
+    """It was cut off at the left ("ader path"): one line per collision outgrew the figure."""
+    flight, pairs = grid_flight(48, collisions=8)
+    figure = plots.top_view(with_leader_path(flight), flight.quads, {}, collisions=pairs)
+    try:
+        figure.canvas.draw()
+        legend = figure.axes[0].get_legend()
+        assert not _cut_off(figure, legend.get_window_extent(figure.canvas.get_renderer()))
+        assert [t.get_text() for t in legend.get_texts()] == ["leader path", "8 collisions (each pair's closest approach)"]
+    finally:
+        plots.close(figure)
+
+
+def test_the_cut_off_check_sees_a_legend_past_the_left_edge(run):
+    _, result, _, _ = run
+    figure = plots.top_view(result, ["leader", "follower1", "follower2"], {})
+    ax = figure.axes[0]
+    figure.set_layout_engine("none")                                # no layout making room for it
+    ax.legend(loc="upper right", bbox_to_anchor=(0.0, -0.1))       # its right end at the axes' left
+    figure.canvas.draw()
+    try:
+        assert _cut_off(figure, ax.get_legend().get_window_extent(figure.canvas.get_renderer()))
+    finally:
+        plots.close(figure)
+
+
+@pytest.mark.parametrize("n", [3, 6, 7, 48])
+def test_each_quad_has_one_colour_in_the_figures_the_report_and_the_animation(n):
+    from matplotlib.colors import to_hex
+
+    from quadfmi import animate, report
+    from quadfmi.flight import quad_colours
+
+    flight, _ = grid_flight(n)
+    figure = plots.top_view(with_leader_path(flight), flight.quads, {})
+    starts = {line.get_gid(): to_hex(line.get_color()) for line in figure.axes[0].get_lines() if line.get_gid()}
+    plots.close(figure)
+    in_png = [starts[f"{quad} start"] for quad in flight.quads]
+    in_report = [trace.line.color for trace in report.paths_figure(flight).data[:n]]
+    video, _ = animate._figure(flight, flight, "top", 20)
+    markers = next(c for c in video.axes[0].collections if c.get_offsets().shape == (n, 2) and len(c.get_facecolors()) == n)
+    in_video = [to_hex(c) for c in markers.get_facecolors()]
+    plots.close(video)
+    assert in_png == in_report == in_video == quad_colours(n)
+    assert len(set(in_png)) == n                                    # and no two quads share one

@@ -3,6 +3,7 @@ console error, the expected traces, a slider and a play button that move the mar
 recorded positions, a non-blank picture; for the paper's 3 quads and a generated 48-quad grid."""
 
 import io
+import re
 import os
 import shutil
 
@@ -153,3 +154,20 @@ def test_without_positions_neither_report_nor_animation(artefacts, tmp_path):
                             figures=False, animate=True)
     assert summary["report"] is None and summary["animation"] is None
     assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "results.csv", "summary.json"]
+
+
+def test_the_summary_shows_numbers_rounded_to_what_they_mean_and_names_every_column():
+    from quadfmi.report import summary_html
+
+    summary = {"ssp": "arrowhead.ssp", "parameter_set": "example1", "stop_time": 20.0, "step": 0.001,
+               "output_interval": 0.01, "wall_time": 0.20804337500004522, "real_time_factor": 96.13455791,
+               "pairs": [{"a": "follower1", "b": "follower2", "min_distance": 0.0394, "t_min": 4.771, "collision": True},
+                         {"a": "leader", "b": "follower1", "min_distance": 4.5, "t_min": 0.0, "collision": False}]}
+    page = summary_html(summary, 3)
+    cells = lambda row: re.findall(r"<t[dh]>(.*?)</t[dh]>", row)  # noqa: E731
+    rows = {cells(r)[0]: cells(r)[1:] for r in re.findall(r"<tr>(.*?)</tr>", page)}
+    assert rows["wall_time"] == ["0.208 s"] and rows["real_time_factor"] == ["96.1"]
+    assert rows["stop_time"] == ["20 s"] and rows["step"] == ["0.001 s"] and rows["output_interval"] == ["0.01 s"]
+    assert rows["a"] == ["b", "min distance [m]", "at t [s]", "collision (&lt; 0.1 m)"]     # the header
+    assert rows["follower1"] == ["follower2", "0.039", "4.771", "yes"]
+    assert rows["leader"] == ["follower1", "4.500", "0.000", "no"]
