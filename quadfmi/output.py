@@ -123,7 +123,8 @@ def check_output_folder(path: Path | str) -> dict[str, dict]:
     It may be missing, an empty folder, or an earlier results folder holding nothing but the
     files its :data:`MANIFEST` lists, which is then replaced as a whole. A file, a folder without
     a manifest, or one that holds anything else (a user's notes, a file changed since it was
-    written) is refused in one line naming what it holds.
+    written) is refused in one line naming what it holds. Staging that a killed process left in
+    it (a video of ``quadfmi animate``) is removed first (:func:`remove_abandoned`).
     """
     path = check_writable_folder(path)
     if not path.is_dir():
@@ -186,12 +187,13 @@ def remove_abandoned(folder: Path | str) -> list[str]:
 
 
 def _process_exists(pid: int) -> bool:
+    """Whether some process (another user's too) has ``pid``; an impossible pid counts as one."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except (PermissionError, OverflowError):
-        return True
+        pass
     return True
 
 

@@ -19,6 +19,7 @@ from PIL import Image
 from quadfmi.animate import frame_times
 from quadfmi.cli import main as cli_main
 from quadfmi.output import MANIFEST, read_manifest
+from test_cli import one_line_error
 
 SHORT = ("--stop-time", "0.05", "--no-figures", "--no-report")
 
@@ -27,14 +28,6 @@ def cli(capsys, *args):
     code = cli_main([str(a) for a in args])
     captured = capsys.readouterr()
     return code, captured.out, captured.err
-
-
-def one_line_error(code, err, *expected):
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    for text in expected:
-        assert text in lines[0], lines[0]
 
 
 def contents(folder):
@@ -123,10 +116,12 @@ def test_staging_left_by_a_killed_process_is_removed_and_a_live_ones_kept(capsys
     in_use, other = tmp_path / f".out.partial-{alive}-busy", tmp_path / f".other.partial-{dead}x"
     in_use.mkdir()
     other.write_text("a name this module does not stage")
-    video = tmp_path / "out"
-    assert cli(capsys, "run", arrowhead, *SHORT, "--out", video)[0] == 0
+    out = tmp_path / "out"
+    assert cli(capsys, "run", arrowhead, *SHORT, "--out", out)[0] == 0
+    assert not abandoned.exists() and in_use.is_dir()
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([in_use.name, other.name, "out"])
-    staged_video = video / f".flight.mp4.partial-{dead}-0bad.mp4"       # a killed quadfmi animate's
+    staged_video = out / f".flight.mp4.partial-{dead}-0bad.mp4"       # a killed quadfmi animate's
     staged_video.write_bytes(b"half a video")
-    assert cli(capsys, "run", arrowhead, *SHORT, "--out", video)[0] == 0
-    assert json.loads((video / MANIFEST).read_text())["files"].keys() == {"results.csv", "summary.json"}
+    assert cli(capsys, "run", arrowhead, *SHORT, "--out", out)[0] == 0       # not refused as foreign
+    assert not staged_video.exists()
+    assert json.loads((out / MANIFEST).read_text())["files"].keys() == {"results.csv", "summary.json"}
