@@ -44,7 +44,9 @@ from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
 sys.path.insert(0, str(PROJECT_DIR / "tests"))   # the other tools' harness: tests/interop.py
-from interop import plant_positions, run_ecos_cli, run_libcosim  # noqa: E402
+from interop import plant_positions, require_tools, run_ecos_cli, run_libcosim  # noqa: E402
+
+require_tools(__file__)
 
 
 def timed(function, *args, **kwargs):

@@ -47,6 +47,8 @@ from quadfmi.paths import PROJECT_DIR
 sys.path.insert(0, str(PROJECT_DIR / "tests"))   # the other tools' harness: tests/interop.py
 import interop  # noqa: E402
 
+interop.require_tools(__file__)
+
 def _cpu() -> float:
     own = resource.getrusage(resource.RUSAGE_SELF)
     return own.ru_utime + own.ru_stime

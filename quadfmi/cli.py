@@ -11,7 +11,7 @@
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
                       [--start mirrored|slots] [--name NAME] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
-    quadfmi container SSP --parameter-set NAME [--fmi 2|3] [--quad NAME] [--out F.fmu]
+    quadfmi container SSP [--parameter-set NAME] [--fmi 2|3] [--quad NAME] [--out F.fmu]
                       [--schedule sequential|parallel]
 
 Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
@@ -97,27 +97,37 @@ def _cmd_container(args: argparse.Namespace) -> int:
     return container_cli(args)
 
 
+def _command(sub, name: str, summary: str, example: str) -> argparse.ArgumentParser:
+    """The subcommand ``name``: ``summary`` its one-line description (in ``quadfmi --help`` too),
+    ``example`` a command line shown under its options."""
+    return sub.add_parser(name, help=summary, description=f"quadfmi {name}: {summary}.",
+                          epilog=f"example:\n  {example}", formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadfmi", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("build", help="build the FMUs and SSP archives: FMI 2.0 in OUT/fmus and OUT/ssp, "
-                                     "the same as FMI 3.0 in OUT/fmi3/ (native controllers)")
+    p = _command(sub, "build", "build the FMUs and SSP archives: FMI 2.0 in OUT/fmus and OUT/ssp, the same as "
+                 "FMI 3.0 in OUT/fmi3/ (native controllers)", "quadfmi build --platforms linux64")
     p.add_argument("--out", default="build", help="output folder (default: build)")
     p.add_argument("--force", action="store_true", help="rebuild everything")
     p.add_argument("--controllers", choices=("native", "python"), default=None,
-                   help="controller FMUs generated from the laws to C (native, default) or pythonfmu FMUs (python)")
+                   help="controller FMUs generated from the laws to C (native) or pythonfmu FMUs (python) "
+                        "(default: native)")
     p.add_argument("--platforms", default=None, metavar="LIST",
                    help="binaries in the native FMUs, comma-separated: linux64, win64 (mingw-w64) "
                         "(default: every platform whose compiler is installed)")
     p.set_defaults(func=_cmd_build)
 
-    p = sub.add_parser("run", help="co-simulate a formation from its SSP")
+    p = _command(sub, "run", "co-simulate a formation from its SSP: results, summary, figures and report",
+                 "quadfmi run ssp/arrowhead --parameter-set example2 --out results/example2")
     p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
     p.add_argument("--parameter-set", default=None, help="parameter set name (default: the first)")
     p.add_argument("--start-value", action="append", metavar="COMP.VAR=VALUE",
-                   help="start value of a parameter, applied after the parameter set (repeatable)")
+                   help="start value of a parameter, applied after the parameter set (repeatable; "
+                        "default: none)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's DefaultExperiment)")
     p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
     p.add_argument("--out", default=None, help="results folder (default: results/<ssp>-<set>)")
@@ -130,17 +140,19 @@ def make_parser() -> argparse.ArgumentParser:
                    help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--figures-for", action="append", metavar="QUAD",
-                   help="draw this quad's controls figure although its supervisor never acted (repeatable)")
+                   help="draw this quad's controls figure although its supervisor never acted (repeatable; "
+                        "default: those whose supervisor acted)")
     p.add_argument("--force", action="store_true",
                    help="run even past the step cap (1e8 steps) or the free disk space")
     p.add_argument("--no-report", action="store_true", help="skip report.html (the interactive report)")
     p.add_argument("--animate", action="store_true", help="also write flight.mp4 (see quadfmi animate)")
     p.add_argument("--threads", type=int, default=None,
                    help="threads stepping the components, each after those it reads fresh values "
-                        "from (default 1); results are the same to the bit")
+                        "from, at most one per component (default: 1); results are the same to the bit")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("animate", help="a results folder as a video: MP4 or GIF")
+    p = _command(sub, "animate", "a results folder of quadfmi run as a video: MP4 or GIF",
+                 "quadfmi animate results/example2 --out results/example2/flight.gif --view 3d")
     p.add_argument("results_dir", help="a results folder of quadfmi run (results.csv or results.npy)")
     p.add_argument("--out", default=None, help="flight.mp4 or flight.gif (default: RESULTS_DIR/flight.mp4)")
     p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: 20)")
@@ -149,7 +161,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--dpi", type=int, default=100, help="the frame is 8 x 8 inches at this dpi (default: 100)")
     p.set_defaults(func=_cmd_animate)
 
-    p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")
+    p = _command(sub, "formation", "write the SSP source folder of a generated formation",
+                 "quadfmi formation --quads 12 --layout vee --out formations/vee12")
     p.add_argument("--quads", type=int, required=True, help="number of quads, the leader included")
     p.add_argument("--layout", choices=("grid", "vee"), default="grid", help="slot layout (default: grid)")
     p.add_argument("--spacing", type=float, default=2.0, help="slot spacing in m (default: 2)")
@@ -162,42 +175,53 @@ def make_parser() -> argparse.ArgumentParser:
                    "this command wrote (never a folder holding anything else)")
     p.set_defaults(func=_cmd_formation)
 
-    p = sub.add_parser("stability", help="stability analysis of the error dynamics (13)")
-    p.add_argument("ssp", nargs="?", default=None, help="SSP to read the parameters from")
-    p.add_argument("--parameter-set", default=None, help="parameter set name")
+    p = _command(sub, "stability", "stability analysis of the error dynamics (13), of the paper's gains or "
+                 "of an SSP's", "quadfmi stability ssp/arrowhead --parameter-set example2 --json -")
+    p.add_argument("ssp", nargs="?", default=None, help="SSP to read the parameters from (default: the paper's gains)")
+    p.add_argument("--parameter-set", default=None,
+                   help="parameter set name (default: the first that gives the first controller's values)")
     p.add_argument("--json", default=None, metavar="FILE",
-                   help="write the analysis as JSON to this file ('-': to stdout, the report then on stderr)")
-    p.add_argument("--out", default=None, help="folder for the figures")
+                   help="write the analysis as JSON to this file ('-': to stdout, the report then on stderr; "
+                        "default: no JSON)")
+    p.add_argument("--out", default=None, help="folder for the figures (default: results/stability-paper, or "
+                   "results/stability-<ssp>-<set>)")
     p.set_defaults(func=_cmd_stability)
 
-    p = sub.add_parser("sweep", help="parameter sweep or Monte Carlo study on Dask (docs/sweeps.md)")
+    p = _command(sub, "sweep", "parameter sweep or Monte Carlo study on Dask (docs/sweeps.md)",
+                 "quadfmi sweep ssp/arrowhead --parameter-set example2 --vary follower2_supervisor.d_star=1:3:5")
     p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
-    p.add_argument("--parameter-set", default=None, help="parameter set every run starts from")
+    p.add_argument("--parameter-set", default=None, help="parameter set every run starts from (default: the first)")
     p.add_argument("--vary", action="append", default=[], metavar="COMP.VAR=START:STOP:NUM|V1,V2,...",
-                   help="a grid axis (repeatable: the runs cover the full grid)")
+                   help="a grid axis (repeatable: the runs cover the full grid; default: none)")
     p.add_argument("--sample", action="append", default=[], metavar="COMP.VAR=uniform:A:B|normal:MU:SIGMA",
-                   help="a sampled variable (repeatable), drawn --samples times")
-    p.add_argument("--samples", type=int, default=None, help="number of draws of the --sample variables")
+                   help="a sampled variable (repeatable), drawn --samples times (default: none)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="number of draws of the --sample variables (default: none; needed with --sample)")
     p.add_argument("--seed", type=int, default=0, help="seed of the draws (default: 0)")
     p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's)")
     p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
     p.add_argument("--out", default=None, help="output folder (default: results/sweep-<ssp>-<set>); "
                    "rerun with the same folder to resume")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:port)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler (tcp://host:port) (default: a local cluster)")
     p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: one per core)")
     p.add_argument("--threads", type=int, default=1,
                    help="threads of each run (default: 1, the workers occupy the cores)")
-    p.add_argument("--collision-distance", type=float, default=0.1, help="a pair closer than this (m) has collided")
-    p.add_argument("--metric", default="min_distance", help="the sweep.csv column the figure shows")
+    p.add_argument("--collision-distance", type=float, default=0.1,
+                   help="a pair closer than this (m) has collided (default: 0.1)")
+    p.add_argument("--metric", default="min_distance", help="the sweep.csv column the figure shows "
+                   "(default: min_distance)")
     p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("container", help="one FMU of a whole formation (or of one quad) with fmucontainer "
-                                         "(docs/interop.md)")
+    p = _command(sub, "container", "one FMU of a whole formation (or of one quad) with fmucontainer "
+                 "(docs/interop.md)", "quadfmi container ssp/arrowhead --parameter-set example2 --out arrowhead.fmu")
     p.add_argument("ssp", help="an .ssp archive, or an SSP source folder (packed with the built FMUs first)")
-    p.add_argument("--parameter-set", required=True, help="the set whose values become the start values")
-    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="the container's FMI version (default 2)")
-    p.add_argument("--quad", default=None, help="only this quad's components (e.g. follower2)")
-    p.add_argument("--out", default=None, help="the FMU to write (default: <system>[_<quad>]_<set>.fmu)")
+    p.add_argument("--parameter-set", default=None,
+                   help="the set whose values become the start values (default: the first)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="the container's FMI version (default: 2)")
+    p.add_argument("--quad", default=None, help="only this quad's components, e.g. follower2 (default: every quad)")
+    p.add_argument("--out", default=None, help="the FMU to write, any name ending in .fmu "
+                   "(default: <system>[_<quad>]_<set>.fmu)")
     p.add_argument("--schedule", choices=("sequential", "parallel"), default="sequential",
                    help="sequential: Gauss-Seidel in the master's order (default); parallel: the "
                         "container's Jacobi mode")

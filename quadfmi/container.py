@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import json
 import logging
-import warnings
+import re
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from types import SimpleNamespace
@@ -39,7 +40,8 @@ from fmpy import read_model_description
 
 from quadfmi.errors import SSPError, UserError
 from quadfmi.master.ordering import _order, feedthrough_outputs
-from quadfmi.ssp.reader import communication_steps, read_parameter_set, read_system
+from quadfmi.ssp.reader import (choose_parameter_set, communication_steps, parameter_sets, read_parameter_set,
+                                read_system)
 
 PLANT_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi")
 SUPERVISOR_OUTPUTS = ("active", "distance")
@@ -178,6 +180,14 @@ def _start_text(value) -> str | bool:
     return repr(float(value)) if not isinstance(value, int) else str(value)
 
 
+def model_identifier(stem: str) -> str:
+    """A C identifier for the container's model identifier, from any file name's stem: every
+    character other than an ASCII letter, digit or ``_`` becomes ``_``, and a leading digit
+    (or an empty stem) gets a ``_`` in front (``arrowhead-example1`` -> ``arrowhead_example1``)."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", stem)
+    return name if name[:1].isalpha() or name[:1] == "_" else f"_{name}"
+
+
 class _Records(logging.Handler):
     def __init__(self):
         super().__init__(logging.DEBUG)
@@ -196,7 +206,8 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
     ssp : path
         The ``.ssp`` archive (its FMUs embedded as they are: FMI 2.0 or 3.0).
     out : path
-        The FMU to write (``<name>.fmu``: its stem is the container's model identifier).
+        The FMU to write, any name ending in ``.fmu``; its stem, made an identifier
+        (:func:`model_identifier`), is the container's model identifier.
     parameter_set, quad, sequential
         See :func:`container_description`.
     fmi_version : {2, 3}
@@ -213,9 +224,9 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
     if fmi_version not in (2, 3):
         raise UserError(f"--fmi must be 2 or 3, not {fmi_version}")
     out = Path(out)
-    name = out.stem
-    if not name.isidentifier():
-        raise UserError(f"{out}: the container's file name must be an identifier (its model identifier)")
+    if out.suffix != ".fmu":
+        raise UserError(f"{out}: a container is an .fmu file (give a name ending in .fmu)")
+    name = model_identifier(out.stem)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         description = container_description(ssp, parameter_set, folder, quad=quad, name=name, sequential=sequential)
@@ -243,7 +254,7 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
 
 
 def container_cli(args) -> int:
-    """``quadfmi container SSP --parameter-set NAME [--fmi 2|3] [--quad NAME] [--out F.fmu]``.
+    """``quadfmi container SSP [--parameter-set NAME] [--fmi 2|3] [--quad NAME] [--out F.fmu]``.
 
     A source folder of the project's ``ssp/`` stands for its built archive (with ``--fmi 3``,
     the archive of FMI 3.0 FMUs); the default ``--out`` is ``<system>[_<quad>]_<set>.fmu``.
@@ -257,11 +268,12 @@ def container_cli(args) -> int:
     built = PROJECT_DIR / "build" / "ssp" / ssp.name
     if args.fmi == 3 and ssp.resolve() == built.resolve():
         ssp = build(PROJECT_DIR / "build")[f"fmi3/{ssp.name}"]
-    name = "_".join(p for p in (ssp.stem, args.quad, args.parameter_set) if p)
+    parameter_set = choose_parameter_set(ssp, parameter_sets(read_system(ssp)), args.parameter_set)
+    name = "_".join(p for p in (ssp.stem, args.quad, parameter_set) if p)
     out = check_output_file(args.out or f"{name}.fmu")
     sequential = args.schedule == "sequential"
-    fmu = build_container(ssp, out, parameter_set=args.parameter_set, quad=args.quad, fmi_version=args.fmi,
+    fmu = build_container(ssp, out, parameter_set=parameter_set, quad=args.quad, fmi_version=args.fmi,
                           sequential=sequential)
     print(f"{fmu}: FMI {args.fmi}.0 container of {ssp.name}"
-          f"{f' (quad {args.quad})' if args.quad else ''}, parameter set {args.parameter_set}, {args.schedule}")
+          f"{f' (quad {args.quad})' if args.quad else ''}, parameter set {parameter_set}, {args.schedule}")
     return 0

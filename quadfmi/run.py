@@ -38,10 +38,10 @@ from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
-from quadfmi.master.summary import RunSummary, watched_pairs
+from quadfmi.master.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import PROJECT_DIR
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
+from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_ssp
 from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
 
 
@@ -202,7 +202,6 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
     archive = system.path
     applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
-    parameters = read_parameter_set(system, applied)
     start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
     if f".{results_format}" not in FORMATS:
@@ -235,6 +234,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                      start_values=start_values, output_interval=output_interval, outputs=outputs,
                      results_file=results_file, observers=[on_the_fly], progress=progress,
                      stats=stats, decimated=decimated, plan=plan, threads=threads)
+            parameters = stats["applied"]           # the set and the start values, as the run set them
             summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
@@ -244,6 +244,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "setup_time": stats["setup_time"], "threads": stats["threads"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
+            summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
             _write_views(staging, summary, report, animate, progress)
@@ -302,6 +303,13 @@ def format_summary(summary: dict) -> str:
     for p in pairs[:LISTED_PAIRS]:
         flag = "  COLLISION" if p["collision"] else ""
         lines.append(f"  d({p['a']}, {p['b']}): min {p['min_distance']:.3f} m at t = {p['t_min']:.3f} s{flag}")
+    unwatched = summary.get("unwatched_close_pairs", [])
+    if unwatched:
+        closest = min(unwatched, key=lambda p: p["min_distance"])
+        off = not any(s["enabled"] for s in summary["supervision"].values())
+        lines.append(f"  {len(unwatched)} pair{'s' if len(unwatched) > 1 else ''} came closer than d* with no "
+                     f"supervisor watching{' (supervision is off in this set)' if off else ''}; closest "
+                     f"d({closest['a']}, {closest['b']}) = {closest['min_distance']:.3f} m (in summary.json)")
     acted = [s for s in summary["supervisors"] if s["activations"]]
     for s in acted[:LISTED_PAIRS]:
         spans = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in s["activations"][:3])

@@ -62,6 +62,21 @@ class ToolError(RuntimeError):
 
 # ---------------------------------------------------------------------------------------- helpers
 
+#: The other tools' Python packages, installed by the project's ``bench`` (and ``test``) extra.
+TOOL_PACKAGES = ("libcosimpy", "ecospy")
+
+
+def require_tools(script: str, packages: Sequence[str] = TOOL_PACKAGES) -> None:
+    """Exit with one line naming the missing packages and the extra that installs them, before a
+    benchmark ``script`` starts, unless every one of ``packages`` is importable."""
+    import importlib.util
+
+    missing = [name for name in packages if importlib.util.find_spec(name) is None]
+    if missing:
+        raise SystemExit(f"{Path(script).name}: needs {', '.join(missing)} (the other tools): "
+                         "pip install -e '.[bench]'")
+
+
 def libpython() -> Path:
     """This Python's shared library (``libpython3.X.so.1.0``), which a native host must preload."""
     libdir = Path(sysconfig.get_config_var("LIBDIR"))

@@ -295,7 +295,7 @@ def test_ssp_archive_reads_like_its_folder(tmp_path):
 
 
 def test_unknown_parameter_set_lists_the_available_ones():
-    with pytest.raises(SSPError, match=r"no parameter set 'nope' \(available: example1, example2, cbf\)"):
+    with pytest.raises(SSPError, match=r"unknown parameter set 'nope' \(available: example1, example2, cbf\)"):
         read_quad_parameters(ARROWHEAD, "nope")
 
 
@@ -361,7 +361,7 @@ def test_cli_reports_an_unstable_parameter_set(tmp_path, capsys, monkeypatch):
 
 @pytest.mark.parametrize("argv, message", [
     (["stability", "ssp/nowhere"], "no such SSP folder or archive"),
-    (["stability", str(ARROWHEAD), "--parameter-set", "example9"], "no parameter set 'example9'"),
+    (["stability", str(ARROWHEAD), "--parameter-set", "example9"], "unknown parameter set 'example9'"),
     (["stability", "--parameter-set", "example1"], "--parameter-set needs an SSP"),
 ])
 def test_cli_bad_input_is_a_one_line_error(argv, message, capsys):

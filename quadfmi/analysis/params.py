@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadfmi.errors import SSPError
-from quadfmi.ssp.reader import parameter_sets, read_system
+from quadfmi.ssp.reader import choose_parameter_set, parameter_sets, read_system
 
 
 @dataclass
@@ -99,8 +99,7 @@ def read_quad_parameters(ssp: str | Path, parameter_set: str | None = None) -> l
         if not bound:
             raise SSPError(f"{ssp}: {controllers[0]} has no parameter binding")
         parameter_set = bound[0]
-    if parameter_set not in sets:
-        raise SSPError(f"{ssp}: no parameter set {parameter_set!r} (available: {', '.join(sets) or 'none'})")
+    choose_parameter_set(ssp, sets, parameter_set)        # an unknown set: the run's own wording
     chosen = sets[parameter_set]
     out = []
     for name in controllers:

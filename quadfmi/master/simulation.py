@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import fnmatch
 import time as _time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -47,7 +48,7 @@ from quadfmi.master.initialization import initialize
 from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.results import CsvResults, Decimated, check_format, load_npy, open_writer, results_dtype
 from quadfmi.master.steploop import LoopFailure, StepLoop
-from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_ssp
+from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 
 __all__ = ["simulate"]
 
@@ -105,7 +106,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         Filled with ``wall_time`` (the step loop), ``setup_time`` (from the call to the loop's
         start: reading, loading, instantiating, initializing), ``fmu_time`` (inside FMU calls,
         timed only when ``stats`` is given),
-        ``steps``, ``step``, ``order`` and ``threads``.
+        ``steps``, ``step``, ``order``, ``threads`` and ``applied`` (``{"component.variable":
+        value}`` as the run set them, typed: the parameter set, then the start values).
     decimated : quadfmi.master.results.Decimated, optional
         Given every recorded row as it is produced: keeps a bounded, evenly thinned copy (what
         the figures of a long run are drawn from).
@@ -115,7 +117,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         to refuse the run (nothing is stepped nor written then).
     threads : int, optional
         Threads stepping the components, each after those it reads fresh values from
-        (:class:`quadfmi.master.steploop.StepLoop`; results bitwise those of one thread).
+        (:class:`quadfmi.master.steploop.StepLoop`; results bitwise those of one thread), at
+        most one per component (more are capped, with a warning).
         Default 1: on the project's shared 2-core machine no thread count was measured faster
         (docs/benchmarks.md), and a default that follows the machine's load would make the speed
         of a run depend on the moment it starts.
@@ -136,9 +139,10 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     """
     entered = _time.perf_counter()
     if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
-        raise SSPError(f"{ssp}: threads = {threads!r}: a whole number >= 1")
+        raise SSPError(f"{ssp.path if isinstance(ssp, System) else ssp}: threads = {threads!r}: a whole number >= 1")
     system = ssp if isinstance(ssp, System) else read_ssp(ssp)
     ssp = system.path
+    threads = _capped_threads(ssp, system.ssd, threads)
     observers = () if observers is None else observers
     steps = Steps(*communication_steps(system, stop_time, step), output_interval=output_interval, ssp=ssp)
     if results_file is not None:
@@ -168,7 +172,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             # the FMU calls are timed only for the stats, which a sweep's runs do without (with
             # clock_gettime 8 % of the CPU time of a 10 s run of Example 2, with the TSC 3-5 %)
             loop = StepLoop(order, table, finite_at_start, steps.start, steps.step, steps.every, sink.dtype,
-                            columns, timing=stats is not None, threads=1 if threads is None else threads)
+                            columns, timing=stats is not None, threads=threads)
             setup = _time.perf_counter() - entered
             wall = drive(loop, sink, observers, order, columns, steps, log, progress)
         finally:
@@ -176,7 +180,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         if stats is not None:
             stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=steps.n_steps,
                          step=steps.step, order=[inst.name for inst in order], threads=loop.threads,
-                         setup_time=setup,
+                         setup_time=setup, applied=applied,
                          fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
         return _results(sink, results_file)
     finally:
@@ -186,6 +190,18 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             finally:
                 if own is not None:
                     own.close()
+
+
+def _capped_threads(ssp: Path, ssd, threads: int | None) -> int:
+    """``threads`` (default 1), at most one per component: a thread beyond that would have no
+    component to step and only spin at every step's barrier (a warning says so)."""
+    if threads is None:
+        return 1
+    components = len(ssd.system.elements)
+    if threads > components:
+        warnings.warn(f"{ssp}: threads = {threads}: capped at {components}, the number of components")
+        return components
+    return int(threads)
 
 
 def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> FmuLog:
@@ -244,6 +260,7 @@ def _start_values(system: System, parameter_set: str | None, start_values: dict 
     """``{"component.variable": (value, where it comes from)}``: the parameter set, then ``start_values``."""
     sets = system.parameter_sets
     chosen = choose_parameter_set(system.path, sets, parameter_set)
+    read_parameter_set(system, chosen)         # an SSPError for a value of a type no parameter has
     values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
     for key, value in (start_values or {}).items():
         values[key] = (value, "start value")

@@ -149,6 +149,36 @@ def watched_pairs(ssd, parameters: dict) -> list[tuple[str, str]]:
     return pairs
 
 
+def unwatched_close_pairs(pairs, watched, parameters: dict) -> list[dict]:
+    """The pairs that came closer than d* with no enabled supervisor watching either way.
+
+    Parameters
+    ----------
+    pairs : sequence of dict
+        ``{"a", "b", "min_distance", "t_min", ...}`` per pair of quads (:class:`RunSummary`).
+    watched : sequence of (str, str)
+        :func:`watched_pairs`: ``(quad, neighbour)`` of every enabled neighbour slot.
+    parameters : dict
+        The values the run applied, ``{"component.variable": value}``: a pair's d* is the larger
+        ``d_star`` of its two quads' supervisors (a quad without one has none), a supervisor
+        with ``enabled`` false watches nothing.
+
+    Returns
+    -------
+    list of dict
+        ``{"a", "b", "min_distance", "t_min", "d_star"}``, in the order of ``pairs``.
+    """
+    enabled = {frozenset(pair) for pair in watched if parameters.get(f"{pair[0]}_supervisor.enabled", True)}
+    out = []
+    for p in pairs:
+        d_star = max((float(parameters[f"{q}_supervisor.d_star"]) for q in (p["a"], p["b"])
+                      if f"{q}_supervisor.d_star" in parameters), default=0.0)
+        if p["min_distance"] < d_star and frozenset((p["a"], p["b"])) not in enabled:
+            out.append({"a": p["a"], "b": p["b"], "min_distance": p["min_distance"], "t_min": p["t_min"],
+                        "d_star": d_star})
+    return out
+
+
 def summarize(result: np.ndarray, settle_fraction: float = 0.5) -> dict:
     """Minimum pair distances, supervisor activity and formation error of a co-simulation result.
 

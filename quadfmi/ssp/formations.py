@@ -231,6 +231,12 @@ SIX_QUAD = Formation(
 
 #: Slot layouts of :func:`generate_formation`.
 LAYOUTS = ("grid", "vee")
+#: The most quads of a generated formation: 4000 components, written in about 10 s (10000 quads
+#: took 2 minutes and 2 GB, for a system no run on one machine would step in useful time).
+MAX_QUADS = 1000
+#: The largest slot spacing (m): far beyond any formation of one leader path, and small enough
+#: that the squared distances the supervisors and the summary compute stay finite.
+MAX_SPACING = 1000.0
 
 
 def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> list[tuple[float, float]]:
@@ -241,10 +247,12 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
     right and left arm, rank ``r`` at ``(-r spacing, -+r spacing)`` (with ``spacing = 1`` and three
     quads, the paper's arrowhead). After the leader, slots are listed nearest to it first.
     """
-    if n_quads < 1:
-        raise ValueError(f"a formation needs at least one quad, got {n_quads}")
-    if not (math.isfinite(spacing) and spacing > 0.0):
-        raise ValueError(f"the slot spacing must be a positive number, got {spacing}")
+    if not 1 <= n_quads <= MAX_QUADS:
+        raise ValueError(f"quads = {n_quads}: a formation needs at least one quad and has at most "
+                         f"{MAX_QUADS} ({4 * MAX_QUADS} components)")
+    if not (math.isfinite(spacing) and 0.0 < spacing <= MAX_SPACING):
+        raise ValueError(f"spacing = {spacing} m: the slot spacing must be a positive number of at most "
+                         f"{MAX_SPACING:g} m")
     if layout == "vee":
         return [(0.0, 0.0)] + [(-spacing * ((k + 1) // 2), spacing * ((k + 1) // 2) * (1 if k % 2 else -1))
                                for k in range(1, n_quads)]
@@ -261,7 +269,8 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
 def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0, watch: int = 2,
                        start: str = "mirrored", name: str | None = None,
                        path: dict | None = None, barrier_watch: int = 0,
-                       description: str | None = None, leader_share: float | None = None) -> Formation:
+                       description: str | None = None, leader_share: float | None = None,
+                       supervised_first: bool = True) -> Formation:
     """A formation of any size following the paper's leader path (or ``path``).
 
     Parameters
@@ -295,12 +304,16 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
         With ``barrier_watch``: the leader yields in set ``cbf``: it watches its
         ``barrier_watch`` nearest slots too and takes this share of each pair's deficit (its
         followers the rest, :func:`barrier_share`).
+    supervised_first : bool
+        The parameter sets in the order ``example2``, ``example1`` (the default: a run of the
+        system with its defaults is supervised), or ``example1`` first (the committed crossing's
+        order, kept).
 
     Returns
     -------
     Formation
-        With the parameter sets ``example1`` (supervisors off) and ``example2`` (on, the paper's
-        d*, k1, k2).
+        With the parameter sets ``example2`` (supervisors on, the paper's d*, k1, k2) and
+        ``example1`` (off), then ``cbf`` with ``barrier_watch``.
     """
     for what, count in (("watch", watch), ("barrier_watch", barrier_watch)):
         if not 0 <= count <= SUPERVISOR_NEIGHBOUR_SLOTS:
@@ -329,7 +342,7 @@ def generate_formation(n_quads: int, layout: str = "grid", spacing: float = 2.0,
             f"watching its {watch} nearest earlier slots")
     if barrier_watch:
         text += f" (the barrier filter: its {barrier_watch} nearest slots)"
-    sets = PAPER_EXAMPLES
+    sets = PAPER_EXAMPLES[::-1] if supervised_first else PAPER_EXAMPLES
     if barrier_watch:
         sets += (ParameterSet("cbf", supervisor_enabled=True, method=1, leader_share=leader_share),)
     return Formation(name=name or f"{layout}{n_quads}", description=description or text,
@@ -359,6 +372,7 @@ def crossing_formation(stagger: float = 0.15, leader_share: float | None = 0.5) 
     """
     formation = generate_formation(
         4, "grid", 2.0, watch=2, start="swapped", barrier_watch=3, name="crossing", leader_share=leader_share,
+        supervised_first=False,
         path={"path": 1, "start_x": 0.0, "start_y": 0.0, "speed_x": 1.0, "speed_y": 0.0, "altitude": -5.0},
         description="Four quads in a 2 m square on a straight line, left and right swapped at the "
                     f"start (staggered {stagger:g} m along the track): two pairs meet nearly head on")

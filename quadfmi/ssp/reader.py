@@ -89,20 +89,35 @@ def read_ssp(ssp: Path | str) -> System:
     return System(path, ssd, _experiment(path, ssd.root), parameter_sets(ssd))
 
 
+#: The range of an FMI Integer (and Enumeration): a 32-bit signed int.
+INT32_RANGE = (-2 ** 31, 2 ** 31 - 1)
+#: The parameter types :func:`parse_value` reads.
+PARAMETER_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
+
+
 def parse_value(kind: str, text):
+    """The value ``text`` (a string, or a number or bool already) as the FMI type ``kind``.
+
+    Booleans read ``true``/``false``/``1``/``0`` in any case; Integers must fit
+    :data:`INT32_RANGE`. ValueError naming what is wrong otherwise.
+    """
     if kind == "Real":
         return float(text)
     if kind in ("Integer", "Enumeration"):
-        return int(text)
+        value = int(text)
+        if not INT32_RANGE[0] <= value <= INT32_RANGE[1]:
+            raise ValueError(f"{value} is out of the range of an FMI {kind} (32 bits: "
+                             f"{INT32_RANGE[0]} .. {INT32_RANGE[1]})")
+        return value
     if kind == "Boolean":
         if isinstance(text, bool):
             return text
-        if str(text).lower() in ("true", "1"):
+        if str(text).strip().lower() in ("true", "1"):
             return True
-        if str(text).lower() in ("false", "0"):
+        if str(text).strip().lower() in ("false", "0"):
             return False
-        raise ValueError(f"not a Boolean: {text!r}")
-    raise ValueError(f"unsupported parameter type {kind}")
+        raise ValueError(f"not a Boolean (true or false, any case): {text!r}")
+    raise ValueError(f"a {kind} value, but parameters here are {', '.join(PARAMETER_TYPES)}")
 
 
 #: The most communication steps a run can take: its times ``start + k h`` are computed from the
@@ -172,7 +187,13 @@ def read_parameter_set(ssp: Path | str | System, name: str | None = None) -> dic
     system = ssp if isinstance(ssp, System) else read_ssp(ssp)
     sets = system.parameter_sets
     name = choose_parameter_set(system.path, sets, name)
-    return {key: parse_value(kind, value) for key, (kind, value, _) in sets.get(name, {}).items()}
+    values = {}
+    for key, (kind, value, source) in sets.get(name, {}).items():
+        try:
+            values[key] = parse_value(kind, value)
+        except ValueError as exc:
+            raise SSPError(f"{system.path}: {source}: parameter {key}: {kind} value {value!r}: {exc}") from None
+    return values
 
 
 def choose_parameter_set(ssp: Path, sets: dict, name: str | None) -> str | None:
