@@ -300,15 +300,18 @@ def format_summary(summary: dict) -> str:
     if len(pairs) > LISTED_PAIRS:
         lines.append(f"  {len(pairs)} pairs, {collisions} colliding; the {LISTED_PAIRS} closest "
                      "(every pair in summary.json):")
-    for p in pairs[:LISTED_PAIRS]:
-        flag = "  COLLISION" if p["collision"] else ""
-        lines.append(f"  d({p['a']}, {p['b']}): min {p['min_distance']:.3f} m at t = {p['t_min']:.3f} s{flag}")
     unwatched = summary.get("unwatched_close_pairs", [])
+    unseen = {(p["a"], p["b"]) for p in unwatched}
+    for p in pairs[:LISTED_PAIRS]:
+        flag = ("  COLLISION" if p["collision"] else "") + ("  (unwatched)" if (p["a"], p["b"]) in unseen else "")
+        lines.append(f"  d({p['a']}, {p['b']}): min {p['min_distance']:.3f} m at t = {p['t_min']:.3f} s{flag}")
     if unwatched:
         closest = min(unwatched, key=lambda p: p["min_distance"])
-        off = not any(s["enabled"] for s in summary["supervision"].values())
+        watching = summary["supervision"].values()
+        why = (" (no supervisor watches any pair)" if not watching else " (supervision is off in this set)"
+               if not any(s["enabled"] for s in watching) else "")
         lines.append(f"  {len(unwatched)} pair{'s' if len(unwatched) > 1 else ''} came closer than d* with no "
-                     f"supervisor watching{' (supervision is off in this set)' if off else ''}; closest "
+                     f"supervisor watching{why}; closest "
                      f"d({closest['a']}, {closest['b']}) = {closest['min_distance']:.3f} m (in summary.json)")
     acted = [s for s in summary["supervisors"] if s["activations"]]
     for s in acted[:LISTED_PAIRS]:

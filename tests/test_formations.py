@@ -148,3 +148,70 @@ def test_a_yielding_leader_takes_its_share_and_its_followers_the_rest():
     for bad in (0.0, 1.0, -0.1, 1.5):
         with pytest.raises(ValueError, match="leader_share"):
             ParameterSet("cbf", supervisor_enabled=True, method=1, leader_share=bad)
+
+
+def test_a_generated_formation_runs_supervised_by_default(artefacts, tmp_path, capsys):
+    """Its first set was ``example1`` (supervisors off): ``quadfmi run <formation>`` with its
+    defaults gave 11 collisions without a word. The committed crossing keeps its order."""
+    from quadfmi.ssp.formations import CROSSING
+    from quadfmi.ssp.reader import choose_parameter_set, read_ssp
+
+    assert [s.name for s in generate_formation(5).parameter_sets] == ["example2", "example1"]
+    assert [s.name for s in generate_formation(4, barrier_watch=3).parameter_sets] == ["example2", "example1", "cbf"]
+    assert [s.name for s in CROSSING.parameter_sets] == ["example1", "example2", "cbf"]
+    out = tmp_path / "grid5"
+    assert main(["formation", "--quads", "5", "--out", str(out)]) == 0
+    assert "parameter sets example2, example1" in capsys.readouterr().out
+    system = read_ssp(pack_ssp(out, artefacts["QuadPlant.fmu"].parent, tmp_path / "grid5.ssp"))
+    first = choose_parameter_set(system.path, system.parameter_sets, None)
+    assert first == "example2" and read_parameter_set(system, first)["follower4_supervisor.enabled"] is True
+
+
+@pytest.mark.parametrize("argument, value, limit", [("--quads", "1001", "at most 1000"),
+                                                     ("--spacing", "1e308", "at most 1000 m"),
+                                                     ("--spacing", "inf", "at most 1000 m")])
+def test_the_size_and_the_spacing_are_bounded_naming_the_limit(tmp_path, capsys, argument, value, limit):
+    """``--quads 10000`` took 2 minutes and 2 GB; ``--spacing 1e308`` failed later as a NaN."""
+    from quadfmi.ssp.formations import MAX_QUADS, MAX_SPACING
+
+    out = tmp_path / "big"
+    args = ["--quads", "3", argument, value] if argument == "--spacing" else [argument, value]
+    assert main(["formation", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"{argument[2:]} = " in err and limit in err, err
+    assert not out.exists()
+    assert len(generate_formation(3, spacing=MAX_SPACING).quads) == 3         # the limits themselves pass
+    assert len(slot_offsets(MAX_QUADS)) == MAX_QUADS
+
+
+def _short_run(artefacts, tmp_path, formation, parameter_set):
+    from quadfmi.run import run_formation
+    from quadfmi.ssp.writer import write_formation_folder
+
+    source = write_formation_folder(formation, tmp_path / f"{formation.name}-{parameter_set}")
+    ssp = pack_ssp(source, artefacts["QuadPlant.fmu"].parent, tmp_path / f"{formation.name}-{parameter_set}.ssp")
+    return run_formation(ssp, parameter_set=parameter_set, stop_time=0.005, figures=False, report=False,
+                         out_dir=tmp_path / f"out-{parameter_set}")
+
+
+def test_the_summary_names_the_pairs_within_d_star_that_no_supervisor_watches(artefacts, tmp_path):
+    """The arrowhead's geometry (a vee at unit spacing, on its slots): the leader pairs are 1.414 m
+    apart, inside d* = 1.5 m, the followers' 2 m. Each follower watching its two nearest earlier
+    slots watches every pair; watching none, or with the supervisors off, the two leader pairs
+    are named (the followers' pair, outside d*, is not)."""
+    from quadfmi.run import format_summary
+
+    def named(summary):
+        return {(p["a"], p["b"]) for p in summary["unwatched_close_pairs"]}
+
+    leader_pairs = {("leader", "follower1"), ("leader", "follower2")}
+    watching = generate_formation(3, "vee", 1.0, watch=2, start="slots", name="vee3")
+    assert named(_short_run(artefacts, tmp_path, watching, "example2")) == set()
+    off = _short_run(artefacts, tmp_path, watching, "example1")
+    assert named(off) == leader_pairs
+    assert all(abs(p["min_distance"] - math.sqrt(2)) < 0.01 and p["d_star"] == 1.5
+               for p in off["unwatched_close_pairs"])
+    assert "2 pairs came closer than d* with no supervisor watching (supervision is off in this set)" in format_summary(off)
+    blind = generate_formation(3, "vee", 1.0, watch=0, start="slots", name="blind3")
+    on = _short_run(artefacts, tmp_path, blind, "example2")
+    assert named(on) == leader_pairs and "(no supervisor watches any pair)" in format_summary(on)

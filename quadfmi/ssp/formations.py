@@ -231,8 +231,9 @@ SIX_QUAD = Formation(
 
 #: Slot layouts of :func:`generate_formation`.
 LAYOUTS = ("grid", "vee")
-#: The most quads of a generated formation: 4000 components, written in about 10 s (10000 quads
-#: took 2 minutes and 2 GB, for a system no run on one machine would step in useful time).
+#: The most quads of a generated formation: 4000 components, written in 9 s with 230 MB
+#: (``quadfmi formation --quads 1000``, load 9.5 on 2 cores); 10000 quads took 2 minutes and 2 GB,
+#: for a system no run on one machine would step in useful time.
 MAX_QUADS = 1000
 #: The largest slot spacing (m): far beyond any formation of one leader path, and small enough
 #: that the squared distances the supervisors and the summary compute stay finite.
