@@ -23,6 +23,7 @@ linux64, mingw-w64 for win64 and run under wine) and returns its outputs, to be 
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import shutil
@@ -223,6 +224,27 @@ def _command(platform: str, driver: Path, version: int, token: str, files: list[
     return [str(driver), str(library), str(version), token, location, *map(str, rest)], {}
 
 
+@contextlib.contextmanager
+def _wine_server_folder(env: dict, own: bool):
+    """With ``own``: wine keeps its server's folder (``wine-XXXXXX/server-*/lock``, which outlives
+    the server) in a temporary folder of this replay's (``env["TMPDIR"]``), the server is stopped
+    after the replay and the folder removed; without, ``env`` is left as it is."""
+    if not own:
+        yield
+        return
+    folder = tempfile.mkdtemp(prefix="quadfmi-wine-")
+    env["TMPDIR"] = folder
+    try:
+        yield
+    finally:
+        try:
+            subprocess.run([shutil.which("wineserver") or "wineserver", "-k"], env=env, capture_output=True,
+                           timeout=60)
+        except (OSError, subprocess.TimeoutExpired):
+            pass                # no wineserver to stop: nothing of it to wait for
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def replay(folder: Path | str, platform: str, work_dir: Path | str, wine_prefix: Path | str | None = None,
            env: dict | None = None, timeout: float = 600.0) -> Path:
     """Step the ``platform`` binary of the FMU in a cross-check ``folder`` with its recorded inputs.
@@ -238,7 +260,9 @@ def replay(folder: Path | str, platform: str, work_dir: Path | str, wine_prefix:
     wine_prefix : path, optional
         The ``WINEPREFIX`` for win64 (created by the first run, about 5 s); default wine's own.
     env : dict, optional
-        More environment variables for the driver (wine keeps its server's folder in ``TMPDIR``).
+        More environment variables for the driver. Wine keeps its server's folder in ``TMPDIR``:
+        without one here, win64 runs with a ``TMPDIR`` of its own, removed afterwards (its
+        wine server stopped), so nothing is left in the caller's.
 
     Returns
     -------
@@ -274,8 +298,10 @@ def replay(folder: Path | str, platform: str, work_dir: Path | str, wine_prefix:
         token = md.guid if version == 2 else md.instantiationToken
         files = [unpacked / member, unpacked / "resources", plan, in_csv, out_csv]
         cmd, extra = _command(platform, driver, version, token, files, wine_prefix)
-        env = {**os.environ, **extra, **(env or {})}
-        res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
+        given = env or {}
+        env = {**os.environ, **extra, **given}
+        with _wine_server_folder(env, platform == "win64" and "TMPDIR" not in given):
+            res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
         if res.returncode != 0:
             tail = "\n".join(res.stderr.strip().splitlines()[-5:])
             raise RuntimeError(f"{model} ({platform}): the cross-check driver failed ({res.returncode}): {tail}")

@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import tempfile
 import warnings
 import zipfile
 
@@ -142,6 +143,20 @@ def test_win64_replay_under_wine(recorded, wine, tmp_path):
     for model, folder in recorded.items():
         out = crosscheck.replay(folder, "win64", tmp_path, wine_prefix=wine["WINEPREFIX"], env=wine)
         _within(out, folder / f"{model}_ref.csv", RTOL, booleans=("active",) if model == "CollisionSupervisor" else ())
+
+
+@pytest.mark.parametrize("recorded", [2], indirect=True, ids=["fmi2"])
+def test_a_win64_replay_leaves_nothing_in_tmpdir(recorded, wine, tmp_path, monkeypatch):
+    """Each replay left an empty ``wine-XXXXXX/server-*/lock`` folder in TMPDIR (wine's server
+    folder, which outlives the server). The prefix's server of the other tests (under their own
+    TMPDIR) is stopped first: one server per prefix."""
+    subprocess.run(["wineserver", "-k"], env={**os.environ, **wine}, capture_output=True, timeout=60)
+    mine = tmp_path / "tmpdir"
+    mine.mkdir()
+    monkeypatch.setenv("TMPDIR", str(mine))
+    monkeypatch.setattr(tempfile, "tempdir", str(mine))
+    out = crosscheck.replay(recorded["QuadPlant"], "win64", tmp_path / "work", wine_prefix=wine["WINEPREFIX"])
+    assert out.stat().st_size > 0 and sorted(p.name for p in mine.rglob("*")) == []
 
 
 def test_crosscheck_files_layout(recorded):
