@@ -27,6 +27,7 @@ other in an order that makes it read every connection as the project's Gauss-Sei
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import re
@@ -51,6 +52,16 @@ TUNABLE = {
     "QuadPlant": ("x0", "y0", "z0"),
 }
 UNCONNECTED = "unconnected"
+#: fmu-manipulation-toolbox 2.0's container runtime logs ``Solver configure....`` at status Error
+#: whenever it is instantiated (a trace in its ``solver_new``; the call succeeds), so every
+#: ``simulate_fmu`` of a container printed ``[ERROR] Solver configure....``. That one call is
+#: filtered at its source: per runtime binary (by SHA-256), the file offset of the call and its
+#: bytes, replaced in the container by a 5-byte NOP. A runtime of another version is left as it is.
+SOLVER_TRACE_CALLS = {
+    "d2d94cfb3c01253ba1a0615f7b813f262dd51db1b78e23602ae8a878711d0397": (0x17212, "e8f9c50100"),  # linux64 .so
+    "a39feb5b3b09cb59f4a58b01797d372e38c9cfdf6bc84acb21555bf9808bd167": (0x12cce, "e8fdb70100"),  # win64 .dll
+}
+NOP5 = bytes.fromhex("0f1f440000")
 
 
 def _components(ssp: Path, ssd, quad: str | None) -> list:
@@ -188,6 +199,29 @@ def model_identifier(stem: str) -> str:
     return name if name[:1].isalpha() or name[:1] == "_" else f"_{name}"
 
 
+def without_solver_trace(runtime: bytes) -> bytes:
+    """The container runtime ``runtime`` without its ``Solver configure....`` call
+    (:data:`SOLVER_TRACE_CALLS`), or unchanged when it is not a runtime listed there."""
+    known = SOLVER_TRACE_CALLS.get(hashlib.sha256(runtime).hexdigest())
+    if known is None:
+        return runtime
+    offset, call = known
+    if runtime[offset:offset + len(NOP5)] != bytes.fromhex(call):
+        raise ValueError(f"the container runtime has no call at {offset:#x}")
+    return runtime[:offset] + NOP5 + runtime[offset + len(NOP5):]
+
+
+def _write_without_solver_trace(built: Path, out: Path) -> None:
+    """``built`` (the FMU fmucontainer wrote) as ``out``, each runtime binary through
+    :func:`without_solver_trace`, every other member and every member's metadata as they are."""
+    with zipfile.ZipFile(built) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename.startswith("binaries/") and item.filename.count("/") == 2:
+                data = without_solver_trace(data)
+            dst.writestr(item, data)
+
+
 class _Records(logging.Handler):
     def __init__(self):
         super().__init__(logging.DEBUG)
@@ -249,7 +283,7 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
         if not built.exists():
             raise UserError(f"{ssp}: fmucontainer wrote no {built.name}")
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_bytes(built.read_bytes())
+        _write_without_solver_trace(built, out)
     return out
 
 

@@ -8,9 +8,11 @@ alike (Example 1: no supervisor), while the container's default (Jacobi) mode do
 
 from __future__ import annotations
 
+import hashlib
 import shutil
 import subprocess
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -113,3 +115,56 @@ def test_cli_container(artefacts, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown parameter set 'nope'" in err[0]
     assert not (tmp_path / "x.fmu").exists()
+
+
+def test_any_fmu_name_and_the_first_set_by_default(artefacts, tmp_path, capsys):
+    """``--out arrowhead-example1.fmu`` was refused ("must be an identifier") and ``--out x.zip``
+    accepted; ``--parameter-set`` was required where ``run`` takes the first set."""
+    out = tmp_path / "arrowhead-example1.fmu"
+    assert main(["container", str(artefacts["arrowhead.ssp"]), "--out", str(out)]) == 0
+    assert "parameter set example1" in capsys.readouterr().out
+    md = read_model_description(str(out))
+    assert md.coSimulation.modelIdentifier == "arrowhead_example1" and validate_fmu(str(out)) == []
+    assert {v.name: v.start for v in md.modelVariables}["follower2_supervisor.enabled"] == "false"   # example1
+    for name in ("x.zip", "x.FMU", "x"):
+        assert main(["container", str(artefacts["arrowhead.ssp"]), "--out", str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and f"{tmp_path / name}: a container is an .fmu file" in err, err
+        assert not (tmp_path / name).exists()
+
+
+@pytest.mark.parametrize("stem, identifier", [("arrowhead-example1", "arrowhead_example1"), ("2quads", "_2quads"),
+                                              ("f2 (copy)", "f2__copy_"), ("_ok", "_ok"), ("Ärger", "_rger")])
+def test_a_model_identifier_from_any_file_name(stem, identifier):
+    from quadfmi.container import model_identifier
+
+    assert model_identifier(stem) == identifier and identifier.isidentifier() and identifier.isascii()
+
+
+def test_simulating_a_container_logs_no_error(formation, capsys):
+    """Every ``simulate_fmu`` of a container printed ``[ERROR] Solver configure....`` (the
+    runtime's trace, at status Error, of a call that succeeds); the runtime's other messages
+    still come through."""
+    simulate_fmu(str(formation[2]), stop_time=0.003, step_size=0.001)
+    log = capsys.readouterr().out
+    assert "[WARNING] FMUContainer" in log and "Solver configure" not in log and "[ERROR]" not in log, log
+
+
+def test_the_solver_trace_is_the_only_change_to_the_runtime(formation):
+    """Of each runtime binary the toolbox ships, the container carries a copy that differs in the
+    five bytes of that one call; any other binary passes unchanged."""
+    from fmu_manipulation_toolbox import __file__ as toolbox
+    from quadfmi.container import NOP5, SOLVER_TRACE_CALLS, without_solver_trace
+
+    resources = Path(toolbox).parent / "resources"
+    with zipfile.ZipFile(formation[2]) as zf:
+        carried = {name.split("/")[1]: zf.read(name) for name in zf.namelist()
+                   if name.startswith("binaries/") and name.count("/") == 2}
+    for platform, runtime in (("linux64", "container.so"), ("win64", "container.dll")):
+        original = (resources / platform / runtime).read_bytes()
+        offset, call = SOLVER_TRACE_CALLS[hashlib.sha256(original).hexdigest()]
+        changed = [i for i, (a, b) in enumerate(zip(original, carried[platform])) if a != b]
+        assert len(carried[platform]) == len(original) and changed and changed[0] >= offset
+        assert changed[-1] < offset + 5 and carried[platform][offset:offset + 5] == NOP5
+        assert original[offset:offset + 5].hex() == call
+    assert without_solver_trace(b"not a runtime") == b"not a runtime"
