@@ -162,7 +162,8 @@ def test_every_subcommand_has_a_description_an_example_and_its_defaults(name, ca
 
 def test_one_wording_for_an_unknown_parameter_set(arrowhead, tmp_path, capsys):
     for command, extra in (("run", ["--out", str(tmp_path / "r")]), ("stability", []),
-                           ("container", ["--out", str(tmp_path / "c.fmu")])):
+                           ("container", ["--out", str(tmp_path / "c.fmu")]),
+                           ("sweep", ["--vary", "follower2_supervisor.d_star=1,2", "--out", str(tmp_path / "s")])):
         code = main([command, str(arrowhead), "--parameter-set", "nosuch", *extra])
         _one_line(capsys, code, "unknown parameter set 'nosuch' (available: example1, example2, cbf)")
 

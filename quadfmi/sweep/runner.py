@@ -8,7 +8,7 @@ from typing import Callable, Mapping, Sequence
 
 from quadfmi.master.summary import COLLISION_DISTANCE
 from quadfmi.run import resolve_ssp
-from quadfmi.ssp.reader import communication_steps, read_ssp
+from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_ssp
 from quadfmi.sweep.figure import sweep_figure
 from quadfmi.sweep.points import SweepError, _distribution, sweep_points
 from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, _columns, _done_runs, _layout, _versions, _write_description
@@ -79,6 +79,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
         raise SweepError(f"--threads {threads!r}: a whole number >= 1")
     archive = resolve_ssp(ssp)
     system = read_ssp(archive)
+    choose_parameter_set(archive, system.parameter_sets, parameter_set)     # an unknown set: before any run
     vary = {name: list(values) for name, values in (vary or {}).items()}
     sample = {name: _distribution(name, spec) for name, spec in (sample or {}).items()}
     points = sweep_points(vary, sample, samples, seed)
