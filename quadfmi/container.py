@@ -295,13 +295,13 @@ def container_cli(args) -> int:
     """
     from quadfmi.build import build
     from quadfmi.output import check_output_file
-    from quadfmi.paths import PROJECT_DIR
+    from quadfmi.paths import build_dir as default_build_dir
     from quadfmi.run import resolve_ssp
 
     ssp = resolve_ssp(args.ssp)
-    built = PROJECT_DIR / "build" / "ssp" / ssp.name
+    built = default_build_dir() / "ssp" / ssp.name
     if args.fmi == 3 and ssp.resolve() == built.resolve():
-        ssp = build(PROJECT_DIR / "build")[f"fmi3/{ssp.name}"]
+        ssp = build(default_build_dir())[f"fmi3/{ssp.name}"]
     parameter_set = choose_parameter_set(ssp, parameter_sets(read_system(ssp)), args.parameter_set)
     name = "_".join(p for p in (ssp.stem, args.quad, parameter_set) if p)
     out = check_output_file(args.out or f"{name}.fmu")
