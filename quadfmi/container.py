@@ -27,11 +27,12 @@ other in an order that makes it read every connection as the project's Gauss-Sei
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
-import shutil
-import warnings
+import re
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from types import SimpleNamespace
@@ -40,7 +41,8 @@ from fmpy import read_model_description
 
 from quadfmi.errors import SSPError, UserError
 from quadfmi.master.ordering import _order, feedthrough_outputs
-from quadfmi.ssp.reader import communication_steps, read_parameter_set, read_system
+from quadfmi.ssp.reader import (choose_parameter_set, communication_steps, parameter_sets, read_parameter_set,
+                                read_system)
 
 PLANT_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi")
 SUPERVISOR_OUTPUTS = ("active", "distance")
@@ -50,6 +52,16 @@ TUNABLE = {
     "QuadPlant": ("x0", "y0", "z0"),
 }
 UNCONNECTED = "unconnected"
+#: fmu-manipulation-toolbox 2.0's container runtime logs ``Solver configure....`` at status Error
+#: whenever it is instantiated (a trace in its ``solver_new``; the call succeeds), so every
+#: ``simulate_fmu`` of a container printed ``[ERROR] Solver configure....``. That one call is
+#: filtered at its source: per runtime binary (by SHA-256), the file offset of the call and its
+#: bytes, replaced in the container by a 5-byte NOP. A runtime of another version is left as it is.
+SOLVER_TRACE_CALLS = {
+    "d2d94cfb3c01253ba1a0615f7b813f262dd51db1b78e23602ae8a878711d0397": (0x17212, "e8f9c50100"),  # linux64 .so
+    "a39feb5b3b09cb59f4a58b01797d372e38c9cfdf6bc84acb21555bf9808bd167": (0x12cce, "e8fdb70100"),  # win64 .dll
+}
+NOP5 = bytes.fromhex("0f1f440000")
 
 
 def _components(ssp: Path, ssd, quad: str | None) -> list:
@@ -179,6 +191,37 @@ def _start_text(value) -> str | bool:
     return repr(float(value)) if not isinstance(value, int) else str(value)
 
 
+def model_identifier(stem: str) -> str:
+    """A C identifier for the container's model identifier, from any file name's stem: every
+    character other than an ASCII letter, digit or ``_`` becomes ``_``, and a leading digit
+    (or an empty stem) gets a ``_`` in front (``arrowhead-example1`` -> ``arrowhead_example1``)."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", stem)
+    return name if name[:1].isalpha() or name[:1] == "_" else f"_{name}"
+
+
+def without_solver_trace(runtime: bytes) -> bytes:
+    """The container runtime ``runtime`` without its ``Solver configure....`` call
+    (:data:`SOLVER_TRACE_CALLS`), or unchanged when it is not a runtime listed there."""
+    known = SOLVER_TRACE_CALLS.get(hashlib.sha256(runtime).hexdigest())
+    if known is None:
+        return runtime
+    offset, call = known
+    if runtime[offset:offset + len(NOP5)] != bytes.fromhex(call):
+        raise ValueError(f"the container runtime has no call at {offset:#x}")
+    return runtime[:offset] + NOP5 + runtime[offset + len(NOP5):]
+
+
+def _write_without_solver_trace(built: Path, out: Path) -> None:
+    """``built`` (the FMU fmucontainer wrote) as ``out``, each runtime binary through
+    :func:`without_solver_trace`, every other member and every member's metadata as they are."""
+    with zipfile.ZipFile(built) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename.startswith("binaries/") and item.filename.count("/") == 2:
+                data = without_solver_trace(data)
+            dst.writestr(item, data)
+
+
 class _Records(logging.Handler):
     def __init__(self):
         super().__init__(logging.DEBUG)
@@ -197,7 +240,8 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
     ssp : path
         The ``.ssp`` archive (its FMUs embedded as they are: FMI 2.0 or 3.0).
     out : path
-        The FMU to write (``<name>.fmu``: its stem is the container's model identifier).
+        The FMU to write, any name ending in ``.fmu``; its stem, made an identifier
+        (:func:`model_identifier`), is the container's model identifier.
     parameter_set, quad, sequential
         See :func:`container_description`.
     fmi_version : {2, 3}
@@ -216,9 +260,9 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
     if fmi_version not in (2, 3):
         raise UserError(f"--fmi must be 2 or 3, not {fmi_version}")
     out = Path(out)
-    name = out.stem
-    if not name.isidentifier():
-        raise UserError(f"{out}: the container's file name must be an identifier (its model identifier)")
+    if out.suffix != ".fmu":
+        raise UserError(f"{out}: a container is an .fmu file (give a name ending in .fmu)")
+    name = model_identifier(out.stem)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         description = container_description(ssp, parameter_set, folder, quad=quad, name=name, sequential=sequential)
@@ -241,12 +285,12 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
         if not built.exists():
             raise UserError(f"{ssp}: fmucontainer wrote no {built.name}")
         with staged_file(out, "quadfmi container") as staging:
-            shutil.copyfile(built, staging)
+            _write_without_solver_trace(built, staging)
     return out
 
 
 def container_cli(args) -> int:
-    """``quadfmi container SSP --parameter-set NAME [--fmi 2|3] [--quad NAME] [--out F.fmu]``.
+    """``quadfmi container SSP [--parameter-set NAME] [--fmi 2|3] [--quad NAME] [--out F.fmu]``.
 
     A source folder of the project's ``ssp/`` stands for its built archive (with ``--fmi 3``,
     the archive of FMI 3.0 FMUs); the default ``--out`` is ``<system>[_<quad>]_<set>.fmu``.
@@ -259,11 +303,12 @@ def container_cli(args) -> int:
     artefacts = project_artefacts()
     if args.fmi == 3 and ssp.name in artefacts and ssp.resolve() == artefacts[ssp.name].resolve():
         ssp = artefacts[f"fmi3/{ssp.name}"]
-    name = "_".join(p for p in (ssp.stem, args.quad, args.parameter_set) if p)
+    parameter_set = choose_parameter_set(ssp, parameter_sets(read_system(ssp)), args.parameter_set)
+    name = "_".join(p for p in (ssp.stem, args.quad, parameter_set) if p)
     out = check_output_file(args.out or f"{name}.fmu")
     sequential = args.schedule == "sequential"
-    fmu = build_container(ssp, out, parameter_set=args.parameter_set, quad=args.quad, fmi_version=args.fmi,
+    fmu = build_container(ssp, out, parameter_set=parameter_set, quad=args.quad, fmi_version=args.fmi,
                           sequential=sequential)
     print(f"{fmu}: FMI {args.fmi}.0 container of {ssp.name}"
-          f"{f' (quad {args.quad})' if args.quad else ''}, parameter set {args.parameter_set}, {args.schedule}")
+          f"{f' (quad {args.quad})' if args.quad else ''}, parameter set {parameter_set}, {args.schedule}")
     return 0

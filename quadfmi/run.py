@@ -41,10 +41,10 @@ from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
-from quadfmi.master.summary import RunSummary, watched_pairs
+from quadfmi.master.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.output import MANIFEST, check_output_folder, record_file, results_folder
 from quadfmi.paths import build_dir as default_build_dir
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
+from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_ssp
 from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, pack_ssp, referenced_fmus
 
 
@@ -219,7 +219,6 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
     archive = system.path
     applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
-    parameters = read_parameter_set(system, applied)
     start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
     if f".{results_format}" not in FORMATS:
@@ -252,6 +251,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                      start_values=start_values, output_interval=output_interval, outputs=outputs,
                      results_file=results_file, observers=[on_the_fly], progress=progress,
                      stats=stats, decimated=decimated, plan=plan, threads=threads)
+            parameters = stats["applied"]           # the set and the start values, as the run set them
             summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
@@ -261,6 +261,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "setup_time": stats["setup_time"], "threads": stats["threads"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
+            summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
             _write_views(staging, summary, report, animate, progress, redrawn)
@@ -331,9 +332,19 @@ def format_summary(summary: dict) -> str:
     if len(pairs) > LISTED_PAIRS:
         lines.append(f"  {len(pairs)} pairs, {collisions} colliding; the {LISTED_PAIRS} closest "
                      "(every pair in summary.json):")
+    unwatched = summary.get("unwatched_close_pairs", [])
+    unseen = {(p["a"], p["b"]) for p in unwatched}
     for p in pairs[:LISTED_PAIRS]:
-        flag = "  COLLISION" if p["collision"] else ""
+        flag = ("  COLLISION" if p["collision"] else "") + ("  (unwatched)" if (p["a"], p["b"]) in unseen else "")
         lines.append(f"  d({p['a']}, {p['b']}): min {p['min_distance']:.3f} m at t = {p['t_min']:.3f} s{flag}")
+    if unwatched:
+        closest = min(unwatched, key=lambda p: p["min_distance"])
+        watching = summary["supervision"].values()
+        why = (" (no supervisor watches any pair)" if not watching else " (supervision is off in this set)"
+               if not any(s["enabled"] for s in watching) else "")
+        lines.append(f"  {len(unwatched)} pair{'s' if len(unwatched) > 1 else ''} came closer than d* with no "
+                     f"supervisor watching{why}; closest "
+                     f"d({closest['a']}, {closest['b']}) = {closest['min_distance']:.3f} m (in summary.json)")
     acted = [s for s in summary["supervisors"] if s["activations"]]
     for s in acted[:LISTED_PAIRS]:
         spans = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in s["activations"][:3])
