@@ -1,5 +1,5 @@
-# The FMU binaries: QuadPlant (Co-Simulation + Model Exchange) and the native controllers, each
-# one model (plant_model.cpp, controller_model.cpp) under the shared layers fmi2_layer.cpp (FMI 2.0)
+# The FMU binaries: QuadPlant (Co-Simulation + Model Exchange), the native controllers and the
+# Radio, each one model (plant_model.cpp, controller_model.cpp, radio_model.cpp) under the shared layers fmi2_layer.cpp (FMI 2.0)
 # and fmi3_layer.cpp (FMI 3.0) over one version-neutral core (fmi_core.cpp, fmi_state.cpp): every
 # binary exports both standards' entry points, so an FMI 2.0 and an FMI 3.0 FMU of a model ship
 # the same library.
@@ -12,7 +12,8 @@
 # quad_model.cpp is here (it needs Eigen 3.4: the cmeel-eigen wheel, `python -m cmeel cmake`
 # prints its prefix, or a system Eigen3). A controller <Model> is built for every generated
 # <Model>_table.hpp in the folders QUADFMI_CONTROLLER_SOURCES_DIR (default: this folder), with
-# <Model>_law.c/.h beside it. Each library is written to <build>/<modelIdentifier>.so, or .dll when
+# <Model>_law.c/.h beside it; the Radio when QUADFMI_RADIO_SOURCES_DIR names the folder of its
+# generated radio_variables.hpp. Each library is written to <build>/<modelIdentifier>.so, or .dll when
 # cross-built for win64 with -DCMAKE_TOOLCHAIN_FILE=mingw-w64-x86_64.cmake (mingw-w64).
 cmake_minimum_required(VERSION 3.16)
 project(quadfmi_fmus LANGUAGES C CXX)
@@ -30,6 +31,8 @@ option(QUADPLANT_DRIVER "also build the benchmark driver (bench/bench_plant_driv
 option(QUADFMI_STATE_MACHINE_TEST "also build the FMI 2.0 and 3.0 state-machine tests of every model (test/fmi{2,3}_state_machine_test.cpp)" OFF)
 set(QUADFMI_CONTROLLER_SOURCES_DIR "${CMAKE_CURRENT_SOURCE_DIR}" CACHE STRING
     "folders (a ;-list) with the generated <Model>_table.hpp and <Model>_law.c/.h of the controllers")
+set(QUADFMI_RADIO_SOURCES_DIR "" CACHE STRING
+    "the folder with the generated radio_variables.hpp (quadfmi/fmu/radio.py); empty: no Radio")
 
 if(NOT FMI2_INCLUDE_DIR)
   find_package(Python3 COMPONENTS Interpreter)
@@ -147,3 +150,10 @@ foreach(table ${CONTROLLER_TABLES})
     endforeach()
   endif()
 endforeach()
+
+# ---- the radio: hand-written over its generated variable table ---------------------------------
+if(QUADFMI_RADIO_SOURCES_DIR)
+  set(QUADFMI_STATE_MACHINE_TEST OFF)  # the state-machine fixture knows the plant and the controllers
+  add_fmu_library(Radio radio_model.cpp)
+  target_include_directories(Radio PRIVATE "${QUADFMI_RADIO_SOURCES_DIR}")
+endif()

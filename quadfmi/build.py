@@ -3,10 +3,10 @@
 Layout of the output folder (``build`` by default)::
 
     build/fmus/QuadPlant.fmu, FormationReference.fmu, TrackingController.fmu,
-               CollisionSupervisor.fmu
+               CollisionSupervisor.fmu, Radio.fmu
     build/ssp/arrowhead.ssp, ...
     build/.stamps/       content hashes of the inputs of each artefact
-    build/fmi3/fmus/     the same four FMUs as FMI 3.0 (native controllers only)
+    build/fmi3/fmus/     the same five FMUs as FMI 3.0 (native controllers only)
     build/fmi3/ssp/      the same SSP archives over the FMI 3.0 FMUs
 
 The FMUs come from :func:`quadfmi.fmu.build.build_fmus`, the archives from

@@ -22,7 +22,7 @@ from fmpy.validation import validate_fmu
 from quadfmi.fmu.native_build import fmi_headers_dir
 from quadfmi.laws.interfaces import CONTROLLERS
 
-MODELS = ["QuadPlant", *CONTROLLERS]
+MODELS = ["QuadPlant", *CONTROLLERS, "Radio"]
 DISCARD, ERROR = 2, 3
 
 

@@ -32,7 +32,7 @@ from quadfmi.errors import UserError
 from quadfmi.fmu.controllers import controller_models
 from quadfmi.fmu.native_build import PLATFORMS, Platform, resolve_platforms
 
-MODELS = ["QuadPlant", *controller_models()]
+MODELS = ["QuadPlant", *controller_models(), "Radio"]
 OBJDUMP = "x86_64-w64-mingw32-objdump"
 #: DLLs a Windows installation always has
 SYSTEM_DLLS = {"kernel32.dll", "msvcrt.dll", "user32.dll", "advapi32.dll", "ws2_32.dll", "ntdll.dll"}

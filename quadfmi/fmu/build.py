@@ -1,9 +1,11 @@
-"""Building every FMU, rebuilding only what changed: the plant and the controllers, FMI 2.0 and 3.0.
+"""Building every FMU, rebuilding only what changed: the plant, the controllers and the radio,
+FMI 2.0 and 3.0.
 
 Both FMI versions are built in one build, in separate folders under the same model names: each
 native binary exports the FMI 2.0 and 3.0 entry points (``fmu_src/fmi2_layer.cpp``,
 ``fmu_src/fmi3_layer.cpp``), so the FMI 3.0 FMUs cost no second compile, only their packing.
-pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there are no FMI 3.0 FMUs.
+pythonfmu writes FMI 2.0 only: with ``controllers="python"`` there are no FMI 3.0 FMUs (the
+plant and the radio are native either way).
 The SSP archives over them are packed by :func:`quadfmi.build.build` (``quadfmi build``).
 
 Every native FMU carries a binary per platform (``platforms``): linux64 compiled natively, win64
@@ -51,6 +53,7 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     from quadfmi.fmu.controllers import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
     from quadfmi.fmu.native_build import resolve_platforms
     from quadfmi.fmu.plant import build_plant_fmu
+    from quadfmi.fmu.radio import build_radio_fmu
 
     out = Path(out_dir)
     fmu_dir = out / "fmus"
@@ -59,6 +62,7 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     fmi2 = [build_plant_fmu(fmu_dir, force=force, verbose=verbose, platforms=platforms)]
     fmi2 += build_controller_fmus(fmu_dir, force=force, verbose=verbose, variant=controllers or DEFAULT_VARIANT,
                                   platforms=platforms)
+    fmi2.append(build_radio_fmu(fmu_dir, force=force, verbose=verbose, platforms=platforms))
     built = {"": fmi2}
     if (controllers or DEFAULT_VARIANT) == "native":
         fmi3_dir = out / "fmi3" / "fmus"
@@ -66,5 +70,7 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
                                 platforms=platforms)]
         fmi3 += build_native_controller_fmus(fmi3_dir, force=force, verbose=verbose, fmi_version=3,
                                              work_dir=out, platforms=platforms)
+        fmi3.append(build_radio_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out,
+                                    platforms=platforms))
         built["fmi3"] = fmi3
     return built

@@ -241,7 +241,7 @@ def locked(lock_file: Path):
 
 
 def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] = (),
-                sanitize: bool = False, driver_source: Path | str | None = None,
+                radio_sources: Path | str | None = None, sanitize: bool = False, driver_source: Path | str | None = None,
                 state_machine_test: bool = False, targets: list[str] | None = None,
                 verbose: bool = False, platform: str = "linux64") -> Path:
     """Configure and compile ``fmu_src/`` with CMake in ``build_dir``; return ``build_dir``.
@@ -254,6 +254,9 @@ def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] 
     controller_sources : iterable of paths
         Folders with generated ``<Model>_table.hpp`` and ``<Model>_law.c/.h``: one controller
         library per table (none when empty).
+    radio_sources : path, optional
+        The folder of the generated ``radio_variables.hpp`` (:mod:`quadfmi.fmu.radio`): also
+        the radio's library (none when omitted).
     sanitize : bool
         AddressSanitizer + UndefinedBehaviorSanitizer (dynamic runtime, RelWithDebInfo).
     driver_source : path, optional
@@ -277,6 +280,7 @@ def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] 
     cmd = [cmake_executable(), "-S", str(SOURCE_DIR), "-B", str(build_dir),
            f"-DCMAKE_BUILD_TYPE={build_type}", f"-DFMI2_INCLUDE_DIR={fmi_headers_dir()}",
            f"-DQUADFMI_CONTROLLER_SOURCES_DIR={';'.join(str(p) for p in folders)}",
+           f"-DQUADFMI_RADIO_SOURCES_DIR={Path(radio_sources).resolve() if radio_sources else ''}",
            f"-DQUADFMI_SANITIZE={'ON' if sanitize else 'OFF'}",
            f"-DQUADFMI_STATE_MACHINE_TEST={'ON' if state_machine_test else 'OFF'}"]
     if shutil.which("ninja") and not (build_dir / "CMakeCache.txt").exists():

@@ -35,6 +35,7 @@ from .tracking import Model, TrackingGains, tracking_values
 #: unit name -> SI base-unit exponents (the UnitDefinitions of the model descriptions)
 UNITS = {
     "1": {},
+    "s": {"s": 1},
     "m": {"m": 1},
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
