@@ -9,7 +9,7 @@
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
-                      [--start mirrored|slots] [--name NAME] --out DIR
+                      [--start mirrored|slots] [--name NAME] [--radio] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
     quadfmi container SSP --parameter-set NAME [--fmi 2|3] [--quad NAME] [--out F.fmu]
                       [--schedule sequential|parallel]
@@ -70,17 +70,20 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 
 def _cmd_formation(args: argparse.Namespace) -> int:
-    from quadfmi.ssp.formations import generate_formation
-    from quadfmi.ssp.writer import write_formation_folder
+    from quadfmi.ssp.formations import generate_formation, with_radio
+    from quadfmi.ssp.writer import roles, write_formation_folder
 
     try:
         formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
                                        watch=args.watch, start=args.start, name=args.name)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
+    if args.radio:
+        formation = with_radio(formation, name=args.name)
     folder = write_formation_folder(formation, args.out, quads=args.quads, layout=args.layout,
-                                    spacing=args.spacing, watch=args.watch, start=args.start)
-    print(f"{formation.name}: {len(formation.quads)} quads, {4 * len(formation.quads)} components, "
+                                    spacing=args.spacing, watch=args.watch, start=args.start, radio=args.radio)
+    components = sum(len(roles(formation, quad)) for quad in formation.quads)
+    print(f"{formation.name}: {len(formation.quads)} quads, {components} components, "
           f"parameter sets {', '.join(s.name for s in formation.parameter_sets)}: {folder}")
     return 0
 
@@ -157,7 +160,10 @@ def make_parser() -> argparse.ArgumentParser:
                    help="neighbours each follower's supervisor watches: its nearest earlier slots (default: 2)")
     p.add_argument("--start", choices=("mirrored", "slots"), default="mirrored",
                    help="initial positions: slots reflected through the leader's (default), or on them")
-    p.add_argument("--name", default=None, help="system name (default: <layout><quads>)")
+    p.add_argument("--name", default=None, help="system name (default: <layout><quads>, -radio appended with --radio)")
+    p.add_argument("--radio", action="store_true",
+                   help="a radio component between each quad and its supervisor's neighbour inputs, with "
+                   "the sets example2-<link> for the links ideal, 20ms, 50ms-loss10, 100ms-burst30 (docs/radio.md)")
     p.add_argument("--out", required=True, help="the SSP source folder to write: missing, empty or one "
                    "this command wrote (never a folder holding anything else)")
     p.set_defaults(func=_cmd_formation)

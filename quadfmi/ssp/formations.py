@@ -96,6 +96,54 @@ class Quad:
 
 
 @dataclass(frozen=True)
+class RadioLink:
+    """The link of every radio component in a parameter set (``Radio.fmu``, docs/radio.md).
+
+    ``latency`` and ``period`` in seconds, whole multiples of the formation's step (the radio
+    counts them in steps); a two-state Gilbert-Elliott channel: ``p_good_bad``, ``p_bad_good``
+    per packet, the loss probabilities ``loss_good`` and ``loss_bad`` of its states; the noise's
+    standard deviations on position (m) and velocity (m/s); ``range`` (m); ``seed``.
+    """
+
+    name: str
+    latency: float
+    period: float = 1e-3
+    p_good_bad: float = 0.0
+    p_bad_good: float = 1.0
+    loss_good: float = 0.0
+    loss_bad: float = 1.0
+    noise_position: float = 0.0
+    noise_velocity: float = 0.0
+    range: float = 1.0e6
+    seed: int = 0
+
+    def loss_rate(self) -> float:
+        """The long-run share of packets lost: the chain's stationary mix of its two states."""
+        moving = self.p_good_bad + self.p_bad_good
+        bad = self.p_good_bad / moving if moving > 0.0 else 0.0
+        return (1.0 - bad) * self.loss_good + bad * self.loss_bad
+
+
+def _bursty(name: str, latency: float, loss: float, burst: float) -> RadioLink:
+    """A link losing every packet in its bad state: ``loss`` of them in bursts of ``burst``
+    packets on average (p_bad_good = 1 / burst, p_good_bad from the stationary share)."""
+    p_bad_good = 1.0 / burst
+    return RadioLink(name, latency, p_good_bad=loss * p_bad_good / (1.0 - loss), p_bad_good=p_bad_good,
+                     loss_good=0.0, loss_bad=1.0)
+
+
+#: Typical links at the formations' 1 ms step, every packet broadcast each step: late but
+#: lossless (one step, 20 ms), 50 ms losing 10 % independently, 100 ms losing 30 % in bursts of
+#: 10 packets on average.
+RADIO_LINKS = (
+    RadioLink("ideal", 1e-3),
+    RadioLink("20ms", 0.020),
+    RadioLink("50ms-loss10", 0.050, loss_good=0.1),
+    _bursty("100ms-burst30", 0.100, loss=0.3, burst=10.0),
+)
+
+
+@dataclass(frozen=True)
 class ParameterSet:
     """A named parameter set: whether the supervisors act, their method and constants.
 
@@ -112,6 +160,8 @@ class ParameterSet:
     method: int = 0
     barrier: dict[str, float] = field(default_factory=lambda: {**BARRIER_SUPERVISOR, **BARRIER_ATTITUDE_GAINS})
     leader_share: float | None = None
+    #: the radio components' link (None: the supervisors read their neighbours directly)
+    radio: RadioLink | None = None
 
     def __post_init__(self):
         if self.leader_share is not None and not 0.0 < self.leader_share < 1.0:
@@ -152,6 +202,13 @@ class Formation:
                         f"formation {self.name}: quad {quad.name} watches {other!r}, "
                         "which is not an earlier quad of the formation")
             seen.append(quad.name)
+        if len({parameter_set.radio is None for parameter_set in self.parameter_sets}) > 1:
+            raise ValueError(f"formation {self.name}: either every parameter set has a radio link or none")
+
+    @property
+    def has_radio(self) -> bool:
+        """Whether each quad's supervisor hears its neighbours through a radio component."""
+        return bool(self.parameter_sets) and self.parameter_sets[0].radio is not None
 
 
 def watched(formation: "Formation", quad: Quad, parameter_set: ParameterSet) -> tuple[str, ...]:
@@ -369,6 +426,31 @@ def crossing_formation(stagger: float = 0.15, leader_share: float | None = 0.5) 
     return replace(formation, quads=quads)
 
 
+def with_radio(formation: Formation, links=RADIO_LINKS, name: str | None = None) -> Formation:
+    """``formation`` with a radio between each quad and its supervisor's neighbour inputs: one
+    parameter set ``<set>-<link>`` per supervised set of ``formation`` and link (e.g.
+    ``example2-20ms``, ``cbf-100ms-burst30``); named ``<name>-radio`` by default."""
+    sets = tuple(replace(parameter_set, name=f"{parameter_set.name}-{link.name}", radio=link)
+                 for parameter_set in formation.parameter_sets if parameter_set.supervisor_enabled
+                 for link in links)
+    return replace(formation, name=name or f"{formation.name}-radio", parameter_sets=sets,
+                   description=f"{formation.description}; the neighbours heard over a radio")
+
+
+def latency_steps(link: RadioLink, step: float) -> dict[str, int]:
+    """The link's latency and packet period in whole steps of ``step`` (a ValueError when either
+    is not a whole number of at least one step)."""
+    counts = {}
+    for what in ("latency", "period"):
+        seconds = getattr(link, what)
+        count = round(seconds / step)
+        if count < 1 or abs(count * step - seconds) > 1e-9 * max(seconds, step):
+            raise ValueError(f"radio link {link.name}: {what} = {seconds} s is not a whole number "
+                             f"(>= 1) of steps of {step} s")
+        counts[what] = count
+    return counts
+
+
 CROSSING = crossing_formation()
 
-FORMATIONS = (ARROWHEAD, SIX_QUAD, CROSSING)
+FORMATIONS = (ARROWHEAD, SIX_QUAD, CROSSING, with_radio(ARROWHEAD), with_radio(CROSSING))

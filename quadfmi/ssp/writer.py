@@ -34,7 +34,7 @@ from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import (FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad,
-                                    barrier_share, watched)
+                                    barrier_share, latency_steps, watched)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -54,6 +54,8 @@ FORMATION_MANIFEST = "formation.json"
 #: order: reference, controller, supervisor), then the plant.
 ROLE_FMU = {**{c.role: f"{c.model}.fmu" for c in CONTROLLERS.values() if c.role is not None},
             "plant": "QuadPlant.fmu"}
+#: the FMU of the radio role, a component per quad of a formation with a radio (:func:`roles`)
+RADIO_FMU = "Radio.fmu"
 
 STATE = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 REFERENCE = tuple(f"{d}{axis}_ref" for d in ("", "v", "a", "j", "s") for axis in "xyz")
@@ -78,15 +80,48 @@ MONITORED = {
     "supervisor": ("active", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z") + JERK,
     "plant": ("ax", "ay", "az"),
 }
-BOOLEAN_CONNECTORS = {"active"}
+BOOLEAN_CONNECTORS = {"active"} | {f"n{slot}_arrived" for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
 
 
 def component_name(quad: str, role: str) -> str:
     return f"{quad}_{role}"
 
 
+def has_radio(formation: Formation, quad: Quad) -> bool:
+    """Whether ``quad`` has a radio component: in a formation with a radio, when it has neighbours."""
+    return formation.has_radio and bool(quad.neighbours)
+
+
+def roles(formation: Formation, quad: Quad) -> dict[str, str]:
+    """The component roles of ``quad`` and their FMUs: :data:`ROLE_FMU`, then the radio's
+    (:func:`has_radio`)."""
+    return {**ROLE_FMU, "radio": RADIO_FMU} if has_radio(formation, quad) else dict(ROLE_FMU)
+
+
+def monitored(formation: Formation, quad: Quad, role: str) -> tuple[str, ...]:
+    """The outputs of a component declared as connectors though no one reads them
+    (:data:`MONITORED`; a radio's age and arrival flag of each slot in use)."""
+    if role == "radio":
+        return tuple(f"n{slot}_{v}" for slot in range(1, len(quad.neighbours) + 1) for v in ("age", "arrived"))
+    return MONITORED[role]
+
+
+def neighbour_broadcast(other: str, slot: int) -> list[tuple[str, str, str]]:
+    """What a supervisor's slot ``slot`` reads of the quad ``other``: ``(component, output, the
+    slot's input)``, the supervisor's input names ``n<slot>_<signal>``."""
+    return ([(component_name(other, "plant"), v, f"n{slot}_{v}") for v in NEIGHBOUR] +
+            [(component_name(other, "supervisor"), v, f"n{slot}_{v}") for v in JERK] +
+            [(component_name(other, "controller"), v, f"n{slot}_{v}") for v in DESIRED_ACCELERATION[:3]] +
+            [(component_name(other, "supervisor"), v, f"n{slot}_{w}") for v, w in APPLIED_RATES])
+
+
 def formation_connections(formation: Formation) -> list[tuple[str, str, str, str]]:
-    """Connections ``(start component, start connector, end component, end connector)``."""
+    """Connections ``(start component, start connector, end component, end connector)``.
+
+    With a radio, each neighbour's broadcast goes into the quad's radio component (its inputs are
+    the supervisor's names) and the radio's held copies ``<input>_held`` into the supervisor; the
+    radio reads its own quad's position for the range.
+    """
     connections = []
     for quad in formation.quads:
         ref, ctrl, sup, plant = (component_name(quad.name, role) for role in ROLE_FMU)
@@ -96,12 +131,15 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
         connections += [(ctrl, v, sup, f"{v}_cmd") for v in COMMAND]
         connections += [(ctrl, v, sup, v) for v in DESIRED_ACCELERATION + PARTIALS]
         connections += [(sup, v, plant, v) for v in COMMAND]
+        radio = component_name(quad.name, "radio")
+        if has_radio(formation, quad):
+            connections += [(plant, v, radio, v) for v in STATE[:3]]
         for slot, other in enumerate(quad.neighbours, start=1):
-            connections += [(component_name(other, "plant"), v, sup, f"n{slot}_{v}") for v in NEIGHBOUR]
-            connections += [(component_name(other, "supervisor"), v, sup, f"n{slot}_{v}") for v in JERK]
-            connections += [(component_name(other, "controller"), v, sup, f"n{slot}_{v}")
-                            for v in DESIRED_ACCELERATION[:3]]
-            connections += [(component_name(other, "supervisor"), v, sup, f"n{slot}_{w}") for v, w in APPLIED_RATES]
+            for source, output, slot_input in neighbour_broadcast(other, slot):
+                if formation.has_radio:
+                    connections += [(source, output, radio, slot_input), (radio, f"{slot_input}_held", sup, slot_input)]
+                else:
+                    connections.append((source, output, sup, slot_input))
     return connections
 
 
@@ -129,6 +167,12 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         initial = dict.fromkeys((f"{v}0" for v in STATE), 0.0)
         initial.update(zip(("x0", "y0", "z0"), quad.initial_position))
         return {**formation.model, **initial}
+    if role == "radio":
+        link = parameter_set.radio
+        channel = {name: float(getattr(link, name)) for name in ("p_good_bad", "p_bad_good", "loss_good", "loss_bad",
+                                                                 "noise_position", "noise_velocity", "range")}
+        return {**latency_steps(link, formation.step), **channel, "seed": int(link.seed),
+                "receiver": formation.quads.index(quad)}
     raise ValueError(f"unknown component role {role!r}")
 
 
@@ -171,12 +215,12 @@ def write_formation_sources(formation: Formation, folder: Path) -> Path:
     system = ET.SubElement(root, f"{{{ssd}}}System", name=formation.name, description=formation.description)
     elements = ET.SubElement(system, f"{{{ssd}}}Elements")
     for quad in formation.quads:
-        for role, fmu in ROLE_FMU.items():
+        for role, fmu in roles(formation, quad).items():
             name = component_name(quad.name, role)
             component = ET.SubElement(elements, f"{{{ssd}}}Component", name=name,
                                       type="application/x-fmu-sharedlibrary", source=f"resources/{fmu}")
             own = connectors.get(name, {})
-            own.update({v: "output" for v in MONITORED[role]})
+            own.update({v: "output" for v in monitored(formation, quad, role)})
             xml_connectors = ET.SubElement(component, f"{{{ssd}}}Connectors")
             for kind in ("input", "output"):
                 for connector in (c for c, k in own.items() if k == kind):
