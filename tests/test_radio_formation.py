@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
+from quadfmi import crosscheck
 from quadfmi.cli import main
 from quadfmi.master import simulate
 from quadfmi.master.ordering import feedthrough_outputs
 from quadfmi.ssp.formations import ARROWHEAD, CROSSING, FORMATIONS, RADIO_LINKS, with_radio
 from quadfmi.ssp.reader import read_parameter_set
 from quadfmi.ssp.writer import SSD_NAME, formation_connections, pack_ssp, roles
+from tests.test_win64 import wine  # noqa: F401  (the fixture: a wine prefix of the module's own)
 
 RADIO_FORMATIONS = [f for f in FORMATIONS if f.has_radio]
 QUADS = [q.name for q in ARROWHEAD.quads]
@@ -161,3 +163,21 @@ def test_the_formation_command_writes_a_radio_system(artefacts, tmp_path, capsys
     ssp = pack_ssp(out, artefacts["QuadPlant.fmu"].parent, tmp_path / "grid4-radio.ssp")
     result = simulate(ssp, parameter_set="example2-20ms", stop_time=0.1, outputs=["*_radio.n1_age"])
     assert len(result.dtype.names) == 4 and result["follower3_radio.n1_age"][-1] == pytest.approx(0.020)
+
+
+def test_the_radio_replays_bitwise_on_linux64_and_win64(artefacts, wine, tmp_path):
+    """Follower 2's radio over 1 s of the bursty 100 ms link, recorded by the master and replayed
+    by the cross-check driver: the linux64 binary and the win64 one under wine give the master's
+    outputs bit for bit (its draws are integer arithmetic, its sums IEEE additions)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        folders = crosscheck.record(artefacts["arrowhead-radio.ssp"], tmp_path / "record", quad="follower2",
+                                    parameter_set="example2-100ms-burst30", stop_time=1.0)
+    folder = folders["Radio"]
+    header, reference = crosscheck.read_csv(folder / "Radio_ref.csv")
+    arrived = reference[:, header.index("n1_arrived")]
+    assert 0.0 < arrived[101:].mean() < 1.0                   # packets arrived and packets were lost
+    for platform, options in (("linux64", {}), ("win64", {"wine_prefix": wine["WINEPREFIX"], "env": wine})):
+        out = crosscheck.replay(folder, platform, tmp_path, **options)
+        differences = crosscheck.compare(out, folder / "Radio_ref.csv")
+        assert all(d == 0.0 for d in differences.values()), (platform, {k: v for k, v in differences.items() if v})
