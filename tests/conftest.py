@@ -104,6 +104,16 @@ def controller_fmus(build_root) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def radio_fmus(build_root) -> dict[int, Path]:
+    """``Radio.fmu`` built by its own builder alone, by FMI version (2, 3: one compile)."""
+    from quadfmi.fmu.radio import build_radio_fmu
+
+    return _built(build_root, "build", lambda: {
+        2: build_radio_fmu(build_root / "fmus"),
+        3: build_radio_fmu(build_root / "fmi3" / "fmus", fmi_version=3, work_dir=build_root)})
+
+
+@pytest.fixture(scope="session")
 def python_artefacts(build_root) -> dict[str, Path]:
     """``quadfmi build --controllers python --out <build>/python``: the FMUs with the pythonfmu
     controllers and the SSP archives made of them, by file name."""

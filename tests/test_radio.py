@@ -9,20 +9,12 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
 from quadfmi.fmu.controllers import FMUInstance
-from quadfmi.fmu.radio import SIGNALS, build_radio_fmu
+from quadfmi.fmu.radio import SIGNALS
 from quadfmi.laws.interfaces import K
 from quadfmi.master.ordering import feedthrough_outputs
-from tests.conftest import BUILD_DIR
 
 H = 1e-3
 NAMES = [name for name, _ in SIGNALS]
-
-
-@pytest.fixture(scope="module")
-def radio_fmus():
-    """Radio.fmu, FMI 2.0 and 3.0 (one compile)."""
-    return {2: build_radio_fmu(BUILD_DIR / "fmus", platforms="linux64"),
-            3: build_radio_fmu(BUILD_DIR / "fmi3" / "fmus", fmi_version=3, work_dir=BUILD_DIR, platforms="linux64")}
 
 
 def broadcast(k: int) -> dict[str, float]:

@@ -15,7 +15,7 @@ from quadfmi.master.ordering import feedthrough_outputs
 from quadfmi.ssp.formations import ARROWHEAD, CROSSING, FORMATIONS, RADIO_LINKS, with_radio
 from quadfmi.ssp.reader import read_parameter_set
 from quadfmi.ssp.writer import SSD_NAME, formation_connections, pack_ssp, roles
-from tests.test_win64 import wine  # noqa: F401  (the fixture: a wine prefix of the module's own)
+from test_win64 import wine  # noqa: F401  (the fixture: a wine prefix of the module's own)
 
 RADIO_FORMATIONS = [f for f in FORMATIONS if f.has_radio]
 QUADS = [q.name for q in ARROWHEAD.quads]
