@@ -3,6 +3,7 @@
 one-step radio against the direct wiring."""
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +13,8 @@ from quadfmi import crosscheck
 from quadfmi.cli import main
 from quadfmi.master import simulate
 from quadfmi.master.ordering import feedthrough_outputs
-from quadfmi.ssp.formations import ARROWHEAD, CROSSING, FORMATIONS, RADIO_LINKS, with_radio
+from quadfmi.ssp.formations import (ARROWHEAD, CROSSING, FORMATIONS, RADIO_LINKS, RadioLink, latency_steps,
+                                    with_radio)
 from quadfmi.ssp.reader import read_parameter_set
 from quadfmi.ssp.writer import SSD_NAME, formation_connections, pack_ssp, roles
 from test_win64 import wine  # noqa: F401  (the fixture: a wine prefix of the module's own)
@@ -106,6 +108,19 @@ def test_the_link_sets_carry_latency_in_steps_and_the_loss(artefacts):
         assert {values[f"{q.name}_radio.receiver"] for q in CROSSING.quads} == {0, 1, 2, 3}
     assert RADIO_LINKS[2].loss_rate() == pytest.approx(0.1, abs=1e-15)
     assert RADIO_LINKS[3].loss_rate() == pytest.approx(0.3, abs=1e-15)
+
+
+def test_a_link_must_be_whole_steps_and_a_formation_all_radio_or_none():
+    """A latency or period that is not a whole number (>= 1) of steps is refused naming the link;
+    whole ones convert exactly; a formation mixing sets with and without a radio is refused."""
+    assert latency_steps(RadioLink("late", 0.100, period=0.010), 1e-3) == {"latency": 100, "period": 10}
+    with pytest.raises(ValueError, match="radio link half: latency = 0.0015 s is not a whole number"):
+        latency_steps(RadioLink("half", 0.0015), 1e-3)
+    with pytest.raises(ValueError, match="radio link none: period = 0.0 s"):
+        latency_steps(RadioLink("none", 0.001, period=0.0), 1e-3)
+    radio = with_radio(ARROWHEAD)
+    with pytest.raises(ValueError, match="either every parameter set has a radio link or none"):
+        replace(radio, parameter_sets=radio.parameter_sets + ARROWHEAD.parameter_sets[:1])
 
 
 def positions(result, quad):
