@@ -23,7 +23,7 @@ from bitwise import assert_same_bytes
 from quadfmi.fmu.native_build import fmi_headers_dir
 from quadfmi.laws.interfaces import CONTROLLERS
 
-MODELS = ["QuadPlant", *CONTROLLERS]
+MODELS = ["QuadPlant", *CONTROLLERS, "Radio"]
 DISCARD, ERROR = 2, 3
 
 
