@@ -5,7 +5,7 @@ this module hands the loaded FMI function pointers, value references and signal-
 to C, which steps a chunk of communication steps without returning to Python. Between chunks
 the master reports progress, lets Ctrl-C through and passes the recorded rows on.
 
-The same library holds the run summary (``native/summary.c``, :class:`SummaryAccumulator`) and
+The same library holds the run summary (``native/summary.c``, :class:`quadfmi.master.summary.SummaryAccumulator`) and
 the results CSV's text (``native/csv.c`` over Ryu's digits in ``native/ryu/``, used by
 :class:`quadfmi.master.results.CsvWriter`); the threads' plan is :mod:`quadfmi.master.schedule`.
 
@@ -111,9 +111,6 @@ def library() -> ctypes.CDLL:
                        ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.POINTER(RecordLayout),
                        ctypes.c_void_p, ctypes.c_long, _long_p, _double_p, ctypes.c_long, _long_p,
                        _double_p, ctypes.POINTER(Failure), ctypes.c_void_p, ctypes.POINTER(Graph)]
-        rows = lib.quadfmi_summary_rows
-        rows.restype = ctypes.c_int
-        rows.argtypes = [ctypes.c_void_p, _double_p, ctypes.c_long, ctypes.c_long, _double_p]
         lib.quadfmi_csv_capacity.restype = ctypes.c_long
         lib.quadfmi_csv_capacity.argtypes = [ctypes.c_long, ctypes.c_long]
         lib.quadfmi_csv_rows.restype = ctypes.c_long
@@ -281,14 +278,15 @@ class StepLoop:
         return self._array(np.array([v.valueReference for v in variables], dtype=np.uintc), _uint_p)
 
     def run(self, k_begin: int, k_end: int, records: np.ndarray, trace: np.ndarray | None = None,
-            summary: "SummaryAccumulator | None" = None) -> tuple[int, int]:
+            summary=None) -> tuple[int, int]:
         """Step ``k_begin .. k_end - 1``.
 
         Every ``every``-th step is written to ``records`` (a contiguous array of the record
         dtype with room for every record of the chunk); with ``trace`` (a C-contiguous float64
         array of rows x columns with room for every step of the chunk) every step's values too;
         with ``summary`` every step's row is accounted for in it (room for
-        :attr:`SummaryAccumulator.steps_per_drain` steps: :meth:`SummaryAccumulator.set_aside`
+        :attr:`~quadfmi.master.summary.SummaryAccumulator.steps_per_drain` steps:
+        :meth:`~quadfmi.master.summary.SummaryAccumulator.set_aside`
         between chunks).
         Returns the numbers of records and trace rows written.
 
@@ -337,110 +335,3 @@ class LoopFailure(Exception):
         super().__init__(f"{function} failed at step {step} (component {plan} in step order)")
         self.step, self.plan, self.function, self.status = step, plan, function, status
         self.column, self.records, self.trace = column, records, trace
-
-
-_ubyte_p = ctypes.POINTER(ctypes.c_ubyte)
-
-
-class Summary(ctypes.Structure):
-    """The run summary the loop accumulates (``Summary`` of summary.h)."""
-
-    _fields_ = [("n_quads", ctypes.c_long), ("position", _long_p), ("xyz", _double_p),
-                ("pair_min", _double_p), ("pair_min_sq", _double_p), ("pair_time", _double_p),
-                ("n_active", ctypes.c_long), ("active_column", _long_p), ("active_on", _ubyte_p),
-                ("max_events", ctypes.c_long), ("n_events", ctypes.c_long),
-                ("event_supervisor", _long_p), ("event_time", _double_p), ("event_on", _ubyte_p),
-                ("n_followers", ctypes.c_long), ("follower_position", _long_p), ("reference", _long_p),
-                ("settle_time", ctypes.c_double), ("previous_state", _double_p),
-                ("have_previous", ctypes.c_long), ("previous_time", ctypes.c_double),
-                ("sum", _double_p), ("compensation", _double_p), ("count", _long_p),
-                ("from_time", _double_p), ("last_time", ctypes.c_double)]
-
-
-class SummaryAccumulator:
-    """Pair minima, supervisor switches and formation-error sums, accumulated in C (summary.c),
-    by the step loop itself (:meth:`StepLoop.run`'s ``summary``) or over given rows (:meth:`rows`).
-
-    Parameters
-    ----------
-    position : array of int, quads x 3
-        The table columns of each quad's x, y, z (pairs are taken in ``itertools.combinations``
-        order of the quads).
-    active : array of int
-        The columns of the supervisors' ``active`` outputs.
-    follower_position, reference : array of int, followers x 3
-        Each follower's position columns and its reference's ``x_ref, y_ref, z_ref`` columns.
-    settle_time : float
-        The formation error sums the rows whose state time is at or after it.
-    """
-
-    #: room for supervisor switches between two drains
-    MAX_EVENTS = 1 << 16
-
-    def __init__(self, position, active, follower_position, reference, settle_time: float):
-        self._lib = library()
-        position = np.ascontiguousarray(np.reshape(position, (-1, 3)), dtype=np.int_)
-        n, n_active = len(position), len(active)
-        n_followers = len(follower_position)
-        n_pairs = n * (n - 1) // 2
-        self.pair_min = np.full(n_pairs, np.inf)
-        self.pair_time = np.full(n_pairs, np.nan)
-        self.active_on = np.zeros(n_active, dtype=np.uint8)
-        self.sum, self.compensation = np.zeros(n_followers), np.zeros(n_followers)
-        self.count = np.zeros(n_followers, dtype=np.int_)
-        self.from_time = np.full(n_followers, np.nan)
-        self._events = (np.zeros(self.MAX_EVENTS, dtype=np.int_), np.zeros(self.MAX_EVENTS),
-                        np.zeros(self.MAX_EVENTS, dtype=np.uint8))
-        self._keep = [position, self.pair_min, self.pair_time, self.active_on, self.sum,
-                      self.compensation, self.count, self.from_time, *self._events]
-
-        def p(array, dtype, kind):
-            array = np.ascontiguousarray(array, dtype=dtype)
-            self._keep.append(array)
-            return array.ctypes.data_as(kind)
-
-        self._summary = Summary(
-            n_quads=n, position=p(position, np.int_, _long_p), xyz=p(np.zeros(3 * n), float, _double_p),
-            pair_min=self.pair_min.ctypes.data_as(_double_p), pair_min_sq=p(np.full(n_pairs, np.inf), float, _double_p),
-            pair_time=self.pair_time.ctypes.data_as(_double_p), n_active=n_active,
-            active_column=p(active, np.int_, _long_p), active_on=self.active_on.ctypes.data_as(_ubyte_p),
-            max_events=self.MAX_EVENTS, n_events=0, event_supervisor=self._events[0].ctypes.data_as(_long_p),
-            event_time=self._events[1].ctypes.data_as(_double_p), event_on=self._events[2].ctypes.data_as(_ubyte_p),
-            n_followers=n_followers, follower_position=p(follower_position, np.int_, _long_p),
-            reference=p(reference, np.int_, _long_p), settle_time=float(settle_time),
-            previous_state=p(np.zeros(3 * n_followers), float, _double_p), have_previous=0,
-            previous_time=np.nan, sum=self.sum.ctypes.data_as(_double_p),
-            compensation=self.compensation.ctypes.data_as(_double_p), count=self.count.ctypes.data_as(_long_p),
-            from_time=self.from_time.ctypes.data_as(_double_p), last_time=np.nan)
-        self.pointer = ctypes.cast(ctypes.byref(self._summary), ctypes.c_void_p)
-        self._set_aside: list = []
-        #: steps a chunk may take between drains (each step switches each supervisor at most once)
-        self.steps_per_drain = self.MAX_EVENTS // max(1, n_active)
-
-    @property
-    def last_time(self) -> float:
-        """The time of the last row accounted for (NaN before the first)."""
-        return self._summary.last_time
-
-    def rows(self, time: np.ndarray, values: np.ndarray) -> None:
-        """Account for ``values`` (rows x table columns) at ``time`` (in pieces that the switch
-        buffer holds, set aside for :meth:`drain`)."""
-        values = np.ascontiguousarray(values, dtype=np.float64)
-        time = np.ascontiguousarray(time, dtype=np.float64)
-        for a in range(0, len(time), self.steps_per_drain):
-            self.set_aside()
-            rows = min(len(time), a + self.steps_per_drain) - a
-            self._lib.quadfmi_summary_rows(self.pointer, values[a:].ctypes.data_as(_double_p), rows,
-                                           values.shape[1], time[a:].ctypes.data_as(_double_p))
-
-    def set_aside(self) -> None:
-        """Empty the switch buffer into a list kept for :meth:`drain` (between two chunks)."""
-        n = self._summary.n_events
-        self._set_aside.extend((int(q), float(t), bool(on)) for q, t, on in zip(*(e[:n] for e in self._events)))
-        self._summary.n_events = 0
-
-    def drain(self) -> list[tuple[int, float, bool]]:
-        """The switches since the last drain: ``(supervisor index, time, on)``, in time order."""
-        self.set_aside()
-        events, self._set_aside = self._set_aside, []
-        return events

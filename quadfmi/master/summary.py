@@ -20,9 +20,14 @@ supervisors' switching times and sums of squares, so its memory does not grow wi
   are summed row by row in C with Neumaier's compensated sum, so the result does not depend on
   how the master chunks the run (its chunks grow with the wall time they take).
 
-:class:`RunSummary` runs inside the compiled step loop (``quadfmi/master/native/summary.c``): every
-pair of quads is visited at every step, at a few nanoseconds a pair, and the minima are bitwise
-those :func:`summarize` finds in a result recorded at every step.
+:class:`RunSummary` runs inside the compiled step loop (``quadfmi/master/native/summary.c``, over
+ctypes in :mod:`quadfmi.master.accumulator`). Up to :data:`ALL_PAIRS_QUADS` quads every pair is
+visited at every step, at a few nanoseconds a pair, and ``pairs`` lists every pair, its minimum
+bitwise the one :func:`summarize` finds in a result recorded at every step. Above, a cell grid
+finds the pairs within :data:`PAIR_REACH` of each other at each step (O(n) a step, not
+O(n^2)), and ``pairs`` lists the :data:`CLOSEST_PAIRS` closest of them and each quad's closest
+pair (what :func:`minima_per_quad` needs), their minima still bitwise those of every step;
+``closest`` names the closest pair and ``pair_reach`` says how many pairs came within reach.
 """
 
 from __future__ import annotations
@@ -36,6 +41,15 @@ import numpy as np
 COLLISION_DISTANCE = 0.1
 #: Above this many quads the figures, the report and the animation show the closest pairs, not every pair.
 MANY_QUADS = 6
+#: Up to this many quads the summary keeps every pair; above, the pairs within :data:`PAIR_REACH`
+#: (docs/ssp-and-master.md#the-run-summary: where the cell grid gets cheaper than every pair).
+ALL_PAIRS_QUADS = 64
+#: Pairs closer than this at some step are kept above :data:`ALL_PAIRS_QUADS` quads (m): twice the
+#: supervisors' default activation distance d* (1.5 m), and more than the generated formations'
+#: default slot spacing (2 m), so that each quad's neighbours in its formation are kept.
+PAIR_REACH = 3.0
+#: The closest pairs listed above :data:`ALL_PAIRS_QUADS` quads (besides each quad's closest pair).
+CLOSEST_PAIRS = 100
 
 
 class RunSummary:
@@ -54,17 +68,27 @@ class RunSummary:
         Fraction of the run left out of the formation error (the formation settling).
     collision_distance : float
         Distance below which a pair is flagged as colliding (m).
+    all_pairs_quads : int
+        Up to this many quads every pair is kept; above, those within ``reach``.
+    reach : float
+        Pairs closer than this at some step are kept above ``all_pairs_quads`` quads (m).
+    closest : int
+        The closest pairs listed above ``all_pairs_quads`` quads.
     """
 
     def __init__(self, start_time: float, stop_time: float, settle_fraction: float = 0.5,
-                 collision_distance: float = COLLISION_DISTANCE):
+                 collision_distance: float = COLLISION_DISTANCE, all_pairs_quads: int = ALL_PAIRS_QUADS,
+                 reach: float = PAIR_REACH, closest: int = CLOSEST_PAIRS):
+        if not (reach > 0.0 and math.isfinite(reach)):
+            raise ValueError(f"the summary's reach must be a positive distance, got {reach}")
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
+        self.all_pairs_quads, self.reach, self.closest = all_pairs_quads, reach, closest
         self.accumulator = None
 
     def start(self, columns: list[str]) -> None:
         """Find the quads (components ``<quad>_plant`` with a position), supervisors, references."""
-        from quadfmi.master.steploop import SummaryAccumulator
+        from quadfmi.master.accumulator import SummaryAccumulator
 
         index = {name: i for i, name in enumerate(columns)}
         self.quads = [name[: -len("_plant.x")] for name in columns if name.endswith("_plant.x")]
@@ -76,7 +100,7 @@ class RunSummary:
             active=[index[f"{q}_supervisor.active"] for q in self._supervised],
             follower_position=[position[q] for q in self._followers],
             reference=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
-            settle_time=self.settle_time)
+            settle_time=self.settle_time, reach=0.0 if len(self.quads) <= self.all_pairs_quads else self.reach)
         self._intervals = {q: [] for q in self._supervised}
 
     def update(self, time: np.ndarray, values: np.ndarray) -> None:
@@ -96,9 +120,13 @@ class RunSummary:
         """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...]}``."""
         self._switches()
         acc = self.accumulator
-        pairs = [{"a": a, "b": b, "min_distance": float(d), "t_min": float(t),
-                  "collision": bool(d < self.collision_distance)}
-                 for (a, b), d, t in zip(itertools.combinations(self.quads, 2), acc.pair_min, acc.pair_time)]
+        if acc.reach == 0.0:
+            pairs = [{"a": a, "b": b, "min_distance": float(d), "t_min": float(t),
+                      "collision": bool(d < self.collision_distance)}
+                     for (a, b), d, t in zip(itertools.combinations(self.quads, 2), acc.pair_min, acc.pair_time)]
+            near = {}
+        else:
+            pairs, near = self._near_pairs()
         end = acc.last_time
         supervisors = [{"quad": q, "activations": [[on, end if off is None else off]
                                                    for on, off in self._intervals[q]]}
@@ -107,7 +135,30 @@ class RunSummary:
                    if acc.count[f] else math.nan,
                    "from_time": float(acc.from_time[f]) if acc.count[f] else None}
                   for f, q in enumerate(self._followers)]
-        return {"pairs": pairs, "supervisors": supervisors, "formation_error_rms": errors}
+        return {"pairs": pairs, **near, "supervisors": supervisors, "formation_error_rms": errors}
+
+    def _near_pairs(self) -> tuple[list[dict], dict]:
+        """The pairs listed above :attr:`all_pairs_quads` quads (the :attr:`closest` closest
+        within reach and each quad's closest, in combinations order), and ``closest`` and
+        ``pair_reach``."""
+        near = self.accumulator.near_pairs()
+        a, b, distance = near["a"], near["b"], near["min_distance"]
+        keep = np.zeros(len(distance), dtype=bool)
+        keep[np.argsort(distance, kind="stable")[:self.closest]] = True   # ties: combinations order
+        quad, entry = np.concatenate([a, b]), np.tile(np.arange(len(distance)), 2)
+        order = np.lexsort((entry, distance[entry], quad))     # per quad its closest, the first of a tie
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = quad[order][1:] != quad[order][:-1]
+        keep[entry[order[first]]] = True
+        pairs = [{"a": self.quads[a[e]], "b": self.quads[b[e]], "min_distance": float(distance[e]),
+                  "t_min": float(near["t_min"][e]), "collision": bool(distance[e] < self.collision_distance)}
+                 for e in np.flatnonzero(keep)]
+        closest = min(pairs, key=lambda p: p["min_distance"]) if pairs else None
+        n = len(self.quads)
+        return pairs, {"closest": closest and {k: closest[k] for k in ("a", "b", "min_distance", "t_min")},
+                       "pair_reach": {"reach": self.reach, "pairs": n * (n - 1) // 2, "within_reach": len(distance),
+                                      "colliding": int(np.sum(distance < self.collision_distance)),
+                                      "listed": len(pairs)}}
 
 
 def quad_names(result: np.ndarray) -> list[str]:

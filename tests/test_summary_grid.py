@@ -1,0 +1,145 @@
+"""The run summary's cell grid (``quadfmi/master/native/summary.c``) against every pair.
+
+Above :data:`quadfmi.master.summary.ALL_PAIRS_QUADS` quads the summary keeps only the pairs a
+cell grid finds within reach. It must find every pair whose distance, as computed, is at most
+the reach at some row, and no other, each with the minimum and the time every pair's loop finds
+(bitwise: the same arithmetic on the same rows).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from quadfmi.master import simulate
+from quadfmi.master.accumulator import SummaryAccumulator
+from quadfmi.master.summary import RunSummary, minima_per_quad, summarize
+from quadfmi.ssp.formations import generate_formation
+from quadfmi.ssp.writer import pack_ssp, write_formation_sources
+
+
+def accumulate(rows: np.ndarray, reach: float) -> SummaryAccumulator:
+    """An accumulator over ``rows`` (rows x 3 n: x, y, z of each quad), every pair or within ``reach``."""
+    n = rows.shape[1] // 3
+    acc = SummaryAccumulator(np.arange(3 * n).reshape(n, 3), [], [], [], 0.0, reach=reach)
+    acc.rows(np.arange(len(rows)) * 1e-3, rows)
+    return acc
+
+
+def assert_grid_is_brute_force(rows: np.ndarray, reach: float) -> int:
+    """The grid's pairs are exactly those every pair's loop finds at most ``reach`` apart, with the
+    same minima and times; returns how many."""
+    brute, grid = accumulate(rows, 0.0), accumulate(rows, reach)
+    n = rows.shape[1] // 3
+    pairs = np.array(list(itertools.combinations(range(n), 2))).reshape(-1, 2)
+    within = brute.pair_min <= reach
+    near = grid.near_pairs()
+    assert list(zip(near["a"], near["b"])) == [tuple(p) for p in pairs[within]]
+    assert near["min_distance"].tolist() == brute.pair_min[within].tolist()
+    assert near["t_min"].tolist() == brute.pair_time[within].tolist()
+    return int(within.sum())
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_cell_grid_equals_every_pair_on_random_formations(seed):
+    """120 quads wandering over a box around the origin (negative coordinates half the time),
+    40 rows: the pairs within 2.5 m are those of every pair's loop, minima and times bitwise."""
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-15.0, 15.0, size=(1, 360)) * np.tile([1.0, 1.0, 0.2], 120)
+    rows = start + np.cumsum(rng.normal(scale=0.05, size=(40, 360)), axis=0)
+    assert assert_grid_is_brute_force(rows, reach=2.5) > 50
+
+
+def test_quads_on_cell_boundaries():
+    """A lattice at exactly the reach's spacing (every quad on the boundaries of cells of the
+    reach's size, neighbours at the reach as computed, or a rounding off it) over negative and
+    positive coordinates, and the same lattice shifted by a half cell."""
+    for reach in (3.0, 0.1, 1.5):
+        lattice = np.array(list(itertools.product(range(-3, 3), range(-3, 3), range(-1, 2)))) * reach
+        for shift in (0.0, 0.5 * reach):
+            rows = (lattice + shift).reshape(1, -1)
+            assert assert_grid_is_brute_force(rows, reach) > 100
+
+
+def pair_found(a, b, reach: float) -> bool:
+    """Whether the grid keeps the pair of quads at ``a`` and ``b`` (one row)."""
+    grid = accumulate(np.array([[*a, *b]], dtype=float), reach)
+    return len(grid.near_pairs()["a"]) == 1
+
+
+def distance(a, b) -> float:
+    """The pair's distance as every pair's loop computes it."""
+    return float(accumulate(np.array([[*a, *b]], dtype=float), 0.0).pair_min[0])
+
+
+def test_a_pair_just_inside_reach_is_found_one_just_outside_is_not():
+    """At negative coordinates and across the cells' boundary at zero: along x, 3 m and one unit
+    in the last place less are inside a 3 m reach, one more is outside; on the diagonal (1, 2, 2),
+    exactly 3 m in binary, across zero on every axis, inside, and one unit further on z outside."""
+    b = (0.0, -7.0, -1.0)
+    on, nearer, further = ((x, -7.0, -1.0) for x in (-3.0, math.nextafter(-3.0, 0.0), math.nextafter(-3.0, -4.0)))
+    assert distance(nearer, b) < distance(on, b) == 3.0 < distance(further, b)
+    assert pair_found(on, b, reach=3.0) and pair_found(nearer, b, reach=3.0)
+    assert not pair_found(further, b, reach=3.0)
+    assert not pair_found(on, b, reach=math.nextafter(3.0, 0.0))
+    b = (0.5, 1.0, 0.0)
+    on, further = (-0.5, -1.0, -2.0), (-0.5, -1.0, math.nextafter(-2.0, -3.0))
+    assert distance(on, b) == 3.0 < distance(further, b)
+    assert pair_found(on, b, reach=3.0) and not pair_found(further, b, reach=3.0)
+    # 3 m + 1e-17 m rounds to 3 m: found, though cells of exactly the reach would hold the two
+    # quads two cells apart (-1 and 1)
+    assert distance((-1e-17, 0.0, 0.0), (3.0, 0.0, 0.0)) == 3.0
+    assert pair_found((-1e-17, 0.0, 0.0), (3.0, 0.0, 0.0), reach=3.0)
+
+
+def summary_of(rows: np.ndarray, **options) -> dict:
+    """:class:`RunSummary`'s result over ``rows`` (x, y, z of quads ``q0``, ``q1``, ...)."""
+    n = rows.shape[1] // 3
+    columns = [f"q{i}_plant.{axis}" for i in range(n) for axis in "xyz"]
+    summary = RunSummary(0.0, 1.0, **options)
+    summary.start(columns)
+    summary.update(np.arange(len(rows)) * 1e-3, rows)
+    return summary.result()
+
+
+def test_the_summary_above_all_pairs_lists_the_closest_and_each_quads_closest():
+    """200 quads: ``pairs`` holds the 20 closest pairs and each quad's closest within reach, as
+    every pair's summary has them; ``closest`` is its minimum; ``pair_reach`` counts."""
+    rng = np.random.default_rng(7)
+    rows = rng.uniform(-12.0, 12.0, size=(1, 600)) + np.cumsum(rng.normal(scale=0.02, size=(30, 600)), axis=0)
+    every = summary_of(rows, all_pairs_quads=200)          # 200 quads: still every pair
+    grid = summary_of(rows, all_pairs_quads=199, reach=2.0, closest=20)
+    by_name = {(p["a"], p["b"]): p for p in every["pairs"]}
+    assert all(by_name[(p["a"], p["b"])] == p for p in grid["pairs"])
+    ranked = sorted(every["pairs"], key=lambda p: p["min_distance"])
+    assert all(p in grid["pairs"] for p in ranked[:20])
+    best = ranked[0]
+    assert grid["closest"] == {k: best[k] for k in ("a", "b", "min_distance", "t_min")}
+    quads = [f"q{i}" for i in range(200)]
+    near_quads = {q for q, m in minima_per_quad(quads, every["pairs"]).items() if m["min_distance"] <= 2.0}
+    assert 50 < len(near_quads) < 200
+    expected = minima_per_quad(quads, every["pairs"])
+    got = minima_per_quad(quads, grid["pairs"])
+    assert {q: got[q] for q in near_quads} == {q: expected[q] for q in near_quads}
+    assert all(got[q]["other"] is None for q in set(quads) - near_quads)
+    within = sum(p["min_distance"] <= 2.0 for p in every["pairs"])
+    assert grid["pair_reach"] == {"reach": 2.0, "pairs": 19900, "within_reach": within, "colliding":
+                                  sum(p["collision"] for p in every["pairs"]), "listed": len(grid["pairs"])}
+    assert "closest" not in every and "pair_reach" not in every
+
+
+def test_the_step_loop_with_the_cell_grid(artefacts, tmp_path):
+    """A generated 9-quad grid (2 m apart) co-simulated for 0.3 s with the summary's cell grid in
+    the compiled loop: its pairs are summarize()'s over every step within the 3 m reach."""
+    formation = generate_formation(9, layout="grid")
+    source = write_formation_sources(formation, tmp_path / formation.name)
+    archive = pack_ssp(source, artefacts["QuadPlant.fmu"].parent, tmp_path / "grid9.ssp")
+    summary = RunSummary(0.0, 0.3, all_pairs_quads=0, reach=3.0)
+    result = simulate(archive, parameter_set="example2", stop_time=0.3, observers=[summary])
+    expected = [p for p in summarize(result)["pairs"] if p["min_distance"] <= 3.0]
+    got = summary.result()
+    assert got["pair_reach"]["within_reach"] == len(expected) >= 12
+    assert got["pairs"] == expected                  # 9 quads, at most 9 + 100 listed: all of them
