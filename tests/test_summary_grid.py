@@ -21,18 +21,18 @@ from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
 
-def accumulate(rows: np.ndarray, reach: float) -> SummaryAccumulator:
+def accumulate(rows: np.ndarray, reach: float, skin: float = 0.0) -> SummaryAccumulator:
     """An accumulator over ``rows`` (rows x 3 n: x, y, z of each quad), every pair or within ``reach``."""
     n = rows.shape[1] // 3
-    acc = SummaryAccumulator(np.arange(3 * n).reshape(n, 3), [], [], [], 0.0, reach=reach)
+    acc = SummaryAccumulator(np.arange(3 * n).reshape(n, 3), [], [], [], 0.0, reach=reach, skin=skin)
     acc.rows(np.arange(len(rows)) * 1e-3, rows)
     return acc
 
 
-def assert_grid_is_brute_force(rows: np.ndarray, reach: float) -> int:
+def assert_grid_is_brute_force(rows: np.ndarray, reach: float, skin: float = 0.0) -> SummaryAccumulator:
     """The grid's pairs are exactly those every pair's loop finds at most ``reach`` apart, with the
-    same minima and times; returns how many."""
-    brute, grid = accumulate(rows, 0.0), accumulate(rows, reach)
+    same minima and times; returns the grid's accumulator."""
+    brute, grid = accumulate(rows, 0.0), accumulate(rows, reach, skin)
     n = rows.shape[1] // 3
     pairs = np.array(list(itertools.combinations(range(n), 2))).reshape(-1, 2)
     within = brute.pair_min <= reach
@@ -40,17 +40,20 @@ def assert_grid_is_brute_force(rows: np.ndarray, reach: float) -> int:
     assert list(zip(near["a"], near["b"])) == [tuple(p) for p in pairs[within]]
     assert near["min_distance"].tolist() == brute.pair_min[within].tolist()
     assert near["t_min"].tolist() == brute.pair_time[within].tolist()
-    return int(within.sum())
+    return grid
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_cell_grid_equals_every_pair_on_random_formations(seed):
+@pytest.mark.parametrize("seed, skin", [(1, 0.0), (2, 0.3), (3, 1.0)])
+def test_cell_grid_equals_every_pair_on_random_formations(seed, skin):
     """120 quads wandering over a box around the origin (negative coordinates half the time),
-    40 rows: the pairs within 2.5 m are those of every pair's loop, minima and times bitwise."""
+    40 rows: the pairs within 2.5 m are those of every pair's loop, minima and times bitwise,
+    listed anew every row (no skin) or as the quads move off their listing (skin)."""
     rng = np.random.default_rng(seed)
     start = rng.uniform(-15.0, 15.0, size=(1, 360)) * np.tile([1.0, 1.0, 0.2], 120)
     rows = start + np.cumsum(rng.normal(scale=0.05, size=(40, 360)), axis=0)
-    assert assert_grid_is_brute_force(rows, reach=2.5) > 50
+    grid = assert_grid_is_brute_force(rows, reach=2.5, skin=skin)
+    assert len(grid.near_pairs()["a"]) > 50
+    assert (grid.listings == 40) == (skin == 0.0) and 1 < grid.listings
 
 
 def test_quads_on_cell_boundaries():
@@ -61,7 +64,18 @@ def test_quads_on_cell_boundaries():
         lattice = np.array(list(itertools.product(range(-3, 3), range(-3, 3), range(-1, 2)))) * reach
         for shift in (0.0, 0.5 * reach):
             rows = (lattice + shift).reshape(1, -1)
-            assert assert_grid_is_brute_force(rows, reach) > 100
+            assert len(assert_grid_is_brute_force(rows, reach).near_pairs()["a"]) > 100
+
+
+def test_quads_closing_in_from_beyond_the_listing():
+    """Two quads 3.5 m + 1 cm apart, not listed within reach + skin (3 m + 0.5 m), close in by
+    0.45 skin each (no listing anew: neither moved half the skin) and then by 0.1 skin each: the
+    grid lists anew as they pass half the skin, and finds them 2.96 m apart."""
+    reach, skin = 3.0, 0.5
+    x = np.array([0.0, 0.45, 0.55]) * skin
+    rows = np.column_stack([x, 0 * x, 0 * x, reach + skin + 0.01 - x, 0 * x, 0 * x])
+    grid = assert_grid_is_brute_force(rows, reach, skin)
+    assert grid.listings == 2 and grid.near_pairs()["min_distance"].tolist() == [pytest.approx(2.96)]
 
 
 def pair_found(a, b, reach: float) -> bool:

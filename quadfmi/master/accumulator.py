@@ -32,12 +32,7 @@ class Summary(ctypes.Structure):
                 ("have_previous", ctypes.c_long), ("previous_time", ctypes.c_double),
                 ("sum", _double_p), ("compensation", _double_p), ("count", _long_p),
                 ("from_time", _double_p), ("last_time", ctypes.c_double),
-                ("reach", ctypes.c_double), ("n_near", ctypes.c_long), ("near_key", _long_p),
-                ("near_min", _double_p), ("near_min_sq", _double_p), ("near_time", _double_p),
-                ("near_capacity", ctypes.c_long), ("near_slot", _long_p), ("n_slots", ctypes.c_long),
-                ("cell", _long_p), ("bucket_start", _long_p), ("bucket_quads", _long_p),
-                ("n_buckets", ctypes.c_long)]
-
+                ("reach", ctypes.c_double), ("skin", ctypes.c_double), ("near", ctypes.c_void_p)]
 
 def _summary_library() -> ctypes.CDLL:
     lib = library()
@@ -45,6 +40,11 @@ def _summary_library() -> ctypes.CDLL:
     lib.quadfmi_summary_rows.argtypes = [ctypes.c_void_p, _double_p, ctypes.c_long, ctypes.c_long, _double_p]
     lib.quadfmi_summary_release.restype = None
     lib.quadfmi_summary_release.argtypes = [ctypes.c_void_p]
+    for name in ("quadfmi_summary_near_count", "quadfmi_summary_near_listings"):
+        getattr(lib, name).restype = ctypes.c_long
+        getattr(lib, name).argtypes = [ctypes.c_void_p]
+    lib.quadfmi_summary_near_pairs.restype = None
+    lib.quadfmi_summary_near_pairs.argtypes = [ctypes.c_void_p, _long_p, _double_p, _double_p]
     return lib
 
 
@@ -67,15 +67,19 @@ class SummaryAccumulator:
     reach : float
         0: the minimum of every pair (:attr:`pair_min`, :attr:`pair_time`); > 0: only of the pairs
         at most ``reach`` apart (m) at some row, found by a cell grid (:meth:`near_pairs`).
+    skin : float
+        With a reach: the grid lists the pairs within ``reach + skin`` (m), and the rows visit only
+        those until a quad has moved ``skin / 2`` (``native/near.h``); 0 lists them every row.
     """
 
     #: room for supervisor switches between two drains
     MAX_EVENTS = 1 << 16
 
     def __init__(self, position, active, follower_position, reference, settle_time: float,
-                 reach: float = 0.0):
-        if not (reach >= 0.0 and np.isfinite(reach)):
-            raise ValueError(f"the summary's reach must be a finite distance >= 0, got {reach}")
+                 reach: float = 0.0, skin: float = 0.0):
+        for name, value in (("reach", reach), ("skin", skin)):
+            if not (value >= 0.0 and np.isfinite(value)):
+                raise ValueError(f"the summary's {name} must be a finite distance >= 0, got {value}")
         self._lib = _summary_library()
         position = np.ascontiguousarray(np.reshape(position, (-1, 3)), dtype=np.int_)
         n, n_active = len(position), len(active)
@@ -109,7 +113,8 @@ class SummaryAccumulator:
             previous_state=p(np.zeros(3 * n_followers), float, _double_p), have_previous=0,
             previous_time=np.nan, sum=self.sum.ctypes.data_as(_double_p),
             compensation=self.compensation.ctypes.data_as(_double_p), count=self.count.ctypes.data_as(_long_p),
-            from_time=self.from_time.ctypes.data_as(_double_p), last_time=np.nan, reach=float(reach))
+            from_time=self.from_time.ctypes.data_as(_double_p), last_time=np.nan, reach=float(reach),
+            skin=float(skin))
         self.pointer = ctypes.cast(ctypes.byref(self._summary), ctypes.c_void_p)
         self._set_aside: list = []
         #: steps a chunk may take between drains (each step switches each supervisor at most once)
@@ -129,21 +134,23 @@ class SummaryAccumulator:
         """The distance within which pairs are kept (0: every pair)."""
         return self._summary.reach
 
+    @property
+    def listings(self) -> int:
+        """How often the cell grid listed the pairs within ``reach + skin`` (0 without a reach)."""
+        return self._lib.quadfmi_summary_near_listings(self.pointer)
+
     def near_pairs(self) -> dict[str, np.ndarray]:
         """The pairs at most :attr:`reach` apart at some row so far, in ``itertools.combinations``
         order: ``a``, ``b`` (quad indices, ``a < b``), ``min_distance`` and ``t_min`` (its first
         time), each the same as :attr:`pair_min` and :attr:`pair_time` would hold, bitwise."""
-        s = self._summary
-        n = s.n_near
-
-        def copy(pointer, dtype):
-            return np.ctypeslib.as_array(pointer, shape=(n,)).astype(dtype) if n else np.empty(0, dtype)
-
-        key = copy(s.near_key, np.int_)
+        n = self._lib.quadfmi_summary_near_count(self.pointer)
+        key, distance, time = np.empty(n, dtype=np.int_), np.empty(n), np.empty(n)
+        self._lib.quadfmi_summary_near_pairs(self.pointer, key.ctypes.data_as(_long_p),
+                                             distance.ctypes.data_as(_double_p), time.ctypes.data_as(_double_p))
         order = np.argsort(key, kind="stable")
-        key = key[order]
-        return {"a": key // s.n_quads, "b": key % s.n_quads,
-                "min_distance": copy(s.near_min, float)[order], "t_min": copy(s.near_time, float)[order]}
+        quads = self._summary.n_quads
+        return {"a": key[order] // quads, "b": key[order] % quads, "min_distance": distance[order],
+                "t_min": time[order]}
 
     def rows(self, time: np.ndarray, values: np.ndarray) -> None:
         """Account for ``values`` (rows x table columns) at ``time`` (in pieces that the switch

@@ -48,6 +48,9 @@ ALL_PAIRS_QUADS = 64
 #: supervisors' default activation distance d* (1.5 m), and more than the generated formations'
 #: default slot spacing (2 m), so that each quad's neighbours in its formation are kept.
 PAIR_REACH = 3.0
+#: The cell grid lists the pairs within :data:`PAIR_REACH` + this (m), and the steps visit only
+#: those until a quad has moved half of it (``native/near.h``): at 5 m/s a listing each 0.1 s.
+PAIR_SKIN = 1.0
 #: The closest pairs listed above :data:`ALL_PAIRS_QUADS` quads (besides each quad's closest pair).
 CLOSEST_PAIRS = 100
 
@@ -72,18 +75,20 @@ class RunSummary:
         Up to this many quads every pair is kept; above, those within ``reach``.
     reach : float
         Pairs closer than this at some step are kept above ``all_pairs_quads`` quads (m).
+    skin : float
+        The margin of the cell grid's listings (m, :class:`~quadfmi.master.accumulator.SummaryAccumulator`).
     closest : int
         The closest pairs listed above ``all_pairs_quads`` quads.
     """
 
     def __init__(self, start_time: float, stop_time: float, settle_fraction: float = 0.5,
                  collision_distance: float = COLLISION_DISTANCE, all_pairs_quads: int = ALL_PAIRS_QUADS,
-                 reach: float = PAIR_REACH, closest: int = CLOSEST_PAIRS):
+                 reach: float = PAIR_REACH, skin: float = PAIR_SKIN, closest: int = CLOSEST_PAIRS):
         if not (reach > 0.0 and math.isfinite(reach)):
             raise ValueError(f"the summary's reach must be a positive distance, got {reach}")
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
-        self.all_pairs_quads, self.reach, self.closest = all_pairs_quads, reach, closest
+        self.all_pairs_quads, self.reach, self.skin, self.closest = all_pairs_quads, reach, skin, closest
         self.accumulator = None
 
     def start(self, columns: list[str]) -> None:
@@ -100,7 +105,8 @@ class RunSummary:
             active=[index[f"{q}_supervisor.active"] for q in self._supervised],
             follower_position=[position[q] for q in self._followers],
             reference=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
-            settle_time=self.settle_time, reach=0.0 if len(self.quads) <= self.all_pairs_quads else self.reach)
+            settle_time=self.settle_time, reach=0.0 if len(self.quads) <= self.all_pairs_quads else self.reach,
+            skin=self.skin)
         self._intervals = {q: [] for q in self._supervised}
 
     def update(self, time: np.ndarray, values: np.ndarray) -> None:

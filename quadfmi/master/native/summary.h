@@ -1,18 +1,16 @@
 /* The run summary, accumulated inside the compiled step loop (summary.c; the Python side is
- * quadfmi/master/steploop.py's SummaryAccumulator, used by quadfmi/master/summary.py's RunSummary).
+ * quadfmi/master/accumulator.py's SummaryAccumulator, used by quadfmi/master/summary.py's RunSummary).
  *
  * Per row of the signal table at time t (every communication step, the start included):
  *   every pair (i < j) of quads: its minimum distance and the first time it was reached; or,
- *   with a reach > 0, only the pairs at most `reach` apart at some row, found by a cell grid
- *   (cells a little over the reach on a side, a quad's partners in its own and the 26 adjacent
- *   cells: O(n) a row for a formation of bounded density), kept in a hash table of pairs;
+ *   with a reach > 0, only the pairs at most `reach` apart at some row (near.h: a cell grid, O(n)
+ *   a row);
  *   every supervisor's `active` output: its switches (on/off and the time), into a buffer that
  *   the caller drains between chunks;
  *   every follower's formation error: the state of the previous row against the reference of
  *   this one (the controllers hold their outputs over a step), summed as squares (Neumaier's
  *   compensated sum) over the rows whose state time is at or after settle_time.
- * All arrays are owned by the caller but the cell grid's and the table of pairs within reach
- * (allocated as the rows come, released by quadfmi_summary_release). */
+ * All arrays are owned by the caller but the pairs within reach (quadfmi_summary_release). */
 #ifndef QUADFMI_SUMMARY_H
 #define QUADFMI_SUMMARY_H
 
@@ -44,20 +42,10 @@ typedef struct {
     long *count;
     double *from_time;        /* per follower: the first state time summed (NaN before) */
     double last_time;
-    /* the cell grid (reach > 0; pair_min, pair_min_sq, pair_time then unused) */
-    double reach;
-    long n_near;              /* pairs at most `reach` apart at some row so far */
-    long *near_key;           /* per such pair: i n_quads + j (i < j) */
-    double *near_min;         /* its minimum distance, its square, the first time reached */
-    double *near_min_sq;
-    double *near_time;
-    long near_capacity;       /* room in the near_* arrays */
-    long *near_slot;          /* open-addressing hash of keys: entry index + 1, 0 for empty */
-    long n_slots;             /* a power of two, at least twice n_near */
-    long *cell;               /* 3 per quad: its cell's indices */
-    long *bucket_start;       /* n_buckets + 1: where each bucket's quads start in bucket_quads */
-    long *bucket_quads;       /* n_quads: the quads ordered by bucket */
-    long n_buckets;           /* a power of two, at least n_quads */
+    double reach;             /* > 0: only the pairs within reach (near.h; pair_min, pair_min_sq,
+                                 pair_time unused), allocated at the first row */
+    double skin;
+    struct NearPairs *near;
 } Summary;
 
 /* Account for one row of the table at time t; returns -1 when the switch buffer is full (the
@@ -66,9 +54,13 @@ typedef struct {
  * else 0. */
 int quadfmi_summary_row(Summary *s, const double *row, double t);
 
-/* Release the cell grid and the table of pairs within reach (the Summary can account for rows
- * again: they are allocated anew). */
+/* Release the pairs within reach (a later row starts them anew) */
 void quadfmi_summary_release(Summary *s);
+
+/* The pairs within reach so far (near.h's quadfmi_near_count, _copy, _listings) */
+long quadfmi_summary_near_count(const Summary *s);
+void quadfmi_summary_near_pairs(const Summary *s, long *key, double *min_distance, double *time);
+long quadfmi_summary_near_listings(const Summary *s);
 
 /* Account for n_rows rows (row r at rows + r n_columns, at times[r]); returns as above. */
 int quadfmi_summary_rows(Summary *s, const double *rows, long n_rows, long n_columns,
