@@ -20,7 +20,17 @@ compiled loop and schemas, ecos's start) is not charged to the first size. ``--r
 each tool's best of ``N`` runs per size, the tools alternating, each run on a copy of the
 archive of its own (the master keeps the system it read last).
 
+With ``--command``, ``quadfmi run ARCHIVE --parameter-set example2 --stop-time T`` runs too, in a
+process of its own, with its defaults (above ``quadfmi.run.LARGE_FORMATION`` quads what the views
+need in ``.npy``) and with every output as CSV (``--outputs '*' --results-format csv``, the
+defaults below that size): the step loop's real-time factor it reports (the run summary and the
+recording included) against the master's loop above (no summary, the positions recorded), the
+whole command (figures and report included) against its own step loop's wall time, and the process's
+peak resident memory. ``--summary-cost`` prints the compiled run summary's CPU time a step, every
+pair against the cell grid, on each formation's slots (:data:`quadfmi.master.summary.ALL_PAIRS_QUADS`).
+
     python bench/bench_swarm.py [--sizes 3 6 12 24 48] [--stop-time 5] [--step 0.001] [--repeat 1]
+                                [--skip-tools] [--command] [--summary-cost]
 
 Prints per size and tool the wall time of the whole run (loading included), its real-time factor
 (simulated s per wall s), and the tool's time relative to the master's; for the master also its
@@ -31,11 +41,16 @@ call to the loop's start: reading, unpacking, loading, instantiating, initializi
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from quadfmi.build import build
 from quadfmi.master import simulate
@@ -62,7 +77,11 @@ def main(argv=None) -> None:
     parser.add_argument("--repeat", type=int, default=1, help="each tool's best of N runs per size")
     parser.add_argument("--preload", action="store_true",
                         help="LD_PRELOAD libpython for ecos (needed with pythonfmu controllers only)")
+    parser.add_argument("--command", action="store_true", help="also quadfmi run, its defaults and every output")
+    parser.add_argument("--summary-cost", action="store_true", help="the run summary's cost a step")
     args = parser.parse_args(argv)
+    if args.summary_cost:
+        summary_costs(args.sizes)
 
     fmu_dir = build(PROJECT_DIR / "build")["QuadPlant.fmu"].parent
     T, h = args.stop_time, args.step
@@ -97,6 +116,59 @@ def main(argv=None) -> None:
                 if name != "quadfmi master":
                     print(f"{n:5d} {4 * n:5d} {name:<16} {seconds:9.2f} {T / seconds:8.2f} {seconds / master:9.2f}",
                           flush=True)
+            if args.command:
+                for label, options in COMMANDS.items():
+                    run = command_run(Path(copy), T, h, options, Path(tmp) / f"out-{n}")
+                    print(f"{n:5d} {4 * n:5d} {label:<16} {run['wall']:9.2f} {T / run['wall']:8.2f}"
+                          f" {run['wall'] / master:9.2f} {run['rtf']:9.2f} {'':>8} {run['setup']:7.3f}"
+                          f"   loop x master loop {run['rtf'] * stats['wall_time'] / T:.2f},"
+                          f" whole / its loop {run['wall'] * run['rtf'] / T:.2f},"
+                          f" peak RSS {run['rss_mb']:.0f} MB", flush=True)
+    print(f"load {os.getloadavg()[0]:.2f} at the end")
+
+
+#: ``quadfmi run`` as timed by ``--command``: its defaults, and every output as CSV
+COMMANDS = {"run (defaults)": [], "run (every, csv)": ["--outputs", "*", "--results-format", "csv"]}
+
+
+def command_run(ssp: Path, stop_time: float, step: float, options: list[str], out: Path) -> dict:
+    """``quadfmi run`` of ``ssp`` in a process of its own: its wall time to exit, the step loop's
+    real-time factor and set-up it reports, its peak resident memory (the kernel's ``ru_maxrss``)."""
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    child = subprocess.Popen([sys.executable, "-m", "quadfmi", "run", str(ssp), "--parameter-set", "example2",
+                              "--stop-time", repr(stop_time), "--step", repr(step), "--out", str(out), *options],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=out.parent)
+    error = child.stderr.read()
+    _, status, usage = os.wait4(child.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"bench_swarm: quadfmi run {ssp.name} failed: {error[-500:].decode()}")
+    summary = json.loads((out / "summary.json").read_text())
+    return {"wall": wall, "rtf": summary["real_time_factor"], "setup": summary["setup_time"],
+            "rss_mb": usage.ru_maxrss * 1024 / 1e6}
+
+
+def summary_costs(sizes, rows: int = 200) -> None:
+    """The compiled run summary's CPU time a step on each size's grid formation (its slots, 2 m
+    apart, jittered by 1 cm a row): every pair, and the cell grid (3 m reach, 1 m skin)."""
+    from quadfmi.master.accumulator import SummaryAccumulator
+    from quadfmi.master.summary import PAIR_REACH, PAIR_SKIN
+    from quadfmi.ssp.formations import slot_offsets
+
+    print(f"run summary, CPU a step: every pair / cell grid ({PAIR_REACH:g} m reach, {PAIR_SKIN:g} m skin)")
+    for n in sizes:
+        slots = np.column_stack([np.array(slot_offsets(n, "grid", 2.0)), np.full(n, -5.0)])
+        table = slots.reshape(1, -1) + np.random.default_rng(0).normal(scale=0.01, size=(rows, 3 * n))
+        cost = []
+        for reach, skin in ((0.0, 0.0), (PAIR_REACH, PAIR_SKIN)):
+            acc = SummaryAccumulator(np.arange(3 * n).reshape(n, 3), [], [], [], 0.0, reach=reach, skin=skin)
+            repeats = max(1, 20000 // n)
+            c0 = time.process_time()
+            for _ in range(repeats):
+                acc.rows(np.arange(rows) * 1e-3, table)
+            cost.append((time.process_time() - c0) / (repeats * rows))
+        print(f"{n:5d} quads: {cost[0] * 1e6:8.2f} us / {cost[1] * 1e6:8.2f} us", flush=True)
 
 
 def _tools(ssp: Path, quads: list[str], args) -> dict:

@@ -125,9 +125,11 @@ def make_parser() -> argparse.ArgumentParser:
                    help="interval of the recorded rows in s, a multiple of the step (default: 0.01)")
     p.add_argument("--outputs", action="append", metavar="PATTERN",
                    help="record only the outputs matching this glob, e.g. '*_plant.x' (repeatable; "
-                        "default: all)")
-    p.add_argument("--results-format", choices=("csv", "npy"), default="csv",
-                   help="results.csv (fmpy's CSV, default) or results.npy (NumPy, for long or wide runs)")
+                        "default: all; above 100 quads what the views need: positions, attitudes, "
+                        "supervisor activity, references; '*' for all)")
+    p.add_argument("--results-format", choices=("csv", "npy"), default=None,
+                   help="results.csv (fmpy's CSV) or results.npy (NumPy, for long or wide runs); "
+                        "default csv, above 100 quads npy")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--figures-for", action="append", metavar="QUAD",
                    help="draw this quad's controls figure although its supervisor never acted (repeatable)")

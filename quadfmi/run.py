@@ -9,6 +9,8 @@ never written at all. Its files:
     ``time`` then one ``component.variable`` column per recorded output (all, or those matching
     ``outputs``), sampled every ``output_interval``, streamed to disk as the master steps
     (:mod:`quadfmi.master.results`: fmpy's CSV layout, or NumPy's ``.npy`` for long or wide runs).
+    Above :data:`LARGE_FORMATION` quads the defaults are ``results.npy`` of what the views need
+    (:data:`VIEW_OUTPUTS`).
 ``summary.json``
     ``pairs`` (minimum distance of every pair of quads and when), ``supervisors``
     (intervals during which each supervisor was active), ``formation_error_rms``
@@ -89,6 +91,26 @@ WARN_BYTES = 1 << 30
 CSV_FLOAT_BYTES, CSV_BOOLEAN_BYTES = 20, 2
 #: Rows of the decimated copy the figures are drawn from (whatever the length of the run).
 FIGURE_ROWS = 4096
+#: Above this many quads a run records by default only :data:`VIEW_OUTPUTS`, in ``results.npy``
+#: (docs/benchmarks.md#a-thousand-quads: every output as CSV costs more than a fifth of the step
+#: loop's speed above it).
+LARGE_FORMATION = 100
+#: What the views need (``--outputs`` patterns): positions, attitudes, the supervisors' activity,
+#: and the references the top view and the formation error are drawn against.
+VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", "*_supervisor.active",
+                "*_reference.[xyz]_ref")
+
+
+def default_recording(system, outputs, results_format: str | None):
+    """The outputs and results format of a run of ``system`` (a read archive) where the user gave
+    none (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
+    :data:`VIEW_OUTPUTS` the system has as ``.npy``."""
+    names = [e.name for e in system.ssd.system.elements]
+    if sum(name.endswith("_plant") for name in names) <= LARGE_FORMATION:
+        return outputs, results_format or "csv"
+    roles = {name.rpartition("_")[2] for name in names}            # plant, supervisor, reference, ...
+    views = [p for p in VIEW_OUTPUTS if p[2:].partition(".")[0] in roles]
+    return (views if outputs is None else outputs), results_format or "npy"
 
 
 def results_bytes(results_format: str, rows: int, dtype) -> int:
@@ -148,7 +170,7 @@ def _write_views(staging: Path, summary: dict, report: bool, animate: bool, prog
 
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
-                  output_interval: float = 0.01, outputs=None, results_format: str = "csv",
+                  output_interval: float = 0.01, outputs=None, results_format: str | None = None,
                   figures: bool = True, progress=None, figures_for=(), force: bool = False,
                   report: bool = True, animate: bool = False, threads: int | None = None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
@@ -173,9 +195,11 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     output_interval : float
         Sampling interval of the results file (the summary uses every step).
     outputs : sequence of str, optional
-        Glob patterns of the recorded ``component.variable`` columns (default: all).
-    results_format : {"csv", "npy"}
-        ``results.csv`` (fmpy's CSV) or ``results.npy`` (NumPy, for long or wide runs).
+        Glob patterns of the recorded ``component.variable`` columns (default: all; above
+        :data:`LARGE_FORMATION` quads :data:`VIEW_OUTPUTS`).
+    results_format : {"csv", "npy"}, optional
+        ``results.csv`` (fmpy's CSV) or ``results.npy`` (NumPy, for long or wide runs); default
+        ``csv``, above :data:`LARGE_FORMATION` quads ``npy``.
     figures : bool
         Write the figures.
     report : bool
@@ -205,6 +229,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     parameters = read_parameter_set(system, applied)
     start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
+    outputs, results_format = default_recording(system, outputs, results_format)
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
@@ -244,6 +269,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "setup_time": stats["setup_time"], "threads": stats["threads"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
+            if len(quads) > LARGE_FORMATION:
+                summary["outputs"] = list(outputs) if outputs is not None else None
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
             _write_views(staging, summary, report, animate, progress)
@@ -282,7 +309,8 @@ def _write_figures(folder: Path, rows, summary: dict, parameters: dict, figures_
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
-#: Pairs listed on stdout (the closest ones; summary.json keeps every pair).
+#: Pairs listed on stdout (the closest ones; summary.json keeps every pair, or above
+#: :data:`quadfmi.master.summary.ALL_PAIRS_QUADS` quads those within reach).
 LISTED_PAIRS = 10
 
 
@@ -296,7 +324,12 @@ def format_summary(summary: dict) -> str:
              f"set-up {summary['setup_time']:.2f} s"]
     pairs = sorted(summary["pairs"], key=lambda p: p["min_distance"])
     collisions = sum(p["collision"] for p in pairs)
-    if len(pairs) > LISTED_PAIRS:
+    near = summary.get("pair_reach")
+    if near:
+        lines.append(f"  {near['within_reach']} of {near['pairs']} pairs within {near['reach']:g} m at some step, "
+                     f"{near['colliding']} colliding; the {min(LISTED_PAIRS, len(pairs))} closest "
+                     f"(summary.json: {near['listed']}, the closest and each quad's closest):")
+    elif len(pairs) > LISTED_PAIRS:
         lines.append(f"  {len(pairs)} pairs, {collisions} colliding; the {LISTED_PAIRS} closest "
                      "(every pair in summary.json):")
     for p in pairs[:LISTED_PAIRS]:
@@ -316,6 +349,8 @@ def format_summary(summary: dict) -> str:
         worst = max(errors, key=lambda e: e["rms"])
         lines.append(f"  formation error RMS of {len(errors)} followers (t >= {worst['from_time']:g} s): "
                      f"{min(e['rms'] for e in errors):.4f} to {worst['rms']:.4f} m ({worst['quad']})")
+    if summary.get("outputs"):
+        lines.append(f"  recorded {' '.join(summary['outputs'])} (--outputs '*' records every output)")
     for name, why in summary.get("figures_left_out", {}).items():
         lines.append(f"  figure {name} left out: {why}")
     lines.append(f"  results in {summary['out_dir']}")
