@@ -41,6 +41,7 @@ call to the loop's start: reading, unpacking, loading, instantiating, initializi
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import shutil
@@ -95,14 +96,15 @@ def main(argv=None) -> None:
             ssp = pack_ssp(source, fmu_dir, Path(tmp) / f"{formation.name}.ssp")
             quads = [q.name for q in formation.quads]
             if i == 0:                              # each tool's first call in the process, untimed
-                for run in _tools(ssp, quads, args).values():
-                    run(10 * h, {})
+                for name, run in _tools(ssp, quads, args, Path(tmp)).items():
+                    if name not in COMMANDS:            # a process of its own each time anyway
+                        run(10 * h, {})
             best: dict = {}
             for r in range(args.repeat):
                 # a copy of its own each time: no tool finds the archive read before (the master
                 # keeps the system it read last)
                 copy = shutil.copy(ssp, Path(tmp) / f"{formation.name}-{r}.ssp")
-                for name, run in _tools(Path(copy), quads, args).items():
+                for name, run in _tools(Path(copy), quads, args, Path(tmp)).items():
                     stats: dict = {}
                     seconds = timed(run, T, stats)
                     seconds = stats.get("process_seconds", seconds)     # ecos: its process alone
@@ -112,18 +114,15 @@ def main(argv=None) -> None:
             own = (stats["wall_time"] - stats["fmu_time"]) / stats["fmu_time"]
             print(f"{n:5d} {4 * n:5d} {'quadfmi master':<16} {master:9.2f} {T / master:8.2f} {1.0:9.2f}"
                   f" {T / stats['wall_time']:9.2f} {100 * own:7.1f}% {stats['setup_time']:7.3f}", flush=True)
-            for name, (seconds, _) in best.items():
-                if name != "quadfmi master":
+            for name, (seconds, run) in best.items():
+                if name in COMMANDS:
+                    print(f"{n:5d} {4 * n:5d} {name:<16} {seconds:9.2f} {T / seconds:8.2f} {seconds / master:9.2f}"
+                          f" {T / run['wall_time']:9.2f} {'':>8} {run['setup_time']:7.3f}   loop / master loop"
+                          f" {stats['wall_time'] / run['wall_time']:.2f}, whole / its loop"
+                          f" {seconds / run['wall_time']:.2f}, peak RSS {run['rss_mb']:.0f} MB", flush=True)
+                elif name != "quadfmi master":
                     print(f"{n:5d} {4 * n:5d} {name:<16} {seconds:9.2f} {T / seconds:8.2f} {seconds / master:9.2f}",
                           flush=True)
-            if args.command:
-                for label, options in COMMANDS.items():
-                    run = command_run(Path(copy), T, h, options, Path(tmp) / f"out-{n}")
-                    print(f"{n:5d} {4 * n:5d} {label:<16} {run['wall']:9.2f} {T / run['wall']:8.2f}"
-                          f" {run['wall'] / master:9.2f} {run['rtf']:9.2f} {'':>8} {run['setup']:7.3f}"
-                          f"   loop x master loop {run['rtf'] * stats['wall_time'] / T:.2f},"
-                          f" whole / its loop {run['wall'] * run['rtf'] / T:.2f},"
-                          f" peak RSS {run['rss_mb']:.0f} MB", flush=True)
     print(f"load {os.getloadavg()[0]:.2f} at the end")
 
 
@@ -131,9 +130,10 @@ def main(argv=None) -> None:
 COMMANDS = {"run (defaults)": [], "run (every, csv)": ["--outputs", "*", "--results-format", "csv"]}
 
 
-def command_run(ssp: Path, stop_time: float, step: float, options: list[str], out: Path) -> dict:
-    """``quadfmi run`` of ``ssp`` in a process of its own: its wall time to exit, the step loop's
-    real-time factor and set-up it reports, its peak resident memory (the kernel's ``ru_maxrss``)."""
+def command_run(ssp: Path, step: float, options: list[str], out: Path, stop_time: float, stats: dict) -> None:
+    """``quadfmi run`` of ``ssp`` in a process of its own, into ``stats``: its wall time to exit
+    (``process_seconds``), the step loop's wall time and set-up it reports (``wall_time``,
+    ``setup_time``), its peak resident memory (``rss_mb``, the kernel's ``ru_maxrss``)."""
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
     child = subprocess.Popen([sys.executable, "-m", "quadfmi", "run", str(ssp), "--parameter-set", "example2",
@@ -145,8 +145,8 @@ def command_run(ssp: Path, stop_time: float, step: float, options: list[str], ou
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"bench_swarm: quadfmi run {ssp.name} failed: {error[-500:].decode()}")
     summary = json.loads((out / "summary.json").read_text())
-    return {"wall": wall, "rtf": summary["real_time_factor"], "setup": summary["setup_time"],
-            "rss_mb": usage.ru_maxrss * 1024 / 1e6}
+    stats.update(process_seconds=wall, wall_time=summary["wall_time"], setup_time=summary["setup_time"],
+                 rss_mb=usage.ru_maxrss * 1024 / 1e6)
 
 
 def summary_costs(sizes, rows: int = 200) -> None:
@@ -171,12 +171,15 @@ def summary_costs(sizes, rows: int = 200) -> None:
         print(f"{n:5d} quads: {cost[0] * 1e6:8.2f} us / {cost[1] * 1e6:8.2f} us", flush=True)
 
 
-def _tools(ssp: Path, quads: list[str], args) -> dict:
-    """The tools as ``run(stop_time, stats)``, the master first."""
+def _tools(ssp: Path, quads: list[str], args, tmp: Path) -> dict:
+    """The tools as ``run(stop_time, stats)``, the master first (``quadfmi run``'s results in ``tmp``)."""
     h, positions = args.step, plant_positions(quads)
     tools = {"quadfmi master": lambda T, stats: simulate(ssp, parameter_set="example2", stop_time=T, step=h,
                                                          outputs=["*_plant.x", "*_plant.y", "*_plant.z"],
                                                          stats=stats)}
+    if args.command:
+        for name, options in COMMANDS.items():
+            tools[name] = functools.partial(command_run, ssp, h, options, tmp / "out")
     if not args.skip_tools:
         tools["libcosim"] = lambda T, stats: run_libcosim(ssp, "example2", T, h, variables=positions)
         tools["ecos simulate"] = lambda T, stats: run_ecos_cli(ssp, "example2", T, h, preload=args.preload,

@@ -1,0 +1,65 @@
+"""`quadfmi run` of a large formation: its recording defaults and its summary (real FMUs).
+
+Above :data:`quadfmi.run.LARGE_FORMATION` quads a run records by default what the views need,
+in ``results.npy``; up to it, every output as CSV; the user's choice wins either way.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+
+import numpy as np
+import pytest
+
+from quadfmi.master.results import load_npy
+from quadfmi.run import LARGE_FORMATION, VIEW_OUTPUTS, default_recording, format_summary, run_formation
+from quadfmi.ssp.formations import generate_formation
+from quadfmi.ssp.reader import read_ssp
+from quadfmi.ssp.writer import pack_ssp, write_formation_sources
+
+
+def archive(n_quads: int, artefacts, folder):
+    formation = generate_formation(n_quads, layout="grid")
+    source = write_formation_sources(formation, folder / formation.name)
+    return pack_ssp(source, artefacts["QuadPlant.fmu"].parent, folder / f"{formation.name}.ssp")
+
+
+@pytest.fixture(scope="module")
+def large(artefacts, tmp_path_factory):
+    return archive(LARGE_FORMATION + 1, artefacts, tmp_path_factory.mktemp("large"))
+
+
+def test_the_recording_defaults_change_above_the_size(large, artefacts, tmp_path):
+    """At the size every output as CSV, one quad more what the views need as .npy; what the
+    user gives is kept at both."""
+    at_size = read_ssp(archive(LARGE_FORMATION, artefacts, tmp_path))
+    assert default_recording(at_size, None, None) == (None, "csv")
+    assert default_recording(at_size, ["*_plant.x"], "npy") == (["*_plant.x"], "npy")
+    above = read_ssp(large)
+    assert default_recording(above, None, None) == (list(VIEW_OUTPUTS), "npy")
+    assert default_recording(above, ["*"], "csv") == (["*"], "csv")
+    assert default_recording(above, None, "csv") == (list(VIEW_OUTPUTS), "csv")
+
+
+def test_a_large_run_with_its_defaults(large, tmp_path):
+    """101 quads, 5 steps with the defaults: results.npy with the quads' positions, attitudes,
+    supervisor activity and references only; the summary's pairs within reach."""
+    out = tmp_path / "out"
+    summary = run_formation(large, parameter_set="example2", stop_time=0.005, out_dir=out, figures=False,
+                            report=False)
+    columns = load_npy(out / "results.npy").dtype.names
+    per_quad = [c for c in columns if c.startswith("follower7_")]
+    assert sorted(per_quad) == sorted(f"follower7_{v}" for v in ("plant.x", "plant.y", "plant.z", "plant.phi",
+                                                                  "plant.theta", "plant.psi", "supervisor.active",
+                                                                  "reference.x_ref", "reference.y_ref",
+                                                                  "reference.z_ref"))
+    assert all(any(fnmatch.fnmatchcase(c, p) for p in VIEW_OUTPUTS) for c in columns[1:])
+    assert len(columns) == 1 + 10 * (LARGE_FORMATION + 1)
+    written = json.loads((out / "summary.json").read_text())
+    assert written["outputs"] == list(VIEW_OUTPUTS) and written["results"] == "results.npy"
+    near = written["pair_reach"]
+    assert near["pairs"] == 101 * 100 // 2 and 0 < near["within_reach"] < near["pairs"]
+    assert written["closest"]["min_distance"] == min(p["min_distance"] for p in written["pairs"])
+    assert "recorded *_plant.[xyz]" in format_summary(summary)
+    assert np.isfinite(written["closest"]["min_distance"])
