@@ -42,7 +42,8 @@ COLLISION_DISTANCE = 0.1
 #: Above this many quads the figures, the report and the animation show the closest pairs, not every pair.
 MANY_QUADS = 6
 #: Up to this many quads the summary keeps every pair; above, the pairs within :data:`PAIR_REACH`
-#: (docs/ssp-and-master.md#the-run-summary: where the cell grid gets cheaper than every pair).
+#: (docs/ssp-and-master.md#the-run-summary-of-a-large-formation: every pair costs under 4 % of the
+#: FMUs' step up to here, and summary.json stays small).
 ALL_PAIRS_QUADS = 64
 #: Pairs closer than this at some step are kept above :data:`ALL_PAIRS_QUADS` quads (m): twice the
 #: supervisors' default activation distance d* (1.5 m), and more than the generated formations'
@@ -59,7 +60,7 @@ class RunSummary:
     """Minimum pair distances, supervisor activity and formation error, accumulated in C.
 
     The master hands its :attr:`accumulator` to the compiled step loop, which accounts for every
-    step's row as it steps (:class:`quadfmi.master.steploop.SummaryAccumulator`); :meth:`update` feeds
+    step's row as it steps (:class:`quadfmi.master.accumulator.SummaryAccumulator`); :meth:`update` feeds
     it rows from elsewhere (any chunking gives the same result, bitwise).
 
     Parameters
@@ -84,8 +85,9 @@ class RunSummary:
     def __init__(self, start_time: float, stop_time: float, settle_fraction: float = 0.5,
                  collision_distance: float = COLLISION_DISTANCE, all_pairs_quads: int = ALL_PAIRS_QUADS,
                  reach: float = PAIR_REACH, skin: float = PAIR_SKIN, closest: int = CLOSEST_PAIRS):
-        if not (reach > 0.0 and math.isfinite(reach)):
-            raise ValueError(f"the summary's reach must be a positive distance, got {reach}")
+        if not (reach > 0.0 and math.isfinite(reach) and skin >= 0.0 and math.isfinite(skin)):
+            raise ValueError(f"the summary's reach must be a positive distance and its skin one >= 0, "
+                             f"got {reach} and {skin}")
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
         self.all_pairs_quads, self.reach, self.skin, self.closest = all_pairs_quads, reach, skin, closest
