@@ -104,7 +104,10 @@ VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", 
 def default_recording(system, outputs, results_format: str | None):
     """The outputs and results format of a run of ``system`` (a read archive) where the user gave
     none (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
-    :data:`VIEW_OUTPUTS` the system has as ``.npy``."""
+    :data:`VIEW_OUTPUTS` the system has as ``.npy``; an unknown format is an
+    :class:`~quadfmi.errors.SSPError`."""
+    if results_format is not None and f".{results_format}" not in FORMATS:
+        raise SSPError(f"results format {results_format!r}: use one of {', '.join(f[1:] for f in FORMATS)}")
     names = [e.name for e in system.ssd.system.elements]
     if sum(name.endswith("_plant") for name in names) <= LARGE_FORMATION:
         return outputs, results_format or "csv"
@@ -230,9 +233,6 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
     outputs, results_format = default_recording(system, outputs, results_format)
-    if f".{results_format}" not in FORMATS:
-        raise SSPError(f"results format {results_format!r}: use one of "
-                       f"{', '.join(f[1:] for f in FORMATS)}")
     quads = {e.name[: -len("_plant")] for e in system.ssd.system.elements if e.name.endswith("_plant")}
     for quad in figures_for:
         if quad not in quads:
@@ -265,12 +265,11 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
                        "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
                        "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
-                       "results": results_file.name, "output_interval": output_interval,
+                       "results": results_file.name, "outputs": None if outputs is None else list(outputs),
+                       "output_interval": output_interval,
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "setup_time": stats["setup_time"], "threads": stats["threads"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
-            if len(quads) > LARGE_FORMATION:
-                summary["outputs"] = list(outputs) if outputs is not None else None
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
             _write_views(staging, summary, report, animate, progress)
