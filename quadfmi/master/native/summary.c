@@ -2,22 +2,21 @@
  *
  * Distances are computed as NumPy's norm computes them, sqrt((dx^2 + dy^2) + dz^2) without
  * fused multiply-adds (-ffp-contract=off), so the minima are bitwise those of
- * quadfmi.master.summary.summarize over a result recorded at every step. All pairs are visited
- * (n (n - 1) / 2 per step, compared by their squares first: a square root only when a pair
- * may have come closer than ever). */
+ * quadfmi.master.summary.summarize over a result recorded at every step. Without a reach all
+ * pairs are visited (n (n - 1) / 2 per step, compared by their squares first: a square root only
+ * when a pair may have come closer than ever); with one, the pairs within reach (near.c: a
+ * cell grid), each with the same arithmetic, so a pair's minimum is bitwise the same whenever it
+ * is at most the reach. */
 #include <math.h>
 #include <stddef.h>
+#include <stdlib.h>
+#include <string.h>
 
+#include "near.h"
 #include "summary.h"
 
-static void pair_minima(Summary *s, const double *row, double t) {
+static void pair_minima(Summary *s, const double *x, const double *y, const double *z, double t) {
     const long n = s->n_quads;
-    double *x = s->xyz, *y = s->xyz + n, *z = s->xyz + 2 * n;
-    for (long i = 0; i < n; ++i) {
-        x[i] = row[s->position[3 * i]];
-        y[i] = row[s->position[3 * i + 1]];
-        z[i] = row[s->position[3 * i + 2]];
-    }
     long p = 0;
     for (long i = 0; i < n; ++i) {
         for (long j = i + 1; j < n; ++j, ++p) {
@@ -82,8 +81,21 @@ static void formation_error(Summary *s, const double *row, double t) {
 }
 
 int quadfmi_summary_row(Summary *s, const double *row, double t) {
-    pair_minima(s, row, t);
-    const int status = switches(s, row, t);
+    const long n = s->n_quads;
+    double *x = s->xyz, *y = s->xyz + n, *z = s->xyz + 2 * n;
+    for (long i = 0; i < n; ++i) {
+        x[i] = row[s->position[3 * i]];
+        y[i] = row[s->position[3 * i + 1]];
+        z[i] = row[s->position[3 * i + 2]];
+    }
+    int status = 0;
+    if (s->reach > 0.0) {
+        if (!s->near && !(s->near = quadfmi_near_new(n, s->reach, s->skin))) status = -2;
+        else status = quadfmi_near_row(s->near, x, y, z, t);
+    } else {
+        pair_minima(s, x, y, z, t);
+    }
+    if (switches(s, row, t) < 0 && status == 0) status = -1;
     formation_error(s, row, t);
     s->last_time = t;
     return status;
@@ -92,7 +104,22 @@ int quadfmi_summary_row(Summary *s, const double *row, double t) {
 int quadfmi_summary_rows(Summary *s, const double *rows, long n_rows, long n_columns,
                          const double *times) {
     int status = 0;
-    for (long r = 0; r < n_rows; ++r)
-        if (quadfmi_summary_row(s, rows + r * n_columns, times[r]) < 0) status = -1;
+    for (long r = 0; r < n_rows; ++r) {
+        const int row_status = quadfmi_summary_row(s, rows + r * n_columns, times[r]);
+        if (row_status < status) status = row_status;
+    }
     return status;
+}
+
+void quadfmi_summary_release(Summary *s) {
+    quadfmi_near_free(s->near);
+    s->near = NULL;
+}
+
+long quadfmi_summary_near_count(const Summary *s) { return quadfmi_near_count(s->near); }
+
+long quadfmi_summary_near_listings(const Summary *s) { return quadfmi_near_listings(s->near); }
+
+void quadfmi_summary_near_pairs(const Summary *s, long *key, double *min_distance, double *time) {
+    quadfmi_near_copy(s->near, key, min_distance, time);
 }

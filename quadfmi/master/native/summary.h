@@ -1,14 +1,16 @@
 /* The run summary, accumulated inside the compiled step loop (summary.c; the Python side is
- * quadfmi/master/steploop.py's SummaryAccumulator, used by quadfmi/master/summary.py's RunSummary).
+ * quadfmi/master/accumulator.py's SummaryAccumulator, used by quadfmi/master/summary.py's RunSummary).
  *
  * Per row of the signal table at time t (every communication step, the start included):
- *   every pair (i < j) of quads: its minimum distance and the first time it was reached;
+ *   every pair (i < j) of quads: its minimum distance and the first time it was reached; or,
+ *   with a reach > 0, only the pairs at most `reach` apart at some row (near.h: a cell grid, O(n)
+ *   a row);
  *   every supervisor's `active` output: its switches (on/off and the time), into a buffer that
  *   the caller drains between chunks;
  *   every follower's formation error: the state of the previous row against the reference of
  *   this one (the controllers hold their outputs over a step), summed as squares (Neumaier's
  *   compensated sum) over the rows whose state time is at or after settle_time.
- * All arrays are owned by the caller. */
+ * All arrays are owned by the caller but the pairs within reach (quadfmi_summary_release). */
 #ifndef QUADFMI_SUMMARY_H
 #define QUADFMI_SUMMARY_H
 
@@ -40,11 +42,25 @@ typedef struct {
     long *count;
     double *from_time;        /* per follower: the first state time summed (NaN before) */
     double last_time;
+    double reach;             /* > 0: only the pairs within reach (near.h; pair_min, pair_min_sq,
+                                 pair_time unused), allocated at the first row */
+    double skin;
+    struct NearPairs *near;
 } Summary;
 
 /* Account for one row of the table at time t; returns -1 when the switch buffer is full (the
- * row is then accounted for but for its switches past the buffer's end), else 0. */
+ * row is then accounted for but for its switches past the buffer's end), -2 when memory for the
+ * cell grid or the pairs within reach ran out (the row's pairs then not all accounted for),
+ * else 0. */
 int quadfmi_summary_row(Summary *s, const double *row, double t);
+
+/* Release the pairs within reach (a later row starts them anew) */
+void quadfmi_summary_release(Summary *s);
+
+/* The pairs within reach so far (near.h's quadfmi_near_count, _copy, _listings) */
+long quadfmi_summary_near_count(const Summary *s);
+void quadfmi_summary_near_pairs(const Summary *s, long *key, double *min_distance, double *time);
+long quadfmi_summary_near_listings(const Summary *s);
 
 /* Account for n_rows rows (row r at rows + r n_columns, at times[r]); returns as above. */
 int quadfmi_summary_rows(Summary *s, const double *rows, long n_rows, long n_columns,
