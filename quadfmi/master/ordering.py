@@ -7,6 +7,9 @@ import warnings
 
 import numpy as np
 
+from quadfmi.master.algorithm import GAUSS_SEIDEL, Algorithm
+
+
 def feedthrough_outputs(md) -> set[str]:
     """Names of outputs that depend on an input (missing ``dependencies`` counts as depending on all)."""
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
@@ -35,15 +38,16 @@ def _slot_read(inst, connector: str, applied: dict) -> bool:
     return value not in (False, "false", "0", 0)
 
 
-def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dict | None = None) -> list:
+def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dict | None = None,
+           algorithm: Algorithm = GAUSS_SEIDEL) -> list:
     """Topological order over feedthrough edges ``(start, its output, end, its input)``.
 
     When every remaining component waits for another, the loop is cut at the earliest component
     (in SSD order) that lies on a cycle: it goes next, so its inputs from the remaining components
     are read as of the start of the step (:func:`_signal_table` reads an input fresh only from a
     component earlier in the order), with a warning when it reads any of them (``applied``, the
-    start values set: a supervisor does not read a neighbour slot switched off). A component that
-    merely waits downstream of a loop is never cut.
+    start values set: a supervisor does not read a neighbour slot switched off) and the
+    ``algorithm`` reads fresh at all. A component that merely waits downstream of a loop is never cut.
     """
     by_name = {inst.name: inst for inst in instances}
     applied = applied or {}
@@ -65,7 +69,7 @@ def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dic
             loop = sorted(a for a, b in pending if b == victim and a in remaining)
             read = sorted({a for a, b, bv in feeding if b == victim and a in loop
                            and _slot_read(by_name[victim], bv, applied)})
-            if read:
+            if read and algorithm.fresh:
                 warnings.warn(f"algebraic loop through {victim} (inputs from {', '.join(read)}): "
                               f"those inputs are read as of the start of each step")
             pending -= {(a, victim) for a in loop}
@@ -96,10 +100,12 @@ def _on_cycle(name: str, edges: set, among: set) -> bool:
     return False
 
 
-def _signal_table(instances, order, edges):
+def _signal_table(instances, order, edges, algorithm: Algorithm = GAUSS_SEIDEL):
     """Lay out every output in one float table; return it (two halves) and the column names.
 
-    ``table[:n]`` holds the values at the start of the step, ``table[n:]`` the current ones.
+    ``table[:n]`` holds the values at the start of the step, ``table[n:]`` the current ones; each
+    input's source (``inst.sources``) is in the current half where the ``algorithm`` reads it
+    fresh (:meth:`~quadfmi.master.algorithm.Algorithm.reads_fresh`).
     """
     columns, slot_of = [], {}
     for inst in instances:
@@ -112,7 +118,7 @@ def _signal_table(instances, order, edges):
     feedthrough = {inst.name: inst.feedthrough for inst in instances}
     inputs: dict[str, list] = {}
     for a, av, b, bv in edges:
-        fresh = av in feedthrough[a] and position[a] < position[b]
+        fresh = algorithm.reads_fresh(av in feedthrough[a], position[a] < position[b])
         inputs.setdefault(b, []).append((bv, slot_of[(a, av)] + (n if fresh else 0)))
     for inst in instances:
         # in value-reference order: FMUs may have a fast path for their declared input order

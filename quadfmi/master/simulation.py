@@ -1,8 +1,10 @@
-"""A fixed-step Gauss-Seidel co-simulation master for flat SSP systems, on fmpy.
+"""A fixed-step co-simulation master for flat SSP systems, on fmpy.
 
-:func:`simulate` runs an ``.ssp`` archive and returns the outputs of every
-component as a structured NumPy array (a ``time`` column, then one
-``component.variable`` column per output), as fmpy's ``simulate_fmu`` does.
+:class:`Simulation` holds a run of an ``.ssp`` archive and steps it as its caller asks (a step,
+a number of steps, up to a time), reading outputs and changing inputs between steps;
+:func:`simulate` runs it to the stop time and returns the outputs of every component as a
+structured NumPy array (a ``time`` column, then one ``component.variable`` column per output),
+as fmpy's ``simulate_fmu`` does.
 
 Semantics (``docs/architecture.md``, "Co-simulation semantics")
 ---------------------------------------------------------------
@@ -11,11 +13,13 @@ Semantics (``docs/architecture.md``, "Co-simulation semantics")
   two components only when the source output has *direct feedthrough*, i.e. its
   model description declares (or, missing ``dependencies``, implies) that it
   depends on an input. Outputs that depend on no input (the plant's states) are
-  read as they were at ``t_k``, before anyone stepped. So the controllers run
+  read as they were at ``t_k``, before anyone stepped. Under the default coupling
+  algorithm, Gauss-Seidel (:mod:`quadfmi.master.algorithm`), the controllers run
   first, sampled at ``t_k``, and the plant integrates ``[t_k, t_k + h)`` with the
   commands computed from its own state at ``t_k``: no extra step of delay.
   An algebraic loop, if any, is cut at the earliest component of the SSD order
   in it, whose inputs in the loop are then read as of ``t_k`` (with a warning).
+  Under Jacobi every input is read as of ``t_k``.
 * Value references are batched: one ``fmi2SetReal`` and one ``fmi2GetReal`` (plus
   one ``fmi2GetBoolean`` where a component has Boolean outputs) per FMU per step,
   straight into preallocated buffers through fmpy's ctypes function handles.
@@ -31,9 +35,7 @@ Semantics (``docs/architecture.md``, "Co-simulation semantics")
 
 from __future__ import annotations
 
-import fnmatch
 import time as _time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -41,31 +43,30 @@ import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.interrupts import interrupts_held
-from quadfmi.master.hosting import (FmuLog, LoadedSystem, UnpackedArchive, _Instance, _apply_start_values,
-                                    _connections, _instantiate, status_label)
+from quadfmi.master.algorithm import Algorithm, coupling_algorithm
+from quadfmi.master.hosting import (FmuLog, LoadedSystem, UnpackedArchive, _apply_start_values, _connections,
+                                    _instantiate, status_label)
 from quadfmi.master.initialization import initialize
+from quadfmi.master.manipulation import Manipulator
 from quadfmi.master.ordering import _order, _signal_table
-from quadfmi.master.results import CsvResults, Decimated, check_format, load_npy, open_writer, results_dtype
+from quadfmi.master.records import Steps, open_sink, recorded_columns, results_of, start_records
+from quadfmi.master.results import Decimated, check_format
 from quadfmi.master.steploop import LoopFailure, StepLoop
 from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_ssp
 
-__all__ = ["simulate"]
+__all__ = ["Simulation", "simulate"]
 
-#: largest in-memory result (bytes); longer runs stream to a results file
-MEMORY_RESULTS_LIMIT = 2 << 30
 #: size of the step loop's row buffer (bytes)
 CHUNK_BYTES = 16 << 20
 
 
-def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = None,
-             step: float | None = None, start_values: dict | None = None,
-             output_interval: float | None = None, outputs: Sequence[str] | None = None,
-             results_file: Path | str | None = None, observers: Sequence | None = (),
-             progress: Callable[[float], None] | None = None,
-             stats: dict | None = None, unpacked: UnpackedArchive | None = None,
-             decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None,
-             threads: int | None = None):
-    """Co-simulate a flat SSP system with a fixed-step Gauss-Seidel master.
+class Simulation:
+    """A run of a flat SSP system, stepped as its caller asks (fmpy's ``FMU2Slave``, libcosim's
+    ``execution``): a context manager that owns the FMUs from the set-up to :meth:`close`.
+
+    ``with Simulation(archive, parameter_set="example2") as sim: sim.run_until(5.0);
+    sim.set("follower2_controller.x", 0.1); sim.run_until(sim.stop_time)`` then ``sim.results``.
+    Stepped in pieces of any size, a run is bitwise the run :func:`simulate` makes in one.
 
     Parameters
     ----------
@@ -113,12 +114,262 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
         Called once the FMUs are loaded, before the first step, with ``{"steps", "rows",
         "dtype", "results_file"}`` (the recorded rows and their structured dtype); it may raise
         to refuse the run (nothing is stepped nor written then).
+    algorithm : {"gauss-seidel", "jacobi"} or Algorithm, optional
+        The coupling algorithm (:mod:`quadfmi.master.algorithm`): Gauss-Seidel (the default)
+        reads the outputs with direct feedthrough of components earlier in the step order fresh,
+        Jacobi every input as of ``t_k``, as libcosim, ecos and fmpy's ``simulate_ssp`` do.
     threads : int, optional
         Threads stepping the components, each after those it reads fresh values from
         (:class:`quadfmi.master.steploop.StepLoop`; results bitwise those of one thread).
         Default 1: on the project's shared 2-core machine no thread count was measured faster
         (docs/benchmarks.md), and a default that follows the machine's load would make the speed
         of a run depend on the moment it starts.
+
+
+    Raises
+    ------
+    SSPError
+        Bad archive, missing FMU, bad connection, unknown parameter set or variable,
+        bad step or stop time (nothing stays loaded).
+    SimulationError
+        An FMU call failed during the initialization.
+    """
+
+    def __init__(self, ssp, parameter_set: str | None = None, stop_time: float | None = None,
+                 step: float | None = None, start_values: dict | None = None,
+                 output_interval: float | None = None, outputs: Sequence[str] | None = None,
+                 results_file: Path | str | None = None, observers: Sequence | None = (),
+                 progress: Callable[[float], None] | None = None, stats: dict | None = None,
+                 unpacked: UnpackedArchive | None = None, decimated: Decimated | None = None,
+                 plan: Callable[[dict], None] | None = None, threads: int | None = None,
+                 algorithm: str | Algorithm | None = None):
+        entered = _time.perf_counter()
+        if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
+            raise SSPError(f"{ssp}: threads = {threads!r}: a whole number >= 1")
+        self.algorithm = coupling_algorithm(algorithm)
+        system = ssp if isinstance(ssp, System) else read_ssp(ssp)
+        self.ssp, self._system = system.path, system
+        self._observers = () if observers is None else observers
+        self._steps = Steps(*communication_steps(system, stop_time, step), output_interval=output_interval,
+                            ssp=self.ssp)
+        if results_file is not None:
+            check_format(results_file)
+        self._results_file, self._progress, self._stats = results_file, progress, stats
+        self._instances: list = []
+        self._unpacked, self._own, self.sink, self.loop = unpacked, None, None, None
+        self._k, self._chunk, self._wall, self._failed, self._closed = 0, 1, 0.0, False, False
+        #: the variable actions so far: ``{"time", "variable", "action", "value"}`` each
+        self.events: list[dict] = []
+        try:
+            self._set_up(_start_values(system, parameter_set, start_values), outputs, decimated, plan,
+                         threads)
+        except BaseException:
+            self.close()
+            raise
+        self._setup_time = _time.perf_counter() - entered
+
+    def _set_up(self, values: dict, outputs, decimated, plan, threads) -> None:
+        """Load, connect, order and initialize the components; open the sink and the step loop."""
+        ssp, ssd, steps = self.ssp, self._system.ssd, self._steps
+        if self._unpacked is None:
+            self._unpacked = self._own = UnpackedArchive(ssp)
+        elif self._unpacked.ssp.resolve() != ssp.resolve():
+            raise SSPError(f"{ssp}: the unpacked archive given is {self._unpacked.ssp}")
+        self._log = log = _components(ssp, ssd, self._unpacked, self._instances)
+        instances = self._instances
+        _setup_experiments(instances, steps, log)
+        by_name = {inst.name: inst for inst in instances}
+        edges = _connections(ssp, ssd, by_name)
+        applied = _apply_start_values(ssp, values, by_name)
+        self.order = order = _order(instances, edges, applied, self.algorithm)
+        table, self.columns = _signal_table(instances, order, edges, self.algorithm)
+        columns = self.columns
+        recorded = recorded_columns(ssp, columns, outputs)
+        self.sink = open_sink(ssp, instances, columns, recorded, steps, self._results_file, plan)
+        self.sink.decimated = decimated
+        finite_at_start = initialize(instances, order, table, columns, steps.start, steps.stop, log)
+        start_records(self._observers, self.sink, columns, recorded, table[len(columns):], steps.start)
+        # the FMU calls are timed only for the stats, which a sweep's runs do without (with
+        # clock_gettime 8 % of the CPU time of a 10 s run of Example 2, with the TSC 3-5 %)
+        self.loop = StepLoop(order, table, finite_at_start, steps.start, steps.step, steps.every,
+                             self.sink.dtype, columns, timing=self._stats is not None,
+                             threads=1 if threads is None else threads)
+        self._manipulator = Manipulator(ssp, order, self.loop)
+        self._column = {name: i for i, name in enumerate(columns)}
+        self._booleans = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
+        self._native = next((o for o in self._observers if getattr(o, "accumulator", None) is not None), None)
+        self._traced = [o for o in self._observers if o is not self._native]
+        n = len(columns)
+        self._trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if self._traced else None
+
+    @property
+    def time(self) -> float:
+        """The current communication point ``t_k`` (s)."""
+        return self._steps.start + self._k * self._steps.step
+
+    @property
+    def stop_time(self) -> float:
+        return self._steps.stop
+
+    @property
+    def step_size(self) -> float:
+        return self._steps.step
+
+    def step(self, n: int = 1) -> None:
+        """Take ``n`` communication steps (not past the stop time)."""
+        if isinstance(n, bool) or int(n) != n or n < 0:
+            raise SSPError(f"{self.ssp}: step({n!r}): a whole number of steps >= 0")
+        if self._k + n > self._steps.n_steps:
+            raise SSPError(f"{self.ssp}: {n} steps from t = {self.time:.6g} s go past the stop time "
+                           f"{self.stop_time:.6g} s")
+        self._advance(self._k + int(n))
+
+    def run_until(self, time: float | None = None) -> None:
+        """Step up to the communication point ``time`` (default: the stop time), not before now."""
+        k = self._steps.n_steps if time is None else self._steps.index(time)
+        if k < self._k:
+            raise SSPError(f"{self.ssp}: run_until({time}): the run is at t = {self.time:.6g} s already")
+        self._advance(k)
+
+    def get(self, name: str):
+        """The value of ``component.variable`` now: an output as the last step left it, an input or
+        parameter as its FMU holds it."""
+        self._require_open()
+        if name in self._column:
+            value = float(self.loop.table[self.loop.n_columns + self._column[name]])
+            return bool(value) if name in self._booleans else value
+        return self._manipulator.get(name)
+
+    def set(self, name: str, value) -> None:
+        """Override the input or tunable parameter ``name`` with ``value`` from the next step on
+        (a connected input every step, until :meth:`reset`; :mod:`quadfmi.master.manipulation`)."""
+        self._act(name, "override", value)
+
+    def bias(self, name: str, value: float) -> None:
+        """Add ``value`` to the Real input or tunable parameter ``name`` from the next step on."""
+        self._act(name, "bias", value)
+
+    def reset(self, name: str) -> None:
+        """Undo the override or bias of ``name`` from the next step on."""
+        self._act(name, "reset")
+
+    def check(self, name: str, action: str, value=None) -> None:
+        """An :class:`SSPError` naming ``name`` unless ``action`` (override, bias, reset) with
+        ``value`` can be applied to it (what a scenario checks before the first step)."""
+        self._require_open()
+        self._manipulator.check(name, action, value)
+
+    def _act(self, name: str, action: str, value=None) -> None:
+        self._require_open()
+        self._manipulator.apply(name, action, value)
+        self.events.append({"time": self.time, "variable": name, "action": action, "value": value})
+
+    def _require_open(self) -> None:
+        if self._closed:
+            raise SSPError(f"{self.ssp}: the simulation is closed")
+
+    def _advance(self, k_end: int) -> None:
+        """Step the run in chunks up to step ``k_end``, feeding the sink and the observers.
+
+        The first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
+        itself; the others see every step through a trace of whole rows. The recorded rows are
+        written by the loop straight into the sink's block, in the results' own layout. A chunk
+        grows while it takes under ~20 ms (from one call to the next).
+        """
+        self._require_open()
+        if self._failed:
+            raise SSPError(f"{self.ssp}: the run failed at t = {self.time:.6g} s and cannot go on")
+        clock, steps, sink, native = _time.perf_counter, self._steps, self.sink, self._native
+        every, trace = steps.every, self._trace
+        longest = min(len(trace) if trace is not None else steps.n_steps,
+                      native.accumulator.steps_per_drain if native is not None else steps.n_steps)
+        record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
+        wall0 = clock()
+        k = self._k
+        while k < k_end:
+            chunk_end = min(k_end, k + self._chunk)
+            records = sink.reserve(min(record_rows, (chunk_end - k) // every + 1))
+            c0 = clock()
+            try:
+                written, rows = self.loop.run(k, chunk_end, records, trace, native.accumulator if native else None)
+                failure = None
+            except LoopFailure as exc:
+                written, rows, failure = exc.records, exc.trace, exc
+            if rows:
+                for observer in self._traced:
+                    observer.update(steps.start + np.arange(k + 1, k + rows + 1) * steps.step, trace[:rows])
+            if native is not None:
+                native.accumulator.set_aside()
+            sink.commit(written)
+            if failure is not None:
+                self._failed = True
+                exc = _loop_failure(failure, self.order, self.columns, steps.start, steps.step, self._log)
+                exc.partial = sink.partial() if hasattr(sink, "partial") else None
+                raise exc
+            if clock() - c0 < 0.02:
+                self._chunk = min(2 * self._chunk, record_rows * every, longest)
+            self._k = k = chunk_end
+            if self._progress is not None:
+                self._progress(k / steps.n_steps)
+        self._wall += clock() - wall0
+
+    @property
+    def results(self):
+        """The recorded rows (:func:`simulate`'s result): in memory, the rows so far; in a results
+        file, once the simulation is closed."""
+        if self._results_file is None:
+            return self.sink.result[:self.sink.rows]
+        if not self._closed:
+            raise SSPError(f"{self.ssp}: the results file {self._results_file} is complete once the "
+                           "simulation is closed")
+        return results_of(self.sink, self._results_file)
+
+    def close(self) -> None:
+        """Close the sink, fill the stats and release (or keep, :class:`LoadedSystem`) the FMUs."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.sink is not None:
+                self.sink.close()
+            if self._stats is not None and self.loop is not None and not self._failed:
+                seconds = self.loop.fmu_seconds
+                self._stats.update(wall_time=self._wall, fmu_time=float(seconds.sum()),
+                                   steps=self._steps.n_steps, step=self._steps.step,
+                                   order=[inst.name for inst in self.order], threads=self.loop.threads,
+                                   setup_time=self._setup_time, algorithm=self.algorithm.name,
+                                   fmu_times={inst.name: float(t) for inst, t in zip(self.order, seconds)})
+        finally:
+            with interrupts_held():     # a Ctrl-C now must not cut the clean-up short
+                try:
+                    if self._unpacked is not None:
+                        _keep_or_release(self._unpacked, self._system.ssd, self._instances)
+                finally:
+                    if self._own is not None:
+                        self._own.close()
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = None,
+             step: float | None = None, start_values: dict | None = None,
+             output_interval: float | None = None, outputs: Sequence[str] | None = None,
+             results_file: Path | str | None = None, observers: Sequence | None = (),
+             progress: Callable[[float], None] | None = None,
+             stats: dict | None = None, unpacked: UnpackedArchive | None = None,
+             decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None,
+             threads: int | None = None, algorithm: str | Algorithm | None = None):
+    """Co-simulate a flat SSP system to its stop time (:class:`Simulation`, run in one go).
+
+    Parameters
+    ----------
+    ssp, parameter_set, stop_time, step, start_values, output_interval, outputs, results_file, \
+observers, progress, stats, unpacked, decimated, plan, threads, algorithm
+        As :class:`Simulation` takes them.
 
     Returns
     -------
@@ -134,58 +385,13 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     SimulationError
         An FMU call failed or an output became non-finite during the run.
     """
-    entered = _time.perf_counter()
-    if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
-        raise SSPError(f"{ssp}: threads = {threads!r}: a whole number >= 1")
-    system = ssp if isinstance(ssp, System) else read_ssp(ssp)
-    ssp = system.path
-    observers = () if observers is None else observers
-    steps = Steps(*communication_steps(system, stop_time, step), output_interval=output_interval, ssp=ssp)
-    if results_file is not None:
-        check_format(results_file)
-    values = _start_values(system, parameter_set, start_values)
-
-    own = None
-    instances: list[_Instance] = []
-    try:
-        if unpacked is None:
-            unpacked = own = UnpackedArchive(ssp)
-        elif unpacked.ssp.resolve() != ssp.resolve():
-            raise SSPError(f"{ssp}: the unpacked archive given is {unpacked.ssp}")
-        log = _components(ssp, system.ssd, unpacked, instances)
-        _setup_experiments(instances, steps, log)
-        by_name = {inst.name: inst for inst in instances}
-        edges = _connections(ssp, system.ssd, by_name)
-        applied = _apply_start_values(ssp, values, by_name)
-        order = _order(instances, edges, applied)
-        table, columns = _signal_table(instances, order, edges)
-        recorded = _recorded_columns(ssp, columns, outputs)
-        sink = _open_sink(ssp, instances, columns, recorded, steps, results_file, plan)
-        sink.decimated = decimated
-        try:
-            finite_at_start = initialize(instances, order, table, columns, steps.start, steps.stop, log)
-            _start_records(observers, sink, columns, recorded, table[len(columns):], steps.start)
-            # the FMU calls are timed only for the stats, which a sweep's runs do without (with
-            # clock_gettime 8 % of the CPU time of a 10 s run of Example 2, with the TSC 3-5 %)
-            loop = StepLoop(order, table, finite_at_start, steps.start, steps.step, steps.every, sink.dtype,
-                            columns, timing=stats is not None, threads=1 if threads is None else threads)
-            setup = _time.perf_counter() - entered
-            wall = drive(loop, sink, observers, order, columns, steps, log, progress)
-        finally:
-            sink.close()
-        if stats is not None:
-            stats.update(wall_time=wall, fmu_time=float(loop.fmu_seconds.sum()), steps=steps.n_steps,
-                         step=steps.step, order=[inst.name for inst in order], threads=loop.threads,
-                         setup_time=setup,
-                         fmu_times={inst.name: float(t) for inst, t in zip(order, loop.fmu_seconds)})
-        return _results(sink, results_file)
-    finally:
-        with interrupts_held():     # a Ctrl-C now must not cut the clean-up short
-            try:
-                _keep_or_release(unpacked, system.ssd, instances)
-            finally:
-                if own is not None:
-                    own.close()
+    with Simulation(ssp, parameter_set=parameter_set, stop_time=stop_time, step=step,
+                    start_values=start_values, output_interval=output_interval, outputs=outputs,
+                    results_file=results_file, observers=observers, progress=progress, stats=stats,
+                    unpacked=unpacked, decimated=decimated, plan=plan, threads=threads,
+                    algorithm=algorithm) as sim:
+        sim.run_until()
+    return sim.results
 
 
 def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> FmuLog:
@@ -216,30 +422,6 @@ def _keep_or_release(unpacked, ssd, instances: list) -> None:
         inst.release()
 
 
-@dataclass(frozen=True)
-class Steps:
-    """The communication points of a run: ``t_k = start + k step``, ``k = 0 .. n_steps``, every
-    ``every``-th recorded (``output_interval``, default every step, a whole multiple of the step)."""
-
-    start: float
-    step: float
-    n_steps: int
-    output_interval: float | None = None
-    ssp: Path | None = None          # named in the error
-    every: int = field(init=False)
-
-    def __post_init__(self):
-        interval = self.step if self.output_interval is None else float(self.output_interval)
-        every = round(interval / self.step)
-        if every < 1 or abs(every * self.step - interval) > 1e-9 * max(1.0, interval):
-            raise SSPError(f"{self.ssp}: output interval {interval} is not a whole multiple of the step {self.step}")
-        object.__setattr__(self, "every", every)    # frozen: set once, here
-
-    @property
-    def stop(self) -> float:
-        return self.start + self.n_steps * self.step
-
-
 def _start_values(system: System, parameter_set: str | None, start_values: dict | None) -> dict:
     """``{"component.variable": (value, where it comes from)}``: the parameter set, then ``start_values``."""
     sets = system.parameter_sets
@@ -262,95 +444,6 @@ def _setup_experiments(instances, steps: Steps, log: FmuLog) -> None:
                                   f"{log.tail(inst.name)}") from exc
 
 
-def _open_sink(ssp: Path, instances, columns: list[str], recorded: list[int], steps: Steps, results_file,
-               plan: Callable[[dict], None] | None = None):
-    """Where the recorded rows go: a results file, or memory (refused above MEMORY_RESULTS_LIMIT);
-    ``plan`` is shown the run's size first and may refuse it."""
-    boolean = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
-    dtype = results_dtype([columns[i] for i in recorded], boolean)
-    n_rows = steps.n_steps // steps.every + 1
-    if plan is not None:
-        plan({"steps": steps.n_steps, "rows": n_rows, "dtype": dtype, "results_file": results_file})
-    if results_file is not None:
-        return open_writer(results_file, dtype, background=True)   # written while the loop steps
-    if n_rows * dtype.itemsize > MEMORY_RESULTS_LIMIT:
-        raise SSPError(f"{ssp}: {n_rows} rows of {len(recorded)} columns would take "
-                       f"{n_rows * dtype.itemsize / 2**30:.1f} GiB in memory: stream them to a "
-                       "file (results_file, .npy), or record fewer (output_interval, outputs)")
-    return _MemoryRecords(n_rows, dtype)
-
-
-def _results(sink, results_file):
-    """What :func:`simulate` returns: the rows in memory, the ``.npy`` file memory-mapped, or a
-    handle on the ``.csv`` file."""
-    if results_file is None:
-        return sink.result
-    if check_format(results_file) == ".npy":
-        return load_npy(results_file)
-    return CsvResults(results_file, sink.dtype, sink.rows)
-
-
-def _start_records(observers, sink, columns: list[str], recorded: list[int], current: np.ndarray,
-                   start: float) -> None:
-    """The values at the start: the observers' first row, the first recorded row."""
-    for observer in observers:
-        observer.start(list(columns))
-        observer.update(np.array([start]), current[None, :].copy())
-    first = sink.reserve(1)
-    first["time"] = start
-    for name, column in zip(sink.dtype.names[1:], recorded):   # the dtype's fields are the recorded columns
-        first[name] = current[column]
-    sink.commit(1)
-
-
-def drive(loop, sink, observers, order, columns: list[str], steps: Steps, log: FmuLog,
-          progress: Callable[[float], None] | None = None) -> float:
-    """Step the run in chunks through ``loop`` (a :class:`~quadfmi.master.steploop.StepLoop` or
-    any object with its ``run``), feeding ``sink`` and ``observers``; return the wall time.
-
-    The first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
-    itself; the others see every step through a trace of whole rows. The recorded rows are
-    written by the loop straight into the sink's block, in the results' own layout. A chunk
-    grows while it takes under ~20 ms.
-    """
-    clock = _time.perf_counter
-    n, n_steps, every = len(columns), steps.n_steps, steps.every
-    native = next((o for o in observers if getattr(o, "accumulator", None) is not None), None)
-    traced = [o for o in observers if o is not native]
-    trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if traced else None
-    longest = min(len(trace) if trace is not None else n_steps,
-                  native.accumulator.steps_per_drain if native is not None else n_steps)
-    record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
-    chunk = 1
-    wall0 = clock()
-    k = 0
-    while k < n_steps:
-        k_end = min(n_steps, k + chunk)
-        records = sink.reserve(min(record_rows, (k_end - k) // every + 1))
-        c0 = clock()
-        try:
-            written, rows = loop.run(k, k_end, records, trace, native.accumulator if native else None)
-            failure = None
-        except LoopFailure as exc:
-            written, rows, failure = exc.records, exc.trace, exc
-        if rows:
-            for observer in traced:
-                observer.update(steps.start + np.arange(k + 1, k + rows + 1) * steps.step, trace[:rows])
-        if native is not None:
-            native.accumulator.set_aside()
-        sink.commit(written)
-        if failure is not None:
-            exc = _loop_failure(failure, order, columns, steps.start, steps.step, log)
-            exc.partial = sink.partial() if hasattr(sink, "partial") else None
-            raise exc
-        if clock() - c0 < 0.02:
-            chunk = min(2 * chunk, record_rows * every, longest)
-        k = k_end
-        if progress is not None:
-            progress(k / n_steps)
-    return clock() - wall0
-
-
 def _loop_failure(failure: LoopFailure, order, columns, start: float, step: float, log) -> SimulationError:
     """The :class:`SimulationError` for a chunk that stopped early, naming the component."""
     if failure.function == "output check":
@@ -364,41 +457,3 @@ def _loop_failure(failure: LoopFailure, order, columns, start: float, step: floa
                            f"t = {start + failure.step * step:.6g} s{log.tail(inst.name)}")
 
 
-def _recorded_columns(ssp: Path, columns: list[str], patterns: Sequence[str] | None) -> list[int]:
-    """Indices of the columns matching any of ``patterns`` (all when None), in table order."""
-    if patterns is None:
-        return list(range(len(columns)))
-    if isinstance(patterns, str):
-        patterns = [patterns]
-    chosen = set()
-    for pattern in patterns:
-        matches = [i for i, name in enumerate(columns) if fnmatch.fnmatchcase(name, pattern)]
-        if not matches:
-            raise SSPError(f"{ssp}: output pattern {pattern!r} matches no output "
-                           f"(outputs are named component.variable, e.g. {columns[0]!r})")
-        chosen.update(matches)
-    return sorted(chosen)
-
-
-class _MemoryRecords:
-    """The in-memory sink: recorded rows in one preallocated structured array, filled in place."""
-
-    def __init__(self, n_rows: int, dtype: np.dtype):
-        self.dtype = dtype
-        self.result = np.empty(n_rows, dtype=dtype)
-        self.rows = 0
-        self.decimated = None
-
-    def reserve(self, rows: int) -> np.ndarray:
-        return self.result[self.rows:self.rows + rows]
-
-    def commit(self, rows: int) -> None:
-        if self.decimated is not None:
-            self.decimated.add(self.result[self.rows:self.rows + rows])
-        self.rows += rows
-
-    def partial(self) -> np.ndarray:
-        return self.result[:self.rows].copy()
-
-    def close(self) -> None:
-        pass

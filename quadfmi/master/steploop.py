@@ -59,7 +59,9 @@ class Plan(ctypes.Structure):
                 ("input_buffer", _double_p),
                 ("n_reals", ctypes.c_long), ("real_vrs", _uint_p),
                 ("n_booleans", ctypes.c_long), ("boolean_vrs", _uint_p), ("boolean_buffer", ctypes.c_void_p),
-                ("first_column", ctypes.c_long)]
+                ("first_column", ctypes.c_long), ("n_manipulated", ctypes.c_long),
+                ("manipulated_input", _long_p), ("manipulated_value", _double_p),
+                ("manipulated_bias", ctypes.POINTER(ctypes.c_ubyte))]
 
 
 class RecordLayout(ctypes.Structure):
@@ -193,6 +195,7 @@ class StepLoop:
         self.record_dtype = np.dtype(record_dtype)
         self._finite = np.ascontiguousarray(finite_at_start, dtype=np.uint8)
         self._keep = []                      # arrays the plans and the layout point into
+        self._manipulated: dict[int, tuple] = {}     # per component, the arrays of manipulate()
         self.threads = int(threads)
         written = sorted(c for comp in components
                          for c in range(comp.slot, comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)))
@@ -240,6 +243,21 @@ class StepLoop:
         self._failure = Failure()
         self._records_done = ctypes.c_long(0)
         self._trace_done = ctypes.c_long(0)
+
+    def manipulate(self, component: int, changes: dict[int, tuple[bool, float]]) -> None:
+        """From the next step on, change the gathered inputs of the component at ``component`` in
+        step order: ``{index among its Real inputs: (bias, value)}``, each replaced by ``value``
+        (override) or with ``value`` added (bias); ``{}`` leaves them all as gathered again."""
+        indices = sorted(changes)
+        arrays = (np.array(indices or [0], dtype=np.int_),
+                  np.array([float(changes[i][1]) for i in indices] or [0.0]),
+                  np.array([bool(changes[i][0]) for i in indices] or [0], dtype=np.uint8))
+        self._manipulated[component] = arrays         # kept alive while the plan points into them
+        plan = self.plans[component]
+        plan.n_manipulated = len(indices)
+        plan.manipulated_input = arrays[0].ctypes.data_as(_long_p)
+        plan.manipulated_value = arrays[1].ctypes.data_as(_double_p)
+        plan.manipulated_bias = arrays[2].ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte))
 
     @property
     def fmu_seconds(self) -> np.ndarray | None:

@@ -5,9 +5,10 @@
  * Semantics (docs/architecture.md, "Co-simulation semantics"; quadfmi/master/simulation.py):
  *   step k runs at t_k = start + k h (integer step counting);
  *   the signal table holds every output twice: table[0..n) as it was at t_k, table[n..2n) the
- *   current values; a component's inputs are gathered from either half by index (fresh values
- *   from components that stepped before it in the Gauss-Seidel order and have direct
- *   feedthrough, values at t_k otherwise);
+ *   current values; a component's inputs are gathered from either half by index (the coupling
+ *   algorithm's choice, quadfmi/master/algorithm.py: Gauss-Seidel reads fresh the outputs with
+ *   direct feedthrough of components that stepped before it, Jacobi none; values at t_k
+ *   otherwise), then the inputs the caller manipulates (overridden, or biased) are changed;
  *   per component in order: fmi2SetReal (all Real inputs, one call), fmi2DoStep(t_k, h),
  *   fmi2GetReal (all Real outputs, one call, straight into the table), fmi2GetBoolean (one call);
  *   for an FMI 3.0 component (Plan.fmi_version 3) fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64 and
@@ -22,8 +23,8 @@
  *   switches, formation error).
  *
  * Threads (pool.c): each component steps, on any of several threads, as soon as the components
- * it reads fresh values from have stepped (a dataflow graph per step); the fresh-value rule and
- * so every value are those of the sequential loop. Trace, summary and records stay on the
+ * it reads fresh values from have stepped (a dataflow graph per step, from the sources the
+ * algorithm chose); every value is that of the sequential loop. Trace, summary and records stay on the
  * caller's thread, after each step's last component.
  *
  * No global state: everything lives in the caller's arrays.
@@ -70,6 +71,10 @@ typedef struct {
     const unsigned *boolean_vrs;
     void *boolean_buffer;     /* int (FMI 2.0) or bool (FMI 3.0) per Boolean output */
     long first_column;
+    long n_manipulated;       /* inputs changed after they are gathered (0: none) */
+    const long *manipulated_input;     /* their indices among the Real inputs */
+    const double *manipulated_value;   /* the value set, or added */
+    const unsigned char *manipulated_bias; /* 1: added to the gathered value (bias), 0: set (override) */
 } Plan;
 
 static int call_set_real(const Plan *p) {
@@ -199,6 +204,10 @@ static int step_plan(void *context, long i) {
     const Plan *p = &w->plans[i];
     const long *sources = w->shift ? p->input_sources_turned : p->input_sources;
     for (long j = 0; j < p->n_inputs; ++j) p->input_buffer[j] = w->table[sources[j]];
+    for (long j = 0; j < p->n_manipulated; ++j) {
+        double *input = &p->input_buffer[p->manipulated_input[j]];
+        *input = p->manipulated_bias[j] ? *input + p->manipulated_value[j] : p->manipulated_value[j];
+    }
     const unsigned long long t0 = w->fmu_ticks ? ticks() : 0;
     int status = 0, function = 0;
     if (p->n_inputs > 0 && (status = call_set_real(p)) > 1)
