@@ -118,7 +118,8 @@ def _result(times: np.ndarray, columns: dict[str, np.ndarray]) -> np.ndarray:
 # --------------------------------------------------------------------------------------- libcosim
 
 def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,
-                 step: float | None = None, variables: Sequence[str] | None = None) -> np.ndarray:
+                 step: float | None = None, variables: Sequence[str] | None = None,
+                 scenario: Path | str | None = None) -> np.ndarray:
     """Co-simulate ``ssp`` in libcosim (``CosimExecution.from_ssp_file``) and record ``variables``.
 
     libcosim reads the SSD's ``ParameterBinding``s itself but applies only the first set bound to
@@ -127,7 +128,8 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     which libcosim applies during initialization, after the SSD's own bindings.
 
     ``variables`` are ``component.variable`` names (default: every plant position), recorded with
-    a buffered time-series observer while libcosim runs ``simulate_until`` on its own.
+    a buffered time-series observer while libcosim runs ``simulate_until`` on its own;
+    ``scenario``, a scenario file, is played by libcosim's scenario manager, loaded at the start.
     """
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -168,6 +170,12 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
             if not setter(slave, ref, cast(value)):
                 raise ToolError(f"libcosim refused the initial value {key} = {value!r}")
 
+    if scenario is not None:
+        from libcosimpy.CosimManipulator import CosimManipulator
+
+        manager = CosimManipulator.create_scenario_manager()
+        if not (execution.add_manipulator(manager) and execution.load_scenario(manager, str(scenario))):
+            raise ToolError(f"libcosim could not load the scenario {scenario}: {get_last_error_message()}")
     observer = CosimObserver.create_time_series(buffer_size=n + 1)
     execution.add_observer(observer)
     for key in variables:

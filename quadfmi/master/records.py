@@ -4,6 +4,7 @@ or a results file) and what the run returns (:mod:`quadfmi.master.simulation`)."
 from __future__ import annotations
 
 import fnmatch
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -39,6 +40,11 @@ class Steps:
     @property
     def stop(self) -> float:
         return self.start + self.n_steps * self.step
+
+    def first_at(self, offset: float) -> int | None:
+        """The first ``k`` with ``t_k - start >= offset`` (to 1e-9 of a step), None past the stop."""
+        k = max(0, math.ceil(float(offset) / self.step - 1e-9))
+        return k if k <= self.n_steps else None
 
     def index(self, time: float) -> int:
         """The ``k`` of ``t_k = time``; an :class:`SSPError` unless it is a communication point of the run."""

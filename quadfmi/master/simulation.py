@@ -51,6 +51,7 @@ from quadfmi.master.manipulation import Manipulator
 from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.records import Steps, open_sink, recorded_columns, results_of, start_records
 from quadfmi.master.results import Decimated, check_format
+from quadfmi.master.scenario import Scenario, play, read_scenario
 from quadfmi.master.steploop import LoopFailure, StepLoop
 from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_ssp
 
@@ -208,6 +209,20 @@ class Simulation:
         return self._steps.start + self._k * self._steps.step
 
     @property
+    def step_index(self) -> int:
+        """The current ``k`` of ``t_k = start + k h``."""
+        return self._k
+
+    @property
+    def n_steps(self) -> int:
+        """The steps from the start to the stop time."""
+        return self._steps.n_steps
+
+    def first_step_at(self, offset: float) -> int | None:
+        """The first ``k`` at or after ``offset`` s from the start (None: past the stop time)."""
+        return self._steps.first_at(offset)
+
+    @property
     def stop_time(self) -> float:
         return self._steps.stop
 
@@ -338,6 +353,7 @@ class Simulation:
                                    steps=self._steps.n_steps, step=self._steps.step,
                                    order=[inst.name for inst in self.order], threads=self.loop.threads,
                                    setup_time=self._setup_time, algorithm=self.algorithm.name,
+                                   events=list(self.events),
                                    fmu_times={inst.name: float(t) for inst, t in zip(self.order, seconds)})
         finally:
             with interrupts_held():     # a Ctrl-C now must not cut the clean-up short
@@ -362,14 +378,18 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              progress: Callable[[float], None] | None = None,
              stats: dict | None = None, unpacked: UnpackedArchive | None = None,
              decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None,
-             threads: int | None = None, algorithm: str | Algorithm | None = None):
+             threads: int | None = None, algorithm: str | Algorithm | None = None,
+             scenario: Scenario | Path | str | None = None):
     """Co-simulate a flat SSP system to its stop time (:class:`Simulation`, run in one go).
+
+    Every parameter but ``scenario`` is the :class:`Simulation`'s of the same name.
 
     Parameters
     ----------
-    ssp, parameter_set, stop_time, step, start_values, output_interval, outputs, results_file, \
-observers, progress, stats, unpacked, decimated, plan, threads, algorithm
-        As :class:`Simulation` takes them.
+    scenario : Scenario or path, optional
+        Variable actions at times (:mod:`quadfmi.master.scenario`, libcosim's scenario files),
+        each checked against the model descriptions before the first step; they are listed in
+        ``stats["events"]`` as carried out.
 
     Returns
     -------
@@ -385,12 +405,17 @@ observers, progress, stats, unpacked, decimated, plan, threads, algorithm
     SimulationError
         An FMU call failed or an output became non-finite during the run.
     """
+    if scenario is not None and not isinstance(scenario, Scenario):
+        scenario = read_scenario(scenario)
     with Simulation(ssp, parameter_set=parameter_set, stop_time=stop_time, step=step,
                     start_values=start_values, output_interval=output_interval, outputs=outputs,
                     results_file=results_file, observers=observers, progress=progress, stats=stats,
                     unpacked=unpacked, decimated=decimated, plan=plan, threads=threads,
                     algorithm=algorithm) as sim:
-        sim.run_until()
+        if scenario is None:
+            sim.run_until()
+        else:
+            play(sim, scenario)
     return sim.results
 
 
