@@ -5,7 +5,8 @@
     quadfmi run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
                     [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
-                    [--no-report] [--animate]
+                    [--no-report] [--animate] [--threads N] [--algorithm gauss-seidel|jacobi]
+                    [--scenario FILE]
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
@@ -138,6 +139,11 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None,
                    help="threads stepping the components, each after those it reads fresh values "
                         "from (default 1); results are the same to the bit")
+    p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
+                   help="coupling algorithm: gauss-seidel (default: fresh outputs of the components "
+                        "stepped before) or jacobi (every input as of the step's start, as libcosim)")
+    p.add_argument("--scenario", default=None, metavar="FILE",
+                   help="variable actions at times, a libcosim scenario file (JSON or YAML)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("animate", help="a results folder as a video: MP4 or GIF")

@@ -38,6 +38,7 @@ from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
+from quadfmi.master.scenario import read_scenario
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import PROJECT_DIR
@@ -150,7 +151,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
                   output_interval: float = 0.01, outputs=None, results_format: str = "csv",
                   figures: bool = True, progress=None, figures_for=(), force: bool = False,
-                  report: bool = True, animate: bool = False, threads: int | None = None) -> dict:
+                  report: bool = True, animate: bool = False, threads: int | None = None,
+                  algorithm: str | None = None, scenario=None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -184,6 +186,11 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         Write ``flight.mp4`` (:func:`quadfmi.animate.animate`, its defaults).
     threads : int, optional
         Threads of the step loop (:func:`quadfmi.master.simulate`; default 1).
+    algorithm : {"gauss-seidel", "jacobi"}, optional
+        The coupling algorithm (:func:`quadfmi.master.simulate`; default Gauss-Seidel).
+    scenario : path, optional
+        A scenario file (:mod:`quadfmi.master.scenario`), read before the run; its events as
+        carried out are the summary's ``events``.
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`; if it has a ``plan`` method,
         that is given the run's plan before the first step too.
@@ -205,6 +212,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     parameters = read_parameter_set(system, applied)
     start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
+    scenario = read_scenario(scenario) if scenario is not None else None
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
@@ -234,7 +242,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
             simulate(system, parameter_set=applied, stop_time=stop_time, step=step,
                      start_values=start_values, output_interval=output_interval, outputs=outputs,
                      results_file=results_file, observers=[on_the_fly], progress=progress,
-                     stats=stats, decimated=decimated, plan=plan, threads=threads)
+                     stats=stats, decimated=decimated, plan=plan, threads=threads, algorithm=algorithm,
+                     scenario=scenario)
             summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
@@ -243,6 +252,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "results": results_file.name, "output_interval": output_interval,
                        "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
                        "setup_time": stats["setup_time"], "threads": stats["threads"],
+                       "algorithm": stats["algorithm"], "events": stats["events"],
                        "real_time_factor": n_steps * step / stats["wall_time"]}
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
@@ -394,6 +404,7 @@ def run_cli(args) -> int:
                             outputs=args.outputs, results_format=args.results_format,
                             figures=not args.no_figures, progress=_ProgressBar(),
                             figures_for=args.figures_for or (), force=args.force,
-                            report=not args.no_report, animate=args.animate, threads=args.threads)
+                            report=not args.no_report, animate=args.animate, threads=args.threads,
+                            algorithm=args.algorithm, scenario=args.scenario)
     print(format_summary(summary))
     return 0
