@@ -38,7 +38,6 @@ from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
-from quadfmi.master.scenario import read_scenario
 from quadfmi.master.summary import RunSummary, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import PROJECT_DIR
@@ -189,8 +188,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     algorithm : {"gauss-seidel", "jacobi"}, optional
         The coupling algorithm (:func:`quadfmi.master.simulate`; default Gauss-Seidel).
     scenario : path, optional
-        A scenario file (:mod:`quadfmi.master.scenario`), read before the run; its events as
-        carried out are the summary's ``events``.
+        A scenario file (:mod:`quadfmi.master.scenario`), read and checked before the first step;
+        its events as carried out are the summary's ``events``.
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`; if it has a ``plan`` method,
         that is given the run's plan before the first step too.
@@ -212,7 +211,6 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     parameters = read_parameter_set(system, applied)
     start, step, n_steps = communication_steps(system, stop_time, step)
     check_steps(n_steps, force)
-    scenario = read_scenario(scenario) if scenario is not None else None
     if f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of "
                        f"{', '.join(f[1:] for f in FORMATS)}")
@@ -239,20 +237,18 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                 progress.plan(info["steps"], size)
 
         try:
-            simulate(system, parameter_set=applied, stop_time=stop_time, step=step,
-                     start_values=start_values, output_interval=output_interval, outputs=outputs,
-                     results_file=results_file, observers=[on_the_fly], progress=progress,
-                     stats=stats, decimated=decimated, plan=plan, threads=threads, algorithm=algorithm,
-                     scenario=scenario)
+            simulate(system, parameter_set=applied, stop_time=stop_time, step=step, start_values=start_values,
+                     output_interval=output_interval, outputs=outputs, results_file=results_file,
+                     observers=[on_the_fly], progress=progress, stats=stats, decimated=decimated, plan=plan,
+                     threads=threads, algorithm=algorithm, scenario=scenario)
             summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
                        "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
                        "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
                        "results": results_file.name, "output_interval": output_interval,
-                       "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
-                       "setup_time": stats["setup_time"], "threads": stats["threads"],
-                       "algorithm": stats["algorithm"], "events": stats["events"],
+                       **{key: stats[key] for key in ("wall_time", "fmu_time", "setup_time", "threads",
+                                                      "algorithm", "events")},
                        "real_time_factor": n_steps * step / stats["wall_time"]}
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
