@@ -8,7 +8,8 @@ In one process, on ``build/ssp/arrowhead.ssp`` (Example 2, every output recorded
 ``quadfmi run`` records them):
 
 * ``run_until``: :class:`quadfmi.master.Simulation` run to ``--stop-time`` with one ``run_until``,
-  against :func:`~quadfmi.master.simulate` of the same run, alternating, ``--repeat`` times each:
+  against :func:`~quadfmi.master.simulate` of the same run, alternating (each first in turn),
+  ``--repeat`` times each:
   the step loop's wall time (``stats["wall_time"]``) and the whole call's, their medians and the
   ratio simulate / run_until (the API's speed as a fraction of simulate's; the goal is >= 0.95);
 * ``step(1)``: ``--calls`` calls of ``sim.step(1)``: the wall time per call, and what a call
@@ -67,8 +68,9 @@ def main(argv=None) -> int:
     ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
     simulate(ssp, stop_time=0.1, **RUN)                      # warm: the step loop built and loaded
     runs = {"simulate": [], "run_until": []}
+    pair = (("simulate", time_simulate), ("run_until", time_run_until))
     for i in range(args.repeat):
-        for name, measure in (("simulate", time_simulate), ("run_until", time_run_until)):
+        for name, measure in pair if i % 2 == 0 else pair[::-1]:    # each goes first as often
             load = os.getloadavg()[0]
             loop, whole = measure(ssp, args.stop_time)
             runs[name].append((loop, whole))

@@ -202,6 +202,9 @@ class Simulation:
         self._traced = [o for o in self._observers if o is not self._native]
         n = len(columns)
         self._trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if self._traced else None
+        self._longest = min(len(self._trace) if self._trace is not None else steps.n_steps,
+                            self._native.accumulator.steps_per_drain if self._native is not None else steps.n_steps)
+        self._record_rows = max(1, CHUNK_BYTES // self.sink.dtype.itemsize)
 
     @property
     def time(self) -> float:
@@ -295,10 +298,7 @@ class Simulation:
         if self._failed:
             raise SSPError(f"{self.ssp}: the run failed at t = {self.time:.6g} s and cannot go on")
         clock, steps, sink, native = _time.perf_counter, self._steps, self.sink, self._native
-        every, trace = steps.every, self._trace
-        longest = min(len(trace) if trace is not None else steps.n_steps,
-                      native.accumulator.steps_per_drain if native is not None else steps.n_steps)
-        record_rows = max(1, CHUNK_BYTES // sink.dtype.itemsize)
+        every, trace, longest, record_rows = steps.every, self._trace, self._longest, self._record_rows
         wall0 = clock()
         k = self._k
         while k < k_end:

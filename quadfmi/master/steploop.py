@@ -243,6 +243,16 @@ class StepLoop:
         self._failure = Failure()
         self._records_done = ctypes.c_long(0)
         self._trace_done = ctypes.c_long(0)
+        self._fixed = self._fixed_arguments()
+
+    def _fixed_arguments(self) -> dict:
+        """The arguments of every chunk that never change, converted once: a chunk of one step
+        (``Simulation.step(1)``) spent half its time converting them."""
+        return {"table": self.table.ctypes.data_as(_double_p),
+                "finite": self._finite.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)),
+                "layout": ctypes.byref(self.layout), "records_done": ctypes.byref(self._records_done),
+                "trace_done": ctypes.byref(self._trace_done), "failure": ctypes.byref(self._failure),
+                "seconds": None if self._seconds is None else self._seconds.ctypes.data_as(_double_p)}
 
     def manipulate(self, component: int, changes: dict[int, tuple[bool, float]]) -> None:
         """From the next step on, change the gathered inputs of the component at ``component`` in
@@ -328,15 +338,13 @@ class StepLoop:
             check_schedule(self._producers, lists)
             self.graph = self._graph(self._producers, lists)
         self._steps += k_end - k_begin
+        fixed = self._fixed
         status = self._lib.quadfmi_run_chunk(
-            self.plans, len(self.plans), self.table.ctypes.data_as(_double_p), self.n_columns,
-            self._finite.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)), self.start, self.step,
-            k_begin, k_end, self.every, ctypes.byref(self.layout), records.ctypes.data, len(records),
-            ctypes.byref(self._records_done),
+            self.plans, len(self.plans), fixed["table"], self.n_columns, fixed["finite"], self.start, self.step,
+            k_begin, k_end, self.every, fixed["layout"], records.ctypes.data, len(records), fixed["records_done"],
             trace.ctypes.data_as(_double_p) if trace is not None else None,
-            len(trace) if trace is not None else 0, ctypes.byref(self._trace_done),
-            self._seconds.ctypes.data_as(_double_p) if self._seconds is not None else None,
-            ctypes.byref(self._failure), summary.pointer if summary is not None else None,
+            len(trace) if trace is not None else 0, fixed["trace_done"], fixed["seconds"], fixed["failure"],
+            summary.pointer if summary is not None else None,
             ctypes.byref(self.graph) if self.graph is not None else None)
         if status < 0:
             f = self._failure
