@@ -191,7 +191,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
                   output_interval: float = 0.01, outputs=None, results_format: str | None = None,
                   figures: bool = True, progress=None, figures_for=(), force: bool = False,
-                  report: bool = True, animate: bool = False, threads: int | None = None) -> dict:
+                  report: bool = True, animate: bool = False, threads: int | None = None,
+                  algorithm: str | None = None, scenario=None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -228,6 +229,11 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         Write ``flight.mp4`` (:func:`quadfmi.animate.animate`, its defaults).
     threads : int, optional
         Threads of the step loop (:func:`quadfmi.master.simulate`; default 1).
+    algorithm : {"gauss-seidel", "jacobi"}, optional
+        The coupling algorithm (:func:`quadfmi.master.simulate`; default Gauss-Seidel).
+    scenario : path, optional
+        A scenario file (:mod:`quadfmi.master.scenario`), read and checked before the first step;
+        its events as carried out are the summary's ``events``.
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`; if it has a ``plan`` method,
         that is given the run's plan before the first step too.
@@ -272,10 +278,10 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                 progress.plan(info["steps"], size)
 
         try:
-            simulate(system, parameter_set=applied, stop_time=stop_time, step=step,
-                     start_values=start_values, output_interval=output_interval, outputs=outputs,
-                     results_file=results_file, observers=[on_the_fly], progress=progress,
-                     stats=stats, decimated=decimated, plan=plan, threads=threads)
+            simulate(system, parameter_set=applied, stop_time=stop_time, step=step, start_values=start_values,
+                     output_interval=output_interval, outputs=outputs, results_file=results_file,
+                     observers=[on_the_fly], progress=progress, stats=stats, decimated=decimated, plan=plan,
+                     threads=threads, algorithm=algorithm, scenario=scenario)
             parameters = stats["applied"]           # the set and the start values, as the run set them
             summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
                        "start_values": dict(start_values or {}),
@@ -284,8 +290,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                        "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
                        "results": results_file.name, "outputs": None if outputs is None else list(outputs),
                        "output_interval": output_interval,
-                       "wall_time": stats["wall_time"], "fmu_time": stats["fmu_time"],
-                       "setup_time": stats["setup_time"], "threads": stats["threads"],
+                       **{key: stats[key] for key in ("wall_time", "fmu_time", "setup_time", "threads",
+                                                      "algorithm", "events")},
                        "real_time_factor": n_steps * step / stats["wall_time"]}
             summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
@@ -471,6 +477,7 @@ def run_cli(args) -> int:
                             outputs=args.outputs, results_format=args.results_format,
                             figures=not args.no_figures, progress=_ProgressBar(),
                             figures_for=args.figures_for or (), force=args.force,
-                            report=not args.no_report, animate=args.animate, threads=args.threads)
+                            report=not args.no_report, animate=args.animate, threads=args.threads,
+                            algorithm=args.algorithm, scenario=args.scenario)
     print(format_summary(summary))
     return 0

@@ -59,7 +59,9 @@ class Plan(ctypes.Structure):
                 ("input_buffer", _double_p),
                 ("n_reals", ctypes.c_long), ("real_vrs", _uint_p),
                 ("n_booleans", ctypes.c_long), ("boolean_vrs", _uint_p), ("boolean_buffer", ctypes.c_void_p),
-                ("first_column", ctypes.c_long)]
+                ("first_column", ctypes.c_long), ("n_manipulated", ctypes.c_long),
+                ("manipulated_input", _long_p), ("manipulated_value", _double_p),
+                ("manipulated_bias", ctypes.POINTER(ctypes.c_ubyte))]
 
 
 class RecordLayout(ctypes.Structure):
@@ -193,6 +195,7 @@ class StepLoop:
         self.record_dtype = np.dtype(record_dtype)
         self._finite = np.ascontiguousarray(finite_at_start, dtype=np.uint8)
         self._keep = []                      # arrays the plans and the layout point into
+        self._manipulated: dict[int, tuple] = {}     # per component, the arrays of manipulate()
         self.threads = int(threads)
         written = sorted(c for comp in components
                          for c in range(comp.slot, comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)))
@@ -240,6 +243,31 @@ class StepLoop:
         self._failure = Failure()
         self._records_done = ctypes.c_long(0)
         self._trace_done = ctypes.c_long(0)
+        self._fixed = self._fixed_arguments()
+
+    def _fixed_arguments(self) -> dict:
+        """The arguments of every chunk that never change, converted once: a chunk of one step
+        (``Simulation.step(1)``) spent half its time converting them."""
+        return {"table": self.table.ctypes.data_as(_double_p),
+                "finite": self._finite.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)),
+                "layout": ctypes.byref(self.layout), "records_done": ctypes.byref(self._records_done),
+                "trace_done": ctypes.byref(self._trace_done), "failure": ctypes.byref(self._failure),
+                "seconds": None if self._seconds is None else self._seconds.ctypes.data_as(_double_p)}
+
+    def manipulate(self, component: int, changes: dict[int, tuple[bool, float]]) -> None:
+        """From the next step on, change the gathered inputs of the component at ``component`` in
+        step order: ``{index among its Real inputs: (bias, value)}``, each replaced by ``value``
+        (override) or with ``value`` added (bias); ``{}`` leaves them all as gathered again."""
+        indices = sorted(changes)
+        arrays = (np.array(indices or [0], dtype=np.int_),
+                  np.array([float(changes[i][1]) for i in indices] or [0.0]),
+                  np.array([bool(changes[i][0]) for i in indices] or [0], dtype=np.uint8))
+        self._manipulated[component] = arrays         # kept alive while the plan points into them
+        plan = self.plans[component]
+        plan.n_manipulated = len(indices)
+        plan.manipulated_input = arrays[0].ctypes.data_as(_long_p)
+        plan.manipulated_value = arrays[1].ctypes.data_as(_double_p)
+        plan.manipulated_bias = arrays[2].ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte))
 
     @property
     def fmu_seconds(self) -> np.ndarray | None:
@@ -311,15 +339,13 @@ class StepLoop:
             check_schedule(self._producers, lists)
             self.graph = self._graph(self._producers, lists)
         self._steps += k_end - k_begin
+        fixed = self._fixed
         status = self._lib.quadfmi_run_chunk(
-            self.plans, len(self.plans), self.table.ctypes.data_as(_double_p), self.n_columns,
-            self._finite.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte)), self.start, self.step,
-            k_begin, k_end, self.every, ctypes.byref(self.layout), records.ctypes.data, len(records),
-            ctypes.byref(self._records_done),
+            self.plans, len(self.plans), fixed["table"], self.n_columns, fixed["finite"], self.start, self.step,
+            k_begin, k_end, self.every, fixed["layout"], records.ctypes.data, len(records), fixed["records_done"],
             trace.ctypes.data_as(_double_p) if trace is not None else None,
-            len(trace) if trace is not None else 0, ctypes.byref(self._trace_done),
-            self._seconds.ctypes.data_as(_double_p) if self._seconds is not None else None,
-            ctypes.byref(self._failure), summary.pointer if summary is not None else None,
+            len(trace) if trace is not None else 0, fixed["trace_done"], fixed["seconds"], fixed["failure"],
+            summary.pointer if summary is not None else None,
             ctypes.byref(self.graph) if self.graph is not None else None)
         if status < 0:
             f = self._failure
