@@ -12,6 +12,7 @@ lists of :func:`schedule` so. The graph is the signal table's: under Jacobi it h
 from __future__ import annotations
 
 import heapq
+import warnings
 
 import numpy as np
 
@@ -105,3 +106,15 @@ def check_schedule(producers, lists) -> None:
                 moved = True
         if not moved:
             raise ValueError("in the schedule, threads would wait for each other (a producer after its consumer)")
+
+
+def capped_threads(ssp, ssd, threads: int | None) -> int:
+    """``threads`` (default 1), at most one per component: a thread beyond that would have no
+    component to step and only spin at every step's barrier (a warning says so)."""
+    if threads is None:
+        return 1
+    components = len(ssd.system.elements)
+    if threads > components:
+        warnings.warn(f"{ssp}: threads = {threads}: capped at {components}, the number of components")
+        return components
+    return int(threads)

@@ -36,7 +36,6 @@ Semantics (``docs/architecture.md``, "Co-simulation semantics")
 from __future__ import annotations
 
 import time as _time
-import warnings
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -53,6 +52,7 @@ from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.records import Steps, open_sink, recorded_columns, results_of, start_records
 from quadfmi.master.results import Decimated, check_format
 from quadfmi.master.scenario import Scenario, play, read_scenario
+from quadfmi.master.schedule import capped_threads
 from quadfmi.master.steploop import LoopFailure, StepLoop
 from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 
@@ -153,7 +153,7 @@ class Simulation:
         self.algorithm = coupling_algorithm(algorithm)
         system = ssp if isinstance(ssp, System) else read_ssp(ssp)
         self.ssp, self._system = system.path, system
-        threads = _capped_threads(self.ssp, system.ssd, threads)
+        threads = capped_threads(self.ssp, system.ssd, threads)
         self._observers = () if observers is None else observers
         self._steps = Steps(*communication_steps(system, stop_time, step), output_interval=output_interval,
                             ssp=self.ssp)
@@ -423,17 +423,6 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
             play(sim, scenario)
     return sim.results
 
-
-def _capped_threads(ssp: Path, ssd, threads: int | None) -> int:
-    """``threads`` (default 1), at most one per component: a thread beyond that would have no
-    component to step and only spin at every step's barrier (a warning says so)."""
-    if threads is None:
-        return 1
-    components = len(ssd.system.elements)
-    if threads > components:
-        warnings.warn(f"{ssp}: threads = {threads}: capped at {components}, the number of components")
-        return components
-    return int(threads)
 
 
 def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> FmuLog:
