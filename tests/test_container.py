@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -141,13 +142,16 @@ def test_a_model_identifier_from_any_file_name(stem, identifier):
     assert model_identifier(stem) == identifier and identifier.isidentifier() and identifier.isascii()
 
 
-def test_simulating_a_container_logs_no_error(formation, capsys):
+def test_simulating_a_container_logs_no_error(formation):
     """Every ``simulate_fmu`` of a container printed ``[ERROR] Solver configure....`` (the
     runtime's trace, at status Error, of a call that succeeds); the runtime's other messages
-    still come through."""
-    simulate_fmu(str(formation[2]), stop_time=0.003, step_size=0.001)
-    log = capsys.readouterr().out
-    assert "[WARNING] FMUContainer" in log and "Solver configure" not in log and "[ERROR]" not in log, log
+    still come through. In a process of its own, as a user's run is (inside this module's
+    process, after its other tests, none of fmpy's printed messages reached ``capsys``)."""
+    code = f"from fmpy import simulate_fmu; simulate_fmu({str(formation[2])!r}, stop_time=0.003, step_size=0.001)"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    log = res.stdout + res.stderr
+    assert res.returncode == 0 and "[WARNING] FMUContainer" in log, log
+    assert "Solver configure" not in log and "[ERROR]" not in log, log
 
 
 def test_the_solver_trace_is_the_only_change_to_the_runtime(formation):
