@@ -58,6 +58,24 @@ def test_set_changes_the_run_from_that_step_on_and_not_before(arrowhead):
     assert changed["follower2_plant.x"][k + 1] != plain["follower2_plant.x"][k + 1]
 
 
+def changed_at(arrowhead, threads: int, time: float = 4.0, stop_time: float = 4.5):
+    """Example 2 with follower 2's supervisor blinded at ``time``, stepped on ``threads`` threads."""
+    with Simulation(arrowhead, parameter_set="example2", stop_time=stop_time, threads=threads) as sim:
+        sim.run_until(time)
+        for name, value in FAR.items():
+            sim.set(name, value)
+        sim.run_until()
+        return sim.results
+
+
+def test_a_change_on_two_threads_is_bitwise_the_change_on_one(arrowhead):
+    """The threads read the loop's changed inputs as the caller's thread does (the first 100
+    steps run on one thread, the rest on two: the change at 4 s falls in the threads' part)."""
+    one, two = changed_at(arrowhead, 1), changed_at(arrowhead, 2)
+    assert one.tobytes() == two.tobytes()
+    assert not one["follower2_supervisor.active"][4001]
+
+
 def test_bias_then_reset_before_a_step_leaves_the_run_as_it_was(arrowhead):
     plain = simulate(arrowhead, parameter_set="example1", stop_time=0.5)
     with Simulation(arrowhead, parameter_set="example1", stop_time=0.5) as sim:

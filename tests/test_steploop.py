@@ -3,7 +3,7 @@
 ``PythonStepLoop`` is the master's step loop as it was before the loop moved to C
 (quadfmi/master/native/steploop.c): the same signal table and Gauss-Seidel order, stepped from Python
 through fmpy's ctypes handles. It takes the compiled loop's place inside the master's own set-up,
-initialization and chunk driver (:func:`quadfmi.master.simulation.drive`). Both must give bitwise
+initialization and chunk driver (:class:`quadfmi.master.simulation.Simulation`). Both must give bitwise
 the same results, because they make the same FMI calls with the same arguments in the same order.
 """
 

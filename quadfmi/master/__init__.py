@@ -4,7 +4,9 @@
 the modules below them: :mod:`~quadfmi.master.algorithm` (the coupling algorithm),
 :mod:`~quadfmi.master.hosting` (FMI 2.0/3.0 instances), :mod:`~quadfmi.master.ordering` (step
 order, signal table), :mod:`~quadfmi.master.steploop` (the compiled step loop),
-:mod:`~quadfmi.master.results` (results files) and :mod:`~quadfmi.master.summary` (run summaries).
+:mod:`~quadfmi.master.manipulation` and :mod:`~quadfmi.master.scenario` (variables changed during a
+run), :mod:`~quadfmi.master.records` and :mod:`~quadfmi.master.results` (results files) and
+:mod:`~quadfmi.master.summary` (run summaries).
 """
 
 from quadfmi.errors import SimulationError, SSPError

@@ -65,8 +65,9 @@ class Manipulator:
         except ValueError as exc:
             raise SSPError(f"{self.ssp}: {name}: {exc}") from None
 
-    def apply(self, name: str, action: str, value=None) -> None:
-        """Carry out ``action`` on ``name`` from the next step on (:meth:`check`\\ ed first)."""
+    def apply(self, name: str, action: str, value=None):
+        """Carry out ``action`` on ``name`` from the next step on, checked first (:meth:`check`);
+        return the value as typed."""
         typed = self.check(name, action, value)
         inst, variable = self._variable(name)
         if variable in inst.real_inputs:
@@ -77,7 +78,7 @@ class Manipulator:
             else:
                 changes[index] = (action == "bias", typed)
             self.loop.manipulate(self._position[inst.name], changes)
-            return
+            return typed
         base = self._base.setdefault(name, self.get(name))
         new = base if action == "reset" else base + typed if action == "bias" else typed
         try:
@@ -85,6 +86,7 @@ class Manipulator:
         except Exception as exc:
             inst.note(exc)
             raise SSPError(f"{self.ssp}: setting {name} = {new!r} failed: {exc}") from None
+        return typed
 
     def get(self, name: str):
         """The value the FMU holds for the input or parameter ``name``."""

@@ -279,8 +279,8 @@ class Simulation:
 
     def _act(self, name: str, action: str, value=None) -> None:
         self._require_open()
-        self._manipulator.apply(name, action, value)
-        self.events.append({"time": self.time, "variable": name, "action": action, "value": value})
+        typed = self._manipulator.apply(name, action, value)
+        self.events.append({"time": self.time, "variable": name, "action": action, "value": typed})
 
     def _require_open(self) -> None:
         if self._closed:
