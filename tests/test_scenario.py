@@ -124,6 +124,15 @@ def test_a_bad_file_is_one_line_naming_it(tmp_path, text, expected):
     assert str(path) in str(caught.value) and "\n" not in str(caught.value)
 
 
+def test_a_bad_yaml_file_is_one_line_naming_where(tmp_path):
+    pytest.importorskip("yaml")
+    path = tmp_path / "bad.yaml"
+    path.write_text("events:\n  - time: [1\n")
+    with pytest.raises(SSPError, match=r"bad\.yaml: not YAML: .* at line 3, column 1$") as caught:
+        read_scenario(path)
+    assert "\n" not in str(caught.value)
+
+
 def test_quadfmi_run_records_the_events_in_the_summary(capsys, arrowhead, tmp_path):
     scenario = write(tmp_path, EVENTS)
     code = cli_main(["run", str(arrowhead), "--stop-time", "2.0", "--scenario", str(scenario), "--no-figures",

@@ -72,10 +72,12 @@ def read_scenario(path: Path | str) -> Scenario:
             data = yaml.safe_load(text)
         else:
             data = json.loads(text)
-    except Exception as exc:       # json and yaml name the line and column
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    except Exception as exc:       # json's message names the line and column, yaml's mark does
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise SSPError(f"scenario {path}: not {'YAML' if path.suffix.lower() in ('.yaml', '.yml') else 'JSON'}: "
-                       f"{first}") from None
+                       f"{problem}{where}") from None
     return scenario_from(data, source=f"scenario {path}")
 
 
