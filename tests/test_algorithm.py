@@ -75,6 +75,13 @@ def test_the_threads_graph_follows_the_algorithm(arrowhead):
     assert "leader_supervisor" in chain["leader_plant"]
 
 
+def test_jacobi_on_two_threads_is_bitwise_jacobi_on_one(arrowhead):
+    """A graph with no edge: the threads step any component at any moment of the step."""
+    one, two = (simulate(arrowhead, parameter_set="example2", stop_time=1.0, algorithm="jacobi", threads=n)
+                for n in (1, 2))
+    assert one.tobytes() == two.tobytes()
+
+
 def test_unknown_algorithm_is_one_line_naming_the_choices(arrowhead):
     with pytest.raises(SSPError, match=r"^algorithm 'newton': use one of gauss-seidel, jacobi$"):
         simulate(arrowhead, stop_time=0.01, algorithm="newton")

@@ -165,6 +165,7 @@ class Simulation:
             self._set_up(_start_values(system, parameter_set, start_values), outputs, decimated, plan,
                          threads)
         except BaseException:
+            self._failed = True           # no stats of a run that never started
             self.close()
             raise
         self._setup_time = _time.perf_counter() - entered
