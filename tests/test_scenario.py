@@ -74,6 +74,17 @@ def test_libcosim_plays_the_same_file_as_the_master_in_jacobi(arrowhead, tmp_pat
         assert np.array_equal(ours[column], theirs[column]), column
 
 
+def test_defaults_fill_what_an_event_leaves_out(tmp_path):
+    scenario = read_scenario(write(tmp_path, {
+        "defaults": {"model": "leader_controller", "variable": "z", "action": "bias"},
+        "events": [{"time": 0.5, "value": 0.5}, {"time": 1.0, "action": "reset"},
+                   {"time": 0.2, "model": "follower1_controller", "variable": "x", "action": "override",
+                    "value": 3.0}]}))
+    assert [(e.time, e.variable, e.action, e.value) for e in scenario.events] == [
+        (0.2, "follower1_controller.x", "override", 3.0), (0.5, "leader_controller.z", "bias", 0.5),
+        (1.0, "leader_controller.z", "reset", None)]
+
+
 def test_yaml_and_json_are_one_scenario(tmp_path):
     yaml = pytest.importorskip("yaml")
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(EVENTS))

@@ -11,8 +11,8 @@ The format (libcosim's ``scenario_parser``)::
      "end": 8.0}
 
 ``model`` is a component of the system, ``variable`` one of its variables (an input or a tunable
-parameter), ``action`` ``override``, ``bias`` or ``reset``; ``defaults`` fills the ``model`` and
-``action`` an event leaves out. As libcosim's scenario manager does (libcosimpy 0.0.6, measured against it:
+parameter), ``action`` ``override``, ``bias`` or ``reset``; ``defaults`` fills the ``model``,
+``variable`` and ``action`` an event leaves out. As libcosim's scenario manager does (libcosimpy 0.0.6, measured against it:
 ``tests/test_scenario.py``), an event at ``t`` s from the start acts from the first communication
 point at or after it on (before that step), and the scenario ends at the step after its last
 event, or at ``end`` when that is later: every variable an event changed is then reset (an event
@@ -87,13 +87,13 @@ def scenario_from(data, source: str = "scenario") -> Scenario:
         raise SSPError(f"{source}: expected a mapping with a list of 'events'")
     defaults = data.get("defaults") or {}
     if not isinstance(defaults, dict):
-        raise SSPError(f"{source}: 'defaults' must be a mapping (model, action)")
+        raise SSPError(f"{source}: 'defaults' must be a mapping (model, variable, action)")
     events = []
     for number, entry in enumerate(data["events"], start=1):
         where = f"{source}: event {number}"
         if not isinstance(entry, dict):
             raise SSPError(f"{where}: expected a mapping (time, model, variable, action, value)")
-        merged = {**{k: defaults[k] for k in ("model", "action") if k in defaults}, **entry}
+        merged = {**{k: defaults[k] for k in ("model", "variable", "action") if k in defaults}, **entry}
         missing = [k for k in ("time", "model", "variable", "action") if k not in merged]
         if missing:
             raise SSPError(f"{where}: no {', '.join(missing)}")
