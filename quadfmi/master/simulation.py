@@ -228,10 +228,12 @@ class Simulation:
 
     @property
     def stop_time(self) -> float:
+        """The run's stop time (s)."""
         return self._steps.stop
 
     @property
     def step_size(self) -> float:
+        """The communication step ``h`` (s)."""
         return self._steps.step
 
     def step(self, n: int = 1) -> None:
