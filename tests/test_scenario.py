@@ -74,6 +74,17 @@ def test_libcosim_plays_the_same_file_as_the_master_in_jacobi(arrowhead, tmp_pat
         assert np.array_equal(ours[column], theirs[column]), column
 
 
+def test_defaults_fill_what_an_event_leaves_out(tmp_path):
+    scenario = read_scenario(write(tmp_path, {
+        "defaults": {"model": "leader_controller", "variable": "z", "action": "bias"},
+        "events": [{"time": 0.5, "value": 0.5}, {"time": 1.0, "action": "reset"},
+                   {"time": 0.2, "model": "follower1_controller", "variable": "x", "action": "override",
+                    "value": 3.0}]}))
+    assert [(e.time, e.variable, e.action, e.value) for e in scenario.events] == [
+        (0.2, "follower1_controller.x", "override", 3.0), (0.5, "leader_controller.z", "bias", 0.5),
+        (1.0, "leader_controller.z", "reset", None)]
+
+
 def test_yaml_and_json_are_one_scenario(tmp_path):
     yaml = pytest.importorskip("yaml")
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(EVENTS))
@@ -122,6 +133,15 @@ def test_a_bad_file_is_one_line_naming_it(tmp_path, text, expected):
     with pytest.raises(SSPError, match=expected) as caught:
         read_scenario(path)
     assert str(path) in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_bad_yaml_file_is_one_line_naming_where(tmp_path):
+    pytest.importorskip("yaml")
+    path = tmp_path / "bad.yaml"
+    path.write_text("events:\n  - time: [1\n")
+    with pytest.raises(SSPError, match=r"bad\.yaml: not YAML: .* at line 3, column 1$") as caught:
+        read_scenario(path)
+    assert "\n" not in str(caught.value)
 
 
 def test_quadfmi_run_records_the_events_in_the_summary(capsys, arrowhead, tmp_path):

@@ -11,8 +11,8 @@ The format (libcosim's ``scenario_parser``)::
      "end": 8.0}
 
 ``model`` is a component of the system, ``variable`` one of its variables (an input or a tunable
-parameter), ``action`` ``override``, ``bias`` or ``reset``; ``defaults`` fills the ``model`` and
-``action`` an event leaves out. As libcosim's scenario manager does (libcosimpy 0.0.6, measured against it:
+parameter), ``action`` ``override``, ``bias`` or ``reset``; ``defaults`` fills the ``model``,
+``variable`` and ``action`` an event leaves out. As libcosim's scenario manager does (libcosimpy 0.0.6, measured against it:
 ``tests/test_scenario.py``), an event at ``t`` s from the start acts from the first communication
 point at or after it on (before that step), and the scenario ends at the step after its last
 event, or at ``end`` when that is later: every variable an event changed is then reset (an event
@@ -72,10 +72,12 @@ def read_scenario(path: Path | str) -> Scenario:
             data = yaml.safe_load(text)
         else:
             data = json.loads(text)
-    except Exception as exc:       # json and yaml name the line and column
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    except Exception as exc:       # json's message names the line and column, yaml's mark does
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise SSPError(f"scenario {path}: not {'YAML' if path.suffix.lower() in ('.yaml', '.yml') else 'JSON'}: "
-                       f"{first}") from None
+                       f"{problem}{where}") from None
     return scenario_from(data, source=f"scenario {path}")
 
 
@@ -85,13 +87,13 @@ def scenario_from(data, source: str = "scenario") -> Scenario:
         raise SSPError(f"{source}: expected a mapping with a list of 'events'")
     defaults = data.get("defaults") or {}
     if not isinstance(defaults, dict):
-        raise SSPError(f"{source}: 'defaults' must be a mapping (model, action)")
+        raise SSPError(f"{source}: 'defaults' must be a mapping (model, variable, action)")
     events = []
     for number, entry in enumerate(data["events"], start=1):
         where = f"{source}: event {number}"
         if not isinstance(entry, dict):
             raise SSPError(f"{where}: expected a mapping (time, model, variable, action, value)")
-        merged = {**{k: defaults[k] for k in ("model", "action") if k in defaults}, **entry}
+        merged = {**{k: defaults[k] for k in ("model", "variable", "action") if k in defaults}, **entry}
         missing = [k for k in ("time", "model", "variable", "action") if k not in merged]
         if missing:
             raise SSPError(f"{where}: no {', '.join(missing)}")

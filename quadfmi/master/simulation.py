@@ -169,6 +169,7 @@ class Simulation:
             self._set_up(_start_values(system, parameter_set, start_values), outputs, decimated, plan,
                          threads)
         except BaseException:
+            self._failed = True           # no stats of a run that never started
             self.close()
             raise
         self._setup_time = _time.perf_counter() - entered
@@ -231,10 +232,12 @@ class Simulation:
 
     @property
     def stop_time(self) -> float:
+        """The run's stop time (s)."""
         return self._steps.stop
 
     @property
     def step_size(self) -> float:
+        """The communication step ``h`` (s)."""
         return self._steps.step
 
     def step(self, n: int = 1) -> None:
@@ -283,8 +286,8 @@ class Simulation:
 
     def _act(self, name: str, action: str, value=None) -> None:
         self._require_open()
-        self._manipulator.apply(name, action, value)
-        self.events.append({"time": self.time, "variable": name, "action": action, "value": value})
+        typed = self._manipulator.apply(name, action, value)
+        self.events.append({"time": self.time, "variable": name, "action": action, "value": typed})
 
     def _require_open(self) -> None:
         if self._closed:
