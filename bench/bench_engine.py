@@ -176,6 +176,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-stop-time", type=float, default=10.0)
     ap.add_argument("--only", nargs="+", default=["example2", "quads1", "quads2", "sweep"])
     ap.add_argument("--measure", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--write-docs", action="store_true",
+                    help="write the medians into docs/benchmarks.md (between its bench_engine markers)")
     args = ap.parse_args(argv)
     if args.measure is not None:
         what = args.measure
@@ -191,6 +193,7 @@ def main(argv=None) -> int:
         return 0
     trees = [("this", HERE)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     results: dict = {}
+    load_before = os.getloadavg()
     for _ in range(args.repeat):
         for what in args.only:
             for label, tree in trees:
@@ -206,16 +209,29 @@ def main(argv=None) -> int:
                 print(f"{what:9s} {label:9s} " + " ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
                                                          for k, v in r.items()), flush=True)
     print("medians (this / baseline):")
+    rows = []
     for what in args.only:
         mine = results.get((what, "this"), [])
         base = results.get((what, "baseline"), [])
         for key in (k for k in (mine[0] if mine else {}) if k not in ("load", "threads")):
             m = statistics.median(r[key] for r in mine)
             line = f"  {what:9s} {key:24s} this {m:9.3g}"
+            row = [f"`{what}`", f"`{key}`", f"{m:.3g}"]
             if base and key in base[0]:
                 b = statistics.median(r[key] for r in base)
                 line += f"  baseline {b:9.3g}  ratio {m / b:6.2f}"
+                row += [f"{b:.3g}", f"{m / b:.2f}"]
+            elif base:
+                row += ["", ""]
+            rows.append(row)
             print(line)
+    if args.write_docs:
+        from page import BENCHMARKS, markdown_table, write_table
+
+        header = ["measurement", "median of", "this"] + (["baseline", "ratio"] if args.baseline else [])
+        write_table(BENCHMARKS, "bench_engine", markdown_table(header, rows, "ll" + "r" * (len(header) - 2)),
+                    load=load_before)
+        print(f"written into {BENCHMARKS}")
     return 0
 
 

@@ -31,6 +31,7 @@ call to the loop's start: reading, unpacking, loading, instantiating, initializi
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
@@ -62,7 +63,10 @@ def main(argv=None) -> None:
     parser.add_argument("--repeat", type=int, default=1, help="each tool's best of N runs per size")
     parser.add_argument("--preload", action="store_true",
                         help="LD_PRELOAD libpython for ecos (needed with pythonfmu controllers only)")
+    parser.add_argument("--write-docs", action="store_true",
+                        help="write the table into docs/benchmarks.md (between its bench_swarm markers)")
     args = parser.parse_args(argv)
+    load_before, rows = os.getloadavg(), []
 
     fmu_dir = build(PROJECT_DIR / "build")["QuadPlant.fmu"].parent
     T, h = args.stop_time, args.step
@@ -97,6 +101,17 @@ def main(argv=None) -> None:
                 if name != "quadfmi master":
                     print(f"{n:5d} {4 * n:5d} {name:<16} {seconds:9.2f} {T / seconds:8.2f} {seconds / master:9.2f}",
                           flush=True)
+            others = [[f"{best[name][0]:.3g}", f"{best[name][0] / master:.1f}"] if name in best else ["-", "-"]
+                      for name in ("libcosim", "ecos simulate")]
+            rows.append([n, 4 * n, f"{master:.2f}", f"{T / stats['wall_time']:.3g}", f"{stats['setup_time']:.3f}",
+                         *others[0], *others[1]])
+    if args.write_docs:
+        from page import BENCHMARKS, markdown_table, write_table
+
+        header = ["quads", "FMUs", "master wall (s)", "master loop RTF", "master set-up (s)",
+                  "libcosim (s)", "x master", "ecos simulate (s)", "x master"]
+        write_table(BENCHMARKS, "bench_swarm", markdown_table(header, rows, "r" * len(header)), load=load_before)
+        print(f"written into {BENCHMARKS}")
 
 
 def _tools(ssp: Path, quads: list[str], args) -> dict:
