@@ -296,3 +296,64 @@ def test_the_front_page_quotes_the_stability_analysis():
     readme = (PROJECT_DIR / "README.md").read_text()
     h_star = analyse(dict(PAPER_GAINS), None)["sampled"]["largest_stable_step"]
     assert _quoted(readme, r"stable up to a communication step of ([\d.]+) s") == (f"{h_star:.2f}",)
+
+
+# --- docs/sweeps.md: worked example 1, the d* x k1 grid of Example 2 -------------------------------
+
+def _grid_point(ssp, d_star: float, k1: float) -> float | None:
+    """One point of the first sweep of docs/sweeps.md, as the sweep runs it (`simulate` +
+    `RunSummary`, 20 s at 1 ms): the followers' minimum distance, or None for a failed run."""
+    from quadfmi.master.summary import RunSummary
+
+    summary = RunSummary(start_time=0.0, stop_time=20.0)
+    try:
+        simulate(ssp, parameter_set="example2", stop_time=20.0, outputs=["*_plant.x"], observers=[summary],
+                 start_values={"follower2_supervisor.d_star": d_star, "follower2_supervisor.k1": k1})
+    except SimulationError:
+        return None
+    return next(p["min_distance"] for p in summary.result()["pairs"]
+                if (p["a"], p["b"]) == ("follower1", "follower2"))
+
+
+def _sweep_table(page: str) -> dict[tuple[float, float], str]:
+    """The page's d* x k1 table as {(d*, k1): cell}, cells as printed ("0.84", "**1.09**", "failed")."""
+    import re
+
+    lines = page[page.index("| d\\* (m) \\ k1 |"):].splitlines()
+    gains = [float(v) for v in lines[0].split("|")[2:-1]]
+    table = {}
+    for line in lines[2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.split("|")[1:-1]]
+        d_star = float(re.match(r"[\d.]+", cells[0]).group())
+        table.update({(d_star, k1): cell for k1, cell in zip(gains, cells[1:])})
+    return table
+
+
+@pytest.fixture(scope="module")
+def sweep_grid(arrowhead):
+    """The rows of the first sweep that its text talks about: d* = 1.5 (the paper's) and 2 m."""
+    return {(d, k): _grid_point(arrowhead, d, k) for d in (1.5, 2.0) for k in (2.5, 5.0, 10.0, 20.0, 40.0)}
+
+
+def test_the_sweep_page_quotes_its_first_sweep(sweep_grid):
+    """docs/sweeps.md, worked example 1: the d* = 1.5 and 2 m rows of its table at the two digits
+    it prints, bold where at least 1 m (its d* = 2 row said 0.82/1.06/1.23/1.34/1.31 where the
+    sweep gave 0.84/1.09/1.28/1.42/1.47), and the text's claims on them: only k1 = 40 reaches 1 m
+    at the paper's d* (it said "no gain tried reaches 1 m" while k1 = 40 gave 1.012 m)."""
+    page = (PROJECT_DIR / "docs" / "sweeps.md").read_text()
+    table = _sweep_table(page)
+    for key, distance in sweep_grid.items():
+        expected = "failed" if distance is None else f"{distance:.2f}"
+        if distance is not None and distance >= 1.0:
+            expected = f"**{expected}**"
+        assert table[key] == expected, (key, table[key], distance)
+    reaching = [k for (d, k), v in sweep_grid.items() if d == 1.5 and v is not None and v >= 1.0]
+    assert reaching == [40.0]
+    text = " ".join(page.split())
+    assert f"only `k1 = 40` reaches 1 m ({sweep_grid[(1.5, 40.0)]:.3f} m)" in text
+    assert _quoted(text, r"\(([\d.]+) m at the paper's 2\.5, ([\d.]+) m at 20\)") == (
+        f"{sweep_grid[(1.5, 2.5)]:.2f}", f"{sweep_grid[(1.5, 20.0)]:.2f}")
+    window = min(sweep_grid[(2.0, k)] for k in (5.0, 10.0, 20.0))
+    assert _quoted(text, r"`k1 = 5`-`20`: at least ([\d.]+) m of separation") == (f"{window:.2f}",)
