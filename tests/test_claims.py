@@ -357,3 +357,28 @@ def test_the_sweep_page_quotes_its_first_sweep(sweep_grid):
         f"{sweep_grid[(1.5, 2.5)]:.2f}", f"{sweep_grid[(1.5, 20.0)]:.2f}")
     window = min(sweep_grid[(2.0, k)] for k in (5.0, 10.0, 20.0))
     assert _quoted(text, r"`k1 = 5`-`20`: at least ([\d.]+) m of separation") == (f"{window:.2f}",)
+
+
+# --- docs/ssp-and-master.md: what `quadfmi run` of 48 quads prints ------------------------------
+
+def test_the_master_page_counts_the_lines_of_a_48_quad_run(artefacts, tmp_path, capsys):
+    """docs/ssp-and-master.md: "A 48-quad run ... prints N lines" (it said 25 where the run printed
+    26), for the page's own command: `quadfmi formation --quads 48`, then `quadfmi run` of it,
+    `--parameter-set example2 --stop-time 5` (figures drawn, no report: the report prints nothing)."""
+    from quadfmi.ssp.formations import generate_formation
+    from quadfmi.ssp.writer import pack_ssp, write_formation_sources
+
+    formation = generate_formation(48, layout="grid")
+    source = write_formation_sources(formation, tmp_path / formation.name)
+    ssp = pack_ssp(source, artefacts["QuadPlant.fmu"].parent, tmp_path / f"{formation.name}.ssp")
+    from quadfmi.cli import main
+
+    capsys.readouterr()
+    assert main(["run", str(ssp), "--parameter-set", "example2", "--stop-time", "5", "--out", str(tmp_path / "out"),
+                 "--no-report"]) in (0, None)
+    printed = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    page = " ".join((PROJECT_DIR / "docs" / "ssp-and-master.md").read_text().split())
+    acted = sum(bool(s["activations"]) for s in summary["supervisors"])
+    assert _quoted(page, r"--stop-time 5` prints (\d+) lines") == (str(len(printed)),)
+    assert _quoted(page, r"\((\d+) of the 48 supervisors act\)") == (str(acted),)
