@@ -279,7 +279,7 @@ def test_the_paper_table_of_the_docs_quotes_the_runs(twenty_seconds):
     assert _quoted(page, r"\| 2: \[([\d.]+), ([\d.]+)\] s and \[([\d.]+), ([\d.]+)\] s \(with") == \
         tuple(f"{v:.3f}" for v in (a, b, c, e))
     d, t = ex2["pairs"]["follower1-follower2"]
-    assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(before") == (f"{d:.3f}", f"{t:.3f}")
+    assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(a monolithic") == (f"{d:.3f}", f"{t:.3f}")
     d, t = ex2["pairs"]["leader-follower2"]
     assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(the leader") == (f"{d:.3f}", f"{t:.2f}")
     assert _quoted(page, r"Ex\. 1: follower1 ([\d.]+) m, follower2 ([\d.]+) m; Ex\. 2: ([\d.]+) m, ([\d.]+) m") == (
@@ -382,3 +382,23 @@ def test_the_master_page_counts_the_lines_of_a_48_quad_run(artefacts, tmp_path, 
     acted = sum(bool(s["activations"]) for s in summary["supervisors"])
     assert _quoted(page, r"--stop-time 5` prints (\d+) lines") == (str(len(printed)),)
     assert _quoted(page, r"\((\d+) of the 48 supervisors act\)") == (str(acted),)
+
+
+def test_the_master_page_halves_the_step(arrowhead):
+    """docs/ssp-and-master.md: Example 2 has 2 supervisor engagements, and "halving the step to
+    0.5 ms changes the minimum by less than 1 mm" (the followers' minimum, 20 s)."""
+    from quadfmi.master.summary import RunSummary
+
+    def run(step):
+        summary = RunSummary(start_time=0.0, stop_time=20.0)
+        simulate(arrowhead, parameter_set="example2", stop_time=20.0, step=step, outputs=["*_plant.x"],
+                 observers=[summary])
+        result = summary.result()
+        pair = next(p for p in result["pairs"] if (p["a"], p["b"]) == ("follower1", "follower2"))
+        return pair["min_distance"], {s["quad"]: len(s["activations"]) for s in result["supervisors"]}
+
+    page = " ".join((PROJECT_DIR / "docs" / "ssp-and-master.md").read_text().split())
+    (full, engagements), (half, _) = run(1e-3), run(5e-4)
+    assert _quoted(page, r"\| Example 2: supervisor engagements \| 2 \| (\d+):") == (str(engagements["follower2"]),)
+    assert "Halving the step to 0.5 ms changes the minimum by less than 1 mm" in page
+    assert abs(full - half) < 1e-3
