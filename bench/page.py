@@ -1,4 +1,4 @@
-"""Write a benchmark's table into its docs page, between markers (a helper of the bench scripts).
+"""Write a benchmark's table into its docs page, between markers (shared by the bench scripts).
 
 A page holds, for each table a script writes, a pair of markers::
 
