@@ -402,3 +402,43 @@ def test_the_master_page_halves_the_step(arrowhead):
     assert _quoted(page, r"\| Example 2: supervisor engagements \| 2 \| (\d+):") == (str(engagements["follower2"]),)
     assert "Halving the step to 0.5 ms changes the minimum by less than 1 mm" in page
     assert abs(full - half) < 1e-3
+
+
+def test_the_supervision_page_quotes_the_runs(twenty_seconds):
+    """docs/supervision.md: Example 2 under the paper's rule, and every pair's minimum under the
+    barrier filter on the committed starts, at the digits the page prints."""
+    page = " ".join((PROJECT_DIR / "docs" / "supervision.md").read_text().split())
+    ex2 = twenty_seconds[("arrowhead", "example2")]
+    (d, t), (a, b, c, e) = ex2["pairs"]["follower1-follower2"], (v for span in ex2["active"]["follower2"]
+                                                                   for v in span)
+    assert _quoted(page, r"closest followers ([\d.]+) m at ([\d.]+) s, follower 2 active over \[([\d.]+), ([\d.]+)\] "
+                         r"and \[([\d.]+), ([\d.]+)\] s, leader-follower 2 ([\d.]+) m at ([\d.]+) s") == (
+        f"{d:.3f}", f"{t:.3f}", *(f"{v:.3f}" for v in (a, b, c, e)),
+        *(f"{v:.3f}" for v in ex2["pairs"]["leader-follower2"]))
+    for name, system in (("Arrowhead", "arrowhead"), ("Crossing", "crossing"), ("Six-quad", "sixquad")):
+        closest = min(d for d, _ in twenty_seconds[(system, "cbf")]["pairs"].values())
+        assert _quoted(page, rf"\*\*{name} `cbf`\*\*: every pair ≥ ([\d.]+) m") == (f"{closest:.3f}",)
+
+
+# --- the docs as a reference -----------------------------------------------------------------------
+
+#: words that narrate how the work was organised ("round trip" of a state and "rounding" are fine)
+WORK_WORDS = r"\bsessions?\b|\brounds?\b(?![- ]trips?)|\bsuperseded\b|\bwaves?\b|\bearlier versions?\b|\bhelpers?\b"
+
+
+def test_the_docs_describe_the_project_not_its_work():
+    """README.md and docs/*.md say what the project does now: no sessions, rounds, waves or
+    superseded tables (the history is CHANGELOG.md's, which names no sessions either);
+    docs/benchmarks.md under 15 kB, with the markers its benchmarks write their tables between."""
+    import re
+
+    pages = [PROJECT_DIR / "README.md", *sorted((PROJECT_DIR / "docs").glob("*.md"))]
+    found = [f"{page.name}:{n}: {line.strip()}" for page in pages
+             for n, line in enumerate(page.read_text().splitlines(), 1) if re.search(WORK_WORDS, line, re.I)]
+    assert not found, "\n".join(found)
+    assert not re.search(r"\bsessions?\b", (PROJECT_DIR / "CHANGELOG.md").read_text(), re.I)
+    benchmarks = (PROJECT_DIR / "docs" / "benchmarks.md").read_text()
+    assert len(benchmarks.encode()) < 15_000
+    for name in ("bench_engine", "bench_swarm"):
+        assert benchmarks.index(f"<!-- {name}:begin -->") < benchmarks.index(f"<!-- {name}:end -->")
+    assert len((PROJECT_DIR / "README.md").read_text().encode()) < 10_000
