@@ -1,6 +1,9 @@
-"""README claims that had no test: the plant's rotor-mode check, the master's algebraic-loop
-warning and its non-finite-output check, summary.json's formation error and real-time factor, and
-the interoperability tests failing (not skipping) under CI when a tool package is missing."""
+"""The claims of the README and the docs, against what short runs print: the plant's rotor-mode
+check, the master's algebraic-loop warning and its non-finite-output check, summary.json's
+formation error and real-time factor, the interoperability tests failing (not skipping) under CI
+when a tool package is missing; the numbers of the README, docs/ssp-and-master.md, docs/sweeps.md
+and docs/supervision.md that a run of seconds repeats, read from the pages themselves; and the
+docs as a reference (no history of the work in them)."""
 
 from __future__ import annotations
 
