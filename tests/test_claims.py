@@ -445,3 +445,34 @@ def test_the_docs_describe_the_project_not_its_work():
     for name in ("bench_engine", "bench_swarm"):
         assert benchmarks.index(f"<!-- {name}:begin -->") < benchmarks.index(f"<!-- {name}:end -->")
     assert len((PROJECT_DIR / "README.md").read_text().encode()) < 10_000
+
+
+def test_the_sweep_page_names_the_start_of_its_collision(arrowhead):
+    """docs/sweeps.md, worked example 2: the one collision left with the supervisor is run 68 of
+    the seeded draws, follower 2 starting at the printed point, at the printed distance from
+    follower 1's start (12, 2), and it collides under the paper's rule (10 s)."""
+    from quadfmi.master.summary import RunSummary
+    from quadfmi.sweep import parse_sample, sweep_points
+
+    sample = dict(parse_sample(text) for text in ("follower2_plant.x0=uniform:4:14", "follower2_plant.y0=uniform:-4:4"))
+    start = sweep_points(sample=sample, samples=200, seed=1)[68]
+    x0, y0 = start["follower2_plant.x0"], start["follower2_plant.y0"]
+    page = " ".join((PROJECT_DIR / "docs" / "sweeps.md").read_text().split())
+    assert _quoted(page, r"run 68, which starts follower 2 at `\(([\d.]+), ([\d.]+)\)`, ([\d.]+) m from follower 1") == (
+        f"{x0:.2f}", f"{y0:.2f}", f"{math.hypot(x0 - 12.0, y0 - 2.0):.3f}")
+    summary = RunSummary(start_time=0.0, stop_time=10.0)
+    simulate(arrowhead, parameter_set="example2", stop_time=10.0, outputs=["*_plant.x"], observers=[summary],
+             start_values=start)
+    pair = next(p for p in summary.result()["pairs"] if (p["a"], p["b"]) == ("follower1", "follower2"))
+    assert pair["min_distance"] < 0.1
+
+
+def test_the_front_page_quotes_the_first_sweep(sweep_grid):
+    """README: "with the paper's d* = 1.5 m no k1 up to 20 keeps the followers 1 m apart; d* = 2 m
+    with k1 >= 5 does (A-B m)" (it said 1.06-1.34 m where the sweep gave 1.09-1.47 m)."""
+    readme = " ".join((PROJECT_DIR / "README.md").read_text().split())
+    assert max(sweep_grid[(1.5, k)] for k in (2.5, 5.0, 10.0, 20.0)) < 1.0
+    kept = [sweep_grid[(2.0, k)] for k in (5.0, 10.0, 20.0, 40.0)]
+    assert min(kept) >= 1.0
+    assert _quoted(readme, r"d\\\* = 2 m with k1 >= 5 does \(([\d.]+)-([\d.]+) m\)") == (
+        f"{min(kept):.2f}", f"{max(kept):.2f}")
