@@ -31,7 +31,6 @@ call to the loop's start: reading, unpacking, loading, instantiating, initializi
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import sys
 import tempfile
@@ -54,20 +53,29 @@ def timed(function, *args, **kwargs):
     return time.perf_counter() - t0
 
 
+def docs_table(write: bool):
+    """With ``--write-docs``, the table of docs/benchmarks.md's ``bench_swarm`` markers
+    (bench/page.py), rewritten as each size ends; without it, one that writes nothing."""
+    from page import PageTable
+
+    return PageTable("bench_swarm", ["quads", "FMUs", "master wall (s)", "master loop RTF", "master set-up (s)",
+                                     "libcosim (s)", "x master", "ecos simulate (s)", "x master"], enabled=write)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[3, 6, 12, 24, 48])
     parser.add_argument("--stop-time", type=float, default=5.0)
     parser.add_argument("--step", type=float, default=1e-3)
+    parser.add_argument("--write-docs", action="store_true",
+                        help="write the table into docs/benchmarks.md (between its bench_swarm markers)")
     parser.add_argument("--skip-tools", action="store_true", help="only the project's master")
     parser.add_argument("--repeat", type=int, default=1, help="each tool's best of N runs per size")
     parser.add_argument("--preload", action="store_true",
                         help="LD_PRELOAD libpython for ecos (needed with pythonfmu controllers only)")
-    parser.add_argument("--write-docs", action="store_true",
-                        help="write the table into docs/benchmarks.md (between its bench_swarm markers)")
     args = parser.parse_args(argv)
-    load_before, rows = os.getloadavg(), []
 
+    table = docs_table(args.write_docs)
     fmu_dir = build(PROJECT_DIR / "build")["QuadPlant.fmu"].parent
     T, h = args.stop_time, args.step
     print(f"example2 of generated grid formations, {T:g} s at h = {h:g} s ({round(T / h)} steps)")
@@ -94,6 +102,9 @@ def main(argv=None) -> None:
                     if seconds < best.get(name, (float("inf"),))[0]:
                         best[name] = (seconds, stats)
             master, stats = best["quadfmi master"]
+            table.add(n, 4 * n, f"{master:.2f}", f"{T / stats['wall_time']:.3g}", f"{stats['setup_time']:.3f}",
+                      *(v for name in ("libcosim", "ecos simulate") for v in
+                        ((f"{best[name][0]:.3g}", f"{best[name][0] / master:.1f}") if name in best else ("-", "-"))))
             own = (stats["wall_time"] - stats["fmu_time"]) / stats["fmu_time"]
             print(f"{n:5d} {4 * n:5d} {'quadfmi master':<16} {master:9.2f} {T / master:8.2f} {1.0:9.2f}"
                   f" {T / stats['wall_time']:9.2f} {100 * own:7.1f}% {stats['setup_time']:7.3f}", flush=True)
@@ -101,17 +112,6 @@ def main(argv=None) -> None:
                 if name != "quadfmi master":
                     print(f"{n:5d} {4 * n:5d} {name:<16} {seconds:9.2f} {T / seconds:8.2f} {seconds / master:9.2f}",
                           flush=True)
-            others = [[f"{best[name][0]:.3g}", f"{best[name][0] / master:.1f}"] if name in best else ["-", "-"]
-                      for name in ("libcosim", "ecos simulate")]
-            rows.append([n, 4 * n, f"{master:.2f}", f"{T / stats['wall_time']:.3g}", f"{stats['setup_time']:.3f}",
-                         *others[0], *others[1]])
-    if args.write_docs:
-        from page import BENCHMARKS, markdown_table, write_table
-
-        header = ["quads", "FMUs", "master wall (s)", "master loop RTF", "master set-up (s)",
-                  "libcosim (s)", "x master", "ecos simulate (s)", "x master"]
-        write_table(BENCHMARKS, "bench_swarm", markdown_table(header, rows, "r" * len(header)), load=load_before)
-        print(f"written into {BENCHMARKS}")
 
 
 def _tools(ssp: Path, quads: list[str], args) -> dict:

@@ -90,3 +90,26 @@ def markdown_table(header: list[str], rows: list[list], align: str | None = None
     rule = ["---:" if a == "r" else "---" for a in align]
     lines = [header, rule, *[[str(c) for c in row] for row in rows]]
     return "\n".join("| " + " | ".join(line) + " |" for line in lines)
+
+
+class PageTable:
+    """A table a benchmark fills row by row: with ``enabled``, each :meth:`add` rewrites the page's
+    ``name`` markers with the rows so far (a run stopped early leaves the sizes it finished),
+    headed by the command, the date, the machine and the load before the first row and now."""
+
+    def __init__(self, name: str, header: list[str], *, enabled: bool = True, page: Path = BENCHMARKS,
+                 align: str | None = None):
+        self.name, self.header, self.enabled, self.page = name, header, enabled, Path(page)
+        self.align = align or "r" * len(header)
+        self.load, self.rows = load(), []
+        if enabled:                     # the markers checked before the run, not after it
+            self._write()
+
+    def add(self, *row) -> None:
+        self.rows.append(list(row))
+        if self.enabled:
+            self._write()
+
+    def _write(self) -> None:
+        rows = self.rows or [["(running)", *[""] * (len(self.header) - 1)]]
+        write_table(self.page, self.name, markdown_table(self.header, rows, self.align), load=self.load)
