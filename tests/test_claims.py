@@ -458,8 +458,8 @@ def test_the_sweep_page_names_the_start_of_its_collision(arrowhead):
     start = sweep_points(sample=sample, samples=200, seed=1)[68]
     x0, y0 = start["follower2_plant.x0"], start["follower2_plant.y0"]
     page = " ".join((PROJECT_DIR / "docs" / "sweeps.md").read_text().split())
-    assert _quoted(page, r"run 68, which starts follower 2 at `\(([\d.]+), ([\d.]+)\)`, ([\d.]+) m from follower 1") == (
-        f"{x0:.2f}", f"{y0:.2f}", f"{math.hypot(x0 - 12.0, y0 - 2.0):.3f}")
+    quoted = _quoted(page, r"run 68, which starts follower 2 at `\(([\d.]+), ([\d.]+)\)`, ([\d.]+) m from follower 1")
+    assert quoted == (f"{x0:.2f}", f"{y0:.2f}", f"{math.hypot(x0 - 12.0, y0 - 2.0):.3f}")
     summary = RunSummary(start_time=0.0, stop_time=10.0)
     simulate(arrowhead, parameter_set="example2", stop_time=10.0, outputs=["*_plant.x"], observers=[summary],
              start_values=start)
