@@ -74,7 +74,7 @@ def write_table(page: Path | str, name: str, markdown: str, *, load: tuple | Non
     pattern = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.DOTALL)
     if not pattern.search(text):
         raise SystemExit(f"{page}: no {begin} ... {end} markers to write the table between")
-    stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(when))
+    stamp = time.strftime("%Y-%m-%d", time.gmtime(when))
     after = _load_text(os.getloadavg())
     loads = (f"load average (1 min) {_load_text(load)} before, {after} after" if load
              else f"load average (1 min) {after} after")
