@@ -480,7 +480,7 @@ def test_the_front_page_quotes_the_first_sweep(sweep_grid):
 
 def test_the_master_page_explains_the_separation_with_the_runs(arrowhead):
     """docs/ssp-and-master.md, why Example 2's separation falls below 1 m: the push starts once
-    ‖d‖ < d* = 1.5 m, at "a closing speed of about 2 m/s", and the pair then closes "most of the
+    ‖d‖ < d* = 1.5 m, at "a closing speed of about 1.6 m/s" (it said 2), and the pair then closes "most of the
     remaining 1.1 m" (d* less the minimum), from the run's own positions and velocities."""
     result = simulate(arrowhead, parameter_set="example2", stop_time=6.0,
                       outputs=[f"follower{i}_plant.{v}" for i in (1, 2) for v in ("x", "y", "z", "vx", "vy", "vz")])
@@ -491,5 +491,5 @@ def test_the_master_page_explains_the_separation_with_the_runs(arrowhead):
     enter = int(np.argmax(distance < 1.5))                  # the first row inside d*
     closing = -np.dot(d[enter], velocity[2][enter] - velocity[1][enter]) / distance[enter]
     page = " ".join((PROJECT_DIR / "docs" / "ssp-and-master.md").read_text().split())
-    assert _quoted(page, r"a closing speed of about ([\d.]+) m/s") == (f"{closing:.0f}",)
+    assert _quoted(page, r"a closing speed of about ([\d.]+) m/s") == (f"{closing:.1f}",)
     assert _quoted(page, r"the pair closes most of the remaining ([\d.]+) m") == (f"{1.5 - distance.min():.1f}",)
