@@ -480,8 +480,8 @@ def test_the_front_page_quotes_the_first_sweep(sweep_grid):
 
 def test_the_master_page_explains_the_separation_with_the_runs(arrowhead):
     """docs/ssp-and-master.md, why Example 2's separation falls below 1 m: the push starts once
-    ‖d‖ < d* = 1.5 m, at "a closing speed of about 1.6 m/s" (it said 2), and the pair then closes "most of the
-    remaining 1.1 m" (d* less the minimum), from the run's own positions and velocities."""
+    ‖d‖ < d* = 1.5 m, at "a closing speed of about 1.6 m/s" (it said 2), and the pair then closes
+    "most of the remaining 1.1 m" (d* less the minimum), from the run's own positions and velocities."""
     result = simulate(arrowhead, parameter_set="example2", stop_time=6.0,
                       outputs=[f"follower{i}_plant.{v}" for i in (1, 2) for v in ("x", "y", "z", "vx", "vy", "vz")])
     position = {i: np.column_stack([result[f"follower{i}_plant.{v}"] for v in "xyz"]) for i in (1, 2)}
