@@ -1,6 +1,9 @@
-"""README claims that had no test: the plant's rotor-mode check, the master's algebraic-loop
-warning and its non-finite-output check, summary.json's formation error and real-time factor, and
-the interoperability tests failing (not skipping) under CI when a tool package is missing."""
+"""The claims of the README and the docs, against what short runs print: the plant's rotor-mode
+check, the master's algebraic-loop warning and its non-finite-output check, summary.json's
+formation error and real-time factor, the interoperability tests failing (not skipping) under CI
+when a tool package is missing; the numbers of the README, docs/ssp-and-master.md, docs/sweeps.md
+and docs/supervision.md that a run of seconds repeats, read from the pages themselves; and the
+docs as a reference (no history of the work in them)."""
 
 from __future__ import annotations
 
@@ -279,7 +282,7 @@ def test_the_paper_table_of_the_docs_quotes_the_runs(twenty_seconds):
     assert _quoted(page, r"\| 2: \[([\d.]+), ([\d.]+)\] s and \[([\d.]+), ([\d.]+)\] s \(with") == \
         tuple(f"{v:.3f}" for v in (a, b, c, e))
     d, t = ex2["pairs"]["follower1-follower2"]
-    assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(before") == (f"{d:.3f}", f"{t:.3f}")
+    assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(a monolithic") == (f"{d:.3f}", f"{t:.3f}")
     d, t = ex2["pairs"]["leader-follower2"]
     assert _quoted(page, r"\| minimum ([\d.]+) m at t = ([\d.]+) s \(the leader") == (f"{d:.3f}", f"{t:.2f}")
     assert _quoted(page, r"Ex\. 1: follower1 ([\d.]+) m, follower2 ([\d.]+) m; Ex\. 2: ([\d.]+) m, ([\d.]+) m") == (
@@ -296,3 +299,197 @@ def test_the_front_page_quotes_the_stability_analysis():
     readme = (PROJECT_DIR / "README.md").read_text()
     h_star = analyse(dict(PAPER_GAINS), None)["sampled"]["largest_stable_step"]
     assert _quoted(readme, r"stable up to a communication step of ([\d.]+) s") == (f"{h_star:.2f}",)
+
+
+# --- docs/sweeps.md: worked example 1, the d* x k1 grid of Example 2 -------------------------------
+
+def _grid_point(ssp, d_star: float, k1: float) -> float | None:
+    """One point of the first sweep of docs/sweeps.md, as the sweep runs it (`simulate` +
+    `RunSummary`, 20 s at 1 ms): the followers' minimum distance, or None for a failed run."""
+    from quadfmi.master.summary import RunSummary
+
+    summary = RunSummary(start_time=0.0, stop_time=20.0)
+    try:
+        simulate(ssp, parameter_set="example2", stop_time=20.0, outputs=["*_plant.x"], observers=[summary],
+                 start_values={"follower2_supervisor.d_star": d_star, "follower2_supervisor.k1": k1})
+    except SimulationError:
+        return None
+    return next(p["min_distance"] for p in summary.result()["pairs"]
+                if (p["a"], p["b"]) == ("follower1", "follower2"))
+
+
+def _sweep_table(page: str) -> dict[tuple[float, float], str]:
+    """The page's d* x k1 table as {(d*, k1): cell}, cells as printed ("0.84", "**1.09**", "failed")."""
+    import re
+
+    lines = page[page.index("| d\\* (m) \\ k1 |"):].splitlines()
+    gains = [float(v) for v in lines[0].split("|")[2:-1]]
+    table = {}
+    for line in lines[2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.split("|")[1:-1]]
+        d_star = float(re.match(r"[\d.]+", cells[0]).group())
+        table.update({(d_star, k1): cell for k1, cell in zip(gains, cells[1:])})
+    return table
+
+
+@pytest.fixture(scope="module")
+def sweep_grid(arrowhead):
+    """The rows of the first sweep that its text talks about: d* = 1.5 (the paper's) and 2 m."""
+    return {(d, k): _grid_point(arrowhead, d, k) for d in (1.5, 2.0) for k in (2.5, 5.0, 10.0, 20.0, 40.0)}
+
+
+def test_the_sweep_page_quotes_its_first_sweep(sweep_grid):
+    """docs/sweeps.md, worked example 1: the d* = 1.5 and 2 m rows of its table at the two digits
+    it prints, bold where at least 1 m (its d* = 2 row said 0.82/1.06/1.23/1.34/1.31 where the
+    sweep gave 0.84/1.09/1.28/1.42/1.47), and the text's claims on them: only k1 = 40 reaches 1 m
+    at the paper's d* (it said "no gain tried reaches 1 m" while k1 = 40 gave 1.012 m)."""
+    page = (PROJECT_DIR / "docs" / "sweeps.md").read_text()
+    table = _sweep_table(page)
+    for key, distance in sweep_grid.items():
+        expected = "failed" if distance is None else f"{distance:.2f}"
+        if distance is not None and distance >= 1.0:
+            expected = f"**{expected}**"
+        assert table[key] == expected, (key, table[key], distance)
+    reaching = [k for (d, k), v in sweep_grid.items() if d == 1.5 and v is not None and v >= 1.0]
+    assert reaching == [40.0]
+    text = " ".join(page.split())
+    assert f"only `k1 = 40` reaches 1 m ({sweep_grid[(1.5, 40.0)]:.3f} m)" in text
+    assert _quoted(text, r"\(([\d.]+) m at the paper's 2\.5, ([\d.]+) m at 20\)") == (
+        f"{sweep_grid[(1.5, 2.5)]:.2f}", f"{sweep_grid[(1.5, 20.0)]:.2f}")
+    window = min(sweep_grid[(2.0, k)] for k in (5.0, 10.0, 20.0))
+    assert _quoted(text, r"`k1 = 5`-`20`: at least ([\d.]+) m of separation") == (f"{window:.2f}",)
+
+
+# --- docs/ssp-and-master.md: what `quadfmi run` of 48 quads prints ------------------------------
+
+def test_the_master_page_counts_the_lines_of_a_48_quad_run(artefacts, tmp_path, capsys):
+    """docs/ssp-and-master.md: "A 48-quad run ... prints N lines" (it said 25 where the run printed
+    26), for the page's own command: `quadfmi formation --quads 48`, then `quadfmi run` of it,
+    `--parameter-set example2 --stop-time 5` (figures drawn, no report: the report prints nothing)."""
+    from quadfmi.ssp.formations import generate_formation
+    from quadfmi.ssp.writer import pack_ssp, write_formation_sources
+
+    formation = generate_formation(48, layout="grid")
+    source = write_formation_sources(formation, tmp_path / formation.name)
+    ssp = pack_ssp(source, artefacts["QuadPlant.fmu"].parent, tmp_path / f"{formation.name}.ssp")
+    from quadfmi.cli import main
+
+    capsys.readouterr()
+    assert main(["run", str(ssp), "--parameter-set", "example2", "--stop-time", "5", "--out", str(tmp_path / "out"),
+                 "--no-report"]) in (0, None)
+    printed = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    page = " ".join((PROJECT_DIR / "docs" / "ssp-and-master.md").read_text().split())
+    acted = sum(bool(s["activations"]) for s in summary["supervisors"])
+    assert _quoted(page, r"--stop-time 5` prints (\d+) lines") == (str(len(printed)),)
+    assert _quoted(page, r"\((\d+) of the 48 supervisors act\)") == (str(acted),)
+
+
+def test_the_master_page_halves_the_step(arrowhead):
+    """docs/ssp-and-master.md: Example 2 has 2 supervisor engagements, and "halving the step to
+    0.5 ms changes the minimum by less than 1 mm" (the followers' minimum, 20 s)."""
+    from quadfmi.master.summary import RunSummary
+
+    def run(step):
+        summary = RunSummary(start_time=0.0, stop_time=20.0)
+        simulate(arrowhead, parameter_set="example2", stop_time=20.0, step=step, outputs=["*_plant.x"],
+                 observers=[summary])
+        result = summary.result()
+        pair = next(p for p in result["pairs"] if (p["a"], p["b"]) == ("follower1", "follower2"))
+        return pair["min_distance"], {s["quad"]: len(s["activations"]) for s in result["supervisors"]}
+
+    page = " ".join((PROJECT_DIR / "docs" / "ssp-and-master.md").read_text().split())
+    (full, engagements), (half, _) = run(1e-3), run(5e-4)
+    assert _quoted(page, r"\| Example 2: supervisor engagements \| 2 \| (\d+):") == (str(engagements["follower2"]),)
+    assert "Halving the step to 0.5 ms changes the minimum by less than 1 mm" in page
+    assert abs(full - half) < 1e-3
+
+
+def test_the_supervision_page_quotes_the_runs(twenty_seconds):
+    """docs/supervision.md: Example 2 under the paper's rule, and every pair's minimum under the
+    barrier filter on the committed starts, at the digits the page prints."""
+    page = " ".join((PROJECT_DIR / "docs" / "supervision.md").read_text().split())
+    ex2 = twenty_seconds[("arrowhead", "example2")]
+    (d, t), (a, b, c, e) = ex2["pairs"]["follower1-follower2"], (v for span in ex2["active"]["follower2"]
+                                                                   for v in span)
+    assert _quoted(page, r"closest followers ([\d.]+) m at ([\d.]+) s, follower 2 active over \[([\d.]+), ([\d.]+)\] "
+                         r"and \[([\d.]+), ([\d.]+)\] s, leader-follower 2 ([\d.]+) m at ([\d.]+) s") == (
+        f"{d:.3f}", f"{t:.3f}", *(f"{v:.3f}" for v in (a, b, c, e)),
+        *(f"{v:.3f}" for v in ex2["pairs"]["leader-follower2"]))
+    for name, system in (("Arrowhead", "arrowhead"), ("Crossing", "crossing"), ("Six-quad", "sixquad")):
+        closest = min(d for d, _ in twenty_seconds[(system, "cbf")]["pairs"].values())
+        assert _quoted(page, rf"\*\*{name} `cbf`\*\*: every pair ≥ ([\d.]+) m") == (f"{closest:.3f}",)
+
+
+# --- the docs as a reference -----------------------------------------------------------------------
+
+#: words that narrate how the work was organised ("round trip" of a state and "rounding" are fine)
+WORK_WORDS = r"\bsessions?\b|\brounds?\b(?![- ]trips?)|\bsuperseded\b|\bwaves?\b|\bearlier versions?\b|\bhelpers?\b"
+
+
+def test_the_docs_describe_the_project_not_its_work():
+    """README.md and docs/*.md say what the project does now: no sessions, rounds, waves or
+    superseded tables (the history is CHANGELOG.md's, which names no sessions either);
+    docs/benchmarks.md under 15 kB, with the markers its benchmarks write their tables between."""
+    import re
+
+    pages = [PROJECT_DIR / "README.md", *sorted((PROJECT_DIR / "docs").glob("*.md"))]
+    found = [f"{page.name}:{n}: {line.strip()}" for page in pages
+             for n, line in enumerate(page.read_text().splitlines(), 1) if re.search(WORK_WORDS, line, re.I)]
+    assert not found, "\n".join(found)
+    assert not re.search(r"\bsessions?\b", (PROJECT_DIR / "CHANGELOG.md").read_text(), re.I)
+    benchmarks = (PROJECT_DIR / "docs" / "benchmarks.md").read_text()
+    assert len(benchmarks.encode()) < 15_000
+    for name in ("bench_engine", "bench_swarm"):
+        assert benchmarks.index(f"<!-- {name}:begin -->") < benchmarks.index(f"<!-- {name}:end -->")
+    assert len((PROJECT_DIR / "README.md").read_text().encode()) < 10_000
+
+
+def test_the_sweep_page_names_the_start_of_its_collision(arrowhead):
+    """docs/sweeps.md, worked example 2: the one collision left with the supervisor is run 68 of
+    the seeded draws, follower 2 starting at the printed point, at the printed distance from
+    follower 1's start (12, 2), and it collides under the paper's rule (10 s)."""
+    from quadfmi.master.summary import RunSummary
+    from quadfmi.sweep import parse_sample, sweep_points
+
+    sample = dict(parse_sample(text) for text in ("follower2_plant.x0=uniform:4:14", "follower2_plant.y0=uniform:-4:4"))
+    start = sweep_points(sample=sample, samples=200, seed=1)[68]
+    x0, y0 = start["follower2_plant.x0"], start["follower2_plant.y0"]
+    page = " ".join((PROJECT_DIR / "docs" / "sweeps.md").read_text().split())
+    quoted = _quoted(page, r"run 68, which starts follower 2 at `\(([\d.]+), ([\d.]+)\)`, ([\d.]+) m from follower 1")
+    assert quoted == (f"{x0:.2f}", f"{y0:.2f}", f"{math.hypot(x0 - 12.0, y0 - 2.0):.3f}")
+    summary = RunSummary(start_time=0.0, stop_time=10.0)
+    simulate(arrowhead, parameter_set="example2", stop_time=10.0, outputs=["*_plant.x"], observers=[summary],
+             start_values=start)
+    pair = next(p for p in summary.result()["pairs"] if (p["a"], p["b"]) == ("follower1", "follower2"))
+    assert pair["min_distance"] < 0.1
+
+
+def test_the_front_page_quotes_the_first_sweep(sweep_grid):
+    """README: "with the paper's d* = 1.5 m no k1 up to 20 keeps the followers 1 m apart; d* = 2 m
+    with k1 >= 5 does (A-B m)" (it said 1.06-1.34 m where the sweep gave 1.09-1.47 m)."""
+    readme = " ".join((PROJECT_DIR / "README.md").read_text().split())
+    assert max(sweep_grid[(1.5, k)] for k in (2.5, 5.0, 10.0, 20.0)) < 1.0
+    kept = [sweep_grid[(2.0, k)] for k in (5.0, 10.0, 20.0, 40.0)]
+    assert min(kept) >= 1.0
+    assert _quoted(readme, r"d\\\* = 2 m with k1 >= 5 does \(([\d.]+)-([\d.]+) m\)") == (
+        f"{min(kept):.2f}", f"{max(kept):.2f}")
+
+
+def test_the_master_page_explains_the_separation_with_the_runs(arrowhead):
+    """docs/ssp-and-master.md, why Example 2's separation falls below 1 m: the push starts once
+    ‖d‖ < d* = 1.5 m, at "a closing speed of about 1.6 m/s" (it said 2), and the pair then closes
+    "most of the remaining 1.1 m" (d* less the minimum), from the run's own positions and velocities."""
+    result = simulate(arrowhead, parameter_set="example2", stop_time=6.0,
+                      outputs=[f"follower{i}_plant.{v}" for i in (1, 2) for v in ("x", "y", "z", "vx", "vy", "vz")])
+    position = {i: np.column_stack([result[f"follower{i}_plant.{v}"] for v in "xyz"]) for i in (1, 2)}
+    velocity = {i: np.column_stack([result[f"follower{i}_plant.v{v}"] for v in "xyz"]) for i in (1, 2)}
+    d = position[2] - position[1]
+    distance = np.linalg.norm(d, axis=1)
+    enter = int(np.argmax(distance < 1.5))                  # the first row inside d*
+    closing = -np.dot(d[enter], velocity[2][enter] - velocity[1][enter]) / distance[enter]
+    page = " ".join((PROJECT_DIR / "docs" / "ssp-and-master.md").read_text().split())
+    assert _quoted(page, r"a closing speed of about ([\d.]+) m/s") == (f"{closing:.1f}",)
+    assert _quoted(page, r"the pair closes most of the remaining ([\d.]+) m") == (f"{1.5 - distance.min():.1f}",)
