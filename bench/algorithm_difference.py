@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     ap.add_argument("--stop-time", type=float, default=20.0)
     ap.add_argument("--steps", type=float, nargs="+", default=[0.001, 0.0005])
     args = ap.parse_args(argv)
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     positions = interop.plant_positions()
     for parameter_set in ("example1", "example2"):
         for h in args.steps:

@@ -27,7 +27,6 @@ import time
 
 from quadfmi.build import build
 from quadfmi.master import Simulation, simulate
-from quadfmi.paths import PROJECT_DIR
 
 RUN = dict(parameter_set="example2", output_interval=0.01)
 
@@ -65,7 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--calls", type=int, default=20000)
     args = ap.parse_args(argv)
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     simulate(ssp, stop_time=0.1, **RUN)                      # warm: the step loop built and loaded
     runs = {"simulate": [], "run_until": []}
     pair = (("simulate", time_simulate), ("run_until", time_run_until))

@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     parser.add_argument("--fmi", type=int, default=2, choices=(2, 3))
     parser.add_argument("--json", type=Path, default=None, help="also write the figures to this file")
     args = parser.parse_args(argv)
-    ssp = build(ROOT / "build")["arrowhead.ssp" if args.fmi == 2 else "fmi3/arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp" if args.fmi == 2 else "fmi3/arrowhead.ssp"]
     step = 0.001
     print(f"load: {os.getloadavg()[0]:.1f} (1-min average), {args.stop_time:g} s at {step:g} s, FMI {args.fmi}")
     report = []

@@ -40,7 +40,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from quadfmi.fmu.controllers import DEFAULT_VARIANT, VARIANTS, build_controller_fmus
 from quadfmi.laws import PathParameters, slot_reference, tracking_law
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import build_dir
 
 TRIVIAL_SOURCE = '''
 from pythonfmu import Fmi2Slave, Fmi2Causality, Real
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--out", default=str(PROJECT_DIR / "build"))
+    ap.add_argument("--out", default=str(build_dir()))
     ap.add_argument("--controllers", choices=VARIANTS, default=DEFAULT_VARIANT)
     args = ap.parse_args(argv)
 

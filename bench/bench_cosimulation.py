@@ -45,7 +45,7 @@ def main(argv=None) -> None:
     parser.add_argument("--skip-fmpy", action="store_true", help="only the project's master")
     args = parser.parse_args(argv)
 
-    artefacts = build(PROJECT_DIR / "build")
+    artefacts = build()
     ssp = artefacts["arrowhead.ssp"]
     wall, stats = run_master(ssp, args.stop_time, args.step)
     outside = 1.0 - stats["fmu_time"] / stats["wall_time"]

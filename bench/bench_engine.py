@@ -51,9 +51,8 @@ HERE = Path(__file__).resolve().parent.parent
 def measure_example2(stop_time: float) -> dict:
     from quadfmi.build import build
     from quadfmi.master import simulate
-    from quadfmi.paths import PROJECT_DIR
 
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     simulate(ssp, parameter_set="example2", stop_time=0.1)           # warm: the step loop built
     loop = whole = float("inf")
     for _ in range(3):                                                 # the best of three
@@ -91,11 +90,10 @@ def measure_instructions(collect: str = "step_plan") -> dict:
 
 def _formation_archive(n_quads: int, folder: Path) -> Path:
     from quadfmi.build import build
-    from quadfmi.paths import PROJECT_DIR
     from quadfmi.ssp.formations import generate_formation
     from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
-    fmus = build(PROJECT_DIR / "build")["QuadPlant.fmu"].parent
+    fmus = build()["QuadPlant.fmu"].parent
     formation = generate_formation(n_quads, layout="grid")
     source = write_formation_sources(formation, folder / formation.name)
     return pack_ssp(source, fmus, folder / f"{formation.name}.ssp")
@@ -125,10 +123,9 @@ def measure_sweep(runs: int, stop_time: float) -> dict:
     from distributed import Client, LocalCluster
 
     from quadfmi.build import build
-    from quadfmi.paths import PROJECT_DIR
     from quadfmi.sweep import sweep
 
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     values = [float(v) for v in np.linspace(2.0, 4.0, runs)]
     with tempfile.TemporaryDirectory(prefix="quadfmi-bench-engine-") as scratch:
         with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0",

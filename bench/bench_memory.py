@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 
 from quadfmi.build import build
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import PROJECT_DIR, build_dir
 
 CHILD = """
 import json, sys
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     parser.add_argument("--paths", nargs="+", choices=("api", "csv", "npy"), default=["api", "csv", "npy"])
     args = parser.parse_args(argv)
 
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     labels = {"api": "simulate(), every output every step, .npy",
               "csv": "quadfmi run (defaults: results.csv every 10 ms, figures, report)",
               "npy": "quadfmi run --results-format npy"}
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     for path in args.paths:
         runs = []
         for stop_time in (args.baseline_time, args.stop_time):
-            with tempfile.TemporaryDirectory(prefix="bench_memory_", dir=PROJECT_DIR / "build") as tmp:
+            with tempfile.TemporaryDirectory(prefix="bench_memory_", dir=build_dir()) as tmp:
                 run = (measure_api(ssp, stop_time, Path(tmp)) if path == "api"
                        else measure_command(ssp, stop_time, Path(tmp), path))
             runs.append(run)

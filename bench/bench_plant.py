@@ -27,6 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from quadfmi.paths import build_dir  # noqa: E402
 from quadfmi.fmu.plant import build_plant_fmu, build_plant_library  # noqa: E402
 
 
@@ -122,12 +123,12 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     args = ap.parse_args(argv)
 
-    fmu = build_plant_fmu(ROOT / "build" / "fmus")
+    fmu = build_plant_fmu(build_dir() / "fmus")
     from fmpy import read_model_description
 
     guid = read_model_description(str(fmu)).guid
     py = bench_fmpy(fmu, args.steps, args.repeats)
-    lib, driver = build_driver(ROOT / "build" / "cmake" / "QuadPlantBench")
+    lib, driver = build_driver(build_dir() / "cmake" / "QuadPlantBench")
     native = bench_driver(driver, lib, guid, max(args.steps, 100000), args.repeats)
     instr = None if args.no_callgrind else callgrind_instructions(driver, lib, guid)
     result = {"fmpy": py, "native": native, "callgrind_instructions_per_doStep": instr}

@@ -38,7 +38,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadfmi.paths import PROJECT_DIR
+from quadfmi.paths import PROJECT_DIR, build_dir
 
 CHILD = """
 import json, sys, time
@@ -123,7 +123,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=2)
     args = parser.parse_args(argv)
 
-    with tempfile.TemporaryDirectory(prefix="bench_run_", dir=PROJECT_DIR / "build") as tmp:
+    with tempfile.TemporaryDirectory(prefix="bench_run_", dir=build_dir()) as tmp:
         tmp = Path(tmp)
         folder = tmp / f"grid{args.quads}"
         quadfmi("formation", "--quads", str(args.quads), "--out", str(folder), cwd=tmp)

@@ -98,7 +98,7 @@ def main(argv=None) -> None:
         summary_costs(args.sizes)
 
     table = docs_table(args.write_docs)
-    fmu_dir = build(PROJECT_DIR / "build")["QuadPlant.fmu"].parent
+    fmu_dir = build()["QuadPlant.fmu"].parent
     T, h = args.stop_time, args.step
     print(f"example2 of generated grid formations, {T:g} s at h = {h:g} s ({round(T / h)} steps)")
     print(f"{'quads':>5} {'FMUs':>5} {'tool':<16} {'wall [s]':>9} {'RTF':>8} {'x master':>9}"

@@ -24,7 +24,6 @@ import numpy as np
 from distributed import Client, LocalCluster
 
 from quadfmi.build import build
-from quadfmi.paths import PROJECT_DIR
 from quadfmi.sweep import sweep
 
 
@@ -46,7 +45,7 @@ def main(argv=None) -> None:
     parser.add_argument("--repeat", type=int, default=2)
     args = parser.parse_args(argv)
 
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     values = [float(v) for v in np.linspace(2.0, 4.0, args.runs)]
     print(f"sweep of {args.runs} runs of Example 2, {args.stop_time:g} s each at the SSD's step")
     print(f"{'repeat':>6} {'workers':>7} {'wall [s]':>9} {'runs/min':>9} {'x 1 worker':>10} "

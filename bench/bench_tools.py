@@ -150,7 +150,7 @@ def main(argv=None) -> None:
     workdir = Path(tempfile.mkdtemp(prefix="quadfmi-bench-"))
     try:
         ssp = workdir / "arrowhead.ssp"
-        shutil.copy2(build(PROJECT_DIR / "build")["arrowhead.ssp"], ssp)
+        shutil.copy2(build()["arrowhead.ssp"], ssp)
         stop, step = args.stop_time, args.step
         tools = [
             ("quadfmi master", lambda: run_child("master", ssp, stop, step)),

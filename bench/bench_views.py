@@ -23,7 +23,6 @@ from pathlib import Path
 
 from quadfmi.animate import animate, frame_times
 from quadfmi.build import build
-from quadfmi.paths import PROJECT_DIR
 from quadfmi.report import write_report
 from quadfmi.run import run_formation
 from quadfmi.ssp.formations import generate_formation
@@ -62,7 +61,7 @@ def main() -> None:
     parser.add_argument("--quads48-stop", type=float, default=5.0, help="stop time of the 48-quad run (s)")
     parser.add_argument("--formats", nargs="+", default=["csv"], choices=("csv", "npy"))
     args = parser.parse_args()
-    artefacts = build(PROJECT_DIR / "build")
+    artefacts = build()
     print(f"load {os.getloadavg()[0]:.1f}")
     print("| run | what | time | / co-simulation |\n|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="quadfmi-bench-views-") as tmp:

@@ -214,7 +214,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     signum = signal.Signals[f"SIG{args.signal}"]
     stop_time = args.stop_time if args.stop_time is not None else STOP_TIME[args.command]
-    archive = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    archive = build()["arrowhead.ssp"]
     rng = random.Random(args.seed)
     failures = finished = 0
     with tempfile.TemporaryDirectory(prefix="quadfmi-interrupt-") as tmp:

@@ -4,7 +4,6 @@ step on and not before; what cannot be changed is refused in one line naming it.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import quadfmi

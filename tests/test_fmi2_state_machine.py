@@ -25,7 +25,7 @@ import pytest
 from gain_controller import GAIN_CONTROLLER, write_gain_controller
 from quadfmi.fmu.native_build import cmake_build
 from quadfmi.laws.interfaces import CONTROLLERS
-from quadfmi.paths import PROJECT_DIR, build_dir
+from quadfmi.paths import build_dir
 
 BUILD = build_dir() / "cmake" / "Sanitize"
 

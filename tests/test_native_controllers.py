@@ -27,7 +27,7 @@ from gain_controller import law, write_gain_controller
 from quadfmi.fmu.controllers import FMUInstance, build_native_fmus
 from quadfmi.fmu.native_build import cmake_executable, fmi_headers_dir
 from quadfmi.laws.interfaces import CONTROLLERS
-from quadfmi.paths import PROJECT_DIR, build_dir
+from quadfmi.paths import build_dir
 
 OK, DISCARD, ERROR = 0, 2, 3
 MODELS = ["GainController", *CONTROLLERS]
