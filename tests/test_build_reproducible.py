@@ -1,10 +1,11 @@
-"""Reproducible builds and builds that say what they do: ``quadfmi build`` twice, into two
-folders of different path lengths, gives the same bytes for every FMU and SSP archive (no link
-time stamp, no image base chosen from the path, no build folder in a binary), one line per
-artefact built and none when nothing is rebuilt; a sweep made over one build resumes over the
-other.
+"""Reproducible builds and builds that say what they do: a second ``quadfmi build --force``, at
+another time into another folder (deeper, with a longer name), gives the same bytes for every
+FMU and SSP archive as the test run's own build (no link time stamp, no image base chosen from
+the path, no build folder in a binary), one line per artefact built and none when nothing is
+rebuilt; a sweep made over one build resumes over the other.
 
-The two builds compile everything twice (both platforms): the one test that must.
+The second build compiles everything again (every platform installed, as the run's build): the
+one test module that must, hence its longer timeout.
 """
 
 from __future__ import annotations
@@ -20,10 +21,10 @@ import pytest
 
 from bitwise import first_difference
 from quadfmi.cli import main as cli_main
-from quadfmi.fmu.native_build import PLATFORMS
 from quadfmi.paths import PROJECT_DIR
 
-ALL_PLATFORMS = ",".join(PLATFORMS)
+#: one whole build at load 9 took 2-4 minutes, more than the run's per-test timeout
+pytestmark = pytest.mark.timeout(1200)
 
 
 def binaries_naming(data: bytes, needles: list[bytes]) -> list[str]:
@@ -40,27 +41,19 @@ def binaries_naming(data: bytes, needles: list[bytes]) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def two_builds(tmp_path_factory):
-    """Two ``quadfmi build --force`` of every platform into two folders, one nested deeper and
-    with a longer name; the second's stderr kept. Returns the two folders and that stderr."""
-    root = tmp_path_factory.mktemp("reproducible")
-    first, second = root / "a", root / "second-build" / "of-the-same-sources"
-    assert cli_main(["build", "--out", str(first), "--force", "--platforms", ALL_PLATFORMS]) == 0
+def two_builds(artefacts, tmp_path_factory):
+    """The run's build and a second ``quadfmi build --force`` into another folder, with the
+    second's stderr. Returns the two folders, the artefacts' paths inside them and that stderr."""
+    first = artefacts["QuadPlant.fmu"].parent.parent
+    second = tmp_path_factory.mktemp("reproducible") / "second-build" / "of-the-same-sources"
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
-        assert cli_main(["build", "--out", str(second), "--force", "--platforms", ALL_PLATFORMS]) == 0
-    return first, second, err.getvalue()
-
-
-def artefact_paths(folder: Path) -> list[str]:
-    return sorted(p.relative_to(folder).as_posix() for p in folder.glob("**/*") if p.suffix in (".fmu", ".ssp")
-                  and p.parent.name in ("fmus", "ssp"))
+        assert cli_main(["build", "--out", str(second), "--force"]) == 0
+    return first, second, sorted(path.relative_to(first).as_posix() for path in artefacts.values()), err.getvalue()
 
 
 def test_two_builds_into_two_folders_give_the_same_bytes(two_builds):
-    first, second, _ = two_builds
-    names = artefact_paths(first)
-    assert names == artefact_paths(second)
+    first, second, names, _ = two_builds
     assert {"fmus/QuadPlant.fmu", "fmi3/fmus/CollisionSupervisor.fmu", "ssp/arrowhead.ssp", "fmi3/ssp/crossing.ssp"} <= set(names)
     differing = {name: first_difference((first / name).read_bytes(), (second / name).read_bytes()) for name in names}
     assert {name: where for name, where in differing.items() if where} == {}
@@ -69,28 +62,28 @@ def test_two_builds_into_two_folders_give_the_same_bytes(two_builds):
 def test_no_build_folder_in_any_binary(two_builds):
     """Neither build folder, nor the checkout, appears in any member of any FMU or archive (the
     binaries' debug paths, ``__FILE__``, the generated sources' comments)."""
-    first, second, _ = two_builds
+    first, second, names, _ = two_builds
     needles = [str(first).encode(), str(second).encode(), str(PROJECT_DIR).encode()]
-    found = {name: binaries_naming((second / name).read_bytes(), needles) for name in artefact_paths(second)}
+    found = {name: binaries_naming((second / name).read_bytes(), needles) for name in names}
     assert {name: members for name, members in found.items() if members} == {}
 
 
 def test_a_build_says_one_line_per_artefact_built_with_its_time(two_builds):
     """The forced build: one line on stderr per FMU and archive, with its seconds, nothing else."""
-    _, second, err = two_builds
+    _, second, names, err = two_builds
     lines = err.strip().splitlines()
     built = [re.fullmatch(rf"built {re.escape(str(second))}/(\S+) in \d+\.\d s(?: \(one compile with [\w., ]+\))?",
                           line) for line in lines]
     assert all(built), lines
-    assert sorted(match.group(1) for match in built) == artefact_paths(second)
+    assert sorted(match.group(1) for match in built) == names
 
 
 def test_a_build_with_nothing_to_do_says_nothing(two_builds, capsys):
-    _, second, _ = two_builds
-    assert cli_main(["build", "--out", str(second), "--platforms", ALL_PLATFORMS]) == 0
+    _, second, names, _ = two_builds
+    assert cli_main(["build", "--out", str(second)]) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
-    assert len(captured.out.splitlines()) == len(artefact_paths(second))     # the artefacts listed, on stdout
+    assert len(captured.out.splitlines()) == len(names)     # the artefacts listed, on stdout
 
 
 def test_a_copy_of_the_project_finds_its_build_up_to_date(tmp_path, monkeypatch):
@@ -128,7 +121,7 @@ def test_a_sweep_over_one_build_resumes_over_the_other(two_builds, tmp_path, cap
     """The archive's digest is the sweep's identity (``ssp_sha256``): a sweep of the first
     build's archive, cut to its first row as a kill would leave it, is taken up over the second
     build's archive and runs only the missing point."""
-    first, second, _ = two_builds
+    first, second, _, _ = two_builds
     out = tmp_path / "sweep"
 
     def sweep(build_folder: Path) -> int:
