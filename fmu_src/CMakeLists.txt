@@ -60,7 +60,7 @@ function(add_fmu_library name)
   if(WIN32)
     # mingw-w64: its own C99 printf family (%zu, %g as on Linux) rather than msvcrt.dll's
     target_compile_definitions(${name} PRIVATE __USE_MINGW_ANSI_STDIO=1)
-    # reproducible DLLs: ld writes no link time stamp and picks no image base from the output path
+    # reproducible DLLs: no link time stamp, and ld's default image base rather than one it hashes from the name
     target_link_options(${name} PRIVATE -Wl,--no-insert-timestamp -Wl,--disable-auto-image-base)
   endif()
   if(QUADFMI_SANITIZE)

@@ -1,11 +1,11 @@
 """Reproducible builds and builds that say what they do: a second ``quadfmi build --force``, at
 another time into another folder (deeper, with a longer name), gives the same bytes for every
-FMU and SSP archive as the test run's own build (no link time stamp, no image base chosen from
-the path, no build folder in a binary), one line per artefact built and none when nothing is
+FMU and SSP archive as the test run's own build (no link time stamp in the DLLs, no build folder
+in a binary), one line per artefact built and none when nothing is
 rebuilt; a sweep made over one build resumes over the other.
 
-The second build compiles everything again (every platform installed, as the run's build): the
-one test module that must, hence its longer timeout.
+The second build compiles everything again (every platform installed, as the run's build), in
+a fixture (the per-test timeout times test bodies only): the one test module that must.
 """
 
 from __future__ import annotations
@@ -22,9 +22,6 @@ import pytest
 from bitwise import first_difference
 from quadfmi.cli import main as cli_main
 from quadfmi.paths import PROJECT_DIR
-
-#: one whole build at load 9 took 2-4 minutes, more than the run's per-test timeout
-pytestmark = pytest.mark.timeout(1200)
 
 
 def binaries_naming(data: bytes, needles: list[bytes]) -> list[str]:
