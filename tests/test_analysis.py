@@ -163,7 +163,11 @@ def test_lyapunov_matrix_solves_its_equation_and_is_positive_definite():
     assert np.linalg.eigvalsh(P).min() > 0
     # it is the Gramian: P = int_0^inf exp(A' t) exp(A t) dt (independent quadrature check)
     t = np.linspace(0, 40, 4001)
-    vals = np.array([scipy.linalg.expm(A.T * s) @ scipy.linalg.expm(A * s) for s in t])
+    step = scipy.linalg.expm(A * (t[1] - t[0]))      # exp(A t_k) = step^k
+    vals, transition = np.empty((len(t), 12, 12)), np.eye(12)
+    for k in range(len(t)):
+        vals[k] = transition.T @ transition
+        transition = step @ transition
     gram = scipy.integrate.trapezoid(vals, t, axis=0)
     np.testing.assert_allclose(gram, P, rtol=0, atol=1e-3 * np.abs(P).max())  # trapezoid, dt = 0.01: O(dt^2 |A|^2)
 

@@ -303,15 +303,19 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(variant_fmus, variant, f
 
 
 def test_rebuild_only_when_sources_change(tmp_path, variant):
-    first = build_controller_fmus(tmp_path / "fmus", variant=variant)
+    """Built for linux64 only: the platforms' own builds are tests/test_win64.py's."""
+    def built(which):
+        return build_controller_fmus(tmp_path / "fmus", variant=which, platforms="linux64")
+
+    first = built(variant)
     stamps = [p.stat().st_mtime_ns for p in first]
-    again = build_controller_fmus(tmp_path / "fmus", variant=variant)
+    again = built(variant)
     assert again == first and [p.stat().st_mtime_ns for p in again] == stamps
     first[1].unlink()                                    # a missing artefact is rebuilt
-    again = build_controller_fmus(tmp_path / "fmus", variant=variant)
+    again = built(variant)
     assert first[1].exists() and [p.stat().st_mtime_ns for p in (again[0], again[2])] == [stamps[0], stamps[2]]
     other = "python" if variant == "native" else "native"   # the other variant replaces all three
-    switched = build_controller_fmus(tmp_path / "fmus", variant=other)
+    switched = built(other)
     assert all(p.stat().st_mtime_ns > t for p, t in zip(switched, stamps))
 
 
