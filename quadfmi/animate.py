@@ -337,7 +337,8 @@ def _video_check(out: Path, frames: int, size):
 
                 reader = imageio_ffmpeg.read_frames(str(staged))
                 found_size = tuple(next(reader)["size"])
-                found = sum(1 for _ in reader)
+                reader.close()
+                found = imageio_ffmpeg.count_frames_and_secs(str(staged))[0]     # stream copied, not decoded
         except (OSError, RuntimeError, ValueError, StopIteration) as exc:
             reason = (str(exc).splitlines() or [type(exc).__name__])[0].split(". ")[0].replace(str(staged), "it")
             raise UserError(f"--out {out}: the video written ({staged.stat().st_size} bytes) does not read back "
