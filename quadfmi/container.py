@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import logging
-import shutil
 import warnings
 import tempfile
 import zipfile
@@ -241,7 +240,7 @@ def build_container(ssp: Path | str, out: Path | str, parameter_set: str | None 
         if not built.exists():
             raise UserError(f"{ssp}: fmucontainer wrote no {built.name}")
         with staged_file(out, "quadfmi container") as staging:
-            shutil.copyfile(built, staging)
+            staging.write_bytes(built.read_bytes())
     return out
 
 

@@ -42,7 +42,7 @@ from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.master import simulate
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, watched_pairs
-from quadfmi.output import MANIFEST, check_output_folder, record_file, results_folder
+from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import PROJECT_DIR, build_dir as default_build_dir
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 from quadfmi.ssp.writer import SSD_NAME, pack_ssp, referenced_fmus
@@ -145,6 +145,7 @@ def _write_views(staging: Path, summary: dict, report: bool, animate: bool, prog
 
         write_report(staging)
     from quadfmi.animate import animate as write_animation
+    from quadfmi.output import record_file
 
     if summary["animation"]:
         write_animation(staging, progress=progress)
@@ -276,6 +277,8 @@ _ANIMATION_OPTIONS = {"fps", "speed", "view", "dpi"}
 def _animations(folder: Path, files: dict) -> dict:
     """The entries of the manifest ``files`` of ``folder`` that ``quadfmi animate`` wrote, their
     options checked (one line naming the manifest when they are not animate's)."""
+    from quadfmi.output import MANIFEST
+
     drawn = {name: entry for name, entry in files.items() if entry.get("written_by") == "quadfmi animate"}
     for name, entry in drawn.items():
         options = entry.get("options")
