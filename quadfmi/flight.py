@@ -146,22 +146,28 @@ def load_summary(folder: Path | str) -> dict:
     return summary
 
 
-def _is(value, kind: str) -> bool:
-    """Whether a JSON ``value`` is of ``kind`` (the words of :data:`_SUMMARY_LISTS`)."""
-    number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    return {"name": isinstance(value, str), "flag": isinstance(value, bool), "number": number,
-            "number or null": number or value is None,
-            "integer": isinstance(value, int) and not isinstance(value, bool),
-            "names": isinstance(value, list) and all(isinstance(v, str) for v in value),
-            "intervals": isinstance(value, list) and all(
-                isinstance(v, list) and len(v) == 2 and all(_is(t, "number") and np.isfinite(t) for t in v)
-                for v in value)}[kind]
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+#: What each kind of :data:`_SUMMARY_LISTS` and :data:`_SUPERVISION_KEYS` accepts of a JSON value.
+_KINDS = {
+    "name": lambda v: isinstance(v, str),
+    "names": lambda v: isinstance(v, list) and all(isinstance(n, str) for n in v),
+    "flag": lambda v: isinstance(v, bool),
+    "number": _is_number,
+    "number or null": lambda v: v is None or _is_number(v),
+    "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "intervals": lambda v: isinstance(v, list) and all(
+        isinstance(i, list) and len(i) == 2 and all(_is_number(t) and np.isfinite(t) for t in i) for i in v),
+}
 
 
 def check_summary(summary, path: Path) -> None:
     """Raise :class:`~quadfmi.errors.UserError`, naming ``path`` and the entry, unless ``summary``
     holds what the drawings read from it as ``quadfmi run`` writes it: the lists of
-    :data:`_SUMMARY_LISTS`, ``supervision``, ``step`` and a positive ``output_interval``."""
+    :data:`_SUMMARY_LISTS`, ``supervision``, a finite ``stop_time``, a positive ``step`` and
+    ``output_interval``."""
     def fail(what: str):
         raise UserError(f"{path}: {what} (not a summary as quadfmi run writes it)")
 
@@ -173,18 +179,19 @@ def check_summary(summary, path: Path) -> None:
             fail(f"{name} is not a list")
         for k, item in enumerate(items):
             for key, kind in keys.items():
-                if not isinstance(item, dict) or not _is(item.get(key), kind):
+                if not isinstance(item, dict) or not _KINDS[kind](item.get(key)):
                     fail(f"{name}[{k}] has no {key} ({kind})")
     supervision = summary.get("supervision", {})
-    for quad, entry in supervision.items() if isinstance(supervision, dict) else [("", None)]:
+    if not isinstance(supervision, dict):
+        fail("supervision is not an object of quads")
+    for quad, entry in supervision.items():
         for key, kind in _SUPERVISION_KEYS.items():
-            if not isinstance(entry, dict) or not _is(entry.get(key), kind):
+            if not isinstance(entry, dict) or not _KINDS[kind](entry.get(key)):
                 fail(f"supervision {quad!r} has no {key} ({kind})")
-    for key in ("step", "stop_time", "output_interval"):
-        if key in summary and not (_is(summary[key], "number") and np.isfinite(summary[key]) and summary[key] >= 0):
-            fail(f"{key} is {summary[key]!r}, not a number of seconds")
-    if summary.get("output_interval", 1) <= 0:
-        fail(f"output_interval is {summary['output_interval']!r}, not a positive number of seconds")
+    for key, positive in (("stop_time", False), ("step", True), ("output_interval", True)):
+        value = summary.get(key, 1.0)
+        if not (_is_number(value) and np.isfinite(value)) or positive and value <= 0:
+            fail(f"{key} is {value!r}, not a {'positive ' if positive else ''}number of seconds")
     if not isinstance(summary.get("results", ""), str):
         fail("results is not a file name")
 
