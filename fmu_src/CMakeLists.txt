@@ -153,7 +153,13 @@ endforeach()
 
 # ---- the radio: hand-written over its generated variable table ---------------------------------
 if(QUADFMI_RADIO_SOURCES_DIR)
-  set(QUADFMI_STATE_MACHINE_TEST OFF)  # the state-machine fixture knows the plant and the controllers
   add_fmu_library(Radio radio_model.cpp)
   target_include_directories(Radio PRIVATE "${QUADFMI_RADIO_SOURCES_DIR}")
+  if(QUADFMI_STATE_MACHINE_TEST)
+    state_machine_tests(tests Radio)
+    foreach(test ${tests})
+      target_include_directories(${test} PRIVATE "${QUADFMI_RADIO_SOURCES_DIR}")
+      target_compile_definitions(${test} PRIVATE QUADFMI_TEST_RADIO)
+    endforeach()
+  endif()
 endif()

@@ -5,7 +5,7 @@ AddressSanitizer (+ LeakSanitizer) and UndefinedBehaviorSanitizer.
 (``state_machine_harness.hpp``) through each standard's functions plus what only that standard
 has (FMI 3.0: the value counts, the independent variable, fmi3DoStep's outputs), are each
 compiled once per model (the plant in both
-interface types, each controller as Co-Simulation, and ``GainController``, the layer's
+interface types, each controller and the radio as Co-Simulation, and ``GainController``, the layer's
 law-independent test model of ``tests/gain_controller.py``). It calls every FMI 2.0 function in
 every reachable state and with a null instance, checks the standard status against a table
 written from the FMI 2.0 standard, then null / too-short arrays, unknown and mistyped value
@@ -37,19 +37,22 @@ def min_checks(interface) -> int:
 
 # per model: the plant's, the test controller's and every controller's of the table
 MIN_CHECKS = {"QuadPlant": 700, "GainController": min_checks(GAIN_CONTROLLER),
-              **{model: min_checks(interface) for model, interface in CONTROLLERS.items()}}
+              **{model: min_checks(interface) for model, interface in CONTROLLERS.items()},
+              "Radio": 350}   # the state matrix: no step of the radio fails (its every input is a broadcast)
 
 
 @pytest.fixture(scope="module")
 def sanitizer_build():
     from quadfmi.fmu.codegen import generate_controller_sources
+    from quadfmi.fmu.radio import generate_radio_sources
 
     folders = [write_gain_controller(BUILD.parent / "codegen-tests" / "GainController")["modelDescription.xml"].parent]
     for model in CONTROLLERS:
         folder = BUILD.parent / "codegen-tests" / model
         generate_controller_sources(model, folder)
         folders.append(folder)
-    return cmake_build(BUILD, controller_sources=folders, sanitize=True, state_machine_test=True)
+    radio = generate_radio_sources(BUILD.parent / "codegen-tests" / "Radio")
+    return cmake_build(BUILD, controller_sources=folders, radio_sources=radio, sanitize=True, state_machine_test=True)
 
 
 @pytest.mark.parametrize("model", sorted(MIN_CHECKS))

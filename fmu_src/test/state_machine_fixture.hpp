@@ -1,6 +1,7 @@
 // The model under the state-machine tests (state_machine_harness.hpp): the variables they read
 // and set, and how a step of it is made to fail. Compiled once per model: with
-// QUADFMI_TEST_PLANT against quad_variables.hpp, else against the controller's generated table
+// QUADFMI_TEST_PLANT against quad_variables.hpp, with QUADFMI_TEST_RADIO against the radio's
+// generated radio_variables.hpp, else against the controller's generated table
 // QUADFMI_CONTROLLER_TABLE; this fixture is all that differs between the models.
 #pragma once
 
@@ -9,6 +10,8 @@
 
 #ifdef QUADFMI_TEST_PLANT
 #include "quad_variables.hpp"
+#elif defined(QUADFMI_TEST_RADIO)
+#include "radio_variables.hpp"
 #else
 #include "controller_table.hpp"
 #define QUADFMI_STRINGIFY2(x) #x
@@ -34,6 +37,30 @@ const Vrs kFailingStepStart = {kVr_theta0, kVr_q0};
 const std::vector<double> kFailingStepStartValues = {1.5, 2.0};
 std::vector<double> failing_step_inputs() { return {}; }
 constexpr bool kCanFailStep = true;
+#elif defined(QUADFMI_TEST_RADIO)
+using namespace radio;
+using quadfmi::Causality;
+using quadfmi::VarType;
+constexpr bool kModelExchange = false;
+// value references are the table's indices
+Vrs select(VarType type, bool any_causality, Causality causality = Causality::Input) {
+    Vrs out;
+    for (unsigned vr = 0; vr < static_cast<unsigned>(radio::kNumVariables); ++vr)
+        if (radio::kVariables[vr].type == type && (any_causality || radio::kVariables[vr].causality == causality))
+            out.push_back(vr);
+    return out;
+}
+const Vrs kGetReals = select(VarType::Real, true);
+const Vrs kRealParameters = select(VarType::Real, false, Causality::Parameter);
+const Vrs kBooleans = select(VarType::Boolean, true);
+const Vrs kBooleanParameters = {};
+const Vrs kInputs = select(VarType::Real, false, Causality::Input);
+const std::vector<double> kInputValues(kInputs.size(), 0.25);
+const unsigned kOutput = select(VarType::Real, false, Causality::Output).at(0);
+const Vrs kFailingStepStart = {};
+const std::vector<double> kFailingStepStartValues = {};
+std::vector<double> failing_step_inputs() { return {}; }
+constexpr bool kCanFailStep = false;  // every finite input is a broadcast; no step fails
 #else
 using namespace generated;
 using quadfmi::Causality;
