@@ -37,39 +37,20 @@ const Vrs kFailingStepStart = {kVr_theta0, kVr_q0};
 const std::vector<double> kFailingStepStartValues = {1.5, 2.0};
 std::vector<double> failing_step_inputs() { return {}; }
 constexpr bool kCanFailStep = true;
-#elif defined(QUADFMI_TEST_RADIO)
+#else
+// a table whose value references are its indices: a controller's or the radio's
+#ifdef QUADFMI_TEST_RADIO
 using namespace radio;
-using quadfmi::Causality;
-using quadfmi::VarType;
-constexpr bool kModelExchange = false;
-// value references are the table's indices
-Vrs select(VarType type, bool any_causality, Causality causality = Causality::Input) {
-    Vrs out;
-    for (unsigned vr = 0; vr < static_cast<unsigned>(radio::kNumVariables); ++vr)
-        if (radio::kVariables[vr].type == type && (any_causality || radio::kVariables[vr].causality == causality))
-            out.push_back(vr);
-    return out;
-}
-const Vrs kGetReals = select(VarType::Real, true);
-const Vrs kRealParameters = select(VarType::Real, false, Causality::Parameter);
-const Vrs kBooleans = select(VarType::Boolean, true);
-const Vrs kBooleanParameters = {};
-const Vrs kInputs = select(VarType::Real, false, Causality::Input);
-const std::vector<double> kInputValues(kInputs.size(), 0.25);
-const unsigned kOutput = select(VarType::Real, false, Causality::Output).at(0);
-const Vrs kFailingStepStart = {};
-const std::vector<double> kFailingStepStartValues = {};
-std::vector<double> failing_step_inputs() { return {}; }
-constexpr bool kCanFailStep = false;  // every finite input is a broadcast; no step fails
 #else
 using namespace generated;
+#endif
 using quadfmi::Causality;
 using quadfmi::VarType;
 constexpr bool kModelExchange = false;
 Vrs select(VarType type, bool any_causality, Causality causality = Causality::Input) {
     Vrs out;
-    for (const auto& v : kVariables)
-        if (v.type == type && (any_causality || v.causality == causality)) out.push_back(v.vr);
+    for (unsigned vr = 0; vr < static_cast<unsigned>(kNumVariables); ++vr)
+        if (kVariables[vr].type == type && (any_causality || kVariables[vr].causality == causality)) out.push_back(vr);
     return out;
 }
 const Vrs kGetReals = select(VarType::Real, true);
@@ -96,7 +77,11 @@ std::vector<double> failing_step_inputs() {
     }
     return v;
 }
+#ifdef QUADFMI_TEST_RADIO
+const bool kCanFailStep = false;  // every finite input is a broadcast: no step of the radio fails
+#else
 const bool kCanFailStep = !kInputs.empty();
+#endif
 #endif
 constexpr unsigned kTime = quadfmi::kTimeValueReference;
 }  // namespace fixture
