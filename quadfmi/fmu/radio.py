@@ -135,17 +135,12 @@ def build_radio_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
 
     Parameters
     ----------
-    fmu_dir : path
-        Output folder of the FMU.
-    force, verbose : bool
-        Rebuild even when the recorded input digests match; print what is built.
-    fmi_version : {2, 3}
-        The FMU's standard (the same library either way).
+    fmu_dir, force, verbose, fmi_version, platforms
+        As for :func:`quadfmi.fmu.plant.build_plant_fmu`: the FMU's folder, rebuild regardless,
+        say what is built, FMI 2.0 or 3.0 (one library), the binaries it carries.
     work_dir : path, optional
-        The folder of the generated sources and the CMake builds (default: the parent of
-        ``fmu_dir``); FMUs of both versions built with the same ``work_dir`` share one compile.
-    platforms : str or sequence of str, optional
-        As :func:`quadfmi.fmu.native_build.resolve_platforms` (default: every one installed).
+        The folder of the generated sources (``codegen/Radio``) and the CMake builds
+        (``cmake/Radio``); default the parent of ``fmu_dir``.
     """
     if fmi_version not in MODEL_DESCRIPTIONS:
         raise ValueError(f"fmi_version must be 2 or 3, not {fmi_version!r}")
