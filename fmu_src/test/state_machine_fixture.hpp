@@ -1,6 +1,7 @@
 // The model under the state-machine tests (state_machine_harness.hpp): the variables they read
 // and set, and how a step of it is made to fail. Compiled once per model: with
-// QUADFMI_TEST_PLANT against quad_variables.hpp, else against the controller's generated table
+// QUADFMI_TEST_PLANT against quad_variables.hpp, with QUADFMI_TEST_RADIO against the radio's
+// generated radio_variables.hpp, else against the controller's generated table
 // QUADFMI_CONTROLLER_TABLE; this fixture is all that differs between the models.
 #pragma once
 
@@ -9,6 +10,8 @@
 
 #ifdef QUADFMI_TEST_PLANT
 #include "quad_variables.hpp"
+#elif defined(QUADFMI_TEST_RADIO)
+#include "radio_variables.hpp"
 #else
 #include "controller_table.hpp"
 #define QUADFMI_STRINGIFY2(x) #x
@@ -35,14 +38,19 @@ const std::vector<double> kFailingStepStartValues = {1.5, 2.0};
 std::vector<double> failing_step_inputs() { return {}; }
 constexpr bool kCanFailStep = true;
 #else
+// a table whose value references are its indices: a controller's or the radio's
+#ifdef QUADFMI_TEST_RADIO
+using namespace radio;
+#else
 using namespace generated;
+#endif
 using quadfmi::Causality;
 using quadfmi::VarType;
 constexpr bool kModelExchange = false;
 Vrs select(VarType type, bool any_causality, Causality causality = Causality::Input) {
     Vrs out;
-    for (const auto& v : kVariables)
-        if (v.type == type && (any_causality || v.causality == causality)) out.push_back(v.vr);
+    for (unsigned vr = 0; vr < static_cast<unsigned>(kNumVariables); ++vr)
+        if (kVariables[vr].type == type && (any_causality || kVariables[vr].causality == causality)) out.push_back(vr);
     return out;
 }
 const Vrs kGetReals = select(VarType::Real, true);
@@ -69,7 +77,11 @@ std::vector<double> failing_step_inputs() {
     }
     return v;
 }
+#ifdef QUADFMI_TEST_RADIO
+const bool kCanFailStep = false;  // every finite input is a broadcast: no step of the radio fails
+#else
 const bool kCanFailStep = !kInputs.empty();
+#endif
 #endif
 constexpr unsigned kTime = quadfmi::kTimeValueReference;
 }  // namespace fixture
