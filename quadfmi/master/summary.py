@@ -42,8 +42,8 @@ COLLISION_DISTANCE = 0.1
 #: Above this many quads the figures, the report and the animation show the closest pairs, not every pair.
 MANY_QUADS = 6
 #: Up to this many quads the summary keeps every pair; above, the pairs within :data:`PAIR_REACH`
-#: (docs/ssp-and-master.md#the-run-summary-of-a-large-formation: every pair costs under 4 % of the
-#: FMUs' step up to here, and summary.json stays small).
+#: (docs/ssp-and-master.md#the-run-summary-of-a-large-formation: every pair costs about 1 % of
+#: the step loop up to here, and summary.json stays small).
 ALL_PAIRS_QUADS = 64
 #: Pairs closer than this at some step are kept above :data:`ALL_PAIRS_QUADS` quads (m): twice the
 #: supervisors' default activation distance d* (1.5 m), and more than the generated formations'
