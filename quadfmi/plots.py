@@ -270,10 +270,12 @@ def quad_minima(quads: list[str], pairs: list[dict], *, system: str | None = Non
     """Each quad's minimum distance to any other over the run, against its index.
 
     ``pairs`` as in ``summary.json``; each bar names (in the data) the neighbour it was closest to.
+    A quad in none of ``pairs`` (above ``ALL_PAIRS_QUADS`` quads: none came within reach) has no bar.
     """
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     minima = minima_per_quad(quads, pairs)
     d = np.array([minima[q]["min_distance"] for q in quads])
+    d[np.isinf(d)] = np.nan
     ax.bar(np.arange(len(quads)), d, color=np.where(d < COLLISION_DISTANCE, "red", "C0"))
     ax.axhline(COLLISION_DISTANCE, color="red", linestyle=":", label=f"collision: < {COLLISION_DISTANCE:g} m")
     _finish(ax, f"quad index (0 = {quads[0]})", "minimum distance to any other [m]",

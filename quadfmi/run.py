@@ -324,7 +324,9 @@ def format_summary(summary: dict) -> str:
     pairs = sorted(summary["pairs"], key=lambda p: p["min_distance"])
     collisions = sum(p["collision"] for p in pairs)
     near = summary.get("pair_reach")
-    if near:
+    if near and not near["within_reach"]:
+        lines.append(f"  no pair of the {near['pairs']} came within {near['reach']:g} m")
+    elif near:
         lines.append(f"  {near['within_reach']} of {near['pairs']} pairs within {near['reach']:g} m at some step, "
                      f"{near['colliding']} colliding; the {min(LISTED_PAIRS, len(pairs))} closest "
                      f"(summary.json: {near['listed']}, the closest and each quad's closest):")
