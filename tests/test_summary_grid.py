@@ -157,3 +157,14 @@ def test_the_step_loop_with_the_cell_grid(artefacts, tmp_path):
     got = summary.result()
     assert got["pair_reach"]["within_reach"] == len(expected) >= 12
     assert got["pairs"] == expected                  # 9 quads, at most 9 + 100 listed: all of them
+
+
+def test_no_pair_within_reach():
+    """Quads 5 m apart under a 3 m reach: no pair listed, ``closest`` null, the counts say so."""
+    rows = (np.arange(70)[:, None] * [5.0, 0.0, 0.0]).reshape(1, -1).repeat(3, axis=0)
+    got = summary_of(rows, all_pairs_quads=64)
+    assert got["pairs"] == [] and got["closest"] is None
+    assert got["pair_reach"] == {"reach": 3.0, "pairs": 2415, "within_reach": 0, "colliding": 0, "listed": 0}
+    near = summary_of(rows - np.tile([0.0, 0.0, 0.0] * 69 + [2.01, 0.0, 0.0], (3, 1)), all_pairs_quads=64)
+    assert [(p["a"], p["b"]) for p in near["pairs"]] == [("q68", "q69")]
+    assert near["closest"]["min_distance"] == pytest.approx(2.99)
