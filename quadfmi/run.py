@@ -106,6 +106,7 @@ def default_recording(system, outputs, results_format: str | None):
     none (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
     :data:`VIEW_OUTPUTS` the system has as ``.npy``; an unknown format is an
     :class:`~quadfmi.errors.SSPError`."""
+    outputs = [outputs] if isinstance(outputs, str) else outputs
     if results_format is not None and f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of {', '.join(f[1:] for f in FORMATS)}")
     names = [e.name for e in system.ssd.system.elements]

@@ -12,6 +12,7 @@ import json
 import numpy as np
 import pytest
 
+from quadfmi.errors import SSPError
 from quadfmi.master.results import load_npy
 from quadfmi.run import LARGE_FORMATION, VIEW_OUTPUTS, default_recording, format_summary, run_formation
 from quadfmi.ssp.formations import generate_formation
@@ -36,6 +37,9 @@ def test_the_recording_defaults_change_above_the_size(large, artefacts, tmp_path
     at_size = read_ssp(archive(LARGE_FORMATION, artefacts, tmp_path))
     assert default_recording(at_size, None, None) == (None, "csv")
     assert default_recording(at_size, ["*_plant.x"], "npy") == (["*_plant.x"], "npy")
+    assert default_recording(at_size, "*_plant.x", None) == (["*_plant.x"], "csv")
+    with pytest.raises(SSPError, match="results format 'txt': use one of csv, npy"):
+        default_recording(at_size, None, "txt")
     above = read_ssp(large)
     assert default_recording(above, None, None) == (list(VIEW_OUTPUTS), "npy")
     assert default_recording(above, ["*"], "csv") == (["*"], "csv")
