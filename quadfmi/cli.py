@@ -8,7 +8,7 @@
                     [--no-report] [--animate]
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
-    quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
+    quadfmi formation --quads N [--layout grid|vee|ring|disc] [--spacing S] [--watch K]
                       [--start mirrored|slots] [--name NAME] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
     quadfmi container SSP --parameter-set NAME [--fmi 2|3] [--quad NAME] [--out F.fmu]
@@ -153,7 +153,8 @@ def make_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("formation", help="write the SSP source folder of a generated formation")
     p.add_argument("--quads", type=int, required=True, help="number of quads, the leader included")
-    p.add_argument("--layout", choices=("grid", "vee"), default="grid", help="slot layout (default: grid)")
+    p.add_argument("--layout", choices=("grid", "vee", "ring", "disc"), default="grid",
+                   help="slot layout (default: grid)")
     p.add_argument("--spacing", type=float, default=2.0, help="slot spacing in m (default: 2)")
     p.add_argument("--watch", type=int, default=2,
                    help="neighbours each follower's supervisor watches: its nearest earlier slots (default: 2)")

@@ -56,7 +56,7 @@ def test_start_positions_on_the_slots_or_mirrored_through_the_leader():
 
 @pytest.mark.parametrize("kwargs, message", [
     (dict(n_quads=0), "at least one quad"), (dict(n_quads=4, spacing=0.0), "spacing"),
-    (dict(n_quads=4, layout="ring"), "unknown layout"), (dict(n_quads=4, start="random"), "unknown start"),
+    (dict(n_quads=4, layout="spiral"), "unknown layout"), (dict(n_quads=4, start="random"), "unknown start"),
     (dict(n_quads=4, watch=SUPERVISOR_NEIGHBOUR_SLOTS + 1), "neighbour slots")])
 def test_bad_requests_are_refused_naming_the_argument(kwargs, message):
     with pytest.raises(ValueError, match=message):

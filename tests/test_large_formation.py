@@ -67,3 +67,21 @@ def test_a_large_run_with_its_defaults(large, tmp_path):
     assert written["closest"]["min_distance"] == min(p["min_distance"] for p in written["pairs"])
     assert "recorded *_plant.[xyz]" in format_summary(summary)
     assert np.isfinite(written["closest"]["min_distance"])
+
+
+@pytest.mark.parametrize("layout, n_quads", [("ring", 5), ("ring", 6), ("ring", 7), ("ring", 1000), ("disc", 2), ("disc", 7),
+                                             ("disc", 50), ("disc", 1000)])
+def test_ring_and_disc_slots_keep_the_spacing(layout, n_quads):
+    """The leader at the centre; no two slots closer than the spacing, and (dense, not sparse)
+    every follower's nearest follower at most 1.2 spacing away (on a disc every slot's nearest
+    slot); from seven quads on the closest exactly the spacing."""
+    from quadfmi.ssp.formations import slot_offsets
+
+    slots = np.array(slot_offsets(n_quads, layout, spacing=2.0))
+    assert len(slots) == n_quads and tuple(slots[0]) == (0.0, 0.0)
+    distance = np.linalg.norm(slots[:, None] - slots[None, :], axis=2) + np.diag(np.full(n_quads, np.inf))
+    assert distance.min() >= 2.0 * (1 - 1e-12)
+    if n_quads >= 7:
+        assert distance.min() == pytest.approx(2.0, rel=1e-12)
+        dense = distance if layout == "disc" else distance[1:, 1:]
+        assert dense.min(axis=1).max() <= 1.2 * 2.0

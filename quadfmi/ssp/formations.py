@@ -230,7 +230,31 @@ SIX_QUAD = Formation(
 
 
 #: Slot layouts of :func:`generate_formation`.
-LAYOUTS = ("grid", "vee")
+LAYOUTS = ("grid", "vee", "ring", "disc")
+
+
+def ring_offsets(n_quads: int, spacing: float) -> list[tuple[float, float]]:
+    """The leader at the centre, the followers evenly on a circle: neighbours ``spacing`` apart
+    (the chord) from seven quads on, the radius ``spacing`` below."""
+    followers = n_quads - 1
+    radius = spacing / (2.0 * math.sin(math.pi / followers)) if followers >= 6 else spacing
+    return [(0.0, 0.0)] + [(radius * math.cos(2.0 * math.pi * k / followers),
+                            radius * math.sin(2.0 * math.pi * k / followers)) for k in range(followers)]
+
+
+def disc_offsets(n_quads: int, spacing: float) -> list[tuple[float, float]]:
+    """The leader at the centre, the followers on rings ``spacing`` apart, ring ``k`` holding the
+    most slots whose chord is at least ``spacing`` (6 on the first), the last ring's spread evenly."""
+    offsets = [(0.0, 0.0)]
+    ring = 1
+    while len(offsets) < n_quads:
+        most = math.floor(math.pi / math.asin(1.0 / (2 * ring)) + 1e-9)
+        slots = min(most, n_quads - len(offsets))
+        radius = ring * spacing
+        offsets += [(radius * math.cos(2.0 * math.pi * j / slots), radius * math.sin(2.0 * math.pi * j / slots))
+                    for j in range(slots)]
+        ring += 1
+    return offsets
 
 
 def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> list[tuple[float, float]]:
@@ -239,7 +263,8 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
     ``grid``: ranks of ``ceil(sqrt(n))`` slots, ``spacing`` apart, behind the leader, which flies
     in the middle of the front rank. ``vee``: the leader at the tip, followers alternately on the
     right and left arm, rank ``r`` at ``(-r spacing, -+r spacing)`` (with ``spacing = 1`` and three
-    quads, the paper's arrowhead). After the leader, slots are listed nearest to it first.
+    quads, the paper's arrowhead). ``ring`` and ``disc``: :func:`ring_offsets`, :func:`disc_offsets`.
+    After the leader, slots are listed nearest to it first.
     """
     if n_quads < 1:
         raise ValueError(f"a formation needs at least one quad, got {n_quads}")
@@ -248,6 +273,8 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
     if layout == "vee":
         return [(0.0, 0.0)] + [(-spacing * ((k + 1) // 2), spacing * ((k + 1) // 2) * (1 if k % 2 else -1))
                                for k in range(1, n_quads)]
+    if layout in ("ring", "disc"):
+        return (ring_offsets if layout == "ring" else disc_offsets)(n_quads, spacing)
     if layout != "grid":
         raise ValueError(f"unknown layout {layout!r} (one of {', '.join(LAYOUTS)})")
     columns = math.ceil(math.sqrt(n_quads))
