@@ -114,6 +114,7 @@ def default_recording(system, outputs, results_format: str | None):
     none (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
     :data:`VIEW_OUTPUTS` the system has as ``.npy``; an unknown format is an
     :class:`~quadfmi.errors.SSPError`."""
+    outputs = [outputs] if isinstance(outputs, str) else outputs
     if results_format is not None and f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of {', '.join(f[1:] for f in FORMATS)}")
     names = [e.name for e in system.ssd.system.elements]
@@ -366,7 +367,9 @@ def format_summary(summary: dict) -> str:
     pairs = sorted(summary["pairs"], key=lambda p: p["min_distance"])
     collisions = sum(p["collision"] for p in pairs)
     near = summary.get("pair_reach")
-    if near:
+    if near and not near["within_reach"]:
+        lines.append(f"  no pair of the {near['pairs']} came within {near['reach']:g} m")
+    elif near:
         lines.append(f"  {near['within_reach']} of {near['pairs']} pairs within {near['reach']:g} m at some step, "
                      f"{near['colliding']} colliding; the {min(LISTED_PAIRS, len(pairs))} closest "
                      f"(summary.json: {near['listed']}, the closest and each quad's closest):")
