@@ -6,7 +6,8 @@ Run from the repository (after ``python -m quadfmi build``)::
 
     PYTHONPATH=. python bench/radio_table.py [--build build] [--stop-time 20]
 
-Prints a Markdown table: one row per system and method, one column per link.
+Prints a Markdown table: one row per system and method, one column per link; then the arrowhead's
+largest departure from the direct run over 5 s through a loss-free radio of L = 1, 2, 4, 8 steps.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from __future__ import annotations
 import argparse
 import warnings
 from pathlib import Path
+
+import numpy as np
 
 from quadfmi.master import simulate
 from quadfmi.master.summary import summarize
@@ -32,6 +35,19 @@ def closest(archive: Path, parameter_set: str, stop_time: float) -> str:
     return f"{pair['min_distance']:.3f} ({pair['t_min']:.2f} s)"
 
 
+def departure(build: Path, method: str, latency: int, stop_time: float = 5.0) -> float:
+    """The largest distance (m) between a quad of the arrowhead and itself in the direct run when
+    its neighbours are heard through a loss-free radio of ``latency`` steps."""
+    quads = ("leader", "follower1", "follower2")
+    outputs = [f"{q}_plant.{a}" for q in quads for a in "xyz"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        direct = simulate(build / "ssp" / "arrowhead.ssp", parameter_set=method, stop_time=stop_time, outputs=outputs)
+        heard = simulate(build / "ssp" / "arrowhead-radio.ssp", parameter_set=f"{method}-ideal", stop_time=stop_time,
+                         outputs=outputs, start_values={f"{q}_radio.latency": latency for q in quads[1:]})
+    return max(float(np.max(np.abs(direct[c] - heard[c]))) for c in outputs)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--build", type=Path, default=Path("build"))
@@ -45,6 +61,12 @@ def main() -> None:
             cells += [closest(args.build / "ssp" / f"{system}-radio.ssp", f"{method}-{link.name}", args.stop_time)
                       for link in RADIO_LINKS]
             print(f"| {system} | {method} | " + " | ".join(cells) + " |", flush=True)
+    latencies = (1, 2, 4, 8)
+    print("\n| arrowhead, 5 s | " + " | ".join(f"L = {L}" for L in latencies) + " |")
+    print("|---|" + "---|" * len(latencies))
+    for method in METHODS:
+        print(f"| {method} | " + " | ".join(f"{1e3 * departure(args.build, method, L):.2f} mm" for L in latencies)
+              + " |", flush=True)
 
 
 if __name__ == "__main__":
