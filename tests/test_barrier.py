@@ -211,6 +211,8 @@ def test_the_barrier_shares_of_the_formations_are_a_half_when_mutual_and_one_whe
     assert _shares(arrowhead, "follower2_supervisor") == {"n1": 0.5, "n2": 1.0}
     seen = set()
     for folder in sorted((PROJECT_DIR / "ssp").iterdir()):
+        if not (folder / "resources" / "cbf").is_dir():
+            continue        # the radio systems: their sets cbf-<link> are the base system's cbf
         watches = _watches(folder)
         for supervisor, slots in watches.items():
             me = supervisor[:-len("_supervisor")]

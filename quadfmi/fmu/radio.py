@@ -21,10 +21,11 @@ Public names:
 from __future__ import annotations
 
 import os
+import time
 import zipfile
 from pathlib import Path
 
-from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.codegen import _CAUSALITY, _c_string, _write, guid, model_description, model_description_fmi3
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
                                       NativeBuildError, add_to_zip, cmake_build, fmi_headers_dir, for_platforms,
@@ -152,11 +153,8 @@ def build_radio_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
     digest = inputs_digest(_inputs(), f"{MODEL_IDENTIFIER};fmi{fmi_version};{','.join(platforms)}")
     with locked(out_root / ".stamps" / f"{MODEL_IDENTIFIER}.lock"):
         if not force and is_up_to_date(target, digest):
-            if verbose:
-                print(f"{FMU_NAME}: up to date")
             return target
-        if verbose:
-            print(f"{FMU_NAME}: building")
+        started = time.monotonic()
         generated = generate_radio_sources(out_root / "codegen" / MODEL_IDENTIFIER)
 
         def build_one(platform: str) -> Path:
@@ -171,6 +169,7 @@ def build_radio_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
         libraries = for_platforms(platforms, build_one)
         _pack(generated, libraries, target, fmi_version)
         record_build(target, digest)
+    report_built(target, started)
     return target
 
 
