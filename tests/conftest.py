@@ -11,15 +11,23 @@ so reused by the next run: for a developer's repeated runs, not for CI).
 """
 
 import os
-import shutil
-import tempfile
-from pathlib import Path
 
-import pytest
+# One BLAS thread per process, set before NumPy loads OpenBLAS (here and, inherited, in the xdist
+# workers and every subprocess): the run already has a process per core, and OpenBLAS's own
+# threads on top made each small matrix call wait for the others (scipy's expm of a 24 x 24
+# matrix took 1.1 ms with them at load 7, 0.14 ms without; the stability analysis is hundreds).
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
 
-from quadfmi.build import build
-from quadfmi.fmu.native_build import locked
-from quadfmi.paths import BUILD_DIR_VARIABLE
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from quadfmi.build import build  # noqa: E402
+from quadfmi.fmu.native_build import locked  # noqa: E402
+from quadfmi.paths import BUILD_DIR_VARIABLE  # noqa: E402
 
 #: a build folder to keep between runs instead of the run's own
 _KEPT_BUILD_VARIABLE = "QUADFMI_TEST_BUILD_DIR"
