@@ -8,7 +8,7 @@
                     [--no-report] [--animate] [--threads N] [--algorithm gauss-seidel|jacobi]
                     [--scenario FILE]
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
-    quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
+    quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR] [--latency L[,L...]]
     quadfmi formation --quads N [--layout grid|vee|ring|disc] [--spacing S] [--watch K]
                       [--start mirrored|slots] [--name NAME] [--radio] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
@@ -206,6 +206,9 @@ def make_parser() -> argparse.ArgumentParser:
                         "default: no JSON)")
     p.add_argument("--out", default=None, help="folder for the figures (default: results/stability-paper, or "
                    "results/stability-<ssp>-<set>)")
+    p.add_argument("--latency", default=None, metavar="L[,L...]",
+                   help="instead: the delay margins of eq. (25) and the barrier filter with the neighbour's "
+                        "information L communication steps old (docs/stability.md; default: not analysed)")
     p.set_defaults(func=_cmd_stability)
 
     p = _command(sub, "sweep", "parameter sweep or Monte Carlo study on Dask (docs/sweeps.md)",

@@ -79,13 +79,18 @@ def stability_cli(args) -> int:
     Parameters
     ----------
     args : argparse.Namespace
-        ``ssp``, ``parameter_set``, ``json``, ``out``.
+        ``ssp``, ``parameter_set``, ``json``, ``out`` and ``latency`` (given: the delay
+        margins of :mod:`.delay_cli` instead).
 
     Returns
     -------
     int
         Exit status.
     """
+    if getattr(args, "latency", None) is not None:
+        from quadfmi.analysis.delay_cli import latency_cli
+
+        return latency_cli(args)
     ssp = getattr(args, "ssp", None)
     cases = analysis_cases(ssp, getattr(args, "parameter_set", None))
     if args.out:
