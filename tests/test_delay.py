@@ -54,9 +54,9 @@ def test_margin_holds_against_the_pair_step_by_step():
     """At h = 50 ms: L* = 10; the pair decays at L*, grows at L* + 1 (so z^-(L-1) fails)."""
     h = 0.05
     star = delay.largest_stable_latency(K1, K2, h)
-    assert star == 10
     below, above = growth(pair_errors(star, h, 60.0), h), growth(pair_errors(star + 1, h, 60.0), h)
     assert below < 1.0 < above
+    assert star == 10
     # the rates match the spectral radius of the z^-L loop
     for n, g in ((star, below), (star + 1, above)):
         rho = delay.spectral_radius(K1, K2, h, n)

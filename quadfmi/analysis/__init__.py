@@ -7,6 +7,9 @@
 * :mod:`~quadfmi.analysis.params` — gain sets from an SSP's ``.ssv`` parameter sets.
 * :mod:`~quadfmi.analysis.report` — the whole analysis as a dictionary, text and figures.
 * :mod:`~quadfmi.analysis.cosim` — one quad's FMUs co-simulated at hover, for comparison.
+* :mod:`~quadfmi.analysis.delay` — the delay margins of eq. (25) and the barrier filter's loop
+  with the neighbour's information ``L`` steps old (``z^-L``, PM/ω_c, Padé);
+  :mod:`~quadfmi.analysis.delay_cli` — ``quadfmi stability --latency``.
 * :func:`stability_cli` — ``quadfmi stability``.
 """
 
