@@ -4,7 +4,8 @@ The margin is held against a co-simulated pair: two point-mass quads stepped at 
 communication step, each commanding the project's own eqs. (23)-(25)
 (:func:`quadfmi.laws.supervisor.avoidance_acceleration`) from its fresh state and the
 neighbour's state as a radio of ``L`` steps delivers it (a delay line), the command held over the
-step (zero-order hold) and integrated exactly.  Not the FMUs: at their 1 ms step the margin is
+step (zero-order hold) and integrated exactly; the same pair through the barrier filter
+(:func:`quadfmi.laws.barrier.barrier_filter`).  Not the FMUs: at their 1 ms step the margin is
 554 steps, and in the committed radio systems the paper's rule makes only one quad of a pair
 manoeuvre (no finite margin, docs/stability.md), so a reciprocal pair under a large latency
 would need a new system; this loop runs the same law in milliseconds.
@@ -20,6 +21,7 @@ import numpy as np
 import pytest
 
 from quadfmi.analysis import delay
+from quadfmi.laws.barrier import BarrierParameters, barrier_filter
 from quadfmi.laws.supervisor import avoidance_acceleration
 
 D_STAR, K1, K2 = 1.5, delay.PAPER_K1, delay.PAPER_K2
@@ -44,6 +46,36 @@ def pair_errors(latency: int, h: float, duration: float, e0: float = 0.1) -> np.
     return np.array(out)
 
 
+def barrier_pair_errors(latency: int, h: float, duration: float, h0: float = 0.05, push: float = 1.0):
+    """``s - (d_s + margin)`` per step of a reciprocal pair through the project's barrier filter.
+
+    Each quad's nominal pushes it towards the other at ``push`` (so the constraint stays in force:
+    the loop at its boundary), the other's nominal passed as ``a_d,j``; the right-hand rule off
+    (``turn = 0``: it would turn the pair sideways, off the line-of-sight loop analysed).
+    """
+    barrier = BarrierParameters(turn=0.0)
+    direction = np.array([1.0, 2.0, 0.5]) / math.sqrt(5.25)
+    s_star = barrier.d_s + barrier.margin
+    pos = [np.zeros(3), (s_star + h0) * direction]
+    vel = [np.zeros(3), np.zeros(3)]
+    history = [[np.concatenate([p, v]) for p, v in zip(pos, vel)]] * (latency + 1)
+    out = []
+    for _ in range(int(round(duration / h))):
+        heard = history[-1 - latency]
+        acc = []
+        for i in (0, 1):
+            d, e = pos[i] - heard[1 - i][:3], vel[i] - heard[1 - i][3:]
+            u = d / np.linalg.norm(d)
+            a, _active, _ = barrier_filter([tuple(d)], [tuple(e)], [tuple(push * u)], tuple(-push * u), [True], barrier)
+            acc.append(np.array(a, dtype=float))
+        for i in (0, 1):
+            pos[i] = pos[i] + vel[i] * h + 0.5 * acc[i] * h * h
+            vel[i] = vel[i] + acc[i] * h
+        history.append([np.concatenate([p, v]) for p, v in zip(pos, vel)])
+        out.append(np.linalg.norm(pos[1] - pos[0]) - s_star)
+    return np.array(out)
+
+
 def growth(errors: np.ndarray, h: float) -> float:
     """Peak ``|e_d|`` over the last quarter of the run over that of its second quarter."""
     n = len(errors) // 4
@@ -61,6 +93,15 @@ def test_margin_holds_against_the_pair_step_by_step():
     for n, g in ((star, below), (star + 1, above)):
         rho = delay.spectral_radius(K1, K2, h, n)
         assert abs(math.log(g) / (0.5 * 60.0 / h) - math.log(rho)) < 0.3 * abs(math.log(rho))
+
+
+def test_barrier_margin_holds_against_the_pair():
+    """The barrier filter's reciprocal pair at h = 50 ms: L* = 42 (2.1 s) decays, 43 grows."""
+    h = 0.05
+    kp, kd = delay.loops()["barrier"]
+    star = delay.largest_stable_latency(kp, kd, h)
+    assert growth(barrier_pair_errors(star, h, 120.0), h) < 1.0 < growth(barrier_pair_errors(star + 1, h, 120.0), h)
+    assert star == 42
 
 
 @pytest.mark.parametrize("latency, grows", [(400, False), (700, True)])
@@ -117,3 +158,17 @@ def test_cli_prints_the_margins():
     assert "largest stable L = 2212 steps = 2.212 s" in run.stdout
     assert "PM/w_c = 0.5555 s" in run.stdout and "L = 600 (0.6 s)" in run.stdout
     assert _cli("--latency", "20").returncode == 0
+
+
+def test_cli_reads_the_supervisor_gains_of_an_ssp(tmp_path):
+    """The radio arrowhead's barrier set: its supervisors' k1, k2, cbf_k0, cbf_k1 (as the defaults)."""
+    import json
+    from pathlib import Path
+
+    ssp = Path(__file__).resolve().parents[1] / "ssp" / "arrowhead-radio"
+    run = _cli(str(ssp), "--parameter-set", "cbf-100ms-burst30", "--latency", "100", "--json", "-")
+    assert run.returncode == 0, run.stderr
+    loops = json.loads(run.stdout)["delay"]["loops"]
+    assert loops["evasive (25)"]["gains"] == [2.5, 0.8] and loops["barrier"]["gains"] == [0.5, 1.0]
+    assert loops["barrier"]["largest_stable_latency"] == 2212
+    assert _cli(str(ssp), "--parameter-set", "nope", "--latency", "1").returncode == 2
