@@ -134,6 +134,18 @@ def test_discrete_margin_beside_the_continuous_one():
     assert delay.continuous_margins(k1, k2)["crossover"] == pytest.approx(math.sqrt(2 * K1), rel=1e-6)
 
 
+@pytest.mark.parametrize("bad", [0, -1, 1.5])
+def test_delay_line_refuses_what_is_not_a_whole_step(bad):
+    with pytest.raises(ValueError, match="whole number"):
+        delay.delay_line(bad, 1e-3)
+
+
+def test_delay_line_is_z_to_the_minus_l():
+    out = delay.delay_line(3, 0.1)
+    response = [float((out.C @ np.linalg.matrix_power(out.A, k) @ out.B)[0, 0]) for k in range(6)]
+    assert response == [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]  # y[k] = u[k - 3]: impulse at k = 3 (C A^2 B)
+
+
 def test_one_sided_rule_offset():
     assert delay.one_sided_offset(0.5, 20, 1e-3) == pytest.approx(0.01)
 

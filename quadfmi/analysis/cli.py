@@ -8,6 +8,7 @@ largest stable communication step; writes the figures into ``DIR`` (default
 ``results/stability-<ssp>-<set>`` or ``results/stability-paper``) and the whole analysis as JSON
 when ``--json`` is given (``--json -``: to stdout, the report then on stderr). Exit status 0 when
 every analysed loop is stable and meets the paper's conditions, 1 otherwise, 2 on bad input.
+With ``--latency L[,L...]`` the delay margins of :mod:`.delay_cli` are printed instead.
 """
 
 from __future__ import annotations

@@ -221,7 +221,7 @@ def neighbour_branch(kp: float, kd: float, h: float | None = None):
     return control.feedback(plant, 1)
 
 
-def _crossover(g, h: float | None):
+def _crossover(g):
     """``(PM in rad, ω_c in rad/s)`` of ``g`` (the phase margin at its gain crossover)."""
     with warnings.catch_warnings():  # its fallback to the frequency response is the accurate one here
         warnings.simplefilter("ignore", UserWarning)
@@ -250,7 +250,7 @@ def largest_stable_latency(kp: float, kd: float, h: float) -> int:
     int
         ``L*`` (``0`` when even ``L = 1`` is unstable).
     """
-    pm, wc = _crossover(neighbour_branch(kp, kd, h), h)
+    pm, wc = _crossover(neighbour_branch(kp, kd, h))
     if not math.isfinite(pm):
         raise ValueError("the neighbour's branch has no gain crossover: no finite delay margin")
     guess = max(0, math.ceil(pm / (wc * h)) - 1)
@@ -280,7 +280,7 @@ def continuous_margins(kp: float, kd: float, order: int = PADE_ORDER) -> dict:
         ``Re >= 0`` (bisection to 1e-9 s).
     """
     g = neighbour_branch(kp, kd)
-    pm, wc = _crossover(g, None)
+    pm, wc = _crossover(g)
     tau = pm / wc
 
     def unstable(t):
@@ -303,6 +303,20 @@ def one_sided_offset(neighbour_speed: float, latency: int, h: float) -> float:
     The delayed neighbour position is an exogenous input, ``ë + k2 ė + k1 e = -k1 δ - k2 δ̇ - a_j``
     with ``δ`` the neighbour's line-of-sight displacement over ``L h``: for a neighbour closing at
     a constant ``v`` the loop settles ``v L h`` off ``d*`` whatever the gains, and stays stable.
+
+    Parameters
+    ----------
+    neighbour_speed : float
+        The neighbour's closing speed along the line of sight (m/s).
+    latency : int
+        ``L`` (steps).
+    h : float
+        Communication step (s).
+
+    Returns
+    -------
+    float
+        ``v L h`` (m).
     """
     return float(neighbour_speed) * int(latency) * float(h)
 
@@ -347,7 +361,17 @@ def delay_analysis(latencies, h: float = DEFAULT_STEP, k1: float = PAPER_K1, k2:
 
 
 def format_delay_report(result: dict) -> str:
-    """The delay analysis as the lines ``quadfmi stability --latency`` prints."""
+    """The delay analysis as the lines ``quadfmi stability --latency`` prints.
+
+    Parameters
+    ----------
+    result : dict
+        From :func:`delay_analysis`.
+
+    Returns
+    -------
+    str
+    """
     h = result["step"]
     lines = [f"delay margins at the communication step h = {h:g} s (neighbour's information L steps old)"]
     for name, e in result["loops"].items():
@@ -355,11 +379,13 @@ def format_delay_report(result: dict) -> str:
         lines.append(f"  {name}: x'' = -({kp:g} x + {kd:g} x') - ({kp:g} x + {kd:g} x')(t - L h)")
         lines.append(f"    discrete (z^-L): largest stable L = {e['largest_stable_latency']} steps "
                      f"= {e['discrete_delay_margin']:.4g} s")
-        lines.append(f"    continuous: PM = {math.degrees(e['phase_margin']):.2f} deg at w_c = {e['crossover']:.4f} rad/s, "
+        pm = math.degrees(e["phase_margin"])
+        lines.append(f"    continuous: PM = {pm:.2f} deg at w_c = {e['crossover']:.4f} rad/s, "
                      f"PM/w_c = {e['delay_margin']:.4f} s; Pade (order {PADE_ORDER}) {e['pade_margin']:.4f} s")
         for a in e["at"]:
             verdict = "stable" if a["stable"] else "UNSTABLE"
-            lines.append(f"    L = {a['latency']} ({a['delay']:.4g} s): spectral radius {a['spectral_radius']:.6f}, {verdict}")
+            lines.append(f"    L = {a['latency']} ({a['delay']:.4g} s): "
+                         f"spectral radius {a['spectral_radius']:.6f}, {verdict}")
     lines.append("  paper's rule (only the higher-index quad manoeuvres): the delay is a disturbance, no "
                  "delay margin; a neighbour closing at v leaves the distance v L h off d*")
     return "\n".join(lines)
