@@ -8,6 +8,7 @@ largest stable communication step; writes the figures into ``DIR`` (default
 ``results/stability-<ssp>-<set>`` or ``results/stability-paper``) and the whole analysis as JSON
 when ``--json`` is given (``--json -``: to stdout, the report then on stderr). Exit status 0 when
 every analysed loop is stable and meets the paper's conditions, 1 otherwise, 2 on bad input.
+With ``--latency L[,L...]`` the delay margins of :mod:`.delay_cli` are printed instead.
 """
 
 from __future__ import annotations
@@ -79,13 +80,18 @@ def stability_cli(args) -> int:
     Parameters
     ----------
     args : argparse.Namespace
-        ``ssp``, ``parameter_set``, ``json``, ``out``.
+        ``ssp``, ``parameter_set``, ``json``, ``out`` and ``latency`` (given: the delay
+        margins of :mod:`.delay_cli` instead).
 
     Returns
     -------
     int
         Exit status.
     """
+    if getattr(args, "latency", None) is not None:
+        from quadfmi.analysis.delay_cli import latency_cli
+
+        return latency_cli(args)
     ssp = getattr(args, "ssp", None)
     cases = analysis_cases(ssp, getattr(args, "parameter_set", None))
     if args.out:
