@@ -17,17 +17,10 @@ from pathlib import Path
 from lxml import etree
 
 from quadfmi.errors import SSPError
-from quadfmi.ssp.ssd import DAMAGED_ENTRY, SSD_NAME, read_ssd
+from quadfmi.ssp.ssd import DAMAGED_ENTRY, NAMESPACES, SSD_NAME, read_ssd
 
 __all__ = ["DefaultExperiment", "System", "choose_parameter_set", "communication_steps", "parameter_sets",
            "read_default_experiment", "read_parameter_set", "read_ssp", "read_system"]
-
-_SSD_NS = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
-}
-
 
 @dataclass
 class DefaultExperiment:
@@ -47,11 +40,11 @@ def read_default_experiment(ssp: Path) -> DefaultExperiment:
 def _experiment(ssp: Path, root) -> DefaultExperiment:
     """The ``DefaultExperiment`` of the SSD whose root element is ``root``."""
     experiment = DefaultExperiment()
-    element = root.find("ssd:DefaultExperiment", _SSD_NS)
+    element = root.find("ssd:DefaultExperiment", NAMESPACES)
     if element is not None:
         experiment.start_time = _number(ssp, element, "startTime", 0.0)
         experiment.stop_time = _number(ssp, element, "stopTime", None)
-        algorithm = element.find(".//osp:FixedStepAlgorithm", _SSD_NS)
+        algorithm = element.find(".//osp:FixedStepAlgorithm", NAMESPACES)
         if algorithm is not None:
             experiment.step = _number(ssp, algorithm, "baseStepSize", None)
     return experiment

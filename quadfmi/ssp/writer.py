@@ -36,18 +36,14 @@ from quadfmi.laws.interfaces import PARTIALS as TRACKING_PARTIALS
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import (FORMATIONS, SUPERVISOR_NEIGHBOUR_SLOTS, Formation, ParameterSet, Quad,
                                     barrier_share, latency_steps, watched)
+from quadfmi.ssp.ssd import NAMESPACES, SSD_NAME
 
-NS = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
-}
+#: the SSP 1.0 namespaces by prefix (one table: :data:`quadfmi.ssp.ssd.NAMESPACES`)
+NS = NAMESPACES
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 SOURCE_DIR = PROJECT_DIR / "ssp"
-SSD_NAME = "SystemStructure.ssd"
 #: What ``quadfmi formation`` writes beside the sources it generated: how, and every file's SHA-256.
 FORMATION_MANIFEST = "formation.json"
 
