@@ -427,8 +427,9 @@ class FMUInstance:
     def __init__(self, path, name="instance", real=None, integer=None, boolean=None,
                  start_time=0.0, initialize=True, logging_on=False, unzip_dir=None):
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
-            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, calloc, free
+        from fmpy.fmi2 import FMU2Slave
+
+        from quadfmi.fmu.callbacks import fmi2_callbacks
 
         self.path = Path(path)
         self.md = read_model_description(self.path)
@@ -440,11 +441,7 @@ class FMUInstance:
             self.messages.append((status, category.decode() if category else "",
                                   message.decode(errors="replace") if message else ""))
 
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks = cb
+        cb = self._callbacks = fmi2_callbacks(logger)
         self._own_unzip_dir = unzip_dir is None  # extracted here: removed by free()
         self.unzip_dir = unzip_dir or extract(self.path)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,

@@ -19,12 +19,12 @@ import numpy as np
 
 import fmpy
 from fmpy import read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions
 from fmpy.fmi3 import FMU3Slave
-from fmpy.fmi1 import FMICallException, calloc, free
+from fmpy.fmi1 import FMICallException
 
 from quadfmi.errors import SimulationError, SSPError
+from quadfmi.fmu.callbacks import fmi2_callbacks
 from quadfmi.master.ordering import feedthrough_outputs
 from quadfmi.ssp.reader import extract_entry, parse_value, read_entry
 
@@ -125,10 +125,7 @@ def _shared_callbacks() -> fmi2CallbackFunctions:
     and hands each message to the run's :class:`FmuLog`.
     """
     if not _CALLBACKS:
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(_forward)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        callbacks = fmi2_callbacks(_forward)
         try:
             from fmpy.logging import addLoggerProxy  # formats the printf-style arguments natively
 
