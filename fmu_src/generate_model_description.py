@@ -3,7 +3,8 @@
 ``quad_variables.hpp`` of QuadPlant from one table.
 
 All three outputs are committed beside this script; a test checks that running it again changes
-nothing.  Run ``python fmu_src/generate_model_description.py`` after editing the table.
+nothing. The two descriptions are written by the project's one writer of them,
+:mod:`quadfmi.fmu.model_description` (the controllers' and the radio's too).  Run ``python fmu_src/generate_model_description.py`` after editing the table.
 
 Dependencies are derived from the equations (3)-(5): each unknown lists the symbols it may
 depend on; for ``Outputs`` and ``Derivatives`` only inputs and states are kept, for
@@ -14,11 +15,16 @@ mode and rotor mode) and over a full inertia matrix.
 
 from __future__ import annotations
 
+import sys
 import uuid
-from xml.sax.saxutils import escape
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+try:
+    from quadfmi.fmu.model_description import ModelInfo, ModelVariable, fmi2_model_description, fmi3_model_description
+except ImportError:  # run from a checkout where quadfmi is not installed
+    sys.path.insert(0, str(HERE.parent))
+    from quadfmi.fmu.model_description import ModelInfo, ModelVariable, fmi2_model_description, fmi3_model_description
 
 STATES = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
 STATE_UNITS = ["m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s"]
@@ -116,23 +122,17 @@ def _variables():
     return out
 
 
-def _fmt(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(float(value))
-
-
-def _deps_str(symbols, index, initial: bool) -> str:
-    """The unknowns ``symbols`` depend on, as indices (FMI 2.0) or value references (FMI 3.0)."""
-    idx = set()
+def _dependencies(symbols, initial: bool) -> tuple[str, ...]:
+    """The variables the unknown depends on: of ``symbols``, the states (their initial-value
+    parameters for an initial unknown: ``x`` -> ``x0``) and inputs, and for an initial unknown
+    the parameters too."""
+    out = set()
     for s in symbols:
         if s in STATES:
-            idx.add(index[s + "0"] if initial else index[s])
-        elif s in INPUT_SYMBOLS:
-            idx.add(index[s])
-        elif initial:
-            idx.add(index[s])
-    return " ".join(str(i) for i in sorted(idx))
+            out.add(s + "0" if initial else s)
+        elif s in INPUT_SYMBOLS or initial:
+            out.add(s)
+    return tuple(sorted(out))
 
 
 def _guid(vars_) -> str:
@@ -143,139 +143,53 @@ def _guid(vars_) -> str:
 
 DESCRIPTION = ("Rigid-body quadrotor of Arogeti and Ailon, eq. (3)-(5); NED frame, z down; "
                "Ub > 0 pushes along -z_b")
+_COMMON2 = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+            "canNotUseMemoryManagementFunctions": "true", "providesDirectionalDerivative": "false"}
+_COMMON3 = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true", "providesDirectionalDerivatives": "false"}
 
 
-def _unit_definitions(w) -> None:
-    w('  <UnitDefinitions>')
-    for name, exps in UNITS.items():
-        attrs = " ".join(f'{k}="{v}"' for k, v in exps.items())
-        w(f'    <Unit name="{name}"><BaseUnit {attrs}/></Unit>')
-    w('  </UnitDefinitions>')
-    w('  <LogCategories>')
-    w('    <Category name="logStatusError" description="errors: bad input, bad parameters, calls out of order"/>')
-    w('    <Category name="logStatusDiscard" description="discarded steps (pitch singularity)"/>')
-    w('    <Category name="logStatusWarning" description="warnings"/>')
-    w('  </LogCategories>')
-    w('  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="0.001"/>')
+def _model_variable(v) -> ModelVariable:
+    """A row of the table as the writer's variable."""
+    unknown = v["kind"] in ("state", "accel", "derivative")
+    deps = {v["name"]} if v["kind"] == "state" else v.get("deps", ())
+    return ModelVariable(v["name"], v["vr"], v["type"], v["causality"], v["variability"], initial=v.get("initial"),
+                         description=v["descr"], unit=v.get("unit"), start=v.get("start"), derivative=v.get("state"),
+                         dependencies=_dependencies(deps, False) if unknown else None, initial_unknown=unknown,
+                         initial_dependencies=_dependencies(deps, True) if unknown else None)
 
 
-def _value_attributes(v, ref_of) -> list[str]:
-    """unit, start and derivative (the state by ``ref_of``: its index in FMI 2.0, its value
-    reference in FMI 3.0) of a variable."""
-    out = []
-    if "unit" in v:
-        out.append(f'unit="{v["unit"]}"')
-    if "start" in v:
-        out.append(f'start="{_fmt(v["start"])}"')
-    if v["kind"] == "derivative":
-        out.append(f'derivative="{ref_of[v["state"]]}"')
-    return out
-
-
-def _quoted(text: str) -> str:
-    return escape(text, {chr(34): "&quot;"})
+def model_info() -> ModelInfo:
+    """The table as :mod:`quadfmi.fmu.model_description` writes it (both FMI versions)."""
+    vars_ = _variables()
+    return ModelInfo(
+        name="QuadPlant", guid=_guid(vars_), description_xml=f'"{DESCRIPTION}"',  # its ">" unescaped, as ever
+        comment="generated by fmu_src/generate_model_description.py: edit the table there, not this file",
+        variables=tuple(_model_variable(v) for v in vars_), units=UNITS,
+        log_categories=(("logStatusError", "errors: bad input, bad parameters, calls out of order"),
+                        ("logStatusDiscard", "discarded steps (pitch singularity)"),
+                        ("logStatusWarning", "warnings")),
+        fmi2_interfaces=(("ModelExchange", {"completedIntegratorStepNotNeeded": "true", **_COMMON2}),
+                         ("CoSimulation", {"canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+                                           "maxOutputDerivativeOrder": "0", **_COMMON2})),
+        fmi3_interfaces=(("ModelExchange", {"needsCompletedIntegratorStep": "false", **_COMMON3}),
+                         ("CoSimulation", {"canHandleVariableCommunicationStepSize": "true",
+                                           "maxOutputDerivativeOrder": "0", "hasEventMode": "false", **_COMMON3})),
+        time_value_reference=TIME_VR, time_unit="s",
+        default_experiment={"startTime": "0.0", "stopTime": "10.0", "stepSize": "0.001"},
+        # the plant's FMI 2.0 variables were first written with the description last and the unit first
+        scalar_variable_order=("name", "valueReference", "causality", "variability", "initial", "description"),
+        type_element_order=("unit", "start", "derivative"))
 
 
 def model_description() -> tuple[str, str]:
     """Return (modelDescription.xml text, GUID)."""
-    vars_ = _variables()
-    index = {v["name"]: k + 1 for k, v in enumerate(vars_)}
-    guid = _guid(vars_)
-
-    L = []
-    w = L.append
-    w('<?xml version="1.0" encoding="UTF-8"?>')
-    w('<!-- generated by fmu_src/generate_model_description.py: edit the table there, not this file -->')
-    w('<fmiModelDescription fmiVersion="2.0" modelName="QuadPlant" guid="%s"' % guid)
-    w(f'  description="{DESCRIPTION}"')
-    w('  generationTool="quadfmi" variableNamingConvention="structured" numberOfEventIndicators="0">')
-    common = ('canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
-              'canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"')
-    w(f'  <ModelExchange modelIdentifier="QuadPlant" completedIntegratorStepNotNeeded="true" {common}/>')
-    w(f'  <CoSimulation modelIdentifier="QuadPlant" canHandleVariableCommunicationStepSize="true" '
-      f'canInterpolateInputs="false" maxOutputDerivativeOrder="0" {common}/>')
-    _unit_definitions(w)
-    w('  <ModelVariables>')
-    for k, v in enumerate(vars_):
-        attrs = [f'name="{v["name"]}"', f'valueReference="{v["vr"]}"', f'causality="{v["causality"]}"',
-                 f'variability="{v["variability"]}"']
-        if v["causality"] != "input":
-            attrs.append(f'initial="{v["initial"]}"')
-        attrs.append(f'description="{_quoted(v["descr"])}"')
-        inner = _value_attributes(v, index)
-        w(f'    <!-- index {k + 1} -->')
-        w(f'    <ScalarVariable {" ".join(attrs)}>')
-        w(f'      <{v["type"]} {" ".join(inner)}/>'.replace(" />", "/>"))
-        w('    </ScalarVariable>')
-    w('  </ModelVariables>')
-    w('  <ModelStructure>')
-    w('    <Outputs>')
-    for v in vars_:
-        if v["causality"] == "output":
-            deps = {v["name"]} if v["kind"] == "state" else v["deps"]
-            w(f'      <Unknown index="{index[v["name"]]}" dependencies="{_deps_str(deps, index, False)}"/>')
-    w('    </Outputs>')
-    w('    <Derivatives>')
-    for v in vars_:
-        if v["kind"] == "derivative":
-            w(f'      <Unknown index="{index[v["name"]]}" dependencies="{_deps_str(v["deps"], index, False)}"/>')
-    w('    </Derivatives>')
-    w('    <InitialUnknowns>')
-    for v in vars_:
-        if v["kind"] in ("state", "accel", "derivative"):
-            deps = {v["name"]} if v["kind"] == "state" else v["deps"]
-            w(f'      <Unknown index="{index[v["name"]]}" dependencies="{_deps_str(deps, index, True)}"/>')
-    w('    </InitialUnknowns>')
-    w('  </ModelStructure>')
-    w('</fmiModelDescription>')
-    return "\n".join(L) + "\n", guid
+    model = model_info()
+    return fmi2_model_description(model), model.guid
 
 
 def model_description_fmi3() -> str:
     """The FMI 3.0 ``modelDescription.xml`` from the same table (references by value reference)."""
-    vars_ = _variables()
-    vr_of = {v["name"]: v["vr"] for v in vars_}
-    L = []
-    w = L.append
-    w('<?xml version="1.0" encoding="UTF-8"?>')
-    w('<!-- generated by fmu_src/generate_model_description.py: edit the table there, not this file -->')
-    w(f'<fmiModelDescription fmiVersion="3.0" modelName="QuadPlant" instantiationToken="{_guid(vars_)}"')
-    w(f'  description="{DESCRIPTION}"')
-    w('  generationTool="quadfmi" variableNamingConvention="structured">')
-    common = 'canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false"'
-    w(f'  <ModelExchange modelIdentifier="QuadPlant" needsCompletedIntegratorStep="false" {common}/>')
-    w(f'  <CoSimulation modelIdentifier="QuadPlant" canHandleVariableCommunicationStepSize="true" '
-      f'maxOutputDerivativeOrder="0" hasEventMode="false" {common}/>')
-    _unit_definitions(w)
-    w('  <ModelVariables>')
-    w(f'    <Float64 name="time" valueReference="{TIME_VR}" description="simulation time" '
-      'causality="independent" variability="continuous" unit="s"/>')
-    fmi3_type = {"Real": "Float64", "Boolean": "Boolean"}
-    for v in vars_:
-        attrs = [f'name="{v["name"]}"', f'valueReference="{v["vr"]}"',
-                 f'description="{_quoted(v["descr"])}"', f'causality="{v["causality"]}"',
-                 f'variability="{v["variability"]}"']
-        if v["causality"] != "input":
-            attrs.append(f'initial="{v["initial"]}"')
-        attrs += _value_attributes(v, vr_of)
-        w(f'    <{fmi3_type[v["type"]]} {" ".join(attrs)}/>')
-    w('  </ModelVariables>')
-    w('  <ModelStructure>')
-    for v in vars_:
-        if v["causality"] == "output":
-            deps = {v["name"]} if v["kind"] == "state" else v["deps"]
-            w(f'    <Output valueReference="{v["vr"]}" dependencies="{_deps_str(deps, vr_of, False)}"/>')
-    for v in vars_:
-        if v["kind"] == "derivative":
-            w(f'    <ContinuousStateDerivative valueReference="{v["vr"]}" '
-              f'dependencies="{_deps_str(v["deps"], vr_of, False)}"/>')
-    for v in vars_:
-        if v["kind"] in ("state", "accel", "derivative"):
-            deps = {v["name"]} if v["kind"] == "state" else v["deps"]
-            w(f'    <InitialUnknown valueReference="{v["vr"]}" dependencies="{_deps_str(deps, vr_of, True)}"/>')
-    w('  </ModelStructure>')
-    w('</fmiModelDescription>')
-    return "\n".join(L) + "\n"
+    return fmi3_model_description(model_info())
 
 
 def header(guid: str) -> str:

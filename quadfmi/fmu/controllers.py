@@ -189,9 +189,10 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
 def _native_inputs(model: str) -> list[Path]:
     """What a model's generated sources and binary are made from."""
     # the laws with their interface table (quadfmi/laws/interfaces.py) and the model's own law,
-    # the code generator, the layer, this builder and the FMI headers
+    # the code generator and its model-description writer, the layer, this builder and the FMI headers
     inputs = ([SOURCE_DIR / n for n in CONTROLLER_SOURCE_FILES] + _law_files() +
-              [PACKAGE_DIR / "fmu" / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
+              [PACKAGE_DIR / "fmu" / "codegen.py", PACKAGE_DIR / "fmu" / "model_description.py", Path(__file__).resolve()]
+              + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
     return list(dict.fromkeys([p.resolve() for p in inputs] + [_law_source(model)]))
 
 

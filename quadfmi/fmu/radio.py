@@ -122,11 +122,12 @@ def generate_radio_sources(out_dir: Path | str) -> Path:
 
 
 def _inputs() -> list[Path]:
-    from quadfmi.fmu import codegen
+    from quadfmi.fmu import codegen, model_description
     from quadfmi.laws import interfaces
 
     return ([SOURCE_DIR / name for name in SOURCE_FILES] + [Path(__file__).resolve(), Path(codegen.__file__).resolve(),
-            Path(interfaces.__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
+            Path(model_description.__file__).resolve(), Path(interfaces.__file__).resolve()]
+            + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
 
 
 def build_radio_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = False, fmi_version: int = 2,
