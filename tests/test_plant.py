@@ -191,6 +191,24 @@ def test_model_description_generated_from_table():
     assert ns["header"](guid) == before["quad_variables.hpp"]
 
 
+def test_the_generator_runs_where_quadfmi_is_not_installed():
+    """``python fmu_src/generate_model_description.py`` finds the writer it shares with the
+    controllers (quadfmi/fmu/model_description.py) beside itself when quadfmi is not importable
+    (``-S``: no site-packages, so no installed or editable quadfmi)."""
+    import subprocess
+    import sys
+
+    src = PROJECT / "fmu_src"
+    code = ("import runpy, sys; ns = runpy.run_path(sys.argv[1], run_name='not_main'); "
+            "import quadfmi.fmu.model_description as w; print(w.__file__); "
+            "sys.stdout.write(ns['model_description_fmi3']())")
+    done = subprocess.run([sys.executable, "-S", "-c", code, str(src / "generate_model_description.py")],
+                          cwd=src, capture_output=True, text=True, check=True)
+    found, text = done.stdout.split("\n", 1)
+    assert Path(found) == PROJECT / "quadfmi" / "fmu" / "model_description.py"
+    assert text == (src / "modelDescription3.xml").read_text()
+
+
 @pytest.mark.parametrize("m,g,psi0", [(1.0, 9.81, 0.0), (1.3, 9.80665, 0.7)])
 def test_hover_stays_put(plant_dir, md, m, g, psi0):
     """Ub = m g, zero torques, from rest: the state stays put over 10 s (to rounding)."""
