@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy import calloc, free
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+from quadfmi.fmu.callbacks import fmi2_callbacks
 
 from bitwise import assert_same_bytes
 
@@ -41,10 +41,7 @@ def make_callbacks(messages: list):
     def logger(env, name, status, category, message):
         messages.append((int(status), (category or b"").decode(), (message or b"").decode().replace("%%", "%")))
 
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb = fmi2_callbacks(logger)
     cb._keep = logger  # keep the Python function alive with the struct
     return cb
 
