@@ -39,7 +39,7 @@ from typing import Sequence
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
-                                      NativeBuildError, add_to_zip, cmake_build, fmi_headers_dir, for_platforms, locked,
+                                      NativeBuildError, add_to_zip, built_library, cmake_build, fmi_headers_dir, for_platforms, locked,
                                       platform_build_dir, resolve_platforms)
 from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.paths import PACKAGE_DIR
@@ -174,11 +174,7 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
     def build_one(platform: str) -> dict[str, Path]:
         build = cmake_build(platform_build_dir(build_dir, platform), controller_sources=sources.values(),
                             targets=list(sources), verbose=verbose, platform=platform)
-        libraries = {model: build / f"{model}{PLATFORMS[platform].suffix}" for model in sources}
-        for library in libraries.values():
-            if not library.exists():
-                raise NativeBuildError(f"the build did not produce {library}")
-        return libraries
+        return {model: built_library(build, model, platform) for model in sources}
 
     built = for_platforms(platforms, build_one)
     return [pack_native_fmu(model, Path(folder), {p: built[p][model] for p in platforms}, fmu_dir / f"{model}.fmu",

@@ -136,6 +136,15 @@ class NativeBuildError(RuntimeError):
     """CMake configuration or compilation failed (the message holds the log tail)."""
 
 
+def built_library(build_dir: Path, model: str, platform: str) -> Path:
+    """The shared library of ``model`` that a CMake build for ``platform`` in ``build_dir``
+    produced; :class:`NativeBuildError` when it did not."""
+    library = Path(build_dir) / f"{model}{PLATFORMS[platform].suffix}"
+    if not library.exists():
+        raise NativeBuildError(f"the build did not produce {library}")
+    return library
+
+
 def fmi_headers_dir() -> Path:
     """The ``c-code`` folder of the installed fmpy package (FMI 2.0 headers)."""
     import fmpy

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
-                                      NativeBuildError, add_to_zip, cmake_build, eigen_prefix, fmi_headers_dir,
+                                      add_to_zip, built_library, cmake_build, eigen_prefix, fmi_headers_dir,
                                       for_platforms, locked, native_constant, platform_build_dir,
                                       resolve_platforms)
 
@@ -64,10 +64,7 @@ def build_plant_library(build_dir: Path | str, sanitize: bool = False,
     """
     build_dir = cmake_build(build_dir, sanitize=sanitize, driver_source=driver_source,
                             state_machine_test=state_machine_test, verbose=verbose, platform=platform)
-    lib = build_dir / f"{MODEL_IDENTIFIER}{PLATFORMS[platform].suffix}"
-    if not lib.exists():
-        raise NativeBuildError(f"the build did not produce {lib}")
-    return lib
+    return built_library(build_dir, MODEL_IDENTIFIER, platform)
 
 
 def build_plant_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = False,

@@ -27,7 +27,7 @@ from pathlib import Path
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.codegen import _CAUSALITY, _c_string, _write, guid, model_description, model_description_fmi3
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
-                                      NativeBuildError, add_to_zip, cmake_build, fmi_headers_dir, for_platforms,
+                                      add_to_zip, built_library, cmake_build, fmi_headers_dir, for_platforms,
                                       locked, platform_build_dir, resolve_platforms)
 from quadfmi.laws.interfaces import (JERK, K, NEIGHBOUR, NOMINAL, Interface, boolean_output,
                                      integer_parameter, real_input, real_output, real_parameter)
@@ -164,10 +164,7 @@ def build_radio_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
             build = cmake_build(platform_build_dir(out_root / "cmake" / MODEL_IDENTIFIER, platform),
                                 radio_sources=generated, targets=[MODEL_IDENTIFIER], verbose=verbose,
                                 platform=platform)
-            library = build / f"{MODEL_IDENTIFIER}{PLATFORMS[platform].suffix}"
-            if not library.exists():
-                raise NativeBuildError(f"the build did not produce {library}")
-            return library
+            return built_library(build, MODEL_IDENTIFIER, platform)
 
         libraries = for_platforms(platforms, build_one)
         _pack(generated, libraries, target, fmi_version)
