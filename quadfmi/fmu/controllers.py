@@ -39,7 +39,7 @@ from typing import Sequence
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
-                                      NativeBuildError, add_to_zip, cmake_build, fmi_headers_dir, for_platforms, locked,
+                                      NativeBuildError, add_to_zip, built_library, cmake_build, fmi_headers_dir, for_platforms, locked,
                                       platform_build_dir, resolve_platforms)
 from quadfmi.laws.interfaces import CONTROLLERS
 from quadfmi.paths import PACKAGE_DIR
@@ -174,11 +174,7 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
     def build_one(platform: str) -> dict[str, Path]:
         build = cmake_build(platform_build_dir(build_dir, platform), controller_sources=sources.values(),
                             targets=list(sources), verbose=verbose, platform=platform)
-        libraries = {model: build / f"{model}{PLATFORMS[platform].suffix}" for model in sources}
-        for library in libraries.values():
-            if not library.exists():
-                raise NativeBuildError(f"the build did not produce {library}")
-        return libraries
+        return {model: built_library(build, model, platform) for model in sources}
 
     built = for_platforms(platforms, build_one)
     return [pack_native_fmu(model, Path(folder), {p: built[p][model] for p in platforms}, fmu_dir / f"{model}.fmu",
@@ -189,9 +185,10 @@ def build_native_fmus(sources: dict[str, Path], fmu_dir: Path | str, build_dir: 
 def _native_inputs(model: str) -> list[Path]:
     """What a model's generated sources and binary are made from."""
     # the laws with their interface table (quadfmi/laws/interfaces.py) and the model's own law,
-    # the code generator, the layer, this builder and the FMI headers
+    # the code generator and its model-description writer, the layer, this builder and the FMI headers
     inputs = ([SOURCE_DIR / n for n in CONTROLLER_SOURCE_FILES] + _law_files() +
-              [PACKAGE_DIR / "fmu" / "codegen.py", Path(__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
+              [PACKAGE_DIR / "fmu" / "codegen.py", PACKAGE_DIR / "fmu" / "model_description.py", Path(__file__).resolve()]
+              + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
     return list(dict.fromkeys([p.resolve() for p in inputs] + [_law_source(model)]))
 
 
@@ -427,8 +424,9 @@ class FMUInstance:
     def __init__(self, path, name="instance", real=None, integer=None, boolean=None,
                  start_time=0.0, initialize=True, logging_on=False, unzip_dir=None):
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
-            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, calloc, free
+        from fmpy.fmi2 import FMU2Slave
+
+        from quadfmi.fmu.callbacks import fmi2_callbacks
 
         self.path = Path(path)
         self.md = read_model_description(self.path)
@@ -440,11 +438,7 @@ class FMUInstance:
             self.messages.append((status, category.decode() if category else "",
                                   message.decode(errors="replace") if message else ""))
 
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._callbacks = cb
+        cb = self._callbacks = fmi2_callbacks(logger)
         self._own_unzip_dir = unzip_dir is None  # extracted here: removed by free()
         self.unzip_dir = unzip_dir or extract(self.path)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
