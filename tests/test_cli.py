@@ -462,9 +462,21 @@ def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path):
         run_logged(["sh", "-c", script])
     assert not scratch.exists()
     child = int(pid_file.read_text())
-    time.sleep(0.2)
-    with pytest.raises(ProcessLookupError):
-        os.kill(child, 0)
+    # the signal is delivered at once, but the child's exit and its reaping (by init: its shell is
+    # gone) take their time on a loaded machine; a zombie has ended too
+    deadline = time.monotonic() + 10
+    while _running(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _running(child)
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and has not ended (a zombie, ended but not yet reaped, has)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
 
 
 def test_run_help_does_not_restrict_sources_to_the_project(capsys):
