@@ -1,0 +1,125 @@
+"""One SSP archive in every engine, one interface: the master, libcosim, ecos and fmpy's
+``simulate_ssp``.
+
+:func:`run` takes the same archive, parameter set, stop time, step and output interval for every
+engine and returns the same structured NumPy array: ``time``, then one ``component.variable``
+column per recorded output (every Real and Boolean output by default), a row per recorded
+communication point ``t_k = start + k h``, ``t_0`` and ``t_N`` included. :data:`ENGINES` names
+them; :func:`missing` says which cannot run here and which extra installs them.
+
+What each engine does (docs/interop.md):
+
+``master``
+    :func:`quadfmi.master.simulate` (Gauss-Seidel by default, ``algorithm="jacobi"`` as the rest).
+``libcosim``
+    :func:`~quadfmi.engines.libcosim.run_libcosim`: Jacobi; Booleans at ``t_0`` are their start
+    values (libcosim initializes inside its first step and exposes nothing before it).
+``ecos``
+    :func:`~quadfmi.engines.ecos.run_ecos`: Jacobi, the Python API at full precision; with no
+    parameter set ecos applies none, so :func:`run` passes the first set by name.
+``fmpy``
+    :func:`~quadfmi.engines.fmpy_ssp.run_fmpy_ssp`: Jacobi with every connected input 0.0 for the
+    first step; ``simulate_ssp`` records no row at ``t_0``: that row is read from the FMUs as
+    fmpy's own ``instantiate_fmu`` leaves them, initialized, before any step.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from quadfmi.engines.common import ToolError, plant_positions, position_gap  # noqa: F401 (the interface)
+from quadfmi.errors import UserError
+from quadfmi.ssp.reader import choose_parameter_set, read_ssp
+
+#: The engines, in the order they are listed, and the Python package each needs.
+ENGINES = {"master": "fmpy", "libcosim": "libcosimpy", "ecos": "ecospy", "fmpy": "fmpy"}
+#: The extra of the project that installs the packages of the other engines.
+EXTRA = "engines"
+
+
+def missing(engines: Sequence[str]) -> list[str]:
+    """Those of ``engines`` whose package is not installed."""
+    return [name for name in engines if importlib.util.find_spec(ENGINES[name]) is None]
+
+
+def require(engines: Sequence[str], who: str = "quadfmi") -> None:
+    """One :class:`~quadfmi.errors.UserError` line for an unknown engine, or one listing every
+    engine of ``engines`` whose package is missing and the extra that installs them."""
+    unknown = [name for name in engines if name not in ENGINES]
+    if unknown:
+        raise UserError(f"{who}: unknown engine {unknown[0]!r} (engines: {', '.join(ENGINES)})")
+    absent = missing(engines)
+    if absent:
+        packages = ", ".join(sorted({ENGINES[name] for name in absent}))
+        raise UserError(f"{who}: engine{'s' if len(absent) > 1 else ''} {', '.join(absent)} need{'' if len(absent) > 1 else 's'} "
+                        f"{packages}, not installed: pip install 'quadfmi[{EXTRA}]'")
+
+
+def run_master(ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,
+               step: float | None = None, output_interval: float | None = None,
+               variables: Sequence[str] | None = None, **kwargs) -> np.ndarray:
+    """The project's master (:func:`quadfmi.master.simulate`; ``kwargs`` are its own, e.g.
+    ``algorithm``), recording every step unless ``output_interval`` says otherwise."""
+    from quadfmi.master import simulate
+
+    return simulate(ssp, parameter_set=parameter_set, stop_time=stop_time, step=step,
+                    output_interval=output_interval, outputs=variables, **kwargs)
+
+
+def runner(engine: str):
+    """The function that runs ``engine`` (checked: :func:`require`)."""
+    require([engine])
+    if engine == "master":
+        return run_master
+    if engine == "libcosim":
+        from quadfmi.engines.libcosim import run_libcosim
+        return run_libcosim
+    if engine == "ecos":
+        from quadfmi.engines.ecos import run_ecos
+        return run_ecos
+    from quadfmi.engines.fmpy_ssp import run_fmpy_ssp
+    return run_fmpy_ssp
+
+
+def run(engine: str, ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,
+        step: float | None = None, output_interval: float | None = None,
+        variables: Sequence[str] | None = None) -> np.ndarray:
+    """Co-simulate ``ssp`` in ``engine`` and return its results.
+
+    Parameters
+    ----------
+    engine : {"master", "libcosim", "ecos", "fmpy"}
+        The engine (:data:`ENGINES`).
+    ssp : path
+        ``.ssp`` archive (libcosim and fmpy: FMI 2.0 only).
+    parameter_set : str, optional
+        The set applied (default: the first, in every engine).
+    stop_time, step : float, optional
+        Default: the archive's default experiment.
+    output_interval : float, optional
+        A whole number of steps (default: every step).
+    variables : sequence of str, optional
+        ``component.variable`` names (default: every Real and Boolean output).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``time`` then a column per variable (Booleans as ``bool``), ``t_0`` included.
+
+    Raises
+    ------
+    quadfmi.errors.UserError
+        Unknown engine or its package missing, unknown parameter set.
+    ToolError
+        The engine failed to load or run the archive.
+    """
+    run_engine = runner(engine)
+    system = read_ssp(ssp)
+    chosen = choose_parameter_set(system.path, system.parameter_sets, parameter_set)
+    if engine == "master":
+        return run_engine(system, chosen, stop_time, step, output_interval, variables)
+    return run_engine(system.path, chosen, stop_time, step, output_interval, variables)
