@@ -6,7 +6,8 @@
                     [--step H] [--out DIR] [--output-interval DT] [--outputs PATTERN ...]
                     [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
                     [--no-report] [--animate] [--threads N] [--algorithm gauss-seidel|jacobi]
-                    [--scenario FILE]
+                    [--scenario FILE] [--engine master|libcosim|ecos|fmpy]
+    quadfmi compare RESULTS_A RESULTS_B [--tolerance T] [--figure FILE | --no-figure]
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR]
     quadfmi formation --quads N [--layout grid|vee] [--spacing S] [--watch K]
@@ -15,7 +16,8 @@
     quadfmi container SSP [--parameter-set NAME] [--fmi 2|3] [--quad NAME] [--out F.fmu]
                       [--schedule sequential|parallel]
 
-Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict) failed, 2 a user
+Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict; for ``compare``, the
+tolerance) failed, 2 a user
 mistake (one line on stderr naming it; argparse's own usage errors too), 128 + the signal when
 interrupted: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (nothing staged nor unpacked is left).
 """
@@ -51,6 +53,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quadfmi.run import run_cli
 
     return run_cli(args)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from quadfmi.compare import compare_cli
+
+    return compare_cli(args)
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
@@ -166,7 +174,21 @@ def make_parser() -> argparse.ArgumentParser:
                         "stepped before) or jacobi (every input as of the step's start, as libcosim)")
     p.add_argument("--scenario", default=None, metavar="FILE",
                    help="variable actions at times, a libcosim scenario file (JSON or YAML; default: none)")
+    p.add_argument("--engine", default=None, metavar="NAME",
+                   help="the engine: master (default), libcosim, ecos or fmpy (simulate_ssp); the others "
+                        "step Jacobi and need the engines extra (docs/interop.md)")
     p.set_defaults(func=_cmd_run)
+
+    p = _command(sub, "compare", "deviations between two results folders of quadfmi run, their closest "
+                 "pairs, supervisors and formation errors; exit 1 over the tolerance",
+                 "quadfmi compare results/master results/libcosim --tolerance 1e-9")
+    p.add_argument("results_a", help="a results folder of quadfmi run (or its results.csv / results.npy)")
+    p.add_argument("results_b", help="the other results folder")
+    p.add_argument("--tolerance", type=float, default=1e-6,
+                   help="absolute deviation allowed, in each variable's unit (default: 1e-6)")
+    p.add_argument("--figure", default="deviation.png", help="the deviation figure (default: deviation.png)")
+    p.add_argument("--no-figure", action="store_true", help="draw no figure")
+    p.set_defaults(func=_cmd_compare)
 
     p = _command(sub, "animate", "a results folder of quadfmi run as a video: MP4 or GIF",
                  "quadfmi animate results/example2 --out results/example2/flight.gif --view 3d")

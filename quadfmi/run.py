@@ -41,7 +41,7 @@ from quadfmi.build import project_artefacts
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.fmu.build_cache import inputs_digest
-from quadfmi.master import simulate
+from quadfmi.engines.recording import simulator
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.output import MANIFEST, check_output_folder, record_file, results_folder
@@ -192,7 +192,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                   output_interval: float = 0.01, outputs=None, results_format: str | None = None,
                   figures: bool = True, progress=None, figures_for=(), force: bool = False,
                   report: bool = True, animate: bool = False, threads: int | None = None,
-                  algorithm: str | None = None, scenario=None) -> dict:
+                  algorithm: str | None = None, scenario=None, engine: str | None = None) -> dict:
     """Co-simulate an SSP, write ``results.csv``, ``summary.json`` and the figures; return the summary.
 
     Everything the user gave is checked before the simulation starts (the archive, the parameter
@@ -234,6 +234,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     scenario : path, optional
         A scenario file (:mod:`quadfmi.master.scenario`), read and checked before the first step;
         its events as carried out are the summary's ``events``.
+    engine : {"master", "libcosim", "ecos", "fmpy"}, optional
+        The engine that runs it (:func:`quadfmi.engines.recording.simulator`; default the master).
     progress : callable, optional
         Progress callback, see :func:`quadfmi.master.simulate`; if it has a ``plan`` method,
         that is given the run's plan before the first step too.
@@ -249,6 +251,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     quadfmi.errors.SimulationError
         The run failed, or the disk filled up (nothing is written).
     """
+    run = simulator(engine)                     # an unknown engine or its missing package: first
     system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
     archive = system.path
     applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
@@ -278,13 +281,13 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                 progress.plan(info["steps"], size)
 
         try:
-            simulate(system, parameter_set=applied, stop_time=stop_time, step=step, start_values=start_values,
+            run(system, parameter_set=applied, stop_time=stop_time, step=step, start_values=start_values,
                      output_interval=output_interval, outputs=outputs, results_file=results_file,
                      observers=[on_the_fly], progress=progress, stats=stats, decimated=decimated, plan=plan,
                      threads=threads, algorithm=algorithm, scenario=scenario)
             parameters = stats["applied"]           # the set and the start values, as the run set them
             summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
-                       "start_values": dict(start_values or {}),
+                       "start_values": dict(start_values or {}), "engine": engine or "master",
                        "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
                        "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
                        "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
@@ -478,6 +481,7 @@ def run_cli(args) -> int:
                             figures=not args.no_figures, progress=_ProgressBar(),
                             figures_for=args.figures_for or (), force=args.force,
                             report=not args.no_report, animate=args.animate, threads=args.threads,
-                            algorithm=args.algorithm, scenario=args.scenario)
+                            algorithm=args.algorithm, scenario=args.scenario,
+                            engine=getattr(args, "engine", None))
     print(format_summary(summary))
     return 0

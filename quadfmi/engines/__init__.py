@@ -25,7 +25,7 @@ What each engine does (docs/interop.md):
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 from pathlib import Path
 from typing import Sequence
 
@@ -41,12 +41,20 @@ ENGINES = {"master": "fmpy", "libcosim": "libcosimpy", "ecos": "ecospy", "fmpy":
 EXTRA = "engines"
 
 
+def _importable(package: str) -> bool:
+    try:
+        importlib.import_module(package)
+    except ImportError:
+        return False
+    return True
+
+
 def missing(engines: Sequence[str]) -> list[str]:
-    """Those of ``engines`` whose package is not installed."""
-    return [name for name in engines if importlib.util.find_spec(ENGINES[name]) is None]
+    """Those of ``engines`` whose package cannot be imported."""
+    return [name for name in engines if not _importable(ENGINES[name])]
 
 
-def require(engines: Sequence[str], who: str = "quadfmi") -> None:
+def require(engines: Sequence[str], who: str = "engine") -> None:
     """One :class:`~quadfmi.errors.UserError` line for an unknown engine, or one listing every
     engine of ``engines`` whose package is missing and the extra that installs them."""
     unknown = [name for name in engines if name not in ENGINES]
@@ -55,8 +63,9 @@ def require(engines: Sequence[str], who: str = "quadfmi") -> None:
     absent = missing(engines)
     if absent:
         packages = ", ".join(sorted({ENGINES[name] for name in absent}))
-        raise UserError(f"{who}: engine{'s' if len(absent) > 1 else ''} {', '.join(absent)} need{'' if len(absent) > 1 else 's'} "
-                        f"{packages}, not installed: pip install 'quadfmi[{EXTRA}]'")
+        plural = len(absent) > 1
+        raise UserError(f"{who}: {', '.join(absent)} need{'' if plural else 's'} {packages}, not installed: "
+                        f"pip install 'quadfmi[{EXTRA}]'")
 
 
 def run_master(ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,

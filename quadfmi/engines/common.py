@@ -9,13 +9,13 @@ import stat
 import sys
 import sysconfig
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
 
 from quadfmi.errors import SimulationError
+from quadfmi.master.records import Steps
 from quadfmi.ssp.reader import communication_steps, read_system
 
 QUADS = ("leader", "follower1", "follower2")
@@ -25,38 +25,22 @@ class ToolError(SimulationError):
     """Another tool failed to load or run an SSP archive."""
 
 
-@dataclass(frozen=True)
-class Grid:
-    """The communication points of a run: ``t_k = start + k step``, ``k = 0 .. n``, recorded
-    every ``every`` steps (the output interval)."""
-
-    start: float
-    step: float
-    n: int
-    every: int = 1
-
-    @property
-    def times(self) -> np.ndarray:
-        """The recorded times, ``t_0`` and ``t_n`` included."""
-        return self.start + self.recorded * self.step
-
-    @property
-    def recorded(self) -> np.ndarray:
-        """The step indices recorded: every ``every``-th, and the last."""
-        return np.unique(np.append(np.arange(0, self.n + 1, self.every), self.n))
-
-
 def grid(ssp: Path | str, stop_time: float | None, step: float | None,
-         output_interval: float | None = None) -> Grid:
-    """The :class:`Grid` of a run of ``ssp`` (its default experiment where ``None``); the output
-    interval must be a whole number of steps (default: every step)."""
-    start, h, n = communication_steps(Path(ssp), stop_time, step)
-    if output_interval is None:
-        return Grid(start, h, n)
-    every = round(output_interval / h)
-    if every < 1 or abs(every * h - output_interval) > 1e-9 * max(output_interval, h):
-        raise ToolError(f"output interval {output_interval:g} s is not a whole number of steps of {h:g} s")
-    return Grid(start, h, n, every)
+         output_interval: float | None = None) -> Steps:
+    """The communication points of a run of ``ssp`` (its default experiment where ``None``), as
+    the master counts them (:class:`quadfmi.master.records.Steps`: every ``every``-th recorded)."""
+    ssp = Path(ssp)
+    return Steps(*communication_steps(ssp, stop_time, step), output_interval=output_interval, ssp=ssp)
+
+
+def recorded(steps: Steps) -> np.ndarray:
+    """The step indices ``k`` recorded, as the master records them: ``0, every, 2 every, ...``."""
+    return np.arange(0, steps.n_steps + 1, steps.every)
+
+
+def times(steps: Steps, ks: np.ndarray) -> np.ndarray:
+    """``t_k = start + k h``."""
+    return steps.start + ks * steps.step
 
 
 def plant_positions(quads: Iterable[str] = QUADS) -> list[str]:

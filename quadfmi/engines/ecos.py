@@ -20,7 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
-from quadfmi.engines.common import ToolError, archive_outputs, ecos_executable, grid, native_env, result
+from quadfmi.engines.common import (ToolError, archive_outputs, ecos_executable, grid, native_env, recorded,
+                                    result, times)
 from quadfmi.ssp.reader import communication_steps
 
 
@@ -70,6 +71,7 @@ def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float
 
     ssp = Path(ssp)
     points = grid(ssp, stop_time, step, output_interval)
+    ks = recorded(points)
     kinds = {name: kind for name, kind, _ in archive_outputs(ssp)}
     variables = list(variables) if variables is not None else list(kinds)
     booleans = [kinds.get(key) == "Boolean" for key in variables]
@@ -85,9 +87,9 @@ def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float
                                 f"{EcosLib.get_last_error()}")
             getters = [(sim.get_bool if b else sim.get_real, key.replace(".", "::", 1))
                        for key, b in zip(variables, booleans)]
-            values = np.empty((len(points.recorded), len(variables)))
+            values = np.empty((len(ks), len(variables)))
             done = 0
-            for row, k in enumerate(points.recorded):
+            for row, k in enumerate(ks):
                 for _ in range(k - done):
                     sim.step(1)
                 done = k
@@ -95,7 +97,7 @@ def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float
             sim.terminate()
         finally:
             sim.free()
-    return result(points.times, {key: values[:, j].astype(bool) if b else values[:, j]
+    return result(times(points, ks), {key: values[:, j].astype(bool) if b else values[:, j]
                                  for j, (key, b) in enumerate(zip(variables, booleans))})
 
 

@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from quadfmi.engines.common import archive_outputs, grid, require_fmi2, result
+from quadfmi.engines.common import archive_outputs, grid, recorded, require_fmi2, result, times
 from quadfmi.ssp.reader import read_parameter_set
 
 
@@ -79,18 +79,19 @@ def run_fmpy_ssp(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     ssp = Path(ssp)
     require_fmi2(ssp, "fmpy's simulate_ssp")
     points = grid(ssp, stop_time, step, output_interval)
-    stop = points.start + points.n * points.step
+    ks = recorded(points)
+    stop = points.start + points.n_steps * points.step
     variables = list(variables) if variables is not None else [name for name, _, _ in archive_outputs(ssp)]
     raw = simulate_ssp(str(ssp), start_time=points.start, stop_time=stop, step_size=points.step,
-                       parameter_set=_fmpy_set(ssp, parameter_set))[:points.n]
-    recorded = points.recorded if t0 else points.recorded[points.recorded > 0]
+                       parameter_set=_fmpy_set(ssp, parameter_set))[:points.n_steps]
+    kept = ks if t0 else ks[ks > 0]
     columns = {}
-    for j, key in enumerate(variables):
-        values = np.empty(len(recorded), dtype=raw.dtype[key])
-        later = recorded > 0
-        values[later] = raw[key][recorded[later] - 1]
+    for key in variables:
+        values = np.empty(len(kept), dtype=raw.dtype[key])
+        later = kept > 0
+        values[later] = raw[key][kept[later] - 1]
         columns[key] = values
     if t0:
         for key, value in zip(variables, initial_row(ssp, parameter_set, points.start, stop, variables)):
             columns[key][0] = value
-    return result(points.start + recorded * points.step, columns)
+    return result(times(points, kept), columns)

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from quadfmi.engines.common import ToolError, archive_outputs, grid, require_fmi2, result
+from quadfmi.engines.common import ToolError, archive_outputs, grid, recorded, require_fmi2, result, times
 from quadfmi.ssp.reader import parameter_sets, read_parameter_set, read_system
 
 
@@ -95,6 +95,7 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     ssp = Path(ssp)
     require_fmi2(ssp, "libcosim")
     points = grid(ssp, stop_time, step, output_interval)
+    ks = recorded(points)
     if points.start != 0.0:
         raise ToolError("libcosim runs here from start time 0 only")
     execution, described, manager = _load(ssp, points.step, parameter_set, scenario)
@@ -105,26 +106,26 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
             raise ToolError(f"libcosim: {ssp.name} has no Real or Boolean variable {key}")
     booleans = [key for key in variables if described[key][2] == T.BOOLEAN.value]
     reals = [key for key in variables if key not in booleans]
-    series = CosimObserver.create_time_series(buffer_size=points.n + 1)
+    series = CosimObserver.create_time_series(buffer_size=points.n_steps + 1)
     last = CosimObserver.create_last_value()
     execution.add_observer(series)
     execution.add_observer(last)
     for key in reals:
         series.start_time_series(described[key][0], described[key][1], T.REAL)
-    columns = {key: np.empty(len(points.recorded), dtype=bool) for key in booleans}
+    columns = {key: np.empty(len(ks), dtype=bool) for key in booleans}
     for key in booleans:     # at t_0 libcosim exposes no value (it initializes in its first step)
         columns[key][0] = (outputs.get(key, (None, None))[1] or "false").lower() in ("true", "1")
     step_ns = _nanoseconds(points.step)
-    for row, k in enumerate(points.recorded[1:], start=1):
+    for row, k in enumerate(ks[1:], start=1):
         if not execution.simulate_until(int(k) * step_ns):
             raise ToolError(f"libcosim failed: {get_last_error_message()}")
         for key in booleans:
             slave, ref, _ = described[key]
             columns[key][row] = last.last_boolean_values(slave, [ref])[0]
     for key in reals:
-        columns[key] = _real_samples(series, *described[key][:2], points.n)[points.recorded]
+        columns[key] = _real_samples(series, *described[key][:2], points.n_steps)[ks]
     del series, last, manager, execution
-    return result(points.times, {key: columns[key] for key in variables})
+    return result(times(points, ks), {key: columns[key] for key in variables})
 
 
 def _real_samples(observer, slave: int, ref: int, n: int) -> np.ndarray:

@@ -1,0 +1,155 @@
+"""``quadfmi compare RESULTS_A RESULTS_B``: how far two runs of ``quadfmi run`` are apart.
+
+For every variable both results files record: its largest absolute deviation over the
+communication points both hold (matched to the nanosecond), its largest relative deviation (the
+absolute one over the variable's largest magnitude in either run) and the first time the
+absolute deviation exceeds the tolerance. Beside them, from each folder's ``summary.json``: the
+closest pairs, the supervisors' active intervals and the formation errors of both runs. A figure
+(``deviation.png`` by default) draws, against time, each quad's position deviation and the largest
+deviation of any variable. Over the tolerance, the exit status is 1.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from quadfmi.errors import UserError
+from quadfmi.master.results import read_results
+
+#: Variables listed on stdout (the most deviating first; the rest are counted).
+LISTED = 12
+#: Pairs listed per run (the closest).
+PAIRS = 3
+
+
+def load_run(path: Path | str) -> tuple[np.ndarray, dict, Path]:
+    """The results and the summary of a results folder (or of the results file in one)."""
+    path = Path(path)
+    folder = path if path.is_dir() else path.parent
+    files = [path] if path.is_file() else [folder / name for name in ("results.npy", "results.csv")
+                                            if (folder / name).is_file()]
+    if not files or not (folder / "summary.json").is_file():
+        raise UserError(f"{path}: not a results folder of quadfmi run (needs results.csv or results.npy "
+                        "and summary.json)")
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+        rows = read_results(files[0])
+    except (ValueError, OSError) as exc:
+        raise UserError(f"{files[0]}: unreadable ({exc})") from None
+    return rows, summary, files[0]
+
+
+def deviations(a: np.ndarray, b: np.ndarray, tolerance: float) -> tuple[np.ndarray, list[dict], dict]:
+    """The common times and, per common variable, ``{"variable", "max_abs", "max_rel", "t_max",
+    "first_over"}`` (most deviating first), and the absolute deviations by variable."""
+    ka, kb = (np.rint(np.asarray(r["time"], dtype=np.float64) * 1e9).astype(np.int64) for r in (a, b))
+    common, i, j = np.intersect1d(ka, kb, return_indices=True)
+    names = [n for n in a.dtype.names[1:] if n in b.dtype.names]
+    if len(common) == 0 or not names:
+        raise UserError("the two results share no " + ("communication point" if len(common) == 0 else "variable"))
+    t = common * 1e-9
+    rows, gaps = [], {}
+    for name in names:
+        va, vb = (np.asarray(r[name], dtype=np.float64)[idx] for r, idx in ((a, i), (b, j)))
+        with np.errstate(invalid="ignore"):
+            gap = np.abs(va - vb)
+        gap[np.isnan(gap)] = np.inf                   # one NaN, or infinities of one sign
+        gap[(np.isnan(va) & np.isnan(vb)) | (va == vb)] = 0.0
+        finite = np.abs(np.concatenate([va, vb]))
+        finite = finite[np.isfinite(finite)]
+        scale = float(finite.max()) if len(finite) else 0.0
+        over = np.flatnonzero(gap > tolerance)
+        k = int(np.argmax(gap))
+        rows.append({"variable": name, "max_abs": float(gap[k]), "t_max": float(t[k]),
+                     "max_rel": float(gap[k] / scale) if scale > 0 else 0.0,
+                     "first_over": float(t[over[0]]) if len(over) else None})
+        gaps[name] = gap
+    rows.sort(key=lambda r: -r["max_abs"])
+    return t, rows, gaps
+
+
+def draw(path: Path, t: np.ndarray, gaps: dict, tolerance: float, labels: tuple[str, str]) -> None:
+    """The figure: each quad's position deviation and the largest of any variable, against time."""
+    from quadfmi import plots   # noqa: F401  (matplotlib set up without a screen)
+    import matplotlib.pyplot as plt
+
+    quads = [name[: -len("_plant.x")] for name in gaps if name.endswith("_plant.x")]
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    tiny = np.finfo(float).tiny
+    for quad in quads:
+        position = np.sqrt(sum(gaps[f"{quad}_plant.{axis}"] ** 2 for axis in "xyz"
+                               if f"{quad}_plant.{axis}" in gaps))
+        ax.semilogy(t, np.maximum(position, tiny), label=f"{quad} position (m)")
+    ax.semilogy(t, np.maximum(np.max(np.vstack(list(gaps.values())), axis=0), tiny), "k:", label="any variable")
+    ax.axhline(tolerance, color="r", lw=0.8, label=f"tolerance {tolerance:g}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("|A - B|")
+    ax.set_title(f"deviation of {labels[1]} from {labels[0]}")
+    ax.legend(fontsize="small")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _beside(summary: dict, label: str) -> list[str]:
+    """The closest pairs, the supervisors that acted and the formation errors of one run."""
+    lines = [f"  {label} ({summary.get('engine', 'master')}, {summary.get('algorithm', '?')}):"]
+    for p in sorted(summary.get("pairs", []), key=lambda p: p["min_distance"])[:PAIRS]:
+        lines.append(f"    d({p['a']}, {p['b']}) min {p['min_distance']:.6f} m at t = {p['t_min']:.3f} s"
+                     + ("  COLLISION" if p.get("collision") else ""))
+    for s in summary.get("supervisors", []):
+        if s["activations"]:
+            spans = ", ".join(f"[{on:.3f}, {off:.3f}]" for on, off in s["activations"])
+            lines.append(f"    {s['quad']} supervisor active {spans} s")
+    for e in summary.get("formation_error_rms", []):
+        lines.append(f"    {e['quad']} formation error RMS {e['rms']:.6f} m")
+    return lines
+
+
+def compare(a: Path | str, b: Path | str, tolerance: float = 1e-6, figure: Path | str | None = "deviation.png") -> dict:
+    """Compare two results folders of ``quadfmi run``.
+
+    Parameters
+    ----------
+    a, b : path
+        Results folders (or the results files in them).
+    tolerance : float
+        The absolute deviation allowed (in each variable's own unit).
+    figure : path, optional
+        Where the deviation figure goes (None: no figure).
+
+    Returns
+    -------
+    dict
+        ``{"variables": [...], "over": [names], "tolerance", "points", "text"}``; ``text`` is
+        what ``quadfmi compare`` prints.
+    """
+    if not (tolerance >= 0.0 and np.isfinite(tolerance)):
+        raise UserError(f"--tolerance {tolerance}: a finite number >= 0")
+    (ra, sa, fa), (rb, sb, fb) = load_run(a), load_run(b)
+    t, rows, gaps = deviations(ra, rb, tolerance)
+    over = [r["variable"] for r in rows if r["first_over"] is not None]
+    lines = [f"A = {fa}", f"B = {fb}",
+             f"{len(rows)} common variables at {len(t)} common points ({t[0]:g} to {t[-1]:g} s); "
+             f"tolerance {tolerance:g}: {len(over)} over"]
+    for r in rows[:LISTED]:
+        first = f"over from t = {r['first_over']:.6g} s" if r["first_over"] is not None else "within"
+        lines.append(f"  {r['variable']:32s} max |A-B| {r['max_abs']:.3e} (t = {r['t_max']:.3f} s), "
+                     f"relative {r['max_rel']:.3e}, {first}")
+    if len(rows) > LISTED:
+        lines.append(f"  ... {len(rows) - LISTED} more, each at most {rows[LISTED]['max_abs']:.3e}")
+    lines += _beside(sa, "A") + _beside(sb, "B")
+    if figure is not None:
+        draw(Path(figure), t, gaps, tolerance, (str(a), str(b)))
+        lines.append(f"  figure {figure}")
+    lines.append("OVER TOLERANCE" if over else "within tolerance")
+    return {"variables": rows, "over": over, "tolerance": tolerance, "points": len(t), "text": "\n".join(lines)}
+
+
+def compare_cli(args) -> int:
+    """Entry point of ``quadfmi compare``: print the comparison; 1 when over tolerance."""
+    report = compare(args.results_a, args.results_b, args.tolerance, None if args.no_figure else args.figure)
+    print(report["text"])
+    return 1 if report["over"] else 0
