@@ -28,6 +28,7 @@ from quadfmi.master.results import read_results
 
 HORIZON = 1.0
 H = 1e-3
+INTERVAL = 0.01          # recorded every 10 steps; the summary still sees every step
 ROUNDING = 1e-9          # the bound for Jacobi engines against each other
 FMPY_FIRST_STEP = 1e-2   # fmpy's zero inputs in its first step, after 1 s (module docstring)
 OTHERS = [name for name in engines.ENGINES if name != "master"]
@@ -35,7 +36,7 @@ OTHERS = [name for name in engines.ENGINES if name != "master"]
 
 def _run(arrowhead, out: Path, *options: str) -> Path:
     assert main(["run", str(arrowhead), "--parameter-set", "example1", "--stop-time", str(HORIZON),
-                 "--output-interval", str(H), "--no-report", "--out", str(out), *options]) == 0
+                 "--output-interval", str(INTERVAL), "--no-report", "--out", str(out), *options]) == 0
     return out
 
 
@@ -60,7 +61,7 @@ def test_run_engine_writes_the_masters_files(runs, engine):
     assert _files(theirs) == _files(master)
     assert (theirs / "results.csv").read_text().splitlines()[0] == (master / "results.csv").read_text().splitlines()[0]
     ours, other = read_results(master / "results.csv"), read_results(theirs / "results.csv")
-    assert len(other) == round(HORIZON / H) + 1 and other["time"][0] == 0.0
+    assert len(other) == round(HORIZON / INTERVAL) + 1 and other["time"][0] == 0.0
     summary, their_summary = (json.loads((f / "summary.json").read_text()) for f in (master, theirs))
     assert set(their_summary) == set(summary) and their_summary["engine"] == engine
     assert their_summary["algorithm"] == "jacobi"
@@ -69,8 +70,9 @@ def test_run_engine_writes_the_masters_files(runs, engine):
     assert gap < bound, (engine, gap)
     if engine == "fmpy":
         assert gap > 1e3 * ROUNDING        # the first step's zero inputs do show
-    for pair, theirs_pair in zip(summary["pairs"], their_summary["pairs"]):
+    for pair, theirs_pair in zip(summary["pairs"], their_summary["pairs"]):   # over every step, not the rows
         assert abs(pair["min_distance"] - theirs_pair["min_distance"]) < bound
+        assert engine == "fmpy" or pair["t_min"] == theirs_pair["t_min"]
 
 
 def test_engines_run_gives_every_output_booleans_and_t0(arrowhead):
