@@ -7,13 +7,12 @@ For Example 1 and Example 2 (``build/ssp/arrowhead.ssp``), at each step h: the l
 of any plant position between the master in Gauss-Seidel and in Jacobi over the run, the closest
 approach of the followers (the examples' pair) and its time under each algorithm (:class:`quadfmi.master.summary.RunSummary`), and, when
 ``libcosimpy`` is installed, the largest position difference between the master in Jacobi and
-libcosim (``tests/interop.py``'s runner) at the same h. Prints one line per set and step.
+libcosim (``quadfmi.engines``) at the same h. Prints one line per set and step.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 
 import numpy as np
 
@@ -22,8 +21,7 @@ from quadfmi.master import simulate
 from quadfmi.master.summary import RunSummary
 from quadfmi.paths import PROJECT_DIR
 
-sys.path.insert(0, str(PROJECT_DIR / "tests"))
-import interop  # noqa: E402  (the other tools' runners, a harness of the tests)
+from quadfmi import engines  # noqa: E402
 
 
 def followers_closest(summary: RunSummary) -> tuple[float, float]:
@@ -38,7 +36,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=float, nargs="+", default=[0.001, 0.0005])
     args = ap.parse_args(argv)
     ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
-    positions = interop.plant_positions()
+    positions = engines.plant_positions()
     for parameter_set in ("example1", "example2"):
         for h in args.steps:
             runs, summaries = {}, {}
@@ -53,7 +51,7 @@ def main(argv=None) -> int:
                 d, t = followers_closest(summary)
                 line += f"; {algorithm}: followers closest {d:.4f} m at {t:.3f} s"
             try:
-                theirs = interop.run_libcosim(ssp, parameter_set, args.stop_time, h, variables=positions)
+                theirs = engines.run_libcosim(ssp, parameter_set, args.stop_time, h, variables=positions)
             except ImportError:
                 theirs = None
             if theirs is not None:

@@ -14,15 +14,13 @@ for the master also the share of wall time spent outside FMU calls (time in
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 from quadfmi.build import build
 from quadfmi.master import simulate
 from quadfmi.paths import PROJECT_DIR
 
-sys.path.insert(0, str(PROJECT_DIR / "tests"))   # the other tools' harness: tests/interop.py
-from interop import run_fmpy_ssp  # noqa: E402
+from quadfmi.engines import run_fmpy_ssp  # noqa: E402
 
 
 def run_master(ssp, stop_time, step):

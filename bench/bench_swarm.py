@@ -59,10 +59,9 @@ from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
-sys.path.insert(0, str(PROJECT_DIR / "tests"))   # the other tools' harness: tests/interop.py
-from interop import plant_positions, require_tools, run_ecos_cli, run_libcosim  # noqa: E402
+from quadfmi import engines  # noqa: E402
 
-require_tools(__file__)
+engines.exit_unless_installed(__file__)
 
 
 def timed(function, *args, **kwargs):
@@ -175,7 +174,7 @@ def summary_costs(sizes, rows: int = 200) -> None:
 
 def _tools(ssp: Path, quads: list[str], args, tmp: Path) -> dict:
     """The tools as ``run(stop_time, stats)``, the master first (``quadfmi run``'s results in ``tmp``)."""
-    h, positions = args.step, plant_positions(quads)
+    h, positions = args.step, engines.plant_positions(quads)
     tools = {"quadfmi master": lambda T, stats: simulate(ssp, parameter_set="example2", stop_time=T, step=h,
                                                          outputs=["*_plant.x", "*_plant.y", "*_plant.z"],
                                                          stats=stats)}
@@ -183,9 +182,9 @@ def _tools(ssp: Path, quads: list[str], args, tmp: Path) -> dict:
         for name, options in COMMANDS.items():
             tools[name] = functools.partial(command_run, ssp, h, options, tmp / "out")
     if not args.skip_tools:
-        tools["libcosim"] = lambda T, stats: run_libcosim(ssp, "example2", T, h, variables=positions)
-        tools["ecos simulate"] = lambda T, stats: run_ecos_cli(ssp, "example2", T, h, preload=args.preload,
-                                                               stats=stats, read=False)
+        tools["libcosim"] = lambda T, stats: engines.run("libcosim", ssp, "example2", T, h, variables=positions)
+        tools["ecos simulate"] = lambda T, stats: engines.run_ecos_cli(ssp, "example2", T, h, preload=args.preload,
+                                                                       stats=stats, read=False)
     return tools
 
 if __name__ == "__main__":

@@ -10,19 +10,15 @@ step (20 000 steps, 12 FMU instances).
 
 What each row records (the timing includes it):
 
-* quadfmi master -- ``quadfmi.master.simulate``: every output of every FMU at every step
+* master -- ``quadfmi.master.simulate``: every output of every FMU at every step
   (Gauss-Seidel, batched value references, one Python loop iteration per step).
-* libcosim -- ``CosimExecution.from_ssp_file`` + ``simulate_until`` (Jacobi, libcosim's worker
-  threads); a buffered time-series observer records the nine plant positions every step.
-  ``example2`` is applied through libcosim's initial-value API (libcosim applies only the first
-  set bound in the SSD).
-* ecos (Python API) -- ``EcosSimulation`` stepped with one ``step(N)`` call; the positions are
-  read once at the end (nothing recorded per step: the engine's own speed).
-* ecos (API, recording) -- ``step(1)`` and nine ``get_real`` per step from Python.
+* libcosim, ecos, fmpy -- :func:`quadfmi.engines.run`, the nine plant positions every step:
+  libcosim's buffered time-series observer (``simulate_until`` to each recorded point), ecos's
+  ``step(1)`` and nine ``get_real`` per step, fmpy's own loop (every connector recorded).
+* ecos (Python API, no recording) -- ``EcosSimulation`` stepped with one ``step(N)`` call; the
+  positions are read once at the end (the engine's own speed).
 * ecos simulate --noCsv [--noParallel] -- the native command line with libpython preloaded
   (process start, SSP unpacking and interpreter start-up included, nothing recorded).
-* fmpy simulate_ssp -- fmpy's own Jacobi loop, one ``getReal``/``setReal`` per variable, every
-  connector recorded.
 Prints wall time, real-time factor (simulated s per wall s), CPU time (all threads) and the
 ratios to the project's master; for the master also the share of its step-loop wall time spent
 inside FMU calls. On a shared machine the CPU time is the steadier figure.
@@ -31,6 +27,7 @@ inside FMU calls. On a shared machine the CPU time is the steadier figure.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import resource
@@ -44,10 +41,9 @@ from pathlib import Path
 from quadfmi.build import build
 from quadfmi.paths import PROJECT_DIR
 
-sys.path.insert(0, str(PROJECT_DIR / "tests"))   # the other tools' harness: tests/interop.py
-import interop  # noqa: E402
+from quadfmi import engines
 
-interop.require_tools(__file__)
+engines.exit_unless_installed(__file__)
 
 def _cpu() -> float:
     own = resource.getrusage(resource.RUSAGE_SELF)
@@ -58,13 +54,8 @@ def _cpu() -> float:
 
 def time_master(ssp, stop, step):
     stats = {}
-    interop.run_master(ssp, "example2", stop, step, stats=stats)
+    engines.run_master(ssp, "example2", stop, step, stats=stats)
     return f"FMU calls {100 * stats['fmu_time'] / stats['wall_time']:.0f} % of the step loop"
-
-
-def time_libcosim(ssp, stop, step):
-    interop.run_libcosim(ssp, "example2", stop, step)
-    return "9 positions per step"
 
 
 def time_ecos_engine(ssp, stop, step):
@@ -74,30 +65,20 @@ def time_ecos_engine(ssp, stop, step):
     sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
     sim.init(0.0, "example2")
     sim.step(round(stop / step))
-    positions = [sim.get_real(v.replace(".", "::")) for v in interop.plant_positions()]
+    positions = [sim.get_real(v.replace(".", "::")) for v in engines.plant_positions()]
     sim.terminate()
     sim.free()
     assert all(abs(p) < 1e3 for p in positions)
     return "final values only"
 
 
-def time_ecos_recording(ssp, stop, step):
-    interop.run_ecos(ssp, "example2", stop, step)
+def time_engine(name, ssp, stop, step):
+    engines.run(name, ssp, "example2", stop, step, variables=engines.plant_positions())
     return "9 positions per step"
 
 
-def time_fmpy(ssp, stop, step):
-    interop.run_fmpy_ssp(ssp, "example2", stop, step)
-    return "every connector per step"
-
-
-IN_PROCESS = {
-    "master": time_master,
-    "libcosim": time_libcosim,
-    "ecos": time_ecos_engine,
-    "ecos_recording": time_ecos_recording,
-    "fmpy": time_fmpy,
-}
+IN_PROCESS = {**{name: functools.partial(time_engine, name) for name in engines.ENGINES},
+              "master": time_master, "ecos_engine": time_ecos_engine}
 
 
 def child(name: str, ssp: str, stop: float, step: float) -> None:
@@ -120,22 +101,13 @@ def run_child(name: str, ssp: Path, stop: float, step: float):
 
 
 def run_ecos_cli(ssp: Path, stop: float, step: float, serial=False):
-    n = round(stop / step)
-    with tempfile.TemporaryDirectory(prefix="quadfmi-ecos-") as tmp:
-        exe = interop.ecos_executable(tmp)
-        command = [str(exe), "simulate", "--noCsv", "--path", str(Path(ssp).resolve()),
-                   "--stopTime", repr((n + 0.5) * step), "--stepSize", repr(step),
-                   "--parameterSet", "example2", "-l", "warn"] + (["--noParallel"] if serial else [])
-        env = interop.native_env(preload=True)
-        kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        proc = subprocess.run(command, cwd=tmp, env=env, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0:
-        raise RuntimeError(f"ecos simulate failed ({proc.returncode}): {proc.stderr[-400:]}")
+    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    stats = {}
+    engines.run_ecos_cli(ssp, "example2", stop, step, stats=stats, read=False,
+                         extra=["--noCsv"] + (["--noParallel"] if serial else []))
+    kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (kids1.ru_utime + kids1.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
-    return wall, cpu, "native process, nothing recorded"
+    return stats["process_seconds"], cpu, "native process, nothing recorded"
 
 
 def main(argv=None) -> None:
@@ -152,16 +124,11 @@ def main(argv=None) -> None:
         ssp = workdir / "arrowhead.ssp"
         shutil.copy2(build(PROJECT_DIR / "build")["arrowhead.ssp"], ssp)
         stop, step = args.stop_time, args.step
-        tools = [
-            ("quadfmi master", lambda: run_child("master", ssp, stop, step)),
-            ("libcosim", lambda: run_child("libcosim", ssp, stop, step)),
-            ("ecos (Python API)", lambda: run_child("ecos", ssp, stop, step)),
-            ("ecos (API, recording)", lambda: run_child("ecos_recording", ssp, stop, step)),
-            ("ecos simulate --noCsv", lambda: run_ecos_cli(ssp, stop, step)),
-            ("ecos simulate --noCsv --noParallel", lambda: run_ecos_cli(ssp, stop, step, serial=True)),
-        ]
-        if not args.skip_slow:
-            tools.append(("fmpy simulate_ssp", lambda: run_child("fmpy", ssp, stop, step)))
+        tools = [(f"{name} (quadfmi.engines)", functools.partial(run_child, name, ssp, stop, step))
+                 for name in engines.ENGINES if not (args.skip_slow and name == "fmpy")]
+        tools[1:1] = [("ecos (Python API, no recording)", lambda: run_child("ecos_engine", ssp, stop, step)),
+                      ("ecos simulate --noCsv", lambda: run_ecos_cli(ssp, stop, step)),
+                      ("ecos simulate --noCsv --noParallel", lambda: run_ecos_cli(ssp, stop, step, serial=True))]
         rows = []
         for name, timer in tools:
             wall, cpu, note = min(timer() for _ in range(max(1, args.repeat)))

@@ -17,8 +17,8 @@ from quadfmi.errors import SSPError
 from quadfmi.master import Simulation, simulate
 from quadfmi.master.schedule import dependencies
 
-interop = pytest.importorskip("interop")     # tests/interop.py, the other tools' runners
 pytest.importorskip("libcosimpy")
+from quadfmi import engines  # noqa: E402
 
 #: a step whose multiples are exact in binary and in whole nanoseconds
 EXACT_STEP = 2.0 ** -9
@@ -34,8 +34,8 @@ def arrowhead(artefacts):
 # Example 2 to 4 s: through its supervisor's switch-on at 3.71 s
 @pytest.mark.parametrize("parameter_set, stop_time", [("example1", 2.0), ("example2", 4.0)])
 def test_jacobi_is_libcosim_bitwise_when_their_times_are_the_same_doubles(arrowhead, parameter_set, stop_time):
-    positions = interop.plant_positions()
-    theirs = interop.run_libcosim(arrowhead, parameter_set, stop_time, EXACT_STEP, variables=positions)
+    positions = engines.plant_positions()
+    theirs = engines.run_libcosim(arrowhead, parameter_set, stop_time, EXACT_STEP, variables=positions)
     ours = simulate(arrowhead, parameter_set=parameter_set, stop_time=stop_time, step=EXACT_STEP,
                     algorithm="jacobi")
     for column in positions:
@@ -43,8 +43,8 @@ def test_jacobi_is_libcosim_bitwise_when_their_times_are_the_same_doubles(arrowh
 
 
 def test_jacobi_agrees_with_libcosim_at_1ms_to_rounding_and_gauss_seidel_does_not(arrowhead):
-    positions = interop.plant_positions()
-    theirs = interop.run_libcosim(arrowhead, "example1", 2.0, 1e-3, variables=positions)
+    positions = engines.plant_positions()
+    theirs = engines.run_libcosim(arrowhead, "example1", 2.0, 1e-3, variables=positions)
     gap = {algorithm: max(float(np.max(np.abs(simulate(arrowhead, parameter_set="example1", stop_time=2.0,
                                                                  algorithm=algorithm)[c] - theirs[c])))
                           for c in positions)

@@ -217,13 +217,13 @@ def test_fmpy_simulate_ssp_agrees_to_within_its_jacobi_delay(arrowhead):
     """fmpy's simulate_ssp is Jacobi: every connection adds one step of delay (three along
     reference -> controller -> supervisor -> plant), so it differs from this master by O(h):
     the difference must shrink about linearly as the step is halved."""
-    from interop import run_fmpy_ssp
+    from quadfmi.engines import run_fmpy_ssp
 
     horizon = 1.0
     gaps = []
     for h in (0.004, 0.002):
         ours = simulate(arrowhead, parameter_set="example1", stop_time=horizon, step=h)
-        theirs = run_fmpy_ssp(arrowhead, "example1", stop_time=horizon, step=h)  # rows t = h .. T
+        theirs = run_fmpy_ssp(arrowhead, "example1", stop_time=horizon, step=h, t0=False)  # rows t = h .. T
         np.testing.assert_allclose(theirs["time"], ours["time"][1:])
         gap = max(np.abs(ours[f"{q}_plant.{a}"][1:] - theirs[f"{q}_plant.{a}"]).max()
                   for q in ("leader", "follower1", "follower2") for a in "xyz")

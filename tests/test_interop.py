@@ -2,7 +2,7 @@
 
 Tools: libcosim through ``libcosimpy`` (``CosimExecution.from_ssp_file``), the ``ecos`` engine of
 the ``ecospy`` wheel (its Python API and its native ``ecos simulate`` command line), fmpy's
-``simulate_ssp`` and ``simulate_fmu``. See docs/interop.md.
+``simulate_ssp`` and ``simulate_fmu``. See docs/engines.md.
 
 What to expect of each master, against the project's Gauss-Seidel master
 -----------------------------------------------------------------------
@@ -66,7 +66,7 @@ from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from bitwise import assert_same_bytes  # noqa: E402
-import interop  # noqa: E402
+from quadfmi import engines  # noqa: E402
 from quadfmi.ssp.reader import read_parameter_set  # noqa: E402
 
 HORIZON = 1.0                      # s, Example 1 convergence runs
@@ -76,12 +76,10 @@ EX2_STEPS = (0.004, 0.002)
 ECOS_ROUNDING = 0.5e-6             # m, half a unit of ecos's sixth decimal
 FLOAT_NOISE = 1e-9                 # m, rounding of two implementations of the same arithmetic
 
-TOOLS = {
-    "libcosim": interop.run_libcosim,
-    "ecos": interop.run_ecos,
-    "ecos_cli": interop.run_ecos_cli,
-    "fmpy_simulate_ssp": interop.run_fmpy_ssp,
-}
+#: every engine but the master, and ecos's command line (six decimals)
+TOOLS = {**{name: engines.runner(name) for name in engines.ENGINES if name != "master"},
+         "ecos_cli": engines.run_ecos_cli}
+OTHERS = [name for name in engines.ENGINES if name != "master"]
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +117,7 @@ def lambda_max(arrowhead) -> float:
 @pytest.fixture(scope="module")
 def example1(arrowhead):
     """Example 1 over HORIZON at every step of STEPS: the project's master and every tool."""
-    runs = {"master": {h: interop.run_master(arrowhead, "example1", HORIZON, h) for h in STEPS}}
+    runs = {"master": {h: engines.run_master(arrowhead, "example1", HORIZON, h) for h in STEPS}}
     for name, run in TOOLS.items():
         runs[name] = {h: run(arrowhead, "example1", HORIZON, h) for h in STEPS}
     return runs
@@ -138,13 +136,13 @@ def test_libcosim_and_ecos_run_the_same_jacobi_step(example1):
     """Same algorithm, same initialization: libcosim and ecos agree to floating-point rounding;
     ecos's command line agrees with its Python API to its six decimals."""
     for h in STEPS:
-        assert interop.position_gap(example1["libcosim"][h], example1["ecos"][h], h) < FLOAT_NOISE
-        assert interop.position_gap(example1["ecos"][h], example1["ecos_cli"][h], h) <= ECOS_ROUNDING + FLOAT_NOISE
+        assert engines.position_gap(example1["libcosim"][h], example1["ecos"][h], h) < FLOAT_NOISE
+        assert engines.position_gap(example1["ecos"][h], example1["ecos_cli"][h], h) <= ECOS_ROUNDING + FLOAT_NOISE
 
 
 @pytest.mark.parametrize("tool", list(TOOLS))
 def test_tool_converges_to_the_project_master_at_first_order(example1, lambda_max, tool):
-    gaps = [interop.position_gap(example1["master"][h], example1[tool][h], h) for h in STEPS]
+    gaps = [engines.position_gap(example1["master"][h], example1[tool][h], h) for h in STEPS]
     rounding = 2 * ECOS_ROUNDING if tool == "ecos_cli" else 0.0
     for (h, e_h), e_half in zip(zip(STEPS, gaps), gaps[1:]):
         ratio = e_h / e_half
@@ -165,24 +163,22 @@ def _switch_on(result, d_star: float, after: float = 0.1) -> float:
     return float(result["time"][np.flatnonzero((distance < d_star) & (result["time"] > after))[0]])
 
 
-EX2_VARIABLES = interop.plant_positions() + ["follower2_supervisor.distance"]
+EX2_VARIABLES = engines.plant_positions() + ["follower2_supervisor.distance"]
 
 
 @pytest.fixture(scope="module")
 def example2(arrowhead):
     """Example 2 over EX2_HORIZON: master (Examples 1 and 2), libcosim (example2 set through its
     initial-value API), ecos (set chosen by name) and fmpy's simulate_ssp."""
-    runs = {"master": {}, "master_example1": {}, "libcosim": {}, "ecos": {}, "fmpy_simulate_ssp": {}}
+    runs = {name: {} for name in ["master_example1", *engines.ENGINES]}
     for h in EX2_STEPS:
-        runs["master"][h] = interop.run_master(arrowhead, "example2", EX2_HORIZON, h)
-        runs["master_example1"][h] = interop.run_master(arrowhead, "example1", EX2_HORIZON, h)
-        runs["libcosim"][h] = interop.run_libcosim(arrowhead, "example2", EX2_HORIZON, h, variables=EX2_VARIABLES)
-        runs["ecos"][h] = interop.run_ecos(arrowhead, "example2", EX2_HORIZON, h, variables=EX2_VARIABLES)
-        runs["fmpy_simulate_ssp"][h] = interop.run_fmpy_ssp(arrowhead, "example2", EX2_HORIZON, h)
+        runs["master_example1"][h] = engines.run_master(arrowhead, "example1", EX2_HORIZON, h)
+        for name in engines.ENGINES:
+            runs[name][h] = engines.run(name, arrowhead, "example2", EX2_HORIZON, h, variables=EX2_VARIABLES)
     return runs
 
 
-@pytest.mark.parametrize("tool", ["libcosim", "ecos", "fmpy_simulate_ssp"])
+@pytest.mark.parametrize("tool", OTHERS)
 def test_example2_in_each_tool(arrowhead, example2, lambda_max, tool):
     d_star = read_parameter_set(arrowhead, "example2")["follower2_supervisor.d_star"]
     coarse, fine = EX2_STEPS
@@ -209,10 +205,10 @@ def test_example2_in_each_tool(arrowhead, example2, lambda_max, tool):
     # the example2 set really is applied: after the switch the tool follows the master's Example 2
     # and not its Example 1 (which differs by metres), and halving h still shrinks the gap
     for h in EX2_STEPS:
-        to_example2 = interop.position_gap(master[h], theirs[h], h)
-        to_example1 = interop.position_gap(example2["master_example1"][h], theirs[h], h)
+        to_example2 = engines.position_gap(master[h], theirs[h], h)
+        to_example1 = engines.position_gap(example2["master_example1"][h], theirs[h], h)
         assert to_example2 < 0.05 * to_example1, f"{tool}: {to_example2} m from Example 2, {to_example1} m from Example 1"
-    whole = [interop.position_gap(master[h], theirs[h], h) for h in EX2_STEPS]
+    whole = [engines.position_gap(master[h], theirs[h], h) for h in EX2_STEPS]
     assert whole[1] < whole[0], f"{tool}: gaps over the whole run {whole}"
 
 
@@ -220,9 +216,9 @@ def test_libcosim_on_its_own_applies_the_first_set_bound(arrowhead, example2):
     """Left alone (no initial values set through its API), libcosim runs ``example1``, the first
     set bound to each component, although the SSD binds ``example2`` as well."""
     h = EX2_STEPS[0]
-    alone = interop.run_libcosim(arrowhead, None, EX2_HORIZON, h)
-    to_example1 = interop.position_gap(example2["master_example1"][h], alone, h)
-    to_example2 = interop.position_gap(example2["master"][h], alone, h)
+    alone = engines.run_libcosim(arrowhead, None, EX2_HORIZON, h)
+    to_example1 = engines.position_gap(example2["master_example1"][h], alone, h)
+    to_example2 = engines.position_gap(example2["master"][h], alone, h)
     assert to_example1 < 0.05 * to_example2, (to_example1, to_example2)
 
 
@@ -230,16 +226,16 @@ def _gap_until(ours, theirs, step, until):
     """position_gap restricted to communication points t <= until."""
     keep_ours = ours[ours["time"] <= until + 1e-12]
     keep_theirs = theirs[theirs["time"] <= until + 1e-12]
-    return interop.position_gap(keep_ours, keep_theirs, step)
+    return engines.position_gap(keep_ours, keep_theirs, step)
 
 
 def test_ecos_command_line_chooses_the_parameter_set_by_name(arrowhead, example2):
     """``ecos simulate --parameterSet example2`` (libpython preloaded) reproduces the Python API's
     Example 2 to six decimals, switch-on included."""
     h = EX2_STEPS[0]
-    cli = interop.run_ecos_cli(arrowhead, "example2", EX2_HORIZON, h)
+    cli = engines.run_ecos_cli(arrowhead, "example2", EX2_HORIZON, h)
     api = example2["ecos"][h]
-    assert interop.position_gap(api, cli, h) <= ECOS_ROUNDING + FLOAT_NOISE
+    assert engines.position_gap(api, cli, h) <= ECOS_ROUNDING + FLOAT_NOISE
     assert np.abs(cli["follower2_supervisor.distance"] - api["follower2_supervisor.distance"]).max() \
         <= ECOS_ROUNDING + FLOAT_NOISE
     assert cli["follower2_supervisor.active"].any()
@@ -275,8 +271,8 @@ def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead, lam
     what ecos's six decimals (2 x 0.5e-6 m on a distance) do to the times."""
     gaps, uncertainty = {}, {}
     for h in (0.001, 0.0005):
-        cli = interop.run_ecos_cli(arrowhead, "example1", 6.0, h, preload=False)
-        master = interop.run_master(arrowhead, "example1", 6.0, h)
+        cli = engines.run_ecos_cli(arrowhead, "example1", 6.0, h, preload=False)
+        master = engines.run_master(arrowhead, "example1", 6.0, h)
         d_cli, t_cli, e_cli = closest_approach(cli, "follower1", "follower2", 2 * ECOS_ROUNDING)
         d_master, t_master, _ = closest_approach(master, "follower1", "follower2")
         assert d_master < 0.5 and d_cli < 0.5        # the followers collide (paper: at 4.7 s)
@@ -294,19 +290,19 @@ def test_native_host_without_libpython_preloaded_fails_loudly(python_arrowhead, 
     The same command with libpython preloaded succeeds. (50 steps: ecos itself dies of SIGFPE
     below 10 steps.)"""
     arrowhead = python_arrowhead
-    exe = interop.ecos_executable(tmp_path)
+    exe = engines.ecos_executable(tmp_path)
     command = [str(exe), "simulate", "--path", str(arrowhead), "--stopTime", "0.0505",
                "--stepSize", "0.001", "-l", "warn"]
     result_file = tmp_path / "arrowhead.csv"
     scratch = {"TMPDIR": str(tmp_path)}  # ecos unpacks into TMPDIR and leaves it there
-    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=False), **scratch},
+    proc = subprocess.run(command, cwd=tmp_path, env={**engines.native_env(preload=False), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode in (-11, 139), (proc.returncode, proc.stderr[-500:])   # SIGSEGV
     assert not result_file.exists() or len(result_file.read_text().splitlines()) <= 1
-    with pytest.raises(interop.ToolError, match="status"):
-        interop.run_ecos_cli(arrowhead, "example1", 0.05, 0.001, preload=False)
+    with pytest.raises(engines.ToolError, match="status"):
+        engines.run_ecos_cli(arrowhead, "example1", 0.05, 0.001, preload=False)
 
-    proc = subprocess.run(command, cwd=tmp_path, env={**interop.native_env(preload=True), **scratch},
+    proc = subprocess.run(command, cwd=tmp_path, env={**engines.native_env(preload=True), **scratch},
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-500:]
     assert len(result_file.read_text().splitlines()) == 1 + 51
@@ -394,17 +390,17 @@ def test_controller_fmus_alone_in_fmpy(artefacts):
 
 def test_each_fmu_alone_in_libcosim(artefacts):
     h = 1e-3
-    plant = interop.run_fmu_libcosim(artefacts["QuadPlant.fmu"], 1.0, h, {"z0": -5.0})
+    plant = engines.run_fmu_libcosim(artefacts["QuadPlant.fmu"], 1.0, h, {"z0": -5.0})
     assert plant["time"] == pytest.approx(1.0, abs=1e-12)
     assert plant["z"] == pytest.approx(_free_fall(-5.0, 9.81, 1.0), abs=1e-9)
-    hover = interop.run_fmu_libcosim(artefacts["QuadPlant.fmu"], 1.0, h, {"z0": -5.0, "Ub": 9.81})
+    hover = engines.run_fmu_libcosim(artefacts["QuadPlant.fmu"], 1.0, h, {"z0": -5.0, "Ub": 9.81})
     assert hover["z"] == pytest.approx(-5.0, abs=1e-9)
-    ref = interop.run_fmu_libcosim(artefacts["FormationReference.fmu"], 1.0, h)
+    ref = engines.run_fmu_libcosim(artefacts["FormationReference.fmu"], 1.0, h)
     assert (ref["x_ref"], ref["y_ref"]) in (pytest.approx(_circle(1.0 - h), abs=1e-12),
                                             pytest.approx(_circle(1.0), abs=1e-12))
-    ctl = interop.run_fmu_libcosim(artefacts["TrackingController.fmu"], 0.1, h)
+    ctl = engines.run_fmu_libcosim(artefacts["TrackingController.fmu"], 0.1, h)
     assert (ctl["Ub"], ctl["Mx"], ctl["My"], ctl["Mz"]) == pytest.approx((9.81, 0.0, 0.0, 0.0), abs=1e-12)
-    sup = interop.run_fmu_libcosim(artefacts["CollisionSupervisor.fmu"], 0.1, h,
+    sup = engines.run_fmu_libcosim(artefacts["CollisionSupervisor.fmu"], 0.1, h,
                                    {"enabled": False, "Ub_cmd": 7.0, "Mx_cmd": 0.1})
     assert (sup["Ub"], sup["Mx"]) == pytest.approx((7.0, 0.1))
 
@@ -425,8 +421,8 @@ def test_libcosim_takes_the_step_from_the_osp_annotation(arrowhead):
 def test_ecos_without_a_set_name_applies_no_parameter_set(arrowhead):
     """Unlike libcosim and the project's master (the first set), ecos applies no set at all when
     none is named: every quad starts at the FMU defaults (the origin). Always name the set."""
-    unnamed = interop.run_ecos(arrowhead, None, 0.01, 0.001)
-    named = interop.run_ecos(arrowhead, "example1", 0.01, 0.001)
+    unnamed = engines.run_ecos(arrowhead, None, 0.01, 0.001)
+    named = engines.run_ecos(arrowhead, "example1", 0.01, 0.001)
     assert [unnamed[0][f"follower1_plant.{a}"] for a in "xyz"] == [0.0, 0.0, 0.0]
     assert [named[0][f"follower1_plant.{a}"] for a in "xyz"] == [12.0, 2.0, -5.0]
 
@@ -439,15 +435,15 @@ def test_sixquad_in_libcosim_and_ecos(artefacts, tmp_path):
     quads = sorted({key.split(".")[0][:-len("_plant")] for key in read_parameter_set(ssp, "example2")
                     if key.split(".")[0].endswith("_plant")})
     assert len(quads) == 6
-    positions = interop.plant_positions(quads)
+    positions = engines.plant_positions(quads)
     horizon, steps = 0.5, (0.002, 0.001)
     gaps = []
     for h in steps:
-        ours = interop.run_master(ssp, "example2", horizon, h)
-        libcosim = interop.run_libcosim(ssp, "example2", horizon, h, variables=positions)
-        ecos = interop.run_ecos(ssp, "example2", horizon, h, variables=positions)
-        assert interop.position_gap(libcosim, ecos, h, positions) < FLOAT_NOISE
-        gaps.append(interop.position_gap(ours, libcosim, h, positions))
+        ours = engines.run_master(ssp, "example2", horizon, h)
+        libcosim = engines.run_libcosim(ssp, "example2", horizon, h, variables=positions)
+        ecos = engines.run_ecos(ssp, "example2", horizon, h, variables=positions)
+        assert engines.position_gap(libcosim, ecos, h, positions) < FLOAT_NOISE
+        gaps.append(engines.position_gap(ours, libcosim, h, positions))
     assert abs(gaps[0] / gaps[1] - 2.0) <= fastest_pole(ssp, "example2") * steps[0], gaps
 
 
@@ -468,16 +464,16 @@ def test_a_generated_12_quad_formation_runs_in_the_master_libcosim_and_ecos(grid
     ``ecos simulate`` (no LD_PRELOAD) implement the same Jacobi step, so they agree to ecos's
     rounding; both converge to the project's Gauss-Seidel master at first order in h."""
     ssp, formation = grid12
-    positions = interop.plant_positions(q.name for q in formation.quads)
+    positions = engines.plant_positions(q.name for q in formation.quads)
     lam = fastest_pole(ssp, "example2")
     runs = {}
     for h in (0.002, 0.001):
-        runs[h] = {"master": interop.run_master(ssp, "example2", HORIZON, h),
-                   "libcosim": interop.run_libcosim(ssp, "example2", HORIZON, h, variables=positions),
-                   "ecos_cli": interop.run_ecos_cli(ssp, "example2", HORIZON, h, preload=False)}
-        assert interop.position_gap(runs[h]["libcosim"], runs[h]["ecos_cli"], h) <= ECOS_ROUNDING + FLOAT_NOISE
+        runs[h] = {"master": engines.run_master(ssp, "example2", HORIZON, h),
+                   "libcosim": engines.run_libcosim(ssp, "example2", HORIZON, h, variables=positions),
+                   "ecos_cli": engines.run_ecos_cli(ssp, "example2", HORIZON, h, preload=False)}
+        assert engines.position_gap(runs[h]["libcosim"], runs[h]["ecos_cli"], h) <= ECOS_ROUNDING + FLOAT_NOISE
     for tool, rounding in (("libcosim", 0.0), ("ecos_cli", 2 * ECOS_ROUNDING)):
-        gaps = [interop.position_gap(runs[h]["master"], runs[h][tool], h) for h in (0.002, 0.001)]
+        gaps = [engines.position_gap(runs[h]["master"], runs[h][tool], h) for h in (0.002, 0.001)]
         ratio = gaps[0] / gaps[1]
         assert abs(ratio - 2.0) <= lam * 0.002 + 2 * rounding / gaps[1], (tool, gaps)
         assert gaps[1] > 100 * (rounding + FLOAT_NOISE)
@@ -491,18 +487,18 @@ def test_ecos_runs_the_fmi3_arrowhead_bitwise_as_the_fmi2_one(artefacts):
     supervisor's switch-on, through its Python API, is bitwise the FMI 2.0 archive's run, and its
     command line runs the FMI 3.0 archive too (within its six decimals of the API's values)."""
     h = 0.004
-    fmi2 = interop.run_ecos(artefacts["arrowhead.ssp"], "example2", EX2_HORIZON, h)
-    fmi3 = interop.run_ecos(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h)
+    fmi2 = engines.run_ecos(artefacts["arrowhead.ssp"], "example2", EX2_HORIZON, h)
+    fmi3 = engines.run_ecos(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h)
     assert len(fmi3) == round(EX2_HORIZON / h) + 1
     assert_same_bytes(fmi2, fmi3)
-    cli = interop.run_ecos_cli(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h, preload=False)
-    assert interop.position_gap(fmi3, cli, h) <= ECOS_ROUNDING + FLOAT_NOISE
+    cli = engines.run_ecos_cli(artefacts["fmi3/arrowhead.ssp"], "example2", EX2_HORIZON, h, preload=False)
+    assert engines.position_gap(fmi3, cli, h) <= ECOS_ROUNDING + FLOAT_NOISE
 
 
-@pytest.mark.parametrize("tool", ["libcosim", "fmpy_simulate_ssp"])
+@pytest.mark.parametrize("tool", [name for name in OTHERS if name != "ecos"])
 def test_fmi2_only_tools_refuse_the_fmi3_archive_by_name(artefacts, tool):
     """libcosim (FMI 1.0 / 2.0) and fmpy's simulate_ssp (FMI 2.0) cannot load FMI 3.0: a clear
     ToolError naming the archive's FMI 3.0 FMUs, not the tool's own opaque failure."""
-    with pytest.raises(interop.ToolError, match=r"FMI 1\.0 and 2\.0 FMUs only; .*QuadPlant\.fmu.* are FMI 3\.0"):
+    with pytest.raises(engines.ToolError, match=r"FMI 1\.0 and 2\.0 FMUs only; .*QuadPlant\.fmu.* are FMI 3\.0"):
         TOOLS[tool](artefacts["fmi3/arrowhead.ssp"], "example1", 0.1, 0.01)
-    assert set(interop.archive_fmi_versions(artefacts["arrowhead.ssp"]).values()) == {"2.0"}
+    assert set(engines.archive_fmi_versions(artefacts["arrowhead.ssp"]).values()) == {"2.0"}

@@ -2,8 +2,8 @@
 and function sizes. Read from the sources with :mod:`ast`; nothing is imported or run.
 
 Layers, bottom up: base (``errors``, ``interrupts``, ``paths``, ``output``: importable from
-anywhere) < ``laws/`` < ``fmu/`` < ``ssp/`` < ``master/`` < the top (``run``, ``build``, ``cli``,
-``plots``, ``sweep/``, ``analysis/``, ``engines/``). A module may import its own layer and the
+anywhere) < ``laws/`` < ``fmu/`` < ``ssp/`` < ``master/`` < ``engines/`` < the top (``run``, ``build``, ``cli``,
+``plots``, ``compare``, ``sweep/``, ``analysis/``). A module may import its own layer and the
 layers below it, never one above; no module reaches itself through imports.
 """
 
@@ -16,7 +16,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "quadfmi"
 BASE = {"quadfmi", "quadfmi.errors", "quadfmi.interrupts", "quadfmi.paths", "quadfmi.output"}
-LAYERS = ("laws", "fmu", "ssp", "master")        # bottom up, above the base; the rest is the top
+LAYERS = ("laws", "fmu", "ssp", "master", "engines")        # bottom up, above the base; the rest is the top
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 60
 
@@ -149,9 +149,11 @@ def sources() -> dict[str, str]:
 def test_no_import_runs_up_the_layers(sources):
     graph = import_graph(sources)
     assert upward_imports(graph) == []
-    # the check sees the layers: the master imports the SSP reader, the top the master
+    # the check sees the layers: the master imports the SSP reader, the engines the master, the top the engines
     assert "quadfmi.ssp.reader" in graph["quadfmi.master.simulation"]
-    assert "quadfmi.master" in graph["quadfmi.run"]
+    assert "quadfmi.master.records" in graph["quadfmi.engines.common"]
+    assert "quadfmi.engines.recording" in graph["quadfmi.run"]
+    assert layer("quadfmi.master.records") < layer("quadfmi.engines.common") < layer("quadfmi.run")
 
 
 def test_no_import_circle(sources):

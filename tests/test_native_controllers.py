@@ -299,12 +299,12 @@ def test_examples_native_against_python_controllers(artefacts, python_artefacts,
     controllers against those with the pythonfmu ones (the laws themselves), within the 1e-9 m
     issue 9 asks for (the laws agree to 1e-12 relative per call, tests/test_codegen.py), and the
     supervisors' activations identical step by step."""
-    import interop
+    from quadfmi import engines
 
-    native = interop.run_master(artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
-    python = interop.run_master(python_artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
+    native = engines.run_master(artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
+    python = engines.run_master(python_artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
     assert len(native) == len(python) == 20001
-    assert interop.position_gap(native, python, 0.001) <= 1e-9
+    assert engines.position_gap(native, python, 0.001) <= 1e-9
     for quad in ("leader", "follower1", "follower2"):
         column = f"{quad}_supervisor.active"
         assert np.array_equal(native[column], python[column]), column

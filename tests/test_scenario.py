@@ -63,11 +63,11 @@ def test_a_scenario_file_is_the_same_events_through_the_api(arrowhead, tmp_path)
 def test_libcosim_plays_the_same_file_as_the_master_in_jacobi(arrowhead, tmp_path, end):
     """Bitwise, with the scenario's end before its last event, after it, or not given (libcosim
     resets every changed variable at the step after the last event, or at ``end`` if later)."""
-    interop = pytest.importorskip("interop")
     pytest.importorskip("libcosimpy")
+    from quadfmi import engines
     scenario = write(tmp_path, {**EVENTS, **({} if end is None else {"end": end})})
-    positions = interop.plant_positions()
-    theirs = interop.run_libcosim(arrowhead, "example1", 2.0, EXACT_STEP, variables=positions, scenario=scenario)
+    positions = engines.plant_positions()
+    theirs = engines.run_libcosim(arrowhead, "example1", 2.0, EXACT_STEP, variables=positions, scenario=scenario)
     ours = simulate(arrowhead, parameter_set="example1", stop_time=2.0, step=EXACT_STEP, algorithm="jacobi",
                     scenario=scenario)
     for column in positions:

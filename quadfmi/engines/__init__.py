@@ -31,9 +31,17 @@ from typing import Sequence
 
 import numpy as np
 
-from quadfmi.engines.common import ToolError, plant_positions, position_gap  # noqa: F401 (the interface)
+from quadfmi.engines.common import (ToolError, archive_fmi_versions, ecos_executable, native_env,  # noqa: F401
+                                    plant_positions, position_gap)
+from quadfmi.engines.ecos import read_ecos_csv, run_ecos, run_ecos_cli  # noqa: F401 (the engines' own calls)
+from quadfmi.engines.fmpy_ssp import run_fmpy_ssp  # noqa: F401
+from quadfmi.engines.libcosim import run_fmu_libcosim, run_libcosim  # noqa: F401
 from quadfmi.errors import UserError
 from quadfmi.ssp.reader import choose_parameter_set, read_ssp
+
+__all__ = ["ENGINES", "EXTRA", "ToolError", "archive_fmi_versions", "ecos_executable", "exit_unless_installed",
+           "missing", "native_env", "plant_positions", "position_gap", "read_ecos_csv", "require", "run",
+           "run_ecos", "run_ecos_cli", "run_fmpy_ssp", "run_fmu_libcosim", "run_libcosim", "run_master", "runner"]
 
 #: The engines, in the order they are listed, and the Python package each needs.
 ENGINES = {"master": "fmpy", "libcosim": "libcosimpy", "ecos": "ecospy", "fmpy": "fmpy"}
@@ -68,6 +76,15 @@ def require(engines: Sequence[str], who: str = "engine") -> None:
                         f"pip install 'quadfmi[{EXTRA}]'")
 
 
+def exit_unless_installed(script: str, engines: Sequence[str] | None = None) -> None:
+    """For a script (a benchmark): exit with :func:`require`'s one line, naming ``script``, unless
+    every one of ``engines`` (default: all) can run."""
+    try:
+        require(list(ENGINES) if engines is None else engines, Path(script).name)
+    except UserError as exc:
+        raise SystemExit(str(exc)) from None
+
+
 def run_master(ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,
                step: float | None = None, output_interval: float | None = None,
                variables: Sequence[str] | None = None, **kwargs) -> np.ndarray:
@@ -82,16 +99,7 @@ def run_master(ssp: Path | str, parameter_set: str | None = None, stop_time: flo
 def runner(engine: str):
     """The function that runs ``engine`` (checked: :func:`require`)."""
     require([engine])
-    if engine == "master":
-        return run_master
-    if engine == "libcosim":
-        from quadfmi.engines.libcosim import run_libcosim
-        return run_libcosim
-    if engine == "ecos":
-        from quadfmi.engines.ecos import run_ecos
-        return run_ecos
-    from quadfmi.engines.fmpy_ssp import run_fmpy_ssp
-    return run_fmpy_ssp
+    return {"master": run_master, "libcosim": run_libcosim, "ecos": run_ecos, "fmpy": run_fmpy_ssp}[engine]
 
 
 def run(engine: str, ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,

@@ -116,8 +116,9 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     for key in booleans:     # at t_0 libcosim exposes no value (it initializes in its first step)
         columns[key][0] = (outputs.get(key, (None, None))[1] or "false").lower() in ("true", "1")
     step_ns = _nanoseconds(points.step)
-    for row, k in enumerate(ks[1:], start=1):
-        if not execution.simulate_until(int(k) * step_ns):
+    stops = ks[1:] if booleans else ks[-1:]          # without Booleans: one call to the stop time
+    for row, k in enumerate(stops, start=1):
+        if k and not execution.simulate_until(int(k) * step_ns):
             raise ToolError(f"libcosim failed: {get_last_error_message()}")
         for key in booleans:
             slave, ref, _ = described[key]
