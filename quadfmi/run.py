@@ -251,7 +251,6 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     quadfmi.errors.SimulationError
         The run failed, or the disk filled up (nothing is written).
     """
-    run = simulator(engine)                     # an unknown engine or its missing package: first
     system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
     archive = system.path
     applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
@@ -266,11 +265,11 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     set_label = applied if applied is not None else "none"
     out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_label}"
     redrawn = _animations(out, check_output_folder(out))
-    stats: dict = {}
-    on_the_fly = RunSummary(start, start + n_steps * step)
+    stats, on_the_fly = {}, RunSummary(start, start + n_steps * step)
     if figures:
         from quadfmi import plots
     decimated = Decimated(FIGURE_ROWS, plots.FIGURE_COLUMNS) if figures else None
+    run = simulator(engine)                     # an unknown engine or its missing package: before the folder
     with results_folder(out, writer="quadfmi run") as staging:
         results_file = staging / f"results.{results_format}"
 
