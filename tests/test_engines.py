@@ -85,6 +85,8 @@ def test_engines_run_gives_every_output_booleans_and_t0(arrowhead):
         np.testing.assert_array_equal(result["time"], master["time"])
         if name != "fmpy":
             assert engines.position_gap(master, result, H, after=-1.0) < ROUNDING, name
+            for column in (c for c in master.dtype.names if master.dtype[c] == np.bool_):   # t0 included
+                np.testing.assert_array_equal(result[column], master[column], err_msg=f"{name} {column}")
 
 
 def test_compare_jacobi_against_libcosim_is_within_1e_9(runs, tmp_path, capsys):
