@@ -19,7 +19,6 @@ import numpy as np
 from quadfmi.build import build
 from quadfmi.master import simulate
 from quadfmi.master.summary import RunSummary
-from quadfmi.paths import PROJECT_DIR
 
 from quadfmi import engines  # noqa: E402
 
@@ -35,7 +34,7 @@ def main(argv=None) -> int:
     ap.add_argument("--stop-time", type=float, default=20.0)
     ap.add_argument("--steps", type=float, nargs="+", default=[0.001, 0.0005])
     args = ap.parse_args(argv)
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     positions = engines.plant_positions()
     for parameter_set in ("example1", "example2"):
         for h in args.steps:

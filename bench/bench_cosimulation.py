@@ -18,7 +18,6 @@ import time
 
 from quadfmi.build import build
 from quadfmi.master import simulate
-from quadfmi.paths import PROJECT_DIR
 
 from quadfmi.engines import run_fmpy_ssp  # noqa: E402
 
@@ -43,7 +42,7 @@ def main(argv=None) -> None:
     parser.add_argument("--skip-fmpy", action="store_true", help="only the project's master")
     args = parser.parse_args(argv)
 
-    artefacts = build(PROJECT_DIR / "build")
+    artefacts = build()
     ssp = artefacts["arrowhead.ssp"]
     wall, stats = run_master(ssp, args.stop_time, args.step)
     outside = 1.0 - stats["fmu_time"] / stats["wall_time"]

@@ -122,7 +122,7 @@ def main(argv=None) -> None:
     workdir = Path(tempfile.mkdtemp(prefix="quadfmi-bench-"))
     try:
         ssp = workdir / "arrowhead.ssp"
-        shutil.copy2(build(PROJECT_DIR / "build")["arrowhead.ssp"], ssp)
+        shutil.copy2(build()["arrowhead.ssp"], ssp)
         stop, step = args.stop_time, args.step
         tools = [(f"{name} (quadfmi.engines)", functools.partial(run_child, name, ssp, stop, step))
                  for name in engines.ENGINES if not (args.skip_slow and name == "fmpy")]

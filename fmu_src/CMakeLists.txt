@@ -63,7 +63,7 @@ function(add_fmu_library name)
   if(WIN32)
     # mingw-w64: its own C99 printf family (%zu, %g as on Linux) rather than msvcrt.dll's
     target_compile_definitions(${name} PRIVATE __USE_MINGW_ANSI_STDIO=1)
-    # reproducible DLLs: ld writes no link time stamp and picks no image base from the output path
+    # reproducible DLLs: no link time stamp, and ld's default image base rather than one it hashes from the name
     target_link_options(${name} PRIVATE -Wl,--no-insert-timestamp -Wl,--disable-auto-image-base)
   endif()
   if(QUADFMI_SANITIZE)
@@ -164,7 +164,13 @@ endforeach()
 
 # ---- the radio: hand-written over its generated variable table ---------------------------------
 if(QUADFMI_RADIO_SOURCES_DIR)
-  set(QUADFMI_STATE_MACHINE_TEST OFF)  # the state-machine fixture knows the plant and the controllers
   add_fmu_library(Radio radio_model.cpp)
   target_include_directories(Radio PRIVATE "${QUADFMI_RADIO_SOURCES_DIR}")
+  if(QUADFMI_STATE_MACHINE_TEST)
+    state_machine_tests(tests Radio)
+    foreach(test ${tests})
+      target_include_directories(${test} PRIVATE "${QUADFMI_RADIO_SOURCES_DIR}")
+      target_compile_definitions(${test} PRIVATE QUADFMI_TEST_RADIO)
+    endforeach()
+  endif()
 endif()

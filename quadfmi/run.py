@@ -44,7 +44,7 @@ from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.engines.recording import simulator
 from quadfmi.master.results import FORMATS, Decimated
 from quadfmi.master.summary import RunSummary, unwatched_close_pairs, watched_pairs
-from quadfmi.output import MANIFEST, check_output_folder, record_file, results_folder
+from quadfmi.output import check_output_folder, results_folder
 from quadfmi.paths import build_dir as default_build_dir
 from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_ssp
 from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, pack_ssp, referenced_fmus
@@ -114,6 +114,7 @@ def default_recording(system, outputs, results_format: str | None):
     none (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
     :data:`VIEW_OUTPUTS` the system has as ``.npy``; an unknown format is an
     :class:`~quadfmi.errors.SSPError`."""
+    outputs = [outputs] if isinstance(outputs, str) else outputs
     if results_format is not None and f".{results_format}" not in FORMATS:
         raise SSPError(f"results format {results_format!r}: use one of {', '.join(f[1:] for f in FORMATS)}")
     names = [e.name for e in system.ssd.system.elements]
@@ -175,6 +176,7 @@ def _write_views(staging: Path, summary: dict, report: bool, animate: bool, prog
 
         write_report(staging)
     from quadfmi.animate import animate as write_animation
+    from quadfmi.output import record_file
 
     if summary["animation"]:
         write_animation(staging, progress=progress)
@@ -316,6 +318,8 @@ _ANIMATION_OPTIONS = {"fps", "speed", "view", "dpi"}
 def _animations(folder: Path, files: dict) -> dict:
     """The entries of the manifest ``files`` of ``folder`` that ``quadfmi animate`` wrote, their
     options checked (one line naming the manifest when they are not animate's)."""
+    from quadfmi.output import MANIFEST
+
     drawn = {name: entry for name, entry in files.items() if entry.get("written_by") == "quadfmi animate"}
     for name, entry in drawn.items():
         options = entry.get("options")
@@ -365,7 +369,9 @@ def format_summary(summary: dict) -> str:
     pairs = sorted(summary["pairs"], key=lambda p: p["min_distance"])
     collisions = sum(p["collision"] for p in pairs)
     near = summary.get("pair_reach")
-    if near:
+    if near and not near["within_reach"]:
+        lines.append(f"  no pair of the {near['pairs']} came within {near['reach']:g} m")
+    elif near:
         lines.append(f"  {near['within_reach']} of {near['pairs']} pairs within {near['reach']:g} m at some step, "
                      f"{near['colliding']} colliding; the {min(LISTED_PAIRS, len(pairs))} closest "
                      f"(summary.json: {near['listed']}, the closest and each quad's closest):")

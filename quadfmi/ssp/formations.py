@@ -287,7 +287,7 @@ SIX_QUAD = Formation(
 
 
 #: Slot layouts of :func:`generate_formation`.
-LAYOUTS = ("grid", "vee")
+LAYOUTS = ("grid", "vee", "ring", "disc")
 #: The most quads of a generated formation: 4000 components, written in 9 s with 230 MB
 #: (``quadfmi formation --quads 1000``, load 9.5 on 2 cores); 10000 quads took 2 minutes and 2 GB,
 #: for a system no run on one machine would step in useful time.
@@ -297,13 +297,38 @@ MAX_QUADS = 1000
 MAX_SPACING = 1000.0
 
 
+def ring_offsets(n_quads: int, spacing: float) -> list[tuple[float, float]]:
+    """The leader at the centre, the followers evenly on a circle: neighbours ``spacing`` apart
+    (the chord) from seven quads on, the radius ``spacing`` below."""
+    followers = n_quads - 1
+    radius = spacing / (2.0 * math.sin(math.pi / followers)) if followers >= 6 else spacing
+    return [(0.0, 0.0)] + [(radius * math.cos(2.0 * math.pi * k / followers),
+                            radius * math.sin(2.0 * math.pi * k / followers)) for k in range(followers)]
+
+
+def disc_offsets(n_quads: int, spacing: float) -> list[tuple[float, float]]:
+    """The leader at the centre, the followers on rings ``spacing`` apart, ring ``k`` holding the
+    most slots whose chord is at least ``spacing`` (6 on the first), the last ring's spread evenly."""
+    offsets = [(0.0, 0.0)]
+    ring = 1
+    while len(offsets) < n_quads:
+        most = math.floor(math.pi / math.asin(1.0 / (2 * ring)) + 1e-9)
+        slots = min(most, n_quads - len(offsets))
+        radius = ring * spacing
+        offsets += [(radius * math.cos(2.0 * math.pi * j / slots), radius * math.sin(2.0 * math.pi * j / slots))
+                    for j in range(slots)]
+        ring += 1
+    return offsets
+
+
 def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> list[tuple[float, float]]:
     """Slot offsets ``(xi_i, gamma_i)`` of eq. (15) for ``n_quads`` quads, the leader's first.
 
     ``grid``: ranks of ``ceil(sqrt(n))`` slots, ``spacing`` apart, behind the leader, which flies
     in the middle of the front rank. ``vee``: the leader at the tip, followers alternately on the
     right and left arm, rank ``r`` at ``(-r spacing, -+r spacing)`` (with ``spacing = 1`` and three
-    quads, the paper's arrowhead). After the leader, slots are listed nearest to it first.
+    quads, the paper's arrowhead). ``ring`` and ``disc``: :func:`ring_offsets`, :func:`disc_offsets`.
+    After the leader, slots are listed nearest to it first.
     """
     if not 1 <= n_quads <= MAX_QUADS:
         raise ValueError(f"quads = {n_quads}: a formation needs at least one quad and has at most "
@@ -314,6 +339,8 @@ def slot_offsets(n_quads: int, layout: str = "grid", spacing: float = 2.0) -> li
     if layout == "vee":
         return [(0.0, 0.0)] + [(-spacing * ((k + 1) // 2), spacing * ((k + 1) // 2) * (1 if k % 2 else -1))
                                for k in range(1, n_quads)]
+    if layout in ("ring", "disc"):
+        return (ring_offsets if layout == "ring" else disc_offsets)(n_quads, spacing)
     if layout != "grid":
         raise ValueError(f"unknown layout {layout!r} (one of {', '.join(LAYOUTS)})")
     columns = math.ceil(math.sqrt(n_quads))
