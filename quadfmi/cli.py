@@ -29,7 +29,7 @@ import signal
 import sys
 import warnings
 
-from quadfmi import __version__
+from quadfmi import __version__, defaults
 from quadfmi.errors import SimulationError, UserError
 from quadfmi.interrupts import INTERRUPTS, Interrupted
 
@@ -149,8 +149,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-time", type=float, default=None, help="stop time in s (default: the SSD's DefaultExperiment)")
     p.add_argument("--step", type=float, default=None, help="communication step in s (default: the SSD's)")
     p.add_argument("--out", default=None, help="results folder (default: results/<ssp>-<set>)")
-    p.add_argument("--output-interval", type=float, default=0.01,
-                   help="interval of the recorded rows in s, a multiple of the step (default: 0.01)")
+    p.add_argument("--output-interval", type=float, default=None,
+                   help="interval of the recorded rows in s, a multiple of the step "
+                        f"(default: {defaults.RUN_OUTPUT_INTERVAL:g})")
     p.add_argument("--outputs", action="append", metavar="PATTERN",
                    help="record only the outputs matching this glob, e.g. '*_plant.x' (repeatable; "
                         "default: all; above 100 quads what the views need: positions, attitudes, "
@@ -168,7 +169,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--animate", action="store_true", help="also write flight.mp4 (see quadfmi animate)")
     p.add_argument("--threads", type=int, default=None,
                    help="threads stepping the components, each after those it reads fresh values "
-                        "from, at most one per component (default: 1); results are the same to the bit")
+                        f"from, at most one per component (default: {defaults.THREADS}); results are the "
+                        "same to the bit")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
                    help="coupling algorithm: gauss-seidel (default: fresh outputs of the components "
                         "stepped before) or jacobi (every input as of the step's start, as libcosim)")
@@ -249,8 +251,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="an existing Dask scheduler (tcp://host:port) (default: a local cluster)")
     p.add_argument("--workers", type=int, default=None, help="worker processes of the local cluster (default: one per core)")
-    p.add_argument("--threads", type=int, default=1,
-                   help="threads of each run (default: 1, the workers occupy the cores)")
+    p.add_argument("--threads", type=int, default=None,
+                   help=f"threads of each run (default: {defaults.THREADS}, the workers occupy the cores)")
     p.add_argument("--collision-distance", type=float, default=0.1,
                    help="a pair closer than this (m) has collided (default: 0.1)")
     p.add_argument("--metric", default="min_distance", help="the sweep.csv column the figure shows "

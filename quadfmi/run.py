@@ -30,68 +30,22 @@ drawn with (it never shows an earlier run's flight, and is never deleted). Its f
 from __future__ import annotations
 
 import errno
-import glob
-import hashlib
 import json
 import sys
 import time
 from pathlib import Path
 
-from quadfmi.build import project_artefacts
+from quadfmi import defaults
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.flight import columns_of, positions_recorded, supervision
-from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.engines.recording import simulator
-from quadfmi.master.results import FORMATS, Decimated
+from quadfmi.master.plan import RunPlan
+from quadfmi.master.results import Decimated
 from quadfmi.master.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
-from quadfmi.paths import build_dir as default_build_dir
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_ssp
-from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, pack_ssp, referenced_fmus
+from quadfmi.run_plan import (LARGE_FORMATION, MAX_STEPS, VIEW_OUTPUTS, check_steps, default_recording,  # noqa: F401
+                              plan_run, resolve_ssp)
 
-
-def resolve_ssp(path: Path | str) -> Path:
-    """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
-
-    A folder of the project's ``ssp/``, or the bare name of one (``arrowhead``) when no file or
-    folder of that name is here, is the archive ``quadfmi build`` packs, ``<build>/ssp/<name>.ssp``
-    (``<build>``: :func:`quadfmi.paths.build_dir`, the checkout's ``build/`` or, installed from a
-    wheel, the user cache folder). Any other source folder is packed into
-    ``<build>/ssp-sources/<name>-<where>-<what>.ssp``, keyed
-    by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
-    never onto the project's archive of the same name, and never reused once a file of it
-    changed. Only the newest archive of each source folder is kept: packing one removes the
-    folder's earlier ones.
-    """
-    path = Path(path)
-    if not path.exists() and path.name == str(path) and (SOURCE_DIR / path.name / SSD_NAME).is_file():
-        return project_artefacts()[f"{path.name}.ssp"]
-    if path.is_dir():
-        if not (path / SSD_NAME).exists():
-            raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
-        build_dir = default_build_dir()
-        artefacts = project_artefacts()
-        if path.resolve() == (SOURCE_DIR / path.name).resolve():
-            return artefacts[f"{path.name}.ssp"]
-        fmus = [build_dir / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
-        where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
-        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
-        archive = build_dir / "ssp-sources" / f"{path.name}-{where}-{what[:16]}.ssp"
-        if archive.exists():
-            return archive
-        pack_ssp(path, build_dir / "fmus", archive)
-        for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
-            if older != archive:
-                older.unlink(missing_ok=True)
-        return archive
-    if not path.exists():
-        raise SSPError(f"{path}: no such file or folder")
-    return path
-
-
-#: The most communication steps a run takes unless forced (``--force``): 10^8 steps is 27.8 h
-#: of simulated time at 1 ms, hours of wall time even for the paper's three quads.
-MAX_STEPS = 10 ** 8
 #: Results files above this size (bytes) are announced by a one-line warning before the run.
 WARN_BYTES = 1 << 30
 #: Bytes a value takes in a results file (``.csv``: a shortest round-trip float and its comma,
@@ -99,30 +53,6 @@ WARN_BYTES = 1 << 30
 CSV_FLOAT_BYTES, CSV_BOOLEAN_BYTES = 20, 2
 #: Rows of the decimated copy the figures are drawn from (whatever the length of the run).
 FIGURE_ROWS = 4096
-#: Above this many quads a run records by default only :data:`VIEW_OUTPUTS`, in ``results.npy``
-#: (docs/benchmarks.md#a-thousand-quads: every output as CSV costs more than a fifth of the step
-#: loop's speed above it).
-LARGE_FORMATION = 100
-#: What the views need (``--outputs`` patterns): positions, attitudes, the supervisors' activity,
-#: and the references the top view and the formation error are drawn against.
-VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", "*_supervisor.active",
-                "*_reference.[xyz]_ref")
-
-
-def default_recording(system, outputs, results_format: str | None):
-    """The outputs and results format of a run of ``system`` (a read archive) where the user gave
-    none (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
-    :data:`VIEW_OUTPUTS` the system has as ``.npy``; an unknown format is an
-    :class:`~quadfmi.errors.SSPError`."""
-    outputs = [outputs] if isinstance(outputs, str) else outputs
-    if results_format is not None and f".{results_format}" not in FORMATS:
-        raise SSPError(f"results format {results_format!r}: use one of {', '.join(f[1:] for f in FORMATS)}")
-    names = [e.name for e in system.ssd.system.elements]
-    if sum(name.endswith("_plant") for name in names) <= LARGE_FORMATION:
-        return outputs, results_format or "csv"
-    roles = {name.rpartition("_")[2] for name in names}            # plant, supervisor, reference, ...
-    views = [p for p in VIEW_OUTPUTS if p[2:].partition(".")[0] in roles]
-    return (views if outputs is None else outputs), results_format or "npy"
 
 
 def results_bytes(results_format: str, rows: int, dtype) -> int:
@@ -131,14 +61,6 @@ def results_bytes(results_format: str, rows: int, dtype) -> int:
         return rows * dtype.itemsize
     booleans = sum(dtype[name] == bool for name in dtype.names)
     return rows * (CSV_FLOAT_BYTES * (len(dtype.names) - booleans) + CSV_BOOLEAN_BYTES * booleans)
-
-
-def check_steps(steps: int, force: bool = False) -> None:
-    """Refuse (:class:`~quadfmi.errors.UserError`) a run of more than :data:`MAX_STEPS` steps,
-    unless ``force``."""
-    if steps > MAX_STEPS and not force:
-        raise UserError(f"{steps:.3g} communication steps is more than the {MAX_STEPS:.0e} a run may take "
-                        "(a larger --step or a shorter --stop-time; --force to run it anyway)")
 
 
 def check_room(steps: int, size: int, folder: Path, force: bool = False) -> None:
@@ -191,7 +113,7 @@ def _write_views(staging: Path, summary: dict, report: bool, animate: bool, prog
 
 def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None = None,
                   step: float | None = None, start_values: dict | None = None, out_dir=None,
-                  output_interval: float = 0.01, outputs=None, results_format: str | None = None,
+                  output_interval: float | None = None, outputs=None, results_format: str | None = None,
                   figures: bool = True, progress=None, figures_for=(), force: bool = False,
                   report: bool = True, animate: bool = False, threads: int | None = None,
                   algorithm: str | None = None, scenario=None, engine: str | None = None) -> dict:
@@ -207,16 +129,19 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
 
     Parameters
     ----------
-    ssp : path
-        ``.ssp`` archive or SSP source folder (packed with the built FMUs first).
+    ssp : path or RunPlan
+        ``.ssp`` archive or SSP source folder (packed with the built FMUs first), with the run's
+        options from ``parameter_set`` to ``engine`` (:func:`plan_run`); or the run's plan,
+        then none of them may be given.
     parameter_set, stop_time, step, start_values
         As in :func:`quadfmi.master.simulate`; the summary names the set applied (the first when
         ``parameter_set`` is None).
     out_dir : path, optional
         Output folder (default ``results/<ssp>-<set>``): missing, empty or an earlier results
         folder holding nothing its manifest does not list.
-    output_interval : float
-        Sampling interval of the results file (the summary uses every step).
+    output_interval : float, optional
+        Sampling interval of the results file (the summary uses every step); default
+        :data:`quadfmi.defaults.RUN_OUTPUT_INTERVAL`.
     outputs : sequence of str, optional
         Glob patterns of the recorded ``component.variable`` columns (default: all; above
         :data:`LARGE_FORMATION` quads :data:`VIEW_OUTPUTS`).
@@ -230,7 +155,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     animate : bool
         Write ``flight.mp4`` (:func:`quadfmi.animate.animate`, its defaults).
     threads : int, optional
-        Threads of the step loop (:func:`quadfmi.master.simulate`; default 1).
+        Threads of the step loop (:func:`quadfmi.master.simulate`; default
+        :data:`quadfmi.defaults.THREADS`).
     algorithm : {"gauss-seidel", "jacobi"}, optional
         The coupling algorithm (:func:`quadfmi.master.simulate`; default Gauss-Seidel).
     scenario : path, optional
@@ -253,51 +179,38 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     quadfmi.errors.SimulationError
         The run failed, or the disk filled up (nothing is written).
     """
-    run = simulator(engine)                     # an unknown engine or its missing package: first
-    system = read_ssp(resolve_ssp(ssp))        # read once: the run below gets it, not the path
-    archive = system.path
-    applied = choose_parameter_set(archive, system.parameter_sets, parameter_set)
-    start, step, n_steps = communication_steps(system, stop_time, step)
-    check_steps(n_steps, force)
-    outputs, results_format = default_recording(system, outputs, results_format)
+    options = dict(parameter_set=parameter_set, stop_time=stop_time, step=step, start_values=start_values,
+                   output_interval=output_interval, outputs=outputs, results_format=results_format,
+                   threads=threads, algorithm=algorithm, scenario=scenario, engine=engine)
+    run = simulator(ssp.engine if isinstance(ssp, RunPlan) else engine)   # an unknown engine: first
+    plan = plan_run(ssp, **options)
+    check_steps(plan.n_steps, force)
+    archive, system, start = plan.ssp, plan.system, plan.start
     quads = {e.name[: -len("_plant")] for e in system.ssd.system.elements if e.name.endswith("_plant")}
     for quad in figures_for:
         if quad not in quads:
             raise UserError(f"--figures-for {quad}: {archive} has no quad {quad!r} "
                             f"(quads: {', '.join(sorted(quads))})")
-    set_label = applied if applied is not None else "none"
-    out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{set_label}"
+    out = Path(out_dir) if out_dir is not None else Path("results") / f"{archive.stem}-{plan.set_label}"
     redrawn = _animations(out, check_output_folder(out))
     stats: dict = {}
-    on_the_fly = RunSummary(start, start + n_steps * step)
+    on_the_fly = RunSummary(start, plan.stop)
     if figures:
         from quadfmi import plots
     decimated = Decimated(FIGURE_ROWS, plots.FIGURE_COLUMNS) if figures else None
     with results_folder(out, writer="quadfmi run") as staging:
-        results_file = staging / f"results.{results_format}"
+        results_file = staging / f"results.{plan.results_format}"
 
-        def plan(info):
-            size = results_bytes(results_format, info["rows"], info["dtype"])
+        def sized(info):
+            size = results_bytes(plan.results_format, info["rows"], info["dtype"])
             check_room(info["steps"], size, staging, force)
             if hasattr(progress, "plan"):
                 progress.plan(info["steps"], size)
 
         try:
-            run(system, parameter_set=applied, stop_time=stop_time, step=step, start_values=start_values,
-                     output_interval=output_interval, outputs=outputs, results_file=results_file,
-                     observers=[on_the_fly], progress=progress, stats=stats, decimated=decimated, plan=plan,
-                     threads=threads, algorithm=algorithm, scenario=scenario)
-            parameters = stats["applied"]           # the set and the start values, as the run set them
-            summary = {"ssp": str(archive), "system": system.ssd.name, "parameter_set": set_label,
-                       "start_values": dict(start_values or {}), "engine": engine or "master",
-                       "stop_time": start + n_steps * step, "step": step, **on_the_fly.result(),
-                       "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
-                       "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
-                       "results": results_file.name, "outputs": None if outputs is None else list(outputs),
-                       "output_interval": output_interval,
-                       **{key: stats[key] for key in ("wall_time", "fmu_time", "setup_time", "threads",
-                                                      "algorithm", "events")},
-                       "real_time_factor": n_steps * step / stats["wall_time"]}
+            _simulate(run, plan, options, results_file=results_file, observers=[on_the_fly], progress=progress,
+                      stats=stats, decimated=decimated, plan=sized)
+            summary, parameters = _summary(plan, stats, on_the_fly, results_file)
             summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
                 _write_figures(staging, decimated.rows(), summary, parameters, figures_for)
@@ -310,6 +223,36 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                                   "nothing was kept") from None
     summary["out_dir"] = str(out)
     return summary
+
+
+def _simulate(run, run_plan: RunPlan, options: dict, **recording) -> None:
+    """The run of ``plan``: the master's :func:`~quadfmi.master.simulate` of it, or ``run`` (another
+    engine's, :func:`quadfmi.engines.recording.simulator`) with the options as the user gave them
+    (its own checks refuse the master's only), the set, outputs and interval as planned."""
+    if run_plan.engine == defaults.ENGINE:
+        run(run_plan, **recording)
+        return
+    given = {k: v for k, v in options.items() if k not in ("results_format", "engine")}
+    given.update(parameter_set=run_plan.parameter_set, output_interval=run_plan.output_interval,
+                 outputs=run_plan.outputs)
+    run(run_plan.system, **given, **recording)
+
+
+def _summary(plan: RunPlan, stats: dict, on_the_fly: RunSummary, results_file: Path) -> tuple[dict, dict]:
+    """``summary.json`` of a run of ``plan`` (before the figures and views), and the parameters
+    as the run set them."""
+    system, parameters = plan.system, stats["applied"]     # the set and the start values, as set
+    summary = {"ssp": str(plan.ssp), "system": system.ssd.name, "parameter_set": plan.set_label,
+               "start_values": dict(plan.start_values), "engine": plan.engine,
+               "stop_time": plan.stop, "step": plan.step, **on_the_fly.result(),
+               "watched_pairs": [list(p) for p in watched_pairs(system.ssd, parameters)],
+               "supervision": supervision(watched_pairs(system.ssd, parameters), parameters),
+               "results": results_file.name, "outputs": None if plan.outputs is None else list(plan.outputs),
+               "output_interval": plan.output_interval,
+               **{key: stats[key] for key in ("wall_time", "fmu_time", "setup_time", "threads",
+                                              "algorithm", "events")},
+               "real_time_factor": plan.n_steps * plan.step / stats["wall_time"]}
+    return summary, parameters
 
 
 #: The options of :func:`quadfmi.animate.animate` a manifest records for each animation.

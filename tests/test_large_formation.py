@@ -14,6 +14,7 @@ import pytest
 
 from quadfmi.errors import SSPError
 from quadfmi.master.results import load_npy
+from quadfmi.master.plan import make_plan
 from quadfmi.run import LARGE_FORMATION, VIEW_OUTPUTS, default_recording, format_summary, run_formation
 from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.reader import read_ssp
@@ -35,15 +36,20 @@ def test_the_recording_defaults_change_above_the_size(large, artefacts, tmp_path
     """At the size every output as CSV, one quad more what the views need as .npy; what the
     user gives is kept at both."""
     at_size = read_ssp(archive(LARGE_FORMATION, artefacts, tmp_path))
-    assert default_recording(at_size, None, None) == (None, "csv")
-    assert default_recording(at_size, ["*_plant.x"], "npy") == (["*_plant.x"], "npy")
-    assert default_recording(at_size, "*_plant.x", None) == (["*_plant.x"], "csv")
+
+    def recording(system, outputs, results_format):
+        plan = default_recording(make_plan(system, outputs=outputs, results_format=results_format))
+        return (None if plan.outputs is None else list(plan.outputs)), plan.results_format
+
+    assert recording(at_size, None, None) == (None, "csv")
+    assert recording(at_size, ["*_plant.x"], "npy") == (["*_plant.x"], "npy")
+    assert recording(at_size, "*_plant.x", None) == (["*_plant.x"], "csv")
     with pytest.raises(SSPError, match="results format 'txt': use one of csv, npy"):
-        default_recording(at_size, None, "txt")
+        recording(at_size, None, "txt")
     above = read_ssp(large)
-    assert default_recording(above, None, None) == (list(VIEW_OUTPUTS), "npy")
-    assert default_recording(above, ["*"], "csv") == (["*"], "csv")
-    assert default_recording(above, None, "csv") == (list(VIEW_OUTPUTS), "csv")
+    assert recording(above, None, None) == (list(VIEW_OUTPUTS), "npy")
+    assert recording(above, ["*"], "csv") == (["*"], "csv")
+    assert recording(above, None, "csv") == (list(VIEW_OUTPUTS), "csv")
 
 
 def test_a_large_run_with_its_defaults(large, tmp_path):

@@ -1,7 +1,7 @@
 """The package's layout rules (docs/architecture.md): the import layers, no import circle, module
 and function sizes. Read from the sources with :mod:`ast`; nothing is imported or run.
 
-Layers, bottom up: base (``errors``, ``interrupts``, ``paths``, ``output``: importable from
+Layers, bottom up: base (``defaults``, ``errors``, ``interrupts``, ``paths``, ``output``: importable from
 anywhere) < ``laws/`` < ``fmu/`` < ``ssp/`` < ``master/`` < the top (``run``, ``build``, ``cli``,
 ``plots``, ``sweep/``, ``analysis/``, ``engines/``). A module may import its own layer and the
 layers below it, never one above; no module reaches itself through imports.
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "quadfmi"
-BASE = {"quadfmi", "quadfmi.errors", "quadfmi.interrupts", "quadfmi.paths", "quadfmi.output"}
+BASE = {"quadfmi", "quadfmi.defaults", "quadfmi.errors", "quadfmi.interrupts", "quadfmi.paths", "quadfmi.output"}
 LAYERS = ("laws", "fmu", "ssp", "master")        # bottom up, above the base; the rest is the top
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 60
@@ -150,7 +150,7 @@ def test_no_import_runs_up_the_layers(sources):
     graph = import_graph(sources)
     assert upward_imports(graph) == []
     # the check sees the layers: the master imports the SSP reader, the top the master
-    assert "quadfmi.ssp.reader" in graph["quadfmi.master.simulation"]
+    assert "quadfmi.ssp.reader" in graph["quadfmi.master.plan"]
     assert "quadfmi.master" in graph["quadfmi.run"]
 
 

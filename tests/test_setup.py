@@ -19,7 +19,7 @@ from quadfmi.errors import SSPError
 from quadfmi.master import simulate
 from quadfmi.master.hosting import UnpackedArchive
 from quadfmi.master.ordering import _on_cycle, _order, _slot_read
-from quadfmi.ssp.reader import _read_system, parameter_sets, read_ssp
+from quadfmi.ssp.reader import read_system, parameter_sets, read_ssp
 
 ARCHIVES = ["arrowhead.ssp", "crossing.ssp", "sixquad.ssp", "fmi3/arrowhead.ssp", "fmi3/sixquad.ssp"]
 
@@ -46,7 +46,7 @@ def test_the_system_read_is_fmpys_with_the_archive_opened_once(artefacts, name, 
         real(self, file, *args, **kwargs)
 
     monkeypatch.setattr(zipfile.ZipFile, "__init__", counted)
-    ours = _read_system(ssp)
+    ours = read_system(ssp)
     assert len(opened) <= 2          # is_zipfile's look, then one open (fmpy: one per binding)
     monkeypatch.undo()
     plain = fmpy_ssd.read_ssd(str(ssp))                       # fmpy on its own, schema-validated
@@ -79,7 +79,7 @@ def test_a_bad_parameter_file_is_still_named(artefacts, tmp_path):
             data = src.read(name)
             dst.writestr(name, data.replace(b"<ssv:Parameters>", b"<ssv:Parameterz>") if name == victim else data)
     with pytest.raises(SSPError, match=rf"bad\.ssp: {re.escape(victim)}: ") as error:
-        _read_system(ssp)
+        read_system(ssp)
     assert "\n" not in str(error.value) and "SystemStructure.ssd" not in str(error.value)
 
 
@@ -125,7 +125,7 @@ def test_comments_are_read_past_as_fmpy_does(artefacts, tmp_path):
     member = "resources/example2/follower2_supervisor.ssv"
     commented, _ = rewritten(ssp, tmp_path / "both.ssp", member, '<ssv:Parameter name="enabled">',
                              '<ssv:Parameter name="enabled"><!-- a note -->')
-    ours = _read_system(commented)
+    ours = read_system(commented)
     assert as_read(ours) == as_read(fmpy_ssd.read_ssd(str(commented)))
     assert parameter_sets(ours)["example2"]["follower2_supervisor.enabled"] == ("Boolean", "true", member)
 

@@ -22,6 +22,7 @@ import numpy as np
 from quadfmi.analysis import error_dynamics as ed
 from quadfmi.analysis.gains import make_gains
 from quadfmi.master import SimulationError, simulate
+from quadfmi.master.plan import make_plan
 
 #: Reference position at t = 0 (NED; 5 m above ground as in the paper) and its constant velocity.
 REFERENCE_START = (0.0, 0.0, -5.0)
@@ -117,8 +118,8 @@ def cosimulate_with_master(archive: Path | str, initial_offset, step: float, sto
             start[f"{QUAD}_plant.{name}"] = float(v)
     n = round(stop_time / step)
     try:
-        result = simulate(Path(archive), parameter_set="hover", stop_time=n * step, step=step,
-                          start_values=start, output_interval=step)
+        result = simulate(make_plan(Path(archive), parameter_set="hover", stop_time=n * step, step=step,
+                                    start_values=start, output_interval=step))
     except SimulationError as exc:
         if exc.partial is not None:
             exc.partial = _paired_samples(exc.partial)  # the trajectory up to the failure, for plots

@@ -108,11 +108,10 @@ def check_schedule(producers, lists) -> None:
             raise ValueError("in the schedule, threads would wait for each other (a producer after its consumer)")
 
 
-def capped_threads(ssp, ssd, threads: int | None) -> int:
-    """``threads`` (default 1), at most one per component: a thread beyond that would have no
-    component to step and only spin at every step's barrier (a warning says so)."""
-    if threads is None:
-        return 1
+def capped_threads(ssp, ssd, threads: int) -> int:
+    """``threads`` (checked, :func:`quadfmi.master.plan.make_plan`), at most one per component: a
+    thread beyond that would have no component to step and only spin at every step's barrier (a
+    warning says so)."""
     components = len(ssd.system.elements)
     if threads > components:
         warnings.warn(f"{ssp}: threads = {threads}: capped at {components}, the number of components")

@@ -43,18 +43,17 @@ import numpy as np
 
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.interrupts import interrupts_held
-from quadfmi.master.algorithm import Algorithm, coupling_algorithm
+from quadfmi.master.algorithm import Algorithm
 from quadfmi.master.hosting import (FmuLog, LoadedSystem, UnpackedArchive, _apply_start_values, _connections,
                                     _instantiate, status_label)
 from quadfmi.master.initialization import initialize
 from quadfmi.master.manipulation import Manipulator
 from quadfmi.master.ordering import _order, _signal_table
+from quadfmi.master.plan import RunPlan, make_plan
 from quadfmi.master.records import Steps, open_sink, recorded_columns, results_of, start_records
 from quadfmi.master.results import Decimated, check_format
-from quadfmi.master.scenario import Scenario, play, read_scenario
-from quadfmi.master.schedule import capped_threads
+from quadfmi.master.scenario import Scenario, play
 from quadfmi.master.steploop import LoopFailure, StepLoop
-from quadfmi.ssp.reader import System, choose_parameter_set, communication_steps, read_parameter_set, read_ssp
 
 __all__ = ["Simulation", "simulate"]
 
@@ -72,9 +71,12 @@ class Simulation:
 
     Parameters
     ----------
-    ssp : path or System
-        ``.ssp`` archive (FMUs under ``resources/``), or the :class:`~quadfmi.ssp.reader.System`
-        :func:`~quadfmi.ssp.reader.read_ssp` read from it (then it is not read again).
+    ssp : RunPlan, path or System
+        The run's :class:`~quadfmi.master.plan.RunPlan` (:func:`~quadfmi.master.plan.make_plan`;
+        then none of the run's options below may be given), or the ``.ssp`` archive (FMUs under
+        ``resources/``) or the :class:`~quadfmi.ssp.reader.System` read from it, with the options
+        a plan is built from here: ``parameter_set``, ``stop_time``, ``step``, ``start_values``,
+        ``output_interval``, ``outputs``, ``threads`` and ``algorithm``.
     parameter_set : str, optional
         Name of the parameter set to apply (default: the first bound in the SSD).
     stop_time, step : float, optional
@@ -124,10 +126,8 @@ class Simulation:
     threads : int, optional
         Threads stepping the components, each after those it reads fresh values from
         (:class:`quadfmi.master.steploop.StepLoop`; results bitwise those of one thread), at
-        most one per component (more are capped, with a warning).
-        Default 1: on the project's shared 2-core machine no thread count was measured faster
-        (docs/benchmarks.md), and a default that follows the machine's load would make the speed
-        of a run depend on the moment it starts.
+        most one per component (more are capped, with a warning); default
+        :data:`quadfmi.defaults.THREADS`.
 
 
     Raises
@@ -148,15 +148,14 @@ class Simulation:
                  plan: Callable[[dict], None] | None = None, threads: int | None = None,
                  algorithm: str | Algorithm | None = None):
         entered = _time.perf_counter()
-        if threads is not None and (isinstance(threads, bool) or int(threads) != threads or threads < 1):
-            raise SSPError(f"{ssp.path if isinstance(ssp, System) else ssp}: threads = {threads!r}: a whole number >= 1")
-        self.algorithm = coupling_algorithm(algorithm)
-        system = ssp if isinstance(ssp, System) else read_ssp(ssp)
-        self.ssp, self._system = system.path, system
-        threads = capped_threads(self.ssp, system.ssd, threads)
+        self.plan = run_plan = _plan_of(ssp, parameter_set=parameter_set, stop_time=stop_time, step=step,
+                                        start_values=start_values, output_interval=output_interval,
+                                        outputs=outputs, threads=threads, algorithm=algorithm)
+        if run_plan.system is None:
+            raise SSPError(f"{run_plan.ssp}: the plan is bound to no system (RunPlan.on)")
+        self.algorithm, self.ssp, self._system = run_plan.algorithm, run_plan.ssp, run_plan.system
         self._observers = () if observers is None else observers
-        self._steps = Steps(*communication_steps(system, stop_time, step), output_interval=output_interval,
-                            ssp=self.ssp)
+        self._steps = run_plan.steps
         if results_file is not None:
             check_format(results_file)
         self._results_file, self._progress, self._stats = results_file, progress, stats
@@ -166,8 +165,7 @@ class Simulation:
         #: the variable actions so far: ``{"time", "variable", "action", "value"}`` each
         self.events: list[dict] = []
         try:
-            self._set_up(_start_values(system, parameter_set, start_values), outputs, decimated, plan,
-                         threads)
+            self._set_up(_start_values(run_plan), run_plan.outputs, decimated, plan, run_plan.threads)
         except BaseException:
             self._failed = True           # no stats of a run that never started
             self.close()
@@ -390,7 +388,8 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              scenario: Scenario | Path | str | None = None):
     """Co-simulate a flat SSP system to its stop time (:class:`Simulation`, run in one go).
 
-    Every parameter but ``scenario`` is the :class:`Simulation`'s of the same name.
+    Every parameter but ``scenario`` is the :class:`Simulation`'s of the same name (``ssp`` a
+    :class:`~quadfmi.master.plan.RunPlan` too, which holds its scenario).
 
     Parameters
     ----------
@@ -413,19 +412,27 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
     SimulationError
         An FMU call failed or an output became non-finite during the run.
     """
-    if scenario is not None and not isinstance(scenario, Scenario):
-        scenario = read_scenario(scenario)
-    with Simulation(ssp, parameter_set=parameter_set, stop_time=stop_time, step=step,
-                    start_values=start_values, output_interval=output_interval, outputs=outputs,
-                    results_file=results_file, observers=observers, progress=progress, stats=stats,
-                    unpacked=unpacked, decimated=decimated, plan=plan, threads=threads,
-                    algorithm=algorithm) as sim:
-        if scenario is None:
+    run_plan = _plan_of(ssp, parameter_set=parameter_set, stop_time=stop_time, step=step,
+                        start_values=start_values, output_interval=output_interval, outputs=outputs,
+                        threads=threads, algorithm=algorithm, scenario=scenario)
+    with Simulation(run_plan, results_file=results_file, observers=observers, progress=progress, stats=stats,
+                    unpacked=unpacked, decimated=decimated, plan=plan) as sim:
+        if run_plan.scenario is None:
             sim.run_until()
         else:
-            play(sim, scenario)
+            play(sim, run_plan.scenario)
     return sim.results
 
+
+def _plan_of(ssp, **options) -> RunPlan:
+    """``ssp`` if it is a plan (no option may be given beside it), else the plan of ``ssp`` with
+    ``options`` (:func:`~quadfmi.master.plan.make_plan`)."""
+    if not isinstance(ssp, RunPlan):
+        return make_plan(ssp, **options)
+    given = [name for name, value in options.items() if value is not None]
+    if given:
+        raise TypeError(f"{', '.join(given)}: given beside a RunPlan, which holds them already")
+    return ssp
 
 
 def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> FmuLog:
@@ -456,13 +463,12 @@ def _keep_or_release(unpacked, ssd, instances: list) -> None:
         inst.release()
 
 
-def _start_values(system: System, parameter_set: str | None, start_values: dict | None) -> dict:
-    """``{"component.variable": (value, where it comes from)}``: the parameter set, then ``start_values``."""
-    sets = system.parameter_sets
-    chosen = choose_parameter_set(system.path, sets, parameter_set)
-    read_parameter_set(system, chosen)         # an SSPError for a value of a type no parameter has
-    values = {k: (v, src) for k, (_, v, src) in sets.get(chosen, {}).items()}
-    for key, value in (start_values or {}).items():
+def _start_values(run_plan: RunPlan) -> dict:
+    """``{"component.variable": (value, where it comes from)}``: the plan's parameter set (chosen
+    and checked by :func:`~quadfmi.master.plan.make_plan`), then its start values."""
+    sets = run_plan.system.parameter_sets
+    values = {k: (v, src) for k, (_, v, src) in sets.get(run_plan.parameter_set, {}).items()}
+    for key, value in run_plan.start_values:
         values[key] = (value, "start value")
     return values
 

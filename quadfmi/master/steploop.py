@@ -176,7 +176,7 @@ class StepLoop:
     timing : bool
         Accumulate the time inside each component's FMI calls (:attr:`fmu_seconds`).
     threads : int
-        Threads stepping the components, the caller's included, each its list of components
+        Threads stepping the components (the run plan's, checked there), the caller's included, each its list of components
         (:func:`quadfmi.master.schedule.schedule`, planned from the FMI calls' times of the first :data:`PLAN_STEPS`
         steps, stepped on one thread; at once without ``timing``), each component after those
         it reads fresh values from (:func:`quadfmi.master.schedule.dependencies`); the results are bitwise those of one
@@ -184,11 +184,9 @@ class StepLoop:
     """
 
     def __init__(self, components, table: np.ndarray, finite_at_start: np.ndarray, start: float,
-                 step: float, every: int, record_dtype: np.dtype, columns, timing: bool = True,
-                 threads: int = 1):
+                 step: float, every: int, record_dtype: np.dtype, columns, timing: bool = True, *,
+                 threads: int):
         self._lib = library()
-        if int(threads) < 1:
-            raise ValueError(f"threads = {threads}: at least 1")
         self.table = table
         self.n_columns = table.size // 2
         self.start, self.step, self.every = float(start), float(step), int(every)

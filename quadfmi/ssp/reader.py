@@ -20,7 +20,7 @@ from quadfmi.errors import SSPError
 from quadfmi.ssp.ssd import DAMAGED_ENTRY, SSD_NAME, read_ssd
 
 __all__ = ["DefaultExperiment", "System", "choose_parameter_set", "communication_steps", "parameter_sets",
-           "read_default_experiment", "read_parameter_set", "read_ssp", "read_system"]
+           "read_default_experiment", "read_parameter_set", "read_ssp", "read_system", "set_values"]
 
 _SSD_NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -185,10 +185,15 @@ def read_parameter_set(ssp: Path | str | System, name: str | None = None) -> dic
     ``ssp`` is the archive, or the :class:`System` read from it (then it is not read again).
     """
     system = ssp if isinstance(ssp, System) else read_ssp(ssp)
-    sets = system.parameter_sets
-    name = choose_parameter_set(system.path, sets, name)
+    return set_values(system, choose_parameter_set(system.path, system.parameter_sets, name))
+
+
+def set_values(system: System, name: str | None) -> dict[str, object]:
+    """The values of the parameter set ``name`` (already chosen: :func:`choose_parameter_set`;
+    None: no set, no values) of ``system``, typed; an :class:`SSPError` naming the ``.ssv`` file
+    for a value of a type no parameter has."""
     values = {}
-    for key, (kind, value, source) in sets.get(name, {}).items():
+    for key, (kind, value, source) in system.parameter_sets.get(name, {}).items():
         try:
             values[key] = parse_value(kind, value)
         except ValueError as exc:
@@ -210,30 +215,13 @@ def choose_parameter_set(ssp: Path, sets: dict, name: str | None) -> str | None:
     return name
 
 
-#: The system read last: ``(archive path, its modification time, size and inode), system``. A
-#: run reads its archive's system twice (``quadfmi run`` for the summary, ``simulate`` for the
-#: run).
-_LAST_READ: list = [None, None]
-
-
 def read_system(ssp: Path):
-    """The flat system of an ``.ssp`` archive, read and schema-validated (:func:`quadfmi.ssp.ssd.read_ssd`;
-    the same archive, unchanged since, is not read again: the system read last is kept).
+    """The flat system of an ``.ssp`` archive, read and schema-validated (:func:`quadfmi.ssp.ssd.read_ssd`).
 
     Raises :class:`SSPError` naming the archive and, for a schema or XML error, the member file.
     """
     if not ssp.exists():
         raise SSPError(f"{ssp}: no such file")
-    stat = ssp.stat()
-    key = (str(ssp.resolve()), stat.st_mtime_ns, stat.st_size, stat.st_ino)
-    if _LAST_READ[0] == key:
-        return _LAST_READ[1]
-    ssd = _read_system(ssp)
-    _LAST_READ[:] = [key, ssd]
-    return ssd
-
-
-def _read_system(ssp: Path):
     if not zipfile.is_zipfile(ssp):
         raise SSPError(f"{ssp}: not an SSP archive (not a zip file)")
     with zipfile.ZipFile(ssp) as zf:

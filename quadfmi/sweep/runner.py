@@ -6,9 +6,10 @@ import os
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
+from quadfmi.master.plan import make_plan
 from quadfmi.master.summary import COLLISION_DISTANCE
-from quadfmi.run import resolve_ssp
-from quadfmi.ssp.reader import choose_parameter_set, communication_steps, read_ssp
+from quadfmi.run_plan import resolve_ssp
+from quadfmi.ssp.reader import read_ssp
 from quadfmi.sweep.figure import sweep_figure
 from quadfmi.sweep.points import SweepError, _distribution, sweep_points
 from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, _columns, _done_runs, _layout, _versions, _write_description
@@ -19,7 +20,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
           stop_time: float | None = None, step: float | None = None, client=None,
           scheduler: str | None = None, workers: int | None = None, out_dir=None,
           collision_distance: float = COLLISION_DISTANCE, metric: str = "min_distance",
-          figure: bool = True, progress: Callable[[int, int], None] | None = None, threads: int = 1):
+          figure: bool = True, progress: Callable[[int, int], None] | None = None, threads: int | None = None):
     """Run a parameter sweep or Monte Carlo study of an SSP system on Dask.
 
     Parameters
@@ -46,7 +47,8 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     workers : int, optional
         Worker processes of the ``LocalCluster`` started otherwise (default: one per core).
     out_dir : path, optional
-        Output folder (default ``results/sweep-<ssp>-<set>``); a folder holding this sweep's
+        Output folder (default ``results/sweep-<ssp>-<set>``, ``<set>`` the set applied or
+        :data:`quadfmi.defaults.NO_PARAMETER_SET`); a folder holding this sweep's
         ``sweep.csv`` is resumed.
     collision_distance : float
         A pair closer than this (m) is flagged ``collided``.
@@ -56,9 +58,9 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
         Write ``sweep.png``.
     progress : callable, optional
         Called as ``progress(done, total)`` before the first run and after each run that ends.
-    threads : int
-        Threads of each run (:func:`quadfmi.master.simulate`; default 1: the workers occupy the
-        cores).
+    threads : int, optional
+        Threads of each run (:func:`quadfmi.master.simulate`; default
+        :data:`quadfmi.defaults.THREADS`: the workers occupy the cores).
 
     Returns
     -------
@@ -75,11 +77,9 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     """
     if workers is not None and workers < 1:
         raise SweepError(f"--workers {workers}: a sweep needs at least 1 worker process")
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise SweepError(f"--threads {threads!r}: a whole number >= 1")
     archive = resolve_ssp(ssp)
-    system = read_ssp(archive)
-    choose_parameter_set(archive, system.parameter_sets, parameter_set)     # an unknown set: before any run
+    plan = _points_plan(read_ssp(archive), parameter_set, stop_time, step, threads)   # checked: before any run
+    system = plan.system
     vary = {name: list(values) for name, values in (vary or {}).items()}
     sample = {name: _distribution(name, spec) for name, spec in (sample or {}).items()}
     points = sweep_points(vary, sample, samples, seed)
@@ -89,16 +89,14 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     figures = [c for c in columns[len(varied) + 3:-2] if not c.endswith("collided")]
     if metric not in figures:
         raise SweepError(f"metric {metric!r} is not a figure of sweep.csv (choose from {', '.join(figures)})")
-    start, step, n_steps = communication_steps(system, stop_time, step)
     data = archive.read_bytes()
     plugin = ArchiveOnWorker(data, archive.name)
-    set_name = parameter_set or "default"
-    out = Path(out_dir) if out_dir is not None else Path("results") / f"sweep-{archive.stem}-{set_name}"
-    description = {"ssp": archive.name, "ssp_sha256": plugin.digest, "parameter_set": parameter_set,
-                   "stop_time": start + n_steps * step, "step": step, "vary": vary, "sample": sample,
+    out = Path(out_dir) if out_dir is not None else Path("results") / f"sweep-{archive.stem}-{plan.set_label}"
+    description = {"ssp": archive.name, "ssp_sha256": plugin.digest, "parameter_set": plan.parameter_set,
+                   "stop_time": plan.stop, "step": plan.step, "vary": vary, "sample": sample,
                    "samples": samples if sample else None, "seed": seed if sample else None,
                    "collision_distance": collision_distance, "runs": len(points),
-                   "collided": f"a pair's minimum distance below {collision_distance} m", "threads": threads,
+                   "collided": f"a pair's minimum distance below {collision_distance} m", "threads": plan.threads,
                    "versions": _versions()}
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / SWEEP_CSV
@@ -108,7 +106,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     if progress is not None:
         progress(len(points) - len(todo), len(points))
     if todo:
-        _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, description,
+        _run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance,
                         client=client, scheduler=scheduler, workers=workers,
                         progress=progress, total=len(points))
     table = read_sweep(out)
@@ -117,7 +115,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
 
         drawn = sweep_figure(table, vary=list(vary), sampled=bool(sample), metric=metric,
                              collision_distance=collision_distance,
-                             system=archive.stem, parameter_set=parameter_set)
+                             system=archive.stem, parameter_set=plan.parameter_set)
         staging = out / f".{SWEEP_FIGURE}.partial-{os.getpid()}"
         try:
             drawn.savefig(staging, dpi=120, format="png")
@@ -127,6 +125,19 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
             plots.close(drawn)
     table.attrs["out_dir"] = str(out)
     return table
+
+
+#: What a sweep's run records: the summary sees every step, the first and last rows of the
+#: positions and slots give each quad's distance to its slot at the end.
+RECORDED = ("*_plant.[xyz]", "*_reference.[xyz]_ref")
+
+
+def _points_plan(system, parameter_set, stop_time, step, threads):
+    """The plan every point of a sweep of ``system`` starts from (its start values are the
+    point's): recording :data:`RECORDED` at the start and the stop time only."""
+    plan = make_plan(system, parameter_set=parameter_set, stop_time=stop_time, step=step, threads=threads,
+                     outputs=RECORDED)
+    return plan.replace(output_interval=plan.n_steps * plan.step)
 
 
 def read_sweep(out_dir):

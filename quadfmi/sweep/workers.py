@@ -23,8 +23,9 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from quadfmi.interrupts import interrupts_held
 from quadfmi.master import LoadedSystem, simulate
+from quadfmi.master.plan import RunPlan
 from quadfmi.master.summary import RunSummary
-from quadfmi.ssp.reader import System, communication_steps, read_ssp
+from quadfmi.ssp.reader import System, read_ssp
 from quadfmi.sweep.points import SweepError
 from quadfmi.sweep.table import _row
 
@@ -92,9 +93,9 @@ class ArchiveOnWorker(WorkerPlugin):
         return self._system
 
 
-def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, step: float,
-              start_values: dict, collision_distance: float, threads: int = 1) -> dict:
-    """One run on a Dask worker, from the archive its :class:`ArchiveOnWorker` wrote.
+def run_point(plugin_name: str, plan: RunPlan, collision_distance: float) -> dict:
+    """One run on a Dask worker: ``plan`` (the point's, its start values the point's values; sent
+    without its system) bound to the archive its :class:`ArchiveOnWorker` wrote.
 
     Returns ``{"status": "ok", "summary": RunSummary.result(), "wall_seconds", "worker",
     "warnings"}`` (the run's warnings, for the client to show), or ``status = "error"`` with the
@@ -108,27 +109,21 @@ def run_point(plugin_name: str, parameter_set: str | None, stop_time: float, ste
     wall = _time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:      # handed to the client, one line each
         warnings.simplefilter("always")
-        result = _run(archive, plugin, parameter_set, stop_time, step, start_values, collision_distance, threads)
+        result = _run(archive, plugin, plan, collision_distance)
     result.update(wall_seconds=_time.perf_counter() - wall, worker=f"{socket.gethostname()}:{os.getpid()}",
                   warnings=sorted({str(w.message) for w in caught}))
     return result
 
 
-def _run(archive, plugin, parameter_set, stop_time, step, start_values, collision_distance, threads) -> dict:
+def _run(archive, plugin, plan: RunPlan, collision_distance) -> dict:
     """The run of :func:`run_point`: ``{"status": "ok", "summary"}`` or ``{"status": "error", "message"}``."""
     try:
-        start, step, n_steps = communication_steps(plugin.system, stop_time, step)
-        summary = RunSummary(start_time=start, stop_time=start + n_steps * step,
-                             collision_distance=collision_distance)
-        # record nothing but the first and last rows of the positions and slots: the summary
-        # sees every step, the last row gives each quad's distance to its slot at the end; the
-        # loaded system serves one run at a time (a worker of several threads runs the others
+        plan = plan.on(plugin.system)
+        summary = RunSummary(start_time=plan.start, stop_time=plan.stop, collision_distance=collision_distance)
+        # the loaded system serves one run at a time (a worker of several threads runs the others
         # from their own copies)
         with plugin.loaded() as loaded:
-            rows = simulate(plugin.system, parameter_set=parameter_set, stop_time=stop_time, step=step,
-                            start_values=start_values, outputs=["*_plant.[xyz]", "*_reference.[xyz]_ref"],
-                            output_interval=max(1, n_steps) * step, observers=[summary],
-                            unpacked=loaded, threads=threads)
+            rows = simulate(plan, observers=[summary], unpacked=loaded)
         result = {"status": "ok", "summary": {**summary.result(), "final_error": final_slot_errors(rows)}}
     except Exception as exc:  # a failing run is a row of the sweep, not the sweep's end
         message = f"{type(exc).__name__}: {exc}".replace(str(archive), plugin.file_name)
@@ -222,10 +217,11 @@ def _close(owned: list) -> None:
                 pass
 
 
-def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, description, *,
+def _run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance, *,
                     client, scheduler, workers, progress, total) -> None:
-    """Submit the runs ``todo``; append each row to ``sweep.csv`` as its run ends; then show
-    each distinct warning of the runs once (a warning, one line, with the number of runs)."""
+    """Submit the runs ``todo``, each ``plan`` with its point's values as start values; append each
+    row to ``sweep.csv`` as its run ends; then show each distinct warning of the runs once (a
+    warning, one line, with the number of runs)."""
     from distributed import Client, as_completed
 
     owned = []
@@ -243,10 +239,8 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, parameter_set, desc
     try:
         client.register_plugin(plugin, name=plugin.name)
         for i in todo:
-            future = client.submit(run_point, plugin.name, parameter_set, description["stop_time"],
-                                   description["step"], points[i], description["collision_distance"],
-                                   description["threads"],
-                                   key=f"quadfmi-run-{plugin.digest[:12]}-{i}", pure=False)
+            future = client.submit(run_point, plugin.name, plan.replace(start_values=points[i]),
+                                   collision_distance, key=f"quadfmi-run-{plugin.digest[:12]}-{i}", pure=False)
             futures[future] = i
         done = total - len(todo)
         with open(csv_path, "a", newline="") as f:

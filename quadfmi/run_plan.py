@@ -1,0 +1,115 @@
+"""``quadfmi run``'s plan: the archive its argument names (:func:`resolve_ssp`), its own
+defaults over the library's (:func:`plan_run`: the output interval, the recording of a large
+formation) and the cap on its steps (:func:`check_steps`)."""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+from pathlib import Path
+
+from quadfmi import defaults
+from quadfmi.build import project_artefacts
+from quadfmi.errors import SSPError, UserError
+from quadfmi.fmu.build_cache import inputs_digest
+from quadfmi.master.plan import RunPlan, make_plan
+from quadfmi.paths import build_dir as default_build_dir
+from quadfmi.ssp.reader import read_ssp
+from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, pack_ssp, referenced_fmus
+
+__all__ = ["LARGE_FORMATION", "MAX_STEPS", "VIEW_OUTPUTS", "check_steps", "default_recording", "plan_run",
+           "resolve_ssp"]
+
+
+def resolve_ssp(path: Path | str) -> Path:
+    """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
+
+    A folder of the project's ``ssp/``, or the bare name of one (``arrowhead``) when no file or
+    folder of that name is here, is the archive ``quadfmi build`` packs, ``<build>/ssp/<name>.ssp``
+    (``<build>``: :func:`quadfmi.paths.build_dir`, the checkout's ``build/`` or, installed from a
+    wheel, the user cache folder). Any other source folder is packed into
+    ``<build>/ssp-sources/<name>-<where>-<what>.ssp``, keyed
+    by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
+    never onto the project's archive of the same name, and never reused once a file of it
+    changed. Only the newest archive of each source folder is kept: packing one removes the
+    folder's earlier ones.
+    """
+    path = Path(path)
+    if not path.exists() and path.name == str(path) and (SOURCE_DIR / path.name / SSD_NAME).is_file():
+        return project_artefacts()[f"{path.name}.ssp"]
+    if path.is_dir():
+        if not (path / SSD_NAME).exists():
+            raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
+        build_dir = default_build_dir()
+        artefacts = project_artefacts()
+        if path.resolve() == (SOURCE_DIR / path.name).resolve():
+            return artefacts[f"{path.name}.ssp"]
+        fmus = [build_dir / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
+        where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
+        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
+        archive = build_dir / "ssp-sources" / f"{path.name}-{where}-{what[:16]}.ssp"
+        if archive.exists():
+            return archive
+        pack_ssp(path, build_dir / "fmus", archive)
+        for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
+            if older != archive:
+                older.unlink(missing_ok=True)
+        return archive
+    if not path.exists():
+        raise SSPError(f"{path}: no such file or folder")
+    return path
+
+
+#: The most communication steps a run takes unless forced (``--force``): 10^8 steps is 27.8 h
+#: of simulated time at 1 ms, hours of wall time even for the paper's three quads.
+MAX_STEPS = 10 ** 8
+#: Above this many quads a run records by default only :data:`VIEW_OUTPUTS`, in ``results.npy``
+#: (docs/benchmarks.md#a-thousand-quads: every output as CSV costs more than a fifth of the step
+#: loop's speed above it).
+LARGE_FORMATION = 100
+#: What the views need (``--outputs`` patterns): positions, attitudes, the supervisors' activity,
+#: and the references the top view and the formation error are drawn against.
+VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", "*_supervisor.active",
+                "*_reference.[xyz]_ref")
+
+
+def default_recording(plan: RunPlan) -> RunPlan:
+    """``plan`` with the outputs and results format of ``quadfmi run`` where the user gave none
+    (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
+    :data:`VIEW_OUTPUTS` the system has as ``.npy``."""
+    names = [e.name for e in plan.system.ssd.system.elements]
+    if sum(name.endswith("_plant") for name in names) <= LARGE_FORMATION:
+        return plan.replace(results_format=plan.results_format or "csv")
+    roles = {name.rpartition("_")[2] for name in names}            # plant, supervisor, reference, ...
+    views = [p for p in VIEW_OUTPUTS if p[2:].partition(".")[0] in roles]
+    return plan.replace(outputs=views if plan.outputs is None else plan.outputs,
+                        results_format=plan.results_format or "npy")
+
+
+def plan_run(ssp, parameter_set: str | None = None, stop_time: float | None = None, step: float | None = None,
+             start_values: dict | None = None, output_interval: float | None = None, outputs=None,
+             results_format: str | None = None, threads: int | None = None, algorithm: str | None = None,
+             scenario=None, engine: str | None = None) -> RunPlan:
+    """The plan of a ``quadfmi run`` of ``ssp`` (an archive, a source folder packed first, or the
+    name of a committed system): :func:`quadfmi.master.plan.make_plan` with ``quadfmi run``'s own
+    defaults, the output interval :data:`quadfmi.defaults.RUN_OUTPUT_INTERVAL` and
+    :func:`default_recording`. A :class:`~quadfmi.master.plan.RunPlan` is returned as it is (no
+    option may be given beside it)."""
+    if isinstance(ssp, RunPlan):
+        given = [name for name, value in locals().items() if name != "ssp" and value is not None]
+        if given:
+            raise TypeError(f"{', '.join(given)}: given beside a RunPlan, which holds them already")
+        return ssp
+    return default_recording(make_plan(
+        read_ssp(resolve_ssp(ssp)), parameter_set=parameter_set, stop_time=stop_time, step=step,
+        start_values=start_values, outputs=outputs, results_format=results_format, threads=threads,
+        output_interval=defaults.RUN_OUTPUT_INTERVAL if output_interval is None else output_interval,
+        algorithm=algorithm, scenario=scenario, engine=engine))
+
+
+def check_steps(steps: int, force: bool = False) -> None:
+    """Refuse (:class:`~quadfmi.errors.UserError`) a run of more than :data:`MAX_STEPS` steps,
+    unless ``force``."""
+    if steps > MAX_STEPS and not force:
+        raise UserError(f"{steps:.3g} communication steps is more than the {MAX_STEPS:.0e} a run may take "
+                        "(a larger --step or a shorter --stop-time; --force to run it anyway)")
