@@ -91,9 +91,19 @@ def test_the_defaults_come_from_one_place(arrowhead, tmp_path, monkeypatch, caps
                  "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert (summary["threads"], summary["output_interval"]) == (2, 0.002)
-    from quadfmi.sweep.runner import _points_plan
+    import quadfmi.sweep.runner as runner
 
-    assert _points_plan(reader.read_ssp(arrowhead), None, 0.002, None, None).threads == 2
+    class Planned(Exception):
+        pass
+
+    def planned(todo, points, csv_path, columns, plugin, plan, *args, **kwargs):
+        raise Planned(plan)
+
+    monkeypatch.setattr(runner, "_run_on_cluster", planned)
+    with pytest.raises(Planned) as sent:
+        main(["sweep", str(arrowhead), "--vary", "follower2_supervisor.d_star=1,2", "--stop-time", "0.002",
+              "--out", str(tmp_path / "sweep")])
+    assert sent.value.args[0].threads == 2
     parser = make_parser()
     for command in (["run", "x"], ["sweep", "x"]):
         args = parser.parse_args(command)
