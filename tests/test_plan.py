@@ -104,6 +104,10 @@ def test_the_defaults_come_from_one_place(arrowhead, tmp_path, monkeypatch, caps
         main(["sweep", str(arrowhead), "--vary", "follower2_supervisor.d_star=1,2", "--stop-time", "0.002",
               "--out", str(tmp_path / "sweep")])
     assert sent.value.args[0].threads == 2
+    with pytest.raises(Planned) as sent:            # the library's sweep() has no default of its own
+        runner.sweep(arrowhead, vary={"follower2_supervisor.d_star": [1, 2]}, stop_time=0.002,
+                     out_dir=tmp_path / "sweep-library")
+    assert sent.value.args[0].threads == 2
     parser = make_parser()
     for command in (["run", "x"], ["sweep", "x"]):
         args = parser.parse_args(command)

@@ -111,20 +111,26 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
                         progress=progress, total=len(points))
     table = read_sweep(out)
     if figure:
-        from quadfmi import plots
-
-        drawn = sweep_figure(table, vary=list(vary), sampled=bool(sample), metric=metric,
-                             collision_distance=collision_distance,
-                             system=archive.stem, parameter_set=plan.parameter_set)
-        staging = out / f".{SWEEP_FIGURE}.partial-{os.getpid()}"
-        try:
-            drawn.savefig(staging, dpi=120, format="png")
-            os.replace(staging, out / SWEEP_FIGURE)
-        finally:
-            staging.unlink(missing_ok=True)
-            plots.close(drawn)
+        _save_figure(out, table, list(vary), bool(sample), metric, collision_distance, archive.stem,
+                     plan.parameter_set)
     table.attrs["out_dir"] = str(out)
     return table
+
+
+def _save_figure(out: Path, table, vary: list, sampled: bool, metric: str, collision_distance: float,
+                 system: str, parameter_set: str | None) -> None:
+    """``sweep.png`` of ``table`` into ``out``, staged beside it and renamed onto it."""
+    from quadfmi import plots
+
+    drawn = sweep_figure(table, vary=vary, sampled=sampled, metric=metric, collision_distance=collision_distance,
+                         system=system, parameter_set=parameter_set)
+    staging = out / f".{SWEEP_FIGURE}.partial-{os.getpid()}"
+    try:
+        drawn.savefig(staging, dpi=120, format="png")
+        os.replace(staging, out / SWEEP_FIGURE)
+    finally:
+        staging.unlink(missing_ok=True)
+        plots.close(drawn)
 
 
 #: What a sweep's run records: the summary sees every step, the first and last rows of the
