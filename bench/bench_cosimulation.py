@@ -18,7 +18,6 @@ import time
 
 from quadfmi.build import build
 from quadfmi.master import simulate
-from quadfmi.paths import PROJECT_DIR
 
 from quadfmi.engines import run_fmpy_ssp  # noqa: E402
 

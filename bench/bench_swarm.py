@@ -55,7 +55,6 @@ import numpy as np
 
 from quadfmi.build import build
 from quadfmi.master import simulate
-from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 

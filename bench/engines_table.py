@@ -21,7 +21,6 @@ import numpy as np
 from quadfmi import engines
 from quadfmi.build import build
 from quadfmi.master.summary import COLLISION_DISTANCE
-from quadfmi.paths import PROJECT_DIR
 
 
 def distance(result: np.ndarray, a: str, b: str) -> np.ndarray:
@@ -48,7 +47,7 @@ def main(argv=None) -> None:
     parser.add_argument("--step", type=float, default=1e-3)
     args = parser.parse_args(argv)
     engines.exit_unless_installed(__file__)
-    ssp = build(PROJECT_DIR / "build")["arrowhead.ssp"]
+    ssp = build()["arrowhead.ssp"]
     runs = [("master, Gauss-Seidel", "master", {}), ("master, Jacobi", "master", {"algorithm": "jacobi"})]
     runs += [(name, name, {}) for name in engines.ENGINES if name != "master"]
     positions = engines.plant_positions()

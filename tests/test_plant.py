@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy import calloc, free
+from fmpy.fmi2 import FMU2Model, FMU2Slave
+
+from quadfmi.fmu.callbacks import fmi2_callbacks
 
 from bitwise import assert_same_bytes
 
@@ -41,10 +41,7 @@ def make_callbacks(messages: list):
     def logger(env, name, status, category, message):
         messages.append((int(status), (category or b"").decode(), (message or b"").decode().replace("%%", "%")))
 
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb = fmi2_callbacks(logger)
     cb._keep = logger  # keep the Python function alive with the struct
     return cb
 
@@ -189,6 +186,24 @@ def test_model_description_generated_from_table():
     assert xml == before["modelDescription.xml"]
     assert ns["model_description_fmi3"]() == before["modelDescription3.xml"]
     assert ns["header"](guid) == before["quad_variables.hpp"]
+
+
+def test_the_generator_runs_where_quadfmi_is_not_installed():
+    """``python fmu_src/generate_model_description.py`` finds the writer it shares with the
+    controllers (quadfmi/fmu/model_description.py) beside itself when quadfmi is not importable
+    (``-S``: no site-packages, so no installed or editable quadfmi)."""
+    import subprocess
+    import sys
+
+    src = PROJECT / "fmu_src"
+    code = ("import runpy, sys; ns = runpy.run_path(sys.argv[1], run_name='not_main'); "
+            "import quadfmi.fmu.model_description as w; print(w.__file__); "
+            "sys.stdout.write(ns['model_description_fmi3']())")
+    done = subprocess.run([sys.executable, "-S", "-c", code, str(src / "generate_model_description.py")],
+                          cwd=src, capture_output=True, text=True, check=True)
+    found, text = done.stdout.split("\n", 1)
+    assert Path(found) == PROJECT / "quadfmi" / "fmu" / "model_description.py"
+    assert text == (src / "modelDescription3.xml").read_text()
 
 
 @pytest.mark.parametrize("m,g,psi0", [(1.0, 9.81, 0.0), (1.3, 9.80665, 0.7)])

@@ -21,13 +21,14 @@ Public names:
 from __future__ import annotations
 
 import os
+import time
 import zipfile
 from pathlib import Path
 
-from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
+from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
 from quadfmi.fmu.codegen import _CAUSALITY, _c_string, _write, guid, model_description, model_description_fmi3
 from quadfmi.fmu.native_build import (LAYER_FILES, MODEL_DESCRIPTIONS, PLATFORMS, SOURCE_DIR, SOURCES_REBUILD,
-                                      NativeBuildError, add_to_zip, cmake_build, fmi_headers_dir, for_platforms,
+                                      add_to_zip, built_library, cmake_build, fmi_headers_dir, for_platforms,
                                       locked, platform_build_dir, resolve_platforms)
 from quadfmi.laws.interfaces import (JERK, K, NEIGHBOUR, NOMINAL, Interface, boolean_output,
                                      integer_parameter, real_input, real_output, real_parameter)
@@ -122,11 +123,12 @@ def generate_radio_sources(out_dir: Path | str) -> Path:
 
 
 def _inputs() -> list[Path]:
-    from quadfmi.fmu import codegen
+    from quadfmi.fmu import codegen, model_description
     from quadfmi.laws import interfaces
 
     return ([SOURCE_DIR / name for name in SOURCE_FILES] + [Path(__file__).resolve(), Path(codegen.__file__).resolve(),
-            Path(interfaces.__file__).resolve()] + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
+            Path(model_description.__file__).resolve(), Path(interfaces.__file__).resolve()]
+            + sorted(fmi_headers_dir().glob("fmi[23]*.h")))
 
 
 def build_radio_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = False, fmi_version: int = 2,
@@ -152,25 +154,20 @@ def build_radio_fmu(fmu_dir: Path | str, force: bool = False, verbose: bool = Fa
     digest = inputs_digest(_inputs(), f"{MODEL_IDENTIFIER};fmi{fmi_version};{','.join(platforms)}")
     with locked(out_root / ".stamps" / f"{MODEL_IDENTIFIER}.lock"):
         if not force and is_up_to_date(target, digest):
-            if verbose:
-                print(f"{FMU_NAME}: up to date")
             return target
-        if verbose:
-            print(f"{FMU_NAME}: building")
+        started = time.monotonic()
         generated = generate_radio_sources(out_root / "codegen" / MODEL_IDENTIFIER)
 
         def build_one(platform: str) -> Path:
             build = cmake_build(platform_build_dir(out_root / "cmake" / MODEL_IDENTIFIER, platform),
                                 radio_sources=generated, targets=[MODEL_IDENTIFIER], verbose=verbose,
                                 platform=platform)
-            library = build / f"{MODEL_IDENTIFIER}{PLATFORMS[platform].suffix}"
-            if not library.exists():
-                raise NativeBuildError(f"the build did not produce {library}")
-            return library
+            return built_library(build, MODEL_IDENTIFIER, platform)
 
         libraries = for_platforms(platforms, build_one)
         _pack(generated, libraries, target, fmi_version)
         record_build(target, digest)
+    report_built(target, started)
     return target
 
 
