@@ -181,7 +181,7 @@ def test_a_benchmark_without_the_other_tools_names_the_extra(script):
     """It ended in ``ModuleNotFoundError: libcosimpy``; with the tools installed it starts."""
     res = _bench(script, ("libcosimpy",))
     assert res.returncode == 1 and res.stderr.strip() == (
-        f"{script}: needs libcosimpy (the other tools): pip install -e '.[bench]'"), res.stderr[-500:]
+        f"{script}: libcosim needs libcosimpy, not installed: pip install 'quadfmi[engines]'"), res.stderr[-500:]
     assert _bench(script, ()).returncode == 0
     extras = tomllib.loads((PROJECT_DIR / "pyproject.toml").read_text())["project"]["optional-dependencies"]
-    assert {"libcosimpy", "ecospy"} <= {requirement.split("=")[0] for requirement in extras["bench"]}
+    assert {"libcosimpy", "ecospy"} <= {requirement.split("=")[0] for requirement in extras["engines"]}
