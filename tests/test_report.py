@@ -59,6 +59,9 @@ def forty_eight(artefacts, tmp_path_factory):
 def open_report(browser, folder):
     """The report loaded with every request recorded and every console error kept."""
     page = browser.new_page(viewport={"width": 1200, "height": 900})
+    # Playwright's 30 s default ran out at load 6 (two test workers and four busy processes on two
+    # cores) while plotly drew the page; a wait, not a bound on the report's speed (a benchmark's)
+    page.set_default_timeout(120_000)
     seen = {"errors": [], "requests": []}
     page.on("console", lambda m: seen["errors"].append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: seen["errors"].append(str(e)))
