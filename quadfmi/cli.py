@@ -11,7 +11,8 @@
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR] [--latency L[,L...]]
     quadfmi formation --quads N [--layout grid|vee|ring|disc] [--spacing S] [--watch K]
-                      [--start mirrored|slots] [--name NAME] [--radio] --out DIR
+                      [--start mirrored|slots] [--path circle|line] [--to SHAPE]
+                      [--transition-start T0] [--transition-duration TD] [--name NAME] [--radio] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
     quadfmi container SSP [--parameter-set NAME] [--fmi 2|3] [--quad NAME] [--out F.fmu]
                       [--schedule sequential|parallel]
@@ -82,17 +83,27 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 def _cmd_formation(args: argparse.Namespace) -> int:
     from quadfmi.ssp.formations import generate_formation, with_radio
+    from quadfmi.ssp.shows import LINE_PATH, show_formation
     from quadfmi.ssp.writer import roles, write_formation_folder
 
+    start = args.start or ("slots" if args.to else "mirrored")
+    path = LINE_PATH if args.path == "line" else None
+    show = {} if args.to is None else dict(to=args.to, transition_start=args.transition_start,
+                                          transition_duration=args.transition_duration)
     try:
-        formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
-                                       watch=args.watch, start=args.start, name=args.name)
+        if args.to is None:
+            formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
+                                           watch=args.watch, start=start, name=args.name, path=path)
+        else:
+            formation = show_formation(args.quads, layout=args.layout, spacing=args.spacing, watch=args.watch,
+                                       start=start, name=args.name, path=path, **show)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
     if args.radio:
         formation = with_radio(formation, name=args.name)
     folder = write_formation_folder(formation, args.out, quads=args.quads, layout=args.layout,
-                                    spacing=args.spacing, watch=args.watch, start=args.start, radio=args.radio)
+                                    spacing=args.spacing, watch=args.watch, start=start, radio=args.radio,
+                                    path=args.path, **show)
     components = sum(len(roles(formation, quad)) for quad in formation.quads)
     print(f"{formation.name}: {len(formation.quads)} quads, {components} components, "
           f"parameter sets {', '.join(s.name for s in formation.parameter_sets)}: {folder}")
@@ -210,8 +221,18 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--spacing", type=float, default=2.0, help="slot spacing in m (default: 2)")
     p.add_argument("--watch", type=int, default=2,
                    help="neighbours each follower's supervisor watches: its nearest earlier slots (default: 2)")
-    p.add_argument("--start", choices=("mirrored", "slots"), default="mirrored",
-                   help="initial positions: slots reflected through the leader's (default), or on them")
+    p.add_argument("--start", choices=("mirrored", "slots"), default=None,
+                   help="initial positions: slots reflected through the leader's, or on them (default: "
+                   "mirrored, slots with --to)")
+    p.add_argument("--path", choices=("circle", "line"), default="circle",
+                   help="leader path: the paper's 10 m circle (default) or a straight line at 1 m/s along x")
+    p.add_argument("--to", default=None, metavar="SHAPE",
+                   help="a show: change to this shape in flight, a layout (grid, vee, ring, disc) or a file of "
+                   "'xi, gamma' slot lines, centred on the first; slots paired by CAPT (docs/shows.md)")
+    p.add_argument("--transition-start", type=float, default=defaults.TRANSITION_START,
+                   help=f"with --to: when the slots start to move, in s (default: {defaults.TRANSITION_START:g})")
+    p.add_argument("--transition-duration", type=float, default=defaults.TRANSITION_DURATION,
+                   help=f"with --to: how long they take, in s (default: {defaults.TRANSITION_DURATION:g})")
     p.add_argument("--name", default=None, help="system name (default: <layout><quads>, -radio appended with --radio)")
     p.add_argument("--radio", action="store_true",
                    help="a radio component between each quad and its supervisor's neighbour inputs, with "

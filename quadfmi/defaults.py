@@ -16,3 +16,7 @@ RUN_OUTPUT_INTERVAL = 0.01
 NO_PARAMETER_SET = "none"
 #: The engine of a run (``quadfmi run --engine``).
 ENGINE = "master"
+#: A show's transition (``quadfmi formation --to``): its start and duration (s); the show flies
+#: 20 s, or twice the duration after the start if longer.
+TRANSITION_START = 2.0
+TRANSITION_DURATION = 10.0

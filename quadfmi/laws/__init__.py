@@ -21,8 +21,8 @@ from .flatness import (atan2_jet, flatness_inverse, flatness_inverse_jet, forwar
                        norm_jet, thrust_direction)
 from .params import (GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, Rule,
                      check_parameters)
-from .reference import (CIRCLE, FIGURE_EIGHT, LINE, PATH_RULES, PathParameters, check_path_parameters,
-                        heading_jet, path_jet, slot_reference, tangent_jet, unit_tangent_jet)
+from .reference import (CIRCLE, FIGURE_EIGHT, LINE, PATH_RULES, PathParameters, Transition, check_path_parameters,
+                        heading_jet, path_jet, slot_reference, smoothstep_jet, tangent_jet, unit_tangent_jet)
 from .supervisor import (SupervisorOutput, avoidance_acceleration, supervisor_law,
                          supervisor_values)
 from .tracking import PAPER_D, Model, TrackingGains, TrackingOutput, tracking_law, tracking_values
@@ -33,7 +33,7 @@ __all__ = [
     "thrust_direction",
     "GAIN_NAMES", "MODEL_NAMES", "SUPERVISOR_RULES", "TRACKING_RULES", "Rule", "check_parameters",
     "CIRCLE", "FIGURE_EIGHT", "LINE", "PATH_RULES", "PathParameters", "check_path_parameters", "heading_jet",
-    "path_jet", "slot_reference", "tangent_jet", "unit_tangent_jet",
+    "path_jet", "slot_reference", "smoothstep_jet", "tangent_jet", "Transition", "unit_tangent_jet",
     "SupervisorOutput", "avoidance_acceleration", "supervisor_law",
     "supervisor_values",
     "PAPER_D", "Model", "TrackingGains", "TrackingOutput", "tracking_law", "tracking_values",

@@ -26,7 +26,7 @@ from operator import itemgetter
 from typing import Callable, NamedTuple
 
 from .params import GAIN_NAMES, MODEL_NAMES, SUPERVISOR_RULES, TRACKING_RULES, fraction, matrix_names
-from .reference import PATH_RULES, PathParameters, slot_reference
+from .reference import PATH_RULES, TRANSITION_RULES, PathParameters, Transition, slot_reference
 from .backend import select
 from .barrier import BarrierParameters
 from .supervisor import supervisor_values
@@ -151,14 +151,14 @@ REFERENCE_OUTPUTS = (("x_ref", "m"), ("y_ref", "m"), ("z_ref", "m"),
 
 
 def reference_parameters(p):
-    """The path (the first 11 parameters) and the slot offset."""
-    return PathParameters(*p[0:11]), p[11], p[12]
+    """The path (the first 11 parameters), the slot offset and the transition (appended)."""
+    return PathParameters(*p[0:11]), p[11], p[12], Transition(*p[13:17])
 
 
 def reference_step(t, u, q):
-    """Eq. (15) at ``t`` (no inputs)."""
-    path, offset_x, offset_y = q
-    return slot_reference(path, t, offset_x, offset_y)
+    """Eq. (15) at ``t`` (no inputs), the offset moving in a transition."""
+    path, offset_x, offset_y, transition = q
+    return slot_reference(path, t, offset_x, offset_y, transition)
 
 
 FORMATION_REFERENCE = Interface(
@@ -178,11 +178,19 @@ FORMATION_REFERENCE = Interface(
      real_parameter("speed_y", 0.0, "m/s", "straight line: velocity"),
      real_parameter("offset_x", 0.0, "m", "slot offset xi_i along the path tangent"),
      real_parameter("offset_y", 0.0, "m", "slot offset gamma_i, left of the tangent"),
-     *[real_output(name, unit) for name, unit in REFERENCE_OUTPUTS + (("eta", "rad"),)]),
-    tuple(PATH_RULES),
+     *[real_output(name, unit) for name, unit in REFERENCE_OUTPUTS + (("eta", "rad"),)],
+     # appended after the first table (a show's change of shape), so that its value references stay
+     real_parameter("goal_offset_x", 0.0, "m", "transition: the slot offset xi_i it ends at"),
+     real_parameter("goal_offset_y", 0.0, "m", "transition: the slot offset gamma_i it ends at"),
+     real_parameter("transition_start", 0.0, "s", "transition: the time T0 the offset starts to move"),
+     real_parameter("transition_duration", 0.0, "s", "transition: the time TD it takes (0: no transition)")),
+    tuple(PATH_RULES + TRANSITION_RULES),
     reference_parameters, reference_step,
-    # one law per path (eq. 14's circle, the straight line, the figure-eight), not all three
-    variants=(Variant("path", (0, 1, 2), lambda values: values["path"], lambda code: {"path": code}),),
+    # one law per path (eq. 14's circle, the straight line, the figure-eight), not all three; and
+    # the fixed offset's law, operation for operation the one before transitions, unless TD > 0
+    variants=(Variant("path", (0, 1, 2), lambda values: values["path"], lambda code: {"path": code}),
+              Variant("transition", (0, 1), lambda values: select(values["transition_duration"] > 0.0, 1.0, 0.0),
+                      lambda code: {} if code else {"transition_duration": 0.0})),
     role="reference")
 
 # -- TrackingController (eqs. 8-12) -------------------------------------------------------------

@@ -14,13 +14,22 @@ The slot with offset ``(ξ_i, γ_i)`` in the moving frame whose ``x_m`` axis is 
 this is ``r = p + ξ_i u + γ_i (-u_y, u_x)``, linear in ``u``, so ``r^(k) = p^(k) + ξ_i u^(k) +
 γ_i (-u_y^(k), u_x^(k))``.  The derivatives of ``u`` come from those of ``ṗ`` by jet arithmetic
 (closed form on the circle).
+
+A :class:`Transition` moves the offset from ``(ξ_i, γ_i)`` to a goal offset between ``t = T0`` and
+``T0 + TD`` (a show's change of shape): ``o(t) = (1 - s) o_start + s o_goal`` with the smoothstep
+``s(τ)``, ``τ = (t - T0)/TD`` clamped to ``[0, 1]``, the polynomial of degree 9 whose derivatives
+1 to 4 vanish at both ends, so the reference and its derivatives to the snap, which the tracking
+law feeds forward, stay continuous at ``T0`` and ``T0 + TD``.  Then ``r^(k) = p^(k) + sum_j C(k,j)
+(ξ^(j) u^(k-j) + γ^(j) (-u_y^(k-j), u_x^(k-j)))`` (Leibniz on eq. 15).  With ``TD = 0`` there is no
+transition and the law is the one above, operation for operation.
 """
 
 from __future__ import annotations
 
 from math import pi
 
-from .backend import as_float, as_int, atan2, both, branch, choose, cos, either, select, sin, sqrt
+from .backend import (as_float, as_int, atan2, both, branch, choose, cos, either, fmax, fmin, known_false, negation,
+                      select, sin, sqrt)
 from .params import Rule, check_parameters
 
 CIRCLE, LINE, FIGURE_EIGHT = 0, 1, 2
@@ -186,8 +195,53 @@ def heading_jet(ux, uy):
     return out
 
 
-def slot_reference(pp: PathParameters, t: float, offset_x: float = 0.0, offset_y: float = 0.0):
+class Transition:
+    """A change of the slot offset to ``(goal_offset_x, goal_offset_y)`` from ``t = start`` over
+    ``duration`` seconds (the FMU's parameters ``goal_offset_x``, ``goal_offset_y``,
+    ``transition_start``, ``transition_duration``); ``duration = 0``: none (the default)."""
+
+    __slots__ = ("goal_offset_x", "goal_offset_y", "start", "duration")
+
+    def __init__(self, goal_offset_x=0.0, goal_offset_y=0.0, start=0.0, duration=0.0):
+        self.goal_offset_x = as_float(goal_offset_x)
+        self.goal_offset_y = as_float(goal_offset_y)
+        self.start = as_float(start)
+        self.duration = as_float(duration)
+
+
+def smoothstep_jet(tau):
+    """The smoothstep ``s(τ) = τ⁵ (126 - 420 τ + 540 τ² - 315 τ³ + 70 τ⁴)`` and its derivatives 1-4
+    in ``τ`` (in ``[0, 1]``): ``s(0) = 0``, ``s(1) = 1``; the derivatives are factored so that
+    they are exactly zero at both ends."""
+    r = 1.0 - tau
+    t2 = tau * tau
+    r2 = r * r
+    return [t2 * t2 * tau * (126.0 + tau * (-420.0 + tau * (540.0 + tau * (-315.0 + tau * 70.0)))),
+            630.0 * (t2 * t2) * (r2 * r2),
+            2520.0 * (t2 * tau) * (r2 * r) * (1.0 - 2.0 * tau),
+            2520.0 * t2 * r2 * (3.0 + tau * (-14.0 + tau * 14.0)),
+            15120.0 * tau * r * (1.0 + tau * (-9.0 + tau * (21.0 - tau * 14.0)))]
+
+
+def offset_jet(start, goal, transition: Transition, t):
+    """One coordinate of the moving offset, ``(1 - s) start + s goal``, and its four time
+    derivatives ``(goal - start) s^(k)(τ) / TD^k`` (for ``transition.duration > 0``)."""
+    tau = fmin(fmax((t - transition.start) / transition.duration, 0.0), 1.0)
+    S = smoothstep_jet(tau)
+    out = [(1.0 - S[0]) * start + S[0] * goal]
+    scale, rate = goal - start, 1.0 / transition.duration
+    for k in range(1, 5):
+        scale = scale * rate
+        out.append(scale * S[k])
+    return out
+
+
+def slot_reference(pp: PathParameters, t: float, offset_x: float = 0.0, offset_y: float = 0.0,
+                   transition: Transition | None = None):
     """Eq. (15): the slot's reference and derivatives to the fourth order, and the heading η.
+
+    With a ``transition`` of positive duration the offset moves from ``(offset_x, offset_y)`` to
+    its goal (the module's docstring); without one, or with duration 0, it stays.
 
     Returns
     -------
@@ -199,10 +253,20 @@ def slot_reference(pp: PathParameters, t: float, offset_x: float = 0.0, offset_y
     ux, uy = tangent_jet(pp, t, X, Y)
     xi, ga = offset_x, offset_y
     out = []
-    for k in range(5):
-        out.append(X[k] + xi * ux[k] - ga * uy[k])
-        out.append(Y[k] + xi * uy[k] + ga * ux[k])
-        out.append(h if k == 0 else 0.0)
+    if transition is None or known_false(transition.duration > 0.0):
+        for k in range(5):
+            out.append(X[k] + xi * ux[k] - ga * uy[k])
+            out.append(Y[k] + xi * uy[k] + ga * ux[k])
+            out.append(h if k == 0 else 0.0)
+    else:
+        XI = offset_jet(xi, transition.goal_offset_x, transition, t)
+        GA = offset_jet(ga, transition.goal_offset_y, transition, t)
+        for k in range(5):
+            # Leibniz on eq. (15): r^(k) = p^(k) + sum_j C(k, j) R(η)^(k-j) o^(j)
+            terms = [(_BINOM[k][j], XI[j], GA[j], ux[k - j], uy[k - j]) for j in range(k + 1)]
+            out.append(X[k] + sum(c * (x * cx - g * cy) for c, x, g, cx, cy in terms))
+            out.append(Y[k] + sum(c * (x * cy + g * cx) for c, x, g, cx, cy in terms))
+            out.append(h if k == 0 else 0.0)
     out.append(atan2(uy[0], ux[0]))
     return tuple(out)
 
@@ -221,6 +285,12 @@ PATH_RULES = [
     Rule("speed_x, speed_y = (%.17g, %.17g) must not both be zero (the path tangent is undefined "
          "at rest)", ("speed_x", "speed_y"),
          lambda p: both(p["path"] == LINE, p["speed_x"] * p["speed_x"] + p["speed_y"] * p["speed_y"] <= 0.0)),
+]
+
+#: The transition's rule: a duration of at least 0 (0: no transition).
+TRANSITION_RULES = [
+    Rule("transition_duration = %.17g s must be >= 0 (0: no transition)", ("transition_duration",),
+         lambda p: negation(p["transition_duration"] >= 0.0)),
 ]
 
 

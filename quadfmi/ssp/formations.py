@@ -81,6 +81,8 @@ class Quad:
         Further quads (any, the leader included) that the barrier filter also watches; the
         neighbour slots are ``watches + barrier_watches``, at most
         :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
+    goal_offset : (float, float), optional
+        A show's slot at the end of its transition (``path``'s ``transition_*``, docs/shows.md).
     """
 
     name: str
@@ -88,6 +90,7 @@ class Quad:
     initial_position: tuple[float, float, float]
     watches: tuple[str, ...] = ()
     barrier_watches: tuple[str, ...] = ()
+    goal_offset: tuple[float, float] | None = None
 
     @property
     def neighbours(self) -> tuple[str, ...]:
@@ -283,7 +286,6 @@ SIX_QUAD = Formation(
     ),
     parameter_sets=WITH_BARRIER,
 )
-
 
 
 #: Slot layouts of :func:`generate_formation`.

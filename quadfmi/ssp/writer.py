@@ -143,7 +143,8 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
 def component_parameters(formation: Formation, quad: Quad, role: str, parameter_set: ParameterSet) -> dict:
     """Start values of one component in one parameter set (local variable names)."""
     if role == "reference":
-        return {**formation.path, "offset_x": quad.offset[0], "offset_y": quad.offset[1]}
+        goal = {} if quad.goal_offset is None else dict(zip(("goal_offset_x", "goal_offset_y"), quad.goal_offset))
+        return {**formation.path, "offset_x": quad.offset[0], "offset_y": quad.offset[1], **goal}
     if role == "controller":
         return {**formation.tracking_gains, **formation.model}
     if role == "supervisor":
