@@ -174,3 +174,51 @@ def test_slot_file_shapes(tmp_path):
             read_slot_file(path, 2)
     with pytest.raises(ValueError, match="neither a layout"):
         shape_offsets(str(tmp_path / "missing.txt"), 2, 2.0)
+
+
+def test_a_show_flies_its_plan_and_keeps_apart(artefacts, tmp_path, capsys):
+    """``quadfmi formation --to``'s system co-simulated (supervisors off): the reference FMUs fly
+    the planned offsets (on the straight path along x, the world is the path point plus the
+    offset), and at every step every plant pair is at least CAPT's bound less the difference of
+    the two quads' tracking errors apart (the triangle inequality: what is left to the
+    supervisors; the common error of starting at rest under a moving path cancels)."""
+    from quadfmi.cli import main
+    from quadfmi.master import simulate
+    from quadfmi.ssp.shows import LINE_PATH
+    from quadfmi.ssp.writer import pack_ssp
+
+    out = tmp_path / "show9"
+    assert main(["formation", "--quads", "9", "--layout", "grid", "--to", "disc", "--path", "line",
+                 "--transition-start", "0.5", "--transition-duration", "3", "--out", str(out)]) == 0
+    assert "grid-to-disc9: 9 quads" in capsys.readouterr().out
+    ssp = pack_ssp(out, artefacts["QuadPlant.fmu"].parent, tmp_path / "show9.ssp")
+    result = simulate(ssp, parameter_set="example1", stop_time=4.0, outputs=["*_plant.[xyz]", "*_reference.[xy]_ref"])
+    show = show_formation(9, "grid", "disc", transition_start=0.5, transition_duration=3.0, path=LINE_PATH)
+    # the row at t_k holds the outputs of the step from t_(k-1): the reference's at t_(k-1)
+    held = np.maximum(result["time"] - show.step, 0.0)
+    plan = planned_offsets(show, held)
+    names = [q.name for q in show.quads]
+    references = np.stack([np.column_stack([result[f"{q}_reference.{a}_ref"] for a in "xy"]) for q in names], axis=1)
+    path = np.column_stack([held, 0.0 * held])[:, None]
+    assert np.abs(references - path - plan).max() <= 1e-12 * 10
+    plants = np.stack([np.column_stack([result[f"{q}_plant.{a}"] for a in "xy"]) for q in names], axis=1)
+    errors = plants - references
+    bound = capt_bound(np.array([q.offset for q in show.quads]), np.array([q.goal_offset for q in show.quads]))
+    for i in range(9):
+        for j in range(i):
+            d = np.linalg.norm(plants[:, i] - plants[:, j], axis=1)
+            slack = d - (bound - np.linalg.norm(errors[:, i] - errors[:, j], axis=1))
+            assert slack.min() >= -1e-9, (names[i], names[j], d.min(), bound)
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--to", "star"], "shape 'star': neither a layout"),
+    (["--to", "disc", "--transition-duration", "0"], "transition duration = 0.0 s must be > 0"),
+    (["--to", "disc", "--transition-start", "nan"], "transition start = nan s"),
+])
+def test_bad_show_requests_are_one_line(tmp_path, capsys, arguments, message):
+    from quadfmi.cli import main
+
+    assert main(["formation", "--quads", "4", *arguments, "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and not (tmp_path / "bad").exists()
