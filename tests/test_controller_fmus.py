@@ -36,7 +36,8 @@ NEIGHBOUR = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az"]
 EXPECTED = {
     "FormationReference.fmu": dict(
         parameter=["path", "center_x", "center_y", "radius", "omega", "phase", "altitude",
-                   "start_x", "start_y", "speed_x", "speed_y", "offset_x", "offset_y"],
+                   "start_x", "start_y", "speed_x", "speed_y", "offset_x", "offset_y",
+                   "goal_offset_x", "goal_offset_y", "transition_start", "transition_duration"],
         input=[], output=REF + ["eta"]),
     "TrackingController.fmu": dict(
         parameter=GAINS + DMAT + MODEL, input=STATE + REF,
