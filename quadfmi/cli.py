@@ -88,8 +88,11 @@ def _cmd_formation(args: argparse.Namespace) -> int:
 
     start = args.start or ("slots" if args.to else "mirrored")
     path = LINE_PATH if args.path == "line" else None
-    show = {} if args.to is None else dict(to=args.to, transition_start=args.transition_start,
-                                          transition_duration=args.transition_duration)
+    timing = dict(transition_start=args.transition_start, transition_duration=args.transition_duration)
+    if args.to is None and timing != dict.fromkeys(timing):
+        raise UserError("--transition-start and --transition-duration need --to (a show)")
+    show = {} if args.to is None else dict(to=args.to, **{
+        k: getattr(defaults, k.upper()) if v is None else v for k, v in timing.items()})
     try:
         if args.to is None:
             formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
@@ -229,11 +232,12 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--to", default=None, metavar="SHAPE",
                    help="a show: change to this shape in flight, a layout (grid, vee, ring, disc) or a file of "
                    "'xi, gamma' slot lines, centred on the first; slots paired by CAPT (docs/shows.md)")
-    p.add_argument("--transition-start", type=float, default=defaults.TRANSITION_START,
+    p.add_argument("--transition-start", type=float, default=None,
                    help=f"with --to: when the slots start to move, in s (default: {defaults.TRANSITION_START:g})")
-    p.add_argument("--transition-duration", type=float, default=defaults.TRANSITION_DURATION,
+    p.add_argument("--transition-duration", type=float, default=None,
                    help=f"with --to: how long they take, in s (default: {defaults.TRANSITION_DURATION:g})")
-    p.add_argument("--name", default=None, help="system name (default: <layout><quads>, -radio appended with --radio)")
+    p.add_argument("--name", default=None, help="system name (default: <layout><quads>, with --to "
+                   "<layout>-to-<shape><quads>; -radio appended with --radio)")
     p.add_argument("--radio", action="store_true",
                    help="a radio component between each quad and its supervisor's neighbour inputs, with "
                    "the sets example2-<link> for the links ideal, 20ms, 50ms-loss10, 100ms-burst30 (docs/radio.md)")

@@ -215,6 +215,7 @@ def test_a_show_flies_its_plan_and_keeps_apart(artefacts, tmp_path, capsys):
     (["--to", "star"], "shape 'star': neither a layout"),
     (["--to", "disc", "--transition-duration", "0"], "transition duration = 0.0 s must be > 0"),
     (["--to", "disc", "--transition-start", "nan"], "transition start = nan s"),
+    (["--transition-duration", "5"], "need --to"),
 ])
 def test_bad_show_requests_are_one_line(tmp_path, capsys, arguments, message):
     from quadfmi.cli import main
