@@ -174,24 +174,27 @@ def test_laws_do_not_import_casadi():
 
 # -- law_step against the Python law -----------------------------------------------------------
 
-def random_reference_parameters(rnd, path):
+def random_reference_parameters(rnd, path, transition=False):
+    """A path, an offset and, with ``transition``, a transition over part of ``[0, 60]`` s."""
     U = rnd.uniform
     return [path, U(-5, 5), U(-5, 5), U(0.5, 12), U(0.05, 1.2) * rnd.choice((-1, 1)), U(-3.2, 3.2),
-            U(-8, -1), U(-5, 5), U(-5, 5), U(-1.5, 1.5), U(-1.5, 1.5), U(-2, 2), U(-2, 2)]
+            U(-8, -1), U(-5, 5), U(-5, 5), U(-1.5, 1.5), U(-1.5, 1.5), U(-2, 2), U(-2, 2),
+            U(-6, 6), U(-6, 6), U(0, 30), U(0.5, 30) if transition else 0.0]
 
 
 def test_reference_law_step(compiled):
     law = compiled["FormationReference"]
     rnd = random.Random(11)
     counts = {}
-    for k in range(1500):
-        path = k % 3
-        p = random_reference_parameters(rnd, path)
+    for k in range(3000):
+        path, transition = k % 3, k % 2 == 1
+        p = random_reference_parameters(rnd, path, transition)
         t = rnd.uniform(0.0, 60.0)
-        counts[(path, p[4] > 0)] = counts.get((path, p[4] > 0), 0) + 1
+        key = (path, p[4] > 0, transition)
+        counts[key] = counts.get(key, 0) + 1
         assert_agrees(law.step([t], [], p), python_step(law.interface, t, [], p), (path, p, t))
-    # every path code, with both signs of omega, many times
-    assert len(counts) == 6 and min(counts.values()) > 200
+    # every path code, with both signs of omega, with and without a transition, many times
+    assert len(counts) == 12 and min(counts.values()) > 200
 
 
 def random_spd(rnd):
