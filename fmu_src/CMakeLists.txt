@@ -47,27 +47,48 @@ if(NOT EXISTS "${FMI2_INCLUDE_DIR}/fmi2Functions.h" OR NOT EXISTS "${FMI2_INCLUD
 endif()
 
 set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+if(QUADFMI_SANITIZE)
+  # -O1 -g, as AddressSanitizer recommends: every access instrumented, line numbers in its reports,
+  # and less compile time than RelWithDebInfo's -O2 (the plant's Eigen code above all)
+  set(CMAKE_C_FLAGS_RELWITHDEBINFO "-O1 -g")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O1 -g")
+endif()
 
-# One FMU binary: the core and both layers plus a model's sources, named after the modelIdentifier.
-function(add_fmu_library name)
-  add_library(${name} SHARED fmi_core.cpp fmi_state.cpp fmi2_layer.cpp fmi3_layer.cpp ${ARGN})
-  target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
-  set_target_properties(${name} PROPERTIES PREFIX "" OUTPUT_NAME ${name}
+# The settings every object of an FMU binary is compiled with.
+function(fmu_compile_settings target)
+  target_include_directories(${target} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
+  set_target_properties(${target} PROPERTIES POSITION_INDEPENDENT_CODE ON
     C_VISIBILITY_PRESET hidden CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
   # bitwise reproducible floating point: no contraction into FMA, no fast-math
-  target_compile_options(${name} PRIVATE -ffp-contract=off -Wall -Wextra
+  target_compile_options(${target} PRIVATE -ffp-contract=off -Wall -Wextra
     $<$<COMPILE_LANGUAGE:CXX>:-fno-exceptions -fno-rtti>)
   # reproducible: no build folder in the binary (the same bytes from any source and build folder)
-  target_compile_options(${name} PRIVATE "-ffile-prefix-map=${CMAKE_CURRENT_SOURCE_DIR}=fmu_src"
+  target_compile_options(${target} PRIVATE "-ffile-prefix-map=${CMAKE_CURRENT_SOURCE_DIR}=fmu_src"
     "-ffile-prefix-map=${CMAKE_BINARY_DIR}=build")
   if(WIN32)
     # mingw-w64: its own C99 printf family (%zu, %g as on Linux) rather than msvcrt.dll's
-    target_compile_definitions(${name} PRIVATE __USE_MINGW_ANSI_STDIO=1)
+    target_compile_definitions(${target} PRIVATE __USE_MINGW_ANSI_STDIO=1)
+  endif()
+  if(QUADFMI_SANITIZE)
+    target_compile_options(${target} PRIVATE ${SANITIZE_FLAGS})
+  endif()
+endfunction()
+
+# The version-neutral core and both layers: model-independent, so compiled once per build folder
+# and linked into every model's binary.
+add_library(fmi_layers OBJECT fmi_core.cpp fmi_state.cpp fmi2_layer.cpp fmi3_layer.cpp)
+fmu_compile_settings(fmi_layers)
+
+# One FMU binary: the core and both layers plus a model's sources, named after the modelIdentifier.
+function(add_fmu_library name)
+  add_library(${name} SHARED $<TARGET_OBJECTS:fmi_layers> ${ARGN})
+  fmu_compile_settings(${name})
+  set_target_properties(${name} PROPERTIES PREFIX "" OUTPUT_NAME ${name})
+  if(WIN32)
     # reproducible DLLs: no link time stamp, and ld's default image base rather than one it hashes from the name
     target_link_options(${name} PRIVATE -Wl,--no-insert-timestamp -Wl,--disable-auto-image-base)
   endif()
   if(QUADFMI_SANITIZE)
-    target_compile_options(${name} PRIVATE ${SANITIZE_FLAGS})
     target_link_options(${name} PRIVATE -fsanitize=address,undefined)
   elseif(QUADFMI_STATIC_RUNTIME AND WIN32)
     # everything but Windows' own DLLs linked in: the DLL imports only KERNEL32 and msvcrt
@@ -82,6 +103,8 @@ function(add_fmu_library name)
       target_include_directories(${test} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
       target_link_libraries(${test} PRIVATE ${name})
       set_target_properties(${test} PROPERTIES BUILD_RPATH "${CMAKE_CURRENT_BINARY_DIR}")
+      # the harness unoptimised: what it checks runs in the model's library
+      target_compile_options(${test} PRIVATE -O0)
       if(QUADFMI_SANITIZE)
         target_compile_options(${test} PRIVATE ${SANITIZE_FLAGS})
         target_link_options(${test} PRIVATE -fsanitize=address,undefined)

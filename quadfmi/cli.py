@@ -19,12 +19,14 @@
 Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict; for ``compare``, the
 tolerance) failed, 2 a user
 mistake (one line on stderr naming it; argparse's own usage errors too), 128 + the signal when
-interrupted: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (nothing staged nor unpacked is left).
+interrupted: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (nothing staged nor unpacked is left);
+141 when the reader of standard output goes away (``quadfmi stability | head``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import warnings
@@ -292,7 +294,9 @@ def main(argv: list[str] | None = None) -> int:
     with Interrupted() as interrupted, warnings.catch_warnings():
         warnings.showwarning = one_line
         try:
-            return args.func(args)
+            status = args.func(args)
+            sys.stdout.flush()      # here, where a reader gone away is seen, not at the interpreter's exit
+            return status
         except UserError as exc:
             print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
             return 2
@@ -303,6 +307,15 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         except KeyboardInterrupt:
             return _interrupted(interrupted)
+        except BrokenPipeError:
+            return _reader_gone()
+
+
+def _reader_gone() -> int:
+    """The reader of standard output went away (``quadfmi ... | head``): nothing more is written
+    there (Python's own flush at exit included), and the status is a shell's for SIGPIPE."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 128 + signal.SIGPIPE
 
 
 def _interrupted(interrupted: Interrupted) -> int:

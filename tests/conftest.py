@@ -121,11 +121,29 @@ def radio_fmus(build_root) -> dict[int, Path]:
         3: build_radio_fmu(build_root / "fmi3" / "fmus", fmi_version=3, work_dir=build_root)})
 
 
+#: the FMUs that are the same in either controllers' variant
+_VARIANT_FREE_FMUS = ("QuadPlant.fmu", "Radio.fmu")
+
+
+def _seeded(folder: Path, artefacts: dict[str, Path]) -> Path:
+    """``folder`` given the run's own build of the FMUs of either variant, with their build stamps:
+    its build finds them up to date instead of compiling the plant and the radio again."""
+    for name in _VARIANT_FREE_FMUS:
+        built = artefacts[name]
+        stamp = built.parent.parent / ".stamps" / f"{name}.sha256"
+        for source, target in ((built, folder / "fmus" / name), (stamp, folder / ".stamps" / stamp.name)):
+            if not target.exists():
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(source, target)
+    return folder
+
+
 @pytest.fixture(scope="session")
-def python_artefacts(build_root) -> dict[str, Path]:
+def python_artefacts(build_root, artefacts) -> dict[str, Path]:
     """``quadfmi build --controllers python --out <build>/python``: the FMUs with the pythonfmu
-    controllers and the SSP archives made of them, by file name."""
-    return _built(build_root, "python", lambda: build(build_root / "python", controllers="python"))
+    controllers and the SSP archives made of them, by file name (the plant and the radio those of
+    the run's build)."""
+    return _built(build_root, "python", lambda: build(_seeded(build_root / "python", artefacts), controllers="python"))
 
 
 @pytest.fixture(scope="session")

@@ -172,6 +172,17 @@ def test_cli_prints_the_margins():
     assert _cli("--latency", "20").returncode == 0
 
 
+def test_a_reader_gone_away_ends_the_command_quietly():
+    """``quadfmi stability --latency 20 | head -0``: the pipe's reader is gone before anything is
+    written; the command stops with the status a shell gives SIGPIPE (141), no traceback."""
+    process = subprocess.Popen([sys.executable, "-m", "quadfmi", "stability", "--latency", "20"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process.stdout.close()
+    stderr = process.stderr.read()
+    assert process.wait(timeout=120) == 141, stderr
+    assert "Traceback" not in stderr and "BrokenPipe" not in stderr, stderr
+
+
 def test_cli_reads_the_supervisor_gains_of_an_ssp(tmp_path):
     """The radio arrowhead's barrier set: its supervisors' k1, k2, cbf_k0, cbf_k1 (as the defaults)."""
     import json

@@ -180,7 +180,7 @@ def test_the_formation_command_writes_a_radio_system(artefacts, tmp_path, capsys
     assert len(result.dtype.names) == 4 and result["follower3_radio.n1_age"][-1] == pytest.approx(0.020)
 
 
-def test_the_radio_replays_bitwise_on_linux64_and_win64(artefacts, wine, tmp_path):
+def test_the_radio_replays_bitwise_on_linux64_and_win64(artefacts, wine, tmp_path):  # noqa: F811
     """Follower 2's radio over 1 s of the bursty 100 ms link, recorded by the master and replayed
     by the cross-check driver: the linux64 binary and the win64 one under wine give the master's
     outputs bit for bit (its draws are integer arithmetic, its sums IEEE additions)."""

@@ -103,6 +103,19 @@ def test_resolve_platforms(monkeypatch, capsys):
     assert len(lines) == 1 and lines[0].startswith("plan9: not built (no-such-compiler-xyz not found")
 
 
+def test_no_compiler_at_all_is_one_line_naming_each_and_the_wheel(monkeypatch, tmp_path):
+    """With no platform's compiler on the PATH, a build (and so a first ``quadfmi run`` in a
+    checkout) says which compilers would do, and that the wheel needs none: exit 2, no traceback."""
+    from quadfmi.cli import main as cli_main
+
+    monkeypatch.setenv("PATH", str(tmp_path))      # an empty folder: no compiler of any platform
+    with pytest.raises(UserError, match=r"no C\+\+ compiler .*c\+\+ \(Debian package g\+\+\).*"
+                                        r"x86_64-w64-mingw32-g\+\+.*wheel"):
+        resolve_platforms()
+    assert cli_main(["build", "--out", str(tmp_path / "build")]) == 2
+    assert not (tmp_path / "build").exists()
+
+
 @pytest.fixture(scope="module", params=[2, 3], ids=["fmi2", "fmi3"])
 def recorded(request, artefacts, tmp_path_factory):
     """follower 2's four components in Example 2, recorded by the master (linux64)."""

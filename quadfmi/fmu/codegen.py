@@ -32,11 +32,15 @@ from __future__ import annotations
 import os
 import uuid
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
 from quadfmi.fmu.model_description import ModelInfo, ModelVariable, fmi2_model_description, fmi3_model_description
 from quadfmi.fmu.native_build import time_value_reference
 from quadfmi.laws.interfaces import CONTROLLERS, UNITS, Interface
+
+if TYPE_CHECKING:   # CasADi is imported where a law is traced, not at import
+    import casadi
 
 _CAUSALITY = {"parameter": "Parameter", "input": "Input", "output": "Output"}
 

@@ -96,10 +96,16 @@ def resolve_platforms(platforms=None, verbose: bool = True) -> tuple[str, ...]:
     """The platforms a build makes: ``platforms`` (names, or one comma-separated string), default
     every platform whose compiler is installed, saying in one line on stderr which are left out.
 
-    An unknown name, or one whose compiler is missing, is a :class:`quadfmi.errors.UserError`.
+    An unknown name, one whose compiler is missing, or no compiler at all is a
+    :class:`quadfmi.errors.UserError`.
     """
     if platforms is None:
         chosen = tuple(name for name, p in PLATFORMS.items() if p.available())
+        if not chosen:
+            raise UserError("no C++ compiler to build the FMUs with: install "
+                            + " or ".join(f"{p.compiler} (Debian package {p.package}) for {name}"
+                                          for name, p in PLATFORMS.items())
+                            + ", or install quadfmi's wheel, which carries them prebuilt")
         for name in PLATFORMS.keys() - set(chosen):
             if verbose:
                 p = PLATFORMS[name]
