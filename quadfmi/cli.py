@@ -33,7 +33,7 @@ import warnings
 
 from quadfmi import __version__, defaults
 from quadfmi.errors import SimulationError, UserError
-from quadfmi.interrupts import INTERRUPTS, Interrupted
+from quadfmi.interrupts import INTERRUPTS, Interrupted, interrupts_held
 
 __all__ = ["UserError", "main", "make_parser"]
 
@@ -102,7 +102,10 @@ def _cmd_formation(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from quadfmi.sweep import sweep_cli
+    # Dask's import takes a second or two: a signal then lands once it is done, not inside one of
+    # its class bodies (where Python turns the KeyboardInterrupt into a RuntimeError: exit 1, a traceback)
+    with interrupts_held():
+        from quadfmi.sweep import sweep_cli
 
     return sweep_cli(args)
 
