@@ -5,7 +5,7 @@
 
 For Example 1 and Example 2 (``build/ssp/arrowhead.ssp``), at each step h: the largest difference
 of any plant position between the master in Gauss-Seidel and in Jacobi over the run, the closest
-approach of the followers (the examples' pair) and its time under each algorithm (:class:`quadfmi.master.summary.RunSummary`), and, when
+approach of the followers (the examples' pair) and its time under each algorithm (:class:`quadfmi.formation.summary.RunSummary`), and, when
 ``libcosimpy`` is installed, the largest position difference between the master in Jacobi and
 libcosim (``quadfmi.engines``) at the same h. Prints one line per set and step.
 """
@@ -18,7 +18,7 @@ import numpy as np
 
 from quadfmi.build import build
 from quadfmi.master import simulate
-from quadfmi.master.summary import RunSummary
+from quadfmi.formation.summary import RunSummary
 
 from quadfmi import engines  # noqa: E402
 

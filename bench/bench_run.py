@@ -14,7 +14,7 @@ Per repetition, alternating so that the machine's load falls on both alike:
     compiled loop included), its stdout lines.
 ``no summary`` / ``summary``
     the same run through :func:`quadfmi.master.simulate` in a fresh process, the same results.csv,
-    without an observer and with :class:`~quadfmi.master.summary.RunSummary`: the step loop's
+    without an observer and with :class:`~quadfmi.formation.summary.RunSummary`: the step loop's
     real-time factor, and its CPU time per step (load-proof: the machine's load stretches wall
     times, not a process's CPU time).
 
@@ -43,7 +43,7 @@ from quadfmi.paths import PROJECT_DIR, build_dir
 CHILD = """
 import json, sys, time
 from quadfmi.master import simulate
-from quadfmi.master.summary import RunSummary
+from quadfmi.formation.summary import RunSummary
 from quadfmi.run import resolve_ssp
 stats, marks = {}, []
 stop_time = float(sys.argv[2])
@@ -91,7 +91,7 @@ def api_run(folder: Path, stop_time: float, tmp: Path, summary: bool) -> dict:
 
 
 def summary_row_cost(folder: Path, tmp: Path, rows: int = 20000) -> float:
-    """CPU seconds :class:`~quadfmi.master.summary.RunSummary`'s compiled accumulator takes for one row
+    """CPU seconds :class:`~quadfmi.formation.summary.RunSummary`'s compiled accumulator takes for one row
     of the formation's signal table (a recorded row, fed ``rows`` times from the cache, as the
     step loop feeds it the table it just wrote)."""
     import ctypes
@@ -100,7 +100,7 @@ def summary_row_cost(folder: Path, tmp: Path, rows: int = 20000) -> float:
 
     from quadfmi.master import simulate
     from quadfmi.master.steploop import _double_p
-    from quadfmi.master.summary import RunSummary
+    from quadfmi.formation.summary import RunSummary
     from quadfmi.run import resolve_ssp
 
     result = simulate(resolve_ssp(folder), parameter_set="example2", stop_time=0.002)

@@ -27,7 +27,7 @@ defaults below that size): the step loop's real-time factor it reports (the run 
 recording included) against the master's loop above (no summary, the positions recorded), the
 whole command (figures and report included) against its own step loop's wall time, and the process's
 peak resident memory. ``--summary-cost`` prints the compiled run summary's CPU time a step, every
-pair against the cell grid, on each formation's slots (:data:`quadfmi.master.summary.ALL_PAIRS_QUADS`).
+pair against the cell grid, on each formation's slots (:data:`quadfmi.formation.summary.ALL_PAIRS_QUADS`).
 
     python bench/bench_swarm.py [--sizes 3 6 12 24 48] [--stop-time 5] [--step 0.001] [--repeat 1]
                                 [--skip-tools] [--command] [--summary-cost]
@@ -168,7 +168,7 @@ def summary_costs(sizes, rows: int = 200) -> None:
     """The compiled run summary's CPU time a step on each size's grid formation (its slots, 2 m
     apart, jittered by 1 cm a row): every pair, and the cell grid (3 m reach, 1 m skin)."""
     from quadfmi.master.accumulator import SummaryAccumulator
-    from quadfmi.master.summary import PAIR_REACH, PAIR_SKIN
+    from quadfmi.formation.summary import PAIR_REACH, PAIR_SKIN
     from quadfmi.ssp.formations import slot_offsets
 
     print(f"run summary, CPU a step: every pair / cell grid ({PAIR_REACH:g} m reach, {PAIR_SKIN:g} m skin)")
@@ -181,7 +181,7 @@ def summary_costs(sizes, rows: int = 200) -> None:
             repeats = max(1, 20000 // n)
             c0 = time.process_time()
             for _ in range(repeats):
-                acc.rows(np.arange(rows) * 1e-3, table)
+                acc.update(np.arange(rows) * 1e-3, table)
             cost.append((time.process_time() - c0) / (repeats * rows))
         print(f"{n:5d} quads: {cost[0] * 1e6:8.2f} us / {cost[1] * 1e6:8.2f} us", flush=True)
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from quadfmi import engines
 from quadfmi.build import build
-from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.formation.summary import COLLISION_DISTANCE
 
 
 def distance(result: np.ndarray, a: str, b: str) -> np.ndarray:

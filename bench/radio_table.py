@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmi.master import simulate
-from quadfmi.master.summary import summarize
+from quadfmi.formation.summary import summarize
 from quadfmi.ssp.formations import RADIO_LINKS
 
 SYSTEMS = ("arrowhead", "crossing")

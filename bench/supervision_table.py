@@ -18,7 +18,7 @@ import warnings
 from pathlib import Path
 
 from quadfmi.master import simulate
-from quadfmi.master.summary import summarize
+from quadfmi.formation.summary import summarize
 
 SYSTEMS = ("arrowhead", "sixquad", "crossing")
 SETS = ("example1", "example2", "cbf")

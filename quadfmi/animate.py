@@ -4,7 +4,7 @@ Each frame shows the quads at one time, with short trails (thick where the quad'
 active: evading), a circle of radius ``d*`` around every watching quad (``d_s`` too for the
 barrier filter, method 1; red while it evades, dotted grey if its supervisor is off), the time on
 screen, and below a distance panel with a moving cursor: every pair for small formations, the
-closest pair and the closest watched pair above :data:`quadfmi.master.summary.MANY_QUADS` quads.
+closest pair and the closest watched pair above :data:`quadfmi.formation.summary.MANY_QUADS` quads.
 
 The frames are the run sampled at ``speed / fps`` intervals of simulated time, each the recorded
 row nearest to its time (:func:`animation_frames` returns exactly what is drawn, for tests and
@@ -22,7 +22,7 @@ import numpy as np
 from quadfmi.errors import UserError
 from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
                             row_count, time_span, watched_pairs_of)
-from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
+from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 
 #: Output formats by suffix.
 VIDEO_FORMATS = (".mp4", ".gif")

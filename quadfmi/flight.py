@@ -26,7 +26,7 @@ import numpy as np
 from quadfmi.errors import UserError
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
 from quadfmi.master.results import FORMATS, load_npy, npy_column, npy_rows
-from quadfmi.master.summary import MANY_QUADS
+from quadfmi.formation.summary import MANY_QUADS
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536
@@ -82,7 +82,7 @@ class Flight:
 
     def as_result(self) -> np.ndarray:
         """``time`` and every quad's ``<quad>_plant.x/y/z`` as a structured array, the form
-        :mod:`quadfmi.master.summary`'s functions read."""
+        :mod:`quadfmi.formation.summary`'s functions read."""
         names = ["time"] + [f"{q}_plant.{a}" for q in self.quads for a in "xyz"]
         result = np.empty(len(self.time), dtype=[(n, np.float64) for n in names])
         result["time"] = self.time
@@ -383,7 +383,7 @@ def _check_finite(path: Path, time: np.ndarray, positions: np.ndarray, quads: li
 
 def quad_colours(n: int) -> list[str]:
     """The colour of each of ``n`` quads, as ``#rrggbb``: matplotlib's default cycle (``C0``, ``C1``,
-    ...) up to :data:`~quadfmi.master.summary.MANY_QUADS` quads, above by index along viridis
+    ...) up to :data:`~quadfmi.formation.summary.MANY_QUADS` quads, above by index along viridis
     (the colour bar of the figures)."""
     import matplotlib
     from matplotlib.colors import to_hex

@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 
 from quadfmi.flight import active_mask, quad_colours  # noqa: E402
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
+from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s

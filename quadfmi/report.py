@@ -9,7 +9,7 @@ in a ``div`` of its own id:
     positions, on the drawn samples).
 ``distances``
     Every pair's distance against time with the ``d*``, ``d_s`` and collision lines; above
-    :data:`quadfmi.master.summary.MANY_QUADS` quads the closest pair and the closest watched pair
+    :data:`quadfmi.formation.summary.MANY_QUADS` quads the closest pair and the closest watched pair
     instead (the pair named on hover).
 ``activations``
     The intervals during which each supervisor was active (from ``summary.json``: every step).
@@ -32,7 +32,7 @@ import numpy as np
 
 from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
                             row_count, time_span, watched_pairs_of)
-from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
+from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 
 #: Samples of the paths and curves.
 REPORT_SAMPLES = 1000

@@ -18,7 +18,7 @@ drawn with (it never shows an earlier run's flight, and is never deleted). Its f
     ``pairs`` (minimum distance of every pair of quads and when), ``supervisors``
     (intervals during which each supervisor was active), ``formation_error_rms``
     (per follower, over the second half of the run), all computed over every step as the master
-    steps (:class:`quadfmi.master.summary.RunSummary`), and the run's settings and speed.
+    steps (:class:`quadfmi.formation.summary.RunSummary`), and the run's settings and speed.
 ``top_view.png``, ``distances.png``, ``controls_<quad>.png``
     The paper's Figs. 4/6, 5/7 and 8, drawn from the recorded rows (left out, and said so in the
     summary, when the recorded outputs lack what a figure shows).
@@ -41,7 +41,7 @@ from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.engines.recording import simulator
 from quadfmi.master.plan import RunPlan
 from quadfmi.master.results import Decimated
-from quadfmi.master.summary import RunSummary, unwatched_close_pairs, watched_pairs
+from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.run_plan import (LARGE_FORMATION, MAX_STEPS, VIEW_OUTPUTS, check_steps, default_recording,  # noqa: F401
                               plan_run, resolve_ssp)
@@ -208,8 +208,9 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                 progress.plan(info["steps"], size)
 
         try:
-            _simulate(run, plan, options, results_file=results_file, observers=[on_the_fly], progress=progress,
-                      stats=stats, decimated=decimated, plan=sized)
+            observers = [on_the_fly, decimated] if figures else [on_the_fly]
+            _simulate(run, plan, options, results_file=results_file, observers=observers, progress=progress,
+                      stats=stats, plan=sized)
             summary, parameters = _summary(plan, stats, on_the_fly, results_file)
             summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
@@ -298,7 +299,7 @@ _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
 #: Pairs listed on stdout (the closest ones; summary.json keeps every pair, or above
-#: :data:`quadfmi.master.summary.ALL_PAIRS_QUADS` quads those within reach).
+#: :data:`quadfmi.formation.summary.ALL_PAIRS_QUADS` quads those within reach).
 LISTED_PAIRS = 10
 
 

@@ -14,7 +14,7 @@ from quadfmi import flight
 from quadfmi.animate import animate, animation_frames, frame_times
 from quadfmi.cli import main as cli_main
 from quadfmi.run import run_formation
-from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.formation.summary import COLLISION_DISTANCE
 from quadfmi.output import MANIFEST, read_manifest
 
 #: Example 1's collision (README): followers 1 and 2 closest, 0.039 m, at t = 4.771 s.

@@ -9,7 +9,7 @@ import pytest
 import quadfmi
 from quadfmi.errors import SSPError
 from quadfmi.master import Simulation, simulate
-from quadfmi.master.summary import RunSummary
+from quadfmi.formation.summary import RunSummary
 
 #: follower 2's supervisor's view of follower 1 (its neighbour slot 1): moved 1 km away, the
 #: supervisor sees no one within d* and lets go

@@ -23,7 +23,7 @@ from fmpy.fmi1 import FMICallException
 
 from quadfmi.fmu.controllers import FMUInstance
 from quadfmi.master import SimulationError, simulate
-from quadfmi.master.summary import positions
+from quadfmi.formation.summary import positions
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.run import run_formation
 
@@ -227,7 +227,7 @@ def test_interop_tests_fail_under_ci_without_their_packages(tmp_path, ci, expect
 # --- the front page's numbers and the paper table of docs/ssp-and-master.md, from the runs ---------
 
 def _summary(ssp, parameter_set):
-    from quadfmi.master.summary import RunSummary
+    from quadfmi.formation.summary import RunSummary
 
     summary = RunSummary(start_time=0.0, stop_time=20.0)
     simulate(ssp, parameter_set=parameter_set, stop_time=20.0, outputs=["*_plant.x"], observers=[summary])
@@ -306,7 +306,7 @@ def test_the_front_page_quotes_the_stability_analysis():
 def _grid_point(ssp, d_star: float, k1: float) -> float | None:
     """One point of the first sweep of docs/sweeps.md, as the sweep runs it (`simulate` +
     `RunSummary`, 20 s at 1 ms): the followers' minimum distance, or None for a failed run."""
-    from quadfmi.master.summary import RunSummary
+    from quadfmi.formation.summary import RunSummary
 
     summary = RunSummary(start_time=0.0, stop_time=20.0)
     try:
@@ -390,7 +390,7 @@ def test_the_master_page_counts_the_lines_of_a_48_quad_run(artefacts, tmp_path, 
 def test_the_master_page_halves_the_step(arrowhead):
     """docs/ssp-and-master.md: Example 2 has 2 supervisor engagements, and "halving the step to
     0.5 ms changes the minimum by less than 1 mm" (the followers' minimum, 20 s)."""
-    from quadfmi.master.summary import RunSummary
+    from quadfmi.formation.summary import RunSummary
 
     def run(step):
         summary = RunSummary(start_time=0.0, stop_time=20.0)
@@ -451,7 +451,7 @@ def test_the_sweep_page_names_the_start_of_its_collision(arrowhead):
     """docs/sweeps.md, worked example 2: the one collision left with the supervisor is run 68 of
     the seeded draws, follower 2 starting at the printed point, at the printed distance from
     follower 1's start (12, 2), and it collides under the paper's rule (10 s)."""
-    from quadfmi.master.summary import RunSummary
+    from quadfmi.formation.summary import RunSummary
     from quadfmi.sweep import parse_sample, sweep_points
 
     sample = dict(parse_sample(text) for text in ("follower2_plant.x0=uniform:4:14", "follower2_plant.y0=uniform:-4:4"))

@@ -15,7 +15,7 @@ import pytest
 from quadfmi import plots
 from quadfmi.cli import main as cli_main
 from quadfmi.master import SimulationError, simulate
-from quadfmi.master.summary import active_intervals, positions, summarize
+from quadfmi.formation.summary import active_intervals, positions, summarize
 from quadfmi.run import run_formation
 from quadfmi.ssp.formations import FORMATIONS
 from quadfmi.ssp.reader import read_parameter_set

@@ -23,7 +23,7 @@ from quadfmi.cli import main as cli_main
 from quadfmi.errors import SimulationError
 from quadfmi.master import simulate
 from quadfmi.master.results import CsvResults, Decimated
-from quadfmi.master.summary import RunSummary, closest_pairs, summarize
+from quadfmi.formation.summary import RunSummary, closest_pairs, summarize
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.run import MAX_STEPS, _ProgressBar, format_summary, run_formation
 from quadfmi.ssp.formations import generate_formation
@@ -111,7 +111,7 @@ def test_the_summary_of_a_system_starting_after_zero(arrowhead, tmp_path):
 
 def test_simulate_takes_observers_none_and_returns_a_csv_handle(arrowhead, tmp_path):
     kept = Decimated(max_rows=64, patterns=["*_plant.x"])
-    in_memory = simulate(arrowhead, parameter_set="example2", stop_time=0.5, observers=None, decimated=kept)
+    in_memory = simulate(arrowhead, parameter_set="example2", stop_time=0.5, observers=[kept])
     assert kept.stride == 8 and np.array_equal(kept.rows()["leader_plant.x"][:-1], in_memory["leader_plant.x"][::8])
     handle = simulate(arrowhead, parameter_set="example2", stop_time=0.5, results_file=tmp_path / "r.csv")
     assert isinstance(handle, CsvResults) and len(handle) == len(in_memory) == 501
@@ -130,7 +130,7 @@ def test_decimated_keeps_at_most_its_rows_evenly_and_the_last(blocks):
     decimated = Decimated(max_rows=256, patterns=["a.x"])
     start = 0
     for n in blocks:
-        decimated.add(rows[start:start + n])
+        decimated.record(rows[start:start + n])
         start += n
     kept = decimated.rows()
     assert kept.dtype.names == ("time", "a.x")

@@ -14,7 +14,7 @@ from matplotlib.transforms import Bbox
 
 from quadfmi import plots
 from quadfmi.master import simulate
-from quadfmi.master.summary import COLLISION_DISTANCE, positions, summarize, watched_pairs
+from quadfmi.formation.summary import COLLISION_DISTANCE, positions, summarize, watched_pairs
 from quadfmi.ssp.reader import read_parameter_set, read_ssp
 
 HORIZONS = {"example1": 6.0, "example2": 12.0}  # s: past the collision / past both evasions

@@ -13,7 +13,7 @@ import pytest
 from PIL import Image
 
 from quadfmi.cli import main as cli_main
-from quadfmi.master.summary import MANY_QUADS
+from quadfmi.formation.summary import MANY_QUADS
 from quadfmi.output import MANIFEST
 from quadfmi.run import run_formation
 

@@ -7,7 +7,7 @@ import pytest
 
 from quadfmi.master import SSPError, simulate
 from quadfmi.master.results import read_results
-from quadfmi.master.summary import RunSummary, summarize
+from quadfmi.formation.summary import RunSummary, summarize
 
 STOP = 6.0   # covers Example 2's first engagement, 3.7 s to 6.4 s
 

@@ -62,8 +62,8 @@ class PythonStepLoop:
         bad = np.flatnonzero(np.isnan(values) | (np.isinf(values) & self.finite[inst.slot:inst.slot + n_real]))
         return ("output check", 0, inst.slot + int(bad[0])) if bad.size else None
 
-    def run(self, k_begin, k_end, records, trace=None, summary=None):
-        assert summary is None, "the Python loop keeps no compiled summary"
+    def run(self, k_begin, k_end, records, trace=None, observer=None):
+        assert observer is None, "the Python loop feeds no compiled observer"
         written = traced = 0
         for k in range(k_begin, k_end):
             t = self.start + k * self.step

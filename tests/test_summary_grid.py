@@ -1,6 +1,6 @@
 """The run summary's cell grid (``quadfmi/master/native/summary.c``) against every pair.
 
-Above :data:`quadfmi.master.summary.ALL_PAIRS_QUADS` quads the summary keeps only the pairs a
+Above :data:`quadfmi.formation.summary.ALL_PAIRS_QUADS` quads the summary keeps only the pairs a
 cell grid finds within reach. It must find every pair whose distance, as computed, is at most
 the reach at some row, and no other, each with the minimum and the time every pair's loop finds
 (bitwise: the same arithmetic on the same rows).
@@ -16,7 +16,7 @@ import pytest
 
 from quadfmi.master import simulate
 from quadfmi.master.accumulator import SummaryAccumulator
-from quadfmi.master.summary import RunSummary, minima_per_quad, summarize
+from quadfmi.formation.summary import RunSummary, minima_per_quad, summarize
 from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
@@ -25,7 +25,7 @@ def accumulate(rows: np.ndarray, reach: float, skin: float = 0.0) -> SummaryAccu
     """An accumulator over ``rows`` (rows x 3 n: x, y, z of each quad), every pair or within ``reach``."""
     n = rows.shape[1] // 3
     acc = SummaryAccumulator(np.arange(3 * n).reshape(n, 3), [], [], [], 0.0, reach=reach, skin=skin)
-    acc.rows(np.arange(len(rows)) * 1e-3, rows)
+    acc.update(np.arange(len(rows)) * 1e-3, rows)
     return acc
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from quadfmi import plots
 from quadfmi.master import simulate
-from quadfmi.master.summary import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
+from quadfmi.formation.summary import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
 from quadfmi.ssp.reader import read_parameter_set, read_ssp
 
 D_S = 1.2          # the cbf sets' d_s (quadfmi.ssp.formations.BARRIER_SUPERVISOR)

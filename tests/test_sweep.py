@@ -26,7 +26,7 @@ from distributed import Client, LocalCluster
 
 from quadfmi.cli import main
 from quadfmi.master import simulate
-from quadfmi.master.summary import RunSummary
+from quadfmi.formation.summary import RunSummary
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.run import run_formation
 from quadfmi.sweep import (SWEEP_CSV, SWEEP_JSON, SWEEP_FIGURE, SweepError, parse_sample, parse_vary,

@@ -18,6 +18,7 @@ import numpy as np
 from quadfmi.engines import require, runner
 from quadfmi.engines.common import grid, recorded
 from quadfmi.errors import UserError
+from quadfmi.master.observers import having
 from quadfmi.master.records import MemoryRecords, recorded_columns
 from quadfmi.master.results import check_format, open_writer, results_dtype
 from quadfmi.ssp.reader import read_parameter_set, read_ssp
@@ -46,7 +47,7 @@ def _refuse_master_options(engine: str, start_values, threads, algorithm, scenar
 def record(engine: str, ssp, parameter_set: str | None = None, stop_time: float | None = None,
            step: float | None = None, start_values: dict | None = None, output_interval: float | None = None,
            outputs=None, results_file: Path | str | None = None, observers=(), progress=None,
-           stats: dict | None = None, decimated=None, plan=None, threads: int | None = None,
+           stats: dict | None = None, plan=None, threads: int | None = None,
            algorithm: str | None = None, scenario=None) -> np.ndarray:
     """Run ``ssp`` in ``engine`` and record it as :func:`quadfmi.master.simulate` does.
 
@@ -76,16 +77,19 @@ def record(engine: str, ssp, parameter_set: str | None = None, stop_time: float 
     if results_file is not None:
         check_format(results_file)
     sink = open_writer(results_file, dtype) if results_file is not None else MemoryRecords(len(rows), dtype)
-    sink.decimated = decimated
+    sink.recorders = having(observers or (), "record")
     block = sink.reserve(len(rows))
     for name in dtype.names:
         block[name] = rows[name]
     sink.commit(len(rows))
     sink.close()
     values = np.column_stack([every_step[c].astype(np.float64) for c in columns])
-    for observer in observers or ():
-        observer.start(columns)
-        observer.update(np.ascontiguousarray(every_step["time"]), np.ascontiguousarray(values))
+    for begin in having(observers or (), "start"):
+        begin(columns)
+    for update in having(observers or (), "update"):
+        update(np.ascontiguousarray(every_step["time"]), np.ascontiguousarray(values))
+    for finish in having(observers or (), "finish"):
+        finish()
     if progress is not None:
         progress(1.0)
     if stats is not None:

@@ -6,7 +6,9 @@ the modules below them: :mod:`~quadfmi.master.algorithm` (the coupling algorithm
 order, signal table), :mod:`~quadfmi.master.steploop` (the compiled step loop),
 :mod:`~quadfmi.master.manipulation` and :mod:`~quadfmi.master.scenario` (variables changed during a
 run), :mod:`~quadfmi.master.records` and :mod:`~quadfmi.master.results` (results files) and
-:mod:`~quadfmi.master.summary` (run summaries).
+:mod:`~quadfmi.master.observers` (what watches a run: the one interface, and the compiled
+observer of :mod:`~quadfmi.master.accumulator`). The master steps any SSP: what a formation's
+columns mean is :mod:`quadfmi.formation`'s.
 """
 
 from quadfmi.errors import SimulationError, SSPError

@@ -1,9 +1,12 @@
-"""The run summary's compiled accumulator: ``native/summary.c`` (in the step loop's library) over ctypes.
+"""A compiled observer of a run: ``native/summary.c`` (in the step loop's library) over ctypes.
 
-:class:`SummaryAccumulator` is what :class:`quadfmi.master.summary.RunSummary` hands the step loop
-(:meth:`quadfmi.master.steploop.StepLoop.run`'s ``summary``): pair minima, supervisor switches and
-formation-error sums. The pair minima are kept for every pair (``reach=0``) or, with a reach, for
-the pairs a cell grid finds within it (:meth:`SummaryAccumulator.near_pairs`).
+:class:`SummaryAccumulator` is an observer (:mod:`quadfmi.master.observers`) that the step loop
+feeds in C, configured with column indices by the layer that knows what the columns mean (the
+formation's run summary, :class:`quadfmi.formation.summary.RunSummary`): the minimum distance of
+every pair of points (a position is a triple of columns), the switches of flag columns and the
+sums of squared distances of tracked points from their targets. The pair minima are kept for every
+pair (``reach=0``) or, with a reach, for the pairs a cell grid finds within it
+(:meth:`SummaryAccumulator.near_pairs`).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import ctypes
 
 import numpy as np
 
+from quadfmi.master.observers import CompiledObserver
 from quadfmi.master.steploop import library
 
 _double_p = ctypes.POINTER(ctypes.c_double)
@@ -22,20 +26,24 @@ _ubyte_p = ctypes.POINTER(ctypes.c_ubyte)
 class Summary(ctypes.Structure):
     """The run summary the loop accumulates (``Summary`` of summary.h)."""
 
-    _fields_ = [("n_quads", ctypes.c_long), ("position", _long_p), ("xyz", _double_p),
+    _fields_ = [("n_points", ctypes.c_long), ("position", _long_p), ("xyz", _double_p),
                 ("pair_min", _double_p), ("pair_min_sq", _double_p), ("pair_time", _double_p),
-                ("n_active", ctypes.c_long), ("active_column", _long_p), ("active_on", _ubyte_p),
+                ("n_flags", ctypes.c_long), ("flag_column", _long_p), ("flag_on", _ubyte_p),
                 ("max_events", ctypes.c_long), ("n_events", ctypes.c_long),
-                ("event_supervisor", _long_p), ("event_time", _double_p), ("event_on", _ubyte_p),
-                ("n_followers", ctypes.c_long), ("follower_position", _long_p), ("reference", _long_p),
-                ("settle_time", ctypes.c_double), ("previous_state", _double_p),
+                ("event_flag", _long_p), ("event_time", _double_p), ("event_on", _ubyte_p),
+                ("n_tracked", ctypes.c_long), ("tracked_position", _long_p), ("target", _long_p),
+                ("settle_time", ctypes.c_double), ("previous_position", _double_p),
                 ("have_previous", ctypes.c_long), ("previous_time", ctypes.c_double),
                 ("sum", _double_p), ("compensation", _double_p), ("count", _long_p),
                 ("from_time", _double_p), ("last_time", ctypes.c_double),
-                ("reach", ctypes.c_double), ("skin", ctypes.c_double), ("near", ctypes.c_void_p)]
+                ("reach", ctypes.c_double), ("skin", ctypes.c_double), ("near", ctypes.c_void_p),
+                ("status", ctypes.c_int)]
+
 
 def _summary_library() -> ctypes.CDLL:
     lib = library()
+    lib.quadfmi_summary_row.restype = ctypes.c_int
+    lib.quadfmi_summary_row.argtypes = [ctypes.c_void_p, _double_p, ctypes.c_double]
     lib.quadfmi_summary_rows.restype = ctypes.c_int
     lib.quadfmi_summary_rows.argtypes = [ctypes.c_void_p, _double_p, ctypes.c_long, ctypes.c_long, _double_p]
     lib.quadfmi_summary_release.restype = None
@@ -49,51 +57,51 @@ def _summary_library() -> ctypes.CDLL:
 
 
 class SummaryAccumulator:
-    """Pair minima, supervisor switches and formation-error sums, accumulated in C (summary.c),
-    by the step loop itself (:meth:`quadfmi.master.steploop.StepLoop.run`'s ``summary``) or over
-    given rows (:meth:`rows`).
+    """Pair minima, flag switches and tracking-error sums, accumulated in C (summary.c), by the
+    step loop itself (:attr:`compiled`) or over given rows (:meth:`update`).
 
     Parameters
     ----------
-    position : array of int, quads x 3
-        The table columns of each quad's x, y, z (pairs are taken in ``itertools.combinations``
-        order of the quads).
-    active : array of int
-        The columns of the supervisors' ``active`` outputs.
-    follower_position, reference : array of int, followers x 3
-        Each follower's position columns and its reference's ``x_ref, y_ref, z_ref`` columns.
+    position : array of int, points x 3
+        The table columns of each point's x, y, z (pairs are taken in ``itertools.combinations``
+        order of the points).
+    flags : array of int
+        The columns whose switches (nonzero: on) are kept.
+    tracked, target : array of int, tracked points x 3
+        Each tracked point's position columns and its target's: the position of a row is held
+        against the target of the next (the target's component holds it over a step).
     settle_time : float
-        The formation error sums the rows whose state time is at or after it.
+        The tracking error sums the rows whose position time is at or after it.
     reach : float
         0: the minimum of every pair (:attr:`pair_min`, :attr:`pair_time`); > 0: only of the pairs
         at most ``reach`` apart (m) at some row, found by a cell grid (:meth:`near_pairs`).
     skin : float
         With a reach: the grid lists the pairs within ``reach + skin`` (m), and the rows visit only
-        those until a quad has moved ``skin / 2`` (``native/near.h``); 0 lists them every row.
+        those until a point has moved ``skin / 2`` (``native/near.h``); 0 lists them every row.
     """
 
-    #: room for supervisor switches between two drains
+    #: room for flag switches between two drains
     MAX_EVENTS = 1 << 16
 
-    def __init__(self, position, active, follower_position, reference, settle_time: float,
+    def __init__(self, position, flags, tracked, target, settle_time: float,
                  reach: float = 0.0, skin: float = 0.0):
         for name, value in (("reach", reach), ("skin", skin)):
             if not (value >= 0.0 and np.isfinite(value)):
                 raise ValueError(f"the summary's {name} must be a finite distance >= 0, got {value}")
         self._lib = _summary_library()
         position = np.ascontiguousarray(np.reshape(position, (-1, 3)), dtype=np.int_)
-        n, n_active = len(position), len(active)
-        n_followers = len(follower_position)
+        n, n_flags = len(position), len(flags)
+        n_tracked = len(tracked)
         n_pairs = n * (n - 1) // 2 if reach == 0.0 else 0
         self.pair_min = np.full(n_pairs, np.inf)
         self.pair_time = np.full(n_pairs, np.nan)
-        self.active_on = np.zeros(n_active, dtype=np.uint8)
-        self.sum, self.compensation = np.zeros(n_followers), np.zeros(n_followers)
-        self.count = np.zeros(n_followers, dtype=np.int_)
-        self.from_time = np.full(n_followers, np.nan)
+        self.flag_on = np.zeros(n_flags, dtype=np.uint8)
+        self.sum, self.compensation = np.zeros(n_tracked), np.zeros(n_tracked)
+        self.count = np.zeros(n_tracked, dtype=np.int_)
+        self.from_time = np.full(n_tracked, np.nan)
         self._events = (np.zeros(self.MAX_EVENTS, dtype=np.int_), np.zeros(self.MAX_EVENTS),
                         np.zeros(self.MAX_EVENTS, dtype=np.uint8))
-        self._keep = [position, self.pair_min, self.pair_time, self.active_on, self.sum,
+        self._keep = [position, self.pair_min, self.pair_time, self.flag_on, self.sum,
                       self.compensation, self.count, self.from_time, *self._events]
 
         def p(array, dtype, kind):
@@ -102,23 +110,26 @@ class SummaryAccumulator:
             return array.ctypes.data_as(kind)
 
         self._summary = Summary(
-            n_quads=n, position=p(position, np.int_, _long_p), xyz=p(np.zeros(3 * n), float, _double_p),
+            n_points=n, position=p(position, np.int_, _long_p), xyz=p(np.zeros(3 * n), float, _double_p),
             pair_min=self.pair_min.ctypes.data_as(_double_p), pair_min_sq=p(np.full(n_pairs, np.inf), float, _double_p),
-            pair_time=self.pair_time.ctypes.data_as(_double_p), n_active=n_active,
-            active_column=p(active, np.int_, _long_p), active_on=self.active_on.ctypes.data_as(_ubyte_p),
-            max_events=self.MAX_EVENTS, n_events=0, event_supervisor=self._events[0].ctypes.data_as(_long_p),
+            pair_time=self.pair_time.ctypes.data_as(_double_p), n_flags=n_flags,
+            flag_column=p(flags, np.int_, _long_p), flag_on=self.flag_on.ctypes.data_as(_ubyte_p),
+            max_events=self.MAX_EVENTS, n_events=0, event_flag=self._events[0].ctypes.data_as(_long_p),
             event_time=self._events[1].ctypes.data_as(_double_p), event_on=self._events[2].ctypes.data_as(_ubyte_p),
-            n_followers=n_followers, follower_position=p(follower_position, np.int_, _long_p),
-            reference=p(reference, np.int_, _long_p), settle_time=float(settle_time),
-            previous_state=p(np.zeros(3 * n_followers), float, _double_p), have_previous=0,
+            n_tracked=n_tracked, tracked_position=p(tracked, np.int_, _long_p),
+            target=p(target, np.int_, _long_p), settle_time=float(settle_time),
+            previous_position=p(np.zeros(3 * n_tracked), float, _double_p), have_previous=0,
             previous_time=np.nan, sum=self.sum.ctypes.data_as(_double_p),
             compensation=self.compensation.ctypes.data_as(_double_p), count=self.count.ctypes.data_as(_long_p),
             from_time=self.from_time.ctypes.data_as(_double_p), last_time=np.nan, reach=float(reach),
             skin=float(skin))
         self.pointer = ctypes.cast(ctypes.byref(self._summary), ctypes.c_void_p)
         self._set_aside: list = []
-        #: steps a chunk may take between drains (each step switches each supervisor at most once)
-        self.steps_per_drain = self.MAX_EVENTS // max(1, n_active)
+        #: what the step loop calls: at most ``steps_per_chunk`` steps between drains (each step
+        #: switches each flag at most once)
+        self.compiled = CompiledObserver(self._lib.quadfmi_summary_row, self.pointer,
+                                         steps_per_chunk=self.MAX_EVENTS // max(1, n_flags),
+                                         after_chunk=self.set_aside)
 
     def __del__(self):
         if getattr(self, "_summary", None) is not None:
@@ -141,38 +152,41 @@ class SummaryAccumulator:
 
     def near_pairs(self) -> dict[str, np.ndarray]:
         """The pairs at most :attr:`reach` apart at some row so far, in ``itertools.combinations``
-        order: ``a``, ``b`` (quad indices, ``a < b``), ``min_distance`` and ``t_min`` (its first
+        order: ``a``, ``b`` (point indices, ``a < b``), ``min_distance`` and ``t_min`` (its first
         time), each the same as :attr:`pair_min` and :attr:`pair_time` would hold, bitwise."""
         n = self._lib.quadfmi_summary_near_count(self.pointer)
         key, distance, time = np.empty(n, dtype=np.int_), np.empty(n), np.empty(n)
         self._lib.quadfmi_summary_near_pairs(self.pointer, key.ctypes.data_as(_long_p),
                                              distance.ctypes.data_as(_double_p), time.ctypes.data_as(_double_p))
         order = np.argsort(key, kind="stable")
-        quads = self._summary.n_quads
-        return {"a": key[order] // quads, "b": key[order] % quads, "min_distance": distance[order],
+        points = self._summary.n_points
+        return {"a": key[order] // points, "b": key[order] % points, "min_distance": distance[order],
                 "t_min": time[order]}
 
-    def rows(self, time: np.ndarray, values: np.ndarray) -> None:
+    def update(self, time: np.ndarray, values: np.ndarray) -> None:
         """Account for ``values`` (rows x table columns) at ``time`` (in pieces that the switch
         buffer holds, set aside for :meth:`drain`)."""
         values = np.ascontiguousarray(values, dtype=np.float64)
         time = np.ascontiguousarray(time, dtype=np.float64)
-        for a in range(0, len(time), self.steps_per_drain):
+        per_drain = self.compiled.steps_per_chunk
+        for a in range(0, len(time), per_drain):
             self.set_aside()
-            rows = min(len(time), a + self.steps_per_drain) - a
-            status = self._lib.quadfmi_summary_rows(self.pointer, values[a:].ctypes.data_as(_double_p), rows,
-                                                    values.shape[1], time[a:].ctypes.data_as(_double_p))
-            if status == -2:
-                raise MemoryError("run summary: no memory left for the pairs within reach")
+            rows = min(len(time), a + per_drain) - a
+            self._lib.quadfmi_summary_rows(self.pointer, values[a:].ctypes.data_as(_double_p), rows,
+                                           values.shape[1], time[a:].ctypes.data_as(_double_p))
+        self.set_aside()
 
     def set_aside(self) -> None:
-        """Empty the switch buffer into a list kept for :meth:`drain` (between two chunks)."""
+        """Empty the switch buffer into a list kept for :meth:`drain` (after each chunk); a
+        :class:`MemoryError` if the cell grid ran out of memory."""
+        if self._summary.status == -2:
+            raise MemoryError("run summary: no memory left for the pairs within reach")
         n = self._summary.n_events
         self._set_aside.extend((int(q), float(t), bool(on)) for q, t, on in zip(*(e[:n] for e in self._events)))
         self._summary.n_events = 0
 
     def drain(self) -> list[tuple[int, float, bool]]:
-        """The switches since the last drain: ``(supervisor index, time, on)``, in time order."""
+        """The switches since the last drain: ``(flag index, time, on)``, in time order."""
         self.set_aside()
         events, self._set_aside = self._set_aside, []
         return events

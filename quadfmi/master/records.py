@@ -12,6 +12,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from quadfmi.errors import SSPError
+from quadfmi.master.observers import having
 from quadfmi.master.results import CsvResults, check_format, load_npy, open_writer, results_dtype
 
 #: largest in-memory result (bytes); longer runs stream to a results file
@@ -87,9 +88,10 @@ def results_of(sink, results_file):
 def start_records(observers, sink, columns: list[str], recorded: list[int], current: np.ndarray,
                    start: float) -> None:
     """The values at the start: the observers' first row, the first recorded row."""
-    for observer in observers:
-        observer.start(list(columns))
-        observer.update(np.array([start]), current[None, :].copy())
+    for begin in having(observers, "start"):
+        begin(list(columns))
+    for update in having(observers, "update"):
+        update(np.array([start]), current[None, :].copy())
     first = sink.reserve(1)
     first["time"] = start
     for name, column in zip(sink.dtype.names[1:], recorded):   # the dtype's fields are the recorded columns
@@ -121,14 +123,14 @@ class MemoryRecords:
         self.dtype = dtype
         self.result = np.empty(n_rows, dtype=dtype)
         self.rows = 0
-        self.decimated = None
+        self.recorders = ()
 
     def reserve(self, rows: int) -> np.ndarray:
         return self.result[self.rows:self.rows + rows]
 
     def commit(self, rows: int) -> None:
-        if self.decimated is not None:
-            self.decimated.add(self.result[self.rows:self.rows + rows])
+        for record in self.recorders:
+            record(self.result[self.rows:self.rows + rows])
         self.rows += rows
 
     def partial(self) -> np.ndarray:

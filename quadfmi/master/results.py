@@ -55,8 +55,8 @@ class _Blocks:
 
     def commit(self, rows: int) -> None:
         self.write(self._buffer[:rows])
-        if getattr(self, "decimated", None) is not None:
-            self.decimated.add(self._buffer[:rows])
+        for record in getattr(self, "recorders", ()):
+            record(self._buffer[:rows])
 
 
 class CsvWriter(_Blocks):
@@ -151,7 +151,7 @@ class BackgroundWriter:
     def __init__(self, writer, depth: int = 2):
         self.writer, self.dtype, self.path = writer, writer.dtype, writer.path
         self.rows = 0
-        self.decimated = None
+        self.recorders = ()
         self._todo: queue.Queue = queue.Queue(maxsize=depth)
         self._free: queue.Queue = queue.Queue()
         self._buffers, self._most = 0, depth + 1
@@ -187,8 +187,8 @@ class BackgroundWriter:
 
     def commit(self, rows: int) -> None:
         self._raise()
-        if self.decimated is not None:
-            self.decimated.add(self._current[:rows])
+        for record in self.recorders:
+            record(self._current[:rows])
         self._todo.put((self._current, rows))
         self._current = None
         self.rows += rows
@@ -308,7 +308,8 @@ class CsvResults:
 
 
 class Decimated:
-    """A bounded copy of the recorded rows, thinned evenly as they come.
+    """A bounded copy of the recorded rows, thinned evenly as they come: an observer of a run
+    (:mod:`quadfmi.master.observers`) given every recorded row.
 
     Keeps every ``stride``-th row (``stride`` starts at 1) of the columns matching ``patterns``;
     when ``max_rows`` are kept, every other one is dropped and the stride doubles. So at most
@@ -340,7 +341,7 @@ class Decimated:
             names = [n for n in names if any(fnmatch.fnmatchcase(n, p) for p in self.patterns)]
         return ["time", *names]
 
-    def add(self, block: np.ndarray) -> None:
+    def record(self, block: np.ndarray) -> None:
         """Account for the next recorded rows (a structured array)."""
         if len(block) == 0:
             return

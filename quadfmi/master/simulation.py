@@ -51,7 +51,8 @@ from quadfmi.master.manipulation import Manipulator
 from quadfmi.master.ordering import _order, _signal_table
 from quadfmi.master.plan import RunPlan, make_plan
 from quadfmi.master.records import Steps, open_sink, recorded_columns, results_of, start_records
-from quadfmi.master.results import Decimated, check_format
+from quadfmi.master.observers import compiled_observer, having
+from quadfmi.master.results import check_format
 from quadfmi.master.scenario import Scenario, play
 from quadfmi.master.steploop import LoopFailure, StepLoop
 
@@ -96,9 +97,9 @@ class Simulation:
         :class:`quadfmi.master.results.CsvResults` handle (``.csv``, columns read on demand);
         memory then stays bounded whatever the length of the run. Default: rows kept in memory.
     observers : sequence, optional
-        Objects with ``start(columns)`` and ``update(time, values)``, given every step's values
-        of every output (``values`` is rows x columns, all columns whatever ``outputs`` and
-        ``output_interval`` record), e.g. :class:`quadfmi.master.summary.RunSummary`.
+        What watches the run (:mod:`quadfmi.master.observers`: ``start``, ``update`` every step,
+        ``record`` the recorded rows, ``finish``, a ``compiled`` part the loop feeds in C), e.g.
+        :class:`~quadfmi.master.results.Decimated` (a bounded copy of the recorded rows).
     progress : callable, optional
         Called with the completed fraction (0..1) after each chunk of steps.
     unpacked : UnpackedArchive, optional
@@ -112,9 +113,6 @@ class Simulation:
         timed only when ``stats`` is given),
         ``steps``, ``step``, ``order``, ``threads`` and ``applied`` (``{"component.variable":
         value}`` as the run set them, typed: the parameter set, then the start values).
-    decimated : quadfmi.master.results.Decimated, optional
-        Given every recorded row as it is produced: keeps a bounded, evenly thinned copy (what
-        the figures of a long run are drawn from).
     plan : callable, optional
         Called once the FMUs are loaded, before the first step, with ``{"steps", "rows",
         "dtype", "results_file"}`` (the recorded rows and their structured dtype); it may raise
@@ -128,7 +126,6 @@ class Simulation:
         (:class:`quadfmi.master.steploop.StepLoop`; results bitwise those of one thread), at
         most one per component (more are capped, with a warning); default
         :data:`quadfmi.defaults.THREADS`.
-
 
     Raises
     ------
@@ -144,7 +141,7 @@ class Simulation:
                  output_interval: float | None = None, outputs: Sequence[str] | None = None,
                  results_file: Path | str | None = None, observers: Sequence | None = (),
                  progress: Callable[[float], None] | None = None, stats: dict | None = None,
-                 unpacked: UnpackedArchive | None = None, decimated: Decimated | None = None,
+                 unpacked: UnpackedArchive | None = None,
                  plan: Callable[[dict], None] | None = None, threads: int | None = None,
                  algorithm: str | Algorithm | None = None):
         entered = _time.perf_counter()
@@ -165,14 +162,14 @@ class Simulation:
         #: the variable actions so far: ``{"time", "variable", "action", "value"}`` each
         self.events: list[dict] = []
         try:
-            self._set_up(_start_values(run_plan), run_plan.outputs, decimated, plan, run_plan.threads)
+            self._set_up(_start_values(run_plan), run_plan.outputs, plan, run_plan.threads)
         except BaseException:
             self._failed = True           # no stats of a run that never started
             self.close()
             raise
         self._setup_time = _time.perf_counter() - entered
 
-    def _set_up(self, values: dict, outputs, decimated, plan, threads) -> None:
+    def _set_up(self, values: dict, outputs, plan, threads) -> None:
         """Load, connect, order and initialize the components; open the sink and the step loop."""
         ssp, ssd, steps = self.ssp, self._system.ssd, self._steps
         if self._unpacked is None:
@@ -190,7 +187,7 @@ class Simulation:
         columns = self.columns
         recorded = recorded_columns(ssp, columns, outputs)
         self.sink = open_sink(ssp, instances, columns, recorded, steps, self._results_file, plan)
-        self.sink.decimated = decimated
+        self.sink.recorders = having(self._observers, "record")
         finite_at_start = initialize(instances, order, table, columns, steps.start, steps.stop, log)
         start_records(self._observers, self.sink, columns, recorded, table[len(columns):], steps.start)
         # the FMU calls are timed only for the stats, which a sweep's runs do without (with
@@ -201,12 +198,12 @@ class Simulation:
         self._manipulator = Manipulator(ssp, order, self.loop)
         self._column = {name: i for i, name in enumerate(columns)}
         self._booleans = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
-        self._native = next((o for o in self._observers if getattr(o, "accumulator", None) is not None), None)
-        self._traced = [o for o in self._observers if o is not self._native]
+        fed, self._native = compiled_observer(self._observers)
+        self._traced = having(self._observers, "update", but=fed)
         n = len(columns)
         self._trace = np.empty((max(1, min(4096, CHUNK_BYTES // (8 * n))), n)) if self._traced else None
         self._longest = min(len(self._trace) if self._trace is not None else steps.n_steps,
-                            self._native.accumulator.steps_per_drain if self._native is not None else steps.n_steps)
+                            self._native.steps_per_chunk if self._native is not None else steps.n_steps)
         self._record_rows = max(1, CHUNK_BYTES // self.sink.dtype.itemsize)
 
     @property
@@ -294,8 +291,8 @@ class Simulation:
     def _advance(self, k_end: int) -> None:
         """Step the run in chunks up to step ``k_end``, feeding the sink and the observers.
 
-        The first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
-        itself; the others see every step through a trace of whole rows. The recorded rows are
+        The first observer with a compiled part is fed by the loop itself; the others see every
+        step through a trace of whole rows. The recorded rows are
         written by the loop straight into the sink's block, in the results' own layout. A chunk
         grows while it takes under ~20 ms (from one call to the next).
         """
@@ -311,15 +308,15 @@ class Simulation:
             records = sink.reserve(min(record_rows, (chunk_end - k) // every + 1))
             c0 = clock()
             try:
-                written, rows = self.loop.run(k, chunk_end, records, trace, native.accumulator if native else None)
+                written, rows = self.loop.run(k, chunk_end, records, trace, native)
                 failure = None
             except LoopFailure as exc:
                 written, rows, failure = exc.records, exc.trace, exc
             if rows:
-                for observer in self._traced:
-                    observer.update(steps.start + np.arange(k + 1, k + rows + 1) * steps.step, trace[:rows])
+                for update in self._traced:
+                    update(steps.start + np.arange(k + 1, k + rows + 1) * steps.step, trace[:rows])
             if native is not None:
-                native.accumulator.set_aside()
+                native.after_chunk()
             sink.commit(written)
             if failure is not None:
                 self._failed = True
@@ -345,13 +342,16 @@ class Simulation:
         return results_of(self.sink, self._results_file)
 
     def close(self) -> None:
-        """Close the sink, fill the stats and release (or keep, :class:`LoadedSystem`) the FMUs."""
+        """Close the sink, tell the observers, fill the stats and release (or keep,
+        :class:`LoadedSystem`) the FMUs."""
         if self._closed:
             return
         self._closed = True
         try:
             if self.sink is not None:
                 self.sink.close()
+            for finish in having(self._observers, "finish") if self.loop is not None else ():
+                finish()
             if self._stats is not None and self.loop is not None and not self._failed:
                 seconds = self.loop.fmu_seconds
                 self._stats.update(wall_time=self._wall, fmu_time=float(seconds.sum()),
@@ -383,7 +383,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
              results_file: Path | str | None = None, observers: Sequence | None = (),
              progress: Callable[[float], None] | None = None,
              stats: dict | None = None, unpacked: UnpackedArchive | None = None,
-             decimated: Decimated | None = None, plan: Callable[[dict], None] | None = None,
+             plan: Callable[[dict], None] | None = None,
              threads: int | None = None, algorithm: str | Algorithm | None = None,
              scenario: Scenario | Path | str | None = None):
     """Co-simulate a flat SSP system to its stop time (:class:`Simulation`, run in one go).
@@ -416,7 +416,7 @@ def simulate(ssp, parameter_set: str | None = None, stop_time: float | None = No
                         start_values=start_values, output_interval=output_interval, outputs=outputs,
                         threads=threads, algorithm=algorithm, scenario=scenario)
     with Simulation(run_plan, results_file=results_file, observers=observers, progress=progress, stats=stats,
-                    unpacked=unpacked, decimated=decimated, plan=plan) as sim:
+                    unpacked=unpacked, plan=plan) as sim:
         if run_plan.scenario is None:
             sim.run_until()
         else:

@@ -5,8 +5,10 @@ this module hands the loaded FMI function pointers, value references and signal-
 to C, which steps a chunk of communication steps without returning to Python. Between chunks
 the master reports progress, lets Ctrl-C through and passes the recorded rows on.
 
-The same library holds the run summary (``native/summary.c``, :class:`quadfmi.master.summary.SummaryAccumulator`) and
-the results CSV's text (``native/csv.c`` over Ryu's digits in ``native/ryu/``, used by
+After each step the loop calls a compiled observer, if given (``native/observer.h``,
+:mod:`quadfmi.master.observers`). The same library holds one (``native/summary.c``,
+:class:`quadfmi.master.accumulator.SummaryAccumulator`) and the results CSV's text
+(``native/csv.c`` over Ryu's digits in ``native/ryu/``, used by
 :class:`quadfmi.master.results.CsvWriter`); the threads' plan is :mod:`quadfmi.master.schedule`.
 
 Why C over ctypes and not a JIT: the loop is a few hundred lines of plain C11 (POSIX threads its
@@ -32,7 +34,7 @@ LIBRARY_NAME = "libquadfmi_steploop.so"
 
 #: the ``function`` codes of a :class:`Failure` that name no FMI call (1-4 are the component's
 #: set, do-step, get and get-Boolean calls, named by its FmiCalls)
-LOOP_CHECKS = {5: "output check", 6: "records buffer", 7: "summary buffer", 8: "memory for the step loop"}
+LOOP_CHECKS = {5: "output check", 6: "records buffer", 7: "observer", 8: "memory for the step loop"}
 NOT_FINITE = 5
 
 
@@ -307,16 +309,14 @@ class StepLoop:
         return self._array(np.array([v.valueReference for v in variables], dtype=np.uintc), _uint_p)
 
     def run(self, k_begin: int, k_end: int, records: np.ndarray, trace: np.ndarray | None = None,
-            summary=None) -> tuple[int, int]:
+            observer=None) -> tuple[int, int]:
         """Step ``k_begin .. k_end - 1``.
 
         Every ``every``-th step is written to ``records`` (a contiguous array of the record
         dtype with room for every record of the chunk); with ``trace`` (a C-contiguous float64
         array of rows x columns with room for every step of the chunk) every step's values too;
-        with ``summary`` every step's row is accounted for in it (room for
-        :attr:`~quadfmi.master.summary.SummaryAccumulator.steps_per_drain` steps:
-        :meth:`~quadfmi.master.summary.SummaryAccumulator.set_aside`
-        between chunks).
+        with ``observer`` (a :class:`~quadfmi.master.observers.CompiledObserver`, whose buffers
+        hold the chunk's steps) it is called with every step's row.
         Returns the numbers of records and trace rows written.
 
         Raises
@@ -343,7 +343,7 @@ class StepLoop:
             k_begin, k_end, self.every, fixed["layout"], records.ctypes.data, len(records), fixed["records_done"],
             trace.ctypes.data_as(_double_p) if trace is not None else None,
             len(trace) if trace is not None else 0, fixed["trace_done"], fixed["seconds"], fixed["failure"],
-            summary.pointer if summary is not None else None,
+            observer.pointer if observer is not None else None,
             ctypes.byref(self.graph) if self.graph is not None else None)
         if status < 0:
             f = self._failure

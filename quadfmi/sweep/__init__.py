@@ -2,7 +2,7 @@
 
 Library entry point: :func:`sweep` (:mod:`quadfmi.sweep.runner`). Every run is one :func:`quadfmi.master.simulate` of the
 same ``.ssp`` with the varied values given as start values, summarised on the fly by
-:class:`quadfmi.master.summary.RunSummary` (pair minima, supervisor activity, formation error; the
+:class:`quadfmi.formation.summary.RunSummary` (pair minima, supervisor activity, formation error; the
 master records almost nothing else). The runs go to a Dask cluster: by default a
 ``LocalCluster`` of worker processes, one per core and one thread each, or an existing cluster
 (``scheduler="tcp://host:port"`` or ``client=``). The archive travels to the workers inside a

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.formation.summary import COLLISION_DISTANCE
 
 def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_distance",
                  collision_distance: float = COLLISION_DISTANCE, system: str | None = None,

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from quadfmi.master.plan import make_plan
-from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.formation.summary import COLLISION_DISTANCE
 from quadfmi.run_plan import resolve_ssp
 from quadfmi.ssp.reader import read_ssp
 from quadfmi.sweep.figure import sweep_figure

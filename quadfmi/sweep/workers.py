@@ -24,7 +24,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from quadfmi.interrupts import interrupts_held
 from quadfmi.master import LoadedSystem, simulate
 from quadfmi.master.plan import RunPlan
-from quadfmi.master.summary import RunSummary
+from quadfmi.formation.summary import RunSummary
 from quadfmi.ssp.reader import System, read_ssp
 from quadfmi.sweep.points import SweepError
 from quadfmi.sweep.table import _row

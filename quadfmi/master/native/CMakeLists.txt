@@ -1,4 +1,4 @@
-# The master's compiled step loop (quadfmi/master/native/steploop.c, its run summary summary.c and near.c, the results'
+# The master's compiled step loop (quadfmi/master/native/steploop.c, its compiled observer summary.c and near.c, the results'
 # CSV text csv.c over Ryu's digits ryu/d2s.c), loaded by
 # quadfmi/master/steploop.py with ctypes. Plain C11 + libm and POSIX threads (pool.c); no FMI headers needed (the FMI function types are declared in
 # the source).

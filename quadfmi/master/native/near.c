@@ -1,4 +1,4 @@
-/* The pairs of quads within reach: see near.h. */
+/* The pairs of points within reach: see near.h. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -6,7 +6,7 @@
 #include "near.h"
 
 /* A margin over rounding: a cell is CELL_SCALE (reach + skin) on a side and a candidate at most
- * (reach + skin) CELL_SCALE apart as computed, so two quads at most reach + skin apart are
+ * (reach + skin) CELL_SCALE apart as computed, so two points at most reach + skin apart are
  * candidates, and two candidates in the same or adjacent cells, whatever the rounding. */
 #define CELL_SCALE (1.0 + 0x1p-20)
 /* Cell indices are clamped to +-2^40 (positions beyond share the border cells; NaN: cell 0) */
@@ -24,20 +24,20 @@ struct NearPairs {
     long *candidate_entry;            /* its entry, or -1 while it has not been within reach */
     double *listed_at;                /* 3 n: the positions when the candidates were listed */
     long listings;
-    long *cell, *bucket_start, *bucket_quads, n_buckets;
+    long *cell, *bucket_start, *bucket_points, n_buckets;
 };
 
-NearPairs *quadfmi_near_new(long n_quads, double reach, double skin) {
+NearPairs *quadfmi_near_new(long n_points, double reach, double skin) {
     NearPairs *p = calloc(1, sizeof *p);
     if (!p) return NULL;
-    p->n = n_quads, p->reach = reach, p->skin = skin;
+    p->n = n_points, p->reach = reach, p->skin = skin;
     p->n_buckets = 1;
-    while (p->n_buckets < n_quads) p->n_buckets *= 2;
-    p->cell = malloc(sizeof *p->cell * (size_t)(3 * n_quads + 1));
+    while (p->n_buckets < n_points) p->n_buckets *= 2;
+    p->cell = malloc(sizeof *p->cell * (size_t)(3 * n_points + 1));
     p->bucket_start = malloc(sizeof *p->bucket_start * (size_t)(p->n_buckets + 1));
-    p->bucket_quads = malloc(sizeof *p->bucket_quads * (size_t)(n_quads + 1));
-    p->listed_at = malloc(sizeof *p->listed_at * (size_t)(3 * n_quads + 1));
-    if (!p->cell || !p->bucket_start || !p->bucket_quads || !p->listed_at) {
+    p->bucket_points = malloc(sizeof *p->bucket_points * (size_t)(n_points + 1));
+    p->listed_at = malloc(sizeof *p->listed_at * (size_t)(3 * n_points + 1));
+    if (!p->cell || !p->bucket_start || !p->bucket_points || !p->listed_at) {
         quadfmi_near_free(p);
         return NULL;
     }
@@ -48,7 +48,7 @@ void quadfmi_near_free(NearPairs *p) {
     if (!p) return;
     free(p->key), free(p->min), free(p->min_sq), free(p->time), free(p->slot);
     free(p->candidate), free(p->candidate_entry), free(p->listed_at);
-    free(p->cell), free(p->bucket_start), free(p->bucket_quads);
+    free(p->cell), free(p->bucket_start), free(p->bucket_points);
     free(p);
 }
 
@@ -113,7 +113,7 @@ static unsigned long cell_hash(const long *c, long n_buckets) {
     return (h ^ (h >> 29)) & (unsigned long)(n_buckets - 1);
 }
 
-/* The quads into their cells' buckets, a counting sort by bucket */
+/* The points into their cells' buckets, a counting sort by bucket */
 static void fill_grid(NearPairs *p, const double *x, const double *y, const double *z, double cell) {
     long *start = p->bucket_start;
     memset(start, 0, sizeof *start * (size_t)(p->n_buckets + 1));
@@ -124,12 +124,12 @@ static void fill_grid(NearPairs *p, const double *x, const double *y, const doub
     }
     for (long b = 0; b < p->n_buckets; ++b) start[b + 1] += start[b];
     for (long i = 0; i < p->n; ++i)   /* start[b] runs to the end of bucket b, then moved back */
-        p->bucket_quads[start[cell_hash(p->cell + 3 * i, p->n_buckets)]++] = i;
+        p->bucket_points[start[cell_hash(p->cell + 3 * i, p->n_buckets)]++] = i;
     memmove(start + 1, start, sizeof *start * (size_t)p->n_buckets);
     start[0] = 0;
 }
 
-/* The candidates anew: every pair within reach + skin, from each quad's own and adjacent cells */
+/* The candidates anew: every pair within reach + skin, from each point's own and adjacent cells */
 static int list_candidates(NearPairs *p, const double *x, const double *y, const double *z) {
     const double limit = (p->reach + p->skin) * CELL_SCALE;
     const double bound = limit * limit;
@@ -143,7 +143,7 @@ static int list_candidates(NearPairs *p, const double *x, const double *y, const
             const long adjacent[3] = {c[0] + o % 3 - 1, c[1] + o / 3 % 3 - 1, c[2] + o / 9 - 1};
             const unsigned long b = cell_hash(adjacent, p->n_buckets);
             for (long k = p->bucket_start[b]; k < p->bucket_start[b + 1]; ++k) {
-                const long j = p->bucket_quads[k];
+                const long j = p->bucket_points[k];
                 const long *cj = p->cell + 3 * j;
                 if (j <= i || cj[0] != adjacent[0] || cj[1] != adjacent[1] || cj[2] != adjacent[2]) continue;
                 const double dx = x[i] - x[j], dy = y[i] - y[j], dz = z[i] - z[j];
@@ -154,7 +154,7 @@ static int list_candidates(NearPairs *p, const double *x, const double *y, const
     return 0;
 }
 
-/* Whether a quad moved more than skin / 2 since the candidates were listed */
+/* Whether a point moved more than skin / 2 since the candidates were listed */
 static int moved_off(const NearPairs *p, const double *x, const double *y, const double *z) {
     const double half = 0.5 * p->skin / CELL_SCALE, limit = half * half;
     for (long i = 0; i < p->n; ++i) {

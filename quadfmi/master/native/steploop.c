@@ -19,12 +19,11 @@
  *   (a NumPy structured dtype: the time, then chosen columns as doubles or as one-byte
  *   Booleans at given offsets), and, when a trace buffer is given, every step's whole current
  *   half of the table is copied to it (for observers that must see every step), and, when a
- *   summary is given, the row is accounted for in it (summary.c: pair minima, supervisor
- *   switches, formation error).
+ *   compiled observer is given (observer.h), it is called with the row.
  *
  * Threads (pool.c): each component steps, on any of several threads, as soon as the components
  * it reads fresh values from have stepped (a dataflow graph per step, from the sources the
- * algorithm chose); every value is that of the sequential loop. Trace, summary and records stay on the
+ * algorithm chose); every value is that of the sequential loop. Trace, observer and records stay on the
  * caller's thread, after each step's last component.
  *
  * No global state: everything lives in the caller's arrays.
@@ -38,7 +37,7 @@
 #include <time.h>
 
 #include "pool.h"
-#include "summary.h"
+#include "observer.h"
 
 typedef int (*set_real_fn)(void *, const unsigned *, size_t, const double *);
 typedef int (*do_step_fn)(void *, double, double, int);
@@ -135,7 +134,7 @@ typedef struct {
 } Failure;
 
 enum { FN_SET_REAL = 1, FN_DO_STEP = 2, FN_GET_REAL = 3, FN_GET_BOOLEAN = 4, FN_NOT_FINITE = 5,
-       FN_RECORDS_FULL = 6, FN_SUMMARY_FULL = 7, FN_NO_MEMORY = 8 };
+       FN_RECORDS_FULL = 6, FN_OBSERVER_STOPPED = 7, FN_NO_MEMORY = 8 };
 
 static double now(void) {
     struct timespec ts;
@@ -252,7 +251,7 @@ static long step_components(const StepWork *w, long n_plans, Pool *pool) {
     return -1;
 }
 
-/* The chunk's steps on the components (step_components) and, per step, the trace, the summary
+/* The chunk's steps on the components (step_components) and, per step, the trace, the observer
  * and the records on this thread. The halves of the table take turns: each step writes every
  * column (every output of every component) into the half that held the values before t_k, the
  * other holding those at t_k, so no step copies the table (and no thread re-reads a whole
@@ -261,7 +260,7 @@ static long step_components(const StepWork *w, long n_plans, Pool *pool) {
 static int run_steps(StepWork *work, long n_plans, long n_columns, double start, long k_begin,
                      long k_end, long every, const RecordLayout *layout, unsigned char *records,
                      long max_records, long *records_done, double *trace, long max_trace,
-                     long *trace_done, Failure *failure, Summary *summary, Pool *pool) {
+                     long *trace_done, Failure *failure, const Observer *observer, Pool *pool) {
     double *table = (double *)work->table;
     const double step = work->h;
     long n_records = 0, n_trace = 0;
@@ -283,8 +282,8 @@ static int run_steps(StepWork *work, long n_plans, long n_columns, double start,
             memcpy(trace + n_trace * n_columns, current, sizeof(double) * (size_t)n_columns);
             *trace_done = ++n_trace;
         }
-        if (summary && quadfmi_summary_row(summary, current, start + (double)(k + 1) * step) < 0) {
-            fill_failure(failure, k, -1, FN_SUMMARY_FULL, 0, -1);
+        if (observer && observer->row(observer->state, current, start + (double)(k + 1) * step) < 0) {
+            fill_failure(failure, k, -1, FN_OBSERVER_STOPPED, 0, -1);
             return -1;
         }
         if ((k + 1) % every == 0) {
@@ -306,7 +305,7 @@ static int run_steps(StepWork *work, long n_plans, long n_columns, double start,
  * rows of n_columns), *trace_done counts them; both count the rows written before a failure.
  * finite_at_start[c] is 1 for columns that must stay finite (any NaN always fails).
  * fmu_seconds (n_plans entries SECONDS_STRIDE apart, or NULL) accumulates the time spent inside each component's
- * FMI calls. summary (or NULL) accounts for every step's row (its switch buffer sized by the
+ * FMI calls. observer (or NULL) is called with every step's row (its buffers sized by the
  * caller for the chunk). graph (or NULL: one thread) with n_threads > 1 steps the components
  * on that many threads, each after the components it reads fresh (pool.h); the results are
  * those of one thread, bitwise. When several components fail in a step, the first in the step
@@ -316,7 +315,7 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
                       long k_begin, long k_end, long every, const RecordLayout *layout,
                       unsigned char *records, long max_records, long *records_done,
                       double *trace, long max_trace, long *trace_done,
-                      double *fmu_seconds, Failure *failure, Summary *summary, const Graph *graph) {
+                      double *fmu_seconds, Failure *failure, const Observer *observer, const Graph *graph) {
     *records_done = 0;
     *trace_done = 0;
     Failure *failures = calloc((size_t)(n_plans > 0 ? n_plans : 1), sizeof *failures);
@@ -338,7 +337,7 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
     Pool *pool = graph && graph->n_threads > 1 && graph->n_tasks == n_plans
                      ? quadfmi_pool_start(graph, step_plan, &work) : NULL;
     const int rc = run_steps(&work, n_plans, n_columns, start, k_begin, k_end, every, layout, records,
-                             max_records, records_done, trace, max_trace, trace_done, failure, summary,
+                             max_records, records_done, trace, max_trace, trace_done, failure, observer,
                              pool);
     quadfmi_pool_stop(pool);
     if (fmu_ticks) {

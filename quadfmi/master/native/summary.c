@@ -1,10 +1,10 @@
 /* The run summary inside the compiled step loop: see summary.h.
  *
  * Distances are computed as NumPy's norm computes them, sqrt((dx^2 + dy^2) + dz^2) without
- * fused multiply-adds (-ffp-contract=off), so the minima are bitwise those of
- * quadfmi.master.summary.summarize over a result recorded at every step. Without a reach all
- * pairs are visited (n (n - 1) / 2 per step, compared by their squares first: a square root only
- * when a pair may have come closer than ever); with one, the pairs within reach (near.c: a
+ * fused multiply-adds (-ffp-contract=off), so the minima are bitwise those NumPy finds over a
+ * result recorded at every step. Without a reach all pairs are visited (n (n - 1) / 2 per step,
+ * compared by their squares first: a square root only when a pair may have come closer than
+ * ever); with one, the pairs within reach (near.c: a
  * cell grid), each with the same arithmetic, so a pair's minimum is bitwise the same whenever it
  * is at most the reach. */
 #include <math.h>
@@ -16,7 +16,7 @@
 #include "summary.h"
 
 static void pair_minima(Summary *s, const double *x, const double *y, const double *z, double t) {
-    const long n = s->n_quads;
+    const long n = s->n_points;
     long p = 0;
     for (long i = 0; i < n; ++i) {
         for (long j = i + 1; j < n; ++j, ++p) {
@@ -36,15 +36,15 @@ static void pair_minima(Summary *s, const double *x, const double *y, const doub
 
 static int switches(Summary *s, const double *row, double t) {
     int status = 0;
-    for (long q = 0; q < s->n_active; ++q) {
-        const unsigned char on = row[s->active_column[q]] != 0.0;
-        if (on == s->active_on[q]) continue;
-        s->active_on[q] = on;
+    for (long q = 0; q < s->n_flags; ++q) {
+        const unsigned char on = row[s->flag_column[q]] != 0.0;
+        if (on == s->flag_on[q]) continue;
+        s->flag_on[q] = on;
         if (s->n_events == s->max_events) {
             status = -1;
             continue;
         }
-        s->event_supervisor[s->n_events] = q;
+        s->event_flag[s->n_events] = q;
         s->event_time[s->n_events] = t;
         s->event_on[s->n_events] = on;
         ++s->n_events;
@@ -62,26 +62,27 @@ static void add_compensated(double *sum, double *compensation, double value) {
     *sum = total;
 }
 
-static void formation_error(Summary *s, const double *row, double t) {
+static void tracking_error(Summary *s, const double *row, double t) {
     if (s->have_previous && s->previous_time >= s->settle_time) {
-        for (long f = 0; f < s->n_followers; ++f) {
+        for (long f = 0; f < s->n_tracked; ++f) {
             double square = 0.0;
             for (int a = 0; a < 3; ++a) {
-                const double e = s->previous_state[3 * f + a] - row[s->reference[3 * f + a]];
+                const double e = s->previous_position[3 * f + a] - row[s->target[3 * f + a]];
                 square += e * e;
             }
             add_compensated(&s->sum[f], &s->compensation[f], square);
             if (s->count[f]++ == 0) s->from_time[f] = s->previous_time;
         }
     }
-    for (long f = 0; f < s->n_followers; ++f)
-        for (int a = 0; a < 3; ++a) s->previous_state[3 * f + a] = row[s->follower_position[3 * f + a]];
+    for (long f = 0; f < s->n_tracked; ++f)
+        for (int a = 0; a < 3; ++a) s->previous_position[3 * f + a] = row[s->tracked_position[3 * f + a]];
     s->have_previous = 1;
     s->previous_time = t;
 }
 
-int quadfmi_summary_row(Summary *s, const double *row, double t) {
-    const long n = s->n_quads;
+int quadfmi_summary_row(void *state, const double *row, double t) {
+    Summary *s = state;
+    const long n = s->n_points;
     double *x = s->xyz, *y = s->xyz + n, *z = s->xyz + 2 * n;
     for (long i = 0; i < n; ++i) {
         x[i] = row[s->position[3 * i]];
@@ -96,8 +97,9 @@ int quadfmi_summary_row(Summary *s, const double *row, double t) {
         pair_minima(s, x, y, z, t);
     }
     if (switches(s, row, t) < 0 && status == 0) status = -1;
-    formation_error(s, row, t);
+    tracking_error(s, row, t);
     s->last_time = t;
+    if (status < s->status) s->status = status;
     return status;
 }
 

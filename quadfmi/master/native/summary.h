@@ -1,58 +1,61 @@
-/* The run summary, accumulated inside the compiled step loop (summary.c; the Python side is
- * quadfmi/master/accumulator.py's SummaryAccumulator, used by quadfmi/master/summary.py's RunSummary).
+/* A run summary over columns of the signal table, accumulated inside the compiled step loop as
+ * one of its observers (observer.h; the Python side is quadfmi/master/accumulator.py's
+ * SummaryAccumulator, configured with column indices by the layer above the master).
  *
  * Per row of the signal table at time t (every communication step, the start included):
- *   every pair (i < j) of quads: its minimum distance and the first time it was reached; or,
- *   with a reach > 0, only the pairs at most `reach` apart at some row (near.h: a cell grid, O(n)
- *   a row);
- *   every supervisor's `active` output: its switches (on/off and the time), into a buffer that
- *   the caller drains between chunks;
- *   every follower's formation error: the state of the previous row against the reference of
- *   this one (the controllers hold their outputs over a step), summed as squares (Neumaier's
- *   compensated sum) over the rows whose state time is at or after settle_time.
+ *   every pair (i < j) of points (positions: a triple of columns each): its minimum distance and
+ *   the first time it was reached; or, with a reach > 0, only the pairs at most `reach` apart at
+ *   some row (near.h: a cell grid, O(n) a row);
+ *   every flag column (nonzero: on): its switches (on/off and the time), into a buffer that the
+ *   caller drains between chunks;
+ *   every tracked point against its target (a triple of columns each): the position of the
+ *   previous row against the target of this one (the component computing the target holds it
+ *   over a step), summed as squares (Neumaier's compensated sum) over the rows whose position
+ *   time is at or after settle_time.
  * All arrays are owned by the caller but the pairs within reach (quadfmi_summary_release). */
 #ifndef QUADFMI_SUMMARY_H
 #define QUADFMI_SUMMARY_H
 
 typedef struct {
-    long n_quads;
-    const long *position;     /* 3 per quad: the columns of x, y, z */
-    double *xyz;              /* 3 n_quads scratch: x[], then y[], then z[] */
-    double *pair_min;         /* n_quads (n_quads - 1) / 2, pairs in itertools.combinations order;
+    long n_points;
+    const long *position;     /* 3 per point: the columns of x, y, z */
+    double *xyz;              /* 3 n_points scratch: x[], then y[], then z[] */
+    double *pair_min;         /* n_points (n_points - 1) / 2, pairs in itertools.combinations order;
                                  +inf before the first row */
     double *pair_min_sq;      /* the squares the minima are the square roots of (+inf before) */
     double *pair_time;        /* the first time each minimum was reached */
-    long n_active;
-    const long *active_column;
-    unsigned char *active_on; /* per supervisor: active after the last row */
+    long n_flags;
+    const long *flag_column;
+    unsigned char *flag_on;   /* per flag: on after the last row */
     long max_events;
     long n_events;            /* switches since the caller last drained them */
-    long *event_supervisor;
+    long *event_flag;
     double *event_time;
     unsigned char *event_on;
-    long n_followers;
-    const long *follower_position; /* 3 per follower */
-    const long *reference;         /* 3 per follower: x_ref, y_ref, z_ref */
+    long n_tracked;
+    const long *tracked_position;  /* 3 per tracked point */
+    const long *target;            /* 3 per tracked point */
     double settle_time;
-    double *previous_state;   /* 3 per follower: the positions of the previous row */
+    double *previous_position;     /* 3 per tracked point: its position in the previous row */
     long have_previous;
     double previous_time;
-    double *sum;              /* per follower: sum of squares and its compensation */
+    double *sum;              /* per tracked point: sum of squares and its compensation */
     double *compensation;
     long *count;
-    double *from_time;        /* per follower: the first state time summed (NaN before) */
+    double *from_time;        /* per tracked point: the first position time summed (NaN before) */
     double last_time;
     double reach;             /* > 0: only the pairs within reach (near.h; pair_min, pair_min_sq,
                                  pair_time unused), allocated at the first row */
     double skin;
     struct NearPairs *near;
+    int status;               /* the worst row status so far (below) */
 } Summary;
 
-/* Account for one row of the table at time t; returns -1 when the switch buffer is full (the
- * row is then accounted for but for its switches past the buffer's end), -2 when memory for the
- * cell grid or the pairs within reach ran out (the row's pairs then not all accounted for),
- * else 0. */
-int quadfmi_summary_row(Summary *s, const double *row, double t);
+/* Account for one row of the table at time t (an observe_row_fn of observer.h, `state` a
+ * Summary); returns -1 when the switch buffer is full (the row is then accounted for but for its
+ * switches past the buffer's end), -2 when memory for the cell grid or the pairs within reach
+ * ran out (the row's pairs then not all accounted for), else 0; the worst is kept in `status`. */
+int quadfmi_summary_row(void *state, const double *row, double t);
 
 /* Release the pairs within reach (a later row starts them anew) */
 void quadfmi_summary_release(Summary *s);

@@ -5,9 +5,10 @@ or from a result recorded at every step (:func:`summarize`); plus the small read
 result that the figures share (:func:`quad_names`, :func:`positions`, :func:`active_intervals`,
 :func:`watched_pairs`).
 
-:class:`RunSummary` is an observer for :func:`quadfmi.master.simulate` (``observers=[...]``): it
-sees every step's outputs, whatever the run records, and keeps only running minima, the
-supervisors' switching times and sums of squares, so its memory does not grow with the run.
+:class:`RunSummary` is an observer for :func:`quadfmi.master.simulate` (``observers=[...]``,
+:mod:`quadfmi.master.observers`): it sees every step's outputs, whatever the run records, and keeps
+only running minima, the supervisors' switching times and sums of squares, so its memory does not
+grow with the run.
 
 * ``pairs``: the minimum distance of every pair of quads and its time (first time reached),
   with a collision flag (below ``collision_distance``);
@@ -20,8 +21,10 @@ supervisors' switching times and sums of squares, so its memory does not grow wi
   are summed row by row in C with Neumaier's compensated sum, so the result does not depend on
   how the master chunks the run (its chunks grow with the wall time they take).
 
-:class:`RunSummary` runs inside the compiled step loop (``quadfmi/master/native/summary.c``, over
-ctypes in :mod:`quadfmi.master.accumulator`). Up to :data:`ALL_PAIRS_QUADS` quads every pair is
+:class:`RunSummary` runs inside the compiled step loop: it sets the master's compiled observer
+(``quadfmi/master/native/summary.c``, over ctypes in :mod:`quadfmi.master.accumulator`) to the
+formation's columns: the quads' positions as points, the supervisors' ``active`` outputs as
+flags, the followers' positions tracked against their references. Up to :data:`ALL_PAIRS_QUADS` quads every pair is
 visited at every step, at a few nanoseconds a pair, and ``pairs`` lists every pair, its minimum
 bitwise the one :func:`summarize` finds in a result recorded at every step. Above, a cell grid
 finds the pairs within :data:`PAIR_REACH` of each other at each step (O(n) a step, not
@@ -36,6 +39,8 @@ import itertools
 import math
 
 import numpy as np
+
+from quadfmi.master.accumulator import SummaryAccumulator
 
 #: Pairs of quads closer than this are reported as colliding (m).
 COLLISION_DISTANCE = 0.1
@@ -59,9 +64,10 @@ CLOSEST_PAIRS = 100
 class RunSummary:
     """Minimum pair distances, supervisor activity and formation error, accumulated in C.
 
-    The master hands its :attr:`accumulator` to the compiled step loop, which accounts for every
-    step's row as it steps (:class:`quadfmi.master.accumulator.SummaryAccumulator`); :meth:`update` feeds
-    it rows from elsewhere (any chunking gives the same result, bitwise).
+    Once started, its :attr:`compiled` part is fed every step's row by the master's compiled step
+    loop (:class:`quadfmi.master.accumulator.SummaryAccumulator`); :meth:`update` feeds it rows
+    from elsewhere (any chunking gives the same result, bitwise). :meth:`finish` keeps the
+    result and lets the accumulator go.
 
     Parameters
     ----------
@@ -91,12 +97,10 @@ class RunSummary:
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
         self.all_pairs_quads, self.reach, self.skin, self.closest = all_pairs_quads, reach, skin, closest
-        self.accumulator = None
+        self.accumulator = self.compiled = self._kept = None
 
     def start(self, columns: list[str]) -> None:
         """Find the quads (components ``<quad>_plant`` with a position), supervisors, references."""
-        from quadfmi.master.accumulator import SummaryAccumulator
-
         index = {name: i for i, name in enumerate(columns)}
         self.quads = [name[: -len("_plant.x")] for name in columns if name.endswith("_plant.x")]
         position = {q: [index[f"{q}_plant.{axis}"] for axis in "xyz"] for q in self.quads}
@@ -104,16 +108,23 @@ class RunSummary:
         self._followers = [q for q in self.quads[1:] if f"{q}_reference.x_ref" in index]
         self.accumulator = SummaryAccumulator(
             position=[position[q] for q in self.quads],
-            active=[index[f"{q}_supervisor.active"] for q in self._supervised],
-            follower_position=[position[q] for q in self._followers],
-            reference=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
+            flags=[index[f"{q}_supervisor.active"] for q in self._supervised],
+            tracked=[position[q] for q in self._followers],
+            target=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
             settle_time=self.settle_time, reach=0.0 if len(self.quads) <= self.all_pairs_quads else self.reach,
             skin=self.skin)
+        self.compiled = self.accumulator.compiled
         self._intervals = {q: [] for q in self._supervised}
 
     def update(self, time: np.ndarray, values: np.ndarray) -> None:
         """Account for the rows ``values`` (rows x columns) at ``time``."""
-        self.accumulator.rows(time, values)
+        self.accumulator.update(time, values)
+
+    def finish(self) -> None:
+        """The run is over: keep :meth:`result` and let the accumulator go (the memory of its
+        cell grid)."""
+        self._kept = self.result()
+        self.accumulator = self.compiled = None
 
     def _switches(self) -> None:
         """Take the supervisors' switches from the accumulator into the intervals."""
@@ -126,6 +137,8 @@ class RunSummary:
 
     def result(self) -> dict:
         """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...]}``."""
+        if self.accumulator is None:
+            return self._kept
         self._switches()
         acc = self.accumulator
         if acc.reach == 0.0:
