@@ -44,7 +44,7 @@ CHILD = """
 import json, sys, time
 from quadfmi.master import simulate
 from quadfmi.formation.summary import RunSummary
-from quadfmi.run import resolve_ssp
+from quadfmi.build import resolve_ssp
 stats, marks = {}, []
 stop_time = float(sys.argv[2])
 observers = [RunSummary(0.0, stop_time)] if sys.argv[4] == "summary" else None
@@ -101,7 +101,7 @@ def summary_row_cost(folder: Path, tmp: Path, rows: int = 20000) -> float:
     from quadfmi.master import simulate
     from quadfmi.master.steploop import _double_p
     from quadfmi.formation.summary import RunSummary
-    from quadfmi.run import resolve_ssp
+    from quadfmi.build import resolve_ssp
 
     result = simulate(resolve_ssp(folder), parameter_set="example2", stop_time=0.002)
     columns = list(result.dtype.names[1:])

@@ -21,9 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadfmi.animate import animate, frame_times
+from quadfmi.views.animate import animate, frame_times
 from quadfmi.build import build
-from quadfmi.report import write_report
+from quadfmi.views.report import write_report
 from quadfmi.run import run_formation
 from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import write_formation_sources

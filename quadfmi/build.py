@@ -14,21 +14,26 @@ The FMUs come from :func:`quadfmi.fmu.build.build_fmus`, the archives from
 
 :func:`project_artefacts` is what the commands use: the checkout's ``build/`` (built on first
 use), or, installed from a wheel, the prebuilt artefacts :func:`bundle` put into it, copied
-once into the user cache folder (:func:`quadfmi.paths.build_dir`).
+once into the user cache folder (:func:`quadfmi.paths.build_dir`); :func:`resolve_ssp` the archive
+a command's argument names (a committed system, an archive, or a source folder packed over the
+built FMUs).
 """
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import os
 import shutil
 from pathlib import Path
 
+from quadfmi.errors import SSPError
 from quadfmi.fmu.build import build_fmus
+from quadfmi.fmu.build_cache import inputs_digest
 from quadfmi.fmu.native_build import PLATFORMS
 from quadfmi.paths import CHECKOUT_DIR, MANIFEST, PREBUILT_DIR, build_dir, prebuilt_manifest
-from quadfmi.ssp.writer import build_ssp_archives
+from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, build_ssp_archives, pack_ssp, referenced_fmus
 
 __all__ = ["build", "bundle", "project_artefacts"]
 
@@ -100,3 +105,42 @@ def bundle(out_dir: Path | str, bundle_dir: Path | str) -> Path:
     digests = {relative: hashlib.sha256((target / relative).read_bytes()).hexdigest() for relative in sorted(sources)}
     (target / MANIFEST).write_text(json.dumps({"artefacts": artefacts, "sha256": digests}, indent=1) + "\n")
     return target
+
+
+def resolve_ssp(path: Path | str) -> Path:
+    """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
+
+    A folder of the project's ``ssp/``, or the bare name of one (``arrowhead``) when no file or
+    folder of that name is here, is the archive ``quadfmi build`` packs, ``<build>/ssp/<name>.ssp``
+    (``<build>``: :func:`quadfmi.paths.build_dir`, the checkout's ``build/`` or, installed from a
+    wheel, the user cache folder). Any other source folder is packed into
+    ``<build>/ssp-sources/<name>-<where>-<what>.ssp``, keyed
+    by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
+    never onto the project's archive of the same name, and never reused once a file of it
+    changed. Only the newest archive of each source folder is kept: packing one removes the
+    folder's earlier ones.
+    """
+    path = Path(path)
+    if not path.exists() and path.name == str(path) and (SOURCE_DIR / path.name / SSD_NAME).is_file():
+        return project_artefacts()[f"{path.name}.ssp"]
+    if path.is_dir():
+        if not (path / SSD_NAME).exists():
+            raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
+        folder = build_dir()
+        artefacts = project_artefacts()
+        if path.resolve() == (SOURCE_DIR / path.name).resolve():
+            return artefacts[f"{path.name}.ssp"]
+        fmus = [folder / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
+        where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
+        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
+        archive = folder / "ssp-sources" / f"{path.name}-{where}-{what[:16]}.ssp"
+        if archive.exists():
+            return archive
+        pack_ssp(path, folder / "fmus", archive)
+        for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
+            if older != archive:
+                older.unlink(missing_ok=True)
+        return archive
+    if not path.exists():
+        raise SSPError(f"{path}: no such file or folder")
+    return path

@@ -62,11 +62,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
-    """``quadfmi animate``, with ``quadfmi run``'s progress bar (animate does not import run)."""
-    from quadfmi.animate import animate
-    from quadfmi.run import _ProgressBar
+    """``quadfmi animate``, with ``quadfmi run``'s progress bar."""
+    from quadfmi.views.animate import animate
+    from quadfmi.progress import ProgressBar
 
-    bar = _ProgressBar()
+    bar = ProgressBar()
     bar.ANNOUNCE = float("inf")          # the run's size announcement does not apply to frames
     path = animate(args.results_dir, out=args.out, fps=args.fps, speed=args.speed, view=args.view,
                    dpi=args.dpi, progress=bar)

@@ -73,7 +73,7 @@ def deviations(a: np.ndarray, b: np.ndarray, tolerance: float) -> tuple[np.ndarr
 
 def draw(path: Path, t: np.ndarray, gaps: dict, tolerance: float, labels: tuple[str, str]) -> None:
     """The figure: each quad's position deviation and the largest of any variable, against time."""
-    from quadfmi import plots   # noqa: F401  (matplotlib set up without a screen)
+    from quadfmi.views import plots   # noqa: F401  (matplotlib set up without a screen)
     import matplotlib.pyplot as plt
 
     quads = [name[: -len("_plant.x")] for name in gaps if name.endswith("_plant.x")]

@@ -297,7 +297,7 @@ def container_cli(args) -> int:
     """
     from quadfmi.build import project_artefacts
     from quadfmi.output import check_output_file
-    from quadfmi.run import resolve_ssp
+    from quadfmi.build import resolve_ssp
 
     ssp = resolve_ssp(args.ssp)
     artefacts = project_artefacts()

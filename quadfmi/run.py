@@ -23,28 +23,27 @@ drawn with (it never shows an earlier run's flight, and is never deleted). Its f
     The paper's Figs. 4/6, 5/7 and 8, drawn from the recorded rows (left out, and said so in the
     summary, when the recorded outputs lack what a figure shows).
 ``report.html``, ``flight.mp4``
-    The interactive report (:mod:`quadfmi.report`, unless ``report=False``) and the animation
-    (:mod:`quadfmi.animate`, if ``animate=True``).
+    The interactive report (:mod:`quadfmi.views.report`, unless ``report=False``) and the animation
+    (:mod:`quadfmi.views.animate`, if ``animate=True``).
 """
 
 from __future__ import annotations
 
 import errno
 import json
-import sys
-import time
 from pathlib import Path
 
 from quadfmi import defaults
 from quadfmi.errors import SimulationError, SSPError, UserError
-from quadfmi.flight import columns_of, positions_recorded, supervision
+from quadfmi.views.flight import columns_of, positions_recorded, supervision
 from quadfmi.engines.recording import simulator
 from quadfmi.master.plan import RunPlan
 from quadfmi.master.results import Decimated
 from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
+from quadfmi.progress import ProgressBar, size_text
 from quadfmi.run_plan import (LARGE_FORMATION, MAX_STEPS, VIEW_OUTPUTS, check_steps, default_recording,  # noqa: F401
-                              plan_run, resolve_ssp)
+                              plan_run)
 
 #: Results files above this size (bytes) are announced by a one-line warning before the run.
 WARN_BYTES = 1 << 30
@@ -71,18 +70,11 @@ def check_room(steps: int, size: int, folder: Path, force: bool = False) -> None
 
     free = shutil.disk_usage(folder).free
     if size > free and not force:
-        raise UserError(f"the results would take about {_size(size)} and {folder.parent} has {_size(free)} free "
+        raise UserError(f"the results would take about {size_text(size)} and {folder.parent} has {size_text(free)} free "
                         "(--output-interval or --outputs record less; --force to run anyway)")
     if size > WARN_BYTES:
-        warnings.warn(f"the results will take about {_size(size)} ({steps:.3g} steps); "
+        warnings.warn(f"the results will take about {size_text(size)} ({steps:.3g} steps); "
                       "--output-interval or --outputs record less")
-
-
-def _size(n: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB"):
-        if n < 1000 or unit == "TB":
-            return f"{n:.3g} {unit}"
-        n /= 1000
 
 
 def _write_views(staging: Path, summary: dict, report: bool, animate: bool, progress, redrawn: dict) -> None:
@@ -94,10 +86,10 @@ def _write_views(staging: Path, summary: dict, report: bool, animate: bool, prog
     summary["animation"] = "flight.mp4" if animate and drawable else None
     (staging / "summary.json").write_text(json.dumps(summary, indent=2))
     if summary["report"]:
-        from quadfmi.report import write_report
+        from quadfmi.views.report import write_report
 
         write_report(staging)
-    from quadfmi.animate import animate as write_animation
+    from quadfmi.views.animate import animate as write_animation
     from quadfmi.output import record_file
 
     if summary["animation"]:
@@ -151,9 +143,9 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     figures : bool
         Write the figures.
     report : bool
-        Write ``report.html`` (:func:`quadfmi.report.write_report`).
+        Write ``report.html`` (:func:`quadfmi.views.report.write_report`).
     animate : bool
-        Write ``flight.mp4`` (:func:`quadfmi.animate.animate`, its defaults).
+        Write ``flight.mp4`` (:func:`quadfmi.views.animate.animate`, its defaults).
     threads : int, optional
         Threads of the step loop (:func:`quadfmi.master.simulate`; default
         :data:`quadfmi.defaults.THREADS`).
@@ -196,7 +188,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     stats: dict = {}
     on_the_fly = RunSummary(start, plan.stop)
     if figures:
-        from quadfmi import plots
+        from quadfmi.views import plots
     decimated = Decimated(FIGURE_ROWS, plots.FIGURE_COLUMNS) if figures else None
     with results_folder(out, writer="quadfmi run") as staging:
         results_file = staging / f"results.{plan.results_format}"
@@ -256,7 +248,7 @@ def _summary(plan: RunPlan, stats: dict, on_the_fly: RunSummary, results_file: P
     return summary, parameters
 
 
-#: The options of :func:`quadfmi.animate.animate` a manifest records for each animation.
+#: The options of :func:`quadfmi.views.animate.animate` a manifest records for each animation.
 _ANIMATION_OPTIONS = {"fps", "speed", "view", "dpi"}
 
 
@@ -276,7 +268,7 @@ def _animations(folder: Path, files: dict) -> dict:
 def _write_figures(folder: Path, rows, summary: dict, parameters: dict, figures_for) -> None:
     """Draw the figures into ``folder``; name them in ``summary["figures"]``, and those left out
     (columns not recorded, controls of quads not drawn) in ``summary["figures_left_out"]``."""
-    from quadfmi import plots
+    from quadfmi.views import plots
 
     missing: dict = {}
     summary["figures"] = plots.save_formation_figures(folder, rows, summary, parameters,
@@ -358,57 +350,6 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-class _ProgressBar:
-    """A one-line progress bar on a terminal ``stream`` (default: the ``sys.stderr`` of the moment
-    it is created), redrawn at most every :attr:`INTERVAL` s; on any stream, one line with the
-    run's size and, from the first chunks, its estimated duration when that is long."""
-
-    INTERVAL = 0.25           # s between redraws
-    ANNOUNCE = 30.0           # s: a run estimated longer is announced in one line
-
-    def __init__(self, stream=None, width=40, clock=time.monotonic):
-        self.stream, self.width, self.clock = stream if stream is not None else sys.stderr, width, clock
-        self.terminal = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.steps = self.size = None
-        self.started = self.drawn = None
-        self.estimated = False
-
-    def plan(self, steps: int, size: int) -> None:
-        """The run about to start: its steps and results size (bytes)."""
-        self.steps, self.size = steps, size
-
-    def __call__(self, fraction: float) -> None:
-        now = self.clock()
-        if self.started is None:        # the first step's report: the rate is timed from here,
-            self.started = (now, fraction)      # not from the set-up before it
-        seconds_per_run = self._seconds_per_run(now, fraction)
-        if not self.estimated and (now - self.started[0] >= 0.5 or fraction >= 1.0):    # the first chunks
-            self.estimated = True
-            if seconds_per_run is not None and seconds_per_run > self.ANNOUNCE and fraction < 1.0:
-                self._write(f"quadfmi run: {self.steps or 0} steps, results about {_size(self.size or 0)}, "
-                            f"estimated {seconds_per_run:.0f} s\n")
-        if not self.terminal or (fraction < 1.0 and self.drawn is not None and now - self.drawn < self.INTERVAL):
-            return
-        self.drawn = now
-        filled = int(round(self.width * fraction))
-        left = (f", {seconds_per_run * (1 - fraction):.0f} s left"
-                if seconds_per_run is not None and fraction < 1 else "")
-        self._write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%{left}   "
-                    + ("\n" if fraction >= 1.0 else ""))
-
-    def _seconds_per_run(self, now: float, fraction: float) -> float | None:
-        """The whole run's duration at the rate stepped since the first report (None before any
-        progress was made since)."""
-        first_time, first_fraction = self.started
-        if fraction <= first_fraction:
-            return None
-        return (now - first_time) / (fraction - first_fraction)
-
-    def _write(self, text: str) -> None:
-        self.stream.write(text)
-        self.stream.flush()
-
-
 def parse_start_values(assignments: list[str] | None) -> dict[str, str]:
     """``["comp.var=VALUE", ...]`` -> ``{"comp.var": "VALUE"}`` (the master parses each value by the
     variable's type and names what it cannot use)."""
@@ -428,7 +369,7 @@ def run_cli(args) -> int:
                             step=args.step, start_values=parse_start_values(args.start_value),
                             out_dir=args.out, output_interval=args.output_interval,
                             outputs=args.outputs, results_format=args.results_format,
-                            figures=not args.no_figures, progress=_ProgressBar(),
+                            figures=not args.no_figures, progress=ProgressBar(),
                             figures_for=args.figures_for or (), force=args.force,
                             report=not args.no_report, animate=args.animate, threads=args.threads,
                             algorithm=args.algorithm, scenario=args.scenario,

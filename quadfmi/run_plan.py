@@ -1,63 +1,16 @@
-"""``quadfmi run``'s plan: the archive its argument names (:func:`resolve_ssp`), its own
+"""``quadfmi run``'s plan: the archive its argument names (:func:`quadfmi.build.resolve_ssp`), its own
 defaults over the library's (:func:`plan_run`: the output interval, the recording of a large
 formation) and the cap on its steps (:func:`check_steps`)."""
 
 from __future__ import annotations
 
-import glob
-import hashlib
-from pathlib import Path
-
 from quadfmi import defaults
-from quadfmi.build import project_artefacts
-from quadfmi.errors import SSPError, UserError
-from quadfmi.fmu.build_cache import inputs_digest
+from quadfmi.build import resolve_ssp
+from quadfmi.errors import UserError
 from quadfmi.master.plan import RunPlan, make_plan
-from quadfmi.paths import build_dir as default_build_dir
 from quadfmi.ssp.reader import read_ssp
-from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, pack_ssp, referenced_fmus
 
-__all__ = ["LARGE_FORMATION", "MAX_STEPS", "VIEW_OUTPUTS", "check_steps", "default_recording", "plan_run",
-           "resolve_ssp"]
-
-
-def resolve_ssp(path: Path | str) -> Path:
-    """An ``.ssp`` archive for ``path``: the archive itself, or a source folder packed with the built FMUs.
-
-    A folder of the project's ``ssp/``, or the bare name of one (``arrowhead``) when no file or
-    folder of that name is here, is the archive ``quadfmi build`` packs, ``<build>/ssp/<name>.ssp``
-    (``<build>``: :func:`quadfmi.paths.build_dir`, the checkout's ``build/`` or, installed from a
-    wheel, the user cache folder). Any other source folder is packed into
-    ``<build>/ssp-sources/<name>-<where>-<what>.ssp``, keyed
-    by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
-    never onto the project's archive of the same name, and never reused once a file of it
-    changed. Only the newest archive of each source folder is kept: packing one removes the
-    folder's earlier ones.
-    """
-    path = Path(path)
-    if not path.exists() and path.name == str(path) and (SOURCE_DIR / path.name / SSD_NAME).is_file():
-        return project_artefacts()[f"{path.name}.ssp"]
-    if path.is_dir():
-        if not (path / SSD_NAME).exists():
-            raise SSPError(f"{path}: a folder but not an SSP source (no {SSD_NAME})")
-        build_dir = default_build_dir()
-        artefacts = project_artefacts()
-        if path.resolve() == (SOURCE_DIR / path.name).resolve():
-            return artefacts[f"{path.name}.ssp"]
-        fmus = [build_dir / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
-        where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
-        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
-        archive = build_dir / "ssp-sources" / f"{path.name}-{where}-{what[:16]}.ssp"
-        if archive.exists():
-            return archive
-        pack_ssp(path, build_dir / "fmus", archive)
-        for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
-            if older != archive:
-                older.unlink(missing_ok=True)
-        return archive
-    if not path.exists():
-        raise SSPError(f"{path}: no such file or folder")
-    return path
+__all__ = ["LARGE_FORMATION", "MAX_STEPS", "VIEW_OUTPUTS", "check_steps", "default_recording", "plan_run"]
 
 
 #: The most communication steps a run takes unless forced (``--force``): 10^8 steps is 27.8 h

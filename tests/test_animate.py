@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from quadfmi import flight
-from quadfmi.animate import animate, animation_frames, frame_times
+from quadfmi.views import flight
+from quadfmi.views.animate import animate, animation_frames, frame_times
 from quadfmi.cli import main as cli_main
 from quadfmi.run import run_formation
 from quadfmi.formation.summary import COLLISION_DISTANCE
@@ -191,7 +191,7 @@ def assert_refused(code, err, folder, video, *words):
 ])
 def test_bad_options_are_refused_before_drawing(good_video, capsys, monkeypatch, args, words):
     folder, video = good_video
-    from quadfmi import animate as module
+    from quadfmi.views import animate as module
 
     monkeypatch.setattr(module, "_figure", lambda *a: pytest.fail("drew frames"))
     code = cli_main(["animate", str(folder), *(a.format(folder=folder) for a in args)])
@@ -240,7 +240,7 @@ def test_a_broken_results_folder_is_one_line_for_the_report_and_the_animation(ex
     import json
 
     from quadfmi.errors import UserError
-    from quadfmi.report import write_report
+    from quadfmi.views.report import write_report
 
     source = example["example1", "csv"]
     summary = json.loads((source / "summary.json").read_text())

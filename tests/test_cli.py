@@ -26,7 +26,7 @@ from quadfmi.paths import PROJECT_DIR, build_dir
 
 from quadfmi.master import SSPError, SimulationError, simulate
 from quadfmi.output import MANIFEST
-from quadfmi.run import resolve_ssp
+from quadfmi.build import resolve_ssp
 from quadfmi.ssp.reader import read_parameter_set
 
 SHORT = ("--stop-time", "0.005")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadfmi import plots
+from quadfmi.views import plots
 from quadfmi.cli import main as cli_main
 from quadfmi.master import SimulationError, simulate
 from quadfmi.formation.summary import active_intervals, positions, summarize

@@ -25,7 +25,8 @@ from quadfmi.master import simulate
 from quadfmi.master.results import CsvResults, Decimated
 from quadfmi.formation.summary import RunSummary, closest_pairs, summarize
 from quadfmi.paths import PROJECT_DIR
-from quadfmi.run import MAX_STEPS, _ProgressBar, format_summary, run_formation
+from quadfmi.progress import ProgressBar
+from quadfmi.run import MAX_STEPS, format_summary, run_formation
 from quadfmi.ssp.formations import generate_formation
 from quadfmi.ssp.writer import write_formation_folder
 
@@ -216,7 +217,7 @@ def test_the_progress_bar_redraws_a_few_times_a_second_on_a_terminal_only():
     clock = lambda: next(ticks)                     # noqa: E731
     terminal, own = pty.openpty()
     with os.fdopen(own, "w") as stream:
-        bar = _ProgressBar(stream=stream, clock=clock)
+        bar = ProgressBar(stream=stream, clock=clock)
         bar.plan(10_000, 2_000_000)
         for i in range(1, 10_000):
             bar(i / 10_000)
@@ -230,13 +231,13 @@ def test_the_progress_bar_redraws_a_few_times_a_second_on_a_terminal_only():
                 break
     os.close(terminal)
     redraws = drawn.count(b"\r")
-    assert 10 <= redraws <= 10 / _ProgressBar.INTERVAL + 2, redraws
+    assert 10 <= redraws <= 10 / ProgressBar.INTERVAL + 2, redraws
     assert b"100.0%" in drawn and b"s left" in drawn
     assert b"estimated" not in drawn               # 10 s: not announced
     from io import StringIO
 
     log = StringIO()
-    bar = _ProgressBar(stream=log, clock=iter(np.arange(0.0, 100.0, 1.0)).__next__)
+    bar = ProgressBar(stream=log, clock=iter(np.arange(0.0, 100.0, 1.0)).__next__)
     bar.plan(10 ** 6, 10 ** 9)
     for i in range(1, 50):
         bar(i / 50)
@@ -250,7 +251,7 @@ def test_the_estimate_times_the_stepping_not_the_set_up():
 
     now = [0.0]
     log = StringIO()
-    bar = _ProgressBar(stream=log, clock=lambda: now[0])
+    bar = ProgressBar(stream=log, clock=lambda: now[0])
     bar.plan(10 ** 4, 10 ** 6)
     for i in range(1, 1000):
         now[0] = 60.0 + 0.01 * i
@@ -291,7 +292,7 @@ def test_a_formation_above_six_quads_gets_the_figures_and_output_that_scale(eigh
     assert "28 pairs" in text and sum(line.lstrip().startswith("d(") for line in text.splitlines()) == 10
     closest = min(summary["pairs"], key=lambda p: p["min_distance"])
     assert f"d({closest['a']}, {closest['b']}): min {closest['min_distance']:.3f} m" in text.splitlines()[2]
-    from quadfmi import plots
+    from quadfmi.views import plots
     from quadfmi.ssp.reader import read_parameter_set
 
     rows = simulate(summary["ssp"], parameter_set="example2", stop_time=4.0, output_interval=0.01)

@@ -12,7 +12,7 @@ import pytest
 from matplotlib.colors import to_rgb
 from matplotlib.transforms import Bbox
 
-from quadfmi import plots
+from quadfmi.views import plots
 from quadfmi.master import simulate
 from quadfmi.formation.summary import COLLISION_DISTANCE, positions, summarize, watched_pairs
 from quadfmi.ssp.reader import read_parameter_set, read_ssp
@@ -283,7 +283,7 @@ def test_step_runs_figure_plots_the_position_and_angle_deviations(stability_figu
 def grid_flight(n: int, collisions: int = 0):
     """A flight of ``n`` quads on a grid moving in x over 1 s; the first ``collisions`` pairs of
     neighbours in a row meet (their closest approach 0.01 m at t = 0.5 s): as summary.json lists them."""
-    from quadfmi.flight import Flight
+    from quadfmi.views.flight import Flight
 
     time = np.linspace(0.0, 1.0, 11)
     quads = ["leader"] + [f"follower{k}" for k in range(1, n)]
@@ -334,8 +334,8 @@ def test_the_cut_off_check_sees_a_legend_past_the_left_edge(run):
 def test_each_quad_has_one_colour_in_the_figures_the_report_and_the_animation(n):
     from matplotlib.colors import to_hex
 
-    from quadfmi import animate, report
-    from quadfmi.flight import quad_colours
+    from quadfmi.views import animate, report
+    from quadfmi.views.flight import quad_colours
 
     flight, _ = grid_flight(n)
     figure = plots.top_view(with_leader_path(flight), flight.quads, {})

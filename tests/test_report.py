@@ -160,7 +160,7 @@ def test_without_positions_neither_report_nor_animation(artefacts, tmp_path):
 
 
 def test_the_summary_shows_numbers_rounded_to_what_they_mean_and_names_every_column():
-    from quadfmi.report import summary_html
+    from quadfmi.views.report import summary_html
 
     summary = {"ssp": "arrowhead.ssp", "parameter_set": "example1", "stop_time": 20.0, "step": 0.001,
                "output_interval": 0.01, "wall_time": 0.20804337500004522, "real_time_factor": 96.13455791,

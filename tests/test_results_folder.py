@@ -16,7 +16,7 @@ import sys
 import pytest
 from PIL import Image
 
-from quadfmi.animate import frame_times
+from quadfmi.views.animate import frame_times
 from quadfmi.cli import main as cli_main
 from quadfmi.output import MANIFEST, read_manifest
 from test_cli import one_line_error
@@ -56,7 +56,7 @@ def test_a_file_put_into_the_folder_during_the_run_is_not_deleted(capsys, arrowh
     """The folder is checked again just before the swap, not only before the run."""
     out = tmp_path / "out"
     assert cli(capsys, "run", arrowhead, *SHORT, "--out", out)[0] == 0
-    from quadfmi import report
+    from quadfmi.views import report
 
     def write_report_and_a_note(folder, out_file=None):
         (out / "notes.txt").write_text("written while the run ran")

@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from quadfmi import plots
+from quadfmi.views import plots
 from quadfmi.master import simulate
 from quadfmi.formation.summary import COLLISION_DISTANCE, positions, quad_names, summarize, watched_pairs
 from quadfmi.ssp.reader import read_parameter_set, read_ssp

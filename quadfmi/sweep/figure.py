@@ -31,7 +31,7 @@ def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_dista
     """
     import matplotlib.pyplot as plt
 
-    from quadfmi.plots import figure_title
+    from quadfmi.views.plots import figure_title
 
     ok = table[table["status"] == "ok"]
     failed = len(table) - len(ok)

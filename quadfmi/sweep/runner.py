@@ -8,7 +8,7 @@ from typing import Callable, Mapping, Sequence
 
 from quadfmi.master.plan import make_plan
 from quadfmi.formation.summary import COLLISION_DISTANCE
-from quadfmi.run_plan import resolve_ssp
+from quadfmi.build import resolve_ssp
 from quadfmi.ssp.reader import read_ssp
 from quadfmi.sweep.figure import sweep_figure
 from quadfmi.sweep.points import SweepError, _distribution, sweep_points
@@ -120,7 +120,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
 def _save_figure(out: Path, table, vary: list, sampled: bool, metric: str, collision_distance: float,
                  system: str, parameter_set: str | None) -> None:
     """``sweep.png`` of ``table`` into ``out``, staged beside it and renamed onto it."""
-    from quadfmi import plots
+    from quadfmi.views import plots
 
     drawn = sweep_figure(table, vary=vary, sampled=sampled, metric=metric, collision_distance=collision_distance,
                          system=system, parameter_set=parameter_set)

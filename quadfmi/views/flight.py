@@ -1,7 +1,7 @@
 """A results folder read for drawing: sampled at chosen times, in bounded memory whatever its size.
 
-Shared by the animation (:mod:`quadfmi.animate`) and the interactive report
-(:mod:`quadfmi.report`). :func:`read_flight` reads, for a list of times, the recorded row nearest
+Shared by the animation (:mod:`quadfmi.views.animate`) and the interactive report
+(:mod:`quadfmi.views.report`). :func:`read_flight` reads, for a list of times, the recorded row nearest
 to each one: ``results.npy`` memory-mapped (only the rows asked for are touched), ``results.csv``
 streamed in blocks of :data:`CHUNK_ROWS` rows (only the needed columns parsed, only the chosen
 rows kept). ``summary.json`` gives the watched pairs, the supervisors' activation intervals (exact,

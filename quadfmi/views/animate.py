@@ -9,7 +9,7 @@ closest pair and the closest watched pair above :data:`quadfmi.formation.summary
 The frames are the run sampled at ``speed / fps`` intervals of simulated time, each the recorded
 row nearest to its time (:func:`animation_frames` returns exactly what is drawn, for tests and
 other tools); the distance panel uses up to :data:`PANEL_SAMPLES` samples. The results file is
-never read whole (:mod:`quadfmi.flight`).
+never read whole (:mod:`quadfmi.views.flight`).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmi.errors import UserError
-from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
+from quadfmi.views.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
                             row_count, time_span, watched_pairs_of)
 from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 
@@ -77,7 +77,7 @@ def animation_frames(folder: Path | str, fps: float = 20.0, speed: float = 1.0) 
 
     Returns
     -------
-    quadfmi.flight.Flight
+    quadfmi.views.flight.Flight
         ``time[k]``, ``positions[k]``, ``active[k]`` are frame ``k``'s time on screen, quad
         markers and evading flags.
     """
@@ -236,7 +236,7 @@ def _title(summary: dict, n: int) -> str:
 
 def _figure(frames: Flight, panel: Flight, view: str, dpi: int):
     """The figure, its view, the panel's artists and the time text."""
-    from quadfmi import plots  # noqa: F401  (matplotlib on its Agg backend)
+    from quadfmi.views import plots  # noqa: F401  (matplotlib on its Agg backend)
     import matplotlib.pyplot as plt
 
     fig = plt.figure(figsize=(8, 8), dpi=dpi)
@@ -379,7 +379,7 @@ def animate(folder: Path | str, out: Path | str | None = None, fps: float = 20.0
         Called with the fraction of frames drawn.
     """
     from quadfmi.output import check_replaceable_file, staged_file
-    from quadfmi import plots
+    from quadfmi.views import plots
 
     results_file(folder)                        # a results folder, before anything else
     out = Path(out) if out is not None else Path(folder) / "flight.mp4"

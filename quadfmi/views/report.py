@@ -19,8 +19,8 @@ in a ``div`` of its own id:
 
 and a summary table (the run's settings and speed, each rounded to what it means:
 :data:`SETTINGS`; the closest pairs, the activations, the formation error RMS). The quads have
-the colours of :func:`quadfmi.flight.quad_colours`, as in the figures and the animation. The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
-the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.flight`).
+the colours of :func:`quadfmi.views.flight.quad_colours`, as in the figures and the animation. The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
+the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.views.flight`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
+from quadfmi.views.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
                             row_count, time_span, watched_pairs_of)
 from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 

@@ -3,7 +3,7 @@
 Every figure's title names the system (the SSD's own name) and the parameter set it shows.
 Legends stand outside the axes, so they cover no trajectory and no start marker; the figures use
 matplotlib's constrained layout, so axis labels never overlap tick labels. The quads have the
-colours of :func:`quadfmi.flight.quad_colours`, as in the report and the animation.
+colours of :func:`quadfmi.views.flight.quad_colours`, as in the report and the animation.
 
 Figures that scale: above :data:`MANY_QUADS` quads the top view colours the quads by index with
 a colour bar (no legend entry per quad, and one for all the collisions), and the distances of every pair give way to the
@@ -24,7 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadfmi.flight import active_mask, quad_colours  # noqa: E402
+from quadfmi.views.flight import active_mask, quad_colours  # noqa: E402
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
 from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
 
