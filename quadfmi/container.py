@@ -40,7 +40,7 @@ from types import SimpleNamespace
 from fmpy import read_model_description
 
 from quadfmi.errors import SSPError, UserError
-from quadfmi.master.ordering import _order, feedthrough_outputs
+from quadfmi.master.ordering import order_components, feedthrough_outputs
 from quadfmi.ssp.reader import (choose_parameter_set, communication_steps, parameter_sets, read_parameter_set,
                                 read_system)
 
@@ -104,7 +104,7 @@ def step_order(names: list[str], connections, md_of: dict, values: dict) -> list
                                  variables={v.name: v for v in md_of[n].modelVariables}) for n in names]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")     # the loop the master cuts is cut the same way here
-        master = _order(instances, edges, values)
+        master = order_components(instances, edges, values)
     stateful = {n for n, md in md_of.items() if any(u.variable.name not in feedthrough[n] for u in md.outputs)}
     return sorted((inst.name for inst in master), key=lambda n: n in stateful)
 

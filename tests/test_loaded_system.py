@@ -20,13 +20,13 @@ def same(a, b):
 def instantiations(monkeypatch):
     """Counts the systems instantiated (one call instantiates every component)."""
     calls = []
-    original = simulation._instantiate
+    original = simulation.instantiate
 
     def counting(*args):
         calls.append(args[0])
         return original(*args)
 
-    monkeypatch.setattr(simulation, "_instantiate", counting)
+    monkeypatch.setattr(simulation, "instantiate", counting)
     return calls
 
 

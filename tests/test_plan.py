@@ -99,7 +99,7 @@ def test_the_defaults_come_from_one_place(arrowhead, tmp_path, monkeypatch, caps
     def planned(todo, points, csv_path, columns, plugin, plan, *args, **kwargs):
         raise Planned(plan)
 
-    monkeypatch.setattr(runner, "_run_on_cluster", planned)
+    monkeypatch.setattr(runner, "run_on_cluster", planned)
     with pytest.raises(Planned) as sent:
         main(["sweep", str(arrowhead), "--vary", "follower2_supervisor.d_star=1,2", "--stop-time", "0.002",
               "--out", str(tmp_path / "sweep")])
@@ -176,11 +176,11 @@ def test_the_sweep_sends_each_worker_a_plan(arrowhead, tmp_path, monkeypatch):
             return Done(args)
 
     monkeypatch.setattr(distributed, "as_completed", lambda futures: list(futures))
-    monkeypatch.setattr(workers, "_row", lambda i, point, outcome: {"run": i})
+    monkeypatch.setattr(workers, "table_row", lambda i, point, outcome: {"run": i})
     plan = _points_plan(reader.read_ssp(arrowhead), "example2", 0.01, None, None)
     points = [{"follower2_supervisor.d_star": 1.5}, {"follower2_supervisor.d_star": 3.0}]
     plugin = workers.ArchiveOnWorker(arrowhead.read_bytes(), arrowhead.name)
-    workers._run_on_cluster([0, 1], points, tmp_path / "sweep.csv", ["run"], plugin, plan, 0.1,
+    workers.run_on_cluster([0, 1], points, tmp_path / "sweep.csv", ["run"], plugin, plan, 0.1,
                             client=Client(), scheduler=None, workers=None, progress=None, total=2)
     assert [f for f, _ in submitted] == [workers.run_point] * 2
     for (_, (name, sent, distance)), point in zip(submitted, points):

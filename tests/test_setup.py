@@ -18,7 +18,7 @@ import pytest
 from quadfmi.errors import SSPError
 from quadfmi.master import simulate
 from quadfmi.master.hosting import UnpackedArchive
-from quadfmi.master.ordering import _on_cycle, _order, _slot_read
+from quadfmi.master.ordering import _on_cycle, order_components, _slot_read
 from quadfmi.ssp.reader import read_system, parameter_sets, read_ssp
 
 ARCHIVES = ["arrowhead.ssp", "crossing.ssp", "sixquad.ssp", "fmi3/arrowhead.ssp", "fmi3/sixquad.ssp"]
@@ -170,7 +170,7 @@ def test_the_order_is_the_quadratic_definitions_on_random_graphs():
                  for k in range(rnd.randint(0, 3 * n))]
         with warnings.catch_warnings(record=True) as new:
             warnings.simplefilter("always")
-            got = [inst.name for inst in _order(instances, edges)]
+            got = [inst.name for inst in order_components(instances, edges)]
             cuts = len(new)
         with warnings.catch_warnings(record=True) as old:
             warnings.simplefilter("always")

@@ -44,17 +44,17 @@ class PythonStepLoop:
         f, c = inst.fmu._functions, inst.fmu.component
         n_in, n_real, n_bool = len(inst.real_inputs), len(inst.real_outputs), len(inst.bool_outputs)
         inputs = self.table.take(inst.sources)
-        if n_in and (status := f["fmi2SetReal"](c, hosting._vr_array(inst.real_inputs), n_in,
+        if n_in and (status := f["fmi2SetReal"](c, hosting.vr_array(inst.real_inputs), n_in,
                                                  inputs.ctypes.data_as(DOUBLE_P))) > 1:
             return "fmi2SetReal", status, -1
         if (status := f["fmi2DoStep"](c, t, self.step, 1)) > 1:
             return "fmi2DoStep", status, -1
         out = self.current[inst.slot:]
-        if n_real and (status := f["fmi2GetReal"](c, hosting._vr_array(inst.real_outputs), n_real,
+        if n_real and (status := f["fmi2GetReal"](c, hosting.vr_array(inst.real_outputs), n_real,
                                                    out.ctypes.data_as(DOUBLE_P))) > 1:
             return "fmi2GetReal", status, -1
         booleans = (ctypes.c_int * n_bool)()
-        if n_bool and (status := f["fmi2GetBoolean"](c, hosting._vr_array(inst.bool_outputs), n_bool,
+        if n_bool and (status := f["fmi2GetBoolean"](c, hosting.vr_array(inst.bool_outputs), n_bool,
                                                       booleans)) > 1:
             return "fmi2GetBoolean", status, -1
         out[n_real:n_real + n_bool] = [1.0 if b else 0.0 for b in booleans]

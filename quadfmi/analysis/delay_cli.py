@@ -53,13 +53,13 @@ def supervisor_gains(ssp: str | None, parameter_set: str | None) -> tuple[float,
         if parameter_set is not None:
             raise UserError("--parameter-set needs an SSP to read it from")
         return PAPER_K1, PAPER_K2, BarrierParameters()
-    from quadfmi.analysis.params import _component_values, _read
+    from quadfmi.analysis.params import component_values, read_sets
     from quadfmi.ssp.reader import choose_parameter_set
 
     path = Path(ssp)
     if not path.exists():
         raise UserError(f"{ssp}: no such SSP folder or archive")
-    ssd, sets = _read(path)
+    ssd, sets = read_sets(path)
     names = [c.name for c in ssd.system.elements if c.name.endswith("_supervisor")]
     if not names:
         raise UserError(f"{ssp}: no component named *_supervisor")
@@ -69,7 +69,7 @@ def supervisor_gains(ssp: str | None, parameter_set: str | None) -> tuple[float,
     values = {}
     if parameter_set is not None:
         choose_parameter_set(ssp, sets, parameter_set)
-        values = _component_values(sets[parameter_set], names[0])
+        values = component_values(sets[parameter_set], names[0])
     barrier = BarrierParameters()._replace(k0=values.get("cbf_k0", BarrierParameters().k0),
                                            k1=values.get("cbf_k1", BarrierParameters().k1))
     return values.get("k1", PAPER_K1), values.get("k2", PAPER_K2), barrier

@@ -29,7 +29,7 @@ class QuadParameters:
     plant: dict[str, float] = field(default_factory=dict)
 
 
-def _read(ssp: Path):
+def read_sets(ssp: Path):
     """The SSD and its parameter sets (``{set: {"comp.var": (type, value, ssv)}}``)."""
     if not ssp.is_dir():
         return _read_archive(ssp, ssp)
@@ -49,7 +49,7 @@ def _read_archive(archive: Path, shown: Path):
     return ssd, parameter_sets(ssd)
 
 
-def _component_values(values: dict, component: str) -> dict[str, float]:
+def component_values(values: dict, component: str) -> dict[str, float]:
     """The Real parameters of one component (local names): the gains and model constants."""
     prefix = component + "."
     return {key[len(prefix):]: float(value) for key, (kind, value, _) in values.items()
@@ -62,7 +62,7 @@ def _controllers(ssd) -> list[str]:
 
 def parameter_set_names(ssp: str | Path) -> list[str]:
     """Names of the parameter sets bound to the SSP's controller components, in binding order."""
-    ssd, sets = _read(Path(ssp))
+    ssd, sets = read_sets(Path(ssp))
     controllers = tuple(f"{name}." for name in _controllers(ssd))
     return [name for name, values in sets.items() if any(k.startswith(controllers) for k in values)]
 
@@ -90,7 +90,7 @@ def read_quad_parameters(ssp: str | Path, parameter_set: str | None = None) -> l
         Unreadable SSP, no controller component, or no such parameter set (the message lists
         the available ones).
     """
-    ssd, sets = _read(Path(ssp))
+    ssd, sets = read_sets(Path(ssp))
     controllers = _controllers(ssd)
     if not controllers:
         raise SSPError(f"{ssp}: no component named *_controller")
@@ -104,8 +104,8 @@ def read_quad_parameters(ssp: str | Path, parameter_set: str | None = None) -> l
     out = []
     for name in controllers:
         quad = name[: -len("_controller")]
-        controller = _component_values(chosen, name)
+        controller = component_values(chosen, name)
         if not controller:
             raise SSPError(f"{ssp}: parameter set {parameter_set!r} has no values for {name}")
-        out.append(QuadParameters(quad, parameter_set, controller, _component_values(chosen, f"{quad}_plant")))
+        out.append(QuadParameters(quad, parameter_set, controller, component_values(chosen, f"{quad}_plant")))
     return out

@@ -1,6 +1,6 @@
 """The coupling algorithm: within a step, which inputs a component reads fresh.
 
-The connection graph fixes the step order (:func:`quadfmi.master.ordering._order`) and, with it,
+The connection graph fixes the step order (:func:`quadfmi.master.ordering.order_components`) and, with it,
 which outputs *can* be read fresh: those with direct feedthrough of components earlier in the
 order. The algorithm decides which of them *are* (libcosim's ``algorithm`` seam, apart from the
 execution that owns the components):

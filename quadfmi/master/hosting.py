@@ -195,7 +195,8 @@ class _Instance:
         self.fmu.freeInstance()
 
 
-def _vr_array(variables):
+def vr_array(variables):
+    """The value references of ``variables`` as a C array (for the FMI get and set calls)."""
     return (ctypes.c_uint * len(variables))(*(v.valueReference for v in variables))
 
 
@@ -359,7 +360,7 @@ class LoadedSystem(UnpackedArchive):
         super().close()
 
 
-def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
+def instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
     """Instantiate every component into ``instances`` (filled as it goes, so that the caller
     frees what was instantiated when a later component fails)."""
     with zipfile.ZipFile(ssp) as zf:
@@ -386,7 +387,7 @@ def _instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instanc
             instances.append(inst)
 
 
-def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
+def connection_edges(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
     """The checked connections ``(start, start connector, end, end connector)``: both ends exist
     with the right causality and type, and no input is fed by two sources."""
     edges = []
@@ -419,7 +420,7 @@ def _connections(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str
     return edges
 
 
-def _apply_start_values(ssp: Path, values: dict, by_name: dict) -> dict:
+def apply_start_values(ssp: Path, values: dict, by_name: dict) -> dict:
     """Set every ``"component.variable": (value, source)``; return the values as set, typed."""
     applied = {}
     for key, (value, source) in values.items():

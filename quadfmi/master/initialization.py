@@ -13,7 +13,7 @@ import ctypes
 import numpy as np
 
 from quadfmi.errors import SimulationError
-from quadfmi.master.hosting import FmuLog, _vr_array, status_label
+from quadfmi.master.hosting import FmuLog, vr_array, status_label
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 
@@ -53,18 +53,18 @@ class _Exchange:
         n_real, n_bool = len(inst.real_outputs), len(inst.bool_outputs)
         if n_real:
             self.call(inst, inst.calls.get_real, t, *inst.calls.array_args(
-                _vr_array(inst.real_outputs), n_real, self.current[inst.slot:].ctypes.data_as(_double_p)))
+                vr_array(inst.real_outputs), n_real, self.current[inst.slot:].ctypes.data_as(_double_p)))
         if n_bool:
             values = (inst.calls.boolean * n_bool)()
             self.call(inst, inst.calls.get_boolean, t,
-                      *inst.calls.array_args(_vr_array(inst.bool_outputs), n_bool, values))
+                      *inst.calls.array_args(vr_array(inst.bool_outputs), n_bool, values))
             self.current[inst.slot + n_real:inst.slot + n_real + n_bool] = list(values)
 
     def set_inputs(self, inst, t: float) -> None:
         if inst.real_inputs:
             values = self.table.take(inst.sources)
             self.call(inst, inst.calls.set_real, t, *inst.calls.array_args(
-                _vr_array(inst.real_inputs), len(inst.real_inputs), values.ctypes.data_as(_double_p)))
+                vr_array(inst.real_inputs), len(inst.real_inputs), values.ctypes.data_as(_double_p)))
 
     def not_finite(self, order, t: float):
         """Raise for the NaN outputs: of those, the earliest component's in step order is the origin."""

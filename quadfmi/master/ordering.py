@@ -38,13 +38,13 @@ def _slot_read(inst, connector: str, applied: dict) -> bool:
     return value not in (False, "false", "0", 0)
 
 
-def _order(instances: list, edges: list[tuple[str, str, str, str]], applied: dict | None = None,
+def order_components(instances: list, edges: list[tuple[str, str, str, str]], applied: dict | None = None,
            algorithm: Algorithm = GAUSS_SEIDEL) -> list:
     """Topological order over feedthrough edges ``(start, its output, end, its input)``.
 
     When every remaining component waits for another, the loop is cut at the earliest component
     (in SSD order) that lies on a cycle: it goes next, so its inputs from the remaining components
-    are read as of the start of the step (:func:`_signal_table` reads an input fresh only from a
+    are read as of the start of the step (:func:`signal_table` reads an input fresh only from a
     component earlier in the order), with a warning when it reads any of them (``applied``, the
     start values set: a supervisor does not read a neighbour slot switched off) and the
     ``algorithm`` reads fresh at all. A component that merely waits downstream of a loop is never cut.
@@ -100,7 +100,7 @@ def _on_cycle(name: str, edges: set, among: set) -> bool:
     return False
 
 
-def _signal_table(instances, order, edges, algorithm: Algorithm = GAUSS_SEIDEL):
+def signal_table(instances, order, edges, algorithm: Algorithm = GAUSS_SEIDEL):
     """Lay out every output in one float table; return it (two halves) and the column names.
 
     ``table[:n]`` holds the values at the start of the step, ``table[n:]`` the current ones; each

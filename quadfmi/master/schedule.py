@@ -3,7 +3,7 @@ component reads which fresh, and which thread steps which components in what ord
 
 Within a step a component reads some inputs fresh (this step's outputs of components before it
 in the step order, where the coupling algorithm reads them so: :mod:`quadfmi.master.algorithm`,
-:func:`quadfmi.master.ordering._signal_table`) and the others as they were at ``t_k``. Stepped
+:func:`quadfmi.master.ordering.signal_table`) and the others as they were at ``t_k``. Stepped
 after the components it reads fresh, on whatever thread, it gets the inputs of the sequential
 order, so the results are bitwise those of one thread; the threads of ``native/pool.c`` step the
 lists of :func:`schedule` so. The graph is the signal table's: under Jacobi it has no edge.

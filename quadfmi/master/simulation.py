@@ -44,11 +44,11 @@ import numpy as np
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.interrupts import interrupts_held
 from quadfmi.master.algorithm import Algorithm
-from quadfmi.master.hosting import (FmuLog, LoadedSystem, UnpackedArchive, _apply_start_values, _connections,
-                                    _instantiate, status_label)
+from quadfmi.master.hosting import (FmuLog, LoadedSystem, UnpackedArchive, apply_start_values, connection_edges,
+                                    instantiate, status_label)
 from quadfmi.master.initialization import initialize
 from quadfmi.master.manipulation import Manipulator
-from quadfmi.master.ordering import _order, _signal_table
+from quadfmi.master.ordering import order_components, signal_table
 from quadfmi.master.plan import RunPlan, make_plan
 from quadfmi.master.records import Steps, open_sink, recorded_columns, results_of, start_records
 from quadfmi.master.observers import compiled_observer, having
@@ -180,10 +180,10 @@ class Simulation:
         instances = self._instances
         _setup_experiments(instances, steps, log)
         by_name = {inst.name: inst for inst in instances}
-        edges = _connections(ssp, ssd, by_name)
-        self._applied = applied = _apply_start_values(ssp, values, by_name)
-        self.order = order = _order(instances, edges, applied, self.algorithm)
-        table, self.columns = _signal_table(instances, order, edges, self.algorithm)
+        edges = connection_edges(ssp, ssd, by_name)
+        self._applied = applied = apply_start_values(ssp, values, by_name)
+        self.order = order = order_components(instances, edges, applied, self.algorithm)
+        table, self.columns = signal_table(instances, order, edges, self.algorithm)
         columns = self.columns
         recorded = recorded_columns(ssp, columns, outputs)
         self.sink = open_sink(ssp, instances, columns, recorded, steps, self._results_file, plan)
@@ -445,10 +445,10 @@ def _components(ssp: Path, ssd, unpacked: UnpackedArchive, instances: list) -> F
             unpacked.instances = []       # the run holds them now; kept again at its end
             return unpacked.log
         unpacked.log = FmuLog()
-        _instantiate(ssp, ssd, unpacked, unpacked.log, instances)
+        instantiate(ssp, ssd, unpacked, unpacked.log, instances)
         return unpacked.log
     log = FmuLog()
-    _instantiate(ssp, ssd, unpacked, log, instances)
+    instantiate(ssp, ssd, unpacked, log, instances)
     return log
 
 

@@ -46,7 +46,7 @@ def parse_sample(text: str) -> tuple[str, dict]:
         a, b = float(parts[1]), float(parts[2])
     except ValueError:
         raise SweepError(f"--sample {text}: the distribution's parameters must be numbers") from None
-    return name, _distribution(name, {"distribution": parts[0], "a" if parts[0] == "uniform" else "mu": a,
+    return name, check_distribution(name, {"distribution": parts[0], "a" if parts[0] == "uniform" else "mu": a,
                                       "b" if parts[0] == "uniform" else "sigma": b})
 
 
@@ -67,7 +67,7 @@ def _number_or_text(text: str):
     return text
 
 
-def _distribution(name: str, spec: Mapping) -> dict:
+def check_distribution(name: str, spec: Mapping) -> dict:
     """Check a distribution ``{"distribution": "uniform", "a": .., "b": ..}`` or ``normal`` (mu, sigma)."""
     kind = spec.get("distribution")
     keys = {"uniform": ("a", "b"), "normal": ("mu", "sigma")}.get(kind)
@@ -113,7 +113,7 @@ def sweep_points(vary: Mapping[str, Sequence] | None = None, sample: Mapping[str
     rng = np.random.default_rng(seed)
     draws = {}
     for name, spec in sample.items():
-        spec = _distribution(name, spec)
+        spec = check_distribution(name, spec)
         if spec["distribution"] == "uniform":
             draws[name] = rng.uniform(spec["a"], spec["b"], int(samples))
         else:

@@ -11,9 +11,9 @@ from quadfmi.formation.summary import COLLISION_DISTANCE
 from quadfmi.build import resolve_ssp
 from quadfmi.ssp.reader import read_ssp
 from quadfmi.sweep.figure import sweep_figure
-from quadfmi.sweep.points import SweepError, _distribution, sweep_points
-from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, _columns, _done_runs, _layout, _versions, _write_description
-from quadfmi.sweep.workers import ArchiveOnWorker, _run_on_cluster
+from quadfmi.sweep.points import SweepError, check_distribution, sweep_points
+from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, table_columns, done_runs, system_layout, package_versions, write_description
+from quadfmi.sweep.workers import ArchiveOnWorker, run_on_cluster
 
 def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | None = None,
           sample: Mapping[str, Mapping] | None = None, samples: int | None = None, seed: int = 0,
@@ -81,11 +81,11 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     plan = _points_plan(read_ssp(archive), parameter_set, stop_time, step, threads)   # checked: before any run
     system = plan.system
     vary = {name: list(values) for name, values in (vary or {}).items()}
-    sample = {name: _distribution(name, spec) for name, spec in (sample or {}).items()}
+    sample = {name: check_distribution(name, spec) for name, spec in (sample or {}).items()}
     points = sweep_points(vary, sample, samples, seed)
     varied = [*vary, *sample]
     _check_variables(archive, system.ssd, varied)
-    columns = _columns(varied, _layout(system.ssd))
+    columns = table_columns(varied, system_layout(system.ssd))
     figures = [c for c in columns[len(varied) + 3:-2] if not c.endswith("collided")]
     if metric not in figures:
         raise SweepError(f"metric {metric!r} is not a figure of sweep.csv (choose from {', '.join(figures)})")
@@ -97,16 +97,16 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
                    "samples": samples if sample else None, "seed": seed if sample else None,
                    "collision_distance": collision_distance, "runs": len(points),
                    "collided": f"a pair's minimum distance below {collision_distance} m", "threads": plan.threads,
-                   "versions": _versions()}
+                   "versions": package_versions()}
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / SWEEP_CSV
-    _write_description(out, description)      # a folder of another sweep is refused here, untouched
-    done = _done_runs(csv_path, columns)
+    write_description(out, description)      # a folder of another sweep is refused here, untouched
+    done = done_runs(csv_path, columns)
     todo = [i for i in range(len(points)) if i not in done]
     if progress is not None:
         progress(len(points) - len(todo), len(points))
     if todo:
-        _run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance,
+        run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance,
                         client=client, scheduler=scheduler, workers=workers,
                         progress=progress, total=len(points))
     table = read_sweep(out)

@@ -22,7 +22,7 @@ IDENTITY_KEYS = ("ssp_sha256", "parameter_set", "stop_time", "step", "vary", "sa
                  "seed", "collision_distance")
 
 
-def _layout(ssd) -> dict:
+def system_layout(ssd) -> dict:
     """Quads, pairs, supervised quads and followers of a system, in the order RunSummary uses."""
     names = [element.name for element in ssd.system.elements]
     quads = [n[: -len("_plant")] for n in names if n.endswith("_plant")]
@@ -32,7 +32,9 @@ def _layout(ssd) -> dict:
             "slotted": [q for q in quads if f"{q}_reference" in names]}
 
 
-def _columns(varied: list[str], layout: dict) -> list[str]:
+def table_columns(varied: list[str], layout: dict) -> list[str]:
+    """The columns of ``sweep.csv``: the run, the values varied, its outcome, per pair, supervised
+    quad and follower its figures (``layout``: :func:`system_layout`), the worker."""
     columns = ["run", *varied, "status", "message", "min_distance", "collided"]
     for pair in layout["pairs"]:
         columns += [f"{pair}.min_distance", f"{pair}.t_min", f"{pair}.collided"]
@@ -43,7 +45,8 @@ def _columns(varied: list[str], layout: dict) -> list[str]:
     return columns + ["wall_seconds", "worker"]
 
 
-def _row(index: int, point: dict, outcome: dict) -> dict:
+def table_row(index: int, point: dict, outcome: dict) -> dict:
+    """The row of ``sweep.csv`` for run ``index`` at ``point`` with its worker's ``outcome``."""
     row = {"run": index, **point, "status": outcome["status"], "message": outcome.get("message", ""),
            "wall_seconds": outcome["wall_seconds"], "worker": outcome["worker"]}
     summary = outcome.get("summary")
@@ -67,7 +70,7 @@ def _row(index: int, point: dict, outcome: dict) -> dict:
     return row
 
 
-def _done_runs(path: Path, columns: list[str]) -> set[int]:
+def done_runs(path: Path, columns: list[str]) -> set[int]:
     """Runs with a complete row in ``sweep.csv``; a torn last line (a kill mid-write) is cut off."""
     if not path.exists():
         return set()
@@ -84,7 +87,8 @@ def _done_runs(path: Path, columns: list[str]) -> set[int]:
     return {int(fields[0]) for fields in lines[1:] if len(fields) == len(columns)}
 
 
-def _versions() -> dict:
+def package_versions() -> dict:
+    """The versions of the packages a sweep's results depend on (kept in ``sweep.json``)."""
     import dask
     import distributed
     import fmpy
@@ -96,7 +100,7 @@ def _versions() -> dict:
             "python": sys.version.split()[0]}
 
 
-def _write_description(out: Path, description: dict) -> None:
+def write_description(out: Path, description: dict) -> None:
     """Write ``sweep.json``, or check that the one there describes the same sweep (a resume)."""
     path = out / SWEEP_JSON
     if path.exists():

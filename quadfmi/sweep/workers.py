@@ -27,7 +27,7 @@ from quadfmi.master.plan import RunPlan
 from quadfmi.formation.summary import RunSummary
 from quadfmi.ssp.reader import System, read_ssp
 from quadfmi.sweep.points import SweepError
-from quadfmi.sweep.table import _row
+from quadfmi.sweep.table import table_row
 
 class ArchiveOnWorker(WorkerPlugin):
     """A Dask worker plugin carrying an ``.ssp`` archive to every worker, present and future.
@@ -217,7 +217,7 @@ def _close(owned: list) -> None:
                 pass
 
 
-def _run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance, *,
+def run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance, *,
                     client, scheduler, workers, progress, total) -> None:
     """Submit the runs ``todo``, each ``plan`` with its point's values as start values; append each
     row to ``sweep.csv`` as its run ends; then show each distinct warning of the runs once (a
@@ -256,7 +256,7 @@ def _run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_dis
                                "wall_seconds": math.nan, "worker": ""}
                 for message in outcome.pop("warnings", ()):
                     warned[message] = warned.get(message, 0) + 1
-                writer.writerow(_row(i, points[i], outcome))
+                writer.writerow(table_row(i, points[i], outcome))
                 f.flush()
                 done += 1
                 if progress is not None:
