@@ -63,8 +63,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_animate(args: argparse.Namespace) -> int:
     """``quadfmi animate``, with ``quadfmi run``'s progress bar."""
-    from quadfmi.views.animate import animate
     from quadfmi.progress import ProgressBar
+    from quadfmi.views.animate import animate
 
     bar = ProgressBar()
     bar.ANNOUNCE = float("inf")          # the run's size announcement does not apply to frames

@@ -34,16 +34,16 @@ import json
 from pathlib import Path
 
 from quadfmi import defaults
-from quadfmi.errors import SimulationError, SSPError, UserError
-from quadfmi.views.flight import columns_of, positions_recorded, supervision
 from quadfmi.engines.recording import simulator
+from quadfmi.errors import SimulationError, SSPError, UserError
+from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.master.plan import RunPlan
 from quadfmi.master.results import Decimated
-from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.progress import ProgressBar, size_text
 from quadfmi.run_plan import (LARGE_FORMATION, MAX_STEPS, VIEW_OUTPUTS, check_steps, default_recording,  # noqa: F401
                               plan_run)
+from quadfmi.views.flight import columns_of, positions_recorded, supervision
 
 #: Results files above this size (bytes) are announced by a one-line warning before the run.
 WARN_BYTES = 1 << 30

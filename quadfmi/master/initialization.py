@@ -13,7 +13,7 @@ import ctypes
 import numpy as np
 
 from quadfmi.errors import SimulationError
-from quadfmi.master.hosting import FmuLog, vr_array, status_label
+from quadfmi.master.hosting import FmuLog, status_label, vr_array
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 

@@ -12,10 +12,11 @@ from quadfmi.sweep.runner import sweep
 from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, SWEEP_JSON
 
 class ProgressBar:
-    """``[#####.....] 12/50 runs, 1m03s left`` on one line of ``stream``."""
+    """``[#####.....] 12/50 runs, 1m03s left`` on one line of ``stream`` (default: the
+    ``sys.stderr`` of the moment it is created, not of the import)."""
 
-    def __init__(self, stream=sys.stderr, width: int = 30):
-        self.stream, self.width = stream, width
+    def __init__(self, stream=None, width: int = 30):
+        self.stream, self.width = stream if stream is not None else sys.stderr, width
         self.first = None
 
     def __call__(self, done: int, total: int) -> None:

@@ -6,13 +6,14 @@ import os
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from quadfmi.master.plan import make_plan
-from quadfmi.formation.summary import COLLISION_DISTANCE
 from quadfmi.build import resolve_ssp
+from quadfmi.formation.summary import COLLISION_DISTANCE
+from quadfmi.master.plan import make_plan
 from quadfmi.ssp.reader import read_ssp
 from quadfmi.sweep.figure import sweep_figure
 from quadfmi.sweep.points import SweepError, check_distribution, sweep_points
-from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, table_columns, done_runs, system_layout, package_versions, write_description
+from quadfmi.sweep.table import (SWEEP_CSV, SWEEP_FIGURE, done_runs, package_versions, system_layout, table_columns,
+                                 write_description)
 from quadfmi.sweep.workers import ArchiveOnWorker, run_on_cluster
 
 def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | None = None,

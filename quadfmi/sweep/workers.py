@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from quadfmi.formation.summary import RunSummary
 from quadfmi.interrupts import interrupts_held
 from quadfmi.master import LoadedSystem, simulate
 from quadfmi.master.plan import RunPlan
-from quadfmi.formation.summary import RunSummary
 from quadfmi.ssp.reader import System, read_ssp
 from quadfmi.sweep.points import SweepError
 from quadfmi.sweep.table import table_row

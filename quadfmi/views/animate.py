@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from quadfmi.errors import UserError
-from quadfmi.views.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
-                            row_count, time_span, watched_pairs_of)
 from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
+from quadfmi.views.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight,
+                                  results_file, row_count, time_span, watched_pairs_of)
 
 #: Output formats by suffix.
 VIDEO_FORMATS = (".mp4", ".gif")

@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from quadfmi.errors import UserError
+from quadfmi.formation.summary import MANY_QUADS
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
 from quadfmi.master.results import FORMATS, load_npy, npy_column, npy_rows
-from quadfmi.formation.summary import MANY_QUADS
 
 #: Rows per block when a CSV results file is streamed.
 CHUNK_ROWS = 65536

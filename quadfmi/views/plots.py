@@ -24,9 +24,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadfmi.views.flight import active_mask, quad_colours  # noqa: E402
+from quadfmi.formation.summary import (COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad,  # noqa: E402
+                                       positions, quad_names)
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
+from quadfmi.views.flight import active_mask, quad_colours  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s
