@@ -18,7 +18,7 @@ import pytest
 from quadfmi.errors import SSPError
 from quadfmi.master import simulate
 from quadfmi.master.hosting import UnpackedArchive
-from quadfmi.master.ordering import _on_cycle, order_components, _slot_read
+from quadfmi.master.ordering import _on_cycle, _slot_read, order_components
 from quadfmi.ssp.reader import read_system, parameter_sets, read_ssp
 
 ARCHIVES = ["arrowhead.ssp", "crossing.ssp", "sixquad.ssp", "fmi3/arrowhead.ssp", "fmi3/sixquad.ssp"]

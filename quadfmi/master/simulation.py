@@ -292,9 +292,9 @@ class Simulation:
         """Step the run in chunks up to step ``k_end``, feeding the sink and the observers.
 
         The first observer with a compiled part is fed by the loop itself; the others see every
-        step through a trace of whole rows. The recorded rows are
-        written by the loop straight into the sink's block, in the results' own layout. A chunk
-        grows while it takes under ~20 ms (from one call to the next).
+        step through a trace of whole rows. The recorded rows are written by the loop straight
+        into the sink's block, in the results' own layout. A chunk grows while it takes under
+        ~20 ms (from one call to the next).
         """
         self._require_open()
         if self._failed:
