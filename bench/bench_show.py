@@ -6,7 +6,7 @@ Generates ``quadfmi formation --quads N --layout A --to B --path line`` into the
 set (off), each in a process of its own, and prints per set the closest pair, the supervisors'
 activations (intervals and quads), the close pairs no supervisor watches, the step loop's
 real-time factor and the whole command's wall time; and CAPT's bound of the planned paths with
-their closest approach. ``--figure FILE`` draws :func:`quadfmi.show_figure.show_closest_figure`
+their closest approach. ``--figure FILE`` draws :func:`quadfmi.views.show_figure.show_closest_figure`
 from both runs. ``--slots-cost`` flies the first ``--cost-time`` seconds of the show with 2 and
 with 5 supervisor slots (``--watch``), the two one after the other, and prints their loops'
 real-time factors side by side.
@@ -103,7 +103,7 @@ def main(argv=None) -> int:
         print(describe(summary))
     if args.figure:
         from quadfmi.master.results import read_results
-        from quadfmi.show_figure import show_closest_figure
+        from quadfmi.views.show_figure import show_closest_figure
 
         runs = {label: read_results(next((shows / f"{name}-{s}").glob("results.*")))
                 for label, s in (("supervised (example2)", "example2"), ("unsupervised (example1)", "example1"))}

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadfmi import plots
+from quadfmi.views import plots
 from quadfmi.cli import main as cli_main
 from quadfmi.master import SimulationError, simulate
-from quadfmi.master.summary import active_intervals, positions, summarize
+from quadfmi.formation.summary import active_intervals, positions, summarize
 from quadfmi.run import run_formation
 from quadfmi.ssp.formations import FORMATIONS
 from quadfmi.ssp.reader import read_parameter_set

@@ -44,17 +44,17 @@ class PythonStepLoop:
         f, c = inst.fmu._functions, inst.fmu.component
         n_in, n_real, n_bool = len(inst.real_inputs), len(inst.real_outputs), len(inst.bool_outputs)
         inputs = self.table.take(inst.sources)
-        if n_in and (status := f["fmi2SetReal"](c, hosting._vr_array(inst.real_inputs), n_in,
+        if n_in and (status := f["fmi2SetReal"](c, hosting.vr_array(inst.real_inputs), n_in,
                                                  inputs.ctypes.data_as(DOUBLE_P))) > 1:
             return "fmi2SetReal", status, -1
         if (status := f["fmi2DoStep"](c, t, self.step, 1)) > 1:
             return "fmi2DoStep", status, -1
         out = self.current[inst.slot:]
-        if n_real and (status := f["fmi2GetReal"](c, hosting._vr_array(inst.real_outputs), n_real,
+        if n_real and (status := f["fmi2GetReal"](c, hosting.vr_array(inst.real_outputs), n_real,
                                                    out.ctypes.data_as(DOUBLE_P))) > 1:
             return "fmi2GetReal", status, -1
         booleans = (ctypes.c_int * n_bool)()
-        if n_bool and (status := f["fmi2GetBoolean"](c, hosting._vr_array(inst.bool_outputs), n_bool,
+        if n_bool and (status := f["fmi2GetBoolean"](c, hosting.vr_array(inst.bool_outputs), n_bool,
                                                       booleans)) > 1:
             return "fmi2GetBoolean", status, -1
         out[n_real:n_real + n_bool] = [1.0 if b else 0.0 for b in booleans]
@@ -62,8 +62,8 @@ class PythonStepLoop:
         bad = np.flatnonzero(np.isnan(values) | (np.isinf(values) & self.finite[inst.slot:inst.slot + n_real]))
         return ("output check", 0, inst.slot + int(bad[0])) if bad.size else None
 
-    def run(self, k_begin, k_end, records, trace=None, summary=None):
-        assert summary is None, "the Python loop keeps no compiled summary"
+    def run(self, k_begin, k_end, records, trace=None, observer=None):
+        assert observer is None, "the Python loop feeds no compiled observer"
         written = traced = 0
         for k in range(k_begin, k_end):
             t = self.start + k * self.step

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadfmi.master.summary import COLLISION_DISTANCE
+from quadfmi.formation.summary import COLLISION_DISTANCE
 
 def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_distance",
                  collision_distance: float = COLLISION_DISTANCE, system: str | None = None,
@@ -31,7 +31,7 @@ def sweep_figure(table, vary: list[str], sampled: bool, metric: str = "min_dista
     """
     import matplotlib.pyplot as plt
 
-    from quadfmi.plots import figure_title
+    from quadfmi.views.plots import figure_title
 
     ok = table[table["status"] == "ok"]
     failed = len(table) - len(ok)

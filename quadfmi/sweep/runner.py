@@ -6,14 +6,15 @@ import os
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
+from quadfmi.build import resolve_ssp
+from quadfmi.formation.summary import COLLISION_DISTANCE
 from quadfmi.master.plan import make_plan
-from quadfmi.master.summary import COLLISION_DISTANCE
-from quadfmi.run_plan import resolve_ssp
 from quadfmi.ssp.reader import read_ssp
 from quadfmi.sweep.figure import sweep_figure
-from quadfmi.sweep.points import SweepError, _distribution, sweep_points
-from quadfmi.sweep.table import SWEEP_CSV, SWEEP_FIGURE, _columns, _done_runs, _layout, _versions, _write_description
-from quadfmi.sweep.workers import ArchiveOnWorker, _run_on_cluster
+from quadfmi.sweep.points import SweepError, check_distribution, sweep_points
+from quadfmi.sweep.table import (SWEEP_CSV, SWEEP_FIGURE, done_runs, package_versions, system_layout, table_columns,
+                                 write_description)
+from quadfmi.sweep.workers import ArchiveOnWorker, run_on_cluster
 
 def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | None = None,
           sample: Mapping[str, Mapping] | None = None, samples: int | None = None, seed: int = 0,
@@ -81,11 +82,11 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
     plan = _points_plan(read_ssp(archive), parameter_set, stop_time, step, threads)   # checked: before any run
     system = plan.system
     vary = {name: list(values) for name, values in (vary or {}).items()}
-    sample = {name: _distribution(name, spec) for name, spec in (sample or {}).items()}
+    sample = {name: check_distribution(name, spec) for name, spec in (sample or {}).items()}
     points = sweep_points(vary, sample, samples, seed)
     varied = [*vary, *sample]
     _check_variables(archive, system.ssd, varied)
-    columns = _columns(varied, _layout(system.ssd))
+    columns = table_columns(varied, system_layout(system.ssd))
     figures = [c for c in columns[len(varied) + 3:-2] if not c.endswith("collided")]
     if metric not in figures:
         raise SweepError(f"metric {metric!r} is not a figure of sweep.csv (choose from {', '.join(figures)})")
@@ -97,16 +98,16 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
                    "samples": samples if sample else None, "seed": seed if sample else None,
                    "collision_distance": collision_distance, "runs": len(points),
                    "collided": f"a pair's minimum distance below {collision_distance} m", "threads": plan.threads,
-                   "versions": _versions()}
+                   "versions": package_versions()}
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / SWEEP_CSV
-    _write_description(out, description)      # a folder of another sweep is refused here, untouched
-    done = _done_runs(csv_path, columns)
+    write_description(out, description)      # a folder of another sweep is refused here, untouched
+    done = done_runs(csv_path, columns)
     todo = [i for i in range(len(points)) if i not in done]
     if progress is not None:
         progress(len(points) - len(todo), len(points))
     if todo:
-        _run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance,
+        run_on_cluster(todo, points, csv_path, columns, plugin, plan, collision_distance,
                         client=client, scheduler=scheduler, workers=workers,
                         progress=progress, total=len(points))
     table = read_sweep(out)
@@ -120,7 +121,7 @@ def sweep(ssp, parameter_set: str | None = None, vary: Mapping[str, Sequence] | 
 def _save_figure(out: Path, table, vary: list, sampled: bool, metric: str, collision_distance: float,
                  system: str, parameter_set: str | None) -> None:
     """``sweep.png`` of ``table`` into ``out``, staged beside it and renamed onto it."""
-    from quadfmi import plots
+    from quadfmi.views import plots
 
     drawn = sweep_figure(table, vary=vary, sampled=sampled, metric=metric, collision_distance=collision_distance,
                          system=system, parameter_set=parameter_set)
