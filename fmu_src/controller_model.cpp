@@ -175,12 +175,26 @@ bool any_nan(const double* v, int n) {
 
 namespace quadfmi {
 
+// A tunable parameter between two steps: the new value must pass the rules with the other
+// parameters as they are, else the parameter keeps its value (law_step reads p at every step,
+// variant codes included, so the next step uses it).
+Status tune(void* data, unsigned vr, double value, const Log& log) {
+    ControllerData& d = D(data);
+    double& parameter = slot(d, var(vr));
+    const double before = parameter;
+    parameter = value;
+    if (check_rules(d, log)) return Status::Ok;
+    parameter = before;
+    log.error("%s: \"%s\" = %.17g refused: it keeps %.17g", log.instance_name(), var(vr).name, value, before);
+    return Status::Error;
+}
+
 const ModelInfo kModel = {generated::kModelIdentifier, generated::kGuid, sizeof(ControllerData), 1,
-                          nullptr};
+                          nullptr, tune};
 
 bool model_variable(unsigned vr, VariableInfo* info) {
     if (vr >= static_cast<unsigned>(kNumVariables)) return false;
-    *info = {var(vr).name, var(vr).type, var(vr).causality};
+    *info = {var(vr).name, var(vr).type, var(vr).causality, var(vr).tunable};
     return true;
 }
 

@@ -20,8 +20,9 @@
 namespace quadfmi {
 
 // One model variable. `slot` indexes the law's input vector u (inputs), its parameter vector p
-// (parameters) or its output vector y (outputs). Parameters are variability "fixed", inputs
-// "continuous", Real outputs "continuous" and Boolean outputs "discrete".
+// (parameters) or its output vector y (outputs). Parameters are variability "fixed" or
+// "tunable" (settable between steps: `tunable`), inputs "continuous", Real outputs "continuous"
+// and Boolean outputs "discrete".
 struct ControllerVariable {
     unsigned vr;
     const char* name;
@@ -29,6 +30,7 @@ struct ControllerVariable {
     Causality causality;
     int slot;
     double start;  // parameters and inputs; 0 for outputs
+    bool tunable;  // parameters only
 };
 
 // One parameter rule: violated when law_check's flag is nonzero. `format` is a printf format

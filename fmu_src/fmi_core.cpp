@@ -239,11 +239,28 @@ bool check_settable(Instance& c, unsigned vr, VarType type, double value) {
         return false;
     }
     if (info.causality == Causality::Parameter && !(c.state->mode & kBeforeInitialized)) {
-        log(c, Status::Error, "parameter \"%s\" (vr %u) is fixed: it can only be set before %s",
-            info.name, vr, c.layer->exit_initialization);
-        return false;
+        if (!info.tunable) {
+            log(c, Status::Error, "parameter \"%s\" (vr %u) is fixed: it can only be set before %s",
+                info.name, vr, c.layer->exit_initialization);
+            return false;
+        }
+        if (!(c.state->mode & (kStepMode | kEventMode))) {
+            log(c, Status::Error, "tunable parameter \"%s\" (vr %u) can be set before %s, then in %s only",
+                info.name, vr, c.layer->exit_initialization, mode_name(*c.layer, kStepMode));
+            return false;
+        }
     }
     return true;
+}
+
+Status set_checked(Instance& c, unsigned vr, double value) {
+    VariableInfo info;
+    model_variable(vr, &info);
+    if (info.causality != Causality::Parameter || (c.state->mode & kBeforeInitialized)) {
+        model_set(c.data(), vr, value);
+        return Status::Ok;
+    }
+    return kModel.tune(c.data(), vr, value, model_log(c));
 }
 
 // Held Reals are copied from the model's storage (model_get_held_reals) once they are all

@@ -138,8 +138,11 @@ Status not_provided(Instance& c, const char* why);
 bool check_arrays(Instance& c, const void* vr, std::size_t n, const void* values, std::size_t n_values);
 // vr is a variable of the given type that has a value in the current mode.
 bool check_gettable(Instance& c, unsigned vr, VarType type);
-// vr may be set to `value` now: an input, or a parameter before initialization ends; finite.
+// vr may be set to `value` now: an input, a parameter before initialization ends or a tunable
+// one after it; finite.
 bool check_settable(Instance& c, unsigned vr, VarType type, double value);
+// Set vr (checked settable) to value: a parameter after initialization through ModelInfo::tune.
+Status set_checked(Instance& c, unsigned vr, double value);
 Status get_real(Instance& c, const unsigned vr[], std::size_t n, double values[], std::size_t n_values);
 // a variable type no model has: only the empty get/set succeeds
 Status no_variables(Instance& c, const char* type, const unsigned vr[], std::size_t n,
@@ -170,8 +173,7 @@ Status set_values(Instance& c, VarType type, const unsigned vr[], std::size_t n,
         if (type == VarType::Real) i = model_set_real_inputs(c.data(), vr, n, values);
     for (; i < n; ++i) {
         const double v = type == VarType::Boolean ? (values[i] ? 1.0 : 0.0) : static_cast<double>(values[i]);
-        if (!check_settable(c, vr[i], type, v)) return Status::Error;
-        model_set(c.data(), vr[i], v);
+        if (!check_settable(c, vr[i], type, v) || set_checked(c, vr[i], v) != Status::Ok) return Status::Error;
     }
     return Status::Ok;
 }

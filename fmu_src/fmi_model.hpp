@@ -39,6 +39,7 @@ struct VariableInfo {
     const char* name;
     VarType type;
     Causality causality;
+    bool tunable = false;  // a parameter that may be set in step mode (ModelInfo::tune sets it)
 };
 
 // The core's logger, handed to the model functions: errors and discards are always passed to
@@ -90,6 +91,9 @@ struct ModelInfo {
     std::size_t data_size;   // bytes of the model's trivially copyable data
     unsigned data_version;   // bumped when the data layout changes (FMU states do not cross)
     const ModelExchange* model_exchange;
+    // A tunable parameter set after initialization: store `value` and check it with the other
+    // parameters as they are; Error (cause logged) keeps the value before. nullptr: none is tunable.
+    Status (*tune)(void* data, unsigned vr, double value, const Log& log) = nullptr;
 };
 
 // The value reference of FMI 3.0's independent variable "time", served by the core to the FMI 3.0
@@ -112,7 +116,8 @@ Status model_get_real(void* data, const unsigned vr[], std::size_t n, double val
                       const Log& log);
 // An Integer or Boolean variable as a double (Booleans 0.0 / 1.0).
 double model_get_discrete(const void* data, unsigned vr);
-// Set an input or (before initialization ends) a parameter of any type; Reals are finite,
+// Set an input or (before initialization ends) a parameter of any type (after it, a tunable
+// parameter goes through ModelInfo::tune); Reals are finite,
 // Integers and Booleans arrive as doubles.
 void model_set(void* data, unsigned vr, double value);
 

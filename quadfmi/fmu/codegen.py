@@ -288,7 +288,8 @@ def table_header(interface: Interface) -> str:
          "constexpr quadfmi::ControllerVariable kVariables[] = {"]
     for vr, (v, s) in enumerate(zip(interface.variables, _slots(interface))):
         L.append(f"    {{{vr}, {_c_string(v.name)}, quadfmi::VarType::{v.type}, "
-                 f"quadfmi::Causality::{_CAUSALITY[v.causality]}, {s}, {_c_double(v.start)}}},")
+                 f"quadfmi::Causality::{_CAUSALITY[v.causality]}, {s}, {_c_double(v.start)}, "
+                 f"{'true' if v.variability == 'tunable' else 'false'}}},")
     L += ["};", "", "constexpr quadfmi::ParameterRule kRules[] = {"]
     for rule in interface.rules:
         args = ", ".join(str(slot[a]) for a in rule.args)

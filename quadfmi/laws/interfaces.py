@@ -17,6 +17,13 @@ the parameters, then the outputs; the supervisor appended variables (neighbour j
 the barrier filter's parameters, its jerk outputs, the partials of ``a_d``) after its first table,
 and the tracking controller its outputs of those partials after its first outputs, so that the value
 references of the existing variables stay valid.
+Parameters are ``fixed`` (set before initialization ends, then held) or ``tunable`` (a host may
+set them between two steps, as a scenario does; each new value must pass the rules with the
+others as they are). Tunable: the gains and switches a run may reasonably change, the tracking
+controller's position-loop and attitude gains, the supervisor's ``enabled``, ``d_star``, ``k1``,
+``k2``, attitude gains and barrier parameters. Fixed: the quad's model (it must stay the
+plant's), the reference's path (its outputs are a closed form of ``t``: a new value jumps the
+slot), the supervisor's ``method`` and its neighbour slots and shares (the wiring of the formation).
 Plain data and the laws only (bundled into the pythonfmu FMUs with the laws).
 """
 
@@ -59,7 +66,7 @@ class Variable(NamedTuple):
     name: str
     type: str                 # "Real", "Integer", "Boolean"
     causality: str            # "parameter", "input", "output"
-    variability: str          # "fixed", "continuous", "discrete"
+    variability: str          # "fixed", "tunable" (parameters), "continuous", "discrete"
     initial: str | None       # "exact" for parameters; None (the default) for inputs and outputs
     start: object             # parameters and inputs; None for outputs
     unit: str | None = None
@@ -100,16 +107,24 @@ class Variant(NamedTuple):
     fixed: Callable
 
 
-def real_parameter(name, start, unit=None, description=None):
-    return Variable(name, "Real", "parameter", "fixed", "exact", float(start), unit, description)
+def _parameter_variability(tunable: bool) -> str:
+    """``tunable``: the parameter may be set between two steps of a run (a scenario's gain or
+    switch), else ``fixed``: set before initialization ends, then held."""
+    return "tunable" if tunable else "fixed"
+
+
+def real_parameter(name, start, unit=None, description=None, tunable=False):
+    return Variable(name, "Real", "parameter", _parameter_variability(tunable), "exact", float(start), unit,
+                    description)
 
 
 def integer_parameter(name, start, description=None):
     return Variable(name, "Integer", "parameter", "fixed", "exact", int(start), None, description)
 
 
-def boolean_parameter(name, start, description=None):
-    return Variable(name, "Boolean", "parameter", "fixed", "exact", bool(start), None, description)
+def boolean_parameter(name, start, description=None, tunable=False):
+    return Variable(name, "Boolean", "parameter", _parameter_variability(tunable), "exact", bool(start), None,
+                    description)
 
 
 def real_input(name, unit=None, description=None):
@@ -132,9 +147,9 @@ MODEL_UNITS = ("kg", "kg.m2", "kg.m2", "kg.m2", "m/s2")
 
 
 def attitude_gains():
-    """``D1_11 ... D1_33``, ``D2_11 ... D2_33`` (paper: 5 I)."""
+    """``D1_11 ... D1_33``, ``D2_11 ... D2_33`` (paper: 5 I), tunable."""
     return [real_parameter(name, 5.0 if name[-2] == name[-1] else 0.0, "1/s2" if D == "D1" else "1/s",
-                           f"attitude gain {D} (eq. 11), row {name[-2]}, column {name[-1]}")
+                           f"attitude gain {D} (eq. 11), row {name[-2]}, column {name[-1]}", tunable=True)
             for D in ("D1", "D2") for name in matrix_names(D)]
 
 
@@ -220,7 +235,7 @@ TRACKING_CONTROLLER = Interface(
     "Flatness-based tracking controller of Arogeti & Ailon, eqs. (8)-(12), with exact attitude "
     "feedforward",
     (*[real_input(name, unit) for name, unit in STATE + REFERENCE_OUTPUTS],
-     *[real_parameter(name, start, GAIN_UNITS[name], "position-loop gain (eq. 8)")
+     *[real_parameter(name, start, GAIN_UNITS[name], "position-loop gain (eq. 8)", tunable=True)
        for name, start in zip(GAIN_NAMES, TrackingGains())],
      *attitude_gains(), *model_parameters(),
      *[real_output(name, unit) for name, unit in TRACKING_OUTPUTS],
@@ -270,11 +285,11 @@ def _neighbour_inputs(k, names):
 _SUPERVISOR_VARIABLES = (
     *[real_input(name, unit) for name, unit in STATE + COMMAND + DESIRED],
     *[v for k in range(1, _K_FIRST + 1) for v in _neighbour_inputs(k, NEIGHBOUR)],
-    boolean_parameter("enabled", True, "supervisor enabled"),
+    boolean_parameter("enabled", True, "supervisor enabled", tunable=True),
     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(1, _K_FIRST + 1)],
-    real_parameter("d_star", 1.5, "m", "activation distance d* (eq. 23)"),
-    real_parameter("k1", 2.5, "1/s2", "line-of-sight stiffness (eq. 23)"),
-    real_parameter("k2", 0.8, "1/s", "line-of-sight damping (eq. 23)"),
+    real_parameter("d_star", 1.5, "m", "activation distance d* (eq. 23)", tunable=True),
+    real_parameter("k1", 2.5, "1/s2", "line-of-sight stiffness (eq. 23)", tunable=True),
+    real_parameter("k2", 0.8, "1/s", "line-of-sight damping (eq. 23)", tunable=True),
     *attitude_gains(), *model_parameters(),
     *[real_output(name, unit) for name, unit in (("Ub", "N"), ("Mx", "N.m"), ("My", "N.m"), ("Mz", "N.m"))],
     real_output("distance", "m", "distance to the nearest enabled neighbour (inf if none)"),
@@ -286,13 +301,13 @@ _SUPERVISOR_VARIABLES = (
     *[v for k in range(_K_FIRST + 1, K + 1) for v in _neighbour_inputs(k, NEIGHBOUR + JERK + NOMINAL)],
     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(_K_FIRST + 1, K + 1)],
     integer_parameter("method", 0, "0 the paper's rule (eqs. 21-25), 1 the barrier-function filter"),
-    *[real_parameter(*b) for b in BARRIER],
+    *[real_parameter(*b, tunable=True) for b in BARRIER],
     *[real_parameter(f"n{k}_share", 0.5, "1", f"neighbour slot {k}: share of the pair's barrier deficit "
                      "(1/2 when it watches back, 1 when not; method 1)") for k in range(1, K + 1)],
     *[real_output(name, unit, "the plant's jerk under the applied command") for name, unit in JERK],
     *[real_input(name, unit, "tracking controller: " + text) for name, unit, text in PARTIALS],
-    real_parameter(*BARRIER_TURN),
-    real_parameter(*BARRIER_MARGIN),
+    real_parameter(*BARRIER_TURN, tunable=True),
+    real_parameter(*BARRIER_MARGIN, tunable=True),
     *[real_output(name, unit, "the own a_d's rate under the applied command") for name, unit in APPLIED_RATES],
 )
 

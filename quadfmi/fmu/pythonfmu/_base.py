@@ -12,8 +12,9 @@
   <name> ..."``) and the instance refuses to step; non-finite inputs or a failing law in
   ``doStep`` are logged as ``"invalid input: ..."`` and the step returns ``False``
   (``fmi2Discard`` from pythonfmu); a get/set with an unknown or mistyped value reference, or
-  setting an output or (after initialization) a parameter, is logged as ``"invalid call: ..."``
-  and ignored.  The status shim (``fmi2_status_shim.c``) in front of pythonfmu's library sees
+  setting an output or (after initialization) a fixed parameter, is logged as ``"invalid call: ..."``
+  and ignored; a tunable parameter set after initialization must pass the rules with the others
+  (else the same, and it keeps its value).  The status shim (``fmi2_status_shim.c``) in front of pythonfmu's library sees
   these messages and returns ``fmi2Error`` for them.
 
 Bundled into each FMU's resources as ``quadfmi_fmubase.py``.
@@ -148,7 +149,8 @@ class FastSlave(Fmi2Slave):
                 return f"{self.vars[i].name} (value reference {i}) is not of the requested type"
             if setting:
                 c = self.vars[i].causality
-                if c == Fmi2Causality.parameter and self._initialized:
+                if (c == Fmi2Causality.parameter and self._initialized
+                        and self.vars[i].variability != Fmi2Variability.tunable):
                     return f"parameter {self.vars[i].name} is fixed after initialization"
                 if c not in (Fmi2Causality.input, Fmi2Causality.parameter):
                     return f"{self.vars[i].name} is an output and cannot be set"
@@ -173,7 +175,19 @@ class FastSlave(Fmi2Slave):
             return
         v = self._v
         for i, x in zip(vrs, values):
-            v[i] = conv(x)
+            before, v[i] = v[i], conv(x)
+            if self._initialized and self.vars[i].causality == Fmi2Causality.parameter:
+                self._tune(i, before)
+
+    def _tune(self, vr, before):
+        """A tunable parameter set after initialization: prepared again when the parameters pass
+        the rules, else logged and set back to ``before``."""
+        errors = self.configure()
+        if errors:
+            name, value = self.vars[vr].name, self._v[vr]
+            self._v[vr] = before
+            self.configure()
+            self._bad_call(f"{name} = {value!r} refused, it keeps {before!r}: " + "; ".join(errors))
 
     def get_real(self, vrs):
         # fast path: the master's one batched call for all Real outputs
