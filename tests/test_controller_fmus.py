@@ -223,6 +223,31 @@ def test_supervisor_fmu_passes_through_bitwise_and_evades(variant_fmus, variant)
             inst.free()
 
 
+def test_tunable_parameters_change_the_next_step(variant_fmus):
+    """``enabled`` and ``d_star`` set between two steps: the outputs stay as they were until the
+    next step, which computes them with the new values; a fixed parameter is refused."""
+    command = [9.81, 0.0, 0.0, 0.0]
+    unused = {f"n{k}_enabled": False for k in range(3, K + 1)}
+    inst = FMUInstance(variant_fmus["CollisionSupervisor.fmu"], "tuned", real=supervisor_inputs(1.0, command),
+                       boolean=unused)
+    f, vr = inst.fmu, inst.vr
+    try:
+        t = 0.0
+        for parameters, active in (({}, True), ({"enabled": False}, False), ({"enabled": True}, True),
+                                   ({"d_star": 0.5}, False), ({"d_star": 3.0}, True)):
+            before = f.getBoolean([vr["active"]])
+            for name, value in parameters.items():
+                (f.setBoolean if name == "enabled" else f.setReal)([vr[name]], [value])
+            assert f.getBoolean([vr["active"]]) == before
+            f.doStep(t, 0.001)
+            t += 0.001
+            assert f.getBoolean([vr["active"]]) == [active], parameters
+            if not active:
+                assert inst.get(["Ub", "Mx", "My", "Mz"]) == command
+    finally:
+        inst.free()
+
+
 def test_instances_do_not_interfere(variant_fmus):
     path = variant_fmus["TrackingController.fmu"]
     ref = dict(zip(REF, slot_reference(PathParameters(), 0.0)[:15]))
@@ -377,8 +402,9 @@ def test_invalid_calls_give_fmi2Error_and_change_nothing(variant_fmus):
             (lambda: f.getReal([vr["enabled"]]), ["enabled"]),
             (lambda: f.getReal([10_000]), ["unknown value reference 10000"]),
             (lambda: f.setReal([vr["Ub"]], [1.0]), ["Ub", "cannot be set"]),     # an output
-            (lambda: f.setReal([vr["d_star"]], [3.0]), ["d_star", "fixed"]),     # a parameter after init
-            (lambda: f.setBoolean([vr["enabled"]], [False]), ["enabled", "fixed"]),
+            (lambda: f.setReal([vr["m"]], [3.0]), ["m", "fixed"]),     # a fixed parameter after init
+            (lambda: f.setBoolean([vr["n1_enabled"]], [False]), ["n1_enabled", "fixed"]),
+            (lambda: f.setReal([vr["d_star"]], [-1.0]), ["d_star"]),     # a tunable one against its rule
         ]
         for call, words in cases:
             n = len(inst.messages)

@@ -26,7 +26,8 @@ using namespace quadplant;
 constexpr bool kModelExchange = true;
 const Vrs kGetReals = {kVr_x, kVr_theta, kVr_ax, kVr_az, kVr_Ub, kVr_Omega1_sq,
                        kVr_m, kVr_max_substep, kVr_der_phi, kVr_der_r};
-const Vrs kRealParameters = {kVr_m, kVr_Jxx, kVr_max_substep};
+const Vrs kRealParameters = {kVr_m, kVr_Jxx, kVr_max_substep};  // fixed
+const Vrs kTunableRealParameters = {};
 const Vrs kBooleans = {kVr_rotor_mode};
 const Vrs kBooleanParameters = {kVr_rotor_mode};
 const Vrs kInputs = {kVr_Ub, kVr_Mz};
@@ -47,14 +48,17 @@ using namespace generated;
 using quadfmi::Causality;
 using quadfmi::VarType;
 constexpr bool kModelExchange = false;
-Vrs select(VarType type, bool any_causality, Causality causality = Causality::Input) {
+Vrs select(VarType type, bool any_causality, Causality causality = Causality::Input, bool tunable = false) {
     Vrs out;
     for (unsigned vr = 0; vr < static_cast<unsigned>(kNumVariables); ++vr)
-        if (kVariables[vr].type == type && (any_causality || kVariables[vr].causality == causality)) out.push_back(vr);
+        if (kVariables[vr].type == type && (any_causality || (kVariables[vr].causality == causality &&
+                                                               kVariables[vr].tunable == tunable)))
+            out.push_back(vr);
     return out;
 }
 const Vrs kGetReals = select(VarType::Real, true);
-const Vrs kRealParameters = select(VarType::Real, false, Causality::Parameter);
+const Vrs kRealParameters = select(VarType::Real, false, Causality::Parameter);  // fixed
+const Vrs kTunableRealParameters = select(VarType::Real, false, Causality::Parameter, true);
 const Vrs kBooleans = select(VarType::Boolean, true);
 const Vrs kBooleanParameters = select(VarType::Boolean, false, Causality::Parameter);
 const Vrs kInputs = select(VarType::Real, false, Causality::Input);

@@ -236,6 +236,12 @@ void value_checks(const A& api, void* cs) {
     if (!fixture::kRealParameters.empty())
         check(api.set_reals(cs, fixture::kRealParameters.data(), 1, &one) == api.error,
               "SetReal of a fixed parameter after initialization");
+    if (!fixture::kTunableRealParameters.empty()) {  // set again to the value it holds: rules pass
+        double held = 0.0;
+        check(api.get_reals(cs, fixture::kTunableRealParameters.data(), 1, &held) == api.ok &&
+                  api.set_reals(cs, fixture::kTunableRealParameters.data(), 1, &held) == api.ok,
+              "SetReal of a tunable parameter after initialization");
+    }
 }
 
 // Steps at the FMU's time only, with a positive finite h.
