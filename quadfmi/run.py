@@ -35,7 +35,6 @@ import sys
 import time
 from pathlib import Path
 
-from quadfmi import defaults
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.flight import columns_of, positions_recorded, supervision
 from quadfmi.engines.recording import simulator
@@ -208,8 +207,8 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                 progress.plan(info["steps"], size)
 
         try:
-            _simulate(run, plan, options, results_file=results_file, observers=[on_the_fly], progress=progress,
-                      stats=stats, decimated=decimated, plan=sized)
+            run(plan, results_file=results_file, observers=[on_the_fly], progress=progress, stats=stats,
+                decimated=decimated, plan=sized)
             summary, parameters = _summary(plan, stats, on_the_fly, results_file)
             summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
@@ -223,19 +222,6 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                                   "nothing was kept") from None
     summary["out_dir"] = str(out)
     return summary
-
-
-def _simulate(run, run_plan: RunPlan, options: dict, **recording) -> None:
-    """The run of ``plan``: the master's :func:`~quadfmi.master.simulate` of it, or ``run`` (another
-    engine's, :func:`quadfmi.engines.recording.simulator`) with the options as the user gave them
-    (its own checks refuse the master's only), the set, outputs and interval as planned."""
-    if run_plan.engine == defaults.ENGINE:
-        run(run_plan, **recording)
-        return
-    given = {k: v for k, v in options.items() if k not in ("results_format", "engine")}
-    given.update(parameter_set=run_plan.parameter_set, output_interval=run_plan.output_interval,
-                 outputs=run_plan.outputs)
-    run(run_plan.system, **given, **recording)
 
 
 def _summary(plan: RunPlan, stats: dict, on_the_fly: RunSummary, results_file: Path) -> tuple[dict, dict]:

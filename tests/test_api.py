@@ -57,6 +57,27 @@ def test_set_changes_the_run_from_that_step_on_and_not_before(arrowhead):
     assert changed["follower2_plant.x"][k + 1] != plain["follower2_plant.x"][k + 1]
 
 
+@pytest.mark.parametrize("enabled", [False, True])
+def test_a_supervisor_switched_at_5s_through_its_tunable_enabled(arrowhead, enabled):
+    """Example 2, follower 2 within d* of follower 1 at 5 s: its supervisor (``enabled``, a
+    tunable parameter) switched off, or on in a run started without it. The rows up to 5 s are
+    bitwise those of the run left alone, the next one has the new ``active`` and the quad then
+    flies another path."""
+    start = {"follower2_supervisor.enabled": not enabled}
+    alone = simulate(arrowhead, parameter_set="example2", stop_time=5.1, start_values=start)
+    with Simulation(arrowhead, parameter_set="example2", stop_time=5.1, start_values=start) as sim:
+        sim.run_until(5.0)
+        assert sim.get("follower2_supervisor.active") is not enabled
+        sim.set("follower2_supervisor.enabled", enabled)
+        sim.run_until()
+        switched = sim.results
+    k = 5000
+    assert switched[:k + 1].tobytes() == alone[:k + 1].tobytes()
+    assert bool(alone["follower2_supervisor.active"][k + 1]) is not enabled
+    assert bool(switched["follower2_supervisor.active"][k + 1]) is enabled
+    assert switched["follower2_plant.x"][k + 2] != alone["follower2_plant.x"][k + 2]
+
+
 def changed_at(arrowhead, threads: int, time: float = 4.0, stop_time: float = 4.5):
     """Example 2 with follower 2's supervisor blinded at ``time``, stepped on ``threads`` threads."""
     with Simulation(arrowhead, parameter_set="example2", stop_time=stop_time, threads=threads) as sim:
@@ -116,8 +137,8 @@ def test_an_unconnected_input_is_set_in_its_fmu(arrowhead):
 
 
 @pytest.mark.parametrize("name, action, message", [
-    ("follower2_supervisor.enabled", "override",
-     r"follower2_supervisor\.enabled is a fixed parameter: only inputs and tunable parameters can be changed"),
+    ("follower2_supervisor.method", "override",
+     r"follower2_supervisor\.method is a fixed parameter: only inputs and tunable parameters can be changed"),
     ("follower2_plant.x", "override", r"follower2_plant\.x is a continuous output"),
     ("follower2_supervisor.nope", "override", r"component follower2_supervisor has no variable 'nope'"),
     ("nobody.x", "bias", r"nobody\.x: no component 'nobody'"),

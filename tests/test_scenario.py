@@ -95,8 +95,8 @@ def test_yaml_and_json_are_one_scenario(tmp_path):
 
 
 @pytest.mark.parametrize("event, expected", [
-    ({"time": 1.0, "model": "follower2_supervisor", "variable": "enabled", "value": False},
-     "follower2_supervisor.enabled is a fixed parameter"),
+    ({"time": 1.0, "model": "follower2_supervisor", "variable": "method", "value": 1},
+     "follower2_supervisor.method is a fixed parameter"),
     ({"time": 1.0, "model": "follower2_supervisor", "variable": "k9", "value": 1.0},
      "component follower2_supervisor has no variable 'k9'"),
     ({"time": 1.0, "model": "follower2_plant", "variable": "x", "value": 1.0},

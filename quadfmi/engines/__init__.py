@@ -137,6 +137,4 @@ def run(engine: str, ssp: Path | str, parameter_set: str | None = None, stop_tim
     run_engine = runner(engine)
     system = read_ssp(ssp)
     chosen = choose_parameter_set(system.path, system.parameter_sets, parameter_set)
-    if engine == "master":
-        return run_engine(system, chosen, stop_time, step, output_interval, variables)
-    return run_engine(system.path, chosen, stop_time, step, output_interval, variables)
+    return run_engine(system, chosen, stop_time, step, output_interval, variables)

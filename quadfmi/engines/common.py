@@ -16,7 +16,7 @@ import numpy as np
 
 from quadfmi.errors import SimulationError
 from quadfmi.master.records import Steps
-from quadfmi.ssp.reader import communication_steps, read_system
+from quadfmi.ssp.reader import System, communication_steps, read_ssp
 
 QUADS = ("leader", "follower1", "follower2")
 
@@ -25,12 +25,16 @@ class ToolError(SimulationError):
     """Another tool failed to load or run an SSP archive."""
 
 
-def grid(ssp: Path | str, stop_time: float | None, step: float | None,
+def system_of(ssp: Path | str | System) -> System:
+    """The :class:`~quadfmi.ssp.reader.System` of an archive, read here, or as it was read."""
+    return ssp if isinstance(ssp, System) else read_ssp(ssp)
+
+
+def grid(system: System, stop_time: float | None, step: float | None,
          output_interval: float | None = None) -> Steps:
-    """The communication points of a run of ``ssp`` (its default experiment where ``None``), as
+    """The communication points of a run of ``system`` (its default experiment where ``None``), as
     the master counts them (:class:`quadfmi.master.records.Steps`: every ``every``-th recorded)."""
-    ssp = Path(ssp)
-    return Steps(*communication_steps(ssp, stop_time, step), output_interval=output_interval, ssp=ssp)
+    return Steps(*communication_steps(system, stop_time, step), output_interval=output_interval, ssp=system.path)
 
 
 def recorded(steps: Steps) -> np.ndarray:
@@ -48,17 +52,15 @@ def plant_positions(quads: Iterable[str] = QUADS) -> list[str]:
     return [f"{q}_plant.{a}" for q in quads for a in "xyz"]
 
 
-def archive_outputs(ssp: Path | str) -> list[tuple[str, str, str | None]]:
+def archive_outputs(system: System) -> list[tuple[str, str, str | None]]:
     """Every Real and Boolean output of the archive's components, ``(component.variable, type,
     start)`` (``type`` ``"Real"`` or ``"Boolean"``, ``start`` the model description's text or None),
     in SSD order, each component's Reals before its Booleans (the master's column order)."""
     from fmpy import read_model_description
 
-    ssp = Path(ssp)
-    ssd = read_system(ssp)
     outputs = []
-    with zipfile.ZipFile(ssp) as zf:
-        for element in ssd.system.elements:
+    with zipfile.ZipFile(system.path) as zf:
+        for element in system.ssd.system.elements:
             with zf.open(element.source) as fmu:
                 md = read_model_description(fmu, validate=False)
             variables = [v for v in md.modelVariables if v.causality == "output"]

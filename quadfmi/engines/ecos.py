@@ -21,8 +21,8 @@ from typing import Sequence
 import numpy as np
 
 from quadfmi.engines.common import (ToolError, archive_outputs, ecos_executable, grid, native_env, recorded,
-                                    result, times)
-from quadfmi.ssp.reader import communication_steps
+                                    result, system_of, times)
+from quadfmi.ssp.reader import System, communication_steps
 
 
 @contextlib.contextmanager
@@ -43,15 +43,15 @@ def _ecos_scratch():
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,
+def run_ecos(ssp: Path | str | System, parameter_set: str | None = None, stop_time: float | None = None,
              step: float | None = None, output_interval: float | None = None,
              variables: Sequence[str] | None = None) -> np.ndarray:
     """Co-simulate ``ssp`` with ecos through ``ecospy``'s Python API (``EcosSimulation``).
 
     Parameters
     ----------
-    ssp : path
-        ``.ssp`` archive (FMI 2.0 or 3.0).
+    ssp : path or quadfmi.ssp.reader.System
+        ``.ssp`` archive (FMI 2.0 or 3.0), or as read.
     parameter_set : str, optional
         The set applied, by name (None: ecos applies none).
     stop_time, step, output_interval : float, optional
@@ -69,10 +69,11 @@ def run_ecos(ssp: Path | str, parameter_set: str | None = None, stop_time: float
     """
     from ecospy import EcosLib, EcosSimulation
 
-    ssp = Path(ssp)
-    points = grid(ssp, stop_time, step, output_interval)
+    system = system_of(ssp)
+    ssp = system.path
+    points = grid(system, stop_time, step, output_interval)
     ks = recorded(points)
-    kinds = {name: kind for name, kind, _ in archive_outputs(ssp)}
+    kinds = {name: kind for name, kind, _ in archive_outputs(system)}
     variables = list(variables) if variables is not None else list(kinds)
     booleans = [kinds.get(key) == "Boolean" for key in variables]
     EcosLib.set_log_level("warn")

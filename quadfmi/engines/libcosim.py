@@ -15,8 +15,9 @@ from typing import Sequence
 
 import numpy as np
 
-from quadfmi.engines.common import ToolError, archive_outputs, grid, recorded, require_fmi2, result, times
-from quadfmi.ssp.reader import parameter_sets, read_parameter_set, read_system
+from quadfmi.engines.common import (ToolError, archive_outputs, grid, recorded, require_fmi2, result, system_of,
+                                    times)
+from quadfmi.ssp.reader import System, set_values
 
 
 def _nanoseconds(step: float) -> int:
@@ -34,7 +35,7 @@ def _setters(execution):
             T.INTEGER.value: (execution.integer_initial_value, int)}
 
 
-def _load(ssp: Path, step: float, parameter_set: str | None, scenario):
+def _load(system: System, step: float, parameter_set: str | None, scenario):
     """The execution, its variables ``{component.variable: (slave, reference, type)}`` and the
     scenario manager it holds (None without a scenario)."""
     from libcosimpy.CosimExecution import CosimExecution
@@ -42,13 +43,14 @@ def _load(ssp: Path, step: float, parameter_set: str | None, scenario):
     from libcosimpy._internal import get_last_error_message
 
     log_output_level(CosimLogLevel.WARNING)
+    ssp = system.path
     execution = CosimExecution.from_ssp_file(str(ssp), _nanoseconds(step))
     described = {f"{info.name.decode()}.{v.name.decode()}": (info.index, v.reference, v.type)
                  for info in execution.slave_infos() for v in execution.slave_variables(info.index)}
-    first_set = next(iter(parameter_sets(read_system(ssp))), None)  # the set libcosim applies itself
+    first_set = next(iter(system.parameter_sets), None)  # the set libcosim applies itself
     if parameter_set is not None and parameter_set != first_set:
         setters = _setters(execution)
-        for key, value in read_parameter_set(ssp, parameter_set).items():
+        for key, value in set_values(system, parameter_set).items():
             if key not in described:
                 raise ToolError(f"libcosim: {ssp.name} has no variable {key}")
             slave, ref, kind = described[key]
@@ -65,15 +67,15 @@ def _load(ssp: Path, step: float, parameter_set: str | None, scenario):
     return execution, described, manager
 
 
-def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: float | None = None,
+def run_libcosim(ssp: Path | str | System, parameter_set: str | None = None, stop_time: float | None = None,
                  step: float | None = None, output_interval: float | None = None,
                  variables: Sequence[str] | None = None, scenario: Path | str | None = None) -> np.ndarray:
     """Co-simulate ``ssp`` in libcosim and record its outputs.
 
     Parameters
     ----------
-    ssp : path
-        FMI 2.0 ``.ssp`` archive (an FMI 3.0 FMU in it is a :class:`ToolError`).
+    ssp : path or quadfmi.ssp.reader.System
+        FMI 2.0 ``.ssp`` archive (an FMI 3.0 FMU in it is a :class:`ToolError`), or as read.
     parameter_set : str, optional
         The set applied (default: the first, which libcosim applies itself).
     stop_time, step, output_interval : float, optional
@@ -92,14 +94,15 @@ def run_libcosim(ssp: Path | str, parameter_set: str | None = None, stop_time: f
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy._internal import get_last_error_message
 
-    ssp = Path(ssp)
+    system = system_of(ssp)
+    ssp = system.path
     require_fmi2(ssp, "libcosim")
-    points = grid(ssp, stop_time, step, output_interval)
+    points = grid(system, stop_time, step, output_interval)
     ks = recorded(points)
     if points.start != 0.0:
         raise ToolError("libcosim runs here from start time 0 only")
-    execution, described, manager = _load(ssp, points.step, parameter_set, scenario)
-    outputs = {name: (kind, start) for name, kind, start in archive_outputs(ssp)}
+    execution, described, manager = _load(system, points.step, parameter_set, scenario)
+    outputs = {name: (kind, start) for name, kind, start in archive_outputs(system)}
     variables = list(variables) if variables is not None else list(outputs)
     for key in variables:
         if key not in described or described[key][2] not in (T.REAL.value, T.BOOLEAN.value):

@@ -27,6 +27,42 @@ from quadfmi.ssp.reader import parse_value
 ACTIONS = ("override", "bias", "reset")
 
 
+def check_action(ssp: Path, variables: dict, name: str, action: str, value=None):
+    """The value of ``action`` on ``name`` (``component.variable``) typed as the variable is
+    (None for ``reset``); an :class:`SSPError` of one line naming the variable when the model
+    description does not allow it. ``variables``: per component, its model variables by name."""
+    if action not in ACTIONS:
+        raise SSPError(f"{ssp}: {name}: action {action!r}: use one of {', '.join(ACTIONS)}")
+    variable = model_variable(ssp, variables, name)
+    if action == "reset":
+        return None
+    if action == "bias" and kind(variable) != "Real":
+        raise SSPError(f"{ssp}: {name} is {kind(variable)}: only a Real variable takes a bias")
+    if value is None:
+        raise SSPError(f"{ssp}: {name}: {action} needs a value")
+    try:
+        return parse_value(kind(variable), value)
+    except ValueError as exc:
+        raise SSPError(f"{ssp}: {name}: {exc}") from None
+
+
+def model_variable(ssp: Path, variables: dict, name: str, settable: bool = True):
+    """The model variable of ``name`` (``variables`` as :func:`check_action` takes them); with
+    ``settable``, only an input or a tunable parameter."""
+    component, _, variable_name = name.partition(".")
+    if component not in variables:
+        raise SSPError(f"{ssp}: {name}: no component {component!r} (components: {', '.join(sorted(variables))})")
+    variable = variables[component].get(variable_name)
+    if variable is None:
+        raise SSPError(f"{ssp}: {name}: component {component} has no variable {variable_name!r}")
+    if settable and not (variable.causality == "input"
+                         or variable.causality == "parameter" and variable.variability == "tunable"):
+        what = f"{variable.variability} {variable.causality}" if variable.variability else variable.causality
+        raise SSPError(f"{ssp}: {name} is a {what}: only inputs and tunable parameters "
+                       "can be changed during a run")
+    return variable
+
+
 class Manipulator:
     """The variable actions of one run.
 
@@ -43,27 +79,14 @@ class Manipulator:
     def __init__(self, ssp: Path, order, loop):
         self.ssp, self.loop = ssp, loop
         self._by_name = {inst.name: inst for inst in order}
+        self._variables = {inst.name: inst.variables for inst in order}
         self._position = {inst.name: i for i, inst in enumerate(order)}
         self._changes: dict[str, dict[int, tuple[bool, float]]] = {}   # per component, the loop's
         self._base: dict[str, object] = {}          # per directly set variable, its value before
 
     def check(self, name: str, action: str, value=None):
-        """The value of ``action`` on ``name`` (``component.variable``) typed as the variable is
-        (None for ``reset``); an :class:`SSPError` of one line naming the variable when the
-        model description does not allow it."""
-        if action not in ACTIONS:
-            raise SSPError(f"{self.ssp}: {name}: action {action!r}: use one of {', '.join(ACTIONS)}")
-        _, variable = self._variable(name)
-        if action == "reset":
-            return None
-        if action == "bias" and kind(variable) != "Real":
-            raise SSPError(f"{self.ssp}: {name} is {kind(variable)}: only a Real variable takes a bias")
-        if value is None:
-            raise SSPError(f"{self.ssp}: {name}: {action} needs a value")
-        try:
-            return parse_value(kind(variable), value)
-        except ValueError as exc:
-            raise SSPError(f"{self.ssp}: {name}: {exc}") from None
+        """:func:`check_action` on this run's components."""
+        return check_action(self.ssp, self._variables, name, action, value)
 
     def apply(self, name: str, action: str, value=None):
         """Carry out ``action`` on ``name`` from the next step on, checked first (:meth:`check`);
@@ -95,19 +118,6 @@ class Manipulator:
         return getter([variable.valueReference])[0]
 
     def _variable(self, name: str, settable: bool = True):
-        """The component and model variable of ``name``; with ``settable``, only an input or a
-        tunable parameter."""
-        component, _, variable_name = name.partition(".")
-        inst = self._by_name.get(component)
-        if inst is None:
-            raise SSPError(f"{self.ssp}: {name}: no component {component!r} "
-                           f"(components: {', '.join(sorted(self._by_name))})")
-        variable = inst.variables.get(variable_name)
-        if variable is None:
-            raise SSPError(f"{self.ssp}: {name}: component {component} has no variable {variable_name!r}")
-        if settable and not (variable.causality == "input"
-                             or variable.causality == "parameter" and variable.variability == "tunable"):
-            what = f"{variable.variability} {variable.causality}" if variable.variability else variable.causality
-            raise SSPError(f"{self.ssp}: {name} is a {what}: only inputs and tunable parameters "
-                           "can be changed during a run")
-        return inst, variable
+        """The component and model variable of ``name`` (:func:`model_variable`)."""
+        variable = model_variable(self.ssp, self._variables, name, settable)
+        return self._by_name[name.partition(".")[0]], variable

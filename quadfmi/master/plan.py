@@ -128,7 +128,9 @@ def make_plan(ssp: Path | str | System, parameter_set: str | None = None, stop_t
         scenario = read_scenario(scenario)
     return RunPlan(ssp=path, parameter_set=chosen, steps=steps,
                    threads=capped_threads(path, system.ssd, int(threads)),
-                   algorithm=coupling_algorithm(algorithm),
+                   # another engine steps Jacobi: its default (the master's, Gauss-Seidel, refused there)
+                   algorithm=coupling_algorithm("jacobi" if algorithm is None and engine not in (None, defaults.ENGINE)
+                                                else algorithm),
                    outputs=None if outputs is None else tuple([outputs] if isinstance(outputs, str) else outputs),
                    results_format=results_format, start_values=tuple(dict(start_values or {}).items()),
                    scenario=scenario, engine=defaults.ENGINE if engine is None else engine, system=system)

@@ -23,6 +23,7 @@ API, and every one is checked against the model descriptions before the first st
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from pathlib import Path
 from quadfmi.errors import SSPError
 from quadfmi.master.manipulation import ACTIONS
 
-__all__ = ["Event", "Scenario", "read_scenario", "play"]
+__all__ = ["Event", "Scenario", "check_events", "read_scenario", "play", "schedule"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,7 @@ class Scenario:
     end: float | None = None
     description: str | None = None
     source: str = "scenario"       # named in the errors
+    path: Path | None = None       # the file it was read from (another engine plays the file)
 
 
 def read_scenario(path: Path | str) -> Scenario:
@@ -78,7 +80,7 @@ def read_scenario(path: Path | str) -> Scenario:
         problem = getattr(exc, "problem", None) or (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise SSPError(f"scenario {path}: not {'YAML' if path.suffix.lower() in ('.yaml', '.yml') else 'JSON'}: "
                        f"{problem}{where}") from None
-    return scenario_from(data, source=f"scenario {path}")
+    return dataclasses.replace(scenario_from(data, source=f"scenario {path}"), path=path)
 
 
 def scenario_from(data, source: str = "scenario") -> Scenario:
@@ -115,35 +117,44 @@ def _time(value, where: str) -> float:
     return float(value)
 
 
-def play(sim, scenario: Scenario) -> None:
-    """Run ``sim`` (a fresh :class:`~quadfmi.master.simulation.Simulation`) to its stop time with
-    the events of ``scenario``, each checked against the model descriptions before the first step."""
+def check_events(scenario: Scenario, check) -> list:
+    """Every event's value as ``check(variable, action, value)`` types it (one that raises an
+    :class:`SSPError` is named with its time), before the first step."""
+    typed = []
     for event in scenario.events:
         try:
-            sim.check(event.variable, event.action, event.value)
+            typed.append(check(event.variable, event.action, event.value))
         except SSPError as exc:
             raise SSPError(f"{scenario.source}: event at t = {event.time:g} s: {exc}") from None
+    return typed
+
+
+def schedule(scenario: Scenario, steps) -> list[tuple[int, Event]]:
+    """The actions of ``scenario`` in a run of ``steps`` (:class:`~quadfmi.master.records.Steps`),
+    in the order they are carried out, each with the step ``k`` before which it acts: its events
+    up to the stop time, then, as libcosim's scenario manager ends a scenario, a reset of every
+    variable they changed at the step after the last event, or at ``end`` if later."""
+    due = [steps.first_at(event.time) for event in scenario.events]
+    actions = [(k, event) for k, event in zip(due, scenario.events) if k is not None]
+    if not scenario.events or None in due or due[-1] + 1 > steps.n_steps:
+        return actions
+    end = due[-1] + 1
+    if scenario.end is not None:
+        at_end = steps.first_at(scenario.end)
+        if at_end is None:
+            return actions
+        end = max(end, at_end)
+    return actions + [(end, Event(end * steps.step, name, "reset"))
+                      for name in dict.fromkeys(event.variable for event in scenario.events)]
+
+
+def play(sim, scenario: Scenario) -> None:
+    """Run ``sim`` (a fresh :class:`~quadfmi.master.simulation.Simulation`) to its stop time with
+    the events of ``scenario`` (:func:`schedule`), each checked against the model descriptions
+    before the first step."""
+    check_events(scenario, sim.check)
     acts = {"override": sim.set, "bias": sim.bias, "reset": lambda name, _value: sim.reset(name)}
-    due = [sim.first_step_at(event.time) for event in scenario.events]
-    for k, event in zip(due, scenario.events):
-        if k is None:
-            break                                   # after the stop time: never reached
+    for k, event in schedule(scenario, sim.plan.steps):
         sim.step(k - sim.step_index)
         acts[event.action](event.variable, event.value)
-    end = _end_step(sim, scenario, due)
-    if end is not None:
-        sim.step(end - sim.step_index)
-        for name in dict.fromkeys(event.variable for event in scenario.events):
-            sim.reset(name)
     sim.run_until()
-
-
-def _end_step(sim, scenario: Scenario, due: list) -> int | None:
-    """The step at which the scenario ends, as libcosim's scenario manager ends it: the step after
-    its last event, or that of ``end`` if later (None: not within the run)."""
-    if not scenario.events or None in due or due[-1] + 1 > sim.n_steps:
-        return None
-    if scenario.end is None:
-        return due[-1] + 1
-    at_end = sim.first_step_at(scenario.end)
-    return None if at_end is None else max(due[-1] + 1, at_end)
