@@ -7,7 +7,7 @@
                     [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
                     [--no-report] [--animate] [--threads N] [--algorithm gauss-seidel|jacobi]
                     [--scenario FILE] [--engine master|libcosim|ecos|fmpy]
-    quadfmi compare RESULTS_A RESULTS_B [--tolerance T] [--figure FILE | --no-figure]
+    quadfmi compare RESULTS_A RESULTS_B [--tolerance T] [--figure FILE | --no-figure] [--out DIR]
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR] [--latency L[,L...]]
     quadfmi formation --quads N [--layout grid|vee|ring|disc] [--spacing S] [--watch K]
@@ -190,6 +190,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help="absolute deviation allowed, in each variable's unit (default: 1e-6)")
     p.add_argument("--figure", default="deviation.png", help="the deviation figure (default: deviation.png)")
     p.add_argument("--no-figure", action="store_true", help="draw no figure")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write the comparison into DIR: compare.json, the figure and report.html "
+                        "(default: none)")
     p.set_defaults(func=_cmd_compare)
 
     p = _command(sub, "animate", "a results folder of quadfmi run as a video: MP4 or GIF",

@@ -7,6 +7,11 @@ absolute deviation exceeds the tolerance. Beside them, from each folder's ``summ
 closest pairs, the supervisors' active intervals and the formation errors of both runs. A figure
 (``deviation.png`` by default) draws, against time, each quad's position deviation and the largest
 deviation of any variable. Over the tolerance, the exit status is 1.
+
+With ``--out DIR`` the comparison is also a folder of its own: ``compare.json`` (the deviation
+table, the runs beside it and the deviation against time at up to
+:data:`quadfmi.report.REPORT_SAMPLES` points), ``deviation.png`` and ``report.html``, whose
+comparison section (:func:`quadfmi.report.comparison_html`) shows the table and the figure.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy as np
 
 from quadfmi.errors import UserError
 from quadfmi.master.results import read_results
+from quadfmi.output import results_folder
 
 #: Variables listed on stdout (the most deviating first; the rest are counted).
 LISTED = 12
@@ -71,19 +77,30 @@ def deviations(a: np.ndarray, b: np.ndarray, tolerance: float) -> tuple[np.ndarr
     return t, rows, gaps
 
 
+#: the deviation curves' label for the largest deviation of any variable
+ANY_VARIABLE = "any variable"
+
+
+def deviation_curves(gaps: dict) -> dict[str, np.ndarray]:
+    """Against time: each quad's position deviation (``"<quad> position (m)"``) and the largest
+    deviation of any variable (:data:`ANY_VARIABLE`), each at least the smallest positive double
+    (a logarithmic axis shows a zero there)."""
+    tiny = np.finfo(float).tiny
+    quads = [name[: -len("_plant.x")] for name in gaps if name.endswith("_plant.x")]
+    curves = {f"{quad} position (m)": np.sqrt(sum(gaps[f"{quad}_plant.{axis}"] ** 2 for axis in "xyz"
+                                                  if f"{quad}_plant.{axis}" in gaps)) for quad in quads}
+    curves[ANY_VARIABLE] = np.max(np.vstack(list(gaps.values())), axis=0)
+    return {label: np.maximum(values, tiny) for label, values in curves.items()}
+
+
 def draw(path: Path, t: np.ndarray, gaps: dict, tolerance: float, labels: tuple[str, str]) -> None:
     """The figure: each quad's position deviation and the largest of any variable, against time."""
     from quadfmi import plots   # noqa: F401  (matplotlib set up without a screen)
     import matplotlib.pyplot as plt
 
-    quads = [name[: -len("_plant.x")] for name in gaps if name.endswith("_plant.x")]
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
-    tiny = np.finfo(float).tiny
-    for quad in quads:
-        position = np.sqrt(sum(gaps[f"{quad}_plant.{axis}"] ** 2 for axis in "xyz"
-                               if f"{quad}_plant.{axis}" in gaps))
-        ax.semilogy(t, np.maximum(position, tiny), label=f"{quad} position (m)")
-    ax.semilogy(t, np.maximum(np.max(np.vstack(list(gaps.values())), axis=0), tiny), "k:", label="any variable")
+    for label, values in deviation_curves(gaps).items():
+        ax.semilogy(t, values, "k:" if label == ANY_VARIABLE else "-", label=label)
     ax.axhline(tolerance, color="r", lw=0.8, label=f"tolerance {tolerance:g}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("|A - B|")
@@ -108,7 +125,8 @@ def _beside(summary: dict, label: str) -> list[str]:
     return lines
 
 
-def compare(a: Path | str, b: Path | str, tolerance: float = 1e-6, figure: Path | str | None = "deviation.png") -> dict:
+def compare(a: Path | str, b: Path | str, tolerance: float = 1e-6, figure: Path | str | None = "deviation.png",
+            out: Path | str | None = None) -> dict:
     """Compare two results folders of ``quadfmi run``.
 
     Parameters
@@ -118,7 +136,9 @@ def compare(a: Path | str, b: Path | str, tolerance: float = 1e-6, figure: Path 
     tolerance : float
         The absolute deviation allowed (in each variable's own unit).
     figure : path, optional
-        Where the deviation figure goes (None: no figure).
+        Where the deviation figure goes (None: no figure; with ``out``, its name in ``out``).
+    out : path, optional
+        A folder for the comparison (:func:`write_comparison`); not a results folder of a run.
 
     Returns
     -------
@@ -128,6 +148,8 @@ def compare(a: Path | str, b: Path | str, tolerance: float = 1e-6, figure: Path 
     """
     if not (tolerance >= 0.0 and np.isfinite(tolerance)):
         raise UserError(f"--tolerance {tolerance}: a finite number >= 0")
+    if out is not None and (Path(out) / "summary.json").is_file():
+        raise UserError(f"--out {out}: a results folder of quadfmi run; the comparison needs a folder of its own")
     (ra, sa, fa), (rb, sb, fb) = load_run(a), load_run(b)
     t, rows, gaps = deviations(ra, rb, tolerance)
     over = [r["variable"] for r in rows if r["first_over"] is not None]
@@ -140,16 +162,41 @@ def compare(a: Path | str, b: Path | str, tolerance: float = 1e-6, figure: Path 
                      f"relative {r['max_rel']:.3e}, {first}")
     if len(rows) > LISTED:
         lines.append(f"  ... {len(rows) - LISTED} more, each at most {rows[LISTED]['max_abs']:.3e}")
-    lines += _beside(sa, "A") + _beside(sb, "B")
-    if figure is not None:
+    beside = _beside(sa, "A") + _beside(sb, "B")
+    lines += beside
+    comparison = {"a": str(fa), "b": str(fb), "variables": rows, "over": over, "tolerance": tolerance,
+                  "points": len(t), "beside": [line.strip() for line in beside]}
+    if out is not None:
+        write_comparison(out, comparison, t, gaps, None if figure is None else Path(figure).name)
+        lines.append(f"  comparison {out} (compare.json, report.html)")
+    elif figure is not None:
         draw(Path(figure), t, gaps, tolerance, (str(a), str(b)))
         lines.append(f"  figure {figure}")
     lines.append("OVER TOLERANCE" if over else "within tolerance")
-    return {"variables": rows, "over": over, "tolerance": tolerance, "points": len(t), "text": "\n".join(lines)}
+    return {**comparison, "text": "\n".join(lines)}
+
+
+def write_comparison(out: Path | str, comparison: dict, t: np.ndarray, gaps: dict, figure: str | None) -> Path:
+    """The comparison's folder, written whole: ``compare.json`` (``comparison`` and, under
+    ``curves``, :func:`deviation_curves` at up to :data:`quadfmi.report.REPORT_SAMPLES` of the
+    common points), the figure ``figure`` (None: none) and ``report.html``."""
+    from quadfmi.report import REPORT_SAMPLES, write_comparison_report
+
+    kept = np.unique(np.linspace(0, len(t) - 1, min(REPORT_SAMPLES, len(t))).round().astype(int))
+    curves = {"time": t[kept].tolist(), **{label: values[kept].tolist()
+                                            for label, values in deviation_curves(gaps).items()}}
+    with results_folder(out, marker="compare.json", writer="quadfmi compare") as staging:
+        (staging / "compare.json").write_text(json.dumps({**comparison, "figure": figure, "curves": curves},
+                                                         indent=1) + "\n")
+        if figure is not None:
+            draw(staging / figure, t, gaps, comparison["tolerance"], (comparison["a"], comparison["b"]))
+        write_comparison_report(staging)
+    return Path(out)
 
 
 def compare_cli(args) -> int:
     """Entry point of ``quadfmi compare``: print the comparison; 1 when over tolerance."""
-    report = compare(args.results_a, args.results_b, args.tolerance, None if args.no_figure else args.figure)
+    report = compare(args.results_a, args.results_b, args.tolerance, None if args.no_figure else args.figure,
+                     out=args.out)
     print(report["text"])
     return 1 if report["over"] else 0

@@ -18,7 +18,12 @@ in a ``div`` of its own id:
     followers for large formations.
 
 and a summary table (the run's settings and speed, each rounded to what it means:
-:data:`SETTINGS`; the closest pairs, the activations, the formation error RMS). The quads have
+:data:`SETTINGS`; the closest pairs, the activations, the formation error RMS).
+
+A comparison's folder (``quadfmi compare A B --out DIR``: ``compare.json``) gets a ``report.html``
+of its own (:func:`write_comparison_report`), its section ``comparison`` (:func:`comparison_html`):
+A and B, the deviation against time in the ``deviation`` div (logarithmic, with the tolerance),
+the deviation table and the two runs side by side. The quads have
 the colours of :func:`quadfmi.flight.quad_colours`, as in the figures and the animation. The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
 the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.flight`).
 """
@@ -26,6 +31,7 @@ the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.flig
 from __future__ import annotations
 
 import html
+import json
 from pathlib import Path
 
 import numpy as np
@@ -222,27 +228,67 @@ _STYLE = ("body{font-family:sans-serif;margin:1em 2em}table{border-collapse:coll
           "td,th{border:1px solid #bbb;padding:2px 8px;text-align:left}")
 
 
-def report_html(flight: Flight) -> str:
-    """The whole page: plotly's JavaScript, the four figures, the summary tables."""
+def _div(name: str, fig, post_script: str | None = None) -> str:
     import plotly.io as pio
+
+    fig.update_layout(template="plotly_white")
+    return pio.to_html(fig, full_html=False, include_plotlyjs=False, auto_play=False, div_id=name,
+                       config={"displaylogo": False}, default_height=fig.layout.height or 450,
+                       post_script=post_script)
+
+
+def _page(title: str, body: list[str]) -> str:
     from plotly.offline import get_plotlyjs
 
+    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>"
+            f"<style>{_STYLE}</style>\n<script type=\"text/javascript\">{get_plotlyjs()}</script></head>\n"
+            f"<body><h1>{title}</h1>\n" + "\n".join(body) + "\n</body></html>\n")
+
+
+def deviation_figure(comparison: dict):
+    """The deviation against time of a comparison (``compare.json``): one trace per curve, the
+    tolerance as a dashed line."""
+    import plotly.graph_objects as go
+
+    curves = comparison["curves"]
+    fig = go.Figure()
+    for label, values in curves.items():
+        if label != "time":
+            fig.add_trace(go.Scatter(x=curves["time"], y=values, mode="lines", name=label))
+    fig.add_hline(y=comparison["tolerance"], line_dash="dash", line_color="red",
+                  annotation_text=f"tolerance {comparison['tolerance']:g}")
+    fig.update_layout(title="deviation of B from A", xaxis_title="t [s]", yaxis_title="|A - B|", yaxis_type="log")
+    return fig
+
+
+def comparison_html(comparison: dict) -> str:
+    """The comparison section: A and B, the deviation table (every common variable, the most
+    deviating first), the deviation figure and the runs side by side."""
+    rows = [[r["variable"], f"{r['max_abs']:.3e}", f"{r['t_max']:.3f}", f"{r['max_rel']:.3e}",
+             "-" if r["first_over"] is None else f"{r['first_over']:.6g}"] for r in comparison["variables"]]
+    verdict = (f"{len(comparison['over'])} of {len(rows)} variables over the tolerance "
+               f"{comparison['tolerance']:g}" if comparison["over"] else
+               f"every variable within the tolerance {comparison['tolerance']:g}")
+    return "\n".join([
+        "<h2 id=\"comparison\">Comparison</h2>",
+        f"<p>A = {html.escape(comparison['a'])}<br>B = {html.escape(comparison['b'])}<br>"
+        f"{comparison['points']} common points: {html.escape(verdict)}</p>",
+        _div("deviation", deviation_figure(comparison)),
+        _table(["variable", "max |A-B|", "at t [s]", "relative", "over from t [s]"], rows),
+        "<h3>The runs beside</h3>", "<pre>" + html.escape("\n".join(comparison["beside"])) + "</pre>"])
+
+
+def report_html(flight: Flight) -> str:
+    """The whole page: plotly's JavaScript, the four figures, the summary tables."""
     summary = flight.summary
     system = summary.get("system") or Path(summary.get("ssp", "flight")).stem
     title = html.escape(f"{system} [{summary.get('parameter_set', '')}]: "
                         f"{len(flight.quads)} quads, {flight.time[-1]:g} s")
     figures = {"paths": paths_figure(flight), "distances": distances_figure(flight),
                "activations": activations_figure(flight), "error": error_figure(flight)}
-    divs = [_PLAY_BUTTONS]
-    for name, fig in figures.items():
-        fig.update_layout(template="plotly_white")
-        divs.append(pio.to_html(fig, full_html=False, include_plotlyjs=False, auto_play=False, div_id=name,
-                                config={"displaylogo": False}, default_height=fig.layout.height or 450,
-                                post_script=_PLAY_SCRIPT if name == "paths" else None))
-    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>"
-            f"<style>{_STYLE}</style>\n<script type=\"text/javascript\">{get_plotlyjs()}</script></head>\n"
-            f"<body><h1>{title}</h1>\n" + "\n".join(divs) + "\n" + summary_html(summary, len(flight.quads))
-            + "\n</body></html>\n")
+    divs = [_PLAY_BUTTONS] + [_div(name, fig, _PLAY_SCRIPT if name == "paths" else None)
+                              for name, fig in figures.items()]
+    return _page(title, divs + [summary_html(summary, len(flight.quads))])
 
 
 def write_report(folder: Path | str, out: Path | str | None = None) -> Path:
@@ -256,3 +302,13 @@ def write_report(folder: Path | str, out: Path | str | None = None) -> Path:
     flight = read_flight(folder, np.linspace(start, stop, row_count(folder, REPORT_SAMPLES)))
     return write_file_atomically(Path(out) if out is not None else Path(folder) / "report.html",
                                  report_html(flight))
+
+
+def write_comparison_report(folder: Path | str) -> Path:
+    """Write ``<folder>/report.html`` of a comparison's own folder (its ``compare.json``): the
+    comparison section alone."""
+    from quadfmi.output import write_file_atomically
+
+    comparison = json.loads((Path(folder) / "compare.json").read_text())
+    title = html.escape(f"comparison: {Path(comparison['b']).parent.name} against {Path(comparison['a']).parent.name}")
+    return write_file_atomically(Path(folder) / "report.html", _page(title, [comparison_html(comparison)]))

@@ -174,3 +174,55 @@ def test_the_summary_shows_numbers_rounded_to_what_they_mean_and_names_every_col
     assert rows["a"] == ["b", "min distance [m]", "at t [s]", "collision (&lt; 0.1 m)"]     # the header
     assert rows["follower1"] == ["follower2", "0.039", "4.771", "yes"]
     assert rows["leader"] == ["follower1", "4.500", "0.000", "no"]
+
+
+@pytest.fixture(scope="module")
+def comparison(artefacts, tmp_path_factory):
+    """``quadfmi compare A B --out DIR`` of Example 2 over 1 s, Gauss-Seidel against Jacobi (mm
+    apart, tests/test_engines.py): the comparison's own folder."""
+    root = tmp_path_factory.mktemp("compare")
+    for name, options in (("gs", []), ("jacobi", ["--algorithm", "jacobi"])):
+        assert cli_main(["run", str(artefacts["arrowhead.ssp"]), "--parameter-set", "example2", "--stop-time", "1",
+                         "--no-figures", "--no-report", "--out", str(root / name), *options]) == 0
+    assert cli_main(["compare", str(root / "gs"), str(root / "jacobi"), "--tolerance", "1e-6",
+                     "--out", str(root / "cmp")]) == 1
+    return root / "cmp"
+
+
+def test_the_comparison_report_in_chromium(browser, comparison):
+    """Its deviation figure holds compare.json's curves (a quad's position deviation and the
+    largest of any variable, as stored) on a logarithmic axis, its table a row per common
+    variable with the values of compare.json; offline, no console error."""
+    import json
+
+    stored = json.loads((comparison / "compare.json").read_text())
+    assert sorted(p.name for p in comparison.iterdir()) == [MANIFEST, "compare.json", "deviation.png", "report.html"]
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    page.set_default_timeout(120_000)
+    errors, requests = [], []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: requests.append(r.url))
+    url = (comparison / "report.html").resolve().as_uri()
+    try:
+        page.goto(url)
+        page.wait_for_function("document.querySelectorAll('.js-plotly-plot').length == 1")
+        drawn = page.evaluate("""() => { const gd = document.getElementById('deviation');
+            return {names: gd.data.map(t => t.name), y: gd.data.map(t => Array.from(t.y)),
+                    x: Array.from(gd.data[0].x), type: gd._fullLayout.yaxis.type}; }""")
+        curves = {k: v for k, v in stored["curves"].items() if k != "time"}
+        assert drawn["names"] == list(curves) and drawn["type"] == "log"
+        assert drawn["names"] == [f"{q} position (m)" for q in ("leader", "follower1", "follower2")] + ["any variable"]
+        assert drawn["x"] == stored["curves"]["time"] and drawn["y"] == list(curves.values())
+        assert max(curves["follower2 position (m)"]) > 1e-6 > min(curves["leader position (m)"][:2])
+        table = page.evaluate("""() => Array.from(document.querySelectorAll('#comparison ~ table tr'))
+            .slice(1).map(r => Array.from(r.cells).map(c => c.textContent))""")
+        assert len(table) == len(stored["variables"]) and len(stored["over"]) > 0
+        assert [row[0] for row in table] == [v["variable"] for v in stored["variables"]]
+        first = stored["variables"][0]
+        assert table[0][1] == f"{first['max_abs']:.3e}" and table[0][4] == f"{first['first_over']:.6g}"
+        picture = np.asarray(Image.open(io.BytesIO(page.locator("#deviation").screenshot())).convert("RGB"))
+        assert (picture.min(axis=2) < 200).mean() > 0.01                       # not blank
+        assert errors == [] and set(requests) == {url}
+    finally:
+        page.close()
