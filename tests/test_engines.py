@@ -75,6 +75,47 @@ def test_run_engine_writes_the_masters_files(runs, engine):
         assert engine == "fmpy" or pair["t_min"] == theirs_pair["t_min"]
 
 
+#: Example 2 to just past follower 2's first activation (3.71 s) at 2^-8 s (whole nanoseconds,
+#: so libcosim's times are the master's), recorded every 8 steps
+EXAMPLE2 = dict(stop_time=4.0, step=2.0 ** -8, output_interval=2.0 ** -5)
+#: fmpy's zero inputs in its first step: a velocity error up to 10 m/s^2 h, for at most 4 s
+FMPY_FIRST_STEP_4S = 10.0 * EXAMPLE2["step"] * EXAMPLE2["stop_time"]
+
+
+@pytest.fixture(scope="module")
+def example2_runs(arrowhead, tmp_path_factory):
+    """``quadfmi run --parameter-set example2`` in every engine (the master in Jacobi): the set
+    that differs from the first only by its supervisors' ``enabled``."""
+    root = tmp_path_factory.mktemp("example2")
+    options = ["--parameter-set", "example2", "--no-report", "--no-figures",
+               *(f"--{k.replace('_', '-')}={v!r}" for k, v in EXAMPLE2.items())]
+    folders = {}
+    for name in engines.ENGINES:
+        engine = ["--algorithm", "jacobi"] if name == "master" else ["--engine", name]
+        assert main(["run", str(arrowhead), *options, *engine, "--out", str(root / name)]) == 0
+        folders[name] = root / name
+    return folders
+
+
+@pytest.mark.parametrize("engine", OTHERS)
+def test_run_engine_on_example2_applies_the_set_and_sees_the_activation(example2_runs, engine):
+    """The same files as the master's; follower 2's supervisor (enabled by example2 only) active
+    from the master's step on (fmpy: within two steps, after its first step's zero inputs), the
+    positions as near as each engine's algorithm allows."""
+    master, theirs = example2_runs["master"], example2_runs[engine]
+    assert _files(theirs) == _files(master)
+    summary, their_summary = (json.loads((f / "summary.json").read_text()) for f in (master, theirs))
+    assert their_summary["parameter_set"] == "example2" and their_summary["supervision"] == summary["supervision"]
+    rows = {f: read_results(f / "results.csv") for f in (master, theirs)}
+    assert len(rows[theirs]) == round(EXAMPLE2["stop_time"] / EXAMPLE2["output_interval"]) + 1
+    gap = engines.position_gap(rows[master], rows[theirs], EXAMPLE2["step"])
+    assert gap < (FMPY_FIRST_STEP_4S if engine == "fmpy" else ROUNDING), (engine, gap)
+    on = {name: next(s for s in s_["supervisors"] if s["quad"] == "follower2")["activations"]
+          for name, s_ in (("master", summary), (engine, their_summary))}
+    assert len(on["master"]) == len(on[engine]) == 1 and on["master"][0][0] == pytest.approx(3.70, abs=0.02)
+    assert on[engine][0][0] == pytest.approx(on["master"][0][0], abs=2 * EXAMPLE2["step"] if engine == "fmpy" else 0)
+
+
 def test_engines_run_gives_every_output_booleans_and_t0(arrowhead):
     """The interface itself, on Example 2 (supervisors on) over 20 steps."""
     master = engines.run_master(arrowhead, "example2", 0.02, H, algorithm="jacobi")

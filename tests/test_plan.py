@@ -62,6 +62,22 @@ def test_a_run_plans_once_and_reads_its_archive_once(arrowhead, tmp_path, monkey
     assert summary["parameter_set"] == "example2" and summary["output_interval"] == defaults.RUN_OUTPUT_INTERVAL
 
 
+@pytest.mark.parametrize("engine", ["libcosim", "ecos", "fmpy"])
+def test_run_with_another_engine_chooses_the_set_once_and_reads_the_archive_once(arrowhead, tmp_path,
+                                                                                  monkeypatch, engine):
+    """``quadfmi run --engine``: the engine runs the plan (before: the keywords, the set chosen
+    and the archive read again by the recording and the engine). The engine checks its own grid
+    from the plan's stop time and step: a second ``communication_steps``, no default in it."""
+    pytest.importorskip({"libcosim": "libcosimpy", "ecos": "ecospy", "fmpy": "fmpy"}[engine])
+    calls = {name: _counted(monkeypatch, name) for name in ("choose_parameter_set", "read_system",
+                                                             "communication_steps")}
+    summary = run_formation(arrowhead, parameter_set="example2", engine=engine, out_dir=tmp_path / "out", **SHORT)
+    assert {name: len(c) for name, c in calls.items()} == {"choose_parameter_set": 1, "read_system": 1,
+                                                           "communication_steps": 2}
+    assert summary["engine"] == engine and summary["parameter_set"] == "example2"
+    assert [args[1:] for args in calls["communication_steps"]][1] == (SHORT["stop_time"], 0.001)
+
+
 def test_simulate_with_keywords_plans_once(arrowhead, monkeypatch):
     calls = {name: _counted(monkeypatch, name) for name in ("choose_parameter_set", "communication_steps")}
     with Simulation(arrowhead, parameter_set="example2", stop_time=0.003) as sim:

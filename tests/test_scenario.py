@@ -157,3 +157,27 @@ def test_quadfmi_run_records_the_events_in_the_summary(capsys, arrowhead, tmp_pa
         # the scenario ends at the step after its last event: every variable it changed is reset
         ("leader_controller.z", "reset", None), ("follower1_controller.x", "reset", None)]
     assert [e["time"] for e in summary["events"]] == pytest.approx([0.5, 1.0, 1.5, 1.501, 1.501], abs=1e-12)
+
+
+def test_quadfmi_run_engine_libcosim_plays_the_scenario_as_the_master_in_jacobi(capsys, arrowhead, tmp_path):
+    """Example 2, follower 2's supervisor (active since 3.71 s) switched off at 3.8 s through its
+    tunable ``enabled``, with the measurement faults before: ``--engine libcosim`` and the master
+    in Jacobi at 2^-9 s give bitwise the same rows (``quadfmi compare`` at tolerance 0) and list
+    the same events in summary.json; the supervisor lets go in both."""
+    pytest.importorskip("libcosimpy")
+    scenario = write(tmp_path, {"events": [*EVENTS["events"], {
+        "time": 3.8, "model": "follower2_supervisor", "variable": "enabled", "action": "override", "value": False}],
+        "defaults": EVENTS["defaults"], "end": 4.0})
+    common = ["--parameter-set", "example2", "--stop-time", "4.0", "--step", repr(EXACT_STEP),
+              "--output-interval", repr(4 * EXACT_STEP), "--scenario", str(scenario), "--no-figures", "--no-report"]
+    for name, options in (("libcosim", ["--engine", "libcosim"]), ("master", ["--algorithm", "jacobi"])):
+        assert cli_main(["run", str(arrowhead), *common, *options, "--out", str(tmp_path / name)]) == 0, \
+            capsys.readouterr().err
+    assert cli_main(["compare", str(tmp_path / "master"), str(tmp_path / "libcosim"), "--tolerance", "0",
+                     "--no-figure"]) == 0
+    theirs, ours = (json.loads((tmp_path / name / "summary.json").read_text()) for name in ("libcosim", "master"))
+    assert theirs["engine"] == "libcosim" and theirs["events"] == ours["events"]
+    assert [(e["variable"], e["value"]) for e in ours["events"]][3] == ("follower2_supervisor.enabled", False)
+    for summary in (theirs, ours):
+        follower2 = next(s for s in summary["supervisors"] if s["quad"] == "follower2")
+        assert follower2["activations"][-1][1] == pytest.approx(3.8, abs=2 * EXACT_STEP)
