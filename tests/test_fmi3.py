@@ -224,3 +224,33 @@ def test_examples_fmi3_archive_bitwise_fmi2_archive(artefacts, fmi3, parameter_s
     assert_same_bytes((tmp_path / "fmi2.npy"), (tmp_path / "fmi3.npy"), "fmi2.npy against fmi3.npy")
     if parameter_set == "example2":
         assert runs["fmi3"]["follower2_supervisor.active"].any()
+
+
+def test_tunable_parameters_in_step_mode(fmi3, tmp_path):
+    """A supervisor with a neighbour 1 m ahead (inside d* = 1.5 m): ``enabled`` and ``d_star``
+    (tunable) set in StepMode act from the next fmi3DoStep; ``method`` (fixed) and a ``d_star``
+    its rule refuses are fmi3Error naming them, and change nothing."""
+    s = Instance(fmi3["CollisionSupervisor.fmu"], tmp_path)
+    try:
+        vr = s.vr
+        s.fmu.setBoolean([vr[f"n{k}_enabled"] for k in range(2, 6)], [False] * 4)
+        s.fmu.setFloat64([vr["z"], vr["n1_x"], vr["n1_z"], vr["Ub_cmd"]], [-5.0, 1.0, -5.0, 9.81])
+        s.fmu.enterInitializationMode()
+        s.fmu.exitInitializationMode()
+        t = 0.0
+        for set_them, active in ((lambda: None, True), (lambda: s.fmu.setBoolean([vr["enabled"]], [False]), False),
+                                 (lambda: s.fmu.setBoolean([vr["enabled"]], [True]), True),
+                                 (lambda: s.fmu.setFloat64([vr["d_star"]], [0.5]), False)):
+            before = s.fmu.getBoolean([vr["active"]])
+            set_them()
+            assert s.fmu.getBoolean([vr["active"]]) == before
+            s.fmu.doStep(t, 0.001)
+            t += 0.001
+            assert s.fmu.getBoolean([vr["active"]]) == [active]
+        status, log = s.status_of(s.fmu.setInt32, [vr["method"]], [1])
+        assert status == ERROR and '"method"' in log and "fixed" in log
+        status, log = s.status_of(s.fmu.setFloat64, [vr["d_star"]], [-1.0])
+        assert status == ERROR and "d_star" in log and "keeps 0.5" in log
+        assert s.fmu.getFloat64([vr["d_star"]]) == [0.5] and s.fmu.getInt32([vr["method"]]) == [0]
+    finally:
+        s.free()
