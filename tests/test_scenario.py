@@ -103,14 +103,17 @@ def test_yaml_and_json_are_one_scenario(tmp_path):
      "follower2_plant.x is a continuous output"),
 ])
 def test_a_bad_event_is_one_line_before_the_first_step(capsys, arrowhead, tmp_path, event, expected):
-    """The bad event comes after a good one: the run is refused before it steps at all."""
+    """The bad event comes after a good one: the run is refused before it steps at all, in the
+    master and in libcosim."""
     scenario = write(tmp_path, {"events": [EVENTS["events"][0], {**event, "action": "override"}]})
-    code = cli_main(["run", str(arrowhead), "--stop-time", "2.0", "--scenario", str(scenario),
-                     "--out", str(tmp_path / "out")])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1, err
-    assert expected in err[0] and "event at t = 1 s" in err[0] and str(scenario) in err[0]
-    assert not (tmp_path / "out").exists()
+    from quadfmi.engines import missing
+    for engine in ("master", *(() if missing(["libcosim"]) else ("libcosim",))):
+        code = cli_main(["run", str(arrowhead), "--stop-time", "2.0", "--scenario", str(scenario),
+                         "--engine", engine, "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1, (engine, err)
+        assert expected in err[0] and "event at t = 1 s" in err[0] and str(scenario) in err[0]
+        assert not (tmp_path / "out").exists()
     with Simulation(arrowhead, stop_time=2.0) as sim:
         with pytest.raises(SSPError, match=expected):
             play(sim, read_scenario(scenario))

@@ -48,7 +48,8 @@ def _refuse_master_options(plan: RunPlan) -> None:
     engine = plan.engine
     given = [name for name, value in (("--start-value", plan.start_values),
                                       (f"--threads {plan.threads}", plan.threads != defaults.THREADS),
-                                      ("--scenario", plan.scenario is not None and engine not in SCENARIO_ENGINES))
+                                      ("--scenario (libcosim plays one too)",
+                                       plan.scenario is not None and engine not in SCENARIO_ENGINES))
              if value]
     if plan.algorithm.name != "jacobi":
         given.append(f"--algorithm {plan.algorithm.name} ({engine} steps Jacobi)")
