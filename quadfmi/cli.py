@@ -173,12 +173,13 @@ def make_parser() -> argparse.ArgumentParser:
                         "same to the bit")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
                    help="coupling algorithm: gauss-seidel (default: fresh outputs of the components "
-                        "stepped before) or jacobi (every input as of the step's start, as libcosim)")
+                        "stepped before) or jacobi (every input as of the step's start, as libcosim; the "
+                        "default with another --engine)")
     p.add_argument("--scenario", default=None, metavar="FILE",
                    help="variable actions at times, a libcosim scenario file (JSON or YAML; default: none)")
     p.add_argument("--engine", default=None, metavar="NAME",
                    help="the engine: master (default), libcosim, ecos or fmpy (simulate_ssp); the others "
-                        "step Jacobi and need the engines extra (docs/interop.md)")
+                        "step Jacobi and need the engines extra, libcosim plays --scenario too (docs/interop.md)")
     p.set_defaults(func=_cmd_run)
 
     p = _command(sub, "compare", "deviations between two results folders of quadfmi run, their closest "
