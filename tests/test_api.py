@@ -151,6 +151,20 @@ def test_what_cannot_be_changed_is_refused_in_one_line(arrowhead, name, action, 
         assert "\n" not in str(caught.value)
 
 
+def test_a_tunable_value_its_rules_refuse_is_one_line_and_changes_nothing(arrowhead):
+    """``d_star = -1`` at 0.1 s: one line naming the rule the FMU logged; the run goes on with
+    the value before, bitwise the run left alone."""
+    plain = simulate(arrowhead, parameter_set="example2", stop_time=0.2)
+    with Simulation(arrowhead, parameter_set="example2", stop_time=0.2) as sim:
+        sim.run_until(0.1)
+        with pytest.raises(SSPError, match=r"follower2_supervisor\.d_star = -1\.0 failed: .*d_star = -1 must be > 0")\
+                as caught:
+            sim.set("follower2_supervisor.d_star", -1.0)
+        assert "\n" not in str(caught.value) and sim.get("follower2_supervisor.d_star") == 1.5
+        sim.run_until()
+        assert sim.results.tobytes() == plain.tobytes()
+
+
 def test_steps_stay_within_the_run(arrowhead):
     with Simulation(arrowhead, stop_time=0.01) as sim:
         with pytest.raises(SSPError, match="not a communication point"):

@@ -74,10 +74,12 @@ class Manipulator:
         The components in step order (:mod:`quadfmi.master.hosting`'s instances).
     loop : quadfmi.master.steploop.StepLoop
         The run's step loop.
+    log : quadfmi.master.hosting.FmuLog
+        The FMUs' messages: a refused set names the FMU's reason (a tunable value its rules refuse).
     """
 
-    def __init__(self, ssp: Path, order, loop):
-        self.ssp, self.loop = ssp, loop
+    def __init__(self, ssp: Path, order, loop, log):
+        self.ssp, self.loop, self.log = ssp, loop, log
         self._by_name = {inst.name: inst for inst in order}
         self._variables = {inst.name: inst.variables for inst in order}
         self._position = {inst.name: i for i, inst in enumerate(order)}
@@ -108,7 +110,7 @@ class Manipulator:
             getattr(inst.fmu, inst.calls.setters[kind(variable)])([variable.valueReference], [new])
         except Exception as exc:
             inst.note(exc)
-            raise SSPError(f"{self.ssp}: setting {name} = {new!r} failed: {exc}") from None
+            raise SSPError(f"{self.ssp}: setting {name} = {new!r} failed: {exc}{self.log.tail(inst.name, 2)}") from None
         return typed
 
     def get(self, name: str):

@@ -198,7 +198,7 @@ class Simulation:
         self.loop = StepLoop(order, table, finite_at_start, steps.start, steps.step, steps.every,
                              self.sink.dtype, columns, timing=self._stats is not None,
                              threads=threads)
-        self._manipulator = Manipulator(ssp, order, self.loop)
+        self._manipulator = Manipulator(ssp, order, self.loop, log)
         self._column = {name: i for i, name in enumerate(columns)}
         self._booleans = {f"{inst.name}.{v.name}" for inst in instances for v in inst.bool_outputs}
         self._native = next((o for o in self._observers if getattr(o, "accumulator", None) is not None), None)
