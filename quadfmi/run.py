@@ -33,7 +33,6 @@ import errno
 import json
 from pathlib import Path
 
-from quadfmi import defaults
 from quadfmi.engines.recording import simulator
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
@@ -201,8 +200,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
 
         try:
             observers = [on_the_fly, decimated] if figures else [on_the_fly]
-            _simulate(run, plan, options, results_file=results_file, observers=observers, progress=progress,
-                      stats=stats, plan=sized)
+            run(plan, results_file=results_file, observers=observers, progress=progress, stats=stats, plan=sized)
             summary, parameters = _summary(plan, stats, on_the_fly, results_file)
             summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
@@ -216,19 +214,6 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
                                   "nothing was kept") from None
     summary["out_dir"] = str(out)
     return summary
-
-
-def _simulate(run, run_plan: RunPlan, options: dict, **recording) -> None:
-    """The run of ``plan``: the master's :func:`~quadfmi.master.simulate` of it, or ``run`` (another
-    engine's, :func:`quadfmi.engines.recording.simulator`) with the options as the user gave them
-    (its own checks refuse the master's only), the set, outputs and interval as planned."""
-    if run_plan.engine == defaults.ENGINE:
-        run(run_plan, **recording)
-        return
-    given = {k: v for k, v in options.items() if k not in ("results_format", "engine")}
-    given.update(parameter_set=run_plan.parameter_set, output_interval=run_plan.output_interval,
-                 outputs=run_plan.outputs)
-    run(run_plan.system, **given, **recording)
 
 
 def _summary(plan: RunPlan, stats: dict, on_the_fly: RunSummary, results_file: Path) -> tuple[dict, dict]:
