@@ -240,7 +240,8 @@ def make_parser() -> argparse.ArgumentParser:
                    help="leader path: the paper's 10 m circle (default) or a straight line at 1 m/s along x")
     p.add_argument("--to", default=None, metavar="SHAPE",
                    help="a show: change to this shape in flight, a layout (grid, vee, ring, disc) or a file of "
-                   "'xi, gamma' slot lines, centred on the first; slots paired by CAPT (docs/shows.md)")
+                   "'xi, gamma' slot lines, centred on the first; slots paired by CAPT (docs/shows.md; default: "
+                   "none, the formation keeps its shape)")
     p.add_argument("--transition-start", type=float, default=None,
                    help=f"with --to: when the slots start to move, in s (default: {defaults.TRANSITION_START:g})")
     p.add_argument("--transition-duration", type=float, default=None,

@@ -375,6 +375,8 @@ def violation(model, rule, p):
         q["cbf_turn"] = -1e-300
     elif f.startswith("cbf_margin"):
         q["cbf_margin"] = -1e-300
+    elif f.startswith("transition_duration"):
+        q["transition_duration"] = -1e-300
     elif "must be in (0, 1]" in f:
         q[rule.args[0]] = 1.0 + 2 ** -52
     else:
