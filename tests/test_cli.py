@@ -457,9 +457,17 @@ def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path):
             time.sleep(0.01)
         os.kill(os.getpid(), signals.SIGINT)
 
-    threading.Thread(target=interrupt_once_started, daemon=True).start()
-    with pytest.raises(KeyboardInterrupt):
-        run_logged(["sh", "-c", script])
+    # Python's own Ctrl-C, whatever a library of an earlier test in this process left installed
+    # (once the signal raised nothing and the test waited out the 60 s sleep)
+    previous = signals.signal(signals.SIGINT, signals.default_int_handler)
+    mask = signals.pthread_sigmask(signals.SIG_UNBLOCK, {signals.SIGINT})
+    try:
+        threading.Thread(target=interrupt_once_started, daemon=True).start()
+        with pytest.raises(KeyboardInterrupt):
+            run_logged(["sh", "-c", script])
+    finally:
+        signals.pthread_sigmask(signals.SIG_SETMASK, mask)
+        signals.signal(signals.SIGINT, previous)
     assert not scratch.exists()
     child = int(pid_file.read_text())
     # the signal is delivered at once, but the child's exit and its reaping (by init: its shell is
