@@ -190,18 +190,24 @@ class _TopView:
 
 
 class _View3D:
-    """The 3-D view: a trail line, a thick evading line and a marker per quad, circles as rings."""
+    """The 3-D view as collections, drawn at once whatever the number of quads: the trails and
+    their thick evading stretches (a Line3DCollection), the markers (one 3-D scatter), the circles
+    as rings (a Line3DCollection)."""
 
     RING = np.linspace(0.0, 2.0 * np.pi, 49)
 
     def __init__(self, ax, frames: Flight, colours):
-        self.frames = frames
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+        self.frames, self.colours = frames, np.array(colours)
         self.circles = _circles(frames)
-        self.trails = [ax.plot([], [], [], color=c, linewidth=1.0)[0] for c in colours]
-        self.evading = [ax.plot([], [], [], color=c, linewidth=3.5)[0] for c in colours]
-        self.markers = [ax.plot([], [], [], "o", color=c, markersize=5, markeredgecolor="k")[0] for c in colours]
-        self.rings = [ax.plot([], [], [], style, color="0.5", linewidth=0.8)[0] for _, _, style, _ in self.circles]
-        self.artists = self.trails + self.evading + self.rings + self.markers
+        self.trails = ax.add_collection3d(Line3DCollection([], linewidths=1.0), autolim=False)
+        self.markers = ax.scatter(*frames.positions[0].T, s=25, c=self.colours, edgecolors="k", linewidths=0.5,
+                                  depthshade=False)
+        styles = [style for _, _, style, _ in self.circles]
+        self.rings = ax.add_collection3d(Line3DCollection([], colors="0.5", linewidths=0.8, linestyles=styles or "solid"),
+                                         autolim=False)
+        self.artists = [self.trails, self.rings, self.markers]
         low, high = _limits(frames, self.circles)
         ax.set_xlim(low[0], high[0])
         ax.set_ylim(low[1], high[1])
@@ -214,18 +220,23 @@ class _View3D:
     def update(self, k: int) -> None:
         f = self.frames
         j = int(np.searchsorted(f.time, f.time[k] - TRAIL_SECONDS))
-        for q, (trail, thick, marker) in enumerate(zip(self.trails, self.evading, self.markers)):
-            x, y, z = f.positions[j:k + 1, q].T
-            trail.set_data_3d(x, y, z)
-            on = f.active[j:k + 1, q]
-            thick.set_data_3d(*(np.where(on, v, np.nan) for v in (x, y, z)))
-            marker.set_data_3d([x[-1]], [y[-1]], [z[-1]])
-            marker.set_markeredgecolor(EVADING if f.active[k, q] else "k")
-        for ring, (q, radius, _, _) in zip(self.rings, self.circles):
-            centre = f.positions[k, q]
-            ring.set_data_3d(centre[0] + radius * np.cos(self.RING), centre[1] + radius * np.sin(self.RING),
-                             np.full(self.RING.shape, centre[2]))
-            ring.set_color(EVADING if f.active[k, q] else "0.5")
+        points = f.positions[j:k + 1].transpose(1, 0, 2)                     # quads x samples x 3
+        evading = np.where(f.active[j:k + 1].T[:, :, None], points, np.nan)
+        self.trails.set_segments(list(points) + list(evading))
+        self.trails.set_color(np.concatenate([self.colours, self.colours]))
+        self.trails.set_linewidths([1.0] * len(points) + [3.5] * len(points))
+        self.markers._offsets3d = tuple(f.positions[k].T)
+        self.markers.set_edgecolors([EVADING if a else "k" for a in f.active[k]])
+        if self.circles:
+            index = [i for i, _, _, _ in self.circles]
+            radii = np.array([r for _, r, _, _ in self.circles])[:, None]
+            centres = f.positions[k, index]
+            self.rings.set_segments(np.stack([centres[:, None, 0] + radii * np.cos(self.RING),
+                                              centres[:, None, 1] + radii * np.sin(self.RING),
+                                              np.repeat(centres[:, None, 2], len(self.RING), axis=1)], axis=2))
+            self.rings.set_color([EVADING if f.active[k, i] else "0.5" for i in index])
+        for artist in self.artists:        # blitting draws them without the axes: project them here
+            artist.do_3d_projection()
 
 
 def _title(summary: dict, n: int) -> str:

@@ -98,18 +98,7 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
     ax.plot(result[f"{quads[0]}_reference.x_ref"], result[f"{quads[0]}_reference.y_ref"],
             ":", color="0.6", label="leader path")
     many = len(quads) > MANY_QUADS
-    any_active = False
-    for quad, colour in zip(quads, quad_colours(len(quads))):
-        x, y = result[f"{quad}_plant.x"], result[f"{quad}_plant.y"]
-        (line,) = ax.plot(x, y, color=colour, linewidth=0.8 if many else None,
-                          label="_nolegend_" if many else quad)
-        ax.plot(x[0], y[0], "o", color=line.get_color(), markersize=3 if many else None, gid=f"{quad} start")
-        active = active_mask(time, activations.get(quad, []))
-        if active.any():
-            label = ("_nolegend_" if any_active else "evading (supervisor active)") if many else f"{quad} evading"
-            any_active = True
-            ax.plot(np.where(active, x, np.nan), np.where(active, y, np.nan), color=line.get_color(),
-                    linewidth=ACTIVE_LINEWIDTH, solid_capstyle="butt", label=label)
+    any_active = (_paths_collections if many else _paths_lines)(ax, result, quads, activations)
     if many:
         bar = fig.colorbar(plt.cm.ScalarMappable(plt.Normalize(0, len(quads) - 1), "viridis"), ax=ax,
                            location="right", shrink=0.6)
@@ -130,6 +119,43 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
     _legend_outside(ax)
     ax.grid(True, alpha=0.3)
     return fig
+
+
+def _paths_lines(ax: plt.Axes, result: np.ndarray, quads: list[str], activations: dict) -> bool:
+    """The top view's paths of a small formation: a line and a start marker per quad (each in
+    the legend), and a thick line over each quad's evading stretches; whether any quad evaded."""
+    any_active = False
+    for quad, colour in zip(quads, quad_colours(len(quads))):
+        x, y = result[f"{quad}_plant.x"], result[f"{quad}_plant.y"]
+        (line,) = ax.plot(x, y, color=colour, label=quad)
+        ax.plot(x[0], y[0], "o", color=line.get_color(), gid=f"{quad} start")
+        active = active_mask(result["time"], activations.get(quad, []))
+        if active.any():
+            any_active = True
+            ax.plot(np.where(active, x, np.nan), np.where(active, y, np.nan), color=line.get_color(),
+                    linewidth=ACTIVE_LINEWIDTH, solid_capstyle="butt", label=f"{quad} evading")
+    return any_active
+
+
+def _paths_collections(ax: plt.Axes, result: np.ndarray, quads: list[str], activations: dict) -> bool:
+    """The top view's paths of a large formation as collections, drawn at once whatever the
+    number of quads: the paths (a LineCollection), the start markers (one scatter, gid
+    ``"starts"``), the evading stretches (a thick LineCollection, one legend entry); whether any
+    quad evaded."""
+    from matplotlib.collections import LineCollection
+
+    colours = np.array(quad_colours(len(quads)))
+    xy = [np.column_stack([result[f"{q}_plant.x"], result[f"{q}_plant.y"]]) for q in quads]
+    ax.add_collection(LineCollection(xy, colors=colours, linewidths=0.8, label="_nolegend_"))
+    ax.scatter([p[0, 0] for p in xy], [p[0, 1] for p in xy], s=9, c=colours, gid="starts", zorder=3)
+    masks = [active_mask(result["time"], activations.get(q, [])) for q in quads]
+    acted = [i for i, on in enumerate(masks) if on.any()]
+    if acted:
+        ax.add_collection(LineCollection([np.where(masks[i][:, None], xy[i], np.nan) for i in acted],
+                                         colors=colours[acted], linewidths=ACTIVE_LINEWIDTH, capstyle="butt",
+                                         label="evading (supervisor active)"))
+    ax.autoscale_view()
+    return bool(acted)
 
 
 def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str, float], *,

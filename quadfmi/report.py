@@ -38,6 +38,10 @@ from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
 REPORT_SAMPLES = 1000
 #: Positions of the time slider (and frames of the play button).
 SLIDER_FRAMES = 101
+#: Points of the paths of a large formation (above MANY_QUADS quads), over all its quads: the
+#: page's size and drawing time grow with them (about 10 MB and 10 s at a thousand quads drawn
+#: at every sample).
+LARGE_PATH_POINTS = 100_000
 #: Rows of the summary table's pair and formation-error lists for large formations.
 TABLE_ROWS = 10
 #: Decimals kept in the page (0.1 mm, 0.1 ms).
@@ -61,9 +65,11 @@ document.getElementById('paths-pause').onclick = () => Plotly.animate(gd, [null]
 """
 
 
-def _r(values) -> list:
-    """Values rounded to :data:`DECIMALS`, as a list (plain JSON numbers in the page, NaN as null)."""
-    return np.round(np.asarray(values, dtype=float), DECIMALS).tolist()
+def _r(values) -> np.ndarray:
+    """Values rounded to :data:`DECIMALS`, as float32 (plotly writes NumPy arrays into the page as
+    base64 typed arrays: 5.3 characters a number, decoded at once, where JSON text takes about 8
+    and is parsed; float32 keeps 0.1 mm up to 800 m and 0.1 ms up to 800 s; NaN is a gap)."""
+    return np.round(np.asarray(values, dtype=float), DECIMALS).astype(np.float32)
 
 
 def slider_indices(n_samples: int) -> np.ndarray:
@@ -71,24 +77,58 @@ def slider_indices(n_samples: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_samples - 1, min(SLIDER_FRAMES, n_samples)).round().astype(int))
 
 
-def paths_figure(flight: Flight):
-    """The 3-D paths, the markers and their time slider (traces: the paths, one per quad; an
-    evading stretch per quad whose supervisor acted; last the markers)."""
-    import plotly.graph_objects as go
-
-    colours = quad_colours(len(flight.quads))
-    fig = go.Figure()
+def _one_trace_per_quad(flight: Flight, go) -> list:
+    """The paths of a small formation: a line trace per quad (its name in the legend), and a
+    thick one per quad whose supervisor acted over its evading stretches."""
+    colours, traces = quad_colours(len(flight.quads)), []
     for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
         x, y, z = (_r(flight.positions[:, q, a]) for a in range(3))
-        fig.add_trace(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=quad, legendgroup=quad,
-                                   line={"color": colour, "width": 3}, hoverinfo="name",
-                                   showlegend=len(flight.quads) <= MANY_QUADS))
+        traces.append(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=quad, legendgroup=quad,
+                                   line={"color": colour, "width": 3}, hoverinfo="name"))
     for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
         if flight.active[:, q].any():
             on = flight.active[:, q]
             x, y, z = (_r(np.where(on, flight.positions[:, q, a], np.nan)) for a in range(3))
-            fig.add_trace(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=f"{quad} evading",
+            traces.append(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=f"{quad} evading",
                                        legendgroup=quad, line={"color": colour, "width": 10}))
+    return traces
+
+
+def _one_trace_for_all(flight: Flight, go) -> list:
+    """The paths of a large formation: one line trace for every quad (each quad's path its own
+    line, the quads apart by a gap, coloured by index along :func:`quad_colours`' colour scale),
+    each path at up to :data:`LARGE_PATH_POINTS` / quads samples; one thick trace of the evading
+    stretches of the quads whose supervisor acted, if any."""
+    n = len(flight.quads)
+    rows = np.unique(np.linspace(0, len(flight.time) - 1, max(2, min(len(flight.time), LARGE_PATH_POINTS // n)))
+                     .round().astype(int))
+    scale = [[q / (n - 1), colour] for q, colour in enumerate(quad_colours(n))]
+
+    def joined(values: np.ndarray, quads: np.ndarray, width: float) -> dict:
+        """The ``(samples, quads, 3)`` paths of ``quads`` as one line, a gap after each quad's."""
+        gapped = np.concatenate([values, np.full((1, len(quads), 3), np.nan)]).transpose(1, 0, 2).reshape(-1, 3)
+        return {**{axis: _r(gapped[:, a]) for a, axis in enumerate("xyz")}, "mode": "lines", "hoverinfo": "skip",
+                "line": {"color": np.repeat(quads, len(values) + 1).astype(np.uint16), "colorscale": scale,
+                         "cmin": 0, "cmax": n - 1, "width": width}}
+
+    traces = [go.Scatter3d(**joined(flight.positions[rows], np.arange(n), 2), name=f"paths of {n} quads")]
+    acted = np.flatnonzero(flight.active[rows].any(axis=0))
+    if len(acted):
+        on = flight.active[rows][:, acted, None]
+        traces.append(go.Scatter3d(**joined(np.where(on, flight.positions[rows][:, acted], np.nan), acted, 8),
+                                   name="evading (supervisor active)"))
+    return traces
+
+
+def paths_figure(flight: Flight):
+    """The 3-D paths, the markers and their time slider (traces: the paths, one per quad up to
+    :data:`~quadfmi.master.summary.MANY_QUADS` quads, one for all above; the evading stretches;
+    last the markers, one trace of every quad, which the slider's frames move)."""
+    import plotly.graph_objects as go
+
+    colours = quad_colours(len(flight.quads))
+    many = len(flight.quads) > MANY_QUADS
+    fig = go.Figure(data=_one_trace_for_all(flight, go) if many else _one_trace_per_quad(flight, go))
     frames = slider_indices(len(flight.time))
 
     def markers(k: int) -> dict:
@@ -96,12 +136,12 @@ def paths_figure(flight: Flight):
                 "z": _r(flight.positions[k, :, 2])}
 
     fig.add_trace(go.Scatter3d(**markers(frames[0]), mode="markers", name="quads at the slider's time",
-                               text=flight.quads, marker={"color": colours, "size": 5,
-                                                          "line": {"color": "black", "width": 1}}))
+                               text=flight.quads, hoverinfo="text",
+                               marker={"color": colours, "size": 3 if many else 5,
+                                       "line": {"color": "black", "width": 0 if many else 1}}))
     marker_trace = len(fig.data) - 1
     names = [f"{flight.time[k]:.{DECIMALS}f}" for k in frames]
-    fig.frames = [go.Frame(name=name, data=[go.Scatter3d(**markers(k))], traces=[marker_trace])
-                  for name, k in zip(names, frames)]
+    fig.frames = [go.Frame(name=name, data=[{"type": "scatter3d", **markers(k)}], traces=[marker_trace]) for name, k in zip(names, frames)]
     fig.update_layout(
         scene={"aspectmode": "manual", "aspectratio": dict(zip("xyz", box_aspect(flight.positions))),
                "camera": {"eye": {"x": 0.9, "y": 0.9, "z": 0.7}},
@@ -109,7 +149,7 @@ def paths_figure(flight: Flight):
         sliders=[{"active": 0, "currentvalue": {"prefix": "t = ", "suffix": " s"}, "pad": {"t": 30},
                   "steps": [{"label": f"{float(n):.2f}", "method": "animate", "args": [[n], _ANIMATE]}
                             for n in names]}],
-        height=700, title="Paths (thick: supervisor active); the slider moves the markers")
+        height=700, showlegend=True, title="Paths (thick: supervisor active); the slider moves the markers")
     return fig
 
 
@@ -133,7 +173,7 @@ def distances_figure(flight: Flight):
     if len(flight.quads) <= MANY_QUADS:
         d = pair_distances(flight.positions, pairs)
         for k, (a, b) in enumerate(pairs):
-            fig.add_trace(go.Scatter(x=t, y=_r(d[:, k]), mode="lines",
+            fig.add_trace(go.Scattergl(x=t, y=_r(d[:, k]), mode="lines",
                                      name=f"d({flight.quads[a]}, {flight.quads[b]})"))
         what = "Distance between every pair"
     else:
@@ -142,7 +182,7 @@ def distances_figure(flight: Flight):
             if chosen is None or chosen:
                 closest = closest_pairs(result, chosen)
                 text = ["%s - %s" % closest["pairs"][i] for i in closest["pair"]]
-                fig.add_trace(go.Scatter(x=t, y=_r(closest["distance"]), mode="lines", name=label, text=text,
+                fig.add_trace(go.Scattergl(x=t, y=_r(closest["distance"]), mode="lines", name=label, text=text,
                                          hovertemplate="t = %{x} s: %{y} m, %{text}"))
         what = f"Closest pairs of {len(flight.quads)} quads"
     _radius_lines(fig, flight)
@@ -180,11 +220,11 @@ def error_figure(flight: Flight):
     followers = [q for q in range(len(flight.quads)) if not np.isnan(flight.error[:, q]).all()]
     if len(flight.quads) <= MANY_QUADS:
         for q in followers:
-            fig.add_trace(go.Scatter(x=t, y=_r(flight.error[:, q]), mode="lines", name=flight.quads[q]))
+            fig.add_trace(go.Scattergl(x=t, y=_r(flight.error[:, q]), mode="lines", name=flight.quads[q]))
     elif followers:
         errors = flight.error[:, followers]
-        fig.add_trace(go.Scatter(x=t, y=_r(errors.max(axis=1)), mode="lines", name="largest"))
-        fig.add_trace(go.Scatter(x=t, y=_r(errors.mean(axis=1)), mode="lines", name="mean"))
+        fig.add_trace(go.Scattergl(x=t, y=_r(errors.max(axis=1)), mode="lines", name="largest"))
+        fig.add_trace(go.Scattergl(x=t, y=_r(errors.mean(axis=1)), mode="lines", name="mean"))
     fig.update_layout(title="Formation error: distance to the slot's reference", xaxis_title="t [s]",
                       yaxis_title="error [m]", yaxis_rangemode="tozero")
     return fig

@@ -14,7 +14,7 @@ from matplotlib.transforms import Bbox
 
 from quadfmi import plots
 from quadfmi.master import simulate
-from quadfmi.master.summary import COLLISION_DISTANCE, positions, summarize, watched_pairs
+from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, positions, summarize, watched_pairs
 from quadfmi.ssp.reader import read_parameter_set, read_ssp
 
 HORIZONS = {"example1": 6.0, "example2": 12.0}  # s: past the collision / past both evasions
@@ -339,10 +339,17 @@ def test_each_quad_has_one_colour_in_the_figures_the_report_and_the_animation(n)
 
     flight, _ = grid_flight(n)
     figure = plots.top_view(with_leader_path(flight), flight.quads, {})
-    starts = {line.get_gid(): to_hex(line.get_color()) for line in figure.axes[0].get_lines() if line.get_gid()}
+    if n <= MANY_QUADS:     # a start marker per quad, a path trace per quad
+        starts = {line.get_gid(): to_hex(line.get_color()) for line in figure.axes[0].get_lines() if line.get_gid()}
+        in_png = [starts[f"{quad} start"] for quad in flight.quads]
+        in_report = [trace.line.color for trace in report.paths_figure(flight).data[:n]]
+    else:                   # one scatter of the start markers, one path trace coloured by quad index
+        starts = next(c for c in figure.axes[0].collections if c.get_gid() == "starts")
+        in_png = [to_hex(c) for c in starts.get_facecolors()]
+        line = report.paths_figure(flight).data[0].line
+        scale = dict((round(v * (n - 1)), c) for v, c in line.colorscale)
+        in_report = [scale[q] for q in dict.fromkeys(np.asarray(line.color).tolist())]
     plots.close(figure)
-    in_png = [starts[f"{quad} start"] for quad in flight.quads]
-    in_report = [trace.line.color for trace in report.paths_figure(flight).data[:n]]
     video, _ = animate._figure(flight, flight, "top", 20)
     markers = next(c for c in video.axes[0].collections if c.get_offsets().shape == (n, 2) and len(c.get_facecolors()) == n)
     in_video = [to_hex(c) for c in markers.get_facecolors()]

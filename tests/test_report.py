@@ -88,7 +88,7 @@ def recorded_positions(folder, time, quads):
 def expected_traces(summary, quads):
     acted = sum(1 for s in summary["supervisors"] if s["activations"])
     small = len(quads) <= MANY_QUADS
-    return {"paths": len(quads) + acted + 1,
+    return {"paths": len(quads) + acted + 1 if small else 1 + bool(acted) + 1,     # paths, evading, markers
             "distances": len(quads) * (len(quads) - 1) // 2 if small else 2,
             "activations": 1 if acted else 0,
             "error": len(quads) - 1 if small else 2}

@@ -276,7 +276,8 @@ def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -
         Rows with ``time`` and every quad's ``<quad>_plant.x/y/z`` (a result, a memory-mapped
         ``results.npy`` or a decimated copy: read ``block_values`` pair distances at a time).
     pairs : sequence of (str, str), optional
-        The pairs to look at (default: every pair of quads).
+        The pairs to look at (default: every pair of quads; above :data:`ALL_PAIRS_QUADS`
+        quads found by a k-d tree a row, the same pair and distance).
 
     Returns
     -------
@@ -285,6 +286,8 @@ def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -
         ``pairs``) and ``pairs`` (the list of ``(a, b)`` looked at).
     """
     quads = quad_names(result)
+    if pairs is None and len(quads) > ALL_PAIRS_QUADS:
+        return _closest_of_every_pair(result, quads)
     pairs = list(itertools.combinations(quads, 2)) if pairs is None else [tuple(p) for p in pairs]
     index = {q: i for i, q in enumerate(quads)}
     a = np.array([index[p[0]] for p in pairs], dtype=np.intp)
@@ -299,6 +302,31 @@ def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -
         which[r:r + step] = np.argmin(d, axis=1)
         distance[r:r + step] = d[np.arange(len(block)), which[r:r + step]]
     return {"time": np.asarray(result["time"], dtype=float), "distance": distance, "pair": which, "pairs": pairs}
+
+
+def _closest_of_every_pair(result: np.ndarray, quads: list[str], block_rows: int = 256) -> dict:
+    """:func:`closest_pairs` over every pair of a large formation, a k-d tree a row (O(n log n),
+    not the n (n - 1) / 2 distances): the tree's nearest neighbours give the smallest distance,
+    the pairs within it (up to a relative 1e-9) are measured as the all-pairs arithmetic does, and
+    the smallest of them wins, the first in :func:`itertools.combinations` order on a tie (as
+    ``argmin`` over every pair)."""
+    from scipy.spatial import cKDTree
+
+    n, rows = len(quads), len(result)
+    distance, which = np.empty(rows), np.empty(rows, dtype=np.intp)
+    for r in range(0, rows, block_rows):
+        block = np.stack([positions(result[r:r + block_rows], q) for q in quads], axis=1)   # rows x quads x 3
+        for k, xyz in enumerate(block):
+            tree = cKDTree(xyz)
+            nearest = float(tree.query(xyz, k=2)[0][:, 1].min())
+            ij = tree.query_pairs(max(nearest * (1.0 + 1e-9), np.finfo(float).tiny), output_type="ndarray")
+            i, j = ij[:, 0], ij[:, 1]
+            d = np.linalg.norm(xyz[i] - xyz[j], axis=1)
+            index = i * n - i * (i + 1) // 2 + (j - i - 1)          # the pair's place in combinations order
+            best = np.lexsort((index, d))[0]
+            distance[r + k], which[r + k] = d[best], index[best]
+    return {"time": np.asarray(result["time"], dtype=float), "distance": distance, "pair": which,
+            "pairs": list(itertools.combinations(quads, 2))}
 
 
 def minima_per_quad(quads, pairs: list[dict]) -> dict[str, dict]:
