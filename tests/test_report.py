@@ -73,8 +73,9 @@ def open_report(browser, folder):
 
 
 def markers(page):
-    """The marker trace's positions as the page holds them, and the slider's position."""
-    return page.evaluate("""() => { const gd = document.getElementById('paths'), m = gd.data[gd.data.length - 1];
+    """The marker trace's positions as plotly drew them (its full data: the page holds them as
+    base64 typed arrays, which plotly decodes there), and the slider's position."""
+    return page.evaluate("""() => { const gd = document.getElementById('paths'), m = gd._fullData[gd._fullData.length - 1];
         return {x: Array.from(m.x), y: Array.from(m.y), z: Array.from(m.z), active: gd.layout.sliders[0].active,
                 time: Number(gd.layout.sliders[0].steps[gd.layout.sliders[0].active].args[0][0])}; }""")
 
