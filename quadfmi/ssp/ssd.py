@@ -121,7 +121,7 @@ def read_ssd(ssp: Path, zf: zipfile.ZipFile) -> SystemStructureDescription:
         if system.find(_SSD + tag) is not None:
             raise where.error(system.find(_SSD + tag), f"{what}: not supported")
     result = System(name=system.get("name"), description=system.get("description"))
-    read_sets: dict[str, ParameterSet] = {}
+    read_sets: dict[str | bytes, ParameterSet] = {}     # by member name and by content
     for element in system.iterfind(f"{_SSD}Elements/*"):
         if element.tag != f"{_SSD}Component":
             raise SSPError(f"{ssp}: element {element.get('name')!r} is not an FMU component "
@@ -146,7 +146,8 @@ def read_ssd(ssp: Path, zf: zipfile.ZipFile) -> SystemStructureDescription:
 
 def _binding(where: "_Where", zf: zipfile.ZipFile, component: str, element, read_sets: dict) -> ParameterBinding:
     """One ``ssd:ParameterBinding`` of ``component``: its ``.ssv`` (read once however many
-    components bind it) or its inline ``ssv:ParameterSet``s."""
+    components bind it, parsed once however many files hold the same bytes; ``read_sets`` keys
+    both) or its inline ``ssv:ParameterSet``s."""
     if element.get("prefix"):
         unsupported = f"prefix={element.get('prefix')!r}"
     elif element.get("sourceBase", "SSD") != "SSD":
@@ -164,8 +165,13 @@ def _binding(where: "_Where", zf: zipfile.ZipFile, component: str, element, read
             if source not in zf.NameToInfo:
                 raise where.error(element, f"component {component}: the parameter binding's source "
                                            f"{source!r} is not in the archive")
-            read_sets[source] = _parameter_set(_Where(where.ssp, source),
-                                               _validated(where.ssp, zf, source, "SystemStructureParameterValues.xsd"))
+            data = _member(where.ssp, zf, source)
+            # a generated formation's followers bind equal files (half of a thousand quads' 8000):
+            # each content is parsed and validated once, its first file named by any error
+            if data not in read_sets:
+                read_sets[data] = _parameter_set(_Where(where.ssp, source), _validated(
+                    where.ssp, zf, source, "SystemStructureParameterValues.xsd", data=data))
+            read_sets[source] = read_sets[data]
         binding.parameterValues.append(read_sets[source])
     for inline in element.iterfind(f"{_SSD}ParameterValues/{_SSV}ParameterSet"):
         binding.parameterValues.append(_parameter_set(where, inline))
@@ -214,13 +220,18 @@ class _Where:
         return SSPError(f"{self.ssp}: {self.member}: line {element.sourceline}: {message}")
 
 
-def _validated(ssp: Path, zf: zipfile.ZipFile, member: str, schema_file: str):
-    """The root element of the archive's ``member``, parsed and checked against ``schema_file``
-    (a value its type cannot read named by its parameter)."""
+def _member(ssp: Path, zf: zipfile.ZipFile, member: str) -> bytes:
+    """The bytes of the archive's ``member`` (:class:`SSPError` if its entry is damaged)."""
     try:
-        data = zf.read(member)
+        return zf.read(member)
     except DAMAGED_ENTRY as exc:
         raise SSPError(f"{ssp}: entry {member} is damaged ({exc})") from None
+
+
+def _validated(ssp: Path, zf: zipfile.ZipFile, member: str, schema_file: str, data: bytes | None = None):
+    """The root element of the archive's ``member`` (its bytes ``data`` if read already), parsed
+    and checked against ``schema_file`` (a value its type cannot read named by its parameter)."""
+    data = _member(ssp, zf, member) if data is None else data
     try:
         root = etree.fromstring(data)
     except etree.XMLSyntaxError as exc:
