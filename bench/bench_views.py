@@ -1,14 +1,20 @@
 """Benchmark: the animation (``quadfmi animate``) and the interactive report (``report.html``).
 
-For Example 2 (20 s at 1 ms, rows every 0.01 s) and a generated 48-quad grid (``--quads48-stop``
-seconds), in one process, one after the other so the ratios hold on a shared machine:
+For Example 2 (20 s at 1 ms, rows every 0.01 s) and generated grids of ``--quads`` quads
+(``--quads-stop`` seconds), in one process, one after the other so the ratios hold on a shared
+machine:
 
 * the co-simulation itself (``run_formation`` without figures, report or animation): the baseline;
 * ``write_report``: its time and the size of ``report.html`` (plotly's JavaScript included);
+* with ``--browser``, ``report.html`` opened in Debian's chromium (Playwright, software WebGL):
+  the time until its four plots are drawn, beside that of a page of plotly's JavaScript and four
+  empty plots (what any report costs), the console errors, and whether a screenshot of the paths
+  is blank;
 * ``animate`` to MP4 at the defaults (20 fps, speed 1, 800 x 800), top view and 3-D view;
 * for Example 2 also the README's GIF (10 fps, speed 2, 640 x 640) and its size.
 
-    python bench/bench_views.py [--quads48-stop 5] [--formats csv npy]
+    python bench/bench_views.py [--quads 48 1000] [--quads-stop 5] [--formats csv npy] [--browser]
+                                [--no-example2]
 
 Prints a markdown table: seconds, and seconds per frame or relative to the co-simulation.
 """
@@ -16,6 +22,7 @@ Prints a markdown table: seconds, and seconds per frame or relative to the co-si
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import tempfile
 import time
@@ -35,7 +42,7 @@ def timed(function, *args, **kwargs):
     return time.perf_counter() - t0, value
 
 
-def measure(label: str, ssp, parameter_set, stop: float, fmt: str, root: Path, gif: bool) -> list[str]:
+def measure(label: str, ssp, parameter_set, stop: float, fmt: str, root: Path, gif: bool, browser) -> list[str]:
     folder = root / f"{label}-{fmt}"
     sim, _ = timed(run_formation, ssp, parameter_set=parameter_set, stop_time=stop, out_dir=folder,
                    results_format=fmt, figures=False, report=False)
@@ -43,6 +50,10 @@ def measure(label: str, ssp, parameter_set, stop: float, fmt: str, root: Path, g
     seconds, path = timed(write_report, folder)
     rows.append(f"| {label} ({fmt}) | report.html, {path.stat().st_size / 1e6:.1f} MB | {seconds:.1f} s "
                 f"| {seconds / sim:.2f} |")
+    if browser is not None:
+        drawn, errors, blank = browser.load(path)
+        rows.append(f"| {label} ({fmt}) | report in chromium, drawn (empty page {browser.empty:.1f} s) | {drawn:.1f} s "
+                    f"| {drawn / sim:.2f} | {len(errors)} console errors{', blank' if blank else ''}")
     frames = len(frame_times(0.0, stop, 20, 1.0))
     for view in ("top", "3d"):
         seconds, path = timed(animate, folder, out=root / f"{label}-{fmt}-{view}.mp4", view=view)
@@ -56,22 +67,74 @@ def measure(label: str, ssp, parameter_set, stop: float, fmt: str, root: Path, g
     return rows
 
 
+class Chromium:
+    """Debian's chromium through Playwright: :meth:`load` opens a page and times its drawing."""
+
+    ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+            "--disable-sync", "--no-first-run"]
+
+    def __init__(self, playwright, root: Path):
+        import shutil
+
+        from plotly.offline import get_plotlyjs
+
+        self.browser = playwright.chromium.launch(executable_path=shutil.which("chromium"), args=self.ARGS)
+        empty = root / "empty.html"
+        divs = "".join(f'<div id="{n}"></div><script>Plotly.newPlot("{n}", [], {{}})</script>' for n in PLOTS)
+        empty.write_text(f"<html><head><script>{get_plotlyjs()}</script></head><body>{divs}</body></html>")
+        self.empty = self.load(empty)[0]
+
+    def load(self, path: Path) -> tuple[float, list[str], bool]:
+        """Seconds from opening ``path`` until its plots are drawn, the console errors, and
+        whether the first plot's screenshot is blank."""
+        import io
+
+        import numpy as np
+        from PIL import Image
+
+        page = self.browser.new_page(viewport={"width": 1200, "height": 900})
+        page.set_default_timeout(600_000)
+        errors: list[str] = []
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        t0 = time.perf_counter()
+        page.goto(path.resolve().as_uri())
+        page.wait_for_function(f"document.querySelectorAll('.js-plotly-plot').length == {len(PLOTS)}")
+        seconds = time.perf_counter() - t0
+        picture = np.asarray(Image.open(io.BytesIO(page.locator(f"#{PLOTS[0]}").screenshot())).convert("RGB"))
+        page.close()
+        return seconds, errors, bool((picture.min(axis=2) < 200).mean() < 0.01)
+
+
+#: The plots of report.html, by the ids of their divs.
+PLOTS = ("paths", "distances", "activations", "error")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quads48-stop", type=float, default=5.0, help="stop time of the 48-quad run (s)")
+    parser.add_argument("--quads", type=int, nargs="+", default=[48], help="quads of the generated grids")
+    parser.add_argument("--quads-stop", type=float, default=5.0, help="stop time of the grids' runs (s)")
     parser.add_argument("--formats", nargs="+", default=["csv"], choices=("csv", "npy"))
+    parser.add_argument("--browser", action="store_true", help="also open each report in chromium")
+    parser.add_argument("--no-example2", action="store_true", help="only the generated grids")
     args = parser.parse_args()
     artefacts = build()
     print(f"load {os.getloadavg()[0]:.1f}")
     print("| run | what | time | / co-simulation |\n|---|---|---|---|")
-    with tempfile.TemporaryDirectory(prefix="quadfmi-bench-views-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="quadfmi-bench-views-") as tmp, contextlib.ExitStack() as stack:
         root = Path(tmp)
-        sources = write_formation_sources(generate_formation(48), root / "grid48")
+        browser = None
+        if args.browser:
+            from playwright.sync_api import sync_playwright
+
+            browser = Chromium(stack.enter_context(sync_playwright()), root)
+        runs = [] if args.no_example2 else [("Example 2", artefacts["arrowhead.ssp"], 20.0, True)]
+        runs += [(f"{n} quads", write_formation_sources(generate_formation(n), root / f"grid{n}"), args.quads_stop,
+                  False) for n in args.quads]
         for fmt in args.formats:
-            for row in measure("Example 2", artefacts["arrowhead.ssp"], "example2", 20.0, fmt, root, gif=True):
-                print(row, flush=True)
-            for row in measure("48 quads", sources, "example2", args.quads48_stop, fmt, root, gif=False):
-                print(row, flush=True)
+            for label, ssp, stop, gif in runs:
+                for row in measure(label, ssp, "example2", stop, fmt, root, gif, browser):
+                    print(row, flush=True)
     print(f"load {os.getloadavg()[0]:.1f}")
 
 
