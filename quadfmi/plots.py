@@ -299,7 +299,9 @@ def quad_minima(quads: list[str], pairs: list[dict], *, system: str | None = Non
     minima = minima_per_quad(quads, pairs)
     d = np.array([minima[q]["min_distance"] for q in quads])
     d[np.isinf(d)] = np.nan
-    ax.bar(np.arange(len(quads)), d, color=np.where(d < COLLISION_DISTANCE, "red", "C0"))
+    # one collection of bars (vertical lines), not a patch a quad: a thousand patches took seconds
+    ax.vlines(np.arange(len(quads)), 0.0, d, colors=np.where(d < COLLISION_DISTANCE, "red", "C0"),
+              linewidth=max(0.5, 300.0 / len(quads)))
     ax.axhline(COLLISION_DISTANCE, color="red", linestyle=":", label=f"collision: < {COLLISION_DISTANCE:g} m")
     _finish(ax, f"quad index (0 = {quads[0]})", "minimum distance to any other [m]",
             figure_title("each quad's closest approach", system, parameter_set), grid_axis="y")
