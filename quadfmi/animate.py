@@ -143,6 +143,18 @@ def _limits(frames: Flight, circles) -> np.ndarray:
     return np.array([low, high])
 
 
+def _set_trails(collection, active: np.ndarray, points: np.ndarray, colours: np.ndarray, width: float) -> None:
+    """Each quad's trail (``points``: quads x samples x 2 or 3) as one line of ``collection``,
+    and over them the evading stretches (``active``: samples x quads) of the quads that evaded
+    along their trail, thick (NaN breaks a line)."""
+    on = active.T
+    evaded = np.flatnonzero(on.any(axis=1))
+    evading = np.where(on[evaded, :, None], points[evaded], np.nan)
+    collection.set_segments(list(points) + list(evading))
+    collection.set_color(np.concatenate([colours, colours[evaded]]))
+    collection.set_linewidths([width] * len(points) + [3.5] * len(evaded))
+
+
 class _TopView:
     """The x-y view: trails (a LineCollection), markers (a scatter), circles (EllipseCollection)."""
 
@@ -176,10 +188,7 @@ class _TopView:
         j = int(np.searchsorted(f.time, f.time[k] - TRAIL_SECONDS))
         points = f.positions[j:k + 1, :, :2].transpose(1, 0, 2)            # quads x samples x 2
         # one polyline per quad, and over it one of its evading stretches (NaN breaks the line)
-        evading = np.where(f.active[j:k + 1].T[:, :, None], points, np.nan)
-        self.trails.set_segments(list(points) + list(evading))
-        self.trails.set_color(np.concatenate([self.colours, self.colours]))
-        self.trails.set_linewidths([1.2] * len(points) + [3.5] * len(points))
+        _set_trails(self.trails, f.active[j:k + 1], points, self.colours, 1.2)
         self.markers.set_offsets(f.positions[k, :, :2])
         self.markers.set_edgecolors([EVADING if a else "k" for a in f.active[k]])
         self.markers.set_linewidths(np.where(f.active[k], 2.0, 0.5))
@@ -221,10 +230,7 @@ class _View3D:
         f = self.frames
         j = int(np.searchsorted(f.time, f.time[k] - TRAIL_SECONDS))
         points = f.positions[j:k + 1].transpose(1, 0, 2)                     # quads x samples x 3
-        evading = np.where(f.active[j:k + 1].T[:, :, None], points, np.nan)
-        self.trails.set_segments(list(points) + list(evading))
-        self.trails.set_color(np.concatenate([self.colours, self.colours]))
-        self.trails.set_linewidths([1.0] * len(points) + [3.5] * len(points))
+        _set_trails(self.trails, f.active[j:k + 1], points, self.colours, 1.0)
         self.markers._offsets3d = tuple(f.positions[k].T)
         self.markers.set_edgecolors([EVADING if a else "k" for a in f.active[k]])
         if self.circles:

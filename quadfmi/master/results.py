@@ -259,15 +259,18 @@ def npy_column(path: Path | str, name: str, block_bytes: int = 4 << 20) -> np.nd
 
 
 def npy_rows(path: Path | str, indices) -> np.ndarray:
-    """The rows ``indices`` of a results ``.npy`` file (in that order), each read on its own."""
+    """The rows ``indices`` of a results ``.npy`` file (in that order), each read on its own into
+    one buffer (the rows' bytes, not a structured copy field by field: a thousand quads' row has
+    10,000 fields)."""
     with open(path, "rb") as f:
         _, dtype = _npy_header(f)
-        first = f.tell()
-        rows = np.empty(len(indices), dtype=dtype)
+        first, size = f.tell(), dtype.itemsize
+        buffer = memoryview(bytearray(len(indices) * size))
         for k, i in enumerate(indices):
-            f.seek(first + int(i) * dtype.itemsize)
-            rows[k:k + 1] = np.frombuffer(f.read(dtype.itemsize), dtype=dtype)
-    return rows
+            f.seek(first + int(i) * size)
+            if f.readinto(buffer[k * size:(k + 1) * size]) != size:
+                raise ValueError(f"{path}: row {int(i)} is past the end of the file")
+    return np.frombuffer(buffer, dtype=dtype)
 
 
 class CsvResults:
