@@ -318,8 +318,13 @@ def _closest_of_every_pair(result: np.ndarray, quads: list[str], block_rows: int
         block = np.stack([positions(result[r:r + block_rows], q) for q in quads], axis=1)   # rows x quads x 3
         for k, xyz in enumerate(block):
             tree = cKDTree(xyz)
-            nearest = float(tree.query(xyz, k=2)[0][:, 1].min())
-            ij = tree.query_pairs(max(nearest * (1.0 + 1e-9), np.finfo(float).tiny), output_type="ndarray")
+            neighbour = tree.query(xyz, k=2)[0][:, 1]
+            radius = max(float(neighbour.min()) * (1.0 + 1e-9), np.finfo(float).tiny)
+            ends = np.flatnonzero(neighbour <= radius)      # both ends of every pair within radius
+            if len(ends) == 2:                               # so one pair: no search
+                ij = ends[None, :]
+            else:
+                ij = tree.query_pairs(radius, output_type="ndarray")
             i, j = ij[:, 0], ij[:, 1]
             d = np.linalg.norm(xyz[i] - xyz[j], axis=1)
             index = i * n - i * (i + 1) // 2 + (j - i - 1)          # the pair's place in combinations order
