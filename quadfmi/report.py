@@ -39,9 +39,9 @@ REPORT_SAMPLES = 1000
 #: Positions of the time slider (and frames of the play button).
 SLIDER_FRAMES = 101
 #: Points of the paths of a large formation (above MANY_QUADS quads), over all its quads: the
-#: page's size and drawing time grow with them (about 10 MB and 10 s at a thousand quads drawn
-#: at every sample).
-LARGE_PATH_POINTS = 100_000
+#: page's size and drawing time grow with them (a thousand quads' report of 2 s drew in chromium
+#: in 15 s with 100,000 and in 12 s with 30,000, beside 5 s for an empty page, at load 10).
+LARGE_PATH_POINTS = 50_000
 #: Rows of the summary table's pair and formation-error lists for large formations.
 TABLE_ROWS = 10
 #: Decimals kept in the page (0.1 mm, 0.1 ms).
@@ -173,7 +173,7 @@ def distances_figure(flight: Flight):
     if len(flight.quads) <= MANY_QUADS:
         d = pair_distances(flight.positions, pairs)
         for k, (a, b) in enumerate(pairs):
-            fig.add_trace(go.Scattergl(x=t, y=_r(d[:, k]), mode="lines",
+            fig.add_trace(go.Scatter(x=t, y=_r(d[:, k]), mode="lines",
                                      name=f"d({flight.quads[a]}, {flight.quads[b]})"))
         what = "Distance between every pair"
     else:
@@ -182,7 +182,7 @@ def distances_figure(flight: Flight):
             if chosen is None or chosen:
                 closest = closest_pairs(result, chosen)
                 text = ["%s - %s" % closest["pairs"][i] for i in closest["pair"]]
-                fig.add_trace(go.Scattergl(x=t, y=_r(closest["distance"]), mode="lines", name=label, text=text,
+                fig.add_trace(go.Scatter(x=t, y=_r(closest["distance"]), mode="lines", name=label, text=text,
                                          hovertemplate="t = %{x} s: %{y} m, %{text}"))
         what = f"Closest pairs of {len(flight.quads)} quads"
     _radius_lines(fig, flight)
@@ -220,11 +220,11 @@ def error_figure(flight: Flight):
     followers = [q for q in range(len(flight.quads)) if not np.isnan(flight.error[:, q]).all()]
     if len(flight.quads) <= MANY_QUADS:
         for q in followers:
-            fig.add_trace(go.Scattergl(x=t, y=_r(flight.error[:, q]), mode="lines", name=flight.quads[q]))
+            fig.add_trace(go.Scatter(x=t, y=_r(flight.error[:, q]), mode="lines", name=flight.quads[q]))
     elif followers:
         errors = flight.error[:, followers]
-        fig.add_trace(go.Scattergl(x=t, y=_r(errors.max(axis=1)), mode="lines", name="largest"))
-        fig.add_trace(go.Scattergl(x=t, y=_r(errors.mean(axis=1)), mode="lines", name="mean"))
+        fig.add_trace(go.Scatter(x=t, y=_r(errors.max(axis=1)), mode="lines", name="largest"))
+        fig.add_trace(go.Scatter(x=t, y=_r(errors.mean(axis=1)), mode="lines", name="mean"))
     fig.update_layout(title="Formation error: distance to the slot's reference", xaxis_title="t [s]",
                       yaxis_title="error [m]", yaxis_rangemode="tozero")
     return fig
