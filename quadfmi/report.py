@@ -4,9 +4,11 @@ The page embeds plotly's JavaScript and every number it shows; it fetches nothin
 in a ``div`` of its own id:
 
 ``paths``
-    The 3-D paths of the quads (thick where a supervisor is active), and one marker trace with
-    every quad's position, moved by a time slider and a play button (:data:`SLIDER_FRAMES`
-    positions, on the drawn samples).
+    The 3-D paths of the quads (thick where a supervisor is active; above
+    :data:`~quadfmi.master.summary.MANY_QUADS` quads one trace for all of them, at most
+    :data:`LARGE_PATH_POINTS` points), and one marker trace with every quad's position, moved by
+    a time slider and a play button (:data:`SLIDER_FRAMES` positions, on the drawn samples:
+    frames of the marker trace alone). The numbers are float32 typed arrays (:func:`_r`).
 ``distances``
     Every pair's distance against time with the ``d*``, ``d_s`` and collision lines; above
     :data:`quadfmi.master.summary.MANY_QUADS` quads the closest pair and the closest watched pair
