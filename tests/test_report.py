@@ -73,8 +73,9 @@ def open_report(browser, folder):
 
 
 def markers(page):
-    """The marker trace's positions as the page holds them, and the slider's position."""
-    return page.evaluate("""() => { const gd = document.getElementById('paths'), m = gd.data[gd.data.length - 1];
+    """The marker trace's positions as plotly drew them (its full data: the page holds them as
+    base64 typed arrays, which plotly decodes there), and the slider's position."""
+    return page.evaluate("""() => { const gd = document.getElementById('paths'), m = gd._fullData[gd._fullData.length - 1];
         return {x: Array.from(m.x), y: Array.from(m.y), z: Array.from(m.z), active: gd.layout.sliders[0].active,
                 time: Number(gd.layout.sliders[0].steps[gd.layout.sliders[0].active].args[0][0])}; }""")
 
@@ -88,7 +89,7 @@ def recorded_positions(folder, time, quads):
 def expected_traces(summary, quads):
     acted = sum(1 for s in summary["supervisors"] if s["activations"])
     small = len(quads) <= MANY_QUADS
-    return {"paths": len(quads) + acted + 1,
+    return {"paths": len(quads) + acted + 1 if small else 1 + bool(acted) + 1,     # paths, evading, markers
             "distances": len(quads) * (len(quads) - 1) // 2 if small else 2,
             "activations": 1 if acted else 0,
             "error": len(quads) - 1 if small else 2}
