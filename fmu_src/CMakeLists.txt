@@ -103,10 +103,12 @@ function(add_fmu_library name)
       target_include_directories(${test} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
       target_link_libraries(${test} PRIVATE ${name})
       set_target_properties(${test} PROPERTIES BUILD_RPATH "${CMAKE_CURRENT_BINARY_DIR}")
-      # the harness unoptimised: what it checks runs in the model's library
-      target_compile_options(${test} PRIVATE -O0)
+      # the harness unoptimised, without debug information or UBSan (what it checks runs in the
+      # model's library), but with AddressSanitizer's redzones around its own arrays: an FMU that
+      # writes past an array the harness hands it is caught on the stack as on the heap
+      target_compile_options(${test} PRIVATE -O0 -g0)
       if(QUADFMI_SANITIZE)
-        target_compile_options(${test} PRIVATE ${SANITIZE_FLAGS})
+        target_compile_options(${test} PRIVATE -fsanitize=address -fno-omit-frame-pointer)
         target_link_options(${test} PRIVATE -fsanitize=address,undefined)
       endif()
     endforeach()
