@@ -37,6 +37,14 @@ def _is_xdist_worker() -> bool:
     return "PYTEST_XDIST_WORKER" in os.environ
 
 
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto``: two workers per core. Much of the suite waits (on a browser, wine, a Dask
+    cluster, a signal test's sleeps, a build lock), and a second worker per core fills that wait;
+    on a loaded machine the run also keeps its share of the cores (two processes of six get a
+    third of them, four of eight a half)."""
+    return 2 * (os.cpu_count() or 1)
+
+
 def pytest_configure(config):
     """Point every temporary file of the run (and of its workers and subprocesses) at a fresh folder,
     and every default build at the run's build folder (made by the controlling process only)."""
