@@ -1,12 +1,20 @@
 """The threads' plan for the compiled step loop (:mod:`quadfmi.master.steploop`): which
-component reads which fresh, and which thread steps which components in what order.
+component reads which, and which thread steps which components in what order.
 
 Within a step a component reads some inputs fresh (this step's outputs of components before it
 in the step order, where the coupling algorithm reads them so: :mod:`quadfmi.master.algorithm`,
 :func:`quadfmi.master.ordering._signal_table`) and the others as they were at ``t_k``. Stepped
-after the components it reads fresh, on whatever thread, it gets the inputs of the sequential
-order, so the results are bitwise those of one thread; the threads of ``native/pool.c`` step the
-lists of :func:`schedule` so. The graph is the signal table's: under Jacobi it has no edge.
+after the components it reads fresh, and after those it reads as of ``t_k`` are done with the
+step before, on whatever thread, it gets the inputs of the sequential order, so the results are
+bitwise those of one thread; the threads of ``native/pool.c`` step the lists planned here so,
+each running ahead of the others as far as those reads allow (``native/pool.h``). The graph is
+the signal table's: under Jacobi it has no fresh edge.
+
+Two plans: where the components fall into independent chains (:func:`chains`: a formation with a
+radio, whose quads read each other only through it), whole chains go to each thread
+(:func:`pack_chains`), so that the threads meet only where a radio hears a quad of another
+thread; otherwise the components of a step are spread over the threads by list scheduling
+(:func:`schedule`).
 """
 
 from __future__ import annotations
@@ -38,6 +46,92 @@ def dependencies(components, n_columns: int) -> list[list[int]]:
         sources = np.asarray(comp.sources, dtype=np.intp)
         producers.append(sorted(set(owner[sources[sources >= n_columns] - n_columns].tolist())))
     return producers
+
+
+def previous_reads(components, n_columns: int) -> list[list[int]]:
+    """Per component (in step order): the components whose outputs at ``t_k`` it reads (a
+    ``source < n_columns``), itself left out, in step order."""
+    owner = np.empty(n_columns, dtype=np.intp)
+    for position, comp in enumerate(components):
+        owner[comp.slot:comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)] = position
+    return [sorted(set(owner[np.asarray(comp.sources, dtype=np.intp)[np.asarray(comp.sources) < n_columns]].tolist())
+                   - {i}) for i, comp in enumerate(components)]
+
+
+def chains(producers, previous) -> list[list[int]]:
+    """The components in chains that read each other fresh, each in step order, the chains in the
+    order of their first component.
+
+    A chain is a connected part of the graph of fresh reads, with one exception: a component whose
+    outputs nobody reads fresh (a plant, a radio: no direct feedthrough) joins the chain of the first
+    component that reads it as of ``t_k`` (its receiver), not those it reads fresh from. A radio
+    hears several quads fresh; on its receiver's thread it is read without a wait, and the quads it
+    hears stay apart. A component read by nobody joins the chain of its first fresh producer.
+
+    Parameters
+    ----------
+    producers, previous : list of list of int
+        :func:`dependencies` and :func:`previous_reads`.
+    """
+    n = len(producers)
+    parent = list(range(n))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    read_fresh = {j for before in producers for j in before}
+    readers: list[list[int]] = [[] for _ in range(n)]
+    for i, before in enumerate(previous):
+        for j in before:
+            readers[j].append(i)
+    for i in range(n):
+        if i in read_fresh:
+            links = producers[i]
+        else:                                    # a sink of the fresh reads: with its reader
+            links = [j for j in readers[i] if j in read_fresh][:1] or producers[i][:1]
+        for j in links:
+            parent[root(i)] = root(j)
+    found: dict[int, list[int]] = {}
+    for i in range(n):
+        found.setdefault(root(i), []).append(i)
+    return sorted(found.values(), key=lambda chain: chain[0])
+
+
+#: how much more than an equal share of the cost the busiest thread may get from
+#: :func:`pack_chains` before the threads are planned by :func:`schedule` instead
+IMBALANCE = 0.15
+
+
+def pack_chains(chains_, costs, threads: int) -> list[list[int]] | None:
+    """Each thread's components: consecutive chains (:func:`chains`) of about equal cost, each
+    list in step order; None when no such split gives every thread work within :data:`IMBALANCE`
+    of an equal share (e.g. one chain).
+
+    Consecutive chains keep the quads that hear each other (in a generated formation, quads of
+    nearby index) on one thread.
+    """
+    costs = np.maximum(np.asarray(costs, dtype=float), 1e-9)
+    chain_costs = np.array([costs[chain].sum() for chain in chains_])
+    share = chain_costs.sum() / threads
+    ends = np.cumsum(chain_costs)
+    cuts = [0]
+    for t in range(1, threads):                   # the cut nearest to t shares
+        cut = int(np.argmin(np.abs(ends - t * share))) + 1
+        cuts.append(max(cut, cuts[-1]))
+    cuts.append(len(chains_))
+    loads = [chain_costs[a:b].sum() for a, b in zip(cuts, cuts[1:])]
+    if min(b - a for a, b in zip(cuts, cuts[1:])) == 0 or max(loads) > (1 + IMBALANCE) * share:
+        return None
+    return [sorted(i for chain in chains_[a:b] for i in chain) for a, b in zip(cuts, cuts[1:])]
+
+
+def plan_threads(producers, previous, costs, threads: int) -> list[list[int]]:
+    """Each thread's components in the order it steps them: whole chains per thread
+    (:func:`pack_chains`) where they split evenly, else :func:`schedule`."""
+    return pack_chains(chains(producers, previous), costs, threads) or schedule(producers, costs, threads)
 
 
 def schedule(producers, costs, threads: int) -> list[list[int]]:

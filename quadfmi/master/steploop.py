@@ -24,7 +24,7 @@ import numpy as np
 
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build
 from quadfmi.fmu.native_build import cmake_executable, forget_cache_of_other_source, locked, run_logged
-from quadfmi.master.schedule import check_schedule, dependencies, schedule
+from quadfmi.master.schedule import check_schedule, dependencies, plan_threads, previous_reads
 from quadfmi.paths import CHECKOUT_DIR, PREBUILT_DIR, build_dir as default_build_dir
 
 SOURCE_DIR = Path(__file__).resolve().parent / "native"
@@ -55,7 +55,6 @@ class Plan(ctypes.Structure):
                 ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
                 ("get_real", ctypes.c_void_p), ("get_boolean", ctypes.c_void_p),
                 ("n_inputs", ctypes.c_long), ("input_vrs", _uint_p), ("input_sources", _long_p),
-                ("input_sources_turned", _long_p),
                 ("input_buffer", _double_p),
                 ("n_reals", ctypes.c_long), ("real_vrs", _uint_p),
                 ("n_booleans", ctypes.c_long), ("boolean_vrs", _uint_p), ("boolean_buffer", ctypes.c_void_p),
@@ -126,20 +125,35 @@ def library() -> ctypes.CDLL:
 
 
 class Graph(ctypes.Structure):
-    """One step's components, who reads whom fresh and which thread steps which in what order
-    (``Graph`` of pool.h)."""
+    """The components, who reads whom (fresh, or as of ``t_k`` across threads), which thread steps
+    which in what order, and the ring's slots (``Graph`` of pool.h)."""
 
     _fields_ = [("n_tasks", ctypes.c_long), ("producer_start", _long_p), ("producers", _long_p),
-                ("thread_of", _long_p), ("n_threads", ctypes.c_long), ("thread_start", _long_p),
-                ("tasks", _long_p)]
+                ("previous_start", _long_p), ("previous", _long_p), ("reader_start", _long_p),
+                ("readers", _long_p), ("thread_of", _long_p), ("n_threads", ctypes.c_long),
+                ("thread_start", _long_p), ("tasks", _long_p), ("slots", ctypes.c_long),
+                ("stall_thread", ctypes.c_long), ("stall_seconds", ctypes.c_double)]
 
 
 #: doubles between two components' FMI times (a cache line: steploop.c's SECONDS_STRIDE)
 SECONDS_STRIDE = 8
 
 #: steps stepped on one thread, timing each component, before the threads' schedule is planned
-#: from those times (:func:`schedule`)
+#: from those times (:func:`quadfmi.master.schedule.plan_threads`)
 PLAN_STEPS = 100
+
+#: how many steps a thread may run ahead of the slowest reader of its outputs (pool.h: the ring
+#: holds that many copies of the table and two more), at most; and the ring's size, at most
+MAX_LEAD = 128
+RING_BYTES = 32 * 2**20
+
+
+def ring_slots(n_columns: int, threads: int) -> int:
+    """The copies of the table in the ring of a loop on ``threads`` threads: two on one thread
+    (the table itself), else :data:`MAX_LEAD` + 2 within :data:`RING_BYTES` (and at least two)."""
+    if threads < 2:
+        return 2
+    return 2 + max(0, min(MAX_LEAD, RING_BYTES // (8 * max(1, n_columns)) - 2))
 
 
 
@@ -177,10 +191,11 @@ class StepLoop:
         Accumulate the time inside each component's FMI calls (:attr:`fmu_seconds`).
     threads : int
         Threads stepping the components (the run plan's, checked there), the caller's included, each its list of components
-        (:func:`quadfmi.master.schedule.schedule`, planned from the FMI calls' times of the first :data:`PLAN_STEPS`
-        steps, stepped on one thread; at once without ``timing``), each component after those
-        it reads fresh values from (:func:`quadfmi.master.schedule.dependencies`); the results are bitwise those of one
-        thread.
+        (:func:`quadfmi.master.schedule.plan_threads`, planned from the FMI calls' times of the first :data:`PLAN_STEPS`
+        steps, stepped on one thread; at once without ``timing``), each component after what it
+        reads (:func:`quadfmi.master.schedule.dependencies`, :func:`~quadfmi.master.schedule.previous_reads`),
+        a thread up to :attr:`slots` - 2 steps ahead of the others (``native/pool.h``); the
+        results are bitwise those of one thread.
     """
 
     def __init__(self, components, table: np.ndarray, finite_at_start: np.ndarray, start: float,
@@ -213,7 +228,6 @@ class StepLoop:
             plan.input_vrs = self._vrs(comp.real_inputs)
             sources = np.asarray(comp.sources, dtype=np.int_)
             plan.input_sources = self._array(sources, _long_p)
-            plan.input_sources_turned = self._array((sources + self.n_columns) % (2 * self.n_columns), _long_p)
             plan.input_buffer = self._lines(len(comp.real_inputs)).ctypes.data_as(_double_p)
             plan.n_reals = len(comp.real_outputs)
             plan.real_vrs = self._vrs(comp.real_outputs)
@@ -234,6 +248,13 @@ class StepLoop:
                                 ctypes.POINTER(ctypes.c_ubyte)),
             row_bytes=self.record_dtype.itemsize)
         self._producers = dependencies(components, self.n_columns)
+        self._previous = previous_reads(components, self.n_columns)
+        self.slots = ring_slots(self.n_columns, self.threads)
+        #: (thread, seconds): that thread sleeps so long before each step (for the tests: a thread
+        #: made to trail, or its others to lead, as far as the waits let them); set before the
+        #: threads are planned
+        self.stall = (0, 0.0)
+        self.lists: list[list[int]] | None = None
         self.graph: Graph | None = None          # planned once PLAN_STEPS steps are timed
         self._steps = 0
         # a cache line per component: a thread's writes do not evict another's lines
@@ -272,11 +293,18 @@ class StepLoop:
         """Per component, in the given step order: the time inside its FMI calls (None without timing)."""
         return None if self._seconds is None else self._seconds[:, 0].copy()
 
-    def _graph(self, producers, lists) -> Graph:
-        """The :class:`Graph` of ``producers`` (:func:`dependencies`) stepped as ``lists`` (:func:`schedule`)."""
+    def _graph(self, lists) -> Graph:
+        """The :class:`Graph` of the loop's components stepped as ``lists`` (one per thread)."""
+        producers, previous = self._producers, self._previous
         thread_of = np.zeros(len(producers), dtype=np.int_)
         for t, tasks in enumerate(lists):
             thread_of[tasks] = t
+        across = [[j for j in before if thread_of[j] != thread_of[i]] for i, before in enumerate(previous)]
+        readers: list[set] = [set() for _ in producers]
+        for i, before in enumerate(producers):
+            for j in before + previous[i]:
+                if thread_of[j] != thread_of[i]:
+                    readers[j].add(i)
 
         def flat(lists_):
             start = np.cumsum([0] + [len(x) for x in lists_]).astype(np.int_)
@@ -284,10 +312,14 @@ class StepLoop:
             return self._array(start, _long_p), self._array(values, _long_p)
 
         producer_start, flat_producers = flat(producers)
+        previous_start, flat_previous = flat(across)
+        reader_start, flat_readers = flat([sorted(r) for r in readers])
         thread_start, tasks = flat(lists)
         return Graph(n_tasks=len(producers), producer_start=producer_start, producers=flat_producers,
-                     thread_of=self._array(thread_of, _long_p), n_threads=len(lists),
-                     thread_start=thread_start, tasks=tasks)
+                     previous_start=previous_start, previous=flat_previous, reader_start=reader_start,
+                     readers=flat_readers, thread_of=self._array(thread_of, _long_p), n_threads=len(lists),
+                     thread_start=thread_start, tasks=tasks, slots=self.slots,
+                     stall_thread=int(self.stall[0]), stall_seconds=float(self.stall[1]))
 
     def _lines(self, n: int) -> np.ndarray:
         """``n`` zero doubles (at least one) on cache lines of their own (64-byte aligned, padded),
@@ -333,9 +365,9 @@ class StepLoop:
             raise ValueError("trace must be a C-contiguous float64 array of rows x columns")
         if self.threads > 1 and self.graph is None and (self._seconds is None or self._steps >= PLAN_STEPS):
             costs = np.ones(len(self.plans)) if self._seconds is None else self._seconds[:, 0]
-            lists = schedule(self._producers, costs, self.threads)
-            check_schedule(self._producers, lists)
-            self.graph = self._graph(self._producers, lists)
+            self.lists = plan_threads(self._producers, self._previous, costs, self.threads)
+            check_schedule(self._producers, self.lists)
+            self.graph = self._graph(self.lists)
         self._steps += k_end - k_begin
         fixed = self._fixed
         status = self._lib.quadfmi_run_chunk(

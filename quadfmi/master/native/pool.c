@@ -1,170 +1,221 @@
-/* Threads for the step loop (pool.h): the workers live for one chunk of steps; per step each
- * thread steps its list of tasks, waiting before a task for its producers on other threads.
+/* Threads for the step loop (pool.h): the workers live for one chunk of steps; each thread steps
+ * its list of tasks step after step, waiting before a task for exactly what it reads and for the
+ * ring slot it overwrites to be free (pool.h).
  *
- * Per task, on a cache line of its own: the number of the last step it was done in, and whether
- * it failed or was skipped in it. The caller publishes a step by its number; each worker steps
- * its list and publishes the number as done; the caller steps list 0 and waits for the workers.
- * A task done stores its step number after its outputs (sequentially consistent atomics), so a
- * consumer that sees the number sees the outputs. So a step costs a few cache-line transfers: the
- * step's start and end and one per value read across threads, not one per task. Waits spin,
- * yielding the core after a while. */
+ * Per task, on a cache line of its own: the last step it was done in, the step it failed or was
+ * skipped in, the step it failed in. A task done stores its step after its outputs (sequentially
+ * consistent atomics), so a reader that sees the step sees the outputs, and a writer that sees
+ * its readers' steps writes after their reads. A failure lowers `stop` (the first failing step)
+ * before it is published, so a thread that sees a failed task's step sees the stop and steps no
+ * further than it. Waits spin, yielding the core after a while; the caller's thread observes the
+ * steps every thread is done with while it waits. */
 #include "pool.h"
 
+#include <limits.h>
 #include <pthread.h>
 #include <sched.h>
 #include <stdatomic.h>
 #include <stdlib.h>
+#include <time.h>
 
 typedef struct {
-    atomic_long step;         /* the last step this task was done in */
-    atomic_int bad;           /* it failed or was skipped in that step */
-    char pad[64 - sizeof(atomic_long) - sizeof(atomic_int)];
+    atomic_long done;         /* the last step this task was done in */
+    atomic_long bad;          /* the last step it failed or was skipped in */
+    atomic_long failed;       /* the step it failed in */
+    char pad[64 - 3 * sizeof(atomic_long)];
 } TaskState;
 
 typedef struct {
-    atomic_long step;
+    atomic_long value;
     char pad[64 - sizeof(atomic_long)];
-} Flag;
+} Line;
 
-struct Pool {
-    Graph graph;
+typedef struct {
+    const Graph *graph;
     TaskState *state;
-    Flag start;               /* the step to step (its number) */
-    Flag *finished;           /* per thread: the last step it finished */
-    atomic_int any_bad;       /* some task of this step failed or was skipped */
-    atomic_long failed;       /* the lowest failing task of the step, or NO_FAILURE */
-    atomic_int quit;
-    long step;                /* the caller's count of steps */
+    Line *finished;           /* per thread: the last step whose list it stepped */
+    Line observed;            /* the last step observed */
+    Line stop;                /* the first failing step (k_end: none) */
+    atomic_int any_bad;       /* some task failed or was skipped */
+    atomic_int go;            /* the workers' start: 1 step, -1 return at once */
+    int observer_failed;      /* the caller's: the observer stopped at `stop` */
     quadfmi_task_fn task;
+    quadfmi_observe_fn observe;
     void *context;
-    long n_workers;
-    pthread_t *threads;
-    struct WorkerArg *args;
-};
+    long k_begin, k_end;
+} Pool;
 
-#define NO_FAILURE 0x7fffffffffffffffL
-
+/* A wait: spins, then yields the core, then sleeps a little at a time (on a machine with more
+ * runnable threads than cores a spinning thread takes the core from the one it waits for). */
 static void pause_briefly(long *spins) {
-    if (++*spins > 2000) sched_yield();
+    ++*spins;
+    if (*spins > 20000) {
+        struct timespec ts = {0, 20000};
+        nanosleep(&ts, NULL);
+    } else if (*spins > 2000) {
+        sched_yield();
+    }
 }
 
-/* Whether task i must be skipped: a producer of it failed or was skipped (only looked at once
- * something failed in the step). */
-static int skipped(Pool *pool, long i) {
-    if (!atomic_load(&pool->any_bad)) return 0;
-    const Graph *g = &pool->graph;
-    for (long k = g->producer_start[i]; k < g->producer_start[i + 1]; ++k)
-        if (atomic_load(&pool->state[g->producers[k]].bad)) return 1;
+static void lower(atomic_long *x, long value) {
+    long seen = atomic_load(x);
+    while (value < seen && !atomic_compare_exchange_weak(x, &seen, value)) {
+    }
+}
+
+/* On the caller's thread: observe, in order, every step that every thread is done with and that
+ * is before the first failure. */
+static void observe_ready(Pool *p) {
+    for (;;) {
+        const long s = atomic_load(&p->observed.value) + 1;
+        if (s >= p->k_end || s >= atomic_load(&p->stop.value)) return;
+        for (long t = 0; t < p->graph->n_threads; ++t)
+            if (atomic_load(&p->finished[t].value) < s) return;
+        if (s >= atomic_load(&p->stop.value)) return;   /* a failure in s published meanwhile */
+        if (p->observe(p->context, s) != 0) {
+            p->observer_failed = 1;
+            lower(&p->stop.value, s);
+            return;
+        }
+        atomic_store(&p->observed.value, s);
+    }
+}
+
+/* Thread t, about to step k: spins until *x >= value. 0 when step k is past the first failure
+ * meanwhile (the thread stops). */
+static int wait_for(Pool *p, long t, const atomic_long *x, long value, long k) {
+    long spins = 0;
+    while (atomic_load(x) < value) {
+        if (k > atomic_load(&p->stop.value)) return 0;
+        if (t == 0) observe_ready(p);
+        pause_briefly(&spins);
+    }
+    return 1;
+}
+
+/* Whether task i must be skipped in step k: a producer of it failed or was skipped in k. */
+static int skipped(Pool *p, long i, long k) {
+    if (!atomic_load(&p->any_bad)) return 0;
+    const Graph *g = p->graph;
+    for (long n = g->producer_start[i]; n < g->producer_start[i + 1]; ++n)
+        if (atomic_load(&p->state[g->producers[n]].bad) == k) return 1;
     return 0;
 }
 
-/* Thread t's tasks of step s, each after its producers on other threads. */
-static void run_list(Pool *pool, long t, long s) {
-    const Graph *g = &pool->graph;
-    for (long n = g->thread_start[t]; n < g->thread_start[t + 1]; ++n) {
-        const long i = g->tasks[n];
-        for (long k = g->producer_start[i]; k < g->producer_start[i + 1]; ++k) {
-            const long j = g->producers[k];
-            long spins = 0;
-            if (g->thread_of[j] != t)
-                while (atomic_load(&pool->state[j].step) != s) pause_briefly(&spins);
-        }
-        int bad = skipped(pool, i);
-        if (!bad && pool->task(pool->context, i) != 0) {
-            bad = 1;
-            long seen = atomic_load(&pool->failed);
-            while (i < seen && !atomic_compare_exchange_weak(&pool->failed, &seen, i)) {
-            }
-        }
-        if (bad) {
-            atomic_store(&pool->state[i].bad, 1);
-            atomic_store(&pool->any_bad, 1);
-        }
-        atomic_store(&pool->state[i].step, s);
+/* Task i of thread t at step k, after its waits (pool.h). 0 when the thread must stop. */
+static int run_task(Pool *p, long t, long i, long k) {
+    const Graph *g = p->graph;
+    for (long n = g->reader_start[i]; n < g->reader_start[i + 1]; ++n)
+        if (!wait_for(p, t, &p->state[g->readers[n]].done, k - g->slots + 1, k)) return 0;
+    for (long n = g->producer_start[i]; n < g->producer_start[i + 1]; ++n) {
+        const long j = g->producers[n];
+        if (g->thread_of[j] != t && !wait_for(p, t, &p->state[j].done, k, k)) return 0;
+    }
+    for (long n = g->previous_start[i]; n < g->previous_start[i + 1]; ++n)
+        if (!wait_for(p, t, &p->state[g->previous[n]].done, k - 1, k)) return 0;
+    if (k > atomic_load(&p->stop.value)) return 0;
+    int bad = skipped(p, i, k);
+    if (!bad && p->task(p->context, k, i) != 0) {
+        bad = 1;
+        lower(&p->stop.value, k);
+        atomic_store(&p->state[i].failed, k);
+    }
+    if (bad) {
+        atomic_store(&p->state[i].bad, k);
+        atomic_store(&p->any_bad, 1);
+    }
+    atomic_store(&p->state[i].done, k);
+    return 1;
+}
+
+static void stall(const Graph *g, long t) {
+    if (g->stall_seconds <= 0.0 || t != g->stall_thread) return;
+    const long ns = (long)(g->stall_seconds * 1e9);
+    struct timespec ts = {ns / 1000000000L, ns % 1000000000L};
+    nanosleep(&ts, NULL);
+}
+
+/* Thread t's list, step after step, until k_end or the first failing step. */
+static void run_thread(Pool *p, long t) {
+    const Graph *g = p->graph;
+    for (long k = p->k_begin; k < p->k_end; ++k) {
+        if (k > atomic_load(&p->stop.value)) return;
+        stall(g, t);
+        if (!wait_for(p, t, &p->observed.value, k - g->slots, k)) return;
+        for (long n = g->thread_start[t]; n < g->thread_start[t + 1]; ++n)
+            if (!run_task(p, t, g->tasks[n], k)) return;
+        atomic_store(&p->finished[t].value, k);
+        if (t == 0) observe_ready(p);
     }
 }
 
-struct WorkerArg {
+typedef struct {
     Pool *pool;
-    long t;                   /* its list */
-};
+    long t;
+} WorkerArg;
 
 static void *worker(void *arg) {
-    const struct WorkerArg *a = arg;
-    Pool *pool = a->pool;
-    long seen = 0, spins = 0;
-    while (!atomic_load(&pool->quit)) {
-        const long s = atomic_load(&pool->start.step);
-        if (s == seen) {
-            pause_briefly(&spins);
-            continue;
-        }
-        spins = 0;
-        seen = s;
-        run_list(pool, a->t, s);
-        atomic_store(&pool->finished[a->t].step, s);
-    }
+    const WorkerArg *a = arg;
+    long spins = 0;
+    int go;
+    while (!(go = atomic_load(&a->pool->go))) pause_briefly(&spins);
+    if (go > 0) run_thread(a->pool, a->t);
     return NULL;
 }
 
-Pool *quadfmi_pool_start(const Graph *graph, quadfmi_task_fn task, void *context) {
+/* The first failure's task: the lowest failing in the stop step (-1: the observer's). */
+static long failed_task(const Pool *p, long step) {
+    if (p->observer_failed) return -1;
+    for (long i = 0; i < p->graph->n_tasks; ++i)
+        if (atomic_load(&p->state[i].failed) == step) return i;
+    return -1;
+}
+
+int quadfmi_pool_run(const Graph *graph, quadfmi_task_fn task, quadfmi_observe_fn observe, void *context,
+                     long k_begin, long k_end, PoolStop *result) {
     const long n_threads = graph->n_threads;
-    Pool *pool = calloc(1, sizeof *pool);
-    if (!pool) return NULL;
-    pool->graph = *graph;
-    pool->task = task;
-    pool->context = context;
-    pool->state = aligned_alloc(64, sizeof(TaskState) * (size_t)(graph->n_tasks > 0 ? graph->n_tasks : 1));
-    pool->finished = aligned_alloc(64, sizeof(Flag) * (size_t)n_threads);
-    pool->threads = calloc((size_t)n_threads, sizeof *pool->threads);
-    pool->args = calloc((size_t)n_threads, sizeof *pool->args);
-    if (!pool->state || !pool->finished || !pool->threads || !pool->args || n_threads < 2) {
-        quadfmi_pool_stop(pool);
-        return NULL;
-    }
+    Pool p = {.graph = graph, .task = task, .observe = observe, .context = context, .k_begin = k_begin,
+              .k_end = k_end};
+    p.state = aligned_alloc(64, sizeof(TaskState) * (size_t)(graph->n_tasks > 0 ? graph->n_tasks : 1));
+    p.finished = aligned_alloc(64, sizeof(Line) * (size_t)n_threads);
+    pthread_t *threads = calloc((size_t)n_threads, sizeof *threads);
+    WorkerArg *args = calloc((size_t)n_threads, sizeof *args);
+    long started = 0;
+    int rc = -1;
+    if (!p.state || !p.finished || !threads || !args || n_threads < 2 || graph->slots < 2) goto done;
     for (long i = 0; i < graph->n_tasks; ++i) {
-        atomic_init(&pool->state[i].step, 0);
-        atomic_init(&pool->state[i].bad, 0);
+        atomic_init(&p.state[i].done, k_begin - 1);
+        atomic_init(&p.state[i].bad, LONG_MIN);
+        atomic_init(&p.state[i].failed, LONG_MIN);
     }
-    for (long t = 0; t < n_threads; ++t) atomic_init(&pool->finished[t].step, 0);
-    atomic_init(&pool->start.step, 0);
-    for (; pool->n_workers < n_threads - 1; ++pool->n_workers) {
-        struct WorkerArg *a = &pool->args[pool->n_workers];
-        a->pool = pool;
-        a->t = pool->n_workers + 1;
-        if (pthread_create(&pool->threads[pool->n_workers], NULL, worker, a) != 0) break;
+    for (long t = 0; t < n_threads; ++t) atomic_init(&p.finished[t].value, k_begin - 1);
+    atomic_init(&p.observed.value, k_begin - 1);
+    atomic_init(&p.stop.value, k_end);
+    atomic_init(&p.any_bad, 0);
+    atomic_init(&p.go, 0);
+    for (; started < n_threads - 1; ++started) {
+        args[started] = (WorkerArg){&p, started + 1};
+        if (pthread_create(&threads[started], NULL, worker, &args[started]) != 0) break;
     }
-    if (pool->n_workers < n_threads - 1) {   /* every list needs its thread */
-        quadfmi_pool_stop(pool);
-        return NULL;
+    atomic_store(&p.go, started < n_threads - 1 ? -1 : 1);  /* every list needs its thread */
+    if (started < n_threads - 1) goto done;
+    run_thread(&p, 0);
+    for (long spins = 0;;) {                 /* every step before the first failure observed */
+        const long last = atomic_load(&p.stop.value) < k_end ? atomic_load(&p.stop.value) : k_end;
+        if (atomic_load(&p.observed.value) >= last - 1 || p.observer_failed) break;
+        observe_ready(&p);
+        pause_briefly(&spins);
     }
-    return pool;
-}
-
-long quadfmi_pool_step(Pool *pool) {
-    const long s = ++pool->step;
-    if (atomic_load(&pool->any_bad)) {       /* the last step failed: clear its marks */
-        for (long i = 0; i < pool->graph.n_tasks; ++i) atomic_store(&pool->state[i].bad, 0);
-        atomic_store(&pool->any_bad, 0);
+    rc = 0;
+done:
+    for (long i = 0; i < started; ++i) pthread_join(threads[i], NULL);
+    if (rc == 0) {
+        result->step = atomic_load(&p.stop.value);
+        result->task = result->step < k_end ? failed_task(&p, result->step) : -1;
     }
-    atomic_store(&pool->failed, NO_FAILURE);
-    atomic_store(&pool->start.step, s);      /* after the caller's table: the workers start */
-    run_list(pool, 0, s);
-    for (long t = 1; t < pool->graph.n_threads; ++t) {
-        long spins = 0;
-        while (atomic_load(&pool->finished[t].step) != s) pause_briefly(&spins);
-    }
-    const long failed = atomic_load(&pool->failed);
-    return failed == NO_FAILURE ? -1 : failed;
-}
-
-void quadfmi_pool_stop(Pool *pool) {
-    if (!pool) return;
-    atomic_store(&pool->quit, 1);
-    for (long i = 0; i < pool->n_workers; ++i) pthread_join(pool->threads[i], NULL);
-    free(pool->state);
-    free(pool->finished);
-    free(pool->threads);
-    free(pool->args);
-    free(pool);
+    free(p.state);
+    free(p.finished);
+    free(threads);
+    free(args);
+    return rc;
 }

@@ -4,10 +4,11 @@
  *
  * Semantics (docs/architecture.md, "Co-simulation semantics"; quadfmi/master/simulation.py):
  *   step k runs at t_k = start + k h (integer step counting);
- *   the signal table holds every output twice: table[0..n) as it was at t_k, table[n..2n) the
- *   current values; a component's inputs are gathered from either half by index (the coupling
- *   algorithm's choice, quadfmi/master/algorithm.py: Gauss-Seidel reads fresh the outputs with
- *   direct feedthrough of components that stepped before it, Jacobi none; values at t_k
+ *   the signal table holds every output in a ring of slots (two: the caller's table[0..2n); more
+ *   with threads that run ahead, pool.h), step k writing its outputs into slot(k) while slot(k - 1)
+ *   holds them as they were at t_k; a component's inputs are gathered from either by index (the
+ *   coupling algorithm's choice, quadfmi/master/algorithm.py: Gauss-Seidel reads fresh the outputs
+ *   with direct feedthrough of components that stepped before it, Jacobi none; values at t_k
  *   otherwise), then the inputs the caller manipulates (overridden, or biased) are changed;
  *   per component in order: fmi2SetReal (all Real inputs, one call), fmi2DoStep(t_k, h),
  *   fmi2GetReal (all Real outputs, one call, straight into the table), fmi2GetBoolean (one call);
@@ -22,10 +23,22 @@
  *   summary is given, the row is accounted for in it (summary.c: pair minima, supervisor
  *   switches, formation error).
  *
- * Threads (pool.c): each component steps, on any of several threads, as soon as the components
- * it reads fresh values from have stepped (a dataflow graph per step, from the sources the
- * algorithm chose); every value is that of the sequential loop. Trace, summary and records stay on the
- * caller's thread, after each step's last component.
+ * Threads (pool.c): each thread steps its list of components step after step, each component
+ * as soon as what it reads is there (this step's outputs of the components it reads fresh, the
+ * outputs at t_k of those on other threads it reads so) and the slot it overwrites is no longer
+ * read; every value is that of the sequential loop. A thread may so run ahead of the others, up
+ * to the ring's slots less two steps (pool.h). Trace, summary and records stay on the caller's
+ * thread, each step's once every thread is done with it, in step order.
+ *
+ * What a radio (fmu_src/radio_model.cpp) means for this: it takes its inputs at the step they are
+ * sent and hands them out L steps later, so its DoStep(t_k) needs its senders' outputs of step k
+ * (their a_d, jerks and rates fresh, their plant states at t_k), whatever its latency L: the delay
+ * is in the radio's state, which the loop cannot step without those inputs. So the receiver's
+ * thread never runs ahead of its senders' threads; their threads may run ahead of it by as many
+ * steps as the ring keeps, which the latency does not bound either (the values a late thread
+ * still reads stay in their slot). With the radio on the receiver's thread and quads that hear
+ * only quads of lower index, the reads between threads go one way and the threads meet only when
+ * the ring is full or the upstream thread falls behind.
  *
  * No global state: everything lives in the caller's arrays.
  */
@@ -62,8 +75,7 @@ typedef struct {
     void *get_boolean;
     long n_inputs;            /* Real inputs */
     const unsigned *input_vrs;
-    const long *input_sources; /* index into table[0..2n): below n the values at t_k, else this step's */
-    const long *input_sources_turned; /* the same with the halves' roles turned: (source + n) mod 2n */
+    const long *input_sources; /* index into [0..2n): below n the values at t_k, else this step's at source - n */
     double *input_buffer;
     long n_reals;             /* Real outputs, stored at table[n + first_column ...] */
     const unsigned *real_vrs;
@@ -183,27 +195,46 @@ static void write_record(const RecordLayout *layout, unsigned char *row, double 
 
 #define EXPONENT_BITS 0x7ff0000000000000ull
 
-/* What one step of the components needs (the task of pool.h over plan indices). */
+/* What the chunk's steps need: the components' (step_plan) and the caller's observers'
+ * (observe_step). */
 typedef struct {
     const Plan *plans;
-    const double *table;        /* both halves: the values at t_k in one, this step's in the other */
+    double *const *slot;        /* the ring: slot[(k - k_begin + 1) % slots] holds step k's outputs */
+    long slots;
+    long k_begin;
     long n_columns;
-    long shift;                 /* n_columns when the values at t_k are in the upper half, else 0 */
-    double *current;            /* the half this step writes */
     const unsigned char *finite_at_start;
-    double t, h;
+    double start, h;
     unsigned long long *fmu_ticks; /* or NULL: per component (at [i * SECONDS_STRIDE]), the
                                       chunk's ticks inside its FMI calls */
-    Failure *failures;          /* per plan: what failed (function, status, column) */
+    Failure *failures;          /* per plan: what failed (step, function, status, column) */
+    /* the observers, on the caller's thread */
+    long every;
+    const RecordLayout *layout;
+    unsigned char *records;
+    long max_records, n_records;
+    double *trace;
+    long max_trace, n_trace;
+    Summary *summary;
+    Failure observer_failure;
 } StepWork;
 
-/* Component i's step: inputs gathered and set, fmi2DoStep, outputs read and checked. 0, or -1
+static double *slot_of(const StepWork *w, long k) {
+    return w->slot[(k - w->k_begin + 1) % w->slots];
+}
+
+/* Component i's step k: inputs gathered and set, fmi2DoStep, outputs read and checked. 0, or -1
  * with work->failures[i] filled. */
-static int step_plan(void *context, long i) {
+static int step_plan(void *context, long k, long i) {
     const StepWork *w = context;
     const Plan *p = &w->plans[i];
-    const long *sources = w->shift ? p->input_sources_turned : p->input_sources;
-    for (long j = 0; j < p->n_inputs; ++j) p->input_buffer[j] = w->table[sources[j]];
+    const long n = w->n_columns;
+    double *current = slot_of(w, k);
+    const double *at_start = slot_of(w, k - 1), *fresh = current - n;
+    for (long j = 0; j < p->n_inputs; ++j) {
+        const long source = p->input_sources[j];
+        p->input_buffer[j] = source < n ? at_start[source] : fresh[source];
+    }
     for (long j = 0; j < p->n_manipulated; ++j) {
         double *input = &p->input_buffer[p->manipulated_input[j]];
         *input = p->manipulated_bias[j] ? *input + p->manipulated_value[j] : p->manipulated_value[j];
@@ -212,18 +243,18 @@ static int step_plan(void *context, long i) {
     int status = 0, function = 0;
     if (p->n_inputs > 0 && (status = call_set_real(p)) > 1)
         function = FN_SET_REAL;
-    else if ((status = call_do_step(p, w->t, w->h)) > 1)
+    else if ((status = call_do_step(p, w->start + (double)k * w->h, w->h)) > 1)
         function = FN_DO_STEP;
-    else if (p->n_reals > 0 && (status = call_get_real(p, w->current + p->first_column)) > 1)
+    else if (p->n_reals > 0 && (status = call_get_real(p, current + p->first_column)) > 1)
         function = FN_GET_REAL;
     else if (p->n_booleans > 0 && (status = call_get_boolean(p)) > 1)
         function = FN_GET_BOOLEAN;
     if (w->fmu_ticks) w->fmu_ticks[i * SECONDS_STRIDE] += ticks() - t0;
     if (function) {
-        fill_failure(&w->failures[i], 0, i, function, status, -1);
+        fill_failure(&w->failures[i], k, i, function, status, -1);
         return -1;
     }
-    double *out = w->current + p->first_column;
+    double *out = current + p->first_column;
     for (long j = 0; j < p->n_booleans; ++j) out[p->n_reals + j] = boolean_value(p, j);
     /* any output NaN or infinite, in one branch-free pass: an exponent of all ones plus one
      * carries into the sign bit */
@@ -236,68 +267,85 @@ static int step_plan(void *context, long i) {
     for (long j = 0; (carry >> 63) && j < p->n_reals; ++j) {
         const double v = out[j];
         if (isnan(v) || (isinf(v) && w->finite_at_start[p->first_column + j])) {
-            fill_failure(&w->failures[i], 0, i, FN_NOT_FINITE, 0, p->first_column + j);
+            fill_failure(&w->failures[i], k, i, FN_NOT_FINITE, 0, p->first_column + j);
             return -1;
         }
     }
     return 0;
 }
 
-/* Every component once: in order, or as a dataflow graph on the pool. Returns the first failing
- * plan in the step order, or -1. */
-static long step_components(const StepWork *w, long n_plans, Pool *pool) {
-    if (pool) return quadfmi_pool_step(pool);
-    for (long i = 0; i < n_plans; ++i)
-        if (step_plan((void *)w, i)) return i;
-    return -1;
-}
-
-/* The chunk's steps on the components (step_components) and, per step, the trace, the summary
- * and the records on this thread. The halves of the table take turns: each step writes every
- * column (every output of every component) into the half that held the values before t_k, the
- * other holding those at t_k, so no step copies the table (and no thread re-reads a whole
- * table another has just written); the caller's layout, the latest values in the upper half,
- * is restored at the end (finish_chunk). */
-static int run_steps(StepWork *work, long n_plans, long n_columns, double start, long k_begin,
-                     long k_end, long every, const RecordLayout *layout, unsigned char *records,
-                     long max_records, long *records_done, double *trace, long max_trace,
-                     long *trace_done, Failure *failure, Summary *summary, Pool *pool) {
-    double *table = (double *)work->table;
-    const double step = work->h;
-    long n_records = 0, n_trace = 0;
-    for (long k = k_begin; k < k_end; ++k) {
-        work->t = start + (double)k * step;
-        work->shift = work->shift ? 0 : n_columns;      /* the half written last: now at t_k */
-        double *current = work->current = table + (work->shift ? 0 : n_columns);
-        const long failed = step_components(work, n_plans, pool);
-        if (failed >= 0) {
-            *failure = work->failures[failed];
-            failure->step = k;
+/* Step k's row, every component done with it: the trace, the summary and the records. 0, or -1
+ * with work->observer_failure filled. */
+static int observe_step(void *context, long k) {
+    StepWork *w = context;
+    const double *current = slot_of(w, k);
+    const double t_next = w->start + (double)(k + 1) * w->h;
+    if (w->trace) {
+        if (w->n_trace == w->max_trace) { /* the caller sizes the chunk to its buffers: never here */
+            fill_failure(&w->observer_failure, k, -1, FN_RECORDS_FULL, 0, -1);
             return -1;
         }
-        if (trace) {
-            if (n_trace == max_trace) { /* the caller sizes the chunk to its buffers: never here */
-                fill_failure(failure, k, -1, FN_RECORDS_FULL, 0, -1);
-                return -1;
-            }
-            memcpy(trace + n_trace * n_columns, current, sizeof(double) * (size_t)n_columns);
-            *trace_done = ++n_trace;
-        }
-        if (summary && quadfmi_summary_row(summary, current, start + (double)(k + 1) * step) < 0) {
-            fill_failure(failure, k, -1, FN_SUMMARY_FULL, 0, -1);
+        memcpy(w->trace + w->n_trace * w->n_columns, current, sizeof(double) * (size_t)w->n_columns);
+        ++w->n_trace;
+    }
+    if (w->summary && quadfmi_summary_row(w->summary, current, t_next) < 0) {
+        fill_failure(&w->observer_failure, k, -1, FN_SUMMARY_FULL, 0, -1);
+        return -1;
+    }
+    if ((k + 1) % w->every == 0) {
+        if (w->n_records == w->max_records) {
+            fill_failure(&w->observer_failure, k, -1, FN_RECORDS_FULL, 0, -1);
             return -1;
         }
-        if ((k + 1) % every == 0) {
-            if (n_records == max_records) {
-                fill_failure(failure, k, -1, FN_RECORDS_FULL, 0, -1);
-                return -1;
-            }
-            write_record(layout, records + n_records * layout->row_bytes,
-                         start + (double)(k + 1) * step, current);
-            *records_done = ++n_records;
-        }
+        write_record(w->layout, w->records + w->n_records * w->layout->row_bytes, t_next, current);
+        ++w->n_records;
     }
     return 0;
+}
+
+/* The chunk's steps k_begin .. k_end - 1 on one thread, or on the graph's threads (pool.h).
+ * Returns the step that failed (*failure filled), or k_end. */
+static long run_steps(StepWork *w, long n_plans, long k_end, const Graph *graph, Failure *failure) {
+    PoolStop stop;
+    if (graph && graph->n_threads > 1 && graph->n_tasks == n_plans &&
+        quadfmi_pool_run(graph, step_plan, observe_step, w, w->k_begin, k_end, &stop) == 0) {
+        if (stop.step < k_end) *failure = stop.task >= 0 ? w->failures[stop.task] : w->observer_failure;
+        return stop.step;
+    }
+    for (long k = w->k_begin; k < k_end; ++k) {
+        for (long i = 0; i < n_plans; ++i)
+            if (step_plan(w, k, i)) {
+                *failure = w->failures[i];
+                return k;
+            }
+        if (observe_step(w, k)) {
+            *failure = w->observer_failure;
+            return k;
+        }
+    }
+    return k_end;
+}
+
+/* The ring of the chunk (StepWork.slot): two slots are the caller's table, its latest values (the
+ * upper half) those before k_begin; more are allocated, the first a copy of that half. NULL when
+ * there is no memory. */
+static double **ring_of(double *table, long n_columns, long slots, double **memory) {
+    double **slot = malloc(sizeof *slot * (size_t)slots);
+    *memory = NULL;
+    if (!slot) return NULL;
+    if (slots == 2) {
+        slot[0] = table + n_columns;
+        slot[1] = table;
+        return slot;
+    }
+    const size_t line_doubles = 8, per_slot = ((size_t)n_columns + line_doubles - 1) / line_doubles * line_doubles;
+    if (!(*memory = aligned_alloc(64, sizeof(double) * per_slot * (size_t)slots))) {
+        free(slot);
+        return NULL;
+    }
+    for (long s = 0; s < slots; ++s) slot[s] = *memory + per_slot * (size_t)s;
+    memcpy(slot[0], table + n_columns, sizeof(double) * (size_t)n_columns);
+    return slot;
 }
 
 /* Steps k = k_begin .. k_end - 1. Returns 0, or -1 on a failure (described in *failure).
@@ -308,9 +356,11 @@ static int run_steps(StepWork *work, long n_plans, long n_columns, double start,
  * fmu_seconds (n_plans entries SECONDS_STRIDE apart, or NULL) accumulates the time spent inside each component's
  * FMI calls. summary (or NULL) accounts for every step's row (its switch buffer sized by the
  * caller for the chunk). graph (or NULL: one thread) with n_threads > 1 steps the components
- * on that many threads, each after the components it reads fresh (pool.h); the results are
- * those of one thread, bitwise. When several components fail in a step, the first in the step
- * order is reported (the one the sequential loop stops at). */
+ * on that many threads, each after what it reads (pool.h), the values in a ring of graph->slots
+ * copies of the table; the results are those of one thread, bitwise. When several components
+ * fail, the first in the step order of the first failing step is reported (the one the
+ * sequential loop stops at). Afterwards table[n..2n) holds the last step's values (after a
+ * failure, the failing step's, partial). */
 int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_columns,
                       const unsigned char *finite_at_start, double start, double step,
                       long k_begin, long k_end, long every, const RecordLayout *layout,
@@ -319,28 +369,28 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
                       double *fmu_seconds, Failure *failure, Summary *summary, const Graph *graph) {
     *records_done = 0;
     *trace_done = 0;
+    const long slots = graph && graph->n_threads > 1 ? graph->slots : 2;
+    double *memory = NULL;
     Failure *failures = calloc((size_t)(n_plans > 0 ? n_plans : 1), sizeof *failures);
-    if (!failures) {
-        fill_failure(failure, k_begin, -1, FN_NO_MEMORY, 0, -1);
-        return -1;
-    }
+    double **slot = failures ? ring_of(table, n_columns, slots, &memory) : NULL;
     unsigned long long *fmu_ticks = NULL;
-    if (fmu_seconds && !(fmu_ticks = aligned_alloc(64, sizeof *fmu_ticks * SECONDS_STRIDE * (size_t)(n_plans + 1)))) {
+    if (!slot || (fmu_seconds && !(fmu_ticks = aligned_alloc(64, sizeof *fmu_ticks * SECONDS_STRIDE * (size_t)(n_plans + 1))))) {
         free(failures);
+        free(slot);
+        free(memory);
         fill_failure(failure, k_begin, -1, FN_NO_MEMORY, 0, -1);
         return -1;
     }
     if (fmu_ticks) memset(fmu_ticks, 0, sizeof *fmu_ticks * SECONDS_STRIDE * (size_t)(n_plans + 1));
     const double seconds0 = now();
     const unsigned long long ticks0 = ticks();
-    StepWork work = {plans, table, n_columns, 0, table + n_columns, finite_at_start, 0.0, step,
-                     fmu_ticks, failures};
-    Pool *pool = graph && graph->n_threads > 1 && graph->n_tasks == n_plans
-                     ? quadfmi_pool_start(graph, step_plan, &work) : NULL;
-    const int rc = run_steps(&work, n_plans, n_columns, start, k_begin, k_end, every, layout, records,
-                             max_records, records_done, trace, max_trace, trace_done, failure, summary,
-                             pool);
-    quadfmi_pool_stop(pool);
+    StepWork work = {.plans = plans, .slot = slot, .slots = slots, .k_begin = k_begin, .n_columns = n_columns,
+                     .finite_at_start = finite_at_start, .start = start, .h = step, .fmu_ticks = fmu_ticks,
+                     .failures = failures, .every = every, .layout = layout, .records = records,
+                     .max_records = max_records, .trace = trace, .max_trace = max_trace, .summary = summary};
+    const long last = run_steps(&work, n_plans, k_end, graph, failure);
+    *records_done = work.n_records;
+    *trace_done = work.n_trace;
     if (fmu_ticks) {
         const unsigned long long elapsed = ticks() - ticks0;
         const double per_tick = elapsed ? (now() - seconds0) / (double)elapsed : 0.0;
@@ -348,8 +398,11 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
             fmu_seconds[i * SECONDS_STRIDE] += per_tick * (double)fmu_ticks[i * SECONDS_STRIDE];
         free(fmu_ticks);
     }
-    if (work.current == table)                 /* the latest values back in the upper half */
-        memcpy(table + n_columns, table, sizeof(double) * (size_t)n_columns);
+    const double *latest = slot_of(&work, last < k_end ? last : k_end - 1);
+    if (latest != table + n_columns)              /* the latest values in the upper half */
+        memcpy(table + n_columns, latest, sizeof(double) * (size_t)n_columns);
     free(failures);
-    return rc;
+    free(slot);
+    free(memory);
+    return last < k_end ? -1 : 0;
 }
