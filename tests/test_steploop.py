@@ -174,8 +174,9 @@ def test_the_graph_holds_every_fresh_read_and_no_other(artefacts, archive):
         fresh = {position[columns[src - n].partition(".")[0]] for src in comp.sources if src >= n}
         assert producers[i] == sorted(fresh) and all(j < i for j in fresh), comp.name
     loop = steploop_module().StepLoop.__new__(steploop_module().StepLoop)
-    loop._keep = []
-    g = loop._graph(producers, [[0, 2], [1, 3]])
+    loop._keep, loop._producers, loop._previous = [], producers, [[] for _ in producers]
+    loop.slots, loop.stall = 2, (0, 0.0)
+    g = loop._graph([[0, 2], [1, 3]])
     for i in range(len(components)):
         assert [g.producers[k] for k in range(g.producer_start[i], g.producer_start[i + 1])] == producers[i]
     names = {components[j].name for i, comp in enumerate(components) if comp.name.endswith("_supervisor")
