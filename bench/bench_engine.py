@@ -3,6 +3,8 @@
 
     python bench/bench_engine.py [--baseline DIR] [--repeat 2] [--stop-time 20] [--quads 48]
                                  [--quads-stop-time 2] [--sweep-runs 6] [--sweep-stop-time 10]
+                                 [--only example2 quads1 quads2 sweep radio1 radio2 instructions]
+                                 [--radio-quads 48] [--radio-stop-time 2] [--write-docs]
 
 Each measurement runs in a fresh Python process, once for this checkout and once for
 ``--baseline`` (another checkout, e.g. ``git worktree add /tmp/base main``, its FMUs built with
@@ -18,6 +20,12 @@ shared machine; each process imports the checkout it is given (``PYTHONPATH``) a
   s: the step loop's real-time factor and the set-up (the whole call less the step loop, less
   what follows it: the summary's ``setup_time`` where the checkout reports it), on 1 thread and,
   for a checkout with threads, on 2;
+* ``radio1``, ``radio2`` (not in the default ``--only``): ``quadfmi run`` (no figures, no report)
+  of a ``--radio-quads`` grid formation with the radio (``quadfmi formation --radio``; set
+  ``example2-20ms``), ``--radio-stop-time`` s, on 1 and on 2 threads: the step loop's real-time
+  factor, and a digest of the results files, so that the run says whether the threads gave
+  bitwise one thread's results; the two alternate, so their ratio holds on a shared machine
+  (``--write-docs`` writes them into the page's ``bench_threads_<quads>`` markers);
 * ``instructions`` (if valgrind is installed; not in the default ``--only``): callgrind's
   machine instructions per Example 2 step inside the step loop's per-component steps (the
   FMI calls and the loop's work around them; ``--toggle-collect=step_plan``), the difference
@@ -88,13 +96,14 @@ def measure_instructions(collect: str = "step_plan") -> dict:
     return {"instructions_per_step": (counts[3.0] - counts[1.0]) / 2000.0}
 
 
-def _formation_archive(n_quads: int, folder: Path) -> Path:
+def _formation_archive(n_quads: int, folder: Path, radio: bool = False) -> Path:
     from quadfmi.build import build
-    from quadfmi.ssp.formations import generate_formation
+    from quadfmi.ssp.formations import generate_formation, with_radio
     from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
     fmus = build()["QuadPlant.fmu"].parent
     formation = generate_formation(n_quads, layout="grid")
+    formation = with_radio(formation) if radio else formation
     source = write_formation_sources(formation, folder / formation.name)
     return pack_ssp(source, fmus, folder / f"{formation.name}.ssp")
 
@@ -116,6 +125,41 @@ def measure_quads(n_quads: int, stop_time: float, threads: int | None) -> dict:
     return {"loop_rtf": stop_time / summary["wall_time"], "whole_s": whole,
             "setup_s": summary.get("setup_time", whole - summary["wall_time"]),
             "threads": summary.get("threads", 1)}
+
+
+#: the radio link of the ``radio`` measurements (docs/radio.md)
+RADIO_SET = "example2-20ms"
+
+
+def measure_radio(n_quads: int, stop_time: float, threads: int) -> dict:
+    import hashlib
+
+    from quadfmi.run import run_formation
+
+    with tempfile.TemporaryDirectory(prefix="quadfmi-bench-engine-") as tmp:
+        ssp = _formation_archive(n_quads, Path(tmp), radio=True)
+        out = Path(tmp) / "out"
+        summary = run_formation(ssp, parameter_set=RADIO_SET, stop_time=stop_time, figures=False, report=False,
+                                out_dir=out, threads=threads)
+        digest = hashlib.sha256()
+        for path in sorted(out.glob("results*")):
+            digest.update(path.name.encode() + path.read_bytes())
+    return {"loop_rtf": stop_time / summary["wall_time"], "threads": summary["threads"],
+            "digest": digest.hexdigest()[:16]}
+
+
+def radio_table(results: dict, args) -> list | None:
+    """The ``radio1``/``radio2`` row: each thread count's loop RTF per repeat, the ratio of their
+    medians (2 threads / 1) and whether every run's results were the same bytes."""
+    one, two = results.get(("radio1", "this"), []), results.get(("radio2", "this"), [])
+    if not one or not two:
+        return None
+    ratio = statistics.median(r["loop_rtf"] for r in two) / statistics.median(r["loop_rtf"] for r in one)
+    bitwise = len({r["digest"] for r in one + two}) == 1
+    print(f"  radio {args.radio_quads} quads: 2 threads / 1 thread {ratio:.2f}x, bitwise {bitwise}")
+    rtfs = [", ".join(f"{r['loop_rtf']:.3g}" for r in runs) for runs in (one, two)]
+    return [f"{args.radio_quads} quads, `{RADIO_SET}`, {args.radio_stop_time:g} s", *rtfs, f"{ratio:.2f}",
+            "yes" if bitwise else "**no**"]
 
 
 def measure_sweep(runs: int, stop_time: float) -> dict:
@@ -171,6 +215,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quads-stop-time", type=float, default=2.0)
     ap.add_argument("--sweep-runs", type=int, default=6)
     ap.add_argument("--sweep-stop-time", type=float, default=10.0)
+    ap.add_argument("--radio-quads", type=int, default=48)
+    ap.add_argument("--radio-stop-time", type=float, default=2.0)
     ap.add_argument("--only", nargs="+", default=["example2", "quads1", "quads2", "sweep"])
     ap.add_argument("--measure", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--write-docs", action="store_true",
@@ -182,6 +228,8 @@ def main(argv=None) -> int:
             result = measure_example2(args.stop_time)
         elif what == "instructions":
             result = measure_instructions()
+        elif what in ("radio1", "radio2"):
+            result = measure_radio(args.radio_quads, args.radio_stop_time, int(what[5:]))
         elif what.startswith("quads"):
             result = measure_quads(args.quads, args.quads_stop_time, None if what == "quads" else int(what[5:]))
         else:
@@ -194,6 +242,8 @@ def main(argv=None) -> int:
     for _ in range(args.repeat):
         for what in args.only:
             for label, tree in trees:
+                if label == "baseline" and what.startswith("radio"):      # 1 thread against 2, here
+                    continue
                 # the baseline may have no threads: its quads run once, on its one thread
                 if label == "baseline" and what.startswith("quads"):
                     if what != "quads1":
@@ -207,10 +257,10 @@ def main(argv=None) -> int:
                                                          for k, v in r.items()), flush=True)
     print("medians (this / baseline):")
     rows = []
-    for what in args.only:
+    for what in (w for w in args.only if not w.startswith("radio")):
         mine = results.get((what, "this"), [])
         base = results.get((what, "baseline"), [])
-        for key in (k for k in (mine[0] if mine else {}) if k not in ("load", "threads")):
+        for key in (k for k in (mine[0] if mine else {}) if k not in ("load", "threads", "digest")):
             m = statistics.median(r[key] for r in mine)
             line = f"  {what:9s} {key:24s} this {m:9.3g}"
             row = [f"`{what}`", f"`{key}`", f"{m:.3g}"]
@@ -222,12 +272,18 @@ def main(argv=None) -> int:
                 row += ["", ""]
             rows.append(row)
             print(line)
+    threads_row = radio_table(results, args)
     if args.write_docs:
         from page import BENCHMARKS, markdown_table, write_table
 
         header = ["measurement", "median of", "this"] + (["baseline", "ratio"] if args.baseline else [])
-        write_table(BENCHMARKS, "bench_engine", markdown_table(header, rows, "ll" + "r" * (len(header) - 2)),
-                    load=load_before)
+        if rows:
+            write_table(BENCHMARKS, "bench_engine", markdown_table(header, rows, "ll" + "r" * (len(header) - 2)),
+                        load=load_before)
+        if threads_row:
+            write_table(BENCHMARKS, f"bench_threads_{args.radio_quads}",
+                        markdown_table(["`quadfmi run`", "loop RTF, 1 thread", "2 threads", "ratio", "bitwise"],
+                                       [threads_row], "lrrrl"), load=load_before)
         print(f"written into {BENCHMARKS}")
     return 0
 
