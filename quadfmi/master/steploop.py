@@ -254,8 +254,7 @@ class StepLoop:
         #: made to trail, or its others to lead, as far as the waits let them); set before the
         #: threads are planned
         self.stall = (0, 0.0)
-        self.lists: list[list[int]] | None = None
-        self.graph: Graph | None = None          # planned once PLAN_STEPS steps are timed
+        self.lists = self.graph = None          # the threads' lists and Graph, planned once PLAN_STEPS steps are timed
         self._steps = 0
         # a cache line per component: a thread's writes do not evict another's lines
         self._seconds = self._lines(SECONDS_STRIDE * len(components)).reshape(-1, SECONDS_STRIDE) if timing else None
