@@ -79,6 +79,19 @@ def test_threads_ahead_or_behind_give_bitwise_one_threads_results(monkeypatch, g
         assert np.array_equal(one[name], many[name]), name
 
 
+@pytest.mark.parametrize("stall", [(0, 2e-4), (1, 2e-4)])
+def test_quads_that_hear_each_other_across_threads_give_bitwise_one_threads_results(monkeypatch, artefacts, stall):
+    """The crossing with the radio: every quad hears the three others, so the reads between two
+    threads go both ways; 0.4 s of the barrier filter's set on 2 threads, either one slowed,
+    bitwise one thread's."""
+    ssp = artefacts["crossing-radio.ssp"]
+    one, _ = _run(monkeypatch, ssp, 1, parameter_set="cbf-20ms", stop_time=0.4)
+    many, loop = _run(monkeypatch, ssp, 2, stall=stall, parameter_set="cbf-20ms", stop_time=0.4)
+    assert len(chains(loop._producers, loop._previous)) == 4 and len(loop.lists) == 2
+    for name in one.dtype.names:
+        assert np.array_equal(one[name], many[name]), name
+
+
 def test_the_lead_is_the_rings_whatever_the_latency(monkeypatch, grid_radio):
     """The one-step link (latency 1) on 3 threads, the last one slowed: bitwise one thread's, with
     the others up to 32 steps ahead of it."""
