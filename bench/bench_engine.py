@@ -4,7 +4,7 @@
     python bench/bench_engine.py [--baseline DIR] [--repeat 2] [--stop-time 20] [--quads 48]
                                  [--quads-stop-time 2] [--sweep-runs 6] [--sweep-stop-time 10]
                                  [--only example2 quads1 quads2 sweep radio1 radio2 instructions]
-                                 [--radio-quads 48] [--radio-stop-time 2] [--write-docs]
+                                 [--radio-quads 48 ...] [--radio-stop-time 2] [--write-docs]
 
 Each measurement runs in a fresh Python process, once for this checkout and once for
 ``--baseline`` (another checkout, e.g. ``git worktree add /tmp/base main``, its FMUs built with
@@ -21,11 +21,11 @@ shared machine; each process imports the checkout it is given (``PYTHONPATH``) a
   what follows it: the summary's ``setup_time`` where the checkout reports it), on 1 thread and,
   for a checkout with threads, on 2;
 * ``radio1``, ``radio2`` (not in the default ``--only``): ``quadfmi run`` (no figures, no report)
-  of a ``--radio-quads`` grid formation with the radio (``quadfmi formation --radio``; set
-  ``example2-20ms``), ``--radio-stop-time`` s, on 1 and on 2 threads: the step loop's real-time
-  factor, and a digest of the results files, so that the run says whether the threads gave
-  bitwise one thread's results; the two alternate, so their ratio holds on a shared machine
-  (``--write-docs`` writes them into the page's ``bench_threads_<quads>`` markers);
+  of grid formations of each of ``--radio-quads`` with the radio (``quadfmi formation --radio``;
+  set ``example2-20ms``), ``--radio-stop-time`` s, on 1 and on 2 threads: the step loop's
+  real-time factor, and a digest of the results files, so that the run says whether the threads
+  gave bitwise one thread's results; the two alternate, so their ratio holds on a shared machine
+  (``--write-docs`` writes them into the page's ``bench_threads`` markers, a row per size);
 * ``instructions`` (if valgrind is installed; not in the default ``--only``): callgrind's
   machine instructions per Example 2 step inside the step loop's per-component steps (the
   FMI calls and the loop's work around them; ``--toggle-collect=step_plan``), the difference
@@ -148,18 +148,20 @@ def measure_radio(n_quads: int, stop_time: float, threads: int) -> dict:
             "digest": digest.hexdigest()[:16]}
 
 
-def radio_table(results: dict, args) -> list | None:
-    """The ``radio1``/``radio2`` row: each thread count's loop RTF per repeat, the ratio of their
-    medians (2 threads / 1) and whether every run's results were the same bytes."""
-    one, two = results.get(("radio1", "this"), []), results.get(("radio2", "this"), [])
-    if not one or not two:
-        return None
-    ratio = statistics.median(r["loop_rtf"] for r in two) / statistics.median(r["loop_rtf"] for r in one)
-    bitwise = len({r["digest"] for r in one + two}) == 1
-    print(f"  radio {args.radio_quads} quads: 2 threads / 1 thread {ratio:.2f}x, bitwise {bitwise}")
-    rtfs = [", ".join(f"{r['loop_rtf']:.3g}" for r in runs) for runs in (one, two)]
-    return [f"{args.radio_quads} quads, `{RADIO_SET}`, {args.radio_stop_time:g} s", *rtfs, f"{ratio:.2f}",
-            "yes" if bitwise else "**no**"]
+def radio_table(results: dict, args) -> list:
+    """The ``radio1``/``radio2`` rows, one per size: each thread count's loop RTF per repeat, the
+    ratio of their medians (2 threads / 1) and whether every run's results were the same bytes."""
+    rows = []
+    for quads in args.radio_quads:
+        one, two = results.get((f"radio1@{quads}", "this"), []), results.get((f"radio2@{quads}", "this"), [])
+        if not one or not two:
+            continue
+        ratio = statistics.median(r["loop_rtf"] for r in two) / statistics.median(r["loop_rtf"] for r in one)
+        bitwise = len({r["digest"] for r in one + two}) == 1
+        print(f"  radio {quads} quads: 2 threads / 1 thread {ratio:.2f}x, bitwise {bitwise}")
+        rtfs = [", ".join(f"{r['loop_rtf']:.3g}" for r in runs) for runs in (one, two)]
+        rows.append([f"{quads} quads, {args.radio_stop_time:g} s", *rtfs, f"{ratio:.2f}", "yes" if bitwise else "**no**"])
+    return rows
 
 
 def measure_sweep(runs: int, stop_time: float) -> dict:
@@ -215,7 +217,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quads-stop-time", type=float, default=2.0)
     ap.add_argument("--sweep-runs", type=int, default=6)
     ap.add_argument("--sweep-stop-time", type=float, default=10.0)
-    ap.add_argument("--radio-quads", type=int, default=48)
+    ap.add_argument("--radio-quads", type=int, nargs="+", default=[48])
     ap.add_argument("--radio-stop-time", type=float, default=2.0)
     ap.add_argument("--only", nargs="+", default=["example2", "quads1", "quads2", "sweep"])
     ap.add_argument("--measure", default=None, help=argparse.SUPPRESS)
@@ -228,8 +230,9 @@ def main(argv=None) -> int:
             result = measure_example2(args.stop_time)
         elif what == "instructions":
             result = measure_instructions()
-        elif what in ("radio1", "radio2"):
-            result = measure_radio(args.radio_quads, args.radio_stop_time, int(what[5:]))
+        elif what.startswith("radio"):                   # radio<threads>@<quads>
+            threads, quads = what[5:].split("@")
+            result = measure_radio(int(quads), args.radio_stop_time, int(threads))
         elif what.startswith("quads"):
             result = measure_quads(args.quads, args.quads_stop_time, None if what == "quads" else int(what[5:]))
         else:
@@ -239,8 +242,10 @@ def main(argv=None) -> int:
     trees = [("this", HERE)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     results: dict = {}
     load_before = os.getloadavg()
+    runs = [f"{what}@{quads}" for quads in args.radio_quads for what in args.only if what.startswith("radio")]
+    runs += [what for what in args.only if not what.startswith("radio")]
     for _ in range(args.repeat):
-        for what in args.only:
+        for what in runs:
             for label, tree in trees:
                 if label == "baseline" and what.startswith("radio"):      # 1 thread against 2, here
                     continue
@@ -272,7 +277,7 @@ def main(argv=None) -> int:
                 row += ["", ""]
             rows.append(row)
             print(line)
-    threads_row = radio_table(results, args)
+    threads_rows = radio_table(results, args)
     if args.write_docs:
         from page import BENCHMARKS, markdown_table, write_table
 
@@ -280,10 +285,10 @@ def main(argv=None) -> int:
         if rows:
             write_table(BENCHMARKS, "bench_engine", markdown_table(header, rows, "ll" + "r" * (len(header) - 2)),
                         load=load_before)
-        if threads_row:
-            write_table(BENCHMARKS, f"bench_threads_{args.radio_quads}",
-                        markdown_table(["`quadfmi run`", "loop RTF, 1 thread", "2 threads", "ratio", "bitwise"],
-                                       [threads_row], "lrrrl"), load=load_before)
+        if threads_rows:
+            write_table(BENCHMARKS, "bench_threads",
+                        markdown_table([f"`quadfmi run`, `{RADIO_SET}`", "loop RTF, 1 thread", "2 threads", "ratio",
+                                        "bitwise"], threads_rows, "lrrrl"), load=load_before)
         print(f"written into {BENCHMARKS}")
     return 0
 

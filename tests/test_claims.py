@@ -442,7 +442,7 @@ def test_the_docs_describe_the_project_not_its_work():
     assert not re.search(r"\bsessions?\b", (PROJECT_DIR / "CHANGELOG.md").read_text(), re.I)
     benchmarks = (PROJECT_DIR / "docs" / "benchmarks.md").read_text()
     assert len(benchmarks.encode()) < 15_000
-    for name in ("bench_engine", "bench_swarm"):
+    for name in ("bench_engine", "bench_swarm", "bench_threads"):
         assert benchmarks.index(f"<!-- {name}:begin -->") < benchmarks.index(f"<!-- {name}:end -->")
     assert len((PROJECT_DIR / "README.md").read_text().encode()) < 10_000
 
