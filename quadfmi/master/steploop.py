@@ -114,7 +114,7 @@ def library() -> ctypes.CDLL:
                        ctypes.POINTER(ctypes.c_ubyte), ctypes.c_double, ctypes.c_double,
                        ctypes.c_long, ctypes.c_long, ctypes.c_long, ctypes.POINTER(RecordLayout),
                        ctypes.c_void_p, ctypes.c_long, _long_p, _double_p, ctypes.c_long, _long_p,
-                       _double_p, ctypes.POINTER(Failure), ctypes.c_void_p, ctypes.POINTER(Graph)]
+                       _double_p, ctypes.POINTER(Failure), ctypes.c_void_p, ctypes.POINTER(Graph), _double_p]
         lib.quadfmi_csv_capacity.restype = ctypes.c_long
         lib.quadfmi_csv_capacity.argtypes = [ctypes.c_long, ctypes.c_long]
         lib.quadfmi_csv_rows.restype = ctypes.c_long
@@ -254,7 +254,7 @@ class StepLoop:
         #: made to trail, or its others to lead, as far as the waits let them); set before the
         #: threads are planned
         self.stall = (0, 0.0)
-        self.lists = self.graph = None          # the threads' lists and Graph, planned once PLAN_STEPS steps are timed
+        self.lists = self.graph = self._ring = None   # the threads' lists, Graph and ring: once PLAN_STEPS steps are timed
         self._steps = 0
         # a cache line per component: a thread's writes do not evict another's lines
         self._seconds = self._lines(SECONDS_STRIDE * len(components)).reshape(-1, SECONDS_STRIDE) if timing else None
@@ -367,6 +367,8 @@ class StepLoop:
             self.lists = plan_threads(self._producers, self._previous, costs, self.threads)
             check_schedule(self._producers, self.lists)
             self.graph = self._graph(self.lists)
+            if self.slots > 2:                   # the ring, kept between chunks (steploop.c's slot_doubles)
+                self._ring = self._lines(self.slots * -(-self.n_columns // 8) * 8).ctypes.data_as(_double_p)
         self._steps += k_end - k_begin
         fixed = self._fixed
         status = self._lib.quadfmi_run_chunk(
@@ -375,7 +377,7 @@ class StepLoop:
             trace.ctypes.data_as(_double_p) if trace is not None else None,
             len(trace) if trace is not None else 0, fixed["trace_done"], fixed["seconds"], fixed["failure"],
             summary.pointer if summary is not None else None,
-            ctypes.byref(self.graph) if self.graph is not None else None)
+            ctypes.byref(self.graph) if self.graph is not None else None, self._ring)
         if status < 0:
             f = self._failure
             calls = self._calls[f.plan] if f.plan >= 0 else None

@@ -326,24 +326,24 @@ static long run_steps(StepWork *w, long n_plans, long k_end, const Graph *graph,
     return k_end;
 }
 
+/* Doubles per slot of a ring: the table's columns, padded to whole cache lines (steploop.py's
+ * ring_doubles allocates `slots` of them, 64-byte aligned). */
+static size_t slot_doubles(long n_columns) {
+    return ((size_t)n_columns + 7) / 8 * 8;
+}
+
 /* The ring of the chunk (StepWork.slot): two slots are the caller's table, its latest values (the
- * upper half) those before k_begin; more are allocated, the first a copy of that half. NULL when
- * there is no memory. */
-static double **ring_of(double *table, long n_columns, long slots, double **memory) {
+ * upper half) those before k_begin; more are the caller's `ring` (slots x slot_doubles), the
+ * first a copy of that half. NULL when there is no memory. */
+static double **ring_of(double *table, long n_columns, long slots, double *ring) {
     double **slot = malloc(sizeof *slot * (size_t)slots);
-    *memory = NULL;
     if (!slot) return NULL;
     if (slots == 2) {
         slot[0] = table + n_columns;
         slot[1] = table;
         return slot;
     }
-    const size_t line_doubles = 8, per_slot = ((size_t)n_columns + line_doubles - 1) / line_doubles * line_doubles;
-    if (!(*memory = aligned_alloc(64, sizeof(double) * per_slot * (size_t)slots))) {
-        free(slot);
-        return NULL;
-    }
-    for (long s = 0; s < slots; ++s) slot[s] = *memory + per_slot * (size_t)s;
+    for (long s = 0; s < slots; ++s) slot[s] = ring + slot_doubles(n_columns) * (size_t)s;
     memcpy(slot[0], table + n_columns, sizeof(double) * (size_t)n_columns);
     return slot;
 }
@@ -356,8 +356,9 @@ static double **ring_of(double *table, long n_columns, long slots, double **memo
  * fmu_seconds (n_plans entries SECONDS_STRIDE apart, or NULL) accumulates the time spent inside each component's
  * FMI calls. summary (or NULL) accounts for every step's row (its switch buffer sized by the
  * caller for the chunk). graph (or NULL: one thread) with n_threads > 1 steps the components
- * on that many threads, each after what it reads (pool.h), the values in a ring of graph->slots
- * copies of the table; the results are those of one thread, bitwise. When several components
+ * on that many threads, each after what it reads (pool.h), the values in `ring`, graph->slots
+ * copies of the table (each slot_doubles long, 64-byte aligned; unused with 2 slots: the table's
+ * halves); the results are those of one thread, bitwise. When several components
  * fail, the first in the step order of the first failing step is reported (the one the
  * sequential loop stops at). Afterwards table[n..2n) holds the last step's values (after a
  * failure, the failing step's, partial). */
@@ -366,18 +367,17 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
                       long k_begin, long k_end, long every, const RecordLayout *layout,
                       unsigned char *records, long max_records, long *records_done,
                       double *trace, long max_trace, long *trace_done,
-                      double *fmu_seconds, Failure *failure, Summary *summary, const Graph *graph) {
+                      double *fmu_seconds, Failure *failure, Summary *summary, const Graph *graph,
+                      double *ring) {
     *records_done = 0;
     *trace_done = 0;
-    const long slots = graph && graph->n_threads > 1 ? graph->slots : 2;
-    double *memory = NULL;
+    const long slots = graph && graph->n_threads > 1 && ring ? graph->slots : 2;
     Failure *failures = calloc((size_t)(n_plans > 0 ? n_plans : 1), sizeof *failures);
-    double **slot = failures ? ring_of(table, n_columns, slots, &memory) : NULL;
+    double **slot = failures ? ring_of(table, n_columns, slots, ring) : NULL;
     unsigned long long *fmu_ticks = NULL;
     if (!slot || (fmu_seconds && !(fmu_ticks = aligned_alloc(64, sizeof *fmu_ticks * SECONDS_STRIDE * (size_t)(n_plans + 1))))) {
         free(failures);
         free(slot);
-        free(memory);
         fill_failure(failure, k_begin, -1, FN_NO_MEMORY, 0, -1);
         return -1;
     }
@@ -403,6 +403,5 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
         memcpy(table + n_columns, latest, sizeof(double) * (size_t)n_columns);
     free(failures);
     free(slot);
-    free(memory);
     return last < k_end ? -1 : 0;
 }
