@@ -38,9 +38,7 @@ def dependencies(components, n_columns: int) -> list[list[int]]:
     from the values at ``t_k``, which no component writes during the step; so its results are
     bitwise those of the sequential loop.
     """
-    owner = np.empty(n_columns, dtype=np.intp)
-    for position, comp in enumerate(components):
-        owner[comp.slot:comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)] = position
+    owner = _owners(components, n_columns)
     producers = []
     for comp in components:
         sources = np.asarray(comp.sources, dtype=np.intp)
@@ -48,14 +46,23 @@ def dependencies(components, n_columns: int) -> list[list[int]]:
     return producers
 
 
-def previous_reads(components, n_columns: int) -> list[list[int]]:
-    """Per component (in step order): the components whose outputs at ``t_k`` it reads (a
-    ``source < n_columns``), itself left out, in step order."""
+def _owners(components, n_columns: int) -> np.ndarray:
+    """Per column of the table: the position in step order of the component writing it."""
     owner = np.empty(n_columns, dtype=np.intp)
     for position, comp in enumerate(components):
         owner[comp.slot:comp.slot + len(comp.real_outputs) + len(comp.bool_outputs)] = position
-    return [sorted(set(owner[np.asarray(comp.sources, dtype=np.intp)[np.asarray(comp.sources) < n_columns]].tolist())
-                   - {i}) for i, comp in enumerate(components)]
+    return owner
+
+
+def previous_reads(components, n_columns: int) -> list[list[int]]:
+    """Per component (in step order): the components whose outputs at ``t_k`` it reads (a
+    ``source < n_columns``), itself left out, in step order."""
+    owner = _owners(components, n_columns)
+    previous = []
+    for i, comp in enumerate(components):
+        sources = np.asarray(comp.sources, dtype=np.intp)
+        previous.append(sorted(set(owner[sources[sources < n_columns]].tolist()) - {i}))
+    return previous
 
 
 def chains(producers, previous) -> list[list[int]]:
