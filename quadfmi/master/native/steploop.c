@@ -19,7 +19,7 @@
  *   after the step, every `every`-th step is written as one record in the caller's row layout
  *   (a NumPy structured dtype: the time, then chosen columns as doubles or as one-byte
  *   Booleans at given offsets), and, when a trace buffer is given, every step's whole current
- *   half of the table is copied to it (for observers that must see every step), and, when a
+ *   slot of the table is copied to it (for observers that must see every step), and, when a
  *   summary is given, the row is accounted for in it (summary.c: pair minima, supervisor
  *   switches, formation error).
  *
