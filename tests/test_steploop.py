@@ -28,6 +28,8 @@ class PythonStepLoop:
     the finiteness check of the component's outputs; a record every ``every``-th step. FMI 2.0
     FMUs only, through fmpy's ctypes handles. The master's own set-up and chunk driver run it."""
 
+    chunk_seconds = 0.02
+
     def __init__(self, components, table, finite_at_start, start, step, every, record_dtype, columns,
                  timing=True, threads=1):
         self.components, self.table, self.finite = list(components), table, finite_at_start

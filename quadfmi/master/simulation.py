@@ -297,7 +297,7 @@ class Simulation:
         The first observer with a compiled accumulator (a RunSummary) is accounted for by the loop
         itself; the others see every step through a trace of whole rows. The recorded rows are
         written by the loop straight into the sink's block, in the results' own layout. A chunk
-        grows while it takes under ~20 ms (from one call to the next).
+        grows while it takes under the loop's ``chunk_seconds`` (from one call to the next).
         """
         self._require_open()
         if self._failed:
@@ -326,7 +326,7 @@ class Simulation:
                 exc = _loop_failure(failure, self.order, self.columns, steps.start, steps.step, self._log)
                 exc.partial = sink.partial() if hasattr(sink, "partial") else None
                 raise exc
-            if clock() - c0 < 0.02:
+            if clock() - c0 < self.loop.chunk_seconds:
                 self._chunk = min(2 * self._chunk, record_rows * every, longest)
             self._k = k = chunk_end
             if self._progress is not None:

@@ -142,6 +142,10 @@ SECONDS_STRIDE = 8
 #: from those times (:func:`quadfmi.master.schedule.plan_threads`)
 PLAN_STEPS = 100
 
+#: how long a chunk of steps may grow to take (s; :class:`quadfmi.master.simulation.Simulation`): on
+#: several threads longer, since they meet at each chunk's end and no thread's lead outlasts it
+CHUNK_SECONDS, THREADS_CHUNK_SECONDS = 0.02, 0.2
+
 #: how many steps a thread may run ahead of the slowest reader of its outputs (pool.h: the ring
 #: holds that many copies of the table and two more), at most; and the ring's size, at most
 MAX_LEAD = 128
@@ -286,6 +290,12 @@ class StepLoop:
         plan.manipulated_input = arrays[0].ctypes.data_as(_long_p)
         plan.manipulated_value = arrays[1].ctypes.data_as(_double_p)
         plan.manipulated_bias = arrays[2].ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte))
+
+    @property
+    def chunk_seconds(self) -> float:
+        """How long a chunk may grow to take: :data:`CHUNK_SECONDS`, or :data:`THREADS_CHUNK_SECONDS`
+        once the threads are planned."""
+        return CHUNK_SECONDS if self.graph is None else THREADS_CHUNK_SECONDS
 
     @property
     def fmu_seconds(self) -> np.ndarray | None:
