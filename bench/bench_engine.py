@@ -24,7 +24,9 @@ shared machine; each process imports the checkout it is given (``PYTHONPATH``) a
   of grid formations of each of ``--radio-quads`` with the radio (``quadfmi formation --radio``;
   set ``example2-20ms``), ``--radio-stop-time`` s, on 1 and on 2 threads: the step loop's
   real-time factor, and a digest of the results files, so that the run says whether the threads
-  gave bitwise one thread's results; the two alternate, so their ratio holds on a shared machine
+  gave bitwise one thread's results; the two alternate, so their ratio holds on a shared machine,
+  and after them ``ceiling``, what a second core gives at that moment: a busy loop in Python
+  timed alone and as two processes at once, 2 x alone / together (2.0 on two free cores)
   (``--write-docs`` writes them into the page's ``bench_threads`` markers, a row per size);
 * ``instructions`` (if valgrind is installed; not in the default ``--only``): callgrind's
   machine instructions per Example 2 step inside the step loop's per-component steps (the
@@ -148,6 +150,26 @@ def measure_radio(n_quads: int, stop_time: float, threads: int) -> dict:
             "digest": digest.hexdigest()[:16]}
 
 
+def _busy(n: int) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i
+    return time.perf_counter() - t0
+
+
+def measure_ceiling(n: int = 5_000_000) -> dict:
+    import multiprocessing
+
+    alone = _busy(n)
+    with multiprocessing.Pool(2) as pool:
+        pool.map(_busy, [1000, 1000])                    # both workers started
+        t0 = time.perf_counter()
+        pool.map(_busy, [n, n], chunksize=1)
+        together = time.perf_counter() - t0
+    return {"ceiling": 2.0 * alone / together}
+
+
 def radio_table(results: dict, args) -> list:
     """The ``radio1``/``radio2`` rows, one per size: each thread count's loop RTF per repeat, the
     ratio of their medians (2 threads / 1) and whether every run's results were the same bytes."""
@@ -160,7 +182,10 @@ def radio_table(results: dict, args) -> list:
         bitwise = len({r["digest"] for r in one + two}) == 1
         print(f"  radio {quads} quads: 2 threads / 1 thread {ratio:.2f}x, bitwise {bitwise}")
         rtfs = [", ".join(f"{r['loop_rtf']:.3g}" for r in runs) for runs in (one, two)]
-        rows.append([f"{quads} quads, {args.radio_stop_time:g} s", *rtfs, f"{ratio:.2f}", "yes" if bitwise else "**no**"])
+        ceiling = statistics.median(r["ceiling"] for r in results.get((f"ceiling@{quads}", "this"), [{"ceiling": 0.0}]))
+        print(f"  radio {quads} quads: two busy processes {ceiling:.2f}x")
+        rows.append([f"{quads} quads, {args.radio_stop_time:g} s", *rtfs, f"{ratio:.2f}", f"{ceiling:.2f}",
+                     "yes" if bitwise else "**no**"])
     return rows
 
 
@@ -230,6 +255,8 @@ def main(argv=None) -> int:
             result = measure_example2(args.stop_time)
         elif what == "instructions":
             result = measure_instructions()
+        elif what.startswith("ceiling"):
+            result = measure_ceiling()
         elif what.startswith("radio"):                   # radio<threads>@<quads>
             threads, quads = what[5:].split("@")
             result = measure_radio(int(quads), args.radio_stop_time, int(threads))
@@ -242,12 +269,13 @@ def main(argv=None) -> int:
     trees = [("this", HERE)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     results: dict = {}
     load_before = os.getloadavg()
-    runs = [f"{what}@{quads}" for quads in args.radio_quads for what in args.only if what.startswith("radio")]
+    radio = [what for what in args.only if what.startswith("radio")]
+    runs = [f"{what}@{quads}" for quads in args.radio_quads for what in radio + ["ceiling"] * bool(radio)]
     runs += [what for what in args.only if not what.startswith("radio")]
     for _ in range(args.repeat):
         for what in runs:
             for label, tree in trees:
-                if label == "baseline" and what.startswith("radio"):      # 1 thread against 2, here
+                if label == "baseline" and "@" in what:      # 1 thread against 2, here
                     continue
                 # the baseline may have no threads: its quads run once, on its one thread
                 if label == "baseline" and what.startswith("quads"):
@@ -288,7 +316,7 @@ def main(argv=None) -> int:
         if threads_rows:
             write_table(BENCHMARKS, "bench_threads",
                         markdown_table([f"`quadfmi run`, `{RADIO_SET}`", "loop RTF, 1 thread", "2 threads", "ratio",
-                                        "bitwise"], threads_rows, "lrrrl"), load=load_before)
+                                        "2 busy processes", "bitwise"], threads_rows, "lrrrrl"), load=load_before)
         print(f"written into {BENCHMARKS}")
     return 0
 
