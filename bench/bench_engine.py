@@ -3,6 +3,8 @@
 
     python bench/bench_engine.py [--baseline DIR] [--repeat 2] [--stop-time 20] [--quads 48]
                                  [--quads-stop-time 2] [--sweep-runs 6] [--sweep-stop-time 10]
+                                 [--only example2 quads1 quads2 sweep radio1 radio2 instructions]
+                                 [--radio-quads 48 ...] [--radio-stop-time 2] [--write-docs]
 
 Each measurement runs in a fresh Python process, once for this checkout and once for
 ``--baseline`` (another checkout, e.g. ``git worktree add /tmp/base main``, its FMUs built with
@@ -18,6 +20,14 @@ shared machine; each process imports the checkout it is given (``PYTHONPATH``) a
   s: the step loop's real-time factor and the set-up (the whole call less the step loop, less
   what follows it: the summary's ``setup_time`` where the checkout reports it), on 1 thread and,
   for a checkout with threads, on 2;
+* ``radio1``, ``radio2`` (not in the default ``--only``): ``quadfmi run`` (no figures, no report)
+  of grid formations of each of ``--radio-quads`` with the radio (``quadfmi formation --radio``;
+  set ``example2-20ms``), ``--radio-stop-time`` s, on 1 and on 2 threads: the step loop's
+  real-time factor, and a digest of the results files, so that the run says whether the threads
+  gave bitwise one thread's results; the two alternate, so their ratio holds on a shared machine,
+  and after them ``ceiling``, what a second core gives at that moment: a busy loop in Python
+  timed alone and as two processes at once, 2 x alone / together (2.0 on two free cores)
+  (``--write-docs`` writes them into the page's ``bench_threads`` markers, a row per size);
 * ``instructions`` (if valgrind is installed; not in the default ``--only``): callgrind's
   machine instructions per Example 2 step inside the step loop's per-component steps (the
   FMI calls and the loop's work around them; ``--toggle-collect=step_plan``), the difference
@@ -88,13 +98,14 @@ def measure_instructions(collect: str = "step_plan") -> dict:
     return {"instructions_per_step": (counts[3.0] - counts[1.0]) / 2000.0}
 
 
-def _formation_archive(n_quads: int, folder: Path) -> Path:
+def _formation_archive(n_quads: int, folder: Path, radio: bool = False) -> Path:
     from quadfmi.build import build
-    from quadfmi.ssp.formations import generate_formation
+    from quadfmi.ssp.formations import generate_formation, with_radio
     from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
     fmus = build()["QuadPlant.fmu"].parent
     formation = generate_formation(n_quads, layout="grid")
+    formation = with_radio(formation) if radio else formation
     source = write_formation_sources(formation, folder / formation.name)
     return pack_ssp(source, fmus, folder / f"{formation.name}.ssp")
 
@@ -116,6 +127,66 @@ def measure_quads(n_quads: int, stop_time: float, threads: int | None) -> dict:
     return {"loop_rtf": stop_time / summary["wall_time"], "whole_s": whole,
             "setup_s": summary.get("setup_time", whole - summary["wall_time"]),
             "threads": summary.get("threads", 1)}
+
+
+#: the radio link of the ``radio`` measurements (docs/radio.md)
+RADIO_SET = "example2-20ms"
+
+
+def measure_radio(n_quads: int, stop_time: float, threads: int) -> dict:
+    import hashlib
+
+    from quadfmi.run import run_formation
+
+    with tempfile.TemporaryDirectory(prefix="quadfmi-bench-engine-") as tmp:
+        ssp = _formation_archive(n_quads, Path(tmp), radio=True)
+        out = Path(tmp) / "out"
+        summary = run_formation(ssp, parameter_set=RADIO_SET, stop_time=stop_time, figures=False, report=False,
+                                out_dir=out, threads=threads)
+        digest = hashlib.sha256()
+        for path in sorted(out.glob("results*")):
+            digest.update(path.name.encode() + path.read_bytes())
+    return {"loop_rtf": stop_time / summary["wall_time"], "threads": summary["threads"],
+            "digest": digest.hexdigest()[:16]}
+
+
+def _busy(n: int) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i
+    return time.perf_counter() - t0
+
+
+def measure_ceiling(n: int = 5_000_000) -> dict:
+    import multiprocessing
+
+    alone = _busy(n)
+    with multiprocessing.Pool(2) as pool:
+        pool.map(_busy, [1000, 1000])                    # both workers started
+        t0 = time.perf_counter()
+        pool.map(_busy, [n, n], chunksize=1)
+        together = time.perf_counter() - t0
+    return {"ceiling": 2.0 * alone / together}
+
+
+def radio_table(results: dict, args) -> list:
+    """The ``radio1``/``radio2`` rows, one per size: each thread count's loop RTF per repeat, the
+    ratio of their medians (2 threads / 1) and whether every run's results were the same bytes."""
+    rows = []
+    for quads in args.radio_quads:
+        one, two = results.get((f"radio1@{quads}", "this"), []), results.get((f"radio2@{quads}", "this"), [])
+        if not one or not two:
+            continue
+        ratio = statistics.median(r["loop_rtf"] for r in two) / statistics.median(r["loop_rtf"] for r in one)
+        bitwise = len({r["digest"] for r in one + two}) == 1
+        print(f"  radio {quads} quads: 2 threads / 1 thread {ratio:.2f}x, bitwise {bitwise}")
+        rtfs = [", ".join(f"{r['loop_rtf']:.3g}" for r in runs) for runs in (one, two)]
+        ceiling = statistics.median(r["ceiling"] for r in results.get((f"ceiling@{quads}", "this"), [{"ceiling": 0.0}]))
+        print(f"  radio {quads} quads: two busy processes {ceiling:.2f}x")
+        rows.append([f"{quads} quads, {args.radio_stop_time:g} s", *rtfs, f"{ratio:.2f}", f"{ceiling:.2f}",
+                     "yes" if bitwise else "**no**"])
+    return rows
 
 
 def measure_sweep(runs: int, stop_time: float) -> dict:
@@ -171,6 +242,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quads-stop-time", type=float, default=2.0)
     ap.add_argument("--sweep-runs", type=int, default=6)
     ap.add_argument("--sweep-stop-time", type=float, default=10.0)
+    ap.add_argument("--radio-quads", type=int, nargs="+", default=[48])
+    ap.add_argument("--radio-stop-time", type=float, default=2.0)
     ap.add_argument("--only", nargs="+", default=["example2", "quads1", "quads2", "sweep"])
     ap.add_argument("--measure", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--write-docs", action="store_true",
@@ -182,6 +255,11 @@ def main(argv=None) -> int:
             result = measure_example2(args.stop_time)
         elif what == "instructions":
             result = measure_instructions()
+        elif what.startswith("ceiling"):
+            result = measure_ceiling()
+        elif what.startswith("radio"):                   # radio<threads>@<quads>
+            threads, quads = what[5:].split("@")
+            result = measure_radio(int(quads), args.radio_stop_time, int(threads))
         elif what.startswith("quads"):
             result = measure_quads(args.quads, args.quads_stop_time, None if what == "quads" else int(what[5:]))
         else:
@@ -191,9 +269,14 @@ def main(argv=None) -> int:
     trees = [("this", HERE)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     results: dict = {}
     load_before = os.getloadavg()
+    radio = [what for what in args.only if what.startswith("radio")]
+    runs = [f"{what}@{quads}" for quads in args.radio_quads for what in radio + ["ceiling"] * bool(radio)]
+    runs += [what for what in args.only if not what.startswith("radio")]
     for _ in range(args.repeat):
-        for what in args.only:
+        for what in runs:
             for label, tree in trees:
+                if label == "baseline" and "@" in what:      # 1 thread against 2, here
+                    continue
                 # the baseline may have no threads: its quads run once, on its one thread
                 if label == "baseline" and what.startswith("quads"):
                     if what != "quads1":
@@ -207,10 +290,10 @@ def main(argv=None) -> int:
                                                          for k, v in r.items()), flush=True)
     print("medians (this / baseline):")
     rows = []
-    for what in args.only:
+    for what in (w for w in args.only if not w.startswith("radio")):
         mine = results.get((what, "this"), [])
         base = results.get((what, "baseline"), [])
-        for key in (k for k in (mine[0] if mine else {}) if k not in ("load", "threads")):
+        for key in (k for k in (mine[0] if mine else {}) if k not in ("load", "threads", "digest")):
             m = statistics.median(r[key] for r in mine)
             line = f"  {what:9s} {key:24s} this {m:9.3g}"
             row = [f"`{what}`", f"`{key}`", f"{m:.3g}"]
@@ -222,12 +305,18 @@ def main(argv=None) -> int:
                 row += ["", ""]
             rows.append(row)
             print(line)
+    threads_rows = radio_table(results, args)
     if args.write_docs:
         from page import BENCHMARKS, markdown_table, write_table
 
         header = ["measurement", "median of", "this"] + (["baseline", "ratio"] if args.baseline else [])
-        write_table(BENCHMARKS, "bench_engine", markdown_table(header, rows, "ll" + "r" * (len(header) - 2)),
-                    load=load_before)
+        if rows:
+            write_table(BENCHMARKS, "bench_engine", markdown_table(header, rows, "ll" + "r" * (len(header) - 2)),
+                        load=load_before)
+        if threads_rows:
+            write_table(BENCHMARKS, "bench_threads",
+                        markdown_table([f"`quadfmi run`, `{RADIO_SET}`", "loop RTF, 1 thread", "2 threads", "ratio",
+                                        "2 busy processes", "bitwise"], threads_rows, "lrrrrl"), load=load_before)
         print(f"written into {BENCHMARKS}")
     return 0
 
