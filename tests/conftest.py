@@ -78,6 +78,25 @@ def pytest_sessionfinish(session, exitstatus):
         print(f"\nthe test session left {len(left)} entries in its temporary folder: {', '.join(left[:10])}")
 
 
+@pytest.fixture
+def default_signals():
+    """SIGINT, SIGTERM and SIGHUP at Python's start-up dispositions and unblocked for the test, put
+    back after: a suite started under ``nohup`` (SIGHUP ignored) or as a shell's background job
+    (SIGINT ignored) hands its workers those, and a library of an earlier test may leave its own."""
+    import signal
+
+    defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL,
+                signal.SIGHUP: signal.SIG_DFL}
+    previous = {signum: signal.signal(signum, handler) for signum, handler in defaults.items()}
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, set(defaults))
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 @pytest.fixture(scope="session")
 def build_root() -> Path:
     """The run's build folder (``$QUADFMI_BUILD_DIR``), shared by every worker."""

@@ -414,7 +414,7 @@ def test_a_signal_at_a_few_moments_exits_128_plus_it_and_leaves_nothing(signal_n
                                         "--seed", "2"]) == 0
 
 
-def test_sigterm_and_sighup_end_a_command_as_ctrl_c_does(monkeypatch, capsys):
+def test_sigterm_and_sighup_end_a_command_as_ctrl_c_does(monkeypatch, capsys, default_signals):
     """In-process: SIGHUP during a command's work is a KeyboardInterrupt there (its clean-up runs),
     the status 129 and one line; a signal the caller ignores (SIGHUP under nohup) stays ignored."""
     import signal as signals
@@ -439,7 +439,7 @@ def test_sigterm_and_sighup_end_a_command_as_ctrl_c_does(monkeypatch, capsys):
     assert signals.getsignal(signals.SIGTERM) is signals.SIG_DFL      # put back after the command
 
 
-def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path):
+def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path, default_signals):
     """``quadfmi build`` interrupted (SIGTERM at 12 s of ``--force``) left the compiler's
     ``cc*.s`` in TMPDIR: subprocess.run SIGKILLed cmake and left ninja and gcc running. A build
     command now runs in its own process group, which gets SIGTERM (here a shell whose trap
@@ -457,17 +457,9 @@ def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path):
             time.sleep(0.01)
         os.kill(os.getpid(), signals.SIGINT)
 
-    # Python's own Ctrl-C, whatever a library of an earlier test in this process left installed
-    # (once the signal raised nothing and the test waited out the 60 s sleep)
-    previous = signals.signal(signals.SIGINT, signals.default_int_handler)
-    mask = signals.pthread_sigmask(signals.SIG_UNBLOCK, {signals.SIGINT})
-    try:
-        threading.Thread(target=interrupt_once_started, daemon=True).start()
-        with pytest.raises(KeyboardInterrupt):
-            run_logged(["sh", "-c", script])
-    finally:
-        signals.pthread_sigmask(signals.SIG_SETMASK, mask)
-        signals.signal(signals.SIGINT, previous)
+    threading.Thread(target=interrupt_once_started, daemon=True).start()
+    with pytest.raises(KeyboardInterrupt):
+        run_logged(["sh", "-c", script])
     assert not scratch.exists()
     child = int(pid_file.read_text())
     # the signal is delivered at once, but the child's exit and its reaping (by init: its shell is
