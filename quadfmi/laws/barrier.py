@@ -56,6 +56,7 @@ from __future__ import annotations
 from itertools import combinations
 from typing import NamedTuple
 
+from .aged import AGE_MAX, JERK, SNAP
 from .backend import both, either, fabs, known_false, negation, select
 from .jets import jet_select, jet_sqrt, value
 
@@ -94,13 +95,18 @@ class BarrierParameters(NamedTuple):
     """``d_s`` (m), ``k0`` (1/s²), ``k1`` (1/s) of ``ḧ + k1 ḣ + k0 h >= 0``; ``a_max`` (m/s², 0:
     none) the bound on the filter's change to ``a_d`` (:func:`bounded_change`); ``turn`` the gain
     of the right-hand rule (:func:`turned_nominal`; 0: the filter without it); ``margin`` (m)
-    added to ``d_s`` in the barrier: the filter protects ``d_s + margin``."""
+    added to ``d_s`` in the barrier: the filter protects ``d_s + margin``; ``snap`` (m/s⁴),
+    ``jerk`` (m/s³) and ``age_max`` (s) the age-aware filter's bounds and largest age
+    (:mod:`.aged`, ``method = 2``)."""
     d_s: float = 1.2
     k0: float = 1.0
     k1: float = 2.0
     a_max: float = A_MAX
     turn: float = TURN
     margin: float = MARGIN
+    snap: float = SNAP
+    jerk: float = JERK
+    age_max: float = AGE_MAX
 
 
 #: the right-hand rule acts within this fraction of d_s beyond d_s (full strength at d_s)
@@ -120,13 +126,15 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def half_space(d, e, ad, an, barrier: BarrierParameters, share=0.5):
+def half_space(d, e, ad, an, barrier: BarrierParameters, share=0.5, widen=None):
     """``b`` of ``dᵀ a >= b`` for one neighbour (jets or numbers; 3-tuples ``d``, ``e``, own
-    ``a_d``, the neighbour's nominal acceleration ``an``; ``share`` the responsibility σ)."""
+    ``a_d``, the neighbour's nominal acceleration ``an``; ``share`` the responsibility σ;
+    ``widen`` (m) moves this barrier out beyond ``d_s + margin``, :func:`.aged.age_widening`)."""
     s2 = _dot(d, d)
     s = jet_sqrt(s2)
     de = _dot(d, e)
-    B = -(_dot(e, e) - de * de / s2) - de * barrier.k1 - s * (s - (barrier.d_s + barrier.margin)) * barrier.k0
+    guarded = barrier.d_s + barrier.margin if widen is None else widen + (barrier.d_s + barrier.margin)
+    B = -(_dot(e, e) - de * de / s2) - de * barrier.k1 - s * (s - guarded) * barrier.k0
     own = _dot(d, ad)
     return (B - (own - _dot(d, an))) * share + own
 
@@ -363,7 +371,7 @@ def bounded_change(a, ad, barrier: BarrierParameters):
     return jet_select(on, tuple(ad[i] + delta[i] * f for i in range(3)), a)
 
 
-def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, decision=None):
+def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, decision=None, widen=None):
     """The filtered acceleration, whether a constraint is active, and the decision taken.
 
     Parameters
@@ -382,6 +390,8 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, 
     decision : optional
         The decision returned by a value-level call: a call on jets takes the same active set
         (its value components are those of that call, bit for bit).
+    widen : sequence, optional
+        Per slot how far its barrier moves out beyond ``d_s + margin`` (m; :mod:`.aged`).
 
     Returns
     -------
@@ -391,7 +401,8 @@ def barrier_filter(d, e, an, ad, valid, barrier: BarrierParameters, share=None, 
     """
     n = len(d)
     share = [0.5] * n if share is None else share
-    b = [half_space(d[k], e[k], ad, an[k], barrier, share[k]) for k in range(n)]
+    b = [half_space(d[k], e[k], ad, an[k], barrier, share[k], None if widen is None else widen[k])
+         for k in range(n)]
     target, turning = turned_nominal(d, ad, b, valid, barrier)
     if decision is None:
         cv = [tuple(value(x) for x in dk) for dk in d]

@@ -258,6 +258,14 @@ BARRIER_MARGIN = ("cbf_margin", BarrierParameters().margin, "m",
 #: barrier filters take them as the derivatives of their split point a_d,j
 APPLIED_RATES = tuple((f"ad_{order}_applied_{axis}", unit) for order, unit in (("dot", "m/s3"), ("ddot", "m/s4"))
                       for axis in "xyz")
+#: the age-aware filter's bounds and largest age (BarrierParameters.snap, jerk, age_max), appended
+#: after the applied rates with the slots' ages
+BARRIER_AGE = (("cbf_snap", BarrierParameters().snap, "m/s4",
+                "bound on a neighbour's snap and its nominal's third derivative over a copy's age (method 2)"),
+               ("cbf_jerk", BarrierParameters().jerk, "m/s3",
+                "bound on a neighbour's jerk and its nominal's second derivative (method 2)"),
+               ("cbf_age_max", BarrierParameters().age_max, "s",
+                "largest age with the shared deficit; older copies: the whole deficit (method 2)"))
 # SupervisorOutput fields -> Ub, Mx, My, Mz, distance, a_cmd_x, a_cmd_y, a_cmd_z, active, jx, jy, jz,
 # the applied rates
 _SUPERVISOR_PICK = itemgetter(2, 3, 4, 5, 1, 6, 7, 8, 0, 24, 25, 26, *range(27, 33))
@@ -285,7 +293,8 @@ _SUPERVISOR_VARIABLES = (
     *[v for k in range(1, _K_FIRST + 1) for v in _neighbour_inputs(k, JERK + NOMINAL)],
     *[v for k in range(_K_FIRST + 1, K + 1) for v in _neighbour_inputs(k, NEIGHBOUR + JERK + NOMINAL)],
     *[boolean_parameter(f"n{k}_enabled", True, f"neighbour slot {k} in use") for k in range(_K_FIRST + 1, K + 1)],
-    integer_parameter("method", 0, "0 the paper's rule (eqs. 21-25), 1 the barrier-function filter"),
+    integer_parameter("method", 0, "0 the paper's rule (eqs. 21-25), 1 the barrier-function filter, "
+                      "2 the age-aware barrier filter"),
     *[real_parameter(*b) for b in BARRIER],
     *[real_parameter(f"n{k}_share", 0.5, "1", f"neighbour slot {k}: share of the pair's barrier deficit "
                      "(1/2 when it watches back, 1 when not; method 1)") for k in range(1, K + 1)],
@@ -294,6 +303,9 @@ _SUPERVISOR_VARIABLES = (
     real_parameter(*BARRIER_TURN),
     real_parameter(*BARRIER_MARGIN),
     *[real_output(name, unit, "the own a_d's rate under the applied command") for name, unit in APPLIED_RATES],
+    *[real_input(f"n{k}_age", "s", f"neighbour {k}: age of its values (a radio's n{k}_age; 0: fresh; method 2)")
+      for k in range(1, K + 1)],
+    *[real_parameter(*b) for b in BARRIER_AGE],
 )
 
 
@@ -311,6 +323,7 @@ _PARTIALS_U = itemgetter(*(_U[n] for n, _, _ in PARTIALS))
 _NEIGHBOURS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in NEIGHBOUR)) for k in range(1, K + 1)]
 _JERKS_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in JERK)) for k in range(1, K + 1)]
 _NOMINAL_U = [itemgetter(*(_U[f"n{k}_{n}"] for n, _ in NOMINAL)) for k in range(1, K + 1)]
+_AGES_U = itemgetter(*(_U[f"n{k}_age"] for k in range(1, K + 1)))
 _D_NAMES = matrix_names("D1") + matrix_names("D2")
 
 
@@ -321,20 +334,21 @@ def supervisor_parameters(p):
     return (p[P["d_star"]], p[P["k1"]], p[P["k2"]], tuple(p[P[n]] for n in _D_NAMES[:9]),
             tuple(p[P[n]] for n in _D_NAMES[9:]), tuple(p[P[n]] for n in MODEL_NAMES), p[P["enabled"]],
             tuple(p[P[f"n{k}_enabled"]] for k in range(1, K + 1)), p[P["method"]],
-            BarrierParameters(*(p[P[b[0]]] for b in BARRIER + (BARRIER_TURN, BARRIER_MARGIN))), tuple(p[P[f"n{k}_share"]] for k in range(1, K + 1)))
+            BarrierParameters(*(p[P[b[0]]] for b in BARRIER + (BARRIER_TURN, BARRIER_MARGIN) + BARRIER_AGE)),
+            tuple(p[P[f"n{k}_share"]] for k in range(1, K + 1)))
 
 
 def supervisor_step(t, u, q):
     """Eqs. (21)-(26) or the barrier filter: ``u`` = state, command, ``a_d`` and derivatives,
-    K neighbours with their jerks and nominal accelerations, the partials of ``a_d`` (in
-    value-reference order)."""
+    K neighbours with their jerks and nominal accelerations, the partials of ``a_d``, the
+    neighbours' ages (in value-reference order)."""
     d_star, k1, k2, D1, D2, model, enabled, slot_enabled, method, barrier, shares = q
     desired = _DESIRED_U(u)
     return _SUPERVISOR_PICK(supervisor_values(
         _STATE_U(u), _COMMAND_U(u), desired[0:3], desired[3:6], desired[6:9],
         [n(u) for n in _NEIGHBOURS_U], d_star, k1, k2, D1, D2, model, enabled,
         [j(u) for j in _JERKS_U], slot_enabled, method, barrier, [n(u) for n in _NOMINAL_U], shares,
-        _PARTIALS_U(u)))
+        _PARTIALS_U(u), _AGES_U(u)))
 
 
 def highest_slot(values):
@@ -345,9 +359,9 @@ def highest_slot(values):
     return code
 
 
-#: the barrier filter or the paper's rule; slots 1..n (the formation fills slots from the first)
+#: the paper's rule, the barrier filter or the age-aware one; slots 1..n (the formation fills slots from the first)
 SUPERVISOR_VARIANTS = (
-    Variant("method", (0, 1), lambda values: values["method"], lambda code: {"method": code}),
+    Variant("method", (0, 1, 2), lambda values: values["method"], lambda code: {"method": code}),
     Variant("slots", tuple(range(K + 1)), highest_slot,
             lambda code: {f"n{k}_enabled": False for k in range(code + 1, K + 1)}),
 )
@@ -355,7 +369,7 @@ SUPERVISOR_VARIANTS = (
 COLLISION_SUPERVISOR = Interface(
     "CollisionSupervisor",
     "Collision supervisor of Arogeti & Ailon, eqs. (21)-(26), or a barrier-function safety filter "
-    "(method 1), with %d neighbour slots" % K,
+    "(method 1), age-aware (method 2), with %d neighbour slots" % K,
     _SUPERVISOR_VARIABLES,
     tuple(SUPERVISOR_RULES) + tuple(fraction(f"n{k}_share") for k in range(1, K + 1)),
     supervisor_parameters, supervisor_step, SUPERVISOR_VARIANTS, role="supervisor")

@@ -108,18 +108,24 @@ TRACKING_RULES = [positive(n) for n in GAIN_NAMES] + [
          ("c1", "c2", "g"), lambda p: p["c1"] + p["c2"] >= p["g"]),
 ] + spd_rules("D1") + spd_rules("D2") + MODEL_RULES
 
-#: ``d_star > 0``, ``k1, k2 > 0``, ``D1``, ``D2`` SPD, ``m > 0``, ``J`` positive; ``method`` 0 or 1,
-#: the barrier's ``d_s``, ``k0``, ``k1 > 0`` with real poles (``k1² >= 4 k0``), ``a_max >= 0``, ``turn >= 0``, ``margin >= 0``
+#: ``d_star > 0``, ``k1, k2 > 0``, ``D1``, ``D2`` SPD, ``m > 0``, ``J`` positive; ``method`` 0, 1 or 2,
+#: the barrier's ``d_s``, ``k0``, ``k1 > 0`` with real poles (``k1² >= 4 k0``), ``a_max >= 0``, ``turn >= 0``, ``margin >= 0``,
+#: the age-aware filter's ``snap, jerk >= 0``, ``age_max > 0`` and (method 2) ``a_max > 0``
 #: (the slots' shares in (0, 1] come with the interface table's K).
 SUPERVISOR_RULES = [positive("d_star"), positive("k1"), positive("k2")] \
     + spd_rules("D1") + spd_rules("D2") + MODEL_RULES + [
-    Rule("method = %.17g must be 0 (the paper's rule) or 1 (the barrier filter)", ("method",),
-         lambda p: both(p["method"] != 0, p["method"] != 1)),
+    Rule("method = %.17g must be 0 (the paper's rule), 1 (the barrier filter) or 2 (the age-aware filter)",
+         ("method",), lambda p: both(both(p["method"] != 0, p["method"] != 1), p["method"] != 2)),
     positive("d_s"), positive("cbf_k0"), positive("cbf_k1"),
     Rule("cbf_k1^2 must be >= 4 cbf_k0 (real poles of h'' + k1 h' + k0 h): cbf_k0 = %.17g, cbf_k1 = %.17g",
          ("cbf_k0", "cbf_k1"), lambda p: p["cbf_k1"] * p["cbf_k1"] < 4.0 * p["cbf_k0"]),
     Rule("cbf_a_max = %.17g must be >= 0 (0: no bound)", ("cbf_a_max",), lambda p: p["cbf_a_max"] < 0.0),
     Rule("cbf_turn = %.17g must be >= 0 (0: no right-hand rule)", ("cbf_turn",), lambda p: negation(p["cbf_turn"] >= 0.0)),
     Rule("cbf_margin = %.17g must be >= 0", ("cbf_margin",), lambda p: negation(p["cbf_margin"] >= 0.0)),
+    Rule("cbf_snap = %.17g must be >= 0", ("cbf_snap",), lambda p: negation(p["cbf_snap"] >= 0.0)),
+    Rule("cbf_jerk = %.17g must be >= 0", ("cbf_jerk",), lambda p: negation(p["cbf_jerk"] >= 0.0)),
+    positive("cbf_age_max"),
+    Rule("cbf_a_max = %.17g must be > 0 with method = %.17g (the age-aware filter bounds the relative "
+         "acceleration by it)", ("cbf_a_max", "method"), lambda p: both(p["method"] == 2, negation(p["cbf_a_max"] > 0.0))),
 ]
 

@@ -24,7 +24,9 @@ Between two neighbours on opposite sides this pushes the quad towards the middle
 nearer.  A neighbour at ``s = 0`` (no direction) is skipped.
 
 ``method = 1`` replaces eqs. (21)-(25) by the barrier-function filter of :mod:`.barrier` (every
-enabled neighbour takes part; active while one of its constraints binds), realised the same way
+enabled neighbour takes part; active while one of its constraints binds), ``method = 2`` by the
+same filter on each neighbour predicted over the age of its copy, with a margin that grows with
+the age (:mod:`.aged`), both realised the same way
 except for the thrust: the barrier filter, our extension, keeps eq. (9)'s ``m Ū(a_cmd)/cos φ``.
 The attitude gains ``D1``, ``D2`` are the supervisor's own parameters (the paper's 5 I by
 default; the SSP sets ``cbf`` give 100 I and 20 I, an attitude loop ten times faster than the
@@ -62,6 +64,7 @@ from typing import NamedTuple, Sequence
 
 from .attitude import attitude_frame, attitude_torque
 from .backend import both, branch, choose, either, farthest_first, fmin, known_false, select, sqrt
+from .aged import clean_age, predicted_slots, slot_widening
 from .barrier import BarrierParameters, barrier_filter
 from .flatness import flatness_inverse_jet
 from .jets import Jet
@@ -164,7 +167,7 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
                    D1=PAPER_D, D2=PAPER_D, model=Model(), enabled: bool = True,
                    neighbour_jerks: Sequence | None = None, method: int = 0,
                    barrier: BarrierParameters = BarrierParameters(),
-                   partials: Sequence | None = None) -> SupervisorOutput:
+                   partials: Sequence | None = None, neighbour_ages: Sequence | None = None) -> SupervisorOutput:
     """The collision supervisor (eqs. 21-26, or the barrier filter).
 
     Parameters
@@ -184,12 +187,16 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
     neighbour_jerks : optional sequence of 3-sequences
         The neighbours' jerks (their supervisors' ``jx, jy, jz``; default zero).
     method : int
-        0 the paper's rule (eqs. 21-25), 1 the barrier filter (:mod:`.barrier`).
+        0 the paper's rule (eqs. 21-25), 1 the barrier filter (:mod:`.barrier`), 2 the age-aware
+        barrier filter (:mod:`.aged`).
     barrier : BarrierParameters
         ``d_s``, gains and bound of the barrier filter.
     partials : optional 12-sequence
         The tracking controller's partials of ``a_d`` (``P, V, V̇, H`` per axis, x y z each): the
         evasive jets then use ``ȧ_d``, ``ä_d`` under the applied command (default: as given).
+    neighbour_ages : optional sequence
+        Per slot the age (s) of the neighbour's values (a radio's ``n<k>_age``; default 0:
+        fresh); only method 2 reads it.
 
     Returns
     -------
@@ -201,7 +208,8 @@ def supervisor_law(state, command, ad, ad_dot, ad_ddot, neighbours: Sequence,
     """
     return SupervisorOutput._make(supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star,
                                                     k1, k2, D1, D2, model, enabled, neighbour_jerks,
-                                                    method=method, barrier=barrier, partials=partials))
+                                                    method=method, barrier=barrier, partials=partials,
+                                                    neighbour_ages=neighbour_ages))
 
 
 def plant_acceleration(Ub, frame, model):
@@ -261,7 +269,7 @@ def paper_thrust_rate_and_jerk(a0, a1, Ub, frame, rates, model):
 def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.5, k1=2.5, k2=0.8,
                       D1=PAPER_D, D2=PAPER_D, model=Model(), enabled=True, neighbour_jerks=None,
                       slot_enabled=None, method=0, barrier=BarrierParameters(),
-                      neighbour_nominal=None, slot_share=None, partials=None) -> tuple:
+                      neighbour_nominal=None, slot_share=None, partials=None, neighbour_ages=None) -> tuple:
     """:func:`supervisor_law` as a plain tuple in the field order of :class:`SupervisorOutput`.
 
     ``slot_enabled`` (one condition per entry of ``neighbours``, default all true) drops a
@@ -270,7 +278,8 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
     there is no on/off state to carry between steps.  ``neighbour_nominal`` (per slot the
     neighbour's tracking ``a_d`` and its two derivatives, 9 values; default its measured
     acceleration and jerk) is the barrier filter's split point, ``slot_share`` (per slot, default
-    1/2) its share of each pair's deficit; ``partials`` those of :func:`supervisor_law`.  Traceable (:mod:`.backend`): with symbols
+    1/2) its share of each pair's deficit; ``partials``, ``neighbour_ages`` those of
+    :func:`supervisor_law`.  Traceable (:mod:`.backend`): with symbols
     every slot and both methods are computed and the decisions (which neighbours are close,
     their order, the active set, the method, active or not) are selections.
     """
@@ -300,8 +309,9 @@ def supervisor_values(state, command, ad, ad_dot, ad_ddot, neighbours, d_star=1.
                 NAN, NAN, NAN, NAN, NAN, NAN, *jerk_t, *ad_dot, *ad_ddot)
     if known_false(enabled):
         return inactive
-    rule = choose(method, {0: _paper_rule, 1: _barrier_rule}, _unknown_method,
-                  state, ad, feed, slots, d_star, k1, k2, barrier, frame, model)
+    ages = [0.0] * len(slots) if neighbour_ages is None else list(neighbour_ages)
+    rule = choose(method, {0: _paper_rule, 1: _barrier_rule, 2: _age_rule}, _unknown_method,
+                  state, ad, feed, slots, ages, d_star, k1, k2, barrier, frame, model)
     active = both(enabled, rule[0])
     if known_false(active):
         return inactive
@@ -328,13 +338,13 @@ def _passed_through(rule, state, D1, D2, model, inactive):
 
 
 def _unknown_method(code):
-    raise ValueError(f"method = {code}: 0 (the paper's rule) or 1 (the barrier filter)")
+    raise ValueError(f"method = {code}: 0 (the paper's rule), 1 (the barrier filter) or 2 (the age-aware filter)")
 
 
 _NOT_ACTIVE = (False,) + (NAN,) * 19
 
 
-def _paper_rule(state, ad, feed, slots, d_star, k1, k2, barrier, frame, model):
+def _paper_rule(state, ad, feed, slots, ages, d_star, k1, k2, barrier, frame, model):
     """Eqs. (21)-(25), farthest neighbour first: ``(active, a, ȧ, ä, Ub, jerk, ȧ_d, ä_d)``
     flattened (``ȧ_d``, ``ä_d`` under this command).
 
@@ -420,9 +430,21 @@ def _paper_evasion(state, ad, feed, entries, d_star, k1, k2, frame, model):
     return (*a0, *a1, a2x, a2y, a2z, Ub, jxo, jyo, jzo, *ad_dot, *ad_ddot)
 
 
-def _barrier_rule(state, ad, feed, slots, d_star, k1, k2, barrier, frame, model):
+def _barrier_rule(state, ad, feed, slots, ages, d_star, k1, k2, barrier, frame, model):
+    """The barrier filter of :mod:`.barrier` on the slots as held (the ages left out)."""
+    return _filtered(state, ad, feed, slots, None, barrier, frame, model)
+
+
+def _age_rule(state, ad, feed, slots, ages, d_star, k1, k2, barrier, frame, model):
+    """The age-aware filter of :mod:`.aged`: each slot predicted over its age, its share 1 past
+    ``age_max``, the barrier filter on those slots with the margins widened by the age."""
+    taus = [clean_age(age) for age in ages]
+    return _filtered(state, ad, feed, predicted_slots(slots, taus, state, barrier), taus, barrier, frame, model)
+
+
+def _filtered(state, ad, feed, slots, taus, barrier, frame, model):
     """The barrier filter of :mod:`.barrier` with its two derivatives: ``(active, a, ȧ, ä, Ub,
-    jerk, ȧ_d, ä_d)``.
+    jerk, ȧ_d, ä_d)``; ``taus`` the slots' ages for the widened margins (None: none).
 
     Three calls in order, as for the paper's rule: on values (``a``, hence ``Ub`` and the own
     acceleration, hence ``d̈``), on jets carrying ``ḋ, d̈``, the neighbours' jerks and ``ȧ_d``
@@ -430,11 +452,12 @@ def _barrier_rule(state, ad, feed, slots, d_star, k1, k2, barrier, frame, model)
     (``ä``).
     """
     vel = state[3:6]
-    d, e, valid, neighbour_acc, neighbour_jerk, nominal, shares = [], [], [], [], [], [], []
-    for use, s, i, dx, dy, dz, nb, jerk, nom, share in slots:
+    d, e, valid, neighbour_acc, neighbour_jerk, nominal, shares, ages = [], [], [], [], [], [], [], []
+    for k, (use, s, i, dx, dy, dz, nb, jerk, nom, share) in enumerate(slots):
         ok = both(use, s > 0.0)
         if known_false(ok):
             continue
+        ages.append(None if taus is None else taus[k])
         d.append((-dx, -dy, -dz))
         e.append((vel[0] - nb[3], vel[1] - nb[4], vel[2] - nb[5]))
         valid.append(ok)
@@ -442,30 +465,35 @@ def _barrier_rule(state, ad, feed, slots, d_star, k1, k2, barrier, frame, model)
         neighbour_jerk.append(jerk)
         nominal.append(nom)
         shares.append(share)
-    a0, active, decision = barrier_filter(d, e, [n[0:3] for n in nominal], ad, valid, barrier, shares)
+    taus = None if taus is None else ages
+    an = [n[0:3] for n in nominal]
+    a0, active, decision = barrier_filter(d, e, an, ad, valid, barrier, shares,
+                                          widen=slot_widening(d, e, ad, an, taus, barrier, 0))
     if known_false(active):
         return _NOT_ACTIVE
     # generated C computes the derivatives only while a constraint binds (a run-time branch)
     return (active, *branch(active, _barrier_evasion, _no_evasion, state, ad, feed, a0, d, e,
                             valid, neighbour_acc, neighbour_jerk, nominal, shares, decision, barrier,
-                            frame, model))
+                            frame, model, taus))
 
 
 def _barrier_evasion(state, ad, feed, a0, d, e, valid, neighbour_acc, neighbour_jerk, nominal,
-                     shares, decision, barrier, frame, model):
-    """:func:`_barrier_rule`'s values once the value-level filter gave ``a0`` and its decision."""
+                     shares, decision, barrier, frame, model, taus):
+    """:func:`_filtered`'s values once the value-level filter gave ``a0`` and its decision."""
     Ub, acc, Nb, G = thrust_and_acceleration(a0, frame, model)
     d2 = [tuple(acc[c] - na[c] for c in range(3)) for na in neighbour_acc]
     jd = [tuple(Jet(dk[c], ek[c], d2k[c]) for c in range(3)) for dk, ek, d2k in zip(d, e, d2)]
     je = [tuple(Jet(ek[c], d2k[c]) for c in range(3)) for ek, d2k in zip(e, d2)]
     jan = [tuple(Jet(n[c], n[3 + c], n[6 + c]) for c in range(3)) for n in nominal]
     ad_dot = feed.rate(acc)
-    a1 = tuple(c.d1 for c in barrier_filter(jd, je, jan, tuple(Jet(ad[c], ad_dot[c]) for c in range(3)),
-                                            valid, barrier, shares, decision)[0])
+    jad = tuple(Jet(ad[c], ad_dot[c]) for c in range(3))
+    a1 = tuple(c.d1 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision,
+                                            slot_widening(jd, je, jad, jan, taus, barrier, 1))[0])
     jerk = thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, state[9:12], model)
     je = [tuple(Jet(ek[c], d2k[c], jerk[c] - nj[c]) for c in range(3))
           for ek, d2k, nj in zip(e, d2, neighbour_jerk)]
     ad_ddot = feed.second_rate(acc, jerk)
     jad = tuple(Jet(ad[c], ad_dot[c], ad_ddot[c]) for c in range(3))
-    a2 = tuple(c.d2 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision)[0])
+    a2 = tuple(c.d2 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision,
+                                            slot_widening(jd, je, jad, jan, taus, barrier, 2))[0])
     return (*a0, *a1, *a2, Ub, *jerk, *ad_dot, *ad_ddot)
