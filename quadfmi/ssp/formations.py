@@ -148,7 +148,7 @@ class ParameterSet:
     """A named parameter set: whether the supervisors act, their method and constants.
 
     ``method`` 0 (the paper's rule) uses the slots of ``Quad.watches``; 1 (the barrier filter)
-    every wired slot, with the supervisors' values ``barrier`` (the filter's constants and the
+    and 2 (the age-aware one) every wired slot, with the supervisors' values ``barrier`` (the filter's constants and the
     attitude gains of its realisation, :data:`BARRIER_ATTITUDE_GAINS`), except the leader's
     (the first quad's) unless ``leader_share`` is set: then the leader yields, taking that share
     of the deficit of each pair with a quad it watches, the quad the rest (:func:`barrier_share`).
@@ -471,10 +471,14 @@ def crossing_formation(stagger: float = 0.15, leader_share: float | None = 0.5) 
 def with_radio(formation: Formation, links=RADIO_LINKS, name: str | None = None) -> Formation:
     """``formation`` with a radio between each quad and its supervisor's neighbour inputs: one
     parameter set ``<set>-<link>`` per supervised set of ``formation`` and link (e.g.
-    ``example2-20ms``, ``cbf-100ms-burst30``); named ``<name>-radio`` by default."""
+    ``example2-20ms``, ``cbf-100ms-burst30``), and per barrier set ``cbf`` its age-aware twin
+    ``agecbf`` (``method = 2``: the supervisors read the radio's ages); named ``<name>-radio``
+    by default."""
+    supervised = [parameter_set for parameter_set in formation.parameter_sets if parameter_set.supervisor_enabled]
+    supervised += [replace(parameter_set, name=f"age{parameter_set.name}", method=2)
+                   for parameter_set in supervised if parameter_set.method == 1]
     sets = tuple(replace(parameter_set, name=f"{parameter_set.name}-{link.name}", radio=link)
-                 for parameter_set in formation.parameter_sets if parameter_set.supervisor_enabled
-                 for link in links)
+                 for parameter_set in supervised for link in links)
     return replace(formation, name=name or f"{formation.name}-radio", parameter_sets=sets,
                    description=f"{formation.description}; the neighbours heard over a radio")
 

@@ -116,8 +116,8 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
     """Connections ``(start component, start connector, end component, end connector)``.
 
     With a radio, each neighbour's broadcast goes into the quad's radio component (its inputs are
-    the supervisor's names) and the radio's held copies ``<input>_held`` into the supervisor; the
-    radio reads its own quad's position for the range.
+    the supervisor's names) and the radio's held copies ``<input>_held`` and each slot's age
+    ``n<k>_age`` into the supervisor; the radio reads its own quad's position for the range.
     """
     connections = []
     for quad in formation.quads:
@@ -132,6 +132,8 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
         if has_radio(formation, quad):
             connections += [(plant, v, radio, v) for v in STATE[:3]]
         for slot, other in enumerate(quad.neighbours, start=1):
+            if formation.has_radio:
+                connections.append((radio, f"n{slot}_age", sup, f"n{slot}_age"))
             for source, output, slot_input in neighbour_broadcast(other, slot):
                 if formation.has_radio:
                     connections += [(source, output, radio, slot_input), (radio, f"{slot_input}_held", sup, slot_input)]
@@ -151,7 +153,7 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         used = len(watched(formation, quad, parameter_set))
         slots = {f"n{slot}_enabled": slot <= used for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
         barrier = {}
-        if parameter_set.method == 1:
+        if parameter_set.method in (1, 2):
             # the filter's constants and attitude gains (in place of the tracking ones); half of
             # each pair's deficit when the neighbour watches back, all of it otherwise (the
             # leader's share when it yields)
