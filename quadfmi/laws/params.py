@@ -125,7 +125,7 @@ SUPERVISOR_RULES = [positive("d_star"), positive("k1"), positive("k2")] \
     Rule("cbf_snap = %.17g must be >= 0", ("cbf_snap",), lambda p: negation(p["cbf_snap"] >= 0.0)),
     Rule("cbf_jerk = %.17g must be >= 0", ("cbf_jerk",), lambda p: negation(p["cbf_jerk"] >= 0.0)),
     positive("cbf_age_max"),
-    Rule("cbf_a_max = %.17g must be > 0 with method = %.17g (the age-aware filter bounds the relative "
-         "acceleration by it)", ("cbf_a_max", "method"), lambda p: both(p["method"] == 2, negation(p["cbf_a_max"] > 0.0))),
+    Rule("cbf_a_max = %.17g must be positive with method = %.17g (the age-aware filter bounds the "
+         "relative acceleration by it)", ("cbf_a_max", "method"), lambda p: both(p["method"] == 2, negation(p["cbf_a_max"] > 0.0))),
 ]
 
