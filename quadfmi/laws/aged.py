@@ -27,14 +27,16 @@ and takes all of it (``σ = 1``, :func:`aged_share`), the prediction and the wid
 above (the jerk bound, growing like ``τ³`` and ``τ²``, keeps them finite).
 
 Plain arithmetic, :func:`.jets.jet_sqrt` and :func:`.jets.jet_select` only: traced to C like
-the rest of the laws, and fed :class:`.jets.Jet` inputs (the age with ``τ̇ = 1``) it returns the
-widening's two time derivatives exactly.
+the rest of the laws, and fed :class:`.jets.Jet` inputs it returns the widening's two time
+derivatives, the age held constant: exact on a lossless link, where every step brings a copy of
+the same age; while packets are lost the age grows at rate 1 and the margin with it, which the
+feedforward ``ȧ``, ``ä`` leave out (the command stays continuous: the margin is).
 """
 
 from __future__ import annotations
 
 from .backend import fmax, select, sqrt
-from .jets import Jet, jet_select, jet_sqrt, value
+from .jets import jet_select, jet_sqrt, value
 
 #: default bound on the neighbour's snap and on its nominal's third derivative (m/s⁴): the largest
 #: one-step difference of a published jerk and of a published ``ä_d`` over the committed
@@ -139,10 +141,8 @@ def predicted_slots(slots, taus, state, barrier):
     return out
 
 
-def slot_widening(d, e, ad, nominal, taus, barrier, order):
-    """Per slot :func:`age_widening` (None when ``taus`` is None: no widening); ``order`` 0 on
-    values, 1 or 2 on jets carrying that many derivatives (the age grows at rate 1)."""
+def slot_widening(d, e, ad, nominal, taus, barrier):
+    """Per slot :func:`age_widening` (None when ``taus`` is None: no widening)."""
     if taus is None:
         return None
-    ages = taus if order == 0 else [Jet(tau, 1.0, 0.0) for tau in taus]
-    return [age_widening(dk, ek, ad, nk, tau, barrier) for dk, ek, nk, tau in zip(d, e, nominal, ages)]
+    return [age_widening(dk, ek, ad, nk, tau, barrier) for dk, ek, nk, tau in zip(d, e, nominal, taus)]

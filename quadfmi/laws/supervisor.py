@@ -468,7 +468,7 @@ def _filtered(state, ad, feed, slots, taus, barrier, frame, model):
     taus = None if taus is None else ages
     an = [n[0:3] for n in nominal]
     a0, active, decision = barrier_filter(d, e, an, ad, valid, barrier, shares,
-                                          widen=slot_widening(d, e, ad, an, taus, barrier, 0))
+                                          widen=slot_widening(d, e, ad, an, taus, barrier))
     if known_false(active):
         return _NOT_ACTIVE
     # generated C computes the derivatives only while a constraint binds (a run-time branch)
@@ -488,12 +488,12 @@ def _barrier_evasion(state, ad, feed, a0, d, e, valid, neighbour_acc, neighbour_
     ad_dot = feed.rate(acc)
     jad = tuple(Jet(ad[c], ad_dot[c]) for c in range(3))
     a1 = tuple(c.d1 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision,
-                                            slot_widening(jd, je, jad, jan, taus, barrier, 1))[0])
+                                            slot_widening(jd, je, jad, jan, taus, barrier))[0])
     jerk = thrust_rate_and_jerk(a0, a1, Nb, G, Ub, frame, state[9:12], model)
     je = [tuple(Jet(ek[c], d2k[c], jerk[c] - nj[c]) for c in range(3))
           for ek, d2k, nj in zip(e, d2, neighbour_jerk)]
     ad_ddot = feed.second_rate(acc, jerk)
     jad = tuple(Jet(ad[c], ad_dot[c], ad_ddot[c]) for c in range(3))
     a2 = tuple(c.d2 for c in barrier_filter(jd, je, jan, jad, valid, barrier, shares, decision,
-                                            slot_widening(jd, je, jad, jan, taus, barrier, 2))[0])
+                                            slot_widening(jd, je, jad, jan, taus, barrier))[0])
     return (*a0, *a1, *a2, Ub, *jerk, *ad_dot, *ad_ddot)
