@@ -18,6 +18,15 @@ the end), each with its 95 % Wilson score interval; the worst run of each kind w
 
 (the full study: 6000 runs of 20 s; ``--systems`` and ``--sets`` run a part of it).  It writes one sweep folder per system and set (resumable:
 the same command continues), ``table.md`` and ``monte_carlo.png``, and prints the table.
+
+``--radio`` runs the study under the radio instead (:mod:`radio_cells`): the radio systems
+``arrowhead-radio`` and ``crossing-radio``, the same starts, in every cell of latency {1 step, 20,
+50, 100 ms} x loss {0, 10 % independent, 30 % in bursts of 10 packets}, for the paper's rule,
+the barrier filter and the age-aware filter; ``--chunks`` chunks of ``--samples`` runs per cell
+for the age-aware filter, one for the other two (the issue's 1000 and 200: ``--samples 200
+--chunks 5``)::
+
+    PYTHONPATH=. python bench/monte_carlo.py --radio --samples 200 --chunks 5 --out results/monte-carlo-radio
 """
 
 from __future__ import annotations
@@ -182,7 +191,16 @@ def main() -> None:
     parser.add_argument("--systems", nargs="+", choices=list(SYSTEMS), default=list(SYSTEMS))
     parser.add_argument("--sets", nargs="+", choices=list(METHODS), default=list(METHODS),
                         help="parameter sets (methods) to run (default: all three)")
+    parser.add_argument("--radio", action="store_true", help="the study under the radio (bench/radio_cells.py)")
+    parser.add_argument("--chunks", type=int, default=5,
+                        help="--radio: chunks of --samples runs per cell for the age-aware filter")
+    parser.add_argument("--figure", type=Path, default=None, help="--radio: also write the figure here")
+    parser.add_argument("--until", default=None, help="--radio: start no chunk after this UTC time (HH:MM)")
     args = parser.parse_args()
+    if args.radio:
+        from radio_cells import radio_study
+        radio_study(args)
+        return
     results, started = [], time.perf_counter()
     with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:

@@ -363,9 +363,13 @@ def violation(model, rule, p):
     elif f.startswith("speed_x"):
         q.update(path=1, speed_x=0.0, speed_y=0.0)
     elif f.startswith("method"):
-        q["method"] = 2
+        q["method"] = 3
     elif f.startswith("cbf_k1^2"):
         q["cbf_k0"] = q["cbf_k1"] ** 2 / 4 * (1 + 1e-12)
+    elif "with method" in f:
+        q.update(method=2, cbf_a_max=0.0)
+    elif f.startswith(("cbf_snap", "cbf_jerk")):
+        q[rule.args[0]] = -1e-300
     elif f.startswith("cbf_a_max"):
         q["cbf_a_max"] = -1e-300
     elif f.startswith("cbf_turn"):
@@ -613,3 +617,27 @@ def test_barrier_law_step_in_every_active_set(compiled):
     assert min(counts.get(k, 0) for k in (0, 1, 2, 3)) >= 100, counts
     # the soft constraints always have an optimal set; four or five in force at once happen too
     assert counts.get("none", 0) == 0 and counts.get(4, 0) + counts.get(5, 0) >= 10 and counts["turning"] >= 100, counts
+
+
+def test_age_aware_law_step_agrees_with_python(compiled):
+    """C against Python for the age-aware filter (method 2): the cases of the barrier filter with
+    every slot's copy 0 to 0.3 s old (past age_max = 0.2 s too), active or not."""
+    law = compiled["CollisionSupervisor"]
+    U = {v.name: k for k, v in enumerate(law.interface.of("input"))}
+    P = {v.name: k for k, v in enumerate(law.interface.of("parameter"))}
+    rnd = random.Random(22)
+    active = 0
+    for n in range(1500):
+        u, p = barrier_case(rnd, bound=True)
+        p[P["method"]] = 2
+        for k in range(1, K + 1):
+            u[U[f"n{k}_age"]] = rnd.choice((0.0, 0.001, rnd.uniform(0.0, 0.3)))
+        c = law.step([0.0], u, p)
+        py = python_step(law.interface, 0.0, u, p)
+        assert c[8] == float(py[8])
+        if py[8]:
+            active += 1
+            assert_agrees(c, py, (u, p))
+        else:
+            assert bits(c[:4]) == bits(u[12:16])
+    assert 300 <= active <= 1400, active

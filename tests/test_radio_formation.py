@@ -31,7 +31,7 @@ def test_the_committed_radio_systems_are_the_arrowhead_and_the_crossing():
     assert [f.name for f in RADIO_FORMATIONS] == ["arrowhead-radio", "crossing-radio"]
     for formation in RADIO_FORMATIONS:
         assert [s.name for s in formation.parameter_sets] == [
-            f"{base}-{link.name}" for base in ("example2", "cbf") for link in RADIO_LINKS]
+            f"{base}-{link.name}" for base in ("example2", "cbf", "agecbf") for link in RADIO_LINKS]
 
 
 @pytest.mark.parametrize("base", [ARROWHEAD, CROSSING], ids=lambda f: f.name)
