@@ -23,6 +23,7 @@ import pytest
 from fmpy import read_model_description
 
 from quadfmi.fmu.codegen import generate_controller_sources, interface_of, sx_parts, trace, trace_laws
+from quadfmi.laws.barrier import BarrierParameters
 from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
 
@@ -294,11 +295,13 @@ def supervisor_case(rnd, case):
         u += (neighbour_at(rnd, state, [rnd.gauss(0, 1) for _ in range(3)], far())
               + [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)])
     u += [rnd.uniform(-2, 2) for _ in range(12)]                 # the tracking controller's partials of a_d
+    u += [0.0] * K                                               # the neighbours' ages (method 2)
     assert len(u) == len(interface_of("CollisionSupervisor").of("input"))
     p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
     p += [rnd.choice((0.5, 1.0)) for _ in range(K)]             # the barrier's shares
     p += [rnd.choice((0.0, 1.0, rnd.uniform(0.2, 3.0)))]         # the right-hand rule's gain
     p += [0.0]                                                   # the margin on d_s
+    p += [BarrierParameters().snap, BarrierParameters().jerk, BarrierParameters().age_max]   # method 2
     assert len(p) == len(interface_of("CollisionSupervisor").of("parameter"))
     return u, p, active
 

@@ -470,13 +470,11 @@ def crossing_formation(stagger: float = 0.15, leader_share: float | None = 0.5) 
 
 def with_radio(formation: Formation, links=RADIO_LINKS, name: str | None = None) -> Formation:
     """``formation`` with a radio between each quad and its supervisor's neighbour inputs: one
-    parameter set ``<set>-<link>`` per supervised set of ``formation`` and link (e.g.
-    ``example2-20ms``, ``cbf-100ms-burst30``), and per barrier set ``cbf`` its age-aware twin
-    ``agecbf`` (``method = 2``: the supervisors read the radio's ages); named ``<name>-radio``
-    by default."""
+    parameter set ``<set>-<link>`` per supervised set of ``formation`` (and per barrier set
+    ``cbf`` its age-aware twin ``agecbf``, ``method = 2``) and link (e.g. ``example2-20ms``,
+    ``agecbf-100ms-burst30``); named ``<name>-radio`` by default."""
     supervised = [parameter_set for parameter_set in formation.parameter_sets if parameter_set.supervisor_enabled]
-    supervised += [replace(parameter_set, name=f"age{parameter_set.name}", method=2)
-                   for parameter_set in supervised if parameter_set.method == 1]
+    supervised += [replace(p, name=f"age{p.name}", method=2) for p in supervised if p.method == 1]
     sets = tuple(replace(parameter_set, name=f"{parameter_set.name}-{link.name}", radio=link)
                  for parameter_set in supervised for link in links)
     return replace(formation, name=name or f"{formation.name}-radio", parameter_sets=sets,
