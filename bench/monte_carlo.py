@@ -115,16 +115,22 @@ def summarise(system: str, parameter_set: str, table, sample: dict) -> dict:
     return out
 
 
+def kind_cells(result: dict) -> list[str]:
+    """Each kind's count, rate and 95 % Wilson interval as table cells."""
+    cells = []
+    for kind in KINDS:
+        k = result["kinds"][kind]
+        lo, hi = k["interval"]
+        cells.append(f"{k['count']} ({100 * k['rate']:.1f} %, 95 %: {100 * lo:.1f}-{100 * hi:.1f} %)")
+    return cells
+
+
 def markdown(results: list[dict]) -> str:
     """The study's table (one row per system and method)."""
     lines = ["| system | method | runs | collisions (< 0.1 m) | d_s violations (< 1.2 m) | "
              "deadlocks (a quad > 0.2 m off its slot at 20 s) |", "|---|---|---|---|---|---|"]
     for r in results:
-        cells = []
-        for kind in KINDS:
-            k = r["kinds"][kind]
-            lo, hi = k["interval"]
-            cells.append(f"{k['count']} ({100 * k['rate']:.1f} %, 95 %: {100 * lo:.1f}-{100 * hi:.1f} %)")
+        cells = kind_cells(r)
         runs = f"{r['ok']}" + (f" ({r['runs'] - r['ok']} failed)" if r["runs"] != r["ok"] else "")
         lines.append(f"| {r['system']} | {METHODS[r['set']]} (`{r['set']}`) | {runs} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

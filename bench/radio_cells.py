@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from monte_carlo import COLLISION, KINDS, SYSTEMS, outcomes, start_distribution, wilson
+from monte_carlo import COLLISION, KINDS, SYSTEMS, kind_cells, outcomes, start_distribution, wilson
 from quadfmi.ssp.formations import RADIO_LINKS, with_radio
 
 #: latency in steps of 1 ms (1 step, 20, 50, 100 ms)
@@ -90,13 +90,8 @@ def markdown(results: list[dict]) -> str:
     lines = ["| system | method | cell | runs | collisions (< 0.1 m) | d_s violations (< 1.2 m) | "
              "deadlocks (> 0.2 m off the slot at 20 s) | closest pair (m) |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
-        cells = []
-        for kind in KINDS:
-            k = r["kinds"][kind]
-            lo, hi = k["interval"]
-            cells.append(f"{k['count']} ({100 * lo:.1f}-{100 * hi:.1f} %)")
         lines.append(f"| {r['system']} | {RADIO_METHODS[r['method']]} | {cell_label(r['latency'], r['loss'])} | "
-                     f"{r['ok']} | " + " | ".join(cells) + f" | {r['closest']:.3f} |")
+                     f"{r['ok']} | " + " | ".join(kind_cells(r)) + f" | {r['closest']:.3f} |")
     return "\n".join(lines)
 
 
