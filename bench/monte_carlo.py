@@ -202,6 +202,8 @@ def main() -> None:
                         help="--radio: chunks of --samples runs per cell for the age-aware filter")
     parser.add_argument("--figure", type=Path, default=None, help="--radio: also write the figure here")
     parser.add_argument("--until", default=None, help="--radio: start no chunk after this UTC time (HH:MM)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="--radio: run nothing, write the table and figure of the chunks that finished")
     args = parser.parse_args()
     if args.radio:
         from radio_cells import radio_study

@@ -47,12 +47,16 @@ def cell_grid(system: str, latency: int, loss: str) -> dict:
     return {f"{radio}.{name}": [value] for radio in radios for name, value in values.items()}
 
 
+def chunk_folder(args, system: str, method: str, latency: int, loss: str, chunk: int) -> Path:
+    return args.out / f"{system}-{method}-L{latency}-{loss.split()[0]}-{chunk}"
+
+
 def cell_runs(client, args, system: str, method: str, latency: int, loss: str, chunk: int):
     """One chunk of one cell: the sweep's table (resumed if its folder holds one)."""
     from quadfmi.sweep import sweep
 
     sample = start_distribution(*SYSTEMS[system])
-    out = args.out / f"{system}-{method}-L{latency}-{loss.split()[0].replace('%', '')}-{chunk}"
+    out = chunk_folder(args, system, method, latency, loss, chunk)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return sweep(args.build / "ssp" / f"{system}-radio.ssp", parameter_set=f"{method}-ideal",
@@ -139,7 +143,7 @@ def figure(results: list[dict], path: Path) -> None:
                 lo = np.array([100 * rows[c]["kinds"][kind]["interval"][0] for c in cells])
                 hi = np.array([100 * rows[c]["kinds"][kind]["interval"][1] for c in cells])
                 runs = sorted({rows[c]["ok"] for c in cells})
-                ax.errorbar(at, rate, yerr=[rate - lo, hi - rate], fmt="o", capsize=3,
+                ax.errorbar(at, rate, yerr=np.clip([rate - lo, hi - rate], 0.0, None), fmt="o", capsize=3,
                             label=f"{RADIO_METHODS[method]} ({'/'.join(map(str, runs))} runs per cell)")
             ax.set_xticks(x, [cell_label(*c).replace(", loss ", "\n") for c in CELLS], fontsize=7)
             ax.set_ylabel(f"{kind}s (% of runs), 95 % Wilson")
@@ -150,12 +154,22 @@ def figure(results: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def radio_study(args) -> None:
-    """Run the chunks of :func:`plan` in order, then write ``table.md`` and the figure."""
-    from distributed import Client, LocalCluster
+def finished_chunks(args) -> dict:
+    """``--report-only``: the tables of the chunks of :func:`plan` whose sweeps ran to the end."""
+    from quadfmi.sweep import read_sweep
 
     tables: dict = {}
-    started = time.perf_counter()
+    for system, method, latency, loss, chunk in plan(args):
+        folder = chunk_folder(args, system, method, latency, loss, chunk)
+        if (folder / "sweep.csv").exists() and len(table := read_sweep(folder)) == args.samples:
+            tables.setdefault((system, method, latency, loss), []).append(table)
+    return tables
+
+
+def run_chunks(args, tables: dict, started: float) -> None:
+    """Run the chunks of :func:`plan` in order into ``tables`` (none started after ``--until``)."""
+    from distributed import Client, LocalCluster
+
     with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, \
             Client(cluster) as client:
         for system, method, latency, loss, chunk in plan(args):
@@ -166,11 +180,25 @@ def radio_study(args) -> None:
             tables.setdefault((system, method, latency, loss), []).append(table)
             print(f"{system} {method} {cell_label(latency, loss)} chunk {chunk}: {len(table)} runs, "
                   f"{time.perf_counter() - started:.0f} s so far", flush=True)
+
+
+def radio_study(args) -> None:
+    """Run the chunks of :func:`plan` in order (``--report-only``: none, the finished ones read
+    back), then write ``table.md`` and the figure."""
+    started = time.perf_counter()
+    tables: dict = {}
+    if args.report_only:
+        tables = finished_chunks(args)
+    else:
+        run_chunks(args, tables, started)
     results = [cell_summary(*key, chunks) for key, chunks in tables.items()]
+    if not results:
+        raise SystemExit(f"{args.out}: no finished chunk")
     order = {(s, m, c): k for k, (s, m, c) in enumerate((s, m, c) for s in SYSTEMS for m in RADIO_METHODS for c in CELLS)}
     results.sort(key=lambda r: order[(r["system"], r["method"], (r["latency"], r["loss"]))])
-    text = (markdown(results) + "\n\n" + verdicts(results) +
-            f"\n\n{sum(r['runs'] for r in results)} runs, {args.workers} workers: {time.perf_counter() - started:.0f} s wall")
+    text = markdown(results) + "\n\n" + verdicts(results) + f"\n\n{sum(r['runs'] for r in results)} runs"
+    if not args.report_only:
+        text += f", {args.workers} workers: {time.perf_counter() - started:.0f} s wall"
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "table.md").write_text(text + "\n")
     figure(results, args.out / "monte_carlo_radio.png")
