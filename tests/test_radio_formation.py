@@ -37,7 +37,8 @@ def test_the_committed_radio_systems_are_the_arrowhead_and_the_crossing():
 @pytest.mark.parametrize("base", [ARROWHEAD, CROSSING], ids=lambda f: f.name)
 def test_each_supervisor_hears_exactly_what_it_read_directly_through_its_radio(base):
     """The radio's inputs are the base system's neighbour connections into the supervisor (same
-    sources, same names); the supervisor's neighbour inputs all come from its own radio."""
+    sources, same names); the supervisor's neighbour inputs all come from its own radio: the held
+    copies and each slot's age."""
     radio = with_radio(base)
     direct, heard = formation_connections(base), formation_connections(radio)
     for quad in base.quads:
@@ -49,7 +50,8 @@ def test_each_supervisor_hears_exactly_what_it_read_directly_through_its_radio(b
         into_supervisor = [(a, av, bv) for a, av, b, bv in heard if b == sup and quad_of(a) != quad.name]
         assert into_supervisor == []
         held = {(av, bv) for a, av, b, bv in heard if a == rad and b == sup}
-        assert held == {(f"{bv}_held", bv) for _, _, bv in expected}
+        ages = {(f"n{slot}_age", f"n{slot}_age") for slot in range(1, len(quad.neighbours) + 1)}
+        assert held == {(f"{bv}_held", bv) for _, _, bv in expected} | ages
         assert ("radio" in roles(radio, quad)) == bool(quad.neighbours)
 
 
