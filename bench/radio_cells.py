@@ -99,6 +99,30 @@ def markdown(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _counts(r: dict) -> str:
+    """``collisions / d_s violations / deadlocks`` of one cell, a nonzero count with its interval."""
+    parts = []
+    for kind in KINDS:
+        k = r["kinds"][kind]
+        lo, hi = k["interval"]
+        parts.append(f"{k['count']} ({100 * lo:.0f}-{100 * hi:.0f} %)" if k["count"] else "0")
+    return " / ".join(parts)
+
+
+def compact(results: list[dict]) -> str:
+    """docs/supervision.md's table: one row per cell, per system and method its three counts."""
+    columns = [(system, method) for system in dict.fromkeys(r["system"] for r in results) for method in RADIO_METHODS]
+    rows = {(r["system"], r["method"], r["latency"], r["loss"]): r for r in results}
+    runs = {c: sorted({r["ok"] for r in results if (r["system"], r["method"]) == c}) for c in columns}
+    head = " | ".join(f"{system} {RADIO_METHODS[method]} ({'/'.join(map(str, runs[(system, method)]))} runs)"
+                      for system, method in columns)
+    lines = [f"| cell | {head} |", "|---" * (len(columns) + 1) + "|"]
+    for latency, loss in CELLS:
+        cells = [_counts(rows[(*c, latency, loss)]) if (*c, latency, loss) in rows else "-" for c in columns]
+        lines.append(f"| {cell_label(latency, loss)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def verdicts(results: list[dict]) -> str:
     """Per system and method: the cells at 0 collisions (the largest latency per loss) and the
     first cell, in order of latency then loss, with a collision and with a d_s violation."""
@@ -196,7 +220,8 @@ def radio_study(args) -> None:
         raise SystemExit(f"{args.out}: no finished chunk")
     order = {(s, m, c): k for k, (s, m, c) in enumerate((s, m, c) for s in SYSTEMS for m in RADIO_METHODS for c in CELLS)}
     results.sort(key=lambda r: order[(r["system"], r["method"], (r["latency"], r["loss"]))])
-    text = markdown(results) + "\n\n" + verdicts(results) + f"\n\n{sum(r['runs'] for r in results)} runs"
+    text = (markdown(results) + "\n\n" + compact(results) + "\n\n" + verdicts(results) +
+            f"\n\n{sum(r['runs'] for r in results)} runs")
     if not args.report_only:
         text += f", {args.workers} workers: {time.perf_counter() - started:.0f} s wall"
     args.out.mkdir(parents=True, exist_ok=True)
