@@ -202,6 +202,12 @@ def main() -> None:
                         help="--radio: chunks of --samples runs per cell for the age-aware filter")
     parser.add_argument("--figure", type=Path, default=None, help="--radio: also write the figure here")
     parser.add_argument("--until", default=None, help="--radio: start no chunk after this UTC time (HH:MM)")
+    parser.add_argument("--methods", nargs="+", choices=("example2", "cbf", "agecbf"), default=None,
+                        help="--radio: the methods to run (default: all three)")
+    parser.add_argument("--cells", nargs="+", default=None,
+                        help="--radio: the cells to run as LATENCY:LOSS, e.g. 100:0 100:30 (default: all twelve)")
+    parser.add_argument("--supervisor", action="append", default=None, metavar="NAME=VALUE",
+                        help="--radio: set this parameter on every supervisor (e.g. cbf_snap=50)")
     parser.add_argument("--report-only", action="store_true",
                         help="--radio: run nothing, write the table and figure of the chunks that finished")
     args = parser.parse_args()

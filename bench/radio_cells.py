@@ -39,16 +39,25 @@ def cell_label(latency: int, loss: str) -> str:
     return f"{'1 step' if latency == 1 else f'{latency} ms'}, loss {loss}"
 
 
-def cell_grid(system: str, latency: int, loss: str) -> dict:
-    """The sweep's single-valued grid axes that put every radio of ``system`` in the cell."""
+def overrides(args) -> list[tuple[str, float]]:
+    """``--supervisor NAME=VALUE``: a parameter set on every supervisor of the system."""
+    return [(name, float(value)) for name, value in (text.split("=", 1) for text in args.supervisor or ())]
+
+
+def cell_grid(system: str, latency: int, loss: str, supervisor=()) -> dict:
+    """The sweep's single-valued grid axes that put every radio of ``system`` in the cell (and
+    every supervisor's parameters of ``supervisor``, ``(name, value)`` pairs)."""
     formation = with_radio(SYSTEMS[system][0])
     radios = [f"{quad.name}_radio" for quad in formation.quads if quad.neighbours]
     values = {"latency": latency, **LOSSES[loss]}
-    return {f"{radio}.{name}": [value] for radio in radios for name, value in values.items()}
+    grid = {f"{radio}.{name}": [value] for radio in radios for name, value in values.items()}
+    grid.update({f"{quad.name}_supervisor.{name}": [value] for quad in formation.quads for name, value in supervisor})
+    return grid
 
 
 def chunk_folder(args, system: str, method: str, latency: int, loss: str, chunk: int) -> Path:
-    return args.out / f"{system}-{method}-L{latency}-{loss.split()[0]}-{chunk}"
+    changed = "".join(f"-{name}{value:g}" for name, value in overrides(args))
+    return args.out / f"{system}-{method}-L{latency}-{loss.split()[0]}{changed}-{chunk}"
 
 
 def cell_runs(client, args, system: str, method: str, latency: int, loss: str, chunk: int):
@@ -60,7 +69,7 @@ def cell_runs(client, args, system: str, method: str, latency: int, loss: str, c
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return sweep(args.build / "ssp" / f"{system}-radio.ssp", parameter_set=f"{method}-ideal",
-                     vary=cell_grid(system, latency, loss), sample=sample, samples=args.samples,
+                     vary=cell_grid(system, latency, loss, overrides(args)), sample=sample, samples=args.samples,
                      seed=args.seed + chunk, stop_time=20.0, client=client, out_dir=out,
                      collision_distance=COLLISION, figure=False, progress=lambda done, total: None)
 
@@ -81,11 +90,14 @@ def cell_summary(system: str, method: str, latency: int, loss: str, tables: list
 
 def plan(args) -> list[tuple]:
     """The chunks in the order they run: every method's first chunk in every cell, then the
-    age-aware filter's others (so a study cut short has every cell of every method)."""
-    order = [(system, method, latency, loss, 0) for system in args.systems for method in RADIO_METHODS
-             for latency, loss in CELLS]
-    order += [(system, "agecbf", latency, loss, chunk) for chunk in range(1, args.chunks)
-              for system in args.systems for latency, loss in CELLS]
+    age-aware filter's others (so a study cut short has every cell of every method);
+    ``--methods``, ``--cells`` (``LATENCY:LOSS``, e.g. ``100:30``) choose a part."""
+    methods = args.methods or list(RADIO_METHODS)
+    cells = [(latency, loss) for latency, loss in CELLS if not args.cells or f"{latency}:{loss.split()[0]}" in args.cells]
+    order = [(system, method, latency, loss, 0) for system in args.systems for method in methods
+             for latency, loss in cells]
+    order += [(system, "agecbf", latency, loss, chunk) for chunk in range(1, args.chunks * ("agecbf" in methods))
+              for system in args.systems for latency, loss in cells]
     return order
 
 
