@@ -147,6 +147,8 @@ def verdicts(results: list[dict]) -> str:
             safe = []
             for loss in LOSSES:
                 clean = [r["latency"] for r in rows if r["loss"] == loss]
+                if not clean:
+                    continue
                 bad = [r["latency"] for r in rows if r["loss"] == loss and r["kinds"]["collision"]["count"]]
                 ok = [latency for latency in clean if not bad or latency < min(bad)]
                 safe.append(f"loss {loss}: {'none' if not ok else cell_label(max(ok), loss).split(',')[0]}")
