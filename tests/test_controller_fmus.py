@@ -45,10 +45,11 @@ EXPECTED = {
         # the first table, then what was appended (value references of the first kept)
         parameter=["enabled", "n1_enabled", "n2_enabled", "d_star", "k1", "k2"] + DMAT + MODEL
         + [f"n{k}_enabled" for k in range(3, K + 1)] + ["method", "d_s", "cbf_k0", "cbf_k1", "cbf_a_max"]
-        + [f"n{k}_share" for k in range(1, K + 1)] + ["cbf_turn", "cbf_margin"],
+        + [f"n{k}_share" for k in range(1, K + 1)] + ["cbf_turn", "cbf_margin", "cbf_snap", "cbf_jerk", "cbf_age_max"],
         input=STATE + ["Ub_cmd", "Mx_cmd", "My_cmd", "Mz_cmd"] + AD + NB
         + [f"n{k}_{v}" for k in (1, 2) for v in JERK + AD]
-        + [f"n{k}_{v}" for k in range(3, K + 1) for v in NEIGHBOUR + JERK + AD] + PARTIALS,
+        + [f"n{k}_{v}" for k in range(3, K + 1) for v in NEIGHBOUR + JERK + AD] + PARTIALS
+        + [f"n{k}_age" for k in range(1, K + 1)],
         output=["Ub", "Mx", "My", "Mz", "distance", "a_cmd_x", "a_cmd_y", "a_cmd_z", "active"] + JERK
         + [f"ad_{o}_applied_{a}" for o in ("dot", "ddot") for a in "xyz"]),
 }
