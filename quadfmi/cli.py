@@ -7,11 +7,12 @@
                     [--results-format csv|npy] [--no-figures] [--figures-for QUAD ...] [--force]
                     [--no-report] [--animate] [--threads N] [--algorithm gauss-seidel|jacobi]
                     [--scenario FILE] [--engine master|libcosim|ecos|fmpy]
-    quadfmi compare RESULTS_A RESULTS_B [--tolerance T] [--figure FILE | --no-figure]
+    quadfmi compare RESULTS_A RESULTS_B [--tolerance T] [--figure FILE | --no-figure] [--out DIR]
     quadfmi animate RESULTS_DIR [--out flight.mp4|flight.gif] [--fps N] [--speed X] [--view top|3d]
     quadfmi stability [SSP --parameter-set NAME] [--json FILE] [--out DIR] [--latency L[,L...]]
     quadfmi formation --quads N [--layout grid|vee|ring|disc] [--spacing S] [--watch K]
-                      [--start mirrored|slots] [--name NAME] [--radio] --out DIR
+                      [--start mirrored|slots] [--path circle|line] [--to SHAPE]
+                      [--transition-start T0] [--transition-duration TD] [--name NAME] [--radio] --out DIR
     quadfmi sweep SSP [--parameter-set NAME] --vary comp.var=... | --sample comp.var=... [--out DIR]
     quadfmi container SSP [--parameter-set NAME] [--fmi 2|3] [--quad NAME] [--out F.fmu]
                       [--schedule sequential|parallel]
@@ -19,19 +20,21 @@
 Exit status: 0 done, 1 the simulation (or, for ``stability``, the verdict; for ``compare``, the
 tolerance) failed, 2 a user
 mistake (one line on stderr naming it; argparse's own usage errors too), 128 + the signal when
-interrupted: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (nothing staged nor unpacked is left).
+interrupted: 130 Ctrl-C (SIGINT), 143 SIGTERM, 129 SIGHUP (nothing staged nor unpacked is left);
+141 when the reader of standard output goes away (``quadfmi stability | head``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import warnings
 
 from quadfmi import __version__, defaults
 from quadfmi.errors import SimulationError, UserError
-from quadfmi.interrupts import INTERRUPTS, Interrupted
+from quadfmi.interrupts import INTERRUPTS, Interrupted, interrupts_held
 
 __all__ = ["UserError", "main", "make_parser"]
 
@@ -62,11 +65,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
-    """``quadfmi animate``, with ``quadfmi run``'s progress bar (animate does not import run)."""
-    from quadfmi.animate import animate
-    from quadfmi.run import _ProgressBar
+    """``quadfmi animate``, with ``quadfmi run``'s progress bar."""
+    from quadfmi.progress import ProgressBar
+    from quadfmi.views.animate import animate
 
-    bar = _ProgressBar()
+    bar = ProgressBar()
     bar.ANNOUNCE = float("inf")          # the run's size announcement does not apply to frames
     path = animate(args.results_dir, out=args.out, fps=args.fps, speed=args.speed, view=args.view,
                    dpi=args.dpi, progress=bar)
@@ -82,17 +85,30 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 def _cmd_formation(args: argparse.Namespace) -> int:
     from quadfmi.ssp.formations import generate_formation, with_radio
+    from quadfmi.ssp.shows import LINE_PATH, show_formation
     from quadfmi.ssp.writer import roles, write_formation_folder
 
+    start = args.start or ("slots" if args.to else "mirrored")
+    path = LINE_PATH if args.path == "line" else None
+    timing = dict(transition_start=args.transition_start, transition_duration=args.transition_duration)
+    if args.to is None and timing != dict.fromkeys(timing):
+        raise UserError("--transition-start and --transition-duration need --to (a show)")
+    show = {} if args.to is None else dict(to=args.to, **{
+        k: getattr(defaults, k.upper()) if v is None else v for k, v in timing.items()})
     try:
-        formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
-                                       watch=args.watch, start=args.start, name=args.name)
+        if args.to is None:
+            formation = generate_formation(args.quads, layout=args.layout, spacing=args.spacing,
+                                           watch=args.watch, start=start, name=args.name, path=path)
+        else:
+            formation = show_formation(args.quads, layout=args.layout, spacing=args.spacing, watch=args.watch,
+                                       start=start, name=args.name, path=path, **show)
     except ValueError as exc:
         raise UserError(str(exc)) from exc
     if args.radio:
         formation = with_radio(formation, name=args.name)
     folder = write_formation_folder(formation, args.out, quads=args.quads, layout=args.layout,
-                                    spacing=args.spacing, watch=args.watch, start=args.start, radio=args.radio)
+                                    spacing=args.spacing, watch=args.watch, start=start, radio=args.radio,
+                                    path=args.path, **show)
     components = sum(len(roles(formation, quad)) for quad in formation.quads)
     print(f"{formation.name}: {len(formation.quads)} quads, {components} components, "
           f"parameter sets {', '.join(s.name for s in formation.parameter_sets)}: {folder}")
@@ -100,7 +116,10 @@ def _cmd_formation(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from quadfmi.sweep import sweep_cli
+    # Dask's import takes a second or two: a signal then lands once it is done, not inside one of
+    # its class bodies (where Python turns the KeyboardInterrupt into a RuntimeError: exit 1, a traceback)
+    with interrupts_held():
+        from quadfmi.sweep import sweep_cli
 
     return sweep_cli(args)
 
@@ -173,12 +192,13 @@ def make_parser() -> argparse.ArgumentParser:
                         "same to the bit")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default=None,
                    help="coupling algorithm: gauss-seidel (default: fresh outputs of the components "
-                        "stepped before) or jacobi (every input as of the step's start, as libcosim)")
+                        "stepped before) or jacobi (every input as of the step's start, as libcosim; the "
+                        "default with another --engine)")
     p.add_argument("--scenario", default=None, metavar="FILE",
                    help="variable actions at times, a libcosim scenario file (JSON or YAML; default: none)")
     p.add_argument("--engine", default=None, metavar="NAME",
                    help="the engine: master (default), libcosim, ecos or fmpy (simulate_ssp); the others "
-                        "step Jacobi and need the engines extra (docs/interop.md)")
+                        "step Jacobi and need the engines extra, libcosim plays --scenario too (docs/interop.md)")
     p.set_defaults(func=_cmd_run)
 
     p = _command(sub, "compare", "deviations between two results folders of quadfmi run, their closest "
@@ -190,6 +210,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help="absolute deviation allowed, in each variable's unit (default: 1e-6)")
     p.add_argument("--figure", default="deviation.png", help="the deviation figure (default: deviation.png)")
     p.add_argument("--no-figure", action="store_true", help="draw no figure")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write the comparison into DIR: compare.json, the figure and report.html "
+                        "(default: none)")
     p.set_defaults(func=_cmd_compare)
 
     p = _command(sub, "animate", "a results folder of quadfmi run as a video: MP4 or GIF",
@@ -210,9 +233,21 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--spacing", type=float, default=2.0, help="slot spacing in m (default: 2)")
     p.add_argument("--watch", type=int, default=2,
                    help="neighbours each follower's supervisor watches: its nearest earlier slots (default: 2)")
-    p.add_argument("--start", choices=("mirrored", "slots"), default="mirrored",
-                   help="initial positions: slots reflected through the leader's (default), or on them")
-    p.add_argument("--name", default=None, help="system name (default: <layout><quads>, -radio appended with --radio)")
+    p.add_argument("--start", choices=("mirrored", "slots"), default=None,
+                   help="initial positions: slots reflected through the leader's, or on them (default: "
+                   "mirrored, slots with --to)")
+    p.add_argument("--path", choices=("circle", "line"), default="circle",
+                   help="leader path: the paper's 10 m circle (default) or a straight line at 1 m/s along x")
+    p.add_argument("--to", default=None, metavar="SHAPE",
+                   help="a show: change to this shape in flight, a layout (grid, vee, ring, disc) or a file of "
+                   "'xi, gamma' slot lines, centred on the first; slots paired by CAPT (docs/shows.md; default: "
+                   "none, the formation keeps its shape)")
+    p.add_argument("--transition-start", type=float, default=None,
+                   help=f"with --to: when the slots start to move, in s (default: {defaults.TRANSITION_START:g})")
+    p.add_argument("--transition-duration", type=float, default=None,
+                   help=f"with --to: how long they take, in s (default: {defaults.TRANSITION_DURATION:g})")
+    p.add_argument("--name", default=None, help="system name (default: <layout><quads>, with --to "
+                   "<layout>-to-<shape><quads>; -radio appended with --radio)")
     p.add_argument("--radio", action="store_true",
                    help="a radio component between each quad and its supervisor's neighbour inputs, with "
                    "the sets example2-<link> for the links ideal, 20ms, 50ms-loss10, 100ms-burst30 (docs/radio.md)")
@@ -292,7 +327,9 @@ def main(argv: list[str] | None = None) -> int:
     with Interrupted() as interrupted, warnings.catch_warnings():
         warnings.showwarning = one_line
         try:
-            return args.func(args)
+            status = args.func(args)
+            sys.stdout.flush()      # here, where a reader gone away is seen, not at the interpreter's exit
+            return status
         except UserError as exc:
             print(f"quadfmi {args.command}: error: {exc}", file=sys.stderr)
             return 2
@@ -303,6 +340,15 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         except KeyboardInterrupt:
             return _interrupted(interrupted)
+        except BrokenPipeError:
+            return _reader_gone()
+
+
+def _reader_gone() -> int:
+    """The reader of standard output went away (``quadfmi ... | head``): nothing more is written
+    there (Python's own flush at exit included), and the status is a shell's for SIGPIPE."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 128 + signal.SIGPIPE
 
 
 def _interrupted(interrupted: Interrupted) -> int:

@@ -9,7 +9,7 @@ import pytest
 import quadfmi
 from quadfmi.errors import SSPError
 from quadfmi.master import Simulation, simulate
-from quadfmi.master.summary import RunSummary
+from quadfmi.formation.summary import RunSummary
 
 #: follower 2's supervisor's view of follower 1 (its neighbour slot 1): moved 1 km away, the
 #: supervisor sees no one within d* and lets go
@@ -55,6 +55,27 @@ def test_set_changes_the_run_from_that_step_on_and_not_before(arrowhead):
     assert changed[:k + 1].tobytes() == plain[:k + 1].tobytes()
     assert plain["follower2_supervisor.active"][k + 1] and not changed["follower2_supervisor.active"][k + 1]
     assert changed["follower2_plant.x"][k + 1] != plain["follower2_plant.x"][k + 1]
+
+
+@pytest.mark.parametrize("enabled", [False, True])
+def test_a_supervisor_switched_at_5s_through_its_tunable_enabled(arrowhead, enabled):
+    """Example 2, follower 2 within d* of follower 1 at 5 s: its supervisor (``enabled``, a
+    tunable parameter) switched off, or on in a run started without it. The rows up to 5 s are
+    bitwise those of the run left alone, the next one has the new ``active`` and the quad then
+    flies another path."""
+    start = {"follower2_supervisor.enabled": not enabled}
+    alone = simulate(arrowhead, parameter_set="example2", stop_time=5.1, start_values=start)
+    with Simulation(arrowhead, parameter_set="example2", stop_time=5.1, start_values=start) as sim:
+        sim.run_until(5.0)
+        assert sim.get("follower2_supervisor.active") is not enabled
+        sim.set("follower2_supervisor.enabled", enabled)
+        sim.run_until()
+        switched = sim.results
+    k = 5000
+    assert switched[:k + 1].tobytes() == alone[:k + 1].tobytes()
+    assert bool(alone["follower2_supervisor.active"][k + 1]) is not enabled
+    assert bool(switched["follower2_supervisor.active"][k + 1]) is enabled
+    assert switched["follower2_plant.x"][k + 2] != alone["follower2_plant.x"][k + 2]
 
 
 def changed_at(arrowhead, threads: int, time: float = 4.0, stop_time: float = 4.5):
@@ -116,8 +137,8 @@ def test_an_unconnected_input_is_set_in_its_fmu(arrowhead):
 
 
 @pytest.mark.parametrize("name, action, message", [
-    ("follower2_supervisor.enabled", "override",
-     r"follower2_supervisor\.enabled is a fixed parameter: only inputs and tunable parameters can be changed"),
+    ("follower2_supervisor.method", "override",
+     r"follower2_supervisor\.method is a fixed parameter: only inputs and tunable parameters can be changed"),
     ("follower2_plant.x", "override", r"follower2_plant\.x is a continuous output"),
     ("follower2_supervisor.nope", "override", r"component follower2_supervisor has no variable 'nope'"),
     ("nobody.x", "bias", r"nobody\.x: no component 'nobody'"),
@@ -128,6 +149,20 @@ def test_what_cannot_be_changed_is_refused_in_one_line(arrowhead, name, action, 
         with pytest.raises(SSPError, match=message) as caught:
             sim.check(name, action, 1.0)
         assert "\n" not in str(caught.value)
+
+
+def test_a_tunable_value_its_rules_refuse_is_one_line_and_changes_nothing(arrowhead):
+    """``d_star = -1`` at 0.1 s: one line naming the rule the FMU logged; the run goes on with
+    the value before, bitwise the run left alone."""
+    plain = simulate(arrowhead, parameter_set="example2", stop_time=0.2)
+    with Simulation(arrowhead, parameter_set="example2", stop_time=0.2) as sim:
+        sim.run_until(0.1)
+        with pytest.raises(SSPError, match=r"follower2_supervisor\.d_star = -1\.0 failed: .*d_star = -1 must be > 0")\
+                as caught:
+            sim.set("follower2_supervisor.d_star", -1.0)
+        assert "\n" not in str(caught.value) and sim.get("follower2_supervisor.d_star") == 1.5
+        sim.run_until()
+        assert sim.results.tobytes() == plain.tobytes()
 
 
 def test_steps_stay_within_the_run(arrowhead):

@@ -13,7 +13,7 @@ import pytest
 from PIL import Image
 
 from quadfmi.cli import main as cli_main
-from quadfmi.master.summary import MANY_QUADS
+from quadfmi.formation.summary import MANY_QUADS
 from quadfmi.output import MANIFEST
 from quadfmi.run import run_formation
 
@@ -73,8 +73,9 @@ def open_report(browser, folder):
 
 
 def markers(page):
-    """The marker trace's positions as the page holds them, and the slider's position."""
-    return page.evaluate("""() => { const gd = document.getElementById('paths'), m = gd.data[gd.data.length - 1];
+    """The marker trace's positions as plotly drew them (its full data: the page holds them as
+    base64 typed arrays, which plotly decodes there), and the slider's position."""
+    return page.evaluate("""() => { const gd = document.getElementById('paths'), m = gd._fullData[gd._fullData.length - 1];
         return {x: Array.from(m.x), y: Array.from(m.y), z: Array.from(m.z), active: gd.layout.sliders[0].active,
                 time: Number(gd.layout.sliders[0].steps[gd.layout.sliders[0].active].args[0][0])}; }""")
 
@@ -88,7 +89,7 @@ def recorded_positions(folder, time, quads):
 def expected_traces(summary, quads):
     acted = sum(1 for s in summary["supervisors"] if s["activations"])
     small = len(quads) <= MANY_QUADS
-    return {"paths": len(quads) + acted + 1,
+    return {"paths": len(quads) + acted + 1 if small else 1 + bool(acted) + 1,     # paths, evading, markers
             "distances": len(quads) * (len(quads) - 1) // 2 if small else 2,
             "activations": 1 if acted else 0,
             "error": len(quads) - 1 if small else 2}
@@ -160,7 +161,7 @@ def test_without_positions_neither_report_nor_animation(artefacts, tmp_path):
 
 
 def test_the_summary_shows_numbers_rounded_to_what_they_mean_and_names_every_column():
-    from quadfmi.report import summary_html
+    from quadfmi.views.report import summary_html
 
     summary = {"ssp": "arrowhead.ssp", "parameter_set": "example1", "stop_time": 20.0, "step": 0.001,
                "output_interval": 0.01, "wall_time": 0.20804337500004522, "real_time_factor": 96.13455791,
@@ -174,3 +175,55 @@ def test_the_summary_shows_numbers_rounded_to_what_they_mean_and_names_every_col
     assert rows["a"] == ["b", "min distance [m]", "at t [s]", "collision (&lt; 0.1 m)"]     # the header
     assert rows["follower1"] == ["follower2", "0.039", "4.771", "yes"]
     assert rows["leader"] == ["follower1", "4.500", "0.000", "no"]
+
+
+@pytest.fixture(scope="module")
+def comparison(artefacts, tmp_path_factory):
+    """``quadfmi compare A B --out DIR`` of Example 2 over 1 s, Gauss-Seidel against Jacobi (mm
+    apart, tests/test_engines.py): the comparison's own folder."""
+    root = tmp_path_factory.mktemp("compare")
+    for name, options in (("gs", []), ("jacobi", ["--algorithm", "jacobi"])):
+        assert cli_main(["run", str(artefacts["arrowhead.ssp"]), "--parameter-set", "example2", "--stop-time", "1",
+                         "--no-figures", "--no-report", "--out", str(root / name), *options]) == 0
+    assert cli_main(["compare", str(root / "gs"), str(root / "jacobi"), "--tolerance", "1e-6",
+                     "--out", str(root / "cmp")]) == 1
+    return root / "cmp"
+
+
+def test_the_comparison_report_in_chromium(browser, comparison):
+    """Its deviation figure holds compare.json's curves (a quad's position deviation and the
+    largest of any variable, as stored) on a logarithmic axis, its table a row per common
+    variable with the values of compare.json; offline, no console error."""
+    import json
+
+    stored = json.loads((comparison / "compare.json").read_text())
+    assert sorted(p.name for p in comparison.iterdir()) == [MANIFEST, "compare.json", "deviation.png", "report.html"]
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    page.set_default_timeout(120_000)
+    errors, requests = [], []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: requests.append(r.url))
+    url = (comparison / "report.html").resolve().as_uri()
+    try:
+        page.goto(url)
+        page.wait_for_function("document.querySelectorAll('.js-plotly-plot').length == 1")
+        drawn = page.evaluate("""() => { const gd = document.getElementById('deviation');
+            return {names: gd.data.map(t => t.name), y: gd.data.map(t => Array.from(t.y)),
+                    x: Array.from(gd.data[0].x), type: gd._fullLayout.yaxis.type}; }""")
+        curves = {k: v for k, v in stored["curves"].items() if k != "time"}
+        assert drawn["names"] == list(curves) and drawn["type"] == "log"
+        assert drawn["names"] == [f"{q} position (m)" for q in ("leader", "follower1", "follower2")] + ["any variable"]
+        assert drawn["x"] == stored["curves"]["time"] and drawn["y"] == list(curves.values())
+        assert max(curves["follower2 position (m)"]) > 1e-6 > min(curves["leader position (m)"][:2])
+        table = page.evaluate("""() => Array.from(document.querySelectorAll('#comparison ~ table tr'))
+            .slice(1).map(r => Array.from(r.cells).map(c => c.textContent))""")
+        assert len(table) == len(stored["variables"]) and len(stored["over"]) > 0
+        assert [row[0] for row in table] == [v["variable"] for v in stored["variables"]]
+        first = stored["variables"][0]
+        assert table[0][1] == f"{first['max_abs']:.3e}" and table[0][4] == f"{first['first_over']:.6g}"
+        picture = np.asarray(Image.open(io.BytesIO(page.locator("#deviation").screenshot())).convert("RGB"))
+        assert (picture.min(axis=2) < 200).mean() > 0.01                       # not blank
+        assert errors == [] and set(requests) == {url}
+    finally:
+        page.close()

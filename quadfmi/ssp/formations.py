@@ -81,6 +81,8 @@ class Quad:
         Further quads (any, the leader included) that the barrier filter also watches; the
         neighbour slots are ``watches + barrier_watches``, at most
         :data:`SUPERVISOR_NEIGHBOUR_SLOTS`.
+    goal_offset : (float, float), optional
+        A show's slot at the end of its transition (``path``'s ``transition_*``, docs/shows.md).
     """
 
     name: str
@@ -88,6 +90,7 @@ class Quad:
     initial_position: tuple[float, float, float]
     watches: tuple[str, ...] = ()
     barrier_watches: tuple[str, ...] = ()
+    goal_offset: tuple[float, float] | None = None
 
     @property
     def neighbours(self) -> tuple[str, ...]:
@@ -285,7 +288,6 @@ SIX_QUAD = Formation(
 )
 
 
-
 #: Slot layouts of :func:`generate_formation`.
 LAYOUTS = ("grid", "vee", "ring", "disc")
 #: The most quads of a generated formation: 4000 components, written in 9 s with 230 MB
@@ -469,14 +471,12 @@ def crossing_formation(stagger: float = 0.15, leader_share: float | None = 0.5) 
 
 
 def with_radio(formation: Formation, links=RADIO_LINKS, name: str | None = None) -> Formation:
-    """``formation`` with a radio between each quad and its supervisor's neighbour inputs: one
-    parameter set ``<set>-<link>`` per supervised set of ``formation`` (and per barrier set
-    ``cbf`` its age-aware twin ``agecbf``, ``method = 2``) and link (e.g. ``example2-20ms``,
-    ``agecbf-100ms-burst30``); named ``<name>-radio`` by default."""
-    supervised = [parameter_set for parameter_set in formation.parameter_sets if parameter_set.supervisor_enabled]
+    """``formation`` with a radio between each quad and its supervisor's neighbour inputs: a set
+    ``<set>-<link>`` per supervised set (and ``cbf``'s age-aware twin ``agecbf``, ``method = 2``)
+    and link (e.g. ``agecbf-100ms-burst30``); named ``<name>-radio`` by default."""
+    supervised = [p for p in formation.parameter_sets if p.supervisor_enabled]
     supervised += [replace(p, name=f"age{p.name}", method=2) for p in supervised if p.method == 1]
-    sets = tuple(replace(parameter_set, name=f"{parameter_set.name}-{link.name}", radio=link)
-                 for parameter_set in supervised for link in links)
+    sets = tuple(replace(p, name=f"{p.name}-{link.name}", radio=link) for p in supervised for link in links)
     return replace(formation, name=name or f"{formation.name}-radio", parameter_sets=sets,
                    description=f"{formation.description}; the neighbours heard over a radio")
 

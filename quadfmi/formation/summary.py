@@ -5,9 +5,10 @@ or from a result recorded at every step (:func:`summarize`); plus the small read
 result that the figures share (:func:`quad_names`, :func:`positions`, :func:`active_intervals`,
 :func:`watched_pairs`).
 
-:class:`RunSummary` is an observer for :func:`quadfmi.master.simulate` (``observers=[...]``): it
-sees every step's outputs, whatever the run records, and keeps only running minima, the
-supervisors' switching times and sums of squares, so its memory does not grow with the run.
+:class:`RunSummary` is an observer for :func:`quadfmi.master.simulate` (``observers=[...]``,
+:mod:`quadfmi.master.observers`): it sees every step's outputs, whatever the run records, and keeps
+only running minima, the supervisors' switching times and sums of squares, so its memory does not
+grow with the run.
 
 * ``pairs``: the minimum distance of every pair of quads and its time (first time reached),
   with a collision flag (below ``collision_distance``);
@@ -20,8 +21,10 @@ supervisors' switching times and sums of squares, so its memory does not grow wi
   are summed row by row in C with Neumaier's compensated sum, so the result does not depend on
   how the master chunks the run (its chunks grow with the wall time they take).
 
-:class:`RunSummary` runs inside the compiled step loop (``quadfmi/master/native/summary.c``, over
-ctypes in :mod:`quadfmi.master.accumulator`). Up to :data:`ALL_PAIRS_QUADS` quads every pair is
+:class:`RunSummary` runs inside the compiled step loop: it sets the master's compiled observer
+(``quadfmi/master/native/summary.c``, over ctypes in :mod:`quadfmi.master.accumulator`) to the
+formation's columns: the quads' positions as points, the supervisors' ``active`` outputs as
+flags, the followers' positions tracked against their references. Up to :data:`ALL_PAIRS_QUADS` quads every pair is
 visited at every step, at a few nanoseconds a pair, and ``pairs`` lists every pair, its minimum
 bitwise the one :func:`summarize` finds in a result recorded at every step. Above, a cell grid
 finds the pairs within :data:`PAIR_REACH` of each other at each step (O(n) a step, not
@@ -36,6 +39,8 @@ import itertools
 import math
 
 import numpy as np
+
+from quadfmi.master.accumulator import SummaryAccumulator
 
 #: Pairs of quads closer than this are reported as colliding (m).
 COLLISION_DISTANCE = 0.1
@@ -59,9 +64,10 @@ CLOSEST_PAIRS = 100
 class RunSummary:
     """Minimum pair distances, supervisor activity and formation error, accumulated in C.
 
-    The master hands its :attr:`accumulator` to the compiled step loop, which accounts for every
-    step's row as it steps (:class:`quadfmi.master.accumulator.SummaryAccumulator`); :meth:`update` feeds
-    it rows from elsewhere (any chunking gives the same result, bitwise).
+    Once started, its :attr:`compiled` part is fed every step's row by the master's compiled step
+    loop (:class:`quadfmi.master.accumulator.SummaryAccumulator`); :meth:`update` feeds it rows
+    from elsewhere (any chunking gives the same result, bitwise). :meth:`finish` keeps the
+    result and lets the accumulator go.
 
     Parameters
     ----------
@@ -91,12 +97,10 @@ class RunSummary:
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
         self.all_pairs_quads, self.reach, self.skin, self.closest = all_pairs_quads, reach, skin, closest
-        self.accumulator = None
+        self.accumulator = self.compiled = self._kept = None
 
     def start(self, columns: list[str]) -> None:
         """Find the quads (components ``<quad>_plant`` with a position), supervisors, references."""
-        from quadfmi.master.accumulator import SummaryAccumulator
-
         index = {name: i for i, name in enumerate(columns)}
         self.quads = [name[: -len("_plant.x")] for name in columns if name.endswith("_plant.x")]
         position = {q: [index[f"{q}_plant.{axis}"] for axis in "xyz"] for q in self.quads}
@@ -104,16 +108,23 @@ class RunSummary:
         self._followers = [q for q in self.quads[1:] if f"{q}_reference.x_ref" in index]
         self.accumulator = SummaryAccumulator(
             position=[position[q] for q in self.quads],
-            active=[index[f"{q}_supervisor.active"] for q in self._supervised],
-            follower_position=[position[q] for q in self._followers],
-            reference=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
+            flags=[index[f"{q}_supervisor.active"] for q in self._supervised],
+            tracked=[position[q] for q in self._followers],
+            target=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
             settle_time=self.settle_time, reach=0.0 if len(self.quads) <= self.all_pairs_quads else self.reach,
             skin=self.skin)
+        self.compiled = self.accumulator.compiled
         self._intervals = {q: [] for q in self._supervised}
 
     def update(self, time: np.ndarray, values: np.ndarray) -> None:
         """Account for the rows ``values`` (rows x columns) at ``time``."""
-        self.accumulator.rows(time, values)
+        self.accumulator.update(time, values)
+
+    def finish(self) -> None:
+        """The run is over: keep :meth:`result` and let the accumulator go (the memory of its
+        cell grid)."""
+        self._kept = self.result()
+        self.accumulator = self.compiled = None
 
     def _switches(self) -> None:
         """Take the supervisors' switches from the accumulator into the intervals."""
@@ -126,6 +137,8 @@ class RunSummary:
 
     def result(self) -> dict:
         """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...]}``."""
+        if self.accumulator is None:
+            return self._kept
         self._switches()
         acc = self.accumulator
         if acc.reach == 0.0:
@@ -276,7 +289,8 @@ def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -
         Rows with ``time`` and every quad's ``<quad>_plant.x/y/z`` (a result, a memory-mapped
         ``results.npy`` or a decimated copy: read ``block_values`` pair distances at a time).
     pairs : sequence of (str, str), optional
-        The pairs to look at (default: every pair of quads).
+        The pairs to look at (default: every pair of quads; above :data:`ALL_PAIRS_QUADS`
+        quads found by a k-d tree a row, the same pair and distance).
 
     Returns
     -------
@@ -285,6 +299,8 @@ def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -
         ``pairs``) and ``pairs`` (the list of ``(a, b)`` looked at).
     """
     quads = quad_names(result)
+    if pairs is None and len(quads) > ALL_PAIRS_QUADS:
+        return _closest_of_every_pair(result, quads)
     pairs = list(itertools.combinations(quads, 2)) if pairs is None else [tuple(p) for p in pairs]
     index = {q: i for i, q in enumerate(quads)}
     a = np.array([index[p[0]] for p in pairs], dtype=np.intp)
@@ -299,6 +315,36 @@ def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -
         which[r:r + step] = np.argmin(d, axis=1)
         distance[r:r + step] = d[np.arange(len(block)), which[r:r + step]]
     return {"time": np.asarray(result["time"], dtype=float), "distance": distance, "pair": which, "pairs": pairs}
+
+
+def _closest_of_every_pair(result: np.ndarray, quads: list[str], block_rows: int = 256) -> dict:
+    """:func:`closest_pairs` over every pair of a large formation, a k-d tree a row (O(n log n),
+    not the n (n - 1) / 2 distances): the tree's nearest neighbours give the smallest distance,
+    the pairs within it (up to a relative 1e-9) are measured as the all-pairs arithmetic does, and
+    the smallest of them wins, the first in :func:`itertools.combinations` order on a tie (as
+    ``argmin`` over every pair)."""
+    from scipy.spatial import cKDTree
+
+    n, rows = len(quads), len(result)
+    distance, which = np.empty(rows), np.empty(rows, dtype=np.intp)
+    for r in range(0, rows, block_rows):
+        block = np.stack([positions(result[r:r + block_rows], q) for q in quads], axis=1)   # rows x quads x 3
+        for k, xyz in enumerate(block):
+            tree = cKDTree(xyz)
+            neighbour = tree.query(xyz, k=2)[0][:, 1]
+            radius = max(float(neighbour.min()) * (1.0 + 1e-9), np.finfo(float).tiny)
+            ends = np.flatnonzero(neighbour <= radius)      # both ends of every pair within radius
+            if len(ends) == 2:                               # so one pair: no search
+                ij = ends[None, :]
+            else:
+                ij = tree.query_pairs(radius, output_type="ndarray")
+            i, j = ij[:, 0], ij[:, 1]
+            d = np.linalg.norm(xyz[i] - xyz[j], axis=1)
+            index = i * n - i * (i + 1) // 2 + (j - i - 1)          # the pair's place in combinations order
+            best = np.lexsort((index, d))[0]
+            distance[r + k], which[r + k] = d[best], index[best]
+    return {"time": np.asarray(result["time"], dtype=float), "distance": distance, "pair": which,
+            "pairs": list(itertools.combinations(quads, 2))}
 
 
 def minima_per_quad(quads, pairs: list[dict]) -> dict[str, dict]:

@@ -4,12 +4,14 @@ The page embeds plotly's JavaScript and every number it shows; it fetches nothin
 in a ``div`` of its own id:
 
 ``paths``
-    The 3-D paths of the quads (thick where a supervisor is active), and one marker trace with
-    every quad's position, moved by a time slider and a play button (:data:`SLIDER_FRAMES`
-    positions, on the drawn samples).
+    The 3-D paths of the quads (thick where a supervisor is active; above
+    :data:`~quadfmi.formation.summary.MANY_QUADS` quads one trace for all of them, at most
+    :data:`LARGE_PATH_POINTS` points), and one marker trace with every quad's position, moved by
+    a time slider and a play button (:data:`SLIDER_FRAMES` positions, on the drawn samples:
+    frames of the marker trace alone). The numbers are float32 typed arrays (:func:`_r`).
 ``distances``
     Every pair's distance against time with the ``d*``, ``d_s`` and collision lines; above
-    :data:`quadfmi.master.summary.MANY_QUADS` quads the closest pair and the closest watched pair
+    :data:`quadfmi.formation.summary.MANY_QUADS` quads the closest pair and the closest watched pair
     instead (the pair named on hover).
 ``activations``
     The intervals during which each supervisor was active (from ``summary.json``: every step).
@@ -18,26 +20,36 @@ in a ``div`` of its own id:
     followers for large formations.
 
 and a summary table (the run's settings and speed, each rounded to what it means:
-:data:`SETTINGS`; the closest pairs, the activations, the formation error RMS). The quads have
-the colours of :func:`quadfmi.flight.quad_colours`, as in the figures and the animation. The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
-the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.flight`).
+:data:`SETTINGS`; the closest pairs, the activations, the formation error RMS).
+
+A comparison's folder (``quadfmi compare A B --out DIR``: ``compare.json``) gets a ``report.html``
+of its own (:func:`write_comparison_report`), its section ``comparison`` (:func:`comparison_html`):
+A and B, the deviation against time in the ``deviation`` div (logarithmic, with the tolerance),
+the deviation table and the two runs side by side. The quads have
+the colours of :func:`quadfmi.views.flight.quad_colours`, as in the figures and the animation. The curves are the run sampled at up to :data:`REPORT_SAMPLES` times, each
+the recorded row nearest to its time, read in bounded memory (:mod:`quadfmi.views.flight`).
 """
 
 from __future__ import annotations
 
 import html
+import json
 from pathlib import Path
 
 import numpy as np
 
-from quadfmi.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight, results_file,
-                            row_count, time_span, watched_pairs_of)
-from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
+from quadfmi.formation.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs
+from quadfmi.views.flight import (Flight, box_aspect, pair_distances, pairs_of, quad_colours, read_flight,
+                                  results_file, row_count, time_span, watched_pairs_of)
 
 #: Samples of the paths and curves.
 REPORT_SAMPLES = 1000
 #: Positions of the time slider (and frames of the play button).
 SLIDER_FRAMES = 101
+#: Points of the paths of a large formation (above MANY_QUADS quads), over all its quads: the
+#: page's size and drawing time grow with them (a thousand quads' report of 2 s drew in chromium
+#: in 15 s with 100,000 and in 12 s with 30,000, beside 5 s for an empty page, at load 10).
+LARGE_PATH_POINTS = 50_000
 #: Rows of the summary table's pair and formation-error lists for large formations.
 TABLE_ROWS = 10
 #: Decimals kept in the page (0.1 mm, 0.1 ms).
@@ -61,9 +73,11 @@ document.getElementById('paths-pause').onclick = () => Plotly.animate(gd, [null]
 """
 
 
-def _r(values) -> list:
-    """Values rounded to :data:`DECIMALS`, as a list (plain JSON numbers in the page, NaN as null)."""
-    return np.round(np.asarray(values, dtype=float), DECIMALS).tolist()
+def _r(values) -> np.ndarray:
+    """Values rounded to :data:`DECIMALS`, as float32 (plotly writes NumPy arrays into the page as
+    base64 typed arrays: 5.3 characters a number, decoded at once, where JSON text takes about 8
+    and is parsed; float32 keeps 0.1 mm up to 800 m and 0.1 ms up to 800 s; NaN is a gap)."""
+    return np.round(np.asarray(values, dtype=float), DECIMALS).astype(np.float32)
 
 
 def slider_indices(n_samples: int) -> np.ndarray:
@@ -71,24 +85,58 @@ def slider_indices(n_samples: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_samples - 1, min(SLIDER_FRAMES, n_samples)).round().astype(int))
 
 
-def paths_figure(flight: Flight):
-    """The 3-D paths, the markers and their time slider (traces: the paths, one per quad; an
-    evading stretch per quad whose supervisor acted; last the markers)."""
-    import plotly.graph_objects as go
-
-    colours = quad_colours(len(flight.quads))
-    fig = go.Figure()
+def _one_trace_per_quad(flight: Flight, go) -> list:
+    """The paths of a small formation: a line trace per quad (its name in the legend), and a
+    thick one per quad whose supervisor acted over its evading stretches."""
+    colours, traces = quad_colours(len(flight.quads)), []
     for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
         x, y, z = (_r(flight.positions[:, q, a]) for a in range(3))
-        fig.add_trace(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=quad, legendgroup=quad,
-                                   line={"color": colour, "width": 3}, hoverinfo="name",
-                                   showlegend=len(flight.quads) <= MANY_QUADS))
+        traces.append(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=quad, legendgroup=quad,
+                                   line={"color": colour, "width": 3}, hoverinfo="name"))
     for q, (quad, colour) in enumerate(zip(flight.quads, colours)):
         if flight.active[:, q].any():
             on = flight.active[:, q]
             x, y, z = (_r(np.where(on, flight.positions[:, q, a], np.nan)) for a in range(3))
-            fig.add_trace(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=f"{quad} evading",
+            traces.append(go.Scatter3d(x=x, y=y, z=z, mode="lines", name=f"{quad} evading",
                                        legendgroup=quad, line={"color": colour, "width": 10}))
+    return traces
+
+
+def _one_trace_for_all(flight: Flight, go) -> list:
+    """The paths of a large formation: one line trace for every quad (each quad's path its own
+    line, the quads apart by a gap, coloured by index along :func:`quad_colours`' colour scale),
+    each path at up to :data:`LARGE_PATH_POINTS` / quads samples; one thick trace of the evading
+    stretches of the quads whose supervisor acted, if any."""
+    n = len(flight.quads)
+    rows = np.unique(np.linspace(0, len(flight.time) - 1, max(2, min(len(flight.time), LARGE_PATH_POINTS // n)))
+                     .round().astype(int))
+    scale = [[q / (n - 1), colour] for q, colour in enumerate(quad_colours(n))]
+
+    def joined(values: np.ndarray, quads: np.ndarray, width: float) -> dict:
+        """The ``(samples, quads, 3)`` paths of ``quads`` as one line, a gap after each quad's."""
+        gapped = np.concatenate([values, np.full((1, len(quads), 3), np.nan)]).transpose(1, 0, 2).reshape(-1, 3)
+        return {**{axis: _r(gapped[:, a]) for a, axis in enumerate("xyz")}, "mode": "lines", "hoverinfo": "skip",
+                "line": {"color": np.repeat(quads, len(values) + 1).astype(np.uint16), "colorscale": scale,
+                         "cmin": 0, "cmax": n - 1, "width": width}}
+
+    traces = [go.Scatter3d(**joined(flight.positions[rows], np.arange(n), 2), name=f"paths of {n} quads")]
+    acted = np.flatnonzero(flight.active[rows].any(axis=0))
+    if len(acted):
+        on = flight.active[rows][:, acted, None]
+        traces.append(go.Scatter3d(**joined(np.where(on, flight.positions[rows][:, acted], np.nan), acted, 8),
+                                   name="evading (supervisor active)"))
+    return traces
+
+
+def paths_figure(flight: Flight):
+    """The 3-D paths, the markers and their time slider (traces: the paths, one per quad up to
+    :data:`~quadfmi.formation.summary.MANY_QUADS` quads, one for all above; the evading stretches;
+    last the markers, one trace of every quad, which the slider's frames move)."""
+    import plotly.graph_objects as go
+
+    colours = quad_colours(len(flight.quads))
+    many = len(flight.quads) > MANY_QUADS
+    fig = go.Figure(data=_one_trace_for_all(flight, go) if many else _one_trace_per_quad(flight, go))
     frames = slider_indices(len(flight.time))
 
     def markers(k: int) -> dict:
@@ -96,12 +144,12 @@ def paths_figure(flight: Flight):
                 "z": _r(flight.positions[k, :, 2])}
 
     fig.add_trace(go.Scatter3d(**markers(frames[0]), mode="markers", name="quads at the slider's time",
-                               text=flight.quads, marker={"color": colours, "size": 5,
-                                                          "line": {"color": "black", "width": 1}}))
+                               text=flight.quads, hoverinfo="text",
+                               marker={"color": colours, "size": 3 if many else 5,
+                                       "line": {"color": "black", "width": 0 if many else 1}}))
     marker_trace = len(fig.data) - 1
     names = [f"{flight.time[k]:.{DECIMALS}f}" for k in frames]
-    fig.frames = [go.Frame(name=name, data=[go.Scatter3d(**markers(k))], traces=[marker_trace])
-                  for name, k in zip(names, frames)]
+    fig.frames = [go.Frame(name=name, data=[{"type": "scatter3d", **markers(k)}], traces=[marker_trace]) for name, k in zip(names, frames)]
     fig.update_layout(
         scene={"aspectmode": "manual", "aspectratio": dict(zip("xyz", box_aspect(flight.positions))),
                "camera": {"eye": {"x": 0.9, "y": 0.9, "z": 0.7}},
@@ -109,7 +157,7 @@ def paths_figure(flight: Flight):
         sliders=[{"active": 0, "currentvalue": {"prefix": "t = ", "suffix": " s"}, "pad": {"t": 30},
                   "steps": [{"label": f"{float(n):.2f}", "method": "animate", "args": [[n], _ANIMATE]}
                             for n in names]}],
-        height=700, title="Paths (thick: supervisor active); the slider moves the markers")
+        height=700, showlegend=True, title="Paths (thick: supervisor active); the slider moves the markers")
     return fig
 
 
@@ -222,27 +270,67 @@ _STYLE = ("body{font-family:sans-serif;margin:1em 2em}table{border-collapse:coll
           "td,th{border:1px solid #bbb;padding:2px 8px;text-align:left}")
 
 
-def report_html(flight: Flight) -> str:
-    """The whole page: plotly's JavaScript, the four figures, the summary tables."""
+def _div(name: str, fig, post_script: str | None = None) -> str:
     import plotly.io as pio
+
+    fig.update_layout(template="plotly_white")
+    return pio.to_html(fig, full_html=False, include_plotlyjs=False, auto_play=False, div_id=name,
+                       config={"displaylogo": False}, default_height=fig.layout.height or 450,
+                       post_script=post_script)
+
+
+def _page(title: str, body: list[str]) -> str:
     from plotly.offline import get_plotlyjs
 
+    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>"
+            f"<style>{_STYLE}</style>\n<script type=\"text/javascript\">{get_plotlyjs()}</script></head>\n"
+            f"<body><h1>{title}</h1>\n" + "\n".join(body) + "\n</body></html>\n")
+
+
+def deviation_figure(comparison: dict):
+    """The deviation against time of a comparison (``compare.json``): one trace per curve, the
+    tolerance as a dashed line."""
+    import plotly.graph_objects as go
+
+    curves = comparison["curves"]
+    fig = go.Figure()
+    for label, values in curves.items():
+        if label != "time":
+            fig.add_trace(go.Scatter(x=curves["time"], y=values, mode="lines", name=label))
+    fig.add_hline(y=comparison["tolerance"], line_dash="dash", line_color="red",
+                  annotation_text=f"tolerance {comparison['tolerance']:g}")
+    fig.update_layout(title="deviation of B from A", xaxis_title="t [s]", yaxis_title="|A - B|", yaxis_type="log")
+    return fig
+
+
+def comparison_html(comparison: dict) -> str:
+    """The comparison section: A and B, the deviation table (every common variable, the most
+    deviating first), the deviation figure and the runs side by side."""
+    rows = [[r["variable"], f"{r['max_abs']:.3e}", f"{r['t_max']:.3f}", f"{r['max_rel']:.3e}",
+             "-" if r["first_over"] is None else f"{r['first_over']:.6g}"] for r in comparison["variables"]]
+    verdict = (f"{len(comparison['over'])} of {len(rows)} variables over the tolerance "
+               f"{comparison['tolerance']:g}" if comparison["over"] else
+               f"every variable within the tolerance {comparison['tolerance']:g}")
+    return "\n".join([
+        "<h2 id=\"comparison\">Comparison</h2>",
+        f"<p>A = {html.escape(comparison['a'])}<br>B = {html.escape(comparison['b'])}<br>"
+        f"{comparison['points']} common points: {html.escape(verdict)}</p>",
+        _div("deviation", deviation_figure(comparison)),
+        _table(["variable", "max |A-B|", "at t [s]", "relative", "over from t [s]"], rows),
+        "<h3>The runs beside</h3>", "<pre>" + html.escape("\n".join(comparison["beside"])) + "</pre>"])
+
+
+def report_html(flight: Flight) -> str:
+    """The whole page: plotly's JavaScript, the four figures, the summary tables."""
     summary = flight.summary
     system = summary.get("system") or Path(summary.get("ssp", "flight")).stem
     title = html.escape(f"{system} [{summary.get('parameter_set', '')}]: "
                         f"{len(flight.quads)} quads, {flight.time[-1]:g} s")
     figures = {"paths": paths_figure(flight), "distances": distances_figure(flight),
                "activations": activations_figure(flight), "error": error_figure(flight)}
-    divs = [_PLAY_BUTTONS]
-    for name, fig in figures.items():
-        fig.update_layout(template="plotly_white")
-        divs.append(pio.to_html(fig, full_html=False, include_plotlyjs=False, auto_play=False, div_id=name,
-                                config={"displaylogo": False}, default_height=fig.layout.height or 450,
-                                post_script=_PLAY_SCRIPT if name == "paths" else None))
-    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{title}</title>"
-            f"<style>{_STYLE}</style>\n<script type=\"text/javascript\">{get_plotlyjs()}</script></head>\n"
-            f"<body><h1>{title}</h1>\n" + "\n".join(divs) + "\n" + summary_html(summary, len(flight.quads))
-            + "\n</body></html>\n")
+    divs = [_PLAY_BUTTONS] + [_div(name, fig, _PLAY_SCRIPT if name == "paths" else None)
+                              for name, fig in figures.items()]
+    return _page(title, divs + [summary_html(summary, len(flight.quads))])
 
 
 def write_report(folder: Path | str, out: Path | str | None = None) -> Path:
@@ -256,3 +344,13 @@ def write_report(folder: Path | str, out: Path | str | None = None) -> Path:
     flight = read_flight(folder, np.linspace(start, stop, row_count(folder, REPORT_SAMPLES)))
     return write_file_atomically(Path(out) if out is not None else Path(folder) / "report.html",
                                  report_html(flight))
+
+
+def write_comparison_report(folder: Path | str) -> Path:
+    """Write ``<folder>/report.html`` of a comparison's own folder (its ``compare.json``): the
+    comparison section alone."""
+    from quadfmi.output import write_file_atomically
+
+    comparison = json.loads((Path(folder) / "compare.json").read_text())
+    title = html.escape(f"comparison: {Path(comparison['b']).parent.name} against {Path(comparison['a']).parent.name}")
+    return write_file_atomically(Path(folder) / "report.html", _page(title, [comparison_html(comparison)]))

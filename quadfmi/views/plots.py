@@ -3,7 +3,7 @@
 Every figure's title names the system (the SSD's own name) and the parameter set it shows.
 Legends stand outside the axes, so they cover no trajectory and no start marker; the figures use
 matplotlib's constrained layout, so axis labels never overlap tick labels. The quads have the
-colours of :func:`quadfmi.flight.quad_colours`, as in the report and the animation.
+colours of :func:`quadfmi.views.flight.quad_colours`, as in the report and the animation.
 
 Figures that scale: above :data:`MANY_QUADS` quads the top view colours the quads by index with
 a colour bar (no legend entry per quad, and one for all the collisions), and the distances of every pair give way to the
@@ -24,9 +24,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadfmi.flight import active_mask, quad_colours  # noqa: E402
+from quadfmi.formation.summary import (COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad,  # noqa: E402
+                                       positions, quad_names)
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.master.summary import COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad, positions, quad_names  # noqa: E402
+from quadfmi.views.flight import active_mask, quad_colours  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s
@@ -98,18 +99,7 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
     ax.plot(result[f"{quads[0]}_reference.x_ref"], result[f"{quads[0]}_reference.y_ref"],
             ":", color="0.6", label="leader path")
     many = len(quads) > MANY_QUADS
-    any_active = False
-    for quad, colour in zip(quads, quad_colours(len(quads))):
-        x, y = result[f"{quad}_plant.x"], result[f"{quad}_plant.y"]
-        (line,) = ax.plot(x, y, color=colour, linewidth=0.8 if many else None,
-                          label="_nolegend_" if many else quad)
-        ax.plot(x[0], y[0], "o", color=line.get_color(), markersize=3 if many else None, gid=f"{quad} start")
-        active = active_mask(time, activations.get(quad, []))
-        if active.any():
-            label = ("_nolegend_" if any_active else "evading (supervisor active)") if many else f"{quad} evading"
-            any_active = True
-            ax.plot(np.where(active, x, np.nan), np.where(active, y, np.nan), color=line.get_color(),
-                    linewidth=ACTIVE_LINEWIDTH, solid_capstyle="butt", label=label)
+    any_active = (_paths_collections if many else _paths_lines)(ax, result, quads, activations)
     if many:
         bar = fig.colorbar(plt.cm.ScalarMappable(plt.Normalize(0, len(quads) - 1), "viridis"), ax=ax,
                            location="right", shrink=0.6)
@@ -130,6 +120,43 @@ def top_view(result: np.ndarray, quads: list[str], activations: dict[str, list],
     _legend_outside(ax)
     ax.grid(True, alpha=0.3)
     return fig
+
+
+def _paths_lines(ax: plt.Axes, result: np.ndarray, quads: list[str], activations: dict) -> bool:
+    """The top view's paths of a small formation: a line and a start marker per quad (each in
+    the legend), and a thick line over each quad's evading stretches; whether any quad evaded."""
+    any_active = False
+    for quad, colour in zip(quads, quad_colours(len(quads))):
+        x, y = result[f"{quad}_plant.x"], result[f"{quad}_plant.y"]
+        (line,) = ax.plot(x, y, color=colour, label=quad)
+        ax.plot(x[0], y[0], "o", color=line.get_color(), gid=f"{quad} start")
+        active = active_mask(result["time"], activations.get(quad, []))
+        if active.any():
+            any_active = True
+            ax.plot(np.where(active, x, np.nan), np.where(active, y, np.nan), color=line.get_color(),
+                    linewidth=ACTIVE_LINEWIDTH, solid_capstyle="butt", label=f"{quad} evading")
+    return any_active
+
+
+def _paths_collections(ax: plt.Axes, result: np.ndarray, quads: list[str], activations: dict) -> bool:
+    """The top view's paths of a large formation as collections, drawn at once whatever the
+    number of quads: the paths (a LineCollection), the start markers (one scatter, gid
+    ``"starts"``), the evading stretches (a thick LineCollection, one legend entry); whether any
+    quad evaded."""
+    from matplotlib.collections import LineCollection
+
+    colours = np.array(quad_colours(len(quads)))
+    xy = [np.column_stack([result[f"{q}_plant.x"], result[f"{q}_plant.y"]]) for q in quads]
+    ax.add_collection(LineCollection(xy, colors=colours, linewidths=0.8, label="_nolegend_"))
+    ax.scatter([p[0, 0] for p in xy], [p[0, 1] for p in xy], s=9, c=colours, gid="starts", zorder=3)
+    masks = [active_mask(result["time"], activations.get(q, [])) for q in quads]
+    acted = [i for i, on in enumerate(masks) if on.any()]
+    if acted:
+        ax.add_collection(LineCollection([np.where(masks[i][:, None], xy[i], np.nan) for i in acted],
+                                         colors=colours[acted], linewidths=ACTIVE_LINEWIDTH, capstyle="butt",
+                                         label="evading (supervisor active)"))
+    ax.autoscale_view()
+    return bool(acted)
 
 
 def distances(result: np.ndarray, pairs: list[tuple[str, str]], d_star: dict[str, float], *,
@@ -273,7 +300,9 @@ def quad_minima(quads: list[str], pairs: list[dict], *, system: str | None = Non
     minima = minima_per_quad(quads, pairs)
     d = np.array([minima[q]["min_distance"] for q in quads])
     d[np.isinf(d)] = np.nan
-    ax.bar(np.arange(len(quads)), d, color=np.where(d < COLLISION_DISTANCE, "red", "C0"))
+    # one collection of bars (vertical lines), not a patch a quad: a thousand patches took seconds
+    ax.vlines(np.arange(len(quads)), 0.0, d, colors=np.where(d < COLLISION_DISTANCE, "red", "C0"),
+              linewidth=max(0.5, 300.0 / len(quads)))
     ax.axhline(COLLISION_DISTANCE, color="red", linestyle=":", label=f"collision: < {COLLISION_DISTANCE:g} m")
     _finish(ax, f"quad index (0 = {quads[0]})", "minimum distance to any other [m]",
             figure_title("each quad's closest approach", system, parameter_set), grid_axis="y")
