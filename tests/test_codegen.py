@@ -23,6 +23,7 @@ import pytest
 from fmpy import read_model_description
 
 from quadfmi.fmu.codegen import generate_controller_sources, interface_of, sx_parts, trace, trace_laws
+from quadfmi.laws.barrier import BarrierParameters
 from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
 
@@ -297,11 +298,13 @@ def supervisor_case(rnd, case):
         u += (neighbour_at(rnd, state, [rnd.gauss(0, 1) for _ in range(3)], far())
               + [rnd.uniform(-3, 3) for _ in range(3)] + [rnd.uniform(-2, 2) for _ in range(9)])
     u += [rnd.uniform(-2, 2) for _ in range(12)]                 # the tracking controller's partials of a_d
+    u += [0.0] * K                                               # the neighbours' ages (method 2)
     assert len(u) == len(interface_of("CollisionSupervisor").of("input"))
     p += [rnd.random() < 0.5 and case != "both slots disabled" for _ in range(2, K)] + [0, 1.2, 1.0, 2.0, 0.0]
     p += [rnd.choice((0.5, 1.0)) for _ in range(K)]             # the barrier's shares
     p += [rnd.choice((0.0, 1.0, rnd.uniform(0.2, 3.0)))]         # the right-hand rule's gain
     p += [0.0]                                                   # the margin on d_s
+    p += [BarrierParameters().snap, BarrierParameters().jerk, BarrierParameters().age_max]   # method 2
     assert len(p) == len(interface_of("CollisionSupervisor").of("parameter"))
     return u, p, active
 
@@ -366,9 +369,13 @@ def violation(model, rule, p):
     elif f.startswith("speed_x"):
         q.update(path=1, speed_x=0.0, speed_y=0.0)
     elif f.startswith("method"):
-        q["method"] = 2
+        q["method"] = 3
     elif f.startswith("cbf_k1^2"):
         q["cbf_k0"] = q["cbf_k1"] ** 2 / 4 * (1 + 1e-12)
+    elif "with method" in f:
+        q.update(method=2, cbf_a_max=0.0)
+    elif f.startswith(("cbf_snap", "cbf_jerk")):
+        q[rule.args[0]] = -1e-300
     elif f.startswith("cbf_a_max"):
         q["cbf_a_max"] = -1e-300
     elif f.startswith("cbf_turn"):
@@ -618,3 +625,27 @@ def test_barrier_law_step_in_every_active_set(compiled):
     assert min(counts.get(k, 0) for k in (0, 1, 2, 3)) >= 100, counts
     # the soft constraints always have an optimal set; four or five in force at once happen too
     assert counts.get("none", 0) == 0 and counts.get(4, 0) + counts.get(5, 0) >= 10 and counts["turning"] >= 100, counts
+
+
+def test_age_aware_law_step_agrees_with_python(compiled):
+    """C against Python for the age-aware filter (method 2): the cases of the barrier filter with
+    every slot's copy 0 to 0.3 s old (past age_max = 0.2 s too), active or not."""
+    law = compiled["CollisionSupervisor"]
+    U = {v.name: k for k, v in enumerate(law.interface.of("input"))}
+    P = {v.name: k for k, v in enumerate(law.interface.of("parameter"))}
+    rnd = random.Random(22)
+    active = 0
+    for n in range(1500):
+        u, p = barrier_case(rnd, bound=True)
+        p[P["method"]] = 2
+        for k in range(1, K + 1):
+            u[U[f"n{k}_age"]] = rnd.choice((0.0, 0.001, rnd.uniform(0.0, 0.3)))
+        c = law.step([0.0], u, p)
+        py = python_step(law.interface, 0.0, u, p)
+        assert c[8] == float(py[8])
+        if py[8]:
+            active += 1
+            assert_agrees(c, py, (u, p))
+        else:
+            assert bits(c[:4]) == bits(u[12:16])
+    assert active >= 300 and 1500 - active >= 30, active          # both branches (1460 active)

@@ -151,7 +151,7 @@ class ParameterSet:
     """A named parameter set: whether the supervisors act, their method and constants.
 
     ``method`` 0 (the paper's rule) uses the slots of ``Quad.watches``; 1 (the barrier filter)
-    every wired slot, with the supervisors' values ``barrier`` (the filter's constants and the
+    and 2 (the age-aware one) every wired slot, with the supervisors' values ``barrier`` (the filter's constants and the
     attitude gains of its realisation, :data:`BARRIER_ATTITUDE_GAINS`), except the leader's
     (the first quad's) unless ``leader_share`` is set: then the leader yields, taking that share
     of the deficit of each pair with a quad it watches, the quad the rest (:func:`barrier_share`).
@@ -471,12 +471,12 @@ def crossing_formation(stagger: float = 0.15, leader_share: float | None = 0.5) 
 
 
 def with_radio(formation: Formation, links=RADIO_LINKS, name: str | None = None) -> Formation:
-    """``formation`` with a radio between each quad and its supervisor's neighbour inputs: one
-    parameter set ``<set>-<link>`` per supervised set of ``formation`` and link (e.g.
-    ``example2-20ms``, ``cbf-100ms-burst30``); named ``<name>-radio`` by default."""
-    sets = tuple(replace(parameter_set, name=f"{parameter_set.name}-{link.name}", radio=link)
-                 for parameter_set in formation.parameter_sets if parameter_set.supervisor_enabled
-                 for link in links)
+    """``formation`` with a radio between each quad and its supervisor's neighbour inputs: a set
+    ``<set>-<link>`` per supervised set (and ``cbf``'s age-aware twin ``agecbf``, ``method = 2``)
+    and link (e.g. ``agecbf-100ms-burst30``); named ``<name>-radio`` by default."""
+    supervised = [p for p in formation.parameter_sets if p.supervisor_enabled]
+    supervised += [replace(p, name=f"age{p.name}", method=2) for p in supervised if p.method == 1]
+    sets = tuple(replace(p, name=f"{p.name}-{link.name}", radio=link) for p in supervised for link in links)
     return replace(formation, name=name or f"{formation.name}-radio", parameter_sets=sets,
                    description=f"{formation.description}; the neighbours heard over a radio")
 
