@@ -57,7 +57,7 @@ from itertools import combinations
 from typing import NamedTuple
 
 from .aged import AGE_MAX, JERK, SNAP
-from .backend import both, either, fabs, known_false, negation, select
+from .backend import both, either, fabs, known_false, negation
 from .jets import jet_select, jet_sqrt, value
 
 
