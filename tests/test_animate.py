@@ -257,3 +257,19 @@ def test_a_broken_results_folder_is_one_line_for_the_report_and_the_animation(ex
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and all(w in err for w in words), err
     assert sorted(p.name for p in folder.iterdir()) == ["results.csv", "summary.json"]
+
+
+def test_the_age_aware_filter_is_drawn_with_its_d_s(artefacts, tmp_path):
+    """Method 2 (the age-aware barrier filter) keeps d_s as method 1 does: its circle and its line
+    are d_s, not the paper's d* (the views drew it as the paper's rule)."""
+    from quadfmi.views.animate import _circles
+
+    out = tmp_path / "agecbf"
+    run_formation(artefacts["arrowhead-radio.ssp"], parameter_set="agecbf-20ms", stop_time=0.05, out_dir=out,
+                  figures=False, report=False)
+    frames = flight.read_flight(out, np.array([0.0, 0.05]))
+    methods = {quad: s["method"] for quad, s in frames.supervision.items()}
+    assert methods and set(methods.values()) == {2}, methods
+    circles = _circles(frames)
+    assert circles and all(kind == "d_s" and radius == frames.supervision[frames.quads[i]]["d_s"]
+                           for i, radius, _, kind in circles), circles

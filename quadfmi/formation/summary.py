@@ -211,13 +211,20 @@ def watched_pairs(ssd, parameters: dict) -> list[tuple[str, str]]:
 
     ``ssd`` is the system as :func:`quadfmi.ssp.reader.read_system` reads it.
     """
+    # a radio between them (``ssp/*-radio``): the plant's x into the radio's slot input, the held
+    # copy ``<slot>_x_held`` out of it into the supervisor's slot
+    heard = {(c.endElement, c.endConnector): c.startElement for c in ssd.system.connections
+             if c.endElement.endswith("_radio") and c.startConnector == "x"}
     pairs = []
     for c in ssd.system.connections:
-        if c.endElement.endswith("_supervisor") and c.endConnector.endswith("_x") and c.startConnector == "x":
-            slot = c.endConnector[: -len("_x")]
-            sup = c.endElement
-            if parameters.get(f"{sup}.{slot}_enabled", True):
-                pairs.append((sup[: -len("_supervisor")], c.startElement[: -len("_plant")]))
+        if not (c.endElement.endswith("_supervisor") and c.endConnector.endswith("_x")):
+            continue
+        slot = c.endConnector[: -len("_x")]
+        source = c.startElement if c.startConnector == "x" else \
+            heard.get((c.startElement, f"{slot}_x")) if c.startConnector == f"{slot}_x_held" else None
+        sup = c.endElement
+        if source is not None and parameters.get(f"{sup}.{slot}_enabled", True):
+            pairs.append((sup[: -len("_supervisor")], source[: -len("_plant")]))
     return pairs
 
 

@@ -2,7 +2,7 @@
 
 Each frame shows the quads at one time, with short trails (thick where the quad's supervisor is
 active: evading), a circle of radius ``d*`` around every watching quad (``d_s`` too for the
-barrier filter, method 1; red while it evades, dotted grey if its supervisor is off), the time on
+barrier filters, methods 1 and 2; red while it evades, dotted grey if its supervisor is off), the time on
 screen, and below a distance panel with a moving cursor: every pair for small formations, the
 closest pair and the closest watched pair above :data:`quadfmi.formation.summary.MANY_QUADS` quads.
 
@@ -106,7 +106,7 @@ def _draw_panel(ax, panel: Flight, frames: Flight):
     sup = panel.supervision.values()
     for value in sorted({s["d_star"] for s in sup if s["method"] == 0}):
         ax.axhline(value, color="k", linestyle="--", linewidth=0.8, label=f"d* = {value:g} m")
-    for value in sorted({s["d_s"] for s in sup if s["method"] == 1}):
+    for value in sorted({s["d_s"] for s in sup if s["method"] != 0}):
         ax.axhline(value, color="k", linestyle="-.", linewidth=0.8, label=f"d_s = {value:g} m")
     ax.axhline(COLLISION_DISTANCE, color=EVADING, linestyle=":", linewidth=0.8,
                label=f"collision < {COLLISION_DISTANCE:g} m")
@@ -130,7 +130,7 @@ def _circles(flight: Flight) -> list[tuple[int, float, str, str]]:
     for quad, s in flight.supervision.items():
         if quad in flight.quads:
             style = "--" if s["enabled"] else ":"
-            radius, kind = (s["d_s"], "d_s") if s["method"] == 1 else (s["d_star"], "d*")
+            radius, kind = (s["d_s"], "d_s") if s["method"] != 0 else (s["d_star"], "d*")
             out.append((flight.index(quad), radius, style if s["method"] == 0 else "-.", kind))
     return out
 

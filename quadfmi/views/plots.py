@@ -400,7 +400,8 @@ def _planned(result, summary: dict, parameters: dict, figures_for: set, names: d
     watchers: dict = {}
     for quad, other in pairs:
         watchers.setdefault(frozenset((quad, other)), []).append(quad)
-    barrier = {q for q, _ in pairs if parameters.get(f"{q}_supervisor.method", 0) == 1}
+    # methods 1 and 2 (the barrier filter, the age-aware one) keep d_s; method 0 (the paper's rule) d*
+    barrier = {q for q, _ in pairs if parameters.get(f"{q}_supervisor.method", 0) != 0}
     d_star = {q: parameters.get(f"{q}_supervisor.d_star") for q, _ in pairs
               if f"{q}_supervisor.d_star" in parameters and q not in barrier}
     d_s = {q: parameters.get(f"{q}_supervisor.d_s", BARRIER_DEFAULT_D_S) for q in barrier}

@@ -165,7 +165,7 @@ def _radius_lines(fig, flight: Flight) -> None:
     sup = flight.supervision.values()
     for value in sorted({s["d_star"] for s in sup if s["method"] == 0}):
         fig.add_hline(y=value, line_dash="dash", line_color="black", annotation_text=f"d* = {value:g} m")
-    for value in sorted({s["d_s"] for s in sup if s["method"] == 1}):
+    for value in sorted({s["d_s"] for s in sup if s["method"] != 0}):
         fig.add_hline(y=value, line_dash="dashdot", line_color="black", annotation_text=f"d_s = {value:g} m")
     fig.add_hline(y=COLLISION_DISTANCE, line_dash="dot", line_color="red",
                   annotation_text=f"collision < {COLLISION_DISTANCE:g} m")
