@@ -26,6 +26,7 @@ from pathlib import Path  # noqa: E402
 import pytest  # noqa: E402
 
 from quadfmi.build import build  # noqa: E402
+from quadfmi.fmu.build_cache import stamp_path  # noqa: E402
 from quadfmi.fmu.native_build import locked  # noqa: E402
 from quadfmi.paths import BUILD_DIR_VARIABLE  # noqa: E402
 
@@ -85,8 +86,10 @@ def default_signals():
     (SIGINT ignored) hands its workers those, and a library of an earlier test may leave its own."""
     import signal
 
-    defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL,
-                signal.SIGHUP: signal.SIG_DFL}
+    from quadfmi.interrupts import INTERRUPTS
+
+    defaults = {signum: signal.default_int_handler if signum == signal.SIGINT else signal.SIG_DFL
+                for signum in INTERRUPTS}
     previous = {signum: signal.signal(signum, handler) for signum, handler in defaults.items()}
     mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, set(defaults))
     try:
@@ -157,7 +160,7 @@ def _seeded(folder: Path, artefacts: dict[str, Path]) -> Path:
     its build finds them up to date instead of compiling the plant and the radio again."""
     for name in _VARIANT_FREE_FMUS:
         built = artefacts[name]
-        stamp = built.parent.parent / ".stamps" / f"{name}.sha256"
+        stamp = stamp_path(built)
         for source, target in ((built, folder / "fmus" / name), (stamp, folder / ".stamps" / stamp.name)):
             if not target.exists():
                 target.parent.mkdir(parents=True, exist_ok=True)

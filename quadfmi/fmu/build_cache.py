@@ -36,20 +36,21 @@ def _path_in_project(path: Path) -> str:
     return path.relative_to(PROJECT_DIR).as_posix() if path.is_relative_to(PROJECT_DIR) else str(path)
 
 
-def _stamp_path(target: Path) -> Path:
+def stamp_path(target: Path) -> Path:
+    """Where the digest of ``target`` (``<out>/<kind>/<artefact>``) is recorded."""
     target = Path(target)
     return target.parent.parent / ".stamps" / (target.name + ".sha256")
 
 
 def is_up_to_date(target: Path, digest: str) -> bool:
     """True when ``target`` exists and was built from inputs with this digest."""
-    stamp = _stamp_path(target)
+    stamp = stamp_path(target)
     return Path(target).exists() and stamp.exists() and stamp.read_text() == digest
 
 
 def record_build(target: Path, digest: str) -> None:
     """Remember that ``target`` now corresponds to inputs with this digest."""
-    stamp = _stamp_path(target)
+    stamp = stamp_path(target)
     stamp.parent.mkdir(parents=True, exist_ok=True)
     stamp.write_text(digest)
 
