@@ -167,8 +167,10 @@ foreach(table ${CONTROLLER_TABLES})
   target_include_directories(${model} PRIVATE "${dir}")
   target_compile_options(${model} PRIVATE "-ffile-prefix-map=${dir}=${model}")
   # CasADi's generated C: exported only through the FMI functions; C99 with libm only. No errno
-  # from libm (the values are the same): repeated sin, cos of one angle computed once, sqrt inline
-  set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno")
+  # from libm (the values are the same): repeated sin, cos of one angle computed once, sqrt inline.
+  # At -O1 rather than Release's -O3: straight-line arithmetic that -O3 makes no faster (the same
+  # real-time factor, the same bits: no contraction, no fast-math) at 1.7x the compile time
+  set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno;-O1")
   if(QUADFMI_SANITIZE)
     # instrumented as the rest, but unoptimised: the supervisor's straight-line law took 300 s to
     # compile with the sanitizers at -O2, 38 s at -O0 (and -O0 hides no undefined behaviour)

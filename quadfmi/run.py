@@ -35,6 +35,7 @@ from pathlib import Path
 
 from quadfmi.engines.recording import simulator
 from quadfmi.errors import SimulationError, SSPError, UserError
+from quadfmi.garbage import collection_paused
 from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
 from quadfmi.master.plan import RunPlan
 from quadfmi.master.results import Decimated
@@ -173,8 +174,17 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     options = dict(parameter_set=parameter_set, stop_time=stop_time, step=step, start_values=start_values,
                    output_interval=output_interval, outputs=outputs, results_format=results_format,
                    threads=threads, algorithm=algorithm, scenario=scenario, engine=engine)
-    run = simulator(ssp.engine if isinstance(ssp, RunPlan) else engine)   # an unknown engine: first
-    plan = plan_run(ssp, **options)
+    # the whole command: reading, set-up, loop and views keep what they make (garbage.py)
+    with collection_paused():
+        run = simulator(ssp.engine if isinstance(ssp, RunPlan) else engine)   # an unknown engine: first
+        plan = plan_run(ssp, **options)
+        return _run_planned(run, plan, out_dir=out_dir, figures=figures, progress=progress,
+                            figures_for=figures_for, force=force, report=report, animate=animate)
+
+
+def _run_planned(run, plan: RunPlan, out_dir, figures: bool, progress, figures_for, force: bool,
+                 report: bool, animate: bool) -> dict:
+    """:func:`run_formation` of a plan, by ``run`` (the engine's simulator)."""
     check_steps(plan.n_steps, force)
     archive, system, start = plan.ssp, plan.system, plan.start
     quads = {e.name[: -len("_plant")] for e in system.ssd.system.elements if e.name.endswith("_plant")}

@@ -83,7 +83,7 @@ def compiled(generated, tmp_path_factory) -> dict[str, CompiledLaw]:
     laws = {}
     for m, files in generated.items():
         lib = out / f"lib{m}_law.so"
-        subprocess.run(["gcc", "-std=c99", "-O2", "-fPIC", "-shared", "-o", str(lib), str(files["law_c"]), "-lm"],
+        subprocess.run(["gcc", "-std=c99", "-O1", "-fPIC", "-shared", "-o", str(lib), str(files["law_c"]), "-lm"],
                        check=True, capture_output=True, text=True)
         laws[m] = CompiledLaw(m, lib)
     return laws
@@ -113,7 +113,7 @@ def test_generated_c_compiles_cleanly_and_needs_only_libm(generated, model, tmp_
     assert {p.name for p in files.values()} == {f"{model}_law.c", f"{model}_law.h", f"{model}_table.hpp",
                                                 "modelDescription.xml", "modelDescription3.xml"}
     obj = tmp_path / "law.o"
-    res = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-c", str(files["law_c"]), "-o", str(obj)],
+    res = subprocess.run(["gcc", "-std=c99", "-O1", "-Wall", "-c", str(files["law_c"]), "-o", str(obj)],
                          capture_output=True, text=True)
     assert res.returncode == 0 and res.stderr == "", res.stderr
     undefined = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout.split()

@@ -329,21 +329,29 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(variant_fmus, variant, f
         inst.release()
 
 
-def test_rebuild_only_when_sources_change(tmp_path, variant):
-    """Built for linux64 only: the platforms' own builds are tests/test_win64.py's."""
+def test_rebuild_only_when_sources_change(tmp_path):
+    """Both variants into one folder, one native compile: each rebuilt only when its sources
+    changed, a missing artefact alone rebuilt, and a switch of variant replaces all three.
+    Built for linux64 only: the platforms' own builds are tests/test_win64.py's."""
     def built(which):
         return build_controller_fmus(tmp_path / "fmus", variant=which, platforms="linux64")
 
-    first = built(variant)
-    stamps = [p.stat().st_mtime_ns for p in first]
-    again = built(variant)
-    assert again == first and [p.stat().st_mtime_ns for p in again] == stamps
-    first[1].unlink()                                    # a missing artefact is rebuilt
-    again = built(variant)
-    assert first[1].exists() and [p.stat().st_mtime_ns for p in (again[0], again[2])] == [stamps[0], stamps[2]]
-    other = "python" if variant == "native" else "native"   # the other variant replaces all three
-    switched = built(other)
-    assert all(p.stat().st_mtime_ns > t for p, t in zip(switched, stamps))
+    def times(paths):
+        return [p.stat().st_mtime_ns for p in paths]
+
+    before = None
+    for which in ("python", "native"):
+        first = built(which)
+        stamps = times(first)
+        if before is not None:                           # the other variant replaced all three
+            assert all(t > b for t, b in zip(stamps, before))
+        again = built(which)
+        assert again == first and times(again) == stamps
+        first[1].unlink()                                # a missing artefact is rebuilt, alone
+        again = built(which)
+        assert first[1].exists() and times([again[0], again[2]]) == [stamps[0], stamps[2]]
+        before = times(again)
+    assert all(t > b for t, b in zip(times(built("python")), before))   # and back
 
 
 @pytest.mark.parametrize("fmu, name", [("TrackingController.fmu", "vx"), ("CollisionSupervisor.fmu", "n2_ay")])

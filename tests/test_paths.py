@@ -4,6 +4,7 @@ disk, the progress bar; and the compiled loop's own checks on a real FMU."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import pty
@@ -174,6 +175,37 @@ def test_peak_memory_of_quadfmi_run_does_not_grow_with_the_stop_time(arrowhead, 
                                     "--results-format", "npy", "--out", str(tmp_path / f"r{stop}")])
     assert (tmp_path / "r60" / "results.npy").stat().st_size > 70e6
     assert peaks[60] - peaks[5] < 25, peaks
+
+
+def test_a_run_pauses_the_collector_and_leaves_it_as_it_was(arrowhead, tmp_path):
+    """No collection of any generation while :func:`run_formation` reads, sets up and steps
+    (quadfmi/garbage.py), seen from its progress callbacks; the collector's state after the run
+    as before, on or off."""
+    collections, seen = [], []
+
+    class Progress:
+        def plan(self, steps, size):
+            seen.append((gc.isenabled(), len(collections)))
+
+        def __call__(self, fraction):
+            seen.append((gc.isenabled(), len(collections)))
+
+    def counted(phase, info):
+        if phase == "start":
+            collections.append(info["generation"])
+
+    gc.callbacks.append(counted)
+    try:
+        for enabled in (True, False):
+            gc.enable() if enabled else gc.disable()
+            collections.clear()
+            run_formation(arrowhead, parameter_set="example2", stop_time=0.2, report=False,
+                          progress=Progress(), out_dir=tmp_path / f"enabled-{enabled}")
+            assert gc.isenabled() is enabled
+    finally:
+        gc.callbacks.remove(counted)
+        gc.enable()
+    assert len(seen) > 2 and set(seen) == {(False, 0)}, seen
 
 
 def test_a_run_past_the_step_cap_or_the_free_disk_is_refused_before_it_starts(capsys, arrowhead, tmp_path):

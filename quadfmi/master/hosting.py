@@ -25,6 +25,7 @@ from fmpy.fmi1 import FMICallException
 
 from quadfmi.errors import SimulationError, SSPError
 from quadfmi.fmu.callbacks import fmi2_callbacks
+from quadfmi.garbage import collection_paused
 from quadfmi.master.ordering import feedthrough_outputs
 from quadfmi.ssp.reader import extract_entry, parse_value, read_entry
 
@@ -360,6 +361,7 @@ class LoadedSystem(UnpackedArchive):
         super().close()
 
 
+@collection_paused()    # thousands of instances and their model descriptions, all kept
 def instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
     """Instantiate every component into ``instances`` (filled as it goes, so that the caller
     frees what was instantiated when a later component fails)."""

@@ -17,6 +17,7 @@ from pathlib import Path
 from lxml import etree
 
 from quadfmi.errors import SSPError
+from quadfmi.garbage import collection_paused
 from quadfmi.ssp.ssd import DAMAGED_ENTRY, NAMESPACES, SSD_NAME, read_ssd
 
 __all__ = ["DefaultExperiment", "System", "choose_parameter_set", "communication_steps", "parameter_sets",
@@ -78,8 +79,9 @@ def read_ssp(ssp: Path | str) -> System:
     """Read and check an ``.ssp`` archive: its system (:func:`read_system`), default experiment
     and parameter sets."""
     path = Path(ssp)
-    ssd = read_system(path)
-    return System(path, ssd, _experiment(path, ssd.root), parameter_sets(ssd))
+    with collection_paused():           # a large system's tree is kept whole: nothing to collect
+        ssd = read_system(path)
+        return System(path, ssd, _experiment(path, ssd.root), parameter_sets(ssd))
 
 
 #: The range of an FMI Integer (and Enumeration): a 32-bit signed int.

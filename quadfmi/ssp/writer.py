@@ -27,6 +27,7 @@ import time
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
+from xml.parsers import expat
 
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build_cache import inputs_digest, is_up_to_date, record_build, report_built
@@ -271,14 +272,25 @@ def source_folders(source_dir: Path = SOURCE_DIR) -> list[Path]:
 def referenced_fmus(ssd_path: Path) -> list[str]:
     """The ``source`` attribute of every component of an SSD, without duplicates.
 
+    Read as a stream (expat's start tags, no tree): a 1000-quad SSD is tens of megabytes, whose
+    tree was a million Python objects built and collected for a few thousand attributes.
+
     Raises :class:`~quadfmi.errors.SSPError` naming the SSD when it is not well-formed XML.
     """
+    component, sources = f"{NS['ssd']} Component", set()
+
+    def start(name, attributes):
+        if name == component and "source" in attributes:
+            sources.add(attributes["source"])
+
+    parser = expat.ParserCreate(namespace_separator=" ")
+    parser.StartElementHandler = start
     try:
-        root = ET.parse(ssd_path).getroot()
-    except ET.ParseError as exc:
+        with open(ssd_path, "rb") as stream:
+            parser.ParseFile(stream)
+    except expat.ExpatError as exc:
         raise SSPError(f"{ssd_path}: not a readable SSD ({exc})") from None
-    sources = [c.get("source") for c in root.iter(f"{{{NS['ssd']}}}Component")]
-    return sorted(set(sources))
+    return sorted(sources)
 
 
 def pack_ssp(source: Path, fmu_dir: Path, archive: Path) -> Path:
