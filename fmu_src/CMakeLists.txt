@@ -172,9 +172,11 @@ foreach(table ${CONTROLLER_TABLES})
   # real-time factor, the same bits: no contraction, no fast-math) at 1.7x the compile time
   set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno;-O1")
   if(QUADFMI_SANITIZE)
-    # instrumented as the rest, but unoptimised: the supervisor's straight-line law took 300 s to
-    # compile with the sanitizers at -O2, 38 s at -O0 (and -O0 hides no undefined behaviour)
-    set_property(SOURCE "${law}" APPEND PROPERTY COMPILE_OPTIONS "-O0")
+    # unoptimised, every access checked by AddressSanitizer: the law is arithmetic on doubles at
+    # constant offsets into the arrays it is handed, so UBSan (integers, shifts, alignment) has
+    # nothing there to check, and it costs most of the compile (the supervisor's 1.7 MB: 10.9 s
+    # with both sanitizers at -O0, 4.7 s with ASan alone; 300 s once at -O2)
+    set_property(SOURCE "${law}" APPEND PROPERTY COMPILE_OPTIONS "-O0;-fno-sanitize=undefined")
   endif()
   target_compile_definitions(${model} PRIVATE
     QUADFMI_CONTROLLER_TABLE=${model}_table.hpp QUADFMI_CONTROLLER_LAW=${model}_law.h
