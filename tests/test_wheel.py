@@ -80,7 +80,8 @@ def test_the_wheel_in_a_fresh_environment_without_a_compiler_runs_example2(wheel
     venv = tmp_path / "venv"
     run([sys.executable, "-m", "venv", "--without-pip", venv])
     python = venv / "bin" / "python"
-    run([sys.executable, "-m", "pip", "--python", python, "install", "--no-deps", "--no-index", "--quiet", wheel])
+    run([sys.executable, "-m", "pip", "--python", python, "install", "--no-deps", "--no-index", "--quiet", wheel],
+        env=_environ())                 # a PYTHONPATH to a checkout: pip would find quadfmi installed
     # only now the dependencies: pip saw none of this environment's distributions
     site = Path(run([python, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"]).stdout.strip())
     (site / "test-dependencies.pth").write_text("\n".join(dict.fromkeys(
