@@ -14,6 +14,7 @@ from __future__ import annotations
 import ctypes
 import math
 import random
+import shutil
 import struct
 import subprocess
 import sys
@@ -71,10 +72,23 @@ class CompiledLaw:
         self.check = CompiledFunction(self.lib, "law_check", [np_], len(interface.rules))
 
 
+#: what :func:`generate_controller_sources` writes, by the keys it returns
+GENERATED = {"law_c": "{m}_law.c", "law_h": "{m}_law.h", "table_hpp": "{m}_table.hpp",
+             "model_description": "modelDescription.xml", "model_description_fmi3": "modelDescription3.xml"}
+
+
 @pytest.fixture(scope="module")
-def generated(tmp_path_factory) -> dict[str, dict[str, Path]]:
+def generated(controller_fmus, build_root, tmp_path_factory) -> dict[str, dict[str, Path]]:
+    """The sources the run's build generated and compiled its controller FMUs from (a copy:
+    tracing the laws again is most of a minute of CPU; test_generation_is_deterministic does it
+    once and compares)."""
     out = tmp_path_factory.mktemp("generated")
-    return {m: generate_controller_sources(m, out / m) for m in MODELS}
+    files = {}
+    for m in MODELS:
+        (out / m).mkdir()
+        files[m] = {key: Path(shutil.copy2(build_root / "codegen" / m / name.format(m=m), out / m))
+                    for key, name in GENERATED.items()}
+    return files
 
 
 @pytest.fixture(scope="module")
@@ -540,7 +554,9 @@ def test_model_description_equals_the_pythonfmu_one(generated, controller_fmus, 
 
 
 def test_generation_is_deterministic(generated, tmp_path):
+    """The supervisor's sources generated again equal the run's build's, file for file."""
     again = generate_controller_sources("CollisionSupervisor", tmp_path)
+    assert set(again) == set(GENERATED)
     for key, path in again.items():
         assert path.read_text() == generated["CollisionSupervisor"][key].read_text(), key
 
