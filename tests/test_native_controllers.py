@@ -295,15 +295,16 @@ def test_rebuild_from_the_fmus_sources(native_fmu, model, tmp_path):
 @pytest.mark.parametrize("parameter_set", ["example1", "example2", "cbf"])
 def test_examples_native_against_python_controllers(artefacts, python_artefacts, parameter_set):
     """Examples 1 and 2 and the barrier filter's set ``cbf`` (its own attitude gains, the
-    reciprocal wiring), 20 s at 1 ms, every step recorded: the plants' positions with the native
-    controllers against those with the pythonfmu ones (the laws themselves), within the 1e-9 m
-    issue 9 asks for (the laws agree to 1e-12 relative per call, tests/test_codegen.py), and the
-    supervisors' activations identical step by step."""
+    reciprocal wiring), 11 s at 1 ms (both of Example 2's activations, the second ending at
+    10.255 s), every step recorded: the plants' positions with the native controllers against
+    those with the pythonfmu ones (the laws themselves), within the 1e-9 m issue 9 asks for (the
+    laws agree to 1e-12 relative per call, tests/test_codegen.py), and the supervisors'
+    activations identical step by step."""
     from quadfmi import engines
 
-    native = engines.run_master(artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
-    python = engines.run_master(python_artefacts["arrowhead.ssp"], parameter_set, 20.0, 0.001)
-    assert len(native) == len(python) == 20001
+    native = engines.run_master(artefacts["arrowhead.ssp"], parameter_set, 11.0, 0.001)
+    python = engines.run_master(python_artefacts["arrowhead.ssp"], parameter_set, 11.0, 0.001)
+    assert len(native) == len(python) == 11001
     assert engines.position_gap(native, python, 0.001) <= 1e-9
     for quad in ("leader", "follower1", "follower2"):
         column = f"{quad}_supervisor.active"
