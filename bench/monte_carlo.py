@@ -191,6 +191,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=19)
+    parser.add_argument("--stop-time", type=float, default=20.0,
+                        help="each run's length in s (a deadlock: a quad off its slot at the end)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--build", type=Path, default=Path("build"))
     parser.add_argument("--out", type=Path, default=Path("results/monte-carlo"))
@@ -226,7 +228,7 @@ def main() -> None:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     table = sweep(args.build / "ssp" / f"{system}.ssp", parameter_set=parameter_set, sample=sample,
-                                  samples=args.samples, seed=args.seed, stop_time=20.0, client=client,
+                                  samples=args.samples, seed=args.seed, stop_time=args.stop_time, client=client,
                                   out_dir=out, collision_distance=COLLISION, progress=lambda done, total: None)
                 results.append(summarise(system, parameter_set, table, sample))
                 print(f"  {time.perf_counter() - started:.0f} s so far", flush=True)

@@ -57,6 +57,7 @@ def cell_grid(system: str, latency: int, loss: str, supervisor=()) -> dict:
 
 def chunk_folder(args, system: str, method: str, latency: int, loss: str, chunk: int) -> Path:
     changed = "".join(f"-{name}{value:g}" for name, value in overrides(args))
+    changed += f"-{args.stop_time:g}s" if args.stop_time != 20.0 else ""
     return args.out / f"{system}-{method}-L{latency}-{loss.split()[0]}{changed}-{chunk}"
 
 
@@ -70,7 +71,7 @@ def cell_runs(client, args, system: str, method: str, latency: int, loss: str, c
         warnings.simplefilter("ignore")
         return sweep(args.build / "ssp" / f"{system}-radio.ssp", parameter_set=f"{method}-ideal",
                      vary=cell_grid(system, latency, loss, overrides(args)), sample=sample, samples=args.samples,
-                     seed=args.seed + chunk, stop_time=20.0, client=client, out_dir=out,
+                     seed=args.seed + chunk, stop_time=args.stop_time, client=client, out_dir=out,
                      collision_distance=COLLISION, figure=False, progress=lambda done, total: None)
 
 
@@ -101,10 +102,10 @@ def plan(args) -> list[tuple]:
     return order
 
 
-def markdown(results: list[dict]) -> str:
+def markdown(results: list[dict], stop_time: float = 20.0) -> str:
     """One row per system, method and cell: runs, and each kind's count with its interval."""
     lines = ["| system | method | cell | runs | collisions (< 0.1 m) | d_s violations (< 1.2 m) | "
-             "deadlocks (> 0.2 m off the slot at 20 s) | closest pair (m) |", "|---|---|---|---|---|---|---|---|"]
+             f"deadlocks (> 0.2 m off the slot at {stop_time:g} s) | closest pair (m) |", "|---|---|---|---|---|---|---|---|"]
     for r in results:
         lines.append(f"| {r['system']} | {RADIO_METHODS[r['method']]} | {cell_label(r['latency'], r['loss'])} | "
                      f"{r['ok']} | " + " | ".join(kind_cells(r)) + f" | {r['closest']:.3f} |")
@@ -234,7 +235,7 @@ def radio_study(args) -> None:
         raise SystemExit(f"{args.out}: no finished chunk")
     order = {(s, m, c): k for k, (s, m, c) in enumerate((s, m, c) for s in SYSTEMS for m in RADIO_METHODS for c in CELLS)}
     results.sort(key=lambda r: order[(r["system"], r["method"], (r["latency"], r["loss"]))])
-    text = (markdown(results) + "\n\n" + compact(results) + "\n\n" + verdicts(results) +
+    text = (markdown(results, args.stop_time) + "\n\n" + compact(results) + "\n\n" + verdicts(results) +
             f"\n\n{sum(r['runs'] for r in results)} runs")
     if not args.report_only:
         text += f", {args.workers} workers: {time.perf_counter() - started:.0f} s wall"
