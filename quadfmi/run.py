@@ -35,8 +35,8 @@ from pathlib import Path
 
 from quadfmi.engines.recording import simulator
 from quadfmi.errors import SimulationError, SSPError, UserError
-from quadfmi.garbage import collection_paused
 from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
+from quadfmi.garbage import collection_paused
 from quadfmi.master.plan import RunPlan
 from quadfmi.master.results import Decimated
 from quadfmi.output import check_output_folder, results_folder
