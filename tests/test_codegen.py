@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from quadfmi.fmu.codegen import generate_controller_sources, interface_of, sx_parts, trace, trace_laws
+from quadfmi.fmu.codegen import generate_controller_sources, interface_of, source_paths, sx_parts, trace, trace_laws
 from quadfmi.laws.barrier import BarrierParameters
 from quadfmi.laws.interfaces import CONTROLLERS, K
 from quadfmi.laws.params import check_parameters
@@ -72,11 +72,6 @@ class CompiledLaw:
         self.check = CompiledFunction(self.lib, "law_check", [np_], len(interface.rules))
 
 
-#: what :func:`generate_controller_sources` writes, by the keys it returns
-GENERATED = {"law_c": "{m}_law.c", "law_h": "{m}_law.h", "table_hpp": "{m}_table.hpp",
-             "model_description": "modelDescription.xml", "model_description_fmi3": "modelDescription3.xml"}
-
-
 @pytest.fixture(scope="module")
 def generated(controller_fmus, build_root, tmp_path_factory) -> dict[str, dict[str, Path]]:
     """The sources the run's build generated and compiled its controller FMUs from (a copy:
@@ -86,8 +81,8 @@ def generated(controller_fmus, build_root, tmp_path_factory) -> dict[str, dict[s
     files = {}
     for m in MODELS:
         (out / m).mkdir()
-        files[m] = {key: Path(shutil.copy2(build_root / "codegen" / m / name.format(m=m), out / m))
-                    for key, name in GENERATED.items()}
+        files[m] = {key: Path(shutil.copy2(path, out / m))
+                    for key, path in source_paths(m, build_root / "codegen" / m).items()}
     return files
 
 
@@ -556,7 +551,6 @@ def test_model_description_equals_the_pythonfmu_one(generated, controller_fmus, 
 def test_generation_is_deterministic(generated, tmp_path):
     """The supervisor's sources generated again equal the run's build's, file for file."""
     again = generate_controller_sources("CollisionSupervisor", tmp_path)
-    assert set(again) == set(GENERATED)
     for key, path in again.items():
         assert path.read_text() == generated["CollisionSupervisor"][key].read_text(), key
 

@@ -406,9 +406,17 @@ def generate_controller_sources(model: str, out_dir) -> dict[str, Path]:
         for leftover in stage.iterdir():
             leftover.unlink()
         stage.rmdir()
-    write_generated(out_dir / f"{model}_table.hpp", table_header(interface))
-    write_generated(out_dir / "modelDescription.xml", model_description(interface))
-    write_generated(out_dir / "modelDescription3.xml", model_description_fmi3(interface))
+    files = source_paths(model, out_dir)
+    write_generated(files["table_hpp"], table_header(interface))
+    write_generated(files["model_description"], model_description(interface))
+    write_generated(files["model_description_fmi3"], model_description_fmi3(interface))
+    return files
+
+
+def source_paths(model: str, out_dir) -> dict[str, Path]:
+    """Where :func:`generate_controller_sources` writes ``model``'s sources in ``out_dir``, by the
+    keys it returns them under."""
+    out_dir = Path(out_dir)
     return {"law_c": out_dir / f"{model}_law.c", "law_h": out_dir / f"{model}_law.h",
             "table_hpp": out_dir / f"{model}_table.hpp",
             "model_description": out_dir / "modelDescription.xml",
