@@ -439,15 +439,25 @@ def test_sigterm_and_sighup_end_a_command_as_ctrl_c_does(monkeypatch, capsys, de
     assert signals.getsignal(signals.SIGTERM) is signals.SIG_DFL      # put back after the command
 
 
-def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path, default_signals):
+def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path, default_signals, monkeypatch):
     """``quadfmi build`` interrupted (SIGTERM at 12 s of ``--force``) left the compiler's
     ``cc*.s`` in TMPDIR: subprocess.run SIGKILLed cmake and left ninja and gcc running. A build
     command now runs in its own process group, which gets SIGTERM (here a shell whose trap
     removes its temporary file, and its background child) and is waited for."""
     import signal as signals
+    import subprocess
     import threading
 
     from quadfmi.fmu.native_build import run_logged
+
+    # the interrupt comes while the build command is waited for: the shell can write its pid file
+    # before this process, descheduled on a loaded machine, has even returned from Popen
+    waiting = threading.Event()
+    communicate = subprocess.Popen.communicate
+    def communicate_noted(process, *args, **kwargs):
+        waiting.set()
+        return communicate(process, *args, **kwargs)
+    monkeypatch.setattr(subprocess.Popen, "communicate", communicate_noted)
 
     scratch, pid_file = tmp_path / "scratch.s", tmp_path / "child.pid"
     script = (f"trap 'rm -f {scratch}; exit 1' TERM; touch {scratch}; sleep 60 & echo $! > {pid_file}; wait")
@@ -455,6 +465,7 @@ def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path, de
         deadline = time.monotonic() + 30
         while not (pid_file.exists() and pid_file.read_text().strip()) and time.monotonic() < deadline:
             time.sleep(0.01)
+        waiting.wait(30)
         os.kill(os.getpid(), signals.SIGINT)
 
     threading.Thread(target=interrupt_once_started, daemon=True).start()
