@@ -48,10 +48,12 @@ endif()
 
 set(SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
 if(QUADFMI_SANITIZE)
-  # -O1 -g, as AddressSanitizer recommends: every access instrumented, line numbers in its reports,
-  # and less compile time than RelWithDebInfo's -O2 (the plant's Eigen code above all)
-  set(CMAKE_C_FLAGS_RELWITHDEBINFO "-O1 -g")
-  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O1 -g")
+  # -O1, as AddressSanitizer recommends: every access instrumented, with less compile time than
+  # RelWithDebInfo's -O2 (the plant's Eigen code above all); -g1: the line tables that put file and
+  # line into the sanitizers' reports, without the types and locals of -g (half the plant's compile:
+  # quad_model.cpp 12.3 s -> 6.7 s)
+  set(CMAKE_C_FLAGS_RELWITHDEBINFO "-O1 -g1")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O1 -g1")
 endif()
 
 # The settings every object of an FMU binary is compiled with.
@@ -99,21 +101,36 @@ function(add_fmu_library name)
   if(QUADFMI_STATE_MACHINE_TEST)
     foreach(version 2 3)
       set(test fmi${version}_state_machine_test_${name})
-      add_executable(${test} test/fmi${version}_state_machine_test.cpp)
-      target_include_directories(${test} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
+      add_executable(${test} test/state_machine_fixture.cpp $<TARGET_OBJECTS:fmi${version}_state_machine_harness>)
+      state_machine_compile_settings(${test})
       target_link_libraries(${test} PRIVATE ${name})
       set_target_properties(${test} PROPERTIES BUILD_RPATH "${CMAKE_CURRENT_BINARY_DIR}")
-      # the harness unoptimised, without debug information or UBSan (what it checks runs in the
-      # model's library), but with AddressSanitizer's redzones around its own arrays: an FMU that
-      # writes past an array the harness hands it is caught on the stack as on the heap
-      target_compile_options(${test} PRIVATE -O0 -g0)
       if(QUADFMI_SANITIZE)
-        target_compile_options(${test} PRIVATE -fsanitize=address -fno-omit-frame-pointer)
         target_link_options(${test} PRIVATE -fsanitize=address,undefined)
       endif()
     endforeach()
   endif()
 endfunction()
+
+# The state-machine tests' own objects: unoptimised, without debug information or UBSan (what
+# they check runs in the model's library), but with AddressSanitizer's redzones around their own
+# arrays: an FMU that writes past an array the harness hands it is caught on the stack as on the heap.
+function(state_machine_compile_settings target)
+  target_include_directories(${target} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}" "${FMI2_INCLUDE_DIR}")
+  target_compile_options(${target} PRIVATE -O0 -g0)
+  if(QUADFMI_SANITIZE)
+    target_compile_options(${target} PRIVATE -fsanitize=address -fno-omit-frame-pointer)
+  endif()
+endfunction()
+
+# The harness of each FMI version, model-independent (test/state_machine_fixture.hpp declares what
+# it reads of the model): compiled once and linked with each model's fixture.
+if(QUADFMI_STATE_MACHINE_TEST)
+  foreach(version 2 3)
+    add_library(fmi${version}_state_machine_harness OBJECT test/fmi${version}_state_machine_test.cpp)
+    state_machine_compile_settings(fmi${version}_state_machine_harness)
+  endforeach()
+endif()
 
 # The state-machine tests of a model, to which the model's own settings are added.
 function(state_machine_tests out name)
@@ -168,9 +185,11 @@ foreach(table ${CONTROLLER_TABLES})
   target_compile_options(${model} PRIVATE "-ffile-prefix-map=${dir}=${model}")
   # CasADi's generated C: exported only through the FMI functions; C99 with libm only. No errno
   # from libm (the values are the same): repeated sin, cos of one angle computed once, sqrt inline.
-  # At -O1 rather than Release's -O3: straight-line arithmetic that -O3 makes no faster (the same
-  # real-time factor, the same bits: no contraction, no fast-math) at 1.7x the compile time
-  set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno;-O1")
+  # At -Og rather than Release's -O3: straight-line arithmetic that -O3 makes no faster (the same
+  # bits at any level: no contraction, no fast-math), and GCC's register allocation over the
+  # supervisor's 1.7 MB is most of its compile: 3.0 s at -O0, 5.5 s at -Og, 7.0 s at -O1, 11.3 s at
+  # -O3, for a real-time factor at -Og within the run-to-run spread of -O1's
+  set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno;-Og")
   if(QUADFMI_SANITIZE)
     # unoptimised, every access checked by AddressSanitizer: the law is arithmetic on doubles at
     # constant offsets into the arrays it is handed, so UBSan (integers, shifts, alignment) has

@@ -63,9 +63,10 @@ class CompiledFunction:
 
 
 class CompiledLaw:
-    def __init__(self, model, lib_path):
+    def __init__(self, model, lib_path, compiler_messages):
         interface = interface_of(model)
         self.interface = interface
+        self.lib_path, self.compiler_messages = lib_path, compiler_messages
         self.lib = ctypes.CDLL(str(lib_path))
         nu, np_ = len(interface.of("input")), len(interface.of("parameter"))
         self.step = CompiledFunction(self.lib, "law_step", [1, nu, np_], len(interface.of("output")))
@@ -88,13 +89,15 @@ def generated(controller_fmus, build_root, tmp_path_factory) -> dict[str, dict[s
 
 @pytest.fixture(scope="module")
 def compiled(generated, tmp_path_factory) -> dict[str, CompiledLaw]:
+    """Each generated law alone as a shared library, at the FMUs' level and with every common
+    warning on (the compiler's messages kept for test_generated_c_compiles_cleanly_...)."""
     out = tmp_path_factory.mktemp("compiled")
     laws = {}
     for m, files in generated.items():
         lib = out / f"lib{m}_law.so"
-        subprocess.run(["gcc", "-std=c99", "-O1", "-fPIC", "-shared", "-o", str(lib), str(files["law_c"]), "-lm"],
-                       check=True, capture_output=True, text=True)
-        laws[m] = CompiledLaw(m, lib)
+        res = subprocess.run(["gcc", "-std=c99", "-Og", "-Wall", "-fPIC", "-shared", "-o", str(lib),
+                              str(files["law_c"]), "-lm"], check=True, capture_output=True, text=True)
+        laws[m] = CompiledLaw(m, lib, res.stderr)
     return laws
 
 
@@ -117,16 +120,16 @@ def assert_agrees(c_out, py_out, what):
 # -- the generated C itself ----------------------------------------------------------------------
 
 @pytest.mark.parametrize("model", MODELS)
-def test_generated_c_compiles_cleanly_and_needs_only_libm(generated, model, tmp_path):
+def test_generated_c_compiles_cleanly_and_needs_only_libm(generated, compiled, model):
     files = generated[model]
     assert {p.name for p in files.values()} == {f"{model}_law.c", f"{model}_law.h", f"{model}_table.hpp",
                                                 "modelDescription.xml", "modelDescription3.xml"}
-    obj = tmp_path / "law.o"
-    res = subprocess.run(["gcc", "-std=c99", "-O1", "-Wall", "-c", str(files["law_c"]), "-o", str(obj)],
-                         capture_output=True, text=True)
-    assert res.returncode == 0 and res.stderr == "", res.stderr
-    undefined = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout.split()
-    undefined = {s for s in undefined if s != "U"}
+    assert compiled[model].compiler_messages == ""
+    # what the law's library needs from others (strong references: the C runtime's weak hooks,
+    # __cxa_finalize and the like, are in every shared library)
+    symbols = subprocess.run(["nm", "-D", "--undefined-only", str(compiled[model].lib_path)], capture_output=True,
+                             text=True, check=True).stdout.splitlines()
+    undefined = {line.split()[-1].split("@")[0] for line in symbols if line.split()[0] == "U"}
     libm = subprocess.run(["gcc", "-print-file-name=libm.so.6"], capture_output=True, text=True).stdout.strip()
     exported = {line.split()[-1].split("@")[0] for line in subprocess.run(
         ["nm", "-D", "--defined-only", libm], capture_output=True, text=True, check=True).stdout.splitlines()}

@@ -4,9 +4,9 @@ AddressSanitizer (+ LeakSanitizer) and UndefinedBehaviorSanitizer.
 ``fmu_src/test/fmi2_state_machine_test.cpp`` and ``fmi3_state_machine_test.cpp``, one harness
 (``state_machine_harness.hpp``) through each standard's functions plus what only that standard
 has (FMI 3.0: the value counts, the independent variable, fmi3DoStep's outputs), are each
-compiled once per model (the plant in both
-interface types, each controller and the radio as Co-Simulation, and ``GainController``, the layer's
-law-independent test model of ``tests/gain_controller.py``). It calls every FMI 2.0 function in
+compiled once and linked with each model's fixture (``state_machine_fixture.cpp``: the plant in
+both interface types, each controller and the radio as Co-Simulation, and ``GainController``, the
+layer's law-independent test model of ``tests/gain_controller.py``). It calls every FMI 2.0 function in
 every reachable state and with a null instance, checks the standard status against a table
 written from the FMI 2.0 standard, then null / too-short arrays, unknown and mistyped value
 references, bad steps, foreign, garbage and crafted FMU states and bad instantiation arguments.

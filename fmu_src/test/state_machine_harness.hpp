@@ -13,7 +13,8 @@
 // value references, bad steps, foreign, garbage and crafted FMU states, Model Exchange arrays
 // and many instances.
 //
-// Compiled once per model (state_machine_fixture.hpp: the model's variables); run() prints
+// Compiled once per FMI version and linked with each model's fixture (state_machine_fixture.hpp:
+// the model's variables, defined per model in state_machine_fixture.cpp); run() prints
 // "N passed, M failed" and returns non-zero on any failure. The neutral Api and the rows' type are
 // in state_machine_api.hpp.
 #pragma once
