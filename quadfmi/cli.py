@@ -78,9 +78,30 @@ def _cmd_animate(args: argparse.Namespace) -> int:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
+    if args.latency is not None:
+        # refused before the analysis and python-control load (a second and more)
+        args.latency = parse_latencies(args.latency)
     from quadfmi.analysis import stability_cli
 
     return stability_cli(args)
+
+
+def parse_latencies(text: str) -> list[int]:
+    """``"1,20,50"`` -> ``[1, 20, 50]``: whole communication steps, each at least 1.
+
+    Raises
+    ------
+    quadfmi.errors.UserError
+        Anything else (``0``, ``-1``, ``1.5``, an empty item).
+    """
+    out = []
+    for item in str(text).split(","):
+        item = item.strip()
+        if not item.isdigit() or int(item) < 1:
+            raise UserError(f"--latency {text}: {item or 'an empty item'!s} is not a whole number of "
+                            "communication steps >= 1 (e.g. --latency 1,20,100)")
+        out.append(int(item))
+    return out
 
 
 def _cmd_formation(args: argparse.Namespace) -> int:

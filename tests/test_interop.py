@@ -271,8 +271,9 @@ def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead, lam
     what ecos's six decimals (2 x 0.5e-6 m on a distance) do to the times."""
     gaps, uncertainty = {}, {}
     for h in (0.001, 0.0005):
-        cli = engines.run_ecos_cli(arrowhead, "example1", 6.0, h, preload=False)
-        master = engines.run_master(arrowhead, "example1", 6.0, h)
+        # to 5 s: past the closest approach (4.8 s), which the check below keeps inside the run
+        cli = engines.run_ecos_cli(arrowhead, "example1", 5.0, h, preload=False)
+        master = engines.run_master(arrowhead, "example1", 5.0, h)
         d_cli, t_cli, e_cli = closest_approach(cli, "follower1", "follower2", 2 * ECOS_ROUNDING)
         d_master, t_master, _ = closest_approach(master, "follower1", "follower2")
         assert d_master < 0.5 and d_cli < 0.5        # the followers collide (paper: at 4.7 s)

@@ -17,24 +17,6 @@ from quadfmi.laws.barrier import BarrierParameters
 from quadfmi.output import check_output_file, write_file_atomically
 
 
-def parse_latencies(text: str) -> list[int]:
-    """``"1,20,50"`` -> ``[1, 20, 50]``: whole communication steps, each at least 1.
-
-    Raises
-    ------
-    quadfmi.errors.UserError
-        Anything else (``0``, ``-1``, ``1.5``, an empty item).
-    """
-    out = []
-    for item in str(text).split(","):
-        item = item.strip()
-        if not item.isdigit() or int(item) < 1:
-            raise UserError(f"--latency {text}: {item or 'an empty item'!s} is not a whole number of "
-                            "communication steps >= 1 (e.g. --latency 1,20,100)")
-        out.append(int(item))
-    return out
-
-
 def supervisor_gains(ssp: str | None, parameter_set: str | None) -> tuple[float, float, BarrierParameters]:
     """``(k1, k2, barrier)`` of the paper, or of an SSP's first supervisor component.
 
@@ -81,13 +63,14 @@ def latency_cli(args) -> int:
     Parameters
     ----------
     args : argparse.Namespace
-        ``latency``, ``ssp``, ``parameter_set``, ``json``.
+        ``latency`` (whole communication steps, :func:`quadfmi.cli.parse_latencies`), ``ssp``,
+        ``parameter_set``, ``json``.
 
     Returns
     -------
     int
     """
-    latencies = parse_latencies(args.latency)
+    latencies = args.latency
     ssp = getattr(args, "ssp", None)
     k1, k2, barrier = supervisor_gains(ssp, getattr(args, "parameter_set", None))
     if args.json and args.json != "-":
