@@ -201,14 +201,12 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
 
     The generated sources go to ``<out>/codegen/<Model>/`` and the CMake build to
     ``<out>/cmake/controllers`` (``<out>`` being ``work_dir``, by default the parent of
-    ``fmu_dir``). Only FMUs whose inputs changed (or all, with ``force``) are regenerated and
-    rebuilt. ``fmi_version`` (2 or 3) is the FMUs' standard: FMUs of both versions built with
+    ``fmu_dir``). Only FMUs whose inputs changed (or all, with ``force``) are rebuilt, from
+    sources generated again unless those of the same inputs are there (:func:`_generate_unless_current`). ``fmi_version`` (2 or 3) is the FMUs' standard: FMUs of both versions built with
     the same ``work_dir`` share one compile. ``platforms`` as for
     :func:`quadfmi.fmu.native_build.resolve_platforms` (default: every one installed).
     """
     import casadi
-
-    from quadfmi.fmu.codegen import generate_controller_sources
 
     fmu_dir = Path(fmu_dir)
     fmu_dir.mkdir(parents=True, exist_ok=True)
@@ -224,7 +222,7 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
             sources = {}
             for model in stale:
                 folder = out_root / "codegen" / model
-                generate_controller_sources(model, folder)
+                _generate_unless_current(model, folder, casadi.__version__)
                 sources[model] = folder
             build_native_fmus(sources, fmu_dir, out_root / "cmake" / "controllers", verbose=verbose,
                               fmi_version=fmi_version, platforms=platforms)
@@ -232,6 +230,25 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
                 record_build(targets[model], digests[model])
                 report_built(targets[model], started, shared_with=(f"{m}.fmu" for m in stale))
     return list(targets.values())
+
+
+def _generate_unless_current(model: str, folder: Path, casadi_version: str) -> None:
+    """Write ``model``'s generated sources into ``folder``, unless the folder holds them as
+    generated from the same inputs and untouched since (its ``.generated`` stamp): the FMI 3.0
+    FMUs of a build then compile what the FMI 2.0 ones were generated from, without tracing the
+    laws again (2 s of each build, ``--force`` ones included)."""
+    from quadfmi.fmu.codegen import generate_controller_sources, source_paths
+
+    stamp = folder / ".generated"
+    files = list(source_paths(model, folder).values())
+
+    def digest() -> str:
+        return inputs_digest(_native_inputs(model) + files, f"casadi={casadi_version}")
+
+    if stamp.is_file() and all(f.is_file() for f in files) and stamp.read_text() == digest():
+        return
+    generate_controller_sources(model, folder)
+    stamp.write_text(digest())
 
 
 # pythonfmu model options
