@@ -15,10 +15,10 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from quadfmi.fmu.controllers import FMUInstance, build_controller_fmus
+from quadfmi.fmu.controllers import FMUInstance, build_controller_fmus, build_native_controller_fmus
 from quadfmi.laws import (FIGURE_EIGHT, PathParameters, slot_reference, supervisor_law,
                           tracking_values)
-from quadfmi.laws.interfaces import K
+from quadfmi.laws.interfaces import CONTROLLERS, K
 
 STATE = ["x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r"]
 REF = ["x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "ax_ref", "ay_ref", "az_ref",
@@ -329,7 +329,7 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(variant_fmus, variant, f
         inst.release()
 
 
-def test_rebuild_only_when_sources_change(tmp_path):
+def test_rebuild_only_when_sources_change(tmp_path, monkeypatch):
     """Both variants into one folder, one native compile: each rebuilt only when its sources
     changed, a missing artefact alone rebuilt, and a switch of variant replaces all three.
     Built for linux64 only: the platforms' own builds are tests/test_win64.py's."""
@@ -352,6 +352,28 @@ def test_rebuild_only_when_sources_change(tmp_path):
         assert first[1].exists() and times([again[0], again[2]]) == [stamps[0], stamps[2]]
         before = times(again)
     assert all(t > b for t, b in zip(times(built("python")), before))   # and back
+
+    # the FMI 3.0 FMUs of the folder compile the sources the native FMI 2.0 ones were generated
+    # from, without tracing the laws again; a generated file edited since is generated again
+    generated = sorted((tmp_path / "codegen").glob("*/*"))
+    assert {p.name for p in generated if p.name == ".generated"} and len(generated) == 6 * len(CONTROLLERS)
+    def generated_times():
+        return {p: p.stat().st_mtime_ns for p in generated}
+    untouched = generated_times()
+    from quadfmi.fmu import codegen
+    generating = []
+    generate = codegen.generate_controller_sources
+    monkeypatch.setattr(codegen, "generate_controller_sources", lambda model, out: generating.append(model) or generate(model, out))
+    fmi3 = build_native_controller_fmus(tmp_path / "fmi3" / "fmus", fmi_version=3, work_dir=tmp_path, platforms="linux64")
+    assert [p.name for p in fmi3] == [p.name for p in first] and generated_times() == untouched and generating == []
+    law = tmp_path / "codegen" / "FormationReference" / "FormationReference_law.c"
+    text = law.read_text()
+    law.write_text(text + "/* edited */\n")
+    edited = generated_times()
+    build_native_controller_fmus(tmp_path / "fmi3" / "fmus", fmi_version=3, work_dir=tmp_path, platforms="linux64",
+                                 force=True)
+    assert law.read_text() == text and generating == ["FormationReference"]
+    assert {p for p, t in generated_times().items() if t != edited[p]} <= {law, law.with_name(".generated")}
 
 
 @pytest.mark.parametrize("fmu, name", [("TrackingController.fmu", "vx"), ("CollisionSupervisor.fmu", "n2_ay")])
