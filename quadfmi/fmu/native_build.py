@@ -177,14 +177,17 @@ def time_value_reference() -> int:
 
 
 def eigen_prefix() -> str | None:
-    """The CMake prefix of the ``cmeel-eigen`` wheel, or None (then a system Eigen3 is used)."""
+    """The CMake prefix of the ``cmeel-eigen`` wheel (its ``cmeel.prefix`` folder, where
+    ``share/eigen3/cmake`` is), or None (then a system Eigen3 is used). Read from the installed
+    distribution's files: ``python -m cmeel cmake`` says the same in a process of its own (70 ms,
+    twice in every build check, so in every ``quadfmi run``)."""
+    from importlib import metadata
+
     try:
-        out = subprocess.run([sys.executable, "-m", "cmeel", "cmake"], capture_output=True,
-                             text=True, check=True).stdout.strip().splitlines()
-    except (OSError, subprocess.CalledProcessError):
+        prefix = Path(metadata.distribution("cmeel-eigen").locate_file("cmeel.prefix"))
+    except metadata.PackageNotFoundError:
         return None
-    prefix = out[-1].strip() if out else ""
-    return prefix if prefix and Path(prefix).is_dir() else None
+    return str(prefix) if (prefix / "share" / "eigen3" / "cmake").is_dir() else None
 
 
 def cmake_executable() -> str:
