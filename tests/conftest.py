@@ -20,6 +20,7 @@ for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_variable, "1")
 
 import shutil  # noqa: E402
+import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -61,7 +62,7 @@ def pytest_configure(config):
 
 def pytest_sessionfinish(session, exitstatus):
     """In the controlling process: fail the run when it left anything in its temporary folder but its
-    build folder and pytest's own ``tmp_path`` folders (``pytest-of-<user>``), then remove it."""
+    build folder and pytest's own ``tmp_path`` folders (``pytest-of-<user>``), then have it removed."""
     config = session.config
     tempfile.tempdir = config.quadfmi_tempdir_before
     for name, value in config.quadfmi_environment_before.items():
@@ -73,7 +74,11 @@ def pytest_sessionfinish(session, exitstatus):
         return
     run_tmp = config.quadfmi_run_tmp
     left = sorted(p.name for p in run_tmp.iterdir() if not p.name.startswith("pytest-of-") and p.name != "build")
-    shutil.rmtree(run_tmp, ignore_errors=True)
+    # removed by a process of its own that the run does not wait for: on a disk mounted with
+    # online discard (as this machine's) deleting the run's tens of thousands of files (builds,
+    # unpacked FMUs, results) took 10-20 s after the last test
+    subprocess.Popen(["rm", "-rf", str(run_tmp)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                     stderr=subprocess.DEVNULL, start_new_session=True)
     if left:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
         print(f"\nthe test session left {len(left)} entries in its temporary folder: {', '.join(left[:10])}")
