@@ -169,7 +169,7 @@ def judge(run: WatchedCommand, code: int, signum: int) -> tuple[str, bool | None
         return ("finished before the signal (complete output)", None) if complete else \
             (f"FAILED: exit 0 with an incomplete output {sorted(files)}", False)
     if code not in (128 + signum, -signum):
-        return f"FAILED: exit {code}", False
+        return f"FAILED: exit {code}, stderr ending {lines[-4:]}", False
     if lines not in ([], [LAST_WORDS[signum]]):
         return f"FAILED: stderr {lines[:4]}{' ...' if len(lines) > 4 else ''}", False
     if run.command == "run" and left and not complete:
