@@ -124,7 +124,11 @@ def test_report_in_chromium(browser, request, case):
         assert np.array([moved["x"], moved["y"], moved["z"]]) == pytest.approx(
             recorded_positions(folder, moved["time"], quads), abs=1e-4)
         assert not np.allclose(moved["x"] + moved["y"], start["x"] + start["y"], atol=1e-3)
-        # the play button moves them on from there
+        # the play button moves them on from there: once plotly holds the slider's frame as its
+        # current one (play starts from it; on a loaded machine the rail's frame can be drawn
+        # before it is, and play then started from the first frame, 80 ms a frame)
+        page.wait_for_function("""() => { const gd = document.getElementById('paths'), s = gd.layout.sliders[0];
+            return gd._fullLayout._currentFrame === s.steps[s.active].args[0][0]; }""")
         page.click("#paths-play")
         page.wait_for_function(f"document.getElementById('paths').layout.sliders[0].active > {moved['active']}")
         page.click("#paths-pause")
