@@ -356,16 +356,20 @@ def test_rebuild_only_when_sources_change(tmp_path, monkeypatch):
     # the FMI 3.0 FMUs of the folder compile the sources the native FMI 2.0 ones were generated
     # from, without tracing the laws again; a generated file edited since is generated again
     generated = sorted((tmp_path / "codegen").glob("*/*"))
-    assert {p.name for p in generated if p.name == ".generated"} and len(generated) == 6 * len(CONTROLLERS)
+    assert {p.parent.name for p in generated if p.name == ".generated"} == set(CONTROLLERS)
+    assert len(generated) == 6 * len(CONTROLLERS)
     def generated_times():
         return {p: p.stat().st_mtime_ns for p in generated}
     untouched = generated_times()
     from quadfmi.fmu import codegen
     generating = []
     generate = codegen.generate_controller_sources
-    monkeypatch.setattr(codegen, "generate_controller_sources", lambda model, out: generating.append(model) or generate(model, out))
-    fmi3 = build_native_controller_fmus(tmp_path / "fmi3" / "fmus", fmi_version=3, work_dir=tmp_path, platforms="linux64")
-    assert [p.name for p in fmi3] == [p.name for p in first] and generated_times() == untouched and generating == []
+    monkeypatch.setattr(codegen, "generate_controller_sources",
+                        lambda model, out: generating.append(model) or generate(model, out))
+    fmi3 = build_native_controller_fmus(tmp_path / "fmi3" / "fmus", fmi_version=3, work_dir=tmp_path,
+                                        platforms="linux64")
+    assert [p.name for p in fmi3] == [p.name for p in first]
+    assert generated_times() == untouched and generating == []
     law = tmp_path / "codegen" / "FormationReference" / "FormationReference_law.c"
     text = law.read_text()
     law.write_text(text + "/* edited */\n")

@@ -202,8 +202,9 @@ def build_native_controller_fmus(fmu_dir: Path | str, force: bool = False,
     The generated sources go to ``<out>/codegen/<Model>/`` and the CMake build to
     ``<out>/cmake/controllers`` (``<out>`` being ``work_dir``, by default the parent of
     ``fmu_dir``). Only FMUs whose inputs changed (or all, with ``force``) are rebuilt, from
-    sources generated again unless those of the same inputs are there (:func:`_generate_unless_current`). ``fmi_version`` (2 or 3) is the FMUs' standard: FMUs of both versions built with
-    the same ``work_dir`` share one compile. ``platforms`` as for
+    sources generated again unless those of the same inputs are there
+    (:func:`_generate_unless_current`). ``fmi_version`` (2 or 3) is the FMUs' standard: FMUs of
+    both versions built with the same ``work_dir`` share one compile. ``platforms`` as for
     :func:`quadfmi.fmu.native_build.resolve_platforms` (default: every one installed).
     """
     import casadi
