@@ -276,14 +276,18 @@ def test_plant_mismatch_changes_the_sampled_loop():
 # ---------------------------------------------------------------- parameter sets from the SSP
 
 def test_arrowhead_parameter_sets_give_the_paper_gains():
+    """The paper's examples fly the paper's gains; the barrier set the same but for the attitude
+    gains D1, D2 of its realisation (BARRIER_ATTITUDE_GAINS), in the tracking controllers too."""
     assert parameter_set_names(ARROWHEAD) == ["example1", "example2", "cbf"]
+    barrier_attitude = {"D1": 100.0 * np.eye(3), "D2": 20.0 * np.eye(3)}
     for name in ("example1", "example2", "cbf"):
         quads = read_quad_parameters(ARROWHEAD, name)
         assert [q.quad for q in quads] == ["leader", "follower1", "follower2"]
+        expected = {**PAPER_GAINS, **(barrier_attitude if name == "cbf" else {})}
         for q in quads:
             k = make_gains(**q.controller)
-            for n, v in PAPER_GAINS.items():
-                np.testing.assert_array_equal(k[n], v)
+            for n, v in expected.items():
+                np.testing.assert_array_equal(k[n], v, err_msg=f"{name}, {q.quad}: {n}")
             assert q.plant["m"] == 1.0 and q.plant["Jzz"] == 0.0625
 
 

@@ -42,15 +42,13 @@ MIN_CHECKS = {"QuadPlant": 700, "GainController": min_checks(GAIN_CONTROLLER),
 
 
 @pytest.fixture(scope="module")
-def sanitizer_build():
-    from quadfmi.fmu.codegen import generate_controller_sources
+def sanitizer_build(controller_fmus, build_root):
+    """Every model under the sanitizers, the controllers compiled from the sources that the run's
+    build generated them from (tracing the laws again is about 10 s of CPU)."""
     from quadfmi.fmu.radio import generate_radio_sources
 
     folders = [write_gain_controller(BUILD.parent / "codegen-tests" / "GainController")["modelDescription.xml"].parent]
-    for model in CONTROLLERS:
-        folder = BUILD.parent / "codegen-tests" / model
-        generate_controller_sources(model, folder)
-        folders.append(folder)
+    folders += [build_root / "codegen" / model for model in CONTROLLERS]
     radio = generate_radio_sources(BUILD.parent / "codegen-tests" / "Radio")
     return cmake_build(BUILD, controller_sources=folders, radio_sources=radio, sanitize=True, state_machine_test=True)
 

@@ -86,15 +86,15 @@ REALISATION = {"leader_plant.x0": 0.05724235812280698, "leader_plant.y0": -0.729
 
 @pytest.mark.parametrize("gains", ["cbf", "paper"])
 def test_the_barrier_sets_attitude_gains_keep_d_s_where_the_papers_do_not(arrowhead, gains):
-    """Both ways: with set ``cbf``'s supervisor attitude gains (D1 = 100 I, D2 = 20 I) every pair
-    stays beyond d_s (closest 1.294 m at 6.6 s); with the paper's D1 = D2 = 5 I in the
-    supervisors too (the tracking controllers' own) the filter's kinks leave the command
-    unrealised (the commanded condition holds, the realised one misses it by up to 1.7 m/s²)
-    and the followers come within 0.9 d_s (0.427 m at 9.1 s).  The two runs
-    differ only in those six values per supervisor."""
+    """Both ways: with set ``cbf``'s attitude gains (D1 = 100 I, D2 = 20 I, in the supervisors and
+    the tracking controllers) every pair stays beyond d_s; with the paper's D1 = D2 = 5 I in both
+    the filter's kinks leave the command unrealised (the commanded condition holds, the realised
+    one misses it by up to 1.7 m/s²) and the followers come within 0.9 d_s (0.427 m at 9.1 s).
+    The two runs differ only in those twelve values per quad."""
     start = dict(REALISATION)
     if gains == "paper":
-        start.update({f"{quad}_supervisor.{name}": 5.0 for quad in ("leader", "follower1", "follower2")
+        start.update({f"{quad}_{role}.{name}": 5.0 for quad in ("leader", "follower1", "follower2")
+                      for role in ("controller", "supervisor")
                       for name in ("D1_11", "D1_22", "D1_33", "D2_11", "D2_22", "D2_33")})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -225,17 +225,13 @@ def test_crossing_with_the_barrier_filter_forms_up_in_20_s_and_deadlocks_without
 
 def test_arrowhead_cbf_keeps_one_metre_at_the_formation_cost_of_the_papers_rule(arrowhead):
     """Over 20 s: every pair >= 1.0 m, and each follower's formation error RMS over the last
-    10 s within twice example 2's or 0.05 m, whichever is larger (measured: follower 1 0.009 m
-    against 0.0016 m, follower 2 0.20 m against 1.06 m).  Without the right-hand rule follower 1
-    was held behind the leader (0.099 m) and misses its bound."""
+    10 s within twice example 2's or 0.05 m, whichever is larger.  (The right-hand rule's case
+    both ways is the crossing's, below: here follower 1 forms without it too.)"""
     cbf, example2 = run(arrowhead, "cbf", 20.0), run(arrowhead, "example2", 20.0)
     assert min(pair_minima(cbf).values()) >= 1.0
     rms, paper = formation_rms(cbf), formation_rms(example2)
     for quad in ("follower1", "follower2"):
         assert rms[quad] <= max(2 * paper[quad], 0.05), (quad, rms[quad], paper[quad])
-    old = simulate(arrowhead, parameter_set="cbf", stop_time=20.0,
-                   start_values=every_supervisor(arrowhead, "cbf_turn", 0.0))
-    assert formation_rms(old)["follower1"] > max(2 * paper["follower1"], 0.05)
 
 
 def test_sixquad_cbf_forms_followers_1_to_4_within_the_goal_and_follower_5_late(artefacts):

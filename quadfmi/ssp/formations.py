@@ -58,7 +58,7 @@ BARRIER_SUPERVISOR = dict(zip(("d_s", "cbf_k0", "cbf_k1", "cbf_a_max", "cbf_turn
 #: impulse response of (13) integrates to 1 / D1).  With the paper's D1 = D2 = 5 I (poles -1.38,
 #: -3.62, not separated from the barrier's) that was 20 times larger: up to 2 m/s² of the command
 #: unrealised for about a second, and 18 of 1000 random arrowhead starts closer than d_s (worst
-#: 0.885 m, docs/supervision.md).  The tracking controllers keep the paper's gains.
+#: 0.885 m; docs/supervision.md).  The barrier sets' tracking controllers fly with them too.
 BARRIER_ATTITUDE_GAINS = {**_diagonal("D1", 100.0), **_diagonal("D2", 20.0)}
 
 

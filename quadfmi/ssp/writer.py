@@ -149,7 +149,13 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         goal = {} if quad.goal_offset is None else dict(zip(("goal_offset_x", "goal_offset_y"), quad.goal_offset))
         return {**formation.path, "offset_x": quad.offset[0], "offset_y": quad.offset[1], **goal}
     if role == "controller":
-        return {**formation.tracking_gains, **formation.model}
+        # under a barrier filter the tracking controller flies with the filter's attitude gains too:
+        # a released filter hands the plant back to it, and with the paper's slower loop the
+        # attitude rate of the release swung the realised acceleration past the command
+        # (BARRIER_ATTITUDE_GAINS)
+        attitude = ({k: v for k, v in parameter_set.barrier.items() if k.startswith(("D1_", "D2_"))}
+                    if parameter_set.method in (1, 2) else {})
+        return {**formation.tracking_gains, **formation.model, **attitude}
     if role == "supervisor":
         gains = {k: v for k, v in formation.tracking_gains.items() if k.startswith(("D1_", "D2_"))}
         used = len(watched(formation, quad, parameter_set))
