@@ -143,6 +143,11 @@ def formation_connections(formation: Formation) -> list[tuple[str, str, str, str
     return connections
 
 
+def _attitude_gains_of(values: dict) -> dict:
+    """The attitude gains ``D1_..``, ``D2_..`` of eq. (11) among ``values``."""
+    return {k: v for k, v in values.items() if k.startswith(("D1_", "D2_"))}
+
+
 def component_parameters(formation: Formation, quad: Quad, role: str, parameter_set: ParameterSet) -> dict:
     """Start values of one component in one parameter set (local variable names)."""
     if role == "reference":
@@ -153,11 +158,10 @@ def component_parameters(formation: Formation, quad: Quad, role: str, parameter_
         # a released filter hands the plant back to it, and with the paper's slower loop the
         # attitude rate of the release swung the realised acceleration past the command
         # (BARRIER_ATTITUDE_GAINS)
-        attitude = ({k: v for k, v in parameter_set.barrier.items() if k.startswith(("D1_", "D2_"))}
-                    if parameter_set.method in (1, 2) else {})
-        return {**formation.tracking_gains, **formation.model, **attitude}
+        barrier = _attitude_gains_of(parameter_set.barrier) if parameter_set.method in (1, 2) else {}
+        return {**formation.tracking_gains, **formation.model, **barrier}
     if role == "supervisor":
-        gains = {k: v for k, v in formation.tracking_gains.items() if k.startswith(("D1_", "D2_"))}
+        gains = _attitude_gains_of(formation.tracking_gains)
         used = len(watched(formation, quad, parameter_set))
         slots = {f"n{slot}_enabled": slot <= used for slot in range(1, SUPERVISOR_NEIGHBOUR_SLOTS + 1)}
         barrier = {}
