@@ -487,6 +487,56 @@ def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path, de
     assert not _running(child)
 
 
+def test_an_interrupt_stops_every_build_running_at_once(tmp_path, default_signals):
+    """The FMUs and their platforms build at once (native_build.concurrently), each in a thread
+    waiting for its build tool tree: an interrupt in the caller's thread reaches all of them (each
+    group gets SIGTERM: its shell's trap removes its file, its background child ends), a call
+    that had not yet started its command starts none, and the interrupt comes out once all ended."""
+    import signal as signals
+    import threading
+
+    from quadfmi.fmu import native_build
+    from quadfmi.fmu.native_build import NativeBuildError, concurrently, run_logged
+
+    trees = [(tmp_path / f"scratch{k}.s", tmp_path / f"child{k}.pid") for k in range(2)]
+    late = tmp_path / "late.s"
+    def tree(scratch, pid_file):
+        run_logged(["sh", "-c", f"trap 'rm -f {scratch}; exit 1' TERM; touch {scratch}; "
+                                f"sleep 60 & echo $! > {pid_file}; wait"])
+    refused = []
+    def late_call():                             # still tracing its sources when the signal came
+        deadline = time.monotonic() + 30
+        while not native_build._STOP.is_set() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        try:
+            run_logged(["sh", "-c", f"touch {late}"])
+        except NativeBuildError as error:
+            refused.append(str(error))
+            raise
+    def interrupt_once_started():
+        deadline = time.monotonic() + 30
+        while not all(p.exists() and p.read_text().strip() for _, p in trees) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.2)                          # both shells are waiting in their trap's scope
+        os.kill(os.getpid(), signals.SIGINT)
+
+    threading.Thread(target=interrupt_once_started, daemon=True).start()
+    calls = [lambda s=s, p=p: tree(s, p) for s, p in trees] + [late_call]
+    with pytest.raises(KeyboardInterrupt):
+        concurrently(calls)
+    assert not any(scratch.exists() for scratch, _ in trees)
+    assert not late.exists() and refused and "interrupted" in refused[0]
+    children = [int(p.read_text()) for _, p in trees]
+    deadline = time.monotonic() + 10
+    while any(_running(c) for c in children) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_running(c) for c in children)
+    # once the interrupt is handled, commands start again (the next build of the same process)
+    run_logged(["true"])
+    with pytest.raises(NativeBuildError, match="command failed"):
+        run_logged(["false"])
+
+
 def _running(pid: int) -> bool:
     """Whether process ``pid`` exists and has not ended (a zombie, ended but not yet reaped, has)."""
     try:

@@ -52,7 +52,7 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
         the FMUs built there.
     """
     from quadfmi.fmu.controllers import DEFAULT_VARIANT, build_controller_fmus, build_native_controller_fmus
-    from quadfmi.fmu.native_build import resolve_platforms
+    from quadfmi.fmu.native_build import concurrently, resolve_platforms
     from quadfmi.fmu.plant import build_plant_fmu
     from quadfmi.fmu.radio import build_radio_fmu
 
@@ -60,18 +60,19 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     out = Path(out_dir)
     fmu_dir = out / "fmus"
     fmu_dir.mkdir(parents=True, exist_ok=True)
-    fmi2 = [build_plant_fmu(fmu_dir, force=force, verbose=verbose, platforms=platforms)]
-    fmi2 += build_controller_fmus(fmu_dir, force=force, verbose=verbose, variant=controllers or DEFAULT_VARIANT,
-                                  platforms=platforms)
-    fmi2.append(build_radio_fmu(fmu_dir, force=force, verbose=verbose, platforms=platforms))
-    built = {"": fmi2}
+    common = {"force": force, "verbose": verbose, "platforms": platforms}
+    # the models at once (each in its own CMake folder, under its own lock), FMI 2.0 first: the
+    # FMI 3.0 FMUs reuse its compiles
+    fmi2 = concurrently([
+        lambda: [build_plant_fmu(fmu_dir, **common)],
+        lambda: build_controller_fmus(fmu_dir, variant=controllers or DEFAULT_VARIANT, **common),
+        lambda: [build_radio_fmu(fmu_dir, **common)]])
+    built = {"": [fmu for fmus in fmi2 for fmu in fmus]}
     if (controllers or DEFAULT_VARIANT) == "native":
         fmi3_dir = out / "fmi3" / "fmus"
-        fmi3 = [build_plant_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out,
-                                platforms=platforms)]
-        fmi3 += build_native_controller_fmus(fmi3_dir, force=force, verbose=verbose, fmi_version=3,
-                                             work_dir=out, platforms=platforms)
-        fmi3.append(build_radio_fmu(fmi3_dir, force=force, verbose=verbose, fmi_version=3, work_dir=out,
-                                    platforms=platforms))
-        built["fmi3"] = fmi3
+        fmi3 = concurrently([
+            lambda: [build_plant_fmu(fmi3_dir, fmi_version=3, work_dir=out, **common)],
+            lambda: build_native_controller_fmus(fmi3_dir, fmi_version=3, work_dir=out, **common),
+            lambda: [build_radio_fmu(fmi3_dir, fmi_version=3, work_dir=out, **common)]])
+        built["fmi3"] = [fmu for fmus in fmi3 for fmu in fmus]
     return built

@@ -9,7 +9,9 @@ Public functions:
     configure and compile in ``build_dir``; return ``build_dir``;
 ``PLATFORMS``, ``resolve_platforms(platforms=None, verbose=True) -> tuple[str, ...]``, ``for_platforms(platforms, build_one)``
     the platforms an FMU can carry (linux64 natively, win64 cross-built with mingw-w64 through
-    the toolchain file ``fmu_src/mingw-w64-x86_64.cmake``), and those a build makes;
+    the toolchain file ``fmu_src/mingw-w64-x86_64.cmake``), and those a build makes, built at once;
+``concurrently(calls) -> list``
+    builds at once, each in a thread, all stopped by an interrupt;
 ``fmi_headers_dir() -> Path``, ``eigen_prefix() -> str | None``
     where the FMI 2.0 headers and Eigen come from;
 ``locked(lock_file)``
@@ -29,6 +31,8 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
+import time
 import zipfile
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -132,10 +136,76 @@ def platform_build_dir(build_dir: Path, platform: str) -> Path:
 
 
 def for_platforms(platforms, build_one) -> dict:
-    """``{platform: build_one(platform)}``, one platform after the other, in this thread: an
-    interrupt then reaches the build tool tree that :func:`run_logged` is waiting for (threads
-    would leave the other platform's compilers running until they finish)."""
-    return {platform: build_one(platform) for platform in platforms}
+    """``{platform: build_one(platform)}``, the platforms built at once (:func:`concurrently`)."""
+    platforms = list(platforms)
+    return dict(zip(platforms, concurrently([lambda p=p: build_one(p) for p in platforms])))
+
+
+#: the build commands :func:`run_logged` is waiting for, in any thread, and whether an interrupt
+#: asked :func:`concurrently`'s calls to start no more
+_RUNNING: set = set()
+_RUNNING_LOCK = threading.Lock()
+_STOP = threading.Event()
+
+
+def concurrently(calls) -> list:
+    """The results of the zero-argument ``calls``, each run in a thread of its own: the builds of
+    the FMUs and of their platforms at once, so that one's compilers keep the cores busy while
+    another configures, generates its sources or links.
+
+    An interrupt (a signal's KeyboardInterrupt, raised in this thread while it waits) reaches every
+    build tool tree the calls wait for: each process group gets SIGTERM (SIGKILL after 10 s), no
+    call starts another command, and the threads are waited for before the interrupt goes on, so
+    that no compiler outlives the command. Otherwise the first call's failure, in the order of
+    ``calls``, is raised once every call has ended.
+    """
+    calls = list(calls)
+    if len(calls) <= 1:
+        return [call() for call in calls]
+    results, errors = [None] * len(calls), [None] * len(calls)
+
+    def run(k):
+        try:
+            results[k] = calls[k]()
+        except BaseException as error:            # handed to the caller's thread
+            errors[k] = error
+
+    threads = [threading.Thread(target=run, args=(k,), daemon=True) for k in range(len(calls))]
+    for thread in threads:
+        thread.start()
+    try:
+        for thread in threads:
+            while thread.is_alive():
+                thread.join(0.1)
+    except BaseException:
+        _STOP.set()
+        try:
+            _stop_running(threads)
+        finally:
+            _STOP.clear()
+        raise
+    for error in errors:
+        if error is not None:
+            raise error
+    return results
+
+
+def _stop_running(threads, grace: float = 10.0) -> None:
+    """SIGTERM to every running build command's process group, SIGKILL to those left after
+    ``grace`` s; wait for ``threads`` (whose commands then end)."""
+    for signum, wait in ((signal.SIGTERM, grace), (signal.SIGKILL, None)):
+        with _RUNNING_LOCK:
+            groups = [process.pid for process in _RUNNING]
+        for pid in groups:
+            try:
+                os.killpg(pid, signum)
+            except ProcessLookupError:
+                pass
+        deadline = None if wait is None else time.monotonic() + wait
+        for thread in threads:
+            thread.join(None if deadline is None else max(deadline - time.monotonic(), 0.0))
+        if not any(thread.is_alive() for thread in threads):
+            return
 
 
 class NativeBuildError(RuntimeError):
@@ -217,14 +287,22 @@ def run_logged(cmd: list[str], verbose: bool = False) -> None:
         print("+", " ".join(cmd), flush=True)
     # its own process group: interrupted (a signal's KeyboardInterrupt here), the whole tree of
     # build tools gets SIGTERM and is waited for, so that the compilers remove their temporary
-    # files (subprocess.run would SIGKILL the first process only, and leave its children running)
-    process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               start_new_session=True)
+    # files (subprocess.run would SIGKILL the first process only, and leave its children running);
+    # in another thread of :func:`concurrently`, its caller's thread signals the group
+    with _RUNNING_LOCK:
+        if _STOP.is_set():
+            raise NativeBuildError(f"not started (the build was interrupted): {' '.join(cmd)}")
+        process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                   start_new_session=True)
+        _RUNNING.add(process)
     try:
         stdout, stderr = process.communicate()
     except BaseException:
         _stop_group(process)
         raise
+    finally:
+        with _RUNNING_LOCK:
+            _RUNNING.discard(process)
     if process.returncode != 0:
         tail = "\n".join((stdout + stderr).splitlines()[-40:])
         raise NativeBuildError(f"command failed ({process.returncode}): {' '.join(cmd)}\n{tail}")
