@@ -69,8 +69,8 @@ class CompiledLaw:
         self.lib_path, self.compiler_messages = lib_path, compiler_messages
         self.lib = ctypes.CDLL(str(lib_path))
         nu, np_ = len(interface.of("input")), len(interface.of("parameter"))
-        self.step = CompiledFunction(self.lib, "law_step", [1, nu, np_], len(interface.of("output")))
-        self.check = CompiledFunction(self.lib, "law_check", [np_], len(interface.rules))
+        self.step = CompiledFunction(self.lib, "exported_law_step", [1, nu, np_], len(interface.of("output")))
+        self.check = CompiledFunction(self.lib, "exported_law_check", [np_], len(interface.rules))
 
 
 @pytest.fixture(scope="module")
@@ -87,17 +87,41 @@ def generated(controller_fmus, build_root, tmp_path_factory) -> dict[str, dict[s
     return files
 
 
+#: exports the law's two functions and their work sizes from a shared library of the FMU build's
+#: object (whose symbols are hidden: -fvisibility=hidden)
+EXPORTS = """typedef long long int casadi_int;
+typedef double casadi_real;
+#define EXPORT(name, args, call) int name args; __attribute__((visibility("default"))) int exported_##name args { return name call; }
+EXPORT(law_step, (const casadi_real** a, casadi_real** r, casadi_int* iw, casadi_real* w, int m), (a, r, iw, w, m))
+EXPORT(law_check, (const casadi_real** a, casadi_real** r, casadi_int* iw, casadi_real* w, int m), (a, r, iw, w, m))
+EXPORT(law_step_work, (casadi_int* a, casadi_int* r, casadi_int* iw, casadi_int* w), (a, r, iw, w))
+EXPORT(law_check_work, (casadi_int* a, casadi_int* r, casadi_int* iw, casadi_int* w), (a, r, iw, w))
+"""
+
+
 @pytest.fixture(scope="module")
-def compiled(generated, tmp_path_factory) -> dict[str, CompiledLaw]:
-    """Each generated law alone as a shared library, at the FMUs' level and with every common
-    warning on (the compiler's messages kept for test_generated_c_compiles_cleanly_...)."""
+def compiled(generated, build_root, tmp_path_factory) -> dict[str, CompiledLaw]:
+    """Each law as the run's build compiled it into its FMU (the object file of its CMake folder,
+    at the FMUs' flags, -Wall -Wextra among them), linked alone into a shared library that
+    exports its functions; with the compiler's messages on that law from the folder's build log
+    (every compile of the folder, for test_generated_c_compiles_cleanly_...)."""
+    from quadfmi.fmu.native_build import BUILD_LOG
+
+    cmake = build_root / "cmake" / "controllers"
+    log = (cmake / BUILD_LOG).read_text()
     out = tmp_path_factory.mktemp("compiled")
+    wrapper = out / "exports.c"
+    wrapper.write_text(EXPORTS)
     laws = {}
     for m, files in generated.items():
+        objects = sorted((cmake / "CMakeFiles" / f"{m}.dir").rglob(f"{m}_law.c.o"))
+        assert len(objects) == 1, objects
+        assert f"Building C object CMakeFiles/{m}.dir/" in log, f"{cmake / BUILD_LOG} holds no compile of {m}'s law"
         lib = out / f"lib{m}_law.so"
-        res = subprocess.run(["gcc", "-std=c99", "-Og", "-Wall", "-fPIC", "-shared", "-o", str(lib),
-                              str(files["law_c"]), "-lm"], check=True, capture_output=True, text=True)
-        laws[m] = CompiledLaw(m, lib, res.stderr)
+        subprocess.run(["gcc", "-fPIC", "-shared", "-o", str(lib), str(wrapper), str(objects[0]), "-lm"],
+                       check=True, capture_output=True, text=True)
+        messages = [line for line in log.splitlines() if f"{m}_law.c:" in line]
+        laws[m] = CompiledLaw(m, lib, "\n".join(messages))
     return laws
 
 

@@ -60,6 +60,9 @@ win64; FMI 3.0: x86_64-linux, x86_64-windows). The FMI headers are the standard 
 shipped in fmpy's c-code/ folder).
 """
 
+#: the file in a CMake folder that every compile's command line and output are appended to
+BUILD_LOG = "build.log"
+
 #: FMI version -> the generated model description's file name; the same library serves both
 #: versions (it exports both layers' entry points)
 MODEL_DESCRIPTIONS = {2: "modelDescription.xml", 3: "modelDescription3.xml"}
@@ -281,8 +284,11 @@ def forget_cache_of_other_source(build_dir: Path, source_dir: Path) -> None:
             return
 
 
-def run_logged(cmd: list[str], verbose: bool = False) -> None:
-    """Run a build command; NativeBuildError with the last 40 lines of its output on failure."""
+def run_logged(cmd: list[str], verbose: bool = False, log: Path | None = None) -> None:
+    """Run a build command; NativeBuildError with the last 40 lines of its output on failure.
+
+    ``log``: a file the command line and its whole output are appended to (the compilers' warnings
+    of every build of a folder, kept where the build is)."""
     if verbose:
         print("+", " ".join(cmd), flush=True)
     # its own process group: interrupted (a signal's KeyboardInterrupt here), the whole tree of
@@ -303,6 +309,9 @@ def run_logged(cmd: list[str], verbose: bool = False) -> None:
     finally:
         with _RUNNING_LOCK:
             _RUNNING.discard(process)
+    if log is not None:
+        with open(log, "a") as fh:
+            fh.write(f"+ {' '.join(cmd)}\n{stdout}{stderr}")
     if process.returncode != 0:
         tail = "\n".join((stdout + stderr).splitlines()[-40:])
         raise NativeBuildError(f"command failed ({process.returncode}): {' '.join(cmd)}\n{tail}")
@@ -341,6 +350,9 @@ def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] 
                 state_machine_test: bool = False, targets: list[str] | None = None,
                 verbose: bool = False, platform: str = "linux64") -> Path:
     """Configure and compile ``fmu_src/`` with CMake in ``build_dir``; return ``build_dir``.
+
+    The compile's command line and output (the compilers' warnings) are appended to
+    ``build_dir/build.log`` (:data:`BUILD_LOG`).
 
     Parameters
     ----------
@@ -395,7 +407,7 @@ def cmake_build(build_dir: Path | str, controller_sources: Iterable[Path | str] 
     build = [cmake_executable(), "--build", str(build_dir), "--parallel", str(os.cpu_count() or 2)]
     if targets:
         build += ["--target", *targets]
-    run_logged(build, verbose)
+    run_logged(build, verbose, log=build_dir / BUILD_LOG)
     return build_dir
 
 
