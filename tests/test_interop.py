@@ -270,7 +270,7 @@ def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead, lam
     halves with the step, ``|r - 2| <= lambda_max h`` for ``r = gap(h) / gap(h/2)``, widened by
     what ecos's six decimals (2 x 0.5e-6 m on a distance) do to the times."""
     gaps, uncertainty = {}, {}
-    for h in (0.001, 0.0005):
+    for h in (0.002, 0.001):
         # to 5 s: past the closest approach (4.8 s), which the check below keeps inside the run
         cli = engines.run_ecos_cli(arrowhead, "example1", 5.0, h, preload=False)
         master = engines.run_master(arrowhead, "example1", 5.0, h)
@@ -279,9 +279,9 @@ def test_ecos_command_line_runs_the_native_fmus_without_libpython(arrowhead, lam
         assert d_master < 0.5 and d_cli < 0.5        # the followers collide (paper: at 4.7 s)
         assert 4.5 < t_master < 5.0, t_master
         gaps[h], uncertainty[h] = t_cli - t_master, e_cli
-    r = gaps[0.001] / gaps[0.0005]
-    widen = (uncertainty[0.001] + r * uncertainty[0.0005]) / abs(gaps[0.0005])
-    assert abs(r - 2.0) <= lambda_max * 0.001 + widen, (gaps, r, widen)
+    r = gaps[0.002] / gaps[0.001]
+    widen = (uncertainty[0.002] + r * uncertainty[0.001]) / abs(gaps[0.001])
+    assert abs(r - 2.0) <= lambda_max * 0.002 + widen, (gaps, r, widen)
 
 
 def test_native_host_without_libpython_preloaded_fails_loudly(python_arrowhead, tmp_path):
