@@ -47,6 +47,22 @@ def pytest_xdist_auto_num_workers(config) -> int:
     return 2 * (os.cpu_count() or 1)
 
 
+#: the modules that take longest (CPU per module in a run of the suite: a second full build, the
+#: sanitizer build, other FMI tools, Dask clusters, a browser), handed out first so that the run
+#: does not end on one of them while the other workers have finished (it ended on the second
+#: build's 68 s, started at 380 s, when the modules went out by their number of tests); the rest
+#: follow in file order (``--no-loadscope-reorder``)
+LONG_FIRST = ("test_build_reproducible.py", "test_interop.py", "test_fmi2_state_machine.py", "test_sweep.py",
+              "test_codegen.py", "test_cli.py", "test_native_controllers.py", "test_container.py",
+              "test_controller_fmus.py", "test_report.py", "test_win64.py", "test_steploop.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The modules of :data:`LONG_FIRST` first, in that order, each module's tests in their order."""
+    rank = {name: k for k, name in enumerate(LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 def pytest_configure(config):
     """Point every temporary file of the run (and of its workers and subprocesses) at a fresh folder,
     and every default build at the run's build folder (made by the controlling process only)."""

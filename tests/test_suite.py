@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 
@@ -55,3 +56,16 @@ def test_archives_are_compared_by_digest_naming_the_member():
     message = str(failure.value)
     assert message.startswith("arrowhead.ssp: sha256 ") and "member resources/QuadPlant.fmu" in message
     assert f"byte {len(big) - 1}" in message and len(message) < 300
+
+
+def test_the_long_modules_go_out_first(request):
+    """Each module conftest.LONG_FIRST names is one of the suite's (a renamed one would silently
+    fall back to file order), and the run hands them out in that order, before the others."""
+    from conftest import LONG_FIRST
+
+    tests = Path(__file__).parent
+    assert all((tests / name).is_file() for name in LONG_FIRST), [n for n in LONG_FIRST if not (tests / n).is_file()]
+    assert request.config.getoption("loadscopereorder") is False
+    order = list(dict.fromkeys(item.path.name for item in request.session.items))
+    if set(LONG_FIRST) <= set(order):               # the whole suite collected
+        assert order[:len(LONG_FIRST)] == list(LONG_FIRST)
