@@ -90,6 +90,30 @@ def test_a_wide_npy_result_reads_back(tmp_path):
     assert len(result.dtype.names) == 1 + 48 * 59 and list(result["time"]) == [0.0, 0.5, 1.0]
 
 
+def test_a_rewritten_npy_file_is_read_anew_not_from_its_earlier_header(tmp_path):
+    """The header of a ``.npy`` file is parsed once per version of the file: one rewritten in place
+    with the same size (other names, other rows) is read as it is now, by every reader."""
+    import os
+
+    from quadfmi.master.results import load_npy, npy_column, npy_rows
+
+    path = tmp_path / "r.npy"
+    first = np.zeros(4, dtype=[("time", "f8"), ("a.x", "f8")])
+    first["time"] = [0.0, 1.0, 2.0, 3.0]
+    np.save(path, first)
+    assert load_npy(path).dtype.names == ("time", "a.x")
+    stat = os.stat(path)
+    second = np.zeros(4, dtype=[("time", "f8"), ("b.y", "f8")])
+    second["time"], second["b.y"] = [5.0, 6.0, 7.0, 8.0], [1.0, 2.0, 3.0, 4.0]
+    with open(path, "r+b") as f:                    # in place: the same file, the same size
+        np.save(f, second)
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
+    assert os.stat(path).st_size == stat.st_size and os.stat(path).st_ino == stat.st_ino
+    assert np.array_equal(load_npy(path), second)
+    assert list(npy_column(path, "b.y")) == [1.0, 2.0, 3.0, 4.0]
+    assert np.array_equal(npy_rows(path, [3, 0]), second[[3, 0]])
+
+
 def _repr_csv(rows: np.ndarray) -> list[str]:
     """The CSV lines as the writer wrote them value by value before it was compiled: ``repr`` of
     each float, Booleans as 1 / 0."""

@@ -221,8 +221,36 @@ MAX_NPY_HEADER = 1 << 26
 
 
 def load_npy(path: Path | str) -> np.ndarray:
-    """A ``.npy`` results file memory-mapped, whatever the width of its header (no pickles)."""
-    return np.load(path, mmap_mode="r", allow_pickle=False, max_header_size=MAX_NPY_HEADER)
+    """A ``.npy`` results file memory-mapped, whatever the width of its header (no pickles; its
+    header parsed once per version of the file, :func:`npy_layout`)."""
+    shape, fortran_order, dtype, offset = npy_layout(path)
+    if dtype.hasobject:
+        raise ValueError(f"{path}: holds Python objects (pickles), not results")
+    return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran_order else "C")
+
+
+#: :func:`npy_layout`'s last reading of each file: ``{path: ((inode, size, mtime_ns), layout)}``.
+_LAYOUTS: dict = {}
+
+
+def npy_layout(path: Path | str) -> tuple[tuple, bool, np.dtype, int]:
+    """Shape, Fortran order, dtype and offset of the first row of the ``.npy`` file ``path``.
+
+    Its header is parsed once for each version of the file (its inode, size and modification
+    time): a thousand quads' header of 10,000 fields takes 0.2 s to parse, and a run's views read
+    it several times. ValueError for a file that is not ``.npy``.
+    """
+    path = os.path.realpath(path)
+    stat = os.stat(path)
+    version = (stat.st_ino, stat.st_size, stat.st_mtime_ns)
+    known = _LAYOUTS.get(path)
+    if known is None or known[0] != version:
+        with open(path, "rb") as f:
+            major, _ = np.lib.format.read_magic(f)
+            read_header = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+            shape, fortran_order, dtype = read_header(f, max_header_size=MAX_NPY_HEADER)
+            known = _LAYOUTS[path] = (version, (shape, fortran_order, dtype, f.tell()))
+    return known[1]
 
 
 def read_results(path: Path | str) -> np.ndarray:
@@ -236,20 +264,14 @@ def read_results(path: Path | str) -> np.ndarray:
     return read_csv(os.fspath(path))
 
 
-def _npy_header(f) -> tuple[int, np.dtype]:
-    """Rows and dtype of the open ``.npy`` file ``f``, left at its first row."""
-    major, _ = np.lib.format.read_magic(f)
-    read_header = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
-    shape, _, dtype = read_header(f, max_header_size=MAX_NPY_HEADER)
-    return shape[0], dtype
-
-
 def npy_column(path: Path | str, name: str, block_bytes: int = 4 << 20) -> np.ndarray:
     """One column of a results ``.npy`` file, read in blocks of rows (about ``block_bytes``)
     through plain file reads: unlike a memory map's pages (and those the kernel maps in around
     each one touched), they do not stay resident with the process."""
+    shape, _, dtype, offset = npy_layout(path)
+    n = shape[0]
     with open(path, "rb") as f:
-        n, dtype = _npy_header(f)
+        f.seek(offset)
         column = np.empty(n, dtype=dtype[name])
         block_rows = max(1, block_bytes // dtype.itemsize)
         for a in range(0, n, block_rows):
@@ -262,9 +284,9 @@ def npy_rows(path: Path | str, indices) -> np.ndarray:
     """The rows ``indices`` of a results ``.npy`` file (in that order), each read on its own into
     one buffer (the rows' bytes, not a structured copy field by field: a thousand quads' row has
     10,000 fields)."""
+    _, _, dtype, first = npy_layout(path)
+    size = dtype.itemsize
     with open(path, "rb") as f:
-        _, dtype = _npy_header(f)
-        first, size = f.tell(), dtype.itemsize
         buffer = memoryview(bytearray(len(indices) * size))
         for k, i in enumerate(indices):
             f.seek(first + int(i) * size)
