@@ -41,6 +41,7 @@ _SSD, _SSV = (f"{{{NAMESPACES[p]}}}" for p in ("ssd", "ssv"))
 #: The value elements of an SSV parameter, in the order fmpy looks for them.
 VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
 _VALUE_TAGS = {_SSV + kind: kind for kind in VALUE_TYPES}
+_PARAMETER = _SSV + "Parameter"
 #: What zipfile and zlib raise for a damaged entry (bad CRC, bad deflate stream, cut short).
 DAMAGED_ENTRY = (zipfile.BadZipFile, zlib.error, EOFError)
 #: How an ``.ssv`` value of each type must read (SSP 1.0's xs:double, xs:int, xs:boolean).
@@ -178,19 +179,28 @@ def _binding(where: "_Where", zf: zipfile.ZipFile, component: str, element, read
     return binding
 
 
+#: Each parameter of an ``ssv:ParameterSet`` followed by its first child, in document order:
+#: the schema's choice of one value element comes first in an ``ssv:Parameter``.
+_PARAMETERS_AND_VALUES = etree.XPath("ssv:Parameters/ssv:Parameter | ssv:Parameters/ssv:Parameter/*[1]",
+                                     namespaces=NAMESPACES)
+
+
 def _parameter_set(where: "_Where", element) -> ParameterSet:
-    """An ``ssv:ParameterSet``; a value its type cannot read names the parameter."""
+    """An ``ssv:ParameterSet`` (schema-validated); a value its type cannot read names the parameter.
+
+    One XPath lists the parameters and their values (lxml walks the tree in C): a thousand quads
+    bind 4000 distinct ``.ssv`` files of 40 parameters each.
+    """
     parameters = []
-    for p in element.iterfind(f"{_SSV}Parameters/{_SSV}Parameter"):
-        parameter = Parameter(name=p.get("name"))
-        # the schema allows one value element (fmpy takes the first of VALUE_TYPES found);
-        # lxml filters the children by tag in C
-        value = next(p.iterchildren(*_VALUE_TAGS), None)
-        if value is not None:
-            parameter.type = kind = _VALUE_TAGS[value.tag]
-            parameter.value = value.get("value")
-            parameter.unit = value.get("unit") if kind == "Real" else None
-        parameters.append(parameter)
+    for node in _PARAMETERS_AND_VALUES(element):
+        tag = node.tag
+        if tag == _PARAMETER:
+            parameter = Parameter(name=node.get("name"))
+            parameters.append(parameter)
+        elif tag in _VALUE_TAGS:
+            parameter.type = kind = _VALUE_TAGS[tag]
+            parameter.value = node.get("value")
+            parameter.unit = node.get("unit") if kind == "Real" else None
     return ParameterSet(name=element.get("name"), parameters=parameters)
 
 
