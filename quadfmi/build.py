@@ -30,10 +30,10 @@ from pathlib import Path
 
 from quadfmi.errors import SSPError
 from quadfmi.fmu.build import build_fmus
-from quadfmi.fmu.build_cache import inputs_digest
+from quadfmi.fmu.build_cache import FileDigests, inputs_digest
 from quadfmi.fmu.native_build import PLATFORMS
 from quadfmi.paths import CHECKOUT_DIR, MANIFEST, PREBUILT_DIR, build_dir, prebuilt_manifest
-from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, build_ssp_archives, pack_ssp, referenced_fmus
+from quadfmi.ssp.writer import SOURCE_DIR, SSD_NAME, build_ssp_archives, pack_ssp
 
 __all__ = ["build", "bundle", "project_artefacts"]
 
@@ -115,10 +115,12 @@ def resolve_ssp(path: Path | str) -> Path:
     (``<build>``: :func:`quadfmi.paths.build_dir`, the checkout's ``build/`` or, installed from a
     wheel, the user cache folder). Any other source folder is packed into
     ``<build>/ssp-sources/<name>-<where>-<what>.ssp``, keyed
-    by the SHA-256 of its path (``where``) and of its contents and the FMUs it names (``what``):
+    by the SHA-256 of its path (``where``) and of its contents and the built FMUs (``what``):
     never onto the project's archive of the same name, and never reused once a file of it
-    changed. Only the newest archive of each source folder is kept: packing one removes the
-    folder's earlier ones.
+    changed. The digest of each file is kept beside, in ``.<name>-<where>.digests.json``
+    (:class:`~quadfmi.fmu.build_cache.FileDigests`): only the files whose size or modification
+    time changed are read again. Only the newest archive of each source folder is kept: packing
+    one removes the folder's earlier ones.
     """
     path = Path(path)
     if not path.exists() and path.name == str(path) and (SOURCE_DIR / path.name / SSD_NAME).is_file():
@@ -130,16 +132,17 @@ def resolve_ssp(path: Path | str) -> Path:
         artefacts = project_artefacts()
         if path.resolve() == (SOURCE_DIR / path.name).resolve():
             return artefacts[f"{path.name}.ssp"]
-        fmus = [folder / "fmus" / Path(s).name for s in referenced_fmus(path / SSD_NAME)]
         where = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
-        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + [f for f in fmus if f.exists()])
+        known = FileDigests(folder / "ssp-sources" / f".{path.name}-{where}.digests.json")
+        what = inputs_digest([p for p in path.rglob("*") if p.is_file()] + sorted((folder / "fmus").glob("*.fmu")),
+                             known=known)
         archive = folder / "ssp-sources" / f"{path.name}-{where}-{what[:16]}.ssp"
-        if archive.exists():
-            return archive
-        pack_ssp(path, folder / "fmus", archive)
-        for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
-            if older != archive:
-                older.unlink(missing_ok=True)
+        if not archive.exists():
+            pack_ssp(path, folder / "fmus", archive)
+            for older in archive.parent.glob(f"{glob.escape(path.name)}-{where}-*.ssp"):
+                if older != archive:
+                    older.unlink(missing_ok=True)
+        known.save()
         return archive
     if not path.exists():
         raise SSPError(f"{path}: no such file or folder")

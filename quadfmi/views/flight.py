@@ -210,7 +210,8 @@ def columns_of(path: Path) -> list[str]:
 def positions_recorded(names) -> list[str]:
     """The quads of the columns ``names`` if each one's position ``x, y, z`` is recorded, else []."""
     quads = [n[: -len("_plant.x")] for n in names if n.endswith("_plant.x")]
-    return quads if all(f"{q}_plant.{a}" in names for q in quads for a in "yz") else []
+    named = set(names)
+    return quads if all(f"{q}_plant.{a}" in named for q in quads for a in "yz") else []
 
 
 def _nearest(row_time: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -338,15 +339,15 @@ def read_flight(folder: Path | str, times) -> Flight:
     """
     path = results_file(folder)
     summary = load_summary(folder)
-    names = columns_of(path)
-    quads = positions_recorded(names)
+    columns = columns_of(path)
+    names, quads = set(columns), positions_recorded(columns)
     if not quads:
         raise UserError(f"{path}: records no quad positions (<quad>_plant.x, .y, .z)")
     wanted = [f"{q}_plant.{a}" for q in quads for a in "xyz"]
     referenced = [q for q in quads[1:] if all(f"{q}_reference.{a}_ref" in names for a in ("x", "y", "z", "vx", "vy", "vz"))]
     wanted += [f"{q}_reference.{a}_ref" for q in referenced for a in ("x", "y", "z", "vx", "vy", "vz")]
     leader_path = [f"{quads[0]}_reference.{a}_ref" for a in "xy"]
-    leader_path = leader_path if set(leader_path) <= set(names) else []
+    leader_path = leader_path if set(leader_path) <= names else []
     activations = {s["quad"]: s["activations"] for s in summary.get("supervisors", [])}
     from_columns = [] if summary else [q for q in quads if f"{q}_supervisor.active" in names]
     rows = sample_rows(path, times, ["time"] + wanted + leader_path
@@ -362,8 +363,8 @@ def read_flight(folder: Path | str, times) -> Flight:
     column = 1 + 3 * n + 6 * len(referenced)
     reference = rows[:, column:column + 2] if leader_path else None
     active = np.zeros((len(time), n), dtype=bool)
-    for q in quads:
-        active[:, quads.index(q)] = active_mask(time, activations.get(q, []))
+    for i, q in enumerate(quads):
+        active[:, i] = active_mask(time, activations.get(q, []))
     for k, q in enumerate(from_columns):
         active[:, quads.index(q)] = rows[:, column + len(leader_path) + k] != 0.0
     return Flight(time, quads, positions, active, error, reference,

@@ -1,0 +1,72 @@
+"""The digests of a source folder's files kept by their size and modification time
+(quadfmi.fmu.build_cache.FileDigests): what changed is read again, what did not is not, and a
+folder packed by ``resolve_ssp`` is packed anew when one of its files changes at the same size."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import time
+
+from quadfmi.build import resolve_ssp
+from quadfmi.fmu.build_cache import FileDigests
+from quadfmi.paths import PROJECT_DIR
+from quadfmi.ssp.reader import read_parameter_set
+
+
+def set_mtime(path, seconds_ago: float) -> None:
+    """Date ``path`` ``seconds_ago`` back (older than the digests' racy window)."""
+    then = time.time_ns() - int(seconds_ago * 1e9)
+    os.utime(path, ns=(then, then))
+
+
+def test_a_file_changed_at_the_same_size_is_read_again_and_an_unchanged_one_is_not(tmp_path):
+    file, kept = tmp_path / "a.ssv", tmp_path / "digests.json"
+    file.write_text("x0 = 12.0")
+    set_mtime(file, 100)
+    assert FileDigests(kept).of(file) == hashlib.sha256(b"x0 = 12.0").digest()
+    digests = FileDigests(kept)
+    digests.of(file)
+    digests.save()
+    # the same size and time, other bytes: taken from the digests kept (the file is not read)
+    stat = file.stat()
+    file.write_text("x0 = 13.0")
+    os.utime(file, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    assert FileDigests(kept).of(file) == hashlib.sha256(b"x0 = 12.0").digest()
+    # the same size, a new time: read again
+    set_mtime(file, 50)
+    assert FileDigests(kept).of(file) == hashlib.sha256(b"x0 = 13.0").digest()
+
+
+def test_a_file_modified_just_before_its_digest_is_read_again_the_next_time(tmp_path):
+    """A change in the same tick of the clock as the digest keeps the file's size and time."""
+    file, kept = tmp_path / "a.ssv", tmp_path / "digests.json"
+    file.write_text("x0 = 12.0")
+    digests = FileDigests(kept)
+    digests.of(file)
+    digests.save()
+    stat = file.stat()
+    file.write_text("x0 = 13.0")
+    os.utime(file, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    assert FileDigests(kept).of(file) == hashlib.sha256(b"x0 = 13.0").digest()
+
+
+def test_a_source_folder_edited_at_the_same_size_is_packed_anew(artefacts, tmp_path):
+    folder = tmp_path / "twin"
+    shutil.copytree(PROJECT_DIR / "ssp" / "arrowhead", folder)
+    for file in folder.rglob("*"):
+        set_mtime(file, 100)
+    ssv = folder / "resources" / "example1" / "follower1_plant.ssv"
+    first = resolve_ssp(folder)
+    assert read_parameter_set(first, "example1")["follower1_plant.x0"] == 12.0
+    assert resolve_ssp(folder) == first                      # unchanged: reused
+    text = ssv.read_text()
+    edited = text.replace('<ssv:Parameter name="x0">\n      <ssv:Real value="12.0" />',
+                          '<ssv:Parameter name="x0">\n      <ssv:Real value="13.0" />')
+    assert edited != text and len(edited) == len(text)
+    ssv.write_text(edited)
+    set_mtime(ssv, 50)
+    second = resolve_ssp(folder)
+    assert second != first and not first.exists()
+    assert read_parameter_set(second, "example1")["follower1_plant.x0"] == 13.0
