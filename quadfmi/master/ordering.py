@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import heapq
 import re
 import warnings
 
@@ -53,7 +54,8 @@ def order_components(instances: list, edges: list[tuple[str, str, str, str]], ap
     applied = applied or {}
     feeding = [(a, b, bv) for a, av, b, bv in edges if av in by_name[a].feedthrough and a != b]
     pending = {(a, b) for a, b, _ in feeding}
-    remaining = [inst.name for inst in instances]
+    place = {inst.name: i for i, inst in enumerate(instances)}
+    remaining = dict.fromkeys(place)            # in SSD order
     # per component, the pending edges into it from the remaining ones (kept as they go: a scan
     # of every edge per component was quadratic, seconds for 48 quads)
     waiting = {n: 0 for n in remaining}
@@ -61,10 +63,15 @@ def order_components(instances: list, edges: list[tuple[str, str, str, str]], ap
     for a, b in pending:
         waiting[b] += 1
         successors.setdefault(a, []).append(b)
+    # the remaining components that wait for none, by their place in the SSD: the first goes next
+    # (a scan of the remaining ones per component was quadratic, 0.3 s for 4000 components)
+    ready = [place[n] for n in remaining if not waiting[n]]
+    heapq.heapify(ready)
     order = []
     while remaining:
-        ready = [n for n in remaining if not waiting[n]]
-        if not ready:
+        if ready:
+            chosen = instances[heapq.heappop(ready)].name
+        else:
             victim = next(n for n in remaining if _on_cycle(n, pending, set(remaining)))
             loop = sorted(a for a, b in pending if b == victim and a in remaining)
             read = sorted({a for a, b, bv in feeding if b == victim and a in loop
@@ -74,12 +81,14 @@ def order_components(instances: list, edges: list[tuple[str, str, str, str]], ap
                               f"those inputs are read as of the start of each step")
             pending -= {(a, victim) for a in loop}
             waiting[victim] -= len(loop)
-            ready = [victim]
-        order.append(ready[0])
-        remaining.remove(ready[0])
-        for b in successors.get(ready[0], ()):
-            if (ready[0], b) in pending:
+            chosen = victim
+        order.append(chosen)
+        del remaining[chosen]
+        for b in successors.get(chosen, ()):
+            if (chosen, b) in pending:
                 waiting[b] -= 1
+                if not waiting[b]:
+                    heapq.heappush(ready, place[b])
     return [by_name[n] for n in order]
 
 
