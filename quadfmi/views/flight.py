@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -150,6 +151,11 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _is_finite_number(value) -> bool:
+    """A number that is finite (an integer always is: ``math.isfinite`` cannot take a huge one)."""
+    return _is_number(value) and (isinstance(value, int) or math.isfinite(value))
+
+
 #: What each kind of :data:`_SUMMARY_LISTS` and :data:`_SUPERVISION_KEYS` accepts of a JSON value.
 _KINDS = {
     "name": lambda v: isinstance(v, str),
@@ -159,7 +165,7 @@ _KINDS = {
     "number or null": lambda v: v is None or _is_number(v),
     "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
     "intervals": lambda v: isinstance(v, list) and all(
-        isinstance(i, list) and len(i) == 2 and all(_is_number(t) and np.isfinite(t) for t in i) for i in v),
+        isinstance(i, list) and len(i) == 2 and all(_is_finite_number(t) for t in i) for i in v),
 }
 
 
@@ -190,7 +196,7 @@ def check_summary(summary, path: Path) -> None:
                 fail(f"supervision {quad!r} has no {key} ({kind})")
     for key, positive in (("stop_time", False), ("step", True), ("output_interval", True)):
         value = summary.get(key, 1.0)
-        if not (_is_number(value) and np.isfinite(value)) or positive and value <= 0:
+        if not _is_finite_number(value) or positive and value <= 0:
             fail(f"{key} is {value!r}, not a {'positive ' if positive else ''}number of seconds")
     if not isinstance(summary.get("results", ""), str):
         fail("results is not a file name")
