@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import fnmatch
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -108,7 +109,8 @@ def recorded_columns(ssp: Path, columns: list[str], patterns: Sequence[str] | No
         patterns = [patterns]
     chosen = set()
     for pattern in patterns:
-        matches = [i for i, name in enumerate(columns) if fnmatch.fnmatchcase(name, pattern)]
+        matching = re.compile(fnmatch.translate(pattern)).match      # fnmatchcase's, compiled once
+        matches = [i for i, name in enumerate(columns) if matching(name)]
         if not matches:
             raise SSPError(f"{ssp}: output pattern {pattern!r} matches no output "
                            f"(outputs are named component.variable, e.g. {columns[0]!r})")
