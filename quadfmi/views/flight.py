@@ -21,6 +21,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from stat import S_ISREG
 
 import numpy as np
 
@@ -134,16 +135,34 @@ def results_file(folder: Path | str) -> Path:
     raise UserError(f"results folder {folder}: no {' or '.join(names)}")
 
 
+#: :func:`load_summary`'s last reading of each file: ``{path: ((inode, size, mtime_ns), summary)}``.
+_SUMMARIES: dict = {}
+
+
 def load_summary(folder: Path | str) -> dict:
-    """``summary.json`` of ``folder`` ({} if it has none), checked (:func:`check_summary`)."""
+    """``summary.json`` of ``folder`` ({} if it has none), checked (:func:`check_summary`).
+
+    Read once for each version of the file (its inode, size and modification time): the views
+    of one folder read it several times, half a megabyte at a thousand quads. The dict returned
+    is shared by those readings: not to be changed.
+    """
     path = Path(folder) / "summary.json"
-    if not path.is_file():
+    try:
+        stat = path.stat()
+    except OSError:
         return {}
+    if not S_ISREG(stat.st_mode):
+        return {}
+    version = (stat.st_ino, stat.st_size, stat.st_mtime_ns)
+    known = _SUMMARIES.get(path.resolve())
+    if known is not None and known[0] == version:
+        return known[1]
     try:
         summary = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: unreadable ({exc})") from None
     check_summary(summary, path)
+    _SUMMARIES[path.resolve()] = (version, summary)
     return summary
 
 

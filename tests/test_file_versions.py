@@ -1,6 +1,7 @@
-"""The digests of a source folder's files kept by their size and modification time
-(quadfmi.fmu.build_cache.FileDigests): what changed is read again, what did not is not, and a
-folder packed by ``resolve_ssp`` is packed anew when one of its files changes at the same size."""
+"""What is kept of a file by its size and modification time is taken anew when the file changes
+at the same size: the digests of a source folder's files (quadfmi.fmu.build_cache.FileDigests;
+a folder packed by ``resolve_ssp`` is packed anew) and a results folder's ``summary.json`` as the
+views read it (quadfmi.views.flight.load_summary)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from quadfmi.build import resolve_ssp
 from quadfmi.fmu.build_cache import FileDigests
 from quadfmi.paths import PROJECT_DIR
 from quadfmi.ssp.reader import read_parameter_set
+from quadfmi.views.flight import load_summary
 
 
 def set_mtime(path, seconds_ago: float) -> None:
@@ -70,3 +72,14 @@ def test_a_source_folder_edited_at_the_same_size_is_packed_anew(artefacts, tmp_p
     second = resolve_ssp(folder)
     assert second != first and not first.exists()
     assert read_parameter_set(second, "example1")["follower1_plant.x0"] == 13.0
+
+
+def test_a_summary_rewritten_at_the_same_size_is_read_anew(tmp_path):
+    summary = tmp_path / "summary.json"
+    summary.write_text('{"stop_time": 2.0}')
+    set_mtime(summary, 100)
+    assert load_summary(tmp_path) == {"stop_time": 2.0}
+    assert load_summary(tmp_path) is load_summary(tmp_path)          # read once
+    summary.write_text('{"stop_time": 3.0}')
+    set_mtime(summary, 50)
+    assert load_summary(tmp_path) == {"stop_time": 3.0}
