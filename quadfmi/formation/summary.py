@@ -326,30 +326,38 @@ def closest_pairs(result: np.ndarray, pairs=None, block_values: int = 1 << 17) -
 
 def _closest_of_every_pair(result: np.ndarray, quads: list[str], block_rows: int = 256) -> dict:
     """:func:`closest_pairs` over every pair of a large formation, a k-d tree a row (O(n log n),
-    not the n (n - 1) / 2 distances): the tree's nearest neighbours give the smallest distance,
-    the pairs within it (up to a relative 1e-9) are measured as the all-pairs arithmetic does, and
-    the smallest of them wins, the first in :func:`itertools.combinations` order on a tie (as
-    ``argmin`` over every pair)."""
+    not the n (n - 1) / 2 distances): the pairs within a bound of the smallest distance (up to a
+    relative 1e-9) are measured as the all-pairs arithmetic does, and the smallest of them wins,
+    the first in :func:`itertools.combinations` order on a tie (as ``argmin`` over every pair).
+    The bound is the distance in the row of the previous row's closest pair (a row or two later
+    it is still about the closest: few pairs within it), on the first row the tree's nearest
+    neighbours' (a query of every quad's, four times the tree's building)."""
     from scipy.spatial import cKDTree
 
     n, rows = len(quads), len(result)
     distance, which = np.empty(rows), np.empty(rows, dtype=np.intp)
+    closest = None                                          # the previous row's closest (i, j)
     for r in range(0, rows, block_rows):
         block = np.stack([positions(result[r:r + block_rows], q) for q in quads], axis=1)   # rows x quads x 3
         for k, xyz in enumerate(block):
             tree = cKDTree(xyz)
-            neighbour = tree.query(xyz, k=2)[0][:, 1]
-            radius = max(float(neighbour.min()) * (1.0 + 1e-9), np.finfo(float).tiny)
-            ends = np.flatnonzero(neighbour <= radius)      # both ends of every pair within radius
-            if len(ends) == 2:                               # so one pair: no search
+            if closest is None:
+                neighbour = tree.query(xyz, k=2)[0][:, 1]
+                bound = float(neighbour.min())
+                ends = np.flatnonzero(neighbour <= bound * (1.0 + 1e-9))   # both ends of every pair within it
+            else:
+                bound = float(np.linalg.norm(xyz[closest[0]] - xyz[closest[1]]))
+                ends = None
+            if ends is not None and len(ends) == 2:              # so one pair: no search
                 ij = ends[None, :]
             else:
-                ij = tree.query_pairs(radius, output_type="ndarray")
+                ij = tree.query_pairs(max(bound * (1.0 + 1e-9), np.finfo(float).tiny), output_type="ndarray")
             i, j = ij[:, 0], ij[:, 1]
             d = np.linalg.norm(xyz[i] - xyz[j], axis=1)
             index = i * n - i * (i + 1) // 2 + (j - i - 1)          # the pair's place in combinations order
             best = np.lexsort((index, d))[0]
             distance[r + k], which[r + k] = d[best], index[best]
+            closest = (i[best], j[best])
     return {"time": np.asarray(result["time"], dtype=float), "distance": distance, "pair": which,
             "pairs": list(itertools.combinations(quads, 2))}
 
