@@ -365,6 +365,9 @@ class LoadedSystem(UnpackedArchive):
 def instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instances: list[_Instance]) -> None:
     """Instantiate every component into ``instances`` (filled as it goes, so that the caller
     frees what was instantiated when a later component fails)."""
+    # per FMU entry, what its model description says of every instance: the variables by name,
+    # the feedthrough outputs and the Real and Boolean outputs (read only, shared by its instances)
+    described: dict[str, tuple] = {}
     with zipfile.ZipFile(ssp) as zf:
         names = set(zf.namelist())
         for component in ssd.system.elements:
@@ -382,11 +385,13 @@ def instantiate(ssp: Path, ssd, unpacked: UnpackedArchive, log: FmuLog, instance
             except Exception as exc:
                 raise SimulationError(f"component {component.name}: {calls.instantiate_function} failed: {exc}"
                                       f"{log.tail(component.name)}") from exc
-            variables = {v.name: v for v in md.modelVariables}
-            inst = _Instance(component.name, fmu, calls, variables, feedthrough=feedthrough_outputs(md))
-            inst.real_outputs = [v for v in md.modelVariables if v.causality == "output" and kind(v) == "Real"]
-            inst.bool_outputs = [v for v in md.modelVariables if v.causality == "output" and kind(v) == "Boolean"]
-            instances.append(inst)
+            if source not in described:
+                outputs = [v for v in md.modelVariables if v.causality == "output"]
+                described[source] = ({v.name: v for v in md.modelVariables}, feedthrough_outputs(md),
+                                     [v for v in outputs if kind(v) == "Real"], [v for v in outputs if kind(v) == "Boolean"])
+            variables, feedthrough, real_outputs, bool_outputs = described[source]
+            instances.append(_Instance(component.name, fmu, calls, variables, real_outputs=list(real_outputs),
+                                       bool_outputs=list(bool_outputs), feedthrough=feedthrough))
 
 
 def connection_edges(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str, str]]:
