@@ -51,9 +51,10 @@ class FileDigests:
     def __init__(self, path: Path | str):
         self.path = Path(path)
         try:
-            self._entries = json.loads(self.path.read_text())
+            entries = json.loads(self.path.read_text())
         except (OSError, ValueError):       # none yet, or unreadable: every file is read
-            self._entries = {}
+            entries = {}
+        self._entries = entries if isinstance(entries, dict) else {}
         self._asked: dict = {}
 
     def of(self, path: Path) -> bytes:
@@ -61,7 +62,8 @@ class FileDigests:
         stat = os.stat(path)
         version = [stat.st_ino, stat.st_size, stat.st_mtime_ns]
         entry = self._entries.get(str(path))
-        if entry is None or entry[:3] != version or entry[3] - stat.st_mtime_ns < self.RACY_SECONDS * 1e9:
+        if not (isinstance(entry, list) and len(entry) == 5 and entry[:3] == version
+                and entry[3] - stat.st_mtime_ns >= self.RACY_SECONDS * 1e9):
             entry = [*version, time.time_ns(), hashlib.sha256(path.read_bytes()).hexdigest()]
         self._asked[str(path)] = entry
         return bytes.fromhex(entry[4])
