@@ -18,8 +18,10 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from stat import S_ISREG
 
 import numpy as np
 
@@ -133,21 +135,44 @@ def results_file(folder: Path | str) -> Path:
     raise UserError(f"results folder {folder}: no {' or '.join(names)}")
 
 
+#: :func:`load_summary`'s last reading of each file: ``{path: ((inode, size, mtime_ns), summary)}``.
+_SUMMARIES: dict = {}
+
+
 def load_summary(folder: Path | str) -> dict:
-    """``summary.json`` of ``folder`` ({} if it has none), checked (:func:`check_summary`)."""
+    """``summary.json`` of ``folder`` ({} if it has none), checked (:func:`check_summary`).
+
+    Read once for each version of the file (its inode, size and modification time): the views
+    of one folder read it several times, half a megabyte at a thousand quads. The dict returned
+    is shared by those readings: not to be changed.
+    """
     path = Path(folder) / "summary.json"
-    if not path.is_file():
+    try:
+        stat = path.stat()
+    except OSError:
         return {}
+    if not S_ISREG(stat.st_mode):
+        return {}
+    version = (stat.st_ino, stat.st_size, stat.st_mtime_ns)
+    known = _SUMMARIES.get(path.resolve())
+    if known is not None and known[0] == version:
+        return known[1]
     try:
         summary = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: unreadable ({exc})") from None
     check_summary(summary, path)
+    _SUMMARIES[path.resolve()] = (version, summary)
     return summary
 
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _is_finite_number(value) -> bool:
+    """A number that is finite (an integer always is: ``math.isfinite`` cannot take a huge one)."""
+    return _is_number(value) and (isinstance(value, int) or math.isfinite(value))
 
 
 #: What each kind of :data:`_SUMMARY_LISTS` and :data:`_SUPERVISION_KEYS` accepts of a JSON value.
@@ -159,7 +184,7 @@ _KINDS = {
     "number or null": lambda v: v is None or _is_number(v),
     "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
     "intervals": lambda v: isinstance(v, list) and all(
-        isinstance(i, list) and len(i) == 2 and all(_is_number(t) and np.isfinite(t) for t in i) for i in v),
+        isinstance(i, list) and len(i) == 2 and all(_is_finite_number(t) for t in i) for i in v),
 }
 
 
@@ -190,7 +215,7 @@ def check_summary(summary, path: Path) -> None:
                 fail(f"supervision {quad!r} has no {key} ({kind})")
     for key, positive in (("stop_time", False), ("step", True), ("output_interval", True)):
         value = summary.get(key, 1.0)
-        if not (_is_number(value) and np.isfinite(value)) or positive and value <= 0:
+        if not _is_finite_number(value) or positive and value <= 0:
             fail(f"{key} is {value!r}, not a {'positive ' if positive else ''}number of seconds")
     if not isinstance(summary.get("results", ""), str):
         fail("results is not a file name")
@@ -210,7 +235,8 @@ def columns_of(path: Path) -> list[str]:
 def positions_recorded(names) -> list[str]:
     """The quads of the columns ``names`` if each one's position ``x, y, z`` is recorded, else []."""
     quads = [n[: -len("_plant.x")] for n in names if n.endswith("_plant.x")]
-    return quads if all(f"{q}_plant.{a}" in names for q in quads for a in "yz") else []
+    named = set(names)
+    return quads if all(f"{q}_plant.{a}" in named for q in quads for a in "yz") else []
 
 
 def _nearest(row_time: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -338,15 +364,15 @@ def read_flight(folder: Path | str, times) -> Flight:
     """
     path = results_file(folder)
     summary = load_summary(folder)
-    names = columns_of(path)
-    quads = positions_recorded(names)
+    columns = columns_of(path)
+    names, quads = set(columns), positions_recorded(columns)
     if not quads:
         raise UserError(f"{path}: records no quad positions (<quad>_plant.x, .y, .z)")
     wanted = [f"{q}_plant.{a}" for q in quads for a in "xyz"]
     referenced = [q for q in quads[1:] if all(f"{q}_reference.{a}_ref" in names for a in ("x", "y", "z", "vx", "vy", "vz"))]
     wanted += [f"{q}_reference.{a}_ref" for q in referenced for a in ("x", "y", "z", "vx", "vy", "vz")]
     leader_path = [f"{quads[0]}_reference.{a}_ref" for a in "xy"]
-    leader_path = leader_path if set(leader_path) <= set(names) else []
+    leader_path = leader_path if set(leader_path) <= names else []
     activations = {s["quad"]: s["activations"] for s in summary.get("supervisors", [])}
     from_columns = [] if summary else [q for q in quads if f"{q}_supervisor.active" in names]
     rows = sample_rows(path, times, ["time"] + wanted + leader_path
@@ -362,8 +388,8 @@ def read_flight(folder: Path | str, times) -> Flight:
     column = 1 + 3 * n + 6 * len(referenced)
     reference = rows[:, column:column + 2] if leader_path else None
     active = np.zeros((len(time), n), dtype=bool)
-    for q in quads:
-        active[:, quads.index(q)] = active_mask(time, activations.get(q, []))
+    for i, q in enumerate(quads):
+        active[:, i] = active_mask(time, activations.get(q, []))
     for k, q in enumerate(from_columns):
         active[:, quads.index(q)] = rows[:, column + len(leader_path) + k] != 0.0
     return Flight(time, quads, positions, active, error, reference,
