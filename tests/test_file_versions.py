@@ -23,18 +23,24 @@ def set_mtime(path, seconds_ago: float) -> None:
     os.utime(path, ns=(then, then))
 
 
+def digest_then_rewrite_keeping_size_and_time(file, kept, text: str) -> None:
+    """Keep ``file``'s digest in ``kept``, then write ``text`` (of the same length) into it and
+    put its modification time back: a change that its size and time do not show."""
+    digests = FileDigests(kept)
+    digests.of(file)
+    digests.save()
+    stat = file.stat()
+    file.write_text(text)
+    os.utime(file, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+
+
 def test_a_file_changed_at_the_same_size_is_read_again_and_an_unchanged_one_is_not(tmp_path):
     file, kept = tmp_path / "a.ssv", tmp_path / "digests.json"
     file.write_text("x0 = 12.0")
     set_mtime(file, 100)
     assert FileDigests(kept).of(file) == hashlib.sha256(b"x0 = 12.0").digest()
-    digests = FileDigests(kept)
-    digests.of(file)
-    digests.save()
+    digest_then_rewrite_keeping_size_and_time(file, kept, "x0 = 13.0")
     # the same size and time, other bytes: taken from the digests kept (the file is not read)
-    stat = file.stat()
-    file.write_text("x0 = 13.0")
-    os.utime(file, ns=(stat.st_atime_ns, stat.st_mtime_ns))
     assert FileDigests(kept).of(file) == hashlib.sha256(b"x0 = 12.0").digest()
     # the same size, a new time: read again
     set_mtime(file, 50)
@@ -45,12 +51,7 @@ def test_a_file_modified_just_before_its_digest_is_read_again_the_next_time(tmp_
     """A change in the same tick of the clock as the digest keeps the file's size and time."""
     file, kept = tmp_path / "a.ssv", tmp_path / "digests.json"
     file.write_text("x0 = 12.0")
-    digests = FileDigests(kept)
-    digests.of(file)
-    digests.save()
-    stat = file.stat()
-    file.write_text("x0 = 13.0")
-    os.utime(file, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    digest_then_rewrite_keeping_size_and_time(file, kept, "x0 = 13.0")
     assert FileDigests(kept).of(file) == hashlib.sha256(b"x0 = 13.0").digest()
 
 
