@@ -4,15 +4,15 @@
 //
 // Written by hand, like the plant, over a generated variable table (radio_variables.hpp, from
 // quadfmi/fmu/radio.py): the controller generator traces a memoryless law y = f(t, u, p), and the
-// radio's outputs are a function of its past inputs (a ring buffer of L steps per slot, the
-// channel's state per slot).
+// radio's outputs are a function of its past inputs (a ring buffer of L steps of every slot's
+// packets, the channel's state per slot).
 //
 // Per slot s and step k (fmi2DoStep(t_k, h)):
 //   1. if k is a multiple of the packet period, the inputs of slot s at t_k are broadcast: the
 //      packet is lost when the receiver is out of range of the sender (both positions at t_k) or
 //      by the Gilbert-Elliott channel (loss probability of its state; the state then moves on);
-//      else it enters ring[s][k mod L] with noise on its position and velocity;
-//   2. the entry ring[s][(k + 1) mod L], sent at step k + 1 - L, arrives: when it holds a packet,
+//      else it enters ring[k mod L][s] with noise on its position and velocity;
+//   2. the entry ring[(k + 1) mod L][s], sent at step k + 1 - L, arrives: when it holds a packet,
 //      the held copy becomes it (arrived = true), else the old copy is kept (arrived = false);
 //   3. age = t_k + h - the held copy's broadcast time.
 // The outputs after the step depend only on inputs of earlier steps (latency L >= 1): no output
@@ -60,7 +60,7 @@ struct RadioData {
     std::uint32_t arrived[kSlots];
     std::uint32_t bad[kSlots];  // the Gilbert-Elliott state of each slot's channel: 1 bad, 0 good
     std::int64_t step;          // steps done since the start
-    Packet ring[kSlots][kMaxLatency];
+    Packet ring[kMaxLatency][kSlots];  // by step, then slot: a step's packets side by side
 };
 static_assert(std::is_trivially_copyable<RadioData>::value, "RadioData must be trivially copyable");
 
@@ -92,58 +92,79 @@ std::uint64_t splitmix64(std::uint64_t x) {
     return x ^ (x >> 31);
 }
 
-// The key of the draws of one slot's packet at one step.
-std::uint64_t packet_key(const RadioData& d, int slot, std::int64_t step) {
-    std::uint64_t key = splitmix64(static_cast<std::uint64_t>(static_cast<std::int64_t>(P(d, kSeed))));
-    key = splitmix64(key ^ static_cast<std::uint64_t>(P(d, kReceiver)));
-    key = splitmix64(key ^ static_cast<std::uint64_t>(slot));
-    return splitmix64(key ^ static_cast<std::uint64_t>(step));
-}
+// The draws of one slot's packet at one step: uniforms of a key of (seed, receiver, slot, step),
+// the key made at the first draw (a link that loses nothing and adds no noise draws none).
+class Draws {
+public:
+    Draws(const RadioData& d, int slot, std::int64_t step) : d_(d), slot_(slot), step_(step) {}
 
-// Uniform in [0, 1): draw number `draw` of the key, its 53 high bits.
-double uniform(std::uint64_t key, unsigned draw) {
-    return static_cast<double>(splitmix64(key + 0x632be59bd9b4e019ull * (draw + 1u)) >> 11) * 0x1.0p-53;
-}
+    // Uniform in [0, 1): draw number `draw` of the key, its 53 high bits.
+    double uniform(unsigned draw) {
+        return static_cast<double>(splitmix64(key() + 0x632be59bd9b4e019ull * (draw + 1u)) >> 11) * 0x1.0p-53;
+    }
 
-// A standard normal deviate (Irwin-Hall: the sum of 12 uniforms minus 6) from draws first...
-double normal(std::uint64_t key, unsigned first) {
-    double sum = 0.0;
-    for (unsigned i = 0; i < kNoiseDraws; ++i) sum += uniform(key, first + i);
-    return sum - 6.0;
-}
+    // Whether draw number `draw` is below p, drawn only where that is not certain (a uniform in
+    // [0, 1) is never below p <= 0 and always below p >= 1).
+    bool below(unsigned draw, double p) { return p >= 1.0 || (p > 0.0 && uniform(draw) < p); }
+
+    // A standard normal deviate (Irwin-Hall: the sum of 12 uniforms minus 6) from draws first...
+    double normal(unsigned first) {
+        double sum = 0.0;
+        for (unsigned i = 0; i < kNoiseDraws; ++i) sum += uniform(first + i);
+        return sum - 6.0;
+    }
+
+private:
+    std::uint64_t key() {
+        if (!keyed_) {
+            key_ = splitmix64(static_cast<std::uint64_t>(static_cast<std::int64_t>(P(d_, kSeed))));
+            key_ = splitmix64(key_ ^ static_cast<std::uint64_t>(P(d_, kReceiver)));
+            key_ = splitmix64(key_ ^ static_cast<std::uint64_t>(slot_));
+            key_ = splitmix64(key_ ^ static_cast<std::uint64_t>(step_));
+            keyed_ = true;
+        }
+        return key_;
+    }
+
+    const RadioData& d_;
+    int slot_;
+    std::int64_t step_;
+    bool keyed_ = false;
+    std::uint64_t key_ = 0;
+};
 
 // ---- one step ------------------------------------------------------------------------------
 
 // Whether slot s's packet of this step is delivered: the range, then the channel (whose state
 // then moves on).
-bool channel_delivers(RadioData& d, int s, std::uint64_t key) {
+bool channel_delivers(RadioData& d, int s, Draws& draws) {
     const double* sender = d.input[s];
     const double dx = sender[kSignalX] - d.own[0], dy = sender[kSignalX + 1] - d.own[1],
                  dz = sender[kSignalX + 2] - d.own[2];
     const bool bad = d.bad[s] != 0;
-    const bool lost = uniform(key, 0) < P(d, bad ? kLossBad : kLossGood);
-    d.bad[s] = bad ? (uniform(key, 1) < P(d, kBadToGood) ? 0u : 1u) : (uniform(key, 1) < P(d, kGoodToBad) ? 1u : 0u);
+    const bool lost = draws.below(0, P(d, bad ? kLossBad : kLossGood));
+    d.bad[s] = bad ? (draws.below(1, P(d, kBadToGood)) ? 0u : 1u) : (draws.below(1, P(d, kGoodToBad)) ? 1u : 0u);
     return !lost && std::sqrt(dx * dx + dy * dy + dz * dz) <= P(d, kRange);
 }
 
-void broadcast(RadioData& d, int s, double t, std::int64_t k) {
-    Packet& packet = d.ring[s][k % latency(d)];
-    const std::uint64_t key = packet_key(d, s, k);
-    packet.valid = channel_delivers(d, s, key) ? 1u : 0u;
+// Slot s's broadcast of step k into `packet` (its entry of the ring).
+void broadcast(RadioData& d, int s, double t, std::int64_t k, Packet& packet) {
+    Draws draws(d, s, k);
+    packet.valid = channel_delivers(d, s, draws) ? 1u : 0u;
     if (!packet.valid) return;
     packet.time = t;
     std::memcpy(packet.value, d.input[s], sizeof packet.value);
     const double std_position = P(d, kNoisePosition), std_velocity = P(d, kNoiseVelocity);
     for (int axis = 0; axis < 3; ++axis) {
         if (std_position > 0.0)
-            packet.value[kSignalX + axis] += std_position * normal(key, 2 + kNoiseDraws * axis);
+            packet.value[kSignalX + axis] += std_position * draws.normal(2 + kNoiseDraws * axis);
         if (std_velocity > 0.0)
-            packet.value[kSignalVx + axis] += std_velocity * normal(key, 2 + kNoiseDraws * (3 + axis));
+            packet.value[kSignalVx + axis] += std_velocity * draws.normal(2 + kNoiseDraws * (3 + axis));
     }
 }
 
-void receive(RadioData& d, int s, std::int64_t k) {
-    const Packet& packet = d.ring[s][(k + 1) % latency(d)];  // sent at step k + 1 - L
+// Slot s's `packet` arriving (its entry of the ring, sent L steps before the next).
+void receive(RadioData& d, int s, const Packet& packet) {
     d.arrived[s] = packet.valid;
     if (!packet.valid) return;
     std::memcpy(d.held[s], packet.value, sizeof d.held[s]);
@@ -202,19 +223,35 @@ Status model_get_real(void* data, const unsigned vr[], std::size_t n, double val
 
 std::size_t model_set_real_inputs(void* data, const unsigned vr[], std::size_t n, const double values[]) {
     RadioData& d = D(data);
+    double* const inputs = &d.input[0][0];
     std::size_t i = 0;
-    for (; i < n && vr[i] >= kVrOwn && vr[i] < kVrHeld && std::isfinite(values[i]); ++i)
-        *real_slot(d, vr[i]) = values[i];
+    for (; i < n && std::isfinite(values[i]); ++i) {
+        const unsigned input = vr[i] - kVrInputs, own = vr[i] - kVrOwn;  // wrap around below their block
+        if (input < kVrHeld - kVrInputs)
+            inputs[input] = values[i];
+        else if (own < kVrInputs - kVrOwn)
+            d.own[own] = values[i];
+        else
+            break;
+    }
     return i;
 }
 
 std::size_t model_get_held_reals(const void* data, const unsigned vr[], std::size_t n, double values[]) {
     const RadioData& d = D(data);
+    const double* const held = &d.held[0][0];
     std::size_t i = 0;
     for (; i < n; ++i) {
-        const double* v = real_slot(d, vr[i]);
-        if (!v) break;
-        values[i] = *v;
+        const unsigned copy = vr[i] - kVrHeld, age = vr[i] - kVrAge;  // wrap around below their block
+        if (copy < kVrAge - kVrHeld) {
+            values[i] = held[copy];
+        } else if (age < kVrArrived - kVrAge) {
+            values[i] = d.age[age];
+        } else {
+            const double* v = real_slot(d, vr[i]);
+            if (!v) break;
+            values[i] = *v;
+        }
     }
     return i;
 }
@@ -241,8 +278,9 @@ Status model_initialize(void* data, double start_time, const Log& log) {
         d.age[s] = 0.0;
         d.arrived[s] = 0;
         d.bad[s] = 0;
-        for (Packet& packet : d.ring[s]) packet.valid = 0;
     }
+    for (Packet(&packets)[kSlots] : d.ring)
+        for (Packet& packet : packets) packet.valid = 0;
     d.step = 0;
     return Status::Ok;
 }
@@ -251,12 +289,14 @@ Status model_step(void* data, double t, double h, double*, const Log&) {
     RadioData& d = D(data);
     const std::int64_t k = d.step;
     const bool sends = k % static_cast<std::int64_t>(P(d, kPeriod)) == 0;
+    Packet(&sent)[kSlots] = d.ring[k % latency(d)];
+    const Packet(&arriving)[kSlots] = d.ring[(k + 1) % latency(d)];  // sent at step k + 1 - L
     for (int s = 0; s < kSlots; ++s) {
         if (sends)
-            broadcast(d, s, t, k);
+            broadcast(d, s, t, k, sent[s]);
         else
-            d.ring[s][k % latency(d)].valid = 0;
-        receive(d, s, k);
+            sent[s].valid = 0;
+        receive(d, s, arriving[s]);
         d.age[s] = (t + h) - d.held_time[s];
     }
     d.step = k + 1;
@@ -266,10 +306,9 @@ Status model_step(void* data, double t, double h, double*, const Log&) {
 Status model_check_state(const void* data, bool initialized, const Log& log) {
     const RadioData& d = D(data);
     bool flags_ok = d.step >= 0;
-    for (int s = 0; s < kSlots; ++s) {
-        flags_ok = flags_ok && d.arrived[s] <= 1 && d.bad[s] <= 1;
-        for (const Packet& packet : d.ring[s]) flags_ok = flags_ok && packet.valid <= 1;
-    }
+    for (int s = 0; s < kSlots; ++s) flags_ok = flags_ok && d.arrived[s] <= 1 && d.bad[s] <= 1;
+    for (const Packet(&packets)[kSlots] : d.ring)
+        for (const Packet& packet : packets) flags_ok = flags_ok && packet.valid <= 1;
     const bool finite = all_finite(d.par, kNumParameters) && all_finite(d.own, 3) &&
                         all_finite(&d.input[0][0], kSlots * kSignals) && all_finite(&d.held[0][0], kSlots * kSignals) &&
                         all_finite(d.held_time, kSlots) && all_finite(d.age, kSlots);
