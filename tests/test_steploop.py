@@ -242,6 +242,25 @@ def test_a_schedule_that_would_hang_the_threads_is_refused():
         check_schedule(chain, [[0, 1], [1, 2, 3]])
 
 
+def test_a_component_held_up_in_one_timed_chunk_keeps_its_planned_share():
+    """Eight quads of two equal components each, timed over seven chunks before the threads are
+    planned; in one chunk the system takes the core from quad 1's first component for 2 ms (a
+    thousand of its steps). Planned from the median chunk its cost is its usual one and the
+    quads split four and four; planned from the sum over the chunks (or their mean) quad 1 would
+    weigh as much as all the others together."""
+    from quadfmi.master.schedule import pack_chains
+    from quadfmi.master.steploop import planning_costs
+
+    rng = np.random.default_rng(1)
+    rates = 1e-6 * (1.0 + 0.05 * rng.random((7, 16)))     # seconds a step, per chunk and component
+    rates[4, 2] += 2e-3
+    costs = planning_costs(rates)
+    assert costs[2] < 1.1e-6
+    quads = [[2 * q, 2 * q + 1] for q in range(8)]
+    assert pack_chains(quads, costs, 2) == [list(range(8)), list(range(8, 16))]
+    assert pack_chains(quads, rates.mean(axis=0), 2) is None
+
+
 def steploop_module():
     from quadfmi.master import steploop
     return steploop

@@ -144,6 +144,16 @@ SECONDS_STRIDE = 8
 #: from those times (:func:`quadfmi.master.schedule.plan_threads`)
 PLAN_STEPS = 100
 
+
+def planning_costs(rates) -> np.ndarray:
+    """Per component, the cost a step of it is planned with: the median over the chunks timed
+    before the threads are planned of its seconds a step in that chunk (``rates``, a row per
+    chunk). A chunk in which the system took the core from a component (milliseconds, against
+    a step's microseconds) counts as one chunk; in a sum over those steps it would be that
+    component's cost many times over, and its thread's share would be planned that much too
+    small."""
+    return np.median(np.asarray(rates, dtype=float), axis=0)
+
 #: how long a chunk of steps may grow to take (s; :class:`quadfmi.master.simulation.Simulation`): on
 #: several threads longer, since they meet at each chunk's end and no thread's lead outlasts it
 CHUNK_SECONDS, THREADS_CHUNK_SECONDS = 0.02, 0.2
@@ -198,7 +208,7 @@ class StepLoop:
     threads : int
         Threads stepping the components (the run plan's, checked there), the caller's included, each its list of components
         (:func:`quadfmi.master.schedule.plan_threads`, planned from the FMI calls' times of the first :data:`PLAN_STEPS`
-        steps, stepped on one thread; at once without ``timing``), each component after what it
+        steps, stepped on one thread, :func:`planning_costs`; at once and as equals when none were timed), each component after what it
         reads (:func:`quadfmi.master.schedule.dependencies`, :func:`~quadfmi.master.schedule.previous_reads`),
         a thread up to :attr:`slots` - 2 steps ahead of the others (``native/pool.h``); the
         results are bitwise those of one thread.
@@ -262,6 +272,7 @@ class StepLoop:
         self.stall = (0, 0.0)
         self.lists = self.graph = self._ring = None   # the threads' lists, Graph and ring: once PLAN_STEPS steps are timed
         self._steps = 0
+        self._rates: list[np.ndarray] = []    # per chunk before the threads are planned: seconds a step per component
         # a cache line per component: a thread's writes do not evict another's lines
         self._seconds = self._lines(SECONDS_STRIDE * len(components)).reshape(-1, SECONDS_STRIDE) if timing else None
         self._failure = Failure()
@@ -373,13 +384,14 @@ class StepLoop:
                                   or trace.ndim != 2 or trace.shape[1] != self.n_columns):
             raise ValueError("trace must be a C-contiguous float64 array of rows x columns")
         if self.threads > 1 and self.graph is None and (self._seconds is None or self._steps >= PLAN_STEPS):
-            costs = np.ones(len(self.plans)) if self._seconds is None else self._seconds[:, 0]
+            costs = planning_costs(self._rates) if self._rates else np.ones(len(self.plans))
             self.lists = plan_threads(self._producers, self._previous, costs, self.threads)
             check_schedule(self._producers, self.lists)
             self.graph = self._graph(self.lists)
             if self.slots > 2:                   # the ring, kept between chunks (steploop.c's slot_doubles)
                 self._ring = self._lines(self.slots * -(-self.n_columns // 8) * 8).ctypes.data_as(_double_p)
         self._steps += k_end - k_begin
+        timed = self._seconds[:, 0].copy() if self.graph is None and self.threads > 1 and self._seconds is not None else None
         fixed = self._fixed
         status = self._lib.quadfmi_run_chunk(
             self.plans, len(self.plans), fixed["table"], self.n_columns, fixed["finite"], self.start, self.step,
@@ -394,6 +406,8 @@ class StepLoop:
             raise LoopFailure(step=f.step, plan=f.plan, function=function_name(calls, f.function),
                               status=f.status, column=f.column, records=self._records_done.value,
                               trace=self._trace_done.value)
+        if timed is not None and k_end > k_begin:
+            self._rates.append((self._seconds[:, 0] - timed) / (k_end - k_begin))
         return self._records_done.value, self._trace_done.value
 
 
