@@ -7,13 +7,22 @@
  * consistent atomics), so a reader that sees the step sees the outputs, and a writer that sees
  * its readers' steps writes after their reads. A failure lowers `stop` (the first failing step)
  * before it is published, so a thread that sees a failed task's step sees the stop and steps no
- * further than it. Waits spin, yielding the core after a while; the caller's thread observes the
- * steps every thread is done with while it waits. */
+ * further than it. Waits spin a few microseconds, then sleep until another thread makes progress
+ * (every store another thread may wait for wakes the sleepers: Linux's futex, elsewhere a sleep of
+ * 20 us at a time), so that a waiting thread gives its core to the work that has none (the results
+ * writer's thread, other processes); the caller's thread observes the steps every thread is done
+ * with while it waits. */
+#if defined(__linux__)
+#define _DEFAULT_SOURCE   /* syscall() */
+#include <linux/futex.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+#endif
+
 #include "pool.h"
 
 #include <limits.h>
 #include <pthread.h>
-#include <sched.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <time.h>
@@ -31,13 +40,20 @@ typedef struct {
 } Line;
 
 typedef struct {
+    atomic_int value;
+    char pad[64 - sizeof(atomic_int)];
+} IntLine;
+
+typedef struct {
     const Graph *graph;
     TaskState *state;
     Line *finished;           /* per thread: the last step whose list it stepped */
     Line observed;            /* the last step observed */
     Line stop;                /* the first failing step (k_end: none) */
     atomic_int any_bad;       /* some task failed or was skipped */
-    atomic_int go;            /* the workers' start: 1 step, -1 return at once */
+    Line go;                  /* the workers' start: 0 wait, GO_STEP, or GO_RETURN (at once) */
+    IntLine progress;         /* bumped when a store wakes the sleeping threads (their futex word) */
+    IntLine sleeping;         /* some thread sleeps, or is about to, until `progress` changes */
     int observer_failed;      /* the caller's: the observer stopped at `stop` */
     quadfmi_task_fn task;
     quadfmi_observe_fn observe;
@@ -45,22 +61,45 @@ typedef struct {
     long k_begin, k_end;
 } Pool;
 
-/* A wait: spins, then yields the core, then sleeps a little at a time (on a machine with more
- * runnable threads than cores a spinning thread takes the core from the one it waits for). */
-static void pause_briefly(long *spins) {
-    ++*spins;
-    if (*spins > 20000) {
-        struct timespec ts = {0, 20000};
-        nanosleep(&ts, NULL);
-    } else if (*spins > 2000) {
-        sched_yield();
-    }
+/* Spins of a wait before the thread sleeps: a few microseconds, about a component's step. */
+#define SPINS 1000
+
+/* After a store another thread may wait for (a task done, a list's step finished, a step
+ * observed, a failure): the sleeping threads are woken. A sleeper announces itself before it
+ * checks what it waits for one last time, and a store is made before `sleeping` is read
+ * (sequentially consistent atomics), so either the sleeper sees the store or the store's thread
+ * sees the sleeper. */
+static void wake_sleepers(Pool *p) {
+    if (!atomic_load(&p->sleeping.value) || !atomic_exchange(&p->sleeping.value, 0)) return;
+    atomic_fetch_add(&p->progress.value, 1);
+#if defined(__linux__)
+    syscall(SYS_futex, &p->progress.value, FUTEX_WAKE_PRIVATE, INT_MAX, NULL, NULL, 0);
+#endif
 }
 
-static void lower(atomic_long *x, long value) {
+/* One round of a wait for *x >= value: a spin, or, after SPINS of them, a sleep until a store
+ * wakes the thread (at most a millisecond: elsewhere than Linux 20 us). */
+static void pause_briefly(Pool *p, long *spins, const atomic_long *x, long value) {
+    if (++*spins < SPINS) return;
+    *spins = 0;
+    const int seen = atomic_load(&p->progress.value);
+    atomic_store(&p->sleeping.value, 1);
+    if (atomic_load(x) >= value) return;
+#if defined(__linux__)
+    const struct timespec most = {0, 1000000};
+    syscall(SYS_futex, &p->progress.value, FUTEX_WAIT_PRIVATE, seen, &most, NULL, 0);
+#else
+    (void)seen;
+    const struct timespec ts = {0, 20000};
+    nanosleep(&ts, NULL);
+#endif
+}
+
+static void lower(Pool *p, atomic_long *x, long value) {
     long seen = atomic_load(x);
     while (value < seen && !atomic_compare_exchange_weak(x, &seen, value)) {
     }
+    wake_sleepers(p);
 }
 
 /* On the caller's thread: observe, in order, every step that every thread is done with and that
@@ -74,10 +113,11 @@ static void observe_ready(Pool *p) {
         if (s >= atomic_load(&p->stop.value)) return;   /* a failure in s published meanwhile */
         if (p->observe(p->context, s) != 0) {
             p->observer_failed = 1;
-            lower(&p->stop.value, s);
+            lower(p, &p->stop.value, s);
             return;
         }
         atomic_store(&p->observed.value, s);
+        wake_sleepers(p);
     }
 }
 
@@ -88,7 +128,7 @@ static int wait_for(Pool *p, long t, const atomic_long *x, long value, long k) {
     while (atomic_load(x) < value) {
         if (k > atomic_load(&p->stop.value)) return 0;
         if (t == 0) observe_ready(p);
-        pause_briefly(&spins);
+        pause_briefly(p, &spins, x, value);
     }
     return 1;
 }
@@ -117,7 +157,7 @@ static int run_task(Pool *p, long t, long i, long k) {
     int bad = skipped(p, i, k);
     if (!bad && p->task(p->context, k, i) != 0) {
         bad = 1;
-        lower(&p->stop.value, k);
+        lower(p, &p->stop.value, k);
         atomic_store(&p->state[i].failed, k);
     }
     if (bad) {
@@ -125,6 +165,7 @@ static int run_task(Pool *p, long t, long i, long k) {
         atomic_store(&p->any_bad, 1);
     }
     atomic_store(&p->state[i].done, k);
+    wake_sleepers(p);
     return 1;
 }
 
@@ -145,6 +186,7 @@ static void run_thread(Pool *p, long t) {
         for (long n = g->thread_start[t]; n < g->thread_start[t + 1]; ++n)
             if (!run_task(p, t, g->tasks[n], k)) return;
         atomic_store(&p->finished[t].value, k);
+        wake_sleepers(p);
         if (t == 0) observe_ready(p);
     }
 }
@@ -154,12 +196,13 @@ typedef struct {
     long t;
 } WorkerArg;
 
+enum { GO_STEP = 1, GO_RETURN = 2 };
+
 static void *worker(void *arg) {
     const WorkerArg *a = arg;
     long spins = 0;
-    int go;
-    while (!(go = atomic_load(&a->pool->go))) pause_briefly(&spins);
-    if (go > 0) run_thread(a->pool, a->t);
+    while (atomic_load(&a->pool->go.value) < GO_STEP) pause_briefly(a->pool, &spins, &a->pool->go.value, GO_STEP);
+    if (atomic_load(&a->pool->go.value) == GO_STEP) run_thread(a->pool, a->t);
     return NULL;
 }
 
@@ -192,19 +235,25 @@ int quadfmi_pool_run(const Graph *graph, quadfmi_task_fn task, quadfmi_observe_f
     atomic_init(&p.observed.value, k_begin - 1);
     atomic_init(&p.stop.value, k_end);
     atomic_init(&p.any_bad, 0);
-    atomic_init(&p.go, 0);
+    atomic_init(&p.go.value, 0);
+    atomic_init(&p.progress.value, 0);
+    atomic_init(&p.sleeping.value, 0);
     for (; started < n_threads - 1; ++started) {
         args[started] = (WorkerArg){&p, started + 1};
         if (pthread_create(&threads[started], NULL, worker, &args[started]) != 0) break;
     }
-    atomic_store(&p.go, started < n_threads - 1 ? -1 : 1);  /* every list needs its thread */
+    atomic_store(&p.go.value, started < n_threads - 1 ? GO_RETURN : GO_STEP);  /* every list needs its thread */
+    wake_sleepers(&p);
     if (started < n_threads - 1) goto done;
     run_thread(&p, 0);
     for (long spins = 0;;) {                 /* every step before the first failure observed */
         const long last = atomic_load(&p.stop.value) < k_end ? atomic_load(&p.stop.value) : k_end;
         if (atomic_load(&p.observed.value) >= last - 1 || p.observer_failed) break;
         observe_ready(&p);
-        pause_briefly(&spins);
+        const long next = atomic_load(&p.observed.value) + 1;  /* observed once every list finished it */
+        long t = 1;
+        while (t < n_threads && atomic_load(&p.finished[t].value) >= next) ++t;
+        if (t < n_threads) pause_briefly(&p, &spins, &p.finished[t].value, next);
     }
     rc = 0;
 done:
