@@ -72,12 +72,15 @@ static char *put_double(char *p, double v) {
         return p + 3;
     }
     char ryu[32], digits[17];
-    const int length = d2s_buffered_n(v, ryu);     /* d[.ddd]E[-]x */
-    int n = 0, i = 0;
-    for (; i < length && ryu[i] != 'E'; ++i)
-        if (ryu[i] != '.') digits[n++] = ryu[i];
-    int e = 0, negative = ryu[i + 1] == '-';
-    for (i += 1 + negative; i < length; ++i) e = 10 * e + (ryu[i] - '0');
+    const int length = d2s_buffered_n(v, ryu);     /* d[.ddd]E[-]x, x of 1 to 3 digits */
+    int mark = length - 2;
+    while (ryu[mark] != 'E') --mark;
+    const int n = mark == 1 ? 1 : mark - 1;        /* digits: d, then those after the point */
+    digits[0] = ryu[0];
+    memcpy(digits + 1, ryu + 2, (size_t)(n - 1));
+    const int negative = ryu[mark + 1] == '-';
+    int e = 0;
+    for (int i = mark + 1 + negative; i < length; ++i) e = 10 * e + (ryu[i] - '0');
     if (negative) e = -e;
     return e < -4 || e >= 16 ? put_exponential(p, digits, n, e) : put_positional(p, digits, n, e);
 }
