@@ -271,8 +271,8 @@ class StepLoop:
         #: threads are planned
         self.stall = (0, 0.0)
         self.lists = self.graph = self._ring = None   # the threads' lists, Graph and ring: once PLAN_STEPS steps are timed
-        self._steps = 0
-        self._rates: list[np.ndarray] = []    # per chunk before the threads are planned: seconds a step per component
+        # the steps so far; per chunk before the threads are planned, each component's seconds a step
+        self._steps, self._rates = 0, []
         # a cache line per component: a thread's writes do not evict another's lines
         self._seconds = self._lines(SECONDS_STRIDE * len(components)).reshape(-1, SECONDS_STRIDE) if timing else None
         self._failure = Failure()
