@@ -94,10 +94,10 @@ def test_quads_that_hear_each_other_across_threads_give_bitwise_one_threads_resu
 
 def test_the_lead_is_the_rings_whatever_the_latency(monkeypatch, grid_radio):
     """The one-step link (latency 1) on 3 threads, the last one slowed: bitwise one thread's, with
-    the others up to 32 steps ahead of it."""
+    the others up to the ring's slots - 2 steps ahead of it (as many as 1 MB holds: over 32)."""
     one, _ = _run(monkeypatch, grid_radio, 1, parameter_set="example2-ideal", stop_time=0.2)
     many, loop = _run(monkeypatch, grid_radio, 3, stall=(2, 2e-4), parameter_set="example2-ideal", stop_time=0.2)
-    assert loop.slots == 2 + steploop.MAX_LEAD
+    assert loop.slots == steploop.RING_BYTES // (8 * loop.n_columns) > 32
     for name in one.dtype.names:
         assert np.array_equal(one[name], many[name]), name
 

@@ -159,17 +159,21 @@ def planning_costs(rates) -> np.ndarray:
 CHUNK_SECONDS, THREADS_CHUNK_SECONDS = 0.02, 0.2
 
 #: how many steps a thread may run ahead of the slowest reader of its outputs (pool.h: the ring
-#: holds that many copies of the table and two more), at most; and the ring's size, at most
-MAX_LEAD = 128
-RING_BYTES = 32 * 2**20
+#: holds that many copies of the table and two more): at most, and at least, whatever the size;
+#: and the ring's size otherwise, about a core's cache: each step writes a slot that was last
+#: written slots steps before, so a ring beyond the cache has every step write cold lines (48 quads
+#: with the radio: 130 slots in 9.5 MB had the FMI calls take 10 % longer than 14 in 1 MB)
+MAX_LEAD, MIN_LEAD = 128, 4
+RING_BYTES = 2**20
 
 
 def ring_slots(n_columns: int, threads: int) -> int:
     """The copies of the table in the ring of a loop on ``threads`` threads: two on one thread
-    (the table itself), else :data:`MAX_LEAD` + 2 within :data:`RING_BYTES` (and at least two)."""
+    (the table itself), else as many as :data:`RING_BYTES` hold, at least :data:`MIN_LEAD` + 2,
+    at most :data:`MAX_LEAD` + 2."""
     if threads < 2:
         return 2
-    return 2 + max(0, min(MAX_LEAD, RING_BYTES // (8 * max(1, n_columns)) - 2))
+    return 2 + min(MAX_LEAD, max(MIN_LEAD, RING_BYTES // (8 * max(1, n_columns)) - 2))
 
 
 
