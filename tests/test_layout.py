@@ -2,7 +2,7 @@
 private name used across a module line, the master free of the formation's names, module and
 function sizes. Read from the sources with :mod:`ast`; nothing is imported or run.
 
-Layers, bottom up: base (``defaults``, ``errors``, ``garbage``, ``interrupts``, ``output``, ``paths``,
+Layers, bottom up: base (``defaults``, ``errors``, ``file_versions``, ``garbage``, ``interrupts``, ``output``, ``paths``,
 ``progress``: importable from anywhere) < ``laws/`` < ``fmu/`` < ``ssp/`` < ``master/`` <
 ``engines/`` < ``formation/`` < ``views/`` < the commands (the package root's other modules:
 ``build``, ``run``, ``run_plan``, ``compare``, ``container``, ``crosscheck``, ``cli``,
@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "quadfmi"
-BASE = {"quadfmi", "quadfmi.defaults", "quadfmi.errors", "quadfmi.garbage", "quadfmi.interrupts", "quadfmi.output", "quadfmi.paths",
+BASE = {"quadfmi", "quadfmi.defaults", "quadfmi.errors", "quadfmi.file_versions", "quadfmi.garbage", "quadfmi.interrupts", "quadfmi.output", "quadfmi.paths",
         "quadfmi.progress"}
 #: bottom up, above the base; the rest is the commands
 LAYERS = ("laws", "fmu", "ssp", "master", "engines", "formation", "views")

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadfmi.file_versions import read_once_per_version
+
 _long_p = ctypes.POINTER(ctypes.c_long)
 _ubyte_p = ctypes.POINTER(ctypes.c_ubyte)
 
@@ -229,7 +231,7 @@ def load_npy(path: Path | str) -> np.ndarray:
     return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran_order else "C")
 
 
-#: :func:`npy_layout`'s last reading of each file: ``{path: ((inode, size, mtime_ns), layout)}``.
+#: :func:`npy_layout`'s readings, by file version (:func:`quadfmi.file_versions.read_once_per_version`)
 _LAYOUTS: dict = {}
 
 
@@ -240,17 +242,15 @@ def npy_layout(path: Path | str) -> tuple[tuple, bool, np.dtype, int]:
     time): a thousand quads' header of 10,000 fields takes 0.2 s to parse, and a run's views read
     it several times. ValueError for a file that is not ``.npy``.
     """
-    path = os.path.realpath(path)
-    stat = os.stat(path)
-    version = (stat.st_ino, stat.st_size, stat.st_mtime_ns)
-    known = _LAYOUTS.get(path)
-    if known is None or known[0] != version:
-        with open(path, "rb") as f:
-            major, _ = np.lib.format.read_magic(f)
-            read_header = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
-            shape, fortran_order, dtype = read_header(f, max_header_size=MAX_NPY_HEADER)
-            known = _LAYOUTS[path] = (version, (shape, fortran_order, dtype, f.tell()))
-    return known[1]
+    return read_once_per_version(_LAYOUTS, path, _read_npy_layout)
+
+
+def _read_npy_layout(path: Path | str) -> tuple[tuple, bool, np.dtype, int]:
+    with open(path, "rb") as f:
+        major, _ = np.lib.format.read_magic(f)
+        read_header = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+        shape, fortran_order, dtype = read_header(f, max_header_size=MAX_NPY_HEADER)
+        return shape, fortran_order, dtype, f.tell()
 
 
 def read_results(path: Path | str) -> np.ndarray:

@@ -26,6 +26,7 @@ from stat import S_ISREG
 import numpy as np
 
 from quadfmi.errors import UserError
+from quadfmi.file_versions import read_once_per_version
 from quadfmi.formation.summary import MANY_QUADS
 from quadfmi.laws.interfaces import COLLISION_SUPERVISOR
 from quadfmi.master.results import FORMATS, load_npy, npy_column, npy_rows
@@ -135,7 +136,7 @@ def results_file(folder: Path | str) -> Path:
     raise UserError(f"results folder {folder}: no {' or '.join(names)}")
 
 
-#: :func:`load_summary`'s last reading of each file: ``{path: ((inode, size, mtime_ns), summary)}``.
+#: :func:`load_summary`'s readings, by file version (:func:`quadfmi.file_versions.read_once_per_version`)
 _SUMMARIES: dict = {}
 
 
@@ -148,21 +149,18 @@ def load_summary(folder: Path | str) -> dict:
     """
     path = Path(folder) / "summary.json"
     try:
-        stat = path.stat()
+        regular = S_ISREG(path.stat().st_mode)
     except OSError:
         return {}
-    if not S_ISREG(stat.st_mode):
-        return {}
-    version = (stat.st_ino, stat.st_size, stat.st_mtime_ns)
-    known = _SUMMARIES.get(path.resolve())
-    if known is not None and known[0] == version:
-        return known[1]
+    return read_once_per_version(_SUMMARIES, path, _read_summary) if regular else {}
+
+
+def _read_summary(path: Path) -> dict:
     try:
         summary = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: unreadable ({exc})") from None
     check_summary(summary, path)
-    _SUMMARIES[path.resolve()] = (version, summary)
     return summary
 
 
