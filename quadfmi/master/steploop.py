@@ -154,6 +154,7 @@ def planning_costs(rates) -> np.ndarray:
     small."""
     return np.median(np.asarray(rates, dtype=float), axis=0)
 
+
 #: how long a chunk of steps may grow to take (s; :class:`quadfmi.master.simulation.Simulation`): on
 #: several threads longer, since they meet at each chunk's end and no thread's lead outlasts it
 CHUNK_SECONDS, THREADS_CHUNK_SECONDS = 0.02, 0.2
