@@ -5,7 +5,7 @@
                                  [--quads-stop-time 2] [--sweep-runs 6] [--sweep-stop-time 10]
                                  [--only example2 quads1 quads2 sweep radio1 radio2 instructions]
                                  [--radio-quads 48 ...] [--radio-stop-time 2]
-                                 [--radio-results-format csv] [--write-docs]
+                                 [--radio-recording defaults] [--write-docs]
 
 Each measurement runs in a fresh Python process, once for this checkout and once for
 ``--baseline`` (another checkout, e.g. ``git worktree add /tmp/base main``, its FMUs built with
@@ -23,8 +23,9 @@ shared machine; each process imports the checkout it is given (``PYTHONPATH``) a
   for a checkout with threads, on 2;
 * ``radio1``, ``radio2`` (not in the default ``--only``): ``quadfmi run`` (no figures, no report)
   of grid formations of each of ``--radio-quads`` with the radio (``quadfmi formation --radio``;
-  set ``example2-20ms``), ``--radio-stop-time`` s, results as ``--radio-results-format``
-  (``csv``, the default, or ``npy``), on 1 and on 2 threads: the step loop's
+  set ``example2-20ms``), ``--radio-stop-time`` s, recording as ``--radio-recording``
+  (``defaults``: ``quadfmi run``'s, what the views need as ``.npy`` above
+  ``quadfmi.run.WIDE_RECORDING`` outputs; ``csv`` or ``npy``: every output), on 1 and on 2 threads: the step loop's
   real-time factor, and a digest of the results files, so that the run says whether the threads
   gave bitwise one thread's results; the two alternate, so their ratio holds on a shared machine,
   and after them ``ceiling``, what a second core gives at that moment: a busy loop in Python
@@ -135,7 +136,7 @@ def measure_quads(n_quads: int, stop_time: float, threads: int | None) -> dict:
 RADIO_SET = "example2-20ms"
 
 
-def measure_radio(n_quads: int, stop_time: float, threads: int, results_format: str = "csv") -> dict:
+def measure_radio(n_quads: int, stop_time: float, threads: int, recording: str = "defaults") -> dict:
     import hashlib
 
     from quadfmi.run import run_formation
@@ -143,8 +144,9 @@ def measure_radio(n_quads: int, stop_time: float, threads: int, results_format: 
     with tempfile.TemporaryDirectory(prefix="quadfmi-bench-engine-") as tmp:
         ssp = _formation_archive(n_quads, Path(tmp), radio=True)
         out = Path(tmp) / "out"
+        every_output = {} if recording == "defaults" else {"outputs": ["*"], "results_format": recording}
         summary = run_formation(ssp, parameter_set=RADIO_SET, stop_time=stop_time, figures=False, report=False,
-                                out_dir=out, threads=threads, results_format=results_format)
+                                out_dir=out, threads=threads, **every_output)
         digest = hashlib.sha256()
         for path in sorted(out.glob("results*")):
             digest.update(path.name.encode() + path.read_bytes())
@@ -186,7 +188,7 @@ def radio_table(results: dict, args) -> list:
         rtfs = [", ".join(f"{r['loop_rtf']:.3g}" for r in runs) for runs in (one, two)]
         ceiling = statistics.median(r["ceiling"] for r in results.get((f"ceiling@{quads}", "this"), [{"ceiling": 0.0}]))
         print(f"  radio {quads} quads: two busy processes {ceiling:.2f}x")
-        rows.append([f"{quads} quads, {args.radio_stop_time:g} s, {args.radio_results_format}", *rtfs, f"{ratio:.2f}", f"{ceiling:.2f}",
+        rows.append([f"{quads} quads, {args.radio_stop_time:g} s, {args.radio_recording}", *rtfs, f"{ratio:.2f}", f"{ceiling:.2f}",
                      "yes" if bitwise else "**no**"])
     return rows
 
@@ -246,8 +248,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-stop-time", type=float, default=10.0)
     ap.add_argument("--radio-quads", type=int, nargs="+", default=[48])
     ap.add_argument("--radio-stop-time", type=float, default=2.0)
-    ap.add_argument("--radio-results-format", choices=("csv", "npy"), default="csv",
-                    help="the radio runs' results file (csv: what quadfmi run writes below its large-formation size)")
+    ap.add_argument("--radio-recording", choices=("defaults", "csv", "npy"), default="defaults",
+                    help="the radio runs' recording: quadfmi run's defaults, or every output as csv or npy")
     ap.add_argument("--only", nargs="+", default=["example2", "quads1", "quads2", "sweep"])
     ap.add_argument("--measure", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--write-docs", action="store_true",
@@ -263,7 +265,7 @@ def main(argv=None) -> int:
             result = measure_ceiling()
         elif what.startswith("radio"):                   # radio<threads>@<quads>
             threads, quads = what[5:].split("@")
-            result = measure_radio(int(quads), args.radio_stop_time, int(threads), args.radio_results_format)
+            result = measure_radio(int(quads), args.radio_stop_time, int(threads), args.radio_recording)
         elif what.startswith("quads"):
             result = measure_quads(args.quads, args.quads_stop_time, None if what == "quads" else int(what[5:]))
         else:

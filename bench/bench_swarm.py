@@ -21,7 +21,7 @@ each tool's best of ``N`` runs per size, the tools alternating, each run on a co
 archive of its own (the master keeps the system it read last).
 
 With ``--command``, ``quadfmi run ARCHIVE --parameter-set example2 --stop-time T`` runs too, in a
-process of its own, with its defaults (above ``quadfmi.run.LARGE_FORMATION`` quads what the views
+process of its own, with its defaults (above ``quadfmi.run.WIDE_RECORDING`` outputs what the views
 need in ``.npy``) and with every output as CSV (``--outputs '*' --results-format csv``, the
 defaults below that size): the step loop's real-time factor it reports (the run summary and the
 recording included) against the master's loop above (no summary, the positions recorded), the

@@ -194,11 +194,11 @@ def make_parser() -> argparse.ArgumentParser:
                         f"(default: {defaults.RUN_OUTPUT_INTERVAL:g})")
     p.add_argument("--outputs", action="append", metavar="PATTERN",
                    help="record only the outputs matching this glob, e.g. '*_plant.x' (repeatable; "
-                        "default: all; above 100 quads what the views need: positions, attitudes, "
+                        "default: all; above 7700 outputs (100 quads, about 40 with the radio) what the views need: positions, attitudes, "
                         "supervisor activity, references; '*' for all)")
     p.add_argument("--results-format", choices=("csv", "npy"), default=None,
                    help="results.csv (fmpy's CSV) or results.npy (NumPy, for long or wide runs); "
-                        "default csv, above 100 quads npy")
+                        "default csv, above 7700 outputs npy")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--figures-for", action="append", metavar="QUAD",
                    help="draw this quad's controls figure although its supervisor never acted (repeatable; "

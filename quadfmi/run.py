@@ -12,8 +12,8 @@ drawn with (it never shows an earlier run's flight, and is never deleted). Its f
     ``time`` then one ``component.variable`` column per recorded output (all, or those matching
     ``outputs``), sampled every ``output_interval``, streamed to disk as the master steps
     (:mod:`quadfmi.master.results`: fmpy's CSV layout, or NumPy's ``.npy`` for long or wide runs).
-    Above :data:`LARGE_FORMATION` quads the defaults are ``results.npy`` of what the views need
-    (:data:`VIEW_OUTPUTS`).
+    Above :data:`WIDE_RECORDING` outputs (100 quads, about 40 with the radio) the defaults are
+    ``results.npy`` of what the views need (:data:`VIEW_OUTPUTS`).
 ``summary.json``
     ``pairs`` (minimum distance of every pair of quads and when), ``supervisors``
     (intervals during which each supervisor was active), ``formation_error_rms``
@@ -41,7 +41,7 @@ from quadfmi.master.plan import RunPlan
 from quadfmi.master.results import Decimated
 from quadfmi.output import check_output_folder, results_folder
 from quadfmi.progress import ProgressBar, size_text
-from quadfmi.run_plan import (LARGE_FORMATION, MAX_STEPS, VIEW_OUTPUTS, check_steps, default_recording,  # noqa: F401
+from quadfmi.run_plan import (MAX_STEPS, VIEW_OUTPUTS, WIDE_RECORDING, check_steps, default_recording,  # noqa: F401
                               plan_run)
 from quadfmi.views.flight import columns_of, positions_recorded, supervision
 
@@ -136,10 +136,10 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
         :data:`quadfmi.defaults.RUN_OUTPUT_INTERVAL`.
     outputs : sequence of str, optional
         Glob patterns of the recorded ``component.variable`` columns (default: all; above
-        :data:`LARGE_FORMATION` quads :data:`VIEW_OUTPUTS`).
+        :data:`WIDE_RECORDING` outputs :data:`VIEW_OUTPUTS`).
     results_format : {"csv", "npy"}, optional
         ``results.csv`` (fmpy's CSV) or ``results.npy`` (NumPy, for long or wide runs); default
-        ``csv``, above :data:`LARGE_FORMATION` quads ``npy``.
+        ``csv``, above :data:`WIDE_RECORDING` outputs ``npy``.
     figures : bool
         Write the figures.
     report : bool

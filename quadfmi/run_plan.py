@@ -1,6 +1,6 @@
 """``quadfmi run``'s plan: the archive its argument names (:func:`quadfmi.build.resolve_ssp`), its own
-defaults over the library's (:func:`plan_run`: the output interval, the recording of a large
-formation) and the cap on its steps (:func:`check_steps`)."""
+defaults over the library's (:func:`plan_run`: the output interval, the recording of a wide
+system) and the cap on its steps (:func:`check_steps`)."""
 
 from __future__ import annotations
 
@@ -8,18 +8,20 @@ from quadfmi import defaults
 from quadfmi.build import resolve_ssp
 from quadfmi.errors import UserError
 from quadfmi.master.plan import RunPlan, make_plan
-from quadfmi.ssp.reader import read_ssp
+from quadfmi.ssp.reader import output_count, read_ssp
 
-__all__ = ["LARGE_FORMATION", "MAX_STEPS", "VIEW_OUTPUTS", "check_steps", "default_recording", "plan_run"]
+__all__ = ["MAX_STEPS", "VIEW_OUTPUTS", "WIDE_RECORDING", "check_steps", "default_recording", "plan_run"]
 
 
 #: The most communication steps a run takes unless forced (``--force``): 10^8 steps is 27.8 h
 #: of simulated time at 1 ms, hours of wall time even for the paper's three quads.
 MAX_STEPS = 10 ** 8
-#: Above this many quads a run records by default only :data:`VIEW_OUTPUTS`, in ``results.npy``
-#: (docs/benchmarks.md#a-thousand-quads: every output as CSV costs more than a fifth of the step
-#: loop's speed above it).
-LARGE_FORMATION = 100
+#: Above this many outputs a run records by default only :data:`VIEW_OUTPUTS`, in ``results.npy``:
+#: the 7,700 of a 100-quad formation without the radio (77 a quad; about 40 quads with it, whose
+#: radios add about 113 a quad). Every output as CSV costs more than a fifth of the step loop's
+#: speed above it on one thread, and it keeps the second core from a second thread
+#: (docs/benchmarks.md#a-thousand-quads).
+WIDE_RECORDING = 7700
 #: What the views need (``--outputs`` patterns): positions, attitudes, the supervisors' activity,
 #: and the references the top view and the formation error are drawn against.
 VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", "*_supervisor.active",
@@ -28,12 +30,14 @@ VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", 
 
 def default_recording(plan: RunPlan) -> RunPlan:
     """``plan`` with the outputs and results format of ``quadfmi run`` where the user gave none
-    (``None``): every output as CSV, or above :data:`LARGE_FORMATION` quads the
-    :data:`VIEW_OUTPUTS` the system has as ``.npy``."""
-    names = [e.name for e in plan.system.ssd.system.elements]
-    if sum(name.endswith("_plant") for name in names) <= LARGE_FORMATION:
+    (``None``): every output as CSV, or, when the system has more than :data:`WIDE_RECORDING`
+    outputs (:func:`~quadfmi.ssp.reader.output_count`), the :data:`VIEW_OUTPUTS` it has as
+    ``.npy``."""
+    if plan.outputs is not None and plan.results_format is not None:
+        return plan
+    if output_count(plan.system) <= WIDE_RECORDING:
         return plan.replace(results_format=plan.results_format or "csv")
-    roles = {name.rpartition("_")[2] for name in names}            # plant, supervisor, reference, ...
+    roles = {e.name.rpartition("_")[2] for e in plan.system.ssd.system.elements}   # plant, supervisor, ...
     views = [p for p in VIEW_OUTPUTS if p[2:].partition(".")[0] in roles]
     return plan.replace(outputs=views if plan.outputs is None else plan.outputs,
                         results_format=plan.results_format or "npy")

@@ -329,6 +329,13 @@ def test_ssd_naming_a_missing_fmu(capsys, arrowhead, tmp_path):
     _assert_clean_failure(code, err, tmp_path / "out", "leader_plant", "resources/QuadPlant.fmu")
 
 
+def test_ssd_naming_a_damaged_fmu(capsys, arrowhead, tmp_path):
+    broken = _rewrite(arrowhead, tmp_path / "broken.ssp",
+                      lambda name, data: b"not a zip" if name == "resources/QuadPlant.fmu" else data)
+    code, err = _run_cli(capsys, broken, "--out", tmp_path / "out")
+    _assert_clean_failure(code, err, tmp_path / "out", "leader_plant", "resources/QuadPlant.fmu", "modelDescription.xml")
+
+
 def test_connection_to_a_missing_connector(capsys, arrowhead, tmp_path):
     broken = _broken(arrowhead, tmp_path, "SystemStructure.ssd", 'endConnector="Ub_cmd"', 'endConnector="Ub_nope"')
     code, err = _run_cli(capsys, broken, "--out", tmp_path / "out")

@@ -1,7 +1,8 @@
 """`quadfmi run` of a large formation: its recording defaults and its summary (real FMUs).
 
-Above :data:`quadfmi.run.LARGE_FORMATION` quads a run records by default what the views need,
-in ``results.npy``; up to it, every output as CSV; the user's choice wins either way.
+Above :data:`quadfmi.run.WIDE_RECORDING` outputs (100 quads, 40 with the radio) a run records by
+default what the views need, in ``results.npy``; up to it, every output as CSV; the user's choice
+wins either way.
 """
 
 from __future__ import annotations
@@ -15,27 +16,34 @@ import pytest
 from quadfmi.errors import SSPError
 from quadfmi.master.results import load_npy
 from quadfmi.master.plan import make_plan
-from quadfmi.run import LARGE_FORMATION, VIEW_OUTPUTS, default_recording, format_summary, run_formation
-from quadfmi.ssp.formations import generate_formation
-from quadfmi.ssp.reader import read_ssp
+from quadfmi.run import VIEW_OUTPUTS, WIDE_RECORDING, default_recording, format_summary, run_formation
+from quadfmi.ssp.formations import generate_formation, with_radio
+from quadfmi.ssp.reader import output_count, read_ssp
 from quadfmi.ssp.writer import pack_ssp, write_formation_sources
 
 
-def archive(n_quads: int, artefacts, folder):
+#: the largest grids recorded whole by default, without and with the radio (77 outputs a quad;
+#: the radios add 113 a quad in the interior of a grid, fewer at its edges)
+AT_THE_SIZE = {False: 100, True: 40}
+
+
+def archive(n_quads: int, artefacts, folder, radio: bool = False):
     formation = generate_formation(n_quads, layout="grid")
+    formation = with_radio(formation) if radio else formation
     source = write_formation_sources(formation, folder / formation.name)
     return pack_ssp(source, artefacts["QuadPlant.fmu"].parent, folder / f"{formation.name}.ssp")
 
 
 @pytest.fixture(scope="module")
 def large(artefacts, tmp_path_factory):
-    return archive(LARGE_FORMATION + 1, artefacts, tmp_path_factory.mktemp("large"))
+    return archive(AT_THE_SIZE[False] + 1, artefacts, tmp_path_factory.mktemp("large"))
 
 
 def test_the_recording_defaults_change_above_the_size(large, artefacts, tmp_path):
     """At the size every output as CSV, one quad more what the views need as .npy; what the
     user gives is kept at both."""
-    at_size = read_ssp(archive(LARGE_FORMATION, artefacts, tmp_path))
+    at_size = read_ssp(archive(AT_THE_SIZE[False], artefacts, tmp_path))
+    assert output_count(at_size) == WIDE_RECORDING and output_count(read_ssp(large)) == WIDE_RECORDING + 77
 
     def recording(system, outputs, results_format):
         plan = default_recording(make_plan(system, outputs=outputs, results_format=results_format))
@@ -52,6 +60,16 @@ def test_the_recording_defaults_change_above_the_size(large, artefacts, tmp_path
     assert recording(above, None, "csv") == (list(VIEW_OUTPUTS), "csv")
 
 
+def test_with_the_radio_the_size_is_its_outputs(artefacts, tmp_path):
+    """A grid with the radio: every output as CSV at 40 quads, what the views need as .npy at 41
+    (fewer quads than without it: the outputs are counted, not the quads)."""
+    for n_quads, expected in ((AT_THE_SIZE[True], (None, "csv")), (AT_THE_SIZE[True] + 1, (list(VIEW_OUTPUTS), "npy"))):
+        system = read_ssp(archive(n_quads, artefacts, tmp_path / str(n_quads), radio=True))
+        assert (output_count(system) > WIDE_RECORDING) == (expected[1] == "npy")
+        plan = default_recording(make_plan(system))
+        assert ((None if plan.outputs is None else list(plan.outputs)), plan.results_format) == expected
+
+
 def test_a_large_run_with_its_defaults(large, tmp_path):
     """101 quads, 5 steps with the defaults: results.npy with the quads' positions, attitudes,
     supervisor activity and references only; the summary's pairs within reach."""
@@ -65,7 +83,7 @@ def test_a_large_run_with_its_defaults(large, tmp_path):
                                                                   "reference.x_ref", "reference.y_ref",
                                                                   "reference.z_ref"))
     assert all(any(fnmatch.fnmatchcase(c, p) for p in VIEW_OUTPUTS) for c in columns[1:])
-    assert len(columns) == 1 + 10 * (LARGE_FORMATION + 1)
+    assert len(columns) == 1 + 10 * (AT_THE_SIZE[False] + 1)
     written = json.loads((out / "summary.json").read_text())
     assert written["outputs"] == list(VIEW_OUTPUTS) and written["results"] == "results.npy"
     near = written["pair_reach"]

@@ -63,6 +63,33 @@ def test_a_radio_formation_is_planned_per_quad_and_one_without_as_before(monkeyp
     assert plain.lists == plan_threads(plain._producers, plain._previous, np.ones(len(plain.plans)), 2)
 
 
+def test_the_callers_thread_is_planned_with_its_timed_observing(monkeypatch, grid_radio):
+    """Planned from 20 timed steps on one thread, the threads' plan gets the caller's observing
+    of a step (its records, here every output every step) beside the components' FMI times: the
+    loop's last timed entry, which the run's ``fmu_time`` leaves out."""
+    planned, seen = {}, {}
+    plan_threads_ = steploop.plan_threads
+
+    def spy(producers, previous, costs, threads, caller=0.0):
+        planned.update(costs=np.asarray(costs), caller=caller)
+        return plan_threads_(producers, previous, costs, threads, caller)
+
+    class Seen(steploop.StepLoop):
+        def __init__(self, *args, **kw):
+            super().__init__(*args, **kw)
+            seen["loop"] = self
+
+    monkeypatch.setattr(steploop, "plan_threads", spy)
+    monkeypatch.setattr(steploop, "PLAN_STEPS", 20)
+    monkeypatch.setattr(simulation, "StepLoop", Seen)
+    stats = {}
+    simulate(grid_radio, threads=2, parameter_set=SET, stop_time=0.1, output_interval=0.001, stats=stats)
+    loop = seen["loop"]
+    assert len(planned["costs"]) == len(loop.plans) == len(loop.fmu_seconds)
+    assert planned["caller"] > 0 and np.all(planned["costs"] > 0)
+    assert stats["fmu_time"] == loop.fmu_seconds.sum()
+
+
 @pytest.mark.parametrize("threads, stall", [(2, (0, 0.0)), (3, (0, 0.0)), (2, (1, 2e-4)), (3, (2, 2e-4)),
                                             (2, (0, 2e-4)), (3, (0, 2e-4))])
 def test_threads_ahead_or_behind_give_bitwise_one_threads_results(monkeypatch, grid_radio, threads, stall):

@@ -261,6 +261,19 @@ def test_a_component_held_up_in_one_timed_chunk_keeps_its_planned_share():
     assert pack_chains(quads, rates.mean(axis=0), 2) is None
 
 
+def test_the_callers_thread_is_planned_with_its_observing():
+    """Ten quads of cost 1 and a caller that observes each step for 2: with the observing counted
+    the caller's thread takes four quads (4 + 2 against 6), without it five (5 + 2 against 5);
+    a caller busier than a thread's share leaves its thread no chain, and list scheduling plans
+    the threads instead."""
+    from quadfmi.master.schedule import pack_chains
+
+    quads = [[q] for q in range(10)]
+    assert pack_chains(quads, np.ones(10), 2, caller=2.0) == [list(range(4)), list(range(4, 10))]
+    assert pack_chains(quads, np.ones(10), 2) == [list(range(5)), list(range(5, 10))]
+    assert pack_chains(quads, np.ones(10), 2, caller=12.0) is None
+
+
 def steploop_module():
     from quadfmi.master import steploop
     return steploop

@@ -112,33 +112,36 @@ def chains(producers, previous) -> list[list[int]]:
 IMBALANCE = 0.15
 
 
-def pack_chains(chains_, costs, threads: int) -> list[list[int]] | None:
+def pack_chains(chains_, costs, threads: int, caller: float = 0.0) -> list[list[int]] | None:
     """Each thread's components: consecutive chains (:func:`chains`) of about equal cost, each
     list in step order; None when no such split gives every thread work within :data:`IMBALANCE`
     of an equal share (e.g. one chain).
 
     Consecutive chains keep the quads that hear each other (in a generated formation, quads of
-    nearby index) on one thread.
+    nearby index) on one thread. ``caller`` is the work a step of the caller's thread (the first
+    list) besides its components: it observes every step (records, trace, summary), so its
+    chains are that much fewer.
     """
     costs = np.maximum(np.asarray(costs, dtype=float), 1e-9)
     chain_costs = np.array([costs[chain].sum() for chain in chains_])
-    share = chain_costs.sum() / threads
-    ends = np.cumsum(chain_costs)
+    share = (chain_costs.sum() + caller) / threads
+    ends = caller + np.cumsum(chain_costs)
     cuts = [0]
     for t in range(1, threads):                   # the cut nearest to t shares
         cut = int(np.argmin(np.abs(ends - t * share))) + 1
         cuts.append(max(cut, cuts[-1]))
     cuts.append(len(chains_))
-    loads = [chain_costs[a:b].sum() for a, b in zip(cuts, cuts[1:])]
+    loads = [chain_costs[a:b].sum() + caller * (a == 0) for a, b in zip(cuts, cuts[1:])]
     if min(b - a for a, b in zip(cuts, cuts[1:])) == 0 or max(loads) > (1 + IMBALANCE) * share:
         return None
     return [sorted(i for chain in chains_[a:b] for i in chain) for a, b in zip(cuts, cuts[1:])]
 
 
-def plan_threads(producers, previous, costs, threads: int) -> list[list[int]]:
+def plan_threads(producers, previous, costs, threads: int, caller: float = 0.0) -> list[list[int]]:
     """Each thread's components in the order it steps them: whole chains per thread
-    (:func:`pack_chains`) where they split evenly, else :func:`schedule`."""
-    return pack_chains(chains(producers, previous), costs, threads) or schedule(producers, costs, threads)
+    (:func:`pack_chains`, the caller's own work a step ``caller``) where they split evenly, else
+    :func:`schedule`."""
+    return pack_chains(chains(producers, previous), costs, threads, caller) or schedule(producers, costs, threads)
 
 
 def schedule(producers, costs, threads: int) -> list[list[int]]:

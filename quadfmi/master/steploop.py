@@ -279,7 +279,8 @@ class StepLoop:
         # the steps so far; per chunk before the threads are planned, each component's seconds a step
         self._steps, self._rates = 0, []
         # a cache line per component: a thread's writes do not evict another's lines
-        self._seconds = self._lines(SECONDS_STRIDE * len(components)).reshape(-1, SECONDS_STRIDE) if timing else None
+        # (and one for the caller's observing of the steps: records, trace, summary)
+        self._seconds = self._lines(SECONDS_STRIDE * (len(components) + 1)).reshape(-1, SECONDS_STRIDE) if timing else None
         self._failure = Failure()
         self._records_done = ctypes.c_long(0)
         self._trace_done = ctypes.c_long(0)
@@ -318,7 +319,7 @@ class StepLoop:
     @property
     def fmu_seconds(self) -> np.ndarray | None:
         """Per component, in the given step order: the time inside its FMI calls (None without timing)."""
-        return None if self._seconds is None else self._seconds[:, 0].copy()
+        return None if self._seconds is None else self._seconds[:-1, 0].copy()
 
     def _graph(self, lists) -> Graph:
         """The :class:`Graph` of the loop's components stepped as ``lists`` (one per thread)."""
@@ -389,8 +390,9 @@ class StepLoop:
                                   or trace.ndim != 2 or trace.shape[1] != self.n_columns):
             raise ValueError("trace must be a C-contiguous float64 array of rows x columns")
         if self.threads > 1 and self.graph is None and (self._seconds is None or self._steps >= PLAN_STEPS):
-            costs = planning_costs(self._rates) if self._rates else np.ones(len(self.plans))
-            self.lists = plan_threads(self._producers, self._previous, costs, self.threads)
+            # per component, then the caller's observing of a step (the last of the timed rows)
+            costs = planning_costs(self._rates) if self._rates else np.append(np.ones(len(self.plans)), 0.0)
+            self.lists = plan_threads(self._producers, self._previous, costs[:-1], self.threads, caller=costs[-1])
             check_schedule(self._producers, self.lists)
             self.graph = self._graph(self.lists)
             if self.slots > 2:                   # the ring, kept between chunks (steploop.c's slot_doubles)

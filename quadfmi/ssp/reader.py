@@ -8,6 +8,7 @@ analysis share.
 
 from __future__ import annotations
 
+import io
 import math
 import zipfile
 from collections import Counter
@@ -21,7 +22,7 @@ from quadfmi.garbage import collection_paused
 from quadfmi.ssp.ssd import DAMAGED_ENTRY, NAMESPACES, SSD_NAME, read_ssd
 
 __all__ = ["DefaultExperiment", "System", "choose_parameter_set", "communication_steps", "parameter_sets",
-           "read_default_experiment", "read_parameter_set", "read_ssp", "read_system", "set_values"]
+           "output_count", "read_default_experiment", "read_parameter_set", "read_ssp", "read_system", "set_values"]
 
 @dataclass
 class DefaultExperiment:
@@ -245,3 +246,26 @@ def read_entry(zf: zipfile.ZipFile, entry: str, archive: str) -> bytes:
         return zf.read(entry)
     except DAMAGED_ENTRY as exc:
         raise SSPError(f"{archive}: entry {entry} is damaged ({exc})") from None
+
+
+def output_count(system: System) -> int:
+    """The outputs of all the components of ``system``: the columns of a row that records every
+    output, counted in each FMU's ``modelDescription.xml`` (variables of causality ``output``, FMI
+    2.0 or 3.0), each FMU of the archive read once."""
+    per_fmu: dict[str, int] = {}
+    archive = str(system.path)
+    with zipfile.ZipFile(system.path) as zf:
+        for element in system.ssd.system.elements:
+            source = element.source
+            if source in per_fmu:
+                continue
+            if source not in zf.NameToInfo:
+                raise SSPError(f"{archive}: component {element.name}: FMU {source!r} is not in the archive")
+            try:
+                with zipfile.ZipFile(io.BytesIO(read_entry(zf, source, archive))) as fmu:
+                    description = etree.fromstring(fmu.read("modelDescription.xml"))
+            except (zipfile.BadZipFile, KeyError, etree.XMLSyntaxError) as exc:
+                raise SSPError(f"{archive}: component {element.name}: FMU {source!r} has no readable "
+                               f"modelDescription.xml ({exc})") from None
+            per_fmu[source] = sum(1 for variable in description.iter() if variable.get("causality") == "output")
+    return sum(per_fmu[element.source] for element in system.ssd.system.elements)

@@ -205,7 +205,9 @@ typedef struct {
     const unsigned char *finite_at_start;
     double start, h;
     unsigned long long *fmu_ticks; /* or NULL: per component (at [i * SECONDS_STRIDE]), the
-                                      chunk's ticks inside its FMI calls */
+                                      chunk's ticks inside its FMI calls; at [n_plans *
+                                      SECONDS_STRIDE] those observing its steps */
+    long n_plans;
     Failure *failures;          /* per plan: what failed (step, function, status, column) */
     /* the observers, on the caller's thread */
     long every;
@@ -275,8 +277,7 @@ static int step_plan(void *context, long k, long i) {
 
 /* Step k's row, every component done with it: the trace, the observer and the records. 0, or -1
  * with work->observer_failure filled. */
-static int observe_step(void *context, long k) {
-    StepWork *w = context;
+static int observe_row(StepWork *w, long k) {
     const double *current = slot_of(w, k);
     const double t_next = w->start + (double)(k + 1) * w->h;
     if (w->trace) {
@@ -300,6 +301,17 @@ static int observe_step(void *context, long k) {
         ++w->n_records;
     }
     return 0;
+}
+
+/* observe_row, its time counted when the FMI calls are timed: the caller's own work a step, which
+ * the threads' plan gives the caller's thread less of the components for (schedule.py). */
+static int observe_step(void *context, long k) {
+    StepWork *w = context;
+    if (!w->fmu_ticks) return observe_row(w, k);
+    const unsigned long long t0 = ticks();
+    const int status = observe_row(w, k);
+    w->fmu_ticks[w->n_plans * SECONDS_STRIDE] += ticks() - t0;
+    return status;
 }
 
 /* The chunk's steps k_begin .. k_end - 1 on one thread, or on the graph's threads (pool.h).
@@ -352,8 +364,8 @@ static double **ring_of(double *table, long n_columns, long slots, double *ring)
  * them; with `trace` non-NULL every step's current values go there too (at most max_trace
  * rows of n_columns), *trace_done counts them; both count the rows written before a failure.
  * finite_at_start[c] is 1 for columns that must stay finite (any NaN always fails).
- * fmu_seconds (n_plans entries SECONDS_STRIDE apart, or NULL) accumulates the time spent inside each component's
- * FMI calls. observer (or NULL) is called with every step's row (its buffers sized by the
+ * fmu_seconds (n_plans + 1 entries SECONDS_STRIDE apart, or NULL) accumulates the time spent inside each component's
+ * FMI calls, and in its last entry the time observing the steps (trace, observer, records). observer (or NULL) is called with every step's row (its buffers sized by the
  * caller for the chunk). graph (or NULL: one thread) with n_threads > 1 steps the components
  * on that many threads, each after what it reads (pool.h), the values in `ring`, graph->slots
  * copies of the table (each slot_doubles long, 64-byte aligned; unused with 2 slots: the table's
@@ -385,7 +397,7 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
     const unsigned long long ticks0 = ticks();
     StepWork work = {.plans = plans, .slot = slot, .slots = slots, .k_begin = k_begin, .n_columns = n_columns,
                      .finite_at_start = finite_at_start, .start = start, .h = step, .fmu_ticks = fmu_ticks,
-                     .failures = failures, .every = every, .layout = layout, .records = records,
+                     .n_plans = n_plans, .failures = failures, .every = every, .layout = layout, .records = records,
                      .max_records = max_records, .trace = trace, .max_trace = max_trace, .observer = observer};
     const long last = run_steps(&work, n_plans, k_end, graph, failure);
     *records_done = work.n_records;
@@ -393,7 +405,7 @@ int quadfmi_run_chunk(const Plan *plans, long n_plans, double *table, long n_col
     if (fmu_ticks) {
         const unsigned long long elapsed = ticks() - ticks0;
         const double per_tick = elapsed ? (now() - seconds0) / (double)elapsed : 0.0;
-        for (long i = 0; i < n_plans; ++i)
+        for (long i = 0; i <= n_plans; ++i)
             fmu_seconds[i * SECONDS_STRIDE] += per_tick * (double)fmu_ticks[i * SECONDS_STRIDE];
         free(fmu_ticks);
     }
