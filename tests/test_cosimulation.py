@@ -14,7 +14,8 @@ import pytest
 
 from quadfmi.views import plots
 from quadfmi.cli import main as cli_main
-from quadfmi.master import SimulationError, simulate
+from quadfmi.errors import SSPError
+from quadfmi.master import SimulationError, hosting, simulate
 from quadfmi.formation.summary import active_intervals, positions, summarize
 from quadfmi.run import run_formation
 from quadfmi.ssp.formations import FORMATIONS
@@ -406,3 +407,28 @@ def test_cli_end_to_end_in_a_subprocess(arrowhead, tmp_path):
     # the progress bar is drawn on a terminal only (tests/test_paths.py draws it through a pty)
     assert "100.0%" not in proc.stderr
     assert (out / "summary.json").exists() and (out / "results.csv").exists()
+
+def test_a_refused_start_value_is_named_though_the_values_are_set_together():
+    """Each component's values of one type go in one call; when the FMU refuses that call, they
+    are set again one by one and the error names the first refused (here x0, the second of
+    three; y0 before it was set, z0 after it was not)."""
+    from types import SimpleNamespace
+
+    set_calls = []
+
+    class Refusing:
+        def setReal(self, vrs, values):
+            set_calls.append(list(vrs))
+            if 3 in vrs:
+                raise RuntimeError("fmi2SetReal returned fmi2Error")
+
+    variables = {name: SimpleNamespace(valueReference=vr, causality="parameter", initial="exact", type="Real")
+                 for vr, name in enumerate(("y0", "w0", "x0", "z0"), start=1)}
+    inst = SimpleNamespace(variables=variables, fmu=Refusing(), calls=hosting.FMI_CALLS["2.0"], note=lambda exc: None)
+    values = {f"leader_plant.{name}": ("1.5", "leader_plant.ssv") for name in ("y0", "x0", "z0")}
+    with pytest.raises(SSPError) as error:
+        hosting.apply_start_values("a.ssp", values, {"leader_plant": inst})
+    assert str(error.value) == ("a.ssp: leader_plant.ssv: setting leader_plant.x0 = 1.5 failed: "
+                                "fmi2SetReal returned fmi2Error")
+    assert set_calls == [[1, 3, 4], [1], [3]]
+

@@ -428,8 +428,12 @@ def connection_edges(ssp: Path, ssd, by_name: dict) -> list[tuple[str, str, str,
 
 
 def apply_start_values(ssp: Path, values: dict, by_name: dict) -> dict:
-    """Set every ``"component.variable": (value, source)``; return the values as set, typed."""
-    applied = {}
+    """Set every ``"component.variable": (value, source)``; return the values as set, typed.
+
+    Every value is checked first; then each component's values of one type are set by one call
+    (a thousand quads' 94,000 values one call each took 0.3 s), in the order given; a call that
+    fails is made again value by value, and the error names the first value refused."""
+    applied, batches = {}, {}
     for key, (value, source) in values.items():
         component, _, variable_name = key.partition(".")
         inst = by_name.get(component)
@@ -444,10 +448,20 @@ def apply_start_values(ssp: Path, values: dict, by_name: dict) -> dict:
             typed = parse_value(kind(variable), value)
         except ValueError as exc:
             raise SSPError(f"{ssp}: {source}: {key}: {exc}") from exc
-        try:
-            getattr(inst.fmu, inst.calls.setters[kind(variable)])([variable.valueReference], [typed])
-        except Exception as exc:
-            inst.note(exc)
-            raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
+        batch = batches.setdefault((component, kind(variable)), (inst, []))
+        batch[1].append((variable.valueReference, typed, key, source))
         applied[key] = typed
+    for (component, type_name), (inst, entries) in batches.items():
+        setter = getattr(inst.fmu, inst.calls.setters[type_name])
+        try:
+            setter([vr for vr, *_ in entries], [typed for _, typed, *_ in entries])
+        except Exception as together:
+            for vr, typed, key, source in entries:
+                try:
+                    setter([vr], [typed])
+                except Exception as exc:
+                    inst.note(exc)
+                    raise SSPError(f"{ssp}: {source}: setting {key} = {typed!r} failed: {exc}") from exc
+            inst.note(together)
+            raise SSPError(f"{ssp}: setting the {type_name} values of {component} failed: {together}") from together
     return applied

@@ -45,6 +45,11 @@ _SUMMARY_LISTS = {
 _SUPERVISION_KEYS = {"method": "integer", "d_star": "number", "d_s": "number", "enabled": "flag",
                      "neighbours": "names"}
 
+#: The columns the figures (:mod:`quadfmi.views.plots`) draw: a run keeps a decimated copy of
+#: these while it steps, before matplotlib is loaded.
+FIGURE_COLUMNS = ("*_plant.[xyz]", "*_reference.[xyz]_ref", "*_supervisor.active", "*_supervisor.Ub",
+                  "*_supervisor.M[xyz]")
+
 
 @dataclass
 class Flight:

@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from quadfmi.formation.summary import (COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad,  # noqa: E402
                                        positions, quad_names)
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.views.flight import active_mask, quad_colours  # noqa: E402
+from quadfmi.views.flight import FIGURE_COLUMNS, active_mask, quad_colours  # noqa: E402, F401
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s
@@ -40,9 +40,6 @@ COLLISION_MARKER = "X"
 ACTIVE_GREY = "0.8"
 #: Controls figures drawn unasked for many quads (those whose supervisor was active longest).
 MAX_CONTROLS = 3
-#: The columns the figures draw (a run keeps a decimated copy of these while it steps).
-FIGURE_COLUMNS = ("*_plant.[xyz]", "*_reference.[xyz]_ref", "*_supervisor.active", "*_supervisor.Ub",
-                  "*_supervisor.M[xyz]")
 
 
 def figure_title(what: str, system: str | None = None, parameter_set: str | None = None) -> str:
