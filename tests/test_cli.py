@@ -487,6 +487,28 @@ def test_an_interrupted_build_tool_tree_is_terminated_and_cleans_up(tmp_path, de
     assert not _running(child)
 
 
+def test_a_build_command_imports_what_its_threads_need_before_starting_them(build_root, artefacts):
+    """``quadfmi build`` in a fresh process, over the run's build (up to date: nothing compiles):
+    NumPy, fmpy and CasADi are imported before the first build thread starts. Two threads
+    importing NumPy at once found it half initialised ("cannot import name 'NDArray' from
+    partially initialized module"), and every other such build failed."""
+    import subprocess
+    import sys
+
+    script = ("import sys, threading\n"
+              "started = []\n"
+              "start = threading.Thread.start\n"
+              "def recorded(self):\n"
+              "    started.append({'numpy', 'fmpy', 'casadi'} - set(sys.modules))\n"
+              "    start(self)\n"
+              "threading.Thread.start = recorded\n"
+              "from quadfmi.cli import main\n"
+              f"assert main(['build', '--out', {str(build_root)!r}]) == 0\n"
+              "assert started and not any(started), started\n")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
 def test_an_interrupt_stops_every_build_running_at_once(tmp_path, default_signals):
     """The FMUs and their platforms build at once (native_build.concurrently), each in a thread
     waiting for its build tool tree: an interrupt in the caller's thread reaches all of them (each

@@ -57,6 +57,12 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     from quadfmi.fmu.radio import build_radio_fmu
 
     platforms = resolve_platforms(platforms)        # before any folder is made: a refusal leaves none
+    # what the builds import, imported here before their threads start: two threads importing
+    # NumPy at once can find it half initialised (an ImportError of a "circular import"; every
+    # other ``quadfmi build`` of a fresh process failed so, nothing having imported NumPy before)
+    import fmpy  # noqa: F401  (and NumPy)
+    if (controllers or DEFAULT_VARIANT) == "native":
+        import casadi  # noqa: F401
     out = Path(out_dir)
     fmu_dir = out / "fmus"
     fmu_dir.mkdir(parents=True, exist_ok=True)
