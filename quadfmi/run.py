@@ -30,10 +30,7 @@ drawn with (it never shows an earlier run's flight, and is never deleted). Its f
 from __future__ import annotations
 
 import errno
-import importlib
 import json
-import sys
-import threading
 from pathlib import Path
 
 from quadfmi.engines.recording import simulator
@@ -210,14 +207,8 @@ def _run_planned(run, plan: RunPlan, out_dir, figures: bool, progress, figures_f
                 progress.plan(info["steps"], size)
 
         try:
-            imports = _ViewImports(figures, report, start)
-            observers = [on_the_fly, decimated, imports] if figures else [on_the_fly, imports]
-            try:
-                run(plan, results_file=results_file, observers=observers, progress=progress, stats=stats, plan=sized)
-            except BaseException:
-                imports.wait(done=False)
-                raise
-            imports.wait()
+            observers = [on_the_fly, decimated] if figures else [on_the_fly]
+            run(plan, results_file=results_file, observers=observers, progress=progress, stats=stats, plan=sized)
             summary, parameters = _summary(plan, stats, on_the_fly, results_file)
             summary["unwatched_close_pairs"] = unwatched_close_pairs(summary["pairs"], summary["watched_pairs"], parameters)
             if figures:
@@ -231,50 +222,6 @@ def _run_planned(run, plan: RunPlan, out_dir, figures: bool, progress, figures_f
                                   "nothing was kept") from None
     summary["out_dir"] = str(out)
     return summary
-
-
-#: Python's switch interval (s) while the views are imported beside the step loop: the loop's
-#: thread, back from a chunk, waits at most that long for the lock the imports hold.
-IMPORT_SWITCH_INTERVAL = 5e-4
-
-
-class _ViewImports:
-    """An observer that imports the modules of the figures (matplotlib), of the report (plotly)
-    and of their closest pairs (scipy's k-d tree) on a thread of its own once the steps have begun (the first rows recorded after
-    ``start``, the set-up done: it holds Python's lock, the imports would only take turns with
-    it), about 1.2 s of imports while the step loop (in C, without that lock) steps;
-    :meth:`wait` has them done. An import that fails there is left to the drawing's own import
-    to report."""
-
-    def __init__(self, figures: bool, report: bool, start: float):
-        self.names = (["quadfmi.views.plots"] if figures else []) + (
-            ["quadfmi.views.report", "plotly.graph_objects", "plotly.io", "plotly.offline"] if report else [])
-        self.names += ["scipy.spatial"] if self.names else []     # the closest pairs' k-d trees
-        self.start_time = start
-        self._thread, self._interval = None, None
-
-    def _import_all(self) -> None:
-        for name in self.names:
-            try:
-                importlib.import_module(name)
-            except Exception:       # noqa: BLE001: raised again where the module is used
-                return
-
-    def record(self, rows) -> None:
-        if self.names and self._thread is None and len(rows) and rows["time"][-1] > self.start_time:
-            self._interval = sys.getswitchinterval()
-            sys.setswitchinterval(min(self._interval, IMPORT_SWITCH_INTERVAL))
-            self._thread = threading.Thread(target=self._import_all, name="quadfmi-import-views", daemon=True)
-            self._thread.start()
-
-    def wait(self, done: bool = True) -> None:
-        """The imports finished (``done``), or left to go on (after a failure); Python's switch
-        interval as it was."""
-        if self._thread is not None:
-            if done:
-                self._thread.join()
-            sys.setswitchinterval(self._interval)
-            self._thread = None
 
 
 def _summary(plan: RunPlan, stats: dict, on_the_fly: RunSummary, results_file: Path) -> tuple[dict, dict]:
