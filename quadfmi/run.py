@@ -177,7 +177,7 @@ def run_formation(ssp, parameter_set: str | None = None, stop_time: float | None
     # the whole command: reading, set-up, loop and views keep what they make (garbage.py)
     with collection_paused():
         run = simulator(ssp.engine if isinstance(ssp, RunPlan) else engine)   # an unknown engine: first
-        plan = plan_run(ssp, **options)
+        plan = plan_run(ssp, **options, figures_for=figures_for)
         return _run_planned(run, plan, out_dir=out_dir, figures=figures, progress=progress,
                             figures_for=figures_for, force=force, report=report, animate=animate)
 

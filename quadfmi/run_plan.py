@@ -10,7 +10,7 @@ from quadfmi.errors import UserError
 from quadfmi.master.plan import RunPlan, make_plan
 from quadfmi.ssp.reader import output_count, read_ssp
 
-__all__ = ["MAX_STEPS", "VIEW_OUTPUTS", "WIDE_RECORDING", "check_steps", "default_recording", "plan_run"]
+__all__ = ["CONTROLS_OUTPUTS", "MAX_STEPS", "VIEW_OUTPUTS", "WIDE_RECORDING", "check_steps", "default_recording", "plan_run"]
 
 
 #: The most communication steps a run takes unless forced (``--force``): 10^8 steps is 27.8 h
@@ -26,19 +26,23 @@ WIDE_RECORDING = 7700
 #: and the references the top view and the formation error are drawn against.
 VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", "*_supervisor.active",
                 "*_reference.[xyz]_ref")
+#: What a quad's controls figure needs besides (``<quad>_`` before each): its supervisor's thrust
+#: and moments.
+CONTROLS_OUTPUTS = ("supervisor.Ub", "supervisor.M[xyz]")
 
 
-def default_recording(plan: RunPlan) -> RunPlan:
+def default_recording(plan: RunPlan, figures_for=()) -> RunPlan:
     """``plan`` with the outputs and results format of ``quadfmi run`` where the user gave none
     (``None``): every output as CSV, or, when the system has more than :data:`WIDE_RECORDING`
     outputs (:func:`~quadfmi.ssp.reader.output_count`), the :data:`VIEW_OUTPUTS` it has as
-    ``.npy``."""
+    ``.npy``, and the controls (:data:`CONTROLS_OUTPUTS`) of the quads ``figures_for`` names."""
     if plan.outputs is not None and plan.results_format is not None:
         return plan
     if output_count(plan.system) <= WIDE_RECORDING:
         return plan.replace(results_format=plan.results_format or "csv")
     roles = {e.name.rpartition("_")[2] for e in plan.system.ssd.system.elements}   # plant, supervisor, ...
     views = [p for p in VIEW_OUTPUTS if p[2:].partition(".")[0] in roles]
+    views += [f"{quad}_{p}" for quad in figures_for for p in CONTROLS_OUTPUTS if "supervisor" in roles]
     return plan.replace(outputs=views if plan.outputs is None else plan.outputs,
                         results_format=plan.results_format or "npy")
 
@@ -46,14 +50,14 @@ def default_recording(plan: RunPlan) -> RunPlan:
 def plan_run(ssp, parameter_set: str | None = None, stop_time: float | None = None, step: float | None = None,
              start_values: dict | None = None, output_interval: float | None = None, outputs=None,
              results_format: str | None = None, threads: int | None = None, algorithm: str | None = None,
-             scenario=None, engine: str | None = None) -> RunPlan:
+             scenario=None, engine: str | None = None, figures_for=()) -> RunPlan:
     """The plan of a ``quadfmi run`` of ``ssp`` (an archive, a source folder packed first, or the
     name of a committed system): :func:`quadfmi.master.plan.make_plan` with ``quadfmi run``'s own
     defaults, the output interval :data:`quadfmi.defaults.RUN_OUTPUT_INTERVAL` and
-    :func:`default_recording`. A :class:`~quadfmi.master.plan.RunPlan` is returned as it is (no
-    option may be given beside it)."""
+    :func:`default_recording` (with the quads ``figures_for`` names). A
+    :class:`~quadfmi.master.plan.RunPlan` is returned as it is (no option may be given beside it)."""
     if isinstance(ssp, RunPlan):
-        given = [name for name, value in locals().items() if name != "ssp" and value is not None]
+        given = [name for name, value in locals().items() if name not in ("ssp", "figures_for") and value is not None]
         if given:
             raise TypeError(f"{', '.join(given)}: given beside a RunPlan, which holds them already")
         return ssp
@@ -61,7 +65,7 @@ def plan_run(ssp, parameter_set: str | None = None, stop_time: float | None = No
         read_ssp(resolve_ssp(ssp)), parameter_set=parameter_set, stop_time=stop_time, step=step,
         start_values=start_values, outputs=outputs, results_format=results_format, threads=threads,
         output_interval=defaults.RUN_OUTPUT_INTERVAL if output_interval is None else output_interval,
-        algorithm=algorithm, scenario=scenario, engine=engine))
+        algorithm=algorithm, scenario=scenario, engine=engine), figures_for)
 
 
 def check_steps(steps: int, force: bool = False) -> None:

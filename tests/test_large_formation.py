@@ -58,6 +58,9 @@ def test_the_recording_defaults_change_above_the_size(large, artefacts, tmp_path
     assert recording(above, None, None) == (list(VIEW_OUTPUTS), "npy")
     assert recording(above, ["*"], "csv") == (["*"], "csv")
     assert recording(above, None, "csv") == (list(VIEW_OUTPUTS), "csv")
+    # a quad whose controls figure is asked for: its supervisor's thrust and moments too
+    plan = default_recording(make_plan(above), figures_for=["follower7"])
+    assert list(plan.outputs) == [*VIEW_OUTPUTS, "follower7_supervisor.Ub", "follower7_supervisor.M[xyz]"]
 
 
 def test_with_the_radio_the_size_is_its_outputs(artefacts, tmp_path):
@@ -72,11 +75,15 @@ def test_with_the_radio_the_size_is_its_outputs(artefacts, tmp_path):
 
 def test_a_large_run_with_its_defaults(large, tmp_path):
     """101 quads, 5 steps with the defaults: results.npy with the quads' positions, attitudes,
-    supervisor activity and references only; the summary's pairs within reach."""
+    supervisor activity and references only, and the controls of the quad whose figure is asked
+    for (``--figures-for``); the summary's pairs within reach."""
     out = tmp_path / "out"
     summary = run_formation(large, parameter_set="example2", stop_time=0.005, out_dir=out, figures=False,
-                            report=False)
+                            report=False, figures_for=["follower3"])
     columns = load_npy(out / "results.npy").dtype.names
+    assert sorted(c for c in columns if c.startswith("follower3_supervisor.")) == sorted(
+        f"follower3_supervisor.{v}" for v in ("active", "Ub", "Mx", "My", "Mz"))
+    columns = [c for c in columns if not c.startswith("follower3_supervisor.") or c.endswith(".active")]
     per_quad = [c for c in columns if c.startswith("follower7_")]
     assert sorted(per_quad) == sorted(f"follower7_{v}" for v in ("plant.x", "plant.y", "plant.z", "plant.phi",
                                                                   "plant.theta", "plant.psi", "supervisor.active",
@@ -85,7 +92,8 @@ def test_a_large_run_with_its_defaults(large, tmp_path):
     assert all(any(fnmatch.fnmatchcase(c, p) for p in VIEW_OUTPUTS) for c in columns[1:])
     assert len(columns) == 1 + 10 * (AT_THE_SIZE[False] + 1)
     written = json.loads((out / "summary.json").read_text())
-    assert written["outputs"] == list(VIEW_OUTPUTS) and written["results"] == "results.npy"
+    assert written["outputs"] == [*VIEW_OUTPUTS, "follower3_supervisor.Ub", "follower3_supervisor.M[xyz]"]
+    assert written["results"] == "results.npy"
     near = written["pair_reach"]
     assert near["pairs"] == 101 * 100 // 2 and 0 < near["within_reach"] < near["pairs"]
     assert written["closest"]["min_distance"] == min(p["min_distance"] for p in written["pairs"])
