@@ -76,9 +76,12 @@ def pytest_configure(config):
     tempfile.tempdir = os.environ["TMPDIR"]
 
 
+@pytest.hookimpl(trylast=True)
 def pytest_sessionfinish(session, exitstatus):
     """In the controlling process: fail the run when it left anything in its temporary folder but its
-    build folder and pytest's own ``tmp_path`` folders (``pytest-of-<user>``), then have it removed."""
+    build folder and pytest's own ``tmp_path`` folders (``pytest-of-<user>``), then have it removed.
+    Last of the session's end: pytest's own end then cleans its ``tmp_path`` links before the folder
+    goes (run in one process, its cleanup met the removal half done: FileNotFoundError, 1 run in 12)."""
     config = session.config
     tempfile.tempdir = config.quadfmi_tempdir_before
     for name, value in config.quadfmi_environment_before.items():

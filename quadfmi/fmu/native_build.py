@@ -166,24 +166,32 @@ def concurrently(calls) -> list:
     if len(calls) <= 1:
         return [call() for call in calls]
     results, errors = [None] * len(calls), [None] * len(calls)
+    # each call's end, waited for through an Event: a Thread.join that a KeyboardInterrupt
+    # interrupts can mark a thread that is still running as stopped (CPython 3.11's
+    # _wait_for_tstate_lock releases the lock the running thread holds), and the calls' commands
+    # were then left running, 1 interrupted build in about 20 under load
+    ended = [threading.Event() for _ in calls]
 
     def run(k):
         try:
             results[k] = calls[k]()
         except BaseException as error:            # handed to the caller's thread
             errors[k] = error
+        finally:
+            ended[k].set()
 
-    threads = [threading.Thread(target=run, args=(k,), daemon=True) for k in range(len(calls))]
-    for thread in threads:
-        thread.start()
+    started = []
     try:
-        for thread in threads:
-            while thread.is_alive():
-                thread.join(0.1)
+        for k in range(len(calls)):               # an interrupt may come while a thread starts
+            threading.Thread(target=run, args=(k,), daemon=True).start()
+            started.append(ended[k])
+        for end in ended:
+            while not end.wait(0.1):
+                pass
     except BaseException:
         _STOP.set()
         try:
-            _stop_running(threads)
+            _stop_running(started)
         finally:
             _STOP.clear()
         raise
@@ -193,9 +201,9 @@ def concurrently(calls) -> list:
     return results
 
 
-def _stop_running(threads, grace: float = 10.0) -> None:
+def _stop_running(ended, grace: float = 10.0) -> None:
     """SIGTERM to every running build command's process group, SIGKILL to those left after
-    ``grace`` s; wait for ``threads`` (whose commands then end)."""
+    ``grace`` s; wait for the calls to have ``ended`` (their commands then end)."""
     for signum, wait in ((signal.SIGTERM, grace), (signal.SIGKILL, None)):
         with _RUNNING_LOCK:
             groups = [process.pid for process in _RUNNING]
@@ -205,9 +213,9 @@ def _stop_running(threads, grace: float = 10.0) -> None:
             except ProcessLookupError:
                 pass
         deadline = None if wait is None else time.monotonic() + wait
-        for thread in threads:
-            thread.join(None if deadline is None else max(deadline - time.monotonic(), 0.0))
-        if not any(thread.is_alive() for thread in threads):
+        for end in ended:
+            end.wait(None if deadline is None else max(deadline - time.monotonic(), 0.0))
+        if all(end.is_set() for end in ended):
             return
 
 
