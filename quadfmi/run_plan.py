@@ -9,8 +9,9 @@ from quadfmi.build import resolve_ssp
 from quadfmi.errors import UserError
 from quadfmi.master.plan import RunPlan, make_plan
 from quadfmi.ssp.reader import output_count, read_ssp
+from quadfmi.views.flight import CONTROLS_COLUMNS
 
-__all__ = ["CONTROLS_OUTPUTS", "MAX_STEPS", "VIEW_OUTPUTS", "WIDE_RECORDING", "check_steps", "default_recording", "plan_run"]
+__all__ = ["MAX_STEPS", "VIEW_OUTPUTS", "WIDE_RECORDING", "check_steps", "default_recording", "plan_run"]
 
 
 #: The most communication steps a run takes unless forced (``--force``): 10^8 steps is 27.8 h
@@ -26,23 +27,20 @@ WIDE_RECORDING = 7700
 #: and the references the top view and the formation error are drawn against.
 VIEW_OUTPUTS = ("*_plant.[xyz]", "*_plant.phi", "*_plant.theta", "*_plant.psi", "*_supervisor.active",
                 "*_reference.[xyz]_ref")
-#: What a quad's controls figure needs besides (``<quad>_`` before each): its supervisor's thrust
-#: and moments.
-CONTROLS_OUTPUTS = ("supervisor.Ub", "supervisor.M[xyz]")
 
 
 def default_recording(plan: RunPlan, figures_for=()) -> RunPlan:
     """``plan`` with the outputs and results format of ``quadfmi run`` where the user gave none
     (``None``): every output as CSV, or, when the system has more than :data:`WIDE_RECORDING`
     outputs (:func:`~quadfmi.ssp.reader.output_count`), the :data:`VIEW_OUTPUTS` it has as
-    ``.npy``, and the controls (:data:`CONTROLS_OUTPUTS`) of the quads ``figures_for`` names."""
+    ``.npy``, and the controls (:data:`quadfmi.views.flight.CONTROLS_COLUMNS`) of the quads ``figures_for`` names."""
     if plan.outputs is not None and plan.results_format is not None:
         return plan
     if output_count(plan.system) <= WIDE_RECORDING:
         return plan.replace(results_format=plan.results_format or "csv")
     roles = {e.name.rpartition("_")[2] for e in plan.system.ssd.system.elements}   # plant, supervisor, ...
     views = [p for p in VIEW_OUTPUTS if p[2:].partition(".")[0] in roles]
-    views += [f"{quad}_{p}" for quad in figures_for for p in CONTROLS_OUTPUTS if "supervisor" in roles]
+    views += [f"{quad}_{p}" for quad in figures_for for p in CONTROLS_COLUMNS if "supervisor" in roles]
     return plan.replace(outputs=views if plan.outputs is None else plan.outputs,
                         results_format=plan.results_format or "npy")
 

@@ -26,9 +26,10 @@ def grid_radio(artefacts, tmp_path_factory):
     return pack_ssp(source, artefacts["QuadPlant.fmu"].parent, folder / f"{formation.name}.ssp")
 
 
-def _run(monkeypatch, ssp, threads, stall=(0, 0.0), **kwargs):
-    """``simulate`` on ``threads`` threads planned from the first step, one thread sleeping
-    ``stall`` = (thread, seconds) before each step; returns the results and the loop."""
+def _run(monkeypatch, ssp, threads, stall=(0, 0.0), plan_steps=0, **kwargs):
+    """``simulate`` on ``threads`` threads planned after ``plan_steps`` steps (by default from the
+    first), one thread sleeping ``stall`` = (thread, seconds) before each step; returns the results
+    and the loop."""
     seen = {}
 
     class Stalled(steploop.StepLoop):
@@ -39,7 +40,7 @@ def _run(monkeypatch, ssp, threads, stall=(0, 0.0), **kwargs):
             seen["loop"] = self
 
     monkeypatch.setattr(simulation, "StepLoop", Stalled)
-    monkeypatch.setattr(steploop, "PLAN_STEPS", 0)
+    monkeypatch.setattr(steploop, "PLAN_STEPS", plan_steps)
     return simulate(ssp, threads=threads, **kwargs), seen["loop"]
 
 
@@ -67,24 +68,17 @@ def test_the_callers_thread_is_planned_with_its_timed_observing(monkeypatch, gri
     """Planned from 20 timed steps on one thread, the threads' plan gets the caller's observing
     of a step (its records, here every output every step) beside the components' FMI times: the
     loop's last timed entry, which the run's ``fmu_time`` leaves out."""
-    planned, seen = {}, {}
+    planned = {}
     plan_threads_ = steploop.plan_threads
 
     def spy(producers, previous, costs, threads, caller=0.0):
         planned.update(costs=np.asarray(costs), caller=caller)
         return plan_threads_(producers, previous, costs, threads, caller)
 
-    class Seen(steploop.StepLoop):
-        def __init__(self, *args, **kw):
-            super().__init__(*args, **kw)
-            seen["loop"] = self
-
     monkeypatch.setattr(steploop, "plan_threads", spy)
-    monkeypatch.setattr(steploop, "PLAN_STEPS", 20)
-    monkeypatch.setattr(simulation, "StepLoop", Seen)
     stats = {}
-    simulate(grid_radio, threads=2, parameter_set=SET, stop_time=0.1, output_interval=0.001, stats=stats)
-    loop = seen["loop"]
+    _, loop = _run(monkeypatch, grid_radio, 2, plan_steps=20, parameter_set=SET, stop_time=0.1,
+                   output_interval=0.001, stats=stats)
     assert len(planned["costs"]) == len(loop.plans) == len(loop.fmu_seconds)
     assert planned["caller"] > 0 and np.all(planned["costs"] > 0)
     assert stats["fmu_time"] == loop.fmu_seconds.sum()

@@ -57,11 +57,12 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     from quadfmi.fmu.radio import build_radio_fmu
 
     platforms = resolve_platforms(platforms)        # before any folder is made: a refusal leaves none
+    variant = controllers or DEFAULT_VARIANT
     # what the builds import, imported here before their threads start: two threads importing
     # NumPy at once can find it half initialised (an ImportError of a "circular import"; every
     # other ``quadfmi build`` of a fresh process failed so, nothing having imported NumPy before)
     import fmpy  # noqa: F401  (and NumPy)
-    if (controllers or DEFAULT_VARIANT) == "native":
+    if variant == "native":
         import casadi  # noqa: F401
     out = Path(out_dir)
     fmu_dir = out / "fmus"
@@ -71,10 +72,10 @@ def build_fmus(out_dir: Path | str, force: bool = False, verbose: bool = False,
     # FMI 3.0 FMUs reuse its compiles
     fmi2 = concurrently([
         lambda: [build_plant_fmu(fmu_dir, **common)],
-        lambda: build_controller_fmus(fmu_dir, variant=controllers or DEFAULT_VARIANT, **common),
+        lambda: build_controller_fmus(fmu_dir, variant=variant, **common),
         lambda: [build_radio_fmu(fmu_dir, **common)]])
     built = {"": [fmu for fmus in fmi2 for fmu in fmus]}
-    if (controllers or DEFAULT_VARIANT) == "native":
+    if variant == "native":
         fmi3_dir = out / "fmi3" / "fmus"
         fmi3 = concurrently([
             lambda: [build_plant_fmu(fmi3_dir, fmi_version=3, work_dir=out, **common)],

@@ -45,10 +45,12 @@ _SUMMARY_LISTS = {
 _SUPERVISION_KEYS = {"method": "integer", "d_star": "number", "d_s": "number", "enabled": "flag",
                      "neighbours": "names"}
 
+#: What a quad's controls figure draws (``<quad>_`` before each): its supervisor's thrust and moments.
+CONTROLS_COLUMNS = ("supervisor.Ub", "supervisor.M[xyz]")
 #: The columns the figures (:mod:`quadfmi.views.plots`) draw: a run keeps a decimated copy of
 #: these while it steps, before matplotlib is loaded.
-FIGURE_COLUMNS = ("*_plant.[xyz]", "*_reference.[xyz]_ref", "*_supervisor.active", "*_supervisor.Ub",
-                  "*_supervisor.M[xyz]")
+FIGURE_COLUMNS = ("*_plant.[xyz]", "*_reference.[xyz]_ref", "*_supervisor.active",
+                  *(f"*_{c}" for c in CONTROLS_COLUMNS))
 
 
 @dataclass

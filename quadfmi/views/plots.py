@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from quadfmi.formation.summary import (COLLISION_DISTANCE, MANY_QUADS, closest_pairs, minima_per_quad,  # noqa: E402
                                        positions, quad_names)
 from quadfmi.laws.barrier import BarrierParameters  # noqa: E402
-from quadfmi.views.flight import FIGURE_COLUMNS, active_mask, quad_colours  # noqa: E402, F401
+from quadfmi.views.flight import active_mask, quad_colours  # noqa: E402
 
 #: The barrier filter's d_s when a parameter set does not give it (the FMU's start value).
 BARRIER_DEFAULT_D_S = BarrierParameters().d_s
@@ -332,7 +332,7 @@ def formation_figures(result: np.ndarray, summary: dict, parameters: dict, *, sy
     Parameters
     ----------
     result : numpy.ndarray
-        The master's structured result, or a decimated copy of it (:data:`FIGURE_COLUMNS`).
+        The master's structured result, or a decimated copy of it (:data:`quadfmi.views.flight.FIGURE_COLUMNS`).
     summary : dict
         The run's summary (``pairs``, ``supervisors``, ``watched_pairs``; ``system`` (or the stem
         of ``ssp``) and ``parameter_set`` name the system and the set unless given below).
