@@ -108,7 +108,8 @@ def follower_separation(stop_time: float = 6.0, exact: bool = True, rtol: float 
     assert sol.success, sol.message
     d = lambda t: float(np.linalg.norm(sol.sol(t)[12:15] - sol.sol(t)[24:27]))
     ts = np.arange(0.0, stop_time, 1e-4)
-    k = int(np.argmin([d(t) for t in ts]))
+    states = sol.sol(ts)                                   # one call for every sample
+    k = int(np.argmin(np.linalg.norm(states[12:15] - states[24:27], axis=0)))
     best = minimize_scalar(d, bounds=(ts[max(k - 1, 0)], ts[min(k + 1, len(ts) - 1)]), method="bounded",
                            options={"xatol": 1e-9})
     return best.fun, best.x

@@ -332,7 +332,11 @@ def test_bad_parameter_gives_fmi2Error_with_its_message(variant_fmus, variant, f
 def test_rebuild_only_when_sources_change(tmp_path, monkeypatch):
     """Both variants into one folder, one native compile: each rebuilt only when its sources
     changed, a missing artefact alone rebuilt, and a switch of variant replaces all three.
-    Built for linux64 only: the platforms' own builds are tests/test_win64.py's."""
+    Built for linux64 only: the platforms' own builds are tests/test_win64.py's. The rule is
+    per FMU, so the table's two small laws show it (tracing the supervisor and compiling its
+    1.7 MB of C at each native build here took 14 s of the test's 19.5 s of CPU)."""
+    monkeypatch.delitem(CONTROLLERS, "CollisionSupervisor")
+
     def built(which):
         return build_controller_fmus(tmp_path / "fmus", variant=which, platforms="linux64")
 
@@ -349,7 +353,7 @@ def test_rebuild_only_when_sources_change(tmp_path, monkeypatch):
         assert again == first and times(again) == stamps
         first[1].unlink()                                # a missing artefact is rebuilt, alone
         again = built(which)
-        assert first[1].exists() and times([again[0], again[2]]) == [stamps[0], stamps[2]]
+        assert first[1].exists() and times(again[:1] + again[2:]) == stamps[:1] + stamps[2:]
         before = times(again)
     assert all(t > b for t, b in zip(times(built("python")), before))   # and back
 
