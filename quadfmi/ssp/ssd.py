@@ -134,8 +134,10 @@ def read_ssd(ssp: Path, zf: zipfile.ZipFile) -> SystemStructureDescription:
             component.parameterBindings.append(_binding(where, zf, component.name, binding, read_sets))
         result.elements.append(component)
     for c in system.iterfind(f"{_SSD}Connections/{_SSD}Connection"):
+        # most connections have no child at all: their children looked for only where there are
+        # some (a thousand quads' 110,000 connections: 0.17 s of the generator otherwise)
         transformation = next((child for child in c.iterfind("*")
-                               if etree.QName(child).localname.endswith("Transformation")), None)
+                               if etree.QName(child).localname.endswith("Transformation")), None) if len(c) else None
         if transformation is not None:
             raise where.error(transformation, f"connection {c.get('startElement')}.{c.get('startConnector')} -> "
                                               f"{c.get('endElement')}.{c.get('endConnector')}: "
