@@ -56,6 +56,48 @@ def test_the_bounds_are_the_smaller_taylor_remainder_and_zero_at_age_zero():
     assert widths[0] == 0.0 and all(b > a for a, b in zip(widths, widths[1:]))
 
 
+def barrier_condition(d, e, a_rel, barrier):
+    """``s̈ + k1 ṡ + k0 (s - d_p)`` of a pair: relative position, velocity, acceleration."""
+    s = np.linalg.norm(d)
+    n = d / s
+    sideways = e - (n @ e) * n
+    return sideways @ sideways / s + n @ a_rel + barrier.k1 * (n @ e) + barrier.k0 * (s - barrier.d_s - barrier.margin)
+
+
+def test_the_widening_bounds_the_condition_on_any_present_the_bounds_allow():
+    """The predicted pair against presents off the prediction by up to ``P`` in position and
+    ``V`` in velocity and in the neighbour's nominal, along the directions that move the
+    condition most (the pair's sideways relative velocity, the line of sight, across it; head
+    on, or passing at up to 3 m/s): the condition moves by at most ``k0 E`` (``age_widening``,
+    which bounds the move either way) in every case, and by more than half of it in some (91 %
+    measured: the bound is not loose by orders). It fails with the centripetal term's bound left
+    out, and with ``k1 W`` left out (both tried)."""
+    rnd = random.Random(5)
+    worst = 0.0
+    for _ in range(3000):
+        s_hat = rnd.uniform(1.3, 3.0)
+        n_hat = np.array([rnd.gauss(0, 1), rnd.gauss(0, 1), 0.3 * rnd.gauss(0, 1)])
+        n_hat /= np.linalg.norm(n_hat)
+        across = np.cross(n_hat, [0.0, 0.0, 1.0])
+        across /= np.linalg.norm(across)
+        e_hat = -rnd.uniform(0.0, 2.5) * n_hat + rnd.uniform(-3.0, 3.0) * across
+        ad, an_hat = (np.array([rnd.uniform(-1, 1) for _ in range(3)]) for _ in range(2))
+        tau = rnd.uniform(0.02, 0.2)
+        P, V = prediction_bounds(tau, BARRIER)
+        widening = age_widening(tuple(s_hat * n_hat), tuple(e_hat), tuple(ad), tuple(an_hat), tau, BARRIER)
+        predicted = barrier_condition(s_hat * n_hat, e_hat, ad - an_hat, BARRIER)
+        sideways = e_hat - (n_hat @ e_hat) * n_hat
+        slower = sideways / max(np.linalg.norm(sideways), 1e-12)
+        for dp in (P * n_hat, P * across, -P * across, P * rnd.choice([-1, 1]) * slower):
+            for dv in (V * slower, V * n_hat, rnd.uniform(0, V) * slower + rnd.uniform(0, V) * n_hat / 2):
+                # the neighbour's true state is the prediction minus (dp, dv): d and e move by +dp, +dv
+                true = barrier_condition(s_hat * n_hat + dp, e_hat + dv, ad - (an_hat - V * n_hat), BARRIER)
+                error = abs(true - predicted)
+                assert error <= BARRIER.k0 * widening, (tau, error, widening)
+                worst = max(worst, error / (BARRIER.k0 * widening))
+    assert worst > 0.5, worst
+
+
 def test_at_age_zero_the_age_aware_filter_is_the_barrier_filter_bitwise():
     """Where there is no radio (every age 0) method 2 computes what method 1 does, bit for bit,
     active or not."""
@@ -99,7 +141,10 @@ def closing_case(rnd, worst: str):
     The neighbour's nominal is its acceleration (it keeps to its path: share 1).  From the copy
     on it moves with its snap at the bound (``worst = "snap"``: position and velocity off the
     prediction by the bound's ``P`` and ``V``) or with its nominal's third derivative at the
-    bound (``"nominal"``: the nominal off by ``V``), either way towards the quad.
+    bound (``"nominal"``: the nominal off by ``V``), either way towards the quad; or passing by
+    (``"sideways"``: up to 1.5 m/s across the line of sight) with its snap at the bound along the
+    pair's sideways relative velocity, so that the true one is smaller than predicted and the
+    centripetal part of the distance's acceleration with it.
     """
     S = BARRIER.snap
     s0 = rnd.uniform(1.6, 2.6)
@@ -113,25 +158,33 @@ def closing_case(rnd, worst: str):
     towards = -u
     # the true present: the cubic of the copy plus the worst deviation the assumptions allow
     p, v, a = (np.array(x) for x in cubic(p0, v0, a0, j0, tau))
-    if worst == "snap":
+    if worst == "sideways":
+        across = rnd.uniform(-1.5, 1.5) * np.array([-u[1], u[0], 0.0]) / np.hypot(u[0], u[1])
+        v0, v = v0 + across, v + across
+        p = p + across * tau
+    own = ([0.0, 0.0, 0.0], [rnd.uniform(-0.3, 0.3) for _ in range(3)])
+    if worst == "sideways":
+        e = np.subtract(own[1], v)
+        sideways = e - (e @ u) * u
+        towards = sideways / np.linalg.norm(sideways)     # the neighbour's velocity along it: less of it
+    if worst in ("snap", "sideways"):
         p, v, a = p + S * tau ** 4 / 24 * towards, v + S * tau ** 3 / 6 * towards, a + S * tau ** 2 / 2 * towards
         nominal, truth_nominal = (*a0, *j0, 0.0, 0.0, 0.0), a - S * tau ** 2 / 2 * towards
     else:
         p, v = p + S * tau ** 5 / 120 * towards, v + S * tau ** 4 / 24 * towards
         nominal, truth_nominal = (*a0, *j0, 0.0, 0.0, 0.0), a + S * tau ** 3 / 6 * towards
-    own = ([0.0, 0.0, 0.0], [rnd.uniform(-0.3, 0.3) for _ in range(3)])
     ad = tuple(rnd.uniform(-0.5, 0.5) for _ in range(3))
     return (*p0, *v0, *a0), tuple(j0), nominal, tau, (p, v, truth_nominal), own, ad
 
 
-@pytest.mark.parametrize("worst", ["snap", "nominal"])
+@pytest.mark.parametrize("worst", ["snap", "nominal", "sideways"])
 def test_a_pair_closing_with_old_information_is_held_by_the_age_aware_filter(worst):
     """A neighbour that does not watch back closes in while its copy is up to ``age_max`` old,
     deviating from the prediction as far as the assumptions allow, towards the quad.  The
     age-aware filter's command meets the barrier condition of the *true* pair (to the soft QP's
     fraction of the deficit and the bound's 0.05 %) in every case, and is active whenever the
     nominal breaks it; the barrier filter on the held copy breaks it in most of them."""
-    rnd = random.Random(11 if worst == "snap" else 12)
+    rnd = random.Random({"snap": 11, "nominal": 12, "sideways": 13}[worst])
     broken = kept = 0
     for _ in range(300):
         held, jerk, nominal, tau, truth, own, ad = closing_case(rnd, worst)
