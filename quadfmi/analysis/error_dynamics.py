@@ -326,16 +326,30 @@ def region_of_attraction_estimate(P, gains: Mapping[str, Any] | None = None, n_d
     _, out_best = _lyapunov_derivative(state[:, None], P, k, ref_acc)
     reason = "leaves the domain (|phi| or |theta| >= pi/2)" if out_best[0] else "V' >= 0"
 
+    def vdot_columns(E):
+        # V' / |e|^2 per column: the plain V' would admit the origin (V' = 0 there) as a minimiser
+        # (|e|^2 of a contiguous copy: the dot of a strided column rounds otherwise)
+        vd, outside = _lyapunov_derivative(E, P, k, ref_acc)
+        return [float(v) / max(float(e @ e), 1e-300) if not out else 1.0
+                for v, e, out in zip(vd, np.ascontiguousarray(E.T), outside)]
+
     def vdot_scalar(e):
-        # V' / |e|^2: the plain V' would admit the origin (V' = 0 there) as a minimiser
+        return vdot_columns(np.asarray(e, float)[:, None])[0]
+
+    def vdot_gradient(e):
+        # SLSQP's own forward differences (step sqrt(eps), the step as represented), the 12
+        # displaced states in one call instead of 12: the same numbers (each column's value is
+        # the same whatever the other columns), a sixth of the calls
         e = np.asarray(e, float)
-        vd, outside = _lyapunov_derivative(e[:, None], P, k, ref_acc)
-        return float(vd[0]) / max(float(e @ e), 1e-300) if not outside[0] else 1.0
+        h = np.sqrt(np.finfo(float).eps)
+        values = vdot_columns(np.column_stack([e] + [e + h * unit for unit in np.eye(e.size)]))
+        return np.array([(values[1 + i] - values[0]) / ((e[i] + h) - e[i]) for i in range(e.size)])
 
     for j in np.argsort(hi_f)[:n_refine]:
         x0 = np.sqrt(hi_f[j]) * d_f[:, j]
         sol = minimize(lambda e: float(e @ P @ e), x0, jac=lambda e: 2.0 * P @ e, method="SLSQP",
-                       constraints=[{"type": "ineq", "fun": vdot_scalar}], options={"maxiter": 200, "ftol": 1e-12})
+                       constraints=[{"type": "ineq", "fun": vdot_scalar, "jac": vdot_gradient}],
+                       options={"maxiter": 200, "ftol": 1e-12})
         v = float(sol.x @ P @ sol.x)
         if v < c and vdot_scalar(sol.x) >= 0:
             c, state, reason = v, sol.x, "V' >= 0 (SLSQP refinement)"
