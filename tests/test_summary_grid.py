@@ -168,3 +168,54 @@ def test_no_pair_within_reach():
     near = summary_of(rows - np.tile([0.0, 0.0, 0.0] * 69 + [2.01, 0.0, 0.0], (3, 1)), all_pairs_quads=64)
     assert [(p["a"], p["b"]) for p in near["pairs"]] == [("q68", "q69")]
     assert near["closest"]["min_distance"] == pytest.approx(2.99)
+
+
+def closest_by_brute_force(rows: np.ndarray, reach: float = math.inf):
+    """Per row: the smallest distance of every pair (NumPy's norm) and its pair, the first in
+    ``itertools.combinations`` order on a tie; ``inf`` and ``(-1, -1)`` beyond ``reach``."""
+    n = rows.shape[1] // 3
+    pairs = np.array(list(itertools.combinations(range(n), 2)))
+    xyz = rows.reshape(len(rows), n, 3)
+    d = np.linalg.norm(xyz[:, pairs[:, 0]] - xyz[:, pairs[:, 1]], axis=2)
+    k = np.argmin(d, axis=1)
+    best = d[np.arange(len(rows)), k]
+    none = best > reach
+    return np.where(none, np.inf, best), np.where(none, -1, pairs[k, 0]), np.where(none, -1, pairs[k, 1])
+
+
+@pytest.mark.parametrize("reach", [0.0, 2.5])
+def test_the_closest_pair_by_time_is_every_rows_closest_in_buckets(reach):
+    """60 quads, 100 rows, room for 8 buckets: after 100 rows the buckets span 16 rows each (1,
+    then merged into 2, 4, 8, 16 as they filled), each bucket's distance, pair and time those of
+    its closest row (every pair's NumPy norm, bitwise; the earlier row on a tie) whether every
+    pair is visited or the cell grid's within reach (beyond it: none). And both ways: a bucket
+    whose rows have no pair within reach says so."""
+    rng = np.random.default_rng(7)
+    start = rng.uniform(-8.0, 8.0, size=(1, 180)) * np.tile([1.0, 1.0, 0.2], 60)
+    rows = start + np.cumsum(rng.normal(scale=0.05, size=(100, 180)), axis=0)
+    rows[48:64] += np.arange(60).repeat(3) * 50.0          # the fourth bucket's rows: spread apart
+    acc = SummaryAccumulator(np.arange(180).reshape(60, 3), [], [], [], 0.0, reach=reach, skin=0.3,
+                             closest_buckets=8)
+    times = np.arange(100) * 1e-3
+    acc.update(times, rows)
+    assert acc.closest_rows == 16
+    got = acc.closest_by_time()
+    distance, a, b = closest_by_brute_force(rows, reach if reach else math.inf)
+    assert len(got["distance"]) == 7                      # 6 full buckets of 16 rows and 4 rows
+    for k in range(7):
+        span = slice(16 * k, min(100, 16 * (k + 1)))
+        r = span.start + int(np.argmin(distance[span]))   # the first of the smallest
+        assert got["distance"][k] == distance[r]
+        assert (got["a"][k], got["b"][k]) == ((a[r], b[r]) if np.isfinite(distance[r]) else (-1, -1))
+        assert got["time"][k] == (times[r] if np.isfinite(distance[r]) else times[span.start])
+    assert np.isinf(got["distance"][3]) == bool(reach) and np.isfinite(got["distance"][[0, 1, 2, 4, 5, 6]]).all()
+
+
+def test_the_closest_pair_by_time_takes_the_earlier_of_equal_rows():
+    """Two quads at a fixed distance for 12 rows, 4 buckets: each bucket keeps its first row."""
+    rows = np.tile([0.0, 0.0, 0.0, 1.5, 0.0, 0.0], (12, 1))
+    acc = SummaryAccumulator(np.arange(6).reshape(2, 3), [], [], [], 0.0, closest_buckets=4)
+    acc.update(np.arange(12) * 0.5, rows)
+    got = acc.closest_by_time()
+    assert acc.closest_rows == 4 and got["time"].tolist() == [0.0, 2.0, 4.0]
+    assert got["distance"].tolist() == [1.5] * 3 and got["a"].tolist() == [0] * 3 and got["b"].tolist() == [1] * 3

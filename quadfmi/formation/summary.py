@@ -59,6 +59,10 @@ PAIR_REACH = 3.0
 PAIR_SKIN = 1.0
 #: The closest pairs listed above :data:`ALL_PAIRS_QUADS` quads (besides each quad's closest pair).
 CLOSEST_PAIRS = 100
+#: Buckets of the closest pair by time (``closest_by_time`` of summary.json): the smallest of
+#: consecutive steps' closest pairs, the steps of each two buckets merged once they are full
+#: (a figure's width in pixels holds about a thousand).
+CLOSEST_BUCKETS = 1024
 
 
 class RunSummary:
@@ -86,17 +90,21 @@ class RunSummary:
         The margin of the cell grid's listings (m, :class:`~quadfmi.master.accumulator.SummaryAccumulator`).
     closest : int
         The closest pairs listed above ``all_pairs_quads`` quads.
+    closest_buckets : int
+        Buckets of the closest pair by time (``closest_by_time``; an even number).
     """
 
     def __init__(self, start_time: float, stop_time: float, settle_fraction: float = 0.5,
                  collision_distance: float = COLLISION_DISTANCE, all_pairs_quads: int = ALL_PAIRS_QUADS,
-                 reach: float = PAIR_REACH, skin: float = PAIR_SKIN, closest: int = CLOSEST_PAIRS):
+                 reach: float = PAIR_REACH, skin: float = PAIR_SKIN, closest: int = CLOSEST_PAIRS,
+                 closest_buckets: int = CLOSEST_BUCKETS):
         if not (reach > 0.0 and math.isfinite(reach) and skin >= 0.0 and math.isfinite(skin)):
             raise ValueError(f"the summary's reach must be a positive distance and its skin one >= 0, "
                              f"got {reach} and {skin}")
         self.settle_time = start_time + settle_fraction * (stop_time - start_time)
         self.collision_distance = collision_distance
         self.all_pairs_quads, self.reach, self.skin, self.closest = all_pairs_quads, reach, skin, closest
+        self.closest_buckets = closest_buckets
         self.accumulator = self.compiled = self._kept = None
 
     def start(self, columns: list[str]) -> None:
@@ -112,7 +120,7 @@ class RunSummary:
             tracked=[position[q] for q in self._followers],
             target=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
             settle_time=self.settle_time, reach=0.0 if len(self.quads) <= self.all_pairs_quads else self.reach,
-            skin=self.skin)
+            skin=self.skin, closest_buckets=self.closest_buckets)
         self.compiled = self.accumulator.compiled
         self._intervals = {q: [] for q in self._supervised}
 
@@ -136,7 +144,8 @@ class RunSummary:
                 intervals[-1][1] = t
 
     def result(self) -> dict:
-        """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...]}``."""
+        """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...], "closest_by_time":
+        {...}}`` (:meth:`closest_by_time`)."""
         if self.accumulator is None:
             return self._kept
         self._switches()
@@ -156,7 +165,22 @@ class RunSummary:
                    if acc.count[f] else math.nan,
                    "from_time": float(acc.from_time[f]) if acc.count[f] else None}
                   for f, q in enumerate(self._followers)]
-        return {"pairs": pairs, **near, "supervisors": supervisors, "formation_error_rms": errors}
+        return {"pairs": pairs, **near, "supervisors": supervisors, "formation_error_rms": errors,
+                "closest_by_time": self.closest_by_time()}
+
+    def closest_by_time(self) -> dict:
+        """The closest pair against time: ``steps`` (per bucket, the steps it spans; the last may
+        hold fewer), and per bucket ``time``, ``distance``, ``a`` and ``b`` of its step with the
+        closest pair (every pair up to :attr:`all_pairs_quads` quads, those within :attr:`reach`
+        above; ``distance``, ``a`` and ``b`` None where none was within it, ``time`` that of the
+        bucket's first step)."""
+        acc = self.accumulator
+        got = acc.closest_by_time()
+        found = np.isfinite(got["distance"])
+        return {"steps": acc.closest_rows, "time": got["time"].tolist(),
+                "distance": [float(d) if f else None for d, f in zip(got["distance"], found)],
+                "a": [self.quads[a] if f else None for a, f in zip(got["a"], found)],
+                "b": [self.quads[b] if f else None for b, f in zip(got["b"], found)]}
 
     def _near_pairs(self) -> tuple[list[dict], dict]:
         """The pairs listed above :attr:`all_pairs_quads` quads (the :attr:`closest` closest

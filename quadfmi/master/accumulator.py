@@ -37,6 +37,9 @@ class Summary(ctypes.Structure):
                 ("sum", _double_p), ("compensation", _double_p), ("count", _long_p),
                 ("from_time", _double_p), ("last_time", ctypes.c_double),
                 ("reach", ctypes.c_double), ("skin", ctypes.c_double), ("near", ctypes.c_void_p),
+                ("closest_capacity", ctypes.c_long), ("closest_rows", ctypes.c_long),
+                ("closest_count", ctypes.c_long), ("closest_in_last", ctypes.c_long),
+                ("closest_distance", _double_p), ("closest_key", _long_p), ("closest_time", _double_p),
                 ("status", ctypes.c_int)]
 
 
@@ -78,16 +81,22 @@ class SummaryAccumulator:
     skin : float
         With a reach: the grid lists the pairs within ``reach + skin`` (m), and the rows visit only
         those until a point has moved ``skin / 2`` (``native/near.h``); 0 lists them every row.
+    closest_buckets : int
+        Room for the closest pair by time (:meth:`closest_by_time`): the smallest distance of
+        consecutive rows in at most this many buckets (an even number), each two merged into one
+        once they are full; 0 keeps none.
     """
 
     #: room for flag switches between two drains
     MAX_EVENTS = 1 << 16
 
     def __init__(self, position, flags, tracked, target, settle_time: float,
-                 reach: float = 0.0, skin: float = 0.0):
+                 reach: float = 0.0, skin: float = 0.0, closest_buckets: int = 0):
         for name, value in (("reach", reach), ("skin", skin)):
             if not (value >= 0.0 and np.isfinite(value)):
                 raise ValueError(f"the summary's {name} must be a finite distance >= 0, got {value}")
+        if closest_buckets < 0 or closest_buckets % 2:
+            raise ValueError(f"the summary's closest_buckets must be an even number >= 0, got {closest_buckets}")
         self._lib = _summary_library()
         position = np.ascontiguousarray(np.reshape(position, (-1, 3)), dtype=np.int_)
         n, n_flags = len(position), len(flags)
@@ -101,8 +110,10 @@ class SummaryAccumulator:
         self.from_time = np.full(n_tracked, np.nan)
         self._events = (np.zeros(self.MAX_EVENTS, dtype=np.int_), np.zeros(self.MAX_EVENTS),
                         np.zeros(self.MAX_EVENTS, dtype=np.uint8))
+        self._closest = (np.full(closest_buckets, np.inf), np.full(closest_buckets, -1, dtype=np.int_),
+                         np.full(closest_buckets, np.nan))
         self._keep = [position, self.pair_min, self.pair_time, self.flag_on, self.sum,
-                      self.compensation, self.count, self.from_time, *self._events]
+                      self.compensation, self.count, self.from_time, *self._events, *self._closest]
 
         def p(array, dtype, kind):
             array = np.ascontiguousarray(array, dtype=dtype)
@@ -122,7 +133,10 @@ class SummaryAccumulator:
             previous_time=np.nan, sum=self.sum.ctypes.data_as(_double_p),
             compensation=self.compensation.ctypes.data_as(_double_p), count=self.count.ctypes.data_as(_long_p),
             from_time=self.from_time.ctypes.data_as(_double_p), last_time=np.nan, reach=float(reach),
-            skin=float(skin))
+            skin=float(skin), closest_capacity=closest_buckets, closest_rows=1, closest_count=0,
+            closest_in_last=0, closest_distance=self._closest[0].ctypes.data_as(_double_p),
+            closest_key=self._closest[1].ctypes.data_as(_long_p),
+            closest_time=self._closest[2].ctypes.data_as(_double_p))
         self.pointer = ctypes.cast(ctypes.byref(self._summary), ctypes.c_void_p)
         self._set_aside: list = []
         #: what the step loop calls: at most ``steps_per_chunk`` steps between drains (each step
@@ -162,6 +176,23 @@ class SummaryAccumulator:
         points = self._summary.n_points
         return {"a": key[order] // points, "b": key[order] % points, "min_distance": distance[order],
                 "t_min": time[order]}
+
+    def closest_by_time(self) -> dict[str, np.ndarray]:
+        """The closest pair by time so far: per bucket of :attr:`closest_rows` consecutive rows
+        (the last may hold fewer), ``distance`` (the smallest of its rows' closest pairs, +inf
+        where no pair was within reach), ``a``, ``b`` (its points; -1 for none) and ``time``
+        (of that row; of the bucket's first row for none)."""
+        n = self._summary.closest_count
+        distance, key, time = (array[:n].copy() for array in self._closest)
+        points = self._summary.n_points
+        none = key < 0
+        return {"distance": distance, "a": np.where(none, -1, key // points), "b": np.where(none, -1, key % points),
+                "time": time}
+
+    @property
+    def closest_rows(self) -> int:
+        """The rows each bucket of :meth:`closest_by_time` spans."""
+        return self._summary.closest_rows
 
     def update(self, time: np.ndarray, values: np.ndarray) -> None:
         """Account for ``values`` (rows x table columns) at ``time`` (in pieces that the switch

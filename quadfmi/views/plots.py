@@ -249,6 +249,7 @@ def controls(result: np.ndarray, quad: str, intervals: list, *, system: str | No
 
 
 def closest_pair(result: np.ndarray, pairs: list[dict], watched: list[tuple[str, str]], *,
+                 by_time: dict | None = None, reach: float | None = None,
                  system: str | None = None, parameter_set: str | None = None) -> plt.Figure:
     """The smallest distance over all pairs, and over the watched pairs, against time.
 
@@ -261,6 +262,11 @@ def closest_pair(result: np.ndarray, pairs: list[dict], watched: list[tuple[str,
         marked and named at its minimum.
     watched : list of (str, str)
         The pairs some supervisor watches.
+    by_time : dict, optional
+        The run summary's ``closest_by_time`` (every step's closest pair, the smallest of each
+        bucket of steps): drawn instead of the closest pair of each recorded row.
+    reach : float, optional
+        The distance within which ``by_time`` looked (the summary's ``pair_reach``), named.
     system, parameter_set : str, optional
         Named in the title.
 
@@ -269,8 +275,13 @@ def closest_pair(result: np.ndarray, pairs: list[dict], watched: list[tuple[str,
     matplotlib.figure.Figure
     """
     fig, ax = plt.subplots(figsize=(7, 5), layout="constrained")
-    every = closest_pairs(result)
-    ax.plot(every["time"], every["distance"], color="C0", label="closest pair (all pairs)")
+    if by_time is None:
+        every = closest_pairs(result)
+        ax.plot(every["time"], every["distance"], color="C0", label="closest pair (all pairs)")
+    else:
+        within = f", within {reach:g} m" if reach else ""
+        ax.plot(by_time["time"], [np.nan if d is None else d for d in by_time["distance"]], color="C0",
+                label=f"closest pair (all pairs, every step{within})")
     if watched:
         seen = closest_pairs(result, watched)
         ax.plot(seen["time"], seen["distance"], "--", color="C1", label="closest watched pair")
@@ -415,7 +426,9 @@ def _planned(result, summary: dict, parameters: dict, figures_for: set, names: d
             supervisors_off=off, watchers=watchers, d_s=d_s, **names))
     elif len(quads) > MANY_QUADS:
         followers = [f"{q}_reference.{axis}_ref" for q in quads[1:] for axis in "xyz"]
-        planned["closest_pair.png"] = (xyz, lambda: closest_pair(result, summary["pairs"], pairs, **names))
+        planned["closest_pair.png"] = (xyz, lambda: closest_pair(
+            result, summary["pairs"], pairs, by_time=summary.get("closest_by_time"),
+            reach=summary.get("pair_reach", {}).get("reach"), **names))
         planned["min_distance.png"] = ([], lambda: quad_minima(quads, summary["pairs"], **names))
         planned["formation_error.png"] = (xyz + followers, lambda: formation_error(result, quads[1:], **names))
     for quad in controlled_quads(quads, activations, figures_for):

@@ -185,13 +185,19 @@ def distances_figure(flight: Flight):
                                      name=f"d({flight.quads[a]}, {flight.quads[b]})"))
         what = "Distance between every pair"
     else:
-        result = flight.as_result()
+        result, by_time = flight.as_result(), flight.summary.get("closest_by_time")
         for label, chosen in (("closest pair", None), ("closest watched pair", watched_pairs_of(flight))):
-            if chosen is None or chosen:
+            if chosen is None and by_time is not None:      # every step's, from the run summary
+                x, y = _r(np.asarray(by_time["time"], dtype=float)), _r(np.array(by_time["distance"], dtype=float))
+                text = [f"{a} - {b}" for a, b in zip(by_time["a"], by_time["b"])]
+            elif chosen is None or chosen:
                 closest = closest_pairs(result, chosen)
+                x, y = t, _r(closest["distance"])
                 text = ["%s - %s" % closest["pairs"][i] for i in closest["pair"]]
-                fig.add_trace(go.Scatter(x=t, y=_r(closest["distance"]), mode="lines", name=label, text=text,
-                                         hovertemplate="t = %{x} s: %{y} m, %{text}"))
+            else:
+                continue
+            fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=label, text=text,
+                                     hovertemplate="t = %{x} s: %{y} m, %{text}"))
         what = f"Closest pairs of {len(flight.quads)} quads"
     _radius_lines(fig, flight)
     fig.update_layout(title=what, xaxis_title="t [s]", yaxis_title="distance [m]", yaxis_rangemode="tozero")

@@ -165,7 +165,9 @@ static int moved_off(const NearPairs *p, const double *x, const double *y, const
     return 0;
 }
 
-int quadfmi_near_row(NearPairs *p, const double *x, const double *y, const double *z, double t) {
+int quadfmi_near_row(NearPairs *p, const double *x, const double *y, const double *z, double t,
+                     double *closest, long *key) {
+    *closest = INFINITY, *key = -1;
     if ((!p->listings || moved_off(p, x, y, z)) && list_candidates(p, x, y, z) < 0) return -2;
     const double bound = p->reach * p->reach * CELL_SCALE;   /* sq above it: sqrt(sq) > reach */
     for (long c = 0; c < p->n_candidates; ++c) {
@@ -175,6 +177,7 @@ int quadfmi_near_row(NearPairs *p, const double *x, const double *y, const doubl
         if (sq > bound) continue;
         const double d = sqrt(sq);
         if (d > p->reach) continue;
+        if (d < *closest || (d == *closest && i * p->n + j < *key)) *closest = d, *key = i * p->n + j;
         long e = p->candidate_entry[c];
         if (e < 0) {                    /* within reach for the first time */
             if (grow_entries(p) < 0) return -2;

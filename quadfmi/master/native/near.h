@@ -18,8 +18,11 @@ typedef struct NearPairs NearPairs;
 NearPairs *quadfmi_near_new(long n_points, double reach, double skin);
 void quadfmi_near_free(NearPairs *near);
 
-/* Account for the positions x[], y[], z[] at time t: 0, or -2 when out of memory. */
-int quadfmi_near_row(NearPairs *near, const double *x, const double *y, const double *z, double t);
+/* Account for the positions x[], y[], z[] at time t: 0, or -2 when out of memory. The row's
+ * closest pair within reach into *closest and *key (the lowest key on a tie; +inf and -1 when no
+ * pair is within reach). */
+int quadfmi_near_row(NearPairs *near, const double *x, const double *y, const double *z, double t,
+                     double *closest, long *key);
 
 /* The pairs within reach so far, and their key i n_points + j, minimum and time (in no order). */
 long quadfmi_near_count(const NearPairs *near);

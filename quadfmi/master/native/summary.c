@@ -15,13 +15,18 @@
 #include "near.h"
 #include "summary.h"
 
-static void pair_minima(Summary *s, const double *x, const double *y, const double *z, double t) {
+/* Every pair's minimum; the row's closest pair into *closest and *key (the first on a tie) */
+static void pair_minima(Summary *s, const double *x, const double *y, const double *z, double t,
+                        double *closest, long *key) {
     const long n = s->n_points;
     long p = 0;
+    double closest_sq = INFINITY;
+    *key = -1;
     for (long i = 0; i < n; ++i) {
         for (long j = i + 1; j < n; ++j, ++p) {
             const double dx = x[i] - x[j], dy = y[i] - y[j], dz = z[i] - z[j];
             const double sq = dx * dx + dy * dy + dz * dz;
+            if (sq < closest_sq) closest_sq = sq, *key = i * n + j;
             if (sq < s->pair_min_sq[p]) {  /* else sqrt(sq) >= pair_min: sqrt is monotonic */
                 const double d = sqrt(sq);
                 if (d < s->pair_min[p]) {
@@ -32,6 +37,32 @@ static void pair_minima(Summary *s, const double *x, const double *y, const doub
             }
         }
     }
+    *closest = sqrt(closest_sq);   /* the same square root as the pair's own minimum */
+}
+
+/* The row's closest pair into the buckets by time (summary.h) */
+static void closest_by_time(Summary *s, double closest, long key, double t) {
+    if (s->closest_capacity <= 0) return;
+    if (s->closest_count == 0 || s->closest_in_last == s->closest_rows) {
+        if (s->closest_count == s->closest_capacity) {     /* full: each two neighbours one */
+            for (long b = 0; b < s->closest_count / 2; ++b) {
+                const long first = 2 * b, later = 2 * b + 1,
+                           keep = s->closest_distance[later] < s->closest_distance[first] ? later : first;
+                s->closest_distance[b] = s->closest_distance[keep];
+                s->closest_key[b] = s->closest_key[keep];
+                s->closest_time[b] = s->closest_time[keep];
+            }
+            s->closest_count /= 2;
+            s->closest_rows *= 2;
+        }
+        const long b = s->closest_count++;
+        s->closest_distance[b] = INFINITY, s->closest_key[b] = -1, s->closest_time[b] = t;
+        s->closest_in_last = 0;
+    }
+    const long b = s->closest_count - 1;
+    ++s->closest_in_last;
+    if (closest < s->closest_distance[b])
+        s->closest_distance[b] = closest, s->closest_key[b] = key, s->closest_time[b] = t;
 }
 
 static int switches(Summary *s, const double *row, double t) {
@@ -90,12 +121,15 @@ int quadfmi_summary_row(void *state, const double *row, double t) {
         z[i] = row[s->position[3 * i + 2]];
     }
     int status = 0;
+    double closest = INFINITY;
+    long key = -1;
     if (s->reach > 0.0) {
         if (!s->near && !(s->near = quadfmi_near_new(n, s->reach, s->skin))) status = -2;
-        else status = quadfmi_near_row(s->near, x, y, z, t);
+        else status = quadfmi_near_row(s->near, x, y, z, t, &closest, &key);
     } else {
-        pair_minima(s, x, y, z, t);
+        pair_minima(s, x, y, z, t, &closest, &key);
     }
+    closest_by_time(s, closest, key, t);
     if (switches(s, row, t) < 0 && status == 0) status = -1;
     tracking_error(s, row, t);
     s->last_time = t;

@@ -11,7 +11,10 @@
  *   every tracked point against its target (a triple of columns each): the position of the
  *   previous row against the target of this one (the component computing the target holds it
  *   over a step), summed as squares (Neumaier's compensated sum) over the rows whose position
- *   time is at or after settle_time.
+ *   time is at or after settle_time;
+ *   the row's closest pair (within reach, with one), kept as the smallest of consecutive rows
+ *   in at most closest_capacity buckets of closest_rows rows each: once they are full, each two
+ *   neighbours become one (the earlier on a tie) and a bucket spans twice the rows.
  * All arrays are owned by the caller but the pairs within reach (quadfmi_summary_release). */
 #ifndef QUADFMI_SUMMARY_H
 #define QUADFMI_SUMMARY_H
@@ -48,6 +51,13 @@ typedef struct {
                                  pair_time unused), allocated at the first row */
     double skin;
     struct NearPairs *near;
+    long closest_capacity;    /* buckets of the closest pair by time (an even number; 0: none) */
+    long closest_rows;        /* rows a bucket spans (1 at first, doubled at each merge) */
+    long closest_count;       /* buckets begun */
+    long closest_in_last;     /* rows in the last of them */
+    double *closest_distance; /* per bucket: the smallest distance of a row's closest pair (+inf: none within reach) */
+    long *closest_key;        /* its pair, i n_points + j (-1: none) */
+    double *closest_time;     /* the time of that row (the bucket's first row's when none) */
     int status;               /* the worst row status so far (below) */
 } Summary;
 
