@@ -34,6 +34,7 @@ import warnings
 
 from quadfmi import __version__, defaults
 from quadfmi.errors import SimulationError, UserError
+from quadfmi.garbage import process_ends_with_command
 from quadfmi.interrupts import INTERRUPTS, Interrupted, interrupts_held
 
 __all__ = ["UserError", "main", "make_parser"]
@@ -381,7 +382,9 @@ def _interrupted(interrupted: Interrupted) -> int:
 def console_main() -> None:
     """The ``quadfmi`` program: :func:`main`, then exit with its status. SIGINT, SIGTERM and
     SIGHUP are held from then on, so a signal after the work is done (during the interpreter's
-    shutdown) no longer changes the status nor kills the process by the signal."""
+    shutdown) no longer changes the status nor kills the process by the signal. The process ends
+    with the command, which may leave the collector paused (:func:`quadfmi.garbage.paused_to_the_end`)."""
+    process_ends_with_command()
     status = main()
     signal.pthread_sigmask(signal.SIG_BLOCK, set(INTERRUPTS))
     raise SystemExit(status)

@@ -12,6 +12,24 @@ from __future__ import annotations
 import gc
 from contextlib import contextmanager
 
+#: Set by the ``quadfmi`` program (:func:`quadfmi.cli.console_main`): the process ends with its
+#: command, so a command may leave the collector paused to the end (:func:`paused_to_the_end`).
+_PROCESS_ENDS_WITH_COMMAND = False
+
+
+def process_ends_with_command() -> None:
+    """Say that this process ends when its command does (the ``quadfmi`` program)."""
+    global _PROCESS_ENDS_WITH_COMMAND
+    _PROCESS_ENDS_WITH_COMMAND = True
+
+
+def paused_to_the_end() -> None:
+    """In a process that ends with its command, pause the collector for good: the collection
+    that the end of a paused block would start next scans everything the command made once more,
+    for nothing (0.5 s after a 1000-quad ``quadfmi run``); in any other process, nothing."""
+    if _PROCESS_ENDS_WITH_COMMAND:
+        gc.disable()
+
 
 @contextmanager
 def collection_paused():

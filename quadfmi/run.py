@@ -36,7 +36,7 @@ from pathlib import Path
 from quadfmi.engines.recording import simulator
 from quadfmi.errors import SimulationError, SSPError, UserError
 from quadfmi.formation.summary import RunSummary, unwatched_close_pairs, watched_pairs
-from quadfmi.garbage import collection_paused
+from quadfmi.garbage import collection_paused, paused_to_the_end
 from quadfmi.master.plan import RunPlan
 from quadfmi.master.results import Decimated
 from quadfmi.output import check_output_folder, results_folder
@@ -358,6 +358,7 @@ def parse_start_values(assignments: list[str] | None) -> dict[str, str]:
 
 def run_cli(args) -> int:
     """Entry point of ``quadfmi run``: errors propagate to :func:`quadfmi.cli.main`."""
+    paused_to_the_end()
     summary = run_formation(args.ssp, parameter_set=args.parameter_set, stop_time=args.stop_time,
                             step=args.step, start_values=parse_start_values(args.start_value),
                             out_dir=args.out, output_interval=args.output_interval,

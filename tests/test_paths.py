@@ -208,6 +208,28 @@ def test_a_run_pauses_the_collector_and_leaves_it_as_it_was(arrowhead, tmp_path)
     assert len(seen) > 2 and set(seen) == {(False, 0)}, seen
 
 
+def test_the_quadfmi_program_leaves_the_collector_paused_after_a_run_and_only_then(arrowhead, tmp_path):
+    """The ``quadfmi`` program ends with its command: after ``run`` the collector stays paused to
+    the process's end (no full collection of the run's objects for nothing), and after any
+    other command, or ``run`` called in-process (:func:`quadfmi.cli.main`), it is on again."""
+    program = ("import atexit, gc, sys\n"
+               "from quadfmi.cli import console_main\n"
+               "atexit.register(lambda: print('collector on:', gc.isenabled()))\n"
+               "sys.argv = ['quadfmi', *sys.argv[1:]]\n"
+               "console_main()\n")
+    seen = {}
+    for command in (["run", str(arrowhead), "--stop-time", "0.01", "--no-figures", "--no-report",
+                     "--out", str(tmp_path / "program")], ["stability", "--help"]):
+        done = subprocess.run([sys.executable, "-c", program, *command], capture_output=True, text=True,
+                              timeout=300)
+        assert done.returncode == 0, done.stderr
+        seen[command[0]] = done.stdout.strip().splitlines()[-1]
+    assert seen == {"run": "collector on: False", "stability": "collector on: True"}
+    assert cli_main(["run", str(arrowhead), "--stop-time", "0.01", "--no-figures", "--no-report",
+                     "--out", str(tmp_path / "in-process")]) == 0
+    assert gc.isenabled()
+
+
 def test_a_run_past_the_step_cap_or_the_free_disk_is_refused_before_it_starts(capsys, arrowhead, tmp_path):
     out = tmp_path / "out"
     code = cli_main(["run", str(arrowhead), "--stop-time", "2e5", "--out", str(out)])
