@@ -185,11 +185,13 @@ foreach(table ${CONTROLLER_TABLES})
   target_compile_options(${model} PRIVATE "-ffile-prefix-map=${dir}=${model}")
   # CasADi's generated C: exported only through the FMI functions; C99 with libm only. No errno
   # from libm (the values are the same): repeated sin, cos of one angle computed once, sqrt inline.
-  # At -Og rather than Release's -O3: straight-line arithmetic that -O3 makes no faster (the same
+  # At -O1 rather than Release's -O3: straight-line arithmetic that -O3 makes no faster (the same
   # bits at any level: no contraction, no fast-math), and GCC's register allocation over the
-  # supervisor's 1.7 MB is most of its compile: 3.0 s at -O0, 5.5 s at -Og, 7.0 s at -O1, 11.3 s at
-  # -O3, for a real-time factor at -Og within the run-to-run spread of -O1's
-  set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno;-Og")
+  # supervisor's 1.7 MB is most of its compile (3.0 s at -O0, 5.5 s at -Og, 7.0 s at -O1, 11.3 s
+  # at -O3 one day; 12-13.5 s at -Og and at -O1 alike, alternating, on a slower one). -O1 and not
+  # -Og: it calls one sincos for the sine and cosine of one angle (36 of the supervisor's pairs),
+  # -Og two functions; the controllers' steps take 6-16 % less at -O1 (48 quads)
+  set_source_files_properties("${law}" PROPERTIES COMPILE_OPTIONS "-std=c99;-Wno-unused-parameter;-fno-math-errno;-O1")
   if(QUADFMI_SANITIZE)
     # unoptimised, every access checked by AddressSanitizer: the law is arithmetic on doubles at
     # constant offsets into the arrays it is handed, so UBSan (integers, shifts, alignment) has
