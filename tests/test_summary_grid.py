@@ -219,3 +219,18 @@ def test_the_closest_pair_by_time_takes_the_earlier_of_equal_rows():
     got = acc.closest_by_time()
     assert acc.closest_rows == 4 and got["time"].tolist() == [0.0, 2.0, 4.0]
     assert got["distance"].tolist() == [1.5] * 3 and got["a"].tolist() == [0] * 3 and got["b"].tolist() == [1] * 3
+
+
+def test_the_summary_names_the_closest_pair_by_time_above_six_quads_only():
+    """``closest_by_time`` is in the summary where the views draw it (above ``MANY_QUADS``
+    quads), with the quads' names and nulls where no pair was within reach, and not below
+    (it would be most of a three-quad run's summary.json)."""
+    rng = np.random.default_rng(3)
+    seven = rng.uniform(-4.0, 4.0, size=(1, 21)).repeat(12, axis=0)
+    assert "closest_by_time" not in summary_of(seven[:, :18])          # six quads
+    got = summary_of(seven, closest_buckets=4)["closest_by_time"]
+    distance, a, b = closest_by_brute_force(seven)
+    assert got["steps"] == 4 and got["time"] == [0.0, 0.004, 0.008]   # equal rows: each bucket's first
+    assert got["distance"] == [distance[0]] * 3 and got["a"] == [f"q{a[0]}"] * 3 and got["b"] == [f"q{b[0]}"] * 3
+    far = summary_of(np.arange(21.0)[None, :].repeat(3, axis=0) * 10.0, all_pairs_quads=2)["closest_by_time"]
+    assert far["distance"] == [None] * 3 and far["a"] == far["b"] == [None] * 3

@@ -91,7 +91,8 @@ class RunSummary:
     closest : int
         The closest pairs listed above ``all_pairs_quads`` quads.
     closest_buckets : int
-        Buckets of the closest pair by time (``closest_by_time``; an even number).
+        Buckets of the closest pair by time (``closest_by_time``; an even number), kept above
+        :data:`MANY_QUADS` quads (where the figures and the report show the closest pair).
     """
 
     def __init__(self, start_time: float, stop_time: float, settle_fraction: float = 0.5,
@@ -120,7 +121,7 @@ class RunSummary:
             tracked=[position[q] for q in self._followers],
             target=[[index[f"{q}_reference.{axis}_ref"] for axis in "xyz"] for q in self._followers],
             settle_time=self.settle_time, reach=0.0 if len(self.quads) <= self.all_pairs_quads else self.reach,
-            skin=self.skin, closest_buckets=self.closest_buckets)
+            skin=self.skin, closest_buckets=self.closest_buckets if len(self.quads) > MANY_QUADS else 0)
         self.compiled = self.accumulator.compiled
         self._intervals = {q: [] for q in self._supervised}
 
@@ -144,8 +145,8 @@ class RunSummary:
                 intervals[-1][1] = t
 
     def result(self) -> dict:
-        """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...], "closest_by_time":
-        {...}}`` (:meth:`closest_by_time`)."""
+        """``{"pairs": [...], "supervisors": [...], "formation_error_rms": [...]}``, and above
+        :data:`MANY_QUADS` quads ``"closest_by_time"`` (:meth:`closest_by_time`)."""
         if self.accumulator is None:
             return self._kept
         self._switches()
@@ -165,8 +166,8 @@ class RunSummary:
                    if acc.count[f] else math.nan,
                    "from_time": float(acc.from_time[f]) if acc.count[f] else None}
                   for f, q in enumerate(self._followers)]
-        return {"pairs": pairs, **near, "supervisors": supervisors, "formation_error_rms": errors,
-                "closest_by_time": self.closest_by_time()}
+        by_time = {"closest_by_time": self.closest_by_time()} if len(self.quads) > MANY_QUADS else {}
+        return {"pairs": pairs, **near, "supervisors": supervisors, "formation_error_rms": errors, **by_time}
 
     def closest_by_time(self) -> dict:
         """The closest pair against time: ``steps`` (per bucket, the steps it spans; the last may
