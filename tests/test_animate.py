@@ -232,6 +232,10 @@ def _set_cell(rows, row, column, text):
     (lambda s, r: s["supervisors"][1].pop("activations"), ["summary.json", "supervisors[1] has no activations"]),
     (lambda s, r: s.update(output_interval=0), ["summary.json", "output_interval is 0"]),
     (lambda s, r: s.update(supervision={"follower2": {"method": 0}}), ["summary.json", "'follower2' has no d_star"]),
+    (lambda s, r: s.update(closest_by_time={"time": [0.0], "distance": ["near"], "a": ["leader"], "b": ["follower1"]}),
+     ["summary.json", "closest_by_time's distance is not a list (number or null each)"]),
+    (lambda s, r: s.update(closest_by_time={"time": [0.0, 0.1], "distance": [0.5], "a": ["leader"], "b": [None]}),
+     ["summary.json", "closest_by_time's lists differ in length"]),
     (lambda s, r: _set_cell(r, 301, "follower1_plant.x", "nan"), ["results.csv", "follower1_plant.x is nan", "t = 3.0 s"]),
     (lambda s, r: _set_cell(r, 1, "leader_plant.y", "inf"), ["results.csv", "leader_plant.y is inf", "t = 0.0 s"]),
 ])

@@ -41,6 +41,8 @@ _SUMMARY_LISTS = {
     "supervisors": {"quad": "name", "activations": "intervals"},
     "formation_error_rms": {"quad": "name", "rms": "number or null", "from_time": "number"},
 }
+#: ``summary.json``'s ``closest_by_time`` (the closest pair against time): lists of one length, of these kinds.
+_CLOSEST_BY_TIME = {"time": "number", "distance": "number or null", "a": "name or null", "b": "name or null"}
 #: The keys of each quad of ``summary.json``'s ``supervision``, and their kinds.
 _SUPERVISION_KEYS = {"method": "integer", "d_star": "number", "d_s": "number", "enabled": "flag",
                      "neighbours": "names"}
@@ -187,6 +189,7 @@ _KINDS = {
     "flag": lambda v: isinstance(v, bool),
     "number": _is_number,
     "number or null": lambda v: v is None or _is_number(v),
+    "name or null": lambda v: v is None or isinstance(v, str),
     "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
     "intervals": lambda v: isinstance(v, list) and all(
         isinstance(i, list) and len(i) == 2 and all(_is_finite_number(t) for t in i) for i in v),
@@ -196,8 +199,8 @@ _KINDS = {
 def check_summary(summary, path: Path) -> None:
     """Raise :class:`~quadfmi.errors.UserError`, naming ``path`` and the entry, unless ``summary``
     holds what the drawings read from it as ``quadfmi run`` writes it: the lists of
-    :data:`_SUMMARY_LISTS`, ``supervision``, a finite ``stop_time``, a positive ``step`` and
-    ``output_interval``."""
+    :data:`_SUMMARY_LISTS`, ``supervision``, ``closest_by_time`` (:data:`_CLOSEST_BY_TIME`), a
+    finite ``stop_time``, a positive ``step`` and ``output_interval``."""
     def fail(what: str):
         raise UserError(f"{path}: {what} (not a summary as quadfmi run writes it)")
 
@@ -218,6 +221,15 @@ def check_summary(summary, path: Path) -> None:
         for key, kind in _SUPERVISION_KEYS.items():
             if not isinstance(entry, dict) or not _KINDS[kind](entry.get(key)):
                 fail(f"supervision {quad!r} has no {key} ({kind})")
+    by_time = summary.get("closest_by_time", {})
+    if not isinstance(by_time, dict):
+        fail("closest_by_time is not an object")
+    for key, kind in _CLOSEST_BY_TIME.items():
+        values = by_time.get(key, [])
+        if not isinstance(values, list) or not all(_KINDS[kind](v) for v in values):
+            fail(f"closest_by_time's {key} is not a list ({kind} each)")
+    if len({len(by_time.get(key, [])) for key in _CLOSEST_BY_TIME}) > 1:
+        fail("closest_by_time's lists differ in length")
     for key, positive in (("stop_time", False), ("step", True), ("output_interval", True)):
         value = summary.get(key, 1.0)
         if not _is_finite_number(value) or positive and value <= 0:
