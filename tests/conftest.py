@@ -40,11 +40,14 @@ def _is_xdist_worker() -> bool:
 
 
 def pytest_xdist_auto_num_workers(config) -> int:
-    """``-n auto``: two workers per core. Much of the suite waits (on a browser, wine, a Dask
-    cluster, a signal test's sleeps, a build lock), and a second worker per core fills that wait;
-    on a loaded machine the run also keeps its share of the cores (two processes of six get a
-    third of them, four of eight a half)."""
-    return 2 * (os.cpu_count() or 1)
+    """``-n auto``: three workers per two cores (2 on one core). Much of the suite waits (on a
+    browser, wine, a Dask cluster, a signal test's sleeps, a build lock), and a worker beyond
+    one per core fills that wait; a fourth on two cores only competed for them (the whole suite
+    alternating on 2 cores, quiet: 3 workers 280 and 305 s, 518 and 567 CPU-s; 4 workers 297 and
+    314 s, 550 and 580 CPU-s; 2 workers 288 s, 511 CPU-s). On a loaded machine the run keeps
+    its share of the cores (three processes of five get 60 % of them)."""
+    cores = os.cpu_count() or 1
+    return cores + (cores + 1) // 2
 
 
 #: the modules that take longest (CPU per module in a run of the suite: a second full build, the
