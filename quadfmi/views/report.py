@@ -186,16 +186,21 @@ def distances_figure(flight: Flight):
         what = "Distance between every pair"
     else:
         result, by_time = flight.as_result(), flight.summary.get("closest_by_time")
-        for label, chosen in (("closest pair", None), ("closest watched pair", watched_pairs_of(flight))):
-            if chosen is None and by_time is not None:      # every step's, from the run summary
-                x, y = _r(np.asarray(by_time["time"], dtype=float)), _r(np.array(by_time["distance"], dtype=float))
-                text = [f"{a} - {b}" for a, b in zip(by_time["a"], by_time["b"])]
-            elif chosen is None or chosen:
-                closest = closest_pairs(result, chosen)
-                x, y = t, _r(closest["distance"])
-                text = ["%s - %s" % closest["pairs"][i] for i in closest["pair"]]
-            else:
-                continue
+
+        def recorded(chosen):
+            closest = closest_pairs(result, chosen)
+            return t, _r(closest["distance"]), ["%s - %s" % closest["pairs"][i] for i in closest["pair"]]
+
+        if by_time is None:
+            curves = [("closest pair", *recorded(None))]
+        else:                                               # every step's, from the run summary
+            curves = [("closest pair", _r(np.asarray(by_time["time"], dtype=float)),
+                       _r(np.array(by_time["distance"], dtype=float)),
+                       [f"{a} - {b}" for a, b in zip(by_time["a"], by_time["b"])])]
+        watched = watched_pairs_of(flight)
+        if watched:
+            curves.append(("closest watched pair", *recorded(watched)))
+        for label, x, y, text in curves:
             fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=label, text=text,
                                      hovertemplate="t = %{x} s: %{y} m, %{text}"))
         what = f"Closest pairs of {len(flight.quads)} quads"
