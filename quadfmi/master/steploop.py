@@ -177,7 +177,6 @@ def ring_slots(n_columns: int, threads: int) -> int:
     return 2 + min(MAX_LEAD, max(MIN_LEAD, RING_BYTES // (8 * max(1, n_columns)) - 2))
 
 
-
 def _address(function) -> int:
     return ctypes.cast(function, ctypes.c_void_p).value
 
